@@ -1,0 +1,3 @@
+"""The EBD editor: command line, renderer and Qt editor."""
+
+__version__ = "0.1.0"

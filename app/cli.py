@@ -1,0 +1,118 @@
+"""The ``ebd`` command line."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import NoReturn, Sequence
+
+from .errors import UserError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def _add_resize(sub) -> None:
+    from solver.resize import METHODS
+
+    p = sub.add_parser("resize", help="content-aware resize of an image",
+                       description="Resize IMAGE to a new size, keeping detailed regions "
+                                   "close to uniformly scaled (Section 3 of the paper).")
+    p.add_argument("image", metavar="IMAGE")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output PNG or JPEG")
+    size = p.add_mutually_exclusive_group(required=True)
+    size.add_argument("--size", metavar="WxH", help="new width and height")
+    size.add_argument("--width", type=int, metavar="W", help="new width (height kept)")
+    size.add_argument("--height", type=int, metavar="H", help="new height (width kept)")
+    p.add_argument("--method", default="ebd", choices=METHODS)
+    p.add_argument("--cell", type=_positive_float, default=16.0, metavar="PX",
+                   help="grid cell size in pixels (default 16)")
+    p.add_argument("--gamma", type=_positive_float, default=2.0, metavar="G",
+                   help="allowed extra stretch of flat regions (default 2.0)")
+    p.add_argument("--beta", type=_positive_float, default=8.0, metavar="B",
+                   help="how fast detail makes cells isotropic (default 8.0)")
+    p.add_argument("--protect", metavar="MASK.png",
+                   help="mask of the image's size; white regions are kept undistorted")
+    p.add_argument("--solver", choices=("accelerated", "paper"), default="accelerated",
+                   help="accelerated (default: coarse-to-fine and Anderson, scale-free stop) "
+                        "or the paper's plain iteration with its 0.5 px rule")
+    p.add_argument("--max-iterations", type=int, default=100, metavar="N")
+    p.add_argument("--mesh-out", metavar="MESH.json", help="write the grid before and after")
+    p.add_argument("--report", metavar="REPORT.json", help="write iterations, energies, times")
+    p.set_defaults(run=_run_resize)
+
+
+def _run_resize(args: argparse.Namespace) -> None:
+    from . import resizing
+    from .files import check_writable, image_format, load_image, save_image, save_json
+
+    image_format(args.output)
+    for path in (args.output, args.mesh_out, args.report):
+        if path:
+            check_writable(path)
+    if args.max_iterations < 1:
+        raise UserError("--max-iterations must be at least 1")
+    rgba, has_alpha = load_image(args.image)
+    h, w = rgba.shape[:2]
+    out_size = resizing.target_size(w, h, args.size, args.width, args.height)
+    protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
+    options = resizing.ResizeOptions(args.method, args.cell, args.gamma, args.beta, args.solver,
+                                     args.max_iterations)
+    job = resizing.solve_resize(rgba, out_size, options, protect, has_alpha)
+    out = resizing.render_resize(job)
+    save_image(args.output, out, keep_alpha=has_alpha)
+    if args.mesh_out:
+        save_json(args.mesh_out, resizing.mesh_document(job))
+    if args.report:
+        save_json(args.report, resizing.report_document(job))
+    res = job.result
+    print(f"{args.output}: {out_size[0]}x{out_size[1]} by {res.method}, "
+          f"{res.iterations} iterations ({'converged' if res.converged else 'not converged'}), "
+          f"{res.foldovers} foldovers")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ebd`` argument parser with its subcommands."""
+    parser = _Parser(prog="ebd", description="Energy-based image deformation "
+                     "(Karni, Freedman, Gotsman 2009): content-aware resizing and "
+                     "image-sensitive shape deformation.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
+    _add_resize(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; user errors print one line and return 2."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        args.run(args)
+    except UserError as exc:
+        print(f"ebd: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("ebd: error: out of memory (try a smaller size or a coarser mesh)", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ebd: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""Draws a textured deformed mesh with moderngl.
+
+The renderer takes a moderngl context from its caller: a standalone EGL
+context for the command line and tests, the QOpenGLWidget's context in the
+editor. Texture coordinates are the rest positions divided by the image
+size; positions are the deformed vertices in output pixels.
+"""
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from .resources import shader_source
+
+
+def pixel_view(width: float, height: float, zoom: float = 1.0,
+               offset: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """3x3 matrix taking pixel coordinates (y down) to NDC for a ``width`` x ``height`` target.
+
+    A point p is drawn at ``zoom * p + offset`` target pixels.
+    """
+    sx, sy = 2.0 * zoom / width, -2.0 * zoom / height
+    tx, ty = 2.0 * offset[0] / width - 1.0, 1.0 - 2.0 * offset[1] / height
+    return np.array([[sx, 0.0, tx], [0.0, sy, ty], [0.0, 0.0, 1.0]])
+
+
+def standalone_context() -> moderngl.Context:
+    """A headless OpenGL 3.3 context through EGL (Mesa llvmpipe without a GPU)."""
+    try:
+        return moderngl.create_standalone_context(backend="egl")
+    except Exception as exc:  # moderngl raises plain Exception for a missing EGL
+        raise RuntimeError(f"no headless OpenGL context (EGL): {exc}") from exc
+
+
+def unpremultiply(rgba: np.ndarray) -> np.ndarray:
+    """Straight-alpha uint8 RGBA from premultiplied uint8 RGBA."""
+    out = rgba.astype(np.float32)
+    a = out[..., 3:4]
+    np.divide(out[..., :3] * 255.0, a, out=out[..., :3], where=a > 0)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+class MeshRenderer:
+    """Holds the image texture and the mesh buffers, and draws them."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.mesh_prog = ctx.program(vertex_shader=shader_source("mesh.vert"),
+                                     fragment_shader=shader_source("mesh.frag"))
+        self.flat_prog = ctx.program(vertex_shader=shader_source("flat.vert"),
+                                     fragment_shader=shader_source("flat.frag"))
+        self.texture: moderngl.Texture | None = None
+        self.image_size = (0, 0)
+        self._vao = None
+        self._pos = self._uv = self._ibo = None
+        self.n_vertices = 0
+
+    # --- data -----------------------------------------------------------------
+    def set_image(self, rgba: np.ndarray) -> None:
+        """Upload an (H, W, 4) uint8 image as a mipmapped texture."""
+        rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
+        h, w = rgba.shape[:2]
+        if self.texture is not None:
+            self.texture.release()
+        self.texture = self.ctx.texture((w, h), 4, rgba.tobytes())
+        self.texture.build_mipmaps()
+        self.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        self.texture.repeat_x = self.texture.repeat_y = False
+        self.image_size = (w, h)
+
+    def set_mesh(self, rest: np.ndarray, triangles: np.ndarray,
+                 deformed: np.ndarray | None = None) -> None:
+        """Set the mesh: rest positions give texture coordinates."""
+        if self.texture is None:
+            raise RuntimeError("set_image must come before set_mesh")
+        for buf in (self._vao, self._pos, self._uv, self._ibo):
+            if buf is not None:
+                buf.release()
+        w, h = self.image_size
+        uv = (np.asarray(rest, np.float64) / np.array([w, h])).astype("f4")
+        pos = np.asarray(rest if deformed is None else deformed, dtype="f4")
+        self.n_vertices = len(rest)
+        self._pos = self.ctx.buffer(pos.tobytes(), dynamic=True)
+        self._uv = self.ctx.buffer(uv.tobytes())
+        self._ibo = self.ctx.buffer(np.asarray(triangles, dtype="i4").tobytes())
+        self._vao = self.ctx.vertex_array(
+            self.mesh_prog, [(self._pos, "2f", "in_pos"), (self._uv, "2f", "in_uv")],
+            index_buffer=self._ibo)
+
+    def update_positions(self, deformed: np.ndarray) -> None:
+        """Replace the deformed vertex positions (same count as the rest mesh)."""
+        data = np.asarray(deformed, dtype="f4")
+        if len(data) != self.n_vertices:
+            raise ValueError("deformed positions must match the mesh's vertex count")
+        self._pos.write(data.tobytes())
+
+    # --- drawing ----------------------------------------------------------------
+    def draw(self, view: np.ndarray, opacity: float = 1.0) -> None:
+        """Draw the textured mesh into the bound framebuffer with premultiplied blending."""
+        self.texture.use(0)
+        self.mesh_prog["u_image"].value = 0
+        self.mesh_prog["u_opacity"].value = float(opacity)
+        self.mesh_prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        self._vao.render(moderngl.TRIANGLES)
+
+    def draw_flat(self, view: np.ndarray, points: np.ndarray, colors: np.ndarray,
+                  mode: int = moderngl.LINES, point_size: float = 1.0) -> None:
+        """Draw untextured primitives (points (N, 2), colours (N, 4) in [0, 1])."""
+        if len(points) == 0:
+            return
+        data = np.hstack([np.asarray(points, "f4"), np.asarray(colors, "f4")])
+        vbo = self.ctx.buffer(np.ascontiguousarray(data, dtype="f4").tobytes())
+        vao = self.ctx.vertex_array(self.flat_prog, [(vbo, "2f 4f", "in_pos", "in_color")])
+        self.flat_prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        self.ctx.point_size = point_size
+        vao.render(mode)
+        vao.release()
+        vbo.release()
+
+    def render(self, size: tuple[int, int], background: np.ndarray | None = None,
+               samples: int = 0) -> np.ndarray:
+        """Render the mesh into an offscreen ``size`` = (W, H) image; (H, W, 4) uint8 RGBA.
+
+        ``background`` is an optional (H, W, 4) uint8 image drawn first (the
+        mesh is composited over it); otherwise the background is transparent.
+        ``samples`` > 0 antialiases the object's outline by multisampling.
+        """
+        w, h = int(size[0]), int(size[1])
+        samples = min(samples, self.ctx.max_samples)
+        ctx = self.ctx
+        color = ctx.renderbuffer((w, h), 4, samples=samples) if samples else ctx.texture((w, h), 4)
+        fbo = ctx.framebuffer(color_attachments=[color])
+        resolved_tex = resolved = None
+        try:
+            fbo.use()
+            ctx.viewport = (0, 0, w, h)
+            ctx.clear(0.0, 0.0, 0.0, 0.0)
+            view = pixel_view(w, h)
+            if background is not None:
+                self._draw_background(background, view)
+            self.draw(view)
+            if samples:
+                resolved_tex = ctx.texture((w, h), 4)
+                resolved = ctx.framebuffer(color_attachments=[resolved_tex])
+                ctx.copy_framebuffer(resolved, fbo)
+                raw = resolved.read(components=4, alignment=1)
+            else:
+                raw = fbo.read(components=4, alignment=1)
+        finally:
+            for obj in (fbo, color, resolved, resolved_tex):
+                if obj is not None:
+                    obj.release()
+        img = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1]
+        return unpremultiply(img)
+
+    def _draw_background(self, background: np.ndarray, view: np.ndarray) -> None:
+        """Draw a full-frame image (same size as the target) under the mesh."""
+        bg = np.ascontiguousarray(background, dtype=np.uint8)
+        h, w = bg.shape[:2]
+        tex = self.ctx.texture((w, h), 4, bg.tobytes())
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        quad = np.array([[0, 0, 0, 0], [w, 0, 1, 0], [w, h, 1, 1], [0, 0, 0, 0], [w, h, 1, 1],
+                         [0, h, 0, 1]], dtype="f4")
+        vbo = self.ctx.buffer(quad.tobytes())
+        vao = self.ctx.vertex_array(self.mesh_prog, [(vbo, "2f 2f", "in_pos", "in_uv")])
+        tex.use(0)
+        self.mesh_prog["u_image"].value = 0
+        self.mesh_prog["u_opacity"].value = 1.0
+        self.mesh_prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        vao.render(moderngl.TRIANGLES)
+        for obj in (vao, vbo, tex):
+            obj.release()

@@ -1,0 +1,123 @@
+"""The local-global iteration (Figure 2 of the paper), plain or Anderson-accelerated.
+
+A problem supplies ``local(u) -> (state, energy)``: the local step at the free
+coordinates ``u`` and the energy ``E[u] = min_g E[u, g]``; and
+``global_step(state) -> u``: the global step's minimiser for those ``g``.
+
+Plain iteration is the paper's. The accelerated default applies Anderson
+acceleration (type II) to the fixed-point map ``u -> global(local(u))`` and
+keeps a candidate only if its energy is not above the current one; otherwise
+it takes the plain step, so the recorded energy never increases (Theorem 1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Literal
+
+import numpy as np
+
+StopRule = Literal["relative", "paper"]
+
+
+@dataclass
+class IterationResult:
+    """Outcome of a local-global solve."""
+
+    u: np.ndarray
+    state: Any
+    iterations: int
+    converged: bool
+    energies: list[float] = field(default_factory=list)
+    initial_energy: float = float("nan")
+    rejected: int = 0
+
+
+@dataclass
+class StopCriterion:
+    """When to stop.
+
+    ``relative``: no coordinate moved more than ``tol`` times ``scale`` (a
+    length of the problem itself, such as the deformed cell size), so that
+    equivalent requests at different scales stop at equivalent iterates.
+    ``paper``: no coordinate moved more than ``tol`` pixels (0.5 in the paper).
+    """
+
+    rule: StopRule = "relative"
+    tol: float = 1e-3
+    scale: float = 1.0
+    max_iterations: int = 100
+
+    def threshold(self) -> float:
+        """The largest move (in the problem's units) that counts as converged."""
+        return self.tol * self.scale if self.rule == "relative" else self.tol
+
+
+class _Anderson:
+    """Type-II Anderson mixing over a sliding window of ``m`` past iterates."""
+
+    def __init__(self, m: int):
+        self.m = m
+        self.prev_f: np.ndarray | None = None
+        self.prev_g: np.ndarray | None = None
+        self.dF: list[np.ndarray] = []
+        self.dG: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        self.prev_f = self.prev_g = None
+        self.dF.clear()
+        self.dG.clear()
+
+    def step(self, u: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """Given ``u`` and ``g = G(u)``, return the extrapolated next iterate."""
+        f = g - u
+        if self.prev_f is not None:
+            self.dF.append(f - self.prev_f)
+            self.dG.append(g - self.prev_g)
+            if len(self.dF) > self.m:
+                self.dF.pop(0)
+                self.dG.pop(0)
+        self.prev_f, self.prev_g = f, g
+        if not self.dF:
+            return g
+        F = np.stack(self.dF, axis=1)
+        norms = np.linalg.norm(F, axis=0)
+        norms[norms == 0] = 1.0
+        theta, *_ = np.linalg.lstsq(F / norms, f, rcond=1e-10)
+        return g - np.stack(self.dG, axis=1) @ (theta / norms)
+
+
+def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
+            global_step: Callable[[Any], np.ndarray],
+            u0: np.ndarray,
+            stop: StopCriterion,
+            accelerate: bool = True,
+            window: int = 12,
+            callback: Callable[[int, float], None] | None = None) -> IterationResult:
+    """Run local-global iterations from ``u0`` until ``stop`` says so."""
+    u = np.asarray(u0, dtype=np.float64).copy()
+    state, energy = local(u)
+    result = IterationResult(u=u, state=state, iterations=0, converged=False,
+                             initial_energy=float(energy))
+    anderson = _Anderson(window) if accelerate else None
+    threshold = stop.threshold()
+    for k in range(1, stop.max_iterations + 1):
+        g = global_step(state)
+        candidate = anderson.step(u, g) if anderson is not None else g
+        cand_state, cand_energy = local(candidate)
+        if anderson is not None and candidate is not g and not cand_energy <= energy:
+            # the extrapolation raised the energy: take the plain step instead
+            result.rejected += 1
+            anderson.reset()
+            candidate = g
+            cand_state, cand_energy = local(candidate)
+        move = float(np.max(np.abs(candidate - u), initial=0.0))
+        u, state, energy = candidate, cand_state, cand_energy
+        result.energies.append(float(energy))
+        result.iterations = k
+        if callback is not None:
+            callback(k, float(energy))
+        if move <= threshold:
+            result.converged = True
+            break
+    result.u, result.state = u, state
+    return result

@@ -1,0 +1,287 @@
+"""Content-aware resizing on a quad grid (Section 3 of the paper).
+
+Methods:
+
+* ``ebd``: saliency enters the allowed sets G_axis(psi(lambda)) (Section 3.1.3),
+  minimised by the local-global iteration, Anderson-accelerated by default.
+* ``ebd-global``: the "natural but problematic" formulation (Section 3.1.2):
+  isotropic scalings s_q I allowed everywhere, saliency as a weight
+  ``lambda_q + floor`` of each quad's energy; one weighted least-squares solve.
+* ``uniform``: plain scaling.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.interpolate import RegularGridInterpolator
+
+from .grid import QuadGrid, make_grid
+from .linear import ReducedSystem
+from .local_global import IterationResult, StopCriterion, iterate
+from .resize_local import local_step
+from .saliency import quad_means
+
+METHODS = ("ebd", "ebd-global", "uniform")
+#: Weight of a quad of zero saliency in ``ebd-global`` (keeps the system definite).
+GLOBAL_WEIGHT_FLOOR = 0.05
+
+
+@dataclass
+class ResizeResult:
+    """A solved resize: deformed grid vertices and how the solve went."""
+
+    deformed: np.ndarray
+    output_size: tuple[int, int]
+    method: str
+    iterations: int
+    converged: bool
+    energies: list[float]
+    initial_energy: float
+    foldovers: int
+    scales: tuple[np.ndarray, np.ndarray] | None = None
+    rejected: int = 0
+    solve_time: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def quad_foldovers(points: np.ndarray, quads: np.ndarray, rest: np.ndarray | None = None) -> int:
+    """Number of quads with a corner whose orientation differs from the rest grid's.
+
+    A corner is flipped when the cross product of its two edges has the
+    opposite sign to the rest quad's (zero-area corners are not counted).
+    """
+    def corner_cross(p):
+        q = p[quads]  # (Q, 4, 2)
+        e1 = np.roll(q, -1, axis=1) - q
+        e2 = np.roll(q, 1, axis=1) - q
+        return e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+
+    ref = np.sign(corner_cross(rest)) if rest is not None else 1.0
+    cross = corner_cross(points) * ref
+    scale = np.abs(corner_cross(rest)).mean() if rest is not None else 1.0
+    return int(np.count_nonzero((cross < -1e-9 * scale).any(axis=1)))
+
+
+class ResizeSolver:
+    """Precomputed resizing problem for one grid, saliency and method.
+
+    Everything that does not depend on the target size (edge operators, the
+    two factored SPD systems) is built here; :meth:`solve` only changes
+    right-hand sides, so an aspect slider can call it per step.
+    """
+
+    def __init__(self, grid: QuadGrid, saliency: np.ndarray, method: str = "ebd",
+                 gamma: float = 2.0, beta: float = 8.0, coarse: "ResizeSolver | None" = None):
+        if method not in METHODS:
+            raise ValueError(f"unknown resize method {method!r} (choose from {', '.join(METHODS)})")
+        saliency = np.asarray(saliency, dtype=np.float64)
+        if saliency.shape != (len(grid.quads),):
+            raise ValueError("one saliency value per quad is required")
+        if gamma < 1.0:
+            raise ValueError("gamma must be at least 1")
+        if beta < 0.0:
+            raise ValueError("beta must be non-negative")
+        t0 = time.perf_counter()
+        self.grid, self.method = grid, method
+        self.saliency = np.clip(saliency, 0.0, 1.0)
+        self.gamma, self.beta = float(gamma), float(beta)
+        self.coarse = coarse
+        n, quads = len(grid.rest), grid.quads
+        self.edges = np.stack([quads, np.roll(quads, -1, axis=1)], axis=2).reshape(-1, 2)
+        n_e = len(self.edges)
+        rows = np.repeat(np.arange(n_e), 2)
+        vals = np.tile([-1.0, 1.0], n_e)
+        self.B = sp.csr_matrix((vals, (rows, self.edges.ravel())), shape=(n_e, n))
+        self.BT = self.B.T.tocsr()
+        self.d_rest = self.B @ grid.rest  # (4Q, 2) rest edge vectors
+        d2 = (self.d_rest ** 2).reshape(len(quads), 4, 2).sum(axis=1)
+        self.D1, self.D2 = d2[:, 0], d2[:, 1]
+        borders = grid.border_vertices()
+        self.fixed_x = np.concatenate([borders["left"], borders["right"]])
+        self.fixed_y = np.concatenate([borders["top"], borders["bottom"]])
+        self._left, self._top = borders["left"], borders["top"]
+        if method == "ebd":
+            L = (self.BT @ self.B).tocsr()
+            self.sys_x = ReducedSystem(L, self.fixed_x)
+            self.sys_y = ReducedSystem(L, self.fixed_y)
+        elif method == "ebd-global":
+            self._build_global()
+        self.precompute_time = time.perf_counter() - t0
+
+    # --- ebd-global: one weighted linear least-squares problem -----------------
+    def _build_global(self) -> None:
+        """Assemble the weighted energy with the per-quad isotropic scale eliminated."""
+        grid, n = self.grid, len(self.grid.rest)
+        n_q = len(grid.quads)
+        w = self.saliency + GLOBAL_WEIGHT_FLOOR
+        self.weights = w
+        we = np.repeat(w, 4)
+        Wb = sp.diags(we) @ self.B
+        L = (self.BT @ Wb).tocsr()
+        # the -v v^T / D term per quad, v = [B^T dx ; B^T dy] restricted to the quad
+        D = self.D1 + self.D2
+        v = sp.csr_matrix(
+            (np.concatenate([self.d_rest[:, 0], self.d_rest[:, 1]]),
+             (np.tile(np.repeat(np.arange(n_q), 4), 2), np.arange(2 * len(self.edges)))),
+            shape=(n_q, 2 * len(self.edges)))
+        Bblk = sp.block_diag([self.B, self.B]).tocsr()
+        V = v @ Bblk  # (Q, 2N): row q is v_q^T
+        Q = sp.block_diag([L, L]) - V.T @ sp.diags(w / D) @ V
+        self._V, self._D = V, D
+        fixed = np.concatenate([self.fixed_x, n + self.fixed_y])
+        self.sys_xy = ReducedSystem(Q.tocsr(), fixed)
+
+    # --- shared pieces ------------------------------------------------------
+    def uniform(self, out_w: float, out_h: float) -> np.ndarray:
+        """The uniformly scaled grid for a target size."""
+        return self.grid.rest * np.array([out_w / self.grid.width, out_h / self.grid.height])
+
+    def _split(self, positions: np.ndarray) -> np.ndarray:
+        return np.concatenate([positions[self.sys_x.free, 0], positions[self.sys_y.free, 1]])
+
+    def _merge(self, u: np.ndarray, out_w: float, out_h: float) -> np.ndarray:
+        f = np.empty_like(self.grid.rest)
+        nfx = len(self.sys_x.free)
+        f[self.sys_x.free, 0] = u[:nfx]
+        f[self.sys_y.free, 1] = u[nfx:]
+        f[self.fixed_x, 0] = self._fixed_x_values(out_w)
+        f[self.fixed_y, 1] = self._fixed_y_values(out_h)
+        return f
+
+    def _fixed_x_values(self, out_w: float) -> np.ndarray:
+        return np.concatenate([np.zeros(len(self._left)), np.full(len(self._left), float(out_w))])
+
+    def _fixed_y_values(self, out_h: float) -> np.ndarray:
+        return np.concatenate([np.zeros(len(self._top)), np.full(len(self._top), float(out_h))])
+
+    def energy_terms(self, positions: np.ndarray):
+        """Per-quad ``(E1, E2)`` and the edge differences of a deformed grid."""
+        df = self.B @ positions
+        prod = (self.d_rest * df).reshape(len(self.grid.quads), 4, 2).sum(axis=1)
+        return prod[:, 0], prod[:, 1], df
+
+    def ebd_energy(self, positions: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+        """Energy (5) of a deformed grid for per-quad scalings ``diag(a, b)``."""
+        df = self.B @ positions
+        g = np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1)
+        return float(np.sum((df - g * self.d_rest) ** 2))
+
+    def solve(self, out_w: float, out_h: float, init: np.ndarray | None = None,
+              accelerate: bool = True, stop: StopCriterion | None = None,
+              window: int = 12) -> ResizeResult:
+        """Resize to ``out_w`` x ``out_h`` pixels, from the uniform scaling or ``init``."""
+        if not (out_w > 0 and out_h > 0):
+            raise ValueError("the target size must be positive")
+        t0 = time.perf_counter()
+        sx, sy = out_w / self.grid.width, out_h / self.grid.height
+        coarse_iterations = 0
+        if init is not None:
+            start = np.asarray(init, dtype=np.float64)
+        elif self.coarse is not None and self.method == "ebd":
+            coarse = self.coarse.solve(out_w, out_h, accelerate=accelerate, window=window)
+            coarse_iterations = coarse.iterations + coarse.extra.get("coarse_iterations", 0)
+            start = self.coarse.interpolate(coarse.deformed, self.grid.rest)
+        else:
+            start = self.uniform(out_w, out_h)
+        if self.method == "uniform":
+            res = ResizeResult(start if init is None else self.uniform(out_w, out_h),
+                               (out_w, out_h), "uniform", 0, True, [0.0], 0.0, 0)
+        elif self.method == "ebd-global":
+            res = self._solve_global(out_w, out_h)
+        else:
+            res = self._solve_ebd(out_w, out_h, sx / sy, start, accelerate, stop, window)
+        res.solve_time = time.perf_counter() - t0
+        res.extra["coarse_iterations"] = coarse_iterations
+        return res
+
+    def interpolate(self, deformed: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Evaluate this grid's piecewise-bilinear deformation at rest ``points``."""
+        shape = (len(self.grid.ys), len(self.grid.xs))
+        out = np.empty_like(points)
+        for c in range(2):
+            interp = RegularGridInterpolator((self.grid.ys, self.grid.xs),
+                                             deformed[:, c].reshape(shape))
+            out[:, c] = interp(points[:, ::-1])
+        return out
+
+    def default_stop(self, out_w: float, out_h: float) -> StopCriterion:
+        """Scale-independent rule: moves under 1e-3 of the deformed cell size."""
+        sx, sy = out_w / self.grid.width, out_h / self.grid.height
+        cell = float(np.mean(np.diff(self.grid.xs)))
+        return StopCriterion("relative", 1e-3, cell * np.sqrt(sx * sy), 100)
+
+    def _solve_ebd(self, out_w, out_h, r, start, accelerate, stop, window) -> ResizeResult:
+        stop = stop or self.default_stop(out_w, out_h)
+        fxv, fyv = self._fixed_x_values(out_w), self._fixed_y_values(out_h)
+
+        def local(u):
+            f = self._merge(u, out_w, out_h)
+            E1, E2, df = self.energy_terms(f)
+            a, b = local_step(self.D1, E1, self.D2, E2, self.saliency, r, self.gamma, self.beta)
+            g = np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1)
+            return (a, b, g), float(np.sum((df - g * self.d_rest) ** 2))
+
+        def global_step(state):
+            _, _, g = state
+            rhs = self.BT @ (g * self.d_rest)
+            x = self.sys_x.solve(rhs[:, 0], fxv)
+            y = self.sys_y.solve(rhs[:, 1], fyv)
+            return np.concatenate([x[self.sys_x.free], y[self.sys_y.free]])
+
+        it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate, window)
+        f = self._merge(it.u, out_w, out_h)
+        a, b, _ = it.state
+        return ResizeResult(f, (out_w, out_h), "ebd", it.iterations, it.converged, it.energies,
+                            it.initial_energy, quad_foldovers(f, self.grid.quads, self.grid.rest),
+                            (a, b), it.rejected)
+
+    def _solve_global(self, out_w, out_h) -> ResizeResult:
+        n = len(self.grid.rest)
+        fixed_vals = np.concatenate([self._fixed_x_values(out_w), self._fixed_y_values(out_h)])
+        z = self.sys_xy.solve(np.zeros(2 * n), fixed_vals)
+        f = np.stack([z[:n], z[n:]], axis=1)
+        s = (self._V @ z) / self._D
+        df = self.B @ f
+        resid = df - np.repeat(s, 4)[:, None] * self.d_rest
+        energy = float(np.sum(np.repeat(self.weights, 4) * np.sum(resid ** 2, axis=1)))
+        start = self.uniform(out_w, out_h)
+        s0 = (self._V @ np.concatenate([start[:, 0], start[:, 1]])) / self._D
+        r0 = self.B @ start - np.repeat(s0, 4)[:, None] * self.d_rest
+        e0 = float(np.sum(np.repeat(self.weights, 4) * np.sum(r0 ** 2, axis=1)))
+        return ResizeResult(f, (out_w, out_h), "ebd-global", 1, True, [energy], e0,
+                            quad_foldovers(f, self.grid.quads, self.grid.rest), (s, s))
+
+
+def rescale(positions: np.ndarray, from_size: tuple[float, float],
+            to_size: tuple[float, float]) -> np.ndarray:
+    """Scale a deformed grid from one output size to another (a warm start)."""
+    return positions * (np.asarray(to_size, float) / np.asarray(from_size, float))
+
+
+def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method: str = "ebd",
+                        gamma: float = 2.0, beta: float = 8.0, coarse_levels: int | None = None,
+                        ) -> ResizeSolver:
+    """Grid, per-quad saliency and solver for an image's per-pixel lambda map.
+
+    For ``ebd`` a pyramid of grids with cells 2x, 4x, ... larger is built
+    (``coarse_levels`` of them; by default until the coarsest has about 8
+    cells across its shorter side): each solve starts from the solution one
+    level coarser, interpolated, which removes most of the smooth error that
+    plain local-global iterations are slow to remove.
+    """
+    height, width = saliency_pixels.shape
+    if coarse_levels is None:
+        coarse_levels = 0
+        while min(width, height) / (cell * 2 ** (coarse_levels + 1)) >= 8:
+            coarse_levels += 1
+    if method != "ebd":
+        coarse_levels = 0
+    solver = None
+    for level in range(coarse_levels, -1, -1):
+        grid = make_grid(width, height, cell * 2 ** level)
+        solver = ResizeSolver(grid, quad_means(saliency_pixels, grid.xs, grid.ys), method,
+                              gamma, beta, coarse=solver)
+    return solver

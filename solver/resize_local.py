@@ -1,0 +1,58 @@
+"""Local step of content-aware resizing (Section 3.2, Theorem 2 as corrected in ERRATA.md).
+
+Each quad q gets an axis-aligned scaling g_q = diag(a, b) that minimises
+``Gamma(a, b) = D1 a^2 - 2 E1 a + D2 b^2 - 2 E2 b`` over the allowed cone.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def psi(lam: np.ndarray, r: float, gamma: float, beta: float) -> np.ndarray:
+    """Largest allowed anisotropy ``(beta lam + gamma r) / (beta lam + 1)`` for ``r >= 1``."""
+    lam = np.asarray(lam, dtype=np.float64)
+    return (beta * lam + gamma * r) / (beta * lam + 1.0)
+
+
+def gamma_objective(a, b, D1, E1, D2, E2):
+    """Gamma(a, b) of Theorem 2 (with the squares the theorem misprints)."""
+    return D1 * a * a - 2.0 * E1 * a + D2 * b * b - 2.0 * E2 * b
+
+
+def project_cone(D1, E1, D2, E2, psi_q):
+    """Minimise Gamma over ``b <= a <= psi b, a, b >= 0`` for every quad at once.
+
+    All arguments are arrays of one shape (``psi_q >= 1``); returns ``(a, b)``.
+    """
+    D1, E1, D2, E2, psi_q = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64)
+                                                  for v in (D1, E1, D2, E2, psi_q)))
+    a_hat = E1 / D1
+    b_hat = E2 / D2
+    free_ok = (b_hat <= a_hat) & (a_hat <= psi_q * b_hat) & (b_hat >= 0)
+
+    # minimiser on the ray a = b >= 0
+    t_eq = np.maximum((E1 + E2) / (D1 + D2), 0.0)
+    # minimiser on the ray a = psi b, b >= 0
+    b_psi = np.maximum((psi_q * E1 + E2) / (psi_q * psi_q * D1 + D2), 0.0)
+    a_psi = psi_q * b_psi
+    g_eq = gamma_objective(t_eq, t_eq, D1, E1, D2, E2)
+    g_psi = gamma_objective(a_psi, b_psi, D1, E1, D2, E2)
+    use_eq = g_eq <= g_psi
+    a = np.where(use_eq, t_eq, a_psi)
+    b = np.where(use_eq, t_eq, b_psi)
+    a = np.where(free_ok, a_hat, a)
+    b = np.where(free_ok, b_hat, b)
+    return a, b
+
+
+def local_step(D1, E1, D2, E2, lam, r: float, gamma: float, beta: float):
+    """The EBD resizing local step for either axis order.
+
+    ``r = s_x / s_y``. For ``r >= 1`` the cone is ``b <= a <= psi(lam) b``;
+    for ``r < 1`` the roles of the axes swap: ``a <= b <= psi'(lam) a`` with
+    ``psi'`` computed from ``1 / r``. Returns the per-quad ``(a, b)``.
+    """
+    if r >= 1.0:
+        return project_cone(D1, E1, D2, E2, psi(lam, r, gamma, beta))
+    b, a = project_cone(D2, E2, D1, E1, psi(lam, 1.0 / r, gamma, beta))
+    return a, b
