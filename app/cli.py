@@ -43,8 +43,8 @@ def _add_resize(sub) -> None:
                    help="grid cell size in pixels (default 16)")
     p.add_argument("--gamma", type=_positive_float, default=2.0, metavar="G",
                    help="allowed extra stretch of flat regions (default 2.0)")
-    p.add_argument("--beta", type=_positive_float, default=8.0, metavar="B",
-                   help="how fast detail makes cells isotropic (default 8.0)")
+    p.add_argument("--beta", type=_positive_float, default=20.0, metavar="B",
+                   help="how fast detail makes cells isotropic (default 20)")
     p.add_argument("--protect", metavar="MASK.png",
                    help="mask of the image's size; white regions are kept undistorted")
     p.add_argument("--solver", choices=("accelerated", "paper"), default="accelerated",

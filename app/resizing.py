@@ -26,7 +26,7 @@ class ResizeOptions:
     method: str = "ebd"
     cell: float = 16.0
     gamma: float = 2.0
-    beta: float = 8.0
+    beta: float = 20.0
     solver: str = "accelerated"  # or "paper": plain iteration, 0.5 px rule
     max_iterations: int = 100
 
@@ -105,8 +105,7 @@ def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOpt
     times["saliency"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     paper = options.solver == "paper"
-    solver = build_resize_solver(lam, options.cell, options.method, options.gamma, options.beta,
-                                 coarse_levels=0 if paper else None)
+    solver = build_resize_solver(lam, options.cell, options.method, options.gamma, options.beta)
     times["precompute"] = time.perf_counter() - t0
     out_w, out_h = out_size
     if paper:
@@ -115,7 +114,7 @@ def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOpt
         stop = solver.default_stop(out_w, out_h)
         stop.max_iterations = options.max_iterations
     t0 = time.perf_counter()
-    result = solver.solve(out_w, out_h, accelerate=not paper, stop=stop)
+    result = solver.solve(out_w, out_h, accelerate=not paper, stop=stop, multilevel=not paper)
     times["iterations"] = time.perf_counter() - t0
     return ResizeJob(rgba, has_alpha, solver, result, options, times)
 

@@ -74,7 +74,7 @@ class ResizeSolver:
     """
 
     def __init__(self, grid: QuadGrid, saliency: np.ndarray, method: str = "ebd",
-                 gamma: float = 2.0, beta: float = 8.0, coarse: "ResizeSolver | None" = None):
+                 gamma: float = 2.0, beta: float = 20.0, coarse: "ResizeSolver | None" = None):
         if method not in METHODS:
             raise ValueError(f"unknown resize method {method!r} (choose from {', '.join(METHODS)})")
         saliency = np.asarray(saliency, dtype=np.float64)
@@ -171,8 +171,12 @@ class ResizeSolver:
 
     def solve(self, out_w: float, out_h: float, init: np.ndarray | None = None,
               accelerate: bool = True, stop: StopCriterion | None = None,
-              window: int = 12) -> ResizeResult:
-        """Resize to ``out_w`` x ``out_h`` pixels, from the uniform scaling or ``init``."""
+              window: int = 12, multilevel: bool = True) -> ResizeResult:
+        """Resize to ``out_w`` x ``out_h`` pixels.
+
+        Starts from ``init`` if given, else (``multilevel``) from the coarser
+        level's solution, else from the uniform scaling.
+        """
         if not (out_w > 0 and out_h > 0):
             raise ValueError("the target size must be positive")
         t0 = time.perf_counter()
@@ -180,7 +184,7 @@ class ResizeSolver:
         coarse_iterations = 0
         if init is not None:
             start = np.asarray(init, dtype=np.float64)
-        elif self.coarse is not None and self.method == "ebd":
+        elif multilevel and self.coarse is not None and self.method == "ebd":
             coarse = self.coarse.solve(out_w, out_h, accelerate=accelerate, window=window)
             coarse_iterations = coarse.iterations + coarse.extra.get("coarse_iterations", 0)
             start = self.coarse.interpolate(coarse.deformed, self.grid.rest)
@@ -262,7 +266,7 @@ def rescale(positions: np.ndarray, from_size: tuple[float, float],
 
 
 def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method: str = "ebd",
-                        gamma: float = 2.0, beta: float = 8.0, coarse_levels: int | None = None,
+                        gamma: float = 2.0, beta: float = 20.0, coarse_levels: int | None = None,
                         ) -> ResizeSolver:
     """Grid, per-quad saliency and solver for an image's per-pixel lambda map.
 

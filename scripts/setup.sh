@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Set up a fresh machine: Debian packages for headless OpenGL and Xvfb, then a
+# virtual environment in .venv with the program and its test tools installed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+DEB_PACKAGES=(xvfb xauth libxcb-cursor0 libegl1 libgl1-mesa-dri libglib2.0-0 libfontconfig1 libxkbcommon-x11-0 libdbus-1-3)
+missing=()
+for pkg in "${DEB_PACKAGES[@]}"; do
+    dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    echo "installing Debian packages: ${missing[*]}"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+PYTHON="${PYTHON:-python3}"
+[ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q ".[test,editor]"

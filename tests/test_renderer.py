@@ -1,0 +1,71 @@
+"""The moderngl renderer on a headless EGL context."""
+import numpy as np
+import pytest
+from PIL import Image
+
+from app.renderer import MeshRenderer, unpremultiply
+from app.resources import resource_dir, shader_source
+from solver.grid import make_grid
+
+
+def psnr(a, b):
+    mse = np.mean((a[..., :3].astype(float) - b[..., :3].astype(float)) ** 2)
+    return 10 * np.log10(255.0 ** 2 / max(mse, 1e-12))
+
+
+@pytest.fixture()
+def renderer(gl_context):
+    return MeshRenderer(gl_context)
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in resource_dir("shaders").iterdir()))
+def test_every_shader_compiles(gl_context, name):
+    kind = "vertex_shader" if name.endswith(".vert") else "fragment_shader"
+    partner = name[:-5] + (".frag" if kind == "vertex_shader" else ".vert")
+    sources = {kind: shader_source(name),
+               ("fragment_shader" if kind == "vertex_shader" else "vertex_shader"):
+               shader_source(partner)}
+    prog = gl_context.program(**sources)
+    assert prog.glo > 0
+    prog.release()
+
+
+def test_identity_mesh_reproduces_the_input(renderer, sample_images):
+    img = sample_images["chelsea.png"]
+    h, w = img.shape[:2]
+    g = make_grid(w, h, 16)
+    renderer.set_image(img)
+    renderer.set_mesh(g.rest, g.triangles())
+    out = renderer.render((w, h))
+    assert out.shape == img.shape
+    assert psnr(out, img) > 40
+
+
+@pytest.mark.parametrize("size", [(225, 150), (300, 300), (700, 420)])
+def test_uniform_resize_matches_pillow(renderer, sample_images, size):
+    img = sample_images["coffee.jpg"]
+    h, w = img.shape[:2]
+    g = make_grid(w, h, 16)
+    renderer.set_image(img)
+    renderer.set_mesh(g.rest, g.triangles(), g.rest * np.array([size[0] / w, size[1] / h]))
+    out = renderer.render(size)
+    ref = np.asarray(Image.fromarray(img).resize(size, Image.BICUBIC))
+    assert psnr(out, ref) > 30
+
+
+def test_borders_lie_on_the_output_edges(renderer):
+    """A mesh covering the target leaves no transparent pixel on any edge."""
+    img = np.full((40, 60, 4), 200, np.uint8)
+    img[..., 3] = 255
+    g = make_grid(60, 40, 16)
+    renderer.set_image(img)
+    renderer.set_mesh(g.rest, g.triangles(), g.rest * np.array([97 / 60, 31 / 40]))
+    out = renderer.render((97, 31))
+    assert out.shape == (31, 97, 4)
+    assert (out[..., 3] == 255).all()
+    assert (np.abs(out[..., :3].astype(int) - 200) <= 1).all()
+
+
+def test_unpremultiply_restores_colour():
+    px = np.array([[[50, 25, 0, 128]]], np.uint8)
+    assert np.abs(unpremultiply(px)[0, 0, :3].astype(int) - [100, 50, 0]).max() <= 1

@@ -1,0 +1,71 @@
+"""Theorem 2's closed-form local step against a generic constrained minimiser."""
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize
+
+from solver.resize_local import gamma_objective, local_step, project_cone, psi
+
+finite = st.floats(-50, 50, allow_nan=False)
+positive = st.floats(0.1, 50, allow_nan=False)
+
+
+def brute_force(D1, E1, D2, E2, lo_ratio_axis, psi_q):
+    """Minimise Gamma over the cone by SLSQP from several starts.
+
+    ``lo_ratio_axis`` 0: ``b <= a <= psi b``; 1: ``a <= b <= psi a``.
+    """
+    def f(v):
+        return gamma_objective(v[0], v[1], D1, E1, D2, E2)
+
+    if lo_ratio_axis == 0:
+        cons = [{"type": "ineq", "fun": lambda v: v[0] - v[1]},
+                {"type": "ineq", "fun": lambda v: psi_q * v[1] - v[0]}]
+    else:
+        cons = [{"type": "ineq", "fun": lambda v: v[1] - v[0]},
+                {"type": "ineq", "fun": lambda v: psi_q * v[0] - v[1]}]
+    best = np.inf
+    for start in ([0.0, 0.0], [1.0, 1.0], [psi_q, 1.0], [1.0, psi_q], [5.0, 3.0]):
+        res = minimize(f, start, method="SLSQP", bounds=[(0, None), (0, None)],
+                       constraints=cons, options={"ftol": 1e-14, "maxiter": 500})
+        if res.success:
+            best = min(best, res.fun)
+    return best
+
+
+@settings(max_examples=300, deadline=None)
+@given(positive, finite, positive, finite, st.floats(1.0, 6.0))
+def test_cone_projection_matches_brute_force(D1, E1, D2, E2, psi_q):
+    a, b = project_cone(D1, E1, D2, E2, psi_q)
+    assert a >= 0 and b >= 0
+    assert b <= a * (1 + 1e-12) + 1e-12 and a <= psi_q * b * (1 + 1e-12) + 1e-12
+    ours = gamma_objective(a, b, D1, E1, D2, E2)
+    ref = brute_force(D1, E1, D2, E2, 0, psi_q)
+    assert ours <= ref + 1e-7 * (1 + abs(ref))
+
+
+@settings(max_examples=200, deadline=None)
+@given(positive, finite, positive, finite, st.floats(0.0, 1.0), st.floats(0.2, 5.0),
+       st.floats(1.0, 3.0), st.floats(0.0, 20.0))
+def test_local_step_both_axis_orders(D1, E1, D2, E2, lam, r, gamma, beta):
+    a, b = local_step(np.array([D1]), np.array([E1]), np.array([D2]), np.array([E2]),
+                      np.array([lam]), r, gamma, beta)
+    if r >= 1:
+        p, axis = float(psi(lam, r, gamma, beta)), 0
+        assert b[0] <= a[0] + 1e-9 and a[0] <= p * b[0] + 1e-9
+    else:
+        p, axis = float(psi(lam, 1 / r, gamma, beta)), 1
+        assert a[0] <= b[0] + 1e-9 and b[0] <= p * a[0] + 1e-9
+    ours = gamma_objective(a[0], b[0], D1, E1, D2, E2)
+    assert ours <= brute_force(D1, E1, D2, E2, axis, p) + 1e-7 * (1 + abs(ours))
+
+
+def test_feasible_unconstrained_point_is_kept():
+    a, b = project_cone(2.0, 3.0, 2.0, 2.0, 2.0)  # (1.5, 1.0) lies in the cone
+    assert (a, b) == (1.5, 1.0)
+
+
+def test_psi_limits():
+    assert psi(0.0, 2.0, 2.0, 5.0) == 4.0
+    assert psi(1.0, 1.0, 1.0, 5.0) == 1.0
+    assert np.all(np.diff(psi(np.linspace(0, 1, 11), 2.0, 2.0, 5.0)) < 0)

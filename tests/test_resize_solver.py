@@ -1,0 +1,154 @@
+"""The resizing solver: monotone energy, exact borders, no foldovers, invariances."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from solver.grid import grid_lines, make_grid
+from solver.local_global import StopCriterion
+from solver.resize import ResizeSolver, build_resize_solver, quad_foldovers
+from solver.saliency import quad_means, saliency_map
+
+from .conftest import SAMPLES
+
+
+@pytest.fixture(scope="module")
+def solvers(sample_images):
+    return {name: build_resize_solver(saliency_map(img[..., :3]))
+            for name, img in sample_images.items()}
+
+
+def test_grid_lines_cover_exactly():
+    for length in (1, 15, 16, 17, 23, 24, 741, 500):
+        lines = grid_lines(length, 16)
+        assert lines[0] == 0 and lines[-1] == length
+        widths = np.diff(lines)
+        assert np.all(widths > 0)
+        assert np.all(widths[:-1] == 16) or len(widths) == 1
+        if len(widths) > 1:
+            assert 8 <= widths[-1] < 24
+
+
+def test_grid_refuses_a_cell_larger_than_the_image():
+    with pytest.raises(ValueError, match="larger than the image"):
+        make_grid(40, 30, 32)
+
+
+def test_quad_saliency_is_the_cell_mean():
+    lam = np.random.default_rng(0).random((37, 50))
+    g = make_grid(50, 37, 16)
+    q = quad_means(lam, g.xs, g.ys)
+    xs, ys = g.xs.astype(int), g.ys.astype(int)
+    assert np.isclose(q[0], lam[ys[0]:ys[1], xs[0]:xs[1]].mean())
+    assert np.isclose(q[-1], lam[ys[-2]:ys[-1], xs[-2]:xs[-1]].mean())
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+@pytest.mark.parametrize("factor", [(0.5, 1.0), (2.4, 1.0), (1.0, 0.5)])
+def test_ebd_monotone_exact_borders_no_foldovers(solvers, sample_images, name, factor):
+    s = solvers[name]
+    h, w = sample_images[name].shape[:2]
+    ow, oh = round(w * factor[0]), round(h * factor[1])
+    res = s.solve(ow, oh)
+    e = np.array([res.initial_energy] + res.energies)
+    assert np.all(np.diff(e) <= 1e-9 * e[0]), "energy increased"
+    f, b = res.deformed, s.grid.border_vertices()
+    assert np.abs(f[b["left"], 0]).max() <= 1e-6
+    assert np.abs(f[b["right"], 0] - ow).max() <= 1e-6
+    assert np.abs(f[b["top"], 1]).max() <= 1e-6
+    assert np.abs(f[b["bottom"], 1] - oh).max() <= 1e-6
+    assert res.foldovers == 0
+    assert res.converged
+
+
+def test_plain_iteration_energy_is_monotone(solvers, sample_images):
+    s = solvers["coffee.jpg"]
+    res = s.solve(300, 400, accelerate=False, stop=StopCriterion("relative", 0.0, 1.0, 60))
+    e = np.array([res.initial_energy] + res.energies)
+    assert np.all(np.diff(e) <= 1e-9 * e[0])
+
+
+def test_ebd_global_folds_at_width_2_4(solvers, sample_images, record_property):
+    """Figure 3: saliency as a weight in the global step folds over; ebd does not."""
+    counts = {}
+    for name, img in sample_images.items():
+        h, w = img.shape[:2]
+        lam = saliency_map(img[..., :3])
+        g = make_grid(w, h, 16)
+        glob = ResizeSolver(g, quad_means(lam, g.xs, g.ys), "ebd-global")
+        counts[name] = glob.solve(round(2.4 * w), h).foldovers
+        assert solvers[name].solve(round(2.4 * w), h).foldovers == 0
+    record_property("ebd_global_foldovers", counts)
+    print("ebd-global foldovers at width x2.4:", counts)
+    assert sum(counts.values()) > 0
+
+
+def test_uniform_target_gives_uniform_scaling(solvers, sample_images):
+    img = sample_images["chelsea.png"]
+    h, w = img.shape[:2]
+    s = solvers["chelsea.png"]
+    for k in (0.5, 1.0, 1.7):
+        res = s.solve(w * k, h * k)
+        assert np.abs(res.deformed - s.grid.rest * k).max() <= 1e-6
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+def test_direct_and_indirect_shrink_agree(solvers, sample_images, name):
+    h, w = sample_images[name].shape[:2]
+    k = 0.6
+    s = solvers[name]
+    direct = s.solve(k * w, h).deformed
+    indirect = s.solve(w, h / k).deformed * k
+    assert np.abs(direct - indirect).max() <= 0.5
+
+
+def test_content_awareness_keeps_detailed_patch_aspect():
+    rng = np.random.default_rng(1)
+    img = np.full((192, 256), 0.5)
+    img[64:128, 96:160] = rng.random((64, 64))  # a detailed patch in a flat field
+    lam = saliency_map(img)
+    s = build_resize_solver(lam)
+    g = s.grid
+    res = s.solve(128, 192)
+    centre = g.rest[g.quads].mean(axis=1)
+    patch = ((centre[:, 0] > 100) & (centre[:, 0] < 156) &
+             (centre[:, 1] > 68) & (centre[:, 1] < 124))
+    a, b = res.scales
+    ratio_ebd = np.abs(np.log(a[patch] / b[patch])).mean()
+    ratio_uniform = abs(np.log(0.5))
+    assert ratio_ebd < 0.3 * ratio_uniform
+
+
+def test_global_step_matches_dense_solve():
+    """One global step equals the dense least-squares minimiser with the borders fixed."""
+    rng = np.random.default_rng(2)
+    g = make_grid(64, 48, 16)
+    s = ResizeSolver(g, rng.random(len(g.quads)))
+    a, b = rng.uniform(0.5, 1.5, len(g.quads)), rng.uniform(0.5, 1.5, len(g.quads))
+    c = s.d_rest * np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1)
+    rhs = s.BT @ c
+    B = s.B.toarray()
+    for axis, system, value in ((0, s.sys_x, 80.0), (1, s.sys_y, 30.0)):
+        fixed_vals = np.concatenate([np.zeros(len(system.fixed) // 2),
+                                     np.full(len(system.fixed) // 2, value)])
+        ours = system.solve(rhs[:, axis], fixed_vals)
+        free = system.free
+        target = c[:, axis] - B[:, system.fixed] @ fixed_vals
+        dense, *_ = np.linalg.lstsq(B[:, free], target, rcond=None)
+        assert np.abs(ours[free] - dense).max() <= 1e-9
+
+
+def test_foldover_count_detects_a_flipped_quad():
+    g = make_grid(64, 64, 16)
+    f = g.rest.copy()
+    assert quad_foldovers(f, g.quads, g.rest) == 0
+    f[g.vertex_index(1, 1)] = [40.0, 40.0]  # pushed past its neighbours
+    assert quad_foldovers(f, g.quads, g.rest) > 0
+
+
+def test_resolve_reuses_the_factorisation(solvers):
+    s = solvers["rocket.jpg"]
+    before = (s.sys_x._factor, s.sys_y._factor)
+    s.solve(500, 427)
+    s.solve(700, 300)
+    assert (s.sys_x._factor, s.sys_y._factor) == before
+    assert sp.issparse(s.B)
