@@ -85,6 +85,47 @@ def _run_resize(args: argparse.Namespace) -> None:
           f"{res.foldovers} foldovers")
 
 
+def _add_deform(sub) -> None:
+    from solver.deform import METHODS
+
+    from .deforming import BACKGROUNDS
+
+    p = sub.add_parser("deform", help="deform the object of a project by its handles",
+                       description="Deform the object drawn in PROJECT.json so that its "
+                                   "handles reach their targets (Section 4 of the paper).")
+    p.add_argument("project", metavar="PROJECT.json")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output PNG or JPEG")
+    p.add_argument("--method", default="ebd", choices=METHODS)
+    p.add_argument("--background", default="transparent", choices=BACKGROUNDS,
+                   help="transparent (RGBA) or the original image with the vacated area filled")
+    p.add_argument("--mesh-out", metavar="MESH.json", help="write the mesh before and after")
+    p.add_argument("--report", metavar="REPORT.json", help="write iterations, energies, times")
+    p.set_defaults(run=_run_deform)
+
+
+def _run_deform(args: argparse.Namespace) -> None:
+    from . import deforming
+    from .files import check_writable, image_format, save_image, save_json
+    from .project import load_project
+
+    image_format(args.output)
+    for path in (args.output, args.mesh_out, args.report):
+        if path:
+            check_writable(path)
+    project = load_project(args.project)
+    job = deforming.solve_project(project, args.method)
+    out = deforming.render_deformation(job, args.background)
+    save_image(args.output, out, keep_alpha=args.background == "transparent")
+    if args.mesh_out:
+        save_json(args.mesh_out, deforming.mesh_document(job))
+    if args.report:
+        save_json(args.report, deforming.report_document(job))
+    res = job.result
+    print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
+          f"iterations ({'converged' if res.converged else 'not converged'}), "
+          f"{res.flipped} flipped triangles")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``ebd`` argument parser with its subcommands."""
     parser = _Parser(prog="ebd", description="Energy-based image deformation "
@@ -93,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=_Parser)
     _add_resize(sub)
+    _add_deform(sub)
     return parser
 
 

@@ -37,8 +37,11 @@ class StopCriterion:
     """When to stop.
 
     ``relative``: no coordinate moved more than ``tol`` times ``scale`` (a
-    length of the problem itself, such as the deformed cell size), so that
-    equivalent requests at different scales stop at equivalent iterates.
+    length of the problem itself, such as the deformed cell size) and the
+    last energy decrease is at most ``energy_tol`` of the whole decrease so
+    far; both are ratios, so equivalent requests at different scales stop at
+    equivalent iterates, and many small moves that still lower the energy do
+    not stop the iteration early.
     ``paper``: no coordinate moved more than ``tol`` pixels (0.5 in the paper).
     """
 
@@ -46,10 +49,20 @@ class StopCriterion:
     tol: float = 1e-3
     scale: float = 1.0
     max_iterations: int = 100
+    energy_tol: float = 1e-3
 
     def threshold(self) -> float:
         """The largest move (in the problem's units) that counts as converged."""
         return self.tol * self.scale if self.rule == "relative" else self.tol
+
+    def converged(self, move: float, e_initial: float, e_prev: float, e_now: float) -> bool:
+        """Whether an iteration that moved ``move`` and took the energy from
+        ``e_prev`` to ``e_now`` (``e_initial`` at the start) ends the solve."""
+        if move > self.threshold():
+            return False
+        if self.rule == "paper":
+            return True
+        return e_prev - e_now <= self.energy_tol * max(e_initial - e_now, 0.0)
 
 
 class _Anderson:
@@ -99,7 +112,6 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
     result = IterationResult(u=u, state=state, iterations=0, converged=False,
                              initial_energy=float(energy))
     anderson = _Anderson(window) if accelerate else None
-    threshold = stop.threshold()
     for k in range(1, stop.max_iterations + 1):
         g = global_step(state)
         candidate = anderson.step(u, g) if anderson is not None else g
@@ -111,12 +123,13 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
             candidate = g
             cand_state, cand_energy = local(candidate)
         move = float(np.max(np.abs(candidate - u), initial=0.0))
+        e_prev = energy
         u, state, energy = candidate, cand_state, cand_energy
         result.energies.append(float(energy))
         result.iterations = k
         if callback is not None:
             callback(k, float(energy))
-        if move <= threshold:
+        if stop.converged(move, result.initial_energy, e_prev, energy):
             result.converged = True
             break
     result.u, result.state = u, state

@@ -99,6 +99,12 @@ class ResizeSolver:
         self.d_rest = self.B @ grid.rest  # (4Q, 2) rest edge vectors
         d2 = (self.d_rest ** 2).reshape(len(quads), 4, 2).sum(axis=1)
         self.D1, self.D2 = d2[:, 0], d2[:, 1]
+        # E^j_q = P_j f^j: each quad's rest-edge-weighted sum of deformed edges
+        sum_q = sp.csr_matrix((np.ones(n_e), (np.repeat(np.arange(len(quads)), 4),
+                                              np.arange(n_e))), shape=(len(quads), n_e))
+        self.Px = (sum_q @ sp.diags(self.d_rest[:, 0]) @ self.B).tocsr()
+        self.Py = (sum_q @ sp.diags(self.d_rest[:, 1]) @ self.B).tocsr()
+        self.PxT, self.PyT = self.Px.T.tocsr(), self.Py.T.tocsr()
         borders = grid.border_vertices()
         self.fixed_x = np.concatenate([borders["left"], borders["right"]])
         self.fixed_y = np.concatenate([borders["top"], borders["bottom"]])
@@ -159,9 +165,7 @@ class ResizeSolver:
 
     def energy_terms(self, positions: np.ndarray):
         """Per-quad ``(E1, E2)`` and the edge differences of a deformed grid."""
-        df = self.B @ positions
-        prod = (self.d_rest * df).reshape(len(self.grid.quads), 4, 2).sum(axis=1)
-        return prod[:, 0], prod[:, 1], df
+        return self.Px @ positions[:, 0], self.Py @ positions[:, 1], self.B @ positions
 
     def ebd_energy(self, positions: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
         """Energy (5) of a deformed grid for per-quad scalings ``diag(a, b)``."""
@@ -212,10 +216,10 @@ class ResizeSolver:
         return out
 
     def default_stop(self, out_w: float, out_h: float) -> StopCriterion:
-        """Scale-independent rule: moves under 1e-3 of the deformed cell size."""
+        """Scale-independent rule: moves under 0.3% of the deformed cell size."""
         sx, sy = out_w / self.grid.width, out_h / self.grid.height
         cell = float(np.mean(np.diff(self.grid.xs)))
-        return StopCriterion("relative", 1e-3, cell * np.sqrt(sx * sy), 100)
+        return StopCriterion("relative", 3e-3, cell * np.sqrt(sx * sy), 100)
 
     def _solve_ebd(self, out_w, out_h, r, start, accelerate, stop, window) -> ResizeResult:
         stop = stop or self.default_stop(out_w, out_h)
@@ -225,19 +229,18 @@ class ResizeSolver:
             f = self._merge(u, out_w, out_h)
             E1, E2, df = self.energy_terms(f)
             a, b = local_step(self.D1, E1, self.D2, E2, self.saliency, r, self.gamma, self.beta)
-            g = np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1)
-            return (a, b, g), float(np.sum((df - g * self.d_rest) ** 2))
+            resid = df - np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1) * self.d_rest
+            return (a, b), float(np.einsum("ij,ij->", resid, resid))
 
         def global_step(state):
-            _, _, g = state
-            rhs = self.BT @ (g * self.d_rest)
-            x = self.sys_x.solve(rhs[:, 0], fxv)
-            y = self.sys_y.solve(rhs[:, 1], fyv)
+            a, b = state
+            x = self.sys_x.solve(self.PxT @ a, fxv)
+            y = self.sys_y.solve(self.PyT @ b, fyv)
             return np.concatenate([x[self.sys_x.free], y[self.sys_y.free]])
 
         it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate, window)
         f = self._merge(it.u, out_w, out_h)
-        a, b, _ = it.state
+        a, b = it.state
         return ResizeResult(f, (out_w, out_h), "ebd", it.iterations, it.converged, it.energies,
                             it.initial_energy, quad_foldovers(f, self.grid.quads, self.grid.rest),
                             (a, b), it.rejected)

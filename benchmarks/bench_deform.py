@@ -1,0 +1,68 @@
+"""Deformation speed per mesh size; prints a Markdown table (medians).
+
+    .venv/bin/python benchmarks/bench_deform.py [--repeats N]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from app.renderer import MeshRenderer, standalone_context  # noqa: E402
+from solver.deform import DeformSolver  # noqa: E402
+from solver.trimesh import triangulate  # noqa: E402
+
+
+def median_time(fn, repeats):
+    times = []
+    out = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3, out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    ctx = standalone_context()
+    renderer = MeshRenderer(ctx)
+    rng = np.random.default_rng(0)
+    renderer.set_image(rng.integers(0, 255, (768, 1024, 4), dtype=np.uint8))
+    theta = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    contour = np.stack([512 + 380 * np.cos(theta), 384 + 300 * np.sin(theta)], 1)
+    handles = [(200, 384), (824, 384), (512, 150), (512, 600)]
+    print("| vertices | triangles | triangulate ms | factorise ms | local step ms | "
+          "global step ms | drag event, 4 iterations ms | render 1024x768 ms |")
+    print("|---|---|---|---|---|---|---|---|")
+    for area in (320.0, 62.0, 15.5):
+        t_tri, mesh = median_time(lambda: triangulate(contour, handles, area), 5)
+        sal = rng.random(len(mesh.triangles))
+        t_fac, solver = median_time(lambda: DeformSolver(mesh, sal, "ebd"), 5)
+        targets = mesh.points[mesh.handles] + [[0, 0], [60, -80], [20, 10], [0, 0]]
+        prev = solver.solve(targets).vertices
+        t_loc, (G, _) = median_time(lambda: solver.local(prev), args.repeats)
+        t_glob, _ = median_time(lambda: solver.global_step(G, targets), args.repeats)
+        events = []
+        for k in range(args.repeats):
+            t = targets + [[0, 0], [2.0 * k, 1.0 * k], [0, 0], [0, 0]]
+            t0 = time.perf_counter()
+            prev = solver.solve(t, init=prev, max_iterations=4).vertices
+            events.append(time.perf_counter() - t0)
+        renderer.set_mesh(mesh.points, mesh.triangles, prev)
+        t_ren, _ = median_time(lambda: renderer.render((1024, 768), samples=4), 10)
+        print(f"| {len(mesh.points)} | {len(mesh.triangles)} | {t_tri:.1f} | {t_fac:.1f} | "
+              f"{t_loc:.2f} | {t_glob:.2f} | {statistics.median(events) * 1e3:.2f} | {t_ren:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

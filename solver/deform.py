@@ -1,0 +1,207 @@
+"""Image-sensitive shape deformation on a triangle mesh (Section 4 of the paper).
+
+Methods (DESIGN.md):
+
+* ``ebd``: saliency-driven allowed sets (Section 4.1), local-global from LSCM.
+* ``arap``: rigid sets everywhere, iterated to convergence.
+* ``arap-imh05``: LSCM, then one rigid local-global iteration [IMH05].
+* ``lscm``: as-similar-as-possible, the initialisation.
+* ``mls``: rigid moving least squares [SMW06] evaluated at the vertices.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .deform_local import project
+from .linear import ReducedSystem
+from .local_global import StopCriterion, iterate
+from .trimesh import TriMesh, gradient_operators
+
+METHODS = ("ebd", "arap", "arap-imh05", "lscm", "mls")
+
+
+@dataclass
+class DeformResult:
+    """Deformed vertices and how the solve went."""
+
+    vertices: np.ndarray
+    method: str
+    iterations: int
+    converged: bool
+    energies: list[float]
+    initial_energy: float
+    flipped: int
+    rejected: int = 0
+    solve_time: float = 0.0
+
+
+def flipped_triangles(points: np.ndarray, triangles: np.ndarray) -> int:
+    """Number of triangles with negative signed area (rest triangles are positive)."""
+    p = points[triangles]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    return int(np.count_nonzero(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0))
+
+
+def mls_rigid(points: np.ndarray, rest_handles: np.ndarray, target_handles: np.ndarray,
+              alpha: float = 1.0) -> np.ndarray:
+    """Rigid moving least squares (Schaefer, McPhail, Warren 2006) at ``points``."""
+    p, q = np.asarray(rest_handles, float), np.asarray(target_handles, float)
+    if len(p) == 0:
+        return points.copy()
+    if len(p) == 1:
+        return points + (q[0] - p[0])
+    v = points[:, None, :]
+    d2 = np.sum((v - p[None]) ** 2, axis=2)
+    exact = d2 <= 1e-18
+    with np.errstate(divide="ignore"):
+        w = 1.0 / np.maximum(d2, 1e-300) ** alpha
+    pc = p[:, 0] + 1j * p[:, 1]
+    qc = q[:, 0] + 1j * q[:, 1]
+    vc = points[:, 0] + 1j * points[:, 1]
+    wsum = w.sum(axis=1)
+    p_star = (w * pc).sum(axis=1) / wsum
+    q_star = (w * qc).sum(axis=1) / wsum
+    mu = (w * (qc[None] - q_star[:, None]) * np.conj(pc[None] - p_star[:, None])).sum(axis=1)
+    rot = np.where(np.abs(mu) > 0, mu / np.where(np.abs(mu) > 0, np.abs(mu), 1.0), 1.0)
+    out = rot * (vc - p_star) + q_star
+    res = np.stack([out.real, out.imag], axis=1)
+    hit = exact.any(axis=1)
+    res[hit] = q[exact[hit].argmax(axis=1)]
+    return res
+
+
+class DeformSolver:
+    """Precomputed deformation problem for one mesh, handle set, saliency and method.
+
+    The cotangent system and the LSCM system, each with the handle rows
+    eliminated, are factored here once; :meth:`solve` takes new handle targets
+    (a drag event) and changes only right-hand sides.
+    """
+
+    def __init__(self, mesh: TriMesh, saliency: np.ndarray | None = None, method: str = "ebd",
+                 lambda_s: float = 0.33, lambda_r: float = 0.75, eta: float = 1.0):
+        if method not in METHODS:
+            raise ValueError(f"unknown deformation method {method!r} "
+                             f"(choose from {', '.join(METHODS)})")
+        if not 0 < lambda_s < lambda_r <= 1:
+            raise ValueError("need 0 < lambda_s < lambda_r <= 1")
+        if not eta > 0:
+            raise ValueError("eta must be positive")
+        t0 = time.perf_counter()
+        self.mesh, self.method = mesh, method
+        self.lambda_s, self.lambda_r, self.eta = float(lambda_s), float(lambda_r), float(eta)
+        n_t = len(mesh.triangles)
+        sal = np.zeros(n_t) if saliency is None else np.clip(np.asarray(saliency, float), 0, 1)
+        if sal.shape != (n_t,):
+            raise ValueError("one saliency value per triangle is required")
+        self.saliency = sal
+        # the sets each method uses: rigid is lambda >= lambda_r everywhere
+        self.set_lambda = sal if method == "ebd" else np.ones(n_t)
+        self.handles = np.asarray(mesh.handles, dtype=np.int64)
+        n = len(mesh.points)
+        self.area = mesh.areas()
+        self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)
+        A = sp.diags(self.area)
+        self.DxT_A, self.DyT_A = (self.Dx.T @ A).tocsr(), (self.Dy.T @ A).tocsr()
+        self.L = (self.DxT_A @ self.Dx + self.DyT_A @ self.Dy).tocsr()
+        edges = np.linalg.norm(mesh.points[mesh.triangles] -
+                               mesh.points[np.roll(mesh.triangles, 1, axis=1)], axis=2)
+        self.edge_length = float(edges.mean())
+        self.system = ReducedSystem(self.L, self.handles) if len(self.handles) else None
+        self.lscm_system = None
+        if len(self.handles) >= 2 and method != "mls":
+            M1 = sp.hstack([self.Dx, -self.Dy])
+            M2 = sp.hstack([self.Dy, self.Dx])
+            Q = (M1.T @ A @ M1 + M2.T @ A @ M2).tocsr()
+            self.lscm_system = ReducedSystem(Q, np.concatenate([self.handles, n + self.handles]))
+        self.precompute_time = time.perf_counter() - t0
+
+    # --- pieces ---------------------------------------------------------------
+    def jacobians(self, f: np.ndarray) -> np.ndarray:
+        """Per-triangle Jacobians (T, 2, 2) of a deformation given at the vertices."""
+        gx, gy = self.Dx @ f, self.Dy @ f  # (T, 2): d f / dx, d f / dy
+        return np.stack([gx, gy], axis=2)
+
+    def local(self, f: np.ndarray, lam: np.ndarray | None = None):
+        """Local step: the projected Jacobians and the energy of ``f``."""
+        J = self.jacobians(f)
+        G = project(J, self.set_lambda if lam is None else lam, self.lambda_s, self.lambda_r,
+                    self.eta)
+        energy = float(np.sum(self.area * np.sum((J - G) ** 2, axis=(1, 2))))
+        return G, energy
+
+    def global_step(self, G: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Global step: vertices minimising sum A ||J - G||^2 with handles at ``targets``."""
+        rhs = np.stack([self.DxT_A @ G[:, 0, 0] + self.DyT_A @ G[:, 0, 1],
+                        self.DxT_A @ G[:, 1, 0] + self.DyT_A @ G[:, 1, 1]], axis=1)
+        return self.system.solve(rhs, targets)
+
+    def lscm(self, targets: np.ndarray) -> np.ndarray:
+        """Least-squares conformal map under the handle constraints.
+
+        With one handle it is that handle's translation, with none the identity.
+        """
+        rest = self.mesh.points
+        if len(self.handles) == 0:
+            return rest.copy()
+        if len(self.handles) == 1:
+            return rest + (targets[0] - rest[self.handles[0]])
+        n = len(rest)
+        z = self.lscm_system.solve(np.zeros(2 * n), np.concatenate([targets[:, 0], targets[:, 1]]))
+        return np.stack([z[:n], z[n:]], axis=1)
+
+    def default_stop(self) -> StopCriterion:
+        """Scale-independent rule: moves under 2% of the mean rest edge length."""
+        return StopCriterion("relative", 2e-2, self.edge_length, 100)
+
+    # --- solving ----------------------------------------------------------------
+    def solve(self, targets, init: np.ndarray | None = None, max_iterations: int | None = None,
+              accelerate: bool = True, stop: StopCriterion | None = None) -> DeformResult:
+        """Deform with the handles at ``targets`` (H, 2); warm-start from ``init`` if given."""
+        t0 = time.perf_counter()
+        targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        if len(targets) != len(self.handles):
+            raise ValueError(f"{len(targets)} targets for {len(self.handles)} handles")
+        if not np.isfinite(targets).all():
+            raise ValueError("handle targets must be finite")
+        stop = stop or self.default_stop()
+        if max_iterations is not None:
+            stop = StopCriterion(stop.rule, stop.tol, stop.scale, max_iterations)
+        tris = self.mesh.triangles
+        if self.method == "mls":
+            f = mls_rigid(self.mesh.points, self.mesh.points[self.handles], targets)
+            res = DeformResult(f, "mls", 0, True, [], float("nan"), flipped_triangles(f, tris))
+        elif self.method == "lscm" or self.system is None:
+            f = self.lscm(targets) if init is None or self.method == "lscm" else init.copy()
+            if len(self.handles):
+                f[self.handles] = targets
+            _, e = self.local(f)
+            res = DeformResult(f, self.method, 0, True, [e], e, flipped_triangles(f, tris))
+        else:
+            start = self.lscm(targets) if init is None else np.asarray(init, dtype=np.float64)
+            if self.method == "arap-imh05":
+                stop = StopCriterion("paper", 0.0, 1.0, 1)
+                accelerate = False
+            free = self.system.free
+
+            def local(u):
+                f = np.empty_like(self.mesh.points)
+                f[free] = u.reshape(-1, 2)
+                f[self.handles] = targets
+                return self.local(f)
+
+            def global_step(G):
+                return self.global_step(G, targets)[free].ravel()
+
+            it = iterate(local, global_step, start[free].ravel(), stop, accelerate)
+            f = np.empty_like(self.mesh.points)
+            f[free] = it.u.reshape(-1, 2)
+            f[self.handles] = targets
+            res = DeformResult(f, self.method, it.iterations, it.converged, it.energies,
+                               it.initial_energy, flipped_triangles(f, tris), it.rejected)
+        res.solve_time = time.perf_counter() - t0
+        return res

@@ -1,0 +1,92 @@
+"""Local step of image-sensitive shape deformation (Section 4.2, Theorems 3 and 4).
+
+Every triangle's Jacobian is projected onto its allowed set G_x through the
+signed 2x2 SVD, in closed form over all triangles at once.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotation(angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 2, 2) for angles (N,)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def signed_svd(J: np.ndarray):
+    """Signed SVD of (N, 2, 2) matrices: ``J = U diag(s1, s2) V^T``.
+
+    ``U`` and ``V`` are rotations, ``s1 >= |s2|``, and ``s2 < 0`` exactly when
+    ``det J < 0``. Returns ``(U, s1, s2, V)``.
+    """
+    a, b, c, d = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
+    E, F = (a + d) / 2, (a - d) / 2
+    G, H = (c + b) / 2, (c - b) / 2
+    Q, R = np.hypot(E, H), np.hypot(F, G)
+    a1, a2 = np.arctan2(G, F), np.arctan2(H, E)
+    theta, phi = (a2 - a1) / 2, (a2 + a1) / 2
+    return rotation(phi), Q + R, Q - R, rotation(-theta)
+
+
+def allowed_set_params(lam: np.ndarray, lambda_s: float, lambda_r: float):
+    """Split saliency into the two regimes: ``(in_as, alpha, beta)``.
+
+    ``in_as`` marks triangles with ``lam <= lambda_s`` (sets G_as(alpha),
+    ``alpha = lam / lambda_s``); the others use G_sr(beta) with ``beta``
+    rising linearly to 1 at ``lambda_r``.
+    """
+    lam = np.asarray(lam, dtype=np.float64)
+    in_as = lam <= lambda_s
+    alpha = np.clip(lam / lambda_s, 0.0, 1.0)
+    beta = np.clip((lam - lambda_s) / (lambda_r - lambda_s), 0.0, 1.0)
+    return in_as, alpha, beta
+
+
+def project_singular_values(s1, s2, in_as, alpha, beta, eta: float = 1.0):
+    """Projected singular values ``(t1, t2)`` (Theorem 3) or scale ``(t, t)`` (Theorem 4)."""
+    with np.errstate(divide="ignore"):
+        u_as = np.where(alpha > 0, alpha ** (-eta), np.inf)
+        lo_sr = beta ** eta
+        hi_sr = np.where(beta > 0, beta ** (-eta), np.inf)
+    # Theorem 3: only the upper bound u can bind for ordered singular values
+    finite_u = np.isfinite(u_as)
+    u = np.where(finite_u, u_as, 1.0)
+    inside = np.where(finite_u, s2 * u >= s1, s2 >= 0)
+    t = (u * s1 + s2) / (u * u + 1.0)
+    t1_as = np.where(inside, s1, np.where(finite_u, u * t, s1))
+    t2_as = np.where(inside, s2, np.where(finite_u, t, np.maximum(s2, 0.0)))
+    # Theorem 4: sigma R with sigma clamped to [l(beta), u(beta)]
+    sigma = np.clip((s1 + s2) / 2.0, lo_sr, hi_sr)
+    return np.where(in_as, t1_as, sigma), np.where(in_as, t2_as, sigma)
+
+
+def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
+            eta: float = 1.0) -> np.ndarray:
+    """The nearest member of each triangle's allowed set G_x to its Jacobian (N, 2, 2).
+
+    Uses the split of a 2x2 matrix into a similarity ``[[E, -H], [H, E]]`` and
+    an anti-similarity ``[[F, G], [G, -F]]``: their magnitudes ``Q``, ``R`` give
+    the signed singular values ``Q + R``, ``Q - R``, and projecting them to
+    ``(t1, t2)`` only rescales the two parts (same rotations U, V), so no
+    trigonometry or matrix products are needed.
+    """
+    a, b, c, d = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
+    E, F = (a + d) / 2, (a - d) / 2
+    G, H = (c + b) / 2, (c - b) / 2
+    Q, R = np.hypot(E, H), np.hypot(F, G)
+    in_as, alpha, beta = allowed_set_params(lam, lambda_s, lambda_r)
+    t1, t2 = project_singular_values(Q + R, Q - R, in_as, alpha, beta, eta)
+    q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
+    safe_q = Q > 0
+    kq = np.divide(q_new, Q, out=np.zeros_like(Q), where=safe_q)
+    kr = np.divide(r_new, R, out=np.zeros_like(R), where=R > 0)
+    # a pure anti-similarity has no rotation of its own: take the identity's
+    Es = np.where(safe_q, kq * E, q_new)
+    Hs = kq * H
+    out = np.empty_like(J)
+    out[:, 0, 0] = Es + kr * F
+    out[:, 0, 1] = -Hs + kr * G
+    out[:, 1, 0] = Hs + kr * G
+    out[:, 1, 1] = Es - kr * F
+    return out

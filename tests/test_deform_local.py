@@ -1,0 +1,88 @@
+"""Theorems 3 and 4 (signed SVD projections) against a generic constrained minimiser."""
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize
+
+from solver.deform_local import allowed_set_params, project, rotation, signed_svd
+
+LS, LR = 0.33, 0.75
+entries = st.floats(-3, 3, allow_nan=False)
+
+
+def member(params, lo, hi):
+    """R(phi) diag(t, t / rho) R(psi), rho in [lo, hi] (a point of G_as or G_sr)."""
+    t, rho, phi, psi = params
+    return (rotation(np.array([phi]))[0] @ np.diag([t, t / rho]) @ rotation(np.array([psi]))[0])
+
+
+def brute_force(J, lam):
+    in_as, alpha, beta = allowed_set_params(np.array([lam]), LS, LR)
+    if in_as[0]:
+        hi = 1e6 if alpha[0] == 0 else 1.0 / alpha[0]
+        ratio, t_bounds = (1.0 / hi, hi), (0, None)
+    else:
+        b = beta[0]
+        ratio = (1.0, 1.0)
+        t_bounds = (b, None if b == 0 else 1.0 / b)
+    best = np.inf
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        x0 = [rng.uniform(0.1, 3), rng.uniform(*np.clip(ratio, 0.2, 5)),
+              rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi, np.pi)]
+        x0[0] = np.clip(x0[0], t_bounds[0], t_bounds[1] or np.inf)
+        res = minimize(lambda p: np.sum((J - member(p, *ratio)) ** 2), x0, method="L-BFGS-B",
+                       bounds=[t_bounds, ratio, (None, None), (None, None)])
+        best = min(best, res.fun)
+    return best
+
+
+@settings(max_examples=120, deadline=None)
+@given(entries, entries, entries, entries, st.sampled_from([0.0, 0.1, 0.2, 0.33, 0.4, 0.6, 0.75, 0.9]))
+def test_projection_matches_brute_force(a, b, c, d, lam):
+    J = np.array([[a, b], [c, d]])
+    G = project(J[None], np.array([lam]), LS, LR)[0]
+    ours = np.sum((J - G) ** 2)
+    assert ours <= brute_force(J, lam) + 1e-6 * (1 + ours)
+    # the output lies in its allowed set: no reflection, bounded anisotropy or scale
+    assert np.linalg.det(G) >= -1e-12
+    s = np.linalg.svd(G, compute_uv=False)
+    in_as, alpha, beta = allowed_set_params(np.array([lam]), LS, LR)
+    if in_as[0] and alpha[0] > 0:
+        assert s[0] <= s[1] / alpha[0] + 1e-9
+    if not in_as[0]:
+        assert abs(s[0] - s[1]) <= 1e-9
+        assert s[0] >= beta[0] - 1e-9 and (beta[0] == 0 or s[0] <= 1 / beta[0] + 1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.05, 3), st.floats(1.0, 3.0), st.floats(-3, 3), st.floats(-3, 3),
+       st.sampled_from([0.0, 0.1, 0.2, 0.5, 0.8]))
+def test_members_map_to_themselves(t, rho, phi, psi, lam):
+    in_as, alpha, beta = allowed_set_params(np.array([lam]), LS, LR)
+    if in_as[0]:
+        hi = np.inf if alpha[0] == 0 else 1 / alpha[0]
+        rho = min(rho, hi)
+    else:
+        rho = 1.0
+        b = beta[0]
+        t = np.clip(t, b, np.inf if b == 0 else 1 / b)
+    g = member([t, rho, phi, psi], 1.0, 1.0)
+    assert np.abs(project(g[None], np.array([lam]), LS, LR)[0] - g).max() <= 1e-9
+
+
+def test_signed_svd_reconstructs_and_flags_reflections():
+    J = np.random.default_rng(3).normal(size=(500, 2, 2))
+    U, s1, s2, V = signed_svd(J)
+    S = np.zeros_like(J)
+    S[:, 0, 0], S[:, 1, 1] = s1, s2
+    assert np.abs(U @ S @ V.transpose(0, 2, 1) - J).max() <= 1e-12
+    assert np.all(s1 >= np.abs(s2) - 1e-12)
+    assert np.array_equal(s2 < 0, np.linalg.det(J) < 0)
+    assert np.allclose(np.linalg.det(U), 1) and np.allclose(np.linalg.det(V), 1)
+
+
+def test_flipped_jacobian_never_projects_to_a_reflection():
+    J = np.array([[[1.0, 0.0], [0.0, -0.5]]] * 3)
+    G = project(J, np.array([0.0, 0.2, 0.9]), LS, LR)
+    assert np.all(np.linalg.det(G) >= 0)

@@ -1,0 +1,198 @@
+"""The deformation solver: invariances, constraints, no flips, LSCM and global step."""
+import numpy as np
+import pytest
+
+from solver.deform import DeformSolver, flipped_triangles, mls_rigid
+from solver.local_global import StopCriterion
+from solver.trimesh import ContourError, triangulate
+
+BAR = [(0, 0), (300, 0), (300, 60), (0, 60)]
+
+
+def bar_mesh(max_area=40.0, handles=((10, 30), (290, 30), (150, 30))):
+    return triangulate(BAR, handles, max_area)
+
+
+def random_saliency(mesh, seed=0):
+    return np.random.default_rng(seed).random(len(mesh.triangles))
+
+
+def bend(angle_deg, length=280.0):
+    """Targets bending the bar's right end by an angle about its left handle."""
+    a = np.radians(angle_deg)
+    mid = np.array([10 + length / 2 * np.cos(a / 2), 30 - length / 2 * np.sin(a / 2)])
+    end = np.array([10 + length * np.cos(a) * 0.75, 30 - length * np.sin(a) * 0.75])
+    return np.array([[10.0, 30.0], end, mid])
+
+
+def test_handles_are_mesh_vertices_at_their_rest_points():
+    m = bar_mesh()
+    assert np.allclose(m.points[m.handles], [(10, 30), (290, 30), (150, 30)])
+    areas = m.areas()
+    assert (areas > 0).all() and areas.max() <= 40.0 + 1e-9
+
+
+def test_handle_on_contour_edge_is_inserted():
+    m = triangulate(BAR, [(150, 0), (0, 0), (150, 30)], 200)
+    assert np.allclose(m.points[m.handles], [(150, 0), (0, 0), (150, 30)])
+
+
+@pytest.mark.parametrize("bad, message", [
+    ([(0, 0), (1, 1)], "at least 3"),
+    ([(0, 0), (10, 10), (10, 0), (0, 6)], "intersects itself"),
+    ([(0, 0), (10, 10), (20, 20)], "no area"),
+    ([(0, 0), (10, np.nan), (10, 0)], "nan"),
+])
+def test_bad_contours_are_refused(bad, message):
+    with pytest.raises(ContourError, match=f"(?i){message}"):
+        triangulate(bad, [], 10)
+
+
+def test_bad_handles_are_refused():
+    with pytest.raises(ContourError, match="outside"):
+        triangulate(BAR, [(400, 30)], 40)
+    with pytest.raises(ContourError, match="same point"):
+        triangulate(BAR, [(50, 30), (50, 30)], 40)
+    with pytest.raises(ContourError, match="would give over"):
+        triangulate(BAR, [], 1e-4)
+
+
+@pytest.mark.parametrize("method", ["ebd", "arap", "arap-imh05", "lscm", "mls"])
+def test_rest_targets_give_the_identity(method):
+    m = bar_mesh()
+    s = DeformSolver(m, random_saliency(m), method)
+    res = s.solve(m.points[m.handles])
+    assert np.abs(res.vertices - m.points).max() <= 1e-6
+
+
+@pytest.mark.parametrize("method", ["ebd", "arap", "lscm", "mls"])
+def test_rigid_motion_of_handles_moves_the_mesh_rigidly(method):
+    m = bar_mesh()
+    s = DeformSolver(m, random_saliency(m), method)
+    a = 0.7
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    t = np.array([40.0, -25.0])
+    res = s.solve(m.points[m.handles] @ R.T + t)
+    assert np.abs(res.vertices - (m.points @ R.T + t)).max() <= 0.5
+
+
+@pytest.mark.parametrize("angle", [45, 90, 120, 150, 180])
+def test_ebd_energy_monotone_handles_exact_no_flips(angle, record_property):
+    """Large bends of a bar of uniform detail: ebd never flips; the others are recorded."""
+    m = bar_mesh()
+    targets = bend(angle)
+    flips = {}
+    for method in ("ebd", "arap", "lscm", "mls", "arap-imh05"):
+        s = DeformSolver(m, np.full(len(m.triangles), 0.5), method)
+        res = s.solve(targets)
+        flips[method] = res.flipped
+        if method in ("ebd", "arap"):
+            e = np.array([res.initial_energy] + res.energies)
+            assert np.all(np.diff(e) <= 1e-9 * max(e[0], 1e-12))
+            assert np.abs(res.vertices[m.handles] - targets).max() <= 1e-6
+    record_property("flipped", flips)
+    print(f"bend {angle} deg, flipped triangles per method:", flips)
+    assert flips["ebd"] == 0
+
+
+def test_ebd_energy_monotone_with_heterogeneous_saliency(record_property):
+    """Random per-triangle detail: the energy still never increases and handles are exact.
+
+    Flips are recorded, not asserted: the minimiser itself can contain a few
+    near-degenerate flipped triangles where flat (lambda ~ 0) triangles, whose
+    allowed set admits rank-deficient maps, meet rigid ones.
+    """
+    m = bar_mesh()
+    s = DeformSolver(m, random_saliency(m), "ebd")
+    flips = {}
+    for angle in (45, 90, 180):
+        res = s.solve(bend(angle))
+        e = np.array([res.initial_energy] + res.energies)
+        assert np.all(np.diff(e) <= 1e-9 * e[0])
+        assert np.abs(res.vertices[m.handles] - bend(angle)).max() <= 1e-6
+        flips[angle] = res.flipped
+    record_property("flipped_random_saliency", flips)
+    print("ebd flipped triangles with random saliency:", flips)
+
+
+def test_lscm_matches_a_dense_least_squares_solve():
+    m = triangulate([(0, 0), (40, 0), (40, 30), (0, 30)], [(5, 5), (35, 25)], 60)
+    s = DeformSolver(m, None, "lscm")
+    targets = np.array([[0.0, 10.0], [50.0, 20.0]])
+    ours = s.lscm(targets)
+    n = len(m.points)
+    Dx, Dy = s.Dx.toarray(), s.Dy.toarray()
+    w = np.sqrt(s.area)[:, None]
+    M1 = np.hstack([Dx, -Dy]) * w
+    M2 = np.hstack([Dy, Dx]) * w
+    M = np.vstack([M1, M2])
+    fixed = np.concatenate([m.handles, n + m.handles])
+    free = np.setdiff1d(np.arange(2 * n), fixed)
+    fv = np.concatenate([targets[:, 0], targets[:, 1]])
+    z, *_ = np.linalg.lstsq(M[:, free], -M[:, fixed] @ fv, rcond=None)
+    full = np.zeros(2 * n)
+    full[free], full[fixed] = z, fv
+    assert np.abs(ours - np.stack([full[:n], full[n:]], 1)).max() <= 1e-8
+
+
+def test_global_step_matches_a_dense_solve():
+    m = triangulate([(0, 0), (40, 0), (40, 30), (0, 30)], [(5, 5), (35, 25)], 60)
+    s = DeformSolver(m, None, "ebd")
+    rng = np.random.default_rng(4)
+    G = rng.normal(size=(len(m.triangles), 2, 2))
+    targets = np.array([[1.0, 2.0], [30.0, 40.0]])
+    ours = s.global_step(G, targets)
+    n = len(m.points)
+    w = np.sqrt(s.area)[:, None]
+    Dx, Dy = s.Dx.toarray() * w, s.Dy.toarray() * w
+    free = np.setdiff1d(np.arange(n), m.handles)
+    for i in range(2):
+        M = np.vstack([Dx, Dy])
+        rhs = np.concatenate([G[:, i, 0], G[:, i, 1]] ) * np.concatenate([w[:, 0], w[:, 0]])
+        rhs = rhs - M[:, m.handles] @ targets[:, i]
+        x, *_ = np.linalg.lstsq(M[:, free], rhs, rcond=None)
+        assert np.abs(ours[free, i] - x).max() <= 1e-8
+
+
+def test_iteration_counts_cold_and_warm(record_property):
+    m = bar_mesh(20.0)
+    s = DeformSolver(m, random_saliency(m), "ebd")
+    cold = s.solve(bend(90))
+    prev, warm = cold.vertices, []
+    for k in range(1, 11):
+        t = bend(90)
+        t[1] += [2.0 * k, 1.5 * k]  # mouse-sized moves of one handle
+        r = s.solve(t, init=prev)
+        warm.append(r.iterations)
+        prev = r.vertices
+    paper = s.solve(bend(90), accelerate=False, stop=StopCriterion("paper", 0.5, 1.0, 100))
+    record_property("iterations", {"cold": cold.iterations, "warm": warm,
+                                   "paper_cold": paper.iterations})
+    print("cold", cold.iterations, "warm", warm, "paper rule cold", paper.iterations)
+    assert cold.converged and cold.iterations <= 60
+    assert np.median(warm) <= 20
+
+
+def test_factorisation_is_kept_across_drags():
+    m = bar_mesh()
+    s = DeformSolver(m, random_saliency(m), "ebd")
+    factor = s.system._factor
+    s.solve(bend(30))
+    s.solve(bend(60), max_iterations=4)
+    assert s.system._factor is factor
+
+
+def test_mls_interpolates_handles():
+    pts = np.random.default_rng(5).uniform(0, 100, (50, 2))
+    p = np.array([[10.0, 10.0], [90.0, 20.0], [50.0, 80.0]])
+    q = p + [[0, 0], [10, 5], [-5, 10]]
+    out = mls_rigid(np.vstack([pts, p]), p, q)
+    assert np.abs(out[-3:] - q).max() <= 1e-9
+
+
+def test_flipped_triangles_counts_reflections():
+    m = bar_mesh()
+    f = m.points.copy()
+    assert flipped_triangles(f, m.triangles) == 0
+    f[:, 1] *= -1
+    assert flipped_triangles(f, m.triangles) == len(m.triangles)
