@@ -78,9 +78,11 @@ def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: fl
     in_as, alpha, beta = allowed_set_params(lam, lambda_s, lambda_r)
     t1, t2 = project_singular_values(Q + R, Q - R, in_as, alpha, beta, eta)
     q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
-    safe_q = Q > 0
+    # parts negligible next to the other carry no usable rotation
+    tiny = 1e-14 * (Q + R) + 1e-300
+    safe_q = Q > tiny
     kq = np.divide(q_new, Q, out=np.zeros_like(Q), where=safe_q)
-    kr = np.divide(r_new, R, out=np.zeros_like(R), where=R > 0)
+    kr = np.divide(r_new, R, out=np.zeros_like(R), where=R > tiny)
     # a pure anti-similarity has no rotation of its own: take the identity's
     Es = np.where(safe_q, kq * E, q_new)
     Hs = kq * H
