@@ -26,6 +26,26 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse an unknown output type or an unwritable output path before any work."""
+    from .files import check_writable, image_format
+
+    image_format(args.output)
+    for path in (args.output, args.mesh_out, args.report):
+        if path:
+            check_writable(path)
+
+
+def _write_documents(args: argparse.Namespace, mesh_document, report_document, job) -> None:
+    """Write the ``--mesh-out`` and ``--report`` JSON files that were asked for."""
+    from .files import save_json
+
+    if args.mesh_out:
+        save_json(args.mesh_out, mesh_document(job))
+    if args.report:
+        save_json(args.report, report_document(job))
+
+
 def _add_resize(sub) -> None:
     from solver.resize import METHODS
 
@@ -58,12 +78,9 @@ def _add_resize(sub) -> None:
 
 def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
-    from .files import check_writable, image_format, load_image, save_image, save_json
+    from .files import load_image, save_image
 
-    image_format(args.output)
-    for path in (args.output, args.mesh_out, args.report):
-        if path:
-            check_writable(path)
+    _check_outputs(args)
     if args.max_iterations < 1:
         raise UserError("--max-iterations must be at least 1")
     rgba, has_alpha = load_image(args.image)
@@ -75,10 +92,7 @@ def _run_resize(args: argparse.Namespace) -> None:
     job = resizing.solve_resize(rgba, out_size, options, protect, has_alpha)
     out = resizing.render_resize(job)
     save_image(args.output, out, keep_alpha=has_alpha)
-    if args.mesh_out:
-        save_json(args.mesh_out, resizing.mesh_document(job))
-    if args.report:
-        save_json(args.report, resizing.report_document(job))
+    _write_documents(args, resizing.mesh_document, resizing.report_document, job)
     res = job.result
     print(f"{args.output}: {out_size[0]}x{out_size[1]} by {res.method}, "
           f"{res.iterations} iterations ({'converged' if res.converged else 'not converged'}), "
@@ -105,21 +119,15 @@ def _add_deform(sub) -> None:
 
 def _run_deform(args: argparse.Namespace) -> None:
     from . import deforming
-    from .files import check_writable, image_format, save_image, save_json
+    from .files import save_image
     from .project import load_project
 
-    image_format(args.output)
-    for path in (args.output, args.mesh_out, args.report):
-        if path:
-            check_writable(path)
+    _check_outputs(args)
     project = load_project(args.project)
     job = deforming.solve_project(project, args.method)
     out = deforming.render_deformation(job, args.background)
     save_image(args.output, out, keep_alpha=args.background == "transparent")
-    if args.mesh_out:
-        save_json(args.mesh_out, deforming.mesh_document(job))
-    if args.report:
-        save_json(args.report, deforming.report_document(job))
+    _write_documents(args, deforming.mesh_document, deforming.report_document, job)
     res = job.result
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
           f"iterations ({'converged' if res.converged else 'not converged'}), "

@@ -245,19 +245,19 @@ class ResizeSolver:
                             it.initial_energy, quad_foldovers(f, self.grid.quads, self.grid.rest),
                             (a, b), it.rejected)
 
+    def _global_energy(self, positions: np.ndarray) -> tuple[np.ndarray, float]:
+        """Best per-quad isotropic scales and the weighted energy of ``ebd-global``."""
+        s = (self._V @ np.concatenate([positions[:, 0], positions[:, 1]])) / self._D
+        resid = self.B @ positions - np.repeat(s, 4)[:, None] * self.d_rest
+        return s, float(np.sum(np.repeat(self.weights, 4) * np.sum(resid ** 2, axis=1)))
+
     def _solve_global(self, out_w, out_h) -> ResizeResult:
         n = len(self.grid.rest)
         fixed_vals = np.concatenate([self._fixed_x_values(out_w), self._fixed_y_values(out_h)])
         z = self.sys_xy.solve(np.zeros(2 * n), fixed_vals)
         f = np.stack([z[:n], z[n:]], axis=1)
-        s = (self._V @ z) / self._D
-        df = self.B @ f
-        resid = df - np.repeat(s, 4)[:, None] * self.d_rest
-        energy = float(np.sum(np.repeat(self.weights, 4) * np.sum(resid ** 2, axis=1)))
-        start = self.uniform(out_w, out_h)
-        s0 = (self._V @ np.concatenate([start[:, 0], start[:, 1]])) / self._D
-        r0 = self.B @ start - np.repeat(s0, 4)[:, None] * self.d_rest
-        e0 = float(np.sum(np.repeat(self.weights, 4) * np.sum(r0 ** 2, axis=1)))
+        s, energy = self._global_energy(f)
+        _, e0 = self._global_energy(self.uniform(out_w, out_h))
         return ResizeResult(f, (out_w, out_h), "ebd-global", 1, True, [energy], e0,
                             quad_foldovers(f, self.grid.quads, self.grid.rest), (s, s))
 
