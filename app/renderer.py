@@ -33,11 +33,19 @@ def standalone_context() -> moderngl.Context:
 
 
 def unpremultiply(rgba: np.ndarray) -> np.ndarray:
-    """Straight-alpha uint8 RGBA from premultiplied uint8 RGBA."""
-    out = rgba.astype(np.float32)
-    a = out[..., 3:4]
-    np.divide(out[..., :3] * 255.0, a, out=out[..., :3], where=a > 0)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    """Straight-alpha uint8 RGBA from premultiplied uint8 RGBA.
+
+    Only partly transparent pixels need work, so opaque frames cost one scan.
+    """
+    out = np.array(rgba, dtype=np.uint8, copy=True)
+    alpha = out[..., 3]
+    partial = (alpha > 0) & (alpha < 255)
+    if partial.any():
+        px = out[partial].astype(np.uint32)
+        a = px[:, 3:4]
+        px[:, :3] = np.minimum((px[:, :3] * 255 + a // 2) // a, 255)
+        out[partial] = px.astype(np.uint8)
+    return out
 
 
 class MeshRenderer:
@@ -54,6 +62,9 @@ class MeshRenderer:
         self._vao = None
         self._pos = self._uv = self._ibo = None
         self.n_vertices = 0
+        self._targets: list = []
+        self._target_key: tuple | None = None
+        self._target_fbos = (None, None)
 
     # --- data -----------------------------------------------------------------
     def set_image(self, rgba: np.ndarray) -> None:
@@ -130,32 +141,39 @@ class MeshRenderer:
         ``samples`` > 0 antialiases the object's outline by multisampling.
         """
         w, h = int(size[0]), int(size[1])
-        samples = min(samples, self.ctx.max_samples)
+        fbo, resolved = self._offscreen(w, h, min(samples, self.ctx.max_samples))
         ctx = self.ctx
-        color = ctx.renderbuffer((w, h), 4, samples=samples) if samples else ctx.texture((w, h), 4)
-        fbo = ctx.framebuffer(color_attachments=[color])
-        resolved_tex = resolved = None
-        try:
-            fbo.use()
-            ctx.viewport = (0, 0, w, h)
-            ctx.clear(0.0, 0.0, 0.0, 0.0)
-            view = pixel_view(w, h)
-            if background is not None:
-                self._draw_background(background, view)
-            self.draw(view)
-            if samples:
-                resolved_tex = ctx.texture((w, h), 4)
-                resolved = ctx.framebuffer(color_attachments=[resolved_tex])
-                ctx.copy_framebuffer(resolved, fbo)
-                raw = resolved.read(components=4, alignment=1)
-            else:
-                raw = fbo.read(components=4, alignment=1)
-        finally:
-            for obj in (fbo, color, resolved, resolved_tex):
-                if obj is not None:
-                    obj.release()
+        fbo.use()
+        ctx.viewport = (0, 0, w, h)
+        ctx.clear(0.0, 0.0, 0.0, 0.0)
+        view = pixel_view(w, h)
+        if background is not None:
+            self._draw_background(background, view)
+        self.draw(view)
+        if resolved is not None:
+            ctx.copy_framebuffer(resolved, fbo)
+            fbo = resolved
+        raw = fbo.read(components=4, alignment=1)
         img = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1]
         return unpremultiply(img)
+
+    def _offscreen(self, w: int, h: int, samples: int):
+        """The offscreen framebuffer (and its resolve target) for one size, kept for reuse."""
+        key = (w, h, samples)
+        if self._target_key != key:
+            for obj in self._targets:
+                obj.release()
+            ctx = self.ctx
+            color = ctx.renderbuffer((w, h), 4, samples=samples) if samples else ctx.texture((w, h), 4)
+            fbo = ctx.framebuffer(color_attachments=[color])
+            self._targets = [fbo, color]
+            resolved = None
+            if samples:
+                tex = ctx.texture((w, h), 4)
+                resolved = ctx.framebuffer(color_attachments=[tex])
+                self._targets += [resolved, tex]
+            self._target_key, self._target_fbos = key, (fbo, resolved)
+        return self._target_fbos
 
     def _draw_background(self, background: np.ndarray, view: np.ndarray) -> None:
         """Draw a full-frame image (same size as the target) under the mesh."""

@@ -15,7 +15,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.renderer import MeshRenderer, standalone_context  # noqa: E402
+from app.renderer import MeshRenderer, pixel_view, standalone_context  # noqa: E402
 from solver.deform import DeformSolver  # noqa: E402
 from solver.trimesh import triangulate  # noqa: E402
 
@@ -42,8 +42,9 @@ def main() -> None:
     contour = np.stack([512 + 380 * np.cos(theta), 384 + 300 * np.sin(theta)], 1)
     handles = [(200, 384), (824, 384), (512, 150), (512, 600)]
     print("| vertices | triangles | triangulate ms | factorise ms | local step ms | "
-          "global step ms | drag event, 4 iterations ms | render 1024x768 ms |")
-    print("|---|---|---|---|---|---|---|---|")
+          "global step ms | drag event, 4 iterations ms | draw 1024x768 ms | "
+          "render + read back (4x MSAA) ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for area in (320.0, 62.0, 15.5):
         t_tri, mesh = median_time(lambda: triangulate(contour, handles, area), 5)
         sal = rng.random(len(mesh.triangles))
@@ -59,9 +60,18 @@ def main() -> None:
             prev = solver.solve(t, init=prev, max_iterations=4).vertices
             events.append(time.perf_counter() - t0)
         renderer.set_mesh(mesh.points, mesh.triangles, prev)
+        fbo = ctx.simple_framebuffer((1024, 768))
+
+        def draw():
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 0.0)
+            renderer.update_positions(prev)
+            renderer.draw(pixel_view(1024, 768))
+            ctx.finish()
+        t_draw, _ = median_time(draw, 10)
         t_ren, _ = median_time(lambda: renderer.render((1024, 768), samples=4), 10)
         print(f"| {len(mesh.points)} | {len(mesh.triangles)} | {t_tri:.1f} | {t_fac:.1f} | "
-              f"{t_loc:.2f} | {t_glob:.2f} | {statistics.median(events) * 1e3:.2f} | {t_ren:.1f} |")
+              f"{t_loc:.2f} | {t_glob:.2f} | {statistics.median(events) * 1e3:.2f} | {t_draw:.1f} | {t_ren:.1f} |")
 
 
 if __name__ == "__main__":

@@ -10,13 +10,15 @@ Methods (DESIGN.md):
 """
 from __future__ import annotations
 
+import dataclasses
+
 import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
-from .deform_local import project
+from .deform_local import AllowedSets, project_entries
 from .linear import ReducedSystem
 from .local_global import StopCriterion, iterate
 from .trimesh import TriMesh, gradient_operators
@@ -112,6 +114,11 @@ class DeformSolver:
                                mesh.points[np.roll(mesh.triangles, 1, axis=1)], axis=2)
         self.edge_length = float(edges.mean())
         self.system = ReducedSystem(self.L, self.handles) if len(self.handles) else None
+        self._sets = AllowedSets.from_saliency(self.set_lambda, self.lambda_s, self.lambda_r,
+                                               self.eta)
+        self._D = sp.vstack([self.Dx, self.Dy]).tocsr()
+        if self.system is not None:
+            self._DT_A_free = sp.hstack([self.DxT_A, self.DyT_A]).tocsr()[self.system.free]
         self.lscm_system = None
         if len(self.handles) >= 2 and method != "mls":
             M1 = sp.hstack([self.Dx, -self.Dy])
@@ -126,19 +133,34 @@ class DeformSolver:
         gx, gy = self.Dx @ f, self.Dy @ f  # (T, 2): d f / dx, d f / dy
         return np.stack([gx, gy], axis=2)
 
-    def local(self, f: np.ndarray, lam: np.ndarray | None = None):
-        """Local step: the projected Jacobians and the energy of ``f``."""
-        J = self.jacobians(f)
-        G = project(J, self.set_lambda if lam is None else lam, self.lambda_s, self.lambda_r,
-                    self.eta)
-        energy = float(np.sum(self.area * np.sum((J - G) ** 2, axis=(1, 2))))
+    def _project(self, f: np.ndarray):
+        """Projected Jacobian entries ``(a, b, c, d)`` of ``f`` and its energy."""
+        g = self._D @ f  # rows: d f / dx of every triangle, then d f / dy
+        n_t = len(self.area)
+        gx, gy = g[:n_t], g[n_t:]
+        entries, dist2 = project_entries(gx[:, 0], gy[:, 0], gx[:, 1], gy[:, 1], self._sets)
+        return entries, float(self.area @ dist2)
+
+    def _rhs(self, entries, targets: np.ndarray) -> np.ndarray:
+        """The global step's right-hand side on the free vertices, (F, 2)."""
+        a, b, c, d = entries
+        g = np.stack([np.concatenate([a, b]), np.concatenate([c, d])], axis=1)
+        return self._DT_A_free @ g - self.system.L_fc @ targets
+
+    def local(self, f: np.ndarray):
+        """Local step: the projected Jacobians (T, 2, 2) and the energy of ``f``."""
+        (a, b, c, d), energy = self._project(f)
+        G = np.empty((len(a), 2, 2))
+        G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1] = a, b, c, d
         return G, energy
 
     def global_step(self, G: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Global step: vertices minimising sum A ||J - G||^2 with handles at ``targets``."""
-        rhs = np.stack([self.DxT_A @ G[:, 0, 0] + self.DyT_A @ G[:, 0, 1],
-                        self.DxT_A @ G[:, 1, 0] + self.DyT_A @ G[:, 1, 1]], axis=1)
-        return self.system.solve(rhs, targets)
+        entries = (G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1])
+        f = np.empty_like(self.mesh.points)
+        f[self.system.free] = self.system.solve_free(self._rhs(entries, targets))
+        f[self.handles] = targets
+        return f
 
     def lscm(self, targets: np.ndarray) -> np.ndarray:
         """Least-squares conformal map under the handle constraints.
@@ -170,7 +192,7 @@ class DeformSolver:
             raise ValueError("handle targets must be finite")
         stop = stop or self.default_stop()
         if max_iterations is not None:
-            stop = StopCriterion(stop.rule, stop.tol, stop.scale, max_iterations)
+            stop = dataclasses.replace(stop, max_iterations=max_iterations)
         tris = self.mesh.triangles
         if self.method == "mls":
             f = mls_rigid(self.mesh.points, self.mesh.points[self.handles], targets)
@@ -179,7 +201,7 @@ class DeformSolver:
             f = self.lscm(targets) if init is None or self.method == "lscm" else init.copy()
             if len(self.handles):
                 f[self.handles] = targets
-            _, e = self.local(f)
+            _, e = self._project(f)
             res = DeformResult(f, self.method, 0, True, [e], e, flipped_triangles(f, tris))
         else:
             start = self.lscm(targets) if init is None else np.asarray(init, dtype=np.float64)
@@ -187,15 +209,19 @@ class DeformSolver:
                 stop = StopCriterion("paper", 0.0, 1.0, 1)
                 accelerate = False
             free = self.system.free
+            if init is not None and stop.rule == "relative":
+                # measure the decrease from the LSCM start, as for a cold solve
+                reference = self._project(self.lscm(targets))[1]
+                stop = dataclasses.replace(stop, reference_energy=reference)
 
             def local(u):
                 f = np.empty_like(self.mesh.points)
                 f[free] = u.reshape(-1, 2)
                 f[self.handles] = targets
-                return self.local(f)
+                return self._project(f)
 
-            def global_step(G):
-                return self.global_step(G, targets)[free].ravel()
+            def global_step(entries):
+                return self.system.solve_free(self._rhs(entries, targets)).ravel()
 
             it = iterate(local, global_step, start[free].ravel(), stop, accelerate)
             f = np.empty_like(self.mesh.points)

@@ -5,6 +5,8 @@ signed 2x2 SVD, in closed form over all triangles at once.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -43,40 +45,59 @@ def allowed_set_params(lam: np.ndarray, lambda_s: float, lambda_r: float):
     return in_as, alpha, beta
 
 
-def project_singular_values(s1, s2, in_as, alpha, beta, eta: float = 1.0):
+@dataclass(frozen=True)
+class AllowedSets:
+    """Per-triangle bounds of the allowed sets, fixed while the handles move.
+
+    ``in_as`` picks Theorem 3's sets G_as (anisotropy at most ``u``, finite
+    where ``finite_u``) over Theorem 4's G_sr (scale in ``[lo, hi]``).
+    """
+
+    in_as: np.ndarray
+    u: np.ndarray
+    finite_u: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @classmethod
+    def from_saliency(cls, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
+                      eta: float = 1.0) -> "AllowedSets":
+        """The sets of Section 4.1 for per-triangle saliency ``lam``."""
+        in_as, alpha, beta = allowed_set_params(lam, lambda_s, lambda_r)
+        with np.errstate(divide="ignore"):
+            u_as = np.where(alpha > 0, alpha ** (-eta), np.inf)
+            hi = np.where(beta > 0, beta ** (-eta), np.inf)
+        finite_u = np.isfinite(u_as)
+        return cls(in_as, np.where(finite_u, u_as, 1.0), finite_u, beta ** eta, hi)
+
+
+def project_singular_values(s1, s2, sets: AllowedSets):
     """Projected singular values ``(t1, t2)`` (Theorem 3) or scale ``(t, t)`` (Theorem 4)."""
-    with np.errstate(divide="ignore"):
-        u_as = np.where(alpha > 0, alpha ** (-eta), np.inf)
-        lo_sr = beta ** eta
-        hi_sr = np.where(beta > 0, beta ** (-eta), np.inf)
+    u, finite_u = sets.u, sets.finite_u
     # Theorem 3: only the upper bound u can bind for ordered singular values
-    finite_u = np.isfinite(u_as)
-    u = np.where(finite_u, u_as, 1.0)
     inside = np.where(finite_u, s2 * u >= s1, s2 >= 0)
     t = (u * s1 + s2) / (u * u + 1.0)
     t1_as = np.where(inside, s1, np.where(finite_u, u * t, s1))
     t2_as = np.where(inside, s2, np.where(finite_u, t, np.maximum(s2, 0.0)))
     # Theorem 4: sigma R with sigma clamped to [l(beta), u(beta)]
-    sigma = np.clip((s1 + s2) / 2.0, lo_sr, hi_sr)
-    return np.where(in_as, t1_as, sigma), np.where(in_as, t2_as, sigma)
+    sigma = np.clip((s1 + s2) / 2.0, sets.lo, sets.hi)
+    return np.where(sets.in_as, t1_as, sigma), np.where(sets.in_as, t2_as, sigma)
 
 
-def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
-            eta: float = 1.0) -> np.ndarray:
-    """The nearest member of each triangle's allowed set G_x to its Jacobian (N, 2, 2).
+def project_entries(a, b, c, d, sets: AllowedSets):
+    """Project Jacobians given by their entries ``[[a, b], [c, d]]`` (arrays of shape (N,)).
 
     Uses the split of a 2x2 matrix into a similarity ``[[E, -H], [H, E]]`` and
     an anti-similarity ``[[F, G], [G, -F]]``: their magnitudes ``Q``, ``R`` give
     the signed singular values ``Q + R``, ``Q - R``, and projecting them to
     ``(t1, t2)`` only rescales the two parts (same rotations U, V), so no
-    trigonometry or matrix products are needed.
+    trigonometry or matrix products are needed. Returns the projected entries
+    and ``||J - P(J)||^2`` per triangle.
     """
-    a, b, c, d = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
     E, F = (a + d) / 2, (a - d) / 2
     G, H = (c + b) / 2, (c - b) / 2
     Q, R = np.hypot(E, H), np.hypot(F, G)
-    in_as, alpha, beta = allowed_set_params(lam, lambda_s, lambda_r)
-    t1, t2 = project_singular_values(Q + R, Q - R, in_as, alpha, beta, eta)
+    t1, t2 = project_singular_values(Q + R, Q - R, sets)
     q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
     # parts negligible next to the other carry no usable rotation
     tiny = 1e-14 * (Q + R) + 1e-300
@@ -85,10 +106,17 @@ def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: fl
     kr = np.divide(r_new, R, out=np.zeros_like(R), where=R > tiny)
     # a pure anti-similarity has no rotation of its own: take the identity's
     Es = np.where(safe_q, kq * E, q_new)
-    Hs = kq * H
+    Hs, Fs, Gs = kq * H, kr * F, kr * G
+    # the two parts are orthogonal, and each has squared norm 2 |part|^2
+    dist2 = 2.0 * ((E - Es) ** 2 + (H - Hs) ** 2 + (F - Fs) ** 2 + (G - Gs) ** 2)
+    return (Es + Fs, Gs - Hs, Hs + Gs, Es - Fs), dist2
+
+
+def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
+            eta: float = 1.0) -> np.ndarray:
+    """The nearest member of each triangle's allowed set G_x to its Jacobian (N, 2, 2)."""
+    sets = AllowedSets.from_saliency(lam, lambda_s, lambda_r, eta)
+    (a, b, c, d), _ = project_entries(J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1], sets)
     out = np.empty_like(J)
-    out[:, 0, 0] = Es + kr * F
-    out[:, 0, 1] = -Hs + kr * G
-    out[:, 1, 0] = Hs + kr * G
-    out[:, 1, 1] = Es - kr * F
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = a, b, c, d
     return out

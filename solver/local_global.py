@@ -41,7 +41,10 @@ class StopCriterion:
     last energy decrease is at most ``energy_tol`` of the whole decrease so
     far; both are ratios, so equivalent requests at different scales stop at
     equivalent iterates, and many small moves that still lower the energy do
-    not stop the iteration early.
+    not stop the iteration early. The whole decrease is measured from
+    ``reference_energy`` when that is higher than the start's energy: the
+    energy of the problem's natural start (uniform scaling, LSCM), so that a
+    warm start near the minimum is not held to a stricter rule than a cold one.
     ``paper``: no coordinate moved more than ``tol`` pixels (0.5 in the paper).
     """
 
@@ -50,6 +53,7 @@ class StopCriterion:
     scale: float = 1.0
     max_iterations: int = 100
     energy_tol: float = 1e-3
+    reference_energy: float = float("-inf")
 
     def threshold(self) -> float:
         """The largest move (in the problem's units) that counts as converged."""
@@ -62,41 +66,57 @@ class StopCriterion:
             return False
         if self.rule == "paper":
             return True
-        return e_prev - e_now <= self.energy_tol * max(e_initial - e_now, 0.0)
+        top = max(e_initial, self.reference_energy)
+        return e_prev - e_now <= self.energy_tol * max(top - e_now, 0.0)
 
 
 class _Anderson:
-    """Type-II Anderson mixing over a sliding window of ``m`` past iterates."""
+    """Type-II Anderson mixing over a sliding window of ``m`` past iterates.
+
+    The differences live in two preallocated ring buffers, and the small
+    least-squares problem is solved through its (column-scaled, slightly
+    regularised) normal equations: an ``m x m`` solve instead of an SVD of
+    the whole ``n x m`` matrix.
+    """
 
     def __init__(self, m: int):
         self.m = m
         self.prev_f: np.ndarray | None = None
         self.prev_g: np.ndarray | None = None
-        self.dF: list[np.ndarray] = []
-        self.dG: list[np.ndarray] = []
+        self.dF: np.ndarray | None = None
+        self.dG: np.ndarray | None = None
+        self.count = 0
+        self.head = 0
 
     def reset(self) -> None:
         self.prev_f = self.prev_g = None
-        self.dF.clear()
-        self.dG.clear()
+        self.count = self.head = 0
 
     def step(self, u: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Given ``u`` and ``g = G(u)``, return the extrapolated next iterate."""
         f = g - u
         if self.prev_f is not None:
-            self.dF.append(f - self.prev_f)
-            self.dG.append(g - self.prev_g)
-            if len(self.dF) > self.m:
-                self.dF.pop(0)
-                self.dG.pop(0)
+            if self.dF is None or self.dF.shape[0] != len(u):
+                self.dF = np.empty((len(u), self.m))
+                self.dG = np.empty((len(u), self.m))
+            np.subtract(f, self.prev_f, out=self.dF[:, self.head])
+            np.subtract(g, self.prev_g, out=self.dG[:, self.head])
+            self.head = (self.head + 1) % self.m
+            self.count = min(self.count + 1, self.m)
         self.prev_f, self.prev_g = f, g
-        if not self.dF:
+        if self.count == 0:
             return g
-        F = np.stack(self.dF, axis=1)
-        norms = np.linalg.norm(F, axis=0)
+        F, G = self.dF[:, :self.count], self.dG[:, :self.count]
+        gram = F.T @ F
+        norms = np.sqrt(np.diag(gram)).copy()
         norms[norms == 0] = 1.0
-        theta, *_ = np.linalg.lstsq(F / norms, f, rcond=1e-10)
-        return g - np.stack(self.dG, axis=1) @ (theta / norms)
+        gram /= np.outer(norms, norms)
+        gram[np.diag_indices_from(gram)] += 1e-10
+        try:
+            theta = np.linalg.solve(gram, (F.T @ f) / norms)
+        except np.linalg.LinAlgError:
+            return g
+        return g - G @ (theta / norms)
 
 
 def iterate(local: Callable[[np.ndarray], tuple[Any, float]],

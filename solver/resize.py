@@ -11,6 +11,7 @@ Methods:
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -21,7 +22,7 @@ from scipy.interpolate import RegularGridInterpolator
 from .grid import QuadGrid, make_grid
 from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, iterate
-from .resize_local import local_step
+from .resize_local import gamma_objective, local_step
 from .saliency import quad_means
 
 METHODS = ("ebd", "ebd-global", "uniform")
@@ -59,9 +60,10 @@ def quad_foldovers(points: np.ndarray, quads: np.ndarray, rest: np.ndarray | Non
         e2 = np.roll(q, 1, axis=1) - q
         return e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
 
-    ref = np.sign(corner_cross(rest)) if rest is not None else 1.0
+    rest_cross = corner_cross(rest) if rest is not None else None
+    ref = np.sign(rest_cross) if rest_cross is not None else 1.0
     cross = corner_cross(points) * ref
-    scale = np.abs(corner_cross(rest)).mean() if rest is not None else 1.0
+    scale = np.abs(rest_cross).mean() if rest_cross is not None else 1.0
     return int(np.count_nonzero((cross < -1e-9 * scale).any(axis=1)))
 
 
@@ -225,19 +227,26 @@ class ResizeSolver:
         stop = stop or self.default_stop(out_w, out_h)
         fxv, fyv = self._fixed_x_values(out_w), self._fixed_y_values(out_h)
 
+        sx_, sy_ = self.sys_x, self.sys_y
+        rhs_x0, rhs_y0 = sx_.L_fc @ fxv, sy_.L_fc @ fyv
+        PxT_f, PyT_f = self.PxT[sx_.free], self.PyT[sy_.free]
+
         def local(u):
             f = self._merge(u, out_w, out_h)
             E1, E2, df = self.energy_terms(f)
             a, b = local_step(self.D1, E1, self.D2, E2, self.saliency, r, self.gamma, self.beta)
-            resid = df - np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1) * self.d_rest
-            return (a, b), float(np.einsum("ij,ij->", resid, resid))
+            # sum over edges of |df - diag(a, b) d|^2, expanded per quad
+            gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
+            return (a, b), float(np.einsum("ij,ij->", df, df) + gam.sum())
 
         def global_step(state):
             a, b = state
-            x = self.sys_x.solve(self.PxT @ a, fxv)
-            y = self.sys_y.solve(self.PyT @ b, fyv)
-            return np.concatenate([x[self.sys_x.free], y[self.sys_y.free]])
+            return np.concatenate([sx_.solve_free(PxT_f @ a - rhs_x0),
+                                   sy_.solve_free(PyT_f @ b - rhs_y0)])
 
+        if stop.rule == "relative" and stop.reference_energy == float("-inf"):
+            uniform_energy = local(self._split(self.uniform(out_w, out_h)))[1]
+            stop = dataclasses.replace(stop, reference_energy=uniform_energy)
         it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate, window)
         f = self._merge(it.u, out_w, out_h)
         a, b = it.state
