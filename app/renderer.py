@@ -57,6 +57,8 @@ class MeshRenderer:
                                      fragment_shader=shader_source("mesh.frag"))
         self.flat_prog = ctx.program(vertex_shader=shader_source("flat.vert"),
                                      fragment_shader=shader_source("flat.frag"))
+        self.point_prog = ctx.program(vertex_shader=shader_source("flat.vert"),
+                                      fragment_shader=shader_source("point.frag"))
         self.texture: moderngl.Texture | None = None
         self.image_size = (0, 0)
         self._vao = None
@@ -123,8 +125,9 @@ class MeshRenderer:
             return
         data = np.hstack([np.asarray(points, "f4"), np.asarray(colors, "f4")])
         vbo = self.ctx.buffer(np.ascontiguousarray(data, dtype="f4").tobytes())
-        vao = self.ctx.vertex_array(self.flat_prog, [(vbo, "2f 4f", "in_pos", "in_color")])
-        self.flat_prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
+        prog = self.point_prog if mode == moderngl.POINTS else self.flat_prog
+        vao = self.ctx.vertex_array(prog, [(vbo, "2f 4f", "in_pos", "in_color")])
+        prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
         self.ctx.enable(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         self.ctx.point_size = point_size

@@ -14,6 +14,7 @@ import dataclasses
 
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -176,14 +177,20 @@ class DeformSolver:
         z = self.lscm_system.solve(np.zeros(2 * n), np.concatenate([targets[:, 0], targets[:, 1]]))
         return np.stack([z[:n], z[n:]], axis=1)
 
-    def default_stop(self) -> StopCriterion:
-        """Scale-independent rule: moves under 2% of the mean rest edge length."""
-        return StopCriterion("relative", 2e-2, self.edge_length, 100)
+    def default_stop(self, energy_tol: float = 1e-4) -> StopCriterion:
+        """Scale-independent rule: moves under 2% of the mean rest edge length, and a last
+        decrease under ``energy_tol`` of the whole (the landscape is flat: 1e-4 leaves
+        under about 1% of the reducible energy)."""
+        return StopCriterion("relative", 2e-2, self.edge_length, 200, energy_tol)
 
     # --- solving ----------------------------------------------------------------
     def solve(self, targets, init: np.ndarray | None = None, max_iterations: int | None = None,
-              accelerate: bool = True, stop: StopCriterion | None = None) -> DeformResult:
-        """Deform with the handles at ``targets`` (H, 2); warm-start from ``init`` if given."""
+              accelerate: bool = True, stop: StopCriterion | None = None,
+              interrupt: Callable[[], bool] | None = None) -> DeformResult:
+        """Deform with the handles at ``targets`` (H, 2); warm-start from ``init`` if given.
+
+        ``interrupt`` (see :func:`solver.local_global.iterate`) ends the solve early.
+        """
         t0 = time.perf_counter()
         targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
         if len(targets) != len(self.handles):
@@ -223,7 +230,8 @@ class DeformSolver:
             def global_step(entries):
                 return self.system.solve_free(self._rhs(entries, targets)).ravel()
 
-            it = iterate(local, global_step, start[free].ravel(), stop, accelerate)
+            it = iterate(local, global_step, start[free].ravel(), stop, accelerate,
+                         interrupt=interrupt)
             f = np.empty_like(self.mesh.points)
             f[free] = it.u.reshape(-1, 2)
             f[self.handles] = targets

@@ -125,14 +125,22 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
             stop: StopCriterion,
             accelerate: bool = True,
             window: int = 12,
-            callback: Callable[[int, float], None] | None = None) -> IterationResult:
-    """Run local-global iterations from ``u0`` until ``stop`` says so."""
+            callback: Callable[[int, float], None] | None = None,
+            interrupt: Callable[[], bool] | None = None) -> IterationResult:
+    """Run local-global iterations from ``u0`` until ``stop`` says so.
+
+    ``interrupt`` is asked before each iteration after the first; when it
+    returns true the solve ends there, unconverged (an editor's solver
+    thread uses it to give way to a newer request).
+    """
     u = np.asarray(u0, dtype=np.float64).copy()
     state, energy = local(u)
     result = IterationResult(u=u, state=state, iterations=0, converged=False,
                              initial_energy=float(energy))
     anderson = _Anderson(window) if accelerate else None
     for k in range(1, stop.max_iterations + 1):
+        if k > 1 and interrupt is not None and interrupt():
+            break
         g = global_step(state)
         candidate = anderson.step(u, g) if anderson is not None else g
         cand_state, cand_energy = local(candidate)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -177,11 +178,13 @@ class ResizeSolver:
 
     def solve(self, out_w: float, out_h: float, init: np.ndarray | None = None,
               accelerate: bool = True, stop: StopCriterion | None = None,
-              window: int = 12, multilevel: bool = True) -> ResizeResult:
+              window: int = 12, multilevel: bool = True,
+              interrupt: Callable[[], bool] | None = None) -> ResizeResult:
         """Resize to ``out_w`` x ``out_h`` pixels.
 
         Starts from ``init`` if given, else (``multilevel``) from the coarser
-        level's solution, else from the uniform scaling.
+        level's solution, else from the uniform scaling. ``interrupt`` (see
+        :func:`solver.local_global.iterate`) ends the solve early.
         """
         if not (out_w > 0 and out_h > 0):
             raise ValueError("the target size must be positive")
@@ -202,7 +205,8 @@ class ResizeSolver:
         elif self.method == "ebd-global":
             res = self._solve_global(out_w, out_h)
         else:
-            res = self._solve_ebd(out_w, out_h, sx / sy, start, accelerate, stop, window)
+            res = self._solve_ebd(out_w, out_h, sx / sy, start, accelerate, stop, window,
+                                  interrupt)
         res.solve_time = time.perf_counter() - t0
         res.extra["coarse_iterations"] = coarse_iterations
         return res
@@ -223,7 +227,8 @@ class ResizeSolver:
         cell = float(np.mean(np.diff(self.grid.xs)))
         return StopCriterion("relative", 3e-3, cell * np.sqrt(sx * sy), 100)
 
-    def _solve_ebd(self, out_w, out_h, r, start, accelerate, stop, window) -> ResizeResult:
+    def _solve_ebd(self, out_w, out_h, r, start, accelerate, stop, window,
+                   interrupt=None) -> ResizeResult:
         stop = stop or self.default_stop(out_w, out_h)
         fxv, fyv = self._fixed_x_values(out_w), self._fixed_y_values(out_h)
 
@@ -247,7 +252,8 @@ class ResizeSolver:
         if stop.rule == "relative" and stop.reference_energy == float("-inf"):
             uniform_energy = local(self._split(self.uniform(out_w, out_h)))[1]
             stop = dataclasses.replace(stop, reference_energy=uniform_energy)
-        it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate, window)
+        it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate,
+                                      window, interrupt=interrupt)
         f = self._merge(it.u, out_w, out_h)
         a, b = it.state
         return ResizeResult(f, (out_w, out_h), "ebd", it.iterations, it.converged, it.energies,

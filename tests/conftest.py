@@ -1,6 +1,11 @@
 """Shared fixtures: sample images, a headless GL context, the CLI runner."""
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +14,43 @@ from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
+
+
+def _start_xvfb() -> None:
+    """Start a private Xvfb for the editor's tests when there is no display."""
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        raise pytest.UsageError("no display and no Xvfb: run the tests with scripts/test.sh, "
+                                "which installs it")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen([xvfb, "-displayfd", str(write_fd), "-screen", "0", "1600x1200x24",
+                             "-nolisten", "tcp"], pass_fds=(write_fd,),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_fd)
+    number = b""
+    while not number.endswith(b"\n"):
+        chunk = os.read(read_fd, 16)
+        if not chunk:
+            raise pytest.UsageError("Xvfb did not start")
+        number += chunk
+    os.close(read_fd)
+    atexit.register(proc.terminate)
+    os.environ["DISPLAY"] = ":" + number.decode().strip()
+
+
+def pytest_configure(config) -> None:
+    """A display for Qt (Xvfb unless one is set), private settings, OpenGL 3.3 core."""
+    if not os.environ.get("DISPLAY"):
+        _start_xvfb()
+    os.environ["QT_QPA_PLATFORM"] = "xcb"
+    # Qt on EGL too: a GLX context beside the tests' standalone EGL one crashes Mesa
+    os.environ["QT_XCB_GL_INTEGRATION"] = "xcb_egl"
+    home = tempfile.mkdtemp(prefix="ebd-test-home-")
+    os.environ["XDG_CONFIG_HOME"] = os.path.join(home, "config")
+    os.environ["XDG_DATA_HOME"] = os.path.join(home, "data")
+    atexit.register(shutil.rmtree, home, ignore_errors=True)
+    from app.editor.main import set_gl_format
+    set_gl_format()
 
 
 @pytest.fixture(scope="session")

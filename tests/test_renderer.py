@@ -22,6 +22,8 @@ def renderer(gl_context):
 def test_every_shader_compiles(gl_context, name):
     kind = "vertex_shader" if name.endswith(".vert") else "fragment_shader"
     partner = name[:-5] + (".frag" if kind == "vertex_shader" else ".vert")
+    if not (resource_dir("shaders") / partner).is_file():  # shares flat.vert
+        partner = "flat" + partner[-5:]
     sources = {kind: shader_source(name),
                ("fragment_shader" if kind == "vertex_shader" else "vertex_shader"):
                shader_source(partner)}

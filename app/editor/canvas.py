@@ -1,0 +1,402 @@
+"""The editor's canvas: an OpenGL window drawing with the project's moderngl renderer.
+
+It shows the (deformed or resized) image mesh and the overlays, keeps the
+view (zoom about the cursor, pan, fit) and hands mouse and key events, in
+image coordinates, to the active tool (:mod:`app.editor.tools`).
+
+It is a QOpenGLWindow placed in the main window with a window container,
+not a QOpenGLWidget: with Mesa's software OpenGL a QOpenGLWidget costs a
+composition of the whole main window per frame, which halved the frame rate
+(benchmarks/bench_editor.py). Keys the tool does not take are offered to the
+main window's actions, since shortcuts do not reach an embedded window.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import moderngl
+import numpy as np
+from PySide6.QtCore import QEvent, QPointF, Qt, Signal
+from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QOpenGLContext, QWheelEvent
+from PySide6.QtOpenGL import QOpenGLWindow
+
+from ..renderer import MeshRenderer, pixel_view
+from .worker import MeshReady
+
+BACKGROUND = (0.17, 0.17, 0.18, 1.0)
+
+
+def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All edges (E, 2) of a triangle mesh, and those on its boundary."""
+    e = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
+                                triangles[:, [2, 0]]]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    return edges, edges[counts == 1]
+
+
+def heat_colours(values: np.ndarray, alpha: float) -> np.ndarray:
+    """A blue-to-red colour (N, 4) for values in [0, 1]."""
+    v = np.clip(np.asarray(values, float), 0, 1)[:, None]
+    low, mid, high = np.array([0.1, 0.2, 0.9]), np.array([0.1, 0.9, 0.2]), np.array([0.95, 0.1, 0.1])
+    rgb = np.where(v < 0.5, low + (mid - low) * (v * 2), mid + (high - mid) * (v * 2 - 1))
+    return np.hstack([rgb, np.full((len(v), 1), alpha)])
+
+
+class Canvas(QOpenGLWindow):
+    """Draws the document and forwards input to a tool."""
+
+    #: a frame was drawn showing the solver result with this sequence number
+    frame_drawn = Signal(int)
+
+    def __init__(self, owner=None):
+        super().__init__()
+        self.owner = owner  # the main window: its actions take the keys the tool leaves
+        self.on_drop = None  # called with a local file path dropped on the canvas
+        self.ctx: moderngl.Context | None = None
+        self.image_renderer: MeshRenderer | None = None
+        self.back_renderer: MeshRenderer | None = None
+        self.mask_renderer: MeshRenderer | None = None
+        self.zoom, self.offset = 1.0, np.zeros(2)
+        self.tool = None
+        self.mode = "deform"
+        self.show_wireframe = False
+        self.show_saliency = False
+        self.show_source = False  # resize: show the source image (protect brush)
+        self.image: np.ndarray | None = None
+        self.background: np.ndarray | None = None
+        self.mask_rgba: np.ndarray | None = None
+        self.mesh: MeshReady | None = None
+        self.vertices: np.ndarray | None = None
+        self.output_size: tuple[int, int] | None = None
+        self.flipped = np.zeros(0, dtype=np.int64)
+        self.shown_seq = -1
+        self.settled = True
+        self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
+        self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
+                       "vertices": False}
+        self._pan_from: QPointF | None = None
+        self._space = False
+        self.frame_times: list[float] = []
+        self.last_paint_ms = 0.0
+        self.gl_error: str | None = None
+
+    # --- data from the window --------------------------------------------------
+    def set_image(self, rgba: np.ndarray | None) -> None:
+        self.image, self.background = rgba, rgba
+        self.mesh = self.vertices = None
+        self._dirty.update(image=True, background=True, mesh=True)
+        self.update()
+
+    def set_background(self, rgba: np.ndarray | None) -> None:
+        """The image drawn under the object (the inpainted original while deforming)."""
+        if rgba is self.background:
+            return
+        self.background = rgba
+        self._dirty["background"] = True
+        self.update()
+
+    def set_mask(self, mask: np.ndarray | None) -> None:
+        """The protect mask overlay (resize mode), (H, W) bool."""
+        if mask is None:
+            self.mask_rgba = None
+        else:
+            rgba = np.zeros(mask.shape + (4,), np.uint8)
+            rgba[mask] = (255, 60, 60, 110)
+            self.mask_rgba = rgba
+        self._dirty["mask"] = True
+        self.update()
+
+    def set_mesh(self, mesh: MeshReady | None) -> None:
+        self.mesh = mesh
+        self.vertices = None if mesh is None else mesh.rest.copy()
+        self.output_size = None
+        self.flipped = np.zeros(0, dtype=np.int64)
+        if mesh is not None:
+            self._edges, self._boundary = unique_edges(mesh.triangles)
+        self._dirty["mesh"] = True
+        self.update()
+
+    def set_vertices(self, vertices: np.ndarray, seq: int, flipped=None,
+                     output_size: tuple[int, int] | None = None, settled: bool = True) -> None:
+        """Show a solver result (``settled`` when the solver has finished with it)."""
+        if self.mesh is None or len(vertices) != len(self.mesh.rest):
+            return
+        self.vertices = vertices
+        self.settled = settled
+        self.shown_seq = seq
+        self.output_size = output_size
+        self.flipped = np.zeros(0, dtype=np.int64) if flipped is None else flipped
+        self._dirty["vertices"] = True
+        self.update()
+
+    # --- view ----------------------------------------------------------------------
+    def scene_size(self) -> tuple[float, float]:
+        if self.mode == "resize" and self.output_size and not self.show_source:
+            return self.output_size
+        if self.image is None:
+            return (1.0, 1.0)
+        return (self.image.shape[1], self.image.shape[0])
+
+    def fit(self) -> None:
+        """Fit the scene into the window."""
+        sw, sh = self.scene_size()
+        w, h = max(self.width(), 1), max(self.height(), 1)
+        self.zoom = 0.95 * min(w / sw, h / sh)
+        self.offset = np.array([(w - sw * self.zoom) / 2, (h - sh * self.zoom) / 2])
+        self.update()
+
+    def zoom_by(self, factor: float, about: QPointF | None = None) -> None:
+        """Zoom by ``factor`` keeping the scene point under ``about`` (widget px) fixed."""
+        about = about or QPointF(self.width() / 2, self.height() / 2)
+        p = np.array([about.x(), about.y()])
+        new_zoom = float(np.clip(self.zoom * factor, 0.02, 64.0))
+        self.offset = p - (p - self.offset) * (new_zoom / self.zoom)
+        self.zoom = new_zoom
+        self.update()
+
+    def to_scene(self, pos: QPointF) -> np.ndarray:
+        return (np.array([pos.x(), pos.y()]) - self.offset) / self.zoom
+
+    def to_widget(self, p: np.ndarray) -> np.ndarray:
+        return np.asarray(p) * self.zoom + self.offset
+
+    def pick_radius(self) -> float:
+        """Eight screen pixels in scene units."""
+        return 8.0 / self.zoom
+
+    # --- GL ------------------------------------------------------------------------
+    def initializeGL(self) -> None:  # noqa: N802 - Qt API
+        try:
+            self.ctx = _current_context()
+            self.image_renderer = MeshRenderer(self.ctx)
+            self.back_renderer = MeshRenderer(self.ctx)
+            self.mask_renderer = MeshRenderer(self.ctx)
+        except Exception as exc:  # no usable OpenGL 3.3: say so instead of crashing
+            self.ctx, self.gl_error = None, str(exc)
+        for key in self._dirty:
+            self._dirty[key] = True
+
+    def _upload(self) -> None:
+        d = self._dirty
+        if d["image"] and self.image is not None:
+            self.image_renderer.set_image(self.image)
+            d["mesh"] = True
+        if d["background"] and self.background is not None:
+            _set_rect(self.back_renderer, self.background)
+        if d["mask"] and self.mask_rgba is not None:
+            _set_rect(self.mask_renderer, self.mask_rgba)
+        if d["mesh"] and self.mesh is not None and self.image is not None:
+            self.image_renderer.set_mesh(self.mesh.rest, self.mesh.triangles, self.vertices)
+            d["vertices"] = False
+        if d["vertices"] and self.mesh is not None and self.vertices is not None:
+            self.image_renderer.update_positions(self.vertices)
+        for key in d:
+            d[key] = False
+
+    def paintGL(self) -> None:  # noqa: N802 - Qt API
+        if self.ctx is None:
+            return
+        t0 = time.perf_counter()
+        ctx = self.ctx
+        fbo = ctx.detect_framebuffer(self.defaultFramebufferObject())
+        fbo.use()
+        dpr = self.devicePixelRatio()
+        w, h = int(self.width() * dpr), int(self.height() * dpr)
+        ctx.viewport = (0, 0, w, h)
+        ctx.clear(*BACKGROUND)
+        if self.image is None:
+            return
+        self._upload()
+        view = pixel_view(w, h, self.zoom * dpr, tuple(self.offset * dpr))
+        self._set_filter()
+        source = self.mode == "deform" or self.show_source or self.mesh is None
+        if source and self.background is not None:
+            self.back_renderer.draw(view)
+        if self.mesh is not None and not (self.mode == "resize" and self.show_source):
+            self.image_renderer.draw(view)
+        if self.mode == "resize" and self.show_source and self.mask_rgba is not None:
+            self.mask_renderer.draw(view)
+        self._draw_overlays(view)
+        self.frame_times.append(time.perf_counter())
+        del self.frame_times[:-120]
+        self.last_paint_ms = (time.perf_counter() - t0) * 1e3
+        self.frame_drawn.emit(self.shown_seq)
+
+    def _set_filter(self) -> None:
+        """Trilinear filtering where the image is shrunk and the picture has settled;
+        bilinear while the solver is still moving it (trilinear costs 1.5-2x in Mesa's
+        software renderer)."""
+        minify = (self.zoom < 0.99 or self.mode == "resize") and self.settled
+        mode = moderngl.LINEAR_MIPMAP_LINEAR if minify else moderngl.LINEAR
+        for r in (self.image_renderer, self.back_renderer):
+            if r.texture is not None:
+                r.texture.filter = (mode, moderngl.LINEAR)
+
+    def _draw_overlays(self, view: np.ndarray) -> None:
+        r = self.image_renderer
+        if self.mesh is not None and self.vertices is not None and not (
+                self.mode == "resize" and self.show_source):
+            v, tris = self.vertices, self.mesh.triangles
+            if self.show_saliency:
+                sal = self.mesh.saliency
+                if len(sal) * 2 == len(tris):  # quads: two triangles each
+                    sal = np.concatenate([sal, sal])
+                r.draw_flat(view, v[tris.ravel()], np.repeat(heat_colours(sal, 0.45), 3, axis=0),
+                            moderngl.TRIANGLES)
+            if len(self.flipped):
+                bad = tris[self.flipped].ravel()
+                r.draw_flat(view, v[bad], np.tile([1.0, 0.0, 0.0, 0.75], (len(bad), 1)),
+                            moderngl.TRIANGLES)
+            if self.show_wireframe:
+                e = self._edges.ravel()
+                r.draw_flat(view, v[e], np.tile([1.0, 1.0, 1.0, 0.35], (len(e), 1)))
+            if self.mode == "deform":
+                b = self._boundary.ravel()
+                r.draw_flat(view, v[b], np.tile([1.0, 0.85, 0.2, 0.9], (len(b), 1)))
+        if self.mode == "resize" and self.output_size and not self.show_source:
+            w, h = self.output_size
+            frame = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
+            r.draw_flat(view, frame, np.tile([1.0, 1.0, 1.0, 0.6], (4, 1)), moderngl.LINE_LOOP)
+        if self.tool is not None:
+            for points, colours, mode, size in self.tool.overlays():
+                r.draw_flat(view, points, colours, mode, size)
+
+    # --- input -----------------------------------------------------------------------
+    def wheelEvent(self, event: QWheelEvent) -> None:  # noqa: N802 - Qt API
+        steps = event.angleDelta().y() / 120.0
+        if steps:
+            self.zoom_by(1.15 ** steps, event.position())
+
+    def mousePressEvent(self, event: QMouseEvent) -> None:  # noqa: N802 - Qt API
+        self.requestActivate()
+        if event.button() == Qt.MiddleButton or (event.button() == Qt.LeftButton and self._space):
+            self._pan_from = event.position()
+            self.setCursor(Qt.ClosedHandCursor)
+            return
+        if self.tool is not None and self.image is not None:
+            self.tool.press(self.to_scene(event.position()), event)
+
+    def mouseMoveEvent(self, event: QMouseEvent) -> None:  # noqa: N802 - Qt API
+        if self._pan_from is not None:
+            d = event.position() - self._pan_from
+            self.offset = self.offset + [d.x(), d.y()]
+            self._pan_from = event.position()
+            self.update()
+            return
+        if self.tool is not None and self.image is not None:
+            self.tool.move(self.to_scene(event.position()), event)
+
+    def mouseReleaseEvent(self, event: QMouseEvent) -> None:  # noqa: N802 - Qt API
+        if self._pan_from is not None:
+            self._pan_from = None
+            self.unsetCursor()
+            return
+        if self.tool is not None and self.image is not None:
+            self.tool.release(self.to_scene(event.position()), event)
+            if event.button() == Qt.RightButton:
+                self.tool.context_menu(self.to_scene(event.position()),
+                                       event.globalPosition().toPoint())
+
+    def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if event.key() == Qt.Key_Space and not event.isAutoRepeat():
+            self._space = True
+            return
+        if self.tool is not None and self.tool.key(event):
+            return
+        if self.owner is not None:
+            pressed = QKeySequence(event.keyCombination())
+            for act in self.owner.findChildren(QAction):
+                if act.isEnabled() and pressed in act.shortcuts():
+                    act.trigger()
+                    return
+        super().keyPressEvent(event)
+
+    def keyReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if event.key() == Qt.Key_Space and not event.isAutoRepeat():
+            self._space = False
+            return
+        super().keyReleaseEvent(event)
+
+    def event(self, event) -> bool:  # noqa: D401 - Qt API
+        """Accept dropped files (a window has no drop handlers of its own)."""
+        if event.type() in (QEvent.DragEnter, QEvent.DragMove):
+            if event.mimeData().hasUrls():
+                event.acceptProposedAction()
+                return True
+        if event.type() == QEvent.Drop and self.on_drop is not None:
+            files = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+            if files:
+                event.acceptProposedAction()
+                self.on_drop(files[0])
+                return True
+        return super().event(event)
+
+    def fps(self) -> float:
+        """Frames drawn per second over the last second."""
+        now = time.perf_counter()
+        recent = [t for t in self.frame_times if now - t <= 1.0]
+        return float(len(recent))
+
+    # --- export ------------------------------------------------------------------------
+    def render_offscreen(self, size: tuple[int, int], background: np.ndarray | None,
+                         samples: int = 4) -> np.ndarray:
+        """Render the current mesh at ``size`` (the image's or the output's) into an array."""
+        self.makeCurrent()
+        if self.ctx is None:
+            self.doneCurrent()
+            raise RuntimeError(f"no OpenGL context ({self.gl_error or 'the canvas was never shown'})")
+        try:
+            self._upload()
+            tex = self.image_renderer.texture
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            return self.image_renderer.render(size, background=background, samples=samples)
+        finally:
+            self.doneCurrent()
+
+
+class _QtLoader:
+    """Gives moderngl the functions of the OpenGL context Qt made current."""
+
+    def __init__(self, context: QOpenGLContext):
+        self.context = context
+
+    def load_opengl_function(self, name: str) -> int:
+        return int(self.context.getProcAddress(name.encode()) or 0)
+
+    def release(self) -> None:
+        """Qt owns the context."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *args) -> None:
+        """Qt makes the context current."""
+
+
+def _current_context() -> moderngl.Context:
+    """A moderngl context over Qt's current one, whatever the platform (GLX, EGL).
+
+    ``moderngl.create_context()`` would hand every window the first window's
+    context (it keeps one process-wide) and detects only GLX on X11, so the
+    context is built from Qt's function loader instead.
+    """
+    loader = _QtLoader(QOpenGLContext.currentContext())
+    ctx = moderngl.Context.__new__(moderngl.Context)
+    ctx.mglo, ctx.version_code = moderngl.mgl.create_context(context=loader)
+    if ctx.version_code < 330:
+        raise RuntimeError(f"OpenGL 3.3 is needed, the context has {ctx.version_code}")
+    ctx._info = ctx._extensions = ctx.extra = ctx._gc_mode = None
+    ctx._objects = deque()
+    ctx._screen = ctx.detect_framebuffer(0)
+    ctx.fbo = ctx.detect_framebuffer()
+    ctx.mglo.fbo = ctx.fbo.mglo
+    return ctx
+
+
+def _set_rect(renderer: MeshRenderer, rgba: np.ndarray) -> None:
+    """Show an image as one rectangle at its own pixel size."""
+    renderer.set_image(rgba)
+    h, w = rgba.shape[:2]
+    rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
+    renderer.set_mesh(rect, np.array([[0, 1, 2], [0, 2, 3]]))

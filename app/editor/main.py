@@ -1,0 +1,55 @@
+"""``ebd-editor [IMAGE|PROJECT]``: start the editor (on a bundled sample when given nothing)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from PySide6.QtGui import QSurfaceFormat
+from PySide6.QtWidgets import QApplication, QMessageBox
+
+from ..resources import asset_path
+from .window import SAMPLE, MainWindow
+
+
+def set_gl_format() -> None:
+    """OpenGL 3.3 core for every QOpenGLWidget; no vsync wait, so frames show at once."""
+    fmt = QSurfaceFormat()
+    fmt.setVersion(3, 3)
+    fmt.setProfile(QSurfaceFormat.CoreProfile)
+    fmt.setSwapInterval(0)
+    QSurfaceFormat.setDefaultFormat(fmt)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ebd-editor", description=__doc__)
+    parser.add_argument("path", nargs="?", metavar="IMAGE|PROJECT",
+                        help="an image or a *.ebd.json project (default: a bundled sample)")
+    parser.add_argument("--screenshot", metavar="PNG",
+                        help="save a screenshot of the window once the solver has converged, "
+                             "then quit (exit code 1 if it did not converge)")
+    args = parser.parse_args(argv)
+    set_gl_format()
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setOrganizationName("ebd-editor")
+    app.setApplicationName("ebd-editor")
+    window = MainWindow()
+    window.show()
+    app.processEvents()
+    if window.canvas.gl_error:
+        QMessageBox.critical(window, "No OpenGL", f"OpenGL 3.3 is not available: "
+                             f"{window.canvas.gl_error}")
+    if args.path:
+        window.open_path(args.path)
+    elif args.screenshot or not window.offer_recovery():
+        window.open_path(asset_path(SAMPLE))
+    if args.screenshot:
+        converged = window.wait_converged(120)
+        window.screenshot().save(args.screenshot)
+        window.doc.undo_stack.setClean()
+        window.close()
+        return 0 if converged else 1
+    return app.exec()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

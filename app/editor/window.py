@@ -1,0 +1,641 @@
+"""The editor's main window: menus, tools, panels, the solver thread and files."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QEventLoop, QPoint, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
+from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
+                               QProgressDialog, QStackedWidget, QWidget)
+
+from solver.trimesh import point_in_polygon
+
+from ..errors import UserError
+from ..files import check_writable, image_format, save_image
+from ..resources import asset_path
+from .canvas import Canvas
+from .document import Document
+from .panel import DeformPanel, ResizePanel
+from .tools import BrushTool, ContourTool, HandleTool, Tool
+from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
+
+IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
+PROJECT_FILTER = "Projects (*.ebd.json)"
+SAMPLE = "rocket-bend.ebd.json"
+RECENT_MAX = 8
+
+
+def recovery_path() -> Path:
+    """Where unsaved work is autosaved."""
+    base = Path(QStandardPaths.writableLocation(QStandardPaths.AppDataLocation))
+    return base / "recovery.ebd.json"
+
+
+class MainWindow(QMainWindow):
+    """The editor."""
+
+    def __init__(self):
+        super().__init__()
+        self.setWindowTitle("EBD editor")
+        self.resize(1280, 820)
+        self.setAcceptDrops(True)
+        self.doc = Document(self)
+        self.canvas = Canvas(self)
+        self.canvas.on_drop = self._dropped
+        self.canvas_box = QWidget.createWindowContainer(self.canvas, self)
+        self.canvas_box.setMinimumSize(320, 240)
+        self.canvas_box.setFocusPolicy(Qt.StrongFocus)
+        self.setCentralWidget(self.canvas_box)
+        self.worker = SolverWorker()
+        self.worker.signals.mesh_ready.connect(self._mesh_ready)
+        self.worker.signals.frame.connect(self._frame)
+        self.worker.signals.failed.connect(self._solver_failed)
+        self.worker.start()
+        self.generation = 0
+        self.last_frame: Frame | None = None
+        self.mesh: MeshReady | None = None
+        self.posted_seq = 0
+        self.post_times: dict[int, float] = {}  # sequence number -> when it was posted
+        self._last_status = 0.0
+        self._posted_key = None
+        self._posted_value = None
+        self.tools = {"contour": ContourTool(self), "handles": HandleTool(self),
+                      "brush": BrushTool(self), "none": Tool(self)}
+        self._build_panels()
+        self._build_actions()
+        self._build_status()
+        self.doc.state_changed.connect(self._state_changed)
+        self.doc.image_changed.connect(self._image_changed)
+        self.doc.undo_stack.cleanChanged.connect(self._update_title)
+        self.doc.undo_stack.indexChanged.connect(self._update_title)
+        self._autosaved_index = -1
+        self.autosave_timer = QTimer(self)
+        self.autosave_timer.setInterval(5000)
+        self.autosave_timer.timeout.connect(self.autosave)
+        self.autosave_timer.start()
+        self._status_timer = QTimer(self)
+        self._status_timer.setInterval(500)
+        self._status_timer.timeout.connect(self._update_fps)
+        self._status_timer.start()
+        self.set_mode("deform")
+        self._update_title()
+
+    # --- construction -------------------------------------------------------------
+    def _build_panels(self) -> None:
+        self.deform_panel, self.resize_panel = DeformPanel(), ResizePanel()
+        self.deform_panel.changed.connect(self._param_changed)
+        self.resize_panel.changed.connect(self._param_changed)
+        self.resize_panel.clear_protect.connect(self._clear_protect)
+        self.resize_panel.brush.valueChanged.connect(self._brush_radius)
+        self.resize_panel.brush.setValue(self.tools["brush"].radius)
+        self.panels = QStackedWidget()
+        self.panels.addWidget(self.deform_panel)
+        self.panels.addWidget(self.resize_panel)
+        dock = QDockWidget("Parameters", self)
+        dock.setObjectName("parameters")
+        dock.setWidget(self.panels)
+        self.addDockWidget(Qt.RightDockWidgetArea, dock)
+        self.plot = pg.PlotWidget()
+        self.plot.setLabel("bottom", "iteration")
+        self.plot.setLabel("left", "energy")
+        self.plot.setLogMode(y=True)
+        self.plot.setMinimumHeight(120)
+        self.curve = self.plot.plot([], [], pen=pg.mkPen((80, 180, 255), width=2), symbol="o",
+                                    symbolSize=4)
+        self.plot_dock = QDockWidget("Energy per iteration", self)
+        self.plot_dock.setObjectName("energy")
+        self.plot_dock.setWidget(self.plot)
+        self.addDockWidget(Qt.RightDockWidgetArea, self.plot_dock)
+        self.resizeDocks([dock], [340], Qt.Horizontal)
+        self.resizeDocks([dock, self.plot_dock], [300, 380], Qt.Vertical)
+
+    def _action(self, menu, text, slot, shortcut=None, checkable=False, tip=None) -> QAction:
+        act = QAction(text, self)
+        if shortcut is not None:
+            keys = shortcut if isinstance(shortcut, list) else [shortcut]
+            act.setShortcuts([QKeySequence(k) for k in keys])
+        act.setCheckable(checkable)
+        if tip:
+            act.setStatusTip(tip)
+        act.triggered.connect(slot)
+        menu.addAction(act)
+        return act
+
+    def _build_actions(self) -> None:
+        bar = self.menuBar()
+        f = bar.addMenu("&File")
+        self._action(f, "&Open…", self.open_dialog, QKeySequence.Open)
+        self.recent_menu = f.addMenu("Open &Recent")
+        self._action(f, "Open &Sample", lambda: self.open_path(asset_path(SAMPLE)))
+        f.addSeparator()
+        self._action(f, "&Save Project", self.save, QKeySequence.Save)
+        self._action(f, "Save Project &As…", self.save_as, QKeySequence.SaveAs)
+        self._action(f, "&Export Image…", self.export_dialog, "Ctrl+E")
+        f.addSeparator()
+        self._action(f, "&Quit", self.close, QKeySequence.Quit)
+        e = bar.addMenu("&Edit")
+        undo = self.doc.undo_stack.createUndoAction(self, "&Undo")
+        undo.setShortcuts(QKeySequence.Undo)
+        redo = self.doc.undo_stack.createRedoAction(self, "&Redo")
+        redo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
+        e.addAction(undo)
+        e.addAction(redo)
+        e.addSeparator()
+        self._action(e, "&Delete Handles", lambda: self.tools["handles"].delete_selected(),
+                     QKeySequence.Delete)
+        self._action(e, "Clear &Contour", self.clear_contour)
+        m = bar.addMenu("&Mode")
+        group = QActionGroup(self)
+        self.mode_actions = {}
+        for key, name, sc in (("deform", "&Deform", "Ctrl+1"), ("resize", "&Resize", "Ctrl+2")):
+            act = self._action(m, name, lambda _=False, k=key: self.set_mode(k), sc, True)
+            group.addAction(act)
+            self.mode_actions[key] = act
+        t = bar.addMenu("&Tools")
+        tool_group = QActionGroup(self)
+        self.tool_actions = {}
+        for key, name, sc in (("contour", "&Contour", "C"), ("handles", "&Handles", "V"),
+                              ("brush", "&Protect Brush", "B")):
+            act = self._action(t, name, lambda _=False, k=key: self.set_tool(k), sc, True)
+            tool_group.addAction(act)
+            self.tool_actions[key] = act
+        v = bar.addMenu("&View")
+        self._action(v, "&Fit to Window", self.canvas.fit, "Ctrl+0")
+        self._action(v, "Zoom &In", lambda: self.canvas.zoom_by(1.25), QKeySequence.ZoomIn)
+        self._action(v, "Zoom &Out", lambda: self.canvas.zoom_by(0.8), QKeySequence.ZoomOut)
+        v.addSeparator()
+        self.wire_action = self._action(v, "Mesh &Wireframe", self._toggle_wire, "W", True)
+        self.saliency_action = self._action(v, "&Saliency Heat Map", self._toggle_saliency, "H",
+                                            True)
+        v.addAction(self.plot_dock.toggleViewAction())
+        tb = self.addToolBar("Tools")
+        tb.setObjectName("tools")
+        for act in list(self.mode_actions.values()) + [None] + list(self.tool_actions.values()) + [
+                None, self.wire_action, self.saliency_action]:
+            tb.addSeparator() if act is None else tb.addAction(act)
+        self._rebuild_recent()
+
+    def _build_status(self) -> None:
+        self.status_iter, self.status_time, self.status_fps = QLabel(), QLabel(), QLabel()
+        for w in (self.status_iter, self.status_time, self.status_fps):
+            self.statusBar().addPermanentWidget(w)
+
+    # --- modes and tools -------------------------------------------------------------
+    def set_mode(self, mode: str) -> None:
+        self.doc.mode = mode
+        self.mode_actions[mode].setChecked(True)
+        self.canvas.mode = mode
+        self.panels.setCurrentIndex(0 if mode == "deform" else 1)
+        self.tool_actions["contour"].setEnabled(mode == "deform")
+        self.tool_actions["handles"].setEnabled(mode == "deform")
+        self.tool_actions["brush"].setEnabled(mode == "resize")
+        if mode == "deform":
+            self.set_tool("handles" if self.doc.state.closed else "contour")
+        else:
+            self.set_tool("none")
+        self.canvas.set_background(self.doc.image)
+        self._show_panels()
+        self.sync()
+        self.canvas.fit()
+
+    def set_tool(self, key: str) -> None:
+        if key in self.tool_actions:
+            self.tool_actions[key].setChecked(True)
+        else:
+            for act in self.tool_actions.values():
+                act.setChecked(False)
+        self.canvas.tool = self.tools[key]
+        brushing = key == "brush"
+        if self.canvas.show_source != brushing:
+            self.canvas.show_source = brushing
+            self.canvas.set_mask(self.doc.state.protect if brushing else None)
+            self.canvas.fit()
+        hints = {"contour": "Click points around the object (Enter or the first point closes, "
+                            "Backspace removes the last), or drag a lasso",
+                 "handles": "Click inside the shape to add a handle, drag handles to deform; "
+                            "Shift or a rubber band selects several, Del deletes",
+                 "brush": "Paint regions to protect (left button), erase (right button)"}
+        self.statusBar().showMessage(hints.get(key, ""), 8000)
+        self.canvas.update()
+
+    def tool_done(self, key: str) -> None:
+        """A tool finished its job (the contour closed): move on to the next tool."""
+        if key == "contour":
+            self.set_tool("handles")
+
+    def warn(self, text: str) -> None:
+        QMessageBox.warning(self, "EBD editor", text)
+
+    # --- parameters --------------------------------------------------------------------
+    def _param_changed(self, name: str, value) -> None:
+        before = self.doc.snapshot()
+        setattr(self.doc.state, name, value)
+        s = self.doc.state
+        if s.lambda_s >= s.lambda_r:
+            self.doc.state = before
+            self.statusBar().showMessage("lambda_s must stay below lambda_r", 5000)
+            self._show_panels()
+            return
+        merge = {"max_area": 1, "lambda_s": 2, "lambda_r": 3, "out_size": 4, "gamma": 5,
+                 "cell": 6}.get(name, -1)
+        self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
+
+    def _clear_protect(self) -> None:
+        before = self.doc.snapshot()
+        self.doc.state.protect = None
+        self.doc.commit(before, "Clear protection")
+
+    def _brush_radius(self, r: float) -> None:
+        self.tools["brush"].radius = float(r)
+
+    def clear_contour(self) -> None:
+        before = self.doc.snapshot()
+        s = self.doc.state
+        s.contour, s.closed, s.rest, s.targets = [], False, [], []
+        self.doc.commit(before, "Clear contour")
+        self.set_tool("contour")
+
+    def _show_panels(self) -> None:
+        self.deform_panel.show_state(self.doc.state)
+        if self.doc.image is not None:
+            self.resize_panel.show_state(self.doc.state, self.doc.size)
+
+    def _toggle_wire(self, on: bool) -> None:
+        self.canvas.show_wireframe = on
+        self.canvas.update()
+
+    def _toggle_saliency(self, on: bool) -> None:
+        self.canvas.show_saliency = on
+        self.canvas.update()
+
+    # --- the solver thread -------------------------------------------------------------
+    def _state_changed(self) -> None:
+        s, tools = self.doc.state, self.tools
+        tools["handles"].selected &= set(range(len(s.targets)))
+        if self.canvas.show_source:
+            self.canvas.set_mask(s.protect)
+        if self.doc.mode == "deform" and not s.closed and self.canvas.tool is tools["handles"]:
+            self.set_tool("contour")
+        self._show_panels()
+        self.sync()
+        self.canvas.update()
+
+    def _image_changed(self) -> None:
+        self._posted_key = None
+        self.canvas.set_image(self.doc.image)
+        self.set_mode(self.doc.mode)
+        self._remember_recent(self.doc.path or self.doc.image_path)
+
+    def sync(self) -> None:
+        """Post what changed to the solver thread: a precompute, or only new targets."""
+        doc, s = self.doc, self.doc.state
+        if doc.image is None:
+            return
+        if doc.mode == "deform":
+            key = ("deform", id(doc.image), s.mesh_key())
+            value = tuple(s.targets)
+        else:
+            key = ("resize", id(doc.image), s.grid_key())
+            value = tuple(s.out_size)
+        if key != self._posted_key:
+            self._posted_key, self._posted_value = key, value
+            self.last_frame = None
+            self.mesh = None
+            self.canvas.set_mesh(None)
+            if doc.mode == "deform":
+                contour = np.asarray(s.contour if s.closed else [], float).reshape(-1, 2)
+                setup = DeformSetup(doc.image, contour, np.asarray(s.rest, float).reshape(-1, 2),
+                                    np.asarray(s.targets, float).reshape(-1, 2), s.max_area,
+                                    s.saliency_enabled, s.lambda_s, s.lambda_r, s.deform_method)
+            else:
+                setup = ResizeSetup(doc.image, s.protect, tuple(s.out_size), s.cell, s.gamma,
+                                    s.resize_method)
+            self.generation = self.worker.post_setup(setup)
+            self.posted_seq = 0
+            self.statusBar().showMessage("Precomputing…")
+        elif value != self._posted_value:
+            self.post_targets()
+
+    def post_targets(self) -> None:
+        """Send the current handle targets (or output size) to the solver thread."""
+        s = self.doc.state
+        if self.doc.mode == "deform":
+            self._posted_value = tuple(s.targets)
+            value = np.asarray(s.targets, float).reshape(-1, 2)
+        else:
+            self._posted_value = value = tuple(s.out_size)
+        if self.mesh is not None or self.doc.mode == "resize":
+            self.posted_seq = self.worker.post_target(value)
+            self.post_times[self.posted_seq] = time.perf_counter()
+
+    def _mesh_ready(self, ready: MeshReady) -> None:
+        if ready.generation != self.generation:
+            return
+        self.mesh = ready
+        self.canvas.set_mesh(ready)
+        kind = "triangles" if ready.kind == "triangle" else "grid triangles"
+        info = (f"{len(ready.rest)} vertices, {len(ready.triangles)} {kind}; "
+                f"precompute {ready.precompute_ms:.0f} ms")
+        (self.deform_panel if ready.kind == "triangle" else self.resize_panel).info.setText(info)
+        self.statusBar().showMessage(info, 4000)
+        # targets posted while the precompute ran
+        if self._posted_value != (tuple(self.doc.state.targets) if self.doc.mode == "deform"
+                                  else tuple(self.doc.state.out_size)):
+            self.post_targets()
+
+    def _frame(self, frame: Frame) -> None:
+        if frame.generation != self.generation or self.mesh is None:
+            return
+        self.last_frame = frame
+        self.canvas.set_vertices(frame.vertices, frame.seq, frame.flipped, frame.output_size,
+                                 settled=frame.final)
+        if self.doc.mode == "deform":
+            moved = np.abs(frame.vertices - self.mesh.rest).max(initial=0.0) > 0.5
+            self.canvas.set_background(self.mesh.background if moved else self.doc.image)
+        elif self.canvas.output_size and not self.canvas.show_source:
+            sw, sh = self.canvas.scene_size()
+            if sw * self.canvas.zoom > self.canvas.width() or sh * self.canvas.zoom > self.canvas.height():
+                self.canvas.fit()
+        # widgets outside the canvas cost a window composition each: a few updates a second
+        now = time.perf_counter()
+        if not frame.final and now - self._last_status < 0.25:
+            return
+        self._last_status = now
+        state = "converged" if frame.converged else "refining…"
+        self.status_iter.setText(f"{frame.iterations} iterations, {state}")
+        flips = len(frame.flipped) if frame.flipped is not None else 0
+        self.status_time.setText(f"solve {frame.solve_ms:.1f} ms"
+                                 + (f", {flips} flipped" if flips else ""))
+        if frame.energies:
+            e = np.maximum(np.asarray(frame.energies), 1e-12)
+            self.curve.setData(np.arange(1, len(e) + 1), e)
+
+    def _solver_failed(self, message: str) -> None:
+        self.statusBar().showMessage(f"Solver error: {message}", 15000)
+
+    def _update_fps(self) -> None:
+        self.status_fps.setText(f"{self.canvas.fps():.0f} fps, draw "
+                                f"{self.canvas.last_paint_ms:.1f} ms")
+
+    def rest_point(self, p: np.ndarray) -> np.ndarray | None:
+        """The rest-shape point under the scene point ``p``, or None outside the shape."""
+        s = self.doc.state
+        if self.mesh is not None and self.canvas.vertices is not None:
+            v, tris = self.canvas.vertices, self.mesh.triangles
+            a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
+            d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+            ok = np.abs(d) > 1e-12
+            d = np.where(ok, d, 1.0)
+            l1 = ((p[0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (p[1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / d
+            l2 = ((b[:, 0] - a[:, 0]) * (p[1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (p[0] - a[:, 0])) / d
+            inside = ok & (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9)
+            hit = np.flatnonzero(inside)
+            if len(hit) == 0:
+                return None
+            t, r = hit[0], self.mesh.rest
+            l1, l2 = l1[t], l2[t]
+            return (1 - l1 - l2) * r[tris[t, 0]] + l1 * r[tris[t, 1]] + l2 * r[tris[t, 2]]
+        if s.closed and point_in_polygon(np.array([p]), np.asarray(s.contour))[0]:
+            return np.asarray(p, float)
+        return None
+
+    def wait_converged(self, timeout_s: float = 30.0) -> bool:
+        """Let the solver finish (events keep flowing); true once a final frame is shown."""
+        loop_until = time.perf_counter() + timeout_s
+        while time.perf_counter() < loop_until:
+            f = self.last_frame
+            if f is not None and f.final and f.seq == self.posted_seq:
+                return True
+            QEventLoop().processEvents(QEventLoop.AllEvents, 20)
+            time.sleep(0.002)
+        return False
+
+    # --- files -----------------------------------------------------------------------------
+    def maybe_save(self) -> bool:
+        """Ask about unsaved changes; false means the user cancelled."""
+        if not self.doc.dirty:
+            return True
+        answer = QMessageBox.question(
+            self, "Unsaved changes", "Save the changes to this project first?",
+            QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, QMessageBox.Save)
+        if answer == QMessageBox.Save:
+            return self.save()
+        return answer == QMessageBox.Discard
+
+    def open_dialog(self) -> None:
+        if not self.maybe_save():
+            return
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Open image or project", str(self._last_dir()),
+            f"Images and projects (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp *.ebd.json);;"
+            f"{PROJECT_FILTER};;{IMAGE_FILTER};;All files (*)")
+        if path:
+            self.open_path(path)
+
+    def open_path(self, path: str | Path) -> bool:
+        """Open an image or a project; a message names any problem and the work is kept."""
+        path = Path(path)
+        try:
+            if path.name.endswith(".json"):
+                self.doc.open_project(path)
+            else:
+                self.doc.open_image(path)
+        except UserError as exc:
+            QMessageBox.warning(self, "Cannot open", str(exc))
+            return False
+        self._discard_recovery()
+        self._update_title()
+        return True
+
+    def save(self) -> bool:
+        if self.doc.path is None or not self.doc.path.name.endswith(".ebd.json"):
+            return self.save_as()
+        return self._save_to(self.doc.path)
+
+    def save_as(self) -> bool:
+        if self.doc.image is None:
+            return False
+        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
+        start = self.doc.path or (self._last_dir() / f"{stem}.ebd.json")
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", str(start), PROJECT_FILTER)
+        if not path:
+            return False
+        if not path.endswith(".ebd.json"):
+            path = path.removesuffix(".json") + ".ebd.json"
+        return self._save_to(Path(path))
+
+    def _save_to(self, path: Path) -> bool:
+        try:
+            check_writable(path)
+            self.doc.save(path)
+        except (UserError, OSError) as exc:
+            QMessageBox.warning(self, "Cannot save", str(exc))
+            return False
+        self._discard_recovery()
+        self._remember_recent(path)
+        self.statusBar().showMessage(f"Saved {path}", 4000)
+        self._update_title()
+        return True
+
+    def export_dialog(self) -> None:
+        if self.doc.image is None:
+            return
+        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export image", str(self._last_dir() / f"{stem}-{self.doc.mode}.png"),
+            "PNG (*.png);;JPEG (*.jpg *.jpeg)")
+        if path:
+            self.export(path)
+
+    def export(self, path: str | Path) -> bool:
+        """Render the converged result at full size and write it (PNG keeps alpha)."""
+        path = Path(path)
+        try:
+            fmt = image_format(path)
+            check_writable(path)
+        except UserError as exc:
+            QMessageBox.warning(self, "Cannot export", str(exc))
+            return False
+        if self.mesh is None:
+            QMessageBox.warning(self, "Cannot export", "There is nothing to export yet: "
+                                "draw a contour (Deform) or choose a size (Resize).")
+            return False
+        if not (self.last_frame and self.last_frame.final):
+            progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self)
+            progress.setWindowModality(Qt.WindowModal)
+            progress.show()
+            while not (self.last_frame and self.last_frame.final) and not progress.wasCanceled():
+                self.wait_converged(0.05)
+            progress.close()
+            if progress.wasCanceled():
+                return False
+        if self.doc.mode == "deform":
+            size = self.doc.size
+            transparent = fmt == "PNG" and self.deform_panel.background.currentText() == "transparent"
+            background = None if transparent else self.canvas.background
+            rgba = self.canvas.render_offscreen(size, background)
+            keep_alpha = transparent
+        else:
+            rgba = self.canvas.render_offscreen(self.last_frame.output_size, None, samples=0)
+            keep_alpha = self.doc.has_alpha and fmt == "PNG"
+            if not keep_alpha:
+                rgba[..., 3] = 255
+        try:
+            save_image(path, rgba, keep_alpha)
+        except (UserError, OSError) as exc:
+            QMessageBox.warning(self, "Cannot export", str(exc))
+            return False
+        self.statusBar().showMessage(f"Exported {path} ({rgba.shape[1]}x{rgba.shape[0]})", 5000)
+        return True
+
+    # --- recent files, autosave, recovery ---------------------------------------------------
+    def _settings(self) -> QSettings:
+        return QSettings()
+
+    def _last_dir(self) -> Path:
+        p = self.doc.path or self.doc.image_path
+        return p.parent if p else Path.home()
+
+    def _remember_recent(self, path: Path | None) -> None:
+        if path is None or path == recovery_path():
+            return
+        settings = self._settings()
+        recent = [str(Path(path).resolve())] + [
+            p for p in (settings.value("recent", []) or []) if p != str(Path(path).resolve())]
+        settings.setValue("recent", recent[:RECENT_MAX])
+        self._rebuild_recent()
+
+    def _rebuild_recent(self) -> None:
+        self.recent_menu.clear()
+        recent = self._settings().value("recent", []) or []
+        if isinstance(recent, str):
+            recent = [recent]
+        for p in recent:
+            self.recent_menu.addAction(p, lambda _=False, q=p: self.maybe_save() and self.open_path(q))
+        self.recent_menu.setEnabled(bool(recent))
+
+    def autosave(self) -> None:
+        """Write unsaved work to the recovery file (only when it changed)."""
+        if not self.doc.dirty or self.doc.image is None:
+            return
+        index = self.doc.undo_stack.index()
+        if index == self._autosaved_index:
+            return
+        path = recovery_path()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        project = self.doc.to_project()
+        project.extra["recovery_of"] = str(self.doc.path) if self.doc.path else None
+        try:
+            project.save(path)
+        except (UserError, OSError) as exc:
+            self.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
+            return
+        self._autosaved_index = index
+
+    def _discard_recovery(self) -> None:
+        self._autosaved_index = -1
+        recovery_path().unlink(missing_ok=True)
+
+    def offer_recovery(self) -> bool:
+        """If a recovery file exists, offer to restore it; true when restored."""
+        path = recovery_path()
+        if not path.is_file():
+            return False
+        stamp = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
+        answer = QMessageBox.question(
+            self, "Restore unsaved work",
+            f"The editor closed with unsaved changes (autosaved {stamp}). Restore them?",
+            QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
+        if answer != QMessageBox.Yes:
+            path.unlink(missing_ok=True)
+            return False
+        try:
+            original = json.loads(path.read_text(encoding="utf-8")).get("recovery_of")
+            self.doc.open_project(path)
+        except (UserError, OSError, ValueError) as exc:
+            QMessageBox.warning(self, "Cannot restore", str(exc))
+            return False
+        self.doc.extra.pop("recovery_of", None)
+        self.doc.path = Path(original) if original else None
+        self.doc.undo_stack.resetClean()
+        self._update_title()
+        return True
+
+    def _update_title(self, *_) -> None:
+        name = (self.doc.path or self.doc.image_path or Path("untitled")).name
+        self.setWindowTitle(f"{name}[*] — EBD editor")
+        self.setWindowModified(self.doc.dirty)
+
+    def screenshot(self):
+        """The whole window as a QImage, the OpenGL canvas included."""
+        image = self.grab().toImage()
+        painter = QPainter(image)
+        painter.drawImage(self.canvas_box.mapTo(self, QPoint(0, 0)), self.canvas.grabFramebuffer())
+        painter.end()
+        return image
+
+    # --- window events ------------------------------------------------------------------------
+    def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if not self.maybe_save():
+            event.ignore()
+            return
+        self.worker.stop()
+        self._discard_recovery()
+        event.accept()
+
+    def dragEnterEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if any(u.isLocalFile() for u in event.mimeData().urls()):
+            event.acceptProposedAction()
+
+    def dropEvent(self, event) -> None:  # noqa: N802 - Qt API
+        files = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+        if files:
+            self._dropped(files[0])
+
+    def _dropped(self, path: str) -> None:
+        if self.maybe_save():
+            self.open_path(path)

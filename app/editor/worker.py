@@ -1,0 +1,282 @@
+"""The solver thread: owns the solver state, keeps only the newest request.
+
+The GUI thread posts a *setup* (a new mesh or parameters: precompute) or a
+*target* (new handle targets or a new output size: right-hand sides only).
+A newer target replaces one still waiting, which is counted as dropped, never
+queued. Each target is solved warm-started from the last solution for a few
+iterations and sent back at once; while nothing newer waits and the solution
+has not converged, the thread keeps iterating and sends refinements, so the
+picture settles after the mouse stops. Errors reach the GUI as a message.
+"""
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+from PySide6.QtCore import QObject, QThread, Signal
+
+from solver.deform import DeformSolver
+from solver.resize import build_resize_solver, rescale
+from solver.trimesh import ContourError, TriMesh, triangle_areas, triangulate
+
+from ..deforming import inpaint_vacated, mesh_saliency
+from ..resizing import image_saliency
+
+#: Iterations run for each target before its frame is sent.
+ITERATIONS_PER_EVENT = 4
+#: The deformation refinement's stop rule (see DeformSolver.default_stop).
+REFINE_ENERGY_TOL = 1e-6
+#: Seconds without a new target before refinement starts.
+REFINE_DELAY = 0.05
+
+
+@dataclass
+class DeformSetup:
+    """Everything a deformation precompute needs."""
+
+    image: np.ndarray
+    contour: np.ndarray
+    rest: np.ndarray  # (H, 2) handle rest points
+    targets: np.ndarray  # (H, 2)
+    max_area: float
+    saliency_enabled: bool
+    lambda_s: float
+    lambda_r: float
+    method: str = "ebd"
+
+
+@dataclass
+class ResizeSetup:
+    """Everything a resizing precompute needs."""
+
+    image: np.ndarray
+    protect: np.ndarray | None
+    size: tuple[int, int]
+    cell: float
+    gamma: float
+    method: str = "ebd"
+
+
+@dataclass
+class MeshReady:
+    """A new mesh: what the canvas uploads before frames for it arrive."""
+
+    generation: int
+    kind: str  # "triangle" or "quad"
+    rest: np.ndarray
+    triangles: np.ndarray
+    saliency: np.ndarray  # per triangle (deform) or per quad (resize)
+    handles: np.ndarray
+    background: np.ndarray | None = None  # the image with the object's area inpainted
+    precompute_ms: float = 0.0
+
+
+@dataclass
+class Frame:
+    """Deformed vertices for one request; ``final`` once converged."""
+
+    generation: int
+    seq: int
+    vertices: np.ndarray
+    iterations: int
+    converged: bool
+    final: bool
+    energies: list[float] = field(default_factory=list)
+    solve_ms: float = 0.0
+    flipped: np.ndarray | None = None  # indices of flipped elements
+    output_size: tuple[int, int] | None = None
+
+
+class _Signals(QObject):
+    mesh_ready = Signal(object)
+    frame = Signal(object)
+    failed = Signal(str)
+
+
+class SolverWorker(QThread):
+    """The solver thread of DESIGN.md's "The editor's threads"."""
+
+    def __init__(self, parent: QObject | None = None):
+        super().__init__(parent)
+        self.signals = _Signals()
+        self._cond = threading.Condition()
+        self._setup: DeformSetup | ResizeSetup | None = None
+        self._target: tuple[int, object] | None = None
+        self._stopping = False
+        self._generation = 0
+        self._seq = 0
+        self.dropped = 0
+        self.solved = 0
+        # state owned by the thread
+        self._kind: str | None = None
+        self._solver = None
+        self._mesh: TriMesh | None = None
+        self._triangles: np.ndarray | None = None
+        self._current: tuple[int, object] | None = None
+        self._vertices: np.ndarray | None = None
+        self._size: tuple[int, int] | None = None
+        self._converged = True
+        self._energies: list[float] = []
+        self._iterations = 0
+        self._last_target = 0.0
+
+    # --- GUI thread -----------------------------------------------------------
+    def post_setup(self, setup: DeformSetup | ResizeSetup) -> int:
+        """Ask for a new precompute; returns its generation number."""
+        with self._cond:
+            self._generation += 1
+            self._setup = setup
+            self._target = None
+            self._cond.notify()
+            return self._generation
+
+    def post_target(self, value) -> int:
+        """Post handle targets (H, 2) or an output size (W, H); returns its sequence number."""
+        with self._cond:
+            self._seq += 1
+            if self._target is not None:
+                self.dropped += 1
+            self._target = (self._seq, value)
+            self._last_target = time.perf_counter()
+            self._cond.notify()
+            return self._seq
+
+    def stop(self) -> None:
+        """End the thread and wait for it."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify()
+        self.wait()
+
+    def _pending(self) -> bool:
+        return self._setup is not None or self._target is not None or self._stopping
+
+    # --- solver thread ----------------------------------------------------------
+    def run(self) -> None:  # noqa: D401 - QThread API
+        while True:
+            with self._cond:
+                while not self._pending():
+                    if self._converged:
+                        self._cond.wait()
+                        continue
+                    # refine only once the mouse has rested: while it moves, the CPU
+                    # is better spent drawing the frames
+                    quiet = self._last_target + REFINE_DELAY - time.perf_counter()
+                    if quiet <= 0:
+                        break
+                    self._cond.wait(quiet)
+                if self._stopping:
+                    return
+                setup, self._setup = self._setup, None
+                target, self._target = self._target, None
+                generation = self._generation
+            try:
+                if setup is not None:
+                    self._build(setup, generation)
+                if target is not None:
+                    self._solve_target(target, generation)
+                elif setup is None and not self._converged:
+                    self._refine(generation)
+            except Exception as exc:  # an error must reach the status bar, not kill the editor
+                self._converged = True
+                traceback.print_exc()
+                self.signals.failed.emit(_message(exc))
+
+    def _build(self, setup, generation: int) -> None:
+        t0 = time.perf_counter()
+        self._solver = self._mesh = self._vertices = None
+        self._converged = True
+        if isinstance(setup, DeformSetup):
+            self._kind = "deform"
+            if len(setup.contour) < 3:
+                return
+            try:
+                mesh = triangulate(setup.contour, setup.rest, setup.max_area)
+            except ContourError as exc:
+                raise ValueError(str(exc)) from None
+            sal = mesh_saliency(setup.image, mesh, setup.saliency_enabled)
+            solver = DeformSolver(mesh, sal, setup.method, setup.lambda_s, setup.lambda_r)
+            background = inpaint_vacated(setup.image, mesh.contour)
+            self._mesh, self._solver = mesh, solver
+            ready = MeshReady(generation, "triangle", mesh.points, mesh.triangles, sal,
+                              mesh.handles, background)
+            first = (0, np.asarray(setup.targets, float).reshape(-1, 2))
+        else:
+            self._kind = "resize"
+            lam = image_saliency(setup.image, setup.protect)
+            solver = build_resize_solver(lam, setup.cell, setup.method, setup.gamma)
+            self._solver = solver
+            grid = solver.grid
+            self._triangles = grid.triangles()
+            ready = MeshReady(generation, "quad", grid.rest, self._triangles, solver.saliency,
+                              np.zeros(0, dtype=np.int64))
+            first = (0, tuple(setup.size))
+        ready.precompute_ms = (time.perf_counter() - t0) * 1e3
+        self.signals.mesh_ready.emit(ready)
+        self._solve_target(first, generation, cold=True)
+
+    def _solve_target(self, target, generation: int, cold: bool = False) -> None:
+        if self._solver is None:
+            return
+        self._current = target
+        self._energies, self._iterations = [], 0
+        seq, value = target
+        if self._kind == "deform":
+            init = None if cold or self._vertices is None else self._vertices
+            stop = self._solver.default_stop()
+            if not cold:
+                # a capped event solve: convergence is judged by the refinement that
+                # follows, so the stop rule's reference energy need not be computed
+                stop = dataclasses.replace(stop, max_iterations=ITERATIONS_PER_EVENT,
+                                           reference_energy=np.inf)
+            res = self._solver.solve(value, init=init, stop=stop)
+        else:
+            w, h = value
+            init = None
+            if not cold and self._vertices is not None and self._size is not None:
+                init = rescale(self._vertices, self._size, (w, h))
+            stop = self._solver.default_stop(w, h)
+            if not cold:
+                stop.max_iterations = ITERATIONS_PER_EVENT
+            res = self._solver.solve(w, h, init=init, stop=stop)
+        self._accept(res, generation, seq, final_allowed=cold)
+
+    def _refine(self, generation: int) -> None:
+        seq, value = self._current
+        if self._kind == "deform":
+            # background work, so a tighter rule than a command-line solve's
+            stop = dataclasses.replace(self._solver.default_stop(energy_tol=REFINE_ENERGY_TOL),
+                                       max_iterations=1000)
+            res = self._solver.solve(value, init=self._vertices, stop=stop,
+                                     interrupt=self._pending)
+        else:
+            w, h = value
+            res = self._solver.solve(w, h, init=self._vertices, interrupt=self._pending)
+        self._accept(res, generation, seq)
+
+    def _accept(self, res, generation: int, seq: int, final_allowed: bool = True) -> None:
+        if self._kind == "deform":
+            vertices, size, tris = res.vertices, None, self._mesh.triangles
+        else:
+            vertices, tris = res.deformed, self._triangles
+            size = tuple(int(round(v)) for v in res.output_size)
+        # rest triangles are positive in the y-down frame: negative ones are flipped
+        flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
+        self._vertices, self._size = vertices, size
+        # a solve interrupted by a newer request is not converged; the newer one follows
+        self._converged = final_allowed and (bool(res.converged) or res.iterations == 0)
+        self._energies += list(res.energies)
+        self._iterations += res.iterations
+        self.solved += 1
+        self.signals.frame.emit(Frame(generation, seq, vertices.copy(), self._iterations,
+                                      self._converged, self._converged, list(self._energies),
+                                      res.solve_time * 1e3, flipped, size))
+
+
+def _message(exc: Exception) -> str:
+    text = str(exc) or type(exc).__name__
+    return text.splitlines()[0]

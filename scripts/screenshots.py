@@ -1,0 +1,56 @@
+"""Screenshots of the editor in both modes, for the README (run on a display or Xvfb).
+
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python scripts/screenshots.py docs
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from PySide6.QtWidgets import QApplication  # noqa: E402
+
+from app.editor.main import set_gl_format  # noqa: E402
+from app.editor.window import MainWindow  # noqa: E402
+
+
+def main() -> int:
+    out = Path(sys.argv[1] if len(sys.argv) > 1 else "docs")
+    out.mkdir(parents=True, exist_ok=True)
+    set_gl_format()
+    app = QApplication([])
+    app.setOrganizationName("ebd-editor-screenshots")
+    app.setApplicationName("ebd-editor-screenshots")
+    w = MainWindow()
+    w.resize(1280, 760)
+    w.show()
+    app.processEvents()
+
+    w.open_path(ROOT / "assets" / "rocket-bend.ebd.json")
+    w.wire_action.trigger()
+    w.tools["handles"].selected = {len(w.doc.state.targets) - 1}
+    if not w.wait_converged(60):
+        raise SystemExit("the deformation did not converge")
+    app.processEvents()
+    w.screenshot().save(str(out / "editor-deform.jpg"), quality=88)
+
+    w.wire_action.trigger()
+    w.open_path(ROOT / "assets" / "coffee.jpg")
+    w.set_mode("resize")
+    w.saliency_action.trigger()
+    w.resize_panel.width_box.setValue(960)
+    if not w.wait_converged(60):
+        raise SystemExit("the resize did not converge")
+    w.canvas.fit()
+    app.processEvents()
+    w.screenshot().save(str(out / "editor-resize.jpg"), quality=88)
+    w.doc.undo_stack.setClean()
+    w.close()
+    print(f"wrote {out / 'editor-deform.jpg'} and {out / 'editor-resize.jpg'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

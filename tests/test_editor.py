@@ -1,0 +1,359 @@
+"""The editor driven like a user drives it: a real window on Xvfb, mouse and key events."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtGui import QKeyEvent, QMouseEvent
+from PySide6.QtWidgets import QApplication, QMessageBox
+
+from app.editor.window import MainWindow, recovery_path
+from solver.deform import DeformSolver
+from solver.local_global import StopCriterion
+from solver.trimesh import TriMesh
+
+from .conftest import ROOT
+
+COFFEE = ROOT / "assets" / "coffee.jpg"
+SAMPLE = ROOT / "assets" / "rocket-bend.ebd.json"
+
+
+class Dialogs:
+    """Stands in for message boxes: records what they said, answers as told."""
+
+    def __init__(self):
+        self.messages: list[str] = []
+        self.answers: list = []
+
+    def warning(self, parent, title, text, *args, **kwargs):
+        self.messages.append(text)
+        return QMessageBox.Ok
+
+    def question(self, parent, title, text, *args, **kwargs):
+        self.messages.append(text)
+        return self.answers.pop(0) if self.answers else QMessageBox.Discard
+
+
+@pytest.fixture
+def dialogs(monkeypatch):
+    d = Dialogs()
+    monkeypatch.setattr(QMessageBox, "warning", d.warning)
+    monkeypatch.setattr(QMessageBox, "critical", d.warning)
+    monkeypatch.setattr(QMessageBox, "question", d.question)
+    return d
+
+
+def make_window(qtbot) -> MainWindow:
+    app = QApplication.instance()
+    app.setOrganizationName("ebd-editor-tests")
+    app.setApplicationName("ebd-editor-tests")
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.resize(1200, 800)
+    w.show()
+    qtbot.waitExposed(w)
+    return w
+
+
+@pytest.fixture
+def editor(qtbot, dialogs):
+    w = make_window(qtbot)
+    yield w
+    w.doc.undo_stack.setClean()
+    w.close()
+
+
+def mouse(canvas, kind: str, scene_point, button=Qt.LeftButton, modifiers=Qt.NoModifier,
+          held=Qt.LeftButton):
+    """Send one mouse event at a point given in image coordinates."""
+    local = QPointF(*canvas.to_widget(np.asarray(scene_point, float)))
+    glob = QPointF(canvas.mapToGlobal(local.toPoint()))
+    if kind == "press":
+        ev = QMouseEvent(QEvent.MouseButtonPress, local, glob, button, button, modifiers)
+    elif kind == "release":
+        ev = QMouseEvent(QEvent.MouseButtonRelease, local, glob, button, Qt.NoButton, modifiers)
+    else:
+        ev = QMouseEvent(QEvent.MouseMove, local, glob, Qt.NoButton, held, modifiers)
+    QApplication.sendEvent(canvas, ev)
+
+
+def click(canvas, p, **kw) -> None:
+    mouse(canvas, "press", p, **kw)
+    mouse(canvas, "release", p, **kw)
+
+
+def key(widget, k, modifiers=Qt.NoModifier) -> None:
+    QApplication.sendEvent(widget, QKeyEvent(QEvent.KeyPress, k, modifiers))
+
+
+def frame_array(canvas) -> np.ndarray:
+    img = canvas.grabFramebuffer().convertToFormat(canvas.grabFramebuffer().Format.Format_RGBA8888)
+    ptr = img.constBits()
+    return np.frombuffer(ptr, np.uint8).reshape(img.height(), img.bytesPerLine() // 4, 4)[
+        :, :img.width()].copy()
+
+
+# a contour around the coffee cup of assets/coffee.jpg (600x400)
+CUP = [(180, 80), (420, 80), (470, 180), (430, 330), (200, 330), (150, 200)]
+
+
+def draw_cup(w: MainWindow, qtbot) -> None:
+    w.open_path(COFFEE)
+    c = w.canvas
+    for p in CUP:
+        click(c, p)
+    click(c, CUP[0])  # the first point closes the contour
+    assert w.doc.state.closed
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+
+
+def test_draw_contour_add_handles_and_drag(editor, qtbot):
+    w, c = editor, editor.canvas
+    draw_cup(w, qtbot)
+    assert w.canvas.tool is w.tools["handles"]
+    for p in [(230, 200), (400, 200)]:
+        click(c, p)
+    assert np.allclose(w.doc.state.rest, [(230, 200), (400, 200)], atol=1e-9)
+    start = list(w.doc.state.targets)
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 2, timeout=10000)
+    assert w.wait_converged()
+    before = frame_array(c)
+    solved_before = w.worker.solved
+    # a drag of 60 moves sent faster than the solver runs
+    mouse(c, "press", (400, 200))
+    path = [(400 + 1.0 * k, 200 - 1.2 * k) for k in range(1, 61)]
+    posted = []
+    for k, p in enumerate(path):
+        mouse(c, "move", p)
+        posted.append(w.posted_seq)
+        if k % 10 == 0:
+            qtbot.wait(5)
+    mouse(c, "release", path[-1])
+    assert w.wait_converged()
+    assert len(set(posted)) == 60
+    assert w.worker.dropped > 0, "stale requests must be dropped"
+    assert w.worker.solved - solved_before < 60 + 20
+    assert w.last_frame.seq == w.posted_seq
+    # the drawn frame changed, the handle is at its target
+    after = frame_array(c)
+    assert np.abs(after.astype(int) - before.astype(int)).mean() > 0.5
+    target = np.array(path[-1])
+    assert np.abs(c.vertices[w.mesh.handles[1]] - target).max() < 1e-6
+    # the shown result is the solver's converged result: the final frame, and a fixed
+    # point of the solver (a solve started there stops at once without moving)
+    assert w.last_frame.final and w.last_frame.converged
+    assert np.array_equal(c.vertices, w.last_frame.vertices)
+    mesh = TriMesh(w.mesh.rest, w.mesh.triangles, w.mesh.handles, np.asarray(CUP, float))
+    solver = DeformSolver(mesh, w.mesh.saliency)
+    targets = np.array([start[0], path[-1]])
+    tight = solver.solve(targets, init=c.vertices,
+                         stop=StopCriterion("relative", 1e-6, 1.0, 2000, 0.0))
+    e_lscm = solver.local(solver.lscm(targets))[1]
+    e_shown, e_min = tight.initial_energy, tight.energies[-1]
+    assert e_shown - e_min <= 0.01 * (e_lscm - e_min)
+    assert len(w.last_frame.flipped) == 0
+    # the whole drag is one undo step, restoring exact positions
+    dragged = list(w.doc.state.targets)
+    assert np.allclose(dragged[1], path[-1], atol=1e-9)
+    w.doc.undo_stack.undo()
+    assert w.doc.state.targets == start
+    w.doc.undo_stack.redo()
+    assert w.doc.state.targets == dragged
+
+
+def test_undo_redo_walks_through_every_edit(editor, qtbot):
+    w, c = editor, editor.canvas
+    draw_cup(w, qtbot)
+    states = [w.doc.snapshot()]
+    click(c, (300, 200))
+    states.append(w.doc.snapshot())
+    w.deform_panel.lambda_s.setValue(0.2)
+    states.append(w.doc.snapshot())
+    mouse(c, "press", (300, 200))
+    mouse(c, "move", (320, 210))
+    mouse(c, "release", (320, 210))
+    states.append(w.doc.snapshot())
+    key(c, Qt.Key_Delete)
+    states.append(w.doc.snapshot())
+    assert w.doc.state.rest == []
+    stack = w.doc.undo_stack
+    for s in reversed(states[:-1]):
+        stack.undo()
+        assert w.doc.state.same(s)
+    for s in states[1:]:
+        stack.redo()
+        assert w.doc.state.same(s)
+
+
+def test_contour_editing_keys_and_refusals(editor, qtbot, dialogs):
+    w, c = editor, editor.canvas
+    w.open_path(COFFEE)
+    for p in [(100, 100), (300, 100), (120, 300), (300, 260)]:  # a bow tie
+        click(c, p)
+    key(c, Qt.Key_Backspace)
+    assert len(w.doc.state.contour) == 3
+    click(c, (300, 260))
+    key(c, Qt.Key_Return)
+    assert not w.doc.state.closed
+    assert any("intersects itself" in m for m in dialogs.messages)
+    # a click outside the shape with the handle tool does nothing harmful
+    w.clear_contour()
+    draw_cup(w, qtbot)
+    w.set_tool("handles")
+    click(c, (20, 20))
+    assert w.doc.state.rest == []
+
+
+def test_lasso_and_rubber_band_selection(editor, qtbot):
+    w, c = editor, editor.canvas
+    w.open_path(COFFEE)
+    t = np.linspace(0, 2 * np.pi, 80, endpoint=False)
+    loop = np.stack([320 + 150 * np.cos(t), 210 + 110 * np.sin(t)], axis=1)
+    mouse(c, "press", loop[0])
+    for p in loop[1:]:
+        mouse(c, "move", p)
+    mouse(c, "release", loop[-1])
+    assert w.doc.state.closed and len(w.doc.state.contour) > 20
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    for p in [(250, 200), (300, 200), (400, 220)]:
+        click(c, p)
+    tool = w.tools["handles"]
+    click(c, (250, 200))
+    click(c, (300, 200), modifiers=Qt.ShiftModifier)
+    assert tool.selected == {0, 1}
+    mouse(c, "press", (250, 200))  # dragging one of the selection moves them all
+    mouse(c, "move", (260, 190))
+    mouse(c, "release", (260, 190))
+    assert np.allclose(w.doc.state.targets, [(260, 190), (310, 190), (400, 220)], atol=1e-6)
+    mouse(c, "press", (10, 10))  # a rubber band from outside the shape
+    mouse(c, "move", (420, 240))
+    mouse(c, "release", (420, 240))
+    assert tool.selected == {0, 1, 2}
+    key(c, Qt.Key_Delete)
+    assert w.doc.state.rest == []
+
+
+def test_aspect_slider_sets_the_rendered_size(editor, qtbot):
+    w = editor
+    w.open_path(COFFEE)
+    w.set_mode("resize")
+    assert w.wait_converged()
+    w.resize_panel.aspect.setValue(0.8)
+    out_w, out_h = w.doc.state.out_size
+    assert out_h == 400 and out_w == round(600 * 2 ** 0.8)
+    assert w.wait_converged()
+    assert w.last_frame.output_size == (out_w, out_h)
+    assert len(w.last_frame.flipped) == 0
+    rendered = w.canvas.render_offscreen((out_w, out_h), None, samples=0)
+    assert rendered.shape == (out_h, out_w, 4)
+    # on screen: the drawn picture has the output's aspect ratio
+    w.canvas.fit()
+    qtbot.wait(50)
+    frame = frame_array(w.canvas)
+    bg = np.array([43, 43, 46])
+    lit = np.abs(frame[..., :3].astype(int) - bg).sum(axis=2) > 30
+    ys, xs = np.nonzero(lit)
+    aspect = (xs.max() - xs.min() + 1) / (ys.max() - ys.min() + 1)
+    assert abs(aspect - out_w / out_h) < 0.03 * out_w / out_h
+
+
+def test_protect_brush_paints_and_undoes(editor, qtbot):
+    w, c = editor, editor.canvas
+    w.open_path(COFFEE)
+    w.set_mode("resize")
+    w.set_tool("brush")
+    mouse(c, "press", (300, 200))
+    mouse(c, "move", (340, 220))
+    mouse(c, "release", (340, 220))
+    mask = w.doc.state.protect
+    assert mask is not None and mask[200, 300] and mask[220, 340] and not mask[10, 10]
+    assert w.wait_converged()
+    w.doc.undo_stack.undo()
+    assert w.doc.state.protect is None or not w.doc.state.protect.any()
+
+
+def test_save_then_load_gives_the_same_project(editor, qtbot, tmp_path):
+    w, c = editor, editor.canvas
+    draw_cup(w, qtbot)
+    click(c, (250, 200))
+    click(c, (400, 220))
+    mouse(c, "press", (400, 220))
+    mouse(c, "move", (420, 180))
+    mouse(c, "release", (420, 180))
+    w.set_mode("resize")
+    w.set_tool("brush")
+    mouse(c, "press", (100, 100))
+    mouse(c, "release", (100, 100))
+    w.resize_panel.width_box.setValue(500)
+    path = tmp_path / "cup.ebd.json"
+    assert w._save_to(path)
+    assert not w.doc.dirty
+    saved = w.doc.snapshot()
+    doc = json.loads(path.read_text())
+    assert doc["contour"] and len(doc["handles"]) == 2 and doc["resize"]["size"] == [500, 400]
+    w2 = make_window(qtbot)
+    assert w2.open_path(path)
+    assert w2.doc.state.same(saved)
+    assert w2.doc.mode == "resize"
+    w2.close()
+
+
+def test_bad_files_give_a_message_and_keep_the_work(editor, qtbot, tmp_path, dialogs):
+    w = editor
+    draw_cup(w, qtbot)
+    kept = w.doc.snapshot()
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"\x89PNG not really")
+    bad_json = tmp_path / "bad.ebd.json"
+    bad_json.write_text("{ not json")
+    bad_contour = tmp_path / "nan.ebd.json"
+    bad_contour.write_text(json.dumps({"image": str(COFFEE), "contour": [[0, 0], [1, "x"]]}))
+    for path in (broken, bad_json, bad_contour, tmp_path / "missing.jpg"):
+        assert not w.open_path(path)
+    assert len(dialogs.messages) == 4
+    assert "not valid JSON" in dialogs.messages[1]
+    assert w.doc.state.same(kept) and w.doc.image_path == COFFEE.resolve()
+
+
+def test_export_writes_the_converged_result(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(SAMPLE)
+    assert w.wait_converged()
+    png = tmp_path / "out.png"
+    assert w.export(png)
+    from PIL import Image
+    im = Image.open(png)
+    assert im.mode == "RGBA" and im.size == w.doc.size
+    alpha = np.asarray(im)[..., 3]
+    assert 0 < (alpha > 0).mean() < 0.5  # the object alone, over transparency
+
+
+def test_recovery_file_restores_unsaved_work(qtbot, dialogs):
+    w = make_window(qtbot)
+    draw_cup(w, qtbot)
+    click(w.canvas, (300, 200))
+    edited = w.doc.snapshot()
+    w.autosave()
+    assert recovery_path().is_file()
+    # a crash: the window goes away without its close handling
+    w.worker.stop()
+    w.deleteLater()
+    w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)
+    assert w2.offer_recovery()
+    assert w2.doc.state.same(edited)
+    assert w2.doc.dirty
+    w2.doc.undo_stack.setClean()
+    w2.close()
+    assert not recovery_path().exists()
+
+
+def test_solver_errors_reach_the_status_bar(editor, qtbot):
+    w = editor
+    draw_cup(w, qtbot)
+    w.doc.state.lambda_s = 0.9  # above lambda_r: the solver refuses it
+    w.sync()
+    qtbot.waitUntil(lambda: "Solver error" in w.statusBar().currentMessage(), timeout=10000)
+    assert w.worker.isRunning()
