@@ -126,6 +126,13 @@ class DeformSolver:
             M2 = sp.hstack([self.Dy, self.Dx])
             Q = (M1.T @ A @ M1 + M2.T @ A @ M2).tocsr()
             self.lscm_system = ReducedSystem(Q, np.concatenate([self.handles, n + self.handles]))
+            # LSCM is linear in the targets: one column per handle coordinate
+            sys_l = self.lscm_system
+            k = len(sys_l.fixed)
+            basis = np.zeros((2 * n, k))
+            basis[sys_l.free] = sys_l.solve_free(-(sys_l.L_fc @ np.eye(k)))
+            basis[sys_l.fixed, np.arange(k)] = 1.0
+            self._lscm_basis = basis
         self.precompute_time = time.perf_counter() - t0
 
     # --- pieces ---------------------------------------------------------------
@@ -174,7 +181,7 @@ class DeformSolver:
         if len(self.handles) == 1:
             return rest + (targets[0] - rest[self.handles[0]])
         n = len(rest)
-        z = self.lscm_system.solve(np.zeros(2 * n), np.concatenate([targets[:, 0], targets[:, 1]]))
+        z = self._lscm_basis @ np.concatenate([targets[:, 0], targets[:, 1]])
         return np.stack([z[:n], z[n:]], axis=1)
 
     def default_stop(self, energy_tol: float = 1e-4) -> StopCriterion:
