@@ -134,6 +134,91 @@ def _run_deform(args: argparse.Namespace) -> None:
           f"{res.flipped} flipped triangles")
 
 
+def _add_animate(sub) -> None:
+    from solver.deform import METHODS
+
+    p = sub.add_parser("animate", help="render a project's keyframe animation",
+                       description="Solve every frame of the keyframe animation in "
+                                   "PROJECT.json (each warm-started from the previous one) "
+                                   "and write an animated GIF, an MP4, or a folder of PNG "
+                                   "frames (a path ending in /).")
+    p.add_argument("project", metavar="PROJECT.json")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.gif|OUT.mp4|DIR/")
+    p.add_argument("--fps", type=_positive_float, help="frames per second (default: the "
+                   "project's, else 24)")
+    p.add_argument("--size", metavar="WxH", help="frame size, the image's aspect ratio "
+                   "(default: the image's size)")
+    p.add_argument("--method", default="ebd", choices=METHODS)
+    p.add_argument("--background", default="auto", choices=("auto", "transparent", "original"),
+                   help="auto: transparent for PNG frames, the inpainted original for GIF/MP4")
+    p.add_argument("--mesh-out", metavar="MESH.json", help="write the rest mesh, texture "
+                   "coordinates and the vertices of every frame")
+    p.set_defaults(run=_run_animate)
+
+
+def _frame_size(text: str | None, image_size: tuple[int, int]) -> tuple[int, int] | None:
+    from .resizing import target_size
+
+    if text is None:
+        return None
+    w, h = target_size(*image_size, text, None, None)
+    iw, ih = image_size
+    if abs((w / h) / (iw / ih) - 1.0) > 0.01:
+        raise UserError(f"--size {text} does not keep the image's aspect ratio "
+                        f"({iw}x{ih}); try {w}x{round(w * ih / iw)}")
+    return w, h
+
+
+def _progress_bar(done: int, total: int, res) -> bool:
+    width = 30
+    filled = int(width * done / total)
+    sys.stderr.write(f"\r  frame {done:>4}/{total} [{'#' * filled}{' ' * (width - filled)}] "
+                     f"{res.iterations:>3} iterations")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+    return True
+
+
+def _run_animate(args: argparse.Namespace) -> None:
+    from . import animation, deforming
+    from .files import check_writable, save_json
+    from .project import load_project
+
+    writer_kind = animation.export_kind(args.output)
+    if args.mesh_out:
+        check_writable(args.mesh_out)
+    project = load_project(args.project)
+    anim = animation.project_animation(project)
+    if args.fps:
+        anim.fps = args.fps
+    background = args.background
+    if background == "auto":
+        background = "transparent" if writer_kind == "png" else "original"
+    if background == "transparent" and writer_kind != "png":
+        raise UserError(f"{writer_kind.upper()} has no transparency: use --background original "
+                        "or PNG frames")
+    writer = animation.FrameWriter(args.output, anim.fps)
+    try:
+        job = deforming.solve_project(project, args.method)
+        h, w = job.image.shape[:2]
+        render = animation.frame_renderer(job, _frame_size(args.size, (w, h)), background)
+    except BaseException:
+        writer.abort()
+        raise
+    try:
+        results = animation.write_frames(job, anim, writer, render, _progress_bar)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\nebd: cancelled; nothing was written to {args.output}\n")
+        raise
+    if args.mesh_out:
+        save_json(args.mesh_out, animation.mesh_animation_document(job, anim, results))
+    its = [r.iterations for r in results]
+    print(f"{args.output}: {len(results)} frames at {anim.fps:g} fps, {len(job.mesh.points)} "
+          f"vertices, {sum(its) / len(its):.1f} iterations per frame on average "
+          f"(first {its[0]}, at most {max(its[1:], default=its[0])} warm-started)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``ebd`` argument parser with its subcommands."""
     parser = _Parser(prog="ebd", description="Energy-based image deformation "
@@ -143,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 parser_class=_Parser)
     _add_resize(sub)
     _add_deform(sub)
+    _add_animate(sub)
     return parser
 
 

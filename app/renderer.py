@@ -136,12 +136,13 @@ class MeshRenderer:
         vbo.release()
 
     def render(self, size: tuple[int, int], background: np.ndarray | None = None,
-               samples: int = 0) -> np.ndarray:
+               samples: int = 0, zoom: float = 1.0) -> np.ndarray:
         """Render the mesh into an offscreen ``size`` = (W, H) image; (H, W, 4) uint8 RGBA.
 
         ``background`` is an optional (H, W, 4) uint8 image drawn first (the
         mesh is composited over it); otherwise the background is transparent.
         ``samples`` > 0 antialiases the object's outline by multisampling.
+        ``zoom`` scales mesh and background (a frame at another size than the image).
         """
         w, h = int(size[0]), int(size[1])
         fbo, resolved = self._offscreen(w, h, min(samples, self.ctx.max_samples))
@@ -149,7 +150,7 @@ class MeshRenderer:
         fbo.use()
         ctx.viewport = (0, 0, w, h)
         ctx.clear(0.0, 0.0, 0.0, 0.0)
-        view = pixel_view(w, h)
+        view = pixel_view(w, h, zoom)
         if background is not None:
             self._draw_background(background, view)
         self.draw(view)

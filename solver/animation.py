@@ -1,0 +1,83 @@
+"""Keyframed handle targets: interpolation between keys and a warm-started frame sequence."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterator
+
+import numpy as np
+
+INTERPOLATIONS = ("linear", "ease", "catmull-rom")
+
+
+@dataclass
+class Keyframe:
+    """The handle targets (H, 2) at one frame."""
+
+    frame: int
+    targets: np.ndarray
+
+
+def _ordered(keys: list[Keyframe]) -> list[Keyframe]:
+    keys = sorted(keys, key=lambda k: k.frame)
+    if len({k.frame for k in keys}) != len(keys):
+        raise ValueError("two keyframes share a frame")
+    return keys
+
+
+def interpolate_targets(keys: list[Keyframe], frame: float,
+                        mode: str = "linear") -> np.ndarray:
+    """Handle targets at ``frame``: exactly a key's on a key frame, held before the
+    first and after the last key.
+
+    ``linear`` and ``ease`` (smoothstep in time) blend the two neighbouring keys;
+    ``catmull-rom`` runs a uniform Catmull-Rom spline through every key (the end
+    keys doubled), which is linear when there are only two.
+    """
+    if mode not in INTERPOLATIONS:
+        raise ValueError(f"unknown interpolation {mode!r} (choose from {', '.join(INTERPOLATIONS)})")
+    keys = _ordered(keys)
+    if not keys:
+        raise ValueError("no keyframes")
+    pts = [np.asarray(k.targets, dtype=np.float64) for k in keys]
+    if frame <= keys[0].frame:
+        return pts[0].copy()
+    if frame >= keys[-1].frame:
+        return pts[-1].copy()
+    i = int(np.searchsorted([k.frame for k in keys], frame, side="right")) - 1
+    t = (frame - keys[i].frame) / (keys[i + 1].frame - keys[i].frame)
+    p1, p2 = pts[i], pts[i + 1]
+    if mode == "ease":
+        t = t * t * (3.0 - 2.0 * t)
+    if mode != "catmull-rom" or len(keys) < 3:
+        return (1.0 - t) * p1 + t * p2
+    p0 = pts[i - 1] if i > 0 else p1
+    p3 = pts[i + 2] if i + 2 < len(pts) else p2
+    t2, t3 = t * t, t * t * t
+    return 0.5 * ((2.0 * p1) + (-p0 + p2) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2
+                  + (-p0 + 3.0 * p1 - 3.0 * p2 + p3) * t3)
+
+
+@dataclass
+class FrameResult:
+    """One solved frame."""
+
+    frame: int
+    targets: np.ndarray
+    vertices: np.ndarray
+    iterations: int
+    converged: bool
+
+
+def solve_frames(solve: Callable[..., object], keys: list[Keyframe], frames: range,
+                 mode: str = "linear") -> Iterator[FrameResult]:
+    """Solve each frame, warm-started from the previous one.
+
+    ``solve(targets, init=...)`` is a deformation solver's ``solve``; the first
+    frame starts from its own default (LSCM).
+    """
+    prev = None
+    for f in frames:
+        targets = interpolate_targets(keys, f, mode)
+        res = solve(targets, init=prev)
+        prev = res.vertices
+        yield FrameResult(f, targets, res.vertices, res.iterations, bool(res.converged))

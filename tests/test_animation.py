@@ -1,0 +1,187 @@
+"""Keyframe animation: interpolation, warm-started frames, exports, ``ebd animate``."""
+from __future__ import annotations
+
+import json
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from PIL import Image
+
+from app import animation, deforming
+from app.project import load_project
+from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
+
+from .conftest import ROOT, run_cli
+
+SWAY = ROOT / "assets" / "rocket-sway.ebd.json"
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a[..., :3].astype(float) - b[..., :3].astype(float)) ** 2)
+    return 10 * np.log10(255.0 ** 2 / max(mse, 1e-12))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 200), min_size=1, max_size=6, unique=True),
+       st.sampled_from(INTERPOLATIONS), st.integers(0, 2 ** 31))
+def test_interpolation_passes_exactly_through_the_keys(frames, mode, seed):
+    rng = np.random.default_rng(seed)
+    keys = [Keyframe(f, rng.normal(size=(3, 2)) * 100) for f in frames]
+    for k in keys:
+        assert np.array_equal(interpolate_targets(keys, k.frame, mode), k.targets)
+    first, last = min(keys, key=lambda k: k.frame), max(keys, key=lambda k: k.frame)
+    assert np.array_equal(interpolate_targets(keys, first.frame - 5, mode), first.targets)
+    assert np.array_equal(interpolate_targets(keys, last.frame + 5, mode), last.targets)
+
+
+def test_interpolation_shapes():
+    a, b, c = np.zeros((1, 2)), np.full((1, 2), 10.0), np.array([[20.0, 0.0]])
+    two = [Keyframe(0, a), Keyframe(10, b)]
+    assert np.allclose(interpolate_targets(two, 5, "linear"), 5.0)
+    assert np.allclose(interpolate_targets(two, 2, "ease"), 10 * (0.04 * (3 - 0.4)))
+    assert np.allclose(interpolate_targets(two, 5, "catmull-rom"), 5.0)  # two keys: linear
+    three = [Keyframe(0, a), Keyframe(10, b), Keyframe(20, c)]
+    mid = interpolate_targets(three, 5, "catmull-rom")
+    assert not np.allclose(mid, interpolate_targets(three, 5, "linear"))  # a curve
+    with pytest.raises(ValueError):
+        interpolate_targets([Keyframe(0, a), Keyframe(0, b)], 0)
+
+
+def two_key_project(tmp_path, frames=6):
+    doc = json.loads(SWAY.read_text())
+    doc["image"] = str(ROOT / "assets" / "rocket.jpg")
+    keys = doc["animation"]["keyframes"]
+    doc["animation"] = {"fps": 12, "frames": frames, "interpolation": "linear",
+                        "keyframes": [keys[0], dict(keys[1], frame=frames - 1)]}
+    path = tmp_path / "two.ebd.json"
+    path.write_text(json.dumps(doc))
+    return path, [np.array(keys[0]["targets"], float), np.array(keys[1]["targets"], float)]
+
+
+def keyframe_render(path, targets) -> np.ndarray:
+    project = load_project(path)
+    for h, t in zip(project.handles, targets):
+        h.target = tuple(t)
+    job = deforming.solve_project(project)
+    return deforming.render_deformation(job, "original")
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_two_key_export_has_the_right_frames(tmp_path, suffix):
+    path, (first, last) = two_key_project(tmp_path)
+    out = tmp_path / f"anim{suffix}"
+    code, err = run_cli("animate", path, "-o", out)
+    assert code == 0, err
+    frames = [np.asarray(f) for f in iio.imiter(out)]
+    assert len(frames) == 6
+    # H.264 in 4:2:0 needs even sizes: the odd height is padded by one copied row
+    assert frames[0].shape[:2] == ((428, 640) if suffix == ".mp4" else (427, 640))
+    frames = [f[:427] for f in frames]
+    if suffix == ".mp4":
+        assert "padded" in err
+    assert psnr(frames[0], keyframe_render(path, first)) > 28
+    assert psnr(frames[-1], keyframe_render(path, last)) > 28
+    assert psnr(frames[0], frames[-1]) < psnr(frames[0], keyframe_render(path, first))
+
+
+def test_png_frames_keep_alpha_and_size(tmp_path):
+    path, _ = two_key_project(tmp_path, frames=3)
+    out = tmp_path / "frames"
+    code, err = run_cli("animate", path, "-o", f"{out}/", "--size", "320x214",
+                        "--mesh-out", tmp_path / "mesh.json")
+    assert code == 0, err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    im = Image.open(out / names[0])
+    assert im.mode == "RGBA" and im.size == (320, 214)
+    alpha = np.asarray(im)[..., 3]
+    assert alpha.min() == 0 and alpha.max() == 255
+    mesh = json.loads((tmp_path / "mesh.json").read_text())
+    assert len(mesh["frames"]) == 3 and len(mesh["uv"]) == len(mesh["rest"])
+    assert all(len(f["vertices"]) == len(mesh["rest"]) for f in mesh["frames"])
+    assert np.allclose(np.array(mesh["uv"]) * [640, 427], mesh["rest"])
+
+
+def test_warm_started_frames_converge_in_few_iterations(record_property):
+    project = load_project(SWAY)
+    anim = animation.project_animation(project)
+    job = deforming.solve_project(project)
+    from solver.animation import solve_frames
+    results = list(solve_frames(job.solver.solve, anim.keyframes, range(anim.frames),
+                                anim.interpolation))
+    its = [r.iterations for r in results[1:]]
+    record_property("iterations", its)
+    print("warm-started iterations per frame", its)
+    assert sum(r.converged for r in results) >= 0.9 * len(results)
+    assert np.median(its) <= 30
+    assert all(r.converged or r.iterations == 200 for r in results)
+    for k in anim.keyframes:  # the handles pass through the keyframes exactly
+        v = results[k.frame].vertices[job.mesh.handles]
+        assert np.abs(v - k.targets).max() <= 1e-6
+
+
+def test_cancel_leaves_no_partial_file(tmp_path):
+    project = load_project(SWAY)
+    anim = animation.project_animation(project)
+    job = deforming.solve_project(project)
+    render = animation.frame_renderer(job, None, "original")
+    for name in ("cancel.gif", "cancel.mp4", "frames/"):
+        target = tmp_path / name
+        writer = animation.FrameWriter(target, anim.fps)
+        with pytest.raises(KeyboardInterrupt):
+            animation.write_frames(job, anim, writer, render, lambda done, total, r: done < 3)
+        assert not (tmp_path / name.rstrip("/")).exists()
+        assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def test_existing_export_is_kept_when_cancelled(tmp_path):
+    project = load_project(SWAY)
+    anim = animation.project_animation(project)
+    job = deforming.solve_project(project)
+    target = tmp_path / "keep.gif"
+    target.write_bytes(b"old")
+    writer = animation.FrameWriter(target, anim.fps)
+    with pytest.raises(KeyboardInterrupt):
+        animation.write_frames(job, anim, writer, animation.frame_renderer(job, None, "original"),
+                               lambda done, total, r: False)
+    assert target.read_bytes() == b"old"
+
+
+def test_bad_animations_give_clear_errors(tmp_path):
+    doc = json.loads(SWAY.read_text())
+    doc["image"] = str(ROOT / "assets" / "rocket.jpg")
+
+    def run(anim, *extra):
+        d = dict(doc, animation=anim)
+        p = tmp_path / "bad.ebd.json"
+        p.write_text(json.dumps(d))
+        return run_cli("animate", p, "-o", tmp_path / "out.gif", *extra)
+
+    keys = doc["animation"]["keyframes"]
+    code, err = run(dict(doc["animation"], keyframes=[dict(keys[0], targets=keys[0]["targets"][:3])]))
+    assert code == 2 and "has 3 targets; the project has 5 handles" in err
+    code, err = run(dict(doc["animation"], keyframes=[dict(keys[0], frame=99)]))
+    assert code == 2 and "outside 0..47" in err
+    code, err = run(dict(doc["animation"], keyframes=[keys[0], dict(keys[1], frame=0)]))
+    assert code == 2 and "two keyframes" in err
+    code, err = run(dict(doc["animation"], interpolation="cubic"))
+    assert code == 2 and "unknown interpolation" in err
+    code, err = run_cli("animate", SWAY, "-o", tmp_path / "missing" / "out.gif")
+    assert code == 2 and "does not exist" in err
+    code, err = run_cli("animate", SWAY, "-o", tmp_path / "out.avi")
+    assert code == 2 and ".gif or .mp4" in err
+    code, err = run_cli("animate", SWAY, "-o", tmp_path / "out.gif", "--size", "100x100")
+    assert code == 2 and "aspect ratio" in err
+    for e in (err,):
+        assert len(e.strip().splitlines()) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.ebd.json"]
+
+
+def test_projects_without_keyframes_still_load():
+    project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
+    anim = animation.project_animation(project)
+    assert len(anim.keyframes) == 1 and np.array_equal(anim.keyframes[0].targets,
+                                                       project.targets())
