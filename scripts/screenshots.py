@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,11 +29,18 @@ def main() -> int:
     w.show()
     app.processEvents()
 
-    w.open_path(ROOT / "assets" / "rocket-bend.ebd.json")
+    w.open_path(ROOT / "assets" / "rocket-sway.ebd.json")
     w.wire_action.trigger()
+    w.timeline.onion.setChecked(True)
+    w.timeline.set_frame(18)
     w.tools["handles"].selected = {len(w.doc.state.targets) - 1}
     if not w.wait_converged(60):
         raise SystemExit("the deformation did not converge")
+    deadline = time.perf_counter() + 30
+    while len(w.canvas.onion) < 2 and time.perf_counter() < deadline:
+        app.processEvents()
+        time.sleep(0.01)
+    print("onion skin outlines:", len(w.canvas.onion))
     app.processEvents()
     w.screenshot().save(str(out / "editor-deform.jpg"), quality=88)
 

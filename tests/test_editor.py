@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import imageio.v3 as iio
 import numpy as np
 import pytest
 from PySide6.QtCore import QEvent, QPointF, Qt
@@ -357,3 +358,86 @@ def test_solver_errors_reach_the_status_bar(editor, qtbot):
     w.sync()
     qtbot.waitUntil(lambda: "Solver error" in w.statusBar().currentMessage(), timeout=10000)
     assert w.worker.isRunning()
+
+
+SWAY = ROOT / "assets" / "rocket-sway.ebd.json"
+
+
+def test_timeline_keys_scrub_undo_and_round_trip(editor, qtbot, tmp_path):
+    w, c = editor, editor.canvas
+    draw_cup(w, qtbot)
+    click(c, (230, 200))
+    click(c, (400, 200))
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 2, timeout=10000)
+    w.set_keyframe()  # frame 0: the rest pose
+    w.timeline.set_frame(20)
+    mouse(c, "press", (400, 200))
+    mouse(c, "move", (430, 160))
+    mouse(c, "release", (430, 160))
+    key(c, Qt.Key_K)  # the canvas passes K to the window's "Set Keyframe"
+    s = w.doc.state
+    assert [f for f, _ in s.keyframes] == [0, 20]
+    assert w.timeline.bar.keys == [0, 20]
+    w.timeline.set_frame(10)  # halfway: linear interpolation of the dragged handle
+    assert np.allclose(w.doc.state.targets[1], np.add((400, 200), (430, 160)) / 2, atol=1e-6)
+    assert w.wait_converged()
+    assert np.abs(c.vertices[w.mesh.handles[1]] - w.doc.state.targets[1]).max() < 1e-6
+    w.move_keyframe(20, 30)
+    assert [f for f, _ in w.doc.state.keyframes] == [0, 30]
+    w.doc.undo_stack.undo()
+    assert [f for f, _ in w.doc.state.keyframes] == [0, 20]
+    # adding a handle keeps every keyframe's target count in step
+    w.timeline.set_frame(0)
+    click(c, (300, 250))
+    assert all(len(t) == 3 for _, t in w.doc.state.keyframes)
+    path = tmp_path / "anim.ebd.json"
+    assert w._save_to(path)
+    saved = w.doc.snapshot()
+    doc = json.loads(path.read_text())
+    assert [k["frame"] for k in doc["animation"]["keyframes"]] == [0, 20]
+    w2 = make_window(qtbot)
+    assert w2.open_path(path)
+    assert w2.doc.state.same(saved)
+    w2.close()
+
+
+def test_onion_skin_shows_neighbouring_keys(editor, qtbot):
+    w = editor
+    assert w.open_path(SWAY)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    w.timeline.onion.setChecked(True)
+    w.timeline.set_frame(18)
+    qtbot.waitUntil(lambda: len(w.canvas.onion) == 2, timeout=20000)
+    (prev_pose, _), (next_pose, _) = w.canvas.onion
+    tip = w.mesh.handles[4]
+    assert np.allclose(prev_pose[tip], w.doc.state.keyframes[1][1][4], atol=1e-6)  # frame 12
+    assert np.allclose(next_pose[tip], w.doc.state.keyframes[2][1][4], atol=1e-6)  # frame 24
+
+
+def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tmp_path,
+                                                               monkeypatch):
+    w = editor
+    assert w.open_path(SWAY)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    w.doc.state.n_frames = 8
+    w.doc.state.keyframes = [(0, w.doc.state.keyframes[0][1]), (7, w.doc.state.keyframes[1][1])]
+    out = tmp_path / "anim.gif"
+    assert w.export_animation(out)
+    frames = list(iio.imiter(out))
+    assert len(frames) == 8 and frames[0].shape[:2] == (427, 640)
+    # cancel after the second frame: nothing under the target name
+    from PySide6.QtWidgets import QProgressDialog
+    original = QProgressDialog.setValue
+
+    def cancel_at_two(self, value):
+        original(self, value)
+        if value == 2:
+            self.cancel()
+    monkeypatch.setattr(QProgressDialog, "setValue", cancel_at_two)
+    assert not w.export_animation(tmp_path / "cancelled.mp4")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["anim.gif"]
+    mesh_json = tmp_path / "mesh.json"
+    monkeypatch.setattr(QProgressDialog, "setValue", original)
+    assert w.export_animation(mesh_json)
+    doc = json.loads(mesh_json.read_text())
+    assert len(doc["frames"]) == 8 and len(doc["frames"][0]["vertices"]) == len(w.mesh.rest)

@@ -72,6 +72,7 @@ class Canvas(QOpenGLWindow):
         self.flipped = np.zeros(0, dtype=np.int64)
         self.shown_seq = -1
         self.settled = True
+        self.onion: list[tuple[np.ndarray, tuple]] = []  # outlines of other keyframes
         self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
         self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
                        "vertices": False}
@@ -254,6 +255,9 @@ class Canvas(QOpenGLWindow):
             if self.mode == "deform":
                 b = self._boundary.ravel()
                 r.draw_flat(view, v[b], np.tile([1.0, 0.85, 0.2, 0.9], (len(b), 1)))
+                for pose, colour in self.onion:
+                    if len(pose) == len(v):
+                        r.draw_flat(view, pose[b], np.tile(colour, (len(b), 1)))
         if self.mode == "resize" and self.output_size and not self.show_source:
             w, h = self.output_size
             frame = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
@@ -340,8 +344,9 @@ class Canvas(QOpenGLWindow):
 
     # --- export ------------------------------------------------------------------------
     def render_offscreen(self, size: tuple[int, int], background: np.ndarray | None,
-                         samples: int = 4) -> np.ndarray:
-        """Render the current mesh at ``size`` (the image's or the output's) into an array."""
+                         samples: int = 4, vertices: np.ndarray | None = None) -> np.ndarray:
+        """Render the mesh (at the shown vertices, or at ``vertices``) at ``size`` (the
+        image's or the output's) into an array."""
         self.makeCurrent()
         if self.ctx is None:
             self.doneCurrent()
@@ -350,8 +355,12 @@ class Canvas(QOpenGLWindow):
             self._upload()
             tex = self.image_renderer.texture
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            if vertices is not None:
+                self.image_renderer.update_positions(vertices)
             return self.image_renderer.render(size, background=background, samples=samples)
         finally:
+            if vertices is not None and self.vertices is not None:
+                self.image_renderer.update_positions(self.vertices)
             self.doneCurrent()
 
 

@@ -19,9 +19,11 @@ from PIL import Image
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
+from solver.animation import Keyframe
 from solver.deform import METHODS as DEFORM_METHODS
 from solver.resize import METHODS as RESIZE_METHODS
 
+from ..animation import Animation, parse_animation
 from ..errors import UserError
 from ..files import load_image
 from ..project import DEFAULT_MAX_AREA, Handle, Project, load_project
@@ -47,6 +49,15 @@ class EditState:
     gamma: float = 2.0
     cell: float = 16.0
     protect: np.ndarray | None = None  # (H, W) bool
+    keyframes: list[tuple[int, tuple]] = field(default_factory=list)  # (frame, targets)
+    fps: float = 24.0
+    n_frames: int = 48
+    interpolation: str = "linear"
+
+    def animation(self) -> Animation:
+        """The timeline as an :class:`app.animation.Animation`."""
+        keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
+        return Animation(self.fps, self.n_frames, self.interpolation, keys)
 
     def copy(self) -> "EditState":
         return copy.deepcopy(self)
@@ -181,6 +192,10 @@ class Document(QObject):
         if s.protect is not None and s.protect.any():
             resize["protect_png"] = _mask_to_png(s.protect)
         extra["resize"] = resize
+        if s.keyframes:
+            extra["animation"] = s.animation().to_json()
+        else:
+            extra.pop("animation", None)
         return Project(image=self.image_path, contour=list(s.contour),
                        handles=[Handle(tuple(r), tuple(t)) for r, t in zip(s.rest, s.targets)],
                        max_area=s.max_area, saliency_enabled=s.saliency_enabled,
@@ -221,7 +236,10 @@ def _state_from_project(project: Project, rgba: np.ndarray, path: Path):
     protect = None
     if resize.get("protect_png"):
         protect = _mask_from_png(resize["protect_png"], (w, h), path)
+    anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
     state = EditState(
+        keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
+        fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
         contour=[tuple(p) for p in project.contour], closed=bool(closed),
         rest=[tuple(hd.rest) for hd in project.handles],
         targets=[tuple(hd.target) for hd in project.handles],

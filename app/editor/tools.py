@@ -140,6 +140,7 @@ class ContourTool(Tool):
         keep = [i for i, r in enumerate(s.rest) if point_in_polygon(np.array([r]), poly)[0]]
         s.rest = [s.rest[i] for i in keep]
         s.targets = [s.targets[i] for i in keep]
+        s.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in s.keyframes]
         self.doc.commit(self._before, text)
         self.editor.tool_done("contour")
 
@@ -223,6 +224,9 @@ class HandleTool(Tool):
                     return  # a handle is already there
                 s.rest.append(tuple(map(float, rest)))
                 s.targets.append((float(p[0]), float(p[1])))
+                # every keyframe gets the new handle where it was placed
+                s.keyframes = [(f, tuple(t) + ((float(p[0]), float(p[1])),))
+                               for f, t in s.keyframes]
                 self.selected = {len(s.rest) - 1}
                 self.doc.commit(self._before, "Add handle")
         self.canvas.update()
@@ -265,6 +269,7 @@ class HandleTool(Tool):
         n = len(self.selected)
         s.rest = [s.rest[i] for i in keep]
         s.targets = [s.targets[i] for i in keep]
+        s.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in s.keyframes]
         self.selected = set()
         self.doc.commit(before, "Delete handle" if n == 1 else f"Delete {n} handles")
 

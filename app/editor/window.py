@@ -12,6 +12,7 @@ from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
 
+from solver.animation import Keyframe
 from solver.trimesh import point_in_polygon
 
 from ..errors import UserError
@@ -19,7 +20,9 @@ from ..files import check_writable, image_format, save_image
 from ..resources import asset_path
 from .canvas import Canvas
 from .document import Document
+from .exporter import export_animation
 from .panel import DeformPanel, ResizePanel
+from .timeline import TimelinePanel
 from .tools import BrushTool, ContourTool, HandleTool, Tool
 from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
 
@@ -59,8 +62,10 @@ class MainWindow(QMainWindow):
         self.last_frame: Frame | None = None
         self.mesh: MeshReady | None = None
         self.posted_seq = 0
-        self.post_times: dict[int, float] = {}  # sequence number -> when it was posted
         self._last_status = 0.0
+        self.current_frame = 0
+        self.poses: dict = {}  # keyframe -> deformed vertices, for the onion skin
+        self.worker.signals.poses.connect(self._poses_ready)
         self._posted_key = None
         self._posted_value = None
         self.tools = {"contour": ContourTool(self), "handles": HandleTool(self),
@@ -110,6 +115,19 @@ class MainWindow(QMainWindow):
         self.plot_dock.setObjectName("energy")
         self.plot_dock.setWidget(self.plot)
         self.addDockWidget(Qt.RightDockWidgetArea, self.plot_dock)
+        self.timeline = TimelinePanel()
+        self.timeline_dock = QDockWidget("Timeline", self)
+        self.timeline_dock.setObjectName("timeline")
+        self.timeline_dock.setWidget(self.timeline)
+        self.addDockWidget(Qt.BottomDockWidgetArea, self.timeline_dock)
+        self.timeline.frame_changed.connect(self._scrub)
+        self.timeline.set_key.connect(self.set_keyframe)
+        self.timeline.delete_key.connect(lambda: self.delete_keyframe(self.current_frame))
+        self.timeline.bar.key_deleted.connect(self.delete_keyframe)
+        self.timeline.bar.key_moved.connect(self.move_keyframe)
+        self.timeline.setting_changed.connect(self._param_changed)
+        self.timeline.onion.toggled.connect(lambda _: self._update_onion(request=True))
+        self.timeline.export.connect(self.export_animation_dialog)
         self.resizeDocks([dock], [340], Qt.Horizontal)
         self.resizeDocks([dock, self.plot_dock], [300, 380], Qt.Vertical)
 
@@ -135,6 +153,7 @@ class MainWindow(QMainWindow):
         self._action(f, "&Save Project", self.save, QKeySequence.Save)
         self._action(f, "Save Project &As…", self.save_as, QKeySequence.SaveAs)
         self._action(f, "&Export Image…", self.export_dialog, "Ctrl+E")
+        self._action(f, "Export &Animation…", self.export_animation_dialog, "Ctrl+Shift+E")
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
         e = bar.addMenu("&Edit")
@@ -163,6 +182,15 @@ class MainWindow(QMainWindow):
             act = self._action(t, name, lambda _=False, k=key: self.set_tool(k), sc, True)
             tool_group.addAction(act)
             self.tool_actions[key] = act
+        a = bar.addMenu("&Animation")
+        self._action(a, "Set &Keyframe", self.set_keyframe, "K")
+        self._action(a, "&Delete Keyframe", lambda: self.delete_keyframe(self.current_frame),
+                     "Shift+K")
+        self._action(a, "&Play / Pause", self.timeline.play.toggle, "P")
+        self._action(a, "&Next Frame", lambda: self.timeline.set_frame(self.current_frame + 1),
+                     "Right")
+        self._action(a, "P&revious Frame",
+                     lambda: self.timeline.set_frame(self.current_frame - 1), "Left")
         v = bar.addMenu("&View")
         self._action(v, "&Fit to Window", self.canvas.fit, "Ctrl+0")
         self._action(v, "Zoom &In", lambda: self.canvas.zoom_by(1.25), QKeySequence.ZoomIn)
@@ -172,6 +200,7 @@ class MainWindow(QMainWindow):
         self.saliency_action = self._action(v, "&Saliency Heat Map", self._toggle_saliency, "H",
                                             True)
         v.addAction(self.plot_dock.toggleViewAction())
+        v.addAction(self.timeline_dock.toggleViewAction())
         tb = self.addToolBar("Tools")
         tb.setObjectName("tools")
         for act in list(self.mode_actions.values()) + [None] + list(self.tool_actions.values()) + [
@@ -241,7 +270,9 @@ class MainWindow(QMainWindow):
             self._show_panels()
             return
         merge = {"max_area": 1, "lambda_s": 2, "lambda_r": 3, "out_size": 4, "gamma": 5,
-                 "cell": 6}.get(name, -1)
+                 "cell": 6, "fps": 7, "n_frames": 8}.get(name, -1)
+        if name == "n_frames":  # keys beyond the new end go
+            s.keyframes = [(f, t) for f, t in s.keyframes if f < value]
         self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
 
     def _clear_protect(self) -> None:
@@ -255,7 +286,7 @@ class MainWindow(QMainWindow):
     def clear_contour(self) -> None:
         before = self.doc.snapshot()
         s = self.doc.state
-        s.contour, s.closed, s.rest, s.targets = [], False, [], []
+        s.contour, s.closed, s.rest, s.targets, s.keyframes = [], False, [], [], []
         self.doc.commit(before, "Clear contour")
         self.set_tool("contour")
 
@@ -272,6 +303,113 @@ class MainWindow(QMainWindow):
         self.canvas.show_saliency = on
         self.canvas.update()
 
+    # --- the timeline ---------------------------------------------------------------------
+    def _scrub(self, frame: int) -> None:
+        """Show a frame: the handle targets interpolated between the keyframes."""
+        self.current_frame = frame
+        s = self.doc.state
+        self.timeline.del_button.setEnabled(any(f == frame for f, _ in s.keyframes))
+        if s.keyframes and self.doc.mode == "deform":
+            t = s.animation().targets(frame)
+            s.targets = [tuple(map(float, q)) for q in t]
+            self.post_targets()
+        self._update_onion()
+        self.canvas.update()
+
+    def set_keyframe(self) -> None:
+        """Store the current handle targets as the keyframe at the current frame."""
+        s = self.doc.state
+        if not s.targets:
+            self.statusBar().showMessage("Add handles before setting keyframes", 5000)
+            return
+        before = self.doc.snapshot()
+        keys = [(f, t) for f, t in s.keyframes if f != self.current_frame]
+        keys.append((self.current_frame, tuple(s.targets)))
+        s.keyframes = sorted(keys)
+        self.doc.commit(before, f"Set keyframe {self.current_frame}")
+
+    def delete_keyframe(self, frame: int) -> None:
+        s = self.doc.state
+        if not any(f == frame for f, _ in s.keyframes):
+            return
+        before = self.doc.snapshot()
+        s.keyframes = [(f, t) for f, t in s.keyframes if f != frame]
+        self.doc.commit(before, f"Delete keyframe {frame}")
+
+    def move_keyframe(self, src: int, dst: int) -> None:
+        s = self.doc.state
+        if any(f == dst for f, _ in s.keyframes):
+            self.statusBar().showMessage(f"Frame {dst} already has a keyframe", 5000)
+            self.timeline.show_state(s)
+            return
+        before = self.doc.snapshot()
+        s.keyframes = sorted((dst if f == src else f, t) for f, t in s.keyframes)
+        self.doc.commit(before, f"Move keyframe {src} to {dst}")
+
+    def _update_onion(self, request: bool = False) -> None:
+        """Outlines of the keyframes before and after the current frame."""
+        s = self.doc.state
+        if not (self.timeline.onion.isChecked() and s.keyframes and self.mesh is not None):
+            self.canvas.onion = []
+            self.canvas.update()
+            return
+        keys = {f: t for f, t in s.keyframes}
+        if request:
+            self.worker.post_poses({(f, t): t for f, t in keys.items()})
+        prev = [f for f in keys if f < self.current_frame]
+        nxt = [f for f in keys if f > self.current_frame]
+        onion = []
+        for frames, colour in ((prev, (1.0, 0.4, 0.4, 0.55)), (nxt, (0.4, 1.0, 0.5, 0.55))):
+            if frames:
+                f = max(frames) if frames is prev else min(frames)
+                pose = self.poses.get((f, keys[f]))
+                if pose is not None:
+                    onion.append((pose, colour))
+        self.canvas.onion = onion
+        self.canvas.update()
+
+    def _poses_ready(self, generation: int, poses: dict) -> None:
+        if generation == self.generation:
+            self.poses = poses
+            self._update_onion()
+
+    def export_animation_dialog(self) -> None:
+        if self.doc.image is None:
+            return
+        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
+        path, chosen = QFileDialog.getSaveFileName(
+            self, "Export animation", str(self._last_dir() / f"{stem}.gif"),
+            "Animated GIF (*.gif);;MP4 video (*.mp4);;PNG frames, a folder (*);;"
+            "Mesh animation JSON (*.json)")
+        if not path:
+            return
+        if chosen.startswith("PNG frames"):
+            path = path.rstrip("/") + "/"
+        self.export_animation(path)
+
+    def export_animation(self, path: str | Path) -> bool:
+        """Export the timeline (every frame solved warm-started) with a progress dialog."""
+        s = self.doc.state
+        if self.doc.mode != "deform" or self.mesh is None:
+            QMessageBox.warning(self, "Cannot export", "Draw a contour and add handles first.")
+            return False
+        anim = s.animation()
+        if not anim.keyframes:
+            anim.keyframes = [Keyframe(0, np.asarray(s.targets, float).reshape(-1, 2))]
+        contour = np.asarray(s.contour, float).reshape(-1, 2)
+        setup = DeformSetup(self.doc.image, contour, np.asarray(s.rest, float).reshape(-1, 2),
+                            anim.keyframes[0].targets, s.max_area, s.saliency_enabled,
+                            s.lambda_s, s.lambda_r, s.deform_method)
+        error = export_animation(self, path, anim, setup, parent=self)
+        if error == "cancelled":
+            self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
+            return False
+        if error is not None:
+            QMessageBox.warning(self, "Cannot export", error)
+            return False
+        self.statusBar().showMessage(f"Exported {anim.frames} frames to {path}", 5000)
+        return True
+
     # --- the solver thread -------------------------------------------------------------
     def _state_changed(self) -> None:
         s, tools = self.doc.state, self.tools
@@ -281,7 +419,9 @@ class MainWindow(QMainWindow):
         if self.doc.mode == "deform" and not s.closed and self.canvas.tool is tools["handles"]:
             self.set_tool("contour")
         self._show_panels()
+        self.timeline.show_state(s)
         self.sync()
+        self._update_onion(request=True)
         self.canvas.update()
 
     def _image_changed(self) -> None:
@@ -323,14 +463,14 @@ class MainWindow(QMainWindow):
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
         s = self.doc.state
+        if self.mesh is None:  # sent once the precompute is done (_mesh_ready)
+            return
         if self.doc.mode == "deform":
             self._posted_value = tuple(s.targets)
             value = np.asarray(s.targets, float).reshape(-1, 2)
         else:
             self._posted_value = value = tuple(s.out_size)
-        if self.mesh is not None or self.doc.mode == "resize":
-            self.posted_seq = self.worker.post_target(value)
-            self.post_times[self.posted_seq] = time.perf_counter()
+        self.posted_seq = self.worker.post_target(value)
 
     def _mesh_ready(self, ready: MeshReady) -> None:
         if ready.generation != self.generation:
@@ -342,10 +482,12 @@ class MainWindow(QMainWindow):
                 f"precompute {ready.precompute_ms:.0f} ms")
         (self.deform_panel if ready.kind == "triangle" else self.resize_panel).info.setText(info)
         self.statusBar().showMessage(info, 4000)
-        # targets posted while the precompute ran
+        # targets that changed while the precompute ran
         if self._posted_value != (tuple(self.doc.state.targets) if self.doc.mode == "deform"
                                   else tuple(self.doc.state.out_size)):
             self.post_targets()
+        self.poses = {}
+        self._update_onion(request=True)
 
     def _frame(self, frame: Frame) -> None:
         if frame.generation != self.generation or self.mesh is None:

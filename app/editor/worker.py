@@ -91,10 +91,21 @@ class Frame:
     output_size: tuple[int, int] | None = None
 
 
+def build_deform_solver(setup: DeformSetup) -> tuple[TriMesh, np.ndarray, DeformSolver]:
+    """Mesh, per-triangle saliency and precomputed solver of a deformation setup."""
+    try:
+        mesh = triangulate(setup.contour, setup.rest, setup.max_area)
+    except ContourError as exc:
+        raise ValueError(str(exc)) from None
+    sal = mesh_saliency(setup.image, mesh, setup.saliency_enabled)
+    return mesh, sal, DeformSolver(mesh, sal, setup.method, setup.lambda_s, setup.lambda_r)
+
+
 class _Signals(QObject):
     mesh_ready = Signal(object)
     frame = Signal(object)
     failed = Signal(str)
+    poses = Signal(int, object)  # generation, {key: vertices}
 
 
 class SolverWorker(QThread):
@@ -106,6 +117,7 @@ class SolverWorker(QThread):
         self._cond = threading.Condition()
         self._setup: DeformSetup | ResizeSetup | None = None
         self._target: tuple[int, object] | None = None
+        self._poses: dict | None = None
         self._stopping = False
         self._generation = 0
         self._seq = 0
@@ -145,6 +157,13 @@ class SolverWorker(QThread):
             self._cond.notify()
             return self._seq
 
+    def post_poses(self, poses: dict) -> None:
+        """Ask for the deformed vertices at some handle targets ({key: (H, 2)}), solved
+        when nothing else waits (the timeline's onion skin)."""
+        with self._cond:
+            self._poses = dict(poses)
+            self._cond.notify()
+
     def stop(self) -> None:
         """End the thread and wait for it."""
         with self._cond:
@@ -161,6 +180,8 @@ class SolverWorker(QThread):
             with self._cond:
                 while not self._pending():
                     if self._converged:
+                        if self._poses is not None and self._kind == "deform":
+                            break
                         self._cond.wait()
                         continue
                     # refine only once the mouse has rested: while it moves, the CPU
@@ -173,6 +194,9 @@ class SolverWorker(QThread):
                     return
                 setup, self._setup = self._setup, None
                 target, self._target = self._target, None
+                poses = None
+                if setup is None and target is None and self._converged:
+                    poses, self._poses = self._poses, None
                 generation = self._generation
             try:
                 if setup is not None:
@@ -181,6 +205,8 @@ class SolverWorker(QThread):
                     self._solve_target(target, generation)
                 elif setup is None and not self._converged:
                     self._refine(generation)
+                elif poses is not None:
+                    self._solve_poses(poses, generation)
             except Exception as exc:  # an error must reach the status bar, not kill the editor
                 self._converged = True
                 traceback.print_exc()
@@ -194,12 +220,7 @@ class SolverWorker(QThread):
             self._kind = "deform"
             if len(setup.contour) < 3:
                 return
-            try:
-                mesh = triangulate(setup.contour, setup.rest, setup.max_area)
-            except ContourError as exc:
-                raise ValueError(str(exc)) from None
-            sal = mesh_saliency(setup.image, mesh, setup.saliency_enabled)
-            solver = DeformSolver(mesh, sal, setup.method, setup.lambda_s, setup.lambda_r)
+            mesh, sal, solver = build_deform_solver(setup)
             background = inpaint_vacated(setup.image, mesh.contour)
             self._mesh, self._solver = mesh, solver
             ready = MeshReady(generation, "triangle", mesh.points, mesh.triangles, sal,
@@ -257,6 +278,19 @@ class SolverWorker(QThread):
             w, h = value
             res = self._solver.solve(w, h, init=self._vertices, interrupt=self._pending)
         self._accept(res, generation, seq)
+
+    def _solve_poses(self, poses: dict, generation: int) -> None:
+        if self._solver is None or self._kind != "deform":
+            return
+        out = {}
+        for key, targets in poses.items():
+            if self._pending():
+                with self._cond:  # give way, and ask again afterwards
+                    if self._poses is None:
+                        self._poses = poses
+                return
+            out[key] = self._solver.solve(np.asarray(targets, float).reshape(-1, 2)).vertices
+        self.signals.poses.emit(generation, out)
 
     def _accept(self, res, generation: int, seq: int, final_allowed: bool = True) -> None:
         if self._kind == "deform":

@@ -1,0 +1,197 @@
+"""The timeline dock: keyframes of the handle targets, scrubbing, playback, onion skin."""
+from __future__ import annotations
+
+from PySide6.QtCore import QPointF, QRectF, Qt, QTimer, Signal
+from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QMenu,
+                               QPushButton, QSpinBox, QVBoxLayout, QWidget)
+
+from solver.animation import INTERPOLATIONS
+
+
+class KeyBar(QWidget):
+    """A track of frames: keyframes as diamonds, the playhead as a line.
+
+    Click or drag to scrub; drag a diamond to move its keyframe; right-click a
+    diamond to delete it.
+    """
+
+    scrubbed = Signal(int)
+    key_moved = Signal(int, int)  # from frame, to frame
+    key_deleted = Signal(int)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setMinimumHeight(34)
+        self.n_frames, self.frame, self.keys = 48, 0, []
+        self._dragging_key: int | None = None
+        self._drag_to: int | None = None
+
+    def _x(self, frame: float) -> float:
+        return 8 + (self.width() - 16) * frame / max(self.n_frames - 1, 1)
+
+    def _frame_at(self, x: float) -> int:
+        f = (x - 8) / max(self.width() - 16, 1) * max(self.n_frames - 1, 1)
+        return int(min(max(round(f), 0), self.n_frames - 1))
+
+    def _key_at(self, x: float) -> int | None:
+        for k in self.keys:
+            if abs(self._x(k) - x) <= 6:
+                return k
+        return None
+
+    def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
+        p = QPainter(self)
+        p.setRenderHint(QPainter.Antialiasing)
+        h = self.height()
+        p.fillRect(self.rect(), QColor(40, 40, 44))
+        p.setPen(QPen(QColor(110, 110, 120), 1))
+        step = max(1, self.n_frames // 24)
+        for f in range(0, self.n_frames, step):
+            x = self._x(f)
+            p.drawLine(QPointF(x, h - 8), QPointF(x, h - 3))
+        keys = [self._drag_to if k == self._dragging_key and self._drag_to is not None else k
+                for k in self.keys]
+        for k in keys:
+            x, y = self._x(k), h / 2 - 2
+            diamond = QPolygonF([QPointF(x, y - 7), QPointF(x + 6, y), QPointF(x, y + 7),
+                                 QPointF(x - 6, y)])
+            p.setBrush(QColor(255, 200, 40) if k == self.frame else QColor(200, 160, 60))
+            p.setPen(QPen(QColor(20, 20, 20), 1))
+            p.drawPolygon(diamond)
+        x = self._x(self.frame)
+        p.setPen(QPen(QColor(80, 180, 255), 2))
+        p.drawLine(QPointF(x, 0), QPointF(x, h))
+        p.setPen(QColor(220, 220, 220))
+        p.drawText(QRectF(0, 0, self.width() - 4, 14), Qt.AlignRight, f"{self.frame}")
+
+    def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt API
+        x = event.position().x()
+        key = self._key_at(x)
+        if event.button() == Qt.RightButton and key is not None:
+            menu = QMenu(self)
+            menu.addAction(f"Delete keyframe {key}", lambda: self.key_deleted.emit(key))
+            menu.exec(event.globalPosition().toPoint())
+            return
+        if event.button() != Qt.LeftButton:
+            return
+        if key is not None:
+            self._dragging_key, self._drag_to = key, key
+        self.scrubbed.emit(self._frame_at(x))
+
+    def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if not event.buttons() & Qt.LeftButton:
+            return
+        f = self._frame_at(event.position().x())
+        if self._dragging_key is not None:
+            self._drag_to = f
+            self.update()
+        self.scrubbed.emit(f)
+
+    def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if self._dragging_key is not None:
+            src, dst = self._dragging_key, self._drag_to
+            self._dragging_key = self._drag_to = None
+            if dst is not None and dst != src:
+                self.key_moved.emit(src, dst)
+            self.update()
+
+
+class TimelinePanel(QWidget):
+    """Playback controls, keyframe buttons, timing settings and the key track."""
+
+    frame_changed = Signal(int)
+    set_key = Signal()
+    delete_key = Signal()
+    setting_changed = Signal(str, object)  # fps, n_frames, interpolation
+    export = Signal()
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.bar = KeyBar()
+        self.play = QPushButton("Play")
+        self.play.setCheckable(True)
+        self.play.setToolTip("Play and pause in a loop (P)")
+        self.frame = QSpinBox()
+        self.frame.setPrefix("frame ")
+        self.key_button = QPushButton("Set keyframe")
+        self.key_button.setToolTip("Store the current handle targets at this frame (K)")
+        self.del_button = QPushButton("Delete keyframe")
+        self.fps = QDoubleSpinBox()
+        self.fps.setRange(1, 120)
+        self.fps.setSuffix(" fps")
+        self.length = QSpinBox()
+        self.length.setRange(2, 10000)
+        self.length.setSuffix(" frames")
+        self.interp = QComboBox()
+        self.interp.addItems(INTERPOLATIONS)
+        self.onion = QCheckBox("Onion skin")
+        self.onion.setToolTip("Outlines of the previous and next keyframes")
+        self.export_button = QPushButton("Export…")
+        row = QHBoxLayout()
+        for w in (self.play, self.frame, self.key_button, self.del_button, QLabel("  "),
+                  self.fps, self.length, self.interp, self.onion, self.export_button):
+            row.addWidget(w)
+        row.addStretch(1)
+        col = QVBoxLayout(self)
+        col.addLayout(row)
+        col.addWidget(self.bar)
+        self._quiet = False
+        self.timer = QTimer(self)
+        self.timer.setTimerType(Qt.PreciseTimer)
+        self.timer.timeout.connect(self._tick)
+        self.play.toggled.connect(self._play)
+        self.frame.valueChanged.connect(self._frame_box)
+        self.bar.scrubbed.connect(self.set_frame)
+        self.key_button.clicked.connect(self.set_key)
+        self.del_button.clicked.connect(self.delete_key)
+        self.export_button.clicked.connect(self.export)
+        self.fps.valueChanged.connect(lambda v: self._setting("fps", float(v)))
+        self.length.valueChanged.connect(lambda v: self._setting("n_frames", int(v)))
+        self.interp.currentTextChanged.connect(lambda v: self._setting("interpolation", v))
+
+    def _setting(self, name, value) -> None:
+        if not self._quiet:
+            self.setting_changed.emit(name, value)
+
+    def _frame_box(self, f: int) -> None:
+        if not self._quiet:
+            self.set_frame(f)
+
+    def set_frame(self, f: int) -> None:
+        """Move the playhead (scrub)."""
+        f = int(min(max(f, 0), self.bar.n_frames - 1))
+        self._quiet = True
+        self.frame.setValue(f)
+        self._quiet = False
+        self.bar.frame = f
+        self.bar.update()
+        self.frame_changed.emit(f)
+
+    def _play(self, on: bool) -> None:
+        self.play.setText("Pause" if on else "Play")
+        if on:
+            self.timer.start(int(round(1000 / self.fps.value())))
+        else:
+            self.timer.stop()
+
+    def _tick(self) -> None:
+        self.set_frame((self.bar.frame + 1) % self.bar.n_frames)
+
+    def show_state(self, s) -> None:
+        """Show the document's timeline settings and keys without emitting changes."""
+        self._quiet = True
+        try:
+            self.fps.setValue(s.fps)
+            self.length.setValue(s.n_frames)
+            self.interp.setCurrentText(s.interpolation)
+            self.frame.setRange(0, s.n_frames - 1)
+            self.bar.n_frames = s.n_frames
+            self.bar.keys = sorted(f for f, _ in s.keyframes)
+            self.bar.frame = min(self.bar.frame, s.n_frames - 1)
+            self.del_button.setEnabled(self.bar.frame in self.bar.keys)
+        finally:
+            self._quiet = False
+        if self.timer.isActive():
+            self.timer.setInterval(int(round(1000 / s.fps)))
+        self.bar.update()
