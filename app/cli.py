@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 from typing import NoReturn, Sequence
 
 from .errors import UserError
@@ -47,7 +48,7 @@ def _write_documents(args: argparse.Namespace, mesh_document, report_document, j
 
 
 def _add_resize(sub) -> None:
-    from solver.resize import METHODS
+    from .resizing import METHODS
 
     p = sub.add_parser("resize", help="content-aware resize of an image",
                        description="Resize IMAGE to a new size, keeping detailed regions "
@@ -83,6 +84,8 @@ def _run_resize(args: argparse.Namespace) -> None:
     _check_outputs(args)
     if args.max_iterations < 1:
         raise UserError("--max-iterations must be at least 1")
+    if args.method == "seam" and args.mesh_out:
+        raise UserError("seam carving has no mesh: --mesh-out needs a grid-based method")
     rgba, has_alpha = load_image(args.image)
     h, w = rgba.shape[:2]
     out_size = resizing.target_size(w, h, args.size, args.width, args.height)
@@ -94,6 +97,9 @@ def _run_resize(args: argparse.Namespace) -> None:
     save_image(args.output, out, keep_alpha=has_alpha)
     _write_documents(args, resizing.mesh_document, resizing.report_document, job)
     res = job.result
+    if job.solver is None:
+        print(f"{args.output}: {out_size[0]}x{out_size[1]} by seam carving")
+        return
     print(f"{args.output}: {out_size[0]}x{out_size[1]} by {res.method}, "
           f"{res.iterations} iterations ({'converged' if res.converged else 'not converged'}), "
           f"{res.foldovers} foldovers")
@@ -219,6 +225,85 @@ def _run_animate(args: argparse.Namespace) -> None:
           f"(first {its[0]}, at most {max(its[1:], default=its[0])} warm-started)")
 
 
+def _add_compare(sub) -> None:
+    p = sub.add_parser("compare", help="compare the methods side by side",
+                       description="Run every method on the same inputs: images (resizing: "
+                                   "uniform, seam, oss, ebd-global, ebd) or projects "
+                                   "(deformation: lscm, arap-imh05, arap, mls, ebd). Writes a "
+                                   "figure (one row per input, one column per method) and a "
+                                   "table of foldovers, iterations, time and the "
+                                   "saliency-weighted distortion of the salient parts.")
+    p.add_argument("inputs", nargs="+", metavar="IMAGE|PROJECT")
+    p.add_argument("-o", "--output", required=True, metavar="FIGURE.png",
+                   help="the figure (PNG or JPEG)")
+    p.add_argument("--scale", default="2.4x1", metavar="SXxSY",
+                   help="resizing: width and height factors (default 2.4x1, Figure 3's)")
+    p.add_argument("--methods", metavar="A,B,...", help="a subset of the methods, in order")
+    p.add_argument("--cell", type=_positive_float, default=16.0, metavar="PX")
+    p.add_argument("--table", metavar="TABLE.md", help="write the metrics as Markdown")
+    p.add_argument("--csv", metavar="TABLE.csv", help="write the metrics as CSV")
+    p.set_defaults(run=_run_compare)
+
+
+def _scale(text: str) -> tuple[float, float]:
+    try:
+        sx, sy = (float(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"bad --scale {text!r}: expected SXxSY, for example 2.4x1") from None
+    if not (0.05 <= sx <= 20 and 0.05 <= sy <= 20):
+        raise UserError(f"--scale {text}: factors must be between 0.05 and 20")
+    return sx, sy
+
+
+def _run_compare(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from . import compare, resizing
+    from .files import atomic_write, check_writable, image_format, load_image, save_image
+    from .project import load_project
+
+    image_format(args.output)
+    for path in (args.output, args.table, args.csv):
+        if path:
+            check_writable(path)
+    kind = compare.input_kind(args.inputs)
+    known = compare.DEFORM_COMPARE if kind == "deform" else compare.RESIZE_METHODS
+    methods = tuple(args.methods.split(",")) if args.methods else known
+    unknown = [m for m in methods if m not in known]
+    if unknown:
+        raise UserError(f"unknown {kind} method {unknown[0]!r} (choose from {', '.join(known)})")
+    sx, sy = _scale(args.scale)
+    render = compare.headless_renderer()
+    comps, rows = [], []
+    for path in args.inputs:
+        name = Path(path).name.removesuffix(".ebd.json") if kind == "deform" else Path(path).stem
+        if kind == "deform":
+            project = load_project(path)
+            image, _ = load_image(project.image)
+            comp = compare.compare_deform(name, project, image, methods)
+        else:
+            image, _ = load_image(path)
+            h, w = image.shape[:2]
+            out = (max(1, round(w * sx)), max(1, round(h * sy)))
+            resizing.check_options(w, h, resizing.ResizeOptions(cell=args.cell))
+            comp = compare.compare_resize(name, image, out, methods, args.cell)
+        comps.append(comp)
+        pictures = compare.render_comparison(comp, render)
+        rows.append((name, [(e.method, pic, compare.caption(e))
+                            for e, pic in zip(comp.entries, pictures)]))
+        print(f"{name}: {', '.join(e.method for e in comp.entries)}", file=sys.stderr)
+    fig = compare.figure(rows)
+    save_image(args.output, np.dstack([np.asarray(fig), np.full(fig.size[::-1], 255, np.uint8)]))
+    table = compare.table_rows(comps)
+    markdown = compare.markdown_table(table)
+    if args.table:
+        atomic_write(args.table, lambda tmp: tmp.write_text(markdown, encoding="utf-8"))
+    if args.csv:
+        text = compare.csv_table(table)
+        atomic_write(args.csv, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    print(markdown, end="")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``ebd`` argument parser with its subcommands."""
     parser = _Parser(prog="ebd", description="Energy-based image deformation "
@@ -229,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_resize(sub)
     _add_deform(sub)
     _add_animate(sub)
+    _add_compare(sub)
     return parser
 
 

@@ -1,6 +1,7 @@
 """Content-aware resizing of an image file: saliency, solve, render, write."""
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -8,13 +9,16 @@ from pathlib import Path
 import numpy as np
 
 from solver.local_global import StopCriterion
-from solver.resize import METHODS, ResizeResult, ResizeSolver, build_resize_solver
+from solver.resize import METHODS as GRID_METHODS
+from solver.resize import ResizeResult, ResizeSolver, build_resize_solver
 from solver.saliency import luminance, saliency_map
 
 from .errors import UserError
 from .files import load_image
 from .renderer import MeshRenderer, standalone_context
 
+#: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
+METHODS = GRID_METHODS + ("seam",)
 #: The largest output side accepted (the renderer's framebuffer limit is checked too).
 MAX_SIDE = 16384
 
@@ -37,10 +41,11 @@ class ResizeJob:
 
     image: np.ndarray
     has_alpha: bool
-    solver: ResizeSolver
+    solver: ResizeSolver | None  # None for seam carving, which has no mesh
     result: ResizeResult
     options: ResizeOptions
     times: dict = field(default_factory=dict)
+    carved: np.ndarray | None = None  # seam carving's output image
 
 
 def target_size(width: int, height: int, size: str | None, new_w: int | None,
@@ -103,6 +108,8 @@ def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOpt
     t0 = time.perf_counter()
     lam = image_saliency(rgba, protect)
     times["saliency"] = time.perf_counter() - t0
+    if options.method == "seam":
+        return _carve(rgba, out_size, options, protect, has_alpha, times)
     t0 = time.perf_counter()
     paper = options.solver == "paper"
     solver = build_resize_solver(lam, options.cell, options.method, options.gamma, options.beta)
@@ -119,8 +126,29 @@ def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOpt
     return ResizeJob(rgba, has_alpha, solver, result, options, times)
 
 
+def _carve(rgba, out_size, options, protect, has_alpha, times) -> ResizeJob:
+    """Seam carving (Avidan and Shamir 2007, with forward energy as Rubinstein et al. 2008)
+    by the seam-carving package; protected pixels are never carved."""
+    import seam_carving
+
+    if has_alpha:
+        sys.stderr.write("note: seam carving keeps no transparency; the output is opaque\n")
+    t0 = time.perf_counter()
+    rgb = seam_carving.resize(np.ascontiguousarray(rgba[..., :3]), tuple(out_size),
+                              energy_mode="forward", order="width-first", keep_mask=protect)
+    times["iterations"] = time.perf_counter() - t0
+    out = np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])
+    result = ResizeResult(np.zeros((0, 2)), tuple(out_size), "seam", 0, True, [], float("nan"),
+                          0)
+    result.solve_time = times["iterations"]
+    return ResizeJob(rgba, False, None, result, options, times, carved=out)
+
+
 def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.ndarray:
     """Render the resized image, (H', W', 4) uint8."""
+    if job.carved is not None:
+        job.times["render"] = 0.0
+        return job.carved.copy()
     t0 = time.perf_counter()
     if renderer is None:
         ctx = standalone_context()
@@ -140,6 +168,8 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
 
 def mesh_document(job: ResizeJob) -> dict:
     """The MESH.json contents (DESIGN.md's contract) of a resize."""
+    if job.solver is None:
+        raise UserError("seam carving has no mesh: --mesh-out needs a grid-based method")
     grid, res, opt = job.solver.grid, job.result, job.options
     return {
         "kind": "quad",
@@ -160,10 +190,16 @@ def mesh_document(job: ResizeJob) -> dict:
 def report_document(job: ResizeJob) -> dict:
     """The report JSON of a resize: convergence, foldovers and timings."""
     res = job.result
+    h, w = job.image.shape[:2]
+    if job.solver is None:
+        return {"method": res.method, "image_size": [w, h],
+                "output_size": [int(res.output_size[0]), int(res.output_size[1])],
+                "iterations": None, "converged": True, "foldovers": None,
+                "times_s": {k: round(v, 6) for k, v in job.times.items()}}
     return {
         "method": res.method,
         "solver": job.options.solver,
-        "image_size": [job.solver.grid.width, job.solver.grid.height],
+        "image_size": [w, h],
         "output_size": [int(res.output_size[0]), int(res.output_size[1])],
         "grid": {"vertices": len(job.solver.grid.rest), "quads": len(job.solver.grid.quads)},
         "iterations": res.iterations,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,7 +26,12 @@ from .local_global import IterationResult, StopCriterion, iterate
 from .resize_local import gamma_objective, local_step
 from .saliency import quad_means
 
-METHODS = ("ebd", "ebd-global", "uniform")
+if TYPE_CHECKING:
+    from .oss import OSSSolver
+
+#: Grid-based resizing methods (``oss`` lives in :mod:`solver.oss`).
+METHODS = ("ebd", "ebd-global", "uniform", "oss")
+_OWN_METHODS = ("ebd", "ebd-global", "uniform")
 #: Weight of a quad of zero saliency in ``ebd-global`` (keeps the system definite).
 GLOBAL_WEIGHT_FLOOR = 0.05
 
@@ -78,8 +83,9 @@ class ResizeSolver:
 
     def __init__(self, grid: QuadGrid, saliency: np.ndarray, method: str = "ebd",
                  gamma: float = 2.0, beta: float = 20.0, coarse: "ResizeSolver | None" = None):
-        if method not in METHODS:
-            raise ValueError(f"unknown resize method {method!r} (choose from {', '.join(METHODS)})")
+        if method not in _OWN_METHODS:
+            raise ValueError(f"unknown resize method {method!r} "
+                             f"(choose from {', '.join(_OWN_METHODS)})")
         saliency = np.asarray(saliency, dtype=np.float64)
         if saliency.shape != (len(grid.quads),):
             raise ValueError("one saliency value per quad is required")
@@ -285,7 +291,7 @@ def rescale(positions: np.ndarray, from_size: tuple[float, float],
 
 def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method: str = "ebd",
                         gamma: float = 2.0, beta: float = 20.0, coarse_levels: int | None = None,
-                        ) -> ResizeSolver:
+                        ) -> ResizeSolver | OSSSolver:
     """Grid, per-quad saliency and solver for an image's per-pixel lambda map.
 
     For ``ebd`` a pyramid of grids with cells 2x, 4x, ... larger is built
@@ -295,6 +301,11 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method:
     plain local-global iterations are slow to remove.
     """
     height, width = saliency_pixels.shape
+    if method == "oss":
+        from .oss import OSSSolver
+
+        grid = make_grid(width, height, cell)
+        return OSSSolver(grid, quad_means(saliency_pixels, grid.xs, grid.ys))
     if coarse_levels is None:
         coarse_levels = 0
         while min(width, height) / (cell * 2 ** (coarse_levels + 1)) >= 8:

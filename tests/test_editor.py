@@ -6,6 +6,7 @@ import json
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from PIL import Image
 from PySide6.QtCore import QEvent, QPointF, Qt
 from PySide6.QtGui import QKeyEvent, QMouseEvent
 from PySide6.QtWidgets import QApplication, QMessageBox
@@ -441,3 +442,27 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     assert w.export_animation(mesh_json)
     doc = json.loads(mesh_json.read_text())
     assert len(doc["frames"]) == 8 and len(doc["frames"][0]["vertices"]) == len(w.mesh.rest)
+
+
+def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
+    w = editor
+    small = tmp_path / "small.png"
+    Image.open(COFFEE).convert("RGB").resize((150, 100)).save(small)
+    assert w.open_path(small)
+    w.set_mode("resize")
+    w.resize_panel.width_box.setValue(220)
+    dialog = w.compare_methods()
+    assert dialog is not None
+    methods = [dialog.table.item(i, 1).text() for i in range(dialog.table.rowCount())]
+    assert methods == ["uniform", "seam", "oss", "ebd-global", "ebd"]
+    assert all(dialog.table.item(i, 2).text() == "220x100" for i in range(5))
+    # every column of the figure holds a picture
+    from .test_baselines import picture_columns
+    assert picture_columns(dialog.figure, 30, 260) == 5
+    dialog.close()
+    assert w.open_path(SAMPLE)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    dialog = w.compare_methods()
+    methods = [dialog.table.item(i, 1).text() for i in range(dialog.table.rowCount())]
+    assert methods == ["lscm", "arap-imh05", "arap", "mls", "ebd"]
+    dialog.close()

@@ -73,6 +73,8 @@ class Canvas(QOpenGLWindow):
         self.shown_seq = -1
         self.settled = True
         self.onion: list[tuple[np.ndarray, tuple]] = []  # outlines of other keyframes
+        self._spare: MeshRenderer | None = None  # for render_mesh
+        self._spare_image: np.ndarray | None = None
         self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
         self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
                        "vertices": False}
@@ -341,6 +343,24 @@ class Canvas(QOpenGLWindow):
         now = time.perf_counter()
         recent = [t for t in self.frame_times if now - t <= 1.0]
         return float(len(recent))
+
+    def render_mesh(self, image: np.ndarray, rest: np.ndarray, triangles: np.ndarray,
+                    vertices: np.ndarray, size: tuple[int, int], background: np.ndarray | None,
+                    samples: int = 4) -> np.ndarray:
+        """Render any textured mesh offscreen in this window's context (the compare view)."""
+        self.makeCurrent()
+        try:
+            if self.ctx is None:
+                raise RuntimeError(f"no OpenGL context ({self.gl_error or 'never shown'})")
+            if self._spare is None:
+                self._spare = MeshRenderer(self.ctx)
+            if self._spare_image is not image:
+                self._spare.set_image(image)
+                self._spare_image = image
+            self._spare.set_mesh(rest, triangles, vertices)
+            return self._spare.render(size, background=background, samples=samples)
+        finally:
+            self.doneCurrent()
 
     # --- export ------------------------------------------------------------------------
     def render_offscreen(self, size: tuple[int, int], background: np.ndarray | None,

@@ -20,6 +20,7 @@ from ..files import check_writable, image_format, save_image
 from ..resources import asset_path
 from .canvas import Canvas
 from .document import Document
+from .compare_view import run_comparison
 from .exporter import export_animation
 from .panel import DeformPanel, ResizePanel
 from .timeline import TimelinePanel
@@ -64,6 +65,7 @@ class MainWindow(QMainWindow):
         self.posted_seq = 0
         self._last_status = 0.0
         self.current_frame = 0
+        self._background_threads: list = []  # cancelled jobs left to finish on their own
         self.poses: dict = {}  # keyframe -> deformed vertices, for the onion skin
         self.worker.signals.poses.connect(self._poses_ready)
         self._posted_key = None
@@ -201,6 +203,8 @@ class MainWindow(QMainWindow):
                                             True)
         v.addAction(self.plot_dock.toggleViewAction())
         v.addAction(self.timeline_dock.toggleViewAction())
+        v.addSeparator()
+        self._action(v, "&Compare Methods…", self.compare_methods, "Ctrl+M")
         tb = self.addToolBar("Tools")
         tb.setObjectName("tools")
         for act in list(self.mode_actions.values()) + [None] + list(self.tool_actions.values()) + [
@@ -372,6 +376,11 @@ class MainWindow(QMainWindow):
         if generation == self.generation:
             self.poses = poses
             self._update_onion()
+
+    def compare_methods(self):
+        """Every method on the current image or object, side by side, with metrics."""
+        self.compare_dialog = run_comparison(self)
+        return self.compare_dialog
 
     def export_animation_dialog(self) -> None:
         if self.doc.image is None:
@@ -766,6 +775,8 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.worker.stop()
+        for thread in self._background_threads:
+            thread.wait()
         self._discard_recovery()
         event.accept()
 
