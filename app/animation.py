@@ -27,7 +27,7 @@ from PIL import Image
 from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .errors import UserError
-from .files import check_writable
+from .files import check_writable, default_mode
 
 KINDS = ("gif", "mp4", "png")
 MAX_FRAMES = 10000
@@ -167,6 +167,9 @@ class FrameWriter:
             self.abort()
             raise UserError("no frames to write")
         if self.kind == "png":
+            os.chmod(self._tmp, default_mode(self.path, 0o777))
+            for frame in self._tmp.iterdir():
+                os.chmod(frame, default_mode(frame, 0o666))
             if self.path.is_dir():
                 shutil.rmtree(self.path)
             os.replace(self._tmp, self.path)
@@ -178,6 +181,7 @@ class FrameWriter:
         else:
             self._mp4.close()
             out = self._tmp / "out.mp4"
+        os.chmod(out, default_mode(self.path, 0o666))
         os.replace(out, self.path)
         shutil.rmtree(self._tmp, ignore_errors=True)
 

@@ -240,6 +240,8 @@ def _add_compare(sub) -> None:
                    help="resizing: width and height factors (default 2.4x1, Figure 3's)")
     p.add_argument("--methods", metavar="A,B,...", help="a subset of the methods, in order")
     p.add_argument("--cell", type=_positive_float, default=16.0, metavar="PX")
+    p.add_argument("--thumb-height", type=int, default=200, metavar="PX",
+                   help="height of each picture in the figure (default 200)")
     p.add_argument("--table", metavar="TABLE.md", help="write the metrics as Markdown")
     p.add_argument("--csv", metavar="TABLE.csv", help="write the metrics as CSV")
     p.set_defaults(run=_run_compare)
@@ -292,7 +294,9 @@ def _run_compare(args: argparse.Namespace) -> None:
         rows.append((name, [(e.method, pic, compare.caption(e))
                             for e, pic in zip(comp.entries, pictures)]))
         print(f"{name}: {', '.join(e.method for e in comp.entries)}", file=sys.stderr)
-    fig = compare.figure(rows)
+    if not 16 <= args.thumb_height <= 2000:
+        raise UserError("--thumb-height must be between 16 and 2000")
+    fig = compare.figure(rows, cell_height=args.thumb_height)
     save_image(args.output, np.dstack([np.asarray(fig), np.full(fig.size[::-1], 255, np.uint8)]))
     table = compare.table_rows(comps)
     markdown = compare.markdown_table(table)

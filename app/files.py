@@ -68,6 +68,16 @@ def check_writable(path: str | os.PathLike) -> Path:
     return path
 
 
+def default_mode(path: Path, base: int) -> int:
+    """The permissions a new file (``base`` 0o666) or folder (0o777) would get from the
+    umask, or those of the file it replaces (temporary files are created private)."""
+    if path.exists():
+        return path.stat().st_mode & 0o7777
+    umask = os.umask(0)
+    os.umask(umask)
+    return base & ~umask
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``.
 
@@ -78,6 +88,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> None
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, default_mode(path, 0o666))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

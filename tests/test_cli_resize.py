@@ -1,5 +1,6 @@
 """``ebd resize`` end to end and its clear errors on bad input."""
 import json
+import os
 
 import numpy as np
 import pytest
@@ -143,3 +144,12 @@ def test_existing_output_is_never_half_written(tmp_path, monkeypatch):
         run_cli("resize", SAMPLE, "-o", out, "--width", 300)
     assert out.read_bytes() == b"previous contents"
     assert [p.name for p in tmp_path.iterdir()] == ["o.png"]
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    out = tmp_path / "out.png"
+    code, err = run_cli("resize", ROOT / "assets" / "chelsea.png", "-o", out, "--width", "200")
+    assert code == 0, err
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask
