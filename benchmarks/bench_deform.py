@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -37,7 +38,8 @@ def main() -> None:
     ctx = standalone_context()
     renderer = MeshRenderer(ctx)
     rng = np.random.default_rng(0)
-    renderer.set_image(rng.integers(0, 255, (768, 1024, 4), dtype=np.uint8))
+    photo = Image.open(ROOT / "assets" / "rocket.jpg").convert("RGBA").resize((1024, 768))
+    renderer.set_image(np.asarray(photo))
     theta = np.linspace(0, 2 * np.pi, 120, endpoint=False)
     contour = np.stack([512 + 380 * np.cos(theta), 384 + 300 * np.sin(theta)], 1)
     handles = [(200, 384), (824, 384), (512, 150), (512, 600)]

@@ -122,6 +122,8 @@ class ResizeSolver:
             L = (self.BT @ self.B).tocsr()
             self.sys_x = ReducedSystem(L, self.fixed_x)
             self.sys_y = ReducedSystem(L, self.fixed_y)
+            self._PxT_free = self.PxT[self.sys_x.free]
+            self._PyT_free = self.PyT[self.sys_y.free]
         elif method == "ebd-global":
             self._build_global()
         self.precompute_time = time.perf_counter() - t0
@@ -240,7 +242,7 @@ class ResizeSolver:
 
         sx_, sy_ = self.sys_x, self.sys_y
         rhs_x0, rhs_y0 = sx_.L_fc @ fxv, sy_.L_fc @ fyv
-        PxT_f, PyT_f = self.PxT[sx_.free], self.PyT[sy_.free]
+        PxT_f, PyT_f = self._PxT_free, self._PyT_free
 
         def local(u):
             f = self._merge(u, out_w, out_h)
