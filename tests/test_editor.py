@@ -154,9 +154,12 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
                          stop=StopCriterion("relative", 1e-6, 1.0, 2000, 0.0))
     e_lscm = solver.local(solver.lscm(targets))[1]
     e_shown, e_min = tight.initial_energy, tight.energies[-1]
-    # the deformation energy is very flat here: typically 0.1-2% of the reducible energy
-    # (LSCM start to minimum) is left when the refinement's rule stops
-    assert e_shown - e_min <= 0.05 * (e_lscm - e_min)
+    cold = solver.solve(targets)
+    print(f"energy shown {e_shown:.4g}, cold default solve {cold.energies[-1]:.4g}, "
+          f"LSCM {e_lscm:.4g}, minimum {e_min:.3g}")
+    # the energy is very flat here (the default rule of a cold solve leaves about 1% of
+    # the reducible energy, LSCM start to minimum); the refinement leaves under 0.05%
+    assert e_shown - e_min <= 0.01 * (e_lscm - e_min)
     assert len(w.last_frame.flipped) == 0
     # the whole drag is one undo step, restoring exact positions
     dragged = list(w.doc.state.targets)
@@ -341,9 +344,9 @@ def test_recovery_file_restores_unsaved_work(qtbot, dialogs):
     edited = w.doc.snapshot()
     w.autosave()
     assert recovery_path().is_file()
-    # a crash: the window goes away without its close handling
+    # a crash: the work stops without the window's close handling (no question, no save)
     w.worker.stop()
-    w.deleteLater()
+    w.autosave_timer.stop()
     w2 = make_window(qtbot)
     dialogs.answers.append(QMessageBox.Yes)
     assert w2.offer_recovery()
@@ -352,6 +355,8 @@ def test_recovery_file_restores_unsaved_work(qtbot, dialogs):
     w2.doc.undo_stack.setClean()
     w2.close()
     assert not recovery_path().exists()
+    w.doc.undo_stack.setClean()
+    w.close()
 
 
 def test_solver_errors_reach_the_status_bar(editor, qtbot):

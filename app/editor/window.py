@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pyqtgraph as pg
+import shiboken6
 from PySide6.QtCore import QEventLoop, QPoint, QSettings, QStandardPaths, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
@@ -66,6 +67,7 @@ class MainWindow(QMainWindow):
         self._last_status = 0.0
         self.current_frame = 0
         self._background_threads: list = []  # cancelled jobs left to finish on their own
+        self._closed = False
         self.poses: dict = {}  # keyframe -> deformed vertices, for the onion skin
         self.worker.signals.poses.connect(self._poses_ready)
         self._posted_key = None
@@ -373,7 +375,7 @@ class MainWindow(QMainWindow):
         self.canvas.update()
 
     def _poses_ready(self, generation: int, poses: dict) -> None:
-        if generation == self.generation:
+        if not self._closed and generation == self.generation:
             self.poses = poses
             self._update_onion()
 
@@ -482,7 +484,7 @@ class MainWindow(QMainWindow):
         self.posted_seq = self.worker.post_target(value)
 
     def _mesh_ready(self, ready: MeshReady) -> None:
-        if ready.generation != self.generation:
+        if self._closed or ready.generation != self.generation:
             return
         self.mesh = ready
         self.canvas.set_mesh(ready)
@@ -499,7 +501,7 @@ class MainWindow(QMainWindow):
         self._update_onion(request=True)
 
     def _frame(self, frame: Frame) -> None:
-        if frame.generation != self.generation or self.mesh is None:
+        if self._closed or frame.generation != self.generation or self.mesh is None:
             return
         self.last_frame = frame
         self.canvas.set_vertices(frame.vertices, frame.seq, frame.flipped, frame.output_size,
@@ -778,7 +780,23 @@ class MainWindow(QMainWindow):
         for thread in self._background_threads:
             thread.wait()
         self._discard_recovery()
+        self._closed = True
+        self._release_canvas()
         event.accept()
+
+    def _release_canvas(self) -> None:
+        """Delete the canvas's container now, and with it the canvas.
+
+        The container owns the canvas in C++ while PySide also counts the
+        Python-made window as its own, so it would be deleted twice at exit;
+        and deleting only the canvas leaves the container to crash Qt when the
+        window is destroyed later. Deleting the container, then telling PySide
+        the canvas is gone, does each once."""
+        canvas = self.canvas
+        if shiboken6.isValid(self.canvas_box):
+            shiboken6.delete(self.canvas_box)
+        if shiboken6.isValid(canvas):
+            shiboken6.invalidate(canvas)
 
     def dragEnterEvent(self, event) -> None:  # noqa: N802 - Qt API
         if any(u.isLocalFile() for u in event.mimeData().urls()):

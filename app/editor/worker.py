@@ -30,6 +30,9 @@ from ..resizing import image_saliency
 ITERATIONS_PER_EVENT = 4
 #: The deformation refinement's stop rule (see DeformSolver.default_stop).
 REFINE_ENERGY_TOL = 1e-6
+#: A refinement run lowering the energy by less than this share of the decrease since the
+#: refinement began ends the refinement.
+PLATEAU_TOL = 1e-3
 #: Seconds without a new target before refinement starts.
 REFINE_DELAY = 0.05
 
@@ -135,6 +138,8 @@ class SolverWorker(QThread):
         self._energies: list[float] = []
         self._iterations = 0
         self._last_target = 0.0
+        self._refined_energy: float | None = None
+        self._refine_start = 0.0
 
     # --- GUI thread -----------------------------------------------------------
     def post_setup(self, setup: DeformSetup | ResizeSetup) -> int:
@@ -170,6 +175,7 @@ class SolverWorker(QThread):
             self._stopping = True
             self._cond.notify()
         self.wait()
+        self._solver = self._mesh = self._vertices = None  # free the factorisations now
 
     def _pending(self) -> bool:
         return self._setup is not None or self._target is not None or self._stopping
@@ -245,6 +251,7 @@ class SolverWorker(QThread):
             return
         self._current = target
         self._energies, self._iterations = [], 0
+        self._refined_energy = None
         seq, value = target
         if self._kind == "deform":
             init = None if cold or self._vertices is None else self._vertices
@@ -277,7 +284,18 @@ class SolverWorker(QThread):
         else:
             w, h = value
             res = self._solver.solve(w, h, init=self._vertices, interrupt=self._pending)
-        self._accept(res, generation, seq)
+        # The energy can be so flat that a run stops on a plateau: the picture is final
+        # only once a fresh run (a restarted acceleration) lowers the energy by less than
+        # PLATEAU_TOL of the decrease since the refinement began.
+        energy = res.energies[-1] if res.energies else res.initial_energy
+        if self._refined_energy is None:
+            self._refine_start = res.initial_energy
+            settled = False
+        else:
+            settled = (self._refined_energy - energy
+                       <= PLATEAU_TOL * max(self._refine_start - energy, 0.0))
+        self._refined_energy = energy
+        self._accept(res, generation, seq, final_allowed=settled or res.iterations == 0)
 
     def _solve_poses(self, poses: dict, generation: int) -> None:
         if self._solver is None or self._kind != "deform":
