@@ -18,6 +18,15 @@ SELECTED = (1.0, 0.85, 0.1, 1.0)
 OUTLINE = (0.0, 0.0, 0.0, 1.0)
 
 
+def _pick(points, p: np.ndarray, radius: float) -> int | None:
+    """The index of the point nearest to ``p`` if it lies within ``radius``."""
+    if not len(points):
+        return None
+    d = np.linalg.norm(np.asarray(points, float) - p, axis=1)
+    i = int(np.argmin(d))
+    return i if d[i] <= radius else None
+
+
 def _colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
 
@@ -64,12 +73,7 @@ class ContourTool(Tool):
         self._before = None
 
     def _nearest_point(self, p) -> int | None:
-        c = self.doc.state.contour
-        if not c:
-            return None
-        d = np.linalg.norm(np.asarray(c) - p, axis=1)
-        i = int(np.argmin(d))
-        return i if d[i] <= self.canvas.pick_radius() else None
+        return _pick(self.doc.state.contour, p, self.canvas.pick_radius())
 
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -192,12 +196,7 @@ class HandleTool(Tool):
         self._before = None
 
     def handle_at(self, p) -> int | None:
-        t = self.doc.state.targets
-        if not t:
-            return None
-        d = np.linalg.norm(np.asarray(t) - p, axis=1)
-        i = int(np.argmin(d))
-        return i if d[i] <= self.canvas.pick_radius() else None
+        return _pick(self.doc.state.targets, p, self.canvas.pick_radius())
 
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
