@@ -271,7 +271,9 @@ class SolverWorker(QThread):
             if not cold:
                 stop.max_iterations = ITERATIONS_PER_EVENT
             res = self._solver.solve(w, h, init=init, stop=stop)
-        self._accept(res, generation, seq, final_allowed=cold)
+        # not final yet: the refinement goes on from here (a cold solve uses the
+        # command line's rule, an event solve only a few iterations)
+        self._accept(res, generation, seq, final_allowed=False)
 
     def _refine(self, generation: int) -> None:
         seq, value = self._current
