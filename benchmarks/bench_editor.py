@@ -134,7 +134,7 @@ def main() -> int:
     w.worker.signals.frame.connect(lambda f: solve_ms.append(f.solve_ms))
     c = w.canvas
     print("| job | mesh | events | latency median ms | latency p95 ms | frames per second | "
-          "solve per event ms | notes |")
+          "solve per frame ms | notes |")
     print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         w.open_path(make_project(Path(tmp), args.max_area))

@@ -253,27 +253,37 @@ class SolverWorker(QThread):
         self._energies, self._iterations = [], 0
         self._refined_energy = None
         seq, value = target
+        if cold:
+            self._accept(self._solve_once(value, None, None), generation, seq, final_allowed=False)
+            return
+        # the first iteration already puts the handles (or the borders) where they were
+        # asked: show it at once, then the rest of the event's iterations
+        first = self._solve_once(value, self._warm_start(value), 1)
+        self._accept(first, generation, seq, final_allowed=False)
+        if ITERATIONS_PER_EVENT > 1 and not self._pending():
+            rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1)
+            self._accept(rest, generation, seq, final_allowed=False)
+
+    def _warm_start(self, value):
+        if self._kind == "deform" or self._vertices is None or self._size is None:
+            return self._vertices
+        return rescale(self._vertices, self._size, tuple(value))
+
+    def _solve_once(self, value, init, iterations: int | None):
+        """One solve from ``init``: capped at ``iterations`` (an event), or by the
+        command line's rule (``None``, a cold start). Either way the refinement that
+        follows judges convergence."""
         if self._kind == "deform":
-            init = None if cold or self._vertices is None else self._vertices
             stop = self._solver.default_stop()
-            if not cold:
-                # a capped event solve: convergence is judged by the refinement that
-                # follows, so the stop rule's reference energy need not be computed
-                stop = dataclasses.replace(stop, max_iterations=ITERATIONS_PER_EVENT,
+            if iterations is not None:  # no reference energy needed for a capped solve
+                stop = dataclasses.replace(stop, max_iterations=iterations,
                                            reference_energy=np.inf)
-            res = self._solver.solve(value, init=init, stop=stop)
-        else:
-            w, h = value
-            init = None
-            if not cold and self._vertices is not None and self._size is not None:
-                init = rescale(self._vertices, self._size, (w, h))
-            stop = self._solver.default_stop(w, h)
-            if not cold:
-                stop.max_iterations = ITERATIONS_PER_EVENT
-            res = self._solver.solve(w, h, init=init, stop=stop)
-        # not final yet: the refinement goes on from here (a cold solve uses the
-        # command line's rule, an event solve only a few iterations)
-        self._accept(res, generation, seq, final_allowed=False)
+            return self._solver.solve(value, init=init, stop=stop)
+        w, h = value
+        stop = self._solver.default_stop(w, h)
+        if iterations is not None:
+            stop.max_iterations = iterations
+        return self._solver.solve(w, h, init=init, stop=stop)
 
     def _refine(self, generation: int) -> None:
         seq, value = self._current
