@@ -30,8 +30,8 @@ from ..resizing import image_saliency
 ITERATIONS_PER_EVENT = 4
 #: The deformation refinement's stop rule (see DeformSolver.default_stop).
 REFINE_ENERGY_TOL = 1e-6
-#: A refinement run lowering the energy by less than this share of the decrease since the
-#: refinement began ends the refinement.
+#: A refinement run lowering the energy by less than this share of the decrease from the
+#: problem's own start (LSCM, uniform scaling) ends the refinement.
 PLATEAU_TOL = 1e-3
 #: Seconds without a new target before refinement starts.
 REFINE_DELAY = 0.05
@@ -264,6 +264,12 @@ class SolverWorker(QThread):
             rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1)
             self._accept(rest, generation, seq, final_allowed=False)
 
+    def _natural_start_energy(self, value) -> float:
+        """The energy at the problem's own start (LSCM, or the uniform scaling)."""
+        if self._kind == "deform":
+            return self._solve_once(value, None, 0).initial_energy
+        return self._solve_once(value, self._solver.uniform(*value), 0).initial_energy
+
     def _warm_start(self, value):
         if self._kind == "deform" or self._vertices is None or self._size is None:
             return self._vertices
@@ -301,7 +307,7 @@ class SolverWorker(QThread):
         # PLATEAU_TOL of the decrease since the refinement began.
         energy = res.energies[-1] if res.energies else res.initial_energy
         if self._refined_energy is None:
-            self._refine_start = res.initial_energy
+            self._refine_start = self._natural_start_energy(value)
             settled = False
         else:
             settled = (self._refined_energy - energy
