@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from app.renderer import MeshRenderer, standalone_context  # noqa: E402
 from solver.local_global import StopCriterion  # noqa: E402
-from solver.resize import build_resize_solver, rescale  # noqa: E402
+from solver.resize import build_resize_solver, predict  # noqa: E402
 from solver.saliency import saliency_map  # noqa: E402
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
@@ -53,13 +53,13 @@ def speed_table(repeats: int) -> None:
         t_full, res = median_time(lambda: solver.solve(*target), repeats)
         # slider: many small steps, each warm-started from the previous one
         widths = np.linspace(w * 1.5, w * 1.2, repeats + 1).astype(int)
-        prev, prev_size, steps, its = res.deformed, target, [], []
+        history, steps, its = [(target, res.deformed)], [], []
         for nw in widths[1:]:
             t0 = time.perf_counter()
-            r = solver.solve(nw, h, init=rescale(prev, prev_size, (nw, h)))
+            r = solver.solve(nw, h, init=predict(history, (nw, h)))
             steps.append(time.perf_counter() - t0)
             its.append(r.iterations)
-            prev, prev_size = r.deformed, (nw, h)
+            history = [history[-1], ((nw, h), r.deformed)]
         renderer.set_image(img)
         renderer.set_mesh(solver.grid.rest, solver.grid.triangles(), res.deformed)
         t_render, _ = median_time(lambda: renderer.render(target), repeats)

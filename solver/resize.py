@@ -291,6 +291,30 @@ def rescale(positions: np.ndarray, from_size: tuple[float, float],
     return positions * (np.asarray(to_size, float) / np.asarray(from_size, float))
 
 
+def predict(history: list[tuple[tuple[float, float], np.ndarray]],
+            size: tuple[float, float], max_step: float = 2.0) -> np.ndarray:
+    """A warm start for ``size`` from the last solutions ``[(size, grid), ...]``.
+
+    Along a slider the solution moves smoothly with the size, so the last two
+    are extrapolated along the line through their sizes (the new size projected
+    onto it), then scaled onto ``size`` exactly; with one solution, or when the
+    new size lies far beyond the last step (``max_step`` steps), it is only
+    rescaled.
+    """
+    (s2, u2) = history[-1]
+    if len(history) >= 2:
+        (s1, u1) = history[-2]
+        step = np.subtract(s2, s1, dtype=float)
+        norm = float(step @ step)
+        if norm > 0:
+            t = float(np.subtract(size, s2, dtype=float) @ step) / norm
+            if abs(t) <= max_step:
+                guess = u2 + t * (u2 - u1)
+                reached = np.asarray(s2, float) + t * step
+                return rescale(guess, tuple(reached), size)
+    return rescale(u2, s2, size)
+
+
 def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method: str = "ebd",
                         gamma: float = 2.0, beta: float = 20.0, coarse_levels: int | None = None,
                         ) -> ResizeSolver | OSSSolver:

@@ -5,7 +5,7 @@ import scipy.sparse as sp
 
 from solver.grid import grid_lines, make_grid
 from solver.local_global import StopCriterion
-from solver.resize import ResizeSolver, build_resize_solver, quad_foldovers
+from solver.resize import ResizeSolver, build_resize_solver, predict, quad_foldovers
 from solver.saliency import quad_means, saliency_map
 
 from .conftest import SAMPLES
@@ -152,3 +152,31 @@ def test_resolve_reuses_the_factorisation(solvers):
     s.solve(700, 300)
     assert (s.sys_x._factor, s.sys_y._factor) == before
     assert sp.issparse(s.B)
+
+
+def test_predict_extrapolates_along_the_slider():
+    rest = make_grid(200, 100, 16.0).rest
+
+    def uniform(size):
+        return rest * np.array([size[0] / 200, size[1] / 100])
+    history = [((300, 100), uniform((300, 100))), ((290, 100), uniform((290, 100)))]
+    for size in [(280, 100), (270, 100), (295, 100), (285, 101)]:
+        assert np.abs(predict(history, size) - uniform(size)).max() <= 1e-9
+    # one solution, or a jump far beyond the last step: plain rescaling
+    assert np.allclose(predict(history[:1], (150, 50)), uniform((150, 50)))
+    far = predict(history, (100, 100))
+    assert np.allclose(far, uniform((100, 100)))
+
+
+def test_predicted_slider_steps_need_few_iterations(sample_images):
+    img = sample_images["coffee.jpg"]
+    solver = build_resize_solver(saliency_map(img[..., :3]))
+    res = solver.solve(900, 400)
+    history, its = [((900, 400), res.deformed)], []
+    for w in range(894, 840, -6):
+        r = solver.solve(w, 400, init=predict(history, (w, 400)))
+        assert r.converged and r.foldovers == 0
+        its.append(r.iterations)
+        history = [history[-1], ((w, 400), r.deformed)]
+    print("iterations per 6 px slider step", its)
+    assert np.median(its[1:]) <= 6

@@ -20,7 +20,7 @@ import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
 from solver.deform import DeformSolver
-from solver.resize import build_resize_solver, rescale
+from solver.resize import build_resize_solver, predict
 from solver.trimesh import ContourError, TriMesh, triangle_areas, triangulate
 
 from ..deforming import inpaint_vacated, mesh_saliency
@@ -139,6 +139,7 @@ class SolverWorker(QThread):
         self._iterations = 0
         self._last_target = 0.0
         self._refined_energy: float | None = None
+        self._history: list = []  # resizing: the last two (size, grid), for predict()
         self._refine_start = 0.0
 
     # --- GUI thread -----------------------------------------------------------
@@ -221,6 +222,7 @@ class SolverWorker(QThread):
     def _build(self, setup, generation: int) -> None:
         t0 = time.perf_counter()
         self._solver = self._mesh = self._vertices = None
+        self._history = []
         self._converged = True
         if isinstance(setup, DeformSetup):
             self._kind = "deform"
@@ -271,9 +273,9 @@ class SolverWorker(QThread):
         return self._solve_once(value, self._solver.uniform(*value), 0).initial_energy
 
     def _warm_start(self, value):
-        if self._kind == "deform" or self._vertices is None or self._size is None:
+        if self._kind == "deform" or not self._history:
             return self._vertices
-        return rescale(self._vertices, self._size, tuple(value))
+        return predict(self._history, tuple(value))
 
     def _solve_once(self, value, init, iterations: int | None):
         """One solve from ``init``: capped at ``iterations`` (an event), or by the
@@ -337,6 +339,10 @@ class SolverWorker(QThread):
         # rest triangles are positive in the y-down frame: negative ones are flipped
         flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
         self._vertices, self._size = vertices, size
+        if size is not None and (not self._history or self._history[-1][0] != size):
+            self._history = (self._history + [(size, vertices)])[-2:]
+        elif size is not None:
+            self._history[-1] = (size, vertices)
         # a solve interrupted by a newer request is not converged; the newer one follows
         self._converged = final_allowed and (bool(res.converged) or res.iterations == 0)
         self._energies += list(res.energies)
