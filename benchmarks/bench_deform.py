@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import moderngl
 import numpy as np
 from PIL import Image
 
@@ -44,9 +45,9 @@ def main() -> None:
     contour = np.stack([512 + 380 * np.cos(theta), 384 + 300 * np.sin(theta)], 1)
     handles = [(200, 384), (824, 384), (512, 150), (512, 600)]
     print("| vertices | triangles | triangulate ms | factorise ms | local step ms | "
-          "global step ms | drag event, 4 iterations ms | draw 1024x768 ms | "
-          "render + read back (4x MSAA) ms |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "global step ms | drag event, 4 iterations ms | drag event to convergence, predicted "
+          "start ms (iterations) | draw 1024x768 ms (bilinear) | render + read back (4x MSAA) ms |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for area in (320.0, 62.0, 15.5):
         t_tri, mesh = median_time(lambda: triangulate(contour, handles, area), 5)
         sal = rng.random(len(mesh.triangles))
@@ -55,12 +56,22 @@ def main() -> None:
         prev = solver.solve(targets).vertices
         t_loc, (G, _) = median_time(lambda: solver.local(prev), args.repeats)
         t_glob, _ = median_time(lambda: solver.global_step(G, targets), args.repeats)
-        events = []
+        events, start = [], prev
         for k in range(args.repeats):
             t = targets + [[0, 0], [2.0 * k, 1.0 * k], [0, 0], [0, 0]]
             t0 = time.perf_counter()
             prev = solver.solve(t, init=prev, max_iterations=4).vertices
             events.append(time.perf_counter() - t0)
+        # the same drag solved to convergence from a start extrapolated along the drag
+        history, converged, its = [(targets, start)], [], []
+        for k in range(1, args.repeats + 1):
+            t = targets + [[0, 0], [2.0 * k, 1.0 * k], [0, 0], [0, 0]]
+            t0 = time.perf_counter()
+            res = solver.solve(t, init=solver.predict(history, t))
+            converged.append(time.perf_counter() - t0)
+            its.append(res.iterations)
+            history = [history[-1], (t, res.vertices)]
+        prev = res.vertices
         renderer.set_mesh(mesh.points, mesh.triangles, prev)
         fbo = ctx.simple_framebuffer((1024, 768))
 
@@ -70,10 +81,14 @@ def main() -> None:
             renderer.update_positions(prev)
             renderer.draw(pixel_view(1024, 768))
             ctx.finish()
+        renderer.texture.filter = (moderngl.LINEAR, moderngl.LINEAR)  # the editor's, while moving
         t_draw, _ = median_time(draw, 10)
+        renderer.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         t_ren, _ = median_time(lambda: renderer.render((1024, 768), samples=4), 10)
         print(f"| {len(mesh.points)} | {len(mesh.triangles)} | {t_tri:.1f} | {t_fac:.1f} | "
-              f"{t_loc:.2f} | {t_glob:.2f} | {statistics.median(events) * 1e3:.2f} | {t_draw:.1f} | {t_ren:.1f} |")
+              f"{t_loc:.2f} | {t_glob:.2f} | {statistics.median(events) * 1e3:.2f} | "
+              f"{statistics.median(converged) * 1e3:.2f} ({statistics.median(its):.0f}) | "
+              f"{t_draw:.1f} | {t_ren:.1f} |")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import scipy.sparse as sp
 
 from .deform_local import AllowedSets, project_entries
 from .linear import ReducedSystem
-from .local_global import StopCriterion, iterate
+from .local_global import StopCriterion, extrapolate, iterate
 from .trimesh import TriMesh, gradient_operators
 
 METHODS = ("ebd", "arap", "arap-imh05", "lscm", "mls")
@@ -183,6 +183,17 @@ class DeformSolver:
         n = len(rest)
         z = self._lscm_basis @ np.concatenate([targets[:, 0], targets[:, 1]])
         return np.stack([z[:n], z[n:]], axis=1)
+
+    @staticmethod
+    def predict(history: list[tuple[np.ndarray, np.ndarray]], targets: np.ndarray
+                ) -> np.ndarray | None:
+        """A warm start for ``targets`` from the last ``[(targets, vertices), ...]`` of a
+        drag: the last two extrapolated along the handles' motion, else the last one
+        (None without history)."""
+        if not history:
+            return None
+        guess = extrapolate(history, targets)
+        return history[-1][1] if guess is None else guess[0]
 
     def default_stop(self, energy_tol: float = 1e-4) -> StopCriterion:
         """Scale-independent rule: moves under 2% of the mean rest edge length, and a last

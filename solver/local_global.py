@@ -162,3 +162,26 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
             break
     result.u, result.state = u, state
     return result
+
+
+def extrapolate(history: list[tuple[np.ndarray, np.ndarray]], params,
+                max_step: float = 2.0) -> tuple[np.ndarray, np.ndarray] | None:
+    """Extrapolate solutions that move smoothly with their parameters (a slider, a drag).
+
+    From the last two ``(params, solution)`` pairs of ``history``, the solution
+    at ``params`` projected onto the line through their parameters: returns
+    ``(solution, projected params)``, or None with fewer than two pairs, equal
+    parameters, or a projection more than ``max_step`` steps beyond the last.
+    """
+    if len(history) < 2:
+        return None
+    (p1, u1), (p2, u2) = history[-2], history[-1]
+    step = np.ravel(np.subtract(p2, p1, dtype=float))
+    norm = float(step @ step)
+    if norm == 0:
+        return None
+    t = float(np.ravel(np.subtract(params, p2, dtype=float)) @ step) / norm
+    if abs(t) > max_step:
+        return None
+    reached = np.asarray(p2, float) + t * step.reshape(np.shape(p2))
+    return u2 + t * (u2 - u1), reached

@@ -22,7 +22,7 @@ from scipy.interpolate import RegularGridInterpolator
 
 from .grid import QuadGrid, make_grid
 from .linear import ReducedSystem
-from .local_global import IterationResult, StopCriterion, iterate
+from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .resize_local import gamma_objective, local_step
 from .saliency import quad_means
 
@@ -297,22 +297,15 @@ def predict(history: list[tuple[tuple[float, float], np.ndarray]],
 
     Along a slider the solution moves smoothly with the size, so the last two
     are extrapolated along the line through their sizes (the new size projected
-    onto it), then scaled onto ``size`` exactly; with one solution, or when the
-    new size lies far beyond the last step (``max_step`` steps), it is only
-    rescaled.
+    onto it; :func:`solver.local_global.extrapolate`), then scaled onto ``size``
+    exactly; with one solution, or when the new size lies far beyond the last
+    step (``max_step`` steps), the last one is only rescaled.
     """
-    (s2, u2) = history[-1]
-    if len(history) >= 2:
-        (s1, u1) = history[-2]
-        step = np.subtract(s2, s1, dtype=float)
-        norm = float(step @ step)
-        if norm > 0:
-            t = float(np.subtract(size, s2, dtype=float) @ step) / norm
-            if abs(t) <= max_step:
-                guess = u2 + t * (u2 - u1)
-                reached = np.asarray(s2, float) + t * step
-                return rescale(guess, tuple(reached), size)
-    return rescale(u2, s2, size)
+    guess = extrapolate(history, size, max_step)
+    if guess is not None:
+        grid, reached = guess
+        return rescale(grid, tuple(reached), size)
+    return rescale(history[-1][1], history[-1][0], size)
 
 
 def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method: str = "ebd",

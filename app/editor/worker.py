@@ -139,7 +139,7 @@ class SolverWorker(QThread):
         self._iterations = 0
         self._last_target = 0.0
         self._refined_energy: float | None = None
-        self._history: list = []  # resizing: the last two (size, grid), for predict()
+        self._history: list = []  # the last two (request, solution), for warm starts
         self._refine_start = 0.0
 
     # --- GUI thread -----------------------------------------------------------
@@ -273,8 +273,11 @@ class SolverWorker(QThread):
         return self._solve_once(value, self._solver.uniform(*value), 0).initial_energy
 
     def _warm_start(self, value):
-        if self._kind == "deform" or not self._history:
+        """Extrapolated from the last two results (a drag or a slider moves smoothly)."""
+        if not self._history:
             return self._vertices
+        if self._kind == "deform":
+            return self._solver.predict(self._history, np.asarray(value, float))
         return predict(self._history, tuple(value))
 
     def _solve_once(self, value, init, iterations: int | None):
@@ -339,10 +342,11 @@ class SolverWorker(QThread):
         # rest triangles are positive in the y-down frame: negative ones are flipped
         flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
         self._vertices, self._size = vertices, size
-        if size is not None and (not self._history or self._history[-1][0] != size):
-            self._history = (self._history + [(size, vertices)])[-2:]
-        elif size is not None:
-            self._history[-1] = (size, vertices)
+        params = size if size is not None else np.asarray(self._current[1], float)
+        if self._history and np.array_equal(self._history[-1][0], params):
+            self._history[-1] = (params, vertices)  # a better solution for the same request
+        else:
+            self._history = (self._history + [(params, vertices)])[-2:]
         # a solve interrupted by a newer request is not converged; the newer one follows
         self._converged = final_allowed and (bool(res.converged) or res.iterations == 0)
         self._energies += list(res.energies)
