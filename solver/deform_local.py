@@ -58,6 +58,7 @@ class AllowedSets:
     finite_u: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
+    u2p1: np.ndarray  # u^2 + 1
 
     @classmethod
     def from_saliency(cls, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
@@ -68,7 +69,8 @@ class AllowedSets:
             u_as = np.where(alpha > 0, alpha ** (-eta), np.inf)
             hi = np.where(beta > 0, beta ** (-eta), np.inf)
         finite_u = np.isfinite(u_as)
-        return cls(in_as, np.where(finite_u, u_as, 1.0), finite_u, beta ** eta, hi)
+        u = np.where(finite_u, u_as, 1.0)
+        return cls(in_as, u, finite_u, beta ** eta, hi, u * u + 1.0)
 
 
 def project_singular_values(s1, s2, sets: AllowedSets):
@@ -76,7 +78,7 @@ def project_singular_values(s1, s2, sets: AllowedSets):
     u, finite_u = sets.u, sets.finite_u
     # Theorem 3: only the upper bound u can bind for ordered singular values
     inside = np.where(finite_u, s2 * u >= s1, s2 >= 0)
-    t = (u * s1 + s2) / (u * u + 1.0)
+    t = (u * s1 + s2) / sets.u2p1
     t1_as = np.where(inside, s1, np.where(finite_u, u * t, s1))
     t2_as = np.where(inside, s2, np.where(finite_u, t, np.maximum(s2, 0.0)))
     # Theorem 4: sigma R with sigma clamped to [l(beta), u(beta)]
@@ -107,8 +109,12 @@ def project_entries(a, b, c, d, sets: AllowedSets):
     # a pure anti-similarity has no rotation of its own: take the identity's
     Es = np.where(safe_q, kq * E, q_new)
     Hs, Fs, Gs = kq * H, kr * F, kr * G
-    # the two parts are orthogonal, and each has squared norm 2 |part|^2
-    dist2 = 2.0 * ((E - Es) ** 2 + (H - Hs) ** 2 + (F - Fs) ** 2 + (G - Gs) ** 2)
+    # the two parts are orthogonal, each of squared norm 2 |part|^2; rescaling a part
+    # by k moves it by |1 - k| |part|, so the distance needs no entries where it is safe
+    dist2 = 2.0 * ((Q - q_new) ** 2 + (R - r_new) ** 2)
+    odd = ~safe_q | (R <= tiny)
+    if odd.any():
+        dist2[odd] = 2.0 * ((E - Es) ** 2 + (H - Hs) ** 2 + (F - Fs) ** 2 + (G - Gs) ** 2)[odd]
     return (Es + Fs, Gs - Hs, Hs + Gs, Es - Fs), dist2
 
 

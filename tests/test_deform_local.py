@@ -86,3 +86,17 @@ def test_flipped_jacobian_never_projects_to_a_reflection():
     J = np.array([[[1.0, 0.0], [0.0, -0.5]]] * 3)
     G = project(J, np.array([0.0, 0.2, 0.9]), LS, LR)
     assert np.all(np.linalg.det(G) >= 0)
+
+
+def test_projection_distance_matches_the_entries():
+    from solver.deform_local import AllowedSets, project_entries
+
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(400, 2, 2))
+    J[:50] = [[1.0, 0.0], [0.0, -1.0]]  # pure anti-similarities
+    J[50:100] = [[2.0, -1.0], [1.0, 2.0]]  # pure similarities
+    lam = rng.random(400)
+    sets = AllowedSets.from_saliency(lam, LS, LR)
+    (a, b, c, d), dist2 = project_entries(J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1], sets)
+    G = np.stack([np.stack([a, b], -1), np.stack([c, d], -1)], -2)
+    assert np.allclose(dist2, np.sum((J - G) ** 2, axis=(1, 2)), atol=1e-12)
