@@ -105,6 +105,8 @@ class MeshRenderer:
         data = np.asarray(deformed, dtype="f4")
         if len(data) != self.n_vertices:
             raise ValueError("deformed positions must match the mesh's vertex count")
+        # a fresh store, so the driver need not wait for draws still reading the old one
+        self._pos.orphan()
         self._pos.write(data.tobytes())
 
     # --- drawing ----------------------------------------------------------------

@@ -263,7 +263,8 @@ class SolverWorker(QThread):
         first = self._solve_once(value, self._warm_start(value), 1)
         self._accept(first, generation, seq, final_allowed=False)
         if ITERATIONS_PER_EVENT > 1 and not self._pending():
-            rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1)
+            rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1,
+                                    interrupt=self._pending)
             self._accept(rest, generation, seq, final_allowed=False)
 
     def _natural_start_energy(self, value) -> float:
@@ -280,7 +281,7 @@ class SolverWorker(QThread):
             return self._solver.predict(self._history, np.asarray(value, float))
         return predict(self._history, tuple(value))
 
-    def _solve_once(self, value, init, iterations: int | None):
+    def _solve_once(self, value, init, iterations: int | None, interrupt=None):
         """One solve from ``init``: capped at ``iterations`` (an event), or by the
         command line's rule (``None``, a cold start). Either way the refinement that
         follows judges convergence."""
@@ -289,12 +290,12 @@ class SolverWorker(QThread):
             if iterations is not None:  # no reference energy needed for a capped solve
                 stop = dataclasses.replace(stop, max_iterations=iterations,
                                            reference_energy=np.inf)
-            return self._solver.solve(value, init=init, stop=stop)
+            return self._solver.solve(value, init=init, stop=stop, interrupt=interrupt)
         w, h = value
         stop = self._solver.default_stop(w, h)
         if iterations is not None:
             stop.max_iterations = iterations
-        return self._solver.solve(w, h, init=init, stop=stop)
+        return self._solver.solve(w, h, init=init, stop=stop, interrupt=interrupt)
 
     def _refine(self, generation: int) -> None:
         seq, value = self._current
