@@ -206,7 +206,7 @@ def _run_animate(args: argparse.Namespace) -> None:
                         "or PNG frames")
     writer = animation.FrameWriter(args.output, anim.fps)
     try:
-        job = deforming.solve_project(project, args.method)
+        job = deforming.prepare_project(project, args.method)
         h, w = job.image.shape[:2]
         render = animation.frame_renderer(job, _frame_size(args.size, (w, h)), background)
     except BaseException:

@@ -29,14 +29,14 @@ def polygon_mask(contour: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 @dataclass
 class DeformJob:
-    """A solved deformation with what is needed to render and report it."""
+    """A prepared (and usually solved) deformation with what is needed to render and report it."""
 
     project: Project
     image: np.ndarray
     mesh: TriMesh
     saliency: np.ndarray
     solver: DeformSolver
-    result: DeformResult
+    result: DeformResult | None  # None until solved (an animation solves its frames)
     times: dict = field(default_factory=dict)
 
 
@@ -65,9 +65,9 @@ def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.
     return triangle_means(lam, mesh.points, mesh.triangles)
 
 
-def solve_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
-                  ) -> DeformJob:
-    """Load the image, mesh, precompute and solve a project's deformation."""
+def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
+                    ) -> DeformJob:
+    """Load the image, mesh and precompute a project's deformation (``result`` is None)."""
     times: dict[str, float] = {}
     if image is None:
         image, _ = load_image(project.image)
@@ -83,9 +83,16 @@ def solve_project(project: Project, method: str = "ebd", image: np.ndarray | Non
     except ValueError as exc:
         raise UserError(str(exc)) from None
     times["precompute"] = solver.precompute_time
-    result = solver.solve(project.targets())
-    times["solve"] = result.solve_time
-    return DeformJob(project, image, mesh, sal, solver, result, times)
+    return DeformJob(project, image, mesh, sal, solver, None, times)
+
+
+def solve_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
+                  ) -> DeformJob:
+    """Load the image, mesh, precompute and solve a project's deformation."""
+    job = prepare_project(project, method, image)
+    job.result = job.solver.solve(project.targets())
+    job.times["solve"] = job.result.solve_time
+    return job
 
 
 def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = 6) -> np.ndarray:

@@ -52,7 +52,7 @@ def main() -> int:
         anim = animation.project_animation(project)
         for name in ("out.gif", "out.mp4", "frames/"):
             t0 = time.perf_counter()
-            job = deforming.solve_project(project)
+            job = deforming.prepare_project(project)
             render = animation.frame_renderer(job, None, "original" if name != "frames/"
                                               else "transparent")
             solve_times = []

@@ -17,7 +17,7 @@ from collections import deque
 
 import moderngl
 import numpy as np
-from PySide6.QtCore import QEvent, QPointF, Qt, Signal
+from PySide6.QtCore import QEvent, QPointF, Qt
 from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QOpenGLContext, QWheelEvent
 from PySide6.QtOpenGL import QOpenGLWindow
 
@@ -46,9 +46,6 @@ def heat_colours(values: np.ndarray, alpha: float) -> np.ndarray:
 class Canvas(QOpenGLWindow):
     """Draws the document and forwards input to a tool."""
 
-    #: a frame was drawn showing the solver result with this sequence number
-    frame_drawn = Signal(int)
-
     def __init__(self, owner=None):
         super().__init__()
         self.owner = owner  # the main window: its actions take the keys the tool leaves
@@ -75,6 +72,7 @@ class Canvas(QOpenGLWindow):
         self.onion: list[tuple[np.ndarray, tuple]] = []  # outlines of other keyframes
         self._spare: MeshRenderer | None = None  # for render_mesh
         self._spare_image: np.ndarray | None = None
+        self._spare_mesh: tuple[np.ndarray, np.ndarray] | None = None  # its rest, triangles
         self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
         self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
                        "vertices": False}
@@ -224,7 +222,6 @@ class Canvas(QOpenGLWindow):
         self.frame_times.append(time.perf_counter())
         del self.frame_times[:-120]
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
-        self.frame_drawn.emit(self.shown_seq)
 
     def _set_filter(self) -> None:
         """Trilinear filtering where the image is shrunk and the picture has settled;
@@ -344,10 +341,12 @@ class Canvas(QOpenGLWindow):
         recent = [t for t in self.frame_times if now - t <= 1.0]
         return float(len(recent))
 
+    # --- offscreen renders (export, compare) -------------------------------------------
     def render_mesh(self, image: np.ndarray, rest: np.ndarray, triangles: np.ndarray,
                     vertices: np.ndarray, size: tuple[int, int], background: np.ndarray | None,
                     samples: int = 4) -> np.ndarray:
-        """Render any textured mesh offscreen in this window's context (the compare view)."""
+        """Render a textured mesh offscreen in this window's context into an array, with
+        a renderer of its own so that the shown picture is left alone."""
         self.makeCurrent()
         try:
             if self.ctx is None:
@@ -356,32 +355,26 @@ class Canvas(QOpenGLWindow):
                 self._spare = MeshRenderer(self.ctx)
             if self._spare_image is not image:
                 self._spare.set_image(image)
-                self._spare_image = image
-            self._spare.set_mesh(rest, triangles, vertices)
+                self._spare_image, self._spare_mesh = image, None
+            mesh = self._spare_mesh
+            if mesh is None or mesh[0] is not rest or mesh[1] is not triangles:
+                self._spare.set_mesh(rest, triangles, vertices)
+                self._spare_mesh = (rest, triangles)
+            else:
+                self._spare.update_positions(vertices)
             return self._spare.render(size, background=background, samples=samples)
         finally:
             self.doneCurrent()
 
-    # --- export ------------------------------------------------------------------------
     def render_offscreen(self, size: tuple[int, int], background: np.ndarray | None,
                          samples: int = 4, vertices: np.ndarray | None = None) -> np.ndarray:
-        """Render the mesh (at the shown vertices, or at ``vertices``) at ``size`` (the
-        image's or the output's) into an array."""
-        self.makeCurrent()
-        if self.ctx is None:
-            self.doneCurrent()
-            raise RuntimeError(f"no OpenGL context ({self.gl_error or 'the canvas was never shown'})")
-        try:
-            self._upload()
-            tex = self.image_renderer.texture
-            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            if vertices is not None:
-                self.image_renderer.update_positions(vertices)
-            return self.image_renderer.render(size, background=background, samples=samples)
-        finally:
-            if vertices is not None and self.vertices is not None:
-                self.image_renderer.update_positions(self.vertices)
-            self.doneCurrent()
+        """Render the shown mesh (at its shown vertices, or at ``vertices``) at ``size``
+        (the image's or the output's) into an array."""
+        if self.mesh is None or self.image is None:
+            raise RuntimeError("there is no mesh to render")
+        shown = self.vertices if vertices is None else vertices
+        return self.render_mesh(self.image, self.mesh.rest, self.mesh.triangles, shown, size,
+                                background, samples)
 
 
 class _QtLoader:

@@ -12,6 +12,7 @@ from PySide6.QtWidgets import (QDialog, QDialogButtonBox, QFileDialog, QLabel, Q
 
 from .. import compare
 from ..files import save_image
+from .worker import first_line
 
 
 class CompareSolver(QThread):
@@ -28,7 +29,7 @@ class CompareSolver(QThread):
         try:
             self.solved.emit(self.job())
         except Exception as exc:  # shown to the user; the editor keeps running
-            self.failed.emit(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            self.failed.emit(first_line(exc))
 
 
 class CompareDialog(QDialog):

@@ -13,7 +13,7 @@ from solver.animation import solve_frames
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError
 from ..files import check_writable, save_json
-from .worker import DeformSetup, build_deform_solver
+from .worker import DeformSetup, build_deform_solver, first_line
 
 
 class _Signals(QObject):
@@ -45,7 +45,7 @@ class FrameSolver(QThread):
                 self.signals.frame.emit(res)
             self.signals.done.emit()
         except Exception as exc:  # reported to the user, the editor keeps running
-            self.signals.failed.emit(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            self.signals.failed.emit(first_line(exc))
 
 
 def export_animation(window, path: str | Path, anim: Animation, setup: DeformSetup,

@@ -141,15 +141,19 @@ class ResizePanel(QWidget):
         if not self._quiet:
             self.changed.emit(name, value)
 
-    def _set_size(self, w: int, h: int) -> None:
-        self._quiet = True
+    def _show_size(self, w: int, h: int) -> None:
+        """Show an output size in the two boxes and the aspect slider (no signals)."""
+        quiet, self._quiet = self._quiet, True
         try:
             self.width_box.setValue(w)
             self.height_box.setValue(h)
             sw, sh = self.source
             self.aspect.setValue(math.log2((w / h) / (sw / sh)))
         finally:
-            self._quiet = False
+            self._quiet = quiet
+
+    def _set_size(self, w: int, h: int) -> None:
+        self._show_size(w, h)
         self._emit("out_size", (w, h))
 
     def _width_changed(self, w: int) -> None:
@@ -179,10 +183,7 @@ class ResizePanel(QWidget):
         self._quiet = True
         try:
             self.source = source
-            w, h = s.out_size
-            self.width_box.setValue(w)
-            self.height_box.setValue(h)
-            self.aspect.setValue(math.log2((w / h) / (source[0] / source[1])))
+            self._show_size(*s.out_size)
             self.method.setCurrentText(s.resize_method)
             self.gamma.setValue(s.gamma)
             self.cell.setValue(int(s.cell))

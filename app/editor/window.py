@@ -68,7 +68,7 @@ class MainWindow(QMainWindow):
         self.current_frame = 0
         self._background_threads: list = []  # cancelled jobs left to finish on their own
         self._closed = False
-        self.poses: dict = {}  # keyframe -> deformed vertices, for the onion skin
+        self.poses: dict = {}  # (frame, targets) -> deformed vertices on the current mesh
         self.worker.signals.poses.connect(self._poses_ready)
         self._posted_key = None
         self._posted_value = None
@@ -360,8 +360,9 @@ class MainWindow(QMainWindow):
             self.canvas.update()
             return
         keys = {f: t for f, t in s.keyframes}
-        if request:
-            self.worker.post_poses({(f, t): t for f, t in keys.items()})
+        missing = {(f, t): t for f, t in keys.items() if (f, t) not in self.poses}
+        if request and missing:  # each keyframe's pose is solved once per mesh
+            self.worker.post_poses(missing)
         prev = [f for f in keys if f < self.current_frame]
         nxt = [f for f in keys if f > self.current_frame]
         onion = []
@@ -376,7 +377,7 @@ class MainWindow(QMainWindow):
 
     def _poses_ready(self, generation: int, poses: dict) -> None:
         if not self._closed and generation == self.generation:
-            self.poses = poses
+            self.poses.update(poses)
             self._update_onion()
 
     def compare_methods(self):
@@ -407,10 +408,7 @@ class MainWindow(QMainWindow):
         anim = s.animation()
         if not anim.keyframes:
             anim.keyframes = [Keyframe(0, np.asarray(s.targets, float).reshape(-1, 2))]
-        contour = np.asarray(s.contour, float).reshape(-1, 2)
-        setup = DeformSetup(self.doc.image, contour, np.asarray(s.rest, float).reshape(-1, 2),
-                            anim.keyframes[0].targets, s.max_area, s.saliency_enabled,
-                            s.lambda_s, s.lambda_r, s.deform_method)
+        setup = self._deform_setup(anim.keyframes[0].targets)
         error = export_animation(self, path, anim, setup, parent=self)
         if error == "cancelled":
             self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
@@ -448,20 +446,16 @@ class MainWindow(QMainWindow):
             return
         if doc.mode == "deform":
             key = ("deform", id(doc.image), s.mesh_key())
-            value = tuple(s.targets)
         else:
             key = ("resize", id(doc.image), s.grid_key())
-            value = tuple(s.out_size)
+        value = self._request_value()
         if key != self._posted_key:
             self._posted_key, self._posted_value = key, value
             self.last_frame = None
             self.mesh = None
             self.canvas.set_mesh(None)
             if doc.mode == "deform":
-                contour = np.asarray(s.contour if s.closed else [], float).reshape(-1, 2)
-                setup = DeformSetup(doc.image, contour, np.asarray(s.rest, float).reshape(-1, 2),
-                                    np.asarray(s.targets, float).reshape(-1, 2), s.max_area,
-                                    s.saliency_enabled, s.lambda_s, s.lambda_r, s.deform_method)
+                setup = self._deform_setup(s.targets)
             else:
                 setup = ResizeSetup(doc.image, s.protect, tuple(s.out_size), s.cell, s.gamma,
                                     s.resize_method)
@@ -471,16 +465,27 @@ class MainWindow(QMainWindow):
         elif value != self._posted_value:
             self.post_targets()
 
+    def _request_value(self) -> tuple:
+        """What a solve is asked for beyond the precompute: handle targets or output size."""
+        s = self.doc.state
+        return tuple(s.targets) if self.doc.mode == "deform" else tuple(s.out_size)
+
+    def _deform_setup(self, targets) -> DeformSetup:
+        """The deformation precompute of the current state (no mesh while the contour is open)."""
+        s = self.doc.state
+        contour = np.asarray(s.contour if s.closed else [], float).reshape(-1, 2)
+        return DeformSetup(self.doc.image, contour, np.asarray(s.rest, float).reshape(-1, 2),
+                           np.asarray(targets, float).reshape(-1, 2), s.max_area,
+                           s.saliency_enabled, s.lambda_s, s.lambda_r, s.deform_method)
+
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
         s = self.doc.state
         if self.mesh is None:  # sent once the precompute is done (_mesh_ready)
             return
-        if self.doc.mode == "deform":
-            self._posted_value = tuple(s.targets)
-            value = np.asarray(s.targets, float).reshape(-1, 2)
-        else:
-            self._posted_value = value = tuple(s.out_size)
+        self._posted_value = self._request_value()
+        value = (np.asarray(s.targets, float).reshape(-1, 2) if self.doc.mode == "deform"
+                 else self._posted_value)
         self.posted_seq = self.worker.post_target(value)
 
     def _mesh_ready(self, ready: MeshReady) -> None:
@@ -494,8 +499,7 @@ class MainWindow(QMainWindow):
         (self.deform_panel if ready.kind == "triangle" else self.resize_panel).info.setText(info)
         self.statusBar().showMessage(info, 4000)
         # targets that changed while the precompute ran
-        if self._posted_value != (tuple(self.doc.state.targets) if self.doc.mode == "deform"
-                                  else tuple(self.doc.state.out_size)):
+        if self._posted_value != self._request_value():
             self.post_targets()
         self.poses = {}
         self._update_onion(request=True)

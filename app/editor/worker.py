@@ -133,7 +133,6 @@ class SolverWorker(QThread):
         self._triangles: np.ndarray | None = None
         self._current: tuple[int, object] | None = None
         self._vertices: np.ndarray | None = None
-        self._size: tuple[int, int] | None = None
         self._converged = True
         self._energies: list[float] = []
         self._iterations = 0
@@ -217,7 +216,7 @@ class SolverWorker(QThread):
             except Exception as exc:  # an error must reach the status bar, not kill the editor
                 self._converged = True
                 traceback.print_exc()
-                self.signals.failed.emit(_message(exc))
+                self.signals.failed.emit(first_line(exc))
 
     def _build(self, setup, generation: int) -> None:
         t0 = time.perf_counter()
@@ -310,7 +309,7 @@ class SolverWorker(QThread):
             res = self._solver.solve(w, h, init=self._vertices, interrupt=self._pending)
         # The energy can be so flat that a run stops on a plateau: the picture is final
         # only once a fresh run (a restarted acceleration) lowers the energy by less than
-        # PLATEAU_TOL of the decrease since the refinement began.
+        # PLATEAU_TOL of the decrease from the problem's own start.
         energy = res.energies[-1] if res.energies else res.initial_energy
         if self._refined_energy is None:
             self._refine_start = self._natural_start_energy(value)
@@ -342,7 +341,7 @@ class SolverWorker(QThread):
             size = tuple(int(round(v)) for v in res.output_size)
         # rest triangles are positive in the y-down frame: negative ones are flipped
         flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
-        self._vertices, self._size = vertices, size
+        self._vertices = vertices
         params = size if size is not None else np.asarray(self._current[1], float)
         if self._history and np.array_equal(self._history[-1][0], params):
             self._history[-1] = (params, vertices)  # a better solution for the same request
@@ -358,6 +357,7 @@ class SolverWorker(QThread):
                                       res.solve_time * 1e3, flipped, size))
 
 
-def _message(exc: Exception) -> str:
+def first_line(exc: Exception) -> str:
+    """An exception as one line for the status bar or a message box."""
     text = str(exc) or type(exc).__name__
     return text.splitlines()[0]
