@@ -433,6 +433,12 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     assert w.export_animation(out)
     frames = list(iio.imiter(out))
     assert len(frames) == 8 and frames[0].shape[:2] == (427, 640)
+    # the last frame is the second keyframe over the inpainted original, as ebd deform draws
+    # it: where the object stood (the contour's box) no ghost of it is left
+    from .test_animation import keyframe_render, psnr
+    ref = keyframe_render(SWAY, w.doc.state.keyframes[1][1])
+    box = (slice(125, 400), slice(305, 339))
+    assert psnr(frames[-1][box], ref[box]) > 21  # 17 dB with the ghost, 23-24 without
     # cancel after the second frame: nothing under the target name
     from PySide6.QtWidgets import QProgressDialog
     original = QProgressDialog.setValue

@@ -67,7 +67,8 @@ def export_animation(window, path: str | Path, anim: Animation, setup: DeformSet
         return str(exc)
     canvas = window.canvas
     size = window.doc.size
-    background = None if (writer is None or writer.kind == "png") else canvas.background
+    # frames move the object, so they go over the inpainted original (PNG frames keep alpha)
+    background = None if (writer is None or writer.kind == "png") else window.mesh.background
     solver = FrameSolver(setup, anim)
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, anim.frames, parent)
     progress.setMinimumDuration(0)
