@@ -101,8 +101,9 @@ def project_entries(a, b, c, d, sets: AllowedSets):
     Q, R = np.sqrt(E * E + H * H), np.sqrt(F * F + G * G)  # 8x faster than np.hypot
     t1, t2 = project_singular_values(Q + R, Q - R, sets)
     q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
-    # parts negligible next to the other carry no usable rotation
-    tiny = 1e-14 * (Q + R) + 1e-300
+    # parts negligible next to the other carry no usable rotation; below 1e-150 the
+    # squares above lose precision to subnormal numbers, so such parts count as zero
+    tiny = 1e-14 * (Q + R) + 1e-150
     safe_q = Q > tiny
     kq = np.divide(q_new, Q, out=np.zeros_like(Q), where=safe_q)
     kr = np.divide(r_new, R, out=np.zeros_like(R), where=R > tiny)

@@ -1,6 +1,6 @@
 """Theorems 3 and 4 (signed SVD projections) against a generic constrained minimiser."""
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
@@ -39,6 +39,9 @@ def brute_force(J, lam):
 
 @settings(max_examples=120, deadline=None)
 @given(entries, entries, entries, entries, st.sampled_from([0.0, 0.1, 0.2, 0.33, 0.4, 0.6, 0.75, 0.9]))
+@example(1.5520838783126106e-161, 0.0, 0.0, 1.5520838783126106e-161, 0.4)  # subnormal squares
+@example(0.0, 0.0, 0.0, 1.5520838783126106e-161, 0.4)
+@example(1e-155, 0.0, 0.0, 0.0, 0.0)
 def test_projection_matches_brute_force(a, b, c, d, lam):
     J = np.array([[a, b], [c, d]])
     G = project(J[None], np.array([lam]), LS, LR)[0]
