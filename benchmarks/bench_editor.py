@@ -25,7 +25,7 @@ from PySide6.QtCore import QEvent, QEventLoop, QPointF, Qt, QTimer  # noqa: E402
 from PySide6.QtGui import QMouseEvent  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.editor.main import set_gl_format  # noqa: E402
+from app.editor.main import configure_qt  # noqa: E402
 from app.editor.window import MainWindow  # noqa: E402
 from app.project import Handle, Project  # noqa: E402
 
@@ -121,7 +121,7 @@ def main() -> int:
     args = parser.parse_args()
     if args.switch:
         sys.setswitchinterval(args.switch)
-    set_gl_format()
+    configure_qt()
     app = QApplication([])
     app.setOrganizationName("ebd-editor-bench")
     app.setApplicationName("ebd-editor-bench")

@@ -13,14 +13,14 @@ sys.path.insert(0, str(ROOT))
 
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.editor.main import set_gl_format  # noqa: E402
+from app.editor.main import configure_qt  # noqa: E402
 from app.editor.window import MainWindow  # noqa: E402
 
 
 def main() -> int:
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "docs")
     out.mkdir(parents=True, exist_ok=True)
-    set_gl_format()
+    configure_qt()
     app = QApplication([])
     app.setOrganizationName("ebd-editor-screenshots")
     app.setApplicationName("ebd-editor-screenshots")

@@ -204,10 +204,11 @@ class DeformSolver:
     # --- solving ----------------------------------------------------------------
     def solve(self, targets, init: np.ndarray | None = None, max_iterations: int | None = None,
               accelerate: bool = True, stop: StopCriterion | None = None,
-              interrupt: Callable[[], bool] | None = None) -> DeformResult:
+              interrupt: Callable[[], bool] | None = None,
+              measure_last: bool = True) -> DeformResult:
         """Deform with the handles at ``targets`` (H, 2); warm-start from ``init`` if given.
 
-        ``interrupt`` (see :func:`solver.local_global.iterate`) ends the solve early.
+        ``interrupt`` and ``measure_last`` are :func:`solver.local_global.iterate`'s.
         """
         t0 = time.perf_counter()
         targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
@@ -234,7 +235,7 @@ class DeformSolver:
                 stop = StopCriterion("paper", 0.0, 1.0, 1)
                 accelerate = False
             free = self.system.free
-            if init is not None and stop.rule == "relative":
+            if init is not None and stop.rule == "relative" and stop.reference_energy == -np.inf:
                 # measure the decrease from the LSCM start, as for a cold solve
                 reference = self._project(self.lscm(targets))[1]
                 stop = dataclasses.replace(stop, reference_energy=reference)
@@ -249,7 +250,7 @@ class DeformSolver:
                 return self.system.solve_free(self._rhs(entries, targets)).ravel()
 
             it = iterate(local, global_step, start[free].ravel(), stop, accelerate,
-                         interrupt=interrupt)
+                         interrupt=interrupt, measure_last=measure_last)
             f = np.empty_like(self.mesh.points)
             f[free] = it.u.reshape(-1, 2)
             f[self.handles] = targets

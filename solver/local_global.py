@@ -126,12 +126,17 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
             accelerate: bool = True,
             window: int = 12,
             callback: Callable[[int, float], None] | None = None,
-            interrupt: Callable[[], bool] | None = None) -> IterationResult:
+            interrupt: Callable[[], bool] | None = None,
+            measure_last: bool = True) -> IterationResult:
     """Run local-global iterations from ``u0`` until ``stop`` says so.
 
     ``interrupt`` is asked before each iteration after the first; when it
     returns true the solve ends there, unconverged (an editor's solver
-    thread uses it to give way to a newer request).
+    thread uses it to give way to a newer request). Without ``measure_last``
+    an iteration that reaches ``stop.max_iterations`` skips the local step at
+    its result: ``state`` is then None and the last energy is not recorded
+    (a caller that goes on from ``u`` measures it there; the editor shows a
+    drag's first iterate one local step sooner).
     """
     u = np.asarray(u0, dtype=np.float64).copy()
     state, energy = local(u)
@@ -143,6 +148,9 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
             break
         g = global_step(state)
         candidate = anderson.step(u, g) if anderson is not None else g
+        if k == stop.max_iterations and not measure_last and candidate is g:
+            result.u, result.state, result.iterations = candidate, None, k
+            return result
         cand_state, cand_energy = local(candidate)
         if anderson is not None and candidate is not g and not cand_energy <= energy:
             # the extrapolation raised the energy: take the plain step instead

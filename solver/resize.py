@@ -187,12 +187,13 @@ class ResizeSolver:
     def solve(self, out_w: float, out_h: float, init: np.ndarray | None = None,
               accelerate: bool = True, stop: StopCriterion | None = None,
               window: int = 12, multilevel: bool = True,
-              interrupt: Callable[[], bool] | None = None) -> ResizeResult:
+              interrupt: Callable[[], bool] | None = None,
+              measure_last: bool = True) -> ResizeResult:
         """Resize to ``out_w`` x ``out_h`` pixels.
 
         Starts from ``init`` if given, else (``multilevel``) from the coarser
-        level's solution, else from the uniform scaling. ``interrupt`` (see
-        :func:`solver.local_global.iterate`) ends the solve early.
+        level's solution, else from the uniform scaling. ``interrupt`` and
+        ``measure_last`` are :func:`solver.local_global.iterate`'s.
         """
         if not (out_w > 0 and out_h > 0):
             raise ValueError("the target size must be positive")
@@ -214,7 +215,7 @@ class ResizeSolver:
             res = self._solve_global(out_w, out_h)
         else:
             res = self._solve_ebd(out_w, out_h, sx / sy, start, accelerate, stop, window,
-                                  interrupt)
+                                  interrupt, measure_last)
         res.solve_time = time.perf_counter() - t0
         res.extra["coarse_iterations"] = coarse_iterations
         return res
@@ -236,7 +237,7 @@ class ResizeSolver:
         return StopCriterion("relative", 3e-3, cell * np.sqrt(sx * sy), 100)
 
     def _solve_ebd(self, out_w, out_h, r, start, accelerate, stop, window,
-                   interrupt=None) -> ResizeResult:
+                   interrupt=None, measure_last=True) -> ResizeResult:
         stop = stop or self.default_stop(out_w, out_h)
         fxv, fyv = self._fixed_x_values(out_w), self._fixed_y_values(out_h)
 
@@ -261,12 +262,11 @@ class ResizeSolver:
             uniform_energy = local(self._split(self.uniform(out_w, out_h)))[1]
             stop = dataclasses.replace(stop, reference_energy=uniform_energy)
         it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate,
-                                      window, interrupt=interrupt)
+                                      window, interrupt=interrupt, measure_last=measure_last)
         f = self._merge(it.u, out_w, out_h)
-        a, b = it.state
         return ResizeResult(f, (out_w, out_h), "ebd", it.iterations, it.converged, it.energies,
                             it.initial_energy, quad_foldovers(f, self.grid.quads, self.grid.rest),
-                            (a, b), it.rejected)
+                            it.state, it.rejected)
 
     def _global_energy(self, positions: np.ndarray) -> tuple[np.ndarray, float]:
         """Best per-quad isotropic scales and the weighted energy of ``ebd-global``."""

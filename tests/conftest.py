@@ -49,8 +49,8 @@ def pytest_configure(config) -> None:
     os.environ["XDG_CONFIG_HOME"] = os.path.join(home, "config")
     os.environ["XDG_DATA_HOME"] = os.path.join(home, "data")
     atexit.register(shutil.rmtree, home, ignore_errors=True)
-    from app.editor.main import set_gl_format
-    set_gl_format()
+    from app.editor.main import configure_qt
+    configure_qt()
 
 
 @pytest.fixture(scope="session")

@@ -173,6 +173,30 @@ def test_iteration_counts_cold_and_warm(record_property):
     assert np.median(warm) <= 20
 
 
+def test_an_unmeasured_last_iteration_is_the_plain_step():
+    m = bar_mesh()
+    s = DeformSolver(m, random_saliency(m), "ebd")
+    targets = bend(45)
+    start = s.lscm(targets)
+    quick = s.solve(targets, init=start, max_iterations=1, measure_last=False)
+    # one global step for the start's projected Jacobians, with no energy evaluated there
+    step = s.global_step(s.local(start)[0], targets)
+    assert np.abs(quick.vertices - step).max() <= 1e-9
+    assert quick.iterations == 1 and quick.energies == []
+    measured = s.solve(targets, init=start, max_iterations=1)
+    assert np.abs(measured.vertices - quick.vertices).max() <= 1e-9
+    assert len(measured.energies) == 1 and measured.energies[0] <= quick.initial_energy
+    # plain iterations: all but the last are measured; an extrapolated (Anderson) last
+    # iterate must be measured to be accepted, so it is
+    stop = StopCriterion("relative", 0.0, 1.0, 3)
+    plain = s.solve(targets, init=start, accelerate=False, stop=stop, measure_last=False)
+    full = s.solve(targets, init=start, accelerate=False, stop=stop)
+    assert len(plain.energies) == 2 and full.energies[:2] == plain.energies
+    assert np.abs(plain.vertices - full.vertices).max() <= 1e-9
+    fast = s.solve(targets, init=start, stop=stop, measure_last=False)
+    assert len(fast.energies) == fast.iterations == 3
+
+
 def test_factorisation_is_kept_across_drags():
     m = bar_mesh()
     s = DeformSolver(m, random_saliency(m), "ebd")

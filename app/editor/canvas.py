@@ -76,6 +76,9 @@ class Canvas(QOpenGLWindow):
         self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
         self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
                        "vertices": False}
+        self._back_fbo: moderngl.Framebuffer | None = None  # the background at this view
+        self._back_key: tuple | None = None
+        self._background_version = 0
         self._pan_from: QPointF | None = None
         self._space = False
         self.frame_times: list[float] = []
@@ -173,6 +176,7 @@ class Canvas(QOpenGLWindow):
             self.image_renderer = MeshRenderer(self.ctx)
             self.back_renderer = MeshRenderer(self.ctx)
             self.mask_renderer = MeshRenderer(self.ctx)
+            self._back_fbo = self._back_key = None
         except Exception as exc:  # no usable OpenGL 3.3: say so instead of crashing
             self.ctx, self.gl_error = None, str(exc)
         for key in self._dirty:
@@ -185,6 +189,7 @@ class Canvas(QOpenGLWindow):
             d["mesh"] = True
         if d["background"] and self.background is not None:
             _set_rect(self.back_renderer, self.background)
+            self._background_version += 1
         if d["mask"] and self.mask_rgba is not None:
             _set_rect(self.mask_renderer, self.mask_rgba)
         if d["mesh"] and self.mesh is not None and self.image is not None:
@@ -213,7 +218,7 @@ class Canvas(QOpenGLWindow):
         self._set_filter()
         source = self.mode == "deform" or self.show_source or self.mesh is None
         if source and self.background is not None:
-            self.back_renderer.draw(view)
+            self._draw_background(fbo, view, (w, h))
         if self.mesh is not None and not (self.mode == "resize" and self.show_source):
             self.image_renderer.draw(view)
         if self.mode == "resize" and self.show_source and self.mask_rgba is not None:
@@ -223,15 +228,36 @@ class Canvas(QOpenGLWindow):
         del self.frame_times[:-120]
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
 
+    def _draw_background(self, fbo: moderngl.Framebuffer, view: np.ndarray,
+                         size: tuple[int, int]) -> None:
+        """Copy the background, drawn once per view into a framebuffer of its own: while
+        handles move only the mesh changes, and a copy costs a fraction of a textured
+        draw in a software renderer."""
+        key = (size, view.tobytes(), self._background_version)
+        if self._back_key != key:
+            if self._back_fbo is None or self._back_fbo.size != size:
+                if self._back_fbo is not None:
+                    self._back_fbo.color_attachments[0].release()
+                    self._back_fbo.release()
+                self._back_fbo = self.ctx.framebuffer(
+                    color_attachments=[self.ctx.texture(size, 4)])
+            self._back_fbo.use()
+            self.ctx.clear(*BACKGROUND)
+            tex = self.back_renderer.texture
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            self.back_renderer.draw(view)
+            fbo.use()
+            self._back_key = key
+        self.ctx.copy_framebuffer(fbo, self._back_fbo)
+
     def _set_filter(self) -> None:
-        """Trilinear filtering where the image is shrunk and the picture has settled;
-        bilinear while the solver is still moving it (trilinear costs 1.5-2x in Mesa's
-        software renderer)."""
+        """The mesh's filter: trilinear where the image is shrunk and the picture has
+        settled; bilinear while the solver is still moving it (trilinear costs 1.5-2x in
+        Mesa's software renderer). The cached background is always trilinear."""
         minify = (self.zoom < 0.99 or self.mode == "resize") and self.settled
         mode = moderngl.LINEAR_MIPMAP_LINEAR if minify else moderngl.LINEAR
-        for r in (self.image_renderer, self.back_renderer):
-            if r.texture is not None:
-                r.texture.filter = (mode, moderngl.LINEAR)
+        if self.image_renderer.texture is not None:
+            self.image_renderer.texture.filter = (mode, moderngl.LINEAR)
 
     def _draw_overlays(self, view: np.ndarray) -> None:
         r = self.image_renderer

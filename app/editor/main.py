@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from PySide6.QtGui import QSurfaceFormat
@@ -11,8 +12,11 @@ from ..resources import asset_path
 from .window import SAMPLE, MainWindow
 
 
-def set_gl_format() -> None:
-    """OpenGL 3.3 core for every QOpenGLWidget; no vsync wait, so frames show at once."""
+def configure_qt() -> None:
+    """Settings to make before the QApplication exists: OpenGL 3.3 core for the canvas,
+    no vsync wait, and no idle delay before a requested repaint (Qt waits up to 5 ms on
+    X11 to gather input first; a solver frame is what the user waits for)."""
+    os.environ.setdefault("QT_QPA_UPDATE_IDLE_TIME", "0")
     fmt = QSurfaceFormat()
     fmt.setVersion(3, 3)
     fmt.setProfile(QSurfaceFormat.CoreProfile)
@@ -28,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="save a screenshot of the window once the solver has converged, "
                              "then quit (exit code 1 if it did not converge)")
     args = parser.parse_args(argv)
-    set_gl_format()
+    configure_qt()
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setOrganizationName("ebd-editor")
     app.setApplicationName("ebd-editor")

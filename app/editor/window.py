@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyqtgraph as pg
 import shiboken6
+from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QEventLoop, QPoint, QSettings, QStandardPaths, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
@@ -40,11 +41,28 @@ def recovery_path() -> Path:
     return base / "recovery.ebd.json"
 
 
+_collector: GarbageCollector | None = None
+
+
+def collect_garbage_in_gui_thread() -> None:
+    """Run Python's cycle collector only from the GUI thread's event loop.
+
+    Left automatic, it runs in whichever thread happens to allocate: a solver thread
+    could then free the last cycle holding a closed window's Qt objects, and a QObject
+    destroyed there while the GUI thread deletes another deadlocks on Qt's connection
+    lock and Python's GIL (seen as a rare hang in the tests).
+    """
+    global _collector
+    if _collector is None:
+        _collector = GarbageCollector(interval=1.0)
+
+
 class MainWindow(QMainWindow):
     """The editor."""
 
     def __init__(self):
         super().__init__()
+        collect_garbage_in_gui_thread()
         self.setWindowTitle("EBD editor")
         self.resize(1280, 820)
         self.setAcceptDrops(True)
@@ -59,6 +77,7 @@ class MainWindow(QMainWindow):
         self.worker.signals.mesh_ready.connect(self._mesh_ready)
         self.worker.signals.frame.connect(self._frame)
         self.worker.signals.failed.connect(self._solver_failed)
+        self.canvas.frameSwapped.connect(lambda: self.worker.frame_shown(self.canvas.shown_seq))
         self.worker.start()
         self.generation = 0
         self.last_frame: Frame | None = None
@@ -356,8 +375,7 @@ class MainWindow(QMainWindow):
         """Outlines of the keyframes before and after the current frame."""
         s = self.doc.state
         if not (self.timeline.onion.isChecked() and s.keyframes and self.mesh is not None):
-            self.canvas.onion = []
-            self.canvas.update()
+            self._show_onion([])
             return
         keys = {f: t for f, t in s.keyframes}
         missing = {(f, t): t for f, t in keys.items() if (f, t) not in self.poses}
@@ -372,8 +390,15 @@ class MainWindow(QMainWindow):
                 pose = self.poses.get((f, keys[f]))
                 if pose is not None:
                     onion.append((pose, colour))
-        self.canvas.onion = onion
-        self.canvas.update()
+        self._show_onion(onion)
+
+    def _show_onion(self, onion: list) -> None:
+        """Repaint for new outlines only (a slider step must not cost a second frame)."""
+        def key(outlines):
+            return [(id(pose), colour) for pose, colour in outlines]
+        if key(onion) != key(self.canvas.onion):
+            self.canvas.onion = onion
+            self.canvas.update()
 
     def _poses_ready(self, generation: int, poses: dict) -> None:
         if not self._closed and generation == self.generation:
@@ -429,9 +454,10 @@ class MainWindow(QMainWindow):
             self.set_tool("contour")
         self._show_panels()
         self.timeline.show_state(s)
-        self.sync()
+        frame_follows = self.sync()
         self._update_onion(request=True)
-        self.canvas.update()
+        if not frame_follows:  # otherwise the solver's frame repaints, with everything new
+            self.canvas.update()
 
     def _image_changed(self) -> None:
         self._posted_key = None
@@ -439,11 +465,12 @@ class MainWindow(QMainWindow):
         self.set_mode(self.doc.mode)
         self._remember_recent(self.doc.path or self.doc.image_path)
 
-    def sync(self) -> None:
-        """Post what changed to the solver thread: a precompute, or only new targets."""
+    def sync(self) -> bool:
+        """Post what changed to the solver thread: a precompute, or only new targets.
+        True when new targets went to a solver that has its mesh: a frame follows."""
         doc, s = self.doc, self.doc.state
         if doc.image is None:
-            return
+            return False
         if doc.mode == "deform":
             key = ("deform", id(doc.image), s.mesh_key())
         else:
@@ -464,6 +491,8 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage("Precomputing…")
         elif value != self._posted_value:
             self.post_targets()
+            return self.mesh is not None
+        return False
 
     def _request_value(self) -> tuple:
         """What a solve is asked for beyond the precompute: handle targets or output size."""
@@ -505,8 +534,11 @@ class MainWindow(QMainWindow):
         self._update_onion(request=True)
 
     def _frame(self, frame: Frame) -> None:
-        if self._closed or frame.generation != self.generation or self.mesh is None:
-            return
+        if (self._closed or frame.generation != self.generation or self.mesh is None
+                or not self.canvas.isExposed()):
+            self.worker.frame_shown(frame.seq)  # nothing to draw: the solver need not wait
+            if self._closed or frame.generation != self.generation or self.mesh is None:
+                return
         self.last_frame = frame
         self.canvas.set_vertices(frame.vertices, frame.seq, frame.flipped, frame.output_size,
                                  settled=frame.final)

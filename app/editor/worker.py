@@ -3,10 +3,14 @@
 The GUI thread posts a *setup* (a new mesh or parameters: precompute) or a
 *target* (new handle targets or a new output size: right-hand sides only).
 A newer target replaces one still waiting, which is counted as dropped, never
-queued. Each target is solved warm-started from the last solution for a few
-iterations and sent back at once; while nothing newer waits and the solution
-has not converged, the thread keeps iterating and sends refinements, so the
-picture settles after the mouse stops. Errors reach the GUI as a message.
+queued. Each target gets one iteration from a start extrapolated from the last
+two solutions, sent back at once; once the GUI says that frame is on screen,
+the event's remaining iterations run (giving way to a newer target) and improve
+the next start without costing a second draw while the mouse moves. No solve
+starts while a frame is being drawn: with software OpenGL both need the CPU,
+and overlapping them slows each down (a 5 ms iteration took 16 ms). Once the
+mouse rests and the solution has not converged, the thread keeps iterating and
+sends refinements, so the picture settles. Errors reach the GUI as a message.
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ REFINE_ENERGY_TOL = 1e-6
 PLATEAU_TOL = 1e-3
 #: Seconds without a new target before refinement starts.
 REFINE_DELAY = 0.05
+#: Longest wait, in seconds, for the GUI to show the last frame sent before solving on.
+SHOW_TIMEOUT = 0.05
 
 
 @dataclass
@@ -121,6 +127,8 @@ class SolverWorker(QThread):
         self._setup: DeformSetup | ResizeSetup | None = None
         self._target: tuple[int, object] | None = None
         self._poses: dict | None = None
+        self._shown_seq = 0
+        self._sent_seq = 0  # the request of the last frame sent
         self._stopping = False
         self._generation = 0
         self._seq = 0
@@ -140,6 +148,7 @@ class SolverWorker(QThread):
         self._refined_energy: float | None = None
         self._history: list = []  # the last two (request, solution), for warm starts
         self._refine_start = 0.0
+        self._unshown: Frame | None = None  # a better frame than the one on screen
 
     # --- GUI thread -----------------------------------------------------------
     def post_setup(self, setup: DeformSetup | ResizeSetup) -> int:
@@ -161,6 +170,12 @@ class SolverWorker(QThread):
             self._last_target = time.perf_counter()
             self._cond.notify()
             return self._seq
+
+    def frame_shown(self, seq: int) -> None:
+        """Tell the thread that the frame for request ``seq`` is on screen."""
+        with self._cond:
+            self._shown_seq = max(self._shown_seq, seq)
+            self._cond.notify()
 
     def post_poses(self, poses: dict) -> None:
         """Ask for the deformed vertices at some handle targets ({key: (H, 2)}), solved
@@ -253,18 +268,32 @@ class SolverWorker(QThread):
         self._current = target
         self._energies, self._iterations = [], 0
         self._refined_energy = None
+        self._unshown = None
         seq, value = target
         if cold:
             self._accept(self._solve_once(value, None, None), generation, seq, final_allowed=False)
             return
         # the first iteration already puts the handles (or the borders) where they were
-        # asked: show it at once, then the rest of the event's iterations
-        first = self._solve_once(value, self._warm_start(value), 1)
+        # asked: show it at once, then the rest of the event's iterations once it is drawn
+        self._await_drawn()
+        first = self._solve_once(value, self._warm_start(value), 1, measure_last=False)
         self._accept(first, generation, seq, final_allowed=False)
+        self._await_drawn()
         if ITERATIONS_PER_EVENT > 1 and not self._pending():
             rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1,
                                     interrupt=self._pending)
-            self._accept(rest, generation, seq, final_allowed=False)
+            # kept for the next start; shown when the mouse rests (see _refine)
+            self._accept(rest, generation, seq, final_allowed=False, emit=False)
+
+    def _await_drawn(self) -> None:
+        """Wait (at most SHOW_TIMEOUT) until the last frame sent is on screen."""
+        deadline = time.perf_counter() + SHOW_TIMEOUT
+        with self._cond:
+            while self._shown_seq < self._sent_seq and not self._stopping:
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    break
+                self._cond.wait(left)
 
     def _natural_start_energy(self, value) -> float:
         """The energy at the problem's own start (LSCM, or the uniform scaling)."""
@@ -280,7 +309,8 @@ class SolverWorker(QThread):
             return self._solver.predict(self._history, np.asarray(value, float))
         return predict(self._history, tuple(value))
 
-    def _solve_once(self, value, init, iterations: int | None, interrupt=None):
+    def _solve_once(self, value, init, iterations: int | None, interrupt=None,
+                    measure_last: bool = True):
         """One solve from ``init``: capped at ``iterations`` (an event), or by the
         command line's rule (``None``, a cold start). Either way the refinement that
         follows judges convergence."""
@@ -289,14 +319,19 @@ class SolverWorker(QThread):
             if iterations is not None:  # no reference energy needed for a capped solve
                 stop = dataclasses.replace(stop, max_iterations=iterations,
                                            reference_energy=np.inf)
-            return self._solver.solve(value, init=init, stop=stop, interrupt=interrupt)
+            return self._solver.solve(value, init=init, stop=stop, interrupt=interrupt,
+                                      measure_last=measure_last)
         w, h = value
         stop = self._solver.default_stop(w, h)
         if iterations is not None:
-            stop.max_iterations = iterations
-        return self._solver.solve(w, h, init=init, stop=stop, interrupt=interrupt)
+            stop = dataclasses.replace(stop, max_iterations=iterations, reference_energy=np.inf)
+        return self._solver.solve(w, h, init=init, stop=stop, interrupt=interrupt,
+                                  measure_last=measure_last)
 
     def _refine(self, generation: int) -> None:
+        if self._unshown is not None:  # the event's last iterations, not drawn yet
+            self._send(self._unshown)
+            self._unshown = None
         seq, value = self._current
         if self._kind == "deform":
             # background work, so a tighter rule than a command-line solve's
@@ -333,14 +368,20 @@ class SolverWorker(QThread):
             out[key] = self._solver.solve(np.asarray(targets, float).reshape(-1, 2)).vertices
         self.signals.poses.emit(generation, out)
 
-    def _accept(self, res, generation: int, seq: int, final_allowed: bool = True) -> None:
+    def _accept(self, res, generation: int, seq: int, final_allowed: bool = True,
+                emit: bool = True) -> None:
+        """Take a solve's result as the current solution, and send its frame (or keep it
+        for later when not ``emit``)."""
         if self._kind == "deform":
             vertices, size, tris = res.vertices, None, self._mesh.triangles
+            counted = res.flipped  # the solver counted them: find them only if any
         else:
             vertices, tris = res.deformed, self._triangles
             size = tuple(int(round(v)) for v in res.output_size)
+            counted = None
         # rest triangles are positive in the y-down frame: negative ones are flipped
-        flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
+        flipped = (np.zeros(0, dtype=np.int64) if counted == 0
+                   else np.flatnonzero(triangle_areas(vertices, tris) < 0))
         self._vertices = vertices
         params = size if size is not None else np.asarray(self._current[1], float)
         if self._history and np.array_equal(self._history[-1][0], params):
@@ -349,12 +390,22 @@ class SolverWorker(QThread):
             self._history = (self._history + [(params, vertices)])[-2:]
         # a solve interrupted by a newer request is not converged; the newer one follows
         self._converged = final_allowed and (bool(res.converged) or res.iterations == 0)
+        if len(self._energies) < self._iterations:  # the last result went unmeasured
+            self._energies.append(res.initial_energy)
         self._energies += list(res.energies)
         self._iterations += res.iterations
         self.solved += 1
-        self.signals.frame.emit(Frame(generation, seq, vertices.copy(), self._iterations,
-                                      self._converged, self._converged, list(self._energies),
-                                      res.solve_time * 1e3, flipped, size))
+        frame = Frame(generation, seq, vertices.copy(), self._iterations, self._converged,
+                      self._converged, list(self._energies), res.solve_time * 1e3, flipped, size)
+        if emit:
+            self._send(frame)
+        else:
+            self._unshown = frame
+
+    def _send(self, frame: Frame) -> None:
+        with self._cond:
+            self._sent_seq = frame.seq
+        self.signals.frame.emit(frame)
 
 
 def first_line(exc: Exception) -> str:

@@ -1,0 +1,78 @@
+"""The editor's solver thread on its own: frames, acknowledgements, stale requests."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from app.editor import worker as worker_module
+from app.editor.worker import DeformSetup, SolverWorker
+
+from .conftest import ROOT
+
+REST = np.array([[60.0, 100.0], [240.0, 100.0]])
+
+
+@pytest.fixture
+def worker(qtbot, monkeypatch):
+    # long enough that only an acknowledgement can release the thread within a test
+    monkeypatch.setattr(worker_module, "SHOW_TIMEOUT", 5.0)
+    w = SolverWorker()
+    frames: list = []
+    w.signals.frame.connect(frames.append)
+    w.frames = frames
+    w.start()
+    image = np.asarray(Image.open(ROOT / "assets" / "coffee.jpg").convert("RGB").resize((300, 200)))
+    contour = np.array([[40.0, 60.0], [260.0, 60.0], [260.0, 140.0], [40.0, 140.0]])
+    w.post_setup(DeformSetup(image, contour, REST, REST.copy(), 40.0, True, 0.33, 0.75))
+    qtbot.waitUntil(lambda: any(f.seq == 0 for f in frames), timeout=10000)
+    w.frame_shown(0)
+    yield w
+    w.stop()
+
+
+def frames_for(w: SolverWorker, seq: int) -> list:
+    return [f for f in w.frames if f.seq == seq]
+
+
+def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
+    w = worker
+    qtbot.waitUntil(lambda: w.frames[-1].final, timeout=10000)  # the cold start settled
+    w.frame_shown(w.frames[-1].seq)
+    first = w.post_target(REST + [[0, 0], [10, -5]])
+    qtbot.waitUntil(lambda: bool(frames_for(w, first)), timeout=5000)
+    second = w.post_target(REST + [[0, 0], [20, -10]])
+    # the first frame is "being drawn" (not acknowledged): the thread must not solve on
+    qtbot.wait(400)
+    assert not frames_for(w, second)
+    assert len(frames_for(w, first)) == 1  # the remaining iterations send no second frame
+    w.frame_shown(first)
+    qtbot.waitUntil(lambda: bool(frames_for(w, second)), timeout=5000)
+    shown = frames_for(w, second)[0]
+    assert np.abs(shown.vertices[w._mesh.handles[1]] - (REST[1] + [20, -10])).max() < 1e-9
+    assert not shown.final
+    # once nothing newer comes, the event's later iterations and the refinement follow,
+    # ending in a converged frame for the same request
+    w.frame_shown(second)
+    qtbot.waitUntil(lambda: frames_for(w, second)[-1].final, timeout=10000)
+    last = frames_for(w, second)[-1]
+    assert last.converged and last.iterations > shown.iterations
+    energies = np.asarray(last.energies)
+    assert len(energies) == last.iterations and np.all(np.diff(energies) <= 1e-9 * energies[0])
+
+
+def test_a_newer_request_replaces_a_waiting_one(worker, qtbot):
+    w = worker
+    qtbot.waitUntil(lambda: w.frames[-1].final, timeout=10000)
+    w.frame_shown(w.frames[-1].seq)
+    first = w.post_target(REST + [[0, 0], [5, 0]])
+    qtbot.waitUntil(lambda: bool(frames_for(w, first)), timeout=5000)
+    dropped = w.dropped
+    later = [w.post_target(REST + [[0, 0], [5 + k, 0]]) for k in range(1, 6)]
+    time.sleep(0.05)
+    w.frame_shown(first)
+    qtbot.waitUntil(lambda: bool(frames_for(w, later[-1])), timeout=5000)
+    assert w.dropped - dropped == 4
+    assert not any(frames_for(w, s) for s in later[:-1])
