@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from .deform_local import AllowedSets, project_entries
 from .linear import ReducedSystem
 from .local_global import StopCriterion, extrapolate, iterate
-from .trimesh import TriMesh, gradient_operators
+from .trimesh import TriMesh, gradient_operators, triangle_areas
 
 METHODS = ("ebd", "arap", "arap-imh05", "lscm", "mls")
 
@@ -44,9 +44,7 @@ class DeformResult:
 
 def flipped_triangles(points: np.ndarray, triangles: np.ndarray) -> int:
     """Number of triangles with negative signed area (rest triangles are positive)."""
-    p = points[triangles]
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    return int(np.count_nonzero(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0))
+    return int(np.count_nonzero(triangle_areas(points, triangles) < 0))
 
 
 def mls_rigid(points: np.ndarray, rest_handles: np.ndarray, target_handles: np.ndarray,

@@ -130,9 +130,10 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
             measure_last: bool = True) -> IterationResult:
     """Run local-global iterations from ``u0`` until ``stop`` says so.
 
-    ``interrupt`` is asked before each iteration after the first; when it
-    returns true the solve ends there, unconverged (an editor's solver
-    thread uses it to give way to a newer request). Without ``measure_last``
+    ``interrupt`` is asked before each iteration; when it returns true the
+    solve ends there, unconverged, possibly with no iteration at all (an
+    editor's solver thread uses it to give way to a newer request). Without
+    ``measure_last``
     an iteration that reaches ``stop.max_iterations`` skips the local step at
     its result: ``state`` is then None and the last energy is not recorded
     (a caller that goes on from ``u`` measures it there; the editor shows a
@@ -144,7 +145,7 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
                              initial_energy=float(energy))
     anderson = _Anderson(window) if accelerate else None
     for k in range(1, stop.max_iterations + 1):
-        if k > 1 and interrupt is not None and interrupt():
+        if interrupt is not None and interrupt():
             break
         g = global_step(state)
         candidate = anderson.step(u, g) if anderson is not None else g

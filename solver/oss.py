@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from .grid import QuadGrid
 from .linear import ReducedSystem
 from .local_global import StopCriterion, iterate
-from .resize import ResizeResult, quad_foldovers
+from .resize import QuadCorners, ResizeResult
 
 #: The paper's lower bound on significance, so that no quad is free to collapse.
 MIN_SIGNIFICANCE = 0.1
@@ -37,6 +37,7 @@ class OSSSolver:
     def __init__(self, grid: QuadGrid, saliency: np.ndarray):
         t0 = time.perf_counter()
         self.grid = grid
+        self.corners = QuadCorners(grid.quads, grid.rest)
         self.saliency = np.clip(np.asarray(saliency, dtype=np.float64), 0.0, 1.0)
         if self.saliency.shape != (len(grid.quads),):
             raise ValueError("one saliency value per quad is required")
@@ -115,7 +116,7 @@ class OSSSolver:
                      interrupt=interrupt)
         f = it.u.reshape(-1, 2)
         res = ResizeResult(f, (out_w, out_h), "oss", it.iterations, it.converged, it.energies,
-                           it.initial_energy, quad_foldovers(f, self.grid.quads, self.grid.rest),
+                           it.initial_energy, self.corners.foldovers(f),
                            None)
         res.solve_time = time.perf_counter() - t0
         res.extra["coarse_iterations"] = 0

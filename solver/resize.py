@@ -54,23 +54,40 @@ class ResizeResult:
     extra: dict = field(default_factory=dict)
 
 
-def quad_foldovers(points: np.ndarray, quads: np.ndarray, rest: np.ndarray | None = None) -> int:
-    """Number of quads with a corner whose orientation differs from the rest grid's.
+class QuadCorners:
+    """The corners of a quad mesh, with each corner's orientation in a reference shape.
 
-    A corner is flipped when the cross product of its two edges has the
-    opposite sign to the rest quad's (zero-area corners are not counted).
+    A corner is flipped when the cross product of its two edges has the sign
+    opposite to the reference quad's (zero-area corners are not counted); the
+    reference (the rest grid) is computed once, so a count per solve is cheap.
     """
-    def corner_cross(p):
-        q = p[quads]  # (Q, 4, 2)
-        e1 = np.roll(q, -1, axis=1) - q
-        e2 = np.roll(q, 1, axis=1) - q
-        return e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
 
-    rest_cross = corner_cross(rest) if rest is not None else None
-    ref = np.sign(rest_cross) if rest_cross is not None else 1.0
-    cross = corner_cross(points) * ref
-    scale = np.abs(rest_cross).mean() if rest_cross is not None else 1.0
-    return int(np.count_nonzero((cross < -1e-9 * scale).any(axis=1)))
+    def __init__(self, quads: np.ndarray, rest: np.ndarray | None = None):
+        self.quads = quads
+        self.next = quads[:, [1, 2, 3, 0]]
+        self.prev = quads[:, [3, 0, 1, 2]]
+        if rest is None:
+            self.sign, self.tol = 1.0, 1e-9
+        else:
+            cross = self.cross(rest)
+            self.sign, self.tol = np.sign(cross), 1e-9 * float(np.abs(cross).mean())
+
+    def cross(self, points: np.ndarray) -> np.ndarray:
+        """Cross products (Q, 4) of each corner's edges to its next and previous corner."""
+        x, y = points[:, 0], points[:, 1]
+        xc, yc = x[self.quads], y[self.quads]
+        return ((x[self.next] - xc) * (y[self.prev] - yc)
+                - (y[self.next] - yc) * (x[self.prev] - xc))
+
+    def foldovers(self, points: np.ndarray) -> int:
+        """Number of quads with a flipped corner."""
+        return int(np.count_nonzero((self.cross(points) * self.sign < -self.tol).any(axis=1)))
+
+
+def quad_foldovers(points: np.ndarray, quads: np.ndarray, rest: np.ndarray | None = None) -> int:
+    """Number of quads with a corner whose orientation differs from the rest grid's
+    (see :class:`QuadCorners`)."""
+    return QuadCorners(quads, rest).foldovers(points)
 
 
 class ResizeSolver:
@@ -95,6 +112,7 @@ class ResizeSolver:
             raise ValueError("beta must be non-negative")
         t0 = time.perf_counter()
         self.grid, self.method = grid, method
+        self.corners = QuadCorners(grid.quads, grid.rest)
         self.saliency = np.clip(saliency, 0.0, 1.0)
         self.gamma, self.beta = float(gamma), float(beta)
         self.coarse = coarse
@@ -265,7 +283,7 @@ class ResizeSolver:
                                       window, interrupt=interrupt, measure_last=measure_last)
         f = self._merge(it.u, out_w, out_h)
         return ResizeResult(f, (out_w, out_h), "ebd", it.iterations, it.converged, it.energies,
-                            it.initial_energy, quad_foldovers(f, self.grid.quads, self.grid.rest),
+                            it.initial_energy, self.corners.foldovers(f),
                             it.state, it.rejected)
 
     def _global_energy(self, positions: np.ndarray) -> tuple[np.ndarray, float]:
@@ -282,7 +300,7 @@ class ResizeSolver:
         s, energy = self._global_energy(f)
         _, e0 = self._global_energy(self.uniform(out_w, out_h))
         return ResizeResult(f, (out_w, out_h), "ebd-global", 1, True, [energy], e0,
-                            quad_foldovers(f, self.grid.quads, self.grid.rest), (s, s))
+                            self.corners.foldovers(f), (s, s))
 
 
 def rescale(positions: np.ndarray, from_size: tuple[float, float],

@@ -282,8 +282,8 @@ class SolverWorker(QThread):
         if ITERATIONS_PER_EVENT > 1 and not self._pending():
             rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1,
                                     interrupt=self._pending)
-            # kept for the next start; shown when the mouse rests (see _refine)
-            self._accept(rest, generation, seq, final_allowed=False, emit=False)
+            if rest.iterations:  # kept for the next start; shown when the mouse rests
+                self._accept(rest, generation, seq, final_allowed=False, emit=False)
 
     def _await_drawn(self) -> None:
         """Wait (at most SHOW_TIMEOUT) until the last frame sent is on screen."""
@@ -342,6 +342,8 @@ class SolverWorker(QThread):
         else:
             w, h = value
             res = self._solver.solve(w, h, init=self._vertices, interrupt=self._pending)
+        if res.iterations == 0 and self._pending():
+            return  # gave way before iterating: the newer request follows
         # The energy can be so flat that a run stops on a plateau: the picture is final
         # only once a fresh run (a restarted acceleration) lowers the energy by less than
         # PLATEAU_TOL of the decrease from the problem's own start.
