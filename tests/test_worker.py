@@ -39,7 +39,7 @@ def frames_for(w: SolverWorker, seq: int) -> list:
 
 def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
     w = worker
-    qtbot.waitUntil(lambda: w.frames[-1].final, timeout=10000)  # the cold start settled
+    qtbot.waitUntil(lambda: w.frames[-1].converged, timeout=10000)  # the cold start settled
     w.frame_shown(w.frames[-1].seq)
     first = w.post_target(REST + [[0, 0], [10, -5]])
     qtbot.waitUntil(lambda: bool(frames_for(w, first)), timeout=5000)
@@ -52,11 +52,11 @@ def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
     qtbot.waitUntil(lambda: bool(frames_for(w, second)), timeout=5000)
     shown = frames_for(w, second)[0]
     assert np.abs(shown.vertices[w._mesh.handles[1]] - (REST[1] + [20, -10])).max() < 1e-9
-    assert not shown.final
+    assert not shown.converged
     # once nothing newer comes, the event's later iterations and the refinement follow,
     # ending in a converged frame for the same request
     w.frame_shown(second)
-    qtbot.waitUntil(lambda: frames_for(w, second)[-1].final, timeout=10000)
+    qtbot.waitUntil(lambda: frames_for(w, second)[-1].converged, timeout=10000)
     last = frames_for(w, second)[-1]
     assert last.converged and last.iterations > shown.iterations
     energies = np.asarray(last.energies)
@@ -65,7 +65,7 @@ def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
 
 def test_a_newer_request_replaces_a_waiting_one(worker, qtbot):
     w = worker
-    qtbot.waitUntil(lambda: w.frames[-1].final, timeout=10000)
+    qtbot.waitUntil(lambda: w.frames[-1].converged, timeout=10000)
     w.frame_shown(w.frames[-1].seq)
     first = w.post_target(REST + [[0, 0], [5, 0]])
     qtbot.waitUntil(lambda: bool(frames_for(w, first)), timeout=5000)

@@ -541,7 +541,7 @@ class MainWindow(QMainWindow):
                 return
         self.last_frame = frame
         self.canvas.set_vertices(frame.vertices, frame.seq, frame.flipped, frame.output_size,
-                                 settled=frame.final)
+                                 settled=frame.converged)
         if self.doc.mode == "deform":
             moved = np.abs(frame.vertices - self.mesh.rest).max(initial=0.0) > 0.5
             self.canvas.set_background(self.mesh.background if moved else self.doc.image)
@@ -551,7 +551,7 @@ class MainWindow(QMainWindow):
                 self.canvas.fit()
         # widgets outside the canvas cost a window composition each: a few updates a second
         now = time.perf_counter()
-        if not frame.final and now - self._last_status < 0.25:
+        if not frame.converged and now - self._last_status < 0.25:
             return
         self._last_status = now
         state = "converged" if frame.converged else "refining…"
@@ -597,7 +597,7 @@ class MainWindow(QMainWindow):
         loop_until = time.perf_counter() + timeout_s
         while time.perf_counter() < loop_until:
             f = self.last_frame
-            if f is not None and f.final and f.seq == self.posted_seq:
+            if f is not None and f.converged and f.seq == self.posted_seq:
                 return True
             QEventLoop().processEvents(QEventLoop.AllEvents, 20)
             time.sleep(0.002)
@@ -693,11 +693,11 @@ class MainWindow(QMainWindow):
             QMessageBox.warning(self, "Cannot export", "There is nothing to export yet: "
                                 "draw a contour (Deform) or choose a size (Resize).")
             return False
-        if not (self.last_frame and self.last_frame.final):
+        if not (self.last_frame and self.last_frame.converged):
             progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self)
             progress.setWindowModality(Qt.WindowModal)
             progress.show()
-            while not (self.last_frame and self.last_frame.final) and not progress.wasCanceled():
+            while not (self.last_frame and self.last_frame.converged) and not progress.wasCanceled():
                 self.wait_converged(0.05)
             progress.close()
             if progress.wasCanceled():

@@ -86,14 +86,14 @@ class MeshReady:
 
 @dataclass
 class Frame:
-    """Deformed vertices for one request; ``final`` once converged."""
+    """Deformed vertices for one request; ``converged`` once the solver is done with it
+    (the picture is final)."""
 
     generation: int
     seq: int
     vertices: np.ndarray
     iterations: int
     converged: bool
-    final: bool
     energies: list[float] = field(default_factory=list)
     solve_ms: float = 0.0
     flipped: np.ndarray | None = None  # indices of flipped elements
@@ -398,7 +398,7 @@ class SolverWorker(QThread):
         self._iterations += res.iterations
         self.solved += 1
         frame = Frame(generation, seq, vertices.copy(), self._iterations, self._converged,
-                      self._converged, list(self._energies), res.solve_time * 1e3, flipped, size)
+                      list(self._energies), res.solve_time * 1e3, flipped, size)
         if emit:
             self._send(frame)
         else:
