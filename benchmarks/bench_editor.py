@@ -25,7 +25,7 @@ from PySide6.QtCore import QEvent, QEventLoop, QPointF, Qt, QTimer  # noqa: E402
 from PySide6.QtGui import QMouseEvent  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.editor.main import configure_qt  # noqa: E402
+from app.editor.main import start_application  # noqa: E402
 from app.editor.window import MainWindow  # noqa: E402
 from app.project import Handle, Project  # noqa: E402
 
@@ -117,14 +117,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--events", type=int, default=100)
     parser.add_argument("--max-area", type=float, default=62.0)
-    parser.add_argument("--switch", type=float, default=None)
     args = parser.parse_args()
-    if args.switch:
-        sys.setswitchinterval(args.switch)
-    configure_qt()
-    app = QApplication([])
-    app.setOrganizationName("ebd-editor-bench")
-    app.setApplicationName("ebd-editor-bench")
+    app = start_application("ebd-editor-bench")
     w = MainWindow()
     w.resize(1280, 800)
     w.show()

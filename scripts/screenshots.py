@@ -11,19 +11,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.editor.main import configure_qt  # noqa: E402
+from app.editor.main import start_application  # noqa: E402
 from app.editor.window import MainWindow  # noqa: E402
 
 
 def main() -> int:
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "docs")
     out.mkdir(parents=True, exist_ok=True)
-    configure_qt()
-    app = QApplication([])
-    app.setOrganizationName("ebd-editor-screenshots")
-    app.setApplicationName("ebd-editor-screenshots")
+    app = start_application("ebd-editor-screenshots")
     w = MainWindow()
     w.resize(1280, 760)
     w.show()

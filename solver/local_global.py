@@ -133,11 +133,11 @@ def iterate(local: Callable[[np.ndarray], tuple[Any, float]],
     ``interrupt`` is asked before each iteration; when it returns true the
     solve ends there, unconverged, possibly with no iteration at all (an
     editor's solver thread uses it to give way to a newer request). Without
-    ``measure_last``
-    an iteration that reaches ``stop.max_iterations`` skips the local step at
-    its result: ``state`` is then None and the last energy is not recorded
-    (a caller that goes on from ``u`` measures it there; the editor shows a
-    drag's first iterate one local step sooner).
+    ``measure_last``, a plain (not extrapolated) iteration that reaches
+    ``stop.max_iterations`` skips the local step at its result: ``state`` is
+    then None and the last energy is not recorded (a caller that goes on from
+    ``u`` measures it there; the editor shows a drag's first iterate one local
+    step sooner).
     """
     u = np.asarray(u0, dtype=np.float64).copy()
     state, energy = local(u)

@@ -24,6 +24,16 @@ def configure_qt() -> None:
     QSurfaceFormat.setDefaultFormat(fmt)
 
 
+def start_application(name: str = "ebd-editor") -> QApplication:
+    """The QApplication (made after :func:`configure_qt`), named ``name`` for its settings
+    and recovery files."""
+    configure_qt()
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setOrganizationName(name)
+    app.setApplicationName(name)
+    return app
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ebd-editor", description=__doc__)
     parser.add_argument("path", nargs="?", metavar="IMAGE|PROJECT",
@@ -32,10 +42,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="save a screenshot of the window once the solver has converged, "
                              "then quit (exit code 1 if it did not converge)")
     args = parser.parse_args(argv)
-    configure_qt()
-    app = QApplication.instance() or QApplication(sys.argv[:1])
-    app.setOrganizationName("ebd-editor")
-    app.setApplicationName("ebd-editor")
+    app = start_application()
     window = MainWindow()
     window.show()
     app.processEvents()

@@ -534,11 +534,11 @@ class MainWindow(QMainWindow):
         self._update_onion(request=True)
 
     def _frame(self, frame: Frame) -> None:
-        if (self._closed or frame.generation != self.generation or self.mesh is None
-                or not self.canvas.isExposed()):
+        stale = self._closed or frame.generation != self.generation or self.mesh is None
+        if stale or not self.canvas.isExposed():
             self.worker.frame_shown(frame.seq)  # nothing to draw: the solver need not wait
-            if self._closed or frame.generation != self.generation or self.mesh is None:
-                return
+        if stale:
+            return
         self.last_frame = frame
         self.canvas.set_vertices(frame.vertices, frame.seq, frame.flipped, frame.output_size,
                                  settled=frame.converged)

@@ -314,18 +314,15 @@ class SolverWorker(QThread):
         """One solve from ``init``: capped at ``iterations`` (an event), or by the
         command line's rule (``None``, a cold start). Either way the refinement that
         follows judges convergence."""
+        # a deformation is asked for by handle targets, a resize by the output size
         if self._kind == "deform":
-            stop = self._solver.default_stop()
-            if iterations is not None:  # no reference energy needed for a capped solve
-                stop = dataclasses.replace(stop, max_iterations=iterations,
-                                           reference_energy=np.inf)
-            return self._solver.solve(value, init=init, stop=stop, interrupt=interrupt,
-                                      measure_last=measure_last)
-        w, h = value
-        stop = self._solver.default_stop(w, h)
-        if iterations is not None:
+            args, stop = (value,), self._solver.default_stop()
+        else:
+            args = tuple(value)
+            stop = self._solver.default_stop(*args)
+        if iterations is not None:  # no reference energy needed for a capped solve
             stop = dataclasses.replace(stop, max_iterations=iterations, reference_energy=np.inf)
-        return self._solver.solve(w, h, init=init, stop=stop, interrupt=interrupt,
+        return self._solver.solve(*args, init=init, stop=stop, interrupt=interrupt,
                                   measure_last=measure_last)
 
     def _refine(self, generation: int) -> None:
@@ -376,14 +373,11 @@ class SolverWorker(QThread):
         for later when not ``emit``)."""
         if self._kind == "deform":
             vertices, size, tris = res.vertices, None, self._mesh.triangles
-            counted = res.flipped  # the solver counted them: find them only if any
         else:
             vertices, tris = res.deformed, self._triangles
             size = tuple(int(round(v)) for v in res.output_size)
-            counted = None
         # rest triangles are positive in the y-down frame: negative ones are flipped
-        flipped = (np.zeros(0, dtype=np.int64) if counted == 0
-                   else np.flatnonzero(triangle_areas(vertices, tris) < 0))
+        flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
         self._vertices = vertices
         params = size if size is not None else np.asarray(self._current[1], float)
         if self._history and np.array_equal(self._history[-1][0], params):
