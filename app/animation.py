@@ -217,7 +217,7 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
 def write_frames(job, anim: Animation, writer: FrameWriter,
                  render: Callable[[np.ndarray], np.ndarray],
                  progress: Callable[[int, int, object], bool] | None = None) -> list:
-    """Solve (each frame warm-started from the last), render and write every frame.
+    """Solve (each frame from its own targets), render and write every frame.
 
     ``progress(done, total, frame_result)`` is called after each frame; when it
     returns False the export is aborted and KeyboardInterrupt raised. Returns the

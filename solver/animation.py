@@ -1,4 +1,4 @@
-"""Keyframed handle targets: interpolation between keys and a warm-started frame sequence."""
+"""Keyframed handle targets: interpolation between keys, and the frames they give."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -70,14 +70,16 @@ class FrameResult:
 
 def solve_frames(solve: Callable[..., object], keys: list[Keyframe], frames: range,
                  mode: str = "linear") -> Iterator[FrameResult]:
-    """Solve each frame, warm-started from the previous one.
+    """Solve each frame from its targets alone.
 
-    ``solve(targets, init=...)`` is a deformation solver's ``solve``; the first
-    frame starts from its own default (LSCM).
+    ``solve(targets)`` is a deformation solver's ``solve`` from its own start (LSCM), so
+    a frame equals a still of the same targets, whatever came before it; a held pose
+    (the same targets as the frame before) reuses that frame's solution.
     """
-    prev = None
+    prev_targets, res = None, None
     for f in frames:
         targets = interpolate_targets(keys, f, mode)
-        res = solve(targets, init=prev)
-        prev = res.vertices
+        if prev_targets is None or not np.array_equal(targets, prev_targets):
+            res = solve(targets)
+        prev_targets = targets
         yield FrameResult(f, targets, res.vertices, res.iterations, bool(res.converged))

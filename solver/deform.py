@@ -1,8 +1,13 @@
 """Image-sensitive shape deformation on a triangle mesh (Section 4 of the paper).
 
-Methods (DESIGN.md):
+Methods:
 
-* ``ebd``: saliency-driven allowed sets (Section 4.1), local-global from LSCM.
+* ``ebd`` (the default): the paper's energy made well posed. The allowed sets of
+  Section 4.1 are chosen by each triangle's saliency rank within the shape, and a
+  rigidity term ``mu ||J - R||^2`` (``R`` the nearest rotation) is added, so that
+  the minimiser is isolated and detailed parts stay the most rigid
+  (docs/deformation.md gives the reasons and the measurements).
+* ``ebd-paper``: the paper's exact energy (Section 4.1), local-global from LSCM.
 * ``arap``: rigid sets everywhere, iterated to convergence.
 * ``arap-imh05``: LSCM, then one rigid local-global iteration [IMH05].
 * ``lscm``: as-similar-as-possible, the initialisation.
@@ -24,7 +29,23 @@ from .linear import ReducedSystem
 from .local_global import StopCriterion, extrapolate, iterate
 from .trimesh import TriMesh, gradient_operators, triangle_areas
 
-METHODS = ("ebd", "arap", "arap-imh05", "lscm", "mls")
+METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
+
+#: Weight ``mu`` of the rigidity term that ``ebd`` adds to the paper's energy.
+EBD_RIGIDITY = 0.1
+#: A settled solve's largest last move, in mean rest edge lengths, and its last energy
+#: decrease as a share of the whole (see :meth:`DeformSolver.default_stop`).
+SETTLED_MOVE = 2e-3
+SETTLED_DECREASE = 1e-7
+
+
+def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
+    """Each triangle's area-weighted mid-rank in the shape's own saliency, in (0, 1):
+    the share of the shape's area less salient than it, plus half its ties."""
+    values, inverse = np.unique(saliency, return_inverse=True)
+    weight = np.bincount(inverse, weights=area, minlength=len(values))
+    below = np.concatenate([[0.0], np.cumsum(weight)[:-1]])
+    return (below + 0.5 * weight)[inverse] / weight.sum()
 
 
 @dataclass
@@ -100,11 +121,14 @@ class DeformSolver:
         if sal.shape != (n_t,):
             raise ValueError("one saliency value per triangle is required")
         self.saliency = sal
-        # the sets each method uses: rigid is lambda >= lambda_r everywhere
-        self.set_lambda = sal if method == "ebd" else np.ones(n_t)
         self.handles = np.asarray(mesh.handles, dtype=np.int64)
         n = len(mesh.points)
         self.area = mesh.areas()
+        # the sets each method uses: rigid is lambda >= lambda_r everywhere; ebd ranks
+        # the saliency within the shape and adds a rigidity term
+        self.set_lambda = {"ebd": saliency_ranks(sal, self.area), "ebd-paper": sal}.get(
+            method, np.ones(n_t))
+        self.rigidity = EBD_RIGIDITY if method == "ebd" else 0.0
         self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)
         A = sp.diags(self.area)
         self.DxT_A, self.DyT_A = (self.Dx.T @ A).tocsr(), (self.Dy.T @ A).tocsr()
@@ -144,7 +168,8 @@ class DeformSolver:
         g = self._D @ f  # rows: d f / dx of every triangle, then d f / dy
         n_t = len(self.area)
         gx, gy = g[:n_t], g[n_t:]
-        entries, dist2 = project_entries(gx[:, 0], gy[:, 0], gx[:, 1], gy[:, 1], self._sets)
+        entries, dist2 = project_entries(gx[:, 0], gy[:, 0], gx[:, 1], gy[:, 1], self._sets,
+                                         self.rigidity)
         return entries, float(self.area @ dist2)
 
     def _rhs(self, entries, targets: np.ndarray) -> np.ndarray:
@@ -193,11 +218,18 @@ class DeformSolver:
         guess = extrapolate(history, targets)
         return history[-1][1] if guess is None else guess[0]
 
-    def default_stop(self, energy_tol: float = 1e-4) -> StopCriterion:
-        """Scale-independent rule: moves under 2% of the mean rest edge length, and a last
-        decrease under ``energy_tol`` of the whole (the landscape is flat: 1e-4 leaves
-        under about 1% of the reducible energy)."""
-        return StopCriterion("relative", 2e-2, self.edge_length, 200, energy_tol)
+    def default_stop(self) -> StopCriterion:
+        """Scale-independent rule, relative to the mean rest edge length.
+
+        Well-posed energies (``ebd``, ``arap``) are solved to their minimum: moves under
+        0.2% of an edge and a last decrease under 1e-7 of the whole, which measured
+        within 0.03 px and 4e-7 (relative energy) of 20,000 further plain iterations.
+        The paper's energy has flat valleys where no such rule can tell how far the
+        minimum is: it stops at moves under 2% and a last decrease under 1e-4.
+        """
+        if self.method == "ebd-paper":
+            return StopCriterion("relative", 2e-2, self.edge_length, 200, 1e-4)
+        return StopCriterion("relative", SETTLED_MOVE, self.edge_length, 2000, SETTLED_DECREASE)
 
     # --- solving ----------------------------------------------------------------
     def solve(self, targets, init: np.ndarray | None = None, max_iterations: int | None = None,

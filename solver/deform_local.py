@@ -86,7 +86,7 @@ def project_singular_values(s1, s2, sets: AllowedSets):
     return np.where(sets.in_as, t1_as, sigma), np.where(sets.in_as, t2_as, sigma)
 
 
-def project_entries(a, b, c, d, sets: AllowedSets):
+def project_entries(a, b, c, d, sets: AllowedSets, rigidity: float = 0.0):
     """Project Jacobians given by their entries ``[[a, b], [c, d]]`` (arrays of shape (N,)).
 
     Uses the split of a 2x2 matrix into a similarity ``[[E, -H], [H, E]]`` and
@@ -95,6 +95,11 @@ def project_entries(a, b, c, d, sets: AllowedSets):
     ``(t1, t2)`` only rescales the two parts (same rotations U, V), so no
     trigonometry or matrix products are needed. Returns the projected entries
     and ``||J - P(J)||^2`` per triangle.
+
+    With ``rigidity`` ``mu > 0`` it is the local step of the regularised energy
+    ``||J - g||^2 + mu ||J - R||^2`` (``g`` in the allowed set, ``R`` a rotation):
+    both are projected, and the entries returned are the global step's target
+    ``(P(J) + mu R(J)) / (1 + mu)``, with the two distances' sum.
     """
     E, F = (a + d) / 2, (a - d) / 2
     G, H = (c + b) / 2, (c - b) / 2
@@ -116,6 +121,15 @@ def project_entries(a, b, c, d, sets: AllowedSets):
     odd = ~safe_q | (R <= tiny)
     if odd.any():
         dist2[odd] = 2.0 * ((E - Es) ** 2 + (H - Hs) ** 2 + (F - Fs) ** 2 + (G - Gs) ** 2)[odd]
+    if rigidity > 0:
+        # the nearest rotation is the similarity part rescaled to norm 1 (the identity
+        # where that part vanishes); its distance is 2 ((Q - 1)^2 + R^2)
+        kr_rot = np.divide(1.0, Q, out=np.zeros_like(Q), where=safe_q)
+        Er, Hr = np.where(safe_q, kr_rot * E, 1.0), kr_rot * H
+        w = 1.0 / (1.0 + rigidity)
+        Es, Hs = w * (Es + rigidity * Er), w * (Hs + rigidity * Hr)
+        Fs, Gs = w * Fs, w * Gs
+        dist2 = dist2 + rigidity * 2.0 * ((Q - 1.0) ** 2 + R * R)
     return (Es + Fs, Gs - Hs, Hs + Gs, Es - Fs), dist2
 
 

@@ -1,4 +1,4 @@
-"""Keyframe animation: interpolation, warm-started frames, exports, ``ebd animate``."""
+"""Keyframe animation: interpolation, frames as functions of their targets, exports, ``ebd animate``."""
 from __future__ import annotations
 
 import json
@@ -105,22 +105,42 @@ def test_png_frames_keep_alpha_and_size(tmp_path):
     assert np.allclose(np.array(mesh["uv"]) * [640, 427], mesh["rest"])
 
 
-def test_warm_started_frames_converge_in_few_iterations(record_property):
-    project = load_project(SWAY)
-    anim = animation.project_animation(project)
-    job = deforming.solve_project(project)
-    from solver.animation import solve_frames
-    results = list(solve_frames(job.solver.solve, anim.keyframes, range(anim.frames),
-                                anim.interpolation))
-    its = [r.iterations for r in results[1:]]
-    record_property("iterations", its)
-    print("warm-started iterations per frame", its)
-    assert sum(r.converged for r in results) >= 0.9 * len(results)
-    assert np.median(its) <= 30
-    assert all(r.converged or r.iterations == 200 for r in results)
-    for k in anim.keyframes:  # the handles pass through the keyframes exactly
-        v = results[k.frame].vertices[job.mesh.handles]
-        assert np.abs(v - k.targets).max() <= 1e-6
+def test_frames_are_a_function_of_their_targets(tmp_path):
+    """rest -> pose -> rest -> pose: back at rest the frame is the rest mesh, the pose
+    repeats, held poses do not flicker, and every frame equals ``ebd deform`` of its
+    targets, whatever the frames before it."""
+    doc = json.loads(SWAY.read_text())
+    doc["image"] = str(ROOT / "assets" / "rocket.jpg")
+    rest = [h["rest"] for h in doc["handles"]]
+    pose = [[x + 40.0 * (y < 300), y + 10.0 * (y < 200)] for x, y in rest]
+    doc["animation"] = {"fps": 12, "frames": 16, "interpolation": "linear", "keyframes": [
+        {"frame": 0, "targets": rest}, {"frame": 4, "targets": pose},
+        {"frame": 6, "targets": pose}, {"frame": 9, "targets": rest},
+        {"frame": 13, "targets": pose}]}
+    project = tmp_path / "p.ebd.json"
+    project.write_text(json.dumps(doc))
+    code, err = run_cli("animate", project, "-o", tmp_path / "frames/", "--mesh-out",
+                        tmp_path / "anim.json")
+    assert code == 0, err
+    anim = json.loads((tmp_path / "anim.json").read_text())
+    rest_mesh = np.array(anim["rest"])
+    frames = [np.array(f["vertices"]) for f in anim["frames"]]
+    for f in (0, 9):
+        assert np.abs(frames[f] - rest_mesh).max() <= 0.05
+    for f in (5, 6, 13, 14, 15):
+        assert np.abs(frames[f] - frames[4]).max() <= 0.25
+    assert np.array_equal(frames[4], frames[13])  # the same state, the same numbers
+    for f in (2, 11, 13):  # a still of the frame's targets, by the command line
+        still = dict(doc, handles=[{"rest": r, "target": t} for r, t in
+                                   zip(rest, animation.project_animation(
+                                       load_project(project)).targets(f).tolist())])
+        still.pop("animation")
+        (tmp_path / "still.ebd.json").write_text(json.dumps(still))
+        code, err = run_cli("deform", tmp_path / "still.ebd.json", "-o", tmp_path / "s.png",
+                            "--mesh-out", tmp_path / "still.json")
+        assert code == 0, err
+        deformed = np.array(json.loads((tmp_path / "still.json").read_text())["deformed"])
+        assert np.abs(deformed - frames[f]).max() <= 0.25
 
 
 def test_cancel_leaves_no_partial_file(tmp_path):

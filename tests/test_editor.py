@@ -143,24 +143,23 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
     assert np.abs(after.astype(int) - before.astype(int)).mean() > 0.5
     target = np.array(path[-1])
     assert np.abs(c.vertices[w.mesh.handles[1]] - target).max() < 1e-6
-    # the shown result is the solver's converged result: the final frame, and a fixed
-    # point of the solver (a solve started there stops at once without moving)
+    # the shown result is the settled one: the state's own picture, a cold solve of the
+    # same targets as the command line makes, whatever path the drag took
     assert w.last_frame.converged
     assert np.array_equal(c.vertices, w.last_frame.vertices)
     mesh = TriMesh(w.mesh.rest, w.mesh.triangles, w.mesh.handles, np.asarray(CUP, float))
     solver = DeformSolver(mesh, w.mesh.saliency)
     targets = np.array([start[0], path[-1]])
-    tight = solver.solve(targets, init=c.vertices,
-                         stop=StopCriterion("relative", 1e-6, 1.0, 2000, 0.0))
-    e_lscm = solver.local(solver.lscm(targets))[1]
-    e_shown, e_min = tight.initial_energy, tight.energies[-1]
     cold = solver.solve(targets)
-    print(f"energy shown {e_shown:.4g}, cold default solve {cold.energies[-1]:.4g}, "
-          f"LSCM {e_lscm:.4g}, minimum {e_min:.3g}")
-    # the energy is very flat here (the default rule of a cold solve leaves about 1% of
-    # the reducible energy, LSCM start to minimum); the refinement leaves under 0.05%
-    assert e_shown - e_min <= 0.01 * (e_lscm - e_min)
-    assert len(w.last_frame.flipped) == 0
+    assert np.abs(cold.vertices - c.vertices).max() <= 1e-9
+    # and at the minimum: further plain iterations move no vertex by 0.1 px
+    further = solver.solve(targets, init=c.vertices, accelerate=False,
+                           stop=StopCriterion("paper", 0.0, 1.0, 2000))
+    assert np.abs(further.vertices - c.vertices).max() <= 0.1
+    assert further.initial_energy - further.energies[-1] <= 1e-4 * further.energies[-1]
+    # a point handle that the shape turns about can fold a triangle at it, as in ARAP
+    arap = DeformSolver(mesh, w.mesh.saliency, "arap").solve(targets)
+    assert len(w.last_frame.flipped) <= arap.flipped
     # the whole drag is one undo step, restoring exact positions
     dragged = list(w.doc.state.targets)
     assert np.allclose(dragged[1], path[-1], atol=1e-9)

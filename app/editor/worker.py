@@ -8,9 +8,12 @@ two solutions, sent back at once; once the GUI says that frame is on screen,
 the event's remaining iterations run (giving way to a newer target) and improve
 the next start without costing a second draw while the mouse moves. No solve
 starts while a frame is being drawn: with software OpenGL both need the CPU,
-and overlapping them slows each down (a 5 ms iteration took 16 ms). Once the
-mouse rests and the solution has not converged, the thread keeps iterating and
-sends refinements, so the picture settles. Errors reach the GUI as a message.
+and overlapping them slows each down (a 5 ms iteration took 16 ms). Warm starts
+only make the preview fast: once the mouse rests, the request is solved again
+from the problem's own start (LSCM, the coarse-to-fine resize) to the command
+line's rule, so the settled picture is the one ``ebd deform`` or ``ebd resize``
+gives for the same state, whatever path led there. Errors reach the GUI as a
+message.
 """
 from __future__ import annotations
 
@@ -32,12 +35,7 @@ from ..resizing import image_saliency
 
 #: Iterations run for each target before its frame is sent.
 ITERATIONS_PER_EVENT = 4
-#: The deformation refinement's stop rule (see DeformSolver.default_stop).
-REFINE_ENERGY_TOL = 1e-6
-#: A refinement run lowering the energy by less than this share of the decrease from the
-#: problem's own start (LSCM, uniform scaling) ends the refinement.
-PLATEAU_TOL = 1e-3
-#: Seconds without a new target before refinement starts.
+#: Seconds without a new target before the settling solve starts.
 REFINE_DELAY = 0.05
 #: Longest wait, in seconds, for the GUI to show the last frame sent before solving on.
 SHOW_TIMEOUT = 0.05
@@ -145,7 +143,6 @@ class SolverWorker(QThread):
         self._energies: list[float] = []
         self._iterations = 0
         self._last_target = 0.0
-        self._refined_energy: float | None = None
         self._history: list = []  # the last two (request, solution), for warm starts
         self._refine_start = 0.0
         self._unshown: Frame | None = None  # a better frame than the one on screen
@@ -260,30 +257,27 @@ class SolverWorker(QThread):
             first = (0, tuple(setup.size))
         ready.precompute_ms = (time.perf_counter() - t0) * 1e3
         self.signals.mesh_ready.emit(ready)
-        self._solve_target(first, generation, cold=True)
+        self._current = first
+        self._settle(generation)
 
-    def _solve_target(self, target, generation: int, cold: bool = False) -> None:
+    def _solve_target(self, target, generation: int) -> None:
         if self._solver is None:
             return
         self._current = target
         self._energies, self._iterations = [], 0
-        self._refined_energy = None
         self._unshown = None
         seq, value = target
-        if cold:
-            self._accept(self._solve_once(value, None, None), generation, seq, final_allowed=False)
-            return
         # the first iteration already puts the handles (or the borders) where they were
         # asked: show it at once, then the rest of the event's iterations once it is drawn
         self._await_drawn()
         first = self._solve_once(value, self._warm_start(value), 1, measure_last=False)
-        self._accept(first, generation, seq, final_allowed=False)
+        self._accept(first, generation, seq, final=False)
         self._await_drawn()
         if ITERATIONS_PER_EVENT > 1 and not self._pending():
             rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1,
                                     interrupt=self._pending)
-            if rest.iterations:  # kept for the next start; shown when the mouse rests
-                self._accept(rest, generation, seq, final_allowed=False, emit=False)
+            if rest.iterations:  # kept for the next start; shown if the settle gives way
+                self._accept(rest, generation, seq, final=False, emit=False)
 
     def _await_drawn(self) -> None:
         """Wait (at most SHOW_TIMEOUT) until the last frame sent is on screen."""
@@ -295,12 +289,6 @@ class SolverWorker(QThread):
                     break
                 self._cond.wait(left)
 
-    def _natural_start_energy(self, value) -> float:
-        """The energy at the problem's own start (LSCM, or the uniform scaling)."""
-        if self._kind == "deform":
-            return self._solve_once(value, None, 0).initial_energy
-        return self._solve_once(value, self._solver.uniform(*value), 0).initial_energy
-
     def _warm_start(self, value):
         """Extrapolated from the last two results (a drag or a slider moves smoothly)."""
         if not self._history:
@@ -311,9 +299,8 @@ class SolverWorker(QThread):
 
     def _solve_once(self, value, init, iterations: int | None, interrupt=None,
                     measure_last: bool = True):
-        """One solve from ``init``: capped at ``iterations`` (an event), or by the
-        command line's rule (``None``, a cold start). Either way the refinement that
-        follows judges convergence."""
+        """One solve from ``init`` (the problem's own start when None): capped at
+        ``iterations`` (a preview), or by the command line's rule (``None``)."""
         # a deformation is asked for by handle targets, a resize by the output size
         if self._kind == "deform":
             args, stop = (value,), self._solver.default_stop()
@@ -329,30 +316,17 @@ class SolverWorker(QThread):
         if self._unshown is not None:  # the event's last iterations, not drawn yet
             self._send(self._unshown)
             self._unshown = None
+        self._settle(generation, interrupt=self._pending)
+
+    def _settle(self, generation: int, interrupt=None) -> None:
+        """Solve the current request from the problem's own start, as the command line
+        does; the result is the state's final picture unless a newer request came."""
         seq, value = self._current
-        if self._kind == "deform":
-            # background work, so a tighter rule than a command-line solve's
-            stop = dataclasses.replace(self._solver.default_stop(energy_tol=REFINE_ENERGY_TOL),
-                                       max_iterations=1000)
-            res = self._solver.solve(value, init=self._vertices, stop=stop,
-                                     interrupt=self._pending)
-        else:
-            w, h = value
-            res = self._solver.solve(w, h, init=self._vertices, interrupt=self._pending)
-        if res.iterations == 0 and self._pending():
-            return  # gave way before iterating: the newer request follows
-        # The energy can be so flat that a run stops on a plateau: the picture is final
-        # only once a fresh run (a restarted acceleration) lowers the energy by less than
-        # PLATEAU_TOL of the decrease from the problem's own start.
-        energy = res.energies[-1] if res.energies else res.initial_energy
-        if self._refined_energy is None:
-            self._refine_start = self._natural_start_energy(value)
-            settled = False
-        else:
-            settled = (self._refined_energy - energy
-                       <= PLATEAU_TOL * max(self._refine_start - energy, 0.0))
-        self._refined_energy = energy
-        self._accept(res, generation, seq, final_allowed=settled or res.iterations == 0)
+        res = self._solve_once(value, None, None, interrupt=interrupt)
+        if interrupt is not None and interrupt():
+            return  # gave way: the newer request follows, and settles in its turn
+        self._energies, self._iterations = [], 0
+        self._accept(res, generation, seq, final=True)
 
     def _solve_poses(self, poses: dict, generation: int) -> None:
         if self._solver is None or self._kind != "deform":
@@ -367,10 +341,9 @@ class SolverWorker(QThread):
             out[key] = self._solver.solve(np.asarray(targets, float).reshape(-1, 2)).vertices
         self.signals.poses.emit(generation, out)
 
-    def _accept(self, res, generation: int, seq: int, final_allowed: bool = True,
-                emit: bool = True) -> None:
+    def _accept(self, res, generation: int, seq: int, final: bool, emit: bool = True) -> None:
         """Take a solve's result as the current solution, and send its frame (or keep it
-        for later when not ``emit``)."""
+        for later when not ``emit``); ``final`` marks the settled picture."""
         if self._kind == "deform":
             vertices, size, tris = res.vertices, None, self._mesh.triangles
         else:
@@ -384,8 +357,7 @@ class SolverWorker(QThread):
             self._history[-1] = (params, vertices)  # a better solution for the same request
         else:
             self._history = (self._history + [(params, vertices)])[-2:]
-        # a solve interrupted by a newer request is not converged; the newer one follows
-        self._converged = final_allowed and (bool(res.converged) or res.iterations == 0)
+        self._converged = final
         if len(self._energies) < self._iterations:  # the last result went unmeasured
             self._energies.append(res.initial_energy)
         self._energies += list(res.energies)
