@@ -65,12 +65,13 @@ class AllowedSets:
                       eta: float = 1.0) -> "AllowedSets":
         """The sets of Section 4.1 for per-triangle saliency ``lam``."""
         in_as, alpha, beta = allowed_set_params(lam, lambda_s, lambda_r)
-        with np.errstate(divide="ignore"):
+        # bounds too large for a float are unbounded: their limit sets
+        with np.errstate(divide="ignore", over="ignore"):
             u_as = np.where(alpha > 0, alpha ** (-eta), np.inf)
             hi = np.where(beta > 0, beta ** (-eta), np.inf)
-        finite_u = np.isfinite(u_as)
-        u = np.where(finite_u, u_as, 1.0)
-        return cls(in_as, u, finite_u, beta ** eta, hi, u * u + 1.0)
+            finite_u = np.isfinite(u_as) & np.isfinite(u_as * u_as)
+            u = np.where(finite_u, u_as, 1.0)
+            return cls(in_as, u, finite_u, beta ** eta, hi, u * u + 1.0)
 
 
 def project_singular_values(s1, s2, sets: AllowedSets):

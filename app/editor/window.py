@@ -190,6 +190,8 @@ class MainWindow(QMainWindow):
         self._action(e, "&Delete Handles", lambda: self.tools["handles"].delete_selected(),
                      QKeySequence.Delete)
         self._action(e, "Clear &Contour", self.clear_contour)
+        self._action(e, "Reset &Pose", self.reset_pose, "Ctrl+Shift+R",
+                     tip="Put every handle back at its rest point")
         m = bar.addMenu("&Mode")
         group = QActionGroup(self)
         self.mode_actions = {}
@@ -307,6 +309,16 @@ class MainWindow(QMainWindow):
 
     def _brush_radius(self, r: float) -> None:
         self.tools["brush"].radius = float(r)
+
+    def reset_pose(self) -> None:
+        """Put every handle back at its rest point (one undo step): the rest picture."""
+        s = self.doc.state
+        if not s.rest:
+            self.statusBar().showMessage("There are no handles to reset", 5000)
+            return
+        before = self.doc.snapshot()
+        s.targets = list(s.rest)
+        self.doc.commit(before, "Reset pose")
 
     def clear_contour(self) -> None:
         before = self.doc.snapshot()

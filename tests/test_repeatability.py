@@ -1,0 +1,100 @@
+"""One state, one picture: the editor's settled picture against cold solves of its state.
+
+Whatever path led to a state (a long drag and its undo, a reset pose, a reopened
+file, a slider detour), the settled picture is the command line's for that state.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from app import deforming
+from app.editor import worker as worker_module
+from app.editor.worker import ResizeSetup, SolverWorker
+from app.project import load_project
+from app.resizing import image_saliency
+from solver.resize import build_resize_solver
+
+from .conftest import ROOT
+from .test_editor import dialogs, editor, make_window, mouse  # noqa: F401 - fixtures
+
+SAMPLE = ROOT / "assets" / "rocket-bend.ebd.json"
+
+
+def settled_vertices(w) -> np.ndarray:
+    assert w.wait_converged()
+    return w.canvas.vertices.copy()
+
+
+def test_drag_undo_reset_and_reopen_show_the_state_picture(editor, qtbot, tmp_path):
+    w, c = editor, editor.canvas
+    assert w.open_path(SAMPLE)
+    bent = settled_vertices(w)
+    # the command line's picture of the same project
+    job = deforming.solve_project(load_project(SAMPLE))
+    assert np.abs(job.result.vertices - bent).max() <= 0.25
+    # a long, extreme drag of the nose handle, then undo: the picture comes back
+    w.set_tool("handles")
+    nose = np.array(w.doc.state.targets[4])
+    mouse(c, "press", nose)
+    for k in range(1, 80):
+        a = k / 79 * 2 * np.pi
+        mouse(c, "move", nose + [-150 * np.sin(a), 120 * (1 - np.cos(a)) + 40 * np.sin(3 * a)])
+        if k % 8 == 0:
+            qtbot.wait(5)
+    mouse(c, "move", nose + [-60.0, 90.0])
+    mouse(c, "release", nose + [-60.0, 90.0])
+    dragged = settled_vertices(w)
+    assert np.abs(dragged - bent).max() > 20
+    w.doc.undo_stack.undo()
+    assert np.abs(settled_vertices(w) - bent).max() <= 0.25
+    # Reset Pose: every handle at rest gives the rest mesh; undo brings the bend back
+    w.reset_pose()
+    assert w.doc.state.targets == w.doc.state.rest
+    assert np.abs(settled_vertices(w) - w.mesh.rest).max() <= 0.05
+    w.doc.undo_stack.undo()
+    assert np.abs(settled_vertices(w) - bent).max() <= 0.25
+    # saved and reopened in another window: the same picture
+    path = tmp_path / "again.ebd.json"
+    assert w._save_to(path)
+    w2 = make_window(qtbot)
+    assert w2.open_path(path)
+    assert np.abs(settled_vertices(w2) - bent).max() <= 0.25
+    w2.doc.undo_stack.setClean()
+    w2.close()
+
+
+@pytest.fixture
+def resize_worker(qtbot, monkeypatch):
+    monkeypatch.setattr(worker_module, "SHOW_TIMEOUT", 0.0)
+    w = SolverWorker()
+    frames: list = []
+    w.signals.frame.connect(frames.append)
+    w.frames = frames
+    w.start()
+    yield w
+    w.stop()
+
+
+def test_a_slider_detour_settles_to_the_cold_solve(resize_worker, qtbot):
+    """Coffee x1.5, slid to x2.4, to x0.6 and back to x1.5 in 15 px steps with the
+    editor's warm starts: the settled grid is the cold solve's."""
+    w = resize_worker
+    image = np.asarray(Image.open(ROOT / "assets" / "coffee.jpg").convert("RGBA"))
+    h, width = image.shape[:2]
+    w.post_setup(ResizeSetup(image, None, (int(1.5 * width), h), 16.0, 2.0))
+    qtbot.waitUntil(lambda: bool(w.frames) and w.frames[-1].converged, timeout=20000)
+    path = [*range(int(1.5 * width), int(2.4 * width), 15),
+            *range(int(2.4 * width), int(0.6 * width), -15),
+            *range(int(0.6 * width), int(1.5 * width), 15), int(1.5 * width)]
+    for x in path:
+        seq = w.post_target((x, h))
+        qtbot.waitUntil(lambda s=seq: any(f.seq == s for f in w.frames), timeout=5000)
+    qtbot.waitUntil(lambda: w.frames[-1].seq == seq and w.frames[-1].converged, timeout=20000)
+    settled = w.frames[-1].vertices
+    cold = build_resize_solver(image_saliency(image, None), 16.0, "ebd", 2.0).solve(
+        int(1.5 * width), h)
+    assert np.abs(settled - cold.deformed).max() <= 0.25
+    # previews along the way were warm-started: not every one equals a cold solve
+    assert any(not f.converged for f in w.frames)
