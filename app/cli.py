@@ -222,15 +222,15 @@ def _run_animate(args: argparse.Namespace) -> None:
     its = [r.iterations for r in results]
     print(f"{args.output}: {len(results)} frames at {anim.fps:g} fps, {len(job.mesh.points)} "
           f"vertices, {sum(its) / len(its):.1f} iterations per frame on average "
-          f"(first {its[0]}, at most {max(its[1:], default=its[0])} warm-started)")
+          f"(at most {max(its)}), each frame solved from its own targets")
 
 
 def _add_compare(sub) -> None:
     p = sub.add_parser("compare", help="compare the methods side by side",
                        description="Run every method on the same inputs: images (resizing: "
                                    "uniform, seam, oss, ebd-global, ebd) or projects "
-                                   "(deformation: lscm, arap-imh05, arap, mls, ebd). Writes a "
-                                   "figure (one row per input, one column per method) and a "
+                                   "(deformation: lscm, arap-imh05, arap, mls, ebd-paper, ebd). "
+                                   "Writes a figure (one row per input, one column per method) and a "
                                    "table of foldovers, iterations, time and the "
                                    "saliency-weighted distortion of the salient parts.")
     p.add_argument("inputs", nargs="+", metavar="IMAGE|PROJECT")

@@ -23,7 +23,7 @@ from .deforming import build_mesh, inpaint_vacated, mesh_saliency
 from .project import Project
 
 RESIZE_METHODS = ("uniform", "seam", "oss", "ebd-global", "ebd")
-DEFORM_COMPARE = ("lscm", "arap-imh05", "arap", "mls", "ebd")
+DEFORM_COMPARE = ("lscm", "arap-imh05", "arap", "mls", "ebd-paper", "ebd")
 #: The table's columns, in order: ``distortion`` is the saliency-weighted deviation of the
 #: Jacobians from a similarity, ``rigidity`` (deformations) from a rotation.
 COLUMNS = ("input", "method", "output", "foldovers", "iterations", "time_s", "distortion",
