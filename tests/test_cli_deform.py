@@ -10,7 +10,7 @@ from .conftest import ROOT, run_cli
 PROJECT = ROOT / "assets" / "rocket-bend.ebd.json"
 
 
-@pytest.mark.parametrize("method", ["ebd", "arap", "arap-imh05", "lscm", "mls"])
+@pytest.mark.parametrize("method", ["ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls"])
 def test_deform_each_method(tmp_path, method):
     out, mesh, report = tmp_path / "o.png", tmp_path / "m.json", tmp_path / "r.json"
     code, err = run_cli("deform", PROJECT, "-o", out, "--method", method, "--mesh-out", mesh,
@@ -31,7 +31,7 @@ def test_deform_each_method(tmp_path, method):
     targets = np.array([h["target"] for h in json.loads(PROJECT.read_text())["handles"]])
     assert np.abs(deformed[m["handles"]] - targets).max() <= 1e-6
     r = json.loads(report.read_text())
-    if method == "ebd":
+    if method in ("ebd", "ebd-paper"):
         assert r["flipped_triangles"] == 0
 
 

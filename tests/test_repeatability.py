@@ -98,3 +98,36 @@ def test_a_slider_detour_settles_to_the_cold_solve(resize_worker, qtbot):
     assert np.abs(settled - cold.deformed).max() <= 0.25
     # previews along the way were warm-started: not every one equals a cold solve
     assert any(not f.converged for f in w.frames)
+
+
+def test_scrub_onion_skin_and_compare_view_agree(editor, qtbot):
+    """A keyframe's picture: scrubbed to, as an onion-skin outline, and in the
+    compare view, all the same vertices."""
+    from app.compare import compare_deform
+
+    w = editor
+    assert w.open_path(SAMPLE)
+    settled_vertices(w)
+    s = w.doc.state
+    bent, rest = list(s.targets), list(s.rest)
+    w.timeline.onion.setChecked(True)
+    w.timeline.set_frame(0)
+    w.set_keyframe()
+    w.timeline.set_frame(20)
+    w.reset_pose()
+    w.set_keyframe()
+    w.timeline.set_frame(10)  # between the keys: the onion skin shows both
+    qtbot.waitUntil(lambda: len(w.canvas.onion) == 2, timeout=20000)
+    onion = {tuple(map(tuple, np.round(p[w.mesh.handles], 6))): p for p, _ in w.canvas.onion}
+    w.timeline.set_frame(0)
+    at_key = settled_vertices(w)
+    assert w.doc.state.targets == bent
+    pose = onion[tuple(map(tuple, np.round(np.array(bent), 6)))]
+    assert np.abs(pose - at_key).max() <= 0.25
+    w.timeline.set_frame(20)
+    assert np.abs(settled_vertices(w) - w.mesh.rest).max() <= 0.05
+    assert w.doc.state.targets == rest
+    w.timeline.set_frame(0)
+    settled_vertices(w)
+    comp = compare_deform("sample", w.doc.to_project(), w.doc.image, ("ebd",))
+    assert np.abs(comp.entries[0].vertices - at_key).max() <= 0.25

@@ -32,8 +32,10 @@ class DeformPanel(QWidget):
         form = QFormLayout(self)
         self.method = QComboBox()
         self.method.addItems(DEFORM_METHODS)
-        self.method.setToolTip("ebd: the paper's saliency-driven sets; arap: rigid everywhere; "
-                               "arap-imh05: LSCM then one rigid iteration; lscm; mls")
+        self.method.setToolTip("ebd: saliency-driven sets ranked within the shape, with a "
+                               "rigidity term (repeatable, rigid detail); ebd-paper: the "
+                               "paper's exact energy; arap: rigid everywhere; arap-imh05: LSCM "
+                               "then one rigid iteration; lscm; mls")
         # mesh density as log2 of the largest triangle area (px^2), shown as the area
         self.density = QDoubleSlider(Qt.Horizontal)
         self.density.setRange(math.log2(4.0), math.log2(2000.0))
