@@ -145,7 +145,7 @@ def _add_animate(sub) -> None:
 
     p = sub.add_parser("animate", help="render a project's keyframe animation",
                        description="Solve every frame of the keyframe animation in "
-                                   "PROJECT.json (each warm-started from the previous one) "
+                                   "PROJECT.json (each solved from its own targets) "
                                    "and write an animated GIF, an MP4, or a folder of PNG "
                                    "frames (a path ending in /).")
     p.add_argument("project", metavar="PROJECT.json")

@@ -23,7 +23,7 @@ class _Signals(QObject):
 
 
 class FrameSolver(QThread):
-    """Solves every frame of an animation in order, each warm-started from the last."""
+    """Solves every frame of an animation in order, each from its own targets."""
 
     def __init__(self, setup: DeformSetup, anim: Animation):
         super().__init__()

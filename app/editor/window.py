@@ -437,7 +437,7 @@ class MainWindow(QMainWindow):
         self.export_animation(path)
 
     def export_animation(self, path: str | Path) -> bool:
-        """Export the timeline (every frame solved warm-started) with a progress dialog."""
+        """Export the timeline (every frame solved from its own targets) with a progress dialog."""
         s = self.doc.state
         if self.doc.mode != "deform" or self.mesh is None:
             QMessageBox.warning(self, "Cannot export", "Draw a contour and add handles first.")
