@@ -2,15 +2,19 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
 from PIL import Image
-from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtCore import QEvent, QPointF, QSettings, Qt
 from PySide6.QtGui import QKeyEvent, QMouseEvent
 from PySide6.QtWidgets import QApplication, QMessageBox
 
+from app.editor.settings import RECENT_MAX
 from app.editor.window import MainWindow, recovery_path
 from solver.deform import DeformSolver
 from solver.local_global import StopCriterion
@@ -479,3 +483,39 @@ def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
     methods = [dialog.table.item(i, 1).text() for i in range(dialog.table.rowCount())]
     assert methods == ["lscm", "arap-imh05", "arap", "mls", "ebd"]
     dialog.close()
+
+
+REMEMBER = """
+import sys, time
+from pathlib import Path
+from PySide6.QtCore import QCoreApplication
+from app.editor.settings import remember_recent
+app = QCoreApplication([])
+app.setOrganizationName("ebd-editor-tests")
+app.setApplicationName("ebd-editor-tests")
+go, entry = Path(sys.argv[1]), Path(sys.argv[2])
+entry.with_suffix(".ready").touch()
+while not go.exists():
+    time.sleep(0.001)
+remember_recent(entry)
+"""
+
+
+def test_recent_files_kept_by_editors_side_by_side(qtbot, tmp_path):
+    """Editors that add to the recent files at the same moment keep every entry."""
+    env = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path / "config"))
+    go = tmp_path / "go"
+    entries = [tmp_path / f"project-{k}.ebd.json" for k in range(RECENT_MAX)]
+    procs = [subprocess.Popen([sys.executable, "-c", REMEMBER, str(go), str(e)], cwd=ROOT,
+                              env=env) for e in entries]
+    try:
+        qtbot.waitUntil(lambda: all(e.with_suffix(".ready").exists() for e in entries),
+                        timeout=60000)
+        go.touch()
+        assert [p.wait(60) for p in procs] == [0] * len(procs)
+    finally:
+        for p in procs:
+            p.kill()
+    conf = tmp_path / "config" / "ebd-editor-tests" / "ebd-editor-tests.conf"
+    recent = QSettings(str(conf), QSettings.IniFormat).value("recent")
+    assert sorted(recent) == sorted(str(e.resolve()) for e in entries)

@@ -9,7 +9,7 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from PySide6.QtCore import QEventLoop, QPoint, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtCore import QEventLoop, QPoint, QStandardPaths, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
@@ -25,6 +25,7 @@ from .document import Document
 from .compare_view import run_comparison
 from .exporter import export_animation
 from .panel import DeformPanel, ResizePanel
+from .settings import recent_files, remember_recent
 from .timeline import TimelinePanel
 from .tools import BrushTool, ContourTool, HandleTool, Tool
 from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
@@ -32,7 +33,6 @@ from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
 SAMPLE = "rocket-bend.ebd.json"
-RECENT_MAX = 8
 
 
 def recovery_path() -> Path:
@@ -171,6 +171,7 @@ class MainWindow(QMainWindow):
         f = bar.addMenu("&File")
         self._action(f, "&Open…", self.open_dialog, QKeySequence.Open)
         self.recent_menu = f.addMenu("Open &Recent")
+        f.aboutToShow.connect(self._rebuild_recent)  # other editors add to it too
         self._action(f, "Open &Sample", lambda: self.open_path(asset_path(SAMPLE)))
         f.addSeparator()
         self._action(f, "&Save Project", self.save, QKeySequence.Save)
@@ -722,9 +723,6 @@ class MainWindow(QMainWindow):
         return True
 
     # --- recent files, autosave, recovery ---------------------------------------------------
-    def _settings(self) -> QSettings:
-        return QSettings()
-
     def _last_dir(self) -> Path:
         p = self.doc.path or self.doc.image_path
         return p.parent if p else Path.home()
@@ -732,17 +730,15 @@ class MainWindow(QMainWindow):
     def _remember_recent(self, path: Path | None) -> None:
         if path is None or path == recovery_path():
             return
-        settings = self._settings()
-        recent = [str(Path(path).resolve())] + [
-            p for p in (settings.value("recent", []) or []) if p != str(Path(path).resolve())]
-        settings.setValue("recent", recent[:RECENT_MAX])
+        try:
+            remember_recent(path)
+        except OSError as exc:
+            self.statusBar().showMessage(f"Recent files not updated: {exc}", 8000)
         self._rebuild_recent()
 
     def _rebuild_recent(self) -> None:
         self.recent_menu.clear()
-        recent = self._settings().value("recent", []) or []
-        if isinstance(recent, str):
-            recent = [recent]
+        recent = recent_files()
         for p in recent:
             self.recent_menu.addAction(p, lambda _=False, q=p: self.maybe_save() and self.open_path(q))
         self.recent_menu.setEnabled(bool(recent))
