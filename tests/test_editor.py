@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
@@ -16,6 +18,7 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 
 from app.editor.settings import RECENT_MAX
 from app.editor.window import MainWindow, recovery_path
+from app.project import image_outside_project
 from solver.deform import DeformSolver
 from solver.local_global import StopCriterion
 from solver.trimesh import TriMesh
@@ -285,7 +288,7 @@ def test_protect_brush_paints_and_undoes(editor, qtbot):
     assert w.doc.state.protect is None or not w.doc.state.protect.any()
 
 
-def test_save_then_load_gives_the_same_project(editor, qtbot, tmp_path):
+def test_save_then_load_gives_the_same_project(editor, qtbot, tmp_path, dialogs):
     w, c = editor, editor.canvas
     draw_cup(w, qtbot)
     click(c, (250, 200))
@@ -305,6 +308,7 @@ def test_save_then_load_gives_the_same_project(editor, qtbot, tmp_path):
     doc = json.loads(path.read_text())
     assert doc["contour"] and len(doc["handles"]) == 2 and doc["resize"]["size"] == [500, 400]
     w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)  # the image is outside the project's folder
     assert w2.open_path(path)
     assert w2.doc.state.same(saved)
     assert w2.doc.mode == "resize"
@@ -375,7 +379,7 @@ def test_solver_errors_reach_the_status_bar(editor, qtbot):
 SWAY = ROOT / "assets" / "rocket-sway.ebd.json"
 
 
-def test_timeline_keys_scrub_undo_and_round_trip(editor, qtbot, tmp_path):
+def test_timeline_keys_scrub_undo_and_round_trip(editor, qtbot, tmp_path, dialogs):
     w, c = editor, editor.canvas
     draw_cup(w, qtbot)
     click(c, (230, 200))
@@ -408,6 +412,7 @@ def test_timeline_keys_scrub_undo_and_round_trip(editor, qtbot, tmp_path):
     doc = json.loads(path.read_text())
     assert [k["frame"] for k in doc["animation"]["keyframes"]] == [0, 20]
     w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)  # the image is outside the project's folder
     assert w2.open_path(path)
     assert w2.doc.state.same(saved)
     w2.close()
@@ -519,3 +524,49 @@ def test_recent_files_kept_by_editors_side_by_side(qtbot, tmp_path):
     conf = tmp_path / "config" / "ebd-editor-tests" / "ebd-editor-tests.conf"
     recent = QSettings(str(conf), QSettings.IniFormat).value("recent")
     assert sorted(recent) == sorted(str(e.resolve()) for e in entries)
+
+
+def cup_project(folder: Path) -> Path:
+    """A project on the coffee cup (contour closed, no handles) beside its own image copy."""
+    shutil.copy(COFFEE, folder / "coffee.jpg")
+    path = folder / "cup.ebd.json"
+    path.write_text(json.dumps({"image": "coffee.jpg", "contour": CUP}))
+    return path
+
+
+def test_image_outside_project(tmp_path):
+    (tmp_path / "inside").mkdir()
+    project = tmp_path / "inside" / "p.ebd.json"
+    for name in ("in.png", "outside.png"):
+        (tmp_path / ("inside" if name == "in.png" else "") / name).write_bytes(b"")
+    (tmp_path / "inside" / "link-out.png").symlink_to(tmp_path / "outside.png")
+    (tmp_path / "inside" / "link-in.png").symlink_to(tmp_path / "inside" / "in.png")
+    assert not image_outside_project(project, "in.png")
+    assert not image_outside_project(project, "link-in.png")
+    assert not image_outside_project(project, tmp_path / "inside" / "in.png")
+    assert not image_outside_project(project, "sub/../in.png")
+    assert image_outside_project(project, "../outside.png")
+    assert image_outside_project(project, tmp_path / "outside.png")
+    assert image_outside_project(project, "link-out.png")
+
+
+def test_an_image_outside_the_project_is_asked_about(editor, qtbot, tmp_path, dialogs):
+    w = editor
+    draw_cup(w, qtbot)
+    kept = w.doc.snapshot()
+    (tmp_path / "project").mkdir()
+    shutil.copy(COFFEE, tmp_path / "private.jpg")
+    (tmp_path / "project" / "link.jpg").symlink_to(tmp_path / "private.jpg")
+    for image in (str(tmp_path / "private.jpg"), "../private.jpg", "link.jpg"):
+        path = tmp_path / "project" / "shared.ebd.json"
+        path.write_text(json.dumps({"image": image, "contour": CUP}))
+        dialogs.answers.append(QMessageBox.No)
+        assert not w.open_path(path)
+        assert str(tmp_path / "private.jpg") in dialogs.messages[-1]
+        assert w.doc.state.same(kept) and w.doc.image_path == COFFEE.resolve()
+    dialogs.answers.append(QMessageBox.Yes)
+    assert w.open_path(path)
+    assert w.doc.image_path == (tmp_path / "private.jpg").resolve()
+    inside = cup_project(tmp_path / "project")
+    n = len(dialogs.messages)
+    assert w.open_path(inside) and len(dialogs.messages) == n  # nothing asked

@@ -165,9 +165,10 @@ class Document(QObject):
         self.image_changed.emit()
         self.state_changed.emit()
 
-    def open_project(self, path: str | Path) -> None:
-        """Open a project file; raises UserError and keeps the current document on failure."""
-        project = load_project(path)
+    def open_project(self, path: str | Path, project: Project | None = None) -> None:
+        """Open a project file (``project``: its contents, when already read); raises
+        UserError and keeps the current document on failure."""
+        project = project or load_project(path)
         rgba, has_alpha = load_image(project.image)
         state, mode, extra = _state_from_project(project, rgba, Path(path))
         self._set_image(rgba, has_alpha, Path(project.image))

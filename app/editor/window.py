@@ -19,6 +19,7 @@ from solver.trimesh import point_in_polygon
 
 from ..errors import UserError
 from ..files import check_writable, image_format, save_image
+from ..project import image_outside_project, load_project
 from ..resources import asset_path
 from .canvas import Canvas
 from .document import Document
@@ -631,7 +632,8 @@ class MainWindow(QMainWindow):
         path = Path(path)
         try:
             if path.name.endswith(".json"):
-                self.doc.open_project(path)
+                if not self._open_project(path):
+                    return False
             else:
                 self.doc.open_image(path)
         except UserError as exc:
@@ -639,6 +641,21 @@ class MainWindow(QMainWindow):
             return False
         self._discard_recovery()
         self._update_title()
+        return True
+
+    def _open_project(self, path: Path) -> bool:
+        """Open a project, asking first when its image lies outside its folder; false
+        when the user declined."""
+        project = load_project(path)
+        if image_outside_project(path, project.image):
+            answer = QMessageBox.question(
+                self, "Image outside the project",
+                f"The project {path.name} uses an image outside its folder:\n"
+                f"{Path(project.image).resolve()}\n\nLoad this image?",
+                QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+            if answer != QMessageBox.Yes:
+                return False
+        self.doc.open_project(path, project)
         return True
 
     def save(self) -> bool:
