@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Set up a fresh machine: Debian packages for headless OpenGL and Xvfb, then a
-# virtual environment in .venv with the program and its test tools installed.
+# Set up a fresh machine: Debian packages for headless OpenGL, Xvfb and xdotool (the
+# tests click in a real editor with it), then a virtual environment in .venv with the
+# program and its test tools installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-DEB_PACKAGES=(xvfb xauth libegl1 libgl1 libglx-mesa0 libgl1-mesa-dri libglib2.0-0 libfontconfig1 libdbus-1-3
-    libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-randr0
+DEB_PACKAGES=(xvfb xauth xdotool libegl1 libgl1 libglx-mesa0 libgl1-mesa-dri libglib2.0-0 libfontconfig1
+    libdbus-1-3 libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-image0 libxcb-keysyms1 libxcb-randr0
     libxcb-render-util0 libxcb-shape0 libxcb-xfixes0 libxcb-xkb1)
 missing=()
 for pkg in "${DEB_PACKAGES[@]}"; do

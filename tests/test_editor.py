@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -16,8 +17,9 @@ from PySide6.QtCore import QEvent, QPointF, QSettings, Qt
 from PySide6.QtGui import QKeyEvent, QMouseEvent
 from PySide6.QtWidgets import QApplication, QMessageBox
 
+from app.editor.recovery import recovery_folder
 from app.editor.settings import RECENT_MAX
-from app.editor.window import MainWindow, recovery_path
+from app.editor.window import MainWindow
 from app.project import image_outside_project
 from solver.deform import DeformSolver
 from solver.local_global import StopCriterion
@@ -54,10 +56,15 @@ def dialogs(monkeypatch):
     return d
 
 
-def make_window(qtbot) -> MainWindow:
+def name_application(name: str) -> None:
+    """Name the application, and so the folders of its settings and recovery files."""
     app = QApplication.instance()
-    app.setOrganizationName("ebd-editor-tests")
-    app.setApplicationName("ebd-editor-tests")
+    app.setOrganizationName(name)
+    app.setApplicationName(name)
+
+
+def make_window(qtbot, name: str = "ebd-editor-tests") -> MainWindow:
+    name_application(name)
     w = MainWindow()
     qtbot.addWidget(w)
     w.resize(1200, 800)
@@ -345,28 +352,6 @@ def test_export_writes_the_converged_result(editor, qtbot, tmp_path):
     assert 0 < (alpha > 0).mean() < 0.5  # the object alone, over transparency
 
 
-def test_recovery_file_restores_unsaved_work(qtbot, dialogs):
-    w = make_window(qtbot)
-    draw_cup(w, qtbot)
-    click(w.canvas, (300, 200))
-    edited = w.doc.snapshot()
-    w.autosave()
-    assert recovery_path().is_file()
-    # a crash: the work stops without the window's close handling (no question, no save)
-    w.worker.stop()
-    w.autosave_timer.stop()
-    w2 = make_window(qtbot)
-    dialogs.answers.append(QMessageBox.Yes)
-    assert w2.offer_recovery()
-    assert w2.doc.state.same(edited)
-    assert w2.doc.dirty
-    w2.doc.undo_stack.setClean()
-    w2.close()
-    assert not recovery_path().exists()
-    w.doc.undo_stack.setClean()
-    w.close()
-
-
 def test_solver_errors_reach_the_status_bar(editor, qtbot):
     w = editor
     draw_cup(w, qtbot)
@@ -490,6 +475,209 @@ def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
     dialog.close()
 
 
+# --- recovery, settings and images outside the project ----------------------------------
+
+
+@pytest.fixture
+def recovery_dir(qapp):
+    """The test application's recovery folder, emptied first."""
+    name_application("ebd-editor-tests")
+    folder = recovery_folder()
+    shutil.rmtree(folder, ignore_errors=True)
+    return folder
+
+
+def cup_project(folder: Path) -> Path:
+    """A project on the coffee cup (contour closed, no handles) beside its own image copy."""
+    shutil.copy(COFFEE, folder / "coffee.jpg")
+    path = folder / "cup.ebd.json"
+    path.write_text(json.dumps({"image": "coffee.jpg", "contour": CUP}))
+    return path
+
+
+def crash(w: MainWindow) -> None:
+    """Stop a window as a crash would stop its editor: its recovery file stays, and its lock
+    goes with the process (a real crash is in test_killed_editor_is_restored_on_relaunch)."""
+    w.worker.stop()
+    w.autosave_timer.stop()
+    w.recovery_slot.release()
+    w.recovery_slot = None
+    w.doc.undo_stack.setClean()
+    w.close()
+
+
+def test_bare_launch_offers_an_untitled_documents_work(qtbot, dialogs, recovery_dir):
+    w = make_window(qtbot)
+    draw_cup(w, qtbot)
+    click(w.canvas, (300, 200))
+    edited = w.doc.snapshot()
+    w.autosave()
+    autosave = w.recovery_slot.path
+    assert autosave.parent == recovery_dir and autosave.name.startswith("untitled-")
+    crash(w)
+    w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)
+    assert w2.offer_recovery()
+    assert "coffee.jpg" in dialogs.messages[-1]
+    assert w2.doc.state.same(edited) and w2.doc.dirty and w2.doc.path is None
+    assert w2.recovery_slot.path == autosave and autosave.is_file()  # until saved or discarded
+    w2.doc.undo_stack.setClean()
+    w2.close()
+    assert not autosave.exists()
+
+
+def test_two_windows_keep_their_own_autosaves(qtbot, dialogs, tmp_path, recovery_dir):
+    project = cup_project(tmp_path)
+    windows = [make_window(qtbot), make_window(qtbot)]
+    for w, p in zip(windows, [(250, 200), (350, 220)]):
+        assert w.open_path(project)
+        click(w.canvas, p)
+        w.autosave()
+    w1, w2 = windows
+    assert w1.recovery_slot.path != w2.recovery_slot.path
+    assert len(list(recovery_dir.glob("*.ebd.json"))) == 2
+    for w, p in zip(windows, [(250, 200), (350, 220)]):
+        saved = json.loads(w.recovery_slot.path.read_text())
+        assert np.allclose([h["rest"] for h in saved["handles"]], [p], atol=1e-9)
+        assert saved["recovery_of"] == str(project.resolve())
+    click(w1.canvas, (300, 150))  # later autosaves go to the same file each
+    w1.autosave()
+    assert len(json.loads(w1.recovery_slot.path.read_text())["handles"]) == 2
+    assert len(json.loads(w2.recovery_slot.path.read_text())["handles"]) == 1
+    assert dialogs.messages == []
+    for w in windows:
+        w.doc.undo_stack.setClean()
+        w.close()
+    assert list(recovery_dir.iterdir()) == []
+
+
+def test_a_live_windows_work_is_not_offered_to_another(qtbot, dialogs, tmp_path, recovery_dir):
+    project = cup_project(tmp_path)
+    w1 = make_window(qtbot)
+    assert w1.open_path(project)
+    click(w1.canvas, (250, 200))
+    w1.autosave()
+    autosaved = w1.recovery_slot.path.read_text()
+    w2 = make_window(qtbot)
+    dialogs.answers += [QMessageBox.No, QMessageBox.No]  # a No here would delete it
+    assert not w2.offer_recovery()  # a bare launch
+    assert w2.open_path(project)  # the same project
+    assert dialogs.messages == [] and len(dialogs.answers) == 2
+    assert w1.recovery_slot.path.read_text() == autosaved
+    for w in (w1, w2):
+        w.doc.undo_stack.setClean()
+        w.close()
+
+
+def test_reopening_a_project_offers_its_unsaved_work(qtbot, tmp_path, recovery_dir, monkeypatch):
+    project = cup_project(tmp_path)
+    w1 = make_window(qtbot)
+    assert w1.open_path(project)
+    click(w1.canvas, (250, 200))
+    edited = w1.doc.snapshot()
+    w1.autosave()
+    autosave = w1.recovery_slot.path
+    crash(w1)
+    asked, answers = [], [QMessageBox.Yes]
+
+    def question(parent, title, text, *args, **kwargs):
+        asked.append((text, autosave.is_file()))
+        return answers.pop(0)
+    monkeypatch.setattr(QMessageBox, "question", question)
+    # File > Open (or the command line, or a drop) on the same project: Yes restores it
+    w2 = make_window(qtbot)
+    assert w2.open_path(project)
+    assert len(asked) == 1 and asked[0][1] and "cup.ebd.json" in asked[0][0]
+    assert w2.doc.state.same(edited) and w2.doc.dirty and w2.doc.path == project
+    assert autosave.is_file()  # now the autosave of this window, until it saves
+    assert w2._save_to(project)
+    assert not autosave.exists()
+    saved = w2.doc.snapshot()
+    # Open Recent, after another crash: No deletes the autosave, the project opens as saved
+    click(w2.canvas, (350, 220))
+    w2.autosave()
+    autosave = w2.recovery_slot.path
+    crash(w2)
+    answers.append(QMessageBox.No)
+    w3 = make_window(qtbot)
+    [action] = [a for a in w3.recent_menu.actions() if a.text() == str(project.resolve())]
+    action.trigger()
+    assert asked[1][1] and not autosave.exists()
+    assert w3.doc.state.same(saved) and not w3.doc.dirty and w3.recovery_slot is None
+    w3.close()
+    assert list(recovery_dir.iterdir()) == []
+
+
+def test_killed_editor_is_restored_on_relaunch(qtbot, dialogs, tmp_path, monkeypatch):
+    """A real editor process, edited with xdotool's clicks and killed with SIGKILL."""
+    assert shutil.which("xdotool"), "xdotool is needed (scripts/setup.sh installs it)"
+    project = cup_project(tmp_path)
+    env = dict(os.environ, XDG_DATA_HOME=str(tmp_path / "data"),
+               XDG_CONFIG_HOME=str(tmp_path / "config"))
+    log = (tmp_path / "editor.log").open("w")
+    editor = subprocess.Popen([sys.executable, "-m", "app.editor.main", str(project)], cwd=ROOT,
+                              env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    def xdotool(*args) -> str:
+        return subprocess.run(["xdotool", *map(str, args)], check=True, capture_output=True,
+                              text=True, timeout=90).stdout
+    try:
+        xdotool("search", "--sync", "--all", "--pid", editor.pid, "--name", r"cup\.ebd\.json")
+        # the canvas is the editor's native child window
+        [canvas] = [w for w in xdotool("search", "--onlyvisible", "--pid", editor.pid).split()
+                    if xdotool("getwindowname", w).strip() == "ebd-editor"]
+        geometry, last = xdotool("getwindowgeometry", "--shell", canvas), None
+        while geometry != last:  # until the layout settles
+            time.sleep(1.0)
+            geometry, last = xdotool("getwindowgeometry", "--shell", canvas), geometry
+        geometry = dict(line.split("=") for line in geometry.split())
+        cw, ch = int(geometry["WIDTH"]), int(geometry["HEIGHT"])
+        zoom = 0.95 * min(cw / 600, ch / 400)  # the canvas fits the 600x400 image
+        offset = np.array([(cw - 600 * zoom) / 2, (ch - 400 * zoom) / 2])
+        press, release = np.array([cw // 2, ch // 2]), np.array([cw // 2 + 40, ch // 2 - 30])
+        xdotool("mousemove", "--window", canvas, *press, "click", "1")  # a handle
+        time.sleep(0.5)
+        xdotool("mousemove", "--window", canvas, *press, "mousedown", "1",  # dragged
+                "mousemove", "--window", canvas, *(press + release) // 2,
+                "mousemove", "--window", canvas, *release, "mouseup", "1")
+        rest, target = (press - offset) / zoom, (release - offset) / zoom
+        folder = tmp_path / "data" / "ebd-editor" / "ebd-editor" / "recovery"
+
+        def autosaved() -> bool:
+            files = list(folder.glob("*.ebd.json"))
+            return len(files) == 1 and np.allclose(
+                json.loads(files[0].read_text())["handles"][0]["target"], target, atol=1e-6)
+        qtbot.waitUntil(autosaved, timeout=30000)
+        xdotool("mousemove", "--window", canvas, *release, "mousedown", "1",  # a new drag
+                "mousemove", "--window", canvas, *(release + 25))
+        editor.kill()  # SIGKILL, in the middle of the drag
+        editor.wait(30)
+    finally:
+        if editor.poll() is None:
+            editor.kill()
+        subprocess.run(["xdotool", "mouseup", "1"], timeout=30)
+        log.close()
+        print((tmp_path / "editor.log").read_text())  # shown when the test fails
+    [lock] = folder.glob("*.lock")  # left by the killed process, naming it
+    assert lock.read_text().split("\n")[0] == str(editor.pid)
+    # the relaunch on the project (as ebd-editor PROJECT does it), in this process
+    monkeypatch.setenv("XDG_DATA_HOME", env["XDG_DATA_HOME"])
+    monkeypatch.setenv("XDG_CONFIG_HOME", env["XDG_CONFIG_HOME"])
+    w = make_window(qtbot, name="ebd-editor")
+    try:
+        dialogs.answers.append(QMessageBox.Yes)
+        assert w.open_path(project)
+        assert dialogs.messages and "Restore" in dialogs.messages[-1]
+        assert np.allclose(w.doc.state.rest, [rest], atol=1e-6)
+        assert np.allclose(w.doc.state.targets, [target], atol=1e-6)
+        assert w.doc.dirty and w.doc.path == project
+        w.doc.undo_stack.setClean()
+        w.close()
+        assert list(folder.iterdir()) == []
+    finally:
+        name_application("ebd-editor-tests")
+
+
 REMEMBER = """
 import sys, time
 from pathlib import Path
@@ -524,14 +712,6 @@ def test_recent_files_kept_by_editors_side_by_side(qtbot, tmp_path):
     conf = tmp_path / "config" / "ebd-editor-tests" / "ebd-editor-tests.conf"
     recent = QSettings(str(conf), QSettings.IniFormat).value("recent")
     assert sorted(recent) == sorted(str(e.resolve()) for e in entries)
-
-
-def cup_project(folder: Path) -> Path:
-    """A project on the coffee cup (contour closed, no handles) beside its own image copy."""
-    shutil.copy(COFFEE, folder / "coffee.jpg")
-    path = folder / "cup.ebd.json"
-    path.write_text(json.dumps({"image": "coffee.jpg", "contour": CUP}))
-    return path
 
 
 def test_image_outside_project(tmp_path):

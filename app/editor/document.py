@@ -168,11 +168,20 @@ class Document(QObject):
     def open_project(self, path: str | Path, project: Project | None = None) -> None:
         """Open a project file (``project``: its contents, when already read); raises
         UserError and keeps the current document on failure."""
-        project = project or load_project(path)
+        path = Path(path)
+        self._show(project or load_project(path), path, path)
+
+    def restore(self, project: Project, source: Path, path: Path | None) -> None:
+        """Show work read from the autosave file ``source`` as unsaved changes to the
+        project file ``path`` (None: never saved); raises UserError as open_project."""
+        self._show(project, source, path)
+        self.undo_stack.resetClean()
+
+    def _show(self, project: Project, source: Path, path: Path | None) -> None:
         rgba, has_alpha = load_image(project.image)
-        state, mode, extra = _state_from_project(project, rgba, Path(path))
+        state, mode, extra = _state_from_project(project, rgba, source)
         self._set_image(rgba, has_alpha, Path(project.image))
-        self.path, self.mode, self.extra = Path(path), mode, extra
+        self.path, self.mode, self.extra = path, mode, extra
         self.state = state
         self.undo_stack.clear()
         self.image_changed.emit()

@@ -1,4 +1,5 @@
-"""``ebd-editor [IMAGE|PROJECT]``: start the editor (on a bundled sample when given nothing)."""
+"""``ebd-editor [IMAGE|PROJECT]``: start the editor. Given nothing, it offers the unsaved
+work of editors that did not close, and opens a bundled sample when none is restored."""
 from __future__ import annotations
 
 import argparse

@@ -1,7 +1,6 @@
 """The editor's main window: menus, tools, panels, the solver thread and files."""
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -9,7 +8,7 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from PySide6.QtCore import QEventLoop, QPoint, QStandardPaths, Qt, QTimer
+from PySide6.QtCore import QEventLoop, QPoint, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
@@ -21,6 +20,7 @@ from ..errors import UserError
 from ..files import check_writable, image_format, save_image
 from ..project import image_outside_project, load_project
 from ..resources import asset_path
+from . import recovery
 from .canvas import Canvas
 from .document import Document
 from .compare_view import run_comparison
@@ -34,12 +34,6 @@ from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
 SAMPLE = "rocket-bend.ebd.json"
-
-
-def recovery_path() -> Path:
-    """Where unsaved work is autosaved."""
-    base = Path(QStandardPaths.writableLocation(QStandardPaths.AppDataLocation))
-    return base / "recovery.ebd.json"
 
 
 _collector: GarbageCollector | None = None
@@ -101,6 +95,8 @@ class MainWindow(QMainWindow):
         self.doc.image_changed.connect(self._image_changed)
         self.doc.undo_stack.cleanChanged.connect(self._update_title)
         self.doc.undo_stack.indexChanged.connect(self._update_title)
+        #: where this window autosaves its document (None until the first autosave)
+        self.recovery_slot: recovery.Slot | None = None
         self._autosaved_index = -1
         self.autosave_timer = QTimer(self)
         self.autosave_timer.setInterval(5000)
@@ -173,7 +169,8 @@ class MainWindow(QMainWindow):
         self._action(f, "&Open…", self.open_dialog, QKeySequence.Open)
         self.recent_menu = f.addMenu("Open &Recent")
         f.aboutToShow.connect(self._rebuild_recent)  # other editors add to it too
-        self._action(f, "Open &Sample", lambda: self.open_path(asset_path(SAMPLE)))
+        self._action(f, "Open &Sample",
+                     lambda: self.maybe_save() and self.open_path(asset_path(SAMPLE)))
         f.addSeparator()
         self._action(f, "&Save Project", self.save, QKeySequence.Save)
         self._action(f, "Save Project &As…", self.save_as, QKeySequence.SaveAs)
@@ -628,18 +625,22 @@ class MainWindow(QMainWindow):
             self.open_path(path)
 
     def open_path(self, path: str | Path) -> bool:
-        """Open an image or a project; a message names any problem and the work is kept."""
+        """Open an image or a project, offering first the unsaved work of an editor that
+        did not close on it; a message names any problem and the work is kept. False
+        when nothing was opened."""
         path = Path(path)
         try:
             if path.name.endswith(".json"):
-                if not self._open_project(path):
+                slot = self._offer_recovery(recovery.orphans(path))
+                if slot is None and not self._open_project(path):
                     return False
             else:
                 self.doc.open_image(path)
-        except UserError as exc:
+                slot = None
+        except (UserError, OSError) as exc:
             QMessageBox.warning(self, "Cannot open", str(exc))
             return False
-        self._discard_recovery()
+        self._replace_slot(slot)
         self._update_title()
         return True
 
@@ -682,7 +683,7 @@ class MainWindow(QMainWindow):
         except (UserError, OSError) as exc:
             QMessageBox.warning(self, "Cannot save", str(exc))
             return False
-        self._discard_recovery()
+        self._replace_slot(None)
         self._remember_recent(path)
         self.statusBar().showMessage(f"Saved {path}", 4000)
         self._update_title()
@@ -745,7 +746,7 @@ class MainWindow(QMainWindow):
         return p.parent if p else Path.home()
 
     def _remember_recent(self, path: Path | None) -> None:
-        if path is None or path == recovery_path():
+        if path is None:
             return
         try:
             remember_recent(path)
@@ -761,51 +762,80 @@ class MainWindow(QMainWindow):
         self.recent_menu.setEnabled(bool(recent))
 
     def autosave(self) -> None:
-        """Write unsaved work to the recovery file (only when it changed)."""
+        """Write unsaved work to this window's recovery file (only when it changed)."""
         if not self.doc.dirty or self.doc.image is None:
             return
         index = self.doc.undo_stack.index()
         if index == self._autosaved_index:
             return
-        path = recovery_path()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        project = self.doc.to_project()
-        project.extra["recovery_of"] = str(self.doc.path) if self.doc.path else None
         try:
-            project.save(path)
+            if self.recovery_slot is None:
+                self.recovery_slot = recovery.claim(self.doc.path)
+            self.recovery_slot.write(self.doc.to_project(), self.doc.path)
         except (UserError, OSError) as exc:
             self.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
             return
         self._autosaved_index = index
 
-    def _discard_recovery(self) -> None:
+    def _replace_slot(self, slot: recovery.Slot | None) -> None:
+        """Delete the previous document's recovery file (it was saved, or the user chose
+        to discard it) and keep ``slot`` for the current one."""
+        if self.recovery_slot is not None and self.recovery_slot is not slot:
+            self.recovery_slot.discard()
+        self.recovery_slot = slot
         self._autosaved_index = -1
-        recovery_path().unlink(missing_ok=True)
 
     def offer_recovery(self) -> bool:
-        """If a recovery file exists, offer to restore it; true when restored."""
-        path = recovery_path()
-        if not path.is_file():
-            return False
-        stamp = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
-        answer = QMessageBox.question(
-            self, "Restore unsaved work",
-            f"The editor closed with unsaved changes (autosaved {stamp}). Restore them?",
-            QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
-        if answer != QMessageBox.Yes:
-            path.unlink(missing_ok=True)
-            return False
+        """Offer the unsaved work of every editor that did not close; true when some was
+        restored."""
         try:
-            original = json.loads(path.read_text(encoding="utf-8")).get("recovery_of")
-            self.doc.open_project(path)
-        except (UserError, OSError, ValueError) as exc:
+            slot = self._offer_recovery(recovery.orphans())
+        except OSError as exc:
             QMessageBox.warning(self, "Cannot restore", str(exc))
             return False
-        self.doc.extra.pop("recovery_of", None)
-        self.doc.path = Path(original) if original else None
-        self.doc.undo_stack.resetClean()
+        if slot is None:
+            return False
+        self._replace_slot(slot)
         self._update_title()
         return True
+
+    def _offer_recovery(self, slots: list[recovery.Slot]) -> recovery.Slot | None:
+        """Ask about each orphaned recovery file in turn until one is restored, and return
+        that one (its file stays, as this window's autosave, until saved or discarded).
+        No deletes a file; one that cannot be restored is kept and a message says why.
+
+        The image of a recovery file is not questioned: the user's editor wrote the file
+        in the user's own data folder, after the image had been opened."""
+        restored = None
+        for slot in slots:
+            if restored is not None:
+                slot.release()
+                continue
+            try:
+                project, original = slot.read()
+                stamp = time.strftime("%Y-%m-%d %H:%M",
+                                      time.localtime(slot.path.stat().st_mtime))
+            except (UserError, OSError) as exc:
+                QMessageBox.warning(self, "Cannot restore", str(exc))
+                slot.release()
+                continue
+            name = (original.name if original
+                    else f"an unsaved document on {Path(project.image).name}")
+            answer = QMessageBox.question(
+                self, "Restore unsaved work",
+                f"An editor closed without saving its changes to {name} (autosaved {stamp}). "
+                f"Restore them?", QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
+            if answer != QMessageBox.Yes:
+                slot.discard()
+                continue
+            try:
+                self.doc.restore(project, slot.path, original)
+            except UserError as exc:
+                QMessageBox.warning(self, "Cannot restore", str(exc))
+                slot.release()
+                continue
+            restored = slot
+        return restored
 
     def _update_title(self, *_) -> None:
         name = (self.doc.path or self.doc.image_path or Path("untitled")).name
@@ -828,7 +858,7 @@ class MainWindow(QMainWindow):
         self.worker.stop()
         for thread in self._background_threads:
             thread.wait()
-        self._discard_recovery()
+        self._replace_slot(None)
         self._closed = True
         self._release_canvas()
         event.accept()
