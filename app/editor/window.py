@@ -631,13 +631,13 @@ class MainWindow(QMainWindow):
         path = Path(path)
         try:
             if path.name.endswith(".json"):
-                slot = self._offer_recovery(recovery.orphans(path))
+                slot = self._offer_recovery(self._orphans(path))
                 if slot is None and not self._open_project(path):
                     return False
             else:
                 self.doc.open_image(path)
                 slot = None
-        except (UserError, OSError) as exc:
+        except UserError as exc:
             QMessageBox.warning(self, "Cannot open", str(exc))
             return False
         self._replace_slot(slot)
@@ -788,16 +788,21 @@ class MainWindow(QMainWindow):
     def offer_recovery(self) -> bool:
         """Offer the unsaved work of every editor that did not close; true when some was
         restored."""
-        try:
-            slot = self._offer_recovery(recovery.orphans())
-        except OSError as exc:
-            QMessageBox.warning(self, "Cannot restore", str(exc))
-            return False
+        slot = self._offer_recovery(self._orphans(None))
         if slot is None:
             return False
         self._replace_slot(slot)
         self._update_title()
         return True
+
+    def _orphans(self, project: Path | None) -> list[recovery.Slot]:
+        """recovery.orphans(project), or none when the recovery folder cannot be read (a
+        message says so, and the file opens as it would without)."""
+        try:
+            return recovery.orphans(project)
+        except OSError as exc:
+            QMessageBox.warning(self, "Cannot look for unsaved work", str(exc))
+            return []
 
     def _offer_recovery(self, slots: list[recovery.Slot]) -> recovery.Slot | None:
         """Ask about each orphaned recovery file in turn until one is restored, and return
