@@ -824,12 +824,11 @@ class MainWindow(QMainWindow):
                 QMessageBox.warning(self, "Cannot restore", str(exc))
                 slot.release()
                 continue
-            name = (original.name if original
-                    else f"an unsaved document on {Path(project.image).name}")
+            name = original or f"an unsaved document on {Path(project.image).name}"
             answer = QMessageBox.question(
                 self, "Restore unsaved work",
-                f"An editor closed without saving its changes to {name} (autosaved {stamp}). "
-                f"Restore them?", QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
+                f"An editor that did not close left unsaved changes to {name} (autosaved "
+                f"{stamp}). Restore them?", QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
             if answer != QMessageBox.Yes:
                 slot.discard()
                 continue
