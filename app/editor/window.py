@@ -1,7 +1,6 @@
 """The editor's main window: menus, tools, panels, the solver thread and files."""
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -9,7 +8,7 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from PySide6.QtCore import QEventLoop, QPoint, QSettings, QStandardPaths, Qt, QTimer
+from PySide6.QtCore import QEventLoop, QPoint, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
@@ -19,12 +18,15 @@ from solver.trimesh import point_in_polygon
 
 from ..errors import UserError
 from ..files import check_writable, image_format, save_image
+from ..project import image_outside_project, load_project
 from ..resources import asset_path
+from . import recovery
 from .canvas import Canvas
 from .document import Document
 from .compare_view import run_comparison
 from .exporter import export_animation
 from .panel import DeformPanel, ResizePanel
+from .settings import recent_files, remember_recent
 from .timeline import TimelinePanel
 from .tools import BrushTool, ContourTool, HandleTool, Tool
 from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
@@ -32,13 +34,6 @@ from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
 SAMPLE = "rocket-bend.ebd.json"
-RECENT_MAX = 8
-
-
-def recovery_path() -> Path:
-    """Where unsaved work is autosaved."""
-    base = Path(QStandardPaths.writableLocation(QStandardPaths.AppDataLocation))
-    return base / "recovery.ebd.json"
 
 
 _collector: GarbageCollector | None = None
@@ -100,6 +95,8 @@ class MainWindow(QMainWindow):
         self.doc.image_changed.connect(self._image_changed)
         self.doc.undo_stack.cleanChanged.connect(self._update_title)
         self.doc.undo_stack.indexChanged.connect(self._update_title)
+        #: where this window autosaves its document (None until the first autosave)
+        self.recovery_slot: recovery.Slot | None = None
         self._autosaved_index = -1
         self.autosave_timer = QTimer(self)
         self.autosave_timer.setInterval(5000)
@@ -171,7 +168,9 @@ class MainWindow(QMainWindow):
         f = bar.addMenu("&File")
         self._action(f, "&Open…", self.open_dialog, QKeySequence.Open)
         self.recent_menu = f.addMenu("Open &Recent")
-        self._action(f, "Open &Sample", lambda: self.open_path(asset_path(SAMPLE)))
+        f.aboutToShow.connect(self._rebuild_recent)  # other editors add to it too
+        self._action(f, "Open &Sample",
+                     lambda: self.maybe_save() and self.open_path(asset_path(SAMPLE)))
         f.addSeparator()
         self._action(f, "&Save Project", self.save, QKeySequence.Save)
         self._action(f, "Save Project &As…", self.save_as, QKeySequence.SaveAs)
@@ -638,18 +637,38 @@ class MainWindow(QMainWindow):
             self.open_path(path)
 
     def open_path(self, path: str | Path) -> bool:
-        """Open an image or a project; a message names any problem and the work is kept."""
+        """Open an image or a project, offering first the unsaved work of an editor that
+        did not close on it; a message names any problem and the work is kept. False
+        when nothing was opened."""
         path = Path(path)
         try:
             if path.name.endswith(".json"):
-                self.doc.open_project(path)
+                slot = self._offer_recovery(self._orphans(path))
+                if slot is None and not self._open_project(path):
+                    return False
             else:
                 self.doc.open_image(path)
+                slot = None
         except UserError as exc:
             QMessageBox.warning(self, "Cannot open", str(exc))
             return False
-        self._discard_recovery()
+        self._replace_slot(slot)
         self._update_title()
+        return True
+
+    def _open_project(self, path: Path) -> bool:
+        """Open a project, asking first when its image lies outside its folder; false
+        when the user declined."""
+        project = load_project(path)
+        if image_outside_project(path, project.image):
+            answer = QMessageBox.question(
+                self, "Image outside the project",
+                f"The project {path.name} uses an image outside its folder:\n"
+                f"{Path(project.image).resolve()}\n\nLoad this image?",
+                QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+            if answer != QMessageBox.Yes:
+                return False
+        self.doc.open_project(path, project)
         return True
 
     def save(self) -> bool:
@@ -676,7 +695,7 @@ class MainWindow(QMainWindow):
         except (UserError, OSError) as exc:
             QMessageBox.warning(self, "Cannot save", str(exc))
             return False
-        self._discard_recovery()
+        self._replace_slot(None)
         self._remember_recent(path)
         self.statusBar().showMessage(f"Saved {path}", 4000)
         self._update_title()
@@ -734,77 +753,105 @@ class MainWindow(QMainWindow):
         return True
 
     # --- recent files, autosave, recovery ---------------------------------------------------
-    def _settings(self) -> QSettings:
-        return QSettings()
-
     def _last_dir(self) -> Path:
         p = self.doc.path or self.doc.image_path
         return p.parent if p else Path.home()
 
     def _remember_recent(self, path: Path | None) -> None:
-        if path is None or path == recovery_path():
+        if path is None:
             return
-        settings = self._settings()
-        recent = [str(Path(path).resolve())] + [
-            p for p in (settings.value("recent", []) or []) if p != str(Path(path).resolve())]
-        settings.setValue("recent", recent[:RECENT_MAX])
+        try:
+            remember_recent(path)
+        except OSError as exc:
+            self.statusBar().showMessage(f"Recent files not updated: {exc}", 8000)
         self._rebuild_recent()
 
     def _rebuild_recent(self) -> None:
         self.recent_menu.clear()
-        recent = self._settings().value("recent", []) or []
-        if isinstance(recent, str):
-            recent = [recent]
+        recent = recent_files()
         for p in recent:
             self.recent_menu.addAction(p, lambda _=False, q=p: self.maybe_save() and self.open_path(q))
         self.recent_menu.setEnabled(bool(recent))
 
     def autosave(self) -> None:
-        """Write unsaved work to the recovery file (only when it changed)."""
+        """Write unsaved work to this window's recovery file (only when it changed)."""
         if not self.doc.dirty or self.doc.image is None:
             return
         index = self.doc.undo_stack.index()
         if index == self._autosaved_index:
             return
-        path = recovery_path()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        project = self.doc.to_project()
-        project.extra["recovery_of"] = str(self.doc.path) if self.doc.path else None
         try:
-            project.save(path)
+            if self.recovery_slot is None:
+                self.recovery_slot = recovery.claim(self.doc.path)
+            self.recovery_slot.write(self.doc.to_project(), self.doc.path)
         except (UserError, OSError) as exc:
             self.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
             return
         self._autosaved_index = index
 
-    def _discard_recovery(self) -> None:
+    def _replace_slot(self, slot: recovery.Slot | None) -> None:
+        """Delete the previous document's recovery file (it was saved, or the user chose
+        to discard it) and keep ``slot`` for the current one."""
+        if self.recovery_slot is not None and self.recovery_slot is not slot:
+            self.recovery_slot.discard()
+        self.recovery_slot = slot
         self._autosaved_index = -1
-        recovery_path().unlink(missing_ok=True)
 
     def offer_recovery(self) -> bool:
-        """If a recovery file exists, offer to restore it; true when restored."""
-        path = recovery_path()
-        if not path.is_file():
+        """Offer the unsaved work of every editor that did not close; true when some was
+        restored."""
+        slot = self._offer_recovery(self._orphans(None))
+        if slot is None:
             return False
-        stamp = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
-        answer = QMessageBox.question(
-            self, "Restore unsaved work",
-            f"The editor closed with unsaved changes (autosaved {stamp}). Restore them?",
-            QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
-        if answer != QMessageBox.Yes:
-            path.unlink(missing_ok=True)
-            return False
-        try:
-            original = json.loads(path.read_text(encoding="utf-8")).get("recovery_of")
-            self.doc.open_project(path)
-        except (UserError, OSError, ValueError) as exc:
-            QMessageBox.warning(self, "Cannot restore", str(exc))
-            return False
-        self.doc.extra.pop("recovery_of", None)
-        self.doc.path = Path(original) if original else None
-        self.doc.undo_stack.resetClean()
+        self._replace_slot(slot)
         self._update_title()
         return True
+
+    def _orphans(self, project: Path | None) -> list[recovery.Slot]:
+        """recovery.orphans(project), or none when the recovery folder cannot be read (a
+        message says so, and the file opens as it would without)."""
+        try:
+            return recovery.orphans(project)
+        except OSError as exc:
+            QMessageBox.warning(self, "Cannot look for unsaved work", str(exc))
+            return []
+
+    def _offer_recovery(self, slots: list[recovery.Slot]) -> recovery.Slot | None:
+        """Ask about each orphaned recovery file in turn until one is restored, and return
+        that one (its file stays, as this window's autosave, until saved or discarded).
+        No deletes a file; one that cannot be restored is kept and a message says why.
+
+        The image of a recovery file is not questioned: the user's editor wrote the file
+        in the user's own data folder, after the image had been opened."""
+        restored = None
+        for slot in slots:
+            if restored is not None:
+                slot.release()
+                continue
+            try:
+                project, original = slot.read()
+                stamp = time.strftime("%Y-%m-%d %H:%M",
+                                      time.localtime(slot.path.stat().st_mtime))
+            except (UserError, OSError) as exc:
+                QMessageBox.warning(self, "Cannot restore", str(exc))
+                slot.release()
+                continue
+            name = original or f"an unsaved document on {Path(project.image).name}"
+            answer = QMessageBox.question(
+                self, "Restore unsaved work",
+                f"An editor that did not close left unsaved changes to {name} (autosaved "
+                f"{stamp}). Restore them?", QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
+            if answer != QMessageBox.Yes:
+                slot.discard()
+                continue
+            try:
+                self.doc.restore(project, slot.path, original)
+            except UserError as exc:
+                QMessageBox.warning(self, "Cannot restore", str(exc))
+                slot.release()
+                continue
+            restored = slot
+        return restored
 
     def _update_title(self, *_) -> None:
         name = (self.doc.path or self.doc.image_path or Path("untitled")).name
@@ -827,7 +874,7 @@ class MainWindow(QMainWindow):
         self.worker.stop()
         for thread in self._background_threads:
             thread.wait()
-        self._discard_recovery()
+        self._replace_slot(None)
         self._closed = True
         self._release_canvas()
         event.accept()
