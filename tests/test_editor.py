@@ -470,7 +470,7 @@ def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
     dialog = w.compare_methods()
     methods = [dialog.table.item(i, 1).text() for i in range(dialog.table.rowCount())]
-    assert methods == ["lscm", "arap-imh05", "arap", "mls", "ebd"]
+    assert methods == ["lscm", "arap-imh05", "arap", "mls", "ebd-paper", "ebd"]
     dialog.close()
 
 

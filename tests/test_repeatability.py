@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from PIL import Image
+from PySide6.QtWidgets import QMessageBox
 
 from app import deforming
 from app.editor import worker as worker_module
@@ -17,7 +18,8 @@ from app.resizing import image_saliency
 from solver.resize import build_resize_solver
 
 from .conftest import ROOT
-from .test_editor import dialogs, editor, make_window, mouse  # noqa: F401 - fixtures
+from .test_editor import (  # noqa: F401 - fixtures
+    crash, cup_project, dialogs, editor, make_window, mouse, recovery_dir)
 
 SAMPLE = ROOT / "assets" / "rocket-bend.ebd.json"
 
@@ -27,7 +29,7 @@ def settled_vertices(w) -> np.ndarray:
     return w.canvas.vertices.copy()
 
 
-def test_drag_undo_reset_and_reopen_show_the_state_picture(editor, qtbot, tmp_path):
+def test_drag_undo_reset_and_reopen_show_the_state_picture(editor, qtbot, tmp_path, dialogs):
     w, c = editor, editor.canvas
     assert w.open_path(SAMPLE)
     bent = settled_vertices(w)
@@ -59,8 +61,31 @@ def test_drag_undo_reset_and_reopen_show_the_state_picture(editor, qtbot, tmp_pa
     path = tmp_path / "again.ebd.json"
     assert w._save_to(path)
     w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)  # the sample's image lies outside tmp_path
     assert w2.open_path(path)
     assert np.abs(settled_vertices(w2) - bent).max() <= 0.25
+    w2.doc.undo_stack.setClean()
+    w2.close()
+
+
+def test_a_recovered_project_shows_the_picture_it_had(qtbot, dialogs, tmp_path, recovery_dir):
+    """Handles dragged, autosaved, the editor crashed: reopening the project restores the
+    work, and the picture is the one shown before the crash."""
+    project = cup_project(tmp_path)
+    w = make_window(qtbot)
+    assert w.open_path(project)
+    s = w.doc.state
+    before = w.doc.snapshot()
+    s.rest, s.targets = [(230.0, 200.0), (400.0, 200.0)], [(230.0, 200.0), (455.0, 140.0)]
+    w.doc.commit(before, "Add handles")
+    shown = settled_vertices(w)
+    w.autosave()
+    crash(w)
+    w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)
+    assert w2.open_path(project)
+    assert w2.doc.state.targets == s.targets
+    assert np.abs(settled_vertices(w2) - shown).max() <= 0.25
     w2.doc.undo_stack.setClean()
     w2.close()
 
