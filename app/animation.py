@@ -8,16 +8,25 @@ A project's ``animation`` section (an extension of DESIGN.md's project file)::
 one target per handle, in the order of ``handles``. Exports (a GIF, an MP4,
 or a folder of PNG frames) are written under a temporary name and renamed
 when complete, so a cancelled or failed export leaves nothing under the
-target name.
+target name. A frames export writes a manifest, :data:`MANIFEST`, naming its
+frames: a later export into that folder replaces those and refuses a folder
+holding anything else.
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import json
 import math
 import os
-import shutil
+import re
+import signal
+import stat
+import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
@@ -27,10 +36,16 @@ from PIL import Image
 from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .errors import UserError
-from .files import check_writable, default_mode
+from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, remove_leftovers,
+                    save_json, temp_path, to_pil, write_error)
 
 KINDS = ("gif", "mp4", "png")
 MAX_FRAMES = 10000
+#: Frame rates an export accepts, in frames per second.
+FPS_RANGE = (0.1, 240.0)
+#: A GIF stores delays in hundredths of a second, and players slow down those under 2.
+GIF_MAX_FPS = 50.0
+PR_SET_PDEATHSIG = 1
 
 
 @dataclass
@@ -63,8 +78,9 @@ def parse_animation(doc, n_handles: int) -> Animation:
     if not isinstance(doc, dict):
         raise UserError("the project's 'animation' must be an object")
     fps = _finite(doc.get("fps", 24), "animation.fps")
-    if not 0 < fps <= 240:
-        raise UserError(f"animation.fps must be in (0, 240] (got {fps:g})")
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise UserError(f"animation.fps must be in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} "
+                        f"(got {fps:g})")
     frames = doc.get("frames", 48)
     if not isinstance(frames, int) or isinstance(frames, bool) or not 1 <= frames <= MAX_FRAMES:
         raise UserError(f"animation.frames must be a whole number from 1 to {MAX_FRAMES}")
@@ -118,29 +134,177 @@ def export_kind(path: str | Path) -> str:
     raise UserError(f"cannot write {path}: use a .gif or .mp4 file, or a folder for PNG frames")
 
 
+def check_fps(fps: float, kind: str) -> float:
+    """Refuse a frame rate outside :data:`FPS_RANGE` (GIF: up to :data:`GIF_MAX_FPS`)."""
+    low, high = FPS_RANGE
+    if kind == "gif":
+        high = GIF_MAX_FPS
+    if not (math.isfinite(fps) and low <= fps <= high):
+        why = (" (a GIF's frame delays are whole hundredths of a second, and players slow "
+               "down delays under 2/100 s: use MP4 for more)" if kind == "gif" and fps > high
+               else "")
+        what = "PNG frames" if kind == "png" else kind.upper()
+        raise UserError(f"{fps:g} fps is outside {low:g}..{high:g} for {what}{why}")
+    return fps
+
+
+def _child_setup() -> Callable[[], None] | None:
+    """On Linux, a ``preexec_fn`` that has the kernel kill the child when this process (the
+    thread that starts it) dies, even by SIGKILL; elsewhere the writer's cleanup kills it."""
+    if not sys.platform.startswith("linux"):
+        return None
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    parent = os.getpid()
+
+    def setup() -> None:
+        prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+    return setup
+
+
+class _Ffmpeg:
+    """An H.264 MP4 encoder: imageio-ffmpeg's ffmpeg, run directly so that its exit status
+    and error output are checked (a failed trailer is a failed export), in its own session
+    (a terminal's Ctrl+C reaches ebd, which stops it) and dying with this process."""
+
+    def __init__(self, path: Path, size: tuple[int, int], fps: float):
+        import imageio_ffmpeg
+
+        try:
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except RuntimeError as exc:  # none found
+            raise UserError(str(exc)) from None
+        w, h = size
+        cmd = [exe, "-nostdin", "-y", "-v", "error",
+               "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+               "-r", str(Fraction(fps).limit_denominator(1001)), "-i", "pipe:0", "-an",
+               "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "10", "-f", "mp4", str(path)]
+        self.name = path.name
+        self._log = tempfile.TemporaryFile()
+        try:
+            self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                          stderr=self._log, start_new_session=True,
+                                          preexec_fn=_child_setup())
+        except OSError as exc:
+            self._log.close()
+            raise UserError(f"cannot start ffmpeg: {exc.strerror or exc}") from None
+
+    def write(self, rgb: np.ndarray) -> None:
+        """Send one frame."""
+        try:
+            self._proc.stdin.write(rgb.tobytes())
+        except OSError:  # a broken pipe: ffmpeg has stopped
+            raise self._finish(5.0, failed=True) from None
+
+    def close(self) -> None:
+        """Finish the video; an error ffmpeg reports, or a non-zero exit, is a UserError."""
+        error = self._finish(None)
+        if error is not None:
+            raise error
+
+    def kill(self) -> None:
+        """Stop ffmpeg at once."""
+        self._finish(0.0)
+
+    def _finish(self, timeout: float | None, failed: bool = False) -> UserError | None:
+        """Close ffmpeg's input, wait up to ``timeout`` s (then kill it) and return the error
+        it reported, if any."""
+        if self._log.closed:
+            return None
+        with contextlib.suppress(OSError):
+            self._proc.stdin.close()
+        try:
+            self._proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._log.seek(0)
+        lines = self._log.read().decode("utf-8", "replace").strip().splitlines()
+        self._log.close()
+        if not (failed or lines or self._proc.returncode):
+            return None
+        return UserError(f"ffmpeg failed writing {self.name} (exit status "
+                         f"{self._proc.returncode}): {lines[-1] if lines else 'no message'}")
+
+
+FRAME_NAME = re.compile(r"frame_\d{5}\.png")
+#: The file an export of PNG frames writes beside them, naming them.
+MANIFEST = ".ebd-frames.json"
+
+
+def earlier_frames(folder: Path) -> list[str]:
+    """The frames an earlier export left in ``folder`` ([] when it is empty).
+
+    A folder holding anything else (a file its manifest does not name, or no
+    manifest) is refused with a UserError: an export replaces only its own files.
+    """
+    try:
+        names = sorted(os.listdir(folder))
+        listed: set[str] = set()
+        if MANIFEST in names and stat.S_ISREG(os.lstat(folder / MANIFEST).st_mode):
+            doc = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+            if isinstance(doc, dict) and isinstance(doc.get("frames"), list):
+                listed = {n for n in doc["frames"] if isinstance(n, str)}
+            names.remove(MANIFEST)
+        frames = [n for n in names if n in listed and FRAME_NAME.fullmatch(n)
+                  and stat.S_ISREG(os.lstat(folder / n).st_mode)]
+    except (OSError, ValueError) as exc:
+        raise UserError(f"cannot write frames into {folder}: {exc}") from None
+    foreign = [n for n in names if n not in frames]
+    if foreign:
+        raise UserError(f"cannot write frames into {folder}: it holds {foreign[0]!r}, which no "
+                        "earlier frames export wrote; use an empty or new folder")
+    return frames
+
+
 class FrameWriter:
-    """Collects frames and commits them to ``path`` atomically (or aborts, leaving nothing)."""
+    """Collects frames and commits them to ``path`` (or aborts, leaving nothing).
+
+    A GIF or MP4 replaces ``path`` atomically. PNG frames go into a new folder,
+    an empty one, or one that holds only an earlier frames export (see
+    :func:`earlier_frames`); only that export's files are replaced, each whole,
+    and nothing else in the folder is ever touched.
+    """
 
     def __init__(self, path: str | Path, fps: float):
         self.kind = export_kind(path)
-        self.path = Path(str(path).rstrip("/" + os.sep) or ".")
-        self.fps = fps
-        if self.kind == "png" and self.path.exists() and not self.path.is_dir():
-            raise UserError(f"cannot write frames into {self.path}: it is a file")
-        parent = self.path.parent
-        # a folder of frames is checked like a file in its parent folder
-        check_writable(parent / f"{self.path.name}.part" if self.kind == "png" else self.path)
+        self.fps = check_fps(fps, self.kind)
         self.count = 0
         self._gif: list[Image.Image] = []
         self._palette: Image.Image | None = None
-        self._mp4 = None
-        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".part",
-                                          dir=parent))
+        self._mp4: _Ffmpeg | None = None
+        self._file: AtomicFile | None = None
+        self._tmp: Path | None = None
+        if self.kind != "png":
+            self.path = check_writable(path)
+            if self.kind == "mp4":
+                self._file = AtomicFile(self.path)
+            return
+        self.path = Path(path).resolve()  # ".", "..", symlinks: the real folder
+        if self.path.exists() and not self.path.is_dir():
+            raise UserError(f"cannot write frames into {self.path}: it is a file")
+        if self.path.is_dir():
+            remove_leftovers(self.path / MANIFEST)  # a killed commit's temporary manifest
+            earlier_frames(self.path)
+        check_writable(self.path, folder=True)
+        remove_leftovers(self.path)
+        try:
+            self._tmp = temp_path(self.path, folder=True)
+        except OSError as exc:
+            raise write_error(self.path, exc) from None
 
     def add(self, rgba: np.ndarray) -> None:
         """Append one (H, W, 4) uint8 frame."""
+        try:
+            self._add(rgba)
+        except OSError as exc:
+            raise write_error(self.path, exc) from None
+        self.count += 1
+
+    def _add(self, rgba: np.ndarray) -> None:
         if self.kind == "png":
-            Image.fromarray(rgba, "RGBA").save(self._tmp / f"frame_{self.count:05d}.png")
+            to_pil(rgba, True).save(self._tmp / f"frame_{self.count:05d}.png")
         elif self.kind == "gif":
             rgb = Image.fromarray(rgba, "RGBA").convert("RGB")
             if not self._gif:  # one palette for all frames: steady colours, small deltas
@@ -154,45 +318,57 @@ class FrameWriter:
                 if h % 2 or w % 2:
                     sys.stderr.write(f"note: {w}x{h} padded to {rgb.shape[1]}x{rgb.shape[0]} "
                                      "(H.264 video needs even sizes)\n")
-                import imageio.v2 as imageio
-                self._mp4 = imageio.get_writer(self._tmp / "out.mp4", fps=self.fps,
-                                               codec="libx264", quality=8, macro_block_size=1,
-                                               ffmpeg_log_level="error")
-            self._mp4.append_data(rgb)
-        self.count += 1
+                self._mp4 = _Ffmpeg(self._file.tmp, (rgb.shape[1], rgb.shape[0]), self.fps)
+            self._mp4.write(rgb)
 
     def commit(self) -> None:
-        """Move the finished export to its path (replacing what was there)."""
+        """Move the finished export to its path; a failure of the writer is a UserError and
+        leaves what was there."""
         if self.count == 0:
             self.abort()
             raise UserError("no frames to write")
-        if self.kind == "png":
-            os.chmod(self._tmp, default_mode(self.path, 0o777))
-            for frame in self._tmp.iterdir():
-                os.chmod(frame, default_mode(frame, 0o666))
-            if self.path.is_dir():
-                shutil.rmtree(self.path)
-            os.replace(self._tmp, self.path)
-            return
         if self.kind == "gif":
-            out = self._tmp / "out.gif"
-            self._gif[0].save(out, save_all=True, append_images=self._gif[1:], loop=0,
-                              duration=max(int(round(1000 / self.fps)), 10), disposal=1)
-        else:
+            atomic_write(self.path, lambda tmp: self._gif[0].save(
+                tmp, format="GIF", save_all=True, append_images=self._gif[1:], loop=0,
+                duration=round(1000 / self.fps), disposal=1))
+        elif self.kind == "mp4":
             self._mp4.close()
-            out = self._tmp / "out.mp4"
-        os.chmod(out, default_mode(self.path, 0o666))
-        os.replace(out, self.path)
-        shutil.rmtree(self._tmp, ignore_errors=True)
+            self._file.commit()
+        else:
+            try:
+                self._commit_frames()
+            except OSError as exc:
+                raise write_error(self.path, exc) from None
+
+    def _commit_frames(self) -> None:
+        new = sorted(os.listdir(self._tmp))
+        if not self.path.exists():
+            save_json(self._tmp / MANIFEST, {"fps": self.fps, "frames": new})
+            os.chmod(self._tmp, new_file_mode(0o777))
+            os.rename(self._tmp, self.path)  # fails if a non-empty folder appeared meanwhile
+            return
+        old = earlier_frames(self.path)  # checked again, just before replacing
+        # the manifest lists every frame in the folder at every step: if this process is
+        # killed half-way, the folder is still recognised as an earlier export
+        save_json(self.path / MANIFEST, {"fps": self.fps, "frames": sorted(set(old) | set(new))})
+        for name in new:
+            os.replace(self._tmp / name, self.path / name)
+        for name in sorted(set(old) - set(new)):
+            os.unlink(self.path / name)
+        save_json(self.path / MANIFEST, {"fps": self.fps, "frames": new})
+        os.rmdir(self._tmp)
 
     def abort(self) -> None:
         """Drop everything written so far."""
         if self._mp4 is not None:
-            try:
-                self._mp4.close()
-            except Exception:  # a half-written video may fail to finalise; it is deleted
-                pass
-        shutil.rmtree(self._tmp, ignore_errors=True)
+            self._mp4.kill()
+        if self._file is not None:
+            self._file.discard()
+        if self._tmp is not None and self._tmp.is_dir():
+            with contextlib.suppress(OSError):
+                for frame in os.scandir(self._tmp):
+                    os.unlink(frame.path)
+                os.rmdir(self._tmp)
 
 
 def frame_renderer(job, size: tuple[int, int] | None, background: str):

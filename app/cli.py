@@ -3,11 +3,17 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import TYPE_CHECKING, NoReturn, Sequence
 
 from .errors import UserError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .project import Project
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,14 +33,59 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _colour(text: str) -> tuple[int, int, int]:
+    from PIL import ImageColor
+
+    try:
+        return ImageColor.getrgb(text)[:3]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a colour: {text!r} (try white, black or "
+                                         "#rrggbb)") from None
+
+
+def _add_jpeg_background(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jpeg-background", type=_colour, default=(255, 255, 255), metavar="COLOUR",
+                   help="JPEG has no transparency: the colour transparent parts are laid over "
+                        "(default white)")
+
+
+def _add_allow_outside(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-outside", action="store_true",
+                   help="load a project's image even when it lies outside the project's folder")
+
+
+def _load_project(path: str, allow_outside: bool) -> Project:
+    """A project, refusing an image outside its folder unless ``allow_outside``."""
+    from .project import image_outside, load_project
+
+    project = load_project(path)
+    if not allow_outside and image_outside(path, project.image):
+        raise UserError(f"refusing {project.image}: project {path} names an image outside its "
+                        "folder (use --allow-outside to load it)")
+    return project
+
+
 def _check_outputs(args: argparse.Namespace) -> None:
-    """Refuse an unknown output type or an unwritable output path before any work."""
-    from .files import check_writable, image_format
+    """Refuse an unknown output type, an unwritable output path or two outputs on one path,
+    before any work."""
+    from .files import check_distinct, check_writable, image_format
 
     image_format(args.output)
-    for path in (args.output, args.mesh_out, args.report):
+    outputs = [("-o", args.output), ("--mesh-out", args.mesh_out), ("--report", args.report)]
+    check_distinct(outputs)
+    for _, path in outputs:
         if path:
             check_writable(path)
+
+
+def _save_image(args: argparse.Namespace, rgba: np.ndarray, keep_alpha: bool) -> None:
+    """Write the output picture, with a note when JPEG flattened its transparency."""
+    from .files import save_image
+
+    if save_image(args.output, rgba, keep_alpha, args.jpeg_background):
+        colour = "#{:02x}{:02x}{:02x}".format(*args.jpeg_background)
+        print(f"ebd: note: JPEG has no transparency: {args.output}'s transparent parts are laid "
+              f"over {colour} (--jpeg-background)", file=sys.stderr)
 
 
 def _write_documents(args: argparse.Namespace, mesh_document, report_document, job) -> None:
@@ -74,12 +125,13 @@ def _add_resize(sub) -> None:
     p.add_argument("--max-iterations", type=int, default=100, metavar="N")
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the grid before and after")
     p.add_argument("--report", metavar="REPORT.json", help="write iterations, energies, times")
+    _add_jpeg_background(p)
     p.set_defaults(run=_run_resize)
 
 
 def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
-    from .files import load_image, save_image
+    from .files import load_image
 
     _check_outputs(args)
     if args.max_iterations < 1:
@@ -94,7 +146,7 @@ def _run_resize(args: argparse.Namespace) -> None:
                                      args.max_iterations)
     job = resizing.solve_resize(rgba, out_size, options, protect, has_alpha)
     out = resizing.render_resize(job)
-    save_image(args.output, out, keep_alpha=has_alpha)
+    _save_image(args, out, has_alpha)
     _write_documents(args, resizing.mesh_document, resizing.report_document, job)
     res = job.result
     if job.solver is None:
@@ -120,19 +172,19 @@ def _add_deform(sub) -> None:
                    help="transparent (RGBA) or the original image with the vacated area filled")
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the mesh before and after")
     p.add_argument("--report", metavar="REPORT.json", help="write iterations, energies, times")
+    _add_jpeg_background(p)
+    _add_allow_outside(p)
     p.set_defaults(run=_run_deform)
 
 
 def _run_deform(args: argparse.Namespace) -> None:
     from . import deforming
-    from .files import save_image
-    from .project import load_project
 
     _check_outputs(args)
-    project = load_project(args.project)
+    project = _load_project(args.project, args.allow_outside)
     job = deforming.solve_project(project, args.method)
     out = deforming.render_deformation(job, args.background)
-    save_image(args.output, out, keep_alpha=args.background == "transparent")
+    _save_image(args, out, args.background == "transparent")
     _write_documents(args, deforming.mesh_document, deforming.report_document, job)
     res = job.result
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
@@ -150,8 +202,8 @@ def _add_animate(sub) -> None:
                                    "frames (a path ending in /).")
     p.add_argument("project", metavar="PROJECT.json")
     p.add_argument("-o", "--output", required=True, metavar="OUT.gif|OUT.mp4|DIR/")
-    p.add_argument("--fps", type=_positive_float, help="frames per second (default: the "
-                   "project's, else 24)")
+    p.add_argument("--fps", type=_positive_float, help="frames per second, 0.1 to 240 (a GIF: "
+                   "to 50; default: the project's, else 24)")
     p.add_argument("--size", metavar="WxH", help="frame size, the image's aspect ratio "
                    "(default: the image's size)")
     p.add_argument("--method", default="ebd", choices=METHODS)
@@ -159,6 +211,7 @@ def _add_animate(sub) -> None:
                    help="auto: transparent for PNG frames, the inpainted original for GIF/MP4")
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the rest mesh, texture "
                    "coordinates and the vertices of every frame")
+    _add_allow_outside(p)
     p.set_defaults(run=_run_animate)
 
 
@@ -176,6 +229,10 @@ def _frame_size(text: str | None, image_size: tuple[int, int]) -> tuple[int, int
 
 
 def _progress_bar(done: int, total: int, res) -> bool:
+    """A progress bar on a terminal's stderr (none where stderr is a file or a pipe, whose
+    reader gets the one-line result or error alone)."""
+    if not sys.stderr.isatty():
+        return True
     width = 30
     filled = int(width * done / total)
     sys.stderr.write(f"\r  frame {done:>4}/{total} [{'#' * filled}{' ' * (width - filled)}] "
@@ -188,15 +245,15 @@ def _progress_bar(done: int, total: int, res) -> bool:
 
 def _run_animate(args: argparse.Namespace) -> None:
     from . import animation, deforming
-    from .files import check_writable, save_json
-    from .project import load_project
+    from .files import check_distinct, check_writable, save_json
 
     writer_kind = animation.export_kind(args.output)
+    check_distinct([("-o", args.output), ("--mesh-out", args.mesh_out)])
     if args.mesh_out:
         check_writable(args.mesh_out)
-    project = load_project(args.project)
+    project = _load_project(args.project, args.allow_outside)
     anim = animation.project_animation(project)
-    if args.fps:
+    if args.fps is not None:
         anim.fps = args.fps
     background = args.background
     if background == "auto":
@@ -244,6 +301,7 @@ def _add_compare(sub) -> None:
                    help="height of each picture in the figure (default 200)")
     p.add_argument("--table", metavar="TABLE.md", help="write the metrics as Markdown")
     p.add_argument("--csv", metavar="TABLE.csv", help="write the metrics as CSV")
+    _add_allow_outside(p)
     p.set_defaults(run=_run_compare)
 
 
@@ -261,11 +319,13 @@ def _run_compare(args: argparse.Namespace) -> None:
     import numpy as np
 
     from . import compare, resizing
-    from .files import atomic_write, check_writable, image_format, load_image, save_image
-    from .project import load_project
+    from .files import (atomic_write, check_distinct, check_writable, image_format, load_image,
+                        save_image)
 
     image_format(args.output)
-    for path in (args.output, args.table, args.csv):
+    outputs = [("-o", args.output), ("--table", args.table), ("--csv", args.csv)]
+    check_distinct(outputs)
+    for _, path in outputs:
         if path:
             check_writable(path)
     kind = compare.input_kind(args.inputs)
@@ -280,7 +340,7 @@ def _run_compare(args: argparse.Namespace) -> None:
     for path in args.inputs:
         name = Path(path).name.removesuffix(".ebd.json") if kind == "deform" else Path(path).stem
         if kind == "deform":
-            project = load_project(path)
+            project = _load_project(path, args.allow_outside)
             image, _ = load_image(project.image)
             comp = compare.compare_deform(name, project, image, methods)
         else:
@@ -322,10 +382,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as an interrupt so that the same cleanup runs as for Ctrl+C."""
+
+
+def _terminate(signum: int, frame) -> NoReturn:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; user errors print one line and return 2."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         args.run(args)
     except UserError as exc:
@@ -334,9 +403,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MemoryError:
         print("ebd: error: out of memory (try a smaller size or a coarser mesh)", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("ebd: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        terminated = isinstance(exc, Terminated)
+        print(f"ebd: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 128 + signal.SIGTERM if terminated else 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

@@ -1,26 +1,40 @@
-"""Reading images and writing output files safely (atomic replace)."""
+"""Reading images and writing output files safely (atomic replace).
+
+Every output is written under a temporary name beside its target,
+``.NAME.ebd-PID-XXXXXXXX.part``, and renamed over the target only once it is
+complete; the PID lets a later write of the same target remove what a killed
+process left behind.
+"""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import re
 import tempfile
 import warnings
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+from PIL import Image, ImageOps, UnidentifiedImageError
 
 from .errors import UserError
 
 #: Output formats by file extension.
 IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
+#: The only formats the loader opens: raster formats Pillow decodes itself (never EPS, PS or
+#: PDF, which run Ghostscript, whatever the file's name).
+RASTER_FORMATS = ("PNG", "JPEG", "TIFF", "BMP", "WEBP", "GIF", "TGA", "PPM")
+TEMP_SUFFIX = ".part"
 
 
 def load_image(path: str | os.PathLike) -> tuple[np.ndarray, bool]:
     """An image as (H, W, 4) uint8 RGBA and whether it had an alpha channel.
 
-    Greyscale, palette, 16-bit and CMYK images are converted; images over
+    Only :data:`RASTER_FORMATS` are opened. The EXIF orientation is applied, as
+    viewers do. Greyscale, palette and CMYK images are converted; 16-bit integer
+    images are scaled from 0-65535 and float images from 0-1. Images over
     Pillow's decompression-bomb limit are refused.
     """
     path = Path(path)
@@ -29,14 +43,15 @@ def load_image(path: str | os.PathLike) -> tuple[np.ndarray, bool]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
-            with Image.open(path) as im:
+            with Image.open(path, formats=RASTER_FORMATS) as im:
                 im.load()
-                return _to_rgba(im)
+                return _to_rgba(ImageOps.exif_transpose(im))
     except (Image.DecompressionBombError, Image.DecompressionBombWarning):
         raise UserError(f"image {path} is too large (over Pillow's decompression-bomb "
                         f"limit of {Image.MAX_IMAGE_PIXELS} pixels)") from None
     except UnidentifiedImageError:
-        raise UserError(f"cannot read image {path}: not an image file Pillow recognises") from None
+        raise UserError(f"cannot read image {path}: not an image file of a known raster format "
+                        f"({', '.join(RASTER_FORMATS)})") from None
     except (OSError, SyntaxError, ValueError) as exc:
         raise UserError(f"cannot read image {path}: corrupt or truncated ({exc})") from None
 
@@ -46,8 +61,8 @@ def _to_rgba(im: Image.Image) -> tuple[np.ndarray, bool]:
         im.mode == "P" and "transparency" in im.info)
     if im.mode in ("I;16", "I;16B", "I;16L", "I;16N", "I", "F"):
         arr = np.asarray(im, dtype=np.float64)
-        top = 65535.0 if im.mode.startswith("I") and arr.max(initial=0) > 255 else 255.0
-        grey = np.clip(np.rint(arr / top * 255.0), 0, 255).astype(np.uint8)
+        top = 1.0 if im.mode == "F" else 65535.0
+        grey = np.clip(np.rint(np.nan_to_num(arr) / top * 255.0), 0, 255).astype(np.uint8)
         im = Image.fromarray(grey, "L")
     rgba = np.asarray(im.convert("RGBA"), dtype=np.uint8)
     if rgba.ndim != 3 or rgba.shape[0] == 0 or rgba.shape[1] == 0:
@@ -55,45 +70,152 @@ def _to_rgba(im: Image.Image) -> tuple[np.ndarray, bool]:
     return np.ascontiguousarray(rgba), has_alpha
 
 
-def check_writable(path: str | os.PathLike) -> Path:
-    """Refuse an output path whose folder is missing or not writable."""
+def check_writable(path: str | os.PathLike, folder: bool = False) -> Path:
+    """Refuse an output path whose folder is missing or not writable, or that is a folder
+    (unless ``folder``: the output is one)."""
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise UserError(f"cannot write {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise UserError(f"cannot write {path}: folder {folder} is not writable")
-    if path.is_dir():
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"cannot write {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"cannot write {path}: folder {parent} is not writable")
+    if path.is_dir() and not folder:
         raise UserError(f"cannot write {path}: it is a folder")
     return path
 
 
-def default_mode(path: Path, base: int) -> int:
-    """The permissions a new file (``base`` 0o666) or folder (0o777) would get from the
-    umask, or those of the file it replaces (temporary files are created private)."""
-    if path.exists():
-        return path.stat().st_mode & 0o7777
+def check_distinct(outputs: Iterable[tuple[str, str | os.PathLike | None]]) -> None:
+    """Refuse two outputs, given as (option, path) pairs, that name the same file or one
+    inside the other: compared after resolving symlinks, and by inode where both exist
+    (hard links)."""
+    seen: list[tuple[str, str, str]] = []
+    for option, path in outputs:
+        if not path:
+            continue
+        real = os.path.realpath(path)
+        for other_option, other, other_real in seen:
+            same = real == other_real or (os.path.exists(path) and os.path.exists(other)
+                                          and os.path.samefile(path, other))
+            if same or os.path.commonpath([real, other_real]) in (real, other_real):
+                relation = "are the same file" if same else "overlap (one is inside the other)"
+                raise UserError(f"{other_option} {other} and {option} {path} {relation}: give "
+                                "each output its own path")
+        seen.append((option, str(path), real))
+
+
+def _read_umask() -> int:
     umask = os.umask(0)
     os.umask(umask)
-    return base & ~umask
+    return umask
+
+
+#: Read once, at import, before any thread could create a file while it is briefly 0.
+_UMASK = _read_umask()
+
+
+def new_file_mode(base: int = 0o666) -> int:
+    """The permissions the umask gives a new file (``base`` 0o666) or folder (0o777)."""
+    return base & ~_UMASK
+
+
+def write_error(path: str | os.PathLike, exc: OSError) -> UserError:
+    """One line for a failed write, such as a full disk."""
+    return UserError(f"cannot write {path}: {exc.strerror or exc or type(exc).__name__}")
+
+
+def temp_path(path: Path, folder: bool = False) -> Path:
+    """A new private temporary file (or folder) beside ``path``, named after it and this
+    process."""
+    prefix = f".{path.name}.ebd-{os.getpid()}-"
+    if folder:
+        return Path(tempfile.mkdtemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=path.parent))
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def _alive(pid: int) -> bool:
+    if os.name != "posix":
+        return True  # no harmless probe: keep what may be another writer's
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # another user's process
+    return True
+
+
+def remove_leftovers(path: Path) -> None:
+    """Remove the temporary files and folders of ``path`` that a killed writer left beside
+    it (those of live processes are kept). A folder loses only its plain files."""
+    pattern = re.compile(re.escape(f".{path.name}.ebd-") + r"(\d+)-[a-z0-9_]+"
+                         + re.escape(TEMP_SUFFIX))
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match is None or _alive(int(match[1])):
+            continue
+        try:
+            if entry.is_dir(follow_symlinks=False):
+                for inner in os.scandir(entry.path):
+                    if inner.is_file(follow_symlinks=False):
+                        os.unlink(inner.path)
+                os.rmdir(entry.path)
+            else:
+                os.unlink(entry.path)
+        except OSError:
+            continue  # not ours to force: left as it is
+
+
+class AtomicFile:
+    """A temporary file beside ``path`` that :meth:`commit` renames over ``path`` (with the
+    umask's permissions, never the old file's) and :meth:`discard` deletes."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = check_writable(path)
+        remove_leftovers(self.path)
+        try:
+            self.tmp = temp_path(self.path)
+        except OSError as exc:
+            raise write_error(self.path, exc) from None
+
+    def commit(self) -> None:
+        """Flush the temporary file to disk and rename it over the target."""
+        try:
+            with open(self.tmp, "rb+") as f:
+                os.fsync(f.fileno())
+            os.chmod(self.tmp, new_file_mode())
+            os.replace(self.tmp, self.path)
+        except OSError as exc:
+            self.discard()
+            raise write_error(self.path, exc) from None
+
+    def discard(self) -> None:
+        """Delete the temporary file."""
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.tmp)
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``.
 
-    An existing file at ``path`` is either kept whole or replaced whole.
+    An existing file at ``path`` is either kept whole or replaced whole; a failed
+    write (a full disk, say) is a UserError.
     """
-    path = check_writable(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
+    out = AtomicFile(path)
     try:
-        write(Path(tmp))
-        os.chmod(tmp, default_mode(path, 0o666))
-        os.replace(tmp, path)
+        write(out.tmp)
+    except OSError as exc:
+        out.discard()
+        raise write_error(out.path, exc) from None
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        out.discard()
         raise
+    out.commit()
 
 
 def image_format(path: str | os.PathLike) -> str:
@@ -105,14 +227,35 @@ def image_format(path: str | os.PathLike) -> str:
     return IMAGE_FORMATS[ext]
 
 
-def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = True) -> None:
-    """Write an (H, W, 4) uint8 image atomically as PNG or JPEG (JPEG drops alpha)."""
+def to_pil(rgba: np.ndarray, alpha: bool) -> Image.Image:
+    """RGBA, RGB, LA or L: greyscale (equal colour channels) is written as greyscale."""
+    rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
+    grey = np.array_equal(rgba[..., 0], rgba[..., 1]) and np.array_equal(rgba[..., 1],
+                                                                          rgba[..., 2])
+    im = Image.fromarray(rgba, "RGBA")
+    if grey:
+        return im.convert("LA" if alpha else "L")
+    return im if alpha else im.convert("RGB")
+
+
+def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = True,
+               jpeg_background: tuple[int, int, int] = (255, 255, 255)) -> bool:
+    """Write an (H, W, 4) uint8 image atomically as PNG or JPEG.
+
+    A greyscale picture is written as greyscale. JPEG has no alpha: with
+    ``keep_alpha``, transparent parts are laid over ``jpeg_background``. Returns
+    whether that flattening happened.
+    """
     fmt = image_format(path)
-    im = Image.fromarray(np.ascontiguousarray(rgba, dtype=np.uint8), "RGBA")
-    if fmt == "JPEG" or not keep_alpha:
-        im = im.convert("RGB")
+    rgba = np.asarray(rgba, dtype=np.uint8)
+    flatten = fmt == "JPEG" and keep_alpha and bool((rgba[..., 3] < 255).any())
+    if flatten:
+        under = Image.new("RGBA", (rgba.shape[1], rgba.shape[0]), (*jpeg_background, 255))
+        rgba = np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
+    im = to_pil(rgba, keep_alpha and fmt == "PNG")
     kwargs: dict[str, Any] = {"quality": 95} if fmt == "JPEG" else {}
     atomic_write(path, lambda tmp: im.save(tmp, format=fmt, **kwargs))
+    return flatten
 
 
 def save_json(path: str | os.PathLike, data: Any) -> None:

@@ -135,3 +135,12 @@ def load_project(path: str | Path) -> Project:
         eta=_number(params.get("eta"), "params.eta", 1.0),
         extra=extra,
     )
+
+
+def image_outside(project_path: str | Path, image: str | Path) -> bool:
+    """Whether a project's image (``image`` as :attr:`Project.image` holds it, joined to the
+    project's folder) lies outside that folder: an absolute or ``..`` path leading
+    elsewhere, or a symlink (the file's or a folder's on the way) pointing elsewhere.
+    Loading such an image needs the user's consent: a shared project could otherwise
+    pull any file the user can read into its pictures."""
+    return not Path(image).resolve().is_relative_to(Path(project_path).parent.resolve())

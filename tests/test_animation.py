@@ -73,7 +73,7 @@ def keyframe_render(path, targets) -> np.ndarray:
 def test_two_key_export_has_the_right_frames(tmp_path, suffix):
     path, (first, last) = two_key_project(tmp_path)
     out = tmp_path / f"anim{suffix}"
-    code, err = run_cli("animate", path, "-o", out)
+    code, err = run_cli("animate", path, "-o", out, "--allow-outside")
     assert code == 0, err
     frames = [np.asarray(f) for f in iio.imiter(out)]
     assert len(frames) == 6
@@ -91,9 +91,9 @@ def test_png_frames_keep_alpha_and_size(tmp_path):
     path, _ = two_key_project(tmp_path, frames=3)
     out = tmp_path / "frames"
     code, err = run_cli("animate", path, "-o", f"{out}/", "--size", "320x214",
-                        "--mesh-out", tmp_path / "mesh.json")
+                        "--mesh-out", tmp_path / "mesh.json", "--allow-outside")
     assert code == 0, err
-    names = sorted(p.name for p in out.iterdir())
+    names = sorted(p.name for p in out.iterdir() if p.name != animation.MANIFEST)
     assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
     im = Image.open(out / names[0])
     assert im.mode == "RGBA" and im.size == (320, 214)
@@ -158,7 +158,7 @@ def test_bad_animations_give_clear_errors(tmp_path):
         d = dict(doc, animation=anim)
         p = tmp_path / "bad.ebd.json"
         p.write_text(json.dumps(d))
-        return run_cli("animate", p, "-o", tmp_path / "out.gif", *extra)
+        return run_cli("animate", p, "-o", tmp_path / "out.gif", "--allow-outside", *extra)
 
     keys = doc["animation"]["keyframes"]
     code, err = run(dict(doc["animation"], keyframes=[dict(keys[0], targets=keys[0]["targets"][:3])]))

@@ -1,4 +1,5 @@
 """``ebd resize`` end to end and its clear errors on bad input."""
+import errno
 import json
 import os
 
@@ -137,11 +138,11 @@ def test_existing_output_is_never_half_written(tmp_path, monkeypatch):
     def failing_save(self, fp, *a, **k):
         with open(fp, "wb") as fh:
             fh.write(b"partial")
-        raise OSError("disk full")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(Image.Image, "save", failing_save)
-    with pytest.raises(OSError):
-        run_cli("resize", SAMPLE, "-o", out, "--width", 300)
+    code, err = run_cli("resize", SAMPLE, "-o", out, "--width", 300)
+    _one_line_error(code, err, "no space left")
     assert out.read_bytes() == b"previous contents"
     assert [p.name for p in tmp_path.iterdir()] == ["o.png"]
 
