@@ -1,0 +1,310 @@
+"""Outputs never lose a user's files: frames folders, writer failures, one path for two
+outputs, signals, frame rates and permissions."""
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from app import animation
+
+from .conftest import ROOT, run_cli
+
+ENOSPC = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def small_project(folder: Path, frames: int = 3, name: str = "p.ebd.json") -> Path:
+    """A 48x32 noise image and a rectangle with two handles, animated over ``frames``."""
+    rng = np.random.default_rng(0)
+    Image.fromarray(rng.integers(0, 255, (32, 48, 3), dtype=np.uint8)).save(folder / "img.png")
+    doc = {"image": "img.png", "contour": [[8, 8], [40, 8], [40, 24], [8, 24]],
+           "handles": [{"rest": [12, 16], "target": [12, 16]},
+                       {"rest": [36, 16], "target": [38, 12]}],
+           "mesh": {"max_area": 30},
+           "animation": {"fps": 12, "frames": frames, "keyframes": [
+               {"frame": 0, "targets": [[12, 16], [36, 16]]},
+               {"frame": frames - 1, "targets": [[12, 16], [38, 12]]}]}}
+    path = folder / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden ones included) with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def one_line_error(code: int, err: str, *words: str) -> None:
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w in lines[0].lower(), lines[0]
+
+
+def temporaries(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".part"))
+
+
+# --- the frames folder ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("target", [".", "./", "..", "/", "FOLDER/", "FOLDER"])
+def test_frames_export_refuses_a_folder_that_holds_other_files(tmp_path, monkeypatch, target):
+    work = tmp_path / "work"
+    work.mkdir()
+    project = small_project(work)
+    (tmp_path / "sentinel.txt").write_text("keep me")
+    (work / "own").mkdir()
+    (work / "own" / "frame_00000.png").write_bytes(b"a user's own frame")  # no manifest
+    monkeypatch.chdir(work)
+    before = snapshot(tmp_path)
+    out = target.replace("FOLDER", str(work / "own"))
+    code, err = run_cli("animate", project, "-o", out)
+    one_line_error(code, err, "cannot write frames into", "no earlier frames export wrote")
+    assert snapshot(tmp_path) == before
+    assert temporaries(tmp_path) == temporaries(work) == []
+
+
+def test_frames_export_replaces_only_its_own_frames(tmp_path):
+    project = small_project(tmp_path, frames=3)
+    out = tmp_path / "frames"
+    out.mkdir()  # an empty folder is accepted
+    assert run_cli("animate", project, "-o", out)[0] == 0
+    assert sorted(os.listdir(out)) == [animation.MANIFEST, "frame_00000.png", "frame_00001.png",
+                                       "frame_00002.png"]
+    first = (out / "frame_00000.png").read_bytes()
+    shorter = small_project(tmp_path, frames=2, name="short.ebd.json")
+    code, err = run_cli("animate", shorter, "-o", f"{out}/", "--size", "24x16")
+    assert code == 0, err
+    assert sorted(os.listdir(out)) == [animation.MANIFEST, "frame_00000.png", "frame_00001.png"]
+    assert (out / "frame_00000.png").read_bytes() != first
+    assert Image.open(out / "frame_00001.png").size == (24, 16)
+    (out / "notes.txt").write_text("mine")
+    before = snapshot(out)
+    one_line_error(*run_cli("animate", project, "-o", out), "'notes.txt'")
+    assert snapshot(out) == before
+    assert temporaries(tmp_path) == []
+
+
+def test_editor_frames_export_goes_through_the_same_checks(tmp_path):
+    from app.editor.exporter import export_animation
+
+    (tmp_path / "sentinel.txt").write_text("keep me")
+    message = export_animation(None, tmp_path, animation.Animation(), None)
+    assert message is not None and "cannot write frames into" in message
+    assert sorted(os.listdir(tmp_path)) == ["sentinel.txt"]
+
+
+# --- writer failures -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("args", [("deform", "old.png"), ("animate", "old.gif"),
+                                  ("animate", "old/")])
+def test_a_full_disk_is_one_line_and_keeps_the_old_output(tmp_path, monkeypatch, args):
+    project = small_project(tmp_path)
+    command, name = args
+    old = tmp_path / name
+    if name.endswith("/"):
+        run_cli("animate", project, "-o", old)
+    else:
+        old.write_bytes(b"previous")
+    before = snapshot(tmp_path)
+
+    def full(self, fp, *a, **k):
+        Path(fp).write_bytes(b"partial")
+        raise ENOSPC
+
+    monkeypatch.setattr(Image.Image, "save", full)
+    one_line_error(*run_cli(command, project, "-o", old), "no space left")
+    assert snapshot(tmp_path) == before
+
+
+def fake_ffmpeg(folder: Path, body: str) -> Path:
+    exe = folder / "fake-ffmpeg"
+    exe.write_text(f"#!/bin/sh\n{body}\n")
+    exe.chmod(0o755)
+    return exe
+
+
+@pytest.mark.parametrize("body, words", [
+    # the case seen on a full disk: ffmpeg reports the error and still exits 0
+    ('cat > /dev/null; echo "[out#0/mp4] Error writing trailer: No space left on device" >&2',
+     "error writing trailer"),
+    ('cat > /dev/null; exit 1', "exit status 1"),
+    ('exec 0<&-; echo "Conversion failed!" >&2; exit 1', "conversion failed"),  # broken pipe
+])
+def test_every_ffmpeg_failure_is_an_error_and_keeps_the_old_video(tmp_path, monkeypatch, body,
+                                                                  words):
+    project = small_project(tmp_path)
+    old = tmp_path / "old.mp4"
+    old.write_bytes(b"previous video")
+    monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(fake_ffmpeg(tmp_path, body)))
+    before = snapshot(tmp_path)
+    one_line_error(*run_cli("animate", project, "-o", old, "--size", "480x320"), words)
+    assert snapshot(tmp_path) == before
+
+
+# --- two outputs on one path ---------------------------------------------------------------
+
+def test_two_outputs_on_one_path_are_refused_before_any_work(tmp_path):
+    (tmp_path / "sub").mkdir()
+    x = tmp_path / "x.png"
+    x.write_bytes(b"old")
+    (tmp_path / "link.json").symlink_to(x)
+    os.link(x, tmp_path / "hard.json")
+    missing = tmp_path / "missing.png"  # the inputs are never read: outputs are checked first
+    cases = [
+        ("resize", missing, "--width", "10", "-o", x, "--mesh-out", x),
+        ("resize", missing, "--width", "10", "-o", x, "--report", f"{tmp_path}/sub/../x.png"),
+        ("deform", missing, "-o", x, "--mesh-out", tmp_path / "link.json"),
+        ("deform", missing, "-o", x, "--report", tmp_path / "hard.json"),
+        ("compare", missing, "-o", x, "--table", x),
+        ("compare", missing, "-o", x, "--csv", tmp_path / "link.json"),
+        ("animate", missing, "-o", tmp_path / "a.gif", "--mesh-out", tmp_path / "a.gif"),
+        ("animate", missing, "-o", f"{tmp_path}/f/", "--mesh-out", f"{tmp_path}/f/m.json"),
+    ]
+    for args in cases:
+        code, err = run_cli(*args)
+        one_line_error(code, err, "give each output its own path")
+    assert x.read_bytes() == b"old"
+    assert sorted(os.listdir(tmp_path)) == ["hard.json", "link.json", "sub", "x.png"]
+
+
+# --- signals -------------------------------------------------------------------------------
+
+def start_animate(tmp_path: Path, out: Path, env: dict | None = None) -> subprocess.Popen:
+    """``ebd animate`` of a long animation, as a separate process."""
+    project = small_project(tmp_path, frames=2000, name="long.ebd.json")
+    command = [sys.executable, "-m", "app.cli", "animate", str(project), "-o", str(out),
+               "--size", "96x64"]
+    return subprocess.Popen(command, cwd=ROOT, env={**os.environ, **(env or {})},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def wait_for(condition, what: str, timeout: float = 60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def partial_frames(folder: Path) -> bool:
+    return any(p.is_dir() and any(p.iterdir()) for p in folder.glob(".frames.ebd-*.part"))
+
+
+def children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    found = []
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat_file.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat_file.parent.name))
+    return found
+
+
+def gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="signals and /proc")
+@pytest.mark.parametrize("name", ["frames/", "out.mp4"])
+def test_sigterm_cleans_up_like_ctrl_c(tmp_path, name):
+    out = tmp_path / name
+    proc = start_animate(tmp_path, out)
+    try:
+        if name == "frames/":
+            wait_for(lambda: partial_frames(tmp_path), "frames in the temporary folder")
+        else:
+            wait_for(lambda: children(proc.pid), "ffmpeg")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert b"Traceback" not in err and err.decode().strip().endswith("ebd: terminated")
+    assert sorted(os.listdir(tmp_path)) == ["img.png", "long.ebd.json"]
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="signals, /proc and PR_SET_PDEATHSIG")
+@pytest.mark.parametrize("name", ["frames/", "out.mp4"])
+def test_sigkill_leftovers_go_at_the_next_write_and_ffmpeg_dies_too(tmp_path, name):
+    out = tmp_path / name
+    # an ffmpeg that would outlive its parent if nothing killed it
+    env = {"IMAGEIO_FFMPEG_EXE": str(fake_ffmpeg(tmp_path, "exec sleep 60"))}
+    proc = start_animate(tmp_path, out, env)
+    try:
+        if name == "frames/":
+            wait_for(lambda: partial_frames(tmp_path), "frames in the temporary folder")
+        else:
+            child = wait_for(lambda: children(proc.pid), "ffmpeg")[0]
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    if name == "out.mp4":
+        wait_for(lambda: gone(child), "ffmpeg to die with its parent", timeout=10)
+    assert len(temporaries(tmp_path)) == 1  # the debris a SIGKILL leaves
+    code, err = run_cli("animate", small_project(tmp_path), "-o", out)
+    assert code == 0, err
+    assert temporaries(tmp_path) == []
+    assert out.exists()
+
+
+# --- frame rates ---------------------------------------------------------------------------
+
+def test_bad_frame_rates_are_refused(tmp_path):
+    project = small_project(tmp_path)
+    for out, fps in [("a.gif", "0"), ("a.gif", "-5"), ("a.gif", "0.001"), ("a.gif", "60"),
+                     ("a.mp4", "-5"), ("a.mp4", "1e-9"), ("a.mp4", "1e308"), ("a.mp4", "241"),
+                     ("f/", "0")]:
+        code, err = run_cli("animate", project, "-o", tmp_path / out, "--fps", fps)
+        one_line_error(code, err, "fps is outside")
+    for fps in ("nan", "inf"):
+        one_line_error(*run_cli("animate", project, "-o", tmp_path / "a.mp4", "--fps", fps),
+                       "finite")
+    doc = json.loads(project.read_text())
+    doc["animation"]["fps"] = 0.001
+    project.write_text(json.dumps(doc))
+    one_line_error(*run_cli("animate", project, "-o", tmp_path / "a.gif"), "animation.fps")
+    assert sorted(os.listdir(tmp_path)) == ["img.png", "p.ebd.json"]
+
+
+def test_slowest_gif_rate_is_written_exactly(tmp_path):
+    out = tmp_path / "slow.gif"
+    code, err = run_cli("animate", small_project(tmp_path, frames=2), "-o", out, "--fps", "0.1")
+    assert code == 0, err
+    assert Image.open(out).info["duration"] == 10000
+
+
+# --- permissions ---------------------------------------------------------------------------
+
+def test_a_replaced_file_gets_the_umask_mode_not_the_old_one(tmp_path):
+    project = small_project(tmp_path)
+    outs = [tmp_path / "o.png", tmp_path / "m.json", tmp_path / "a.gif"]
+    for out in outs:
+        out.write_bytes(b"old")
+        out.chmod(0o4777)  # setuid, world-writable
+    assert run_cli("deform", project, "-o", outs[0], "--mesh-out", outs[1])[0] == 0
+    assert run_cli("animate", project, "-o", outs[2])[0] == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    for out in outs:
+        assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask, out
