@@ -135,3 +135,16 @@ def test_images_outside_the_project_folder_need_consent(tmp_path):
     assert code == 0, err
     assert not image_outside(Path(os.path.relpath(inside)), Path(os.path.relpath(inside.parent))
                              / "sub" / "img.png")
+
+
+def test_a_projects_protect_mask_is_read_as_png_only(tmp_path, monkeypatch):
+    import base64
+
+    from app.editor.document import _mask_from_png
+    from app.errors import UserError
+
+    calls = []
+    monkeypatch.setattr(EpsImagePlugin, "Ghostscript", lambda *a, **k: calls.append(a))
+    with pytest.raises(UserError, match="not a readable PNG"):
+        _mask_from_png(base64.b64encode(EPS).decode(), (16, 16), tmp_path / "p.ebd.json")
+    assert calls == []

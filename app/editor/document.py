@@ -257,7 +257,7 @@ def _mask_to_png(mask: np.ndarray) -> str:
 
 def _mask_from_png(text: str, size: tuple[int, int], path: Path) -> np.ndarray:
     try:
-        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)))
+        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)), formats=["PNG"])
         im.load()
     except Exception:
         raise UserError(f"project {path}: the protect mask is not a readable PNG") from None
