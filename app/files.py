@@ -33,8 +33,9 @@ def load_image(path: str | os.PathLike) -> tuple[np.ndarray, bool]:
     """An image as (H, W, 4) uint8 RGBA and whether it had an alpha channel.
 
     Only :data:`RASTER_FORMATS` are opened. The EXIF orientation is applied, as
-    viewers do. Greyscale, palette and CMYK images are converted; 16-bit integer
-    images are scaled from 0-65535 and float images from 0-1. Images over
+    viewers do. Greyscale, palette and CMYK images are converted; 16- and 32-bit
+    integer images are scaled from 0-65535 (Pillow's ``I`` mode holds 16-bit
+    PNGs too) and float images from 0-1, whatever their content. Images over
     Pillow's decompression-bomb limit are refused.
     """
     path = Path(path)
