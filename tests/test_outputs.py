@@ -135,6 +135,7 @@ def fake_ffmpeg(folder: Path, body: str) -> Path:
     return exe
 
 
+@pytest.mark.skipif(os.name != "posix", reason="a shell script as ffmpeg")
 @pytest.mark.parametrize("body, words", [
     # the case seen on a full disk: ffmpeg reports the error and still exits 0
     ('cat > /dev/null; echo "[out#0/mp4] Error writing trailer: No space left on device" >&2',
