@@ -374,7 +374,6 @@ class FrameWriter:
 def frame_renderer(job, size: tuple[int, int] | None, background: str):
     """A function drawing a job's mesh at given vertices: over transparency or over the
     inpainted original, at ``size`` (default: the image's), on a headless context."""
-    from .deforming import inpaint_vacated
     from .renderer import MeshRenderer, standalone_context
 
     h, w = job.image.shape[:2]
@@ -382,7 +381,7 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
     renderer = MeshRenderer(standalone_context())
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.mesh.triangles)
-    bg = inpaint_vacated(job.image, job.mesh.contour) if background == "original" else None
+    bg = job.prepared.background if background == "original" else None
 
     def render(vertices: np.ndarray) -> np.ndarray:
         renderer.update_positions(vertices)

@@ -99,6 +99,7 @@ def _write_documents(args: argparse.Namespace, mesh_document, report_document, j
 
 
 def _add_resize(sub) -> None:
+    from . import defaults
     from .resizing import METHODS
 
     p = sub.add_parser("resize", help="content-aware resize of an image",
@@ -110,13 +111,13 @@ def _add_resize(sub) -> None:
     size.add_argument("--size", metavar="WxH", help="new width and height")
     size.add_argument("--width", type=int, metavar="W", help="new width (height kept)")
     size.add_argument("--height", type=int, metavar="H", help="new height (width kept)")
-    p.add_argument("--method", default="ebd", choices=METHODS)
-    p.add_argument("--cell", type=_positive_float, default=16.0, metavar="PX",
-                   help="grid cell size in pixels (default 16)")
-    p.add_argument("--gamma", type=_positive_float, default=2.0, metavar="G",
-                   help="allowed extra stretch of flat regions (default 2.0)")
-    p.add_argument("--beta", type=_positive_float, default=20.0, metavar="B",
-                   help="how fast detail makes cells isotropic (default 20)")
+    p.add_argument("--method", default=defaults.RESIZE_METHOD, choices=METHODS)
+    p.add_argument("--cell", type=_positive_float, default=defaults.CELL, metavar="PX",
+                   help=f"grid cell size in pixels (default {defaults.CELL:g})")
+    p.add_argument("--gamma", type=_positive_float, default=defaults.GAMMA, metavar="G",
+                   help=f"allowed extra stretch of flat regions (default {defaults.GAMMA:g})")
+    p.add_argument("--beta", type=_positive_float, default=defaults.BETA, metavar="B",
+                   help=f"how fast detail makes cells isotropic (default {defaults.BETA:g})")
     p.add_argument("--protect", metavar="MASK.png",
                    help="mask of the image's size; white regions are kept undistorted")
     p.add_argument("--solver", choices=("accelerated", "paper"), default="accelerated",
@@ -132,6 +133,7 @@ def _add_resize(sub) -> None:
 def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
     from .files import load_image
+    from .model import ResizeProblem
 
     _check_outputs(args)
     if args.max_iterations < 1:
@@ -142,9 +144,8 @@ def _run_resize(args: argparse.Namespace) -> None:
     h, w = rgba.shape[:2]
     out_size = resizing.target_size(w, h, args.size, args.width, args.height)
     protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
-    options = resizing.ResizeOptions(args.method, args.cell, args.gamma, args.beta, args.solver,
-                                     args.max_iterations)
-    job = resizing.solve_resize(rgba, out_size, options, protect, has_alpha)
+    problem = ResizeProblem(rgba, protect, args.cell, args.gamma, args.beta, args.method)
+    job = resizing.solve_resize(problem, out_size, args.solver, args.max_iterations, has_alpha)
     out = resizing.render_resize(job)
     _save_image(args, out, has_alpha)
     _write_documents(args, resizing.mesh_document, resizing.report_document, job)
@@ -154,12 +155,13 @@ def _run_resize(args: argparse.Namespace) -> None:
         return
     print(f"{args.output}: {out_size[0]}x{out_size[1]} by {res.method}, "
           f"{res.iterations} iterations ({'converged' if res.converged else 'not converged'}), "
-          f"{res.foldovers} foldovers")
+          f"{res.flipped} foldovers")
 
 
 def _add_deform(sub) -> None:
     from solver.deform import METHODS
 
+    from . import defaults
     from .deforming import BACKGROUNDS
 
     p = sub.add_parser("deform", help="deform the object of a project by its handles",
@@ -167,7 +169,7 @@ def _add_deform(sub) -> None:
                                    "handles reach their targets (Section 4 of the paper).")
     p.add_argument("project", metavar="PROJECT.json")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output PNG or JPEG")
-    p.add_argument("--method", default="ebd", choices=METHODS)
+    p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHODS)
     p.add_argument("--background", default="transparent", choices=BACKGROUNDS,
                    help="transparent (RGBA) or the original image with the vacated area filled")
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the mesh before and after")
@@ -195,6 +197,8 @@ def _run_deform(args: argparse.Namespace) -> None:
 def _add_animate(sub) -> None:
     from solver.deform import METHODS
 
+    from . import defaults
+
     p = sub.add_parser("animate", help="render a project's keyframe animation",
                        description="Solve every frame of the keyframe animation in "
                                    "PROJECT.json (each solved from its own targets) "
@@ -206,7 +210,7 @@ def _add_animate(sub) -> None:
                    "to 50; default: the project's, else 24)")
     p.add_argument("--size", metavar="WxH", help="frame size, the image's aspect ratio "
                    "(default: the image's size)")
-    p.add_argument("--method", default="ebd", choices=METHODS)
+    p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHODS)
     p.add_argument("--background", default="auto", choices=("auto", "transparent", "original"),
                    help="auto: transparent for PNG frames, the inpainted original for GIF/MP4")
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the rest mesh, texture "
@@ -283,6 +287,8 @@ def _run_animate(args: argparse.Namespace) -> None:
 
 
 def _add_compare(sub) -> None:
+    from . import defaults
+
     p = sub.add_parser("compare", help="compare the methods side by side",
                        description="Run every method on the same inputs: images (resizing: "
                                    "uniform, seam, oss, ebd-global, ebd) or projects "
@@ -296,7 +302,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--scale", default="2.4x1", metavar="SXxSY",
                    help="resizing: width and height factors (default 2.4x1, Figure 3's)")
     p.add_argument("--methods", metavar="A,B,...", help="a subset of the methods, in order")
-    p.add_argument("--cell", type=_positive_float, default=16.0, metavar="PX")
+    p.add_argument("--cell", type=_positive_float, default=defaults.CELL, metavar="PX")
     p.add_argument("--thumb-height", type=int, default=200, metavar="PX",
                    help="height of each picture in the figure (default 200)")
     p.add_argument("--table", metavar="TABLE.md", help="write the metrics as Markdown")
@@ -319,6 +325,7 @@ def _run_compare(args: argparse.Namespace) -> None:
     import numpy as np
 
     from . import compare, resizing
+    from .model import ResizeProblem, check_grid_parameters
     from .files import (atomic_write, check_distinct, check_writable, image_format, load_image,
                         save_image)
 
@@ -347,7 +354,7 @@ def _run_compare(args: argparse.Namespace) -> None:
             image, _ = load_image(path)
             h, w = image.shape[:2]
             out = (max(1, round(w * sx)), max(1, round(h * sy)))
-            resizing.check_options(w, h, resizing.ResizeOptions(cell=args.cell))
+            check_grid_parameters(w, h, ResizeProblem(image, cell=args.cell))
             comp = compare.compare_resize(name, image, out, methods, args.cell)
         comps.append(comp)
         pictures = compare.render_comparison(comp, render)

@@ -15,11 +15,10 @@ from typing import Callable
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from solver.deform import DeformSolver
 from solver.metrics import salient_distortion
 
-from . import resizing
-from .deforming import build_mesh, inpaint_vacated, mesh_saliency
+from . import defaults, resizing
+from .model import DeformProblem, ResizeProblem, prepare
 from .project import Project
 
 RESIZE_METHODS = ("uniform", "seam", "oss", "ebd-global", "ebd")
@@ -57,14 +56,15 @@ class Comparison:
 
 
 def compare_resize(name: str, rgba: np.ndarray, out_size: tuple[int, int],
-                   methods=RESIZE_METHODS, cell: float = 16.0, gamma: float = 2.0,
+                   methods=RESIZE_METHODS, cell: float = defaults.CELL,
+                   gamma: float = defaults.GAMMA,
                    protect: np.ndarray | None = None) -> Comparison:
     """Resize one image by every method to ``out_size``."""
     entries, grid, sal = [], None, None
     for method in methods:
-        opts = resizing.ResizeOptions(method=method, cell=cell, gamma=gamma)
         t0 = time.perf_counter()
-        job = resizing.solve_resize(rgba, out_size, opts, protect)
+        job = resizing.solve_resize(ResizeProblem(rgba, protect, cell, gamma, method=method),
+                                    out_size)
         elapsed = time.perf_counter() - t0
         res = job.result
         metrics = {"time_s": elapsed, "foldovers": None, "iterations": None, "distortion": None}
@@ -75,9 +75,9 @@ def compare_resize(name: str, rgba: np.ndarray, out_size: tuple[int, int],
             grid = job.solver.grid
             sal = np.concatenate([job.solver.saliency, job.solver.saliency])  # two per quad
         tris = grid.triangles()
-        metrics.update(foldovers=res.foldovers, iterations=res.iterations,
-                       distortion=salient_distortion(grid.rest, res.deformed, tris, sal))
-        entries.append(Entry(name, method, tuple(out_size), res.deformed, None, metrics))
+        metrics.update(foldovers=res.flipped, iterations=res.iterations,
+                       distortion=salient_distortion(grid.rest, res.vertices, tris, sal))
+        entries.append(Entry(name, method, tuple(out_size), res.vertices, None, metrics))
     if grid is None:
         raise ValueError("at least one grid-based method is needed")
     return Comparison(name, "resize", rgba, grid.rest, grid.triangles(), sal, None, entries)
@@ -85,23 +85,24 @@ def compare_resize(name: str, rgba: np.ndarray, out_size: tuple[int, int],
 
 def compare_deform(name: str, project: Project, image: np.ndarray,
                    methods=DEFORM_COMPARE) -> Comparison:
-    """Deform one project's object by every method, on one mesh."""
+    """Deform one project's object by every method (on one mesh: prepare meshes a problem
+    the same way whatever its method)."""
     h, w = image.shape[:2]
-    mesh = build_mesh(project, (w, h))
-    sal = mesh_saliency(image, mesh, project.saliency_enabled)
-    entries = []
+    entries, prepared = [], None
     for method in methods:
-        t0 = time.perf_counter()
-        solver = DeformSolver(mesh, sal, method, project.lambda_s, project.lambda_r, project.eta)
-        res = solver.solve(project.targets())
-        elapsed = time.perf_counter() - t0
+        prepared = prepare(DeformProblem.from_project(project, image, method))
+        res = prepared.solver.solve(project.targets())
+        mesh, sal = prepared.mesh, prepared.solver.saliency
         args = (mesh.points, res.vertices, mesh.triangles, sal)
-        metrics = {"time_s": elapsed, "foldovers": int(res.flipped),
-                   "iterations": int(res.iterations), "distortion": salient_distortion(*args),
+        metrics = {"time_s": prepared.solver.precompute_time + res.solve_time,
+                   "foldovers": int(res.flipped), "iterations": int(res.iterations),
+                   "distortion": salient_distortion(*args),
                    "rigidity": salient_distortion(*args, rigid=True)}
         entries.append(Entry(name, method, (w, h), res.vertices, None, metrics))
-    return Comparison(name, "deform", image, mesh.points, mesh.triangles, sal,
-                      inpaint_vacated(image, mesh.contour), entries)
+    if prepared is None:
+        raise ValueError("at least one method is needed")
+    return Comparison(name, "deform", image, prepared.mesh.points, prepared.mesh.triangles,
+                      prepared.solver.saliency, prepared.background, entries)
 
 
 def render_comparison(comp: Comparison, render: Callable[[Comparison, Entry], np.ndarray]

@@ -67,14 +67,6 @@ class Project:
         save_json(path, self.to_json(path))
 
 
-def image_outside_project(project_path: str | Path, image_path: str | Path) -> bool:
-    """Whether a project's image lies outside the project's folder once resolved: an
-    absolute path elsewhere, a path that climbs out with "..", or a symlink leading out.
-    ``image_path`` is read relative to the project's folder, as the project does."""
-    folder = Path(project_path).parent.resolve()
-    return not (folder / image_path).resolve().is_relative_to(folder)
-
-
 def _point(value, what: str) -> tuple[float, float]:
     if (not isinstance(value, (list, tuple)) or len(value) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):

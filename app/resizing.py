@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from solver.local_global import StopCriterion
+from solver.protocol import SolveResult
 from solver.resize import METHODS as GRID_METHODS
-from solver.resize import ResizeResult, ResizeSolver, build_resize_solver
-from solver.saliency import luminance, saliency_map
+from solver.resize import ResizeSolver
+from solver.saliency import luminance
 
 from .errors import UserError
 from .files import load_image
+from .model import ResizeProblem, prepare
 from .renderer import MeshRenderer, standalone_context
 
 #: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
@@ -24,28 +26,20 @@ MAX_SIDE = 16384
 
 
 @dataclass
-class ResizeOptions:
-    """What a resize request asks for."""
-
-    method: str = "ebd"
-    cell: float = 16.0
-    gamma: float = 2.0
-    beta: float = 20.0
-    solver: str = "accelerated"  # or "paper": plain iteration, 0.5 px rule
-    max_iterations: int = 100
-
-
-@dataclass
 class ResizeJob:
     """A solved resize with everything needed to render and report it."""
 
-    image: np.ndarray
+    problem: ResizeProblem
     has_alpha: bool
     solver: ResizeSolver | None  # None for seam carving, which has no mesh
-    result: ResizeResult
-    options: ResizeOptions
+    result: SolveResult
+    solver_kind: str  # "accelerated" or "paper" (plain iterations, the 0.5 px rule)
     times: dict = field(default_factory=dict)
     carved: np.ndarray | None = None  # seam carving's output image
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.problem.image
 
 
 def target_size(width: int, height: int, size: str | None, new_w: int | None,
@@ -76,61 +70,38 @@ def protect_mask(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
     return luminance(rgba[..., :3]) > 0.5
 
 
-def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.ndarray:
-    """Per-pixel lambda of an image, forced to 1 where ``protect`` is set."""
-    lam = saliency_map(rgba[..., :3])
-    if protect is not None:
-        lam = np.where(protect, 1.0, lam)
-    return lam
+def check_method(problem: ResizeProblem) -> None:
+    """Refuse a method this command does not know (the grid's parameters are checked by
+    :func:`app.model.prepare`)."""
+    if problem.method not in METHODS:
+        raise UserError(f"unknown method {problem.method!r} (choose from {', '.join(METHODS)})")
 
 
-def check_options(width: int, height: int, options: ResizeOptions) -> None:
-    """Refuse parameters the solver cannot use, naming them."""
-    if options.method not in METHODS:
-        raise UserError(f"unknown method {options.method!r} (choose from {', '.join(METHODS)})")
-    if not options.cell > 0:
-        raise UserError("the cell size must be positive")
-    if options.cell > min(width, height):
-        raise UserError(f"cell size {options.cell:g} px is larger than the image "
-                        f"({width}x{height})")
-    if not options.gamma >= 1.0:
-        raise UserError("gamma must be at least 1")
-    if not options.beta >= 0.0:
-        raise UserError("beta must be non-negative")
-
-
-def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOptions,
-                 protect: np.ndarray | None = None, has_alpha: bool = False) -> ResizeJob:
+def solve_resize(problem: ResizeProblem, out_size: tuple[int, int],
+                 solver_kind: str = "accelerated", max_iterations: int = 100,
+                 has_alpha: bool = False) -> ResizeJob:
     """Compute saliency, precompute and solve one resize."""
-    height, width = rgba.shape[:2]
-    check_options(width, height, options)
-    times: dict[str, float] = {}
+    check_method(problem)
+    if problem.method == "seam":
+        return _carve(problem, out_size, has_alpha)
+    prepared = prepare(problem)
+    solver, times = prepared.solver, dict(prepared.times)
     t0 = time.perf_counter()
-    lam = image_saliency(rgba, protect)
-    times["saliency"] = time.perf_counter() - t0
-    if options.method == "seam":
-        return _carve(rgba, out_size, options, protect, has_alpha, times)
-    t0 = time.perf_counter()
-    paper = options.solver == "paper"
-    solver = build_resize_solver(lam, options.cell, options.method, options.gamma, options.beta)
-    times["precompute"] = time.perf_counter() - t0
-    out_w, out_h = out_size
-    if paper:
-        stop = StopCriterion("paper", 0.5, 1.0, options.max_iterations)
+    if solver_kind == "paper":  # plain iterations from the uniform scaling, the 0.5 px rule
+        result = solver.solve(out_size, solver.uniform(out_size), accelerate=False,
+                              stop=StopCriterion("paper", 0.5, 1.0, max_iterations))
     else:
-        stop = solver.default_stop(out_w, out_h)
-        stop.max_iterations = options.max_iterations
-    t0 = time.perf_counter()
-    result = solver.solve(out_w, out_h, accelerate=not paper, stop=stop, multilevel=not paper)
+        result = solver.solve(out_size, max_iterations=max_iterations)
     times["iterations"] = time.perf_counter() - t0
-    return ResizeJob(rgba, has_alpha, solver, result, options, times)
+    return ResizeJob(problem, has_alpha, solver, result, solver_kind, times)
 
 
-def _carve(rgba, out_size, options, protect, has_alpha, times) -> ResizeJob:
+def _carve(problem: ResizeProblem, out_size, has_alpha: bool) -> ResizeJob:
     """Seam carving (Avidan and Shamir 2007, with forward energy as Rubinstein et al. 2008)
     by the seam-carving package; protected pixels are never carved."""
     import seam_carving
 
+    rgba, protect, times = problem.image, problem.protect, {}
     if has_alpha:
         sys.stderr.write("note: seam carving keeps no transparency; the output is opaque\n")
     t0 = time.perf_counter()
@@ -138,10 +109,10 @@ def _carve(rgba, out_size, options, protect, has_alpha, times) -> ResizeJob:
                               energy_mode="forward", order="width-first", keep_mask=protect)
     times["iterations"] = time.perf_counter() - t0
     out = np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])
-    result = ResizeResult(np.zeros((0, 2)), tuple(out_size), "seam", 0, True, [], float("nan"),
-                          0)
+    result = SolveResult(np.zeros((0, 2)), "seam", 0, True, [], float("nan"), 0,
+                         tuple(out_size))
     result.solve_time = times["iterations"]
-    return ResizeJob(rgba, False, None, result, options, times, carved=out)
+    return ResizeJob(problem, False, None, result, "seam", times, carved=out)
 
 
 def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.ndarray:
@@ -158,7 +129,7 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
             raise UserError(f"the image or target size exceeds the renderer's limit of {limit} px")
         renderer = MeshRenderer(ctx)
     renderer.set_image(job.image)
-    renderer.set_mesh(job.solver.grid.rest, job.solver.grid.triangles(), job.result.deformed)
+    renderer.set_mesh(job.solver.grid.rest, job.solver.triangles, job.result.vertices)
     out = renderer.render(job.result.output_size)
     if not job.has_alpha:
         out[..., 3] = 255
@@ -170,17 +141,17 @@ def mesh_document(job: ResizeJob) -> dict:
     """The MESH.json contents (DESIGN.md's contract) of a resize."""
     if job.solver is None:
         raise UserError("seam carving has no mesh: --mesh-out needs a grid-based method")
-    grid, res, opt = job.solver.grid, job.result, job.options
+    grid, res, p = job.solver.grid, job.result, job.problem
     return {
         "kind": "quad",
         "method": res.method,
         "image_size": [grid.width, grid.height],
         "output_size": [int(res.output_size[0]), int(res.output_size[1])],
         "rest": grid.rest.tolist(),
-        "deformed": res.deformed.tolist(),
+        "deformed": res.vertices.tolist(),
         "faces": grid.quads.tolist(),
         "saliency": job.solver.saliency.tolist(),
-        "params": {"gamma": opt.gamma, "beta": opt.beta, "cell": opt.cell, "solver": opt.solver},
+        "params": {"gamma": p.gamma, "beta": p.beta, "cell": p.cell, "solver": job.solver_kind},
         "iterations": res.iterations,
         "converged": bool(res.converged),
         "energy": [float(e) for e in res.energies],
@@ -198,7 +169,7 @@ def report_document(job: ResizeJob) -> dict:
                 "times_s": {k: round(v, 6) for k, v in job.times.items()}}
     return {
         "method": res.method,
-        "solver": job.options.solver,
+        "solver": job.solver_kind,
         "image_size": [w, h],
         "output_size": [int(res.output_size[0]), int(res.output_size[1])],
         "grid": {"vertices": len(job.solver.grid.rest), "quads": len(job.solver.grid.quads)},
@@ -207,7 +178,7 @@ def report_document(job: ResizeJob) -> dict:
         "converged": bool(res.converged),
         "initial_energy": float(res.initial_energy),
         "energies": [float(e) for e in res.energies],
-        "foldovers": res.foldovers,
+        "foldovers": res.flipped,
         "rejected_accelerations": res.rejected,
         "times_s": {k: round(v, 6) for k, v in job.times.items()},
     }

@@ -60,14 +60,14 @@ def main() -> None:
         for k in range(args.repeats):
             t = targets + [[0, 0], [2.0 * k, 1.0 * k], [0, 0], [0, 0]]
             t0 = time.perf_counter()
-            prev = solver.solve(t, init=prev, max_iterations=4).vertices
+            prev = solver.solve(t, start=prev, max_iterations=4).vertices
             events.append(time.perf_counter() - t0)
         # the same drag solved to convergence from a start extrapolated along the drag
         history, converged, its = [(targets, start)], [], []
         for k in range(1, args.repeats + 1):
             t = targets + [[0, 0], [2.0 * k, 1.0 * k], [0, 0], [0, 0]]
             t0 = time.perf_counter()
-            res = solver.solve(t, init=solver.predict(history, t))
+            res = solver.solve(t, start=solver.predict(history, t))
             converged.append(time.perf_counter() - t0)
             its.append(res.iterations)
             history = [history[-1], (t, res.vertices)]

@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app import compare, resizing  # noqa: E402
+from app.model import ResizeProblem  # noqa: E402
 from solver.deform import DeformSolver  # noqa: E402
 from solver.trimesh import triangulate  # noqa: E402
 
@@ -48,9 +49,9 @@ def main() -> int:
         img = np.asarray(Image.open(ROOT / "assets" / name).convert("RGBA"))
         h, w = img.shape[:2]
         out = (round(w * 1.5), h)
-        t = {m: median_time(lambda m=m: resizing.solve_resize(
-            img, out, resizing.ResizeOptions(method=m)), 1 if m == "seam" else args.repeats)
-            for m in methods}
+        t = {m: median_time(lambda m=m: resizing.solve_resize(ResizeProblem(img, method=m), out),
+                            1 if m == "seam" else args.repeats)
+             for m in methods}
         print(f"| {name} | {w}x{h} to {out[0]}x{out[1]} | "
               + " | ".join(f"{t[m] * 1e3:.0f}" for m in methods) + " | "
               + " | ".join(f"{t[m] / t['ebd']:.2f}" for m in methods if m != "ebd") + " |")

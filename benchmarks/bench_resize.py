@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from app.renderer import MeshRenderer, standalone_context  # noqa: E402
 from solver.local_global import StopCriterion  # noqa: E402
-from solver.resize import build_resize_solver, predict  # noqa: E402
+from solver.resize import build_resize_solver  # noqa: E402
 from solver.saliency import saliency_map  # noqa: E402
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
@@ -45,23 +45,24 @@ def speed_table(repeats: int) -> None:
         lam = saliency_map(img[..., :3])
         t_pre, solver = median_time(lambda: build_resize_solver(lam), max(3, repeats // 4))
         target = (int(w * 1.5), h)
-        plain = solver.solve(*target, accelerate=False, multilevel=False,
+        uniform = solver.uniform(target)
+        plain = solver.solve(target, uniform, accelerate=False,
                              stop=StopCriterion("relative", 0.0, 1.0, 20))
-        t_plain, _ = median_time(lambda: solver.solve(*target, accelerate=False, multilevel=False,
+        t_plain, _ = median_time(lambda: solver.solve(target, uniform, accelerate=False,
                                                       stop=StopCriterion("relative", 0.0, 1.0, 20)),
                                  repeats)
-        t_full, res = median_time(lambda: solver.solve(*target), repeats)
+        t_full, res = median_time(lambda: solver.solve(target), repeats)
         # slider: many small steps, each warm-started from the previous one
         widths = np.linspace(w * 1.5, w * 1.2, repeats + 1).astype(int)
-        history, steps, its = [(target, res.deformed)], [], []
+        history, steps, its = [(target, res.vertices)], [], []
         for nw in widths[1:]:
             t0 = time.perf_counter()
-            r = solver.solve(nw, h, init=predict(history, (nw, h)))
+            r = solver.solve((nw, h), solver.predict(history, (nw, h)))
             steps.append(time.perf_counter() - t0)
             its.append(r.iterations)
-            history = [history[-1], ((nw, h), r.deformed)]
+            history = [history[-1], ((nw, h), r.vertices)]
         renderer.set_image(img)
-        renderer.set_mesh(solver.grid.rest, solver.grid.triangles(), res.deformed)
+        renderer.set_mesh(solver.rest, solver.triangles, res.vertices)
         t_render, _ = median_time(lambda: renderer.render(target), repeats)
         print(f"| {w}x{h} | {len(solver.grid.rest)} | {t_pre * 1e3:.1f} | "
               f"{t_plain / plain.iterations * 1e3:.2f} | {res.iterations} "
@@ -79,10 +80,10 @@ def convergence_table() -> None:
         solver = build_resize_solver(lam)
         for fx, fy in [(0.5, 1.0), (0.75, 1.0), (1.5, 1.0), (2.4, 1.0), (1.0, 0.5), (1.0, 1.5)]:
             tw, th = round(w * fx), round(h * fy)
-            ref = solver.solve(tw, th, stop=StopCriterion("relative", 0.0, 1.0, 2000))
-            paper = solver.solve(tw, th, accelerate=False, multilevel=False,
+            ref = solver.solve((tw, th), stop=StopCriterion("relative", 0.0, 1.0, 2000))
+            paper = solver.solve((tw, th), solver.uniform((tw, th)), accelerate=False,
                                  stop=StopCriterion("paper", 0.5, 1.0, 500))
-            acc = solver.solve(tw, th)
+            acc = solver.solve((tw, th))
             e_min = min(ref.energies + paper.energies + acc.energies)
             e0 = paper.initial_energy
             span = max(e0 - e_min, 1e-300)

@@ -23,7 +23,7 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.deforming import mesh_saliency  # noqa: E402
+from app.model import mesh_saliency  # noqa: E402
 from solver.deform import DeformSolver  # noqa: E402
 from solver.local_global import StopCriterion  # noqa: E402
 from solver.trimesh import triangulate  # noqa: E402
@@ -66,10 +66,10 @@ def main() -> None:
             for k in range(1, args.repeats + 1):
                 t = targets + [[0, 0], [2.0 * k, 1.0 * k], [0, 0], [0, 0]]
                 t0 = time.perf_counter()
-                preview = solver.solve(t, init=solver.predict(history, t), max_iterations=4)
+                preview = solver.solve(t, start=solver.predict(history, t), max_iterations=4)
                 events.append((time.perf_counter() - t0) * 1e3)
                 t0 = time.perf_counter()
-                warm = solver.solve(t, init=preview.vertices)
+                warm = solver.solve(t, start=preview.vertices)
                 warm_ms.append((time.perf_counter() - t0) * 1e3)
                 warm_its.append(warm.iterations + 4)
                 history = [history[-1], (t, warm.vertices)]
@@ -77,7 +77,7 @@ def main() -> None:
                    f"{settled.iterations} | {statistics.median(events):.1f} | "
                    f"{statistics.median(warm_ms):.0f} ({statistics.median(warm_its):.0f}) |")
             if args.check:
-                further = solver.solve(targets, init=settled.vertices, accelerate=False,
+                further = solver.solve(targets, start=settled.vertices, accelerate=False,
                                        stop=StopCriterion("paper", 0.0, 1.0, 20000))
                 e, e_min = settled.energies[-1], further.energies[-1]
                 move = np.abs(further.vertices - settled.vertices).max()

@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app import resizing  # noqa: E402
+from app.model import ResizeProblem  # noqa: E402
 from solver.local_global import StopCriterion  # noqa: E402
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
@@ -33,12 +34,11 @@ def psnr(a, b) -> float:
 
 
 def resize(img, size, method, tight=False):
-    opts = resizing.ResizeOptions(method=method)
-    job = resizing.solve_resize(img, size, opts)
+    job = resizing.solve_resize(ResizeProblem(img, method=method), size)
     if tight and job.solver is not None and method in ("ebd", "oss"):
         # to the minimum: what the claim is about (the default rules stop near it)
         stop = StopCriterion("relative", 1e-4, 16.0, 5000, 1e-7)
-        job.result = job.solver.solve(*size, stop=stop)
+        job.result = job.solver.solve(size, stop=stop)
     return job, resizing.render_resize(job)
 
 
@@ -50,9 +50,8 @@ def main() -> int:
     print("|---|" + "---|" * len(methods))
     for name, img in images.items():
         h, w = img.shape[:2]
-        folds = [resizing.solve_resize(img, (round(w * 2.4), h),
-                                       resizing.ResizeOptions(method=m)).result.foldovers
-                 for m in methods]
+        folds = [resizing.solve_resize(ResizeProblem(img, method=m),
+                                       (round(w * 2.4), h)).result.flipped for m in methods]
         print(f"| {name} | " + " | ".join(str(f) for f in folds) + " |")
     print(f"\nUniform target scale x{K}: distance from uniform scaling\n")
     print("| image | ebd max px | oss max px | seam PSNR vs uniform resize dB |")
@@ -64,7 +63,7 @@ def main() -> int:
         for m in ("ebd", "oss"):
             job, _ = resize(img, size, m)
             uniform = job.solver.grid.rest * np.array([size[0] / w, size[1] / h])
-            cells.append(f"{np.abs(job.result.deformed - uniform).max():.2e}")
+            cells.append(f"{np.abs(job.result.vertices - uniform).max():.2e}")
         _, carved = resize(img, size, "seam")
         reference = np.asarray(Image.fromarray(img).resize(size, Image.BICUBIC))
         cells.append(f"{psnr(carved, reference):.1f}")
@@ -81,7 +80,7 @@ def main() -> int:
             job_t, out_t = resize(img, tall_size, m, tight=True)
             if job_d.solver is not None:
                 scale = np.array(direct_size) / np.array(tall_size)
-                dist.append(f"{np.abs(job_d.result.deformed - job_t.result.deformed * scale).max():.2f}")
+                dist.append(f"{np.abs(job_d.result.vertices - job_t.result.vertices * scale).max():.2f}")
                 out_d = resizing.render_resize(job_d)
                 out_t = resizing.render_resize(job_t)
             indirect = np.asarray(Image.fromarray(out_t).resize(direct_size, Image.BICUBIC))

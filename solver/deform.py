@@ -16,17 +16,17 @@ Methods:
 from __future__ import annotations
 
 import dataclasses
-
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
+from . import defaults
 from .deform_local import AllowedSets, project_entries
 from .linear import ReducedSystem
 from .local_global import StopCriterion, extrapolate, iterate
+from .protocol import History, SolveResult
 from .trimesh import TriMesh, gradient_operators, triangle_areas
 
 METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
@@ -46,21 +46,6 @@ def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
     weight = np.bincount(inverse, weights=area, minlength=len(values))
     below = np.concatenate([[0.0], np.cumsum(weight)[:-1]])
     return (below + 0.5 * weight)[inverse] / weight.sum()
-
-
-@dataclass
-class DeformResult:
-    """Deformed vertices and how the solve went."""
-
-    vertices: np.ndarray
-    method: str
-    iterations: int
-    converged: bool
-    energies: list[float]
-    initial_energy: float
-    flipped: int
-    rejected: int = 0
-    solve_time: float = 0.0
 
 
 def flipped_triangles(points: np.ndarray, triangles: np.ndarray) -> int:
@@ -105,7 +90,8 @@ class DeformSolver:
     """
 
     def __init__(self, mesh: TriMesh, saliency: np.ndarray | None = None, method: str = "ebd",
-                 lambda_s: float = 0.33, lambda_r: float = 0.75, eta: float = 1.0):
+                 lambda_s: float = defaults.LAMBDA_S, lambda_r: float = defaults.LAMBDA_R,
+                 eta: float = defaults.ETA):
         if method not in METHODS:
             raise ValueError(f"unknown deformation method {method!r} "
                              f"(choose from {', '.join(METHODS)})")
@@ -115,6 +101,7 @@ class DeformSolver:
             raise ValueError("eta must be positive")
         t0 = time.perf_counter()
         self.mesh, self.method = mesh, method
+        self.rest, self.triangles = mesh.points, mesh.triangles
         self.lambda_s, self.lambda_r, self.eta = float(lambda_s), float(lambda_r), float(eta)
         n_t = len(mesh.triangles)
         sal = np.zeros(n_t) if saliency is None else np.clip(np.asarray(saliency, float), 0, 1)
@@ -158,13 +145,9 @@ class DeformSolver:
         self.precompute_time = time.perf_counter() - t0
 
     # --- pieces ---------------------------------------------------------------
-    def jacobians(self, f: np.ndarray) -> np.ndarray:
-        """Per-triangle Jacobians (T, 2, 2) of a deformation given at the vertices."""
-        gx, gy = self.Dx @ f, self.Dy @ f  # (T, 2): d f / dx, d f / dy
-        return np.stack([gx, gy], axis=2)
-
-    def _project(self, f: np.ndarray):
-        """Projected Jacobian entries ``(a, b, c, d)`` of ``f`` and its energy."""
+    def local(self, f: np.ndarray) -> tuple[tuple[np.ndarray, ...], float]:
+        """Local step at vertices ``f``: the global step's per-triangle targets as entries
+        ``(a, b, c, d)`` of ``[[a, b], [c, d]]``, and the energy of ``f``."""
         g = self._D @ f  # rows: d f / dx of every triangle, then d f / dy
         n_t = len(self.area)
         gx, gy = g[:n_t], g[n_t:]
@@ -172,24 +155,14 @@ class DeformSolver:
                                          self.rigidity)
         return entries, float(self.area @ dist2)
 
-    def _rhs(self, entries, targets: np.ndarray) -> np.ndarray:
-        """The global step's right-hand side on the free vertices, (F, 2)."""
+    def global_step(self, entries: tuple[np.ndarray, ...], targets: np.ndarray) -> np.ndarray:
+        """Global step: the vertices minimising ``sum A ||J - G||^2`` for the per-triangle
+        targets ``G`` given by their ``entries``, with the handles at ``targets``."""
         a, b, c, d = entries
         g = np.stack([np.concatenate([a, b]), np.concatenate([c, d])], axis=1)
-        return self._DT_A_free @ g - self.system.L_fc @ targets
-
-    def local(self, f: np.ndarray):
-        """Local step: the projected Jacobians (T, 2, 2) and the energy of ``f``."""
-        (a, b, c, d), energy = self._project(f)
-        G = np.empty((len(a), 2, 2))
-        G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1] = a, b, c, d
-        return G, energy
-
-    def global_step(self, G: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """Global step: vertices minimising sum A ||J - G||^2 with handles at ``targets``."""
-        entries = (G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1])
-        f = np.empty_like(self.mesh.points)
-        f[self.system.free] = self.system.solve_free(self._rhs(entries, targets))
+        f = np.empty_like(self.rest)
+        f[self.system.free] = self.system.solve_free(self._DT_A_free @ g
+                                                     - self.system.L_fc @ targets)
         f[self.handles] = targets
         return f
 
@@ -198,7 +171,7 @@ class DeformSolver:
 
         With one handle it is that handle's translation, with none the identity.
         """
-        rest = self.mesh.points
+        rest = self.rest
         if len(self.handles) == 0:
             return rest.copy()
         if len(self.handles) == 1:
@@ -207,9 +180,7 @@ class DeformSolver:
         z = self._lscm_basis @ np.concatenate([targets[:, 0], targets[:, 1]])
         return np.stack([z[:n], z[n:]], axis=1)
 
-    @staticmethod
-    def predict(history: list[tuple[np.ndarray, np.ndarray]], targets: np.ndarray
-                ) -> np.ndarray | None:
+    def predict(self, history: History, targets: np.ndarray) -> np.ndarray | None:
         """A warm start for ``targets`` from the last ``[(targets, vertices), ...]`` of a
         drag: the last two extrapolated along the handles' motion, else the last one
         (None without history)."""
@@ -218,8 +189,9 @@ class DeformSolver:
         guess = extrapolate(history, targets)
         return history[-1][1] if guess is None else guess[0]
 
-    def default_stop(self) -> StopCriterion:
-        """Scale-independent rule, relative to the mean rest edge length.
+    def default_stop(self, targets: np.ndarray | None = None) -> StopCriterion:
+        """Scale-independent rule, relative to the mean rest edge length (the same for
+        any ``targets``).
 
         Well-posed energies (``ebd``, ``arap``) are solved to their minimum: moves under
         0.2% of an edge and a last decrease under 1e-7 of the whole, which measured
@@ -232,11 +204,11 @@ class DeformSolver:
         return StopCriterion("relative", SETTLED_MOVE, self.edge_length, 2000, SETTLED_DECREASE)
 
     # --- solving ----------------------------------------------------------------
-    def solve(self, targets, init: np.ndarray | None = None, max_iterations: int | None = None,
-              accelerate: bool = True, stop: StopCriterion | None = None,
-              interrupt: Callable[[], bool] | None = None,
-              measure_last: bool = True) -> DeformResult:
-        """Deform with the handles at ``targets`` (H, 2); warm-start from ``init`` if given.
+    def solve(self, targets, start: np.ndarray | None = None, *,
+              stop: StopCriterion | None = None, max_iterations: int | None = None,
+              accelerate: bool = True, interrupt: Callable[[], bool] | None = None,
+              measure_last: bool = True) -> SolveResult:
+        """Deform with the handles at ``targets`` (H, 2), from ``start`` (LSCM when None).
 
         ``interrupt`` and ``measure_last`` are :func:`solver.local_global.iterate`'s.
         """
@@ -249,42 +221,45 @@ class DeformSolver:
         stop = stop or self.default_stop()
         if max_iterations is not None:
             stop = dataclasses.replace(stop, max_iterations=max_iterations)
-        tris = self.mesh.triangles
         if self.method == "mls":
-            f = mls_rigid(self.mesh.points, self.mesh.points[self.handles], targets)
-            res = DeformResult(f, "mls", 0, True, [], float("nan"), flipped_triangles(f, tris))
+            f = mls_rigid(self.rest, self.rest[self.handles], targets)
+            res = self._result(f, 0, True, [], float("nan"))
         elif self.method == "lscm" or self.system is None:
-            f = self.lscm(targets) if init is None or self.method == "lscm" else init.copy()
+            f = self.lscm(targets) if start is None or self.method == "lscm" else start.copy()
             if len(self.handles):
                 f[self.handles] = targets
-            _, e = self._project(f)
-            res = DeformResult(f, self.method, 0, True, [e], e, flipped_triangles(f, tris))
+            _, e = self.local(f)
+            res = self._result(f, 0, True, [e], e)
         else:
-            start = self.lscm(targets) if init is None else np.asarray(init, dtype=np.float64)
-            if self.method == "arap-imh05":
-                stop = StopCriterion("paper", 0.0, 1.0, 1)
-                accelerate = False
-            free = self.system.free
-            if init is not None and stop.rule == "relative" and stop.reference_energy == -np.inf:
-                # measure the decrease from the LSCM start, as for a cold solve
-                reference = self._project(self.lscm(targets))[1]
-                stop = dataclasses.replace(stop, reference_energy=reference)
-
-            def local(u):
-                f = np.empty_like(self.mesh.points)
-                f[free] = u.reshape(-1, 2)
-                f[self.handles] = targets
-                return self._project(f)
-
-            def global_step(entries):
-                return self.system.solve_free(self._rhs(entries, targets)).ravel()
-
-            it = iterate(local, global_step, start[free].ravel(), stop, accelerate,
-                         interrupt=interrupt, measure_last=measure_last)
-            f = np.empty_like(self.mesh.points)
-            f[free] = it.u.reshape(-1, 2)
-            f[self.handles] = targets
-            res = DeformResult(f, self.method, it.iterations, it.converged, it.energies,
-                               it.initial_energy, flipped_triangles(f, tris), it.rejected)
+            res = self._iterate(targets, start, stop, accelerate, interrupt, measure_last)
         res.solve_time = time.perf_counter() - t0
         return res
+
+    def _iterate(self, targets, start, stop, accelerate, interrupt, measure_last) -> SolveResult:
+        """Local-global iterations with the handles at ``targets``."""
+        if self.method == "arap-imh05":
+            stop = StopCriterion("paper", 0.0, 1.0, 1)
+            accelerate = False
+        if start is not None and stop.rule == "relative" and stop.reference_energy == -np.inf:
+            # measure the decrease from the LSCM start, as for a cold solve
+            stop = dataclasses.replace(stop, reference_energy=self.local(self.lscm(targets))[1])
+        u0 = (self.lscm(targets) if start is None else np.asarray(start, np.float64))
+        free = self.system.free
+
+        def vertices(u: np.ndarray) -> np.ndarray:
+            f = np.empty_like(self.rest)
+            f[free] = u.reshape(-1, 2)
+            f[self.handles] = targets
+            return f
+
+        it = iterate(lambda u: self.local(vertices(u)),
+                     lambda entries: self.global_step(entries, targets)[free].ravel(),
+                     u0[free].ravel(), stop, accelerate, interrupt=interrupt,
+                     measure_last=measure_last)
+        return self._result(vertices(it.u), it.iterations, it.converged, it.energies,
+                            it.initial_energy, it.rejected)
+
+    def _result(self, f: np.ndarray, iterations: int, converged: bool, energies: list[float],
+                initial_energy: float, rejected: int = 0) -> SolveResult:
+        return SolveResult(f, self.method, iterations, converged, energies, initial_energy,
+                           flipped_triangles(f, self.triangles), rejected=rejected)

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import defaults
+
 
 def rotation(angle: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 2, 2) for angles (N,)."""
@@ -61,8 +63,9 @@ class AllowedSets:
     u2p1: np.ndarray  # u^2 + 1
 
     @classmethod
-    def from_saliency(cls, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
-                      eta: float = 1.0) -> "AllowedSets":
+    def from_saliency(cls, lam: np.ndarray, lambda_s: float = defaults.LAMBDA_S,
+                      lambda_r: float = defaults.LAMBDA_R,
+                      eta: float = defaults.ETA) -> "AllowedSets":
         """The sets of Section 4.1 for per-triangle saliency ``lam``."""
         in_as, alpha, beta = allowed_set_params(lam, lambda_s, lambda_r)
         # bounds too large for a float are unbounded: their limit sets
@@ -134,8 +137,9 @@ def project_entries(a, b, c, d, sets: AllowedSets, rigidity: float = 0.0):
     return (Es + Fs, Gs - Hs, Hs + Gs, Es - Fs), dist2
 
 
-def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = 0.33, lambda_r: float = 0.75,
-            eta: float = 1.0) -> np.ndarray:
+def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = defaults.LAMBDA_S,
+            lambda_r: float = defaults.LAMBDA_R,
+            eta: float = defaults.ETA) -> np.ndarray:
     """The nearest member of each triangle's allowed set G_x to its Jacobian (N, 2, 2)."""
     sets = AllowedSets.from_saliency(lam, lambda_s, lambda_r, eta)
     (a, b, c, d), _ = project_entries(J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1], sets)

@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import defaults
+
 
 def grid_lines(length: int, cell: float) -> np.ndarray:
     """Positions of grid lines from 0 to ``length`` with spacing ``cell``.
@@ -66,7 +68,7 @@ class QuadGrid:
         return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=0)
 
 
-def make_grid(width: int, height: int, cell: float = 16.0) -> QuadGrid:
+def make_grid(width: int, height: int, cell: float = defaults.CELL) -> QuadGrid:
     """Build the quad grid covering a ``width`` x ``height`` image."""
     if cell > min(width, height):
         raise ValueError(

@@ -15,7 +15,9 @@ own variables, so the energy never increases.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -23,7 +25,8 @@ import scipy.sparse as sp
 from .grid import QuadGrid
 from .linear import ReducedSystem
 from .local_global import StopCriterion, iterate
-from .resize import QuadCorners, ResizeResult
+from .protocol import History, SolveResult
+from .resize import QuadCorners, predict_grid
 
 #: The paper's lower bound on significance, so that no quad is free to collapse.
 MIN_SIGNIFICANCE = 0.1
@@ -37,6 +40,7 @@ class OSSSolver:
     def __init__(self, grid: QuadGrid, saliency: np.ndarray):
         t0 = time.perf_counter()
         self.grid = grid
+        self.rest, self.triangles = grid.rest, grid.triangles()
         self.corners = QuadCorners(grid.quads, grid.rest)
         self.saliency = np.clip(np.asarray(saliency, dtype=np.float64), 0.0, 1.0)
         if self.saliency.shape != (len(grid.quads),):
@@ -63,10 +67,11 @@ class OSSSolver:
         self.sys_y = ReducedSystem(L, self.fixed_y)
         self.precompute_time = time.perf_counter() - t0
 
-    def uniform(self, out_w: float, out_h: float) -> np.ndarray:
-        return self.grid.rest * np.array([out_w / self.grid.width, out_h / self.grid.height])
+    def uniform(self, size) -> np.ndarray:
+        """The uniformly scaled grid for an output ``size``."""
+        return self.grid.rest * np.array([size[0] / self.grid.width, size[1] / self.grid.height])
 
-    def default_stop(self, out_w: float, out_h: float) -> StopCriterion:
+    def default_stop(self, size) -> StopCriterion:
         """As published: no vertex moved more than 0.5 px."""
         return StopCriterion("paper", 0.5, 1.0, 200)
 
@@ -97,14 +102,23 @@ class OSSSolver:
     def _border_values(low: np.ndarray, size: float) -> np.ndarray:
         return np.concatenate([np.zeros(len(low)), np.full(len(low), float(size))])
 
-    def solve(self, out_w: float, out_h: float, init: np.ndarray | None = None,
-              stop: StopCriterion | None = None, interrupt=None, **_ignored) -> ResizeResult:
-        """Resize to ``out_w`` x ``out_h``, from ``init`` or the uniform scaling."""
+    def solve(self, size, start: np.ndarray | None = None, *,
+              stop: StopCriterion | None = None, max_iterations: int | None = None,
+              accelerate: bool = False, interrupt: Callable[[], bool] | None = None,
+              measure_last: bool = True) -> SolveResult:
+        """Resize to ``size`` = (width, height), from ``start`` or the uniform scaling.
+
+        OSS is iterated as published, plainly: ``accelerate`` and ``measure_last`` are
+        the protocol's and change nothing here.
+        """
+        out_w, out_h = size
         if not (out_w > 0 and out_h > 0):
             raise ValueError("the target size must be positive")
         t0 = time.perf_counter()
-        stop = stop or self.default_stop(out_w, out_h)
-        start = self.uniform(out_w, out_h) if init is None else np.asarray(init, np.float64)
+        stop = stop or self.default_stop(size)
+        if max_iterations is not None:
+            stop = dataclasses.replace(stop, max_iterations=max_iterations)
+        start = self.uniform(size) if start is None else np.asarray(start, np.float64)
 
         def local(u):
             return self.local(u.reshape(-1, 2))
@@ -115,12 +129,15 @@ class OSSSolver:
         it = iterate(local, global_step, start.ravel(), stop, accelerate=False,
                      interrupt=interrupt)
         f = it.u.reshape(-1, 2)
-        res = ResizeResult(f, (out_w, out_h), "oss", it.iterations, it.converged, it.energies,
-                           it.initial_energy, self.corners.foldovers(f),
-                           None)
+        res = SolveResult(f, "oss", it.iterations, it.converged, it.energies,
+                          it.initial_energy, self.corners.foldovers(f), size,
+                          extra={"coarse_iterations": 0})
         res.solve_time = time.perf_counter() - t0
-        res.extra["coarse_iterations"] = 0
         return res
+
+    def predict(self, history: History, size) -> np.ndarray | None:
+        """A warm start for ``size`` along a slider (:func:`solver.resize.predict_grid`)."""
+        return predict_grid(history, size) if history else None
 
 
 def _difference(edges: np.ndarray, n: int) -> sp.csr_matrix:

@@ -13,16 +13,17 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import RegularGridInterpolator
 
+from . import defaults
 from .grid import QuadGrid, make_grid
 from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
+from .protocol import History, SolveResult
 from .resize_local import gamma_objective, local_step
 from .saliency import quad_means
 
@@ -34,24 +35,6 @@ METHODS = ("ebd", "ebd-global", "uniform", "oss")
 _OWN_METHODS = ("ebd", "ebd-global", "uniform")
 #: Weight of a quad of zero saliency in ``ebd-global`` (keeps the system definite).
 GLOBAL_WEIGHT_FLOOR = 0.05
-
-
-@dataclass
-class ResizeResult:
-    """A solved resize: deformed grid vertices and how the solve went."""
-
-    deformed: np.ndarray
-    output_size: tuple[int, int]
-    method: str
-    iterations: int
-    converged: bool
-    energies: list[float]
-    initial_energy: float
-    foldovers: int
-    scales: tuple[np.ndarray, np.ndarray] | None = None
-    rejected: int = 0
-    solve_time: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 class QuadCorners:
@@ -99,7 +82,8 @@ class ResizeSolver:
     """
 
     def __init__(self, grid: QuadGrid, saliency: np.ndarray, method: str = "ebd",
-                 gamma: float = 2.0, beta: float = 20.0, coarse: "ResizeSolver | None" = None):
+                 gamma: float = defaults.GAMMA, beta: float = defaults.BETA,
+                 coarse: "ResizeSolver | None" = None):
         if method not in _OWN_METHODS:
             raise ValueError(f"unknown resize method {method!r} "
                              f"(choose from {', '.join(_OWN_METHODS)})")
@@ -112,6 +96,7 @@ class ResizeSolver:
             raise ValueError("beta must be non-negative")
         t0 = time.perf_counter()
         self.grid, self.method = grid, method
+        self.rest, self.triangles = grid.rest, grid.triangles()
         self.corners = QuadCorners(grid.quads, grid.rest)
         self.saliency = np.clip(saliency, 0.0, 1.0)
         self.gamma, self.beta = float(gamma), float(beta)
@@ -170,9 +155,9 @@ class ResizeSolver:
         self.sys_xy = ReducedSystem(Q.tocsr(), fixed)
 
     # --- shared pieces ------------------------------------------------------
-    def uniform(self, out_w: float, out_h: float) -> np.ndarray:
-        """The uniformly scaled grid for a target size."""
-        return self.grid.rest * np.array([out_w / self.grid.width, out_h / self.grid.height])
+    def uniform(self, size) -> np.ndarray:
+        """The uniformly scaled grid for an output ``size``."""
+        return self.grid.rest * np.array([size[0] / self.grid.width, size[1] / self.grid.height])
 
     def _split(self, positions: np.ndarray) -> np.ndarray:
         return np.concatenate([positions[self.sys_x.free, 0], positions[self.sys_y.free, 1]])
@@ -192,51 +177,45 @@ class ResizeSolver:
     def _fixed_y_values(self, out_h: float) -> np.ndarray:
         return np.concatenate([np.zeros(len(self._top)), np.full(len(self._top), float(out_h))])
 
-    def energy_terms(self, positions: np.ndarray):
-        """Per-quad ``(E1, E2)`` and the edge differences of a deformed grid."""
-        return self.Px @ positions[:, 0], self.Py @ positions[:, 1], self.B @ positions
+    def solve(self, size, start: np.ndarray | None = None, *,
+              stop: StopCriterion | None = None, max_iterations: int | None = None,
+              accelerate: bool = True, interrupt: Callable[[], bool] | None = None,
+              measure_last: bool = True) -> SolveResult:
+        """Resize to ``size`` = (width, height) pixels.
 
-    def ebd_energy(self, positions: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        """Energy (5) of a deformed grid for per-quad scalings ``diag(a, b)``."""
-        df = self.B @ positions
-        g = np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1)
-        return float(np.sum((df - g * self.d_rest) ** 2))
-
-    def solve(self, out_w: float, out_h: float, init: np.ndarray | None = None,
-              accelerate: bool = True, stop: StopCriterion | None = None,
-              window: int = 12, multilevel: bool = True,
-              interrupt: Callable[[], bool] | None = None,
-              measure_last: bool = True) -> ResizeResult:
-        """Resize to ``out_w`` x ``out_h`` pixels.
-
-        Starts from ``init`` if given, else (``multilevel``) from the coarser
-        level's solution, else from the uniform scaling. ``interrupt`` and
+        Starts from ``start`` if given, else from the coarser level's solution
+        (interpolated), else from the uniform scaling. ``interrupt`` and
         ``measure_last`` are :func:`solver.local_global.iterate`'s.
         """
+        out_w, out_h = size
         if not (out_w > 0 and out_h > 0):
             raise ValueError("the target size must be positive")
         t0 = time.perf_counter()
-        sx, sy = out_w / self.grid.width, out_h / self.grid.height
+        stop = stop or self.default_stop(size)
+        if max_iterations is not None:
+            stop = dataclasses.replace(stop, max_iterations=max_iterations)
         coarse_iterations = 0
-        if init is not None:
-            start = np.asarray(init, dtype=np.float64)
-        elif multilevel and self.coarse is not None and self.method == "ebd":
-            coarse = self.coarse.solve(out_w, out_h, accelerate=accelerate, window=window)
-            coarse_iterations = coarse.iterations + coarse.extra.get("coarse_iterations", 0)
-            start = self.coarse.interpolate(coarse.deformed, self.grid.rest)
+        if start is not None:
+            start = np.asarray(start, dtype=np.float64)
+        elif self.coarse is not None and self.method == "ebd":
+            coarse = self.coarse.solve(size, accelerate=accelerate)
+            coarse_iterations = coarse.iterations + coarse.extra["coarse_iterations"]
+            start = self.coarse.interpolate(coarse.vertices, self.grid.rest)
         else:
-            start = self.uniform(out_w, out_h)
+            start = self.uniform(size)
         if self.method == "uniform":
-            res = ResizeResult(start if init is None else self.uniform(out_w, out_h),
-                               (out_w, out_h), "uniform", 0, True, [0.0], 0.0, 0)
+            res = SolveResult(self.uniform(size), "uniform", 0, True, [0.0], 0.0, 0, size)
         elif self.method == "ebd-global":
             res = self._solve_global(out_w, out_h)
         else:
-            res = self._solve_ebd(out_w, out_h, sx / sy, start, accelerate, stop, window,
-                                  interrupt, measure_last)
+            res = self._solve_ebd(out_w, out_h, start, accelerate, stop, interrupt, measure_last)
         res.solve_time = time.perf_counter() - t0
         res.extra["coarse_iterations"] = coarse_iterations
         return res
+
+    def predict(self, history: History, size) -> np.ndarray | None:
+        """A warm start for ``size`` along a slider (:func:`predict_grid`)."""
+        return predict_grid(history, size) if history else None
 
     def interpolate(self, deformed: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Evaluate this grid's piecewise-bilinear deformation at rest ``points``."""
@@ -248,43 +227,50 @@ class ResizeSolver:
             out[:, c] = interp(points[:, ::-1])
         return out
 
-    def default_stop(self, out_w: float, out_h: float) -> StopCriterion:
+    def default_stop(self, size) -> StopCriterion:
         """Scale-independent rule: moves under 0.3% of the deformed cell size."""
-        sx, sy = out_w / self.grid.width, out_h / self.grid.height
+        sx, sy = size[0] / self.grid.width, size[1] / self.grid.height
         cell = float(np.mean(np.diff(self.grid.xs)))
         return StopCriterion("relative", 3e-3, cell * np.sqrt(sx * sy), 100)
 
-    def _solve_ebd(self, out_w, out_h, r, start, accelerate, stop, window,
-                   interrupt=None, measure_last=True) -> ResizeResult:
-        stop = stop or self.default_stop(out_w, out_h)
-        fxv, fyv = self._fixed_x_values(out_w), self._fixed_y_values(out_h)
+    def local(self, f: np.ndarray, size) -> tuple[tuple[np.ndarray, np.ndarray], float]:
+        """Local step (Theorem 2) at grid ``f`` for an output ``size``: the per-quad
+        scalings ``(a, b)`` and the energy of ``f``."""
+        r = (size[0] / self.grid.width) / (size[1] / self.grid.height)
+        E1, E2, df = self.Px @ f[:, 0], self.Py @ f[:, 1], self.B @ f
+        a, b = local_step(self.D1, E1, self.D2, E2, self.saliency, r, self.gamma, self.beta)
+        # sum over edges of |df - diag(a, b) d|^2, expanded per quad
+        gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
+        return (a, b), float(np.einsum("ij,ij->", df, df) + gam.sum())
 
-        sx_, sy_ = self.sys_x, self.sys_y
-        rhs_x0, rhs_y0 = sx_.L_fc @ fxv, sy_.L_fc @ fyv
-        PxT_f, PyT_f = self._PxT_free, self._PyT_free
+    def global_step(self, scalings: tuple[np.ndarray, np.ndarray], size) -> np.ndarray:
+        """Global step: the grid minimising the energy for per-quad ``scalings``, with
+        its borders on the output ``size``."""
+        a, b = scalings
+        fxv, fyv = self._fixed_x_values(size[0]), self._fixed_y_values(size[1])
+        u = np.concatenate([self.sys_x.solve_free(self._PxT_free @ a - self.sys_x.L_fc @ fxv),
+                            self.sys_y.solve_free(self._PyT_free @ b - self.sys_y.L_fc @ fyv)])
+        return self._merge(u, *size)
+
+    def _solve_ebd(self, out_w, out_h, start, accelerate, stop, interrupt,
+                   measure_last) -> SolveResult:
+        size = (out_w, out_h)
 
         def local(u):
-            f = self._merge(u, out_w, out_h)
-            E1, E2, df = self.energy_terms(f)
-            a, b = local_step(self.D1, E1, self.D2, E2, self.saliency, r, self.gamma, self.beta)
-            # sum over edges of |df - diag(a, b) d|^2, expanded per quad
-            gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
-            return (a, b), float(np.einsum("ij,ij->", df, df) + gam.sum())
+            return self.local(self._merge(u, out_w, out_h), size)
 
-        def global_step(state):
-            a, b = state
-            return np.concatenate([sx_.solve_free(PxT_f @ a - rhs_x0),
-                                   sy_.solve_free(PyT_f @ b - rhs_y0)])
+        def global_step(scalings):
+            return self._split(self.global_step(scalings, size))
 
         if stop.rule == "relative" and stop.reference_energy == float("-inf"):
-            uniform_energy = local(self._split(self.uniform(out_w, out_h)))[1]
+            uniform_energy = local(self._split(self.uniform(size)))[1]
             stop = dataclasses.replace(stop, reference_energy=uniform_energy)
         it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate,
-                                      window, interrupt=interrupt, measure_last=measure_last)
+                                      interrupt=interrupt, measure_last=measure_last)
         f = self._merge(it.u, out_w, out_h)
-        return ResizeResult(f, (out_w, out_h), "ebd", it.iterations, it.converged, it.energies,
-                            it.initial_energy, self.corners.foldovers(f),
-                            it.state, it.rejected)
+        return SolveResult(f, "ebd", it.iterations, it.converged, it.energies,
+                           it.initial_energy, self.corners.foldovers(f), size, it.rejected,
+                           extra={"scales": it.state})
 
     def _global_energy(self, positions: np.ndarray) -> tuple[np.ndarray, float]:
         """Best per-quad isotropic scales and the weighted energy of ``ebd-global``."""
@@ -292,15 +278,15 @@ class ResizeSolver:
         resid = self.B @ positions - np.repeat(s, 4)[:, None] * self.d_rest
         return s, float(np.sum(np.repeat(self.weights, 4) * np.sum(resid ** 2, axis=1)))
 
-    def _solve_global(self, out_w, out_h) -> ResizeResult:
+    def _solve_global(self, out_w, out_h) -> SolveResult:
         n = len(self.grid.rest)
         fixed_vals = np.concatenate([self._fixed_x_values(out_w), self._fixed_y_values(out_h)])
         z = self.sys_xy.solve(np.zeros(2 * n), fixed_vals)
         f = np.stack([z[:n], z[n:]], axis=1)
         s, energy = self._global_energy(f)
-        _, e0 = self._global_energy(self.uniform(out_w, out_h))
-        return ResizeResult(f, (out_w, out_h), "ebd-global", 1, True, [energy], e0,
-                            self.corners.foldovers(f), (s, s))
+        _, e0 = self._global_energy(self.uniform((out_w, out_h)))
+        return SolveResult(f, "ebd-global", 1, True, [energy], e0, self.corners.foldovers(f),
+                           (out_w, out_h), extra={"scales": (s, s)})
 
 
 def rescale(positions: np.ndarray, from_size: tuple[float, float],
@@ -309,8 +295,8 @@ def rescale(positions: np.ndarray, from_size: tuple[float, float],
     return positions * (np.asarray(to_size, float) / np.asarray(from_size, float))
 
 
-def predict(history: list[tuple[tuple[float, float], np.ndarray]],
-            size: tuple[float, float], max_step: float = 2.0) -> np.ndarray:
+def predict_grid(history: History, size: tuple[float, float], max_step: float = 2.0
+                 ) -> np.ndarray:
     """A warm start for ``size`` from the last solutions ``[(size, grid), ...]``.
 
     Along a slider the solution moves smoothly with the size, so the last two
@@ -326,8 +312,9 @@ def predict(history: list[tuple[tuple[float, float], np.ndarray]],
     return rescale(history[-1][1], history[-1][0], size)
 
 
-def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method: str = "ebd",
-                        gamma: float = 2.0, beta: float = 20.0, coarse_levels: int | None = None,
+def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL,
+                        method: str = defaults.RESIZE_METHOD, gamma: float = defaults.GAMMA,
+                        beta: float = defaults.BETA, coarse_levels: int | None = None,
                         ) -> ResizeSolver | OSSSolver:
     """Grid, per-quad saliency and solver for an image's per-pixel lambda map.
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import imageio.v3 as iio
 import numpy as np
@@ -110,7 +111,7 @@ def test_frames_are_a_function_of_their_targets(tmp_path):
     repeats, held poses do not flicker, and every frame equals ``ebd deform`` of its
     targets, whatever the frames before it."""
     doc = json.loads(SWAY.read_text())
-    doc["image"] = str(ROOT / "assets" / "rocket.jpg")
+    shutil.copy(ROOT / "assets" / "rocket.jpg", tmp_path / "rocket.jpg")
     rest = [h["rest"] for h in doc["handles"]]
     pose = [[x + 40.0 * (y < 300), y + 10.0 * (y < 200)] for x, y in rest]
     doc["animation"] = {"fps": 12, "frames": 16, "interpolation": "linear", "keyframes": [

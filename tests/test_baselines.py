@@ -48,24 +48,24 @@ def oss_solver(sample_images):
 
 def test_oss_energy_never_increases_and_borders_are_exact(oss_solver):
     assert isinstance(oss_solver, OSSSolver)
-    res = oss_solver.solve(1440, 400)
+    res = oss_solver.solve((1440, 400))
     e = np.array([res.initial_energy] + res.energies)
     assert np.all(np.diff(e) <= 1e-9 * e[0])
     assert res.converged and e[-1] < e[0]
     b = oss_solver.grid.border_vertices()
-    f = res.deformed
+    f = res.vertices
     assert np.abs(f[b["left"], 0]).max() <= 1e-6 and np.abs(f[b["right"], 0] - 1440).max() <= 1e-6
     assert np.abs(f[b["top"], 1]).max() <= 1e-6 and np.abs(f[b["bottom"], 1] - 400).max() <= 1e-6
 
 
 def test_oss_uniform_target_and_direct_versus_indirect(oss_solver):
     grid = oss_solver.grid
-    res = oss_solver.solve(grid.width * 0.6, grid.height * 0.6)
-    assert np.abs(res.deformed - grid.rest * 0.6).max() <= 1e-6
+    res = oss_solver.solve((grid.width * 0.6, grid.height * 0.6))
+    assert np.abs(res.vertices - grid.rest * 0.6).max() <= 1e-6
     # at the minimum (the published 0.5 px rule stops 1-2 px short of it)
     k, tight = 0.6, StopCriterion("relative", 1e-4, 16.0, 3000, 1e-7)
-    direct = oss_solver.solve(grid.width * k, grid.height, stop=tight).deformed
-    tall = oss_solver.solve(grid.width, grid.height / k, stop=tight).deformed
+    direct = oss_solver.solve((grid.width * k, grid.height), stop=tight).vertices
+    tall = oss_solver.solve((grid.width, grid.height / k), stop=tight).vertices
     assert np.abs(direct - tall * k).max() <= 0.5
 
 

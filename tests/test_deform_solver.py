@@ -144,7 +144,7 @@ def test_global_step_matches_a_dense_solve():
     rng = np.random.default_rng(4)
     G = rng.normal(size=(len(m.triangles), 2, 2))
     targets = np.array([[1.0, 2.0], [30.0, 40.0]])
-    ours = s.global_step(G, targets)
+    ours = s.global_step((G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1]), targets)
     n = len(m.points)
     w = np.sqrt(s.area)[:, None]
     Dx, Dy = s.Dx.toarray() * w, s.Dy.toarray() * w
@@ -165,7 +165,7 @@ def test_iteration_counts_cold_and_warm(record_property):
     for k in range(1, 11):
         t = bend(90)
         t[1] += [2.0 * k, 1.5 * k]  # mouse-sized moves of one handle
-        r = s.solve(t, init=prev)
+        r = s.solve(t, start=prev)
         warm.append(r.iterations)
         prev = r.vertices
     paper = s.solve(bend(90), accelerate=False, stop=StopCriterion("paper", 0.5, 1.0, 100))
@@ -181,22 +181,22 @@ def test_an_unmeasured_last_iteration_is_the_plain_step():
     s = DeformSolver(m, random_saliency(m), "ebd")
     targets = bend(45)
     start = s.lscm(targets)
-    quick = s.solve(targets, init=start, max_iterations=1, measure_last=False)
+    quick = s.solve(targets, start=start, max_iterations=1, measure_last=False)
     # one global step for the start's projected Jacobians, with no energy evaluated there
     step = s.global_step(s.local(start)[0], targets)
     assert np.abs(quick.vertices - step).max() <= 1e-9
     assert quick.iterations == 1 and quick.energies == []
-    measured = s.solve(targets, init=start, max_iterations=1)
+    measured = s.solve(targets, start=start, max_iterations=1)
     assert np.abs(measured.vertices - quick.vertices).max() <= 1e-9
     assert len(measured.energies) == 1 and measured.energies[0] <= quick.initial_energy
     # plain iterations: all but the last are measured; an extrapolated (Anderson) last
     # iterate must be measured to be accepted, so it is
     stop = StopCriterion("relative", 0.0, 1.0, 3)
-    plain = s.solve(targets, init=start, accelerate=False, stop=stop, measure_last=False)
-    full = s.solve(targets, init=start, accelerate=False, stop=stop)
+    plain = s.solve(targets, start=start, accelerate=False, stop=stop, measure_last=False)
+    full = s.solve(targets, start=start, accelerate=False, stop=stop)
     assert len(plain.energies) == 2 and full.energies[:2] == plain.energies
     assert np.abs(plain.vertices - full.vertices).max() <= 1e-9
-    fast = s.solve(targets, init=start, stop=stop, measure_last=False)
+    fast = s.solve(targets, start=start, stop=stop, measure_last=False)
     assert len(fast.energies) == fast.iterations == 3
 
 

@@ -61,7 +61,7 @@ def test_one_iteration_is_a_dense_least_squares_solve():
     targets = np.array([[0.0, 10.0], [50.0, 20.0]])
     start = s.lscm(targets) + rng.normal(0, 2, m.points.shape)
     start[m.handles] = targets
-    ours = s.solve(targets, init=start, accelerate=False, max_iterations=1).vertices
+    ours = s.solve(targets, start=start, accelerate=False, max_iterations=1).vertices
     J = np.stack([s.Dx @ start, s.Dy @ start], axis=2)
     g = project(J, s.set_lambda, s.lambda_s, s.lambda_r)
     U, _, _, V = signed_svd(J)
@@ -102,7 +102,7 @@ def test_the_settled_solve_is_at_the_minimum():
     targets = bend(70)
     settled = s.solve(targets)
     assert settled.converged
-    further = s.solve(targets, init=settled.vertices, accelerate=False,
+    further = s.solve(targets, start=settled.vertices, accelerate=False,
                       stop=StopCriterion("paper", 0.0, 1.0, 20000))
     e, e_min = settled.energies[-1], further.energies[-1]
     assert 0 <= e - e_min <= 1e-4 * e_min
@@ -110,8 +110,8 @@ def test_the_settled_solve_is_at_the_minimum():
     # a long warm-started detour, then a tight solve from there: the same minimum
     prev = None
     for a in list(np.linspace(0, 140, 15)) + list(np.linspace(140, 70, 8)):
-        prev = s.solve(bend(a), init=prev, max_iterations=4).vertices
-    warm = s.solve(targets, init=prev)
+        prev = s.solve(bend(a), start=prev, max_iterations=4).vertices
+    warm = s.solve(targets, start=prev)
     assert np.abs(warm.vertices - settled.vertices).max() <= 0.25
 
 

@@ -20,7 +20,7 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 from app.editor.recovery import recovery_folder
 from app.editor.settings import RECENT_MAX
 from app.editor.window import MainWindow
-from app.project import image_outside_project
+from app.project import image_outside
 from solver.deform import DeformSolver
 from solver.local_global import StopCriterion
 from solver.trimesh import TriMesh
@@ -167,7 +167,7 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
     cold = solver.solve(targets)
     assert np.abs(cold.vertices - c.vertices).max() <= 1e-9
     # and at the minimum: further plain iterations move no vertex by 0.1 px
-    further = solver.solve(targets, init=c.vertices, accelerate=False,
+    further = solver.solve(targets, start=c.vertices, accelerate=False,
                            stop=StopCriterion("paper", 0.0, 1.0, 2000))
     assert np.abs(further.vertices - c.vertices).max() <= 0.1
     assert further.initial_energy - further.energies[-1] <= 1e-4 * further.energies[-1]
@@ -720,13 +720,13 @@ def test_image_outside_project(tmp_path):
         (tmp_path / ("inside" if name == "in.png" else "") / name).write_bytes(b"")
     (tmp_path / "inside" / "link-out.png").symlink_to(tmp_path / "outside.png")
     (tmp_path / "inside" / "link-in.png").symlink_to(tmp_path / "inside" / "in.png")
-    assert not image_outside_project(project, "in.png")
-    assert not image_outside_project(project, "link-in.png")
-    assert not image_outside_project(project, tmp_path / "inside" / "in.png")
-    assert not image_outside_project(project, "sub/../in.png")
-    assert image_outside_project(project, "../outside.png")
-    assert image_outside_project(project, tmp_path / "outside.png")
-    assert image_outside_project(project, "link-out.png")
+    assert not image_outside(project, project.parent / "in.png")
+    assert not image_outside(project, project.parent / "link-in.png")
+    assert not image_outside(project, project.parent / tmp_path / "inside" / "in.png")
+    assert not image_outside(project, project.parent / "sub/../in.png")
+    assert image_outside(project, project.parent / "../outside.png")
+    assert image_outside(project, project.parent / tmp_path / "outside.png")
+    assert image_outside(project, project.parent / "link-out.png")
 
 
 def test_an_image_outside_the_project_is_asked_about(editor, qtbot, tmp_path, dialogs):

@@ -12,9 +12,10 @@ from PySide6.QtWidgets import QMessageBox
 
 from app import deforming
 from app.editor import worker as worker_module
-from app.editor.worker import ResizeSetup, SolverWorker
+from app.editor.worker import SolverWorker
+from app.model import ResizeProblem
 from app.project import load_project
-from app.resizing import image_saliency
+from app.model import image_saliency
 from solver.resize import build_resize_solver
 
 from .conftest import ROOT
@@ -108,7 +109,7 @@ def test_a_slider_detour_settles_to_the_cold_solve(resize_worker, qtbot):
     w = resize_worker
     image = np.asarray(Image.open(ROOT / "assets" / "coffee.jpg").convert("RGBA"))
     h, width = image.shape[:2]
-    w.post_setup(ResizeSetup(image, None, (int(1.5 * width), h), 16.0, 2.0))
+    w.post_setup(ResizeProblem(image), (int(1.5 * width), h))
     qtbot.waitUntil(lambda: bool(w.frames) and w.frames[-1].converged, timeout=20000)
     path = [*range(int(1.5 * width), int(2.4 * width), 15),
             *range(int(2.4 * width), int(0.6 * width), -15),
@@ -118,9 +119,8 @@ def test_a_slider_detour_settles_to_the_cold_solve(resize_worker, qtbot):
         qtbot.waitUntil(lambda s=seq: any(f.seq == s for f in w.frames), timeout=5000)
     qtbot.waitUntil(lambda: w.frames[-1].seq == seq and w.frames[-1].converged, timeout=20000)
     settled = w.frames[-1].vertices
-    cold = build_resize_solver(image_saliency(image, None), 16.0, "ebd", 2.0).solve(
-        int(1.5 * width), h)
-    assert np.abs(settled - cold.deformed).max() <= 0.25
+    cold = build_resize_solver(image_saliency(image, None)).solve((int(1.5 * width), h))
+    assert np.abs(settled - cold.vertices).max() <= 0.25
     # previews along the way were warm-started: not every one equals a cold solve
     assert any(not f.converged for f in w.frames)
 

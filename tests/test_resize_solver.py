@@ -5,7 +5,7 @@ import scipy.sparse as sp
 
 from solver.grid import grid_lines, make_grid
 from solver.local_global import StopCriterion
-from solver.resize import ResizeSolver, build_resize_solver, predict, quad_foldovers
+from solver.resize import ResizeSolver, build_resize_solver, predict_grid, quad_foldovers
 from solver.saliency import quad_means, saliency_map
 
 from .conftest import SAMPLES
@@ -48,21 +48,21 @@ def test_ebd_monotone_exact_borders_no_foldovers(solvers, sample_images, name, f
     s = solvers[name]
     h, w = sample_images[name].shape[:2]
     ow, oh = round(w * factor[0]), round(h * factor[1])
-    res = s.solve(ow, oh)
+    res = s.solve((ow, oh))
     e = np.array([res.initial_energy] + res.energies)
     assert np.all(np.diff(e) <= 1e-9 * e[0]), "energy increased"
-    f, b = res.deformed, s.grid.border_vertices()
+    f, b = res.vertices, s.grid.border_vertices()
     assert np.abs(f[b["left"], 0]).max() <= 1e-6
     assert np.abs(f[b["right"], 0] - ow).max() <= 1e-6
     assert np.abs(f[b["top"], 1]).max() <= 1e-6
     assert np.abs(f[b["bottom"], 1] - oh).max() <= 1e-6
-    assert res.foldovers == 0
+    assert res.flipped == 0
     assert res.converged
 
 
 def test_plain_iteration_energy_is_monotone(solvers, sample_images):
     s = solvers["coffee.jpg"]
-    res = s.solve(300, 400, accelerate=False, stop=StopCriterion("relative", 0.0, 1.0, 60))
+    res = s.solve((300, 400), accelerate=False, stop=StopCriterion("relative", 0.0, 1.0, 60))
     e = np.array([res.initial_energy] + res.energies)
     assert np.all(np.diff(e) <= 1e-9 * e[0])
 
@@ -75,8 +75,8 @@ def test_ebd_global_folds_at_width_2_4(solvers, sample_images, record_property):
         lam = saliency_map(img[..., :3])
         g = make_grid(w, h, 16)
         glob = ResizeSolver(g, quad_means(lam, g.xs, g.ys), "ebd-global")
-        counts[name] = glob.solve(round(2.4 * w), h).foldovers
-        assert solvers[name].solve(round(2.4 * w), h).foldovers == 0
+        counts[name] = glob.solve((round(2.4 * w), h)).flipped
+        assert solvers[name].solve((round(2.4 * w), h)).flipped == 0
     record_property("ebd_global_foldovers", counts)
     print("ebd-global foldovers at width x2.4:", counts)
     assert sum(counts.values()) > 0
@@ -87,8 +87,8 @@ def test_uniform_target_gives_uniform_scaling(solvers, sample_images):
     h, w = img.shape[:2]
     s = solvers["chelsea.png"]
     for k in (0.5, 1.0, 1.7):
-        res = s.solve(w * k, h * k)
-        assert np.abs(res.deformed - s.grid.rest * k).max() <= 1e-6
+        res = s.solve((w * k, h * k))
+        assert np.abs(res.vertices - s.grid.rest * k).max() <= 1e-6
 
 
 @pytest.mark.parametrize("name", SAMPLES)
@@ -96,8 +96,8 @@ def test_direct_and_indirect_shrink_agree(solvers, sample_images, name):
     h, w = sample_images[name].shape[:2]
     k = 0.6
     s = solvers[name]
-    direct = s.solve(k * w, h).deformed
-    indirect = s.solve(w, h / k).deformed * k
+    direct = s.solve((k * w, h)).vertices
+    indirect = s.solve((w, h / k)).vertices * k
     assert np.abs(direct - indirect).max() <= 0.5
 
 
@@ -108,11 +108,11 @@ def test_content_awareness_keeps_detailed_patch_aspect():
     lam = saliency_map(img)
     s = build_resize_solver(lam)
     g = s.grid
-    res = s.solve(128, 192)
+    res = s.solve((128, 192))
     centre = g.rest[g.quads].mean(axis=1)
     patch = ((centre[:, 0] > 100) & (centre[:, 0] < 156) &
              (centre[:, 1] > 68) & (centre[:, 1] < 124))
-    a, b = res.scales
+    a, b = res.extra["scales"]
     ratio_ebd = np.abs(np.log(a[patch] / b[patch])).mean()
     ratio_uniform = abs(np.log(0.5))
     assert ratio_ebd < 0.3 * ratio_uniform
@@ -127,6 +127,7 @@ def test_global_step_matches_dense_solve():
     c = s.d_rest * np.stack([np.repeat(a, 4), np.repeat(b, 4)], axis=1)
     rhs = s.BT @ c
     B = s.B.toarray()
+    step = s.global_step((a, b), (80.0, 30.0))  # the step that solve() runs
     for axis, system, value in ((0, s.sys_x, 80.0), (1, s.sys_y, 30.0)):
         fixed_vals = np.concatenate([np.zeros(len(system.fixed) // 2),
                                      np.full(len(system.fixed) // 2, value)])
@@ -135,6 +136,8 @@ def test_global_step_matches_dense_solve():
         target = c[:, axis] - B[:, system.fixed] @ fixed_vals
         dense, *_ = np.linalg.lstsq(B[:, free], target, rcond=None)
         assert np.abs(ours[free] - dense).max() <= 1e-9
+        assert np.abs(step[free, axis] - dense).max() <= 1e-9
+        assert np.array_equal(step[system.fixed, axis], fixed_vals)
 
 
 def test_foldover_count_detects_a_flipped_quad():
@@ -148,8 +151,8 @@ def test_foldover_count_detects_a_flipped_quad():
 def test_resolve_reuses_the_factorisation(solvers):
     s = solvers["rocket.jpg"]
     before = (s.sys_x._factor, s.sys_y._factor)
-    s.solve(500, 427)
-    s.solve(700, 300)
+    s.solve((500, 427))
+    s.solve((700, 300))
     assert (s.sys_x._factor, s.sys_y._factor) == before
     assert sp.issparse(s.B)
 
@@ -161,22 +164,22 @@ def test_predict_extrapolates_along_the_slider():
         return rest * np.array([size[0] / 200, size[1] / 100])
     history = [((300, 100), uniform((300, 100))), ((290, 100), uniform((290, 100)))]
     for size in [(280, 100), (270, 100), (295, 100), (285, 101)]:
-        assert np.abs(predict(history, size) - uniform(size)).max() <= 1e-9
+        assert np.abs(predict_grid(history, size) - uniform(size)).max() <= 1e-9
     # one solution, or a jump far beyond the last step: plain rescaling
-    assert np.allclose(predict(history[:1], (150, 50)), uniform((150, 50)))
-    far = predict(history, (100, 100))
+    assert np.allclose(predict_grid(history[:1], (150, 50)), uniform((150, 50)))
+    far = predict_grid(history, (100, 100))
     assert np.allclose(far, uniform((100, 100)))
 
 
 def test_predicted_slider_steps_need_few_iterations(sample_images):
     img = sample_images["coffee.jpg"]
     solver = build_resize_solver(saliency_map(img[..., :3]))
-    res = solver.solve(900, 400)
-    history, its = [((900, 400), res.deformed)], []
+    res = solver.solve((900, 400))
+    history, its = [((900, 400), res.vertices)], []
     for w in range(894, 840, -6):
-        r = solver.solve(w, 400, init=predict(history, (w, 400)))
-        assert r.converged and r.foldovers == 0
+        r = solver.solve((w, 400), predict_grid(history, (w, 400)))
+        assert r.converged and r.flipped == 0
         its.append(r.iterations)
-        history = [history[-1], ((w, 400), r.deformed)]
+        history = [history[-1], ((w, 400), r.vertices)]
     print("iterations per 6 px slider step", its)
     assert np.median(its[1:]) <= 6

@@ -8,7 +8,8 @@ import pytest
 from PIL import Image
 
 from app.editor import worker as worker_module
-from app.editor.worker import DeformSetup, SolverWorker
+from app.editor.worker import SolverWorker
+from app.model import DeformProblem
 
 from .conftest import ROOT
 
@@ -26,7 +27,7 @@ def worker(qtbot, monkeypatch):
     w.start()
     image = np.asarray(Image.open(ROOT / "assets" / "coffee.jpg").convert("RGB").resize((300, 200)))
     contour = np.array([[40.0, 60.0], [260.0, 60.0], [260.0, 140.0], [40.0, 140.0]])
-    w.post_setup(DeformSetup(image, contour, REST, REST.copy(), 40.0, True, 0.33, 0.75))
+    w.post_setup(DeformProblem(image, contour, REST, 40.0), REST.copy())
     qtbot.waitUntil(lambda: any(f.seq == 0 for f in frames), timeout=10000)
     w.frame_shown(0)
     yield w
@@ -51,7 +52,7 @@ def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
     w.frame_shown(first)
     qtbot.waitUntil(lambda: bool(frames_for(w, second)), timeout=5000)
     shown = frames_for(w, second)[0]
-    assert np.abs(shown.vertices[w._mesh.handles[1]] - (REST[1] + [20, -10])).max() < 1e-9
+    assert np.abs(shown.vertices[w._prepared.handles[1]] - (REST[1] + [20, -10])).max() < 1e-9
     assert not shown.converged
     # once nothing newer comes, the event's later iterations and the refinement follow,
     # ending in a converged frame for the same request

@@ -13,7 +13,8 @@ from solver.animation import solve_frames
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError
 from ..files import check_writable, save_json
-from .worker import DeformSetup, build_deform_solver, first_line
+from ..model import DeformProblem, prepare
+from .worker import first_line
 
 
 class _Signals(QObject):
@@ -25,9 +26,9 @@ class _Signals(QObject):
 class FrameSolver(QThread):
     """Solves every frame of an animation in order, each from its own targets."""
 
-    def __init__(self, setup: DeformSetup, anim: Animation):
+    def __init__(self, problem: DeformProblem, anim: Animation):
         super().__init__()
-        self.setup, self.anim = setup, anim
+        self.problem, self.anim = problem, anim
         self.signals = _Signals()
         self._cancel = threading.Event()
         self.mesh = None
@@ -37,8 +38,9 @@ class FrameSolver(QThread):
 
     def run(self) -> None:  # noqa: D401 - QThread API
         try:
-            self.mesh, _, solver = build_deform_solver(self.setup)
-            for res in solve_frames(solver.solve, self.anim.keyframes, range(self.anim.frames),
+            prepared = prepare(self.problem)
+            self.mesh = prepared.mesh
+            for res in solve_frames(prepared.solver.solve, self.anim.keyframes, range(self.anim.frames),
                                     self.anim.interpolation):
                 if self._cancel.is_set():
                     return
@@ -48,7 +50,7 @@ class FrameSolver(QThread):
             self.signals.failed.emit(first_line(exc))
 
 
-def export_animation(window, path: str | Path, anim: Animation, setup: DeformSetup,
+def export_animation(window, path: str | Path, anim: Animation, problem: DeformProblem,
                      parent=None) -> str | None:
     """Export ``anim``: a GIF, an MP4, PNG frames (a folder) or the mesh animation (.json).
 
@@ -69,7 +71,7 @@ def export_animation(window, path: str | Path, anim: Animation, setup: DeformSet
     size = window.doc.size
     # frames move the object, so they go over the inpainted original (PNG frames keep alpha)
     background = None if (writer is None or writer.kind == "png") else window.mesh.background
-    solver = FrameSolver(setup, anim)
+    solver = FrameSolver(problem, anim)
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, anim.frames, parent)
     progress.setMinimumDuration(0)
     progress.setWindowTitle("Export animation")

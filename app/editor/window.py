@@ -18,7 +18,8 @@ from solver.trimesh import point_in_polygon
 
 from ..errors import UserError
 from ..files import check_writable, image_format, save_image
-from ..project import image_outside_project, load_project
+from ..model import DeformProblem, ResizeProblem
+from ..project import image_outside, load_project
 from ..resources import asset_path
 from . import recovery
 from .canvas import Canvas
@@ -29,7 +30,7 @@ from .panel import DeformPanel, ResizePanel
 from .settings import recent_files, remember_recent
 from .timeline import TimelinePanel
 from .tools import BrushTool, ContourTool, HandleTool, Tool
-from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
+from .worker import Frame, MeshReady, SolverWorker
 
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
@@ -444,8 +445,7 @@ class MainWindow(QMainWindow):
         anim = s.animation()
         if not anim.keyframes:
             anim.keyframes = [Keyframe(0, np.asarray(s.targets, float).reshape(-1, 2))]
-        setup = self._deform_setup(anim.keyframes[0].targets)
-        error = export_animation(self, path, anim, setup, parent=self)
+        error = export_animation(self, path, anim, self._deform_problem(), parent=self)
         if error == "cancelled":
             self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
             return False
@@ -493,11 +493,13 @@ class MainWindow(QMainWindow):
             self.mesh = None
             self.canvas.set_mesh(None)
             if doc.mode == "deform":
-                setup = self._deform_setup(s.targets)
+                problem = self._deform_problem()
+                request = np.asarray(s.targets, float).reshape(-1, 2)
             else:
-                setup = ResizeSetup(doc.image, s.protect, tuple(s.out_size), s.cell, s.gamma,
-                                    s.resize_method)
-            self.generation = self.worker.post_setup(setup)
+                problem = ResizeProblem(doc.image, s.protect, s.cell, s.gamma,
+                                        method=s.resize_method)
+                request = tuple(s.out_size)
+            self.generation = self.worker.post_setup(problem, request)
             self.posted_seq = 0
             self.statusBar().showMessage("Precomputing…")
         elif value != self._posted_value:
@@ -510,13 +512,12 @@ class MainWindow(QMainWindow):
         s = self.doc.state
         return tuple(s.targets) if self.doc.mode == "deform" else tuple(s.out_size)
 
-    def _deform_setup(self, targets) -> DeformSetup:
-        """The deformation precompute of the current state (no mesh while the contour is open)."""
+    def _deform_problem(self) -> DeformProblem:
+        """The deformation problem of the current state (no shape while the contour is open)."""
         s = self.doc.state
-        contour = np.asarray(s.contour if s.closed else [], float).reshape(-1, 2)
-        return DeformSetup(self.doc.image, contour, np.asarray(s.rest, float).reshape(-1, 2),
-                           np.asarray(targets, float).reshape(-1, 2), s.max_area,
-                           s.saliency_enabled, s.lambda_s, s.lambda_r, s.deform_method)
+        return DeformProblem(self.doc.image, s.contour if s.closed else [], s.rest, s.max_area,
+                             s.saliency_enabled, s.lambda_s, s.lambda_r,
+                             method=s.deform_method)
 
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
@@ -660,7 +661,7 @@ class MainWindow(QMainWindow):
         """Open a project, asking first when its image lies outside its folder; false
         when the user declined."""
         project = load_project(path)
-        if image_outside_project(path, project.image):
+        if image_outside(path, project.image):
             answer = QMessageBox.question(
                 self, "Image outside the project",
                 f"The project {path.name} uses an image outside its folder:\n"

@@ -1,7 +1,9 @@
 """The solver thread: owns the solver state, keeps only the newest request.
 
-The GUI thread posts a *setup* (a new mesh or parameters: precompute) or a
-*target* (new handle targets or a new output size: right-hand sides only).
+The GUI thread posts a *problem* (:mod:`app.model`: a new mesh or parameters, prepared
+here) or a *target*, the protocol's request (new handle targets or a new output size:
+right-hand sides only). The thread knows no kind of problem: it drives any prepared
+solver through :mod:`solver.protocol`.
 A newer target replaces one still waiting, which is counted as dropped, never
 queued. Each target gets one iteration from a start extrapolated from the last
 two solutions, sent back at once; once the GUI says that frame is on screen,
@@ -26,12 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
-from solver.deform import DeformSolver
-from solver.resize import build_resize_solver, predict
-from solver.trimesh import ContourError, TriMesh, triangle_areas, triangulate
+from solver.trimesh import triangle_areas
 
-from ..deforming import inpaint_vacated, mesh_saliency
-from ..resizing import image_saliency
+from ..model import DeformProblem, Prepared, ResizeProblem, prepare
 
 #: Iterations run for each target before its frame is sent.
 ITERATIONS_PER_EVENT = 4
@@ -39,33 +38,6 @@ ITERATIONS_PER_EVENT = 4
 REFINE_DELAY = 0.05
 #: Longest wait, in seconds, for the GUI to show the last frame sent before solving on.
 SHOW_TIMEOUT = 0.05
-
-
-@dataclass
-class DeformSetup:
-    """Everything a deformation precompute needs."""
-
-    image: np.ndarray
-    contour: np.ndarray
-    rest: np.ndarray  # (H, 2) handle rest points
-    targets: np.ndarray  # (H, 2)
-    max_area: float
-    saliency_enabled: bool
-    lambda_s: float
-    lambda_r: float
-    method: str = "ebd"
-
-
-@dataclass
-class ResizeSetup:
-    """Everything a resizing precompute needs."""
-
-    image: np.ndarray
-    protect: np.ndarray | None
-    size: tuple[int, int]
-    cell: float
-    gamma: float
-    method: str = "ebd"
 
 
 @dataclass
@@ -98,16 +70,6 @@ class Frame:
     output_size: tuple[int, int] | None = None
 
 
-def build_deform_solver(setup: DeformSetup) -> tuple[TriMesh, np.ndarray, DeformSolver]:
-    """Mesh, per-triangle saliency and precomputed solver of a deformation setup."""
-    try:
-        mesh = triangulate(setup.contour, setup.rest, setup.max_area)
-    except ContourError as exc:
-        raise ValueError(str(exc)) from None
-    sal = mesh_saliency(setup.image, mesh, setup.saliency_enabled)
-    return mesh, sal, DeformSolver(mesh, sal, setup.method, setup.lambda_s, setup.lambda_r)
-
-
 class _Signals(QObject):
     mesh_ready = Signal(object)
     frame = Signal(object)
@@ -122,7 +84,7 @@ class SolverWorker(QThread):
         super().__init__(parent)
         self.signals = _Signals()
         self._cond = threading.Condition()
-        self._setup: DeformSetup | ResizeSetup | None = None
+        self._setup: tuple[DeformProblem | ResizeProblem, object] | None = None
         self._target: tuple[int, object] | None = None
         self._poses: dict | None = None
         self._shown_seq = 0
@@ -133,10 +95,7 @@ class SolverWorker(QThread):
         self.dropped = 0
         self.solved = 0
         # state owned by the thread
-        self._kind: str | None = None
-        self._solver = None
-        self._mesh: TriMesh | None = None
-        self._triangles: np.ndarray | None = None
+        self._prepared: Prepared | None = None
         self._current: tuple[int, object] | None = None
         self._vertices: np.ndarray | None = None
         self._converged = True
@@ -144,15 +103,15 @@ class SolverWorker(QThread):
         self._iterations = 0
         self._last_target = 0.0
         self._history: list = []  # the last two (request, solution), for warm starts
-        self._refine_start = 0.0
         self._unshown: Frame | None = None  # a better frame than the one on screen
 
     # --- GUI thread -----------------------------------------------------------
-    def post_setup(self, setup: DeformSetup | ResizeSetup) -> int:
-        """Ask for a new precompute; returns its generation number."""
+    def post_setup(self, problem: DeformProblem | ResizeProblem, request) -> int:
+        """Ask for a new precompute, then a settled solve of ``request``; returns its
+        generation number."""
         with self._cond:
             self._generation += 1
-            self._setup = setup
+            self._setup = (problem, request)
             self._target = None
             self._cond.notify()
             return self._generation
@@ -187,7 +146,7 @@ class SolverWorker(QThread):
             self._stopping = True
             self._cond.notify()
         self.wait()
-        self._solver = self._mesh = self._vertices = None  # free the factorisations now
+        self._prepared = self._vertices = None  # free the factorisations now
 
     def _pending(self) -> bool:
         return self._setup is not None or self._target is not None or self._stopping
@@ -198,7 +157,7 @@ class SolverWorker(QThread):
             with self._cond:
                 while not self._pending():
                     if self._converged:
-                        if self._poses is not None and self._kind == "deform":
+                        if self._poses is not None and self._prepared is not None:
                             break
                         self._cond.wait()
                         continue
@@ -232,36 +191,24 @@ class SolverWorker(QThread):
 
     def _build(self, setup, generation: int) -> None:
         t0 = time.perf_counter()
-        self._solver = self._mesh = self._vertices = None
+        self._prepared = self._vertices = None
         self._history = []
         self._converged = True
-        if isinstance(setup, DeformSetup):
-            self._kind = "deform"
-            if len(setup.contour) < 3:
-                return
-            mesh, sal, solver = build_deform_solver(setup)
-            background = inpaint_vacated(setup.image, mesh.contour)
-            self._mesh, self._solver = mesh, solver
-            ready = MeshReady(generation, "triangle", mesh.points, mesh.triangles, sal,
-                              mesh.handles, background)
-            first = (0, np.asarray(setup.targets, float).reshape(-1, 2))
-        else:
-            self._kind = "resize"
-            lam = image_saliency(setup.image, setup.protect)
-            solver = build_resize_solver(lam, setup.cell, setup.method, setup.gamma)
-            self._solver = solver
-            grid = solver.grid
-            self._triangles = grid.triangles()
-            ready = MeshReady(generation, "quad", grid.rest, self._triangles, solver.saliency,
-                              np.zeros(0, dtype=np.int64))
-            first = (0, tuple(setup.size))
+        problem, request = setup
+        if not problem.ready:  # a contour still being drawn: nothing to solve yet
+            return
+        prepared = prepare(problem)
+        solver = prepared.solver
+        ready = MeshReady(generation, prepared.kind, solver.rest, solver.triangles,
+                          solver.saliency, prepared.handles, prepared.background)
+        self._prepared = prepared
         ready.precompute_ms = (time.perf_counter() - t0) * 1e3
         self.signals.mesh_ready.emit(ready)
-        self._current = first
+        self._current = (0, request)
         self._settle(generation)
 
     def _solve_target(self, target, generation: int) -> None:
-        if self._solver is None:
+        if self._prepared is None:
             return
         self._current = target
         self._energies, self._iterations = [], 0
@@ -293,24 +240,18 @@ class SolverWorker(QThread):
         """Extrapolated from the last two results (a drag or a slider moves smoothly)."""
         if not self._history:
             return self._vertices
-        if self._kind == "deform":
-            return self._solver.predict(self._history, np.asarray(value, float))
-        return predict(self._history, tuple(value))
+        return self._prepared.solver.predict(self._history, value)
 
-    def _solve_once(self, value, init, iterations: int | None, interrupt=None,
+    def _solve_once(self, value, start, iterations: int | None, interrupt=None,
                     measure_last: bool = True):
-        """One solve from ``init`` (the problem's own start when None): capped at
+        """One solve from ``start`` (the problem's own start when None): capped at
         ``iterations`` (a preview), or by the command line's rule (``None``)."""
-        # a deformation is asked for by handle targets, a resize by the output size
-        if self._kind == "deform":
-            args, stop = (value,), self._solver.default_stop()
-        else:
-            args = tuple(value)
-            stop = self._solver.default_stop(*args)
+        solver = self._prepared.solver
+        stop = solver.default_stop(value)
         if iterations is not None:  # no reference energy needed for a capped solve
             stop = dataclasses.replace(stop, max_iterations=iterations, reference_energy=np.inf)
-        return self._solver.solve(*args, init=init, stop=stop, interrupt=interrupt,
-                                  measure_last=measure_last)
+        return solver.solve(value, start, stop=stop, interrupt=interrupt,
+                            measure_last=measure_last)
 
     def _refine(self, generation: int) -> None:
         if self._unshown is not None:  # the event's last iterations, not drawn yet
@@ -329,34 +270,32 @@ class SolverWorker(QThread):
         self._accept(res, generation, seq, final=True)
 
     def _solve_poses(self, poses: dict, generation: int) -> None:
-        if self._solver is None or self._kind != "deform":
+        if self._prepared is None:
             return
         out = {}
-        for key, targets in poses.items():
+        for key, request in poses.items():
             if self._pending():
                 with self._cond:  # give way, and ask again afterwards
                     if self._poses is None:
                         self._poses = poses
                 return
-            out[key] = self._solver.solve(np.asarray(targets, float).reshape(-1, 2)).vertices
+            out[key] = self._prepared.solver.solve(request).vertices
         self.signals.poses.emit(generation, out)
 
     def _accept(self, res, generation: int, seq: int, final: bool, emit: bool = True) -> None:
         """Take a solve's result as the current solution, and send its frame (or keep it
         for later when not ``emit``); ``final`` marks the settled picture."""
-        if self._kind == "deform":
-            vertices, size, tris = res.vertices, None, self._mesh.triangles
-        else:
-            vertices, tris = res.deformed, self._triangles
-            size = tuple(int(round(v)) for v in res.output_size)
+        vertices = res.vertices
+        size = None if res.output_size is None else tuple(int(round(v))
+                                                            for v in res.output_size)
         # rest triangles are positive in the y-down frame: negative ones are flipped
-        flipped = np.flatnonzero(triangle_areas(vertices, tris) < 0)
+        flipped = np.flatnonzero(triangle_areas(vertices, self._prepared.solver.triangles) < 0)
         self._vertices = vertices
-        params = size if size is not None else np.asarray(self._current[1], float)
-        if self._history and np.array_equal(self._history[-1][0], params):
-            self._history[-1] = (params, vertices)  # a better solution for the same request
+        request = np.asarray(self._current[1], float)
+        if self._history and np.array_equal(self._history[-1][0], request):
+            self._history[-1] = (request, vertices)  # a better solution for the same request
         else:
-            self._history = (self._history + [(params, vertices)])[-2:]
+            self._history = (self._history + [(request, vertices)])[-2:]
         self._converged = final
         if len(self._energies) < self._iterations:  # the last result went unmeasured
             self._energies.append(res.initial_energy)

@@ -1,0 +1,225 @@
+"""The model: a deformation or resize problem as a frozen value, and the one ``prepare()``
+that the command line, the editor's solver thread, the exporter and the compare view
+build their solvers with.
+
+A problem holds what a precompute depends on; a *request* (handle targets, an output
+size) is what changes between solves of one prepared problem (:mod:`solver.protocol`).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from solver.deform import DeformSolver
+from solver.protocol import Solver
+from solver.resize import METHODS as GRID_METHODS
+from solver.resize import build_resize_solver
+from solver.saliency import saliency_map, triangle_means
+from solver.trimesh import ContourError, TriMesh, triangulate
+
+from . import defaults
+from .errors import UserError
+
+
+def _frozen(value, dtype=np.float64, shape=None) -> np.ndarray:
+    """A read-only copy (so no later edit of the caller's array reaches a problem)."""
+    arr = np.array(value, dtype=dtype)
+    if shape is not None:
+        arr = arr.reshape(shape)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class DeformProblem:
+    """An object to deform: the image, its contour, handle rest points, mesh and energy.
+
+    ``image`` is (H, W, 3 or 4) uint8 and is not copied (callers replace images, they do
+    not paint into them); the contour and rest points are copied, read-only.
+    """
+
+    image: np.ndarray
+    contour: np.ndarray  # (C, 2)
+    rest: np.ndarray  # (K, 2) handle rest points
+    max_area: float = defaults.MAX_AREA
+    saliency_enabled: bool = True
+    lambda_s: float = defaults.LAMBDA_S
+    lambda_r: float = defaults.LAMBDA_R
+    eta: float = defaults.ETA
+    method: str = defaults.DEFORM_METHOD
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "contour", _frozen(self.contour, shape=(-1, 2)))
+        object.__setattr__(self, "rest", _frozen(self.rest, shape=(-1, 2)))
+
+    @classmethod
+    def from_project(cls, project, image: np.ndarray, method: str | None = None
+                     ) -> "DeformProblem":
+        """A project's object (its own method unless ``method`` is given)."""
+        return cls(image, project.contour, project.rest_points(), project.max_area,
+                   project.saliency_enabled, project.lambda_s, project.lambda_r, project.eta,
+                   method or defaults.DEFORM_METHOD)
+
+    @property
+    def ready(self) -> bool:
+        """Whether there is a shape to mesh (a contour still being drawn has none)."""
+        return len(self.contour) >= 3
+
+
+@dataclass(frozen=True, eq=False)
+class ResizeProblem:
+    """An image to resize on a quad grid, with its protect mask and parameters."""
+
+    image: np.ndarray
+    protect: np.ndarray | None = None  # (H, W) bool, copied
+    cell: float = defaults.CELL
+    gamma: float = defaults.GAMMA
+    beta: float = defaults.BETA
+    method: str = defaults.RESIZE_METHOD
+
+    def __post_init__(self) -> None:
+        if self.protect is not None:
+            object.__setattr__(self, "protect", _frozen(self.protect, dtype=bool))
+
+    ready = True
+
+
+@dataclass(eq=False)
+class Prepared:
+    """A precomputed problem: its solver, and what drawing and reporting need."""
+
+    problem: DeformProblem | ResizeProblem
+    solver: Solver
+    kind: str  # "triangle" (a deformation's mesh) or "quad" (a resize's grid)
+    handles: np.ndarray  # vertex ids of the handles (none on a grid)
+    mesh: TriMesh | None = None
+    times: dict = field(default_factory=dict)
+
+    @cached_property
+    def background(self) -> np.ndarray | None:
+        """The image with a deformed object's original area inpainted (None for a grid)."""
+        if self.mesh is None:
+            return None
+        return inpaint_vacated(self.problem.image, self.mesh.contour)
+
+
+def prepare(problem: DeformProblem | ResizeProblem) -> Prepared:
+    """Check, mesh (or grid), compute the saliency and precompute ``problem``'s solver.
+
+    Bad values raise :class:`UserError` naming the problem.
+    """
+    if isinstance(problem, DeformProblem):
+        return _prepare_deform(problem)
+    return _prepare_resize(problem)
+
+
+def _prepare_deform(problem: DeformProblem) -> Prepared:
+    times: dict[str, float] = {}
+    h, w = problem.image.shape[:2]
+    t0 = time.perf_counter()
+    mesh = build_mesh(problem.contour, problem.rest, problem.max_area, (w, h))
+    times["triangulation"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sal = mesh_saliency(problem.image, mesh, problem.saliency_enabled)
+    times["saliency"] = time.perf_counter() - t0
+    try:
+        solver = DeformSolver(mesh, sal, problem.method, problem.lambda_s, problem.lambda_r,
+                              problem.eta)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    times["precompute"] = solver.precompute_time
+    return Prepared(problem, solver, "triangle", mesh.handles, mesh, times)
+
+
+def _prepare_resize(problem: ResizeProblem) -> Prepared:
+    h, w = problem.image.shape[:2]
+    check_grid_parameters(w, h, problem)
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    lam = image_saliency(problem.image, problem.protect)
+    times["saliency"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    try:
+        solver = build_resize_solver(lam, problem.cell, problem.method, problem.gamma,
+                                     problem.beta)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    times["precompute"] = time.perf_counter() - t0
+    return Prepared(problem, solver, "quad", np.zeros(0, dtype=np.int64), None, times)
+
+
+def check_grid_parameters(width: int, height: int, problem: ResizeProblem) -> None:
+    """Refuse grid parameters the solver cannot use, naming them."""
+    if problem.method not in GRID_METHODS:
+        raise UserError(f"unknown method {problem.method!r} "
+                        f"(choose from {', '.join(GRID_METHODS)})")
+    if not problem.cell > 0:
+        raise UserError("the cell size must be positive")
+    if problem.cell > min(width, height):
+        raise UserError(f"cell size {problem.cell:g} px is larger than the image "
+                        f"({width}x{height})")
+    if not problem.gamma >= 1.0:
+        raise UserError("gamma must be at least 1")
+    if not problem.beta >= 0.0:
+        raise UserError("beta must be non-negative")
+
+
+def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> TriMesh:
+    """Triangulate a contour with its handles inside a ``image_size`` image, refusing bad
+    geometry with a :class:`UserError`."""
+    w, h = image_size
+    pts = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
+    outside = (pts < 0).any(1) | (pts[:, 0] > w) | (pts[:, 1] > h)
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        raise UserError(f"contour point {k + 1} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies outside the "
+                        f"{w}x{h} image; refusing (move it inside)")
+    try:
+        return triangulate(pts, rest, max_area)
+    except ContourError as exc:
+        raise UserError(str(exc)) from None
+
+
+def polygon_mask(contour: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Boolean mask (H, W) of the pixels whose centres lie inside a polygon."""
+    from PIL import Image, ImageDraw
+
+    im = Image.new("L", size, 0)
+    ImageDraw.Draw(im).polygon([(float(x) - 0.5, float(y) - 0.5) for x, y in contour], fill=255)
+    return np.asarray(im) > 0
+
+
+def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.ndarray:
+    """Per-triangle lambda: the mean over the triangle of the gradient magnitude
+    normalised over the shape's region."""
+    if not enabled:
+        return np.zeros(len(mesh.triangles))
+    h, w = image.shape[:2]
+    region = polygon_mask(mesh.contour, (w, h))
+    lam = saliency_map(image[..., :3], region if region.any() else None)
+    return triangle_means(lam, mesh.points, mesh.triangles)
+
+
+def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.ndarray:
+    """Per-pixel lambda of an image, forced to 1 where ``protect`` is set."""
+    lam = saliency_map(rgba[..., :3])
+    if protect is not None:
+        lam = np.where(protect, 1.0, lam)
+    return lam
+
+
+def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = 6) -> np.ndarray:
+    """The image with the object's original region filled in (OpenCV's Telea inpainting)."""
+    import cv2
+
+    h, w = image.shape[:2]
+    mask = polygon_mask(contour, (w, h)).astype(np.uint8) * 255
+    mask = cv2.dilate(mask, np.ones((5, 5), np.uint8))
+    rgb = np.ascontiguousarray(image[..., :3])
+    filled = cv2.inpaint(rgb, mask, radius, cv2.INPAINT_TELEA)
+    out = image.copy()
+    out[..., :3] = filled
+    return out
