@@ -1,6 +1,6 @@
 """Keyframe animation of a project: the ``animation`` section, frame rendering, exports.
 
-A project's ``animation`` section (an extension of DESIGN.md's project file)::
+A project's ``animation`` section (an extension of docs/design.md's project file)::
 
     "animation": {"fps": 24, "frames": 48, "interpolation": "catmull-rom",
                   "keyframes": [{"frame": 0, "targets": [[x, y], ...]}, ...]}

@@ -69,7 +69,7 @@ def render_deformation(job: DeformJob, background: str = "transparent",
 
 
 def mesh_document(job: DeformJob) -> dict:
-    """MESH.json for a deformation (DESIGN.md's contract)."""
+    """MESH.json for a deformation (docs/design.md's contract)."""
     res, p = job.result, job.project
     h, w = job.image.shape[:2]
     return {

@@ -138,7 +138,7 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
 
 
 def mesh_document(job: ResizeJob) -> dict:
-    """The MESH.json contents (DESIGN.md's contract) of a resize."""
+    """The MESH.json contents (docs/design.md's contract) of a resize."""
     if job.solver is None:
         raise UserError("seam carving has no mesh: --mesh-out needs a grid-based method")
     grid, res, p = job.solver.grid, job.result, job.problem

@@ -1,4 +1,5 @@
-"""Local step of content-aware resizing (Section 3.2, Theorem 2 as corrected in ERRATA.md).
+"""Local step of content-aware resizing (Section 3.2, Theorem 2 as corrected in
+docs/paper-corrections.md).
 
 Each quad q gets an axis-aligned scaling g_q = diag(a, b) that minimises
 ``Gamma(a, b) = D1 a^2 - 2 E1 a + D2 b^2 - 2 E2 b`` over the allowed cone.

@@ -1,4 +1,4 @@
-"""The layout DESIGN.md requires: solver never imports Qt or OpenGL; resources ship."""
+"""The layout docs/design.md describes: solver never imports Qt or OpenGL; resources ship."""
 import shutil
 import subprocess
 import sys

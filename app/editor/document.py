@@ -2,7 +2,7 @@
 
 Everything undoable lives in :class:`EditState`; an undo step stores the
 state before and after a change (a whole drag is one step). The document
-reads and writes DESIGN.md's project files, extended with the editor's
+reads and writes docs/design.md's project files, extended with the editor's
 ``mode`` and a ``resize`` section (output size, method, parameters and the
 protect mask as an embedded PNG).
 """

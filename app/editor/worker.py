@@ -78,7 +78,7 @@ class _Signals(QObject):
 
 
 class SolverWorker(QThread):
-    """The solver thread of DESIGN.md's "The editor's threads"."""
+    """The solver thread of docs/design.md's "The editor's threads"."""
 
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
