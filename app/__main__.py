@@ -1,4 +1,4 @@
-"""``python -m app`` runs the command line."""
+"""``python -m ebd``: the command line."""
 import sys
 
 from .cli import main

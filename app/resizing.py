@@ -99,8 +99,11 @@ def solve_resize(problem: ResizeProblem, out_size: tuple[int, int],
 def _carve(problem: ResizeProblem, out_size, has_alpha: bool) -> ResizeJob:
     """Seam carving (Avidan and Shamir 2007, with forward energy as Rubinstein et al. 2008)
     by the seam-carving package; protected pixels are never carved."""
-    import seam_carving
-
+    try:
+        import seam_carving
+    except ImportError:
+        raise UserError('seam carving needs the seam-carving package: '
+                        'pip install "ebd-editor[baselines]"') from None
     rgba, protect, times = problem.image, problem.protect, {}
     if has_alpha:
         sys.stderr.write("note: seam carving keeps no transparency; the output is opaque\n")

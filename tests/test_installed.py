@@ -36,3 +36,36 @@ def test_installed_editor_starts_on_the_sample(tmp_path):
     # the canvas shows the photograph, not an empty dark frame
     pixels = np.asarray(im.convert("RGB").resize((64, 40))).reshape(-1, 3)
     assert len(np.unique(pixels, axis=0)) > 200
+
+
+def test_editor_without_its_packages_says_how_to_install():
+    code = ("import sys; sys.modules['PySide6'] = None; from app.editor import main; "
+            "sys.exit(main([]))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'pip install "ebd-editor[editor]"' in lines[0], proc.stderr
+
+
+def test_seam_without_its_package_says_how_to_install(monkeypatch, tmp_path):
+    from .conftest import run_cli
+
+    monkeypatch.setitem(sys.modules, "seam_carving", None)
+    code, err = run_cli("resize", ROOT / "assets" / "rocket.jpg", "-o", tmp_path / "o.png",
+                        "--width", "500", "--method", "seam")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert 'pip install "ebd-editor[baselines]"' in err
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_python_m_runs_the_command_line_and_the_editor(tmp_path):
+    out = tmp_path / "o.png"
+    proc = subprocess.run([sys.executable, "-m", "app", "resize", str(ROOT / "assets" / "rocket.jpg"),
+                           "-o", str(out), "--width", "300"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(out).size == (300, 427)
+    proc = subprocess.run([sys.executable, "-m", "app.editor", "--help"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "ebd-editor" in proc.stdout, proc.stderr
