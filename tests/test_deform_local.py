@@ -37,8 +37,25 @@ def brute_force(J, lam):
     return best
 
 
-@settings(max_examples=120, deadline=None)
+#: Random cases of the brute-force check on top of the pinned ones below (each costs 12
+#: constrained minimisations); HYPOTHESIS_PROFILE=long runs many more (tests/conftest.py).
+BRUTE_FORCE_EXAMPLES = 25
+
+
+@settings(max_examples=BRUTE_FORCE_EXAMPLES, deadline=None)
 @given(entries, entries, entries, entries, st.sampled_from([0.0, 0.1, 0.2, 0.33, 0.4, 0.6, 0.75, 0.9]))
+# every case of the closed form: inside G_as, its anisotropy bound binding, its limit at
+# lambda = 0 with a reflection; G_sr's scale clamped low and high; rigid sets with a
+# shear, a reflection, a pure anti-similarity and the zero matrix
+@example(1.2, 0.0, 0.0, 0.9, 0.2)
+@example(3.0, 0.4, -0.2, 0.5, 0.2)
+@example(1.0, 0.0, 0.0, -0.5, 0.0)
+@example(0.08, -0.06, 0.06, 0.08, 0.4)
+@example(2.5, -1.5, 1.5, 2.5, 0.6)
+@example(1.0, 0.8, 0.0, 1.0, 0.9)
+@example(-1.0, 0.0, 0.0, 1.0, 0.9)
+@example(1.0, 0.0, 0.0, -1.0, 0.4)
+@example(0.0, 0.0, 0.0, 0.0, 0.6)
 @example(1.5520838783126106e-161, 0.0, 0.0, 1.5520838783126106e-161, 0.4)  # subnormal squares
 @example(0.0, 0.0, 0.0, 1.5520838783126106e-161, 0.4)
 @example(1e-155, 0.0, 0.0, 0.0, 0.0)
