@@ -1,11 +1,16 @@
-"""The moderngl renderer on a headless EGL context."""
+"""The moderngl renderer on a headless EGL context, and the CPU renderer beside it."""
 import numpy as np
 import pytest
 from PIL import Image
 
+from app import deforming
+from app.cpu_renderer import CpuRenderer
+from app.project import load_project
 from app.renderer import MeshRenderer, unpremultiply
 from app.resources import resource_dir, shader_source
 from solver.grid import make_grid
+
+from .conftest import ROOT
 
 
 def psnr(a, b):
@@ -13,9 +18,9 @@ def psnr(a, b):
     return 10 * np.log10(255.0 ** 2 / max(mse, 1e-12))
 
 
-@pytest.fixture()
-def renderer(gl_context):
-    return MeshRenderer(gl_context)
+@pytest.fixture(params=["gpu", "cpu"])
+def renderer(request, gl_context):
+    return MeshRenderer(gl_context) if request.param == "gpu" else CpuRenderer()
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in resource_dir("shaders").iterdir()))
@@ -71,3 +76,22 @@ def test_borders_lie_on_the_output_edges(renderer):
 def test_unpremultiply_restores_colour():
     px = np.array([[[50, 25, 0, 128]]], np.uint8)
     assert np.abs(unpremultiply(px)[0, 0, :3].astype(int) - [100, 50, 0]).max() <= 1
+
+
+def test_cpu_renderer_draws_what_the_gpu_draws(gl_context):
+    """A deformed object over the inpainted original, antialiased, with rows of partial
+    transparency: the CPU warp matches the GPU (at half size less closely, where the GPU
+    filters through mipmaps and the CPU by supersampling)."""
+    job = deforming.solve_project(load_project(ROOT / "assets" / "rocket-bend.ebd.json"))
+    image = job.image.copy()
+    image[::7, :, 3] = 96  # rows of partial transparency
+    pictures = []
+    for r in (MeshRenderer(gl_context), CpuRenderer()):
+        r.set_image(image)
+        r.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)
+        pictures.append([r.render((640, 427), job.prepared.background, samples=4),
+                         r.render((320, 214), None, samples=4, zoom=0.5)])
+    for (gpu, cpu), least_db in zip(zip(*pictures), (45, 35)):
+        assert gpu.shape == cpu.shape
+        assert psnr(gpu, cpu) > least_db
+        assert np.abs(gpu[..., 3].astype(int) - cpu[..., 3]).mean() < 2
