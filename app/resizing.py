@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.grid import GridError, check_grid
 from solver.local_global import StopCriterion
 from solver.resize import METHODS as GRID_METHODS
 from solver.resize import ResizeResult, ResizeSolver, build_resize_solver
@@ -90,9 +91,11 @@ def check_options(width: int, height: int, options: ResizeOptions) -> None:
         raise UserError(f"unknown method {options.method!r} (choose from {', '.join(METHODS)})")
     if not options.cell > 0:
         raise UserError("the cell size must be positive")
-    if options.cell > min(width, height):
-        raise UserError(f"cell size {options.cell:g} px is larger than the image "
-                        f"({width}x{height})")
+    if options.method != "seam":
+        try:
+            check_grid(width, height, options.cell)
+        except GridError as exc:
+            raise UserError(str(exc)) from None
     if not options.gamma >= 1.0:
         raise UserError("gamma must be at least 1")
     if not options.beta >= 0.0:

@@ -5,6 +5,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .limits import MAX_GRID_VERTICES
+
+
+class GridError(ValueError):
+    """A cell size that gives no usable grid on an image; the message names the numbers."""
+
+
+def cell_count(length: int, cell: float) -> int:
+    """The number of cells :func:`grid_lines` puts along ``length`` px, without building them."""
+    if not (length > 0 and cell > 0):
+        raise GridError("grid length and cell size must be positive")
+    n = max(1, int(length // cell))
+    if length - n * cell >= cell / 2:
+        n += 1
+    return n
+
+
+def check_grid(width: int, height: int, cell: float) -> tuple[int, int]:
+    """(columns, rows) of the grid of ``cell`` px over a ``width`` x ``height`` image, or a
+    GridError when it has fewer than 2 cells a side (nothing left to solve for) or more
+    than ``MAX_GRID_VERTICES`` vertices."""
+    cols, rows = cell_count(width, cell), cell_count(height, cell)
+    if min(cols, rows) < 2:
+        raise GridError(f"a cell of {cell:g} px gives {cols}x{rows} cells on the {width}x{height} "
+                        f"image; at least 2x2 are needed (a cell of at most "
+                        f"{min(width, height) / 2:g} px gives them)")
+    vertices = (cols + 1.0) * (rows + 1.0)  # a float: a 1e-300 px cell gives 1e605
+    if vertices > MAX_GRID_VERTICES:
+        raise GridError(f"a cell of {cell:g} px gives {cols:.4g}x{rows:.4g} cells "
+                        f"({vertices:.4g} vertices) on the {width}x{height} image; at most {MAX_GRID_VERTICES} vertices "
+                        f"are allowed: choose a larger cell")
+    return cols, rows
+
 
 def grid_lines(length: int, cell: float) -> np.ndarray:
     """Positions of grid lines from 0 to ``length`` with spacing ``cell``.
@@ -13,12 +46,7 @@ def grid_lines(length: int, cell: float) -> np.ndarray:
     ends exactly on the border: a remainder under half a cell is merged into
     the previous cell, a larger one becomes a cell of its own. Never empty.
     """
-    if length <= 0 or cell <= 0:
-        raise ValueError("grid length and cell size must be positive")
-    n = max(1, int(length // cell))
-    remainder = length - n * cell
-    if remainder >= cell / 2:
-        n += 1
+    n = cell_count(length, cell)
     lines = np.arange(n + 1, dtype=np.float64) * cell
     lines[-1] = float(length)
     return lines
@@ -67,11 +95,8 @@ class QuadGrid:
 
 
 def make_grid(width: int, height: int, cell: float = 16.0) -> QuadGrid:
-    """Build the quad grid covering a ``width`` x ``height`` image."""
-    if cell > min(width, height):
-        raise ValueError(
-            f"cell size {cell:g} px is larger than the image's smaller side ({width}x{height})"
-        )
+    """Build the quad grid covering a ``width`` x ``height`` image (see :func:`check_grid`)."""
+    check_grid(width, height, cell)
     xs = grid_lines(width, cell)
     ys = grid_lines(height, cell)
     gx, gy = np.meshgrid(xs, ys)

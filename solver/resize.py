@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import RegularGridInterpolator
 
-from .grid import QuadGrid, make_grid
+from .grid import QuadGrid, check_grid, make_grid
 from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .resize_local import gamma_objective, local_step
@@ -338,6 +338,7 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = 16.0, method:
     plain local-global iterations are slow to remove.
     """
     height, width = saliency_pixels.shape
+    check_grid(width, height, cell)
     if method == "oss":
         from .oss import OSSSolver
 

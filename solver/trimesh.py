@@ -5,10 +5,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import shapely
 import triangle as tr
+from scipy.spatial import cKDTree
 
-#: Meshes larger than this are refused (the editor must stay interactive).
-MAX_TRIANGLES = 200_000
+from .limits import MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_STEINER_POINTS, MAX_TRIANGLES
 
 
 class ContourError(ValueError):
@@ -44,30 +45,16 @@ def polygon_area(poly: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
-def _segments_cross(p1, p2, q1, q2) -> np.ndarray:
-    """Whether segments p1p2 and q1q2 intersect (broadcast over arrays of points)."""
-    def orient(a, b, c):
-        return np.sign((b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
-                       - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0]))
-
-    def on_segment(a, b, c):
-        return ((np.minimum(a[..., 0], b[..., 0]) <= c[..., 0]) & (c[..., 0] <= np.maximum(a[..., 0], b[..., 0]))
-                & (np.minimum(a[..., 1], b[..., 1]) <= c[..., 1]) & (c[..., 1] <= np.maximum(a[..., 1], b[..., 1])))
-
-    o1, o2 = orient(p1, p2, q1), orient(p1, p2, q2)
-    o3, o4 = orient(q1, q2, p1), orient(q1, q2, p2)
-    proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-    touching = (((o1 == 0) & on_segment(p1, p2, q1)) | ((o2 == 0) & on_segment(p1, p2, q2))
-                | ((o3 == 0) & on_segment(q1, q2, p1)) | ((o4 == 0) & on_segment(q1, q2, p2)))
-    return proper | touching
-
-
 def validate_contour(contour) -> np.ndarray:
     """A contour as an (N, 2) float array, or a ContourError naming what is wrong.
 
-    Checks: at least 3 points, finite, no repeated consecutive point, non-zero
-    area, no self-intersection.
+    Checks: at least 3 and at most ``MAX_CONTOUR_POINTS`` points, finite, no
+    repeated point, non-zero area, no self-intersection (GEOS's O(n log n)
+    simplicity test, through shapely).
     """
+    if hasattr(contour, "__len__") and len(contour) > MAX_CONTOUR_POINTS + 1:
+        raise ContourError(f"the contour has {len(contour)} points; at most "
+                           f"{MAX_CONTOUR_POINTS} are allowed")
     try:
         poly = np.asarray(contour, dtype=np.float64)
     except (TypeError, ValueError):
@@ -78,44 +65,56 @@ def validate_contour(contour) -> np.ndarray:
         poly = poly[:-1]
     if len(poly) < 3:
         raise ContourError(f"the contour has {len(poly)} points; at least 3 are needed")
+    if len(poly) > MAX_CONTOUR_POINTS:
+        raise ContourError(f"the contour has {len(poly)} points; at most "
+                           f"{MAX_CONTOUR_POINTS} are allowed")
     if not np.isfinite(poly).all():
         raise ContourError("the contour contains NaN or infinite coordinates")
-    if np.any(np.all(poly == np.roll(poly, -1, axis=0), axis=1)):
+    if len(np.unique(poly, axis=0)) < len(poly):
         raise ContourError("the contour repeats a point")
     scale = max(np.ptp(poly[:, 0]), np.ptp(poly[:, 1]), 1e-12)
     if abs(polygon_area(poly)) <= 1e-9 * scale * scale:
         raise ContourError("the contour encloses no area")
-    n = len(poly)
-    i, j = np.triu_indices(n, k=2)
-    keep = ~((i == 0) & (j == n - 1))  # adjacent through the closing edge
-    i, j = i[keep], j[keep]
-    a1, a2 = poly[i], poly[(i + 1) % n]
-    b1, b2 = poly[j], poly[(j + 1) % n]
-    if np.any(_segments_cross(a1, a2, b1, b2)):
+    if not shapely.LinearRing(poly).is_simple:
         raise ContourError("the contour intersects itself")
     return poly
 
 
 def point_in_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd test of (M, 2) points against a polygon (N, 2)."""
-    x, y = points[:, 0:1], points[:, 1:2]
-    x1, y1 = poly[None, :, 0], poly[None, :, 1]
-    x2, y2 = np.roll(poly, -1, axis=0)[None, :, 0], np.roll(poly, -1, axis=0)[None, :, 1]
-    crosses = (y1 > y) != (y2 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-    return np.count_nonzero(crosses & (x < xint), axis=1) % 2 == 1
+    """Whether each of (M, 2) points lies strictly inside a simple polygon (N, 2)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    shape = shapely.Polygon(poly)
+    shapely.prepare(shape)
+    return shapely.contains_xy(shape, points[:, 0], points[:, 1])
 
 
 def distance_to_segments(points: np.ndarray, poly: np.ndarray):
-    """Distance of each point to the polygon's edges, and the nearest edge index."""
-    a, b = poly, np.roll(poly, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("mnd,nd->mn", points[:, None] - a[None], ab)
-                / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-300), 0, 1)
-    nearest = a[None] + t[..., None] * ab[None]
-    d = np.linalg.norm(points[:, None] - nearest, axis=2)
-    return d.min(axis=1), d.argmin(axis=1)
+    """Distance of each point to the polygon's edges, and the nearest edge index
+    (an STR-tree of the edges: O((M + N) log N))."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    edges = shapely.linestrings(np.stack([poly, np.roll(poly, -1, axis=0)], axis=1))
+    (which, edge), dist = shapely.STRtree(edges).query_nearest(
+        shapely.points(points), return_distance=True, all_matches=False)
+    out_d, out_e = np.empty(len(points)), np.empty(len(points), dtype=np.int64)
+    out_d[which], out_e[which] = dist, edge
+    return out_d, out_e
+
+
+def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float = 30.0) -> float:
+    """About how many vertices Triangle's quality mesh of ``poly`` will have, before any is made.
+
+    The area term counts triangles of the requested size (a quality mesh's
+    triangles average about ``max_area / 2.2``, two triangles a vertex). The
+    shape term counts those a thin part forces: a strip of length L and width w
+    needs about ``L / w`` well-shaped triangles across its length, and
+    perimeter^2 / area is ``4 L / w`` for it; the factor, measured on strips at
+    30 degrees, grows with the angle bound as the triangles get rounder.
+    """
+    area = abs(polygon_area(poly))
+    perimeter = float(np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1).sum())
+    by_area = 1.1 * area / max_area if max_area is not None else 0.0
+    by_shape = 0.3 * (min_angle / 30.0) * perimeter * perimeter / area
+    return len(poly) + by_area + by_shape
 
 
 def triangulate(contour, handles=(), max_area: float | None = None,
@@ -124,25 +123,33 @@ def triangulate(contour, handles=(), max_area: float | None = None,
 
     A handle on a contour vertex uses that vertex; one on a contour edge is
     inserted into the contour; one inside becomes an interior vertex. Raises
-    ContourError for a handle outside the shape, two handles at one point, or
-    a ``max_area`` that would give more than ``MAX_TRIANGLES`` triangles.
+    ContourError for a handle outside the shape, two handles at one point, over
+    ``MAX_HANDLES`` handles, or a mesh estimated (:func:`estimate_vertices`) or
+    found to need more than ``MAX_TRIANGLES`` triangles: Triangle may add at
+    most ``MAX_STEINER_POINTS`` points, which bounds its time and memory.
     """
     poly = validate_contour(contour)
     hp = np.asarray(handles, dtype=np.float64).reshape(-1, 2)
+    if len(hp) > MAX_HANDLES:
+        raise ContourError(f"{len(hp)} handles; at most {MAX_HANDLES} are allowed")
     if not np.isfinite(hp).all():
         raise ContourError("a handle has NaN or infinite coordinates")
     if len(hp) > 1:
-        d = np.linalg.norm(hp[:, None] - hp[None], axis=2) + np.eye(len(hp)) * 1e300
-        if d.min() <= on_edge_tol:
-            i, j = np.unravel_index(d.argmin(), d.shape)
-            raise ContourError(f"handles {i + 1} and {j + 1} are at the same point")
-    area = abs(polygon_area(poly))
-    if max_area is not None:
-        if not (np.isfinite(max_area) and max_area > 0):
-            raise ContourError("the maximum triangle area must be a positive number")
-        if area / max_area * 2.2 > MAX_TRIANGLES:
-            raise ContourError(f"a maximum triangle area of {max_area:g} px^2 would give over "
-                               f"{MAX_TRIANGLES} triangles; choose a larger one")
+        d, j = cKDTree(hp).query(hp, k=2)
+        i = int(d[:, 1].argmin())
+        if d[i, 1] <= on_edge_tol:
+            first, second = sorted((i, int(j[i, 1])))
+            raise ContourError(f"handles {first + 1} and {second + 1} are at the same point")
+    if max_area is not None and not (np.isfinite(max_area) and max_area > 0):
+        raise ContourError("the maximum triangle area must be a positive number")
+    estimate = estimate_vertices(poly, max_area, min_angle) + len(hp)
+    if estimate > MAX_STEINER_POINTS:
+        area = abs(polygon_area(poly))
+        bound = "none" if max_area is None else f"{max_area:g} px^2"
+        raise ContourError(f"the mesh would have about {estimate:.3g} vertices (contour area "
+                           f"{area:.4g} px^2, maximum triangle area {bound}, "
+                           f"{len(poly)} points); at most {MAX_STEINER_POINTS} are allowed: "
+                           "choose a larger maximum area or a less thin contour")
     # place handles: on a vertex, on an edge (inserted) or inside
     handle_ids: list[int | None] = [None] * len(hp)
     interior: list[int] = []
@@ -150,11 +157,11 @@ def triangulate(contour, handles=(), max_area: float | None = None,
     if len(hp):
         dist, edge = distance_to_segments(hp, poly)
         inside = point_in_polygon(hp, poly)
+        vd, nearest = cKDTree(poly).query(hp)
         insert: dict[int, list[tuple[float, int]]] = {}
         for k, p in enumerate(hp):
-            vd = np.linalg.norm(poly - p, axis=1)
-            if vd.min() <= on_edge_tol:
-                handle_ids[k] = int(vd.argmin())
+            if vd[k] <= on_edge_tol:
+                handle_ids[k] = int(nearest[k])
             elif dist[k] <= on_edge_tol:
                 e = int(edge[k])
                 t = float(np.linalg.norm(p - poly[e]))
@@ -185,12 +192,18 @@ def triangulate(contour, handles=(), max_area: float | None = None,
     for m, k in enumerate(interior):
         handle_ids[k] = n_c + m
     segments = np.stack([np.arange(n_c), (np.arange(n_c) + 1) % n_c], axis=1)
-    opts = f"pq{min_angle:g}Q" + (f"a{max_area:.12g}" if max_area is not None else "")
+    opts = (f"pq{min_angle:g}QS{MAX_STEINER_POINTS}"
+            + (f"a{max_area:.12g}" if max_area is not None else ""))
     try:
         out = tr.triangulate({"vertices": pts, "segments": segments}, opts)
     except Exception as exc:  # Triangle reports problems as plain exceptions
         raise ContourError(f"triangulation failed: {exc}") from None
     points, tris = out["vertices"].astype(np.float64), out["triangles"].astype(np.int64)
+    if len(points) >= len(pts) + MAX_STEINER_POINTS or len(tris) > MAX_TRIANGLES:
+        raise ContourError(f"the mesh needs more than {MAX_STEINER_POINTS} vertices or "
+                           f"{MAX_TRIANGLES} triangles (a contour part too thin for the "
+                           f"{min_angle:g} degree quality bound); choose a larger maximum "
+                           "area or a less thin contour")
     if len(tris) == 0:
         raise ContourError("triangulation produced no triangles")
     if not np.allclose(points[: len(pts)], pts):

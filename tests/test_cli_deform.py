@@ -78,7 +78,7 @@ def test_bad_projects_give_one_line_errors(tmp_path):
         ({**ok, "handles": [{"rest": [50, 50], "target": [0, 0]},
                             {"rest": [50, 50], "target": [9, 9]}]}, "same point"),
         ({**ok, "image": "missing.png"}, "no such file"),
-        ({**ok, "mesh": {"max_area": 1e-5}}, "would give over"),
+        ({**ok, "mesh": {"max_area": 1e-5}}, "would have about"),
         ('{"image": "img.png", "contour": [[10, 10], [NaN, 5], [50, 50]]}', "nan"),
         ('{"image": "img.png", "contour": [[1e999, 10], [5, 5], [50, 50]]}', "nan or infinity"),
         ("{not json", "not valid json"),

@@ -109,7 +109,7 @@ def test_bad_inputs_give_one_line_errors(tmp_path):
         (("resize", SAMPLE, "-o", out, "--size=-5x100"), ("positive",)),
         (("resize", SAMPLE, "-o", out, "--size", "100000x100"), ("too large",)),
         (("resize", SAMPLE, "-o", out, "--size", "axb"), ("expected wxh",)),
-        (("resize", SAMPLE, "-o", out, "--width", 200, "--cell", 400), ("larger than the image",)),
+        (("resize", SAMPLE, "-o", out, "--width", 200, "--cell", 400), ("at least 2x2",)),
         (("resize", SAMPLE, "-o", out, "--width", 200, "--protect", tmp_path / "small_mask.png"),
          ("must match",)),
         (("resize", SAMPLE, "-o", tmp_path / "nofolder" / "o.png", "--width", 200),

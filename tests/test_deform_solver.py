@@ -53,7 +53,7 @@ def test_bad_handles_are_refused():
         triangulate(BAR, [(400, 30)], 40)
     with pytest.raises(ContourError, match="same point"):
         triangulate(BAR, [(50, 30), (50, 30)], 40)
-    with pytest.raises(ContourError, match="would give over"):
+    with pytest.raises(ContourError, match="would have about"):
         triangulate(BAR, [], 1e-4)
 
 

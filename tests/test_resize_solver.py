@@ -29,7 +29,7 @@ def test_grid_lines_cover_exactly():
 
 
 def test_grid_refuses_a_cell_larger_than_the_image():
-    with pytest.raises(ValueError, match="larger than the image"):
+    with pytest.raises(ValueError, match="at least 2x2"):
         make_grid(40, 30, 32)
 
 

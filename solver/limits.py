@@ -1,0 +1,34 @@
+"""Every size and value cap, in one place.
+
+Inputs are checked against these before anything is allocated for them; a
+refusal names the numbers. The figures in the comments were measured on a
+2-core machine with 24 GB of memory.
+"""
+
+#: Triangles in one mesh. The editor re-meshes and re-factors live, and the
+#: deformation solver's memory grows with the mesh.
+MAX_TRIANGLES = 200_000
+#: Steiner points Triangle may add to a contour's points (its ``S`` switch), so a
+#: sliver stops at this many instead of taking all memory. A quality mesh has about
+#: half as many vertices as triangles; reaching the cap takes Triangle about 0.1 s.
+MAX_STEINER_POINTS = MAX_TRIANGLES // 2
+#: Points of one contour. A 10,000-point contour is validated in milliseconds.
+MAX_CONTOUR_POINTS = 20_000
+#: Handles of one object (each one is a constrained mesh vertex).
+MAX_HANDLES = 1_000
+#: Vertices of a resize grid, all pyramid levels' finest one: 250,000 vertices took
+#: 0.85 GB and 5.5 s to precompute, so the cap is about 1.7 GB and 11 s.
+MAX_GRID_VERTICES = 500_000
+#: Pixels of an output image or frame: Pillow's default decompression-bomb limit,
+#: the largest picture ebd's image loader reads back.
+MAX_OUTPUT_PIXELS = 89_478_485
+#: Coordinates (targets, keyframes) may lie at most this many image widths (x) or
+#: heights (y) outside the image: far enough for any drag, near enough that the
+#: solver's arithmetic stays exact.
+COORDINATE_MARGIN = 4.0
+#: A project file's size in bytes.
+MAX_PROJECT_BYTES = 64 * 1024 * 1024
+#: Nesting of JSON arrays and objects (a project needs 6).
+MAX_JSON_DEPTH = 32
+#: Characters of one JSON number (a double needs at most 24).
+MAX_JSON_NUMBER_CHARS = 40

@@ -1,0 +1,145 @@
+"""Sizes are bounded before anything is allocated: slivers, cells, contours, handles."""
+import json
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from solver.grid import GridError, check_grid, make_grid
+from solver.limits import (MAX_CONTOUR_POINTS, MAX_GRID_VERTICES, MAX_HANDLES,
+                           MAX_STEINER_POINTS)
+from solver.resize import build_resize_solver
+from solver.trimesh import ContourError, estimate_vertices, triangulate, validate_contour
+
+from .conftest import run_cli
+
+
+def _one_line(code: int, err: str, *words: str) -> str:
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w.lower() in lines[0].lower(), lines[0]
+    return lines[0]
+
+
+def _circle(n: int, radius: float = 200.0, centre: float = 300.0) -> np.ndarray:
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.stack([centre + radius * np.cos(a), centre + radius * np.sin(a)], axis=1)
+
+
+@pytest.mark.parametrize("thickness", [1e-6, 1e-4])
+def test_a_sliver_is_refused_at_once_with_its_numbers(thickness):
+    # 200 px long: the old guard passed it, then Triangle took all memory (1e-6) or
+    # ran for minutes (1e-4)
+    sliver = [[10, 10], [210, 10], [210, 10 + thickness], [10, 10 + thickness]]
+    t0 = time.perf_counter()
+    with pytest.raises(ContourError, match=r"about [\d.e+]+ vertices.*at most 100000"):
+        triangulate(sliver, (), 60.0)
+    assert time.perf_counter() - t0 < 0.5
+
+
+def test_a_thin_neck_the_estimate_misses_stops_at_the_vertex_cap():
+    a = np.linspace(0.01, 2 * np.pi - 0.01, 200)
+    disc = np.stack([500 + 300 * np.cos(a), 500 + 300 * np.sin(a)], axis=1)
+    half = 0.5e-3
+    neck = [[799.9, 500 - half], [1000, 500 - half], [1000, 500 + half], [799.9, 500 + half]]
+    poly = np.vstack([disc, neck])
+    assert estimate_vertices(poly, 60.0) < MAX_STEINER_POINTS  # a fat shape with a thin part
+    t0 = time.perf_counter()
+    with pytest.raises(ContourError, match="needs more than 100000 vertices"):
+        triangulate(poly, (), 60.0)
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_the_vertex_estimate_is_close_for_strips():
+    for width in (0.1, 1.0):
+        strip = np.array([[0, 0], [200, 0], [200, width], [0, width]], float)
+        real = len(triangulate(strip, (), 60.0).points)
+        assert 0.5 < estimate_vertices(strip, 60.0) / real < 2.0
+
+
+def test_a_10000_point_contour_and_many_handles_are_quick():
+    contour = _circle(10_000)
+    rng = np.random.default_rng(0)
+    r, a = np.sqrt(rng.random(MAX_HANDLES)) * 150, rng.random(MAX_HANDLES) * 2 * np.pi
+    handles = np.stack([300 + r * np.cos(a), 300 + r * np.sin(a)], axis=1)
+    t0 = time.perf_counter()
+    mesh = triangulate(contour, handles, 60.0)
+    assert time.perf_counter() - t0 < 3.0  # was 24 s and 6.3 GB for the contour alone
+    assert np.allclose(mesh.points[mesh.handles], handles)
+
+
+def test_too_many_points_or_handles_are_refused_with_the_cap():
+    with pytest.raises(ContourError, match=f"at most {MAX_CONTOUR_POINTS}"):
+        validate_contour(_circle(MAX_CONTOUR_POINTS + 1))
+    handles = np.random.default_rng(1).random((20_000, 2)) * 100 + 250  # ran out of memory
+    with pytest.raises(ContourError, match=f"20000 handles; at most {MAX_HANDLES}"):
+        triangulate(_circle(100), handles, 60.0)
+
+
+def test_contour_checks_still_find_self_contact_and_repeats():
+    square = [[0, 0], [10, 0], [10, 10], [0, 10]]
+    assert validate_contour(square).shape == (4, 2)
+    with pytest.raises(ContourError, match="intersects itself"):
+        validate_contour([[0, 0], [10, 0], [0, 10], [12, 14]])  # a bow tie
+    with pytest.raises(ContourError, match="intersects itself"):
+        validate_contour([[0, 0], [20, 0], [20, 20], [10, 0], [0, 20]])  # touches an edge
+    with pytest.raises(ContourError, match="repeats a point"):
+        validate_contour([[0, 0], [20, 0], [10, 10], [20, 20], [0, 20], [10, 10]])
+    with pytest.raises(ContourError, match="intersects itself"):
+        validate_contour([[0, 0], [20, 0], [10, 0], [10, 10]])  # doubles back on an edge
+
+
+def test_duplicate_handles_are_found_among_many():
+    handles = [[250 + i % 30, 250 + i // 30] for i in range(900)] + [[251, 250]]
+    with pytest.raises(ContourError, match="handles 2 and 901 are at the same point"):
+        triangulate(_circle(100), handles, 60.0)
+
+
+@pytest.mark.parametrize("cell", [0.1, 1e-300])
+def test_a_tiny_cell_is_refused_before_the_grid_is_built(cell):
+    with pytest.raises(GridError, match=f"at most {MAX_GRID_VERTICES} vertices"):
+        check_grid(640, 427, cell)
+    t0 = time.perf_counter()
+    with pytest.raises(GridError):
+        build_resize_solver(np.zeros((427, 640)), cell)
+    assert time.perf_counter() - t0 < 0.1
+
+
+@pytest.mark.parametrize("size,cell", [((2, 2), 2.0), ((640, 427), 300.0)])
+def test_a_cell_too_big_for_the_image_is_refused_clearly(size, cell):
+    with pytest.raises(GridError, match="at least 2x2 are needed"):
+        make_grid(*size, cell)
+    assert min(check_grid(*size, min(size) / 2)) == 2
+
+
+def test_the_largest_suggested_cell_works_on_a_tiny_image(tmp_path):
+    Image.fromarray(np.random.default_rng(2).integers(0, 255, (2, 2, 3), np.uint8)).save(
+        tmp_path / "tiny.png")
+    code, err = run_cli("resize", tmp_path / "tiny.png", "-o", tmp_path / "o.png", "--width",
+                        "3", "--cell", "1")
+    assert code == 0, err
+    assert Image.open(tmp_path / "o.png").size == (3, 2)
+
+
+@pytest.mark.parametrize("cell,words", [("0.1", ("at most 500000 vertices",)),
+                                        ("1e-300", ("at most 500000 vertices",)),
+                                        ("300", ("at least 2x2", "640x427")),
+                                        ("2", ("at least 2x2", "2x2 image"))])
+def test_resize_cell_errors_are_one_line(tmp_path, cell, words):
+    image = tmp_path / "in.png"
+    side = (2, 2) if cell == "2" else (427, 640)
+    Image.fromarray(np.full((*side, 3), 128, np.uint8)).save(image)
+    code, err = run_cli("resize", image, "-o", tmp_path / "o.png", "--width", "5", "--cell", cell)
+    _one_line(code, err, *words)
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_a_sliver_project_gives_one_line(tmp_path):
+    Image.new("RGB", (300, 100), "grey").save(tmp_path / "img.png")
+    doc = {"image": "img.png", "contour": [[10, 10], [210, 10], [210, 10.000001], [10, 10.000001]]}
+    (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
+    _one_line(code, err, "vertices", "at most 100000")
