@@ -12,7 +12,6 @@ target name.
 """
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import sys
@@ -28,6 +27,7 @@ from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .errors import UserError
 from .files import check_writable, default_mode
+from .values import check_near_image, number, point, whole
 
 KINDS = ("gif", "mp4", "png")
 MAX_FRAMES = 10000
@@ -52,22 +52,14 @@ class Animation:
                               for k in sorted(self.keyframes, key=lambda k: k.frame)]}
 
 
-def _finite(value, what: str) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise UserError(f"{what} must be a finite number")
-    return float(value)
-
-
 def parse_animation(doc, n_handles: int) -> Animation:
     """Check a project's ``animation`` section; a UserError names any problem."""
     if not isinstance(doc, dict):
         raise UserError("the project's 'animation' must be an object")
-    fps = _finite(doc.get("fps", 24), "animation.fps")
+    fps = number(doc.get("fps", 24), "animation.fps")
     if not 0 < fps <= 240:
         raise UserError(f"animation.fps must be in (0, 240] (got {fps:g})")
-    frames = doc.get("frames", 48)
-    if not isinstance(frames, int) or isinstance(frames, bool) or not 1 <= frames <= MAX_FRAMES:
-        raise UserError(f"animation.frames must be a whole number from 1 to {MAX_FRAMES}")
+    frames = whole(doc.get("frames"), "animation.frames", 1, MAX_FRAMES, default=48)
     mode = doc.get("interpolation", "linear")
     if mode not in INTERPOLATIONS:
         raise UserError(f"unknown interpolation {mode!r} (choose from {', '.join(INTERPOLATIONS)})")
@@ -89,12 +81,15 @@ def parse_animation(doc, n_handles: int) -> Animation:
             got = len(t) if isinstance(t, list) else "no"
             raise UserError(f"keyframe {i + 1} (frame {f}) has {got} targets; "
                             f"the project has {n_handles} handles")
-        pts = [[_finite(v, f"keyframe {i + 1} target") for v in p]
-               if isinstance(p, list) and len(p) == 2 else None for p in t]
-        if any(p is None for p in pts):
-            raise UserError(f"keyframe {i + 1}: each target must be a pair [x, y]")
+        pts = [point(p, f"keyframe {i + 1} target") for p in t]
         keys.append(Keyframe(f, np.asarray(pts, dtype=np.float64).reshape(-1, 2)))
     return Animation(fps, frames, mode, keys)
+
+
+def check_keyframes(anim: Animation, size: tuple[int, int]) -> None:
+    """Refuse keyframe targets far outside the ``size`` = (W, H) image."""
+    for key in anim.keyframes:
+        check_near_image(key.targets, size, f"keyframe at frame {key.frame}: target")
 
 
 def project_animation(project) -> Animation:

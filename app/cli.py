@@ -208,6 +208,7 @@ def _run_animate(args: argparse.Namespace) -> None:
     try:
         job = deforming.prepare_project(project, args.method)
         h, w = job.image.shape[:2]
+        animation.check_keyframes(anim, (w, h))
         render = animation.frame_renderer(job, _frame_size(args.size, (w, h)), background)
     except BaseException:
         writer.abort()

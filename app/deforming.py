@@ -41,8 +41,10 @@ class DeformJob:
 
 
 def build_mesh(project: Project, image_size: tuple[int, int]) -> TriMesh:
-    """Triangulate the project's contour with its handles, refusing bad geometry."""
+    """Triangulate the project's contour with its handles, refusing bad geometry
+    and targets far outside the image."""
     w, h = image_size
+    project.check_targets(image_size)
     pts = np.asarray(project.contour, dtype=np.float64).reshape(-1, 2)
     if len(pts) and ((pts < 0).any() or (pts[:, 0] > w).any() or (pts[:, 1] > h).any()):
         k = int(np.flatnonzero((pts < 0).any(1) | (pts[:, 0] > w) | (pts[:, 1] > h))[0])

@@ -1,15 +1,16 @@
 """Project files (``*.ebd.json``): an image, a contour, handles and settings."""
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES
+
 from .errors import UserError
 from .files import save_json
+from .values import check_near_image, number, point, read_json
 
 #: Default maximum triangle area (px^2) when a project gives none.
 DEFAULT_MAX_AREA = 60.0
@@ -43,6 +44,10 @@ class Project:
     def targets(self) -> np.ndarray:
         return np.array([h.target for h in self.handles], dtype=np.float64).reshape(-1, 2)
 
+    def check_targets(self, size: tuple[int, int]) -> None:
+        """Refuse handle targets far outside the ``size`` = (W, H) image."""
+        check_near_image(self.targets(), size, "handle target")
+
     def to_json(self, path: Path) -> dict:
         """The document written to ``path`` (the image path made relative to it)."""
         try:
@@ -67,36 +72,10 @@ class Project:
         save_json(path, self.to_json(path))
 
 
-def _point(value, what: str) -> tuple[float, float]:
-    if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-        raise UserError(f"{what} must be a pair of numbers [x, y]")
-    x, y = float(value[0]), float(value[1])
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise UserError(f"{what} contains NaN or infinity")
-    return x, y
-
-
-def _number(value, what: str, default: float) -> float:
-    if value is None:
-        return default
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise UserError(f"{what} must be a finite number")
-    return float(value)
-
-
 def load_project(path: str | Path) -> Project:
     """Read and check a project file; a UserError names any problem."""
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"cannot read project {path}: no such file")
-    try:
-        text = path.read_text(encoding="utf-8")
-        doc = json.loads(text, parse_constant=lambda c: float("nan"))
-    except UnicodeDecodeError:
-        raise UserError(f"project {path} is not a text file") from None
-    except json.JSONDecodeError as exc:
-        raise UserError(f"project {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    doc = read_json(path, "project")
     if not isinstance(doc, dict):
         raise UserError(f"project {path} must hold a JSON object")
     for key in ("image", "contour"):
@@ -106,32 +85,43 @@ def load_project(path: str | Path) -> Project:
         raise UserError("the project's 'image' must be a file path")
     if not isinstance(doc["contour"], list):
         raise UserError("the project's 'contour' must be a list of [x, y] points")
-    contour = [_point(p, f"contour point {i + 1}") for i, p in enumerate(doc["contour"])]
+    if len(doc["contour"]) > MAX_CONTOUR_POINTS + 1:
+        raise UserError(f"the contour has {len(doc['contour'])} points; at most "
+                        f"{MAX_CONTOUR_POINTS} are allowed")
+    contour = [point(p, f"contour point {i + 1}") for i, p in enumerate(doc["contour"])]
     handles_doc = doc.get("handles", [])
     if not isinstance(handles_doc, list):
         raise UserError("the project's 'handles' must be a list")
+    if len(handles_doc) > MAX_HANDLES:
+        raise UserError(f"the project has {len(handles_doc)} handles; at most {MAX_HANDLES} "
+                        "are allowed")
     handles = []
     for i, h in enumerate(handles_doc):
         if not isinstance(h, dict) or "rest" not in h:
             raise UserError(f"handle {i + 1} must be an object with 'rest' and 'target'")
-        rest = _point(h["rest"], f"handle {i + 1} rest")
-        handles.append(Handle(rest, _point(h.get("target", h["rest"]), f"handle {i + 1} target")))
+        rest = point(h["rest"], f"handle {i + 1} rest")
+        handles.append(Handle(rest, point(h.get("target", h["rest"]), f"handle {i + 1} target")))
     mesh = doc.get("mesh") or {}
     sal = doc.get("saliency") or {}
     params = doc.get("params") or {}
     if not all(isinstance(v, dict) for v in (mesh, sal, params)):
         raise UserError("the project's 'mesh', 'saliency' and 'params' must be objects")
-    max_area = _number(mesh.get("max_area"), "mesh.max_area", DEFAULT_MAX_AREA)
+    max_area = number(mesh.get("max_area"), "mesh.max_area", DEFAULT_MAX_AREA)
     if max_area <= 0:
         raise UserError("mesh.max_area must be positive")
+    lambda_s = number(params.get("lambda_s"), "params.lambda_s", 0.33)
+    lambda_r = number(params.get("lambda_r"), "params.lambda_r", 0.75)
+    if not 0 < lambda_s < lambda_r <= 1:
+        raise UserError(f"params need 0 < lambda_s < lambda_r <= 1 (got {lambda_s:g} and "
+                        f"{lambda_r:g})")
+    eta = number(params.get("eta"), "params.eta", 1.0)
+    if not eta > 0:
+        raise UserError("params.eta must be positive")
     extra = {k: v for k, v in doc.items()
              if k not in ("image", "contour", "handles", "mesh", "saliency", "params")}
     return Project(
         image=(path.parent / doc["image"]),
         contour=contour, handles=handles, max_area=max_area,
         saliency_enabled=bool(sal.get("enabled", True)),
-        lambda_s=_number(params.get("lambda_s"), "params.lambda_s", 0.33),
-        lambda_r=_number(params.get("lambda_r"), "params.lambda_r", 0.75),
-        eta=_number(params.get("eta"), "params.eta", 1.0),
-        extra=extra,
+        lambda_s=lambda_s, lambda_r=lambda_r, eta=eta, extra=extra,
     )

@@ -23,10 +23,12 @@ from solver.animation import Keyframe
 from solver.deform import METHODS as DEFORM_METHODS
 from solver.resize import METHODS as RESIZE_METHODS
 
-from ..animation import Animation, parse_animation
+from ..animation import Animation, check_keyframes, parse_animation
 from ..errors import UserError
 from ..files import load_image
 from ..project import DEFAULT_MAX_AREA, Handle, Project, load_project
+from ..resizing import MAX_SIDE
+from ..values import number, whole
 
 MODES = ("deform", "resize")
 
@@ -223,20 +225,24 @@ def _state_from_project(project: Project, rgba: np.ndarray, path: Path):
     resize = extra.pop("resize", {}) or {}
     if not isinstance(resize, dict):
         raise UserError(f"project {path}: 'resize' must be an object")
-    try:
-        size = tuple(int(v) for v in resize.get("size", (w, h)))
-        gamma, cell = float(resize.get("gamma", 2.0)), float(resize.get("cell", 16.0))
-    except (TypeError, ValueError):
-        raise UserError(f"project {path}: bad 'resize' settings") from None
-    if len(size) != 2 or min(size) <= 0:
+    size = resize.get("size", [w, h])
+    if not isinstance(size, list) or len(size) != 2:
         raise UserError(f"project {path}: resize.size must be two positive numbers")
+    try:
+        size = tuple(whole(v, "resize.size", 1, MAX_SIDE) for v in size)
+        gamma = number(resize.get("gamma"), "resize.gamma", 2.0, low=1.0)
+        cell = number(resize.get("cell"), "resize.cell", 16.0, low=1e-3)
+        project.check_targets((w, h))
+        anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
+        check_keyframes(anim, (w, h))
+    except UserError as exc:
+        raise UserError(f"project {path}: {exc}") from None
     r_method = resize.get("method", "ebd")
     if r_method not in RESIZE_METHODS:
         raise UserError(f"project {path}: unknown resize method {r_method!r}")
     protect = None
     if resize.get("protect_png"):
         protect = _mask_from_png(resize["protect_png"], (w, h), path)
-    anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
     state = EditState(
         keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
         fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
