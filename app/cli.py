@@ -80,6 +80,7 @@ def _add_resize(sub) -> None:
 def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
     from .files import load_image, save_image
+    from .renderer import check_render_size
 
     _check_outputs(args)
     if args.max_iterations < 1:
@@ -89,6 +90,8 @@ def _run_resize(args: argparse.Namespace) -> None:
     rgba, has_alpha = load_image(args.image)
     h, w = rgba.shape[:2]
     out_size = resizing.target_size(w, h, args.size, args.width, args.height)
+    check_render_size((w, h), "the image")
+    check_render_size(out_size, "the output")
     protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
     options = resizing.ResizeOptions(args.method, args.cell, args.gamma, args.beta, args.solver,
                                      args.max_iterations)
@@ -190,6 +193,7 @@ def _run_animate(args: argparse.Namespace) -> None:
     from . import animation, deforming
     from .files import check_writable, save_json
     from .project import load_project
+    from .renderer import check_render_size
 
     writer_kind = animation.export_kind(args.output)
     if args.mesh_out:
@@ -209,7 +213,9 @@ def _run_animate(args: argparse.Namespace) -> None:
         job = deforming.prepare_project(project, args.method)
         h, w = job.image.shape[:2]
         animation.check_keyframes(anim, (w, h))
-        render = animation.frame_renderer(job, _frame_size(args.size, (w, h)), background)
+        frame_size = _frame_size(args.size, (w, h))
+        check_render_size(frame_size or (w, h), "the frame")
+        render = animation.frame_renderer(job, frame_size, background)
     except BaseException:
         writer.abort()
         raise

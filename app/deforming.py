@@ -15,7 +15,7 @@ from solver.trimesh import ContourError, TriMesh, triangulate
 from .errors import UserError
 from .files import load_image
 from .project import Project
-from .renderer import MeshRenderer, standalone_context
+from .renderer import MeshRenderer, check_render_size, standalone_context
 
 BACKGROUNDS = ("transparent", "original")
 
@@ -74,6 +74,7 @@ def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | N
     if image is None:
         image, _ = load_image(project.image)
     h, w = image.shape[:2]
+    check_render_size((w, h), "the image")
     t0 = time.perf_counter()
     mesh = build_mesh(project, (w, h))
     times["triangulation"] = time.perf_counter() - t0

@@ -7,9 +7,14 @@ size; positions are the deformed vertices in output pixels.
 """
 from __future__ import annotations
 
+import functools
+
 import moderngl
 import numpy as np
 
+from solver.limits import MAX_OUTPUT_PIXELS
+
+from .errors import UserError
 from .resources import shader_source
 
 
@@ -30,6 +35,35 @@ def standalone_context() -> moderngl.Context:
         return moderngl.create_standalone_context(backend="egl")
     except Exception as exc:  # moderngl raises plain Exception for a missing EGL
         raise RuntimeError(f"no headless OpenGL context (EGL): {exc}") from exc
+
+
+def max_side(ctx: moderngl.Context) -> int:
+    """The largest texture, renderbuffer and viewport side a context supports."""
+    info = ctx.info
+    return int(min(info["GL_MAX_TEXTURE_SIZE"], info["GL_MAX_RENDERBUFFER_SIZE"],
+                   *info["GL_MAX_VIEWPORT_DIMS"]))
+
+
+@functools.cache
+def headless_max_side() -> int:
+    """:func:`max_side` of the headless context, queried once per process."""
+    ctx = standalone_context()
+    try:
+        return max_side(ctx)
+    finally:
+        ctx.release()
+
+
+def check_render_size(size: tuple[int, int], what: str, limit: int | None = None) -> None:
+    """Refuse a ``size`` = (W, H) picture wider or taller than the renderer's ``limit``
+    (default: the headless context's) or with more pixels than ebd's loader reads back."""
+    w, h = int(size[0]), int(size[1])
+    limit = headless_max_side() if limit is None else limit
+    if max(w, h) > limit:
+        raise UserError(f"{what} is {w}x{h} px; the renderer draws at most {limit} px a side")
+    if w * h > MAX_OUTPUT_PIXELS:
+        raise UserError(f"{what} is {w}x{h} = {w * h} pixels; at most {MAX_OUTPUT_PIXELS} "
+                        "(the largest image ebd reads)")
 
 
 def unpremultiply(rgba: np.ndarray) -> np.ndarray:
@@ -59,6 +93,7 @@ class MeshRenderer:
                                      fragment_shader=shader_source("flat.frag"))
         self.point_prog = ctx.program(vertex_shader=shader_source("flat.vert"),
                                       fragment_shader=shader_source("point.frag"))
+        self.max_side = max_side(ctx)
         self.texture: moderngl.Texture | None = None
         self.image_size = (0, 0)
         self._vao = None
@@ -73,6 +108,7 @@ class MeshRenderer:
         """Upload an (H, W, 4) uint8 image as a mipmapped texture."""
         rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
         h, w = rgba.shape[:2]
+        check_render_size((w, h), "the image", self.max_side)
         if self.texture is not None:
             self.texture.release()
         self.texture = self.ctx.texture((w, h), 4, rgba.tobytes())
@@ -147,6 +183,7 @@ class MeshRenderer:
         ``zoom`` scales mesh and background (a frame at another size than the image).
         """
         w, h = int(size[0]), int(size[1])
+        check_render_size((w, h), "the output", self.max_side)
         fbo, resolved = self._offscreen(w, h, min(samples, self.ctx.max_samples))
         ctx = self.ctx
         fbo.use()
@@ -169,15 +206,26 @@ class MeshRenderer:
         if self._target_key != key:
             for obj in self._targets:
                 obj.release()
+            self._targets, self._target_key = [], None
             ctx = self.ctx
-            color = ctx.renderbuffer((w, h), 4, samples=samples) if samples else ctx.texture((w, h), 4)
-            fbo = ctx.framebuffer(color_attachments=[color])
-            self._targets = [fbo, color]
-            resolved = None
-            if samples:
-                tex = ctx.texture((w, h), 4)
-                resolved = ctx.framebuffer(color_attachments=[tex])
-                self._targets += [resolved, tex]
+            try:
+                color = (ctx.renderbuffer((w, h), 4, samples=samples) if samples
+                         else ctx.texture((w, h), 4))
+                self._targets.append(color)
+                fbo = ctx.framebuffer(color_attachments=[color])
+                self._targets.append(fbo)
+                resolved = None
+                if samples:
+                    tex = ctx.texture((w, h), 4)
+                    self._targets.append(tex)
+                    resolved = ctx.framebuffer(color_attachments=[tex])
+                    self._targets.append(resolved)
+            except moderngl.Error as exc:  # out of graphics memory, or a driver's own limit
+                for obj in self._targets:
+                    obj.release()
+                self._targets = []
+                raise UserError(f"the renderer cannot make a {w}x{h} picture "
+                                f"({samples} samples): {str(exc).splitlines()[0]}") from None
             self._target_key, self._target_fbos = key, (fbo, resolved)
         return self._target_fbos
 

@@ -20,7 +20,8 @@ from .renderer import MeshRenderer, standalone_context
 
 #: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
 METHODS = GRID_METHODS + ("seam",)
-#: The largest output side accepted (the renderer's framebuffer limit is checked too).
+#: The largest output side accepted (the renderer's limit and ``MAX_OUTPUT_PIXELS`` are
+#: checked too: :func:`app.renderer.check_render_size`).
 MAX_SIDE = 16384
 
 
@@ -154,12 +155,7 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
         return job.carved.copy()
     t0 = time.perf_counter()
     if renderer is None:
-        ctx = standalone_context()
-        limit = min(ctx.info["GL_MAX_TEXTURE_SIZE"], ctx.info["GL_MAX_RENDERBUFFER_SIZE"])
-        out_w, out_h = job.result.output_size
-        if max(out_w, out_h, *job.image.shape[:2]) > limit:
-            raise UserError(f"the image or target size exceeds the renderer's limit of {limit} px")
-        renderer = MeshRenderer(ctx)
+        renderer = MeshRenderer(standalone_context())
     renderer.set_image(job.image)
     renderer.set_mesh(job.solver.grid.rest, job.solver.grid.triangles(), job.result.deformed)
     out = renderer.render(job.result.output_size)

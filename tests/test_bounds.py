@@ -1,6 +1,7 @@
 """Sizes are bounded before anything is allocated: slivers, cells, contours, handles."""
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,11 +9,11 @@ from PIL import Image
 
 from solver.grid import GridError, check_grid, make_grid
 from solver.limits import (MAX_CONTOUR_POINTS, MAX_GRID_VERTICES, MAX_HANDLES,
-                           MAX_STEINER_POINTS)
+                           MAX_OUTPUT_PIXELS, MAX_STEINER_POINTS)
 from solver.resize import build_resize_solver
 from solver.trimesh import ContourError, estimate_vertices, triangulate, validate_contour
 
-from .conftest import run_cli
+from .conftest import ROOT, run_cli
 
 
 def _one_line(code: int, err: str, *words: str) -> str:
@@ -143,3 +144,72 @@ def test_a_sliver_project_gives_one_line(tmp_path):
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
     code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
     _one_line(code, err, "vertices", "at most 100000")
+
+
+def _sample_like_project(tmp_path: Path, size: tuple[int, int] = (640, 427)) -> Path:
+    """A project over a grey image of ``size``, with the sample's rocket contour and handles."""
+    doc = json.loads((ROOT / "assets" / "rocket-sway.ebd.json").read_text())
+    Image.new("RGB", size, "grey").save(tmp_path / "img.png")
+    doc["image"] = "img.png"
+    path = tmp_path / "p.ebd.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path):
+    # ended in moderngl's "framebuffer not complete"
+    project = _sample_like_project(tmp_path)
+    t0 = time.perf_counter()
+    code, err = run_cli("animate", project, "-o", tmp_path / "a.gif", "--size", "16384x10932")
+    _one_line(code, err, "the frame is 16384x10932", f"at most {MAX_OUTPUT_PIXELS}")
+    assert time.perf_counter() - t0 < 10
+    assert not (tmp_path / "a.gif").exists()
+
+
+def test_deform_on_an_image_wider_than_the_renderer_is_refused(tmp_path):
+    from app.renderer import headless_max_side
+
+    width = headless_max_side() + 616  # 17,000 px here
+    Image.new("RGB", (width, 20), "grey").save(tmp_path / "wide.png")
+    doc = {"image": "wide.png", "contour": [[10, 2], [16_000, 2], [16_000, 18], [10, 18]]}
+    (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
+    _one_line(code, err, f"the image is {width}x20 px", "at most")
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_resize_to_more_pixels_than_ebd_reads_is_refused_before_any_work(tmp_path):
+    # took 87 s and 3.8 GB, then wrote a PNG that ebd itself refused to read
+    Image.new("RGB", (64, 64), "grey").save(tmp_path / "in.png")
+    t0 = time.perf_counter()
+    code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
+                        "16384x16384")
+    _one_line(code, err, "the output is 16384x16384 = 268435456 pixels",
+              f"at most {MAX_OUTPUT_PIXELS}")
+    assert time.perf_counter() - t0 < 2
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_the_output_cap_is_what_the_loader_reads():
+    assert MAX_OUTPUT_PIXELS <= Image.MAX_IMAGE_PIXELS
+
+
+def test_a_framebuffer_the_driver_refuses_is_a_user_error(gl_context, monkeypatch):
+    import moderngl
+
+    from app.errors import UserError
+    from app.renderer import MeshRenderer
+
+    renderer = MeshRenderer(gl_context)
+    renderer.set_image(np.zeros((8, 8, 4), np.uint8))
+    renderer.set_mesh(np.array([[0, 0], [8, 0], [0, 8]], float), np.array([[0, 1, 2]]))
+
+    def refuse(*args, **kwargs):
+        raise moderngl.Error("framebuffer not complete\nmore detail")
+
+    monkeypatch.setattr(type(gl_context), "framebuffer", refuse)
+    with pytest.raises(UserError, match=r"cannot make a 9x9 picture \(4 samples\): "
+                                        r"framebuffer not complete$"):
+        renderer.render((9, 9), samples=4)
+    monkeypatch.undo()
+    assert renderer.render((9, 9), samples=4).shape == (9, 9, 4)  # nothing half-made is kept
