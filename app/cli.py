@@ -7,14 +7,14 @@ import sys
 from pathlib import Path
 from typing import NoReturn, Sequence
 
-from .errors import UserError
+from .errors import UserError, one_line
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit code 2."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def _positive_float(text: str) -> float:
@@ -336,7 +336,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.run(args)
     except UserError as exc:
-        print(f"ebd: error: {exc}", file=sys.stderr)
+        print(f"ebd: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except MemoryError:
         print("ebd: error: out of memory (try a smaller size or a coarser mesh)", file=sys.stderr)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.grid import GridError, check_grid
+from solver.limits import MAX_BETA, MAX_GAMMA, MAX_SEAM_WORK
 from solver.local_global import StopCriterion
 from solver.resize import METHODS as GRID_METHODS
 from solver.resize import ResizeResult, ResizeSolver, build_resize_solver
@@ -97,10 +98,21 @@ def check_options(width: int, height: int, options: ResizeOptions) -> None:
             check_grid(width, height, options.cell)
         except GridError as exc:
             raise UserError(str(exc)) from None
-    if not options.gamma >= 1.0:
-        raise UserError("gamma must be at least 1")
-    if not options.beta >= 0.0:
-        raise UserError("beta must be non-negative")
+    if not 1.0 <= options.gamma <= MAX_GAMMA:
+        raise UserError(f"gamma must be from 1 to {MAX_GAMMA:g} (got {options.gamma:g})")
+    if not 0.0 <= options.beta <= MAX_BETA:
+        raise UserError(f"beta must be from 0 to {MAX_BETA:g} (got {options.beta:g})")
+
+
+def check_seam_work(size: tuple[int, int], out_size: tuple[int, int]) -> None:
+    """Refuse a seam carving whose seams times pixels exceed ``MAX_SEAM_WORK``."""
+    (w, h), (out_w, out_h) = size, out_size
+    seams = abs(out_w - w) + abs(out_h - h)
+    work = float(seams) * max(w, out_w) * max(h, out_h)
+    if work > MAX_SEAM_WORK:
+        raise UserError(f"seam carving {w}x{h} to {out_w}x{out_h} moves {seams} seams over up to "
+                        f"{max(w, out_w) * max(h, out_h)} pixels ({work:.3g} seam-pixels; at most "
+                        f"{MAX_SEAM_WORK:.3g}): use another method or a smaller change")
 
 
 def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOptions,
@@ -108,6 +120,8 @@ def solve_resize(rgba: np.ndarray, out_size: tuple[int, int], options: ResizeOpt
     """Compute saliency, precompute and solve one resize."""
     height, width = rgba.shape[:2]
     check_options(width, height, options)
+    if options.method == "seam":
+        check_seam_work((width, height), out_size)
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     lam = image_saliency(rgba, protect)

@@ -19,6 +19,14 @@ MAX_HANDLES = 1_000
 #: Vertices of a resize grid, all pyramid levels' finest one: 250,000 vertices took
 #: 0.85 GB and 5.5 s to precompute, so the cap is about 1.7 GB and 11 s.
 MAX_GRID_VERTICES = 500_000
+#: Resizing's gamma and beta (defaults 2 and 20): far beyond any useful value, and
+#: small enough that the local step's arithmetic cannot overflow (1e308 did).
+MAX_GAMMA = 100.0
+MAX_BETA = 10_000.0
+#: Seam carving's work: seams moved times the larger image's pixels. It costs about
+#: 15-20 ns per seam-pixel here, so the cap is about 5 minutes (a 64x48 image made
+#: 426x3641 is 6e9, 90 s).
+MAX_SEAM_WORK = 2e10
 #: Pixels of an output image or frame: Pillow's default decompression-bomb limit,
 #: the largest picture ebd's image loader reads back.
 MAX_OUTPUT_PIXELS = 89_478_485

@@ -10,9 +10,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
+
+# "ci": a fixed, reproducible budget (tests/test_fuzz.py scales its cases from
+# max_examples and takes about 20 s); "long": HYPOTHESIS_PROFILE=long, by hand.
+settings.register_profile("ci", max_examples=20, deadline=None, derandomize=True,
+                          database=None, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("long", max_examples=1000, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 
 

@@ -213,3 +213,33 @@ def test_a_framebuffer_the_driver_refuses_is_a_user_error(gl_context, monkeypatc
         renderer.render((9, 9), samples=4)
     monkeypatch.undo()
     assert renderer.render((9, 9), samples=4).shape == (9, 9, 4)  # nothing half-made is kept
+
+
+@pytest.mark.parametrize("flag,value,words", [("--gamma", "1e308", "gamma must be from 1 to 100"),
+                                              ("--beta", "1e308", "beta must be from 0 to 10000")])
+def test_huge_gamma_or_beta_is_refused_before_it_overflows(tmp_path, flag, value, words):
+    # found by tests/test_fuzz.py: numpy overflow warnings in the local step, then exit 0
+    Image.new("RGB", (64, 48), "grey").save(tmp_path / "in.png")
+    code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--width",
+                        "100", flag, value)
+    _one_line(code, err, words)
+
+
+def test_seam_carving_past_its_work_cap_is_refused_at_once(tmp_path):
+    # found by tests/test_fuzz.py: 64x48 to 426x3641 ran for 90 s
+    Image.new("RGB", (64, 48), "grey").save(tmp_path / "in.png")
+    t0 = time.perf_counter()
+    code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
+                        "1000x10000", "--method", "seam")
+    _one_line(code, err, "moves 10888 seams over up to 10000000 pixels", "at most 2e+10")
+    assert time.perf_counter() - t0 < 2
+
+
+def test_an_error_naming_a_file_with_a_newline_stays_on_one_line(tmp_path):
+    # found by tests/test_fuzz.py: a project whose image is "\r" printed two lines
+    Image.new("RGB", (64, 48), "grey").save(tmp_path / "img.png")
+    doc = {"image": "bad\nname\u2028.png", "contour": [[1, 1], [60, 1], [60, 40]]}
+    (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
+    line = _one_line(code, err, "no such file")
+    assert "bad\\nname\\u2028.png" in line

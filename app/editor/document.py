@@ -21,6 +21,7 @@ from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from solver.animation import Keyframe
 from solver.deform import METHODS as DEFORM_METHODS
+from solver.limits import MAX_GAMMA
 from solver.resize import METHODS as RESIZE_METHODS
 
 from ..animation import Animation, check_keyframes, parse_animation
@@ -230,7 +231,7 @@ def _state_from_project(project: Project, rgba: np.ndarray, path: Path):
         raise UserError(f"project {path}: resize.size must be two positive numbers")
     try:
         size = tuple(whole(v, "resize.size", 1, MAX_SIDE) for v in size)
-        gamma = number(resize.get("gamma"), "resize.gamma", 2.0, low=1.0)
+        gamma = number(resize.get("gamma"), "resize.gamma", 2.0, low=1.0, high=MAX_GAMMA)
         cell = number(resize.get("cell"), "resize.cell", 16.0, low=1e-3)
         project.check_targets((w, h))
         anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
