@@ -19,6 +19,11 @@ MAX_HANDLES = 1_000
 #: Vertices of a resize grid, all pyramid levels' finest one: 250,000 vertices took
 #: 0.85 GB and 5.5 s to precompute, so the cap is about 1.7 GB and 11 s.
 MAX_GRID_VERTICES = 500_000
+#: The largest coordinate, in pixels, a contour or handle may have: far beyond any
+#: image, and small enough that areas, distances and Triangle's arithmetic stay finite
+#: (a handle at 1e200 gave shapely's nearest-edge search an infinite distance and a
+#: garbage index, and Triangle crashed on what followed).
+MAX_COORDINATE = 1e9
 #: Resizing's gamma and beta (defaults 2 and 20): far beyond any useful value, and
 #: small enough that the local step's arithmetic cannot overflow (1e308 did).
 MAX_GAMMA = 100.0

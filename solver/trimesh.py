@@ -9,7 +9,8 @@ import shapely
 import triangle as tr
 from scipy.spatial import cKDTree
 
-from .limits import MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_STEINER_POINTS, MAX_TRIANGLES
+from .limits import (MAX_CONTOUR_POINTS, MAX_COORDINATE, MAX_HANDLES, MAX_STEINER_POINTS,
+                     MAX_TRIANGLES)
 
 
 class ContourError(ValueError):
@@ -70,6 +71,8 @@ def validate_contour(contour) -> np.ndarray:
                            f"{MAX_CONTOUR_POINTS} are allowed")
     if not np.isfinite(poly).all():
         raise ContourError("the contour contains NaN or infinite coordinates")
+    if np.abs(poly).max() > MAX_COORDINATE:
+        raise ContourError(f"the contour has a coordinate beyond {MAX_COORDINATE:g} px")
     if len(np.unique(poly, axis=0)) < len(poly):
         raise ContourError("the contour repeats a point")
     scale = max(np.ptp(poly[:, 0]), np.ptp(poly[:, 1]), 1e-12)
@@ -134,6 +137,11 @@ def triangulate(contour, handles=(), max_area: float | None = None,
         raise ContourError(f"{len(hp)} handles; at most {MAX_HANDLES} are allowed")
     if not np.isfinite(hp).all():
         raise ContourError("a handle has NaN or infinite coordinates")
+    low, high = poly.min(axis=0) - on_edge_tol, poly.max(axis=0) + on_edge_tol
+    away = ((hp < low) | (hp > high)).any(axis=1)
+    if away.any():
+        k = int(np.flatnonzero(away)[0])
+        raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies outside the contour")
     if len(hp) > 1:
         d, j = cKDTree(hp).query(hp, k=2)
         i = int(d[:, 1].argmin())

@@ -243,3 +243,16 @@ def test_an_error_naming_a_file_with_a_newline_stays_on_one_line(tmp_path):
     code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
     line = _one_line(code, err, "no such file")
     assert "bad\\nname\\u2028.png" in line
+
+
+@pytest.mark.parametrize("rest", [(0.0, 1e200), (1e300, 1e300), (-1e10, 5.0)])
+def test_a_handle_rest_far_away_is_outside_the_contour(rest):
+    # found by tests/test_fuzz.py: (0, 1e200) gave the nearest-edge search an infinite
+    # distance and a garbage index (IndexError), and a neighbour of it crashed Triangle
+    with pytest.raises(ContourError, match="handle 2 at .* lies outside the contour"):
+        triangulate(_circle(50), [(300, 300), rest], 60.0)
+
+
+def test_a_contour_beyond_the_coordinate_cap_is_refused():
+    with pytest.raises(ContourError, match="beyond 1e\\+09 px"):
+        validate_contour([[0, 0], [1e200, 0], [0, 1e200]])

@@ -76,8 +76,9 @@ hostile_numbers = st.one_of(
 wrong_types = st.one_of(st.none(), st.booleans(), st.text(max_size=4), st.builds(list),
                         st.builds(dict), st.lists(st.integers(-3, 3), max_size=3))
 values = st.one_of(hostile_numbers, wrong_types)
+plausible = st.tuples(st.floats(250, 400), st.floats(100, 420)).map(list)
 points = st.one_of(st.lists(values, max_size=3), st.tuples(hostile_numbers, hostile_numbers).map(list),
-                   st.tuples(st.floats(250, 400), st.floats(100, 420)).map(list))
+                   plausible)
 handles = st.fixed_dictionaries({"rest": points}, optional={"target": points})
 index = st.integers(0, 12)
 coordinate = st.integers(0, 1)
@@ -115,6 +116,10 @@ mutations = st.one_of(
               st.one_of(wrong_types, st.lists(points, max_size=6))),
     st.tuples(_path("animation", "keyframes", index, "targets", index, coordinate), values),
     st.tuples(_path(), wrong_types),
+    # plausible edits, so that some mutants get as far as a picture
+    st.tuples(_path("handles", index, "target"), plausible),
+    st.tuples(_path("animation", "keyframes", index, "targets", index), plausible),
+    st.tuples(_path("mesh", "max_area"), st.floats(5, 500)),
 )
 #: Edits of the JSON text itself: deep nesting, a 5,000-digit number, truncation.
 text_edits = st.one_of(st.none(), st.sampled_from(["deep", "digits"]), st.floats(0, 1))
@@ -289,6 +294,8 @@ def _case_folder(tmp_path_factory, name: str, project: str | None = None) -> Pat
 @example(edits=[(("contour", 0, 0), 10 ** 400)], text_edit=None, method="ebd",
          background="transparent", documents=False)
 @example(edits=[(("params", "lambda_s"), 0.9)], text_edit=None, method="ebd",
+         background="transparent", documents=False)
+@example(edits=[(("handles", 1, "rest"), [0, 1e200])], text_edit=None, method="ebd",
          background="transparent", documents=False)
 @example(edits=[(("image",), "\r")], text_edit=None, method="ebd", background="transparent",
          documents=False)
