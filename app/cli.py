@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
-from .errors import UserError
+from .errors import UserError, one_line
 
 if TYPE_CHECKING:
     import numpy as np
@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit code 2."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def _positive_float(text: str) -> float:
@@ -134,6 +134,7 @@ def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
     from .files import load_image
     from .model import ResizeProblem
+    from .renderer import check_render_size
 
     _check_outputs(args)
     if args.max_iterations < 1:
@@ -143,6 +144,8 @@ def _run_resize(args: argparse.Namespace) -> None:
     rgba, has_alpha = load_image(args.image)
     h, w = rgba.shape[:2]
     out_size = resizing.target_size(w, h, args.size, args.width, args.height)
+    check_render_size((w, h), "the image")
+    check_render_size(out_size, "the output")
     protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
     problem = ResizeProblem(rgba, protect, args.cell, args.gamma, args.beta, args.method)
     job = resizing.solve_resize(problem, out_size, args.solver, args.max_iterations, has_alpha)
@@ -250,6 +253,7 @@ def _progress_bar(done: int, total: int, res) -> bool:
 def _run_animate(args: argparse.Namespace) -> None:
     from . import animation, deforming
     from .files import check_distinct, check_writable, save_json
+    from .renderer import check_render_size
 
     writer_kind = animation.export_kind(args.output)
     check_distinct([("-o", args.output), ("--mesh-out", args.mesh_out)])
@@ -269,7 +273,10 @@ def _run_animate(args: argparse.Namespace) -> None:
     try:
         job = deforming.prepare_project(project, args.method)
         h, w = job.image.shape[:2]
-        render = animation.frame_renderer(job, _frame_size(args.size, (w, h)), background)
+        animation.check_keyframes(anim, (w, h))
+        frame_size = _frame_size(args.size, (w, h))
+        check_render_size(frame_size or (w, h), "the frame")
+        render = animation.frame_renderer(job, frame_size, background)
     except BaseException:
         writer.abort()
         raise
@@ -324,10 +331,10 @@ def _scale(text: str) -> tuple[float, float]:
 def _run_compare(args: argparse.Namespace) -> None:
     import numpy as np
 
-    from . import compare, resizing
-    from .model import ResizeProblem, check_grid_parameters
+    from . import compare
     from .files import (atomic_write, check_distinct, check_writable, image_format, load_image,
                         save_image)
+    from .model import ResizeProblem, check_grid_parameters
 
     image_format(args.output)
     outputs = [("-o", args.output), ("--table", args.table), ("--csv", args.csv)]
@@ -405,7 +412,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.run(args)
     except UserError as exc:
-        print(f"ebd: error: {exc}", file=sys.stderr)
+        print(f"ebd: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except MemoryError:
         print("ebd: error: out of memory (try a smaller size or a coarser mesh)", file=sys.stderr)

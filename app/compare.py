@@ -88,6 +88,7 @@ def compare_deform(name: str, project: Project, image: np.ndarray,
     """Deform one project's object by every method (on one mesh: prepare meshes a problem
     the same way whatever its method)."""
     h, w = image.shape[:2]
+    project.check_targets((w, h))
     entries, prepared = [], None
     for method in methods:
         prepared = prepare(DeformProblem.from_project(project, image, method))

@@ -14,7 +14,7 @@ from .errors import UserError
 from .files import load_image
 from .model import DeformProblem, Prepared, prepare
 from .project import Project
-from .renderer import MeshRenderer, standalone_context
+from .renderer import MeshRenderer, check_render_size, standalone_context
 
 BACKGROUNDS = ("transparent", "original")
 
@@ -38,6 +38,9 @@ def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | N
     """Load the image, mesh and precompute a project's deformation (``result`` is None)."""
     if image is None:
         image, _ = load_image(project.image)
+    h, w = image.shape[:2]
+    check_render_size((w, h), "the image")
+    project.check_targets((w, h))
     prepared = prepare(DeformProblem.from_project(project, image, method))
     return DeformJob(project, image, prepared.mesh, prepared.solver.saliency, prepared.solver,
                      None, prepared.times, prepared)

@@ -14,6 +14,8 @@ from functools import cached_property
 import numpy as np
 
 from solver.deform import DeformSolver
+from solver.grid import GridError, check_grid
+from solver.limits import MAX_BETA, MAX_GAMMA
 from solver.protocol import Solver
 from solver.resize import METHODS as GRID_METHODS
 from solver.resize import build_resize_solver
@@ -152,19 +154,21 @@ def _prepare_resize(problem: ResizeProblem) -> Prepared:
 
 
 def check_grid_parameters(width: int, height: int, problem: ResizeProblem) -> None:
-    """Refuse grid parameters the solver cannot use, naming them."""
+    """Refuse grid parameters the solver cannot use, naming them (before any allocation:
+    the grid's size is counted, not built)."""
     if problem.method not in GRID_METHODS:
         raise UserError(f"unknown method {problem.method!r} "
                         f"(choose from {', '.join(GRID_METHODS)})")
     if not problem.cell > 0:
         raise UserError("the cell size must be positive")
-    if problem.cell > min(width, height):
-        raise UserError(f"cell size {problem.cell:g} px is larger than the image "
-                        f"({width}x{height})")
-    if not problem.gamma >= 1.0:
-        raise UserError("gamma must be at least 1")
-    if not problem.beta >= 0.0:
-        raise UserError("beta must be non-negative")
+    try:
+        check_grid(width, height, problem.cell)
+    except GridError as exc:
+        raise UserError(str(exc)) from None
+    if not 1.0 <= problem.gamma <= MAX_GAMMA:
+        raise UserError(f"gamma must be from 1 to {MAX_GAMMA:g} (got {problem.gamma:g})")
+    if not 0.0 <= problem.beta <= MAX_BETA:
+        raise UserError(f"beta must be from 0 to {MAX_BETA:g} (got {problem.beta:g})")
 
 
 def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> TriMesh:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.limits import MAX_SEAM_WORK
 from solver.local_global import StopCriterion
 from solver.protocol import SolveResult
 from solver.resize import METHODS as GRID_METHODS
@@ -21,7 +22,8 @@ from .renderer import MeshRenderer, standalone_context
 
 #: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
 METHODS = GRID_METHODS + ("seam",)
-#: The largest output side accepted (the renderer's framebuffer limit is checked too).
+#: The largest output side accepted (the renderer's limit and ``MAX_OUTPUT_PIXELS`` are
+#: checked too: :func:`app.renderer.check_render_size`).
 MAX_SIDE = 16384
 
 
@@ -77,12 +79,25 @@ def check_method(problem: ResizeProblem) -> None:
         raise UserError(f"unknown method {problem.method!r} (choose from {', '.join(METHODS)})")
 
 
+def check_seam_work(size: tuple[int, int], out_size: tuple[int, int]) -> None:
+    """Refuse a seam carving whose seams times pixels exceed ``MAX_SEAM_WORK``."""
+    (w, h), (out_w, out_h) = size, out_size
+    seams = abs(out_w - w) + abs(out_h - h)
+    work = float(seams) * max(w, out_w) * max(h, out_h)
+    if work > MAX_SEAM_WORK:
+        raise UserError(f"seam carving {w}x{h} to {out_w}x{out_h} moves {seams} seams over up to "
+                        f"{max(w, out_w) * max(h, out_h)} pixels ({work:.3g} seam-pixels; at most "
+                        f"{MAX_SEAM_WORK:.3g}): use another method or a smaller change")
+
+
 def solve_resize(problem: ResizeProblem, out_size: tuple[int, int],
                  solver_kind: str = "accelerated", max_iterations: int = 100,
                  has_alpha: bool = False) -> ResizeJob:
     """Compute saliency, precompute and solve one resize."""
     check_method(problem)
     if problem.method == "seam":
+        h, w = problem.image.shape[:2]
+        check_seam_work((w, h), out_size)
         return _carve(problem, out_size, has_alpha)
     prepared = prepare(problem)
     solver, times = prepared.solver, dict(prepared.times)
@@ -125,12 +140,7 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
         return job.carved.copy()
     t0 = time.perf_counter()
     if renderer is None:
-        ctx = standalone_context()
-        limit = min(ctx.info["GL_MAX_TEXTURE_SIZE"], ctx.info["GL_MAX_RENDERBUFFER_SIZE"])
-        out_w, out_h = job.result.output_size
-        if max(out_w, out_h, *job.image.shape[:2]) > limit:
-            raise UserError(f"the image or target size exceeds the renderer's limit of {limit} px")
-        renderer = MeshRenderer(ctx)
+        renderer = MeshRenderer(standalone_context())
     renderer.set_image(job.image)
     renderer.set_mesh(job.solver.grid.rest, job.solver.triangles, job.result.vertices)
     out = renderer.render(job.result.output_size)

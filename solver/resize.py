@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from scipy.interpolate import RegularGridInterpolator
 
 from . import defaults
-from .grid import QuadGrid, make_grid
+from .grid import QuadGrid, check_grid, make_grid
 from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
@@ -325,6 +325,7 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL
     plain local-global iterations are slow to remove.
     """
     height, width = saliency_pixels.shape
+    check_grid(width, height, cell)
     if method == "oss":
         from .oss import OSSSolver
 
