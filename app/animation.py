@@ -370,11 +370,11 @@ class FrameWriter:
 def frame_renderer(job, size: tuple[int, int] | None, background: str):
     """A function drawing a job's mesh at given vertices: over transparency or over the
     inpainted original, at ``size`` (default: the image's), on a headless context."""
-    from .renderer import MeshRenderer, standalone_context
+    from .platform import headless_renderer
 
     h, w = job.image.shape[:2]
     out_size = size or (w, h)
-    renderer = MeshRenderer(standalone_context())
+    renderer = headless_renderer()
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.mesh.triangles)
     bg = job.prepared.background if background == "original" else None

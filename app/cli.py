@@ -134,7 +134,7 @@ def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
     from .files import load_image
     from .model import ResizeProblem
-    from .renderer import check_render_size
+    from .platform import check_output_size
 
     _check_outputs(args)
     if args.max_iterations < 1:
@@ -144,8 +144,8 @@ def _run_resize(args: argparse.Namespace) -> None:
     rgba, has_alpha = load_image(args.image)
     h, w = rgba.shape[:2]
     out_size = resizing.target_size(w, h, args.size, args.width, args.height)
-    check_render_size((w, h), "the image")
-    check_render_size(out_size, "the output")
+    check_output_size((w, h), "the image")
+    check_output_size(out_size, "the output")
     protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
     problem = ResizeProblem(rgba, protect, args.cell, args.gamma, args.beta, args.method)
     job = resizing.solve_resize(problem, out_size, args.solver, args.max_iterations, has_alpha)
@@ -253,7 +253,7 @@ def _progress_bar(done: int, total: int, res) -> bool:
 def _run_animate(args: argparse.Namespace) -> None:
     from . import animation, deforming
     from .files import check_distinct, check_writable, save_json
-    from .renderer import check_render_size
+    from .platform import check_output_size
 
     writer_kind = animation.export_kind(args.output)
     check_distinct([("-o", args.output), ("--mesh-out", args.mesh_out)])
@@ -275,7 +275,7 @@ def _run_animate(args: argparse.Namespace) -> None:
         h, w = job.image.shape[:2]
         animation.check_keyframes(anim, (w, h))
         frame_size = _frame_size(args.size, (w, h))
-        check_render_size(frame_size or (w, h), "the frame")
+        check_output_size(frame_size or (w, h), "the frame")
         render = animation.frame_renderer(job, frame_size, background)
     except BaseException:
         writer.abort()

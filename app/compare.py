@@ -114,9 +114,9 @@ def render_comparison(comp: Comparison, render: Callable[[Comparison, Entry], np
 
 def headless_renderer() -> Callable[[Comparison, Entry], np.ndarray]:
     """Draw entries with the project's renderer on a headless context."""
-    from .renderer import MeshRenderer, standalone_context
+    from .platform import headless_renderer
 
-    renderer = MeshRenderer(standalone_context())
+    renderer = headless_renderer()
     current = {}
 
     def render(comp: Comparison, entry: Entry) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .renderer import unpremultiply
+from .renderer import check_render_size, unpremultiply
 
 #: Sub-pixel bits of the rasterised triangle corners.
 _SHIFT = 4
@@ -20,7 +20,11 @@ _SHIFT = 4
 class CpuRenderer:
     """Holds the image and the mesh, and renders them into arrays."""
 
+    #: The largest picture side: OpenCV's remap takes maps of at most 32767 px a side.
+    MAX_SIDE = 32767
+
     def __init__(self) -> None:
+        self.max_side = self.MAX_SIDE
         self.image: np.ndarray | None = None  # premultiplied (H, W, 4) uint8
         self.image_size = (0, 0)
         self.rest: np.ndarray | None = None
@@ -29,6 +33,7 @@ class CpuRenderer:
 
     def set_image(self, rgba: np.ndarray) -> None:
         """The (H, W, 4) uint8 image the mesh is textured with."""
+        check_render_size((rgba.shape[1], rgba.shape[0]), "the image", self.max_side)
         img = np.asarray(rgba, dtype=np.uint16)  # filtered premultiplied, as the GPU does
         img[..., :3] = (img[..., :3] * img[..., 3:4] + 127) // 255
         self.image = img.astype(np.uint8)
@@ -51,7 +56,8 @@ class CpuRenderer:
         ``samples`` > 0 antialiases the outline (2x supersampling).
         """
         w, h = int(size[0]), int(size[1])
-        scale = 2 if samples > 0 else 1
+        check_render_size((w, h), "the output", self.max_side)
+        scale = 2 if samples > 0 and 2 * max(w, h) <= self.max_side else 1
         layer = self._warp(w * scale, h * scale, zoom * scale)
         if scale > 1:
             layer = cv2.resize(layer, (w, h), interpolation=cv2.INTER_AREA)

@@ -14,7 +14,8 @@ from .errors import UserError
 from .files import load_image
 from .model import DeformProblem, Prepared, prepare
 from .project import Project
-from .renderer import MeshRenderer, check_render_size, standalone_context
+from .platform import check_output_size, headless_renderer
+from .renderer import MeshRenderer
 
 BACKGROUNDS = ("transparent", "original")
 
@@ -39,7 +40,7 @@ def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | N
     if image is None:
         image, _ = load_image(project.image)
     h, w = image.shape[:2]
-    check_render_size((w, h), "the image")
+    check_output_size((w, h), "the image")
     project.check_targets((w, h))
     prepared = prepare(DeformProblem.from_project(project, image, method))
     return DeformJob(project, image, prepared.mesh, prepared.solver.saliency, prepared.solver,
@@ -61,7 +62,7 @@ def render_deformation(job: DeformJob, background: str = "transparent",
     if background not in BACKGROUNDS:
         raise UserError(f"unknown background {background!r} (choose from {', '.join(BACKGROUNDS)})")
     t0 = time.perf_counter()
-    renderer = renderer or MeshRenderer(standalone_context())
+    renderer = renderer or headless_renderer()
     h, w = job.image.shape[:2]
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)

@@ -1,13 +1,10 @@
 """Draws a textured deformed mesh with moderngl.
 
-The renderer takes a moderngl context from its caller: a standalone EGL
-context for the command line and tests, the QOpenGLWidget's context in the
-editor. Texture coordinates are the rest positions divided by the image
+The renderer takes a moderngl context from its caller: a headless one for the
+command line and tests (:mod:`app.platform`), the window's in the editor. Texture coordinates are the rest positions divided by the image
 size; positions are the deformed vertices in output pixels.
 """
 from __future__ import annotations
-
-import functools
 
 import moderngl
 import numpy as np
@@ -29,14 +26,6 @@ def pixel_view(width: float, height: float, zoom: float = 1.0,
     return np.array([[sx, 0.0, tx], [0.0, sy, ty], [0.0, 0.0, 1.0]])
 
 
-def standalone_context() -> moderngl.Context:
-    """A headless OpenGL 3.3 context through EGL (Mesa llvmpipe without a GPU)."""
-    try:
-        return moderngl.create_standalone_context(backend="egl")
-    except Exception as exc:  # moderngl raises plain Exception for a missing EGL
-        raise RuntimeError(f"no headless OpenGL context (EGL): {exc}") from exc
-
-
 def max_side(ctx: moderngl.Context) -> int:
     """The largest texture, renderbuffer and viewport side a context supports."""
     info = ctx.info
@@ -44,21 +33,10 @@ def max_side(ctx: moderngl.Context) -> int:
                    *info["GL_MAX_VIEWPORT_DIMS"]))
 
 
-@functools.cache
-def headless_max_side() -> int:
-    """:func:`max_side` of the headless context, queried once per process."""
-    ctx = standalone_context()
-    try:
-        return max_side(ctx)
-    finally:
-        ctx.release()
-
-
-def check_render_size(size: tuple[int, int], what: str, limit: int | None = None) -> None:
-    """Refuse a ``size`` = (W, H) picture wider or taller than the renderer's ``limit``
-    (default: the headless context's) or with more pixels than ebd's loader reads back."""
+def check_render_size(size: tuple[int, int], what: str, limit: int) -> None:
+    """Refuse a ``size`` = (W, H) picture wider or taller than a renderer's ``limit``
+    (px a side) or with more pixels than ebd's loader reads back."""
     w, h = int(size[0]), int(size[1])
-    limit = headless_max_side() if limit is None else limit
     if max(w, h) > limit:
         raise UserError(f"{what} is {w}x{h} px; the renderer draws at most {limit} px a side")
     if w * h > MAX_OUTPUT_PIXELS:

@@ -18,12 +18,13 @@ from solver.saliency import luminance
 from .errors import UserError
 from .files import load_image
 from .model import ResizeProblem, prepare
-from .renderer import MeshRenderer, standalone_context
+from .platform import headless_renderer
+from .renderer import MeshRenderer
 
 #: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
 METHODS = GRID_METHODS + ("seam",)
 #: The largest output side accepted (the renderer's limit and ``MAX_OUTPUT_PIXELS`` are
-#: checked too: :func:`app.renderer.check_render_size`).
+#: checked too: :func:`app.platform.check_output_size`).
 MAX_SIDE = 16384
 
 
@@ -140,7 +141,7 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
         return job.carved.copy()
     t0 = time.perf_counter()
     if renderer is None:
-        renderer = MeshRenderer(standalone_context())
+        renderer = headless_renderer()
     renderer.set_image(job.image)
     renderer.set_mesh(job.solver.grid.rest, job.solver.triangles, job.result.vertices)
     out = renderer.render(job.result.output_size)

@@ -17,7 +17,8 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.renderer import MeshRenderer, pixel_view, standalone_context  # noqa: E402
+from app.platform import standalone_context  # noqa: E402
+from app.renderer import MeshRenderer, pixel_view  # noqa: E402
 from solver.deform import DeformSolver  # noqa: E402
 from solver.trimesh import triangulate  # noqa: E402
 

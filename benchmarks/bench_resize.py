@@ -16,7 +16,8 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.renderer import MeshRenderer, standalone_context  # noqa: E402
+from app.platform import standalone_context  # noqa: E402
+from app.renderer import MeshRenderer  # noqa: E402
 from solver.local_global import StopCriterion  # noqa: E402
 from solver.resize import build_resize_solver  # noqa: E402
 from solver.saliency import saliency_map  # noqa: E402

@@ -66,7 +66,7 @@ def pytest_configure(config) -> None:
 @pytest.fixture(scope="session")
 def gl_context():
     """One standalone EGL context for the whole session."""
-    from app.renderer import standalone_context
+    from app.platform import standalone_context
     return standalone_context()
 
 

@@ -167,7 +167,7 @@ def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path):
 
 
 def test_deform_on_an_image_wider_than_the_renderer_is_refused(tmp_path):
-    from app.renderer import headless_max_side
+    from app.platform import headless_max_side
 
     width = headless_max_side() + 616  # 17,000 px here
     Image.new("RGB", (width, 20), "grey").save(tmp_path / "wide.png")

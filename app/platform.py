@@ -1,0 +1,69 @@
+"""What differs between machines, in one place: the headless OpenGL a machine offers
+for the command line, and the CPU renderer where it offers none.
+
+The editor draws with its window's own OpenGL context and needs none of this.
+"""
+from __future__ import annotations
+
+import functools
+import sys
+
+import moderngl
+
+from .cpu_renderer import CpuRenderer
+from .renderer import MeshRenderer, check_render_size, max_side
+
+#: Headless OpenGL backends, in the order tried: EGL (Linux without a display, Mesa's
+#: llvmpipe where there is no GPU), then moderngl's default for the platform (WGL on
+#: Windows, CGL on macOS, GLX on X11).
+BACKENDS = ("egl", None)
+
+
+class NoOpenGL(RuntimeError):
+    """No headless OpenGL 3.3 context could be made; the message says why for each."""
+
+
+def standalone_context() -> moderngl.Context:
+    """A headless OpenGL 3.3 context from the first backend that gives one."""
+    failures = []
+    for backend in BACKENDS:
+        try:
+            settings = {"backend": backend} if backend else {}
+            return moderngl.create_standalone_context(require=330, **settings)
+        except Exception as exc:  # moderngl raises plain Exception for a missing library
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            failures.append(f"{backend or 'default'}: {reason}")
+    raise NoOpenGL("no headless OpenGL 3.3 context (" + "; ".join(failures) + ")")
+
+
+def headless_renderer() -> MeshRenderer | CpuRenderer:
+    """The GPU renderer on a headless context, or the CPU renderer without OpenGL."""
+    try:
+        return MeshRenderer(standalone_context())
+    except NoOpenGL as exc:
+        _note_cpu_fallback(str(exc))
+        return CpuRenderer()
+
+
+@functools.cache
+def _note_cpu_fallback(reason: str) -> None:
+    """Say once per process that pictures are drawn on the CPU, and why."""
+    sys.stderr.write(f"note: {reason}; drawing on the CPU instead\n")
+
+
+@functools.cache
+def headless_max_side() -> int:
+    """The largest picture side the headless renderer draws, found once per process."""
+    try:
+        ctx = standalone_context()
+    except NoOpenGL:
+        return CpuRenderer.MAX_SIDE
+    try:
+        return max_side(ctx)
+    finally:
+        ctx.release()
+
+
+def check_output_size(size: tuple[int, int], what: str) -> None:
+    """Refuse a picture the headless renderer cannot draw (see :func:`check_render_size`)."""
+    check_render_size(size, what, headless_max_side())

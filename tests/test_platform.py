@@ -1,0 +1,82 @@
+"""The headless renderer's fallback order, with the platform's OpenGL forced to fail:
+EGL, then moderngl's default backend, then the CPU."""
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+import pytest
+from PIL import Image
+
+from app import platform
+from app.cpu_renderer import CpuRenderer
+from app.renderer import MeshRenderer
+
+from .conftest import ROOT, run_cli
+
+
+@pytest.fixture
+def backends(monkeypatch):
+    """moderngl's context factory with chosen backends failing; records what was tried."""
+    real = moderngl.create_standalone_context
+    tried: list = []
+    failing: set = set()
+
+    def create(require=None, **settings):
+        backend = settings.get("backend")
+        tried.append(backend)
+        if backend in failing:
+            raise Exception(f"{backend or 'default'} backend unavailable (forced)")
+        return real(require=require, backend="egl")  # this machine's one working backend
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", create)
+    platform.headless_max_side.cache_clear()
+    platform._note_cpu_fallback.cache_clear()
+    yield tried, failing
+    platform.headless_max_side.cache_clear()
+    platform._note_cpu_fallback.cache_clear()
+
+
+def test_egl_first(backends):
+    tried, failing = backends
+    assert isinstance(platform.headless_renderer(), MeshRenderer)
+    assert tried == ["egl"]
+
+
+def test_the_default_backend_when_egl_fails(backends):
+    tried, failing = backends
+    failing.add("egl")
+    assert isinstance(platform.headless_renderer(), MeshRenderer)
+    assert tried == ["egl", None]
+
+
+def test_the_cpu_without_any_opengl(backends, capsys):
+    tried, failing = backends
+    failing.update({"egl", None})
+    with pytest.raises(platform.NoOpenGL, match="egl: .*forced.*default: .*forced"):
+        platform.standalone_context()
+    assert isinstance(platform.headless_renderer(), CpuRenderer)
+    assert isinstance(platform.headless_renderer(), CpuRenderer)
+    notes = capsys.readouterr().err.strip().splitlines()
+    assert len(notes) == 1 and "drawing on the CPU" in notes[0]  # said once
+    assert platform.headless_max_side() == CpuRenderer.MAX_SIDE
+
+
+def test_the_command_line_works_without_opengl(backends, tmp_path):
+    """``ebd resize`` and ``ebd deform`` without OpenGL: the CPU's pictures are the GPU's."""
+    tried, failing = backends
+    jobs = {"resize": ["resize", ROOT / "assets" / "coffee.jpg", "--width", "900"],
+            "deform": ["deform", ROOT / "assets" / "rocket-bend.ebd.json",
+                       "--background", "original"]}
+    for name, args in jobs.items():
+        code, err = run_cli(*args, "-o", tmp_path / f"{name}-gpu.png")
+        assert code == 0, err
+    failing.update({"egl", None})
+    platform.headless_max_side.cache_clear()
+    for name, args in jobs.items():
+        code, err = run_cli(*args, "-o", tmp_path / f"{name}-cpu.png")
+        assert code == 0, err
+        gpu, cpu = (np.asarray(Image.open(tmp_path / f"{name}-{k}.png").convert("RGB"), float)
+                    for k in ("gpu", "cpu"))
+        assert gpu.shape == cpu.shape
+        mse = np.mean((gpu - cpu) ** 2)
+        assert 10 * np.log10(255.0 ** 2 / max(mse, 1e-12)) > 40
