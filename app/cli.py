@@ -300,8 +300,8 @@ def _add_compare(sub) -> None:
                        description="Run every method on the same inputs: images (resizing: "
                                    "uniform, seam, oss, ebd-global, ebd) or projects "
                                    "(deformation: lscm, arap-imh05, arap, mls, ebd-paper, ebd). "
-                                   "Writes a figure (one row per input, one column per method) and a "
-                                   "table of foldovers, iterations, time and the "
+                                   "Writes a figure (one row per input, one column per method) "
+                                   "and a table of foldovers, iterations, time and the "
                                    "saliency-weighted distortion of the salient parts.")
     p.add_argument("inputs", nargs="+", metavar="IMAGE|PROJECT")
     p.add_argument("-o", "--output", required=True, metavar="FIGURE.png",

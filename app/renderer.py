@@ -1,8 +1,9 @@
 """Draws a textured deformed mesh with moderngl.
 
 The renderer takes a moderngl context from its caller: a headless one for the
-command line and tests (:mod:`app.platform`), the window's in the editor. Texture coordinates are the rest positions divided by the image
-size; positions are the deformed vertices in output pixels.
+command line and tests (:mod:`app.platform`), the window's in the editor.
+Texture coordinates are the rest positions divided by the image size; positions
+are the deformed vertices in output pixels.
 """
 from __future__ import annotations
 

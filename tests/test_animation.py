@@ -1,4 +1,5 @@
-"""Keyframe animation: interpolation, frames as functions of their targets, exports, ``ebd animate``."""
+"""Keyframe animation: interpolation, frames as functions of their targets, exports and
+``ebd animate``."""
 from __future__ import annotations
 
 import json

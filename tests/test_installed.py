@@ -61,9 +61,9 @@ def test_seam_without_its_package_says_how_to_install(monkeypatch, tmp_path):
 
 def test_python_m_runs_the_command_line_and_the_editor(tmp_path):
     out = tmp_path / "o.png"
-    proc = subprocess.run([sys.executable, "-m", "app", "resize", str(ROOT / "assets" / "rocket.jpg"),
-                           "-o", str(out), "--width", "300"], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-m", "app", "resize",
+                           str(ROOT / "assets" / "rocket.jpg"), "-o", str(out), "--width", "300"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert Image.open(out).size == (300, 427)
     proc = subprocess.run([sys.executable, "-m", "app.editor", "--help"], cwd=ROOT,

@@ -40,7 +40,8 @@ class FrameSolver(QThread):
         try:
             prepared = prepare(self.problem)
             self.mesh = prepared.mesh
-            for res in solve_frames(prepared.solver.solve, self.anim.keyframes, range(self.anim.frames),
+            for res in solve_frames(prepared.solver.solve, self.anim.keyframes,
+                                    range(self.anim.frames),
                                     self.anim.interpolation):
                 if self._cancel.is_set():
                     return
