@@ -8,11 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from . import defaults
 from .errors import UserError
 from .files import save_json
-
-#: Default maximum triangle area (px^2) when a project gives none.
-DEFAULT_MAX_AREA = 60.0
 
 
 @dataclass
@@ -30,11 +28,11 @@ class Project:
     image: Path
     contour: list[tuple[float, float]]
     handles: list[Handle] = field(default_factory=list)
-    max_area: float = DEFAULT_MAX_AREA
+    max_area: float = defaults.MAX_AREA
     saliency_enabled: bool = True
-    lambda_s: float = 0.33
-    lambda_r: float = 0.75
-    eta: float = 1.0
+    lambda_s: float = defaults.LAMBDA_S
+    lambda_r: float = defaults.LAMBDA_R
+    eta: float = defaults.ETA
     extra: dict = field(default_factory=dict)
 
     def rest_points(self) -> np.ndarray:
@@ -129,7 +127,7 @@ def load_project(path: str | Path) -> Project:
     params = doc.get("params") or {}
     if not all(isinstance(v, dict) for v in (mesh, sal, params)):
         raise UserError("the project's 'mesh', 'saliency' and 'params' must be objects")
-    max_area = _number(mesh.get("max_area"), "mesh.max_area", DEFAULT_MAX_AREA)
+    max_area = _number(mesh.get("max_area"), "mesh.max_area", defaults.MAX_AREA)
     if max_area <= 0:
         raise UserError("mesh.max_area must be positive")
     extra = {k: v for k, v in doc.items()
@@ -138,8 +136,8 @@ def load_project(path: str | Path) -> Project:
         image=(path.parent / doc["image"]),
         contour=contour, handles=handles, max_area=max_area,
         saliency_enabled=bool(sal.get("enabled", True)),
-        lambda_s=_number(params.get("lambda_s"), "params.lambda_s", 0.33),
-        lambda_r=_number(params.get("lambda_r"), "params.lambda_r", 0.75),
-        eta=_number(params.get("eta"), "params.eta", 1.0),
+        lambda_s=_number(params.get("lambda_s"), "params.lambda_s", defaults.LAMBDA_S),
+        lambda_r=_number(params.get("lambda_r"), "params.lambda_r", defaults.LAMBDA_R),
+        eta=_number(params.get("eta"), "params.eta", defaults.ETA),
         extra=extra,
     )

@@ -1,6 +1,6 @@
 """The editor's document: an image, what the user drew and set, undo snapshots.
 
-Everything undoable lives in :class:`EditState`; an undo step stores the
+Everything undoable lives in :class:`app.edits.EditState`; an undo step stores the
 state before and after a change (a whole drag is one step). The document
 reads and writes DESIGN.md's project files, extended with the editor's
 ``mode`` and a ``resize`` section (output size, method, parameters and the
@@ -9,9 +9,7 @@ protect mask as an embedded PNG).
 from __future__ import annotations
 
 import base64
-import copy
 import io
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,66 +17,17 @@ from PIL import Image
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from solver.animation import Keyframe
 from solver.deform import METHODS as DEFORM_METHODS
 from solver.resize import METHODS as RESIZE_METHODS
 
-from ..animation import Animation, parse_animation
+from .. import defaults
+from ..animation import parse_animation
+from ..edits import EditState
 from ..errors import UserError
 from ..files import load_image
-from ..project import DEFAULT_MAX_AREA, Handle, Project, load_project
+from ..project import Handle, Project, load_project
 
 MODES = ("deform", "resize")
-
-
-@dataclass
-class EditState:
-    """What undo and redo restore."""
-
-    contour: list[tuple[float, float]] = field(default_factory=list)
-    closed: bool = False
-    rest: list[tuple[float, float]] = field(default_factory=list)
-    targets: list[tuple[float, float]] = field(default_factory=list)
-    max_area: float = DEFAULT_MAX_AREA
-    saliency_enabled: bool = True
-    lambda_s: float = 0.33
-    lambda_r: float = 0.75
-    deform_method: str = "ebd"
-    out_size: tuple[int, int] = (0, 0)
-    resize_method: str = "ebd"
-    gamma: float = 2.0
-    cell: float = 16.0
-    protect: np.ndarray | None = None  # (H, W) bool
-    keyframes: list[tuple[int, tuple]] = field(default_factory=list)  # (frame, targets)
-    fps: float = 24.0
-    n_frames: int = 48
-    interpolation: str = "linear"
-
-    def animation(self) -> Animation:
-        """The timeline as an :class:`app.animation.Animation`."""
-        keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
-        return Animation(self.fps, self.n_frames, self.interpolation, keys)
-
-    def copy(self) -> "EditState":
-        return copy.deepcopy(self)
-
-    def same(self, other: "EditState") -> bool:
-        """Whether two states are equal (masks compared by value)."""
-        a, b = vars(self).copy(), vars(other).copy()
-        pa, pb = a.pop("protect"), b.pop("protect")
-        if (pa is None) != (pb is None) or (pa is not None and not np.array_equal(pa, pb)):
-            return False
-        return a == b
-
-    def mesh_key(self) -> tuple:
-        """What a deformation precompute depends on (targets excluded)."""
-        return (tuple(self.contour), self.closed, tuple(self.rest), self.max_area,
-                self.saliency_enabled, self.lambda_s, self.lambda_r, self.deform_method)
-
-    def grid_key(self) -> tuple:
-        """What a resizing precompute depends on (the output size excluded)."""
-        mask = None if self.protect is None else self.protect.tobytes()
-        return (self.resize_method, self.gamma, self.cell, hash(mask))
 
 
 class _Snapshot(QUndoCommand):
@@ -226,7 +175,7 @@ def _state_from_project(project: Project, rgba: np.ndarray, path: Path):
     mode = extra.pop("mode", "deform")
     if mode not in MODES:
         raise UserError(f"project {path}: unknown mode {mode!r}")
-    method = extra.pop("method", "ebd")
+    method = extra.pop("method", defaults.METHOD)
     if method not in DEFORM_METHODS:
         raise UserError(f"project {path}: unknown deformation method {method!r}")
     closed = extra.pop("contour_closed", len(project.contour) >= 3)
@@ -235,12 +184,13 @@ def _state_from_project(project: Project, rgba: np.ndarray, path: Path):
         raise UserError(f"project {path}: 'resize' must be an object")
     try:
         size = tuple(int(v) for v in resize.get("size", (w, h)))
-        gamma, cell = float(resize.get("gamma", 2.0)), float(resize.get("cell", 16.0))
+        gamma = float(resize.get("gamma", defaults.GAMMA))
+        cell = float(resize.get("cell", defaults.CELL))
     except (TypeError, ValueError):
         raise UserError(f"project {path}: bad 'resize' settings") from None
     if len(size) != 2 or min(size) <= 0:
         raise UserError(f"project {path}: resize.size must be two positive numbers")
-    r_method = resize.get("method", "ebd")
+    r_method = resize.get("method", defaults.METHOD)
     if r_method not in RESIZE_METHODS:
         raise UserError(f"project {path}: unknown resize method {r_method!r}")
     protect = None

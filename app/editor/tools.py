@@ -1,7 +1,8 @@
 """Mouse tools: draw and edit the contour, place and drag handles, paint the protect mask.
 
-A tool receives events in image coordinates from the canvas, edits the
-document's state, and records each gesture as one undo step. ``overlays()``
+A tool receives events in image coordinates from the canvas, decides with the
+Qt-free geometry of :mod:`app.edits`, edits the document's state through its
+methods, and records each gesture as one undo step. ``overlays()``
 lists what it draws: ``(points, colours, primitive, point size)``.
 """
 from __future__ import annotations
@@ -11,20 +12,12 @@ import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMenu
 
-from solver.trimesh import ContourError, point_in_polygon, validate_contour
+from ..edits import (EditError, band_selection, click_selection, contour_click, extend_lasso,
+                     paint_segment, pick)
 
 HANDLE = (0.25, 0.8, 1.0, 1.0)
 SELECTED = (1.0, 0.85, 0.1, 1.0)
 OUTLINE = (0.0, 0.0, 0.0, 1.0)
-
-
-def _pick(points, p: np.ndarray, radius: float) -> int | None:
-    """The index of the point nearest to ``p`` if it lies within ``radius``."""
-    if not len(points):
-        return None
-    d = np.linalg.norm(np.asarray(points, float) - p, axis=1)
-    i = int(np.argmin(d))
-    return i if d[i] <= radius else None
 
 
 def _colours(colour, n: int) -> np.ndarray:
@@ -72,16 +65,13 @@ class ContourTool(Tool):
         self._moving: int | None = None
         self._before = None
 
-    def _nearest_point(self, p) -> int | None:
-        return _pick(self.doc.state.contour, p, self.canvas.pick_radius())
-
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
             return
         s = self.doc.state
         self._before = self.doc.snapshot()
         if s.closed:
-            self._moving = self._nearest_point(p)
+            self._moving = pick(s.contour, p, self.canvas.pick_radius())
             return
         self._press = p
 
@@ -89,13 +79,10 @@ class ContourTool(Tool):
         self.cursor = p
         s = self.doc.state
         if self._moving is not None:
-            s.contour[self._moving] = (float(p[0]), float(p[1]))
+            s.move_contour_point(self._moving, p)
         elif self._press is not None and event.buttons() & Qt.LeftButton:
-            step = self.LASSO_STEP / self.canvas.zoom
-            if self._lasso is None and np.linalg.norm(p - self._press) > step and not s.contour:
-                self._lasso = [tuple(map(float, self._press))]
-            if self._lasso is not None and np.linalg.norm(p - self._lasso[-1]) >= step:
-                self._lasso.append((float(p[0]), float(p[1])))
+            self._lasso = extend_lasso(self._lasso, self._press, p,
+                                       self.LASSO_STEP / self.canvas.zoom, not s.contour)
         self.canvas.update()
 
     def release(self, p, event) -> None:
@@ -105,8 +92,8 @@ class ContourTool(Tool):
         if self._moving is not None:
             self._moving = None
             try:
-                validate_contour(s.contour)
-            except ContourError as exc:
+                s.check_contour()
+            except EditError as exc:
                 self.doc.set_state(self._before)
                 self.editor.warn(f"Contour point not moved: {exc}")
                 return
@@ -120,31 +107,18 @@ class ContourTool(Tool):
             if len(points) >= 3:
                 self._close(points, "Draw lasso")
             return
-        first = self._nearest_point(p) == 0
-        if first and len(s.contour) >= 3:
+        if contour_click(s.contour, p, self.canvas.pick_radius()) == "close":
             self._close(list(s.contour), "Close contour")
         else:
-            s.contour.append((float(p[0]), float(p[1])))
+            s.add_contour_point(p)
             self.doc.commit(self._before, "Add contour point")
 
     def _close(self, points, text: str) -> None:
         try:
-            poly = validate_contour(points)
-        except ContourError as exc:
-            self.doc.set_state(self._before)
+            self.doc.state.close_contour(points, self.doc.size)
+        except EditError as exc:
             self.editor.warn(f"Contour refused: {exc}")
             return
-        w, h = self.doc.size
-        poly[:, 0] = np.clip(poly[:, 0], 0, w)
-        poly[:, 1] = np.clip(poly[:, 1], 0, h)
-        s = self.doc.state
-        s.contour = [tuple(map(float, q)) for q in poly]
-        s.closed = True
-        # handles outside the new shape cannot stay
-        keep = [i for i, r in enumerate(s.rest) if point_in_polygon(np.array([r]), poly)[0]]
-        s.rest = [s.rest[i] for i in keep]
-        s.targets = [s.targets[i] for i in keep]
-        s.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in s.keyframes]
         self.doc.commit(self._before, text)
         self.editor.tool_done("contour")
 
@@ -156,7 +130,7 @@ class ContourTool(Tool):
             return True
         if event.key() == Qt.Key_Backspace and not s.closed and s.contour:
             before = self.doc.snapshot()
-            s.contour.pop()
+            s.remove_last_contour_point()
             self.doc.commit(before, "Remove contour point")
             return True
         if event.key() == Qt.Key_Escape and self._lasso is not None:
@@ -191,12 +165,12 @@ class HandleTool(Tool):
         super().__init__(editor)
         self.selected: set[int] = set()
         self._drag_from: np.ndarray | None = None
-        self._start_targets: np.ndarray | None = None
+        self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
         self._before = None
 
     def handle_at(self, p) -> int | None:
-        return _pick(self.doc.state.targets, p, self.canvas.pick_radius())
+        return pick(self.doc.state.targets, p, self.canvas.pick_radius())
 
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -206,12 +180,9 @@ class HandleTool(Tool):
         i = self.handle_at(p)
         self._before = self.doc.snapshot()
         if i is not None:
-            if shift:
-                self.selected ^= {i}
-            elif i not in self.selected:
-                self.selected = {i}
+            self.selected = click_selection(self.selected, i, shift)
             self._drag_from = p
-            self._start_targets = np.asarray(s.targets, float)
+            self._start_targets = list(s.targets)
         else:
             rest = self.editor.rest_point(p)
             if rest is None or shift:
@@ -219,23 +190,16 @@ class HandleTool(Tool):
                 if not shift:
                     self.selected = set()
             else:
-                if any(np.hypot(*(np.asarray(r) - rest)) < 1.0 for r in s.rest):
+                try:
+                    self.selected = {s.add_handle(rest, p)}
+                except EditError:
                     return  # a handle is already there
-                s.rest.append(tuple(map(float, rest)))
-                s.targets.append((float(p[0]), float(p[1])))
-                # every keyframe gets the new handle where it was placed
-                s.keyframes = [(f, tuple(t) + ((float(p[0]), float(p[1])),))
-                               for f, t in s.keyframes]
-                self.selected = {len(s.rest) - 1}
                 self.doc.commit(self._before, "Add handle")
         self.canvas.update()
 
     def move(self, p, event) -> None:
         if self._drag_from is not None and self.selected:
-            t = self._start_targets.copy()
-            idx = sorted(self.selected)
-            t[idx] += p - self._drag_from
-            self.doc.state.targets = [tuple(map(float, q)) for q in t]
+            self.doc.state.drag_handles(self._start_targets, self.selected, p - self._drag_from)
             self.editor.post_targets()
             if self.editor.mesh is None:  # otherwise the solver's frame repaints
                 self.canvas.update()
@@ -251,11 +215,7 @@ class HandleTool(Tool):
             n = len(self.selected)
             self.doc.commit(self._before, "Move handle" if n == 1 else f"Move {n} handles")
         elif self._band is not None:
-            a, b = self._band
-            lo, hi = np.minimum(a, b), np.maximum(a, b)
-            t = np.asarray(self.doc.state.targets, float).reshape(-1, 2)
-            inside = np.flatnonzero(((t >= lo) & (t <= hi)).all(axis=1))
-            self.selected |= set(int(i) for i in inside)
+            self.selected |= band_selection(self.doc.state.targets, *self._band)
             self._band = None
         self.canvas.update()
 
@@ -263,12 +223,8 @@ class HandleTool(Tool):
         if not self.selected:
             return
         before = self.doc.snapshot()
-        s = self.doc.state
-        keep = [i for i in range(len(s.rest)) if i not in self.selected]
         n = len(self.selected)
-        s.rest = [s.rest[i] for i in keep]
-        s.targets = [s.targets[i] for i in keep]
-        s.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in s.keyframes]
+        self.doc.state.remove_handles(self.selected)
         self.selected = set()
         self.doc.commit(before, "Delete handle" if n == 1 else f"Delete {n} handles")
 
@@ -318,6 +274,7 @@ class BrushTool(Tool):
         self.radius = 24.0
         self.cursor: np.ndarray | None = None
         self._value: bool | None = None
+        self._mask: np.ndarray | None = None
         self._last: np.ndarray | None = None
         self._before = None
 
@@ -325,10 +282,7 @@ class BrushTool(Tool):
         if event.button() not in (Qt.LeftButton, Qt.RightButton):
             return
         self._before = self.doc.snapshot()
-        s = self.doc.state
-        if s.protect is None:
-            w, h = self.doc.size
-            s.protect = np.zeros((h, w), dtype=bool)
+        self._mask = self.doc.state.mask_to_paint(self.doc.size)
         self._value = event.button() == Qt.LeftButton
         self._last = p
         self._stamp(p, p)
@@ -344,27 +298,13 @@ class BrushTool(Tool):
         if self._value is None:
             return
         erase = not self._value
-        self._value = None
+        self._value = self._mask = None
         self.doc.commit(self._before, "Erase protection" if erase else "Paint protection")
 
     def _stamp(self, a, b) -> None:
-        """Set the mask along the segment a-b with the brush's radius."""
-        mask = self.doc.state.protect
-        h, w = mask.shape
-        r = self.radius
-        lo = np.floor(np.minimum(a, b) - r).astype(int)
-        hi = np.ceil(np.maximum(a, b) + r).astype(int)
-        x0, y0 = max(lo[0], 0), max(lo[1], 0)
-        x1, y1 = min(hi[0], w), min(hi[1], h)
-        if x0 >= x1 or y0 >= y1:
-            return
-        ys, xs = np.mgrid[y0:y1, x0:x1]
-        px = np.stack([xs + 0.5, ys + 0.5], axis=-1)
-        ab = b - a
-        t = np.clip(((px - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
-        d = np.linalg.norm(px - (a + t[..., None] * ab), axis=-1)
-        mask[y0:y1, x0:x1][d <= r] = self._value
-        self.canvas.set_mask(mask)
+        """Paint the segment a-b with the brush's radius, and show the mask."""
+        paint_segment(self._mask, a, b, self.radius, self._value)
+        self.canvas.set_mask(self._mask)
 
     def overlays(self) -> list:
         if self.cursor is None:

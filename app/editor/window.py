@@ -8,14 +8,15 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
+from superqt.utils import qthrottled
 from PySide6.QtCore import QEventLoop, QPoint, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
 
 from solver.animation import Keyframe
-from solver.trimesh import point_in_polygon
 
+from ..edits import EditError, rest_point
 from ..errors import UserError
 from ..files import check_writable, image_format, save_image
 from ..project import image_outside_project, load_project
@@ -34,6 +35,9 @@ from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
 SAMPLE = "rocket-bend.ebd.json"
+#: Parameters whose changes in a row merge into one undo step (a slider's drag).
+MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
+                 "n_frames")
 
 
 _collector: GarbageCollector | None = None
@@ -78,7 +82,8 @@ class MainWindow(QMainWindow):
         self.last_frame: Frame | None = None
         self.mesh: MeshReady | None = None
         self.posted_seq = 0
-        self._last_status = 0.0
+        # widgets outside the canvas cost a window composition each: a few updates a second
+        self._throttled_status = qthrottled(self._solve_status, timeout=250, parent=self)
         self.current_frame = 0
         self._background_threads: list = []  # cancelled jobs left to finish on their own
         self._closed = False
@@ -288,17 +293,14 @@ class MainWindow(QMainWindow):
     # --- parameters --------------------------------------------------------------------
     def _param_changed(self, name: str, value) -> None:
         before = self.doc.snapshot()
-        setattr(self.doc.state, name, value)
-        s = self.doc.state
-        if s.lambda_s >= s.lambda_r:
-            self.doc.state = before
-            self.statusBar().showMessage("lambda_s must stay below lambda_r", 5000)
+        try:
+            self.doc.state.set_param(name, value)
+        except EditError as exc:
+            self.statusBar().showMessage(str(exc), 5000)
             self._show_panels()
             return
-        merge = {"max_area": 1, "lambda_s": 2, "lambda_r": 3, "out_size": 4, "gamma": 5,
-                 "cell": 6, "fps": 7, "n_frames": 8}.get(name, -1)
-        if name == "n_frames":  # keys beyond the new end go
-            s.keyframes = [(f, t) for f, t in s.keyframes if f < value]
+        # a slider's drag is one undo step
+        merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
         self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
 
     def _clear_protect(self) -> None:
@@ -311,19 +313,10 @@ class MainWindow(QMainWindow):
 
     def reset_pose(self) -> None:
         """Put every handle back at its rest point (one undo step): the rest picture."""
-        s = self.doc.state
-        if not s.rest:
-            self.statusBar().showMessage("There are no handles to reset", 5000)
-            return
-        before = self.doc.snapshot()
-        s.targets = list(s.rest)
-        self.doc.commit(before, "Reset pose")
+        self._edit("Reset pose", lambda s: s.reset_pose())
 
     def clear_contour(self) -> None:
-        before = self.doc.snapshot()
-        s = self.doc.state
-        s.contour, s.closed, s.rest, s.targets, s.keyframes = [], False, [], [], []
-        self.doc.commit(before, "Clear contour")
+        self._edit("Clear contour", lambda s: s.clear_contour())
         self.set_tool("contour")
 
     def _show_panels(self) -> None:
@@ -344,43 +337,36 @@ class MainWindow(QMainWindow):
         """Show a frame: the handle targets interpolated between the keyframes."""
         self.current_frame = frame
         s = self.doc.state
-        self.timeline.del_button.setEnabled(any(f == frame for f, _ in s.keyframes))
-        if s.keyframes and self.doc.mode == "deform":
-            t = s.animation().targets(frame)
-            s.targets = [tuple(map(float, q)) for q in t]
+        self.timeline.del_button.setEnabled(s.has_keyframe(frame))
+        if self.doc.mode == "deform" and s.show_frame(frame):
             self.post_targets()
         self._update_onion()
         self.canvas.update()
 
     def set_keyframe(self) -> None:
         """Store the current handle targets as the keyframe at the current frame."""
-        s = self.doc.state
-        if not s.targets:
-            self.statusBar().showMessage("Add handles before setting keyframes", 5000)
-            return
-        before = self.doc.snapshot()
-        keys = [(f, t) for f, t in s.keyframes if f != self.current_frame]
-        keys.append((self.current_frame, tuple(s.targets)))
-        s.keyframes = sorted(keys)
-        self.doc.commit(before, f"Set keyframe {self.current_frame}")
+        frame = self.current_frame
+        self._edit(f"Set keyframe {frame}", lambda s: s.set_keyframe(frame))
 
     def delete_keyframe(self, frame: int) -> None:
-        s = self.doc.state
-        if not any(f == frame for f, _ in s.keyframes):
-            return
-        before = self.doc.snapshot()
-        s.keyframes = [(f, t) for f, t in s.keyframes if f != frame]
-        self.doc.commit(before, f"Delete keyframe {frame}")
+        if self.doc.state.has_keyframe(frame):
+            self._edit(f"Delete keyframe {frame}", lambda s: s.delete_keyframe(frame))
 
     def move_keyframe(self, src: int, dst: int) -> None:
-        s = self.doc.state
-        if any(f == dst for f, _ in s.keyframes):
-            self.statusBar().showMessage(f"Frame {dst} already has a keyframe", 5000)
-            self.timeline.show_state(s)
-            return
+        if not self._edit(f"Move keyframe {src} to {dst}", lambda s: s.move_keyframe(src, dst)):
+            self.timeline.show_state(self.doc.state)  # the diamond goes back
+
+    def _edit(self, text: str, change) -> bool:
+        """Apply ``change(state)`` as one undo step; a refusal goes to the status bar and
+        leaves the state as it was. True when the edit was made."""
         before = self.doc.snapshot()
-        s.keyframes = sorted((dst if f == src else f, t) for f, t in s.keyframes)
-        self.doc.commit(before, f"Move keyframe {src} to {dst}")
+        try:
+            change(self.doc.state)
+        except EditError as exc:
+            self.statusBar().showMessage(str(exc), 5000)
+            return False
+        self.doc.commit(before, text)
+        return True
 
     def _update_onion(self, request: bool = False) -> None:
         """Outlines of the keyframes before and after the current frame."""
@@ -560,11 +546,14 @@ class MainWindow(QMainWindow):
             sw, sh = self.canvas.scene_size()
             if sw * self.canvas.zoom > self.canvas.width() or sh * self.canvas.zoom > self.canvas.height():
                 self.canvas.fit()
-        # widgets outside the canvas cost a window composition each: a few updates a second
-        now = time.perf_counter()
-        if not frame.converged and now - self._last_status < 0.25:
-            return
-        self._last_status = now
+        if frame.converged:  # the settled figures at once
+            self._throttled_status.cancel()
+            self._solve_status(frame)
+        else:
+            self._throttled_status(frame)
+
+    def _solve_status(self, frame: Frame) -> None:
+        """Iterations, solve time and the energy plot of a frame."""
         state = "converged" if frame.converged else "refining…"
         self.status_iter.setText(f"{frame.iterations} iterations, {state}")
         flips = len(frame.flipped) if frame.flipped is not None else 0
@@ -583,25 +572,9 @@ class MainWindow(QMainWindow):
 
     def rest_point(self, p: np.ndarray) -> np.ndarray | None:
         """The rest-shape point under the scene point ``p``, or None outside the shape."""
-        s = self.doc.state
         if self.mesh is not None and self.canvas.vertices is not None:
-            v, tris = self.canvas.vertices, self.mesh.triangles
-            a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
-            d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-            ok = np.abs(d) > 1e-12
-            d = np.where(ok, d, 1.0)
-            l1 = ((p[0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (p[1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / d
-            l2 = ((b[:, 0] - a[:, 0]) * (p[1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (p[0] - a[:, 0])) / d
-            inside = ok & (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9)
-            hit = np.flatnonzero(inside)
-            if len(hit) == 0:
-                return None
-            t, r = hit[0], self.mesh.rest
-            l1, l2 = l1[t], l2[t]
-            return (1 - l1 - l2) * r[tris[t, 0]] + l1 * r[tris[t, 1]] + l2 * r[tris[t, 2]]
-        if s.closed and point_in_polygon(np.array([p]), np.asarray(s.contour))[0]:
-            return np.asarray(p, float)
-        return None
+            return rest_point(p, self.canvas.vertices, self.mesh.triangles, self.mesh.rest)
+        return np.asarray(p, float) if self.doc.state.inside(p) else None
 
     def wait_converged(self, timeout_s: float = 30.0) -> bool:
         """Let the solver finish (events keep flowing); true once a final frame is shown."""
