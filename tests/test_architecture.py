@@ -1,4 +1,5 @@
-"""The layout DESIGN.md requires: solver never imports Qt or OpenGL; resources ship."""
+"""The layout DESIGN.md requires: the editor on top, a Qt-free app below it, and solver,
+free of Qt, OpenGL and app, at the bottom; resources ship."""
 import shutil
 import subprocess
 import sys
@@ -7,12 +8,14 @@ from pathlib import Path
 from .conftest import ROOT
 
 
-def test_import_linter_contract_holds():
+def test_import_linter_contracts_hold():
+    """solver imports neither app nor Qt or GL; app outside app.editor imports no Qt;
+    nothing but the editor imports app.editor."""
     exe = shutil.which("lint-imports") or str(Path(sys.executable).parent / "lint-imports")
     proc = subprocess.run([exe, str(ROOT / "pyproject.toml")], cwd=ROOT,
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "1 kept, 0 broken" in proc.stdout
+    assert "3 kept, 0 broken" in proc.stdout
 
 
 def test_solver_imports_without_qt_or_gl():
