@@ -44,7 +44,7 @@ def main() -> int:
     w.open_path(ROOT / "assets" / "coffee.jpg")
     w.set_mode("resize")
     w.saliency_action.trigger()
-    w.resize_panel.width_box.setValue(960)
+    w.resize_panel.params["width"] = 960
     if not w.wait_converged(60):
         raise SystemExit("the resize did not converge")
     w.canvas.fit()

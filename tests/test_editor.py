@@ -189,7 +189,7 @@ def test_undo_redo_walks_through_every_edit(editor, qtbot):
     states = [w.doc.snapshot()]
     click(c, (300, 200))
     states.append(w.doc.snapshot())
-    w.deform_panel.lambda_s.setValue(0.2)
+    w.deform_panel.params["lambda_s"] = 0.2
     states.append(w.doc.snapshot())
     mouse(c, "press", (300, 200))
     mouse(c, "move", (320, 210))
@@ -260,7 +260,7 @@ def test_aspect_slider_sets_the_rendered_size(editor, qtbot):
     w.open_path(COFFEE)
     w.set_mode("resize")
     assert w.wait_converged()
-    w.resize_panel.aspect.setValue(0.8)
+    w.resize_panel.params["aspect"] = 0.8
     out_w, out_h = w.doc.state.out_size
     assert out_h == 400 and out_w == round(600 * 2 ** 0.8)
     assert w.wait_converged()
@@ -277,6 +277,33 @@ def test_aspect_slider_sets_the_rendered_size(editor, qtbot):
     ys, xs = np.nonzero(lit)
     aspect = (xs.max() - xs.min() + 1) / (ys.max() - ys.min() + 1)
     assert abs(aspect - out_w / out_h) < 0.03 * out_w / out_h
+
+
+def test_panels_set_the_state_one_rule_refuses(editor, qtbot):
+    """Each panel parameter sets its state field; lambda_s >= lambda_r is refused and the
+    panel shows the state again; the aspect lock keeps the source's ratio."""
+    w = editor
+    w.open_path(COFFEE)
+    deform, resize = w.deform_panel.params, w.resize_panel.params
+    for name, value in (("deform_method", "arap"), ("max_area", 120.0),
+                        ("saliency_enabled", False), ("lambda_s", 0.2), ("lambda_r", 0.6)):
+        deform[name] = value
+        assert getattr(w.doc.state, name) == value
+    deform["lambda_s"] = 0.7
+    assert w.doc.state.lambda_s == 0.2 and deform["lambda_s"] == pytest.approx(0.2)
+    assert "lambda_s must stay below lambda_r" in w.statusBar().currentMessage()
+    w.set_mode("resize")
+    for name, value in (("resize_method", "uniform"), ("gamma", 3.0), ("cell", 24)):
+        resize[name] = value
+        assert getattr(w.doc.state, name) == value
+    resize["lock"] = True
+    assert not resize.child("aspect").opts["enabled"]
+    resize["width"] = 300
+    assert w.doc.state.out_size == (300, 200) and resize["height"] == 200
+    resize["brush"] = 40.0
+    assert w.tools["brush"].radius == 40.0
+    w.doc.undo_stack.undo()  # the size, in one step
+    assert w.doc.state.out_size == (600, 400) and resize["width"] == 600
 
 
 def test_protect_brush_paints_and_undoes(editor, qtbot):
@@ -306,7 +333,7 @@ def test_save_then_load_gives_the_same_project(editor, qtbot, tmp_path, dialogs)
     w.set_tool("brush")
     mouse(c, "press", (100, 100))
     mouse(c, "release", (100, 100))
-    w.resize_panel.width_box.setValue(500)
+    w.resize_panel.params["width"] = 500
     path = tmp_path / "cup.ebd.json"
     assert w._save_to(path)
     assert not w.doc.dirty
@@ -456,7 +483,7 @@ def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
     Image.open(COFFEE).convert("RGB").resize((150, 100)).save(small)
     assert w.open_path(small)
     w.set_mode("resize")
-    w.resize_panel.width_box.setValue(220)
+    w.resize_panel.params["width"] = 220
     dialog = w.compare_methods()
     assert dialog is not None
     methods = [dialog.table.item(i, 1).text() for i in range(dialog.table.rowCount())]

@@ -5,8 +5,11 @@ from PySide6.QtCore import QPointF, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QMenu,
                                QPushButton, QSpinBox, QVBoxLayout, QWidget)
+from superqt.utils import signals_blocked
 
 from solver.animation import INTERPOLATIONS
+
+from .. import defaults
 
 
 class KeyBar(QWidget):
@@ -23,7 +26,7 @@ class KeyBar(QWidget):
     def __init__(self, parent=None):
         super().__init__(parent)
         self.setMinimumHeight(34)
-        self.n_frames, self.frame, self.keys = 48, 0, []
+        self.n_frames, self.frame, self.keys = defaults.FRAMES, 0, []
         self._dragging_key: int | None = None
         self._drag_to: int | None = None
 
@@ -136,34 +139,25 @@ class TimelinePanel(QWidget):
         col = QVBoxLayout(self)
         col.addLayout(row)
         col.addWidget(self.bar)
-        self._quiet = False
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.PreciseTimer)
         self.timer.timeout.connect(self._tick)
         self.play.toggled.connect(self._play)
-        self.frame.valueChanged.connect(self._frame_box)
+        self.frame.valueChanged.connect(self.set_frame)
         self.bar.scrubbed.connect(self.set_frame)
         self.key_button.clicked.connect(self.set_key)
         self.del_button.clicked.connect(self.delete_key)
         self.export_button.clicked.connect(self.export)
-        self.fps.valueChanged.connect(lambda v: self._setting("fps", float(v)))
-        self.length.valueChanged.connect(lambda v: self._setting("n_frames", int(v)))
-        self.interp.currentTextChanged.connect(lambda v: self._setting("interpolation", v))
-
-    def _setting(self, name, value) -> None:
-        if not self._quiet:
-            self.setting_changed.emit(name, value)
-
-    def _frame_box(self, f: int) -> None:
-        if not self._quiet:
-            self.set_frame(f)
+        self.fps.valueChanged.connect(lambda v: self.setting_changed.emit("fps", float(v)))
+        self.length.valueChanged.connect(lambda v: self.setting_changed.emit("n_frames", int(v)))
+        self.interp.currentTextChanged.connect(
+            lambda v: self.setting_changed.emit("interpolation", v))
 
     def set_frame(self, f: int) -> None:
         """Move the playhead (scrub)."""
         f = int(min(max(f, 0), self.bar.n_frames - 1))
-        self._quiet = True
-        self.frame.setValue(f)
-        self._quiet = False
+        with signals_blocked(self.frame):
+            self.frame.setValue(f)
         self.bar.frame = f
         self.bar.update()
         self.frame_changed.emit(f)
@@ -180,18 +174,15 @@ class TimelinePanel(QWidget):
 
     def show_state(self, s) -> None:
         """Show the document's timeline settings and keys without emitting changes."""
-        self._quiet = True
-        try:
+        with signals_blocked(self.fps, self.length, self.interp, self.frame):
             self.fps.setValue(s.fps)
             self.length.setValue(s.n_frames)
             self.interp.setCurrentText(s.interpolation)
             self.frame.setRange(0, s.n_frames - 1)
-            self.bar.n_frames = s.n_frames
-            self.bar.keys = sorted(f for f, _ in s.keyframes)
-            self.bar.frame = min(self.bar.frame, s.n_frames - 1)
-            self.del_button.setEnabled(self.bar.frame in self.bar.keys)
-        finally:
-            self._quiet = False
+        self.bar.n_frames = s.n_frames
+        self.bar.keys = sorted(f for f, _ in s.keyframes)
+        self.bar.frame = min(self.bar.frame, s.n_frames - 1)
+        self.del_button.setEnabled(self.bar.frame in self.bar.keys)
         if self.timer.isActive():
             self.timer.setInterval(int(round(1000 / s.fps)))
         self.bar.update()

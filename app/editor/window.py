@@ -116,12 +116,12 @@ class MainWindow(QMainWindow):
 
     # --- construction -------------------------------------------------------------
     def _build_panels(self) -> None:
-        self.deform_panel, self.resize_panel = DeformPanel(), ResizePanel()
+        self.deform_panel = DeformPanel()
+        self.resize_panel = ResizePanel(self.tools["brush"].radius)
         self.deform_panel.changed.connect(self._param_changed)
         self.resize_panel.changed.connect(self._param_changed)
         self.resize_panel.clear_protect.connect(self._clear_protect)
-        self.resize_panel.brush.valueChanged.connect(self._brush_radius)
-        self.resize_panel.brush.setValue(self.tools["brush"].radius)
+        self.resize_panel.brush_changed.connect(self._brush_radius)
         self.panels = QStackedWidget()
         self.panels.addWidget(self.deform_panel)
         self.panels.addWidget(self.resize_panel)
@@ -708,7 +708,7 @@ class MainWindow(QMainWindow):
                 return False
         if self.doc.mode == "deform":
             size = self.doc.size
-            transparent = fmt == "PNG" and self.deform_panel.background.currentText() == "transparent"
+            transparent = fmt == "PNG" and self.deform_panel.params["background"] == "transparent"
             background = None if transparent else self.canvas.background
             rgba = self.canvas.render_offscreen(size, background)
             keep_alpha = transparent
