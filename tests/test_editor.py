@@ -477,6 +477,16 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     assert len(doc["frames"]) == 8 and len(doc["frames"][0]["vertices"]) == len(w.mesh.rest)
 
 
+def test_an_export_that_fails_says_why_and_leaves_nothing(editor, qtbot, tmp_path, dialogs):
+    w = editor
+    assert w.open_path(SWAY)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    w.doc.state.lambda_s = 0.9  # above lambda_r: the export's solver refuses it
+    assert not w.export_animation(tmp_path / "anim.gif")
+    assert len(dialogs.messages) == 1 and "lambda" in dialogs.messages[0]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
     w = editor
     small = tmp_path / "small.png"

@@ -4,32 +4,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QEventLoop, QThread, Signal
 from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (QDialog, QDialogButtonBox, QFileDialog, QLabel, QMessageBox,
                                QProgressDialog, QScrollArea, QTableWidget, QTableWidgetItem,
                                QVBoxLayout)
+from superqt.utils import create_worker
 
 from .. import compare
 from ..files import save_image
 from .worker import first_line
-
-
-class CompareSolver(QThread):
-    """Solves every method in a thread (no drawing: the canvas draws)."""
-
-    solved = Signal(object)
-    failed = Signal(str)
-
-    def __init__(self, job):
-        super().__init__()
-        self.job = job
-
-    def run(self) -> None:  # noqa: D401 - QThread API
-        try:
-            self.solved.emit(self.job())
-        except Exception as exc:  # shown to the user; the editor keeps running
-            self.failed.emit(first_line(exc))
 
 
 class CompareDialog(QDialog):
@@ -86,35 +69,31 @@ def run_comparison(window) -> CompareDialog | None:
             QMessageBox.warning(window, "Compare methods",
                                 "Draw a contour and add handles first.")
             return None
-        project = doc.to_project()
-
-        def job():
-            return compare.compare_deform(name, project, doc.image)
+        worker = create_worker(compare.compare_deform, name, doc.to_project(), doc.image,
+                               _start_thread=False, _ignore_errors=True)
     else:
-        image, size, protect = doc.image, tuple(s.out_size), s.protect
-
-        def job():
-            return compare.compare_resize(name, image, size, compare.RESIZE_METHODS, s.cell,
-                                          s.gamma, protect)
+        worker = create_worker(compare.compare_resize, name, doc.image, tuple(s.out_size),
+                               compare.RESIZE_METHODS, s.cell, s.gamma, s.protect,
+                               _start_thread=False, _ignore_errors=True)
     progress = QProgressDialog("Solving every method…", "Cancel", 0, 0, window)
     progress.setWindowTitle("Compare methods")
-    progress.setMinimumDuration(0)
-    solver = CompareSolver(job)
-    result, loop = {}, QEventLoop()
-    solver.solved.connect(lambda comp: (result.setdefault("comp", comp), loop.quit()))
-    solver.failed.connect(lambda msg: (result.setdefault("error", msg), loop.quit()))
-    progress.canceled.connect(loop.quit)
-    solver.start()
-    progress.show()
-    loop.exec()
-    progress.canceled.disconnect(loop.quit)
-    progress.close()
-    if "comp" not in result and "error" not in result:  # cancelled: let it finish unseen
-        solver.solved.disconnect()
-        solver.failed.disconnect()
-        window._background_threads.append(solver)
+    result: dict = {}
+
+    def end(key: str, value) -> None:
+        """The first call says how it ended (a cancelled job finishes unseen)."""
+        if not result:
+            result[key] = value
+        progress.done(0)
+
+    worker.returned.connect(lambda comp: end("comp", comp))
+    worker.errored.connect(lambda exc: end("error", first_line(exc)))
+    worker.finished.connect(lambda: end("error", "the comparison ended without a result"))
+    progress.canceled.connect(lambda: end("cancelled", None))
+    window.keep_job(worker)
+    worker.start()
+    progress.exec()
+    if "cancelled" in result:
         return None
-    solver.wait()
     if "error" in result:
         QMessageBox.warning(window, "Compare methods", result["error"])
         return None

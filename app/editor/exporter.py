@@ -1,14 +1,16 @@
-"""Exporting the timeline: frames solved in a thread, drawn by the canvas, written atomically."""
+"""Exporting the timeline: frames solved in a superqt worker thread, drawn by the canvas,
+written atomically."""
 from __future__ import annotations
 
-import threading
+from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
 
-from PySide6.QtCore import QEventLoop, QObject, QThread, Signal
 from PySide6.QtWidgets import QProgressDialog
+from superqt.utils import create_worker
 
 from solver.animation import solve_frames
+from solver.trimesh import TriMesh
 
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError
@@ -16,36 +18,12 @@ from ..files import check_writable, save_json
 from .worker import DeformSetup, build_deform_solver, first_line
 
 
-class _Signals(QObject):
-    frame = Signal(object)
-    failed = Signal(str)
-    done = Signal()
-
-
-class FrameSolver(QThread):
-    """Solves every frame of an animation in order, each from its own targets."""
-
-    def __init__(self, setup: DeformSetup, anim: Animation):
-        super().__init__()
-        self.setup, self.anim = setup, anim
-        self.signals = _Signals()
-        self._cancel = threading.Event()
-        self.mesh = None
-
-    def cancel(self) -> None:
-        self._cancel.set()
-
-    def run(self) -> None:  # noqa: D401 - QThread API
-        try:
-            self.mesh, _, solver = build_deform_solver(self.setup)
-            for res in solve_frames(solver.solve, self.anim.keyframes, range(self.anim.frames),
-                                    self.anim.interpolation):
-                if self._cancel.is_set():
-                    return
-                self.signals.frame.emit(res)
-            self.signals.done.emit()
-        except Exception as exc:  # reported to the user, the editor keeps running
-            self.signals.failed.emit(first_line(exc))
+def solve_animation(setup: DeformSetup, anim: Animation) -> Iterator[tuple[TriMesh, object]]:
+    """Solve every frame of ``anim`` in order, each from its own targets; yields the
+    mesh with each frame's result (run as a superqt generator worker)."""
+    mesh, _, solver = build_deform_solver(setup)
+    for res in solve_frames(solver.solve, anim.keyframes, range(anim.frames), anim.interpolation):
+        yield mesh, res
 
 
 def export_animation(window, path: str | Path, anim: Animation, setup: DeformSetup,
@@ -69,53 +47,43 @@ def export_animation(window, path: str | Path, anim: Animation, setup: DeformSet
     size = window.doc.size
     # frames move the object, so they go over the inpainted original (PNG frames keep alpha)
     background = None if (writer is None or writer.kind == "png") else window.mesh.background
-    solver = FrameSolver(setup, anim)
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, anim.frames, parent)
-    progress.setMinimumDuration(0)
     progress.setWindowTitle("Export animation")
-    results, outcome = [], {}
-    loop = QEventLoop()
+    progress.setAutoReset(False)  # the export ends when the worker does
+    worker = create_worker(solve_animation, setup, anim, _start_thread=False,
+                           _ignore_errors=True)
+    results, meshes, outcome = [], [], {}
 
-    def on_frame(res) -> None:
+    def on_frame(item) -> None:
         if outcome:
             return
+        mesh, res = item
         try:
             if writer is not None:
                 writer.add(canvas.render_offscreen(size, background, vertices=res.vertices))
         except Exception as exc:  # a render or write error ends the export
-            outcome["error"] = str(exc)
-            loop.quit()
+            end(str(exc))
             return
+        meshes[:] = [mesh]
         results.append(res)
         progress.setValue(len(results))
-        if progress.wasCanceled():
-            on_cancel()
+        if progress.wasCanceled():  # cancel() says so here, not by the canceled signal
+            end("cancelled")
 
-    def on_done() -> None:
-        if not outcome:
-            outcome["done"] = True
-        loop.quit()
-
-    def on_failed(message: str) -> None:
-        if not outcome:
-            outcome["error"] = message
-        loop.quit()
-
-    def on_cancel() -> None:
+    def end(error: str | None) -> None:
+        """The first call says how the export ended; it stops the worker and the dialog."""
         if not outcome:  # closing the finished dialog also says "canceled"
-            outcome["error"] = "cancelled"
-        loop.quit()
+            outcome["error"] = error
+        worker.quit()
+        progress.done(0)
 
-    solver.signals.frame.connect(on_frame)
-    solver.signals.done.connect(on_done)
-    solver.signals.failed.connect(on_failed)
-    progress.canceled.connect(on_cancel)
-    solver.start()
-    loop.exec()
-    solver.cancel()
-    solver.wait()
-    progress.canceled.disconnect(on_cancel)
-    progress.close()
+    worker.yielded.connect(on_frame)
+    worker.errored.connect(lambda exc: end(first_line(exc)))
+    worker.finished.connect(lambda: end(None))
+    progress.canceled.connect(lambda: end("cancelled"))
+    window.keep_job(worker)
+    worker.start()
+    progress.exec()
     error = outcome.get("error")
     if error is None and len(results) != anim.frames:
         error = f"only {len(results)} of {anim.frames} frames were solved"
@@ -127,7 +95,7 @@ def export_animation(window, path: str | Path, anim: Animation, setup: DeformSet
         if writer is not None:
             writer.commit()
         else:
-            job = SimpleNamespace(image=window.doc.image, mesh=solver.mesh)
+            job = SimpleNamespace(image=window.doc.image, mesh=meshes[0])
             save_json(path_text, mesh_animation_document(job, anim, results))
     except (UserError, OSError) as exc:
         return str(exc)

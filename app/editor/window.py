@@ -8,8 +8,8 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from superqt.utils import qthrottled
-from PySide6.QtCore import QEventLoop, QPoint, Qt, QTimer
+from superqt.utils import WorkerBase, qthrottled
+from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
@@ -85,7 +85,7 @@ class MainWindow(QMainWindow):
         # widgets outside the canvas cost a window composition each: a few updates a second
         self._throttled_status = qthrottled(self._solve_status, timeout=250, parent=self)
         self.current_frame = 0
-        self._background_threads: list = []  # cancelled jobs left to finish on their own
+        self._jobs: list[tuple[WorkerBase, list]] = []  # background jobs, with "ended" flags
         self._closed = False
         self.poses: dict = {}  # (frame, targets) -> deformed vertices on the current mesh
         self.worker.signals.poses.connect(self._poses_ready)
@@ -401,6 +401,15 @@ class MainWindow(QMainWindow):
         if not self._closed and generation == self.generation:
             self.poses.update(poses)
             self._update_onion()
+
+    def keep_job(self, worker: WorkerBase) -> None:
+        """Hold a background job (an export, a comparison) until one started after it has
+        ended, so that it is freed here in the GUI thread and not by the pool thread that
+        ran it (see collect_garbage_in_gui_thread)."""
+        self._jobs = [(job, ended) for job, ended in self._jobs if not ended]
+        ended: list = []
+        worker.finished.connect(lambda: ended.append(True))
+        self._jobs.append((worker, ended))
 
     def compare_methods(self):
         """Every method on the current image or object, side by side, with metrics."""
@@ -845,8 +854,8 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.worker.stop()
-        for thread in self._background_threads:
-            thread.wait()
+        if any(not ended for _, ended in self._jobs):
+            QThreadPool.globalInstance().waitForDone()  # a cancelled job finishes first
         self._replace_slot(None)
         self._closed = True
         self._release_canvas()
