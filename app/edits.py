@@ -1,25 +1,33 @@
 """The editor's state and the rules for editing it, without Qt.
 
-:class:`EditState` is everything undo restores. Its methods are the edits the
-editor's tools, panels and timeline make (handles, keyframes, the contour, the
-protect brush, parameters); an edit that breaks a rule raises :class:`EditError`
-and leaves the state as it was. The module-level functions are the tools'
-geometry: picking, rubber bands, lassos, brush strokes and the rest point under
-a click on the deformed mesh. Points are pixels, ``(x, y)``, y down.
+:class:`EditState` is everything undo restores, read from and written to project
+files. Its methods are the edits the editor's tools, panels and timeline make
+(handles, keyframes, the contour, the protect brush, parameters); an edit that
+breaks a rule raises :class:`EditError` and leaves the state as it was. The
+module-level functions are the tools' geometry: picking, rubber bands, lassos,
+brush strokes and the rest point under a click on the deformed mesh. Points are pixels, ``(x, y)``, y down.
 """
 from __future__ import annotations
 
+import base64
 import copy
+import io
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from solver.animation import Keyframe
+from solver.deform import METHODS as DEFORM_METHODS
+from solver.resize import METHODS as RESIZE_METHODS
 from solver.trimesh import ContourError, point_in_polygon, validate_contour
 
 from . import defaults
-from .animation import Animation
+from .animation import Animation, parse_animation
+from .errors import UserError
+from .project import Handle, Project
 
 Point = tuple[float, float]
 #: a keyframe: (frame, one target per handle)
@@ -27,6 +35,8 @@ Key = tuple[int, tuple[Point, ...]]
 
 #: Handles closer than this (px, on the rest shape) to an existing one are not added.
 MIN_HANDLE_GAP = 1.0
+#: The editor's modes, as a project file names them.
+MODES = ("deform", "resize")
 #: The parameters :meth:`EditState.set_param` changes.
 PARAMS = ("deform_method", "max_area", "saliency_enabled", "lambda_s", "lambda_r",
           "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation")
@@ -62,6 +72,74 @@ class EditState:
     fps: float = defaults.FPS
     n_frames: int = defaults.FRAMES
     interpolation: str = defaults.INTERPOLATION
+
+    @classmethod
+    def from_project(cls, project: Project, size: tuple[int, int],
+                     path: Path) -> tuple[EditState, str, dict]:
+        """The state a project file describes, for an image of ``size`` (w, h), with the
+        editor's mode and the file's other keys; a UserError names any problem in the
+        file ``path``. Besides the project, the file may hold the editor's ``mode``,
+        ``method``, ``contour_closed``, ``animation`` and a ``resize`` section (output
+        size, method, parameters and the protect mask as an embedded PNG)."""
+        extra = dict(project.extra)
+        w, h = size
+        mode = extra.pop("mode", "deform")
+        if mode not in MODES:
+            raise UserError(f"project {path}: unknown mode {mode!r}")
+        method = extra.pop("method", defaults.METHOD)
+        if method not in DEFORM_METHODS:
+            raise UserError(f"project {path}: unknown deformation method {method!r}")
+        closed = extra.pop("contour_closed", len(project.contour) >= 3)
+        resize = extra.pop("resize", {}) or {}
+        if not isinstance(resize, dict):
+            raise UserError(f"project {path}: 'resize' must be an object")
+        try:
+            out_size = tuple(int(v) for v in resize.get("size", (w, h)))
+            gamma = float(resize.get("gamma", defaults.GAMMA))
+            cell = float(resize.get("cell", defaults.CELL))
+        except (TypeError, ValueError):
+            raise UserError(f"project {path}: bad 'resize' settings") from None
+        if len(out_size) != 2 or min(out_size) <= 0:
+            raise UserError(f"project {path}: resize.size must be two positive numbers")
+        r_method = resize.get("method", defaults.METHOD)
+        if r_method not in RESIZE_METHODS:
+            raise UserError(f"project {path}: unknown resize method {r_method!r}")
+        protect = None
+        if resize.get("protect_png"):
+            protect = _mask_from_png(resize["protect_png"], (w, h), path)
+        anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
+        state = cls(
+            keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
+            fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
+            contour=[tuple(p) for p in project.contour], closed=bool(closed),
+            rest=[tuple(hd.rest) for hd in project.handles],
+            targets=[tuple(hd.target) for hd in project.handles],
+            max_area=project.max_area, saliency_enabled=project.saliency_enabled,
+            lambda_s=project.lambda_s, lambda_r=project.lambda_r, deform_method=method,
+            out_size=out_size, resize_method=r_method, gamma=gamma, cell=cell, protect=protect)
+        return state, mode, extra
+
+    def to_project(self, image: Path, mode: str, extra: dict) -> Project:
+        """The state as a project on ``image`` in ``mode``, keeping the other keys
+        ``extra`` of the file it came from (see :meth:`from_project`)."""
+        extra = dict(extra)
+        extra["mode"] = mode
+        extra["method"] = self.deform_method
+        extra["contour_closed"] = self.closed
+        resize = {"size": list(map(int, self.out_size)), "method": self.resize_method,
+                  "gamma": self.gamma, "cell": self.cell}
+        if self.protect is not None and self.protect.any():
+            resize["protect_png"] = _mask_to_png(self.protect)
+        extra["resize"] = resize
+        timeline = (self.fps, self.n_frames, self.interpolation)
+        if self.keyframes or timeline != (defaults.FPS, defaults.FRAMES, defaults.INTERPOLATION):
+            extra["animation"] = self.animation().to_json()
+        else:
+            extra.pop("animation", None)
+        handles = [Handle(tuple(r), tuple(t)) for r, t in zip(self.rest, self.targets)]
+        return Project(image=image, contour=list(self.contour), handles=handles,
+                       max_area=self.max_area, saliency_enabled=self.saliency_enabled,
+                       lambda_s=self.lambda_s, lambda_r=self.lambda_r, extra=extra)
 
     def animation(self) -> Animation:
         """The timeline as an :class:`app.animation.Animation`."""
@@ -206,6 +284,12 @@ class EditState:
             raise EditError(f"Frame {dst} already has a keyframe")
         self.keyframes = sorted((dst if f == src else f, t) for f, t in self.keyframes)
 
+    def neighbouring_keys(self, frame: int) -> tuple[Key | None, Key | None]:
+        """The last keyframe before ``frame`` and the first after it (None: there is none)."""
+        before = [k for k in self.keyframes if k[0] < frame]
+        after = [k for k in self.keyframes if k[0] > frame]
+        return (before[-1] if before else None), (after[0] if after else None)
+
     def show_frame(self, frame: int) -> bool:
         """Set the targets to the timeline's at ``frame``; false without keyframes."""
         if not self.keyframes:
@@ -221,6 +305,24 @@ class EditState:
         w, h = size
         self.protect = np.zeros((h, w), bool) if self.protect is None else self.protect.copy()
         return self.protect
+
+
+def _mask_to_png(mask: np.ndarray) -> str:
+    buf = io.BytesIO()
+    Image.fromarray(mask.astype(np.uint8) * 255).save(buf, "PNG", optimize=True)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _mask_from_png(text: str, size: tuple[int, int], path: Path) -> np.ndarray:
+    try:
+        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)))
+        im.load()
+    except Exception:
+        raise UserError(f"project {path}: the protect mask is not a readable PNG") from None
+    if im.size != size:
+        raise UserError(f"project {path}: the protect mask is {im.size[0]}x{im.size[1]}, "
+                        f"the image {size[0]}x{size[1]}")
+    return np.asarray(im.convert("L")) > 127
 
 
 # --- the tools' geometry ---------------------------------------------------------------------

@@ -1,8 +1,11 @@
 """The editor's state and its edits, without Qt: handles, keyframes, contour, brush, rules."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +15,8 @@ from hypothesis import strategies as st
 from app import defaults
 from app.edits import (EditError, EditState, band_selection, click_selection, contour_click,
                        extend_lasso, paint_segment, pick, rest_point)
+from app.errors import UserError
+from app.project import load_project
 
 from .conftest import ROOT
 
@@ -322,3 +327,43 @@ def test_inside_needs_a_closed_contour():
     assert not s.inside((50, 50))
     s.closed = True
     assert s.inside((50, 50)) and not s.inside((95, 50))
+
+
+def test_the_keys_around_a_frame():
+    s = EditState(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
+    assert s.neighbouring_keys(5) == (None, None)
+    for f in (0, 10, 20):
+        s.set_keyframe(f)
+    assert [k and k[0] for k in s.neighbouring_keys(10)] == [0, 20]
+    assert [k and k[0] for k in s.neighbouring_keys(25)] == [20, None]
+
+
+# --- project files ---------------------------------------------------------------------------
+
+
+@settings(max_examples=25, deadline=None)
+@given(states(), st.sampled_from(["deform", "resize"]), st.booleans(),
+       st.tuples(st.integers(1, 400), st.integers(1, 300)), st.integers(2, 100))
+def test_a_state_survives_its_project_file(s, mode, protect, out_size, n_frames):
+    s.out_size, s.n_frames = out_size, n_frames
+    s.keyframes = [(f, t) for f, t in s.keyframes if f < n_frames]
+    s.lambda_s, s.gamma, s.resize_method = 0.25, 3.5, "oss"
+    if protect:
+        s.protect = np.zeros((100, 120), bool)
+        paint_segment(s.protect, (10, 10), (60, 40), 6.0, True)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "p.ebd.json"
+        s.to_project(Path(folder) / "image.png", mode, {"note": 1}).save(path)
+        loaded, loaded_mode, extra = EditState.from_project(load_project(path), (120, 100), path)
+    assert loaded.same(s) and loaded_mode == mode and extra == {"note": 1}
+
+
+def test_bad_editor_sections_name_the_problem(tmp_path):
+    path = tmp_path / "p.ebd.json"
+    for section, message in (({"mode": "sculpt"}, "unknown mode"),
+                             ({"resize": {"size": [0, 5]}}, "two positive numbers"),
+                             ({"resize": {"protect_png": "eA=="}}, "not a readable PNG"),
+                             ({"method": "magic"}, "unknown deformation method")):
+        path.write_text(json.dumps({"image": "x.png", "contour": SQUARE, **section}))
+        with pytest.raises(UserError, match=message):
+            EditState.from_project(load_project(path), (100, 100), path)

@@ -1,33 +1,21 @@
 """The editor's document: an image, what the user drew and set, undo snapshots.
 
 Everything undoable lives in :class:`app.edits.EditState`; an undo step stores the
-state before and after a change (a whole drag is one step). The document
-reads and writes DESIGN.md's project files, extended with the editor's
-``mode`` and a ``resize`` section (output size, method, parameters and the
-protect mask as an embedded PNG).
+state before and after a change (a whole drag is one step). The document reads
+and writes project files through ``EditState.from_project`` and ``to_project``.
 """
 from __future__ import annotations
 
-import base64
-import io
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from solver.deform import METHODS as DEFORM_METHODS
-from solver.resize import METHODS as RESIZE_METHODS
-
-from .. import defaults
-from ..animation import parse_animation
 from ..edits import EditState
 from ..errors import UserError
 from ..files import load_image
-from ..project import Handle, Project, load_project
-
-MODES = ("deform", "resize")
+from ..project import Project, load_project
 
 
 class _Snapshot(QUndoCommand):
@@ -128,7 +116,8 @@ class Document(QObject):
 
     def _show(self, project: Project, source: Path, path: Path | None) -> None:
         rgba, has_alpha = load_image(project.image)
-        state, mode, extra = _state_from_project(project, rgba, source)
+        state, mode, extra = EditState.from_project(project, (rgba.shape[1], rgba.shape[0]),
+                                                    source)
         self._set_image(rgba, has_alpha, Path(project.image))
         self.path, self.mode, self.extra = path, mode, extra
         self.state = state
@@ -141,24 +130,7 @@ class Document(QObject):
 
     def to_project(self) -> Project:
         """The document as a project (image path absolute; made relative on save)."""
-        s = self.state
-        extra = dict(self.extra)
-        extra["mode"] = self.mode
-        extra["method"] = s.deform_method
-        extra["contour_closed"] = s.closed
-        resize = {"size": list(map(int, s.out_size)), "method": s.resize_method,
-                  "gamma": s.gamma, "cell": s.cell}
-        if s.protect is not None and s.protect.any():
-            resize["protect_png"] = _mask_to_png(s.protect)
-        extra["resize"] = resize
-        if s.keyframes:
-            extra["animation"] = s.animation().to_json()
-        else:
-            extra.pop("animation", None)
-        return Project(image=self.image_path, contour=list(s.contour),
-                       handles=[Handle(tuple(r), tuple(t)) for r, t in zip(s.rest, s.targets)],
-                       max_area=s.max_area, saliency_enabled=s.saliency_enabled,
-                       lambda_s=s.lambda_s, lambda_r=s.lambda_r, extra=extra)
+        return self.state.to_project(self.image_path, self.mode, self.extra)
 
     def save(self, path: str | Path) -> None:
         """Write the project atomically and mark the document clean."""
@@ -167,61 +139,3 @@ class Document(QObject):
         self.to_project().save(path)
         self.path = Path(path)
         self.undo_stack.setClean()
-
-
-def _state_from_project(project: Project, rgba: np.ndarray, path: Path):
-    extra = dict(project.extra)
-    h, w = rgba.shape[:2]
-    mode = extra.pop("mode", "deform")
-    if mode not in MODES:
-        raise UserError(f"project {path}: unknown mode {mode!r}")
-    method = extra.pop("method", defaults.METHOD)
-    if method not in DEFORM_METHODS:
-        raise UserError(f"project {path}: unknown deformation method {method!r}")
-    closed = extra.pop("contour_closed", len(project.contour) >= 3)
-    resize = extra.pop("resize", {}) or {}
-    if not isinstance(resize, dict):
-        raise UserError(f"project {path}: 'resize' must be an object")
-    try:
-        size = tuple(int(v) for v in resize.get("size", (w, h)))
-        gamma = float(resize.get("gamma", defaults.GAMMA))
-        cell = float(resize.get("cell", defaults.CELL))
-    except (TypeError, ValueError):
-        raise UserError(f"project {path}: bad 'resize' settings") from None
-    if len(size) != 2 or min(size) <= 0:
-        raise UserError(f"project {path}: resize.size must be two positive numbers")
-    r_method = resize.get("method", defaults.METHOD)
-    if r_method not in RESIZE_METHODS:
-        raise UserError(f"project {path}: unknown resize method {r_method!r}")
-    protect = None
-    if resize.get("protect_png"):
-        protect = _mask_from_png(resize["protect_png"], (w, h), path)
-    anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
-    state = EditState(
-        keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
-        fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
-        contour=[tuple(p) for p in project.contour], closed=bool(closed),
-        rest=[tuple(hd.rest) for hd in project.handles],
-        targets=[tuple(hd.target) for hd in project.handles],
-        max_area=project.max_area, saliency_enabled=project.saliency_enabled,
-        lambda_s=project.lambda_s, lambda_r=project.lambda_r, deform_method=method,
-        out_size=size, resize_method=r_method, gamma=gamma, cell=cell, protect=protect)
-    return state, mode, extra
-
-
-def _mask_to_png(mask: np.ndarray) -> str:
-    buf = io.BytesIO()
-    Image.fromarray(mask.astype(np.uint8) * 255).save(buf, "PNG", optimize=True)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _mask_from_png(text: str, size: tuple[int, int], path: Path) -> np.ndarray:
-    try:
-        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)))
-        im.load()
-    except Exception:
-        raise UserError(f"project {path}: the protect mask is not a readable PNG") from None
-    if im.size != size:
-        raise UserError(f"project {path}: the protect mask is {im.size[0]}x{im.size[1]}, "
-                        f"the image {size[0]}x{size[1]}")
-    return np.asarray(im.convert("L")) > 127

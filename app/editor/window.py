@@ -35,6 +35,8 @@ from .worker import DeformSetup, Frame, MeshReady, ResizeSetup, SolverWorker
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
 SAMPLE = "rocket-bend.ebd.json"
+#: Outline colours of the keyframes before and after the current frame.
+ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
 #: Parameters whose changes in a row merge into one undo step (a slider's drag).
 MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
                  "n_frames")
@@ -374,19 +376,14 @@ class MainWindow(QMainWindow):
         if not (self.timeline.onion.isChecked() and s.keyframes and self.mesh is not None):
             self._show_onion([])
             return
-        keys = {f: t for f, t in s.keyframes}
-        missing = {(f, t): t for f, t in keys.items() if (f, t) not in self.poses}
+        missing = {key: key[1] for key in s.keyframes if key not in self.poses}
         if request and missing:  # each keyframe's pose is solved once per mesh
             self.worker.post_poses(missing)
-        prev = [f for f in keys if f < self.current_frame]
-        nxt = [f for f in keys if f > self.current_frame]
         onion = []
-        for frames, colour in ((prev, (1.0, 0.4, 0.4, 0.55)), (nxt, (0.4, 1.0, 0.5, 0.55))):
-            if frames:
-                f = max(frames) if frames is prev else min(frames)
-                pose = self.poses.get((f, keys[f]))
-                if pose is not None:
-                    onion.append((pose, colour))
+        for key, colour in zip(s.neighbouring_keys(self.current_frame), ONION_COLOURS):
+            pose = None if key is None else self.poses.get(key)
+            if pose is not None:
+                onion.append((pose, colour))
         self._show_onion(onion)
 
     def _show_onion(self, onion: list) -> None:
