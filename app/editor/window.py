@@ -8,11 +8,11 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from superqt.utils import WorkerBase, qthrottled
 from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
+from superqt.utils import WorkerBase, qthrottled
 
 from solver.animation import Keyframe
 

@@ -1,0 +1,157 @@
+"""The mouse tools driven by fake events, with a fake canvas and document (no window, no GL)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from PySide6.QtCore import Qt
+
+from app.edits import EditState
+from app.editor.tools import BrushTool, ContourTool, HandleTool
+
+CUP = [(180.0, 80.0), (420.0, 80.0), (470.0, 180.0), (430.0, 330.0), (200.0, 330.0),
+       (150.0, 200.0)]
+
+
+@dataclass
+class FakeEvent:
+    """What the tools read from a mouse or key event."""
+
+    pressed: Qt.MouseButton = Qt.LeftButton
+    held: Qt.MouseButton = Qt.LeftButton
+    mods: Qt.KeyboardModifier = Qt.NoModifier
+    code: int = 0
+
+    def button(self):
+        return self.pressed
+
+    def buttons(self):
+        return self.held
+
+    def modifiers(self):
+        return self.mods
+
+    def key(self):
+        return self.code
+
+
+class FakeCanvas:
+    zoom = 1.0
+    vertices = None
+
+    def pick_radius(self) -> float:
+        return 8.0
+
+    def update(self) -> None: ...
+
+    def set_mask(self, mask) -> None:
+        self.mask = mask
+
+
+@dataclass
+class FakeDoc:
+    """A document that records its undo steps."""
+
+    state: EditState = field(default_factory=EditState)
+    size: tuple[int, int] = (600, 400)
+    steps: list = field(default_factory=list)
+
+    def snapshot(self) -> EditState:
+        return self.state.copy()
+
+    def commit(self, before: EditState, text: str, merge_id: int = -1) -> bool:
+        self.steps.append((before, text))
+        return True
+
+    def set_state(self, state: EditState) -> None:
+        self.state = state.copy()
+
+
+class FakeEditor:
+    def __init__(self, state: EditState | None = None):
+        self.doc, self.canvas, self.mesh = FakeDoc(state or EditState()), FakeCanvas(), None
+        self.warnings: list[str] = []
+        self.done: list[str] = []
+
+    def warn(self, text: str) -> None:
+        self.warnings.append(text)
+
+    def tool_done(self, key: str) -> None:
+        self.done.append(key)
+
+    def post_targets(self) -> None: ...
+
+    def rest_point(self, p):
+        return np.asarray(p, float) if self.doc.state.inside(p) else None
+
+
+def click(tool, p, **kw) -> None:
+    p = np.asarray(p, float)
+    tool.press(p, FakeEvent(**kw))
+    tool.release(p, FakeEvent(**kw))
+
+
+def drag(tool, a, b, **kw) -> None:
+    tool.press(np.asarray(a, float), FakeEvent(**kw))
+    tool.move(np.asarray(b, float), FakeEvent(**kw))
+    tool.release(np.asarray(b, float), FakeEvent(**kw))
+
+
+def test_clicks_draw_and_close_a_contour():
+    editor = FakeEditor()
+    tool = ContourTool(editor)
+    for p in CUP:
+        click(tool, p)
+    click(tool, (182, 83))  # near the first point: closes
+    s = editor.doc.state
+    assert s.closed and s.contour == CUP and editor.done == ["contour"]
+    assert [text for _, text in editor.doc.steps] == ["Add contour point"] * 6 + ["Close contour"]
+
+
+def test_a_refused_contour_warns_and_changes_nothing():
+    editor = FakeEditor()
+    tool = ContourTool(editor)
+    for p in [(100, 100), (300, 100), (120, 300), (300, 260)]:  # a bow tie
+        click(tool, p)
+    assert tool.key(FakeEvent(code=Qt.Key_Return))
+    assert not editor.doc.state.closed and "intersects itself" in editor.warnings[0]
+
+
+def test_a_contour_point_dragged_across_goes_back():
+    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    tool = ContourTool(editor)
+    drag(tool, CUP[1], (170, 380))  # over the opposite side
+    assert editor.doc.state.contour == CUP and editor.warnings
+    drag(tool, CUP[1], (425, 70))
+    assert editor.doc.state.contour[1] == (425.0, 70.0)
+
+
+def test_handles_are_added_selected_dragged_and_deleted():
+    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    tool = HandleTool(editor)
+    for p in [(250, 200), (300, 200), (400, 220)]:
+        click(tool, p)
+    s = editor.doc.state
+    assert s.rest == [(250.0, 200.0), (300.0, 200.0), (400.0, 220.0)] and tool.selected == {2}
+    click(tool, (250, 200))
+    click(tool, (300, 200), mods=Qt.ShiftModifier)
+    assert tool.selected == {0, 1}
+    drag(tool, (250, 200), (260, 190))
+    assert np.allclose(editor.doc.state.targets, [(260, 190), (310, 190), (400, 220)])
+    drag(tool, (10, 10), (420, 240))  # a rubber band from outside the shape
+    assert tool.selected == {0, 1, 2}
+    tool.key(FakeEvent(code=Qt.Key_Delete))
+    assert editor.doc.state.rest == [] and editor.doc.steps[-1][1] == "Delete 3 handles"
+
+
+def test_a_brush_stroke_paints_and_erases():
+    editor = FakeEditor()
+    tool = BrushTool(editor)
+    tool.radius = 10.0
+    drag(tool, (100, 100), (200, 100))
+    mask = editor.doc.state.protect
+    assert mask[100, 150] and not mask[130, 150] and editor.canvas.mask is mask
+    drag(tool, (150, 100), (150, 100), pressed=Qt.RightButton, held=Qt.RightButton)
+    assert not editor.doc.state.protect[100, 150] and editor.doc.state.protect[100, 110]
+    assert mask[100, 150]  # the first stroke's array, which a solver may hold, is untouched
+    assert [text for _, text in editor.doc.steps] == ["Paint protection", "Erase protection"]
