@@ -378,6 +378,18 @@ def test_export_writes_the_converged_result(editor, qtbot, tmp_path):
     assert 0 < (alpha > 0).mean() < 0.5  # the object alone, over transparency
 
 
+def test_an_export_waits_for_the_settled_picture(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(SAMPLE)
+    assert w.wait_converged()
+    s = w.doc.state
+    s.targets = [(x + 15.0, y) for x, y in s.targets]  # new targets, not solved yet
+    w.sync()
+    assert w.export(tmp_path / "out.png")
+    assert w.last_frame.converged and w.last_frame.seq == w.posted_seq
+    assert np.abs(w.canvas.vertices[w.mesh.handles] - np.array(s.targets)).max() < 1e-6
+
+
 def test_solver_errors_reach_the_status_bar(editor, qtbot):
     w = editor
     draw_cup(w, qtbot)

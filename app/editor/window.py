@@ -586,8 +586,7 @@ class MainWindow(QMainWindow):
         """Let the solver finish (events keep flowing); true once a final frame is shown."""
         loop_until = time.perf_counter() + timeout_s
         while time.perf_counter() < loop_until:
-            f = self.last_frame
-            if f is not None and f.converged and f.seq == self.posted_seq:
+            if self._settled():
                 return True
             QEventLoop().processEvents(QEventLoop.AllEvents, 20)
             time.sleep(0.002)
@@ -703,15 +702,8 @@ class MainWindow(QMainWindow):
             QMessageBox.warning(self, "Cannot export", "There is nothing to export yet: "
                                 "draw a contour (Deform) or choose a size (Resize).")
             return False
-        if not (self.last_frame and self.last_frame.converged):
-            progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self)
-            progress.setWindowModality(Qt.WindowModal)
-            progress.show()
-            while not (self.last_frame and self.last_frame.converged) and not progress.wasCanceled():
-                self.wait_converged(0.05)
-            progress.close()
-            if progress.wasCanceled():
-                return False
+        if not self._await_settled():
+            return False
         if self.doc.mode == "deform":
             size = self.doc.size
             transparent = fmt == "PNG" and self.deform_panel.params["background"] == "transparent"
@@ -730,6 +722,27 @@ class MainWindow(QMainWindow):
             return False
         self.statusBar().showMessage(f"Exported {path} ({rgba.shape[1]}x{rgba.shape[0]})", 5000)
         return True
+
+    def _settled(self) -> bool:
+        """Whether the picture shown is the settled one of the last request."""
+        f = self.last_frame
+        return f is not None and f.converged and f.seq == self.posted_seq
+
+    def _await_settled(self) -> bool:
+        """Wait for the settled picture, in a progress dialog that can cancel; false when
+        cancelled."""
+        if self._settled():
+            return True
+        progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self)
+        progress.setWindowModality(Qt.WindowModal)
+
+        def shown(_) -> None:  # after _frame, which keeps the frame as last_frame
+            if self._settled():
+                progress.done(0)
+        self.worker.signals.frame.connect(shown)
+        progress.exec()
+        self.worker.signals.frame.disconnect(shown)
+        return self._settled()
 
     # --- recent files, autosave, recovery ---------------------------------------------------
     def _last_dir(self) -> Path:
