@@ -1,7 +1,15 @@
-"""The defaults the model, projects, the command line and the editor use: the problem
-parameters (kept with the solvers, :mod:`solver.defaults`) and the application's own."""
+"""Every default, in one place: the problem parameters (kept with the solvers, in
+:mod:`solver.defaults`, which cannot import the application) and the application's
+own. The command line, project files, the model and the editor read them here."""
 from solver.defaults import (BETA, CELL, DEFORM_METHOD, ETA, GAMMA, LAMBDA_R, LAMBDA_S,
                              MAX_AREA, RESIZE_METHOD)
 
-__all__ = ["BETA", "CELL", "DEFORM_METHOD", "ETA", "GAMMA", "LAMBDA_R", "LAMBDA_S",
-           "MAX_AREA", "RESIZE_METHOD"]
+#: Frame rate of an animation.
+FPS = 24.0
+#: Length of an animation, in frames.
+FRAMES = 48
+#: How an animation moves between keyframes.
+INTERPOLATION = "linear"
+
+__all__ = ["BETA", "CELL", "DEFORM_METHOD", "ETA", "FPS", "FRAMES", "GAMMA", "INTERPOLATION",
+           "LAMBDA_R", "LAMBDA_S", "MAX_AREA", "RESIZE_METHOD"]

@@ -8,12 +8,10 @@ import numpy as np
 
 from solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES
 
+from . import defaults
 from .errors import UserError
 from .files import save_json
 from .values import check_near_image, number, point, read_json
-
-#: Default maximum triangle area (px^2) when a project gives none.
-DEFAULT_MAX_AREA = 60.0
 
 
 @dataclass
@@ -31,11 +29,11 @@ class Project:
     image: Path
     contour: list[tuple[float, float]]
     handles: list[Handle] = field(default_factory=list)
-    max_area: float = DEFAULT_MAX_AREA
+    max_area: float = defaults.MAX_AREA
     saliency_enabled: bool = True
-    lambda_s: float = 0.33
-    lambda_r: float = 0.75
-    eta: float = 1.0
+    lambda_s: float = defaults.LAMBDA_S
+    lambda_r: float = defaults.LAMBDA_R
+    eta: float = defaults.ETA
     extra: dict = field(default_factory=dict)
 
     def rest_points(self) -> np.ndarray:
@@ -106,15 +104,15 @@ def load_project(path: str | Path) -> Project:
     params = doc.get("params") or {}
     if not all(isinstance(v, dict) for v in (mesh, sal, params)):
         raise UserError("the project's 'mesh', 'saliency' and 'params' must be objects")
-    max_area = number(mesh.get("max_area"), "mesh.max_area", DEFAULT_MAX_AREA)
+    max_area = number(mesh.get("max_area"), "mesh.max_area", defaults.MAX_AREA)
     if max_area <= 0:
         raise UserError("mesh.max_area must be positive")
-    lambda_s = number(params.get("lambda_s"), "params.lambda_s", 0.33)
-    lambda_r = number(params.get("lambda_r"), "params.lambda_r", 0.75)
+    lambda_s = number(params.get("lambda_s"), "params.lambda_s", defaults.LAMBDA_S)
+    lambda_r = number(params.get("lambda_r"), "params.lambda_r", defaults.LAMBDA_R)
     if not 0 < lambda_s < lambda_r <= 1:
         raise UserError(f"params need 0 < lambda_s < lambda_r <= 1 (got {lambda_s:g} and "
                         f"{lambda_r:g})")
-    eta = number(params.get("eta"), "params.eta", 1.0)
+    eta = number(params.get("eta"), "params.eta", defaults.ETA)
     if not eta > 0:
         raise UserError("params.eta must be positive")
     extra = {k: v for k, v in doc.items()

@@ -8,14 +8,15 @@ import numpy as np
 import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from PySide6.QtCore import QEventLoop, QPoint, Qt, QTimer
+from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
+from superqt.utils import WorkerBase, qthrottled
 
 from solver.animation import Keyframe
-from solver.trimesh import point_in_polygon
 
+from ..edits import EditError, rest_point
 from ..errors import UserError
 from ..files import check_writable, image_format, save_image
 from ..model import DeformProblem, ResizeProblem
@@ -35,6 +36,11 @@ from .worker import Frame, MeshReady, SolverWorker
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
 SAMPLE = "rocket-bend.ebd.json"
+#: Outline colours of the keyframes before and after the current frame.
+ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
+#: Parameters whose changes in a row merge into one undo step (a slider's drag).
+MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
+                 "n_frames")
 
 
 _collector: GarbageCollector | None = None
@@ -79,9 +85,10 @@ class MainWindow(QMainWindow):
         self.last_frame: Frame | None = None
         self.mesh: MeshReady | None = None
         self.posted_seq = 0
-        self._last_status = 0.0
+        # widgets outside the canvas cost a window composition each: a few updates a second
+        self._throttled_status = qthrottled(self._solve_status, timeout=250, parent=self)
         self.current_frame = 0
-        self._background_threads: list = []  # cancelled jobs left to finish on their own
+        self._jobs: list[tuple[WorkerBase, list]] = []  # background jobs, with "ended" flags
         self._closed = False
         self.poses: dict = {}  # (frame, targets) -> deformed vertices on the current mesh
         self.worker.signals.poses.connect(self._poses_ready)
@@ -112,12 +119,12 @@ class MainWindow(QMainWindow):
 
     # --- construction -------------------------------------------------------------
     def _build_panels(self) -> None:
-        self.deform_panel, self.resize_panel = DeformPanel(), ResizePanel()
+        self.deform_panel = DeformPanel()
+        self.resize_panel = ResizePanel(self.tools["brush"].radius)
         self.deform_panel.changed.connect(self._param_changed)
         self.resize_panel.changed.connect(self._param_changed)
         self.resize_panel.clear_protect.connect(self._clear_protect)
-        self.resize_panel.brush.valueChanged.connect(self._brush_radius)
-        self.resize_panel.brush.setValue(self.tools["brush"].radius)
+        self.resize_panel.brush_changed.connect(self._brush_radius)
         self.panels = QStackedWidget()
         self.panels.addWidget(self.deform_panel)
         self.panels.addWidget(self.resize_panel)
@@ -289,17 +296,14 @@ class MainWindow(QMainWindow):
     # --- parameters --------------------------------------------------------------------
     def _param_changed(self, name: str, value) -> None:
         before = self.doc.snapshot()
-        setattr(self.doc.state, name, value)
-        s = self.doc.state
-        if s.lambda_s >= s.lambda_r:
-            self.doc.state = before
-            self.statusBar().showMessage("lambda_s must stay below lambda_r", 5000)
+        try:
+            self.doc.state.set_param(name, value)
+        except EditError as exc:
+            self.statusBar().showMessage(str(exc), 5000)
             self._show_panels()
             return
-        merge = {"max_area": 1, "lambda_s": 2, "lambda_r": 3, "out_size": 4, "gamma": 5,
-                 "cell": 6, "fps": 7, "n_frames": 8}.get(name, -1)
-        if name == "n_frames":  # keys beyond the new end go
-            s.keyframes = [(f, t) for f, t in s.keyframes if f < value]
+        # a slider's drag is one undo step
+        merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
         self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
 
     def _clear_protect(self) -> None:
@@ -312,19 +316,10 @@ class MainWindow(QMainWindow):
 
     def reset_pose(self) -> None:
         """Put every handle back at its rest point (one undo step): the rest picture."""
-        s = self.doc.state
-        if not s.rest:
-            self.statusBar().showMessage("There are no handles to reset", 5000)
-            return
-        before = self.doc.snapshot()
-        s.targets = list(s.rest)
-        self.doc.commit(before, "Reset pose")
+        self._edit("Reset pose", lambda s: s.reset_pose())
 
     def clear_contour(self) -> None:
-        before = self.doc.snapshot()
-        s = self.doc.state
-        s.contour, s.closed, s.rest, s.targets, s.keyframes = [], False, [], [], []
-        self.doc.commit(before, "Clear contour")
+        self._edit("Clear contour", lambda s: s.clear_contour())
         self.set_tool("contour")
 
     def _show_panels(self) -> None:
@@ -345,43 +340,36 @@ class MainWindow(QMainWindow):
         """Show a frame: the handle targets interpolated between the keyframes."""
         self.current_frame = frame
         s = self.doc.state
-        self.timeline.del_button.setEnabled(any(f == frame for f, _ in s.keyframes))
-        if s.keyframes and self.doc.mode == "deform":
-            t = s.animation().targets(frame)
-            s.targets = [tuple(map(float, q)) for q in t]
+        self.timeline.del_button.setEnabled(s.has_keyframe(frame))
+        if self.doc.mode == "deform" and s.show_frame(frame):
             self.post_targets()
         self._update_onion()
         self.canvas.update()
 
     def set_keyframe(self) -> None:
         """Store the current handle targets as the keyframe at the current frame."""
-        s = self.doc.state
-        if not s.targets:
-            self.statusBar().showMessage("Add handles before setting keyframes", 5000)
-            return
-        before = self.doc.snapshot()
-        keys = [(f, t) for f, t in s.keyframes if f != self.current_frame]
-        keys.append((self.current_frame, tuple(s.targets)))
-        s.keyframes = sorted(keys)
-        self.doc.commit(before, f"Set keyframe {self.current_frame}")
+        frame = self.current_frame
+        self._edit(f"Set keyframe {frame}", lambda s: s.set_keyframe(frame))
 
     def delete_keyframe(self, frame: int) -> None:
-        s = self.doc.state
-        if not any(f == frame for f, _ in s.keyframes):
-            return
-        before = self.doc.snapshot()
-        s.keyframes = [(f, t) for f, t in s.keyframes if f != frame]
-        self.doc.commit(before, f"Delete keyframe {frame}")
+        if self.doc.state.has_keyframe(frame):
+            self._edit(f"Delete keyframe {frame}", lambda s: s.delete_keyframe(frame))
 
     def move_keyframe(self, src: int, dst: int) -> None:
-        s = self.doc.state
-        if any(f == dst for f, _ in s.keyframes):
-            self.statusBar().showMessage(f"Frame {dst} already has a keyframe", 5000)
-            self.timeline.show_state(s)
-            return
+        if not self._edit(f"Move keyframe {src} to {dst}", lambda s: s.move_keyframe(src, dst)):
+            self.timeline.show_state(self.doc.state)  # the diamond goes back
+
+    def _edit(self, text: str, change) -> bool:
+        """Apply ``change(state)`` as one undo step; a refusal goes to the status bar and
+        leaves the state as it was. True when the edit was made."""
         before = self.doc.snapshot()
-        s.keyframes = sorted((dst if f == src else f, t) for f, t in s.keyframes)
-        self.doc.commit(before, f"Move keyframe {src} to {dst}")
+        try:
+            change(self.doc.state)
+        except EditError as exc:
+            self.statusBar().showMessage(str(exc), 5000)
+            return False
+        self.doc.commit(before, text)
+        return True
 
     def _update_onion(self, request: bool = False) -> None:
         """Outlines of the keyframes before and after the current frame."""
@@ -389,19 +377,14 @@ class MainWindow(QMainWindow):
         if not (self.timeline.onion.isChecked() and s.keyframes and self.mesh is not None):
             self._show_onion([])
             return
-        keys = {f: t for f, t in s.keyframes}
-        missing = {(f, t): t for f, t in keys.items() if (f, t) not in self.poses}
+        missing = {key: key[1] for key in s.keyframes if key not in self.poses}
         if request and missing:  # each keyframe's pose is solved once per mesh
             self.worker.post_poses(missing)
-        prev = [f for f in keys if f < self.current_frame]
-        nxt = [f for f in keys if f > self.current_frame]
         onion = []
-        for frames, colour in ((prev, (1.0, 0.4, 0.4, 0.55)), (nxt, (0.4, 1.0, 0.5, 0.55))):
-            if frames:
-                f = max(frames) if frames is prev else min(frames)
-                pose = self.poses.get((f, keys[f]))
-                if pose is not None:
-                    onion.append((pose, colour))
+        for key, colour in zip(s.neighbouring_keys(self.current_frame), ONION_COLOURS):
+            pose = None if key is None else self.poses.get(key)
+            if pose is not None:
+                onion.append((pose, colour))
         self._show_onion(onion)
 
     def _show_onion(self, onion: list) -> None:
@@ -416,6 +399,15 @@ class MainWindow(QMainWindow):
         if not self._closed and generation == self.generation:
             self.poses.update(poses)
             self._update_onion()
+
+    def keep_job(self, worker: WorkerBase) -> None:
+        """Hold a background job (an export, a comparison) until one started after it has
+        ended, so that it is freed here in the GUI thread and not by the pool thread that
+        ran it (see collect_garbage_in_gui_thread)."""
+        self._jobs = [(job, ended) for job, ended in self._jobs if not ended]
+        ended: list = []
+        worker.finished.connect(lambda: ended.append(True))
+        self._jobs.append((worker, ended))
 
     def compare_methods(self):
         """Every method on the current image or object, side by side, with metrics."""
@@ -561,11 +553,14 @@ class MainWindow(QMainWindow):
             sw, sh = self.canvas.scene_size()
             if sw * self.canvas.zoom > self.canvas.width() or sh * self.canvas.zoom > self.canvas.height():
                 self.canvas.fit()
-        # widgets outside the canvas cost a window composition each: a few updates a second
-        now = time.perf_counter()
-        if not frame.converged and now - self._last_status < 0.25:
-            return
-        self._last_status = now
+        if frame.converged:  # the settled figures at once
+            self._throttled_status.cancel()
+            self._solve_status(frame)
+        else:
+            self._throttled_status(frame)
+
+    def _solve_status(self, frame: Frame) -> None:
+        """Iterations, solve time and the energy plot of a frame."""
         state = "converged" if frame.converged else "refining…"
         self.status_iter.setText(f"{frame.iterations} iterations, {state}")
         flips = len(frame.flipped) if frame.flipped is not None else 0
@@ -584,32 +579,15 @@ class MainWindow(QMainWindow):
 
     def rest_point(self, p: np.ndarray) -> np.ndarray | None:
         """The rest-shape point under the scene point ``p``, or None outside the shape."""
-        s = self.doc.state
         if self.mesh is not None and self.canvas.vertices is not None:
-            v, tris = self.canvas.vertices, self.mesh.triangles
-            a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
-            d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-            ok = np.abs(d) > 1e-12
-            d = np.where(ok, d, 1.0)
-            l1 = ((p[0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (p[1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / d
-            l2 = ((b[:, 0] - a[:, 0]) * (p[1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (p[0] - a[:, 0])) / d
-            inside = ok & (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9)
-            hit = np.flatnonzero(inside)
-            if len(hit) == 0:
-                return None
-            t, r = hit[0], self.mesh.rest
-            l1, l2 = l1[t], l2[t]
-            return (1 - l1 - l2) * r[tris[t, 0]] + l1 * r[tris[t, 1]] + l2 * r[tris[t, 2]]
-        if s.closed and point_in_polygon(np.array([p]), np.asarray(s.contour))[0]:
-            return np.asarray(p, float)
-        return None
+            return rest_point(p, self.canvas.vertices, self.mesh.triangles, self.mesh.rest)
+        return np.asarray(p, float) if self.doc.state.inside(p) else None
 
     def wait_converged(self, timeout_s: float = 30.0) -> bool:
         """Let the solver finish (events keep flowing); true once a final frame is shown."""
         loop_until = time.perf_counter() + timeout_s
         while time.perf_counter() < loop_until:
-            f = self.last_frame
-            if f is not None and f.converged and f.seq == self.posted_seq:
+            if self._settled():
                 return True
             QEventLoop().processEvents(QEventLoop.AllEvents, 20)
             time.sleep(0.002)
@@ -725,18 +703,11 @@ class MainWindow(QMainWindow):
             QMessageBox.warning(self, "Cannot export", "There is nothing to export yet: "
                                 "draw a contour (Deform) or choose a size (Resize).")
             return False
-        if not (self.last_frame and self.last_frame.converged):
-            progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self)
-            progress.setWindowModality(Qt.WindowModal)
-            progress.show()
-            while not (self.last_frame and self.last_frame.converged) and not progress.wasCanceled():
-                self.wait_converged(0.05)
-            progress.close()
-            if progress.wasCanceled():
-                return False
+        if not self._await_settled():
+            return False
         if self.doc.mode == "deform":
             size = self.doc.size
-            transparent = fmt == "PNG" and self.deform_panel.background.currentText() == "transparent"
+            transparent = fmt == "PNG" and self.deform_panel.params["background"] == "transparent"
             background = None if transparent else self.canvas.background
             rgba = self.canvas.render_offscreen(size, background)
             keep_alpha = transparent
@@ -752,6 +723,27 @@ class MainWindow(QMainWindow):
             return False
         self.statusBar().showMessage(f"Exported {path} ({rgba.shape[1]}x{rgba.shape[0]})", 5000)
         return True
+
+    def _settled(self) -> bool:
+        """Whether the picture shown is the settled one of the last request."""
+        f = self.last_frame
+        return f is not None and f.converged and f.seq == self.posted_seq
+
+    def _await_settled(self) -> bool:
+        """Wait for the settled picture, in a progress dialog that can cancel; false when
+        cancelled."""
+        if self._settled():
+            return True
+        progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self)
+        progress.setWindowModality(Qt.WindowModal)
+
+        def shown(_) -> None:  # after _frame, which keeps the frame as last_frame
+            if self._settled():
+                progress.done(0)
+        self.worker.signals.frame.connect(shown)
+        progress.exec()
+        self.worker.signals.frame.disconnect(shown)
+        return self._settled()
 
     # --- recent files, autosave, recovery ---------------------------------------------------
     def _last_dir(self) -> Path:
@@ -873,8 +865,8 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.worker.stop()
-        for thread in self._background_threads:
-            thread.wait()
+        if any(not ended for _, ended in self._jobs):
+            QThreadPool.globalInstance().waitForDone()  # a cancelled job finishes first
         self._replace_slot(None)
         self._closed = True
         self._release_canvas()
