@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 from PIL import Image
 
-from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
+from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .errors import UserError
 from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, remove_leftovers,
@@ -394,7 +394,7 @@ def write_frames(job, anim: Animation, writer: FrameWriter,
     returns False the export is aborted and KeyboardInterrupt raised. Returns the
     frame results.
     """
-    from solver.animation import solve_frames
+    from ebd.solver.animation import solve_frames
 
     results = []
     try:

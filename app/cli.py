@@ -162,7 +162,7 @@ def _run_resize(args: argparse.Namespace) -> None:
 
 
 def _add_deform(sub) -> None:
-    from solver.deform import METHODS
+    from ebd.solver.deform import METHODS
 
     from . import defaults
     from .deforming import BACKGROUNDS
@@ -198,7 +198,7 @@ def _run_deform(args: argparse.Namespace) -> None:
 
 
 def _add_animate(sub) -> None:
-    from solver.deform import METHODS
+    from ebd.solver.deform import METHODS
 
     from . import defaults
 

@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from solver.metrics import salient_distortion
+from ebd.solver.metrics import salient_distortion
 
 from . import defaults, resizing
 from .model import DeformProblem, ResizeProblem, prepare

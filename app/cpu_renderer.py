@@ -1,6 +1,6 @@
 """A textured deformed mesh drawn on the CPU, for machines without OpenGL.
 
-The same calls as :class:`app.renderer.MeshRenderer`'s headless use. Each output pixel
+The same calls as :class:`ebd.renderer.MeshRenderer`'s headless use. Each output pixel
 is mapped back to the image through the affine map of the deformed triangle that
 covers it: a triangle-index map rasterised by OpenCV, then one ``cv2.remap``
 (bilinear), with 2x supersampling for an antialiased outline. Triangles drawn later

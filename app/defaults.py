@@ -1,7 +1,7 @@
 """Every default, in one place: the problem parameters (kept with the solvers, in
-:mod:`solver.defaults`, which cannot import the application) and the application's
+:mod:`ebd.solver.defaults`, which cannot import the application) and the application's
 own. The command line, project files, the model and the editor read them here."""
-from solver.defaults import (BETA, CELL, DEFORM_METHOD, ETA, GAMMA, LAMBDA_R, LAMBDA_S,
+from ebd.solver.defaults import (BETA, CELL, DEFORM_METHOD, ETA, GAMMA, LAMBDA_R, LAMBDA_S,
                              MAX_AREA, RESIZE_METHOD)
 
 #: Frame rate of an animation.

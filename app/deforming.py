@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from solver.deform import DeformSolver
-from solver.protocol import SolveResult
-from solver.trimesh import TriMesh
+from ebd.solver.deform import DeformSolver
+from ebd.solver.protocol import SolveResult
+from ebd.solver.trimesh import TriMesh
 
 from .errors import UserError
 from .files import load_image

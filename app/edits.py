@@ -19,17 +19,16 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from solver.animation import Keyframe
-from solver.deform import METHODS as DEFORM_METHODS
-from solver.limits import MAX_GAMMA
-from solver.resize import METHODS as RESIZE_METHODS
-from solver.trimesh import ContourError, point_in_polygon, validate_contour
+from ebd.solver.animation import Keyframe
+from ebd.solver.deform import METHODS as DEFORM_METHODS
+from ebd.solver.limits import MAX_GAMMA, MAX_SIDE
+from ebd.solver.resize import METHODS as RESIZE_METHODS
+from ebd.solver.trimesh import ContourError, point_in_polygon, validate_contour
 
 from . import defaults
 from .animation import Animation, check_keyframes, parse_animation
 from .errors import UserError
 from .project import Handle, Project
-from .resizing import MAX_SIDE
 from .values import number, whole
 
 Point = tuple[float, float]
@@ -149,7 +148,7 @@ class EditState:
                        lambda_s=self.lambda_s, lambda_r=self.lambda_r, extra=extra)
 
     def animation(self) -> Animation:
-        """The timeline as an :class:`app.animation.Animation`."""
+        """The timeline as an :class:`ebd.animation.Animation`."""
         keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
         return Animation(self.fps, self.n_frames, self.interpolation, keys)
 

@@ -3,7 +3,7 @@ that the command line, the editor's solver thread, the exporter and the compare 
 build their solvers with.
 
 A problem holds what a precompute depends on; a *request* (handle targets, an output
-size) is what changes between solves of one prepared problem (:mod:`solver.protocol`).
+size) is what changes between solves of one prepared problem (:mod:`ebd.solver.protocol`).
 """
 from __future__ import annotations
 
@@ -13,14 +13,14 @@ from functools import cached_property
 
 import numpy as np
 
-from solver.deform import DeformSolver
-from solver.grid import GridError, check_grid
-from solver.limits import MAX_BETA, MAX_GAMMA
-from solver.protocol import Solver
-from solver.resize import METHODS as GRID_METHODS
-from solver.resize import build_resize_solver
-from solver.saliency import saliency_map, triangle_means
-from solver.trimesh import ContourError, TriMesh, triangulate
+from ebd.solver.deform import DeformSolver
+from ebd.solver.grid import GridError, check_grid
+from ebd.solver.limits import MAX_BETA, MAX_GAMMA
+from ebd.solver.protocol import Solver
+from ebd.solver.resize import METHODS as GRID_METHODS
+from ebd.solver.resize import build_resize_solver
+from ebd.solver.saliency import saliency_map, triangle_means
+from ebd.solver.trimesh import ContourError, TriMesh, triangulate
 
 from . import defaults
 from .errors import UserError

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES
+from ebd.solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES
 
 from . import defaults
 from .errors import UserError

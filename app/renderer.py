@@ -1,7 +1,7 @@
 """Draws a textured deformed mesh with moderngl.
 
 The renderer takes a moderngl context from its caller: a headless one for the
-command line and tests (:mod:`app.platform`), the window's in the editor.
+command line and tests (:mod:`ebd.platform`), the window's in the editor.
 Texture coordinates are the rest positions divided by the image size; positions
 are the deformed vertices in output pixels.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from solver.limits import MAX_OUTPUT_PIXELS
+from ebd.solver.limits import MAX_OUTPUT_PIXELS
 
 from .errors import UserError
 from .resources import shader_source

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.limits import MAX_SEAM_WORK
-from solver.local_global import StopCriterion
-from solver.protocol import SolveResult
-from solver.resize import METHODS as GRID_METHODS
-from solver.resize import ResizeSolver
-from solver.saliency import luminance
+from ebd.solver.limits import MAX_SEAM_WORK, MAX_SIDE
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.protocol import SolveResult
+from ebd.solver.resize import METHODS as GRID_METHODS
+from ebd.solver.resize import ResizeSolver
+from ebd.solver.saliency import luminance
 
 from .errors import UserError
 from .files import load_image
@@ -23,9 +23,6 @@ from .renderer import MeshRenderer
 
 #: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
 METHODS = GRID_METHODS + ("seam",)
-#: The largest output side accepted (the renderer's limit and ``MAX_OUTPUT_PIXELS`` are
-#: checked too: :func:`app.platform.check_output_size`).
-MAX_SIDE = 16384
 
 
 @dataclass
@@ -75,7 +72,7 @@ def protect_mask(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
 
 def check_method(problem: ResizeProblem) -> None:
     """Refuse a method this command does not know (the grid's parameters are checked by
-    :func:`app.model.prepare`)."""
+    :func:`ebd.model.prepare`)."""
     if problem.method not in METHODS:
         raise UserError(f"unknown method {problem.method!r} (choose from {', '.join(METHODS)})")
 

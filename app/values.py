@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from solver.limits import (COORDINATE_MARGIN, MAX_JSON_DEPTH, MAX_JSON_NUMBER_CHARS,
+from ebd.solver.limits import (COORDINATE_MARGIN, MAX_JSON_DEPTH, MAX_JSON_NUMBER_CHARS,
                            MAX_PROJECT_BYTES)
 
 from .errors import UserError

@@ -16,10 +16,9 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from app import animation, deforming  # noqa: E402
-from app.project import load_project  # noqa: E402
+from ebd import animation, deforming
+from ebd.project import load_project
 
 
 def make_project(folder: Path, frames: int) -> Path:

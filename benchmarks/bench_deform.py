@@ -15,12 +15,11 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from app.platform import standalone_context  # noqa: E402
-from app.renderer import MeshRenderer, pixel_view  # noqa: E402
-from solver.deform import DeformSolver  # noqa: E402
-from solver.trimesh import triangulate  # noqa: E402
+from ebd.platform import standalone_context
+from ebd.renderer import MeshRenderer, pixel_view
+from ebd.solver.deform import DeformSolver
+from ebd.solver.trimesh import triangulate
 
 
 def median_time(fn, repeats):

@@ -19,15 +19,14 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from PySide6.QtCore import QEvent, QEventLoop, QPointF, Qt, QTimer  # noqa: E402
-from PySide6.QtGui import QMouseEvent  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
+from PySide6.QtCore import QEvent, QEventLoop, QPointF, Qt, QTimer
+from PySide6.QtGui import QMouseEvent
+from PySide6.QtWidgets import QApplication
 
-from app.editor.main import start_application  # noqa: E402
-from app.editor.window import MainWindow  # noqa: E402
-from app.project import Handle, Project  # noqa: E402
+from ebd.editor.main import start_application
+from ebd.editor.window import MainWindow
+from ebd.project import Handle, Project
 
 PERIOD = 1 / 60
 

@@ -18,12 +18,11 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from app import compare, resizing  # noqa: E402
-from app.model import ResizeProblem  # noqa: E402
-from solver.deform import DeformSolver  # noqa: E402
-from solver.trimesh import triangulate  # noqa: E402
+from ebd import compare, resizing
+from ebd.model import ResizeProblem
+from ebd.solver.deform import DeformSolver
+from ebd.solver.trimesh import triangulate
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 

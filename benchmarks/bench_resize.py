@@ -14,13 +14,12 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from app.platform import standalone_context  # noqa: E402
-from app.renderer import MeshRenderer  # noqa: E402
-from solver.local_global import StopCriterion  # noqa: E402
-from solver.resize import build_resize_solver  # noqa: E402
-from solver.saliency import saliency_map  # noqa: E402
+from ebd.platform import standalone_context
+from ebd.renderer import MeshRenderer
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.resize import build_resize_solver
+from ebd.solver.saliency import saliency_map
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 

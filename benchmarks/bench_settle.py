@@ -21,12 +21,11 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from app.model import mesh_saliency  # noqa: E402
-from solver.deform import DeformSolver  # noqa: E402
-from solver.local_global import StopCriterion  # noqa: E402
-from solver.trimesh import triangulate  # noqa: E402
+from ebd.model import mesh_saliency
+from ebd.solver.deform import DeformSolver
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.trimesh import triangulate
 
 
 def main() -> None:

@@ -18,11 +18,10 @@ import numpy as np
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from app import resizing  # noqa: E402
-from app.model import ResizeProblem  # noqa: E402
-from solver.local_global import StopCriterion  # noqa: E402
+from ebd import resizing
+from ebd.model import ResizeProblem
+from ebd.solver.local_global import StopCriterion
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 K = 0.6

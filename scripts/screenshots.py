@@ -9,11 +9,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 
-from app.editor.main import start_application  # noqa: E402
-from app.editor.window import MainWindow  # noqa: E402
+from ebd.editor.main import start_application
+from ebd.editor.window import MainWindow
 
 
 def main() -> int:

@@ -210,7 +210,7 @@ class DeformSolver:
               measure_last: bool = True) -> SolveResult:
         """Deform with the handles at ``targets`` (H, 2), from ``start`` (LSCM when None).
 
-        ``interrupt`` and ``measure_last`` are :func:`solver.local_global.iterate`'s.
+        ``interrupt`` and ``measure_last`` are :func:`ebd.solver.local_global.iterate`'s.
         """
         t0 = time.perf_counter()
         targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)

@@ -136,7 +136,7 @@ class OSSSolver:
         return res
 
     def predict(self, history: History, size) -> np.ndarray | None:
-        """A warm start for ``size`` along a slider (:func:`solver.resize.predict_grid`)."""
+        """A warm start for ``size`` along a slider (:func:`ebd.solver.resize.predict_grid`)."""
         return predict_grid(history, size) if history else None
 
 

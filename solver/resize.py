@@ -30,7 +30,7 @@ from .saliency import quad_means
 if TYPE_CHECKING:
     from .oss import OSSSolver
 
-#: Grid-based resizing methods (``oss`` lives in :mod:`solver.oss`).
+#: Grid-based resizing methods (``oss`` lives in :mod:`ebd.solver.oss`).
 METHODS = ("ebd", "ebd-global", "uniform", "oss")
 _OWN_METHODS = ("ebd", "ebd-global", "uniform")
 #: Weight of a quad of zero saliency in ``ebd-global`` (keeps the system definite).
@@ -185,7 +185,7 @@ class ResizeSolver:
 
         Starts from ``start`` if given, else from the coarser level's solution
         (interpolated), else from the uniform scaling. ``interrupt`` and
-        ``measure_last`` are :func:`solver.local_global.iterate`'s.
+        ``measure_last`` are :func:`ebd.solver.local_global.iterate`'s.
         """
         out_w, out_h = size
         if not (out_w > 0 and out_h > 0):
@@ -301,7 +301,7 @@ def predict_grid(history: History, size: tuple[float, float], max_step: float = 
 
     Along a slider the solution moves smoothly with the size, so the last two
     are extrapolated along the line through their sizes (the new size projected
-    onto it; :func:`solver.local_global.extrapolate`), then scaled onto ``size``
+    onto it; :func:`ebd.solver.local_global.extrapolate`), then scaled onto ``size``
     exactly; with one solution, or when the new size lies far beyond the last
     step (``max_step`` steps), the last one is only rescaled.
     """

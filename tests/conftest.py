@@ -59,14 +59,14 @@ def pytest_configure(config) -> None:
     os.environ["XDG_CONFIG_HOME"] = os.path.join(home, "config")
     os.environ["XDG_DATA_HOME"] = os.path.join(home, "data")
     atexit.register(shutil.rmtree, home, ignore_errors=True)
-    from app.editor.main import configure_qt
+    from ebd.editor.main import configure_qt
     configure_qt()
 
 
 @pytest.fixture(scope="session")
 def gl_context():
     """One standalone EGL context for the whole session."""
-    from app.platform import standalone_context
+    from ebd.platform import standalone_context
     return standalone_context()
 
 
@@ -82,7 +82,7 @@ def run_cli(*args: str) -> tuple[int, str]:
     import contextlib
     import io
 
-    from app.cli import main
+    from ebd.cli import main
 
     err = io.StringIO()
     with contextlib.redirect_stderr(err):

@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from app import animation, deforming
-from app.project import load_project
-from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
+from ebd import animation, deforming
+from ebd.project import load_project
+from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .conftest import ROOT, run_cli
 

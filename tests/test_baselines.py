@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app import compare
-from solver.local_global import StopCriterion
-from solver.oss import OSSSolver
-from solver.resize import build_resize_solver
-from solver.saliency import saliency_map
+from ebd import compare
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.oss import OSSSolver
+from ebd.solver.resize import build_resize_solver
+from ebd.solver.saliency import saliency_map
 
 from .conftest import ROOT, run_cli
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from solver.grid import GridError, check_grid, make_grid
-from solver.limits import (MAX_CONTOUR_POINTS, MAX_GRID_VERTICES, MAX_HANDLES,
+from ebd.solver.grid import GridError, check_grid, make_grid
+from ebd.solver.limits import (MAX_CONTOUR_POINTS, MAX_GRID_VERTICES, MAX_HANDLES,
                            MAX_OUTPUT_PIXELS, MAX_STEINER_POINTS)
-from solver.resize import build_resize_solver
-from solver.trimesh import ContourError, estimate_vertices, triangulate, validate_contour
+from ebd.solver.resize import build_resize_solver
+from ebd.solver.trimesh import ContourError, estimate_vertices, triangulate, validate_contour
 
 from .conftest import ROOT, run_cli
 
@@ -167,7 +167,7 @@ def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path):
 
 
 def test_deform_on_an_image_wider_than_the_renderer_is_refused(tmp_path):
-    from app.platform import headless_max_side
+    from ebd.platform import headless_max_side
 
     width = headless_max_side() + 616  # 17,000 px here
     Image.new("RGB", (width, 20), "grey").save(tmp_path / "wide.png")
@@ -197,8 +197,8 @@ def test_the_output_cap_is_what_the_loader_reads():
 def test_a_framebuffer_the_driver_refuses_is_a_user_error(gl_context, monkeypatch):
     import moderngl
 
-    from app.errors import UserError
-    from app.renderer import MeshRenderer
+    from ebd.errors import UserError
+    from ebd.renderer import MeshRenderer
 
     renderer = MeshRenderer(gl_context)
     renderer.set_image(np.zeros((8, 8, 4), np.uint8))

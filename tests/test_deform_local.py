@@ -4,7 +4,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from solver.deform_local import allowed_set_params, project, rotation, signed_svd
+from ebd.solver.deform_local import allowed_set_params, project, rotation, signed_svd
 
 LS, LR = 0.33, 0.75
 entries = st.floats(-3, 3, allow_nan=False)
@@ -109,7 +109,7 @@ def test_flipped_jacobian_never_projects_to_a_reflection():
 
 
 def test_projection_distance_matches_the_entries():
-    from solver.deform_local import AllowedSets, project_entries
+    from ebd.solver.deform_local import AllowedSets, project_entries
 
     rng = np.random.default_rng(5)
     J = rng.normal(size=(400, 2, 2))

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from solver.deform import DeformSolver, flipped_triangles, mls_rigid
-from solver.local_global import StopCriterion
-from solver.trimesh import ContourError, triangulate
+from ebd.solver.deform import DeformSolver, flipped_triangles, mls_rigid
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.trimesh import ContourError, triangulate
 
 BAR = [(0, 0), (300, 0), (300, 60), (0, 60)]
 

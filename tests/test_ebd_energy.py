@@ -9,12 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
-from app.deforming import prepare_project
-from app.project import Handle, Project, load_project
-from solver.deform import EBD_RIGIDITY, DeformSolver, saliency_ranks
-from solver.deform_local import AllowedSets, project, project_entries, rotation, signed_svd
-from solver.local_global import StopCriterion
-from solver.trimesh import triangulate
+from ebd.deforming import prepare_project
+from ebd.project import Handle, Project, load_project
+from ebd.solver.deform import EBD_RIGIDITY, DeformSolver, saliency_ranks
+from ebd.solver.deform_local import AllowedSets, project, project_entries, rotation, signed_svd
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.trimesh import triangulate
 
 from .conftest import ROOT
 

@@ -17,13 +17,13 @@ from PySide6.QtCore import QEvent, QPointF, QSettings, Qt
 from PySide6.QtGui import QKeyEvent, QMouseEvent
 from PySide6.QtWidgets import QApplication, QMessageBox
 
-from app.editor.recovery import recovery_folder
-from app.editor.settings import RECENT_MAX
-from app.editor.window import MainWindow
-from app.project import image_outside
-from solver.deform import DeformSolver
-from solver.local_global import StopCriterion
-from solver.trimesh import TriMesh
+from ebd.editor.recovery import recovery_folder
+from ebd.editor.settings import RECENT_MAX
+from ebd.editor.window import MainWindow
+from ebd.project import image_outside
+from ebd.solver.deform import DeformSolver
+from ebd.solver.local_global import StopCriterion
+from ebd.solver.trimesh import TriMesh
 
 from .conftest import ROOT
 
@@ -663,7 +663,7 @@ def test_killed_editor_is_restored_on_relaunch(qtbot, dialogs, tmp_path, monkeyp
     env = dict(os.environ, XDG_DATA_HOME=str(tmp_path / "data"),
                XDG_CONFIG_HOME=str(tmp_path / "config"))
     log = (tmp_path / "editor.log").open("w")
-    editor = subprocess.Popen([sys.executable, "-m", "app.editor.main", str(project)], cwd=ROOT,
+    editor = subprocess.Popen([sys.executable, "-m", "ebd.editor.main", str(project)], cwd=ROOT,
                               env=env, stdout=log, stderr=subprocess.STDOUT)
 
     def xdotool(*args) -> str:
@@ -730,7 +730,7 @@ REMEMBER = """
 import sys, time
 from pathlib import Path
 from PySide6.QtCore import QCoreApplication
-from app.editor.settings import remember_recent
+from ebd.editor.settings import remember_recent
 app = QCoreApplication([])
 app.setOrganizationName("ebd-editor-tests")
 app.setApplicationName("ebd-editor-tests")

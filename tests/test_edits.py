@@ -12,11 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app import defaults
-from app.edits import (EditError, EditState, band_selection, click_selection, contour_click,
+from ebd import defaults
+from ebd.edits import (EditError, EditState, band_selection, click_selection, contour_click,
                        extend_lasso, paint_segment, pick, rest_point)
-from app.errors import UserError
-from app.project import load_project
+from ebd.errors import UserError
+from ebd.project import load_project
 
 from .conftest import ROOT
 
@@ -53,7 +53,7 @@ def test_defaults_live_in_one_module():
 
 
 def test_edits_import_no_qt():
-    code = ("import sys, app.edits, app.defaults, app.project;"
+    code = ("import sys, ebd.edits, ebd.defaults, ebd.project;"
             "bad = [m for m in sys.modules if m.split('.')[0] in "
             "('PySide6', 'superqt', 'pyqtgraph', 'moderngl')]; print(bad); assert not bad")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
@@ -361,7 +361,7 @@ def test_a_state_survives_its_project_file(s, mode, protect, out_size, n_frames)
 def test_bad_editor_sections_name_the_problem(tmp_path):
     path = tmp_path / "p.ebd.json"
     for section, message in (({"mode": "sculpt"}, "unknown mode"),
-                             ({"resize": {"size": [0, 5]}}, "two positive numbers"),
+                             ({"resize": {"size": [0, 5]}}, "resize.size must be a whole number"),
                              ({"resize": {"protect_png": "eA=="}}, "not a readable PNG"),
                              ({"method": "magic"}, "unknown deformation method")):
         path.write_text(json.dumps({"image": "x.png", "contour": SQUARE, **section}))

@@ -30,11 +30,11 @@ from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from app.errors import UserError
-from app.project import load_project
-from app.resizing import target_size
-from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
-from solver.limits import MAX_OUTPUT_PIXELS
+from ebd.errors import UserError
+from ebd.project import load_project
+from ebd.resizing import target_size
+from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
+from ebd.solver.limits import MAX_OUTPUT_PIXELS
 
 from .conftest import ROOT, run_cli
 
@@ -220,7 +220,7 @@ def _check_output(path: Path) -> None:
     elif path.suffix == ".json":
         _strict_json(path)
     else:  # a folder of PNG frames, and the export's manifest naming them
-        from app.animation import MANIFEST
+        from ebd.animation import MANIFEST
 
         frames = sorted(f for f in path.iterdir() if f.name != MANIFEST)
         assert frames and all(f.name.startswith("frame_") for f in frames)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from PIL import EpsImagePlugin, Image
 
-from app.files import load_image
-from app.project import image_outside
+from ebd.files import load_image
+from ebd.project import image_outside
 
 from .conftest import run_cli
 from .test_outputs import one_line_error, small_project
@@ -140,8 +140,8 @@ def test_images_outside_the_project_folder_need_consent(tmp_path):
 def test_a_projects_protect_mask_is_read_as_png_only(tmp_path, monkeypatch):
     import base64
 
-    from app.editor.document import _mask_from_png
-    from app.errors import UserError
+    from ebd.edits import _mask_from_png
+    from ebd.errors import UserError
 
     calls = []
     monkeypatch.setattr(EpsImagePlugin, "Ghostscript", lambda *a, **k: calls.append(a))

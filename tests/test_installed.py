@@ -39,7 +39,7 @@ def test_installed_editor_starts_on_the_sample(tmp_path):
 
 
 def test_editor_without_its_packages_says_how_to_install():
-    code = ("import sys; sys.modules['PySide6'] = None; from app.editor import main; "
+    code = ("import sys; sys.modules['PySide6'] = None; from ebd.editor import main; "
             "sys.exit(main([]))")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                           text=True, timeout=60)
@@ -61,11 +61,34 @@ def test_seam_without_its_package_says_how_to_install(monkeypatch, tmp_path):
 
 def test_python_m_runs_the_command_line_and_the_editor(tmp_path):
     out = tmp_path / "o.png"
-    proc = subprocess.run([sys.executable, "-m", "app", "resize",
+    proc = subprocess.run([sys.executable, "-m", "ebd", "resize",
                            str(ROOT / "assets" / "rocket.jpg"), "-o", str(out), "--width", "300"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert Image.open(out).size == (300, 427)
-    proc = subprocess.run([sys.executable, "-m", "app.editor", "--help"], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-m", "ebd.editor", "--help"], cwd=ROOT,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "ebd-editor" in proc.stdout, proc.stderr
+
+
+def test_the_wheel_installs_one_package(tmp_path):
+    """``pip install .`` puts only ``ebd`` at the top level, with its shaders and assets
+    (built from a copy, so the checkout gets no build folder)."""
+    import zipfile
+
+    source = tmp_path / "source"
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info")
+    for name in ("app", "solver", "shaders", "assets"):
+        shutil.copytree(ROOT / name, source / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, source / name)
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+                           str(tmp_path), str(source)], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    (wheel,) = tmp_path.glob("*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert {n.split("/")[0] for n in names} == {"ebd", wheel.name.split("-")[0] + "-"
+                                                 + wheel.name.split("-")[1] + ".dist-info"}
+    assert {"ebd/solver/deform.py", "ebd/editor/window.py", "ebd/shaders/mesh.vert",
+            "ebd/assets/rocket.jpg"} <= set(names)

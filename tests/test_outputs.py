@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app import animation
+from ebd import animation
 
 from .conftest import ROOT, run_cli
 
@@ -97,7 +97,7 @@ def test_frames_export_replaces_only_its_own_frames(tmp_path):
 
 
 def test_editor_frames_export_goes_through_the_same_checks(tmp_path):
-    from app.editor.exporter import export_animation
+    from ebd.editor.exporter import export_animation
 
     (tmp_path / "sentinel.txt").write_text("keep me")
     message = export_animation(None, tmp_path, animation.Animation(), None)
@@ -185,7 +185,7 @@ def test_two_outputs_on_one_path_are_refused_before_any_work(tmp_path):
 def start_animate(tmp_path: Path, out: Path, env: dict | None = None) -> subprocess.Popen:
     """``ebd animate`` of a long animation, as a separate process."""
     project = small_project(tmp_path, frames=2000, name="long.ebd.json")
-    command = [sys.executable, "-m", "app.cli", "animate", str(project), "-o", str(out),
+    command = [sys.executable, "-m", "ebd.cli", "animate", str(project), "-o", str(out),
                "--size", "96x64"]
     return subprocess.Popen(command, cwd=ROOT, env={**os.environ, **(env or {})},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

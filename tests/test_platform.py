@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app import platform
-from app.cpu_renderer import CpuRenderer
-from app.renderer import MeshRenderer
+from ebd import platform
+from ebd.cpu_renderer import CpuRenderer
+from ebd.renderer import MeshRenderer
 
 from .conftest import ROOT, run_cli
 

@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app import deforming
-from app.cpu_renderer import CpuRenderer
-from app.project import load_project
-from app.renderer import MeshRenderer, unpremultiply
-from app.resources import resource_dir, shader_source
-from solver.grid import make_grid
+from ebd import deforming
+from ebd.cpu_renderer import CpuRenderer
+from ebd.project import load_project
+from ebd.renderer import MeshRenderer, unpremultiply
+from ebd.resources import resource_dir, shader_source
+from ebd.solver.grid import make_grid
 
 from .conftest import ROOT
 
@@ -23,7 +23,8 @@ def renderer(request, gl_context):
     return MeshRenderer(gl_context) if request.param == "gpu" else CpuRenderer()
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in resource_dir("shaders").iterdir()))
+@pytest.mark.parametrize("name", sorted(p.name for p in resource_dir("shaders").iterdir()
+                                         if p.name.endswith((".vert", ".frag"))))
 def test_every_shader_compiles(gl_context, name):
     kind = "vertex_shader" if name.endswith(".vert") else "fragment_shader"
     partner = name[:-5] + (".frag" if kind == "vertex_shader" else ".vert")

@@ -10,13 +10,13 @@ import pytest
 from PIL import Image
 from PySide6.QtWidgets import QMessageBox
 
-from app import deforming
-from app.editor import worker as worker_module
-from app.editor.worker import SolverWorker
-from app.model import ResizeProblem
-from app.project import load_project
-from app.model import image_saliency
-from solver.resize import build_resize_solver
+from ebd import deforming
+from ebd.editor import worker as worker_module
+from ebd.editor.worker import SolverWorker
+from ebd.model import ResizeProblem
+from ebd.project import load_project
+from ebd.model import image_saliency
+from ebd.solver.resize import build_resize_solver
 
 from .conftest import ROOT
 from .test_editor import (  # noqa: F401 - fixtures
@@ -128,7 +128,7 @@ def test_a_slider_detour_settles_to_the_cold_solve(resize_worker, qtbot):
 def test_scrub_onion_skin_and_compare_view_agree(editor, qtbot):
     """A keyframe's picture: scrubbed to, as an onion-skin outline, and in the
     compare view, all the same vertices."""
-    from app.compare import compare_deform
+    from ebd.compare import compare_deform
 
     w = editor
     assert w.open_path(SAMPLE)

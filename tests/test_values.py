@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.errors import UserError
-from app.values import json_depth, parse_json
-from solver.animation import Keyframe, interpolate_targets
-from solver.limits import MAX_JSON_DEPTH
+from ebd.errors import UserError
+from ebd.values import json_depth, parse_json
+from ebd.solver.animation import Keyframe, interpolate_targets
+from ebd.solver.limits import MAX_JSON_DEPTH
 
 from .conftest import run_cli
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.editor import worker as worker_module
-from app.editor.worker import SolverWorker
-from app.model import DeformProblem
+from ebd.editor import worker as worker_module
+from ebd.editor.worker import SolverWorker
+from ebd.model import DeformProblem
 
 from .conftest import ROOT
 

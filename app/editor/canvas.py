@@ -2,7 +2,7 @@
 
 It shows the (deformed or resized) image mesh and the overlays, keeps the
 view (zoom about the cursor, pan, fit) and hands mouse and key events, in
-image coordinates, to the active tool (:mod:`app.editor.tools`).
+image coordinates, to the active tool (:mod:`ebd.editor.tools`).
 
 It is a QOpenGLWindow placed in the main window with a window container,
 not a QOpenGLWidget: with Mesa's software OpenGL a QOpenGLWidget costs a

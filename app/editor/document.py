@@ -1,6 +1,6 @@
 """The editor's document: an image, what the user drew and set, undo snapshots.
 
-Everything undoable lives in :class:`app.edits.EditState`; an undo step stores the
+Everything undoable lives in :class:`ebd.edits.EditState`; an undo step stores the
 state before and after a change (a whole drag is one step). The document reads
 and writes project files through ``EditState.from_project`` and ``to_project``.
 """

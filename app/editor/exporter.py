@@ -9,8 +9,8 @@ from types import SimpleNamespace
 from PySide6.QtWidgets import QProgressDialog
 from superqt.utils import create_worker
 
-from solver.animation import solve_frames
-from solver.trimesh import TriMesh
+from ebd.solver.animation import solve_frames
+from ebd.solver.trimesh import TriMesh
 
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError

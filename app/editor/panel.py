@@ -2,7 +2,7 @@
 
 Each panel declares its parameters once (a pyqtgraph ``Parameter`` group, with
 superqt sliders for the continuous ones); a parameter named like an
-:class:`app.edits.EditState` field is shown from the state by ``show_state`` and
+:class:`ebd.edits.EditState` field is shown from the state by ``show_state`` and
 reported by ``changed(name, value)`` when the user changes it.
 """
 from __future__ import annotations
@@ -16,11 +16,11 @@ from PySide6.QtWidgets import QHeaderView, QLabel, QVBoxLayout, QWidget
 from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
-from solver.deform import METHODS as DEFORM_METHODS
-from solver.resize import METHODS as RESIZE_METHODS
+from ebd.solver.deform import METHODS as DEFORM_METHODS
+from ebd.solver.resize import METHODS as RESIZE_METHODS
 
 from .. import defaults
-from ..resizing import MAX_SIDE
+from ebd.solver.limits import MAX_SIDE
 
 #: The mesh density slider's range of largest triangle areas (px^2).
 AREA_RANGE = (4.0, 2000.0)

@@ -7,7 +7,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QHBoxLayout
                                QPushButton, QSpinBox, QVBoxLayout, QWidget)
 from superqt.utils import signals_blocked
 
-from solver.animation import INTERPOLATIONS
+from ebd.solver.animation import INTERPOLATIONS
 
 from .. import defaults
 

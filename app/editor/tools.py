@@ -1,7 +1,7 @@
 """Mouse tools: draw and edit the contour, place and drag handles, paint the protect mask.
 
 A tool receives events in image coordinates from the canvas, decides with the
-Qt-free geometry of :mod:`app.edits`, edits the document's state through its
+Qt-free geometry of :mod:`ebd.edits`, edits the document's state through its
 methods, and records each gesture as one undo step. ``overlays()``
 lists what it draws: ``(points, colours, primitive, point size)``.
 """

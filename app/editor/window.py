@@ -14,7 +14,7 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QM
                                QProgressDialog, QStackedWidget, QWidget)
 from superqt.utils import WorkerBase, qthrottled
 
-from solver.animation import Keyframe
+from ebd.solver.animation import Keyframe
 
 from ..edits import EditError, rest_point
 from ..errors import UserError

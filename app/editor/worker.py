@@ -1,9 +1,9 @@
 """The solver thread: owns the solver state, keeps only the newest request.
 
-The GUI thread posts a *problem* (:mod:`app.model`: a new mesh or parameters, prepared
+The GUI thread posts a *problem* (:mod:`ebd.model`: a new mesh or parameters, prepared
 here) or a *target*, the protocol's request (new handle targets or a new output size:
 right-hand sides only). The thread knows no kind of problem: it drives any prepared
-solver through :mod:`solver.protocol`.
+solver through :mod:`ebd.solver.protocol`.
 A newer target replaces one still waiting, which is counted as dropped, never
 queued. Each target gets one iteration from a start extrapolated from the last
 two solutions, sent back at once; once the GUI says that frame is on screen,
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
-from solver.trimesh import triangle_areas
+from ebd.solver.trimesh import triangle_areas
 
 from ..model import DeformProblem, Prepared, ResizeProblem, prepare
 

@@ -1,0 +1,1 @@
+"""Sample photographs and projects (package data, read by ebd.resources)."""

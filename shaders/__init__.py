@@ -1,0 +1,1 @@
+"""GLSL sources of the renderer (package data, read by ebd.resources)."""
