@@ -24,6 +24,10 @@ MAX_GRID_VERTICES = 500_000
 #: (a handle at 1e200 gave shapely's nearest-edge search an infinite distance and a
 #: garbage index, and Triangle crashed on what followed).
 MAX_COORDINATE = 1e9
+#: Contour and handle coordinates are rounded to multiples of this (about 1e-6 px)
+#: before meshing: Triangle's quality refinement crashed (a segmentation fault) on
+#: subnormal coordinates such as 5e-324. Exact for coordinates up to MAX_COORDINATE.
+COORDINATE_STEP = 2.0 ** -20
 #: Resizing's gamma and beta (defaults 2 and 20): far beyond any useful value, and
 #: small enough that the local step's arithmetic cannot overflow (1e308 did).
 MAX_GAMMA = 100.0

@@ -9,8 +9,8 @@ import shapely
 import triangle as tr
 from scipy.spatial import cKDTree
 
-from .limits import (MAX_CONTOUR_POINTS, MAX_COORDINATE, MAX_HANDLES, MAX_STEINER_POINTS,
-                     MAX_TRIANGLES)
+from .limits import (COORDINATE_STEP, MAX_CONTOUR_POINTS, MAX_COORDINATE, MAX_HANDLES,
+                     MAX_STEINER_POINTS, MAX_TRIANGLES)
 
 
 class ContourError(ValueError):
@@ -46,12 +46,18 @@ def polygon_area(poly: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+def snap(points: np.ndarray) -> np.ndarray:
+    """Coordinates rounded to multiples of ``COORDINATE_STEP`` (no subnormals for Triangle)."""
+    return np.round(points / COORDINATE_STEP) * COORDINATE_STEP
+
+
 def validate_contour(contour) -> np.ndarray:
     """A contour as an (N, 2) float array, or a ContourError naming what is wrong.
 
-    Checks: at least 3 and at most ``MAX_CONTOUR_POINTS`` points, finite, no
-    repeated point, non-zero area, no self-intersection (GEOS's O(n log n)
-    simplicity test, through shapely).
+    Checks: at least 3 and at most ``MAX_CONTOUR_POINTS`` points, finite and
+    within ``MAX_COORDINATE``, then (rounded by :func:`snap`) no repeated point,
+    non-zero area, no self-intersection (GEOS's O(n log n) simplicity test,
+    through shapely).
     """
     if hasattr(contour, "__len__") and len(contour) > MAX_CONTOUR_POINTS + 1:
         raise ContourError(f"the contour has {len(contour)} points; at most "
@@ -73,6 +79,7 @@ def validate_contour(contour) -> np.ndarray:
         raise ContourError("the contour contains NaN or infinite coordinates")
     if np.abs(poly).max() > MAX_COORDINATE:
         raise ContourError(f"the contour has a coordinate beyond {MAX_COORDINATE:g} px")
+    poly = snap(poly)
     if len(np.unique(poly, axis=0)) < len(poly):
         raise ContourError("the contour repeats a point")
     scale = max(np.ptp(poly[:, 0]), np.ptp(poly[:, 1]), 1e-12)
@@ -142,6 +149,7 @@ def triangulate(contour, handles=(), max_area: float | None = None,
     if away.any():
         k = int(np.flatnonzero(away)[0])
         raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies outside the contour")
+    hp = snap(hp)
     if len(hp) > 1:
         d, j = cKDTree(hp).query(hp, k=2)
         i = int(d[:, 1].argmin())

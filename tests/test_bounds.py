@@ -256,3 +256,24 @@ def test_a_handle_rest_far_away_is_outside_the_contour(rest):
 def test_a_contour_beyond_the_coordinate_cap_is_refused():
     with pytest.raises(ContourError, match="beyond 1e\\+09 px"):
         validate_contour([[0, 0], [1e200, 0], [0, 1e200]])
+
+
+def test_subnormal_coordinates_do_not_crash_triangle():
+    # found by fuzzing triangulate in child processes: Triangle's quality refinement died of a
+    # segmentation fault on the first contour, which doubles back along x = 0 though its
+    # 5e-324 (subnormal) hid that from the old checks; run in a child in case it comes back
+    import subprocess
+    import sys
+
+    code = ("from solver.trimesh import ContourError, triangulate\n"
+            "for c in ([(355.6185436795507, 300.0), (0.0, 57.531376958410625), (5e-324, 640.0),"
+            " (5e-324, 299.99967328178565)], [(5e-324, 0), (100, 0), (100, 80), (0, 80)]):\n"
+            "    try:\n"
+            "        print(len(triangulate(c, c, 1e300).points))\n"
+            "    except ContourError as exc:\n"
+            "        print(exc)\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[0] == "the contour intersects itself"
+    assert int(done.stdout.splitlines()[1]) >= 4
