@@ -23,7 +23,9 @@ import signal
 import warnings
 from pathlib import Path
 from typing import Any
+from unittest import mock
 
+import moderngl
 import numpy as np
 import pytest
 from hypothesis import assume, example, given, settings
@@ -234,15 +236,25 @@ def run_case(folder: Path, args: list, outputs: list[Path]) -> int:
     def timeout(signum, frame):
         raise CaseTimeout(f"ebd {' '.join(map(str, args))} ran past {CASE_SECONDS} s")
 
+    contexts = []
+
+    def tracked_context(*a, **k):
+        contexts.append(create_context(*a, **k))
+        return contexts[-1]
+
+    create_context = moderngl.create_standalone_context
     previous = signal.signal(signal.SIGALRM, timeout)
     signal.setitimer(signal.ITIMER_REAL, CASE_SECONDS)
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, \
+                mock.patch.object(moderngl, "create_standalone_context", tracked_context):
             warnings.simplefilter("always")
             code, err = run_cli(*args)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        for ctx in contexts:  # a command's process ends with it; in-process they would pile up
+            ctx.release()
     assert not caught, f"warnings: {[str(w.message) for w in caught]}"
     after = _snapshot(folder)
     names = {str(p.relative_to(folder)) for p in outputs}
