@@ -419,11 +419,15 @@ def _not_a_slow_grid(cell: str) -> bool:
 
 def _seam_work(size: tuple[str, str]) -> float:
     """Seams times pixels of a seam carving of the 64x48 test image, when the size parses."""
+    flag, text = size
     try:
-        w, h = target_size(64, 48, *{"--size": (size[1], None, None),
-                                     "--width": (None, int(size[1]), None),
-                                     "--height": (None, None, int(size[1]))}[size[0]])
-    except (UserError, ValueError):
+        if flag == "--size":
+            w, h = target_size(64, 48, text, None, None)
+        else:
+            side = int(text)
+            w, h = target_size(64, 48, None, side if flag == "--width" else None,
+                               side if flag == "--height" else None)
+    except (UserError, ValueError):  # refused before any carving
         return 0.0
     return (abs(w - 64) + abs(h - 48)) * max(w, 64) * max(h, 48)
 
@@ -442,6 +446,7 @@ def _seam_work(size: tuple[str, str]) -> float:
 @example(size=("--size", "16384x16384"), method="ebd", options={}, documents=False)
 @example(size=("--width", "20000"), method="seam", options={}, documents=False)
 @example(size=("--size", "1000x10000"), method="seam", options={}, documents=False)
+@example(size=("--size", "134x100"), method="seam", options={}, documents=False)
 @example(size=("--width", "100"), method="ebd", options={"--gamma": "1e308", "--beta": "1e308"},
          documents=True)
 def test_resize_survives_hostile_flags(tmp_path_factory, size, method, options, documents):
