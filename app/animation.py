@@ -24,13 +24,13 @@ import numpy as np
 from PIL import Image
 
 from solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
+from solver.limits import MAX_FRAMES
 
 from .errors import UserError
 from .files import check_writable, default_mode
 from .values import check_near_image, number, point, whole
 
 KINDS = ("gif", "mp4", "png")
-MAX_FRAMES = 10000
 
 
 @dataclass

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.grid import GridError, check_grid
-from solver.limits import MAX_BETA, MAX_GAMMA, MAX_SEAM_WORK
+from solver.limits import MAX_BETA, MAX_GAMMA, MAX_SEAM_WORK, MAX_SIDE
 from solver.local_global import StopCriterion
 from solver.resize import METHODS as GRID_METHODS
 from solver.resize import ResizeResult, ResizeSolver, build_resize_solver
@@ -21,9 +21,6 @@ from .renderer import MeshRenderer, standalone_context
 
 #: Every resizing method: the grid-based ones and seam carving (the seam-carving package).
 METHODS = GRID_METHODS + ("seam",)
-#: The largest output side accepted (the renderer's limit and ``MAX_OUTPUT_PIXELS`` are
-#: checked too: :func:`app.renderer.check_render_size`).
-MAX_SIDE = 16384
 
 
 @dataclass

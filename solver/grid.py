@@ -34,8 +34,8 @@ def check_grid(width: int, height: int, cell: float) -> tuple[int, int]:
     vertices = (cols + 1.0) * (rows + 1.0)  # a float: a 1e-300 px cell gives 1e605
     if vertices > MAX_GRID_VERTICES:
         raise GridError(f"a cell of {cell:g} px gives {cols:.4g}x{rows:.4g} cells "
-                        f"({vertices:.4g} vertices) on the {width}x{height} image; at most {MAX_GRID_VERTICES} vertices "
-                        f"are allowed: choose a larger cell")
+                        f"({vertices:.4g} vertices) on the {width}x{height} image; at most "
+                        f"{MAX_GRID_VERTICES} vertices are allowed: choose a larger cell")
     return cols, rows
 
 

@@ -36,6 +36,10 @@ MAX_BETA = 10_000.0
 #: 15-20 ns per seam-pixel here, so the cap is about 5 minutes (a 64x48 image made
 #: 426x3641 is 6e9, 90 s).
 MAX_SEAM_WORK = 2e10
+#: The largest output side of a resize (the renderer's own limit is checked too).
+MAX_SIDE = 16384
+#: Frames of one animation.
+MAX_FRAMES = 10_000
 #: Pixels of an output image or frame: Pillow's default decompression-bomb limit,
 #: the largest picture ebd's image loader reads back.
 MAX_OUTPUT_PIXELS = 89_478_485

@@ -148,7 +148,8 @@ def triangulate(contour, handles=(), max_area: float | None = None,
     away = ((hp < low) | (hp > high)).any(axis=1)
     if away.any():
         k = int(np.flatnonzero(away)[0])
-        raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies outside the contour")
+        raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies outside the "
+                           "contour")
     hp = snap(hp)
     if len(hp) > 1:
         d, j = cKDTree(hp).query(hp, k=2)

@@ -79,8 +79,8 @@ wrong_types = st.one_of(st.none(), st.booleans(), st.text(max_size=4), st.builds
                         st.builds(dict), st.lists(st.integers(-3, 3), max_size=3))
 values = st.one_of(hostile_numbers, wrong_types)
 plausible = st.tuples(st.floats(250, 400), st.floats(100, 420)).map(list)
-points = st.one_of(st.lists(values, max_size=3), st.tuples(hostile_numbers, hostile_numbers).map(list),
-                   plausible)
+points = st.one_of(st.lists(values, max_size=3),
+                   st.tuples(hostile_numbers, hostile_numbers).map(list), plausible)
 handles = st.fixed_dictionaries({"rest": points}, optional={"target": points})
 index = st.integers(0, 12)
 coordinate = st.integers(0, 1)
@@ -113,7 +113,8 @@ mutations = st.one_of(
     st.tuples(_path("animation", "interpolation"),
               st.one_of(wrong_types, st.sampled_from(INTERPOLATIONS))),
     st.tuples(_path("animation", "keyframes"), st.one_of(wrong_types, st.lists(wrong_types))),
-    st.tuples(_path("animation", "keyframes", index, "frame"), st.one_of(values, st.integers(0, 5))),
+    st.tuples(_path("animation", "keyframes", index, "frame"),
+              st.one_of(values, st.integers(0, 5))),
     st.tuples(_path("animation", "keyframes", index, "targets"),
               st.one_of(wrong_types, st.lists(points, max_size=6))),
     st.tuples(_path("animation", "keyframes", index, "targets", index, coordinate), values),

@@ -21,14 +21,13 @@ from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from solver.animation import Keyframe
 from solver.deform import METHODS as DEFORM_METHODS
-from solver.limits import MAX_GAMMA
+from solver.limits import MAX_GAMMA, MAX_SIDE
 from solver.resize import METHODS as RESIZE_METHODS
 
 from ..animation import Animation, check_keyframes, parse_animation
 from ..errors import UserError
 from ..files import load_image
 from ..project import DEFAULT_MAX_AREA, Handle, Project, load_project
-from ..resizing import MAX_SIDE
 from ..values import number, whole
 
 MODES = ("deform", "resize")

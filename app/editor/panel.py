@@ -9,9 +9,9 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QHBoxLayout, Q
 from superqt import QDoubleSlider, QLabeledDoubleSlider
 
 from solver.deform import METHODS as DEFORM_METHODS
+from solver.limits import MAX_SIDE
 from solver.resize import METHODS as RESIZE_METHODS
 
-from ..resizing import MAX_SIDE
 
 
 def _slider(lo: float, hi: float, decimals: int = 2) -> QLabeledDoubleSlider:
