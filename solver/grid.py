@@ -16,7 +16,7 @@ def cell_count(length: int, cell: float) -> int:
     """The number of cells :func:`grid_lines` puts along ``length`` px, without building them."""
     if not (length > 0 and cell > 0):
         raise GridError("grid length and cell size must be positive")
-    n = max(1, int(length // cell))
+    n = max(1, int(min(length // cell, 2.0 ** 62)))  # a subnormal cell gives infinity
     if length - n * cell >= cell / 2:
         n += 1
     return n

@@ -99,7 +99,8 @@ def test_duplicate_handles_are_found_among_many():
         triangulate(_circle(100), handles, 60.0)
 
 
-@pytest.mark.parametrize("cell", [0.1, 1e-300])
+# 0.1 and 1e-300 grew past 4.9 GB; 5e-324 (found by tests/test_fuzz.py) was an OverflowError
+@pytest.mark.parametrize("cell", [0.1, 1e-300, 5e-324])
 def test_a_tiny_cell_is_refused_before_the_grid_is_built(cell):
     with pytest.raises(GridError, match=f"at most {MAX_GRID_VERTICES} vertices"):
         check_grid(640, 427, cell)

@@ -444,6 +444,7 @@ def _seam_work(size: tuple[str, str]) -> float:
        documents=st.booleans())
 @example(size=("--width", "5"), method="ebd", options={"--cell": "2"}, documents=False)
 @example(size=("--width", "5"), method="ebd", options={"--cell": "1e-300"}, documents=False)
+@example(size=("--size", "16384x1"), method="ebd", options={"--cell": "5e-324"}, documents=False)
 @example(size=("--size", "16384x16384"), method="ebd", options={}, documents=False)
 @example(size=("--width", "20000"), method="seam", options={}, documents=False)
 @example(size=("--size", "1000x10000"), method="seam", options={}, documents=False)
