@@ -1,4 +1,4 @@
-"""Sizes are bounded before anything is allocated: slivers, cells, contours, handles."""
+"""Sizes are bounded before any work: meshes, grids, contours, handles, pictures, seam carving."""
 import json
 import time
 from pathlib import Path
