@@ -34,6 +34,7 @@ import numpy as np
 from PIL import Image
 
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
+from ebd.solver.limits import MAX_FRAMES
 
 from .errors import UserError
 from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, remove_leftovers,
@@ -41,7 +42,6 @@ from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, rem
 from .values import check_near_image, number, point, whole
 
 KINDS = ("gif", "mp4", "png")
-MAX_FRAMES = 10000
 #: Frame rates an export accepts, in frames per second.
 FPS_RANGE = (0.1, 240.0)
 #: A GIF stores delays in hundredths of a second, and players slow down those under 2.

@@ -17,7 +17,7 @@ def cell_count(length: int, cell: float) -> int:
     """The number of cells :func:`grid_lines` puts along ``length`` px, without building them."""
     if not (length > 0 and cell > 0):
         raise GridError("grid length and cell size must be positive")
-    n = max(1, int(length // cell))
+    n = max(1, int(min(length // cell, 2.0 ** 62)))  # a subnormal cell gives infinity
     if length - n * cell >= cell / 2:
         n += 1
     return n
@@ -35,8 +35,8 @@ def check_grid(width: int, height: int, cell: float) -> tuple[int, int]:
     vertices = (cols + 1.0) * (rows + 1.0)  # a float: a 1e-300 px cell gives 1e605
     if vertices > MAX_GRID_VERTICES:
         raise GridError(f"a cell of {cell:g} px gives {cols:.4g}x{rows:.4g} cells "
-                        f"({vertices:.4g} vertices) on the {width}x{height} image; at most {MAX_GRID_VERTICES} vertices "
-                        f"are allowed: choose a larger cell")
+                        f"({vertices:.4g} vertices) on the {width}x{height} image; at most "
+                        f"{MAX_GRID_VERTICES} vertices are allowed: choose a larger cell")
     return cols, rows
 
 

@@ -297,7 +297,7 @@ def test_panels_set_the_state_one_rule_refuses(editor, qtbot):
         resize[name] = value
         assert getattr(w.doc.state, name) == value
     resize["lock"] = True
-    assert not resize.child("aspect").opts["enabled"]
+    assert not resize.widget("aspect").isEnabled()
     resize["width"] = 300
     assert w.doc.state.out_size == (300, 200) and resize["height"] == 200
     resize["brush"] = 40.0

@@ -23,7 +23,9 @@ import signal
 import warnings
 from pathlib import Path
 from typing import Any
+from unittest import mock
 
+import moderngl
 import numpy as np
 import pytest
 from hypothesis import assume, example, given, settings
@@ -77,8 +79,8 @@ wrong_types = st.one_of(st.none(), st.booleans(), st.text(max_size=4), st.builds
                         st.builds(dict), st.lists(st.integers(-3, 3), max_size=3))
 values = st.one_of(hostile_numbers, wrong_types)
 plausible = st.tuples(st.floats(250, 400), st.floats(100, 420)).map(list)
-points = st.one_of(st.lists(values, max_size=3), st.tuples(hostile_numbers, hostile_numbers).map(list),
-                   plausible)
+points = st.one_of(st.lists(values, max_size=3),
+                   st.tuples(hostile_numbers, hostile_numbers).map(list), plausible)
 handles = st.fixed_dictionaries({"rest": points}, optional={"target": points})
 index = st.integers(0, 12)
 coordinate = st.integers(0, 1)
@@ -111,7 +113,8 @@ mutations = st.one_of(
     st.tuples(_path("animation", "interpolation"),
               st.one_of(wrong_types, st.sampled_from(INTERPOLATIONS))),
     st.tuples(_path("animation", "keyframes"), st.one_of(wrong_types, st.lists(wrong_types))),
-    st.tuples(_path("animation", "keyframes", index, "frame"), st.one_of(values, st.integers(0, 5))),
+    st.tuples(_path("animation", "keyframes", index, "frame"),
+              st.one_of(values, st.integers(0, 5))),
     st.tuples(_path("animation", "keyframes", index, "targets"),
               st.one_of(wrong_types, st.lists(points, max_size=6))),
     st.tuples(_path("animation", "keyframes", index, "targets", index, coordinate), values),
@@ -238,15 +241,25 @@ def run_case(folder: Path, args: list, outputs: list[Path]) -> int:
     def timeout(signum, frame):
         raise CaseTimeout(f"ebd {' '.join(map(str, args))} ran past {CASE_SECONDS} s")
 
+    contexts = []
+
+    def tracked_context(*a, **k):
+        contexts.append(create_context(*a, **k))
+        return contexts[-1]
+
+    create_context = moderngl.create_standalone_context
     previous = signal.signal(signal.SIGALRM, timeout)
     signal.setitimer(signal.ITIMER_REAL, CASE_SECONDS)
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, \
+                mock.patch.object(moderngl, "create_standalone_context", tracked_context):
             warnings.simplefilter("always")
             code, err = run_cli(*args)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        for ctx in contexts:  # a command's process ends with it; in-process they would pile up
+            ctx.release()
     assert not caught, f"warnings: {[str(w.message) for w in caught]}"
     after = _snapshot(folder)
     names = {str(p.relative_to(folder)) for p in outputs}
@@ -411,11 +424,15 @@ def _not_a_slow_grid(cell: str) -> bool:
 
 def _seam_work(size: tuple[str, str]) -> float:
     """Seams times pixels of a seam carving of the 64x48 test image, when the size parses."""
+    flag, text = size
     try:
-        w, h = target_size(64, 48, *{"--size": (size[1], None, None),
-                                     "--width": (None, int(size[1]), None),
-                                     "--height": (None, None, int(size[1]))}[size[0]])
-    except (UserError, ValueError):
+        if flag == "--size":
+            w, h = target_size(64, 48, text, None, None)
+        else:
+            side = int(text)
+            w, h = target_size(64, 48, None, side if flag == "--width" else None,
+                               side if flag == "--height" else None)
+    except (UserError, ValueError):  # refused before any carving
         return 0.0
     return (abs(w - 64) + abs(h - 48)) * max(w, 64) * max(h, 48)
 
@@ -431,9 +448,11 @@ def _seam_work(size: tuple[str, str]) -> float:
        documents=st.booleans())
 @example(size=("--width", "5"), method="ebd", options={"--cell": "2"}, documents=False)
 @example(size=("--width", "5"), method="ebd", options={"--cell": "1e-300"}, documents=False)
+@example(size=("--size", "16384x1"), method="ebd", options={"--cell": "5e-324"}, documents=False)
 @example(size=("--size", "16384x16384"), method="ebd", options={}, documents=False)
 @example(size=("--width", "20000"), method="seam", options={}, documents=False)
 @example(size=("--size", "1000x10000"), method="seam", options={}, documents=False)
+@example(size=("--size", "134x100"), method="seam", options={}, documents=False)
 @example(size=("--width", "100"), method="ebd", options={"--gamma": "1e308", "--beta": "1e308"},
          documents=True)
 def test_resize_survives_hostile_flags(tmp_path_factory, size, method, options, documents):

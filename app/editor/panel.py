@@ -1,26 +1,27 @@
-"""The side panels: deformation and resizing parameters, as pyqtgraph parameter trees.
+"""The side panels: deformation and resizing parameters, declared once as fields.
 
-Each panel declares its parameters once (a pyqtgraph ``Parameter`` group, with
-superqt sliders for the continuous ones); a parameter named like an
+A panel is a list of :class:`Field` declarations laid out in a form: its ``params``
+(a :class:`Fields`) gives and takes the values by name, and a field named like an
 :class:`ebd.edits.EditState` field is shown from the state by ``show_state`` and
-reported by ``changed(name, value)`` when the user changes it.
+reported by ``changed(name, value)`` when the user changes it. Every widget is a
+QObject (no tree items whose lifetime Qt and Python could disagree on).
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
-from pyqtgraph.parametertree import Parameter, ParameterTree, registerParameterType
-from pyqtgraph.parametertree.parameterTypes import WidgetParameterItem
-from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import QHeaderView, QLabel, QVBoxLayout, QWidget
+from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QLabel, QPushButton,
+                               QSpinBox, QVBoxLayout, QWidget)
 from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
 from ebd.solver.deform import METHODS as DEFORM_METHODS
+from ebd.solver.limits import MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
 
 from .. import defaults
-from ebd.solver.limits import MAX_SIDE
 
 #: The mesh density slider's range of largest triangle areas (px^2).
 AREA_RANGE = (4.0, 2000.0)
@@ -30,104 +31,153 @@ def _area_text(area: float) -> str:
     return f"largest triangle {area:g} px\u00b2"
 
 
-class _SliderItem(WidgetParameterItem):
-    """A superqt labelled slider (opts ``limits``, ``decimals``), always shown."""
+@dataclass(frozen=True)
+class Field:
+    """One control: ``kind`` is ``choice`` (``limits`` the choices), ``bool``, ``int``,
+    ``slider`` (``limits`` the range), ``area`` (the mesh density) or ``button``."""
 
-    def __init__(self, param, depth):
-        super().__init__(param, depth)
-        self.hideWidget = False
-
-    def makeWidget(self) -> QWidget:
-        w = QLabeledDoubleSlider(Qt.Horizontal)
-        w.setRange(*self.param.opts["limits"])
-        w.setDecimals(self.param.opts.get("decimals", 2))
-        w.sigChanged = w.valueChanged
-        return w
+    name: str
+    title: str
+    kind: str
+    value: object = None
+    limits: tuple = ()
+    decimals: int = 2
+    suffix: str = ""
+    tip: str = ""
 
 
-class _AreaSliderItem(WidgetParameterItem):
+class _AreaSlider(QWidget):
     """Mesh density: the largest triangle area on a log scale, denser to the right,
     with the area written under the slider."""
 
-    def __init__(self, param, depth):
-        super().__init__(param, depth)
-        self.hideWidget = False
+    valueChanged = Signal(float)
 
-    def makeWidget(self) -> QWidget:
-        w = QWidget()
-        slider = QDoubleSlider(Qt.Horizontal)
-        slider.setRange(*map(math.log2, AREA_RANGE))
-        slider.setInvertedAppearance(True)
-        label = QLabel()
-        layout = QVBoxLayout(w)
+    def __init__(self) -> None:
+        super().__init__()
+        self.slider = QDoubleSlider(Qt.Horizontal)
+        self.slider.setRange(*map(math.log2, AREA_RANGE))
+        self.slider.setInvertedAppearance(True)
+        self.label = QLabel()
+        layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 2, 0, 2)
         layout.setSpacing(0)
-        layout.addWidget(slider)
-        layout.addWidget(label)
+        layout.addWidget(self.slider)
+        layout.addWidget(self.label)
+        self.slider.valueChanged.connect(self._moved)
 
-        def value() -> float:
-            return round(2.0 ** slider.value(), 2)
+    def value(self) -> float:
+        return round(2.0 ** self.slider.value(), 2)
 
-        def set_value(area: float) -> None:
-            slider.setValue(math.log2(max(area, AREA_RANGE[0])))
-            label.setText(_area_text(area))  # the state's own figure, off the slider's grid
+    def setValue(self, area: float) -> None:  # noqa: N802 - Qt naming
+        with signals_blocked(self.slider):
+            self.slider.setValue(math.log2(max(area, AREA_RANGE[0])))
+        self.label.setText(_area_text(area))  # the state's own figure, off the slider's grid
+        self.valueChanged.emit(float(area))
 
-        slider.valueChanged.connect(lambda _: label.setText(_area_text(value())))
-        w.slider, w.label = slider, label
-        w.value, w.setValue, w.sigChanged = value, set_value, slider.valueChanged
-        return w
-
-
-class _SliderParameter(Parameter):
-    itemClass = _SliderItem
+    def _moved(self, _) -> None:
+        self.label.setText(_area_text(self.value()))
+        self.valueChanged.emit(self.value())
 
 
-class _AreaParameter(Parameter):
-    itemClass = _AreaSliderItem
+def _make_widget(field: Field) -> tuple[QWidget, Signal]:
+    """The widget of a field and its value-changed signal."""
+    if field.kind == "choice":
+        w = QComboBox()
+        w.addItems(list(field.limits))
+        w.setCurrentText(str(field.value))
+        return w, w.currentTextChanged
+    if field.kind == "bool":
+        w = QCheckBox()
+        w.setChecked(bool(field.value))
+        return w, w.toggled
+    if field.kind == "int":
+        w = QSpinBox()
+        w.setRange(*field.limits)
+        w.setSuffix(f" {field.suffix}" if field.suffix else "")
+        w.setValue(int(field.value))
+        return w, w.valueChanged
+    if field.kind == "slider":
+        w = QLabeledDoubleSlider(Qt.Horizontal)
+        w.setRange(*field.limits)
+        w.setDecimals(field.decimals)
+        w.setValue(float(field.value))
+        return w, w.valueChanged
+    if field.kind == "area":
+        w = _AreaSlider()
+        w.setValue(float(field.value))
+        return w, w.valueChanged
+    if field.kind == "button":
+        w = QPushButton(field.title)
+        return w, w.clicked
+    raise ValueError(f"unknown field kind {field.kind!r}")
 
 
-registerParameterType("ebd-slider", _SliderParameter)
-registerParameterType("ebd-area", _AreaParameter)
+class Fields(QObject):
+    """The values of a panel's fields by name; ``changed(name, value)`` when one changes
+    (block this object's signals to set values without reporting them)."""
 
+    changed = Signal(str, object)
 
-def _slider(name: str, title: str, lo: float, hi: float, value: float, decimals: int = 2,
-            **opts) -> dict:
-    return dict(name=name, title=title, type="ebd-slider", limits=(lo, hi), decimals=decimals,
-                value=value, **opts)
+    def __init__(self, fields: list[Field], form: QFormLayout):
+        super().__init__()
+        self._widgets: dict[str, QWidget] = {}
+        for field in fields:
+            w, signal = _make_widget(field)
+            w.setToolTip(field.tip)
+            if field.kind == "button":
+                form.addRow(w)
+                signal.connect(lambda *_, n=field.name: self.changed.emit(n, None))
+            else:
+                form.addRow(field.title, w)
+                signal.connect(lambda *_, n=field.name: self.changed.emit(n, self[n]))
+            self._widgets[field.name] = w
+
+    def widget(self, name: str) -> QWidget:
+        return self._widgets[name]
+
+    def __getitem__(self, name: str):
+        w = self._widgets[name]
+        if isinstance(w, QComboBox):
+            return w.currentText()
+        if isinstance(w, QCheckBox):
+            return w.isChecked()
+        return w.value()
+
+    def __setitem__(self, name: str, value) -> None:
+        w = self._widgets[name]
+        if isinstance(w, QComboBox):
+            w.setCurrentText(str(value))
+        elif isinstance(w, QCheckBox):
+            w.setChecked(bool(value))
+        elif isinstance(w, QSpinBox):
+            w.setValue(int(value))
+        else:
+            w.setValue(float(value))
 
 
 class _Panel(QWidget):
-    """A parameter tree over an information line."""
+    """A form of fields over an information line."""
 
     #: (EditState field, value) of a parameter the user changed
     changed = Signal(str, object)
 
-    #: the parameters shown from and reported to the state, and how a value is reported
+    #: the fields shown from and reported to the state, and how a value is reported
     STATE: dict = {}
 
-    def __init__(self, children: list[dict], parent: QWidget | None = None):
+    def __init__(self, fields: list[Field], parent: QWidget | None = None):
         super().__init__(parent)
-        # no reset buttons: the defaults are the document's (app.defaults), not the panel's
-        children = [dict(c, default=None) for c in children]
-        self.params = Parameter.create(name="parameters", type="group", children=children)
-        self.tree = ParameterTree(showHeader=False)
-        self.tree.setParameters(self.params, showTop=False)
-        self.tree.header().setSectionResizeMode(1, QHeaderView.Stretch)
+        layout = QVBoxLayout(self)
+        form = QFormLayout()
+        layout.addLayout(form)
+        self.params = Fields(fields, form)
         self.info = QLabel()
         self.info.setWordWrap(True)
-        layout = QVBoxLayout(self)
-        layout.setContentsMargins(0, 0, 0, 0)
-        layout.addWidget(self.tree, 1)
         layout.addWidget(self.info)
-        self.params.sigTreeStateChanged.connect(self._tree_changed)
-
-    def _tree_changed(self, _, changes) -> None:
-        for param, change, value in changes:
-            if change == "value":
-                self.param_changed(param.name(), value)
+        layout.addStretch(1)
+        self.params.changed.connect(self.param_changed)
 
     def param_changed(self, name: str, value) -> None:
-        """A parameter changed by the user (or a test): report it."""
+        """A field changed by the user (or a test): report it."""
         if name in self.STATE:
             self.changed.emit(name, self.STATE[name](value))
 
@@ -150,21 +200,21 @@ class DeformPanel(_Panel):
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__([
-            dict(name="deform_method", title="Method", type="list", limits=list(DEFORM_METHODS),
-                 value=defaults.DEFORM_METHOD,
-                 tip="ebd: saliency-driven sets ranked within the shape, with a rigidity term "
-                     "(repeatable, rigid detail); ebd-paper: the paper's exact energy; arap: "
-                     "rigid everywhere; arap-imh05: LSCM then one rigid iteration; lscm; mls"),
-            dict(name="max_area", title="Mesh density", type="ebd-area", value=defaults.MAX_AREA,
-                 tip="Right: a denser mesh (smaller triangles)"),
-            dict(name="saliency_enabled", title="Image saliency", type="bool", value=True,
-                 tip="Rigid where the image is detailed"),
-            _slider("lambda_s", "lambda_s", 0.01, 0.98, defaults.LAMBDA_S),
-            _slider("lambda_r", "lambda_r", 0.02, 1.0, defaults.LAMBDA_R),
-            dict(name="background", title="Export over", type="list",
-                 limits=["transparent", "original"], value="transparent",
-                 tip="Export over transparency (PNG) or over the original image with the "
-                     "vacated area inpainted"),
+            Field("deform_method", "Method", "choice", defaults.DEFORM_METHOD, DEFORM_METHODS,
+                  tip="ebd: saliency-driven sets ranked within the shape, with a rigidity "
+                      "term (repeatable, rigid detail); ebd-paper: the paper's exact energy; "
+                      "arap: rigid everywhere; arap-imh05: LSCM then one rigid iteration; "
+                      "lscm; mls"),
+            Field("max_area", "Mesh density", "area", defaults.MAX_AREA,
+                  tip="Right: a denser mesh (smaller triangles)"),
+            Field("saliency_enabled", "Image saliency", "bool", True,
+                  tip="Rigid where the image is detailed"),
+            Field("lambda_s", "lambda_s", "slider", defaults.LAMBDA_S, (0.01, 0.98)),
+            Field("lambda_r", "lambda_r", "slider", defaults.LAMBDA_R, (0.02, 1.0)),
+            Field("background", "Export over", "choice", "transparent",
+                  ("transparent", "original"),
+                  tip="Export over transparency (PNG) or over the original image with the "
+                      "vacated area inpainted"),
         ], parent)
 
 
@@ -180,23 +230,18 @@ class ResizePanel(_Panel):
 
     def __init__(self, brush_radius: float, parent: QWidget | None = None):
         super().__init__([
-            dict(name="width", title="Width", type="int", limits=(1, MAX_SIDE), value=1,
-                 suffix="px"),
-            dict(name="height", title="Height", type="int", limits=(1, MAX_SIDE), value=1,
-                 suffix="px"),
-            dict(name="lock", title="Lock aspect ratio", type="bool", value=False),
-            _slider("aspect", "Aspect", -self.ASPECT_RANGE, self.ASPECT_RANGE, 0.0,
-                    tip="log2 of the width factor at the current height"),
-            dict(name="resize_method", title="Method", type="list", limits=list(RESIZE_METHODS),
-                 value=defaults.RESIZE_METHOD),
-            _slider("gamma", "gamma", 1.0, 4.0, defaults.GAMMA),
-            dict(name="cell", title="Cell size", type="int", limits=(4, 128),
-                 value=int(defaults.CELL), suffix="px"),
-            _slider("brush", "Brush radius", 2.0, 200.0, brush_radius, 0),
-            dict(name="clear", title="Clear protection", type="action"),
+            Field("width", "Width", "int", 1, (1, MAX_SIDE), suffix="px"),
+            Field("height", "Height", "int", 1, (1, MAX_SIDE), suffix="px"),
+            Field("lock", "Lock aspect ratio", "bool", False),
+            Field("aspect", "Aspect", "slider", 0.0, (-self.ASPECT_RANGE, self.ASPECT_RANGE),
+                  tip="log2 of the width factor at the current height"),
+            Field("resize_method", "Method", "choice", defaults.RESIZE_METHOD, RESIZE_METHODS),
+            Field("gamma", "gamma", "slider", defaults.GAMMA, (1.0, 4.0)),
+            Field("cell", "Cell size", "int", int(defaults.CELL), (4, 128), suffix="px"),
+            Field("brush", "Brush radius", "slider", brush_radius, (2.0, 200.0), decimals=0),
+            Field("clear", "Clear protection", "button"),
         ], parent)
         self.source = (1, 1)
-        self.params.child("clear").sigActivated.connect(self.clear_protect)
 
     def param_changed(self, name: str, value) -> None:
         w, h = self.params["width"], self.params["height"]
@@ -208,9 +253,11 @@ class ResizePanel(_Panel):
         elif name == "aspect":
             w = max(1, round(h * sw / sh * 2.0 ** value))
         elif name == "lock":
-            self.params.child("aspect").setOpts(enabled=not value)
+            self.params.widget("aspect").setEnabled(not value)
         elif name == "brush":
             self.brush_changed.emit(float(value))
+        elif name == "clear":
+            self.clear_protect.emit()
         if name in ("width", "height", "aspect"):
             self._show_size(w, h)
             self.changed.emit("out_size", (w, h))
