@@ -25,10 +25,11 @@ import stat
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 from PIL import Image
@@ -159,29 +160,61 @@ def _child_setup() -> Callable[[], None] | None:
     return setup
 
 
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back during the block (in the main thread, where handlers
+    live) and deliver them after it, so that a child process started inside is always
+    recorded before a handler interrupts: a signal landing inside ``Popen`` once left an
+    unrecorded ffmpeg that wrote its file after the export had been cleaned up."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    signums = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda signum, frame: held.append(signum)) for s in signums}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for s in held:
+            signal.raise_signal(s)
+
+
 class _Ffmpeg:
     """An H.264 MP4 encoder: imageio-ffmpeg's ffmpeg, run directly so that its exit status
     and error output are checked (a failed trailer is a failed export), in its own session
-    (a terminal's Ctrl+C reaches ebd, which stops it) and dying with this process."""
+    (a terminal's Ctrl+C reaches ebd, which stops it) and dying with this process.
+
+    Made first and :meth:`start`-ed once its owner holds it, so that a signal at any
+    point leaves a process that :meth:`kill` finds."""
 
     def __init__(self, path: Path, size: tuple[int, int], fps: float):
+        w, h = size
+        self._args = ["-nostdin", "-y", "-v", "error",
+                      "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+                      "-r", str(Fraction(fps).limit_denominator(1001)), "-i", "pipe:0", "-an",
+                      "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "10", "-f", "mp4",
+                      str(path)]
+        self.name = path.name
+        self._proc: subprocess.Popen | None = None
+        self._log = None
+
+    def start(self) -> None:
+        """Start ffmpeg (a UserError when it cannot be found or started)."""
         import imageio_ffmpeg
 
         try:
             exe = imageio_ffmpeg.get_ffmpeg_exe()
         except RuntimeError as exc:  # none found
             raise UserError(str(exc)) from None
-        w, h = size
-        cmd = [exe, "-nostdin", "-y", "-v", "error",
-               "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
-               "-r", str(Fraction(fps).limit_denominator(1001)), "-i", "pipe:0", "-an",
-               "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "10", "-f", "mp4", str(path)]
-        self.name = path.name
         self._log = tempfile.TemporaryFile()
         try:
-            self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                          stderr=self._log, start_new_session=True,
-                                          preexec_fn=_child_setup())
+            with _signals_held():
+                self._proc = subprocess.Popen([exe, *self._args], stdin=subprocess.PIPE,
+                                              stdout=subprocess.DEVNULL, stderr=self._log,
+                                              start_new_session=True,
+                                              preexec_fn=_child_setup())
         except OSError as exc:
             self._log.close()
             raise UserError(f"cannot start ffmpeg: {exc.strerror or exc}") from None
@@ -206,7 +239,7 @@ class _Ffmpeg:
     def _finish(self, timeout: float | None, failed: bool = False) -> UserError | None:
         """Close ffmpeg's input, wait up to ``timeout`` s (then kill it) and return the error
         it reported, if any."""
-        if self._log.closed:
+        if self._proc is None or self._log.closed:
             return None
         with contextlib.suppress(OSError):
             self._proc.stdin.close()
@@ -315,6 +348,7 @@ class FrameWriter:
                     sys.stderr.write(f"note: {w}x{h} padded to {rgb.shape[1]}x{rgb.shape[0]} "
                                      "(H.264 video needs even sizes)\n")
                 self._mp4 = _Ffmpeg(self._file.tmp, (rgb.shape[1], rgb.shape[0]), self.fps)
+                self._mp4.start()
             self._mp4.write(rgb)
 
     def commit(self) -> None:

@@ -91,3 +91,13 @@ def run_cli(*args: str) -> tuple[int, str]:
         except SystemExit as exc:  # argparse usage errors
             code = int(exc.code or 0)
     return code, err.getvalue()
+
+
+def one_line_error(code: int, err: str, *words: str) -> str:
+    """Check that a run failed with exit code 2 and one line naming ``words``; the line."""
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w.lower() in lines[0].lower(), lines[0]
+    return lines[0]

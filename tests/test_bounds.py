@@ -13,16 +13,7 @@ from ebd.solver.limits import (MAX_CONTOUR_POINTS, MAX_GRID_VERTICES, MAX_HANDLE
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.trimesh import ContourError, estimate_vertices, triangulate, validate_contour
 
-from .conftest import ROOT, run_cli
-
-
-def _one_line(code: int, err: str, *words: str) -> str:
-    lines = err.strip().splitlines()
-    assert code == 2, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for w in words:
-        assert w.lower() in lines[0].lower(), lines[0]
-    return lines[0]
+from .conftest import ROOT, one_line_error, run_cli
 
 
 def _circle(n: int, radius: float = 200.0, centre: float = 300.0) -> np.ndarray:
@@ -130,21 +121,21 @@ def test_the_largest_suggested_cell_works_on_a_tiny_image(tmp_path):
                                         ("1e-300", ("at most 500000 vertices",)),
                                         ("300", ("at least 2x2", "640x427")),
                                         ("2", ("at least 2x2", "2x2 image"))])
-def test_resize_cell_errors_are_one_line(tmp_path, cell, words):
+def test_resize_cell_errors_areone_line_error(tmp_path, cell, words):
     image = tmp_path / "in.png"
     side = (2, 2) if cell == "2" else (427, 640)
     Image.fromarray(np.full((*side, 3), 128, np.uint8)).save(image)
     code, err = run_cli("resize", image, "-o", tmp_path / "o.png", "--width", "5", "--cell", cell)
-    _one_line(code, err, *words)
+    one_line_error(code, err, *words)
     assert not (tmp_path / "o.png").exists()
 
 
-def test_a_sliver_project_gives_one_line(tmp_path):
+def test_a_sliver_project_givesone_line_error(tmp_path):
     Image.new("RGB", (300, 100), "grey").save(tmp_path / "img.png")
     doc = {"image": "img.png", "contour": [[10, 10], [210, 10], [210, 10.000001], [10, 10.000001]]}
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
     code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
-    _one_line(code, err, "vertices", "at most 100000")
+    one_line_error(code, err, "vertices", "at most 100000")
 
 
 def _sample_like_project(tmp_path: Path, size: tuple[int, int] = (640, 427)) -> Path:
@@ -157,12 +148,12 @@ def _sample_like_project(tmp_path: Path, size: tuple[int, int] = (640, 427)) -> 
     return path
 
 
-def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path):
+def test_animate_at_a_size_past_the_limits_is_refused_inone_line_error(tmp_path):
     # ended in moderngl's "framebuffer not complete"
     project = _sample_like_project(tmp_path)
     t0 = time.perf_counter()
     code, err = run_cli("animate", project, "-o", tmp_path / "a.gif", "--size", "16384x10932")
-    _one_line(code, err, "the frame is 16384x10932", f"at most {MAX_OUTPUT_PIXELS}")
+    one_line_error(code, err, "the frame is 16384x10932", f"at most {MAX_OUTPUT_PIXELS}")
     assert time.perf_counter() - t0 < 10
     assert not (tmp_path / "a.gif").exists()
 
@@ -175,7 +166,7 @@ def test_deform_on_an_image_wider_than_the_renderer_is_refused(tmp_path):
     doc = {"image": "wide.png", "contour": [[10, 2], [16_000, 2], [16_000, 18], [10, 18]]}
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
     code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
-    _one_line(code, err, f"the image is {width}x20 px", "at most")
+    one_line_error(code, err, f"the image is {width}x20 px", "at most")
     assert not (tmp_path / "o.png").exists()
 
 
@@ -185,7 +176,7 @@ def test_resize_to_more_pixels_than_ebd_reads_is_refused_before_any_work(tmp_pat
     t0 = time.perf_counter()
     code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
                         "16384x16384")
-    _one_line(code, err, "the output is 16384x16384 = 268435456 pixels",
+    one_line_error(code, err, "the output is 16384x16384 = 268435456 pixels",
               f"at most {MAX_OUTPUT_PIXELS}")
     assert time.perf_counter() - t0 < 2
     assert not (tmp_path / "o.png").exists()
@@ -223,7 +214,7 @@ def test_huge_gamma_or_beta_is_refused_before_it_overflows(tmp_path, flag, value
     Image.new("RGB", (64, 48), "grey").save(tmp_path / "in.png")
     code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--width",
                         "100", flag, value)
-    _one_line(code, err, words)
+    one_line_error(code, err, words)
 
 
 def test_seam_carving_past_its_work_cap_is_refused_at_once(tmp_path):
@@ -232,17 +223,17 @@ def test_seam_carving_past_its_work_cap_is_refused_at_once(tmp_path):
     t0 = time.perf_counter()
     code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
                         "1000x10000", "--method", "seam")
-    _one_line(code, err, "moves 10888 seams over up to 10000000 pixels", "at most 2e+10")
+    one_line_error(code, err, "moves 10888 seams over up to 10000000 pixels", "at most 2e+10")
     assert time.perf_counter() - t0 < 2
 
 
-def test_an_error_naming_a_file_with_a_newline_stays_on_one_line(tmp_path):
+def test_an_error_naming_a_file_with_a_newline_stays_onone_line_error(tmp_path):
     # found by tests/test_fuzz.py: a project whose image is "\r" printed two lines
     Image.new("RGB", (64, 48), "grey").save(tmp_path / "img.png")
     doc = {"image": "bad\nname\u2028.png", "contour": [[1, 1], [60, 1], [60, 40]]}
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
     code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
-    line = _one_line(code, err, "no such file")
+    line = one_line_error(code, err, "no such file")
     assert "bad\\nname\\u2028.png" in line
 
 

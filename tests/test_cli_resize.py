@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from .conftest import ROOT, run_cli
+from .conftest import ROOT, one_line_error, run_cli
 
 SAMPLE = ROOT / "assets" / "chelsea.png"
 
@@ -88,15 +88,6 @@ def test_rgba_keeps_alpha_and_modes_convert(tmp_path):
         assert Image.open(tmp_path / "o2.png").size == (50, 64)
 
 
-def _one_line_error(code, err, *words):
-    assert code == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    for w in words:
-        assert w in lines[0].lower(), lines[0]
-
-
 def test_bad_inputs_give_one_line_errors(tmp_path):
     out = tmp_path / "o.png"
     (tmp_path / "corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 20)
@@ -121,14 +112,14 @@ def test_bad_inputs_give_one_line_errors(tmp_path):
     ]
     for args, words in cases:
         code, err = run_cli(*args)
-        _one_line_error(code, err, *words)
+        one_line_error(code, err, *words)
     assert not out.exists()
 
 
 def test_decompression_bomb_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 1000)
     code, err = run_cli("resize", SAMPLE, "-o", tmp_path / "o.png", "--width", 100)
-    _one_line_error(code, err, "too large", "decompression")
+    one_line_error(code, err, "too large", "decompression")
 
 
 def test_existing_output_is_never_half_written(tmp_path, monkeypatch):
@@ -142,7 +133,7 @@ def test_existing_output_is_never_half_written(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Image.Image, "save", failing_save)
     code, err = run_cli("resize", SAMPLE, "-o", out, "--width", 300)
-    _one_line_error(code, err, "no space left")
+    one_line_error(code, err, "no space left")
     assert out.read_bytes() == b"previous contents"
     assert [p.name for p in tmp_path.iterdir()] == ["o.png"]
 

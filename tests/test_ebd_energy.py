@@ -17,9 +17,7 @@ from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import triangulate
 
 from .conftest import ROOT
-
-BAR = [(0, 0), (300, 0), (300, 60), (0, 60)]
-
+from .test_deform_solver import BAR, bend
 
 def nearest_rotation_brute_force(J: np.ndarray) -> np.ndarray:
     """argmin over angles of ||J - R||^2, by a dense scan refined by a scalar minimiser."""
@@ -85,13 +83,6 @@ def test_saliency_ranks_are_area_weighted_mid_ranks():
     # below 0.1: nothing; 0.5 ties share 2 of 8 after 2; 0.9 has 4 after 4
     assert np.allclose(saliency_ranks(sal, area), [3 / 8, 1 / 8, 3 / 8, 6 / 8])
     assert np.allclose(saliency_ranks(np.zeros(3), np.ones(3)), 0.5)
-
-
-def bend(angle_deg, length=280.0):
-    a = np.radians(angle_deg)
-    mid = np.array([10 + length / 2 * np.cos(a / 2), 30 - length / 2 * np.sin(a / 2)])
-    end = np.array([10 + length * np.cos(a) * 0.75, 30 - length * np.sin(a) * 0.75])
-    return np.array([[10.0, 30.0], end, mid])
 
 
 def test_the_settled_solve_is_at_the_minimum():

@@ -11,16 +11,14 @@ from PIL import Image
 from PySide6.QtWidgets import QMessageBox
 
 from ebd import deforming
-from ebd.editor import worker as worker_module
-from ebd.editor.worker import SolverWorker
-from ebd.model import ResizeProblem
+from ebd.model import ResizeProblem, image_saliency
 from ebd.project import load_project
-from ebd.model import image_saliency
 from ebd.solver.resize import build_resize_solver
 
 from .conftest import ROOT
 from .test_editor import (  # noqa: F401 - fixtures
     crash, cup_project, dialogs, editor, make_window, mouse, recovery_dir)
+from .test_worker import recording_worker
 
 SAMPLE = ROOT / "assets" / "rocket-bend.ebd.json"
 
@@ -93,12 +91,7 @@ def test_a_recovered_project_shows_the_picture_it_had(qtbot, dialogs, tmp_path, 
 
 @pytest.fixture
 def resize_worker(qtbot, monkeypatch):
-    monkeypatch.setattr(worker_module, "SHOW_TIMEOUT", 0.0)
-    w = SolverWorker()
-    frames: list = []
-    w.signals.frame.connect(frames.append)
-    w.frames = frames
-    w.start()
+    w = recording_worker(monkeypatch, 0.0)
     yield w
     w.stop()
 

@@ -10,7 +10,7 @@ from ebd.values import json_depth, parse_json
 from ebd.solver.animation import Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_JSON_DEPTH
 
-from .conftest import run_cli
+from .conftest import one_line_error, run_cli
 
 CONTOUR = [[10, 10], [190, 10], [190, 90], [10, 90]]
 
@@ -20,15 +20,6 @@ def _project(tmp_path, doc, name="p.ebd.json"):
     path = tmp_path / name
     path.write_text(doc if isinstance(doc, str) else json.dumps(doc))
     return path
-
-
-def _one_line(code: int, err: str, *words: str) -> str:
-    lines = err.strip().splitlines()
-    assert code == 2, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for w in words:
-        assert w.lower() in lines[0].lower(), lines[0]
-    return lines[0]
 
 
 def _doc(**fields) -> dict:
@@ -51,10 +42,10 @@ def _doc(**fields) -> dict:
     ('{"image": "img.png", "x": ' + "{\"a\": " * 10_000 + "1" + "}" * 10_000 + ', "contour": []}',
      ("nested 10001 levels deep",)),
 ])
-def test_hostile_json_numbers_and_nesting_give_one_line(tmp_path, text, words):
+def test_hostile_json_numbers_and_nesting_giveone_line_error(tmp_path, text, words):
     # were OverflowError, ValueError (int digits limit) and RecursionError tracebacks
     code, err = run_cli("deform", _project(tmp_path, text), "-o", tmp_path / "o.png")
-    _one_line(code, err, *words)
+    one_line_error(code, err, *words)
     assert not (tmp_path / "o.png").exists()
 
 
@@ -72,7 +63,7 @@ def test_a_target_far_outside_the_image_is_refused(tmp_path, target):
                         {"rest": [180, 50], "target": [target, 20]}])
     code, err = run_cli("deform", _project(tmp_path, doc), "-o", tmp_path / "o.png",
                         "--report", tmp_path / "r.json")
-    _one_line(code, err, "handle target 2", "more than 4 image sizes outside the 200x100 image")
+    one_line_error(code, err, "handle target 2", "more than 4 image sizes outside the 200x100 image")
     assert not (tmp_path / "o.png").exists() and not (tmp_path / "r.json").exists()
 
 
@@ -89,7 +80,7 @@ def test_a_keyframe_far_outside_the_image_is_refused(tmp_path):
                                        {"frame": 2, "targets": [[20, 50], [1e200, 50]]}]}
     code, err = run_cli("animate", _project(tmp_path, _doc(animation=anim)), "-o",
                         tmp_path / "frames/")
-    _one_line(code, err, "keyframe at frame 2: target 2", "outside the 200x100 image")
+    one_line_error(code, err, "keyframe at frame 2: target 2", "outside the 200x100 image")
     assert not (tmp_path / "frames").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["img.png", "p.ebd.json"]
 
@@ -100,7 +91,7 @@ def test_a_keyframe_far_outside_the_image_is_refused(tmp_path):
 def test_bad_parameters_are_named(tmp_path, params, words):
     code, err = run_cli("deform", _project(tmp_path, _doc(params=params)), "-o",
                         tmp_path / "o.png")
-    _one_line(code, err, *words)
+    one_line_error(code, err, *words)
 
 
 def test_catmull_rom_stays_finite_for_huge_finite_keys():

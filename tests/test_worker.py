@@ -16,15 +16,21 @@ from .conftest import ROOT
 REST = np.array([[60.0, 100.0], [240.0, 100.0]])
 
 
+def recording_worker(monkeypatch, show_timeout: float) -> SolverWorker:
+    """A started solver thread whose frames are kept in its ``frames`` list."""
+    monkeypatch.setattr(worker_module, "SHOW_TIMEOUT", show_timeout)
+    w = SolverWorker()
+    w.frames = []
+    w.signals.frame.connect(w.frames.append)
+    w.start()
+    return w
+
+
 @pytest.fixture
 def worker(qtbot, monkeypatch):
     # long enough that only an acknowledgement can release the thread within a test
-    monkeypatch.setattr(worker_module, "SHOW_TIMEOUT", 5.0)
-    w = SolverWorker()
-    frames: list = []
-    w.signals.frame.connect(frames.append)
-    w.frames = frames
-    w.start()
+    w = recording_worker(monkeypatch, 5.0)
+    frames = w.frames
     image = np.asarray(Image.open(ROOT / "assets" / "coffee.jpg").convert("RGB").resize((300, 200)))
     contour = np.array([[40.0, 60.0], [260.0, 60.0], [260.0, 140.0], [40.0, 140.0]])
     w.post_setup(DeformProblem(image, contour, REST, 40.0), REST.copy())
