@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-ROOT = Path(__file__).resolve().parent.parent
-
 from ebd import animation, deforming
 from ebd.project import load_project
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def make_project(folder: Path, frames: int) -> Path:

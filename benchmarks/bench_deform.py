@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -14,12 +13,12 @@ import moderngl
 import numpy as np
 from PIL import Image
 
-ROOT = Path(__file__).resolve().parent.parent
-
 from ebd.platform import standalone_context
 from ebd.renderer import MeshRenderer, pixel_view
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import triangulate
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def median_time(fn, repeats):

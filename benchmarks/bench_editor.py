@@ -17,9 +17,6 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
-
-ROOT = Path(__file__).resolve().parent.parent
-
 from PySide6.QtCore import QEvent, QEventLoop, QPointF, Qt, QTimer
 from PySide6.QtGui import QMouseEvent
 from PySide6.QtWidgets import QApplication
@@ -28,6 +25,7 @@ from ebd.editor.main import start_application
 from ebd.editor.window import MainWindow
 from ebd.project import Handle, Project
 
+ROOT = Path(__file__).resolve().parent.parent
 PERIOD = 1 / 60
 
 
@@ -168,7 +166,7 @@ def main() -> int:
         t_begin = time.perf_counter()
 
         def slide(k):
-            w.resize_panel.aspect.setValue(0.8 * k / args.events)
+            w.resize_panel.params["aspect"] = 0.8 * k / args.events
             return w.posted_seq
         events = paced(app, args.events, slide)
         spin(app, time.perf_counter() + 0.2)

@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-ROOT = Path(__file__).resolve().parent.parent
-
 from ebd import compare, resizing
 from ebd.model import ResizeProblem
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import triangulate
 
+ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 
 

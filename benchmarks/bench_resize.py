@@ -6,14 +6,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
-
-ROOT = Path(__file__).resolve().parent.parent
 
 from ebd.platform import standalone_context
 from ebd.renderer import MeshRenderer
@@ -21,6 +18,7 @@ from ebd.solver.local_global import StopCriterion
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import saliency_map
 
+ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 
 

@@ -13,19 +13,18 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-ROOT = Path(__file__).resolve().parent.parent
-
 from ebd.model import mesh_saliency
 from ebd.solver.deform import DeformSolver
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import triangulate
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:

@@ -17,12 +17,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-ROOT = Path(__file__).resolve().parent.parent
-
 from ebd import resizing
 from ebd.model import ResizeProblem
 from ebd.solver.local_global import StopCriterion
 
+ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 K = 0.6
 

@@ -8,11 +8,10 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
 from ebd.editor.main import start_application
 from ebd.editor.window import MainWindow
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> int:
