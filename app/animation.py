@@ -37,6 +37,7 @@ from PIL import Image
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_FRAMES
 
+from . import defaults
 from .errors import UserError
 from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, remove_leftovers,
                     save_json, temp_path, to_pil, write_error)
@@ -54,9 +55,9 @@ PR_SET_PDEATHSIG = 1
 class Animation:
     """Frame rate, length, interpolation and keyframes."""
 
-    fps: float = 24.0
-    frames: int = 48
-    interpolation: str = "linear"
+    fps: float = defaults.FPS
+    frames: int = defaults.FRAMES
+    interpolation: str = defaults.INTERPOLATION
     keyframes: list[Keyframe] = field(default_factory=list)
 
     def targets(self, frame: float) -> np.ndarray:
@@ -73,12 +74,13 @@ def parse_animation(doc, n_handles: int) -> Animation:
     """Check a project's ``animation`` section; a UserError names any problem."""
     if not isinstance(doc, dict):
         raise UserError("the project's 'animation' must be an object")
-    fps = number(doc.get("fps", 24), "animation.fps")
+    fps = number(doc.get("fps", defaults.FPS), "animation.fps")
     if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
         raise UserError(f"animation.fps must be in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} "
                         f"(got {fps:g})")
-    frames = whole(doc.get("frames"), "animation.frames", 1, MAX_FRAMES, default=48)
-    mode = doc.get("interpolation", "linear")
+    frames = whole(doc.get("frames"), "animation.frames", 1, MAX_FRAMES,
+                   default=defaults.FRAMES)
+    mode = doc.get("interpolation", defaults.INTERPOLATION)
     if mode not in INTERPOLATIONS:
         raise UserError(f"unknown interpolation {mode!r} (choose from {', '.join(INTERPOLATIONS)})")
     keys_doc = doc.get("keyframes", [])
