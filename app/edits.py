@@ -64,6 +64,7 @@ class EditState:
     saliency_enabled: bool = True
     lambda_s: float = defaults.LAMBDA_S
     lambda_r: float = defaults.LAMBDA_R
+    eta: float = defaults.ETA  # not shown in the editor, but kept from the project
     deform_method: str = defaults.DEFORM_METHOD
     out_size: tuple[int, int] = (0, 0)
     resize_method: str = defaults.RESIZE_METHOD
@@ -121,7 +122,8 @@ class EditState:
             rest=[tuple(hd.rest) for hd in project.handles],
             targets=[tuple(hd.target) for hd in project.handles],
             max_area=project.max_area, saliency_enabled=project.saliency_enabled,
-            lambda_s=project.lambda_s, lambda_r=project.lambda_r, deform_method=method,
+            lambda_s=project.lambda_s, lambda_r=project.lambda_r, eta=project.eta,
+            deform_method=method,
             out_size=out_size, resize_method=r_method, gamma=gamma, cell=cell, protect=protect)
         return state, mode, extra
 
@@ -145,7 +147,8 @@ class EditState:
         handles = [Handle(tuple(r), tuple(t)) for r, t in zip(self.rest, self.targets)]
         return Project(image=image, contour=list(self.contour), handles=handles,
                        max_area=self.max_area, saliency_enabled=self.saliency_enabled,
-                       lambda_s=self.lambda_s, lambda_r=self.lambda_r, extra=extra)
+                       lambda_s=self.lambda_s, lambda_r=self.lambda_r, eta=self.eta,
+                       extra=extra)
 
     def animation(self) -> Animation:
         """The timeline as an :class:`ebd.animation.Animation`."""
@@ -166,7 +169,8 @@ class EditState:
     def mesh_key(self) -> tuple:
         """What a deformation precompute depends on (targets excluded)."""
         return (tuple(self.contour), self.closed, tuple(self.rest), self.max_area,
-                self.saliency_enabled, self.lambda_s, self.lambda_r, self.deform_method)
+                self.saliency_enabled, self.lambda_s, self.lambda_r, self.eta,
+                self.deform_method)
 
     def grid_key(self) -> tuple:
         """What a resizing precompute depends on (the output size excluded)."""

@@ -347,7 +347,7 @@ def test_the_keys_around_a_frame():
 def test_a_state_survives_its_project_file(s, mode, protect, out_size, n_frames):
     s.out_size, s.n_frames = out_size, n_frames
     s.keyframes = [(f, t) for f, t in s.keyframes if f < n_frames]
-    s.lambda_s, s.gamma, s.resize_method = 0.25, 3.5, "oss"
+    s.lambda_s, s.gamma, s.resize_method, s.eta = 0.25, 3.5, "oss", 1.7
     if protect:
         s.protect = np.zeros((100, 120), bool)
         paint_segment(s.protect, (10, 10), (60, 40), 6.0, True)

@@ -508,8 +508,8 @@ class MainWindow(QMainWindow):
         """The deformation problem of the current state (no shape while the contour is open)."""
         s = self.doc.state
         return DeformProblem(self.doc.image, s.contour if s.closed else [], s.rest, s.max_area,
-                             s.saliency_enabled, s.lambda_s, s.lambda_r,
-                             method=s.deform_method)
+                             s.saliency_enabled, s.lambda_s, s.lambda_r, s.eta,
+                             s.deform_method)
 
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
