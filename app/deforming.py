@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,16 +22,32 @@ BACKGROUNDS = ("transparent", "original")
 
 @dataclass
 class DeformJob:
-    """A prepared (and usually solved) deformation with what is needed to render and report it."""
+    """A prepared (and usually solved) project deformation: what rendering and the
+    reports need, all read from its :class:`Prepared` problem."""
 
     project: Project
-    image: np.ndarray
-    mesh: TriMesh
-    saliency: np.ndarray
-    solver: DeformSolver
-    result: SolveResult | None  # None until solved (an animation solves its frames)
-    times: dict = field(default_factory=dict)
-    prepared: Prepared | None = None
+    prepared: Prepared
+    result: SolveResult | None = None  # None until solved (an animation solves its frames)
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.prepared.problem.image
+
+    @property
+    def mesh(self) -> TriMesh:
+        return self.prepared.mesh
+
+    @property
+    def solver(self) -> DeformSolver:
+        return self.prepared.solver
+
+    @property
+    def saliency(self) -> np.ndarray:
+        return self.prepared.solver.saliency
+
+    @property
+    def times(self) -> dict:
+        return self.prepared.times
 
 
 def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
@@ -42,9 +58,7 @@ def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | N
     h, w = image.shape[:2]
     check_output_size((w, h), "the image")
     project.check_targets((w, h))
-    prepared = prepare(DeformProblem.from_project(project, image, method))
-    return DeformJob(project, image, prepared.mesh, prepared.solver.saliency, prepared.solver,
-                     None, prepared.times, prepared)
+    return DeformJob(project, prepare(DeformProblem.from_project(project, image, method)))
 
 
 def solve_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
