@@ -18,7 +18,7 @@ from PIL import Image, ImageDraw, ImageFont
 from ebd.solver.metrics import salient_distortion
 
 from . import defaults, resizing
-from .model import DeformProblem, ResizeProblem, prepare
+from .model import DeformProblem, ResizeProblem, prepare_methods
 from .project import Project
 
 RESIZE_METHODS = ("uniform", "seam", "oss", "ebd-global", "ebd")
@@ -85,13 +85,13 @@ def compare_resize(name: str, rgba: np.ndarray, out_size: tuple[int, int],
 
 def compare_deform(name: str, project: Project, image: np.ndarray,
                    methods=DEFORM_COMPARE) -> Comparison:
-    """Deform one project's object by every method (on one mesh: prepare meshes a problem
-    the same way whatever its method)."""
+    """Deform one project's object by every method, on one mesh."""
+    if not methods:
+        raise ValueError("at least one method is needed")
     h, w = image.shape[:2]
     project.check_targets((w, h))
-    entries, prepared = [], None
-    for method in methods:
-        prepared = prepare(DeformProblem.from_project(project, image, method))
+    entries = []
+    for prepared in prepare_methods(DeformProblem.from_project(project, image), methods):
         res = prepared.solver.solve(project.targets())
         mesh, sal = prepared.mesh, prepared.solver.saliency
         args = (mesh.points, res.vertices, mesh.triangles, sal)
@@ -99,11 +99,10 @@ def compare_deform(name: str, project: Project, image: np.ndarray,
                    "foldovers": int(res.flipped), "iterations": int(res.iterations),
                    "distortion": salient_distortion(*args),
                    "rigidity": salient_distortion(*args, rigid=True)}
-        entries.append(Entry(name, method, (w, h), res.vertices, None, metrics))
-    if prepared is None:
-        raise ValueError("at least one method is needed")
-    return Comparison(name, "deform", image, prepared.mesh.points, prepared.mesh.triangles,
-                      prepared.solver.saliency, prepared.background, entries)
+        entries.append(Entry(name, prepared.problem.method, (w, h), res.vertices, None,
+                             metrics))
+    return Comparison(name, "deform", image, mesh.points, mesh.triangles, sal,
+                      prepared.background, entries)
 
 
 def render_comparison(comp: Comparison, render: Callable[[Comparison, Entry], np.ndarray]

@@ -7,7 +7,9 @@ size) is what changes between solves of one prepared problem (:mod:`ebd.solver.p
 """
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -127,13 +129,29 @@ def _prepare_deform(problem: DeformProblem) -> Prepared:
     t0 = time.perf_counter()
     sal = mesh_saliency(problem.image, mesh, problem.saliency_enabled)
     times["saliency"] = time.perf_counter() - t0
+    return _deform_solver(problem, mesh, sal, times)
+
+
+def _deform_solver(problem: DeformProblem, mesh: TriMesh, saliency: np.ndarray,
+                   times: dict[str, float]) -> Prepared:
+    """The precomputed solver of ``problem`` on an already built mesh and saliency."""
     try:
-        solver = DeformSolver(mesh, sal, problem.method, problem.lambda_s, problem.lambda_r,
-                              problem.eta)
+        solver = DeformSolver(mesh, saliency, problem.method, problem.lambda_s,
+                              problem.lambda_r, problem.eta)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     times["precompute"] = solver.precompute_time
     return Prepared(problem, solver, "triangle", mesh.handles, mesh, times)
+
+
+def prepare_methods(problem: DeformProblem, methods) -> Iterator[Prepared]:
+    """``problem`` prepared under each of ``methods`` in turn, meshed and its saliency
+    computed once (the compare view's and ``ebd compare``'s shared mesh)."""
+    first = prepare(dataclasses.replace(problem, method=methods[0]))
+    yield first
+    for method in methods[1:]:
+        yield _deform_solver(dataclasses.replace(problem, method=method), first.mesh,
+                             first.solver.saliency, dict(first.times))
 
 
 def _prepare_resize(problem: ResizeProblem) -> Prepared:
