@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QLabel, QPushButton,
@@ -79,37 +80,45 @@ class _AreaSlider(QWidget):
         self.valueChanged.emit(self.value())
 
 
-def _make_widget(field: Field) -> tuple[QWidget, Signal]:
-    """The widget of a field and its value-changed signal."""
+@dataclass(frozen=True)
+class _Control:
+    """A field's widget, its value-changed signal, and how to read and set its value."""
+
+    widget: QWidget
+    signal: object
+    get: Callable[[], object]
+    put: Callable[[object], None]
+
+
+def _make_control(field: Field) -> _Control:
+    """The widget of a field, with its value set to the field's."""
     if field.kind == "choice":
         w = QComboBox()
         w.addItems(list(field.limits))
-        w.setCurrentText(str(field.value))
-        return w, w.currentTextChanged
-    if field.kind == "bool":
+        c = _Control(w, w.currentTextChanged, w.currentText, lambda v: w.setCurrentText(str(v)))
+    elif field.kind == "bool":
         w = QCheckBox()
-        w.setChecked(bool(field.value))
-        return w, w.toggled
-    if field.kind == "int":
+        c = _Control(w, w.toggled, w.isChecked, lambda v: w.setChecked(bool(v)))
+    elif field.kind == "int":
         w = QSpinBox()
         w.setRange(*field.limits)
         w.setSuffix(f" {field.suffix}" if field.suffix else "")
-        w.setValue(int(field.value))
-        return w, w.valueChanged
-    if field.kind == "slider":
-        w = QLabeledDoubleSlider(Qt.Horizontal)
-        w.setRange(*field.limits)
-        w.setDecimals(field.decimals)
-        w.setValue(float(field.value))
-        return w, w.valueChanged
-    if field.kind == "area":
-        w = _AreaSlider()
-        w.setValue(float(field.value))
-        return w, w.valueChanged
-    if field.kind == "button":
+        c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(int(v)))
+    elif field.kind in ("slider", "area"):
+        if field.kind == "slider":
+            w = QLabeledDoubleSlider(Qt.Horizontal)
+            w.setRange(*field.limits)
+            w.setDecimals(field.decimals)
+        else:
+            w = _AreaSlider()
+        c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(float(v)))
+    elif field.kind == "button":
         w = QPushButton(field.title)
-        return w, w.clicked
-    raise ValueError(f"unknown field kind {field.kind!r}")
+        return _Control(w, w.clicked, lambda: None, lambda v: None)
+    else:
+        raise ValueError(f"unknown field kind {field.kind!r}")
+    c.put(field.value)
+    return c
 
 
 class Fields(QObject):
@@ -120,39 +129,25 @@ class Fields(QObject):
 
     def __init__(self, fields: list[Field], form: QFormLayout):
         super().__init__()
-        self._widgets: dict[str, QWidget] = {}
+        self._controls: dict[str, _Control] = {}
         for field in fields:
-            w, signal = _make_widget(field)
-            w.setToolTip(field.tip)
+            c = _make_control(field)
+            c.widget.setToolTip(field.tip)
             if field.kind == "button":
-                form.addRow(w)
-                signal.connect(lambda *_, n=field.name: self.changed.emit(n, None))
+                form.addRow(c.widget)
             else:
-                form.addRow(field.title, w)
-                signal.connect(lambda *_, n=field.name: self.changed.emit(n, self[n]))
-            self._widgets[field.name] = w
+                form.addRow(field.title, c.widget)
+            c.signal.connect(lambda *_, n=field.name: self.changed.emit(n, self[n]))
+            self._controls[field.name] = c
 
     def widget(self, name: str) -> QWidget:
-        return self._widgets[name]
+        return self._controls[name].widget
 
     def __getitem__(self, name: str):
-        w = self._widgets[name]
-        if isinstance(w, QComboBox):
-            return w.currentText()
-        if isinstance(w, QCheckBox):
-            return w.isChecked()
-        return w.value()
+        return self._controls[name].get()
 
     def __setitem__(self, name: str, value) -> None:
-        w = self._widgets[name]
-        if isinstance(w, QComboBox):
-            w.setCurrentText(str(value))
-        elif isinstance(w, QCheckBox):
-            w.setChecked(bool(value))
-        elif isinstance(w, QSpinBox):
-            w.setValue(int(value))
-        else:
-            w.setValue(float(value))
+        self._controls[name].put(value)
 
 
 class _Panel(QWidget):
