@@ -119,7 +119,7 @@ def report_document(job: DeformJob) -> dict:
         "initial_energy": None if np.isnan(res.initial_energy) else float(res.initial_energy),
         "energies": [float(e) for e in res.energies],
         "flipped_triangles": res.flipped,
-        "handle_error_px": float(np.abs(res.vertices[job.mesh.handles]
-                                        - job.project.targets()).max(initial=0.0)),
+        "handle_error_px": float(np.abs(res.vertices[job.mesh.handles] - job.solver.vertex_targets(
+            job.project.targets())).max(initial=0.0)),
         "times_s": {k: round(v, 6) for k, v in job.times.items()},
     }

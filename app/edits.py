@@ -167,10 +167,9 @@ class EditState:
         return a == b
 
     def mesh_key(self) -> tuple:
-        """What a deformation precompute depends on (targets excluded)."""
-        return (tuple(self.contour), self.closed, tuple(self.rest), self.max_area,
-                self.saliency_enabled, self.lambda_s, self.lambda_r, self.eta,
-                self.deform_method)
+        """What a deformation's mesh and factorisation depend on (the handles excluded)."""
+        return (tuple(self.contour), self.closed, self.max_area, self.saliency_enabled,
+                self.lambda_s, self.lambda_r, self.eta, self.deform_method)
 
     def grid_key(self) -> tuple:
         """What a resizing precompute depends on (the output size excluded)."""

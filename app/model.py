@@ -110,14 +110,43 @@ class Prepared:
         return inpaint_vacated(self.problem.image, self.mesh.contour)
 
 
-def prepare(problem: DeformProblem | ResizeProblem) -> Prepared:
+def prepare(problem: DeformProblem | ResizeProblem, previous: Prepared | None = None
+            ) -> Prepared:
     """Check, mesh (or grid), compute the saliency and precompute ``problem``'s solver.
 
-    Bad values raise :class:`UserError` naming the problem.
+    When ``previous`` is the same deformation but for its handles' rest points, its mesh,
+    saliency and factorisation are kept: the handles are attached to the mesh and imposed
+    by a small Schur complement (:meth:`ebd.solver.deform.DeformSolver.with_handles`),
+    which gives the same solutions. Bad values raise :class:`UserError` naming the problem.
     """
     if isinstance(problem, DeformProblem):
+        if previous is not None and same_mesh(previous.problem, problem):
+            return _rehandle(previous, problem)
         return _prepare_deform(problem)
     return _prepare_resize(problem)
+
+
+def same_mesh(a: DeformProblem | ResizeProblem, b: DeformProblem) -> bool:
+    """Whether two deformation problems differ at most in their handles' rest points."""
+    return (isinstance(a, DeformProblem) and a.image is b.image
+            and np.array_equal(a.contour, b.contour)
+            and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method)
+            == (b.max_area, b.saliency_enabled, b.lambda_s, b.lambda_r, b.eta, b.method))
+
+
+def _rehandle(previous: Prepared, problem: DeformProblem) -> Prepared:
+    """``previous`` with ``problem``'s handles (see :func:`prepare`)."""
+    t0 = time.perf_counter()
+    try:
+        mesh = previous.mesh.with_handles(problem.rest)
+    except ContourError as exc:
+        raise UserError(str(exc)) from None
+    solver = previous.solver.with_handles(mesh)
+    times = dict(previous.times, handles=time.perf_counter() - t0)
+    out = Prepared(problem, solver, "triangle", mesh.handles, mesh, times)
+    if "background" in vars(previous):  # it depends on the contour alone
+        out.background = previous.background
+    return out
 
 
 def _prepare_deform(problem: DeformProblem) -> Prepared:
@@ -190,8 +219,8 @@ def check_grid_parameters(width: int, height: int, problem: ResizeProblem) -> No
 
 
 def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> TriMesh:
-    """Triangulate a contour with its handles inside a ``image_size`` image, refusing bad
-    geometry with a :class:`UserError`."""
+    """Triangulate a contour inside a ``image_size`` image and attach its handles,
+    refusing bad geometry with a :class:`UserError`."""
     w, h = image_size
     pts = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
     outside = (pts < 0).any(1) | (pts[:, 0] > w) | (pts[:, 1] > h)

@@ -51,7 +51,7 @@ def main() -> None:
         t_tri, mesh = median_time(lambda: triangulate(contour, handles, area), 5)
         sal = rng.random(len(mesh.triangles))
         t_fac, solver = median_time(lambda: DeformSolver(mesh, sal, "ebd"), 5)
-        targets = mesh.points[mesh.handles] + [[0, 0], [60, -80], [20, 10], [0, 0]]
+        targets = mesh.handle_points + [[0, 0], [60, -80], [20, 10], [0, 0]]
         prev = solver.solve(targets).vertices
         t_loc, (G, _) = median_time(lambda: solver.local(prev), args.repeats)
         t_glob, _ = median_time(lambda: solver.global_step(G, targets), args.repeats)

@@ -59,7 +59,7 @@ def main() -> int:
     handles = [(200, 384), (824, 384), (512, 150), (512, 600)]
     mesh = triangulate(contour, handles, 62.0)
     sal = np.random.default_rng(0).random(len(mesh.triangles))
-    targets = mesh.points[mesh.handles] + [[0, 0], [60, -80], [20, 10], [0, 0]]
+    targets = mesh.handle_points + [[0, 0], [60, -80], [20, 10], [0, 0]]
     dmethods = compare.DEFORM_COMPARE
     print("| mesh | method | precompute ms | solve ms | iterations | solve / ebd |")
     print("|---|---|---|---|---|---|")

@@ -51,7 +51,7 @@ def main() -> None:
         sal = mesh_saliency(image, mesh)
         for method in args.methods.split(","):
             solver = DeformSolver(mesh, sal, method)
-            targets = mesh.points[mesh.handles] + bend
+            targets = mesh.handle_points + bend
             settle_ms, res = [], None
             for _ in range(args.repeats):
                 t0 = time.perf_counter()

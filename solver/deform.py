@@ -15,19 +15,23 @@ Methods:
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+from scipy.spatial import cKDTree
 
 from . import defaults
 from .deform_local import AllowedSets, project_entries
-from .linear import ReducedSystem
+from .limits import MAX_SCHUR_ENTRIES
+from .linear import ReducedSystem, RefixedSystem
 from .local_global import StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
-from .trimesh import TriMesh, gradient_operators, triangle_areas
+from .trimesh import TriMesh, gradient_operators, triangle_areas, triangulate
 
 METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
 
@@ -37,6 +41,12 @@ EBD_RIGIDITY = 0.1
 #: decrease as a share of the whole (see :meth:`DeformSolver.default_stop`).
 SETTLED_MOVE = 2e-3
 SETTLED_DECREASE = 1e-7
+#: The methods whose definition starts from the exact LSCM of the mesh (the others are
+#: solved to their isolated minimum, and start from a coarse mesh's LSCM).
+EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
+#: About how many vertices the coarse LSCM start's mesh has (used on meshes with at
+#: least twice as many).
+COARSE_START_VERTICES = 1000
 
 
 def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
@@ -81,12 +91,141 @@ def mls_rigid(points: np.ndarray, rest_handles: np.ndarray, target_handles: np.n
     return res
 
 
-class DeformSolver:
-    """Precomputed deformation problem for one mesh, handle set, saliency and method.
+class ConformalStart:
+    """The least-squares conformal map (LSCM) of the handle targets, as a start.
 
-    The cotangent system and the LSCM system, each with the handle rows
-    eliminated, are factored here once; :meth:`solve` takes new handle targets
-    (a drag event) and changes only right-hand sides.
+    On the solver's own mesh it is exact: the LSCM system, with the handles'
+    coordinates eliminated, factored once (the methods whose definition starts from
+    LSCM use it). Otherwise it is solved on a coarser mesh of the same contour, the
+    handles held at their rest points' barycentric places in it by Lagrange multipliers,
+    and interpolated: the methods solved to their isolated minimum (``ebd``, ``arap``)
+    only need a start in its basin, and the coarse system costs a fraction of the fine
+    one's factorisation (docs/deformation.md).
+    """
+
+    def __init__(self, mesh: TriMesh, coarse: TriMesh | None = None):
+        self.n = len(mesh.points)
+        self.coarse = coarse
+        on = coarse if coarse is not None else mesh
+        self.Q = conformal_matrix(on.points, on.triangles)
+        if coarse is None:
+            # eliminate the handles' coordinates, or (with fewer than two, where LSCM is
+            # not used) two far-apart vertices' so that the factored system is definite
+            held = mesh.handles if len(mesh.handles) >= 2 else _two_far_vertices(mesh.points)
+            self._base = ReducedSystem(self.Q, np.concatenate([held, self.n + held]))
+        else:
+            self.to_fine = barycentric_matrix(coarse.points, coarse.triangles, mesh.points)
+
+    def with_handles(self, mesh: TriMesh) -> "ConformalStart":
+        """This start for ``mesh``'s handles (at least two; the factor is shared)."""
+        out = copy.copy(self)
+        handles = mesh.handles
+        if self.coarse is None:
+            out.system = RefixedSystem(self._base, np.concatenate([handles, self.n + handles]))
+            return out
+        nc = len(self.coarse.points)
+        rows = barycentric_matrix(self.coarse.points, self.coarse.triangles,
+                                  mesh.points[handles])
+        B = sp.block_diag([rows, rows]).tocsr()  # (2H, 2Nc): x rows, then y rows
+        # the LSCM energy is invariant to similarities, so Q is singular; two distinct
+        # handle points make the constrained (KKT) system regular
+        out._kkt = splu(sp.bmat([[self.Q, B.T], [B, None]], format="csc"))
+        # where each handle's point sits in the coarse mesh, against its vertex (0 unless
+        # clamped onto the coarse mesh)
+        out._located = rows @ self.coarse.points - mesh.points[handles]
+        return out
+
+    def __call__(self, targets: np.ndarray) -> np.ndarray:
+        """LSCM vertices (N, 2) for handle vertex targets (H, 2)."""
+        if self.coarse is None:
+            sys_l = self.system
+            z = sys_l.solve(np.zeros(2 * self.n), np.concatenate([targets[:, 0], targets[:, 1]]))
+            return np.stack([z[: self.n], z[self.n:]], axis=1)
+        nc = len(self.coarse.points)
+        goal = targets + self._located
+        rhs = np.concatenate([np.zeros(2 * nc), goal[:, 0], goal[:, 1]])
+        z = self._kkt.solve(rhs)
+        coarse = np.stack([z[:nc], z[nc:2 * nc]], axis=1)
+        return self.to_fine @ coarse
+
+
+def conformal_matrix(points: np.ndarray, triangles: np.ndarray) -> sp.csr_matrix:
+    """The LSCM energy's matrix (2N, 2N) over ``[x; y]``: the area-weighted squared
+    Cauchy-Riemann residuals ``|x_x - y_y|^2 + |x_y + y_x|^2``."""
+    Dx, Dy = gradient_operators(points, triangles)
+    A = sp.diags(triangle_areas(points, triangles))
+    M1, M2 = sp.hstack([Dx, -Dy]), sp.hstack([Dy, Dx])
+    return (M1.T @ A @ M1 + M2.T @ A @ M2).tocsr()
+
+
+def barycentric_matrix(points: np.ndarray, triangles: np.ndarray,
+                       at: np.ndarray) -> sp.csr_matrix:
+    """Sparse (M, N) rows of the barycentric coordinates of the points ``at`` in the mesh:
+    each in the triangle it lies most inside among those nearest by centroid (4, then 16,
+    then 64 for the points not inside any yet), clamped onto it (for points a rounding
+    outside the mesh)."""
+    tri = points[triangles]
+    tree = cKDTree(tri.mean(axis=1))
+    best_w = np.full((len(at), 3), -np.inf)
+    best_t = np.zeros(len(at), dtype=np.int64)
+    todo = np.arange(len(at))
+    for k in (4, 16, 64):
+        k = min(k, len(triangles))
+        _, near = tree.query(at[todo], k=k)
+        near = np.asarray(near).reshape(len(todo), k)
+        w = _barycentric(tri[near], at[todo])  # (m, k, 3)
+        pick = w.min(axis=-1).argmax(axis=1)
+        rows = np.arange(len(todo))
+        better = w[rows, pick].min(axis=1) > best_w[todo].min(axis=1)
+        best_w[todo[better]] = w[rows, pick][better]
+        best_t[todo[better]] = near[rows, pick][better]
+        todo = todo[best_w[todo].min(axis=1) < -1e-9]
+        if not len(todo) or k == len(triangles):
+            break
+    weights = np.clip(best_w, 0.0, None)
+    weights /= weights.sum(axis=1, keepdims=True)
+    return sp.csr_matrix((weights.ravel(), (np.repeat(np.arange(len(at)), 3),
+                                            triangles[best_t].ravel())),
+                         shape=(len(at), len(points)))
+
+
+def _barycentric(tri: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (m, k, 3) of points (m, 2) in triangles (m, k, 3, 2)."""
+    a = tri[..., 0, :]
+    e1, e2, r = tri[..., 1, :] - a, tri[..., 2, :] - a, at[:, None, :] - a
+    det = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+    w1 = (r[..., 0] * e2[..., 1] - r[..., 1] * e2[..., 0]) / det
+    w2 = (e1[..., 0] * r[..., 1] - e1[..., 1] * r[..., 0]) / det
+    return np.stack([1 - w1 - w2, w1, w2], axis=-1)
+
+
+def _two_far_vertices(points: np.ndarray) -> np.ndarray:
+    """Vertex 0 and the vertex farthest from it."""
+    far = int(np.argmax(np.sum((points - points[0]) ** 2, axis=1)))
+    return np.array([0, far if far else len(points) - 1], dtype=np.int64)
+
+
+def coarse_mesh(mesh: TriMesh) -> TriMesh | None:
+    """A mesh of the same contour with about ``COARSE_START_VERTICES`` vertices for the
+    coarse LSCM start, or None where it would not be much smaller than ``mesh``."""
+    n = len(mesh.points)
+    if n < 2 * COARSE_START_VERTICES:
+        return None
+    area = float(mesh.areas().sum())
+    max_area = 1.1 * area / COARSE_START_VERTICES  # the estimate of trimesh.estimate_vertices
+    coarse = triangulate(mesh.contour, (), max_area)
+    return coarse if 2 * len(coarse.points) <= n else None
+
+
+class DeformSolver:
+    """Precomputed deformation problem for one mesh, saliency and method.
+
+    Everything that depends on the mesh alone (the operators, the allowed sets, the
+    factored cotangent system and the LSCM start's system) is built once;
+    :meth:`with_handles` gives the solver of another handle set on the same mesh
+    through small Schur complements (:class:`ebd.solver.linear.RefixedSystem`), and
+    :meth:`solve` takes new handle targets (a drag event) and changes only right-hand
+    sides.
     """
 
     def __init__(self, mesh: TriMesh, saliency: np.ndarray | None = None, method: str = "ebd",
@@ -100,7 +239,7 @@ class DeformSolver:
         if not eta > 0:
             raise ValueError("eta must be positive")
         t0 = time.perf_counter()
-        self.mesh, self.method = mesh, method
+        self.method = method
         self.rest, self.triangles = mesh.points, mesh.triangles
         self.lambda_s, self.lambda_r, self.eta = float(lambda_s), float(lambda_r), float(eta)
         n_t = len(mesh.triangles)
@@ -108,8 +247,6 @@ class DeformSolver:
         if sal.shape != (n_t,):
             raise ValueError("one saliency value per triangle is required")
         self.saliency = sal
-        self.handles = np.asarray(mesh.handles, dtype=np.int64)
-        n = len(mesh.points)
         self.area = mesh.areas()
         # the sets each method uses: rigid is lambda >= lambda_r everywhere; ebd ranks
         # the saliency within the shape and adds a rigidity term
@@ -117,32 +254,58 @@ class DeformSolver:
             method, np.ones(n_t))
         self.rigidity = EBD_RIGIDITY if method == "ebd" else 0.0
         self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)
-        A = sp.diags(self.area)
-        self.DxT_A, self.DyT_A = (self.Dx.T @ A).tocsr(), (self.Dy.T @ A).tocsr()
-        self.L = (self.DxT_A @ self.Dx + self.DyT_A @ self.Dy).tocsr()
+        self._D = sp.vstack([self.Dx, self.Dy]).tocsr()
+        self._DT_A = (self._D.T @ sp.diags(np.concatenate([self.area, self.area]))).tocsr()
+        self.L = (self._DT_A @ self._D).tocsr()
         edges = np.linalg.norm(mesh.points[mesh.triangles] -
                                mesh.points[np.roll(mesh.triangles, 1, axis=1)], axis=2)
         self.edge_length = float(edges.mean())
-        self.system = ReducedSystem(self.L, self.handles) if len(self.handles) else None
         self._sets = AllowedSets.from_saliency(self.set_lambda, self.lambda_s, self.lambda_r,
                                                self.eta)
-        self._D = sp.vstack([self.Dx, self.Dy]).tocsr()
-        if self.system is not None:
-            self._DT_A_free = sp.hstack([self.DxT_A, self.DyT_A]).tocsr()[self.system.free]
-        self.lscm_system = None
-        if len(self.handles) >= 2 and method != "mls":
-            M1 = sp.hstack([self.Dx, -self.Dy])
-            M2 = sp.hstack([self.Dy, self.Dx])
-            Q = (M1.T @ A @ M1 + M2.T @ A @ M2).tocsr()
-            self.lscm_system = ReducedSystem(Q, np.concatenate([self.handles, n + self.handles]))
-            # LSCM is linear in the targets: one column per handle coordinate
-            sys_l = self.lscm_system
-            k = len(sys_l.fixed)
-            basis = np.zeros((2 * n, k))
-            basis[sys_l.free] = sys_l.solve_free(-(sys_l.L_fc @ np.eye(k)))
-            basis[sys_l.fixed, np.arange(k)] = 1.0
-            self._lscm_basis = basis
+        self._base: ReducedSystem | None = None
+        self._start: ConformalStart | None = None
+        if method != "mls":
+            # the handles eliminated, or (with none) one vertex, so that it is definite
+            held = mesh.handles if len(mesh.handles) else np.zeros(1, dtype=np.int64)
+            self._base = ReducedSystem(self.L, held)
+            exact = method in EXACT_START_METHODS
+            self._start = ConformalStart(mesh, None if exact else coarse_mesh(mesh))
+        self._attach(mesh)
         self.precompute_time = time.perf_counter() - t0
+
+    def with_handles(self, mesh: TriMesh) -> "DeformSolver":
+        """This solver for ``mesh``, the same mesh with another handle set
+        (:meth:`ebd.solver.trimesh.TriMesh.with_handles`): no factorisation, a Schur
+        complement of the handles added and removed since this solver's first set."""
+        if mesh.points is not self.rest and not np.array_equal(mesh.points, self.rest):
+            raise ValueError("with_handles needs the same mesh")
+        t0 = time.perf_counter()
+        out = copy.copy(self)
+        out._attach(mesh)
+        out.precompute_time = time.perf_counter() - t0
+        return out
+
+    def _attach(self, mesh: TriMesh) -> None:
+        """Set up the handle-dependent parts for ``mesh``'s handles."""
+        self.mesh = mesh
+        self.handles = np.asarray(mesh.handles, dtype=np.int64)
+        # a handle moves its vertex by its own displacement (its rest point is near it)
+        self._offset = self.rest[self.handles] - mesh.handle_points
+        self.system: ReducedSystem | RefixedSystem | None = None
+        if len(self.handles) and self._base is not None:
+            if np.array_equal(self._base.fixed, self.handles):
+                self.system = self._base
+            else:
+                self.system = RefixedSystem(self._base, self.handles)
+                if self.system.size * len(self.system.free) > MAX_SCHUR_ENTRIES:
+                    self._base = self.system = ReducedSystem(self.L, self.handles)
+            self._DT_A_free = self._DT_A[self.system.free]
+        self._lscm = (self._start.with_handles(mesh)
+                      if self._start is not None and len(self.handles) >= 2 else None)
+
+    def vertex_targets(self, targets: np.ndarray) -> np.ndarray:
+        """Where the handles' vertices go for handle ``targets`` (H, 2)."""
+        return np.asarray(targets, dtype=np.float64).reshape(-1, 2) + self._offset
 
     # --- pieces ---------------------------------------------------------------
     def local(self, f: np.ndarray) -> tuple[tuple[np.ndarray, ...], float]:
@@ -157,7 +320,8 @@ class DeformSolver:
 
     def global_step(self, entries: tuple[np.ndarray, ...], targets: np.ndarray) -> np.ndarray:
         """Global step: the vertices minimising ``sum A ||J - G||^2`` for the per-triangle
-        targets ``G`` given by their ``entries``, with the handles at ``targets``."""
+        targets ``G`` given by their ``entries``, with the handles' vertices at ``targets``
+        (:meth:`vertex_targets`)."""
         a, b, c, d = entries
         g = np.stack([np.concatenate([a, b]), np.concatenate([c, d])], axis=1)
         f = np.empty_like(self.rest)
@@ -167,7 +331,9 @@ class DeformSolver:
         return f
 
     def lscm(self, targets: np.ndarray) -> np.ndarray:
-        """Least-squares conformal map under the handle constraints.
+        """Least-squares conformal map with the handles' vertices at ``targets`` (exact,
+        or from the coarse mesh: :class:`ConformalStart`); the handles' vertices are put
+        at their targets.
 
         With one handle it is that handle's translation, with none the identity.
         """
@@ -176,9 +342,9 @@ class DeformSolver:
             return rest.copy()
         if len(self.handles) == 1:
             return rest + (targets[0] - rest[self.handles[0]])
-        n = len(rest)
-        z = self._lscm_basis @ np.concatenate([targets[:, 0], targets[:, 1]])
-        return np.stack([z[:n], z[n:]], axis=1)
+        f = self._lscm(targets)
+        f[self.handles] = targets
+        return f
 
     def predict(self, history: History, targets: np.ndarray) -> np.ndarray | None:
         """A warm start for ``targets`` from the last ``[(targets, vertices), ...]`` of a
@@ -208,7 +374,8 @@ class DeformSolver:
               stop: StopCriterion | None = None, max_iterations: int | None = None,
               accelerate: bool = True, interrupt: Callable[[], bool] | None = None,
               measure_last: bool = True) -> SolveResult:
-        """Deform with the handles at ``targets`` (H, 2), from ``start`` (LSCM when None).
+        """Deform with the handles at ``targets`` (H, 2), from ``start`` (LSCM when None):
+        each handle moves its vertex by ``target - rest``.
 
         ``interrupt`` and ``measure_last`` are :func:`ebd.solver.local_global.iterate`'s.
         """
@@ -218,6 +385,7 @@ class DeformSolver:
             raise ValueError(f"{len(targets)} targets for {len(self.handles)} handles")
         if not np.isfinite(targets).all():
             raise ValueError("handle targets must be finite")
+        targets = self.vertex_targets(targets)
         stop = stop or self.default_stop()
         if max_iterations is not None:
             stop = dataclasses.replace(stop, max_iterations=max_iterations)

@@ -14,6 +14,10 @@ MAX_TRIANGLES = 200_000
 MAX_STEINER_POINTS = MAX_TRIANGLES // 2
 #: Points of one contour. A 10,000-point contour is validated in milliseconds.
 MAX_CONTOUR_POINTS = 20_000
+#: Entries of the dense columns a deformation keeps to change its handle set without a
+#: new factorisation (handles added or removed since the last one, times the free
+#: vertices): 160 MB; past it the system is factored afresh.
+MAX_SCHUR_ENTRIES = 20_000_000
 #: Handles of one object (each one is a constrained mesh vertex).
 MAX_HANDLES = 1_000
 #: Vertices of a resize grid, all pyramid levels' finest one: 250,000 vertices took

@@ -1,48 +1,164 @@
-"""Symmetric positive definite systems with fixed (eliminated) unknowns, factored once."""
+"""Symmetric positive definite systems with fixed (eliminated) unknowns, factored once.
+
+A :class:`ReducedSystem` factors ``L`` with one set of unknowns fixed. A
+:class:`RefixedSystem` solves the same ``L`` with another fixed set through that factor
+and a small dense Schur complement, so fixing or freeing a few unknowns (adding or
+removing a handle) costs a few back-substitutions instead of a new factorisation.
+"""
 from __future__ import annotations
 
 import numpy as np
+import qdldl
+import scipy.linalg
 import scipy.sparse as sp
-from cholespy import CholeskySolverD, MatrixType
+
+
+def _complement(n: int, fixed: np.ndarray) -> np.ndarray:
+    mask = np.ones(n, dtype=bool)
+    mask[fixed] = False
+    return np.flatnonzero(mask)
 
 
 class ReducedSystem:
-    """``L u = b`` with the unknowns in ``fixed`` prescribed, factored once by cholespy.
+    """``L u = b`` with the unknowns in ``fixed`` prescribed, factored once.
 
     ``L`` is symmetric positive semi-definite and becomes definite once the
     fixed rows and columns are eliminated. Only right-hand sides and fixed
-    values change between solves.
+    values change between solves. The factorisation is QDLDL's ``L D L^T`` with an
+    AMD ordering: 2.3-2.6 times faster to factor than CHOLMOD through cholespy on
+    these meshes and grids, for back-substitutions about twice as slow
+    (benchmarks/bench_factor.py).
     """
 
     def __init__(self, L: sp.spmatrix, fixed: np.ndarray):
-        L = sp.csr_matrix(L)
-        n = L.shape[0]
+        self.L = sp.csr_matrix(L)
+        n = self.L.shape[0]
         self.n = n
         self.fixed = np.asarray(fixed, dtype=np.int64)
-        mask = np.ones(n, dtype=bool)
-        mask[self.fixed] = False
-        self.free = np.flatnonzero(mask)
+        self.free = _complement(n, self.fixed)
         if self.free.size == 0:
             raise ValueError("every unknown is fixed")
-        L_ff = L[self.free][:, self.free].tocoo()
-        self.L_fc = L[self.free][:, self.fixed].tocsr()
-        self._factor = CholeskySolverD(
-            len(self.free), L_ff.row.astype(np.int32), L_ff.col.astype(np.int32),
-            L_ff.data.astype(np.float64), MatrixType.COO)
+        rows = self.L[self.free]
+        self.L_fc = rows[:, self.fixed].tocsr()
+        self._factor = qdldl.Solver(sp.triu(rows[:, self.free], format="csc"))
+        #: ``L_ff^-1`` of the columns of ``L`` (or of unit vectors) a RefixedSystem needs,
+        #: by the unknown they belong to: each is computed once for all fixed sets.
+        self._columns: dict[tuple[str, int], np.ndarray] = {}
 
     def solve_free(self, b_free: np.ndarray) -> np.ndarray:
         """Back-substitution for the free unknowns alone (``b`` of shape (F,) or (F, k))."""
-        b = np.ascontiguousarray(b_free, dtype=np.float64)
-        x = np.zeros_like(b)
-        self._factor.solve(b, x)
+        b = np.asarray(b_free, dtype=np.float64)
+        if b.ndim == 1:
+            return self._factor.solve(b)
+        return np.stack([self._factor.solve(np.ascontiguousarray(column)) for column in b.T],
+                        axis=1)
+
+    def solve(self, b: np.ndarray, fixed_values: np.ndarray) -> np.ndarray:
+        """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
+        return _solve(self, b, fixed_values)
+
+    def inverse_columns(self, kinds: list[tuple[str, int]]) -> np.ndarray:
+        """``L_ff^-1 g`` for each ``(kind, unknown)``: ``g`` is column ``unknown`` of
+        ``L`` restricted to the free rows (``"column"``), or the unit vector of that free
+        unknown (``"unit"``). Cached: an unknown's column is solved once."""
+        missing = [k for k in kinds if k not in self._columns]
+        if missing:
+            g = np.zeros((len(self.free), len(missing)))
+            for j, (kind, unknown) in enumerate(missing):
+                if kind == "column":
+                    g[:, j] = self.L[self.free, unknown].toarray().ravel()
+                else:
+                    g[np.searchsorted(self.free, unknown), j] = 1.0
+            solved = self.solve_free(g)
+            for j, key in enumerate(missing):
+                self._columns[key] = solved[:, j]
+        if not kinds:
+            return np.zeros((len(self.free), 0))
+        return np.stack([self._columns[k] for k in kinds], axis=1)
+
+
+class RefixedSystem:
+    """``L u = b`` with another fixed set than a factored :class:`ReducedSystem`'s.
+
+    The base's free unknowns that are now fixed (``added``) are held by Lagrange
+    multipliers, and its fixed unknowns that are now free (``removed``) are solved
+    as a border of the base's system; both are eliminated by the dense Schur
+    complement ``S = H - G^T L_ff^-1 G`` of the bordered system
+    ``[[L_ff, G], [G^T, H]]``, with ``G = [L_fr, E_a]`` and ``H = [[L_rr, 0], [0, 0]]``.
+    Exact: a solve equals that of a ReducedSystem factored with the new fixed set, up
+    to rounding. Offers the same ``free``, ``fixed``, ``L_fc`` and solves.
+    """
+
+    def __init__(self, base: ReducedSystem, fixed: np.ndarray):
+        self.base, self.n = base, base.n
+        self.fixed = np.asarray(fixed, dtype=np.int64)
+        self.free = _complement(self.n, self.fixed)
+        if self.free.size == 0:
+            raise ValueError("every unknown is fixed")
+        now_fixed = np.zeros(self.n, dtype=bool)
+        now_fixed[self.fixed] = True
+        was_fixed = np.zeros(self.n, dtype=bool)
+        was_fixed[base.fixed] = True
+        self.added = np.flatnonzero(now_fixed & ~was_fixed)
+        self.removed = np.flatnonzero(was_fixed & ~now_fixed)
+        L = base.L
+        rows = L[self.free]
+        self.L_fc = rows[:, self.fixed].tocsr()
+        self._added_at = np.searchsorted(base.free, self.added)  # places in the base's free
+        r, a = len(self.removed), len(self.added)
+        self._W = base.inverse_columns([("column", int(v)) for v in self.removed]
+                                       + [("unit", int(v)) for v in self.added])
+        G_r = L[base.free][:, self.removed].toarray()  # (F, r)
+        GtW = np.empty((r + a, r + a))
+        GtW[:r] = G_r.T @ self._W
+        GtW[r:] = self._W[self._added_at]
+        H = np.zeros((r + a, r + a))
+        H[:r, :r] = L[self.removed][:, self.removed].toarray()
+        self._G_r = G_r
+        self._schur = scipy.linalg.lu_factor(H - GtW) if r + a else None
+        # where the new free unknowns sit among the base's free ones and the removed ones
+        in_base = np.isin(self.free, base.free)
+        self._from_base = np.searchsorted(base.free, self.free[in_base])
+        self._in_base = in_base
+
+    @property
+    def size(self) -> int:
+        """Unknowns of the Schur complement (added plus removed)."""
+        return len(self.added) + len(self.removed)
+
+    def solve_free(self, b_free: np.ndarray) -> np.ndarray:
+        """Solve for the free unknowns alone (``b`` of shape (F,) or (F, k))."""
+        b_free = np.asarray(b_free, dtype=np.float64)
+        base = self.base
+        d = np.zeros((len(base.free),) + b_free.shape[1:])
+        d[self._from_base] = b_free[self._in_base]
+        z = base.solve_free(d)  # the added unknowns' rows of d are 0: the multipliers hold them
+        x = np.empty_like(b_free)
+        if self._schur is None:
+            x[self._in_base] = z[self._from_base]
+            return x
+        r = len(self.removed)
+        c = np.zeros((self.size,) + b_free.shape[1:])
+        c[:r] = b_free[~self._in_base]
+        c[:r] -= self._G_r.T @ z
+        c[r:] = -z[self._added_at]
+        y = scipy.linalg.lu_solve(self._schur, c)
+        x_base = z - self._W @ y
+        x[self._in_base] = x_base[self._from_base]
+        x[~self._in_base] = y[:r]
         return x
 
     def solve(self, b: np.ndarray, fixed_values: np.ndarray) -> np.ndarray:
         """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
-        b = np.asarray(b, dtype=np.float64)
-        fixed_values = np.asarray(fixed_values, dtype=np.float64)
-        rhs = b[self.free] - self.L_fc @ fixed_values
-        out = np.empty_like(b)
-        out[self.free] = self.solve_free(rhs)
-        out[self.fixed] = fixed_values
-        return out
+        return _solve(self, b, fixed_values)
+
+
+def _solve(system: ReducedSystem | RefixedSystem, b: np.ndarray,
+           fixed_values: np.ndarray) -> np.ndarray:
+    b = np.asarray(b, dtype=np.float64)
+    fixed_values = np.asarray(fixed_values, dtype=np.float64)
+    rhs = b[system.free] - system.L_fc @ fixed_values
+    out = np.empty_like(b)
+    out[system.free] = system.solve_free(rhs)
+    out[system.fixed] = fixed_values
+    return out

@@ -1,6 +1,7 @@
 """Triangle meshes of a drawn contour (Shewchuk's Triangle via the ``triangle`` package)."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,12 +20,21 @@ class ContourError(ValueError):
 
 @dataclass(frozen=True)
 class TriMesh:
-    """A triangulated shape: ``points`` (N, 2), ``triangles`` (T, 3), ``handles`` (vertex ids)."""
+    """A triangulated shape: ``points`` (N, 2), ``triangles`` (T, 3), its ``contour``, and
+    its handles: their vertex ids ``handles`` (H,) and their rest points
+    ``handle_points`` (H, 2), each near its vertex (:func:`attach_handles`)."""
 
     points: np.ndarray
     triangles: np.ndarray
     handles: np.ndarray
     contour: np.ndarray
+    handle_points: np.ndarray
+
+    def with_handles(self, handle_points) -> "TriMesh":
+        """The same mesh with another handle set (checked as :func:`triangulate` does)."""
+        hp = check_handle_points(handle_points, self.contour)
+        return dataclasses.replace(self, handles=attach_handles(self.points, hp),
+                                   handle_points=hp)
 
     def areas(self) -> np.ndarray:
         """Signed areas of the rest triangles (all positive)."""
@@ -128,17 +138,57 @@ def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float
 
 
 def triangulate(contour, handles=(), max_area: float | None = None,
-                min_angle: float = 30.0, on_edge_tol: float = 1e-6) -> TriMesh:
-    """Quality-triangulate the contour's interior with the handle points as vertices.
+                min_angle: float = 30.0) -> TriMesh:
+    """Quality-triangulate the contour's interior, then attach the handles to it.
 
-    A handle on a contour vertex uses that vertex; one on a contour edge is
-    inserted into the contour; one inside becomes an interior vertex. Raises
-    ContourError for a handle outside the shape, two handles at one point, over
-    ``MAX_HANDLES`` handles, or a mesh estimated (:func:`estimate_vertices`) or
-    found to need more than ``MAX_TRIANGLES`` triangles: Triangle may add at
-    most ``MAX_STEINER_POINTS`` points, which bounds its time and memory.
+    The mesh depends on the contour and the density alone, never on the handles
+    (:func:`attach_handles`), so that adding, moving or removing a handle changes no
+    vertex. Raises ContourError for a bad handle set (see there), or for a mesh
+    estimated (:func:`estimate_vertices`) or found to need more than ``MAX_TRIANGLES``
+    triangles: Triangle may add at most ``MAX_STEINER_POINTS`` points, which bounds its
+    time and memory.
     """
     poly = validate_contour(contour)
+    hp = check_handle_points(handles, poly)
+    if max_area is not None and not (np.isfinite(max_area) and max_area > 0):
+        raise ContourError("the maximum triangle area must be a positive number")
+    estimate = estimate_vertices(poly, max_area, min_angle)
+    if estimate > MAX_STEINER_POINTS:
+        area = abs(polygon_area(poly))
+        bound = "none" if max_area is None else f"{max_area:g} px^2"
+        raise ContourError(f"the mesh would have about {estimate:.3g} vertices (contour area "
+                           f"{area:.4g} px^2, maximum triangle area {bound}, "
+                           f"{len(poly)} points); at most {MAX_STEINER_POINTS} are allowed: "
+                           "choose a larger maximum area or a less thin contour")
+    n_c = len(poly)
+    segments = np.stack([np.arange(n_c), (np.arange(n_c) + 1) % n_c], axis=1)
+    opts = (f"pq{min_angle:g}QS{MAX_STEINER_POINTS}"
+            + (f"a{max_area:.12g}" if max_area is not None else ""))
+    try:
+        out = tr.triangulate({"vertices": poly, "segments": segments}, opts)
+    except Exception as exc:  # Triangle reports problems as plain exceptions
+        raise ContourError(f"triangulation failed: {exc}") from None
+    points, tris = out["vertices"].astype(np.float64), out["triangles"].astype(np.int64)
+    if len(points) >= n_c + MAX_STEINER_POINTS or len(tris) > MAX_TRIANGLES:
+        raise ContourError(f"the mesh needs more than {MAX_STEINER_POINTS} vertices or "
+                           f"{MAX_TRIANGLES} triangles (a contour part too thin for the "
+                           f"{min_angle:g} degree quality bound); choose a larger maximum "
+                           "area or a less thin contour")
+    if len(tris) == 0:
+        raise ContourError("triangulation produced no triangles")
+    if not np.allclose(points[:n_c], poly):
+        raise ContourError("triangulation moved an input point (points too close together)")
+    tris = np.where((triangle_areas(points, tris) < 0)[:, None], tris[:, [0, 2, 1]], tris)
+    used = np.zeros(len(points), bool)
+    used[tris.ravel()] = True
+    if not used[:n_c].all():
+        raise ContourError("a contour point is not part of the mesh")
+    return TriMesh(points, tris, attach_handles(points, hp), poly, hp)
+
+
+def check_handle_points(handles, poly: np.ndarray, on_edge_tol: float = 1e-6) -> np.ndarray:
+    """Handle rest points as an (H, 2) array, or a ContourError: over ``MAX_HANDLES``
+    handles, a point that is not finite, outside the contour or repeated."""
     hp = np.asarray(handles, dtype=np.float64).reshape(-1, 2)
     if len(hp) > MAX_HANDLES:
         raise ContourError(f"{len(hp)} handles; at most {MAX_HANDLES} are allowed")
@@ -146,6 +196,11 @@ def triangulate(contour, handles=(), max_area: float | None = None,
         raise ContourError("a handle has NaN or infinite coordinates")
     low, high = poly.min(axis=0) - on_edge_tol, poly.max(axis=0) + on_edge_tol
     away = ((hp < low) | (hp > high)).any(axis=1)
+    if len(hp) and not away.any():
+        inside = point_in_polygon(hp, poly)
+        if not inside.all():
+            dist, _ = distance_to_segments(hp[~inside], poly)
+            away[np.flatnonzero(~inside)[dist > on_edge_tol]] = True
     if away.any():
         k = int(np.flatnonzero(away)[0])
         raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies outside the "
@@ -157,92 +212,39 @@ def triangulate(contour, handles=(), max_area: float | None = None,
         if d[i, 1] <= on_edge_tol:
             first, second = sorted((i, int(j[i, 1])))
             raise ContourError(f"handles {first + 1} and {second + 1} are at the same point")
-    if max_area is not None and not (np.isfinite(max_area) and max_area > 0):
-        raise ContourError("the maximum triangle area must be a positive number")
-    estimate = estimate_vertices(poly, max_area, min_angle) + len(hp)
-    if estimate > MAX_STEINER_POINTS:
-        area = abs(polygon_area(poly))
-        bound = "none" if max_area is None else f"{max_area:g} px^2"
-        raise ContourError(f"the mesh would have about {estimate:.3g} vertices (contour area "
-                           f"{area:.4g} px^2, maximum triangle area {bound}, "
-                           f"{len(poly)} points); at most {MAX_STEINER_POINTS} are allowed: "
-                           "choose a larger maximum area or a less thin contour")
-    # place handles: on a vertex, on an edge (inserted) or inside
-    handle_ids: list[int | None] = [None] * len(hp)
-    interior: list[int] = []
-    verts = [tuple(p) for p in poly]
-    if len(hp):
-        dist, edge = distance_to_segments(hp, poly)
-        inside = point_in_polygon(hp, poly)
-        vd, nearest = cKDTree(poly).query(hp)
-        insert: dict[int, list[tuple[float, int]]] = {}
-        for k, p in enumerate(hp):
-            if vd[k] <= on_edge_tol:
-                handle_ids[k] = int(nearest[k])
-            elif dist[k] <= on_edge_tol:
-                e = int(edge[k])
-                t = float(np.linalg.norm(p - poly[e]))
-                insert.setdefault(e, []).append((t, k))
-            elif inside[k]:
-                interior.append(k)
-            else:
-                raise ContourError(f"handle {k + 1} at ({p[0]:g}, {p[1]:g}) lies outside the contour")
-        if insert:
-            new_verts, owners = [], []
-            for e, v in enumerate(verts):
-                new_verts.append(v)
-                owners.append(None)
-                for _, k in sorted(insert.get(e, [])):
-                    new_verts.append(tuple(hp[k]))
-                    owners.append(k)
-            verts = new_verts
-            vertex_of = {k: i for i, k in enumerate(owners) if k is not None}
-            # contour-vertex handles were indexed in the old contour: remap
-            old_to_new = [i for i, k in enumerate(owners) if k is None]
-            for k in range(len(hp)):
-                if k in vertex_of:
-                    handle_ids[k] = vertex_of[k]
-                elif handle_ids[k] is not None:
-                    handle_ids[k] = old_to_new[handle_ids[k]]
-    n_c = len(verts)
-    pts = np.array(verts + [tuple(hp[k]) for k in interior], dtype=np.float64)
-    for m, k in enumerate(interior):
-        handle_ids[k] = n_c + m
-    segments = np.stack([np.arange(n_c), (np.arange(n_c) + 1) % n_c], axis=1)
-    opts = (f"pq{min_angle:g}QS{MAX_STEINER_POINTS}"
-            + (f"a{max_area:.12g}" if max_area is not None else ""))
-    try:
-        out = tr.triangulate({"vertices": pts, "segments": segments}, opts)
-    except Exception as exc:  # Triangle reports problems as plain exceptions
-        raise ContourError(f"triangulation failed: {exc}") from None
-    points, tris = out["vertices"].astype(np.float64), out["triangles"].astype(np.int64)
-    if len(points) >= len(pts) + MAX_STEINER_POINTS or len(tris) > MAX_TRIANGLES:
-        raise ContourError(f"the mesh needs more than {MAX_STEINER_POINTS} vertices or "
-                           f"{MAX_TRIANGLES} triangles (a contour part too thin for the "
-                           f"{min_angle:g} degree quality bound); choose a larger maximum "
-                           "area or a less thin contour")
-    if len(tris) == 0:
-        raise ContourError("triangulation produced no triangles")
-    if not np.allclose(points[: len(pts)], pts):
-        raise ContourError("triangulation moved an input point (points too close together)")
-    tris = np.where((triangle_areas(points, tris) < 0)[:, None], tris[:, [0, 2, 1]], tris)
-    used = np.zeros(len(points), bool)
-    used[tris.ravel()] = True
-    if not used[: len(pts)].all():
-        raise ContourError("a handle or contour point is not part of the mesh")
-    return TriMesh(points, tris, np.array(handle_ids, dtype=np.int64), np.array(verts))
+    return hp
+
+
+def attach_handles(points: np.ndarray, handle_points: np.ndarray) -> np.ndarray:
+    """Each handle's mesh vertex: the one nearest its rest point (a ContourError when two
+    handles would share one). A handle moves its vertex by its own displacement."""
+    if len(handle_points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _, ids = cKDTree(points).query(handle_points)
+    ids = np.asarray(ids, dtype=np.int64)
+    order = np.argsort(ids, kind="stable")
+    same = np.flatnonzero(np.diff(ids[order]) == 0)
+    if same.size:
+        first, second = sorted((int(order[same[0]]), int(order[same[0] + 1])))
+        raise ContourError(f"handles {first + 1} and {second + 1} attach to the same mesh "
+                           "vertex (closer than the mesh's edges): move them apart or make "
+                           "the mesh finer")
+    return ids
 
 
 def gradient_operators(points: np.ndarray, triangles: np.ndarray):
     """Sparse (T, N) operators Dx, Dy: the per-triangle constant gradient of a P1 field."""
-    p = points[triangles]
-    Dm = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)  # columns e1, e2
-    Minv = np.linalg.inv(Dm)  # rows: coefficients of (f1 - f0), (f2 - f0)
+    x, y = points[:, 0], points[:, 1]
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    e1x, e1y, e2x, e2y = x[b] - x[a], y[b] - y[a], x[c] - x[a], y[c] - y[a]
+    det = e1x * e2y - e2x * e1y
+    # rows of [[e1x, e2x], [e1y, e2y]]^-1: coefficients of (f1 - f0), (f2 - f0)
+    inverse = ((e2y / det, -e2x / det), (-e1y / det, e1x / det))
     t = len(triangles)
     rows = np.repeat(np.arange(t), 3)
     ops = []
     for axis in (0, 1):
-        c1, c2 = Minv[:, 0, axis], Minv[:, 1, axis]
+        c1, c2 = inverse[0][axis], inverse[1][axis]
         vals = np.stack([-(c1 + c2), c1, c2], axis=1).ravel()
         ops.append(sp.csr_matrix((vals, (rows, triangles.ravel())), shape=(t, len(points))))
     return ops[0], ops[1]

@@ -27,9 +27,11 @@ def test_deform_each_method(tmp_path, method):
     assert m["kind"] == "triangle" and len(m["faces"][0]) == 3
     assert set(m["params"]) >= {"lambda_s", "lambda_r", "eta"}
     assert len(m["saliency"]) == len(m["faces"])
-    deformed = np.array(m["deformed"])
-    targets = np.array([h["target"] for h in json.loads(PROJECT.read_text())["handles"]])
-    assert np.abs(deformed[m["handles"]] - targets).max() <= 1e-6
+    deformed, rest = np.array(m["deformed"]), np.array(m["rest"])
+    handles = json.loads(PROJECT.read_text())["handles"]
+    moves = np.array([h["target"] for h in handles]) - [h["rest"] for h in handles]
+    # each handle moves its (nearest) vertex by its own displacement
+    assert np.abs(deformed[m["handles"]] - rest[m["handles"]] - moves).max() <= 1e-6
     r = json.loads(report.read_text())
     if method in ("ebd", "ebd-paper"):
         assert r["flipped_triangles"] == 0

@@ -25,16 +25,23 @@ def bend(angle_deg, length=280.0):
     return np.array([[10.0, 30.0], end, mid])
 
 
-def test_handles_are_mesh_vertices_at_their_rest_points():
+def test_handles_attach_to_their_nearest_vertices_of_a_mesh_made_without_them():
     m = bar_mesh()
-    assert np.allclose(m.points[m.handles], [(10, 30), (290, 30), (150, 30)])
+    bare = triangulate(BAR, [], 40.0)
+    assert np.array_equal(m.points, bare.points) and np.array_equal(m.triangles, bare.triangles)
+    rest = np.array([(10, 30), (290, 30), (150, 30)], float)
+    assert np.array_equal(m.handle_points, rest)
+    nearest = np.argmin(((m.points[None] - rest[:, None]) ** 2).sum(-1), axis=1)
+    assert np.array_equal(m.handles, nearest)
     areas = m.areas()
     assert (areas > 0).all() and areas.max() <= 40.0 + 1e-9
 
 
-def test_handle_on_contour_edge_is_inserted():
-    m = triangulate(BAR, [(150, 0), (0, 0), (150, 30)], 200)
-    assert np.allclose(m.points[m.handles], [(150, 0), (0, 0), (150, 30)])
+def test_handles_on_the_contour_attach_to_its_vertices():
+    m = triangulate(BAR, [(300, 0), (0, 0), (0, 60)], 200)
+    assert np.allclose(m.points[m.handles], [(300, 0), (0, 0), (0, 60)])
+    edge = triangulate(BAR, [(150, 0), (0, 0)], 200)
+    assert np.isclose(edge.points[edge.handles[0], 1], 0.0)  # a vertex on that edge
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -61,7 +68,7 @@ def test_bad_handles_are_refused():
 def test_rest_targets_give_the_identity(method):
     m = bar_mesh()
     s = DeformSolver(m, random_saliency(m), method)
-    res = s.solve(m.points[m.handles])
+    res = s.solve(m.handle_points)
     assert np.abs(res.vertices - m.points).max() <= 1e-6
 
 
@@ -72,8 +79,11 @@ def test_rigid_motion_of_handles_moves_the_mesh_rigidly(method):
     a = 0.7
     R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
     t = np.array([40.0, -25.0])
-    res = s.solve(m.points[m.handles] @ R.T + t)
-    assert np.abs(res.vertices - (m.points @ R.T + t)).max() <= 0.5
+    # each handle moves its vertex by its own displacement, which a rigid motion of the
+    # rest points gives at their vertices up to the rotation of the small offsets
+    res = s.solve(m.handle_points @ R.T + t)
+    offset = np.abs(m.points[m.handles] - m.handle_points).max()
+    assert np.abs(res.vertices - (m.points @ R.T + t)).max() <= 0.5 + 2 * offset * np.sin(a / 2)
 
 
 @pytest.mark.parametrize("angle", [45, 90, 120, 150, 180])
@@ -90,7 +100,7 @@ def test_ebd_energy_monotone_handles_exact_no_flips(angle, record_property):
         if method in ("ebd-paper", "ebd", "arap"):
             e = np.array([res.initial_energy] + res.energies)
             assert np.all(np.diff(e) <= 1e-9 * max(e[0], 1e-12))
-            assert np.abs(res.vertices[m.handles] - targets).max() <= 1e-6
+            assert np.abs(res.vertices[m.handles] - s.vertex_targets(targets)).max() <= 1e-6
     record_property("flipped", flips)
     print(f"bend {angle} deg, flipped triangles per method:", flips)
     assert flips["ebd-paper"] == 0
@@ -112,7 +122,7 @@ def test_ebd_energy_monotone_with_heterogeneous_saliency(method, record_property
         res = s.solve(bend(angle))
         e = np.array([res.initial_energy] + res.energies)
         assert np.all(np.diff(e) <= 1e-9 * e[0])
-        assert np.abs(res.vertices[m.handles] - bend(angle)).max() <= 1e-6
+        assert np.abs(res.vertices[m.handles] - s.vertex_targets(bend(angle))).max() <= 1e-6
         flips[angle] = res.flipped
     record_property("flipped_random_saliency", flips)
     print(method, "flipped triangles with random saliency:", flips)
@@ -180,10 +190,10 @@ def test_an_unmeasured_last_iteration_is_the_plain_step():
     m = bar_mesh()
     s = DeformSolver(m, random_saliency(m), "ebd")
     targets = bend(45)
-    start = s.lscm(targets)
+    start = s.lscm(s.vertex_targets(targets))
     quick = s.solve(targets, start=start, max_iterations=1, measure_last=False)
     # one global step for the start's projected Jacobians, with no energy evaluated there
-    step = s.global_step(s.local(start)[0], targets)
+    step = s.global_step(s.local(start)[0], s.vertex_targets(targets))
     assert np.abs(quick.vertices - step).max() <= 1e-9
     assert quick.iterations == 1 and quick.energies == []
     measured = s.solve(targets, start=start, max_iterations=1)

@@ -115,6 +115,13 @@ def frame_array(canvas) -> np.ndarray:
 CUP = [(180, 80), (420, 80), (470, 180), (430, 330), (200, 330), (150, 200)]
 
 
+def vertex_targets(w: MainWindow, targets) -> np.ndarray:
+    """Where the handles' vertices go for handle ``targets``: each moves by its handle's
+    displacement from its rest point."""
+    return (np.asarray(targets, float) + w.mesh.rest[w.mesh.handles]
+            - np.asarray(w.doc.state.rest, float))
+
+
 def draw_cup(w: MainWindow, qtbot) -> None:
     w.open_path(COFFEE)
     c = w.canvas
@@ -155,17 +162,20 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
     # the drawn frame changed, the handle is at its target
     after = frame_array(c)
     assert np.abs(after.astype(int) - before.astype(int)).mean() > 0.5
-    target = np.array(path[-1])
-    assert np.abs(c.vertices[w.mesh.handles[1]] - target).max() < 1e-6
+    assert np.allclose(w.doc.state.targets[1], path[-1])
+    assert np.abs(c.vertices[w.mesh.handles] - vertex_targets(w, w.doc.state.targets)).max() < 1e-6
     # the shown result is the settled one: the state's own picture, a cold solve of the
     # same targets as the command line makes, whatever path the drag took
     assert w.last_frame.converged
     assert np.array_equal(c.vertices, w.last_frame.vertices)
-    mesh = TriMesh(w.mesh.rest, w.mesh.triangles, w.mesh.handles, np.asarray(CUP, float))
+    mesh = TriMesh(w.mesh.rest, w.mesh.triangles, w.mesh.handles, np.asarray(CUP, float),
+                   np.asarray(w.doc.state.rest, float))
     solver = DeformSolver(mesh, w.mesh.saliency)
     targets = np.array([start[0], path[-1]])
     cold = solver.solve(targets)
-    assert np.abs(cold.vertices - c.vertices).max() <= 1e-9
+    # the second handle was imposed on the first one's factorisation (a Schur complement):
+    # the same solution up to rounding
+    assert np.abs(cold.vertices - c.vertices).max() <= 1e-6
     # and at the minimum: further plain iterations move no vertex by 0.1 px
     further = solver.solve(targets, start=c.vertices, accelerate=False,
                            stop=StopCriterion("paper", 0.0, 1.0, 2000))
@@ -387,7 +397,7 @@ def test_an_export_waits_for_the_settled_picture(editor, qtbot, tmp_path):
     w.sync()
     assert w.export(tmp_path / "out.png")
     assert w.last_frame.converged and w.last_frame.seq == w.posted_seq
-    assert np.abs(w.canvas.vertices[w.mesh.handles] - np.array(s.targets)).max() < 1e-6
+    assert np.abs(w.canvas.vertices[w.mesh.handles] - vertex_targets(w, s.targets)).max() < 1e-6
 
 
 def test_solver_errors_reach_the_status_bar(editor, qtbot):
@@ -420,7 +430,7 @@ def test_timeline_keys_scrub_undo_and_round_trip(editor, qtbot, tmp_path, dialog
     w.timeline.set_frame(10)  # halfway: linear interpolation of the dragged handle
     assert np.allclose(w.doc.state.targets[1], np.add((400, 200), (430, 160)) / 2, atol=1e-6)
     assert w.wait_converged()
-    assert np.abs(c.vertices[w.mesh.handles[1]] - w.doc.state.targets[1]).max() < 1e-6
+    assert np.abs(c.vertices[w.mesh.handles] - vertex_targets(w, w.doc.state.targets)).max() < 1e-6
     w.move_keyframe(20, 30)
     assert [f for f, _ in w.doc.state.keyframes] == [0, 30]
     w.doc.undo_stack.undo()
@@ -450,8 +460,9 @@ def test_onion_skin_shows_neighbouring_keys(editor, qtbot):
     qtbot.waitUntil(lambda: len(w.canvas.onion) == 2, timeout=20000)
     (prev_pose, _), (next_pose, _) = w.canvas.onion
     tip = w.mesh.handles[4]
-    assert np.allclose(prev_pose[tip], w.doc.state.keyframes[1][1][4], atol=1e-6)  # frame 12
-    assert np.allclose(next_pose[tip], w.doc.state.keyframes[2][1][4], atol=1e-6)  # frame 24
+    keys = w.doc.state.keyframes
+    assert np.allclose(prev_pose[tip], vertex_targets(w, keys[1][1])[4], atol=1e-6)  # frame 12
+    assert np.allclose(next_pose[tip], vertex_targets(w, keys[2][1])[4], atol=1e-6)  # frame 24
 
 
 def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tmp_path,

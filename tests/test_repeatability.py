@@ -17,7 +17,7 @@ from ebd.solver.resize import build_resize_solver
 
 from .conftest import ROOT
 from .test_editor import (  # noqa: F401 - fixtures
-    crash, cup_project, dialogs, editor, make_window, mouse, recovery_dir)
+    crash, cup_project, dialogs, editor, make_window, mouse, recovery_dir, vertex_targets)
 from .test_worker import recording_worker
 
 SAMPLE = ROOT / "assets" / "rocket-bend.ebd.json"
@@ -140,7 +140,7 @@ def test_scrub_onion_skin_and_compare_view_agree(editor, qtbot):
     w.timeline.set_frame(0)
     at_key = settled_vertices(w)
     assert w.doc.state.targets == bent
-    pose = onion[tuple(map(tuple, np.round(np.array(bent), 6)))]
+    pose = onion[tuple(map(tuple, np.round(vertex_targets(w, bent), 6)))]
     assert np.abs(pose - at_key).max() <= 0.25
     w.timeline.set_frame(20)
     assert np.abs(settled_vertices(w) - w.mesh.rest).max() <= 0.05

@@ -71,10 +71,18 @@ class FakeEditor:
     def __init__(self, state: EditState | None = None):
         self.doc, self.canvas, self.mesh = FakeDoc(state or EditState()), FakeCanvas(), None
         self.warnings: list[str] = []
+        self.notes: list[str] = []
+        self.taken: list[tuple[float, float]] = []  # rest points whose vertex has a handle
         self.done: list[str] = []
 
     def warn(self, text: str) -> None:
         self.warnings.append(text)
+
+    def note(self, text: str) -> None:
+        self.notes.append(text)
+
+    def vertex_taken(self, rest) -> bool:
+        return any(np.hypot(*(np.asarray(rest) - r)) < 5.0 for r in self.taken)
 
     def tool_done(self, key: str) -> None:
         self.done.append(key)
@@ -142,6 +150,17 @@ def test_handles_are_added_selected_dragged_and_deleted():
     assert tool.selected == {0, 1, 2}
     tool.key(FakeEvent(code=Qt.Key_Delete))
     assert editor.doc.state.rest == [] and editor.doc.steps[-1][1] == "Delete 3 handles"
+
+
+def test_no_handle_is_added_on_a_vertex_that_has_one():
+    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    editor.taken = [(250.0, 200.0)]
+    tool = HandleTool(editor)
+    click(tool, (252, 201))
+    assert editor.doc.state.rest == [] and editor.doc.steps == []
+    assert "already holds the mesh" in editor.notes[-1]
+    click(tool, (300, 200))
+    assert editor.doc.state.rest == [(300.0, 200.0)]
 
 
 def test_a_brush_stroke_paints_and_erases():

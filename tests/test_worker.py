@@ -58,7 +58,8 @@ def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
     w.frame_shown(first)
     qtbot.waitUntil(lambda: bool(frames_for(w, second)), timeout=5000)
     shown = frames_for(w, second)[0]
-    assert np.abs(shown.vertices[w._prepared.handles[1]] - (REST[1] + [20, -10])).max() < 1e-9
+    vertex = w._prepared.handles[1]  # moved by its handle's displacement
+    assert np.abs(shown.vertices[vertex] - (w._prepared.mesh.points[vertex] + [20, -10])).max() < 1e-9
     assert not shown.converged
     # once nothing newer comes, the event's later iterations and the refinement follow,
     # ending in a converged frame for the same request

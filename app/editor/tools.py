@@ -189,6 +189,10 @@ class HandleTool(Tool):
                 self._band = (p, p)
                 if not shift:
                     self.selected = set()
+            elif self.editor.vertex_taken(rest):
+                self.editor.note("A handle already holds the mesh there: add it further "
+                                 "away, or make the mesh finer")
+                return
             else:
                 try:
                     self.selected = {s.add_handle(rest, p)}

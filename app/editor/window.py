@@ -293,6 +293,10 @@ class MainWindow(QMainWindow):
     def warn(self, text: str) -> None:
         QMessageBox.warning(self, "EBD editor", text)
 
+    def note(self, text: str) -> None:
+        """A passing message in the status bar."""
+        self.statusBar().showMessage(text, 6000)
+
     # --- parameters --------------------------------------------------------------------
     def _param_changed(self, name: str, value) -> None:
         before = self.doc.snapshot()
@@ -475,15 +479,19 @@ class MainWindow(QMainWindow):
         if doc.image is None:
             return False
         if doc.mode == "deform":
-            key = ("deform", id(doc.image), s.mesh_key())
+            key = ("deform", id(doc.image), s.mesh_key(), tuple(s.rest))
         else:
-            key = ("resize", id(doc.image), s.grid_key())
+            key = ("resize", id(doc.image), s.grid_key(), ())
         value = self._request_value()
         if key != self._posted_key:
+            # new handles on the same mesh: it stays on screen, and the solver attaches them
+            # without a new mesh or factorisation (model.prepare)
+            same_mesh = self._posted_key is not None and key[:3] == self._posted_key[:3]
             self._posted_key, self._posted_value = key, value
-            self.last_frame = None
-            self.mesh = None
-            self.canvas.set_mesh(None)
+            if not same_mesh:
+                self.last_frame = None
+                self.mesh = None
+                self.canvas.set_mesh(None)
             if doc.mode == "deform":
                 problem = self._deform_problem()
                 request = np.asarray(s.targets, float).reshape(-1, 2)
@@ -576,6 +584,13 @@ class MainWindow(QMainWindow):
     def _update_fps(self) -> None:
         self.status_fps.setText(f"{self.canvas.fps():.0f} fps, draw "
                                 f"{self.canvas.last_paint_ms:.1f} ms")
+
+    def vertex_taken(self, rest: np.ndarray) -> bool:
+        """Whether the mesh vertex a handle at ``rest`` would attach to already has one."""
+        if self.mesh is None or self.mesh.kind != "triangle" or not len(self.mesh.handles):
+            return False
+        nearest = int(np.argmin(np.sum((self.mesh.rest - rest) ** 2, axis=1)))
+        return nearest in set(self.mesh.handles.tolist())
 
     def rest_point(self, p: np.ndarray) -> np.ndarray | None:
         """The rest-shape point under the scene point ``p``, or None outside the shape."""

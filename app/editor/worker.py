@@ -191,13 +191,14 @@ class SolverWorker(QThread):
 
     def _build(self, setup, generation: int) -> None:
         t0 = time.perf_counter()
+        previous = self._prepared  # its mesh and factorisation serve new handles
         self._prepared = self._vertices = None
         self._history = []
         self._converged = True
         problem, request = setup
         if not problem.ready:  # a contour still being drawn: nothing to solve yet
             return
-        prepared = prepare(problem)
+        prepared = prepare(problem, previous)
         solver = prepared.solver
         ready = MeshReady(generation, prepared.kind, solver.rest, solver.triangles,
                           solver.saliency, prepared.handles, prepared.background)
