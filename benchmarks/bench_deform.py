@@ -17,18 +17,9 @@ from ebd.platform import standalone_context
 from ebd.renderer import MeshRenderer, pixel_view
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import triangulate
+from timing import median_time
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def median_time(fn, repeats):
-    times = []
-    out = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3, out
 
 
 def main() -> None:

@@ -9,9 +9,7 @@ Deformation: a ~5k-vertex ellipse on a 1024x768 image, four handles, one bend
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,18 +19,10 @@ from ebd import compare, resizing
 from ebd.model import ResizeProblem
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import triangulate
+from timing import median_time
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
-
-
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> int:
@@ -48,10 +38,10 @@ def main() -> int:
         h, w = img.shape[:2]
         out = (round(w * 1.5), h)
         t = {m: median_time(lambda m=m: resizing.solve_resize(ResizeProblem(img, method=m), out),
-                            1 if m == "seam" else args.repeats)
+                            1 if m == "seam" else args.repeats)[0]
              for m in methods}
         print(f"| {name} | {w}x{h} to {out[0]}x{out[1]} | "
-              + " | ".join(f"{t[m] * 1e3:.0f}" for m in methods) + " | "
+              + " | ".join(f"{t[m]:.0f}" for m in methods) + " | "
               + " | ".join(f"{t[m] / t['ebd']:.2f}" for m in methods if m != "ebd") + " |")
     print()
     theta = np.linspace(0, 2 * np.pi, 120, endpoint=False)
@@ -65,13 +55,12 @@ def main() -> int:
     print("|---|---|---|---|---|---|")
     rows = {}
     for m in dmethods:
-        pre = median_time(lambda m=m: DeformSolver(mesh, sal, m), args.repeats)
-        solver = DeformSolver(mesh, sal, m)
-        res = solver.solve(targets)
-        rows[m] = (pre, median_time(lambda: solver.solve(targets), args.repeats), res.iterations)
+        pre, solver = median_time(lambda m=m: DeformSolver(mesh, sal, m), args.repeats)
+        solve, res = median_time(lambda: solver.solve(targets), args.repeats)
+        rows[m] = (pre, solve, res.iterations)
     for m in dmethods:
         pre, sol, its = rows[m]
-        print(f"| {len(mesh.points)} vertices | {m} | {pre * 1e3:.0f} | {sol * 1e3:.1f} | {its} | "
+        print(f"| {len(mesh.points)} vertices | {m} | {pre:.0f} | {sol:.1f} | {its} | "
               f"{sol / rows['ebd'][1]:.2f} |")
     return 0
 

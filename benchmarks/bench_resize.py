@@ -17,18 +17,10 @@ from ebd.renderer import MeshRenderer
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import saliency_map
+from timing import median_time
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
-
-
-def median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def speed_table(repeats: int) -> None:
@@ -62,11 +54,11 @@ def speed_table(repeats: int) -> None:
         renderer.set_image(img)
         renderer.set_mesh(solver.rest, solver.triangles, res.vertices)
         t_render, _ = median_time(lambda: renderer.render(target), repeats)
-        print(f"| {w}x{h} | {len(solver.grid.rest)} | {t_pre * 1e3:.1f} | "
-              f"{t_plain / plain.iterations * 1e3:.2f} | {res.iterations} "
-              f"(+{res.extra['coarse_iterations']} coarse) | {t_full * 1e3:.1f} | "
+        print(f"| {w}x{h} | {len(solver.grid.rest)} | {t_pre:.1f} | "
+              f"{t_plain / plain.iterations:.2f} | {res.iterations} "
+              f"(+{res.extra['coarse_iterations']} coarse) | {t_full:.1f} | "
               f"{statistics.median(steps) * 1e3:.2f} | {statistics.median(its):.0f} | "
-              f"{t_render * 1e3:.1f} |")
+              f"{t_render:.1f} |")
 
 
 def convergence_table() -> None:
