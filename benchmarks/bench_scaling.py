@@ -70,10 +70,15 @@ def libigl_installed() -> bool:
     return importlib.util.find_spec("igl") is not None
 
 
+def cup_mesh(scale: float) -> TriMesh:
+    """The cup and its handles, scaled, meshed at ``MAX_AREA`` (ContourError if refused)."""
+    return triangulate(CUP * scale, HANDLES * scale, MAX_AREA)
+
+
 def cup_scale(vertices: int) -> float:
     """The scale at which the cup's mesh has about ``vertices`` vertices: the count is
     fitted as ``a s^2 + b s`` (interior and boundary) from the meshes at scales 1 and 2."""
-    n1, n2 = (len(triangulate(CUP * s, HANDLES * s, MAX_AREA).points) for s in (1, 2))
+    n1, n2 = (len(cup_mesh(s).points) for s in (1, 2))
     a = (n2 - 2 * n1) / 2
     b = n1 - a
     return (-b + math.sqrt(b * b + 4 * a * vertices)) / (2 * a)
@@ -93,7 +98,7 @@ def measure(vertices: int, repeats: int, steps: int, libigl: bool) -> dict:
     import_mb = peak_rss_mb()
     scale = cup_scale(vertices)
     try:
-        mesh = triangulate(CUP * scale, HANDLES * scale, MAX_AREA)
+        mesh = cup_mesh(scale)
     except ContourError as exc:
         return {"refused": str(exc)}
     photo = Image.open(PHOTO).convert("RGBA")
@@ -146,7 +151,7 @@ def measure(vertices: int, repeats: int, steps: int, libigl: bool) -> dict:
 
         V, F, b = mesh.points, mesh.triangles, mesh.handles.astype(np.int32)
 
-        def precompute():
+        def precompute() -> igl.ARAPData:
             data = igl.ARAPData()
             igl.arap_precomputation(V, F, 2, b, data)
             return data
