@@ -103,19 +103,21 @@ def measure(vertices: int, repeats: int, steps: int, libigl: bool) -> dict:
         return {"refused": str(exc)}
     photo = Image.open(PHOTO).convert("RGBA")
     size = (round(photo.width * scale), round(photo.height * scale))
-    unscaled = TriMesh(mesh.points / scale, mesh.triangles, mesh.handles, mesh.contour / scale)
+    unscaled = TriMesh(mesh.points / scale, mesh.triangles, mesh.handles, mesh.contour / scale,
+                       mesh.handle_points / scale)
     saliency = mesh_saliency(np.asarray(photo), unscaled)
     row = {"vertices": len(mesh.points), "triangles": len(mesh.triangles), "image": size}
 
     row["precompute_ms"], solver = median_time(lambda: DeformSolver(mesh, saliency, "ebd"),
                                                repeats)
-    targets = mesh.points[mesh.handles] + BEND * scale
-    start = solver.lscm(targets)
+    targets = mesh.handle_points + BEND * scale
+    at_vertices = solver.vertex_targets(targets)  # where the handles put their vertices
+    start = solver.lscm(at_vertices)
     pose = start
 
     def iteration() -> None:
         nonlocal pose
-        pose = solver.global_step(solver.local(pose)[0], targets)
+        pose = solver.global_step(solver.local(pose)[0], at_vertices)
     row["iteration_ms"], _ = median_time(iteration, steps)
 
     row["settle_ms"], settled = median_time(lambda: solver.solve(targets), repeats)
@@ -161,7 +163,7 @@ def measure(vertices: int, repeats: int, steps: int, libigl: bool) -> dict:
 
         def libigl_iteration() -> None:
             nonlocal pose
-            pose = igl.arap_solve(targets, data, pose)
+            pose = igl.arap_solve(at_vertices, data, pose)
         row["libigl_iteration_ms"], _ = median_time(libigl_iteration, steps)
     return row
 
