@@ -17,15 +17,17 @@ import numpy as np
 
 from ebd.solver.deform import DeformSolver
 from ebd.solver.grid import GridError, check_grid
-from ebd.solver.limits import MAX_BETA, MAX_GAMMA
+from ebd.solver.limits import DEFORM_BYTES_PER_VERTEX, MAX_BETA, MAX_GAMMA, MAX_STEINER_POINTS
 from ebd.solver.protocol import Solver
 from ebd.solver.resize import METHODS as GRID_METHODS
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import saliency_map, triangle_means
-from ebd.solver.trimesh import ContourError, TriMesh, triangulate
+from ebd.solver.trimesh import (ContourError, TriMesh, estimate_vertices, triangulate,
+                                validate_contour)
 
 from . import defaults
 from .errors import UserError
+from .platform import available_memory
 
 
 def _frozen(value, dtype=np.float64, shape=None) -> np.ndarray:
@@ -229,9 +231,25 @@ def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> T
         raise UserError(f"contour point {k + 1} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies outside the "
                         f"{w}x{h} image; refusing (move it inside)")
     try:
+        check_factorisable(validate_contour(pts), max_area)
         return triangulate(pts, rest, max_area)
     except ContourError as exc:
         raise UserError(str(exc)) from None
+
+
+def check_factorisable(contour: np.ndarray, max_area: float) -> None:
+    """Refuse a mesh whose deformation needs more memory than the machine has free
+    (estimated from the contour and density, before anything is made)."""
+    if not (np.isfinite(max_area) and max_area > 0):
+        return  # triangulate names the bad density
+    vertices = estimate_vertices(contour, max_area)
+    if vertices > MAX_STEINER_POINTS:
+        return  # triangulate refuses it with the cap
+    need, free = vertices * DEFORM_BYTES_PER_VERTEX, available_memory()
+    if free is not None and need > free:
+        raise UserError(f"the mesh would have about {vertices:.3g} vertices, which need about "
+                        f"{need / 2 ** 30:.1f} GB to factor and solve; this machine has "
+                        f"{free / 2 ** 30:.1f} GB free: choose a larger maximum area")
 
 
 def polygon_mask(contour: np.ndarray, size: tuple[int, int]) -> np.ndarray:

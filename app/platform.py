@@ -6,6 +6,7 @@ The editor draws with its window's own OpenGL context and needs none of this.
 from __future__ import annotations
 
 import functools
+import os
 import sys
 
 import moderngl
@@ -67,3 +68,19 @@ def headless_max_side() -> int:
 def check_output_size(size: tuple[int, int], what: str) -> None:
     """Refuse a picture the headless renderer cannot draw (see :func:`check_render_size`)."""
     check_render_size(size, what, headless_max_side())
+
+
+def available_memory() -> int | None:
+    """Bytes of memory the machine can give now (Linux's MemAvailable, else the free
+    physical pages), or None where it does not say."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as info:
+            for line in info:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None

@@ -7,7 +7,11 @@ refusal names the numbers. The figures in the comments were measured on a
 
 #: Triangles in one mesh. The editor re-meshes and re-factors live, and the
 #: deformation solver's memory grows with the mesh.
-MAX_TRIANGLES = 200_000
+MAX_TRIANGLES = 600_000
+#: Memory a deformation needs per mesh vertex: its operators, factorisation and a solve
+#: took 2.8 KB a vertex at 55k and 170k vertices; a mesh whose estimate times this
+#: exceeds the machine's available memory is refused before it is made.
+DEFORM_BYTES_PER_VERTEX = 4_000
 #: Steiner points Triangle may add to a contour's points (its ``S`` switch), so a
 #: sliver stops at this many instead of taking all memory. A quality mesh has about
 #: half as many vertices as triangles; reaching the cap takes Triangle about 0.1 s.

@@ -27,7 +27,7 @@ def test_a_sliver_is_refused_at_once_with_its_numbers(thickness):
     # ran for minutes (1e-4)
     sliver = [[10, 10], [210, 10], [210, 10 + thickness], [10, 10 + thickness]]
     t0 = time.perf_counter()
-    with pytest.raises(ContourError, match=r"about [\d.e+]+ vertices.*at most 100000"):
+    with pytest.raises(ContourError, match=rf"about [\d.e+]+ vertices.*at most {MAX_STEINER_POINTS}"):
         triangulate(sliver, (), 60.0)
     assert time.perf_counter() - t0 < 0.5
 
@@ -35,12 +35,12 @@ def test_a_sliver_is_refused_at_once_with_its_numbers(thickness):
 def test_a_thin_neck_the_estimate_misses_stops_at_the_vertex_cap():
     a = np.linspace(0.01, 2 * np.pi - 0.01, 200)
     disc = np.stack([500 + 300 * np.cos(a), 500 + 300 * np.sin(a)], axis=1)
-    half = 0.5e-3
+    half = 0.15e-3
     neck = [[799.9, 500 - half], [1000, 500 - half], [1000, 500 + half], [799.9, 500 + half]]
     poly = np.vstack([disc, neck])
     assert estimate_vertices(poly, 60.0) < MAX_STEINER_POINTS  # a fat shape with a thin part
     t0 = time.perf_counter()
-    with pytest.raises(ContourError, match="needs more than 100000 vertices"):
+    with pytest.raises(ContourError, match=f"needs more than {MAX_STEINER_POINTS} vertices"):
         triangulate(poly, (), 60.0)
     assert time.perf_counter() - t0 < 5.0
 
@@ -137,7 +137,7 @@ def test_a_sliver_project_givesone_line_error(tmp_path):
     doc = {"image": "img.png", "contour": [[10, 10], [210, 10], [210, 10.000001], [10, 10.000001]]}
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
     code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
-    one_line_error(code, err, "vertices", "at most 100000")
+    one_line_error(code, err, "vertices", f"at most {MAX_STEINER_POINTS}")
 
 
 def _sample_like_project(tmp_path: Path, size: tuple[int, int] = (640, 427)) -> Path:
@@ -271,3 +271,24 @@ def test_subnormal_coordinates_do_not_crash_triangle():
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines()[0] == "the contour intersects itself"
     assert int(done.stdout.splitlines()[1]) >= 4
+
+
+def test_a_mesh_the_machine_cannot_factor_is_refused_in_one_line(tmp_path, monkeypatch):
+    """The memory a mesh needs is estimated from its contour and density before anything is
+    made, and compared with what the machine has free (here pretended to be 64 MB)."""
+    import ebd.model
+
+    monkeypatch.setattr(ebd.model, "available_memory", lambda: 64 * 2 ** 20)
+    Image.new("RGB", (800, 600), "grey").save(tmp_path / "im.png")
+    project = tmp_path / "p.ebd.json"
+    project.write_text(json.dumps({"image": "im.png", "contour": [[10, 10], [790, 10],
+                                                                  [790, 590], [10, 590]],
+                                   "mesh": {"max_area": 2.0}}))
+    code, err = run_cli("deform", project, "-o", tmp_path / "o.png")
+    line = one_line_error(code, err, "vertices", "GB to factor", "larger maximum area")
+    assert "0.1 GB free" in line
+    assert not (tmp_path / "o.png").exists()
+    project.write_text(json.dumps({"image": "im.png", "contour": [[10, 10], [790, 10],
+                                                                  [790, 590], [10, 590]],
+                                   "mesh": {"max_area": 400.0}}))
+    assert run_cli("deform", project, "-o", tmp_path / "o.png")[0] == 0
