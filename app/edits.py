@@ -203,6 +203,16 @@ class EditState:
         self.keyframes = [(f, tuple(k) + (t,)) for f, k in self.keyframes]
         return len(self.rest) - 1
 
+    def repin_handle(self, index: int, rest, target) -> None:
+        """Move handle ``index`` to another point of the shape: its rest point to ``rest``
+        and its target to ``target`` (its keyframes keep their targets)."""
+        r = np.asarray(rest, float)
+        if any(np.hypot(*(np.asarray(q) - r)) < MIN_HANDLE_GAP
+               for k, q in enumerate(self.rest) if k != index):
+            raise EditError("a handle is already there")
+        self.rest[index] = _point(r)
+        self.targets[index] = _point(target)
+
     def remove_handles(self, indices: Iterable[int]) -> None:
         """Remove handles, and their targets from every keyframe."""
         gone = set(indices)

@@ -20,6 +20,7 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 from ebd.editor.recovery import recovery_folder
 from ebd.editor.settings import RECENT_MAX
 from ebd.editor.window import MainWindow
+from ebd.model import prepare
 from ebd.project import image_outside
 from ebd.solver.deform import DeformSolver
 from ebd.solver.local_global import StopCriterion
@@ -130,6 +131,39 @@ def draw_cup(w: MainWindow, qtbot) -> None:
     click(c, CUP[0])  # the first point closes the contour
     assert w.doc.state.closed
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+
+
+def test_handles_added_removed_and_repinned_keep_the_mesh(editor, qtbot):
+    """A handle change attaches the handles to the mesh on screen (no re-mesh, no new
+    factorisation) and settles to a full rebuild's picture."""
+    w, c = editor, editor.canvas
+    draw_cup(w, qtbot)
+    for p in [(230, 200), (400, 200)]:
+        click(c, p)
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 2, timeout=10000)
+    assert w.wait_converged()
+    rest = w.mesh.rest
+    click(c, (320, 290))  # a third handle
+    qtbot.waitUntil(lambda: len(w.mesh.handles) == 3, timeout=10000)
+    assert w.mesh.rest is rest and "handles" in w.worker._prepared.times
+    mouse(c, "press", (400, 200), modifiers=Qt.ControlModifier)  # re-pin the second one
+    for k in range(1, 11):
+        mouse(c, "move", (400 - 2.0 * k, 200 + 3.0 * k), modifiers=Qt.ControlModifier)
+    mouse(c, "release", (380, 230), modifiers=Qt.ControlModifier)
+    assert np.allclose(w.doc.state.rest[1], (380, 230), atol=0.5)
+    assert w.doc.undo_stack.undoText() == "Re-pin handle"
+    qtbot.waitUntil(lambda: tuple(w.worker._prepared.problem.rest[1]) == w.doc.state.rest[1],
+                    timeout=10000)
+    assert w.wait_converged() and w.mesh.rest is rest
+    w.doc.state.targets[2] = (330.0, 310.0)
+    w.sync()
+    assert w.wait_converged()
+    rebuilt = prepare(w._deform_problem()).solver.solve(np.array(w.doc.state.targets))
+    assert np.abs(c.vertices - rebuilt.vertices).max() <= 1e-6
+    w.tools["handles"].selected = {0}
+    w.tools["handles"].delete_selected()
+    qtbot.waitUntil(lambda: len(w.mesh.handles) == 2, timeout=10000)
+    assert w.mesh.rest is rest
 
 
 def test_draw_contour_add_handles_and_drag(editor, qtbot):

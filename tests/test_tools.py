@@ -73,6 +73,7 @@ class FakeEditor:
         self.warnings: list[str] = []
         self.notes: list[str] = []
         self.taken: list[tuple[float, float]] = []  # rest points whose vertex has a handle
+        self.synced = 0
         self.done: list[str] = []
 
     def warn(self, text: str) -> None:
@@ -81,8 +82,11 @@ class FakeEditor:
     def note(self, text: str) -> None:
         self.notes.append(text)
 
-    def vertex_taken(self, rest) -> bool:
+    def vertex_taken(self, rest, ignore=None) -> bool:
         return any(np.hypot(*(np.asarray(rest) - r)) < 5.0 for r in self.taken)
+
+    def sync(self) -> None:
+        self.synced += 1
 
     def tool_done(self, key: str) -> None:
         self.done.append(key)
@@ -161,6 +165,22 @@ def test_no_handle_is_added_on_a_vertex_that_has_one():
     assert "already holds the mesh" in editor.notes[-1]
     click(tool, (300, 200))
     assert editor.doc.state.rest == [(300.0, 200.0)]
+
+
+def test_a_ctrl_drag_pins_another_point_of_the_shape_with_the_handle():
+    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    tool = HandleTool(editor)
+    click(tool, (250, 200))
+    click(tool, (350, 200))
+    s = editor.doc.state
+    s.targets[1] = (360.0, 190.0)  # posed
+    drag(tool, (360, 190), (380, 250), mods=Qt.ControlModifier)
+    assert s.rest[1] == (380.0, 250.0) and s.targets[1] == (380.0, 250.0)
+    assert s.rest[0] == s.targets[0] == (250.0, 200.0) and editor.synced == 1
+    assert editor.doc.steps[-1][1] == "Re-pin handle"
+    editor.taken = [(250.0, 200.0)]  # the first handle's vertex
+    drag(tool, (380, 250), (253, 201), mods=Qt.ControlModifier)
+    assert s.rest[1] == (380.0, 250.0)
 
 
 def test_a_brush_stroke_paints_and_erases():

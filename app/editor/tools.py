@@ -159,7 +159,8 @@ class ContourTool(Tool):
 
 class HandleTool(Tool):
     """Click inside the shape to add a handle; drag handles (Shift adds to the
-    selection, a drag on empty space selects with a rubber band); Del deletes."""
+    selection, a drag on empty space selects with a rubber band); Ctrl-drag a handle
+    to pin another point of the shape with it; Del deletes."""
 
     def __init__(self, editor):
         super().__init__(editor)
@@ -167,6 +168,7 @@ class HandleTool(Tool):
         self._drag_from: np.ndarray | None = None
         self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
+        self._repin: int | None = None  # the handle a Ctrl-drag moves over the shape
         self._before = None
 
     def handle_at(self, p) -> int | None:
@@ -179,7 +181,9 @@ class HandleTool(Tool):
         shift = bool(event.modifiers() & Qt.ShiftModifier)
         i = self.handle_at(p)
         self._before = self.doc.snapshot()
-        if i is not None:
+        if i is not None and event.modifiers() & Qt.ControlModifier:
+            self.selected, self._repin = {i}, i
+        elif i is not None:
             self.selected = click_selection(self.selected, i, shift)
             self._drag_from = p
             self._start_targets = list(s.targets)
@@ -202,7 +206,16 @@ class HandleTool(Tool):
         self.canvas.update()
 
     def move(self, p, event) -> None:
-        if self._drag_from is not None and self.selected:
+        if self._repin is not None:
+            rest = self.editor.rest_point(p)
+            if rest is not None and not self.editor.vertex_taken(rest, self._repin):
+                try:
+                    self.doc.state.repin_handle(self._repin, rest, p)
+                except EditError:
+                    return  # another handle is there
+                self.editor.sync()  # the same mesh: the solver attaches it at once
+                self.canvas.update()
+        elif self._drag_from is not None and self.selected:
             self.doc.state.drag_handles(self._start_targets, self.selected, p - self._drag_from)
             self.editor.post_targets()
             if self.editor.mesh is None:  # otherwise the solver's frame repaints
@@ -214,7 +227,10 @@ class HandleTool(Tool):
     def release(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
             return
-        if self._drag_from is not None:
+        if self._repin is not None:
+            self._repin = None
+            self.doc.commit(self._before, "Re-pin handle")
+        elif self._drag_from is not None:
             self._drag_from = None
             n = len(self.selected)
             self.doc.commit(self._before, "Move handle" if n == 1 else f"Move {n} handles")

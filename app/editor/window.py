@@ -585,12 +585,16 @@ class MainWindow(QMainWindow):
         self.status_fps.setText(f"{self.canvas.fps():.0f} fps, draw "
                                 f"{self.canvas.last_paint_ms:.1f} ms")
 
-    def vertex_taken(self, rest: np.ndarray) -> bool:
-        """Whether the mesh vertex a handle at ``rest`` would attach to already has one."""
+    def vertex_taken(self, rest: np.ndarray, ignore: int | None = None) -> bool:
+        """Whether the mesh vertex a handle at ``rest`` would attach to already has one
+        (other than handle ``ignore``)."""
         if self.mesh is None or self.mesh.kind != "triangle" or not len(self.mesh.handles):
             return False
         nearest = int(np.argmin(np.sum((self.mesh.rest - rest) ** 2, axis=1)))
-        return nearest in set(self.mesh.handles.tolist())
+        taken = self.mesh.handles.tolist()
+        if ignore is not None and ignore < len(taken):
+            taken.pop(ignore)
+        return nearest in taken
 
     def rest_point(self, p: np.ndarray) -> np.ndarray | None:
         """The rest-shape point under the scene point ``p``, or None outside the shape."""
