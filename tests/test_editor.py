@@ -145,6 +145,7 @@ def test_handles_added_removed_and_repinned_keep_the_mesh(editor, qtbot):
     rest = w.mesh.rest
     click(c, (320, 290))  # a third handle
     qtbot.waitUntil(lambda: len(w.mesh.handles) == 3, timeout=10000)
+    assert w.wait_converged()  # the solver thread is idle: its state can be read
     assert w.mesh.rest is rest and "handles" in w.worker._prepared.times
     mouse(c, "press", (400, 200), modifiers=Qt.ControlModifier)  # re-pin the second one
     for k in range(1, 11):
@@ -152,9 +153,10 @@ def test_handles_added_removed_and_repinned_keep_the_mesh(editor, qtbot):
     mouse(c, "release", (380, 230), modifiers=Qt.ControlModifier)
     assert np.allclose(w.doc.state.rest[1], (380, 230), atol=0.5)
     assert w.doc.undo_stack.undoText() == "Re-pin handle"
-    qtbot.waitUntil(lambda: tuple(w.worker._prepared.problem.rest[1]) == w.doc.state.rest[1],
+    qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.generation == w.generation,
                     timeout=10000)
     assert w.wait_converged() and w.mesh.rest is rest
+    assert tuple(w.worker._prepared.problem.rest[1]) == w.doc.state.rest[1]
     w.doc.state.targets[2] = (330.0, 310.0)
     w.sync()
     assert w.wait_converged()
