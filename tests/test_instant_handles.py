@@ -2,6 +2,8 @@
 the Schur-complement solves against dense ones; the coarse LSCM start against the exact."""
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import ebd.solver.deform as deform
 from ebd.model import DeformProblem, prepare
@@ -118,3 +120,26 @@ def test_the_coarse_lscm_start_settles_where_the_exact_one_does(monkeypatch):
     print(f"LSCM starts {start_gap:.2f} px apart; settles {np.abs(a.vertices - b.vertices).max():.4f} px")
     assert a.converged and b.converged
     assert np.abs(a.vertices - b.vertices).max() <= 0.5
+
+
+_FUZZ_MESH = triangulate(CUP, (), 200.0)
+_FUZZ_BASE = DeformSolver(_FUZZ_MESH, None, "arap")
+
+
+@given(st.lists(st.lists(st.sampled_from(range(len(_FUZZ_MESH.points))), max_size=12,
+                         unique=True), min_size=1, max_size=6),
+       st.floats(-1e3, 1e3), st.floats(-1e3, 1e3))
+def test_any_walk_through_handle_sets_equals_a_full_rebuild(walk, dx, dy):
+    """Handle sets (any vertices, the contour's included, in any order; none, one or
+    many) reached one after another on the kept factorisation solve as a fresh one."""
+    solver = _FUZZ_BASE
+    for vertices in walk:
+        rest = _FUZZ_MESH.points[vertices]
+        mesh = _FUZZ_MESH.with_handles(rest)
+        solver = solver.with_handles(mesh)
+        fresh = DeformSolver(mesh, None, "arap")
+        targets = rest + [dx, dy] * (np.arange(len(rest))[:, None] % 2)
+        a = solver.solve(targets, max_iterations=3)
+        b = fresh.solve(targets, max_iterations=3)
+        scale = 1.0 + abs(dx) + abs(dy)
+        assert np.abs(a.vertices - b.vertices).max() <= 1e-7 * scale
