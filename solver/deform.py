@@ -114,7 +114,8 @@ class ConformalStart:
             held = mesh.handles if len(mesh.handles) >= 2 else _two_far_vertices(mesh.points)
             self._base = ReducedSystem(self.Q, np.concatenate([held, self.n + held]))
         else:
-            self.to_fine = barycentric_matrix(coarse.points, coarse.triangles, mesh.points)
+            self._locator = TriangleLocator(coarse.points, coarse.triangles)
+            self.to_fine = self._locator.rows(mesh.points)
 
     def with_handles(self, mesh: TriMesh) -> "ConformalStart":
         """This start for ``mesh``'s handles (at least two; the factor is shared)."""
@@ -124,8 +125,7 @@ class ConformalStart:
             out.system = RefixedSystem(self._base, np.concatenate([handles, self.n + handles]))
             return out
         nc = len(self.coarse.points)
-        rows = barycentric_matrix(self.coarse.points, self.coarse.triangles,
-                                  mesh.points[handles])
+        rows = self._locator.rows(mesh.points[handles])
         B = sp.block_diag([rows, rows]).tocsr()  # (2H, 2Nc): x rows, then y rows
         # the LSCM energy is invariant to similarities, so Q is singular; two distinct
         # handle points make the constrained (KKT) system regular
@@ -158,35 +158,41 @@ def conformal_matrix(points: np.ndarray, triangles: np.ndarray) -> sp.csr_matrix
     return (M1.T @ A @ M1 + M2.T @ A @ M2).tocsr()
 
 
-def barycentric_matrix(points: np.ndarray, triangles: np.ndarray,
-                       at: np.ndarray) -> sp.csr_matrix:
-    """Sparse (M, N) rows of the barycentric coordinates of the points ``at`` in the mesh:
-    each in the triangle it lies most inside among those nearest by centroid (4, then 16,
-    then 64 for the points not inside any yet), clamped onto it (for points a rounding
-    outside the mesh)."""
-    tri = points[triangles]
-    tree = cKDTree(tri.mean(axis=1))
-    best_w = np.full((len(at), 3), -np.inf)
-    best_t = np.zeros(len(at), dtype=np.int64)
-    todo = np.arange(len(at))
-    for k in (4, 16, 64):
-        k = min(k, len(triangles))
-        _, near = tree.query(at[todo], k=k)
-        near = np.asarray(near).reshape(len(todo), k)
-        w = _barycentric(tri[near], at[todo])  # (m, k, 3)
-        pick = w.min(axis=-1).argmax(axis=1)
-        rows = np.arange(len(todo))
-        better = w[rows, pick].min(axis=1) > best_w[todo].min(axis=1)
-        best_w[todo[better]] = w[rows, pick][better]
-        best_t[todo[better]] = near[rows, pick][better]
-        todo = todo[best_w[todo].min(axis=1) < -1e-9]
-        if not len(todo) or k == len(triangles):
-            break
-    weights = np.clip(best_w, 0.0, None)
-    weights /= weights.sum(axis=1, keepdims=True)
-    return sp.csr_matrix((weights.ravel(), (np.repeat(np.arange(len(at)), 3),
-                                            triangles[best_t].ravel())),
-                         shape=(len(at), len(points)))
+class TriangleLocator:
+    """Finds the triangle of a mesh each point lies in, by the nearest centroids."""
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray):
+        self.points, self.triangles = points, triangles
+        self._corners = points[triangles]
+        self._tree = cKDTree(self._corners.mean(axis=1))
+
+    def rows(self, at: np.ndarray) -> sp.csr_matrix:
+        """Sparse (M, N) rows of the barycentric coordinates of the points ``at``: each in
+        the triangle it lies most inside among those nearest by centroid (4, then 16,
+        then 64 for the points not inside any yet), clamped onto it (for points a
+        rounding outside the mesh)."""
+        n_t = len(self.triangles)
+        best_w = np.full((len(at), 3), -np.inf)
+        best_t = np.zeros(len(at), dtype=np.int64)
+        todo = np.arange(len(at))
+        for k in (4, 16, 64):
+            k = min(k, n_t)
+            _, near = self._tree.query(at[todo], k=k)
+            near = np.asarray(near).reshape(len(todo), k)
+            w = _barycentric(self._corners[near], at[todo])  # (m, k, 3)
+            pick = w.min(axis=-1).argmax(axis=1)
+            rows = np.arange(len(todo))
+            better = w[rows, pick].min(axis=1) > best_w[todo].min(axis=1)
+            best_w[todo[better]] = w[rows, pick][better]
+            best_t[todo[better]] = near[rows, pick][better]
+            todo = todo[best_w[todo].min(axis=1) < -1e-9]
+            if not len(todo) or k == n_t:
+                break
+        weights = np.clip(best_w, 0.0, None)
+        weights /= weights.sum(axis=1, keepdims=True)
+        return sp.csr_matrix((weights.ravel(), (np.repeat(np.arange(len(at)), 3),
+                                                self.triangles[best_t].ravel())),
+                             shape=(len(at), len(self.points)))
 
 
 def _barycentric(tri: np.ndarray, at: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 import ebd.solver.deform as deform
 from ebd.model import DeformProblem, prepare
-from ebd.solver.deform import DeformSolver, barycentric_matrix
+from ebd.solver.deform import DeformSolver, TriangleLocator
 from ebd.solver.linear import ReducedSystem, RefixedSystem
 from ebd.solver.trimesh import ContourError, triangulate
 
@@ -97,7 +97,7 @@ def test_barycentric_rows_reproduce_points_inside_the_mesh():
     tri = mesh.points[mesh.triangles[rng.integers(0, len(mesh.triangles), 200)]]
     w = rng.dirichlet(np.ones(3), 200)
     at = np.einsum("mk,mkd->md", w, tri)
-    rows = barycentric_matrix(mesh.points, mesh.triangles, at)
+    rows = TriangleLocator(mesh.points, mesh.triangles).rows(at)
     assert rows.min() >= 0 and np.allclose(rows.sum(axis=1), 1)
     assert np.abs(rows @ mesh.points - at).max() <= 1e-9
 
