@@ -501,7 +501,8 @@ class MainWindow(QMainWindow):
                 request = tuple(s.out_size)
             self.generation = self.worker.post_setup(problem, request)
             self.posted_seq = 0
-            self.statusBar().showMessage("Precomputing…")
+            if not same_mesh:
+                self.statusBar().showMessage("Precomputing…")
         elif value != self._posted_value:
             self.post_targets()
             return self.mesh is not None
