@@ -17,15 +17,23 @@ import numpy as np
 
 from ebd.solver.deform import DeformSolver
 from ebd.solver.grid import GridError, check_grid
-from ebd.solver.limits import MAX_BETA, MAX_GAMMA
+from ebd.solver.limits import MAX_BETA, MAX_GAMMA, MAX_INPAINT_PIXELS
 from ebd.solver.protocol import Solver
 from ebd.solver.resize import METHODS as GRID_METHODS
 from ebd.solver.resize import build_resize_solver
-from ebd.solver.saliency import saliency_map, triangle_means
+from ebd.solver.saliency import FILTER_MARGIN, saliency_map, triangle_means
 from ebd.solver.trimesh import ContourError, TriMesh, triangulate
 
 from . import defaults
 from .errors import UserError
+
+#: Telea inpainting's radius, and how far the vacated region is grown beyond the contour
+#: (px), so that no outline pixel of the object is left in the background.
+INPAINT_RADIUS = 6
+_DILATION = 2
+#: Width (px) of the band along a large vacated region's edge inpainted at full
+#: resolution after the region was filled at a reduced scale.
+INPAINT_BAND = 12
 
 
 def _frozen(value, dtype=np.float64, shape=None) -> np.ndarray:
@@ -214,34 +222,74 @@ def polygon_mask(contour: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.asarray(im) > 0
 
 
+def crop_box(contour: np.ndarray, size: tuple[int, int], margin: int
+             ) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): the pixels of a ``size`` = (W, H) image within ``margin`` px of a
+    contour's bounding box."""
+    w, h = size
+    lo = np.floor(contour.min(axis=0)).astype(int) - margin
+    hi = np.ceil(contour.max(axis=0)).astype(int) + margin
+    return max(int(lo[0]), 0), max(int(lo[1]), 0), min(int(hi[0]), w), min(int(hi[1]), h)
+
+
 def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.ndarray:
     """Per-triangle lambda: the mean over the triangle of the gradient magnitude
-    normalised over the shape's region."""
+    normalised over the shape's region.
+
+    Computed on the contour's bounding box and the filter's margin, which gives the
+    whole image's values there (the normalisation is over the region anyway).
+    """
     if not enabled:
         return np.zeros(len(mesh.triangles))
     h, w = image.shape[:2]
-    region = polygon_mask(mesh.contour, (w, h))
-    lam = saliency_map(image[..., :3], region if region.any() else None)
-    return triangle_means(lam, mesh.points, mesh.triangles)
+    x0, y0, x1, y1 = crop_box(mesh.contour, (w, h), FILTER_MARGIN)
+    region = polygon_mask(mesh.contour, (w, h))[y0:y1, x0:x1]
+    lam = saliency_map(image[y0:y1, x0:x1, :3], region if region.any() else None)
+    return triangle_means(lam, mesh.points - (x0, y0), mesh.triangles)
 
 
 def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.ndarray:
-    """Per-pixel lambda of an image, forced to 1 where ``protect`` is set."""
+    """Per-pixel lambda of an image (float32), forced to 1 where ``protect`` is set."""
     lam = saliency_map(rgba[..., :3])
     if protect is not None:
-        lam = np.where(protect, 1.0, lam)
+        lam[protect] = 1.0
     return lam
 
 
-def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = 6) -> np.ndarray:
-    """The image with the object's original region filled in (OpenCV's Telea inpainting)."""
+def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
+                    ) -> np.ndarray:
+    """The image with the object's original region filled in (OpenCV's Telea inpainting).
+
+    Only the region's bounding box and the pixels the fill reads around it are
+    inpainted. A region of more than ``MAX_INPAINT_PIXELS`` is first filled at a
+    reduced scale (the smallest power of two that brings it under the cap), then
+    inpainted again at full resolution in a band of ``INPAINT_BAND`` px along its
+    edge, from the image outside and the scaled fill inside.
+    """
     import cv2
 
     h, w = image.shape[:2]
-    mask = polygon_mask(contour, (w, h)).astype(np.uint8) * 255
-    mask = cv2.dilate(mask, np.ones((5, 5), np.uint8))
-    rgb = np.ascontiguousarray(image[..., :3])
+    x0, y0, x1, y1 = crop_box(contour, (w, h), _DILATION + radius + 2)
+    mask = polygon_mask(contour, (w, h))[y0:y1, x0:x1]
+    mask = cv2.dilate(mask.astype(np.uint8) * 255, np.ones((2 * _DILATION + 1,) * 2, np.uint8))
+    rgb = np.ascontiguousarray(image[y0:y1, x0:x1, :3])
+    masked = int(np.count_nonzero(mask))
+    scale = 1
+    while masked > MAX_INPAINT_PIXELS * scale * scale:
+        scale *= 2
+    if scale > 1:
+        size = (max(1, rgb.shape[1] // scale), max(1, rgb.shape[0] // scale))
+        # a reduced pixel is to be filled if any of its pixels is: none of the object's
+        # colours reaches the reduced image
+        small_mask = cv2.resize(mask, size, interpolation=cv2.INTER_AREA)
+        small_mask[small_mask > 0] = 255
+        small = cv2.inpaint(cv2.resize(rgb, size, interpolation=cv2.INTER_AREA), small_mask,
+                            radius, cv2.INPAINT_TELEA)
+        fill = cv2.resize(small, (rgb.shape[1], rgb.shape[0]), interpolation=cv2.INTER_LINEAR)
+        cv2.copyTo(fill, mask, rgb)
+        core = cv2.erode(mask, np.ones((2 * INPAINT_BAND + 1,) * 2, np.uint8))
+        mask = cv2.subtract(mask, core)
     filled = cv2.inpaint(rgb, mask, radius, cv2.INPAINT_TELEA)
     out = image.copy()
-    out[..., :3] = filled
+    out[y0:y1, x0:x1, :3] = filled
     return out

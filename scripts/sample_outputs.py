@@ -4,12 +4,16 @@ written earlier, byte for byte (a refactoring must not change a single output).
     .venv/bin/python scripts/sample_outputs.py write OUT_DIR
     .venv/bin/python scripts/sample_outputs.py compare OUT_DIR   # exit 1 on any difference
 
+A file that differs is measured: a picture by its largest difference of a channel
+and the share of pixels that differ, a mesh by its largest vertex move in pixels.
+
 It runs the installed ``ebd`` command beside this Python, so what is compared is
 what a user runs.
 """
 from __future__ import annotations
 
 import filecmp
+import json
 import subprocess
 import sys
 import tempfile
@@ -61,6 +65,32 @@ def write(out: Path) -> None:
         print("wrote", name, flush=True)
 
 
+def difference(old: Path, new: Path) -> str:
+    """How much two versions of one output differ, in words."""
+    import numpy as np
+    from PIL import Image
+
+    if old.suffix == ".json":
+        a, b = json.loads(old.read_text()), json.loads(new.read_text())
+        if "deformed" not in a or np.shape(a["deformed"]) != np.shape(b["deformed"]):
+            return "another mesh"
+        move = np.abs(np.asarray(a["deformed"]) - np.asarray(b["deformed"])).max(initial=0.0)
+        return f"vertices move up to {move:.3g} px"
+    frames_a, frames_b = Image.open(old), Image.open(new)
+    if frames_a.size != frames_b.size or getattr(frames_a, "n_frames", 1) != getattr(
+            frames_b, "n_frames", 1):
+        return "another size or frame count"
+    largest, share = 0, 0.0
+    for frame in range(getattr(frames_a, "n_frames", 1)):
+        frames_a.seek(frame)
+        frames_b.seek(frame)
+        a = np.asarray(frames_a.convert("RGBA"), np.int16)
+        b = np.asarray(frames_b.convert("RGBA"), np.int16)
+        largest = max(largest, int(np.abs(a - b).max()))
+        share = max(share, float((a != b).any(axis=2).mean()))
+    return f"up to {largest} grey levels, {100 * share:.3f}% of the pixels"
+
+
 def main() -> int:
     if len(sys.argv) != 3 or sys.argv[1] not in ("write", "compare"):
         print(__doc__, file=sys.stderr)
@@ -76,8 +106,9 @@ def main() -> int:
         differ = [n for n in names if n not in fresh or not filecmp.cmp(
             folder / n, Path(tmp) / n, shallow=False)]
         differ += [n for n in fresh if n not in names]
-    for n in differ:
-        print("differs:", n)
+        for n in differ:
+            both = n in names and n in fresh
+            print("differs:", n, f"({difference(folder / n, Path(tmp) / n)})" if both else "")
     print(f"{len(names) - len(differ)} of {len(names)} outputs identical, byte for byte")
     return 1 if differ else 0
 

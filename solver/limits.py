@@ -54,3 +54,8 @@ MAX_PROJECT_BYTES = 64 * 1024 * 1024
 MAX_JSON_DEPTH = 32
 #: Characters of one JSON number (a double needs at most 24).
 MAX_JSON_NUMBER_CHARS = 40
+#: Pixels of a vacated region that the deformation's background inpaints at full
+#: resolution. OpenCV's Telea fill costs about 2 us a pixel here (a 24-megapixel photo's
+#: object of 7 million pixels took 15 s); a larger region is filled at a reduced scale
+#: first (``ebd.model.inpaint_vacated``).
+MAX_INPAINT_PIXELS = 250_000

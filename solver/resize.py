@@ -25,7 +25,7 @@ from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
 from .resize_local import gamma_objective, local_step
-from .saliency import quad_means
+from .saliency import grid_means
 
 if TYPE_CHECKING:
     from .oss import OSSSolver
@@ -319,27 +319,27 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL
     """Grid, per-quad saliency and solver for an image's per-pixel lambda map.
 
     For ``ebd`` a pyramid of grids with cells 2x, 4x, ... larger is built
-    (``coarse_levels`` of them; by default until the coarsest has about 8
-    cells across its shorter side): each solve starts from the solution one
-    level coarser, interpolated, which removes most of the smooth error that
-    plain local-global iterations are slow to remove.
+    (``coarse_levels`` of them; by default until the coarsest has about 8 cells
+    across its shorter side): each solve starts from the solution one level
+    coarser, interpolated, which removes most of the smooth error that plain
+    local-global iterations are slow to remove. Every level's cell means come from
+    one pass over the map.
     """
     height, width = saliency_pixels.shape
     check_grid(width, height, cell)
-    if method == "oss":
-        from .oss import OSSSolver
-
-        grid = make_grid(width, height, cell)
-        return OSSSolver(grid, quad_means(saliency_pixels, grid.xs, grid.ys))
     if coarse_levels is None:
         coarse_levels = 0
         while min(width, height) / (cell * 2 ** (coarse_levels + 1)) >= 8:
             coarse_levels += 1
     if method != "ebd":
         coarse_levels = 0
+    grids = [make_grid(width, height, cell * 2 ** level) for level in range(coarse_levels, -1, -1)]
+    means = grid_means(saliency_pixels, [(g.xs, g.ys) for g in grids])
+    if method == "oss":
+        from .oss import OSSSolver
+
+        return OSSSolver(grids[-1], means[-1])
     solver = None
-    for level in range(coarse_levels, -1, -1):
-        grid = make_grid(width, height, cell * 2 ** level)
-        solver = ResizeSolver(grid, quad_means(saliency_pixels, grid.xs, grid.ys), method,
-                              gamma, beta, coarse=solver)
+    for grid, saliency in zip(grids, means):
+        solver = ResizeSolver(grid, saliency, method, gamma, beta, coarse=solver)
     return solver

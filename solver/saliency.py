@@ -1,71 +1,127 @@
-"""The image-detail measure lambda(x) = K * |grad I(x)| and its per-element means."""
+"""The image-detail measure lambda(x) = K * |grad I(x)| and its per-element means.
+
+Maps are float32, at full resolution, and computed with OpenCV (luminance, Sobel,
+magnitude); the normalising percentile is a selection, not a sort.
+"""
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import cv2
 import numpy as np
 from scipy import ndimage
 
 #: Pixel gradients are normalised by this percentile of their magnitude, then
 #: clipped to 1, so one very sharp edge does not flatten the whole map.
 NORMALISING_PERCENTILE = 99.0
+#: Pixels beyond a region that a map of it needs so that its values inside equal the
+#: whole image's: one for the 3x3 Sobel filter, one for bilinear lookups.
+FILTER_MARGIN = 2
+#: Rows converted to luminance at a time (bounds the float32 copy of the colours).
+_STRIP_ROWS = 256
+#: ``cv2.remap`` takes maps and images under 32767 px a side: lookups are laid out in
+#: rows of this many, and a larger map is read by SciPy instead.
+_REMAP_COLUMNS = 4096
+_REMAP_MAX_SIDE = 32767
 
 
 def luminance(image: np.ndarray) -> np.ndarray:
-    """Rec. 601 luma in [0, 1] of an (H, W), (H, W, 3) or (H, W, 4) uint8/float image."""
+    """Rec. 601 luma in [0, 1], (H, W) float32, of an (H, W), (H, W, 3) or (H, W, 4)
+    uint8/uint16/float image."""
     arr = np.asarray(image)
-    img = arr.astype(np.float64)
-    if np.issubdtype(arr.dtype, np.integer):
-        img /= float(np.iinfo(arr.dtype).max)
-    if img.ndim == 2:
-        return img
-    return img[..., 0] * 0.299 + img[..., 1] * 0.587 + img[..., 2] * 0.114
+    top = float(np.iinfo(arr.dtype).max) if np.issubdtype(arr.dtype, np.integer) else 1.0
+    if arr.ndim == 2:
+        return arr.astype(np.float32) * np.float32(1.0 / top)
+    code = cv2.COLOR_RGB2GRAY if arr.shape[2] == 3 else cv2.COLOR_RGBA2GRAY
+    out = np.empty(arr.shape[:2], np.float32)
+    for y in range(0, len(arr), _STRIP_ROWS):
+        out[y:y + _STRIP_ROWS] = cv2.cvtColor(arr[y:y + _STRIP_ROWS].astype(np.float32), code)
+    out *= np.float32(1.0 / top)
+    return out
 
 
 def gradient_magnitude(image: np.ndarray) -> np.ndarray:
-    """|grad I| of the luminance by Sobel filters (per pixel, unnormalised)."""
+    """|grad I| of the luminance by Sobel filters (per pixel, unnormalised), float32; the
+    edge is repeated beyond the image."""
     lum = luminance(image)
-    gx = ndimage.sobel(lum, axis=1, mode="nearest") / 8.0
-    gy = ndimage.sobel(lum, axis=0, mode="nearest") / 8.0
-    return np.hypot(gx, gy)
+    gx = cv2.Sobel(lum, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+    gy = cv2.Sobel(lum, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+    del lum
+    return cv2.magnitude(gx, gy, gx)
+
+
+def percentile(values: np.ndarray, q: float) -> float:
+    """``np.percentile(values, q)`` (linear interpolation) by a selection, not a sort."""
+    flat = np.ravel(values)
+    if flat.size == 0:
+        return 0.0
+    index = (flat.size - 1) * q / 100.0
+    lo = int(np.floor(index))
+    hi = min(lo + 1, flat.size - 1)
+    part = np.partition(flat, (lo, hi) if hi > lo else lo)
+    a, b = float(part[lo]), float(part[hi])
+    return a + (b - a) * (index - lo)
 
 
 def saliency_map(image: np.ndarray, region: np.ndarray | None = None) -> np.ndarray:
-    """Per-pixel lambda in [0, 1]: the gradient magnitude normalised over ``region``.
+    """Per-pixel lambda in [0, 1], float32: the gradient magnitude normalised over ``region``.
 
     ``region`` is an optional boolean mask (the shape being deformed); the
     normalising constant K is taken from the pixels inside it.
     """
     mag = gradient_magnitude(image)
-    values = mag[region] if region is not None else mag.ravel()
-    scale = np.percentile(values, NORMALISING_PERCENTILE) if values.size else 0.0
-    if scale <= 0:
+    values = mag[region] if region is not None else mag
+    scale = percentile(values, NORMALISING_PERCENTILE)
+    del values
+    if not scale > 0:
         return np.zeros_like(mag)
-    return np.clip(mag / scale, 0.0, 1.0)
+    mag *= np.float32(1.0 / scale)
+    return np.minimum(mag, np.float32(1.0), out=mag)
+
+
+def grid_means(lam: np.ndarray, grids: Sequence[tuple[np.ndarray, np.ndarray]]
+               ) -> list[np.ndarray]:
+    """Mean of the pixel map ``lam`` over each cell of each grid ``(xs, ys)``, row-major.
+
+    Pixel (i, j) covers [j, j+1) x [i, i+1); grid lines are rounded to integers. The
+    map is summed once, between the union of all grids' lines, and each grid's cell
+    sums are sums of those blocks (an integral image of the small block matrix, in
+    float64).
+    """
+    xs_map = [np.round(xs).astype(np.intp) for xs, _ in grids]
+    ys_map = [np.round(ys).astype(np.intp) for _, ys in grids]
+    xs_all, ys_all = np.unique(np.concatenate(xs_map)), np.unique(np.concatenate(ys_map))
+    rows = np.add.reduceat(lam, ys_all[:-1], axis=0).astype(np.float64)
+    blocks = np.add.reduceat(rows, xs_all[:-1], axis=1)
+    integral = np.zeros((len(ys_all), len(xs_all)))
+    integral[1:, 1:] = blocks.cumsum(0).cumsum(1)
+    means = []
+    for xi, yi in zip(xs_map, ys_map):
+        cx, cy = np.searchsorted(xs_all, xi), np.searchsorted(ys_all, yi)
+        y0, y1 = cy[:-1, None], cy[1:, None]
+        x0, x1 = cx[None, :-1], cx[None, 1:]
+        sums = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
+        areas = np.diff(yi)[:, None] * np.diff(xi)[None, :]
+        means.append((sums / np.maximum(areas, 1)).ravel())
+    return means
 
 
 def quad_means(lam: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """Mean of the pixel map ``lam`` over each grid cell, row-major (Q,).
-
-    Pixel (i, j) covers [j, j+1) x [i, i+1); grid lines are integers here.
-    """
-    xi = np.round(xs).astype(int)
-    yi = np.round(ys).astype(int)
-    integral = np.zeros((lam.shape[0] + 1, lam.shape[1] + 1))
-    integral[1:, 1:] = lam.cumsum(0).cumsum(1)
-    y0, y1 = yi[:-1, None], yi[1:, None]
-    x0, x1 = xi[None, :-1], xi[None, 1:]
-    sums = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
-    areas = (y1 - y0) * (x1 - x0)
-    return (sums / np.maximum(areas, 1)).ravel()
+    """Mean of the pixel map ``lam`` over each cell of one grid, row-major (Q,)
+    (:func:`grid_means`)."""
+    return grid_means(lam, [(xs, ys)])[0]
 
 
 def triangle_means(lam: np.ndarray, points: np.ndarray, triangles: np.ndarray,
                    max_samples: int = 4_000_000) -> np.ndarray:
     """Mean of the pixel map ``lam`` over each triangle (T,).
 
-    Sampled on a barycentric lattice about one pixel apart (bilinear lookup),
-    fully vectorised; the lattice is coarsened if it would exceed ``max_samples``.
+    Sampled on a barycentric lattice about one pixel apart, whose mean is the
+    centroid (exact for a linear map), fully vectorised; the lattice is coarsened if
+    it would exceed ``max_samples``. Lookups are bilinear by ``cv2.remap``, whose
+    weights are rounded to 1/32 px.
     """
-    tri = points[triangles]  # (T, 3, 2)
+    tri = np.asarray(points, np.float64)[triangles]  # (T, 3, 2)
     edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)
     n = int(np.clip(np.ceil(edges.max(initial=1.0)), 2, 64))
     while n > 2 and len(triangles) * (n + 1) * (n + 2) // 2 > max_samples:
@@ -75,10 +131,25 @@ def triangle_means(lam: np.ndarray, points: np.ndarray, triangles: np.ndarray,
     # sample at the lattice's cell centres pulled slightly inside
     w1 = (i[keep] + 1.0 / 3.0) / (n + 1.0)
     w2 = (j[keep] + 1.0 / 3.0) / (n + 1.0)
-    w0 = 1.0 - w1 - w2
-    weights = np.stack([w0, w1, w2], axis=1)  # (S, 3)
-    samples = np.einsum("sk,tkd->tsd", weights, tri)  # (T, S, 2)
+    weights = np.stack([1.0 - w1 - w2, w1, w2], axis=0)  # (3, S)
     # pixel centres are at integer + 0.5
-    coords = [samples[..., 1].ravel() - 0.5, samples[..., 0].ravel() - 0.5]
-    values = ndimage.map_coordinates(lam, coords, order=1, mode="nearest")
-    return values.reshape(len(triangles), -1).mean(axis=1)
+    xs = tri[..., 0] @ weights - 0.5  # (T, S)
+    ys = tri[..., 1] @ weights - 0.5
+    return _bilinear(np.asarray(lam, np.float32), xs, ys).mean(axis=1, dtype=np.float64)
+
+
+def _bilinear(lam: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """A float32 map at fractional pixel indices (x along columns, y along rows),
+    bilinearly, the edge repeated beyond it; the shape of ``xs``."""
+    if max(lam.shape) >= _REMAP_MAX_SIDE:
+        coords = [ys.ravel(), xs.ravel()]
+        return ndimage.map_coordinates(lam, coords, order=1, mode="nearest").reshape(xs.shape)
+    count = xs.size
+    rows = -(-count // _REMAP_COLUMNS)
+    maps = []
+    for coord in (xs, ys):
+        padded = np.zeros(rows * _REMAP_COLUMNS, np.float32)
+        padded[:count] = coord.ravel()
+        maps.append(padded.reshape(rows, _REMAP_COLUMNS))
+    out = cv2.remap(lam, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.ravel()[:count].reshape(xs.shape)
