@@ -5,6 +5,7 @@ import argparse
 import math
 import signal
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
@@ -78,11 +79,16 @@ def _check_outputs(args: argparse.Namespace) -> None:
             check_writable(path)
 
 
-def _save_image(args: argparse.Namespace, rgba: np.ndarray, keep_alpha: bool) -> None:
-    """Write the output picture, with a note when JPEG flattened its transparency."""
+def _save_image(args: argparse.Namespace, rgba: np.ndarray, keep_alpha: bool,
+                times: dict[str, float]) -> None:
+    """Write the output picture (its time into ``times``), with a note when JPEG
+    flattened its transparency."""
     from .files import save_image
 
-    if save_image(args.output, rgba, keep_alpha, args.jpeg_background):
+    t0 = time.perf_counter()
+    flattened = save_image(args.output, rgba, keep_alpha, args.jpeg_background)
+    times["save"] = time.perf_counter() - t0
+    if flattened:
         colour = "#{:02x}{:02x}{:02x}".format(*args.jpeg_background)
         print(f"ebd: note: JPEG has no transparency: {args.output}'s transparent parts are laid "
               f"over {colour} (--jpeg-background)", file=sys.stderr)
@@ -132,25 +138,29 @@ def _add_resize(sub) -> None:
 
 def _run_resize(args: argparse.Namespace) -> None:
     from . import resizing
-    from .files import load_image
+    from .files import image_size, load_image
     from .model import ResizeProblem
-    from .platform import check_output_size
+    from .platform import check_memory, check_output_size
 
     _check_outputs(args)
     if args.max_iterations < 1:
         raise UserError("--max-iterations must be at least 1")
     if args.method == "seam" and args.mesh_out:
         raise UserError("seam carving has no mesh: --mesh-out needs a grid-based method")
-    rgba, has_alpha = load_image(args.image)
-    h, w = rgba.shape[:2]
+    w, h = image_size(args.image)
     out_size = resizing.target_size(w, h, args.size, args.width, args.height)
     check_output_size((w, h), "the image")
     check_output_size(out_size, "the output")
+    check_memory(f"resizing {w}x{h} to {out_size[0]}x{out_size[1]}", (w, h), out_size)
+    t0 = time.perf_counter()
+    rgba, has_alpha = load_image(args.image)
+    load_time = time.perf_counter() - t0
     protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
     problem = ResizeProblem(rgba, protect, args.cell, args.gamma, args.beta, args.method)
     job = resizing.solve_resize(problem, out_size, args.solver, args.max_iterations, has_alpha)
+    job.times["load"] = load_time
     out = resizing.render_resize(job)
-    _save_image(args, out, has_alpha)
+    _save_image(args, out, has_alpha, job.times)
     _write_documents(args, resizing.mesh_document, resizing.report_document, job)
     res = job.result
     if job.solver is None:
@@ -189,7 +199,7 @@ def _run_deform(args: argparse.Namespace) -> None:
     project = _load_project(args.project, args.allow_outside)
     job = deforming.solve_project(project, args.method)
     out = deforming.render_deformation(job, args.background)
-    _save_image(args, out, args.background == "transparent")
+    _save_image(args, out, args.background == "transparent", job.times)
     _write_documents(args, deforming.mesh_document, deforming.report_document, job)
     res = job.result
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "

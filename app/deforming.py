@@ -11,10 +11,10 @@ from ebd.solver.protocol import SolveResult
 from ebd.solver.trimesh import TriMesh
 
 from .errors import UserError
-from .files import load_image
+from .files import image_size, load_image
 from .model import DeformProblem, Prepared, prepare
 from .project import Project
-from .platform import check_output_size, headless_renderer
+from .platform import check_memory, check_output_size, headless_renderer
 from .renderer import MeshRenderer
 
 BACKGROUNDS = ("transparent", "original")
@@ -53,12 +53,20 @@ class DeformJob:
 def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
                     ) -> DeformJob:
     """Load the image, mesh and precompute a project's deformation (``result`` is None)."""
+    load_time = 0.0
     if image is None:
+        w, h = image_size(project.image)  # bounded before any pixel is decoded
+        check_output_size((w, h), "the image")
+        check_memory(f"deforming {project.image.name} ({w}x{h})", (w, h), (w, h))
+        t0 = time.perf_counter()
         image, _ = load_image(project.image)
+        load_time = time.perf_counter() - t0
     h, w = image.shape[:2]
     check_output_size((w, h), "the image")
     project.check_targets((w, h))
-    return DeformJob(project, prepare(DeformProblem.from_project(project, image, method)))
+    job = DeformJob(project, prepare(DeformProblem.from_project(project, image, method)))
+    job.times["load"] = load_time
+    return job
 
 
 def solve_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
@@ -75,12 +83,16 @@ def render_deformation(job: DeformJob, background: str = "transparent",
     """The deformed object over transparency or over the inpainted original (H, W, 4)."""
     if background not in BACKGROUNDS:
         raise UserError(f"unknown background {background!r} (choose from {', '.join(BACKGROUNDS)})")
+    bg = None
+    if background == "original":
+        t0 = time.perf_counter()
+        bg = job.prepared.vacated
+        job.times["background"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     renderer = renderer or headless_renderer()
     h, w = job.image.shape[:2]
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)
-    bg = job.prepared.background if background == "original" else None
     out = renderer.render((w, h), background=bg, samples=4)
     job.times["render"] = time.perf_counter() - t0
     return out

@@ -14,10 +14,11 @@ import re
 import tempfile
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
+import cv2
 import numpy as np
-from PIL import Image, ImageOps, UnidentifiedImageError
+from PIL import ExifTags, Image, ImageOps, UnidentifiedImageError
 
 from .errors import UserError
 
@@ -27,6 +28,44 @@ IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
 #: PDF, which run Ghostscript, whatever the file's name).
 RASTER_FORMATS = ("PNG", "JPEG", "TIFF", "BMP", "WEBP", "GIF", "TGA", "PPM")
 TEMP_SUFFIX = ".part"
+#: JPEG quality of written pictures.
+JPEG_QUALITY = 95
+#: zlib level of written PNGs: a 24-megapixel photograph takes 1.8 s at 1 and 7.2 s at
+#: Pillow's default of 6, for a file 22% larger.
+PNG_COMPRESS_LEVEL = 1
+
+
+@contextlib.contextmanager
+def _opened(path: str | os.PathLike) -> Iterator[Image.Image]:
+    """An image file opened by Pillow (its header read, no pixels decoded), with bad files
+    refused in one line: only :data:`RASTER_FORMATS`, nothing over Pillow's
+    decompression-bomb limit."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"cannot read image {path}: no such file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path, formats=RASTER_FORMATS) as im:
+                yield im
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        raise UserError(f"image {path} is too large (over Pillow's decompression-bomb "
+                        f"limit of {Image.MAX_IMAGE_PIXELS} pixels)") from None
+    except UnidentifiedImageError:
+        raise UserError(f"cannot read image {path}: not an image file of a known raster format "
+                        f"({', '.join(RASTER_FORMATS)})") from None
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise UserError(f"cannot read image {path}: corrupt or truncated ({exc})") from None
+
+
+def image_size(path: str | os.PathLike) -> tuple[int, int]:
+    """The (W, H) that :func:`load_image` gives an image (its EXIF orientation applied),
+    read from its header alone, so that the work can be bounded before any pixel is
+    decoded."""
+    with _opened(path) as im:
+        w, h = im.size
+        turned = im.getexif().get(ExifTags.Base.Orientation, 1) in (5, 6, 7, 8)
+        return (h, w) if turned else (w, h)
 
 
 def load_image(path: str | os.PathLike) -> tuple[np.ndarray, bool]:
@@ -38,23 +77,10 @@ def load_image(path: str | os.PathLike) -> tuple[np.ndarray, bool]:
     PNGs too) and float images from 0-1, whatever their content. Images over
     Pillow's decompression-bomb limit are refused.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"cannot read image {path}: no such file")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
-            with Image.open(path, formats=RASTER_FORMATS) as im:
-                im.load()
-                return _to_rgba(ImageOps.exif_transpose(im))
-    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
-        raise UserError(f"image {path} is too large (over Pillow's decompression-bomb "
-                        f"limit of {Image.MAX_IMAGE_PIXELS} pixels)") from None
-    except UnidentifiedImageError:
-        raise UserError(f"cannot read image {path}: not an image file of a known raster format "
-                        f"({', '.join(RASTER_FORMATS)})") from None
-    except (OSError, SyntaxError, ValueError) as exc:
-        raise UserError(f"cannot read image {path}: corrupt or truncated ({exc})") from None
+    with _opened(path) as im:
+        im.load()
+        ImageOps.exif_transpose(im, in_place=True)
+        return _to_rgba(im)
 
 
 def _to_rgba(im: Image.Image) -> tuple[np.ndarray, bool]:
@@ -65,7 +91,10 @@ def _to_rgba(im: Image.Image) -> tuple[np.ndarray, bool]:
         top = 1.0 if im.mode == "F" else 65535.0
         grey = np.clip(np.rint(np.nan_to_num(arr) / top * 255.0), 0, 255).astype(np.uint8)
         im = Image.fromarray(grey, "L")
-    rgba = np.asarray(im.convert("RGBA"), dtype=np.uint8)
+    if im.mode == "RGB":  # most photographs: a third faster than Pillow's conversion
+        rgba = cv2.cvtColor(np.asarray(im, dtype=np.uint8), cv2.COLOR_RGB2RGBA)
+    else:
+        rgba = np.asarray(im.convert("RGBA"), dtype=np.uint8)
     if rgba.ndim != 3 or rgba.shape[0] == 0 or rgba.shape[1] == 0:
         raise ValueError("empty image")
     return np.ascontiguousarray(rgba), has_alpha
@@ -228,15 +257,32 @@ def image_format(path: str | os.PathLike) -> str:
     return IMAGE_FORMATS[ext]
 
 
-def to_pil(rgba: np.ndarray, alpha: bool) -> Image.Image:
-    """RGBA, RGB, LA or L: greyscale (equal colour channels) is written as greyscale."""
+def is_grey(rgba: np.ndarray) -> bool:
+    """Whether every pixel's colour channels are equal (a sparse look first: a colour
+    photograph is told apart without a full scan)."""
+    for sample in (rgba[::97, ::89], rgba):
+        if not (np.array_equal(sample[..., 0], sample[..., 1])
+                and np.array_equal(sample[..., 1], sample[..., 2])):
+            return False
+    return True
+
+
+def to_pil(rgba: np.ndarray, alpha: bool, jpeg: bool = False) -> Image.Image:
+    """RGBA, RGB, LA or L: greyscale (equal colour channels) is written as greyscale.
+
+    Colour is not copied where Pillow can read the array itself: RGBA, or for ``jpeg``
+    RGB read from the RGBA pixels with the alpha bytes as padding (mode RGBX).
+    """
     rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
-    grey = np.array_equal(rgba[..., 0], rgba[..., 1]) and np.array_equal(rgba[..., 1],
-                                                                          rgba[..., 2])
-    im = Image.fromarray(rgba, "RGBA")
-    if grey:
+    h, w = rgba.shape[:2]
+    im = Image.frombuffer("RGBA", (w, h), rgba, "raw", "RGBA", 0, 1)
+    if is_grey(rgba):
         return im.convert("LA" if alpha else "L")
-    return im if alpha else im.convert("RGB")
+    if alpha:
+        return im
+    if jpeg:
+        return Image.frombuffer("RGBX", (w, h), rgba, "raw", "RGBX", 0, 1)
+    return im.convert("RGB")
 
 
 def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = True,
@@ -253,8 +299,9 @@ def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = Tru
     if flatten:
         under = Image.new("RGBA", (rgba.shape[1], rgba.shape[0]), (*jpeg_background, 255))
         rgba = np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
-    im = to_pil(rgba, keep_alpha and fmt == "PNG")
-    kwargs: dict[str, Any] = {"quality": 95} if fmt == "JPEG" else {}
+    im = to_pil(rgba, keep_alpha and fmt == "PNG", jpeg=fmt == "JPEG")
+    kwargs: dict[str, Any] = ({"quality": JPEG_QUALITY} if fmt == "JPEG"
+                              else {"compress_level": PNG_COMPRESS_LEVEL})
     atomic_write(path, lambda tmp: im.save(tmp, format=fmt, **kwargs))
     return flatten
 

@@ -26,6 +26,7 @@ from ebd.solver.trimesh import ContourError, TriMesh, triangulate
 
 from . import defaults
 from .errors import UserError
+from .renderer import Patch
 
 #: Telea inpainting's radius, and how far the vacated region is grown beyond the contour
 #: (px), so that no outline pixel of the object is left in the background.
@@ -111,11 +112,17 @@ class Prepared:
     times: dict = field(default_factory=dict)
 
     @cached_property
-    def background(self) -> np.ndarray | None:
-        """The image with a deformed object's original area inpainted (None for a grid)."""
+    def vacated(self) -> Patch | None:
+        """A deformed object's original area inpainted, as a patch of the image (None for
+        a grid)."""
         if self.mesh is None:
             return None
-        return inpaint_vacated(self.problem.image, self.mesh.contour)
+        return inpaint_patch(self.problem.image, self.mesh.contour)
+
+    @cached_property
+    def background(self) -> np.ndarray | None:
+        """The image with a deformed object's original area inpainted (None for a grid)."""
+        return None if self.vacated is None else self.vacated.applied_to(self.problem.image)
 
 
 def prepare(problem: DeformProblem | ResizeProblem) -> Prepared:
@@ -258,10 +265,18 @@ def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.nd
 
 def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
                     ) -> np.ndarray:
-    """The image with the object's original region filled in (OpenCV's Telea inpainting).
+    """The image with the object's original region filled in (OpenCV's Telea inpainting,
+    :func:`inpaint_patch`)."""
+    return inpaint_patch(image, contour, radius).applied_to(image)
+
+
+def inpaint_patch(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
+                  ) -> Patch:
+    """The object's original region filled in, as a patch of the image (OpenCV's Telea
+    inpainting).
 
     Only the region's bounding box and the pixels the fill reads around it are
-    inpainted. A region of more than ``MAX_INPAINT_PIXELS`` is first filled at a
+    inpainted (the patch's border keeps the image's pixels). A region of more than ``MAX_INPAINT_PIXELS`` is first filled at a
     reduced scale (the smallest power of two that brings it under the cap), then
     inpainted again at full resolution in a band of ``INPAINT_BAND`` px along its
     edge, from the image outside and the scaled fill inside.
@@ -289,7 +304,6 @@ def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = INPAIN
         cv2.copyTo(fill, mask, rgb)
         core = cv2.erode(mask, np.ones((2 * INPAINT_BAND + 1,) * 2, np.uint8))
         mask = cv2.subtract(mask, core)
-    filled = cv2.inpaint(rgb, mask, radius, cv2.INPAINT_TELEA)
-    out = image.copy()
-    out[y0:y1, x0:x1, :3] = filled
-    return out
+    pixels = image[y0:y1, x0:x1].copy()
+    pixels[..., :3] = cv2.inpaint(rgb, mask, radius, cv2.INPAINT_TELEA)
+    return Patch(pixels, (x0, y0))

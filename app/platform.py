@@ -1,5 +1,5 @@
 """What differs between machines, in one place: the headless OpenGL a machine offers
-for the command line, and the CPU renderer where it offers none.
+for the command line, the CPU renderer where it offers none, and the memory it has.
 
 The editor draws with its window's own OpenGL context and needs none of this.
 """
@@ -10,7 +10,11 @@ import sys
 
 import moderngl
 
+from ebd.solver.limits import (MEMORY_BASE_BYTES, MEMORY_BYTES_PER_IMAGE_PIXEL,
+                               MEMORY_BYTES_PER_OUTPUT_PIXEL)
+
 from .cpu_renderer import CpuRenderer
+from .errors import UserError
 from .renderer import MeshRenderer, check_render_size, max_side
 
 #: Headless OpenGL backends, in the order tried: EGL (Linux without a display, Mesa's
@@ -67,3 +71,32 @@ def headless_max_side() -> int:
 def check_output_size(size: tuple[int, int], what: str) -> None:
     """Refuse a picture the headless renderer cannot draw (see :func:`check_render_size`)."""
     check_render_size(size, what, headless_max_side())
+
+
+def available_memory() -> int | None:
+    """Bytes of memory the machine can still give a process (Linux's MemAvailable), or
+    None where that is not known (then memory is not checked)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def memory_needed(image_size: tuple[int, int], output_size: tuple[int, int]) -> int:
+    """The peak bytes a resize or deformation of a ``image_size`` image into an
+    ``output_size`` picture takes (an upper estimate from measurements; limits.py)."""
+    return int(MEMORY_BASE_BYTES + MEMORY_BYTES_PER_IMAGE_PIXEL * image_size[0] * image_size[1]
+               + MEMORY_BYTES_PER_OUTPUT_PIXEL * output_size[0] * output_size[1])
+
+
+def check_memory(job: str, image_size: tuple[int, int], output_size: tuple[int, int]) -> None:
+    """Refuse, before the image is decoded, a ``job`` that would need more memory than the
+    machine has available."""
+    need, free = memory_needed(image_size, output_size), available_memory()
+    if free is not None and need > free:
+        raise UserError(f"{job} needs about {need / 1e9:.1f} GB of memory and "
+                        f"{free / 1e9:.1f} GB is available: free some, or use a smaller image")

@@ -7,10 +7,13 @@ are the deformed vertices in output pixels.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import cv2
 import moderngl
 import numpy as np
 
-from ebd.solver.limits import MAX_OUTPUT_PIXELS
+from ebd.solver.limits import MAX_OUTPUT_PIXELS, RENDER_TILE_SIDE
 
 from .errors import UserError
 from .resources import shader_source
@@ -45,20 +48,46 @@ def check_render_size(size: tuple[int, int], what: str, limit: int) -> None:
                         "(the largest image ebd reads)")
 
 
+def tiles(size: tuple[int, int], side: int) -> list[tuple[int, int, int, int]]:
+    """(x0, y0, width, height) of the tiles of at most ``side`` px that cover ``size`` =
+    (W, H), y up from the bottom as OpenGL counts (so every tile starts at a multiple of
+    ``side``, and pixel quads keep their alignment)."""
+    w, h = size
+    return [(x0, y0, min(side, w - x0), min(side, h - y0))
+            for y0 in range(0, h, side) for x0 in range(0, w, side)]
+
+
 def unpremultiply(rgba: np.ndarray) -> np.ndarray:
-    """Straight-alpha uint8 RGBA from premultiplied uint8 RGBA.
+    """Straight-alpha uint8 RGBA from premultiplied uint8 RGBA, in place.
 
     Only partly transparent pixels need work, so opaque frames cost one scan.
     """
-    out = np.array(rgba, dtype=np.uint8, copy=True)
-    alpha = out[..., 3]
-    partial = (alpha > 0) & (alpha < 255)
-    if partial.any():
-        px = out[partial].astype(np.uint32)
+    alpha = np.ascontiguousarray(rgba[..., 3])
+    partial = cv2.inRange(alpha, 1, 254)
+    if cv2.countNonZero(partial):
+        ys, xs = np.nonzero(partial)
+        px = rgba[ys, xs].astype(np.uint32)
         a = px[:, 3:4]
         px[:, :3] = np.minimum((px[:, :3] * 255 + a // 2) // a, 255)
-        out[partial] = px.astype(np.uint8)
-    return out
+        rgba[ys, xs] = px.astype(np.uint8)
+    return rgba
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A background that is the rendered image itself but for ``pixels`` (h, w, 4) uint8
+    with their top-left corner at ``origin`` = (x, y): drawn from the image's own texture
+    and the patch's, without a copy of the whole image."""
+
+    pixels: np.ndarray
+    origin: tuple[int, int]
+
+    def applied_to(self, image: np.ndarray) -> np.ndarray:
+        """A copy of ``image`` with the patch in place."""
+        (x0, y0), (h, w) = self.origin, self.pixels.shape[:2]
+        out = image.copy()
+        out[y0:y0 + h, x0:x0 + w] = self.pixels
+        return out
 
 
 class MeshRenderer:
@@ -73,6 +102,9 @@ class MeshRenderer:
         self.point_prog = ctx.program(vertex_shader=shader_source("flat.vert"),
                                       fragment_shader=shader_source("point.frag"))
         self.max_side = max_side(ctx)
+        #: Outputs are drawn in tiles of at most this many px a side (within the
+        #: framebuffer's limit), read back one at a time into the picture.
+        self.tile_side = min(self.max_side, RENDER_TILE_SIDE)
         self.texture: moderngl.Texture | None = None
         self.image_size = (0, 0)
         self._vao = None
@@ -90,7 +122,7 @@ class MeshRenderer:
         check_render_size((w, h), "the image", self.max_side)
         if self.texture is not None:
             self.texture.release()
-        self.texture = self.ctx.texture((w, h), 4, rgba.tobytes())
+        self.texture = self.ctx.texture((w, h), 4, rgba)
         self.texture.build_mipmaps()
         self.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         self.texture.repeat_x = self.texture.repeat_y = False
@@ -156,28 +188,45 @@ class MeshRenderer:
                samples: int = 0, zoom: float = 1.0) -> np.ndarray:
         """Render the mesh into an offscreen ``size`` = (W, H) image; (H, W, 4) uint8 RGBA.
 
-        ``background`` is an optional (H, W, 4) uint8 image drawn first (the
-        mesh is composited over it); otherwise the background is transparent.
+        ``background`` is an optional (H, W, 4) uint8 image, or a :class:`Patch` of
+        the image, drawn first (the mesh is composited over it); otherwise the
+        background is transparent.
         ``samples`` > 0 antialiases the object's outline by multisampling.
         ``zoom`` scales mesh and background (a frame at another size than the image).
+        A picture larger than :attr:`tile_side` is drawn tile by tile: each tile is the
+        same viewport over the whole picture, shifted, so the tiles' pixels are the
+        whole picture's but for the rounding of the driver's tile-relative arithmetic
+        (at most a grey level where the object is opaque, in a few pixels).
         """
         w, h = int(size[0]), int(size[1])
         check_render_size((w, h), "the output", self.max_side)
-        fbo, resolved = self._offscreen(w, h, min(samples, self.ctx.max_samples))
         ctx = self.ctx
-        fbo.use()
-        ctx.viewport = (0, 0, w, h)
-        ctx.clear(0.0, 0.0, 0.0, 0.0)
+        side = self.tile_side
+        fbo, resolved = self._offscreen(min(w, side), min(h, side),
+                                        min(samples, ctx.max_samples))
         view = pixel_view(w, h, zoom)
-        if background is not None:
-            self._draw_background(background, view)
-        self.draw(view)
-        if resolved is not None:
-            ctx.copy_framebuffer(resolved, fbo)
-            fbo = resolved
-        raw = fbo.read(components=4, alignment=1)
-        img = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 4)[::-1]
-        return unpremultiply(img)
+        back = self._background(background) if background is not None else []
+        out = np.empty((h, w, 4), np.uint8)
+        try:
+            for x0, y0, tw, th in tiles((w, h), side):
+                fbo.use()
+                ctx.viewport = (-x0, -y0, w, h)
+                ctx.clear(0.0, 0.0, 0.0, 0.0)
+                for quad in back:
+                    self._draw_quad(quad, view)
+                self.draw(view)
+                source = fbo
+                if resolved is not None:
+                    ctx.copy_framebuffer(resolved, fbo)
+                    source = resolved
+                tile = np.empty((th, tw, 4), np.uint8)
+                source.read_into(tile, viewport=(0, 0, tw, th), components=4, alignment=1)
+                out[h - y0 - th:h - y0, x0:x0 + tw] = unpremultiply(tile[::-1])
+        finally:
+            for vao, vbo, tex in back:
+                for obj in (vao, vbo) if tex is self.texture else (vao, vbo, tex):
+                    obj.release()
+        return out
 
     def _offscreen(self, w: int, h: int, samples: int):
         """The offscreen framebuffer (and its resolve target) for one size, kept for reuse."""
@@ -208,22 +257,45 @@ class MeshRenderer:
             self._target_key, self._target_fbos = key, (fbo, resolved)
         return self._target_fbos
 
-    def _draw_background(self, background: np.ndarray, view: np.ndarray) -> None:
-        """Draw a full-frame image (same size as the target) under the mesh."""
-        bg = np.ascontiguousarray(background, dtype=np.uint8)
-        h, w = bg.shape[:2]
-        tex = self.ctx.texture((w, h), 4, bg.tobytes())
+    def _background(self, background: np.ndarray | Patch) -> list[tuple]:
+        """The quads (vertex array, buffer, texture) that draw a full-frame background
+        (the image's size, at the render's zoom) under the mesh, for every tile of one
+        render: a whole image, or the image's own texture and a patch over it."""
+        if isinstance(background, Patch):
+            (x0, y0), (h, w) = background.origin, background.pixels.shape[:2]
+            iw, ih = self.image_size
+            return [self._quad(self.texture, (0, 0, iw, ih)),
+                    self._quad(self._nearest_texture(background.pixels), (x0, y0, w, h))]
+        h, w = background.shape[:2]
+        return [self._quad(self._nearest_texture(background), (0, 0, w, h))]
+
+    def _nearest_texture(self, rgba: np.ndarray) -> moderngl.Texture:
+        tex = self.ctx.texture(rgba.shape[1::-1], 4, np.ascontiguousarray(rgba, np.uint8))
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        quad = np.array([[0, 0, 0, 0], [w, 0, 1, 0], [w, h, 1, 1], [0, 0, 0, 0], [w, h, 1, 1],
-                         [0, h, 0, 1]], dtype="f4")
-        vbo = self.ctx.buffer(quad.tobytes())
+        tex.repeat_x = tex.repeat_y = False  # multisamples just outside read the edge
+        return tex
+
+    def _quad(self, texture: moderngl.Texture, rect: tuple[int, int, int, int]) -> tuple:
+        x0, y0, w, h = rect
+        x1, y1 = x0 + w, y0 + h
+        corners = np.array([[x0, y0, 0, 0], [x1, y0, 1, 0], [x1, y1, 1, 1], [x0, y0, 0, 0],
+                            [x1, y1, 1, 1], [x0, y1, 0, 1]], dtype="f4")
+        vbo = self.ctx.buffer(corners)
         vao = self.ctx.vertex_array(self.mesh_prog, [(vbo, "2f 2f", "in_pos", "in_uv")])
+        return vao, vbo, texture
+
+    def _draw_quad(self, quad: tuple, view: np.ndarray) -> None:
+        """Draw a background quad made by :meth:`_quad`: texels as they are (nearest), and
+        replacing what lies under it (a patch is not blended over the image)."""
+        vao, _, tex = quad
+        mipmapped = tex is self.texture
+        if mipmapped:
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         tex.use(0)
         self.mesh_prog["u_image"].value = 0
         self.mesh_prog["u_opacity"].value = 1.0
         self.mesh_prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
-        self.ctx.enable(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        self.ctx.disable(moderngl.BLEND)
         vao.render(moderngl.TRIANGLES)
-        for obj in (vao, vbo, tex):
-            obj.release()
+        if mipmapped:
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)

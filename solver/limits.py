@@ -39,6 +39,22 @@ MAX_SEAM_WORK = 2e10
 #: The largest output side a resize accepts (the renderer's own limit and
 #: ``MAX_OUTPUT_PIXELS`` are checked too).
 MAX_SIDE = 16384
+#: Side (px) of the tiles a picture is rendered in, so that an output of any size up to
+#: ``MAX_OUTPUT_PIXELS`` stays under the framebuffer's own limit (the smaller one wins)
+#: and in little graphics memory: a 4x multisampled tile is 16 MB. A 9000x4000 picture
+#: took the same time in tiles of 1024 to 16384 px here.
+RENDER_TILE_SIDE = 1024
+#: The same for the CPU renderer (without OpenGL), which holds about 50 bytes for each
+#: pixel of a tile's canvas (2x supersampled: 64 MB).
+CPU_RENDER_TILE_SIDE = 512
+#: Peak memory of ``ebd resize`` and ``ebd deform`` (bytes): this much, plus so many a
+#: pixel of the image and of the output picture, is an upper estimate of what was
+#: measured (a 6000x4000 JPEG resized to 3000 to 12000 px wide: 185 MB, 20.5 bytes an
+#: image pixel and 3.5-4 bytes an output pixel; deformed, 845 MB). Refused beforehand
+#: where the machine has less available.
+MEMORY_BASE_BYTES = 250_000_000
+MEMORY_BYTES_PER_IMAGE_PIXEL = 24
+MEMORY_BYTES_PER_OUTPUT_PIXEL = 8
 #: Frames of one animation.
 MAX_FRAMES = 10_000
 #: Pixels of an output image or frame: Pillow's default decompression-bomb limit,

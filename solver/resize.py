@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.interpolate import RegularGridInterpolator
 
 from . import defaults
 from .grid import QuadGrid, check_grid, make_grid
@@ -218,14 +217,17 @@ class ResizeSolver:
         return predict_grid(history, size) if history else None
 
     def interpolate(self, deformed: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Evaluate this grid's piecewise-bilinear deformation at rest ``points``."""
-        shape = (len(self.grid.ys), len(self.grid.xs))
-        out = np.empty_like(points)
-        for c in range(2):
-            interp = RegularGridInterpolator((self.grid.ys, self.grid.xs),
-                                             deformed[:, c].reshape(shape))
-            out[:, c] = interp(points[:, ::-1])
-        return out
+        """Evaluate this grid's piecewise-bilinear deformation at rest ``points`` (inside
+        the grid)."""
+        xs, ys = self.grid.xs, self.grid.ys
+        col = np.clip(np.searchsorted(xs, points[:, 0], side="right") - 1, 0, len(xs) - 2)
+        row = np.clip(np.searchsorted(ys, points[:, 1], side="right") - 1, 0, len(ys) - 2)
+        tx = ((points[:, 0] - xs[col]) / (xs[col + 1] - xs[col]))[:, None]
+        ty = ((points[:, 1] - ys[row]) / (ys[row + 1] - ys[row]))[:, None]
+        corner = row * len(xs) + col
+        top = deformed[corner] * (1 - tx) + deformed[corner + 1] * tx
+        bottom = deformed[corner + len(xs)] * (1 - tx) + deformed[corner + len(xs) + 1] * tx
+        return top * (1 - ty) + bottom * ty
 
     def default_stop(self, size) -> StopCriterion:
         """Scale-independent rule: moves under 0.3% of the deformed cell size."""

@@ -9,7 +9,6 @@ from collections.abc import Sequence
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 #: Pixel gradients are normalised by this percentile of their magnitude, then
 #: clipped to 1, so one very sharp edge does not flatten the whole map.
@@ -142,6 +141,8 @@ def _bilinear(lam: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """A float32 map at fractional pixel indices (x along columns, y along rows),
     bilinearly, the edge repeated beyond it; the shape of ``xs``."""
     if max(lam.shape) >= _REMAP_MAX_SIDE:
+        from scipy import ndimage  # a rare case, and an import of 0.2 s
+
         coords = [ys.ravel(), xs.ravel()]
         return ndimage.map_coordinates(lam, coords, order=1, mode="nearest").reshape(xs.shape)
     count = xs.size

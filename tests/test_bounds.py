@@ -269,3 +269,44 @@ def test_subnormal_coordinates_do_not_crash_triangle():
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines()[0] == "the contour intersects itself"
     assert int(done.stdout.splitlines()[1]) >= 4
+
+
+def test_a_100_megapixel_image_is_refused_before_it_is_decoded(tmp_path, monkeypatch):
+    """11648x8736 (a 100-megapixel camera's) is over the largest image ebd reads and
+    writes (Pillow's decompression-bomb limit, MAX_OUTPUT_PIXELS): one line, from the
+    file's header, without decoding a pixel."""
+    Image.new("1", (11648, 8736)).save(tmp_path / "big.png")
+    (tmp_path / "p.ebd.json").write_text(json.dumps(
+        {"image": "big.png", "contour": [[10, 10], [900, 10], [900, 900]]}))
+
+    def decode(*args, **kwargs):
+        raise AssertionError("pixels were decoded")
+
+    monkeypatch.setattr(Image.Image, "load", decode)
+    for args in (("resize", tmp_path / "big.png", "-o", tmp_path / "o.jpg", "--width", "9000"),
+                 ("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.jpg")):
+        code, err = run_cli(*args)
+        one_line_error(code, err, "too large", f"{Image.MAX_IMAGE_PIXELS} pixels")
+    assert not (tmp_path / "o.jpg").exists()
+
+
+def test_a_job_bigger_than_the_available_memory_is_refused_before_loading(tmp_path,
+                                                                          monkeypatch):
+    """The peak memory is estimated from the sizes in the header (limits.py's measured
+    bytes a pixel) and compared with what the machine has available."""
+    from ebd import deforming, files, platform
+
+    Image.new("RGB", (600, 400), "grey").save(tmp_path / "in.png")
+    (tmp_path / "p.ebd.json").write_text(json.dumps(
+        {"image": "in.png", "contour": [[10, 10], [500, 10], [300, 300]]}))
+    for module in (files, deforming):
+        monkeypatch.setattr(module, "load_image", lambda *a: pytest.fail("the image was loaded"))
+    assert platform.memory_needed((600, 400), (9000, 400)) > platform.memory_needed(
+        (600, 400), (600, 400)) > platform.memory_needed((60, 40), (60, 40))
+    monkeypatch.setattr(platform, "available_memory", lambda: 100_000_000)
+    code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--width", "9000")
+    one_line_error(code, err, "resizing 600x400 to 9000x400 needs about",
+                   "GB of memory and")
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / "o.png")
+    one_line_error(code, err, "deforming in.png (600x400) needs about")
+    assert not (tmp_path / "o.png").exists()

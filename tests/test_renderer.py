@@ -96,3 +96,76 @@ def test_cpu_renderer_draws_what_the_gpu_draws(gl_context):
         assert gpu.shape == cpu.shape
         assert psnr(gpu, cpu) > least_db
         assert np.abs(gpu[..., 3].astype(int) - cpu[..., 3]).mean() < 2
+
+
+def premultiplied(rgba):
+    """Colours times alpha (what a grey level of the framebuffer means at the outline)."""
+    out = rgba.astype(float)
+    out[..., :3] *= out[..., 3:4] / 255.0
+    return out
+
+
+@pytest.fixture(scope="module")
+def bent_rocket():
+    """The sample deformation, solved once (its image, mesh, vertices and vacated patch)."""
+    return deforming.solve_project(load_project(ROOT / "assets" / "rocket-bend.ebd.json"))
+
+
+@pytest.mark.parametrize("case", ["resize", "over the original", "antialiased", "zoomed"])
+def test_a_tiled_render_equals_one_render(gl_context, bent_rocket, sample_images, case):
+    """Small tiles (forced; 1024 px by default) give the picture of one framebuffer: the
+    same viewport shifted per tile, so pixels differ only by the driver's tile-relative
+    rounding: by at most one grey level, in a few pixels."""
+    job = bent_rocket
+    renderer = MeshRenderer(gl_context)
+    if case == "resize":
+        g = make_grid(600, 400, 16)
+        renderer.set_image(sample_images["coffee.jpg"])
+        renderer.set_mesh(g.rest, g.triangles(), g.rest * [1.5, 1.0] + np.sin(g.rest) * 2)
+        args = dict(size=(900, 400))
+    else:
+        renderer.set_image(job.image)
+        renderer.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)
+        args = {"over the original": dict(size=(640, 427), background=job.prepared.vacated),
+                "antialiased": dict(size=(640, 427), samples=4),
+                "zoomed": dict(size=(960, 640), samples=4, zoom=1.5)}[case]
+    whole = premultiplied(renderer.render(**args))
+    for side in (64, 250):
+        renderer.tile_side = side
+        tiled = premultiplied(renderer.render(**args))
+        assert tiled.shape == whole.shape
+        differ = np.abs(tiled - whole).max(axis=2)
+        assert differ.max() <= 1.5  # a grey level, and the rounding of the straight alpha
+        assert np.count_nonzero(differ > 0.5) <= 5e-4 * differ.size
+
+
+@pytest.mark.parametrize("samples", [0, 4])
+def test_a_patch_background_draws_the_whole_background(gl_context, bent_rocket, samples):
+    """The image's own texture and the inpainted patch over it give the picture of the
+    whole inpainted image, pixel for pixel (at the image's size, as ``ebd deform`` draws;
+    zoomed, nearest texels tie and either may be taken)."""
+    job = bent_rocket
+    patch = job.prepared.vacated
+    assert patch.pixels.shape[0] * patch.pixels.shape[1] < 0.2 * job.image[..., 0].size
+    image = job.image.copy()
+    image[::7, :, 3] = 96  # rows of partial transparency: the patch replaces, not blends
+    for r in (MeshRenderer(gl_context), CpuRenderer()):
+        r.set_image(image)
+        r.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)
+        assert np.array_equal(r.render((640, 427), patch, samples),
+                              r.render((640, 427), patch.applied_to(image), samples))
+
+
+def test_a_tiled_cpu_render_equals_one_render(bent_rocket):
+    job = bent_rocket
+    renderer = CpuRenderer()
+    renderer.set_image(job.image)
+    renderer.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)
+    renderer.tile_side = 10_000
+    whole = renderer.render((640, 427), job.prepared.background, samples=4).astype(int)
+    renderer.tile_side = 96
+    tiled = renderer.render((640, 427), job.prepared.background, samples=4)
+    # the maps are computed relative to each tile, so remap's 1/32 px can round otherwise
+    differ = np.abs(tiled - whole).max(axis=2)
+    assert differ.max() <= 2
+    assert np.count_nonzero(differ) <= 1e-4 * differ.size

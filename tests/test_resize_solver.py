@@ -183,3 +183,19 @@ def test_predicted_slider_steps_need_few_iterations(sample_images):
         history = [history[-1], ((w, 400), r.vertices)]
     print("iterations per 6 px slider step", its)
     assert np.median(its[1:]) <= 6
+
+
+def test_interpolation_between_levels_is_scipys_bilinear():
+    """The coarse level's deformation evaluated at the fine grid's rest points (the
+    pyramid's start) is the piecewise-bilinear interpolation SciPy computes."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    rng = np.random.default_rng(4)
+    g = make_grid(331, 203, 32)
+    deformed = g.rest + rng.normal(0, 3, g.rest.shape)
+    points = np.vstack([make_grid(331, 203, 16).rest, rng.uniform([0, 0], [331, 203], (500, 2))])
+    shape = (len(g.ys), len(g.xs))
+    expected = np.stack([RegularGridInterpolator((g.ys, g.xs), deformed[:, c].reshape(shape))(
+        points[:, ::-1]) for c in range(2)], axis=1)
+    got = ResizeSolver(g, np.zeros(len(g.quads))).interpolate(deformed, points)
+    assert np.abs(got - expected).max() <= 1e-9
