@@ -251,13 +251,13 @@ def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.
     h, w = image.shape[:2]
     x0, y0, x1, y1 = crop_box(mesh.contour, (w, h), FILTER_MARGIN)
     region = polygon_mask(mesh.contour, (w, h))[y0:y1, x0:x1]
-    lam = saliency_map(image[y0:y1, x0:x1, :3], region if region.any() else None)
+    lam = saliency_map(image[y0:y1, x0:x1], region if region.any() else None)
     return triangle_means(lam, mesh.points - (x0, y0), mesh.triangles)
 
 
 def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.ndarray:
     """Per-pixel lambda of an image (float32), forced to 1 where ``protect`` is set."""
-    lam = saliency_map(rgba[..., :3])
+    lam = saliency_map(rgba)
     if protect is not None:
         lam[protect] = 1.0
     return lam

@@ -76,7 +76,8 @@ class _Anderson:
     The differences live in two preallocated ring buffers, and the small
     least-squares problem is solved through its (column-scaled, slightly
     regularised) normal equations: an ``m x m`` solve instead of an SVD of
-    the whole ``n x m`` matrix.
+    the whole ``n x m`` matrix. Their Gram matrix is kept, one new row and
+    column a step, instead of being recomputed (``m`` dot products, not ``m^2``).
     """
 
     def __init__(self, m: int):
@@ -85,6 +86,7 @@ class _Anderson:
         self.prev_g: np.ndarray | None = None
         self.dF: np.ndarray | None = None
         self.dG: np.ndarray | None = None
+        self.gram = np.zeros((m, m))
         self.count = 0
         self.head = 0
 
@@ -96,27 +98,30 @@ class _Anderson:
         """Given ``u`` and ``g = G(u)``, return the extrapolated next iterate."""
         f = g - u
         if self.prev_f is not None:
-            if self.dF is None or self.dF.shape[0] != len(u):
-                self.dF = np.empty((len(u), self.m))
-                self.dG = np.empty((len(u), self.m))
-            np.subtract(f, self.prev_f, out=self.dF[:, self.head])
-            np.subtract(g, self.prev_g, out=self.dG[:, self.head])
+            if self.dF is None or self.dF.shape[1] != len(u):  # one difference a row
+                self.dF = np.empty((self.m, len(u)))
+                self.dG = np.empty((self.m, len(u)))
+            row = self.head
+            np.subtract(f, self.prev_f, out=self.dF[row])
+            np.subtract(g, self.prev_g, out=self.dG[row])
             self.head = (self.head + 1) % self.m
             self.count = min(self.count + 1, self.m)
+            products = self.dF[:self.count] @ self.dF[row]
+            self.gram[row, :self.count] = self.gram[:self.count, row] = products
         self.prev_f, self.prev_g = f, g
         if self.count == 0:
             return g
-        F, G = self.dF[:, :self.count], self.dG[:, :self.count]
-        gram = F.T @ F
+        F, G = self.dF[:self.count], self.dG[:self.count]
+        gram = self.gram[:self.count, :self.count].copy()
         norms = np.sqrt(np.diag(gram)).copy()
         norms[norms == 0] = 1.0
         gram /= np.outer(norms, norms)
         gram[np.diag_indices_from(gram)] += 1e-10
         try:
-            theta = np.linalg.solve(gram, (F.T @ f) / norms)
+            theta = np.linalg.solve(gram, (F @ f) / norms)
         except np.linalg.LinAlgError:
             return g
-        return g - G @ (theta / norms)
+        return g - (theta / norms) @ G
 
 
 def iterate(local: Callable[[np.ndarray], tuple[Any, float]],

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
@@ -23,7 +24,7 @@ from .grid import QuadGrid, check_grid, make_grid
 from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
-from .resize_local import gamma_objective, local_step
+from .resize_local import cone_step, gamma_objective, psi
 from .saliency import grid_means
 
 if TYPE_CHECKING:
@@ -72,6 +73,20 @@ def quad_foldovers(points: np.ndarray, quads: np.ndarray, rest: np.ndarray | Non
     return QuadCorners(quads, rest).foldovers(points)
 
 
+@dataclass(frozen=True)
+class _Target:
+    """What the local and global steps towards one output size share: the border's fixed
+    coordinates, their part of the global step's right-hand sides, and each quad's
+    largest allowed anisotropy (for ``wide``, ``r >= 1``, or its inverse)."""
+
+    fixed_x: np.ndarray
+    fixed_y: np.ndarray
+    rhs_x: np.ndarray
+    rhs_y: np.ndarray
+    psi: np.ndarray
+    wide: bool
+
+
 class ResizeSolver:
     """Precomputed resizing problem for one grid, saliency and method.
 
@@ -103,27 +118,31 @@ class ResizeSolver:
         n, quads = len(grid.rest), grid.quads
         self.edges = np.stack([quads, np.roll(quads, -1, axis=1)], axis=2).reshape(-1, 2)
         n_e = len(self.edges)
-        rows = np.repeat(np.arange(n_e), 2)
-        vals = np.tile([-1.0, 1.0], n_e)
-        self.B = sp.csr_matrix((vals, (rows, self.edges.ravel())), shape=(n_e, n))
+        # edge e = (i, j) is the row -1 at i, +1 at j (assembled in CSR form directly)
+        self.B = sp.csr_matrix((np.tile([-1.0, 1.0], n_e), self.edges.ravel(),
+                                np.arange(0, 2 * n_e + 1, 2)), shape=(n_e, n))
         self.BT = self.B.T.tocsr()
         self.d_rest = self.B @ grid.rest  # (4Q, 2) rest edge vectors
         d2 = (self.d_rest ** 2).reshape(len(quads), 4, 2).sum(axis=1)
         self.D1, self.D2 = d2[:, 0], d2[:, 1]
-        # E^j_q = P_j f^j: each quad's rest-edge-weighted sum of deformed edges
-        sum_q = sp.csr_matrix((np.ones(n_e), (np.repeat(np.arange(len(quads)), 4),
-                                              np.arange(n_e))), shape=(len(quads), n_e))
-        self.Px = (sum_q @ sp.diags(self.d_rest[:, 0]) @ self.B).tocsr()
-        self.Py = (sum_q @ sp.diags(self.d_rest[:, 1]) @ self.B).tocsr()
+        # E^j_q = P_j f^j = sum over the quad's edges of d_j (f_head - f_tail): at corner k,
+        # the rest edge arriving minus the one leaving
+        d = self.d_rest.reshape(len(quads), 4, 2)
+        corner = np.roll(d, 1, axis=1) - d  # (Q, 4, 2)
+        starts = np.arange(0, 4 * len(quads) + 1, 4)
+        self.Px = sp.csr_matrix((corner[..., 0].ravel(), quads.ravel(), starts),
+                                shape=(len(quads), n))
+        self.Py = sp.csr_matrix((corner[..., 1].ravel(), quads.ravel(), starts),
+                                shape=(len(quads), n))
         self.PxT, self.PyT = self.Px.T.tocsr(), self.Py.T.tocsr()
         borders = grid.border_vertices()
         self.fixed_x = np.concatenate([borders["left"], borders["right"]])
         self.fixed_y = np.concatenate([borders["top"], borders["bottom"]])
         self._left, self._top = borders["left"], borders["top"]
+        self.L = (self.BT @ self.B).tocsr()  # the grid's Laplacian: sum |B f|^2 = f'Lf
         if method == "ebd":
-            L = (self.BT @ self.B).tocsr()
-            self.sys_x = ReducedSystem(L, self.fixed_x)
-            self.sys_y = ReducedSystem(L, self.fixed_y)
+            self.sys_x = ReducedSystem(self.L, self.fixed_x)
+            self.sys_y = ReducedSystem(self.L, self.fixed_y)
             self._PxT_free = self.PxT[self.sys_x.free]
             self._PyT_free = self.PyT[self.sys_y.free]
         elif method == "ebd-global":
@@ -161,14 +180,22 @@ class ResizeSolver:
     def _split(self, positions: np.ndarray) -> np.ndarray:
         return np.concatenate([positions[self.sys_x.free, 0], positions[self.sys_y.free, 1]])
 
-    def _merge(self, u: np.ndarray, out_w: float, out_h: float) -> np.ndarray:
+    def _merge(self, u: np.ndarray, target: _Target) -> np.ndarray:
         f = np.empty_like(self.grid.rest)
         nfx = len(self.sys_x.free)
         f[self.sys_x.free, 0] = u[:nfx]
         f[self.sys_y.free, 1] = u[nfx:]
-        f[self.fixed_x, 0] = self._fixed_x_values(out_w)
-        f[self.fixed_y, 1] = self._fixed_y_values(out_h)
+        f[self.fixed_x, 0] = target.fixed_x
+        f[self.fixed_y, 1] = target.fixed_y
         return f
+
+    def _target(self, size) -> _Target:
+        """What every iteration towards an output ``size`` shares."""
+        fixed_x, fixed_y = self._fixed_x_values(size[0]), self._fixed_y_values(size[1])
+        r = (size[0] / self.grid.width) / (size[1] / self.grid.height)
+        return _Target(fixed_x, fixed_y, self.sys_x.L_fc @ fixed_x, self.sys_y.L_fc @ fixed_y,
+                       psi(self.saliency, r if r >= 1.0 else 1.0 / r, self.gamma, self.beta),
+                       r >= 1.0)
 
     def _fixed_x_values(self, out_w: float) -> np.ndarray:
         return np.concatenate([np.zeros(len(self._left)), np.full(len(self._left), float(out_w))])
@@ -238,38 +265,45 @@ class ResizeSolver:
     def local(self, f: np.ndarray, size) -> tuple[tuple[np.ndarray, np.ndarray], float]:
         """Local step (Theorem 2) at grid ``f`` for an output ``size``: the per-quad
         scalings ``(a, b)`` and the energy of ``f``."""
-        r = (size[0] / self.grid.width) / (size[1] / self.grid.height)
-        E1, E2, df = self.Px @ f[:, 0], self.Py @ f[:, 1], self.B @ f
-        a, b = local_step(self.D1, E1, self.D2, E2, self.saliency, r, self.gamma, self.beta)
-        # sum over edges of |df - diag(a, b) d|^2, expanded per quad
+        return self._local(f, self._target(size))
+
+    def _local(self, f: np.ndarray, target: _Target
+               ) -> tuple[tuple[np.ndarray, np.ndarray], float]:
+        E1, E2 = self.Px @ f[:, 0], self.Py @ f[:, 1]
+        a, b = cone_step(self.D1, E1, self.D2, E2, target.psi, target.wide)
+        # sum over edges of |df - diag(a, b) d|^2, expanded per quad (sum |df|^2 = f'Lf)
         gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
-        return (a, b), float(np.einsum("ij,ij->", df, df) + gam.sum())
+        return (a, b), float(np.einsum("ij,ij->", f, self.L @ f) + gam.sum())
 
     def global_step(self, scalings: tuple[np.ndarray, np.ndarray], size) -> np.ndarray:
         """Global step: the grid minimising the energy for per-quad ``scalings``, with
         its borders on the output ``size``."""
+        target = self._target(size)
+        return self._merge(self._global(scalings, target), target)
+
+    def _global(self, scalings: tuple[np.ndarray, np.ndarray], target: _Target) -> np.ndarray:
+        """The global step's free coordinates."""
         a, b = scalings
-        fxv, fyv = self._fixed_x_values(size[0]), self._fixed_y_values(size[1])
-        u = np.concatenate([self.sys_x.solve_free(self._PxT_free @ a - self.sys_x.L_fc @ fxv),
-                            self.sys_y.solve_free(self._PyT_free @ b - self.sys_y.L_fc @ fyv)])
-        return self._merge(u, *size)
+        return np.concatenate([self.sys_x.solve_free(self._PxT_free @ a - target.rhs_x),
+                               self.sys_y.solve_free(self._PyT_free @ b - target.rhs_y)])
 
     def _solve_ebd(self, out_w, out_h, start, accelerate, stop, interrupt,
                    measure_last) -> SolveResult:
         size = (out_w, out_h)
+        target = self._target(size)
 
         def local(u):
-            return self.local(self._merge(u, out_w, out_h), size)
+            return self._local(self._merge(u, target), target)
 
         def global_step(scalings):
-            return self._split(self.global_step(scalings, size))
+            return self._global(scalings, target)
 
         if stop.rule == "relative" and stop.reference_energy == float("-inf"):
             uniform_energy = local(self._split(self.uniform(size)))[1]
             stop = dataclasses.replace(stop, reference_energy=uniform_energy)
         it: IterationResult = iterate(local, global_step, self._split(start), stop, accelerate,
                                       interrupt=interrupt, measure_last=measure_last)
-        f = self._merge(it.u, out_w, out_h)
+        f = self._merge(it.u, target)
         return SolveResult(f, "ebd", it.iterations, it.converged, it.energies,
                            it.initial_energy, self.corners.foldovers(f), size, it.rejected,
                            extra={"scales": it.state})
@@ -325,7 +359,7 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL
     across its shorter side): each solve starts from the solution one level
     coarser, interpolated, which removes most of the smooth error that plain
     local-global iterations are slow to remove. Every level's cell means come from
-    one pass over the map.
+    one integral image of the map.
     """
     height, width = saliency_pixels.shape
     check_grid(width, height, cell)

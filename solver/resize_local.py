@@ -23,26 +23,26 @@ def gamma_objective(a, b, D1, E1, D2, E2):
 def project_cone(D1, E1, D2, E2, psi_q):
     """Minimise Gamma over ``b <= a <= psi b, a, b >= 0`` for every quad at once.
 
-    All arguments are arrays of one shape (``psi_q >= 1``); returns ``(a, b)``.
+    All arguments are arrays of one shape, or broadcast to one (``psi_q >= 1``);
+    returns ``(a, b)``. Off the cone's inside the minimiser lies on one of its two
+    rays: on ``a = c b`` it is ``b = max(n / m, 0)`` with ``n = c E1 + E2`` and
+    ``m = c^2 D1 + D2``, where Gamma is ``-n b``, so the lower of the two is the ray
+    with the larger ``n b``.
     """
-    D1, E1, D2, E2, psi_q = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64)
-                                                  for v in (D1, E1, D2, E2, psi_q)))
+    args = [np.asarray(v, dtype=np.float64) for v in (D1, E1, D2, E2, psi_q)]
+    if len({arg.shape for arg in args}) > 1:
+        args = np.broadcast_arrays(*args)
+    D1, E1, D2, E2, psi_q = args
     a_hat = E1 / D1
     b_hat = E2 / D2
     free_ok = (b_hat <= a_hat) & (a_hat <= psi_q * b_hat) & (b_hat >= 0)
-
-    # minimiser on the ray a = b >= 0
-    t_eq = np.maximum((E1 + E2) / (D1 + D2), 0.0)
-    # minimiser on the ray a = psi b, b >= 0
-    b_psi = np.maximum((psi_q * E1 + E2) / (psi_q * psi_q * D1 + D2), 0.0)
-    a_psi = psi_q * b_psi
-    g_eq = gamma_objective(t_eq, t_eq, D1, E1, D2, E2)
-    g_psi = gamma_objective(a_psi, b_psi, D1, E1, D2, E2)
-    use_eq = g_eq <= g_psi
-    a = np.where(use_eq, t_eq, a_psi)
-    b = np.where(use_eq, t_eq, b_psi)
-    a = np.where(free_ok, a_hat, a)
-    b = np.where(free_ok, b_hat, b)
+    n_eq = E1 + E2  # the ray a = b
+    t_eq = np.maximum(n_eq / (D1 + D2), 0.0)
+    n_psi = psi_q * E1 + E2  # the ray a = psi b
+    b_psi = np.maximum(n_psi / (psi_q * psi_q * D1 + D2), 0.0)
+    use_eq = n_eq * t_eq >= n_psi * b_psi
+    a = np.where(free_ok, a_hat, np.where(use_eq, t_eq, psi_q * b_psi))
+    b = np.where(free_ok, b_hat, np.where(use_eq, t_eq, b_psi))
     return a, b
 
 
@@ -53,7 +53,13 @@ def local_step(D1, E1, D2, E2, lam, r: float, gamma: float, beta: float):
     for ``r < 1`` the roles of the axes swap: ``a <= b <= psi'(lam) a`` with
     ``psi'`` computed from ``1 / r``. Returns the per-quad ``(a, b)``.
     """
-    if r >= 1.0:
-        return project_cone(D1, E1, D2, E2, psi(lam, r, gamma, beta))
-    b, a = project_cone(D2, E2, D1, E1, psi(lam, 1.0 / r, gamma, beta))
+    return cone_step(D1, E1, D2, E2, psi(lam, r if r >= 1.0 else 1.0 / r, gamma, beta),
+                     r >= 1.0)
+
+
+def cone_step(D1, E1, D2, E2, psi_q, wide: bool):
+    """:func:`local_step` with its bounds ``psi_q`` computed (``wide``: ``r >= 1``)."""
+    if wide:
+        return project_cone(D1, E1, D2, E2, psi_q)
+    b, a = project_cone(D2, E2, D1, E1, psi_q)
     return a, b

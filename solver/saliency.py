@@ -26,7 +26,8 @@ _REMAP_MAX_SIDE = 32767
 
 def luminance(image: np.ndarray) -> np.ndarray:
     """Rec. 601 luma in [0, 1], (H, W) float32, of an (H, W), (H, W, 3) or (H, W, 4)
-    uint8/uint16/float image."""
+    uint8/uint16/float image (alpha is ignored; a whole RGBA array converts 2x faster
+    than a view of its colours)."""
     arr = np.asarray(image)
     top = float(np.iinfo(arr.dtype).max) if np.issubdtype(arr.dtype, np.integer) else 1.0
     if arr.ndim == 2:
@@ -56,9 +57,9 @@ def percentile(values: np.ndarray, q: float) -> float:
         return 0.0
     index = (flat.size - 1) * q / 100.0
     lo = int(np.floor(index))
-    hi = min(lo + 1, flat.size - 1)
-    part = np.partition(flat, (lo, hi) if hi > lo else lo)
-    a, b = float(part[lo]), float(part[hi])
+    part = np.partition(flat, lo)  # one selection (two at once are 7x slower)
+    a = float(part[lo])
+    b = float(part[lo + 1:].min()) if lo + 1 < flat.size else a
     return a + (b - a) * (index - lo)
 
 
@@ -82,26 +83,17 @@ def grid_means(lam: np.ndarray, grids: Sequence[tuple[np.ndarray, np.ndarray]]
                ) -> list[np.ndarray]:
     """Mean of the pixel map ``lam`` over each cell of each grid ``(xs, ys)``, row-major.
 
-    Pixel (i, j) covers [j, j+1) x [i, i+1); grid lines are rounded to integers. The
-    map is summed once, between the union of all grids' lines, and each grid's cell
-    sums are sums of those blocks (an integral image of the small block matrix, in
-    float64).
+    Pixel (i, j) covers [j, j+1) x [i, i+1); grid lines are rounded to integers. One
+    integral image (OpenCV's, in float64) serves every grid.
     """
-    xs_map = [np.round(xs).astype(np.intp) for xs, _ in grids]
-    ys_map = [np.round(ys).astype(np.intp) for _, ys in grids]
-    xs_all, ys_all = np.unique(np.concatenate(xs_map)), np.unique(np.concatenate(ys_map))
-    rows = np.add.reduceat(lam, ys_all[:-1], axis=0).astype(np.float64)
-    blocks = np.add.reduceat(rows, xs_all[:-1], axis=1)
-    integral = np.zeros((len(ys_all), len(xs_all)))
-    integral[1:, 1:] = blocks.cumsum(0).cumsum(1)
+    integral = cv2.integral(np.asarray(lam, np.float32), sdepth=cv2.CV_64F)
     means = []
-    for xi, yi in zip(xs_map, ys_map):
-        cx, cy = np.searchsorted(xs_all, xi), np.searchsorted(ys_all, yi)
-        y0, y1 = cy[:-1, None], cy[1:, None]
-        x0, x1 = cx[None, :-1], cx[None, 1:]
+    for xs, ys in grids:
+        xi, yi = np.round(xs).astype(np.intp), np.round(ys).astype(np.intp)
+        y0, y1 = yi[:-1, None], yi[1:, None]
+        x0, x1 = xi[None, :-1], xi[None, 1:]
         sums = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
-        areas = np.diff(yi)[:, None] * np.diff(xi)[None, :]
-        means.append((sums / np.maximum(areas, 1)).ravel())
+        means.append((sums / np.maximum((y1 - y0) * (x1 - x0), 1)).ravel())
     return means
 
 

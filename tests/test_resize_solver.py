@@ -199,3 +199,47 @@ def test_interpolation_between_levels_is_scipys_bilinear():
         points[:, ::-1]) for c in range(2)], axis=1)
     got = ResizeSolver(g, np.zeros(len(g.quads))).interpolate(deformed, points)
     assert np.abs(got - expected).max() <= 1e-9
+
+
+def test_anderson_with_a_kept_gram_matrix_equals_the_recomputed_one():
+    """The mixing keeps the Gram matrix of its differences one row and column a step;
+    every extrapolation equals the one from the whole matrix recomputed (the least
+    squares of the type-II method), through the window's wrap-around and a reset."""
+    from ebd.solver.local_global import _Anderson
+
+    def recomputed(us, gs, m):
+        F = np.diff(np.array(gs) - np.array(us), axis=0)[-m:].T
+        G = np.diff(np.array(gs), axis=0)[-m:].T
+        f = gs[-1] - us[-1]
+        norms = np.linalg.norm(F, axis=0)
+        gram = (F.T @ F) / np.outer(norms, norms) + 1e-10 * np.eye(F.shape[1])
+        return gs[-1] - G @ (np.linalg.solve(gram, (F.T @ f) / norms) / norms)
+
+    rng = np.random.default_rng(6)
+    anderson, m = _Anderson(4), 4
+    us, gs = [], []
+    for k in range(11):
+        if k == 7:
+            anderson.reset()
+            us, gs = [], []
+        u, g = rng.normal(size=50), rng.normal(size=50)
+        us.append(u)
+        gs.append(g)
+        out = anderson.step(u, g)
+        expected = g if len(us) == 1 else recomputed(us, gs, m)
+        assert np.abs(out - expected).max() <= 1e-9
+
+
+def test_the_directly_assembled_operators_are_the_products_they_stand_for():
+    """B (edge differences) and P_j = (per-quad sums) diag(d_j) B, assembled entry by entry,
+    equal the sparse products that define them."""
+    g = make_grid(83, 61, 16)
+    s = ResizeSolver(g, np.zeros(len(g.quads)))
+    n_e = len(s.edges)
+    B = sp.coo_matrix((np.tile([-1.0, 1.0], n_e), (np.repeat(np.arange(n_e), 2),
+                                                   s.edges.ravel())), shape=(n_e, len(g.rest)))
+    sum_q = sp.coo_matrix((np.ones(n_e), (np.repeat(np.arange(len(g.quads)), 4),
+                                          np.arange(n_e))), shape=(len(g.quads), n_e))
+    assert abs(s.B - B).max() == 0
+    for P, axis in ((s.Px, 0), (s.Py, 1)):
+        assert abs(P - sum_q @ sp.diags(s.d_rest[:, axis]) @ B).max() <= 1e-12

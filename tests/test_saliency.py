@@ -65,7 +65,7 @@ def test_percentile_by_selection_equals_numpy(size):
                                                       rel=1e-6, abs=1e-12)
 
 
-def test_grid_means_of_every_level_in_one_pass_equal_brute_force():
+def test_grid_means_of_every_level_from_one_integral_equal_brute_force():
     lam = np.random.default_rng(3).random((203, 331)).astype(np.float32)
     grids = [make_grid(331, 203, cell) for cell in (64, 32, 16, 10.5)]
     means = grid_means(lam, [(g.xs, g.ys) for g in grids])
