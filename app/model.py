@@ -244,7 +244,8 @@ def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.
     normalised over the shape's region.
 
     Computed on the contour's bounding box and the filter's margin, which gives the
-    whole image's values there (the normalisation is over the region anyway).
+    whole image's values there (the normalisation is over the region anyway; over
+    that box for a sliver that holds no pixel centre).
     """
     if not enabled:
         return np.zeros(len(mesh.triangles))
