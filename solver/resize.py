@@ -24,7 +24,7 @@ from .grid import QuadGrid, check_grid, make_grid
 from .linear import ReducedSystem
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
-from .resize_local import cone_step, gamma_objective, psi
+from .resize_local import anisotropy_bound, gamma_objective, local_step
 from .saliency import grid_means
 
 if TYPE_CHECKING:
@@ -194,8 +194,7 @@ class ResizeSolver:
         fixed_x, fixed_y = self._fixed_x_values(size[0]), self._fixed_y_values(size[1])
         r = (size[0] / self.grid.width) / (size[1] / self.grid.height)
         return _Target(fixed_x, fixed_y, self.sys_x.L_fc @ fixed_x, self.sys_y.L_fc @ fixed_y,
-                       psi(self.saliency, r if r >= 1.0 else 1.0 / r, self.gamma, self.beta),
-                       r >= 1.0)
+                       anisotropy_bound(self.saliency, r, self.gamma, self.beta), r >= 1.0)
 
     def _fixed_x_values(self, out_w: float) -> np.ndarray:
         return np.concatenate([np.zeros(len(self._left)), np.full(len(self._left), float(out_w))])
@@ -270,7 +269,7 @@ class ResizeSolver:
     def _local(self, f: np.ndarray, target: _Target
                ) -> tuple[tuple[np.ndarray, np.ndarray], float]:
         E1, E2 = self.Px @ f[:, 0], self.Py @ f[:, 1]
-        a, b = cone_step(self.D1, E1, self.D2, E2, target.psi, target.wide)
+        a, b = local_step(self.D1, E1, self.D2, E2, target.psi, target.wide)
         # sum over edges of |df - diag(a, b) d|^2, expanded per quad (sum |df|^2 = f'Lf)
         gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
         return (a, b), float(np.einsum("ij,ij->", f, self.L @ f) + gam.sum())

@@ -46,19 +46,19 @@ def project_cone(D1, E1, D2, E2, psi_q):
     return a, b
 
 
-def local_step(D1, E1, D2, E2, lam, r: float, gamma: float, beta: float):
+def anisotropy_bound(lam, r: float, gamma: float, beta: float) -> np.ndarray:
+    """Each quad's ``psi`` for a target ratio ``r = s_x / s_y`` of either order: computed
+    from ``r`` if ``r >= 1``, else from ``1 / r``."""
+    return psi(lam, r if r >= 1.0 else 1.0 / r, gamma, beta)
+
+
+def local_step(D1, E1, D2, E2, psi_q, wide: bool):
     """The EBD resizing local step for either axis order.
 
-    ``r = s_x / s_y``. For ``r >= 1`` the cone is ``b <= a <= psi(lam) b``;
-    for ``r < 1`` the roles of the axes swap: ``a <= b <= psi'(lam) a`` with
-    ``psi'`` computed from ``1 / r``. Returns the per-quad ``(a, b)``.
+    ``wide`` (``r = s_x / s_y >= 1``): the cone is ``b <= a <= psi b``; otherwise the
+    roles of the axes swap: ``a <= b <= psi a``. ``psi_q`` is
+    :func:`anisotropy_bound`'s. Returns the per-quad ``(a, b)``.
     """
-    return cone_step(D1, E1, D2, E2, psi(lam, r if r >= 1.0 else 1.0 / r, gamma, beta),
-                     r >= 1.0)
-
-
-def cone_step(D1, E1, D2, E2, psi_q, wide: bool):
-    """:func:`local_step` with its bounds ``psi_q`` computed (``wide``: ``r >= 1``)."""
     if wide:
         return project_cone(D1, E1, D2, E2, psi_q)
     b, a = project_cone(D2, E2, D1, E1, psi_q)

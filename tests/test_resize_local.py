@@ -4,7 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from ebd.solver.resize_local import gamma_objective, local_step, project_cone, psi
+from ebd.solver.resize_local import (anisotropy_bound, gamma_objective, local_step,
+                                     project_cone, psi)
 
 finite = st.floats(-50, 50, allow_nan=False)
 positive = st.floats(0.1, 50, allow_nan=False)
@@ -49,7 +50,7 @@ def test_cone_projection_matches_brute_force(D1, E1, D2, E2, psi_q):
        st.floats(1.0, 3.0), st.floats(0.0, 20.0))
 def test_local_step_both_axis_orders(D1, E1, D2, E2, lam, r, gamma, beta):
     a, b = local_step(np.array([D1]), np.array([E1]), np.array([D2]), np.array([E2]),
-                      np.array([lam]), r, gamma, beta)
+                      anisotropy_bound(np.array([lam]), r, gamma, beta), r >= 1)
     if r >= 1:
         p, axis = float(psi(lam, r, gamma, beta)), 0
         assert b[0] <= a[0] + 1e-9 and a[0] <= p * b[0] + 1e-9
