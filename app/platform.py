@@ -1,5 +1,5 @@
 """What differs between machines, in one place: the headless OpenGL a machine offers
-for the command line, and the CPU renderer where it offers none.
+for the command line, the CPU renderer where it offers none, and the memory it has.
 
 The editor draws with its window's own OpenGL context and needs none of this.
 """
@@ -11,7 +11,11 @@ import sys
 
 import moderngl
 
+from ebd.solver.limits import (MEMORY_BASE_BYTES, MEMORY_BYTES_PER_IMAGE_PIXEL,
+                               MEMORY_BYTES_PER_OUTPUT_PIXEL)
+
 from .cpu_renderer import CpuRenderer
+from .errors import UserError
 from .renderer import MeshRenderer, check_render_size, max_side
 
 #: Headless OpenGL backends, in the order tried: EGL (Linux without a display, Mesa's
@@ -84,3 +88,19 @@ def available_memory() -> int | None:
         return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (AttributeError, ValueError, OSError):
         return None
+
+
+def memory_needed(image_size: tuple[int, int], output_size: tuple[int, int]) -> int:
+    """The peak bytes a resize or deformation of a ``image_size`` image into an
+    ``output_size`` picture takes (an upper estimate from measurements; limits.py)."""
+    return int(MEMORY_BASE_BYTES + MEMORY_BYTES_PER_IMAGE_PIXEL * image_size[0] * image_size[1]
+               + MEMORY_BYTES_PER_OUTPUT_PIXEL * output_size[0] * output_size[1])
+
+
+def check_memory(job: str, image_size: tuple[int, int], output_size: tuple[int, int]) -> None:
+    """Refuse, before the image is decoded, a ``job`` that would need more memory than the
+    machine has available."""
+    need, free = memory_needed(image_size, output_size), available_memory()
+    if free is not None and need > free:
+        raise UserError(f"{job} needs about {need / 1e9:.1f} GB of memory and "
+                        f"{free / 1e9:.1f} GB is available: free some, or use a smaller image")
