@@ -113,18 +113,45 @@ def distance_to_segments(points: np.ndarray, poly: np.ndarray):
 def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float = 30.0) -> float:
     """About how many vertices Triangle's quality mesh of ``poly`` will have, before any is made.
 
-    The area term counts triangles of the requested size (a quality mesh's
-    triangles average about ``max_area / 2.2``, two triangles a vertex). The
-    shape term counts those a thin part forces: a strip of length L and width w
-    needs about ``L / w`` well-shaped triangles across its length, and
-    perimeter^2 / area is ``4 L / w`` for it; the factor, measured on strips at
-    30 degrees, grows with the angle bound as the triangles get rounder.
+    Fitted to 420 meshes of ellipses, lassos, clicked polygons, stars and strips, and
+    within about 10% of the real count from 1,000 vertices up (tests/test_mesh_density.py
+    checks it on other shapes). The interior gives 0.81 vertices per ``max_area`` (a
+    quality mesh's triangles average about ``max_area / 1.6``), or, for a thin shape,
+    the ``L / w`` triangles a strip of length L and width w needs (perimeter^2 / area
+    is ``4 L / w`` for it), whichever is more; the shape term's factor grows with the
+    angle bound as triangles get rounder. Each contour edge adds 0.24 vertices per
+    ``sqrt(max_area)`` of its length, or, where the contour's points lie closer than
+    that, 2.3 for its point and the graded layer of smaller triangles around it, plus
+    a little for each halving of the spacing (a pair of points very close together).
     """
     area = abs(polygon_area(poly))
-    perimeter = float(np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1).sum())
-    by_area = 1.1 * area / max_area if max_area is not None else 0.0
-    by_shape = 0.3 * (min_angle / 30.0) * perimeter * perimeter / area
-    return len(poly) + by_area + by_shape
+    edges = np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1)
+    perimeter = float(edges.sum())
+    by_shape = 0.26 * (min_angle / 30.0) * perimeter * perimeter / area
+    side = np.sqrt(max_area) if max_area is not None else np.inf
+    interior = max(0.81 * area / max_area if max_area is not None else 0.0, by_shape)
+    pieces = edges / side
+    graded = np.log2(np.maximum(1.0, min(side, np.sqrt(area)) / np.maximum(edges, 1e-300)))
+    boundary = (0.24 * np.maximum(pieces, 1.0) + 2.3 * np.maximum(0.0, 1.0 - pieces)
+                + 0.07 * graded)
+    return float(interior + boundary.sum())
+
+
+def max_area_for_vertices(poly: np.ndarray, vertices: float, min_angle: float = 30.0) -> float:
+    """The largest triangle area (px^2) whose mesh of ``poly`` :func:`estimate_vertices`
+    puts at ``vertices``; the shape's own area where even that makes more (the fewest a
+    shape can have)."""
+    area = abs(polygon_area(poly))
+    low, high = np.log(area) - 60.0, np.log(area)  # the estimate falls as the area grows
+    if estimate_vertices(poly, area, min_angle) >= vertices:
+        return float(area)
+    for _ in range(40):
+        mid = 0.5 * (low + high)
+        if estimate_vertices(poly, float(np.exp(mid)), min_angle) > vertices:
+            low = mid
+        else:
+            high = mid
+    return float(np.exp(0.5 * (low + high)))
 
 
 def triangulate(contour, handles=(), max_area: float | None = None,
