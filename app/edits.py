@@ -77,6 +77,17 @@ class EditState:
     interpolation: str = defaults.INTERPOLATION
 
     @classmethod
+    def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
+        """A new document's state on an image of ``size`` (w, h) shown at ``display_scale``
+        (at most 1) display pixels per image pixel: the mesh density and the grid's cell
+        are the defaults' sizes on the display, so that a big photograph's object gets as
+        many vertices as a small one's on the same screen, not tens of thousands."""
+        scale = min(1.0, display_scale)
+        return cls(out_size=(int(size[0]), int(size[1])),
+                   max_area=round(defaults.MAX_AREA / scale ** 2, 1),
+                   cell=float(round(defaults.CELL / scale)))
+
+    @classmethod
     def from_project(cls, project: Project, size: tuple[int, int],
                      path: Path) -> tuple[EditState, str, dict]:
         """The state a project file describes, for an image of ``size`` (w, h), with the

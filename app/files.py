@@ -241,13 +241,26 @@ def to_pil(rgba: np.ndarray, alpha: bool) -> Image.Image:
 
 def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = True,
                jpeg_background: tuple[int, int, int] = (255, 255, 255)) -> bool:
-    """Write an (H, W, 4) uint8 image atomically as PNG or JPEG.
+    """Write an (H, W, 4) uint8 image atomically as PNG or JPEG (:func:`encode_image`).
+
+    Returns whether JPEG flattened transparency.
+    """
+    fmt = image_format(path)
+    flattened: list[bool] = []
+    atomic_write(path, lambda tmp: flattened.append(
+        encode_image(tmp, fmt, rgba, keep_alpha, jpeg_background)))
+    return flattened[0]
+
+
+def encode_image(path: str | os.PathLike, fmt: str, rgba: np.ndarray, keep_alpha: bool = True,
+                 jpeg_background: tuple[int, int, int] = (255, 255, 255)) -> bool:
+    """Write an (H, W, 4) uint8 image as ``fmt`` (PNG or JPEG) to ``path`` directly (a
+    temporary file: :func:`save_image` and :class:`AtomicFile` replace targets).
 
     A greyscale picture is written as greyscale. JPEG has no alpha: with
     ``keep_alpha``, transparent parts are laid over ``jpeg_background``. Returns
     whether that flattening happened.
     """
-    fmt = image_format(path)
     rgba = np.asarray(rgba, dtype=np.uint8)
     flatten = fmt == "JPEG" and keep_alpha and bool((rgba[..., 3] < 255).any())
     if flatten:
@@ -255,7 +268,7 @@ def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = Tru
         rgba = np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
     im = to_pil(rgba, keep_alpha and fmt == "PNG")
     kwargs: dict[str, Any] = {"quality": 95} if fmt == "JPEG" else {}
-    atomic_write(path, lambda tmp: im.save(tmp, format=fmt, **kwargs))
+    im.save(path, format=fmt, **kwargs)
     return flatten
 
 

@@ -74,6 +74,9 @@ class MeshRenderer:
                                       fragment_shader=shader_source("point.frag"))
         self.max_side = max_side(ctx)
         self.texture: moderngl.Texture | None = None
+        self.detail: moderngl.Texture | None = None  # see set_detail
+        self._owns_detail = False
+        self._detail_rect = (0.0, 0.0, 1.0, 1.0)
         self.image_size = (0, 0)
         self._vao = None
         self._pos = self._uv = self._ibo = None
@@ -83,18 +86,58 @@ class MeshRenderer:
         self._target_fbos = (None, None)
 
     # --- data -----------------------------------------------------------------
-    def set_image(self, rgba: np.ndarray) -> None:
-        """Upload an (H, W, 4) uint8 image as a mipmapped texture."""
-        rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
-        h, w = rgba.shape[:2]
-        check_render_size((w, h), "the image", self.max_side)
+    def set_image(self, rgba: np.ndarray, size: tuple[int, int] | None = None) -> None:
+        """Upload an (H, W, 4) uint8 image as a mipmapped texture.
+
+        ``size`` (W, H) is that of the image the mesh's rest positions are in, when
+        ``rgba`` is a smaller copy of it (the editor's display proxy); by default
+        ``rgba``'s own. Any level of detail (:meth:`set_detail`) is dropped.
+        """
         if self.texture is not None:
             self.texture.release()
-        self.texture = self.ctx.texture((w, h), 4, rgba.tobytes())
-        self.texture.build_mipmaps()
-        self.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        self.texture.repeat_x = self.texture.repeat_y = False
-        self.image_size = (w, h)
+        self.texture = self._texture(rgba, "the image")
+        h, w = rgba.shape[:2]
+        self.image_size = (w, h) if size is None else (int(size[0]), int(size[1]))
+        self.set_detail(None)
+
+    def set_detail(self, detail: np.ndarray | moderngl.Texture | None,
+                   rect: tuple[float, float, float, float] = (0, 0, 1, 1)) -> None:
+        """Draw ``detail``, a sharper copy of the image's part ``rect`` = (x0, y0, x1, y1)
+        (image pixels), where the mesh samples inside that part (the editor's level of
+        detail while zoomed in); None: draw from the image's texture alone.
+
+        ``detail`` is an (H, W, 4) uint8 array, uploaded without mipmaps (it is drawn
+        near its own scale), or another renderer's detail texture, shared: that
+        renderer keeps it.
+        """
+        if self.detail is not None and self._owns_detail:
+            self.detail.release()
+        self.detail, self._owns_detail = None, False
+        if detail is None:
+            return
+        if isinstance(detail, np.ndarray):
+            self.detail = self._texture(detail, "the level of detail", mipmaps=False)
+            self._owns_detail = True
+        else:
+            self.detail = detail
+        w, h = self.image_size
+        x0, y0, x1, y1 = map(float, rect)
+        self._detail_rect = (x0 / w, y0 / h, w / (x1 - x0), h / (y1 - y0))
+
+    def _texture(self, rgba: np.ndarray, what: str, mipmaps: bool = True) -> moderngl.Texture:
+        """An edge-clamped texture of (H, W, 4) uint8 ``rgba``, trilinear with mipmaps,
+        else bilinear."""
+        rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
+        h, w = rgba.shape[:2]
+        check_render_size((w, h), what, self.max_side)
+        tex = self.ctx.texture((w, h), 4, rgba.tobytes())
+        if mipmaps:
+            tex.build_mipmaps()
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        else:
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        tex.repeat_x = tex.repeat_y = False
+        return tex
 
     def set_mesh(self, rest: np.ndarray, triangles: np.ndarray,
                  deformed: np.ndarray | None = None) -> None:
@@ -125,15 +168,29 @@ class MeshRenderer:
         self._pos.write(data.tobytes())
 
     # --- drawing ----------------------------------------------------------------
-    def draw(self, view: np.ndarray, opacity: float = 1.0) -> None:
-        """Draw the textured mesh into the bound framebuffer with premultiplied blending."""
+    def draw(self, view: np.ndarray, opacity: float = 1.0, blend: bool = True) -> None:
+        """Draw the textured mesh into the bound framebuffer with premultiplied blending
+        (``blend`` False: replacing what is there, the same for an opaque image and cheaper
+        in a software renderer)."""
+        prog = self.mesh_prog
         self.texture.use(0)
-        self.mesh_prog["u_image"].value = 0
-        self.mesh_prog["u_opacity"].value = float(opacity)
-        self.mesh_prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
-        self.ctx.enable(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        prog["u_image"].value = 0
+        use_detail = self.detail is not None
+        if use_detail:
+            self.detail.use(1)
+            prog["u_detail"].value = 1
+            prog["u_detail_rect"].value = self._detail_rect
+        prog["u_use_detail"].value = use_detail
+        prog["u_opacity"].value = float(opacity)
+        prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
+        if blend:
+            self.ctx.enable(moderngl.BLEND)
+            self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        else:
+            self.ctx.disable(moderngl.BLEND)
         self._vao.render(moderngl.TRIANGLES)
+        if use_detail:  # the program also draws render()'s backgrounds
+            prog["u_use_detail"].value = False
 
     def draw_flat(self, view: np.ndarray, points: np.ndarray, colors: np.ndarray,
                   mode: int = moderngl.LINES, point_size: float = 1.0) -> None:

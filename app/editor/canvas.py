@@ -4,6 +4,10 @@ It shows the (deformed or resized) image mesh and the overlays, keeps the
 view (zoom about the cursor, pan, fit) and hands mouse and key events, in
 image coordinates, to the active tool (:mod:`ebd.editor.tools`).
 
+It draws a display-resolution copy of the image (:mod:`ebd.display`): the proxy, a
+texture at screen size, and while zoomed in a sharper copy of the part in view, made
+in a worker thread. Every coordinate stays in the full image's pixels.
+
 It is a QOpenGLWindow placed in the main window with a window container,
 not a QOpenGLWidget: with Mesa's software OpenGL a QOpenGLWidget costs a
 composition of the whole main window per frame, which halved the frame rate
@@ -15,16 +19,26 @@ from __future__ import annotations
 import time
 from collections import deque
 
+import cv2
 import moderngl
 import numpy as np
-from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtCore import QEvent, QPointF, Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QOpenGLContext, QWheelEvent
 from PySide6.QtOpenGL import QOpenGLWindow
+from superqt.utils import create_worker
 
+from ..display import (DETAIL_MARGIN, DetailRequest, detail_request, downscale, fit_scale,
+                       make_detail, vacated_detail)
 from ..renderer import MeshRenderer, pixel_view
 from .worker import MeshReady
 
 BACKGROUND = (0.17, 0.17, 0.18, 1.0)
+#: The protect mask's overlay colour (straight alpha).
+MASK_COLOUR = (255, 60, 60, 110)
+#: Milliseconds the view must rest before a level of detail is made for it.
+DETAIL_DELAY_MS = 120
+#: The proxy's bound where the screen is unknown (device pixels).
+FALLBACK_SCREEN = (1920, 1080)
 
 
 def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -60,9 +74,12 @@ class Canvas(QOpenGLWindow):
         self.show_wireframe = False
         self.show_saliency = False
         self.show_source = False  # resize: show the source image (protect brush)
-        self.image: np.ndarray | None = None
-        self.background: np.ndarray | None = None
-        self.mask_rgba: np.ndarray | None = None
+        self.image: np.ndarray | None = None  # the full image
+        self.proxy: np.ndarray | None = None  # the image at screen size (ebd.display)
+        self.proxy_scale = 1.0  # proxy pixels per image pixel
+        self.vacated: np.ndarray | None = None  # the proxy with the object's area inpainted
+        self.showing_vacated = False
+        self.mask_rgba: np.ndarray | None = None  # the protect mask's overlay, proxy size
         self.mesh: MeshReady | None = None
         self.vertices: np.ndarray | None = None
         self.output_size: tuple[int, int] | None = None
@@ -70,15 +87,29 @@ class Canvas(QOpenGLWindow):
         self.shown_seq = -1
         self.settled = True
         self.onion: list[tuple[np.ndarray, tuple]] = []  # outlines of other keyframes
+        self._opaque = True  # the proxy has no transparency: the mesh is drawn unblended
         self._spare: MeshRenderer | None = None  # for render_mesh
         self._spare_image: np.ndarray | None = None
         self._spare_mesh: tuple[np.ndarray, np.ndarray] | None = None  # its rest, triangles
         self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
         self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
-                       "vertices": False}
+                       "vertices": False, "image_detail": False, "back_detail": False}
         self._back_fbo: moderngl.Framebuffer | None = None  # the background at this view
         self._back_key: tuple | None = None
         self._background_version = 0
+        # the level of detail: the request drawn and its pictures (the image's, and the
+        # vacated background's or None), the request being made, and one made but not drawn
+        self.detail: DetailRequest | None = None
+        self._detail_parts: tuple[np.ndarray, np.ndarray | None] | None = None
+        self._detail_pending: DetailRequest | None = None
+        self._detail_made: tuple | None = None  # (request, image part, vacated part)
+        self._detail_refresh = False  # the drawn detail's vacated part is out of date
+        self._detail_timer = QTimer()
+        self._detail_timer.setSingleShot(True)
+        self._detail_timer.setInterval(DETAIL_DELAY_MS)
+        self._detail_timer.timeout.connect(self._request_detail)
+        self._detail_view: tuple | None = None
+        self.detail_upload_ms = 0.0
         self._pan_from: QPointF | None = None
         self._space = False
         self.frame_times: list[float] = []
@@ -86,27 +117,69 @@ class Canvas(QOpenGLWindow):
         self.gl_error: str | None = None
 
     # --- data from the window --------------------------------------------------
+    def proxy_bound(self) -> tuple[int, int]:
+        """The size (device pixels) the proxy fits into: the screen's."""
+        screen = self.screen()
+        if screen is None:
+            return FALLBACK_SCREEN
+        size, dpr = screen.size(), screen.devicePixelRatio()
+        return (max(1, round(size.width() * dpr)), max(1, round(size.height() * dpr)))
+
     def set_image(self, rgba: np.ndarray | None) -> None:
-        self.image, self.background = rgba, rgba
+        """Show a new image (H, W, 4): its proxy is made here, at once."""
+        self.image = rgba
         self.mesh = self.vertices = None
+        self.vacated, self.showing_vacated = None, False
+        self.detail = self._detail_parts = self._detail_pending = self._detail_made = None
+        self.proxy, self.proxy_scale = None, 1.0
+        if rgba is not None:
+            h, w = rgba.shape[:2]
+            self.proxy_scale = fit_scale((w, h), self.proxy_bound())
+            self.proxy = downscale(rgba, self.proxy_scale)
+            self._opaque = bool((self.proxy[..., 3] == 255).all())
         self._dirty.update(image=True, background=True, mesh=True)
         self.update()
 
-    def set_background(self, rgba: np.ndarray | None) -> None:
-        """The image drawn under the object (the inpainted original while deforming)."""
-        if rgba is self.background:
+    def proxy_factors(self) -> np.ndarray:
+        """Proxy pixels per image pixel along x and y (the proxy's sides are whole pixels)."""
+        (ph, pw), (h, w) = self.proxy.shape[:2], self.image.shape[:2]
+        return np.array([pw / w, ph / h])
+
+    def set_vacated(self, vacated: np.ndarray | None) -> None:
+        """The proxy with the object's original area inpainted (None: none yet), drawn
+        under the object once it has moved."""
+        self.vacated = vacated
+        if self.detail is not None or self._detail_pending is not None:
+            self._detail_pending = None  # made over the old background: ignored
+            if self.detail is not None:  # its vacated part is made again
+                self._detail_parts = (self._detail_parts[0], None)
+            self._detail_refresh = True
+            self._detail_timer.start()
+        if self.showing_vacated:
+            self._dirty["background"] = True
+            self.update()
+
+    def show_vacated(self, on: bool) -> None:
+        """Draw the inpainted background (while the object has moved) or the image."""
+        if on == self.showing_vacated:
             return
-        self.background = rgba
-        self._dirty["background"] = True
-        self.update()
+        self.showing_vacated = on
+        if self.vacated is not None:
+            self._dirty["background"] = True
+            self.update()
 
     def set_mask(self, mask: np.ndarray | None) -> None:
-        """The protect mask overlay (resize mode), (H, W) bool."""
+        """The protect mask overlay (resize mode), (H, W) bool, drawn at the proxy's size."""
         if mask is None:
             self.mask_rgba = None
         else:
-            rgba = np.zeros(mask.shape + (4,), np.uint8)
-            rgba[mask] = (255, 60, 60, 110)
+            cover = mask.astype(np.uint8) * 255
+            if self.proxy is not None and self.proxy.shape[:2] != mask.shape:
+                ph, pw = self.proxy.shape[:2]
+                cover = cv2.resize(cover, (pw, ph), interpolation=cv2.INTER_AREA)
+            rgba = np.empty(cover.shape + (4,), np.uint8)
+            rgba[..., :3] = MASK_COLOUR[:3]
+            rgba[..., 3] = (cover.astype(np.uint16) * MASK_COLOUR[3] // 255).astype(np.uint8)
             self.mask_rgba = rgba
         self._dirty["mask"] = True
         self.update()
@@ -165,6 +238,12 @@ class Canvas(QOpenGLWindow):
     def to_widget(self, p: np.ndarray) -> np.ndarray:
         return np.asarray(p) * self.zoom + self.offset
 
+    def view_rect(self) -> tuple[float, float, float, float]:
+        """The part of the scene in view (x0, y0, x1, y1, scene pixels)."""
+        x0, y0 = self.to_scene(QPointF(0, 0))
+        x1, y1 = self.to_scene(QPointF(self.width(), self.height()))
+        return (x0, y0, x1, y1)
+
     def pick_radius(self) -> float:
         """Eight screen pixels in scene units."""
         return 8.0 / self.zoom
@@ -177,6 +256,7 @@ class Canvas(QOpenGLWindow):
             self.back_renderer = MeshRenderer(self.ctx)
             self.mask_renderer = MeshRenderer(self.ctx)
             self._back_fbo = self._back_key = None
+            self.detail = None
         except Exception as exc:  # no usable OpenGL 3.3: say so instead of crashing
             self.ctx, self.gl_error = None, str(exc)
         for key in self._dirty:
@@ -184,21 +264,115 @@ class Canvas(QOpenGLWindow):
 
     def _upload(self) -> None:
         d = self._dirty
-        if d["image"] and self.image is not None:
-            self.image_renderer.set_image(self.image)
-            d["mesh"] = True
-        if d["background"] and self.background is not None:
-            _set_rect(self.back_renderer, self.background)
-            self._background_version += 1
+        size = None if self.image is None else (self.image.shape[1], self.image.shape[0])
+        if self._detail_made is not None:
+            request, *parts = self._detail_made
+            self.detail, self._detail_parts, self._detail_made = request, tuple(parts), None
+            d.update(image_detail=True, back_detail=True)
+        if d["image"] and self.proxy is not None:
+            self.image_renderer.set_image(self.proxy, size)  # which drops its detail
+            d.update(mesh=True, image_detail=True)
+        if d["background"] and self.proxy is not None:
+            _set_rect(self.back_renderer, self._background(), size)
+            d["back_detail"] = True
         if d["mask"] and self.mask_rgba is not None:
-            _set_rect(self.mask_renderer, self.mask_rgba)
-        if d["mesh"] and self.mesh is not None and self.image is not None:
+            _set_rect(self.mask_renderer, self.mask_rgba, size)
+        if d["mesh"] and self.mesh is not None and self.proxy is not None:
             self.image_renderer.set_mesh(self.mesh.rest, self.mesh.triangles, self.vertices)
             d["vertices"] = False
         if d["vertices"] and self.mesh is not None and self.vertices is not None:
             self.image_renderer.update_positions(self.vertices)
+        if (d["image_detail"] or d["back_detail"]) and self.proxy is not None:
+            self._upload_detail(d["image_detail"], d["back_detail"])
         for key in d:
             d[key] = False
+
+    def _background(self) -> np.ndarray:
+        """The display-resolution picture under the object."""
+        return self.vacated if self.showing_vacated and self.vacated is not None else self.proxy
+
+    def _upload_detail(self, image: bool, back: bool) -> None:
+        """Give the image's and the background's renderers the detail drawn (or none);
+        the background shares the image's texture unless it shows the vacated area."""
+        t0 = time.perf_counter()
+        rect = None if self.detail is None else self.detail.rect
+        image_part, vacated_part = self._detail_parts or (None, None)
+        if image:
+            self.image_renderer.set_detail(image_part, rect)
+        if image or back:
+            if not (self.showing_vacated and self.vacated is not None):
+                self.back_renderer.set_detail(self.image_renderer.detail, rect)
+            else:  # the proxy's fill alone until the detail's is made
+                self.back_renderer.set_detail(vacated_part, rect)
+            self._background_version += 1
+        self.detail_upload_ms = (time.perf_counter() - t0) * 1e3
+
+    def _schedule_detail(self) -> None:
+        """Once the view (or the settled picture) rests, see whether it needs a (new)
+        level of detail."""
+        key = (self.zoom, tuple(self.offset), self.width(), self.height(),
+               self.devicePixelRatio(), self.mode, self.show_source,
+               self.shown_seq if self.settled else None)
+        if key != self._detail_view:
+            self._detail_view = key
+            self._detail_timer.start()
+
+    def _detail_need(self, margin: float) -> DetailRequest | None:
+        """The level of detail the view needs, reaching ``margin`` of it beyond."""
+        view = self.view_rect()
+        zoom = self.zoom * self.devicePixelRatio()  # device pixels per scene pixel
+        size = (self.image.shape[1], self.image.shape[0])
+        sampled = None
+        if self.mesh is not None and self.vertices is not None and not self.show_source:
+            # the image the mesh in view samples: its vertices' rest positions
+            v = self.vertices
+            x0, y0, x1, y1 = view
+            seen = (v[:, 0] >= x0) & (v[:, 0] <= x1) & (v[:, 1] >= y0) & (v[:, 1] <= y1)
+            if seen.any():
+                rest = self.mesh.rest[seen]
+                sampled = (*rest.min(axis=0), *rest.max(axis=0))
+            if self.mode == "resize" and self.output_size:  # the view is of the output
+                view = sampled or view
+                zoom *= float(np.max(np.divide(self.output_size, size)))
+        return detail_request(view, zoom, size, self.proxy_scale, sampled, margin)
+
+    def _request_detail(self) -> None:
+        """Start making the level of detail the view needs, or drop the one drawn when
+        the proxy is sharp enough there."""
+        if self.image is None or self.proxy_scale >= 1.0:
+            return
+        need = self._detail_need(0.0)
+        if need is None:
+            self._detail_pending = None
+            if self.detail is not None:
+                self.detail = self._detail_parts = None
+                self._dirty.update(image_detail=True, back_detail=True)
+                self.update()
+            return
+        if self._detail_pending is not None and self._detail_pending.serves(need):
+            return
+        if self.detail is not None and self.detail.serves(need):
+            if not self._detail_refresh:
+                return
+            request = self.detail  # the same part, with its vacated background made again
+        else:
+            request = self._detail_need(DETAIL_MARGIN)
+        self._detail_refresh = False
+        self._detail_pending = request
+        worker = create_worker(_make_details, self.image, request, self.proxy, self.vacated,
+                               _start_thread=False, _ignore_errors=True)
+        worker.returned.connect(self._detail_arrived)
+        keep = getattr(self.owner, "keep_job", None)
+        if keep is not None:
+            keep(worker)  # freed in this thread (see MainWindow.keep_job)
+        worker.start()
+
+    def _detail_arrived(self, made: tuple) -> None:
+        if made[0] is not self._detail_pending:
+            return  # an older request's, or the view no longer needs one
+        self._detail_pending = None
+        self._detail_made = made
+        self.update()
 
     def paintGL(self) -> None:  # noqa: N802 - Qt API
         if self.ctx is None:
@@ -217,13 +391,14 @@ class Canvas(QOpenGLWindow):
         view = pixel_view(w, h, self.zoom * dpr, tuple(self.offset * dpr))
         self._set_filter()
         source = self.mode == "deform" or self.show_source or self.mesh is None
-        if source and self.background is not None:
+        if source and self.proxy is not None:
             self._draw_background(fbo, view, (w, h))
         if self.mesh is not None and not (self.mode == "resize" and self.show_source):
-            self.image_renderer.draw(view)
+            self.image_renderer.draw(view, blend=not self._opaque)
         if self.mode == "resize" and self.show_source and self.mask_rgba is not None:
             self.mask_renderer.draw(view)
         self._draw_overlays(view)
+        self._schedule_detail()
         self.frame_times.append(time.perf_counter())
         del self.frame_times[:-120]
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
@@ -243,8 +418,7 @@ class Canvas(QOpenGLWindow):
                     color_attachments=[self.ctx.texture(size, 4)])
             self._back_fbo.use()
             self.ctx.clear(*BACKGROUND)
-            tex = self.back_renderer.texture
-            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            self.back_renderer.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
             self.back_renderer.draw(view)
             fbo.use()
             self._back_key = key
@@ -442,9 +616,19 @@ def _current_context() -> moderngl.Context:
     return ctx
 
 
-def _set_rect(renderer: MeshRenderer, rgba: np.ndarray) -> None:
-    """Show an image as one rectangle at its own pixel size."""
-    renderer.set_image(rgba)
-    h, w = rgba.shape[:2]
+def _set_rect(renderer: MeshRenderer, rgba: np.ndarray, size: tuple[int, int]) -> None:
+    """Show an image (a display copy) as one rectangle of the full image's ``size``."""
+    renderer.set_image(rgba, size)
+    w, h = size
     rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
     renderer.set_mesh(rect, np.array([[0, 1, 2], [0, 2, 3]]))
+
+
+def _make_details(image: np.ndarray, request: DetailRequest, proxy: np.ndarray,
+                  vacated: np.ndarray | None) -> tuple:
+    """A level of detail of ``image`` and, with ``vacated``, of its inpainted background
+    (run in a worker thread)."""
+    part = make_detail(image, request)
+    size = (image.shape[1], image.shape[0])
+    filled = None if vacated is None else vacated_detail(part, request, size, proxy, vacated)
+    return request, part, filled

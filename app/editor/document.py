@@ -12,6 +12,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
+from ..display import fit_scale
 from ..edits import EditState
 from ..errors import UserError
 from ..files import load_image
@@ -90,14 +91,16 @@ class Document(QObject):
         return not self.undo_stack.isClean()
 
     # --- files ----------------------------------------------------------------------
-    def open_image(self, path: str | Path) -> None:
-        """Start a new document on an image file; raises UserError and keeps the
-        current document when the file cannot be read."""
+    def open_image(self, path: str | Path, display: tuple[int, int] | None = None) -> None:
+        """Start a new document on an image file, with the mesh density and grid cell of
+        a ``display`` (W, H, device pixels) that shows it (none: at full size); raises
+        UserError and keeps the current document when the file cannot be read."""
         rgba, has_alpha = load_image(path)
         self._set_image(rgba, has_alpha, Path(path))
         self.path = None
         self.extra = {}
-        self.state = EditState(out_size=self.size)
+        scale = 1.0 if display is None else fit_scale(self.size, display)
+        self.state = EditState.for_image(self.size, scale)
         self.undo_stack.clear()
         self.image_changed.emit()
         self.state_changed.emit()

@@ -1,32 +1,130 @@
-"""Exporting the timeline: frames solved in a superqt worker thread, drawn by the canvas,
-written atomically."""
+"""Exports in superqt worker threads, each with a progress dialog that cancels: the
+picture at full resolution (drawn as ``ebd deform`` and ``ebd resize`` draw it), and
+the timeline (frames solved in the thread, drawn by the canvas). Written atomically."""
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
+from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QProgressDialog
 from superqt.utils import create_worker
 
 from ebd.solver.animation import solve_frames
+from ebd.solver.protocol import SolveResult
 from ebd.solver.trimesh import TriMesh
 
+from .. import deforming, resizing
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError
-from ..files import check_writable, save_json
-from ..model import DeformProblem, prepare
-from .worker import first_line
+from ..files import (AtomicFile, check_writable, encode_image, image_format, save_json,
+                     write_error)
+from ..model import DeformProblem, Prepared, prepare
+from ..platform import headless_renderer
+from ..project import Project
+from .worker import Frame, first_line
 
 
-def solve_animation(problem: DeformProblem, anim: Animation
-                    ) -> Iterator[tuple[TriMesh, object]]:
+def picture_job(prepared: Prepared, project: Project, frame: Frame, has_alpha: bool,
+                background: str):
+    """The command line's job for a settled frame: a DeformJob or a ResizeJob whose
+    result holds the frame's vertices (full-resolution image pixels)."""
+    result = SolveResult(frame.vertices, prepared.solver.method, frame.iterations,
+                         frame.converged, list(frame.energies), float("nan"),
+                         0 if frame.flipped is None else len(frame.flipped),
+                         frame.output_size)
+    if prepared.kind == "triangle":
+        return deforming.DeformJob(project, prepared, result)
+    return resizing.ResizeJob(prepared.problem, has_alpha, prepared.solver, result,
+                              "accelerated", dict(prepared.times))
+
+
+def write_picture(path: str, job, background: str, cancel: threading.Event) -> Iterator[str]:
+    """Draw ``job`` at full resolution with the command line's renderer and write it to
+    ``path`` (PNG or JPEG; the MESH.json document for ``.json``), saying each step
+    before it starts; once ``cancel`` is set it stops at the next step, and the file
+    is not replaced."""
+    deform = isinstance(job, deforming.DeformJob)
+    if path.lower().endswith(".json"):
+        yield "Writing the mesh…"
+        save_json(path, (deforming if deform else resizing).mesh_document(job))
+        return
+    fmt = image_format(path)
+    out = AtomicFile(path)
+    try:
+        if deform and background == "original":
+            yield "Filling the area the object left…"
+            job.prepared.background  # noqa: B018 - computed here, in the thread
+        if cancel.is_set():
+            return
+        w, h = job.image.shape[1::-1] if deform else job.result.output_size
+        yield f"Drawing {w}x{h} pixels…"
+        renderer = headless_renderer()
+        try:
+            rgba = (deforming.render_deformation(job, background, renderer) if deform
+                    else resizing.render_resize(job, renderer))
+        finally:
+            if getattr(renderer, "ctx", None) is not None:
+                renderer.ctx.release()  # in the thread that made it
+        if cancel.is_set():
+            return
+        yield "Writing…"
+        keep_alpha = background == "transparent" if deform else job.has_alpha
+        try:
+            encode_image(out.tmp, fmt, rgba, keep_alpha)
+        except OSError as exc:
+            raise write_error(path, exc) from None
+        if not cancel.is_set():
+            out.commit()
+    finally:
+        out.discard()
+
+
+def export_picture(window, path: str | Path, job, background: str, parent=None) -> str | None:
+    """Export a picture (:func:`write_picture`) in a worker thread with a progress dialog
+    that can cancel. Returns None on success, else what went wrong (or "cancelled");
+    nothing is left under ``path`` unless it succeeded."""
+    path_text = str(path)
+    cancel = threading.Event()
+    progress = QProgressDialog("Exporting…", "Cancel", 0, 0, parent)
+    progress.setWindowTitle("Export image")
+    progress.setWindowModality(Qt.WindowModal)
+    progress.setAutoReset(False)
+    worker = create_worker(write_picture, path_text, job, background, cancel,
+                           _start_thread=False, _ignore_errors=True)
+    outcome: dict = {}
+
+    def end(error: str | None) -> None:
+        """The first call says how the export ended."""
+        if not outcome:
+            outcome["error"] = error
+        if error is not None:
+            cancel.set()  # the thread stops at its next step and keeps nothing
+        progress.done(0)
+
+    worker.yielded.connect(progress.setLabelText)
+    worker.errored.connect(lambda exc: end(first_line(exc)))
+    worker.finished.connect(lambda: end(None))
+    progress.canceled.connect(lambda: end("cancelled"))
+    window.keep_job(worker)
+    worker.start()
+    progress.exec()
+    return outcome.get("error")
+
+
+def solve_animation(problem: DeformProblem, anim: Animation, background: bool
+                    ) -> Iterator[tuple[TriMesh, np.ndarray | None, object]]:
     """Solve every frame of ``anim`` in order, each from its own targets; yields the
-    mesh with each frame's result (run as a superqt generator worker)."""
+    mesh, the inpainted image (with ``background``) and each frame's result (run as a
+    superqt generator worker)."""
     prepared = prepare(problem)
+    under = prepared.background if background else None
     for res in solve_frames(prepared.solver.solve, anim.keyframes, range(anim.frames),
                             anim.interpolation):
-        yield prepared.mesh, res
+        yield prepared.mesh, under, res
 
 
 def export_animation(window, path: str | Path, anim: Animation, problem: DeformProblem,
@@ -49,21 +147,22 @@ def export_animation(window, path: str | Path, anim: Animation, problem: DeformP
     canvas = window.canvas
     size = window.doc.size
     # frames move the object, so they go over the inpainted original (PNG frames keep alpha)
-    background = None if (writer is None or writer.kind == "png") else window.mesh.background
+    background = not (writer is None or writer.kind == "png")
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, anim.frames, parent)
     progress.setWindowTitle("Export animation")
     progress.setAutoReset(False)  # the export ends when the worker does
-    worker = create_worker(solve_animation, problem, anim, _start_thread=False,
+    worker = create_worker(solve_animation, problem, anim, background, _start_thread=False,
                            _ignore_errors=True)
     results, meshes, outcome = [], [], {}
 
     def on_frame(item) -> None:
         if outcome:
             return
-        mesh, res = item
+        mesh, under, res = item
         try:
             if writer is not None:
-                writer.add(canvas.render_offscreen(size, background, vertices=res.vertices))
+                writer.add(canvas.render_mesh(window.doc.image, mesh.points, mesh.triangles,
+                                              res.vertices, size, under))
         except Exception as exc:  # a render or write error ends the export
             end(str(exc))
             return

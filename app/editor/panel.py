@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QLabel, QPushButton,
                                QSpinBox, QVBoxLayout, QWidget)
@@ -19,23 +20,29 @@ from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
 from ebd.solver.deform import METHODS as DEFORM_METHODS
-from ebd.solver.limits import MAX_SIDE
+from ebd.solver.limits import MAX_SIDE, MAX_STEINER_POINTS
 from ebd.solver.resize import METHODS as RESIZE_METHODS
+from ebd.solver.trimesh import estimate_vertices, max_area_for_vertices
 
 from .. import defaults
 
-#: The mesh density slider's range of largest triangle areas (px^2).
-AREA_RANGE = (4.0, 2000.0)
+#: The mesh density slider's range of vertex budgets.
+VERTEX_RANGE = (50.0, float(MAX_STEINER_POINTS))
 
 
-def _area_text(area: float) -> str:
-    return f"largest triangle {area:g} px\u00b2"
+#: The resize grid's cell sizes (px); a big photograph's default is large (edits.EditState.for_image).
+CELL_RANGE = (4, 1024)
+
+
+def _density_text(vertices: float, area: float, counted: bool) -> str:
+    count = f"{vertices:,.0f} vertices" if counted else f"about {vertices:,.0f} vertices"
+    return f"{count} (largest triangle {area:.4g} px\u00b2)"
 
 
 @dataclass(frozen=True)
 class Field:
     """One control: ``kind`` is ``choice`` (``limits`` the choices), ``bool``, ``int``,
-    ``slider`` (``limits`` the range), ``area`` (the mesh density) or ``button``."""
+    ``slider`` (``limits`` the range), ``density`` (the mesh's) or ``button``."""
 
     name: str
     title: str
@@ -47,37 +54,72 @@ class Field:
     tip: str = ""
 
 
-class _AreaSlider(QWidget):
-    """Mesh density: the largest triangle area on a log scale, denser to the right,
-    with the area written under the slider."""
+class _DensitySlider(QWidget):
+    """Mesh density as the vertices it makes, on a log scale (more to the right), with the
+    count written under it: estimated before meshing, counted once meshed. Its value is
+    the largest triangle area that the state and the project keep (image px^2); the
+    slider needs the closed contour (:meth:`set_contour`) to convert."""
 
     valueChanged = Signal(float)
 
     def __init__(self) -> None:
         super().__init__()
         self.slider = QDoubleSlider(Qt.Horizontal)
-        self.slider.setRange(*map(math.log2, AREA_RANGE))
-        self.slider.setInvertedAppearance(True)
+        self.slider.setRange(*map(math.log2, VERTEX_RANGE))
         self.label = QLabel()
+        self.label.setWordWrap(True)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 2, 0, 2)
         layout.setSpacing(0)
         layout.addWidget(self.slider)
         layout.addWidget(self.label)
+        self.contour: np.ndarray | None = None
+        self.area = defaults.MAX_AREA
+        self._counted: tuple | None = None  # (contour bytes, area, vertices) of the mesh made
         self.slider.valueChanged.connect(self._moved)
+        self.set_contour(None)
+
+    def set_contour(self, contour) -> None:
+        """The closed contour the density applies to (None: none yet)."""
+        self.contour = None if contour is None else np.asarray(contour, float).reshape(-1, 2)
+        self.slider.setEnabled(self.contour is not None)
 
     def value(self) -> float:
-        return round(2.0 ** self.slider.value(), 2)
+        return self.area
 
     def setValue(self, area: float) -> None:  # noqa: N802 - Qt naming
-        with signals_blocked(self.slider):
-            self.slider.setValue(math.log2(max(area, AREA_RANGE[0])))
-        self.label.setText(_area_text(area))  # the state's own figure, off the slider's grid
-        self.valueChanged.emit(float(area))
+        self.area = float(area)
+        if self.contour is not None:
+            with signals_blocked(self.slider):
+                self.slider.setValue(math.log2(np.clip(self.estimate(), *VERTEX_RANGE)))
+        self._show()
+        self.valueChanged.emit(self.area)
+
+    def estimate(self) -> float:
+        """The vertices the contour's mesh at the current area will have, about."""
+        return estimate_vertices(self.contour, self.area)
+
+    def show_vertices(self, vertices: int, contour, area: float) -> None:
+        """The vertex count of the mesh made of ``contour`` at ``area``."""
+        self._counted = (np.asarray(contour, float).tobytes(), float(area), vertices)
+        self._show()
+
+    def _show(self) -> None:
+        if self.contour is None:
+            self.label.setText(f"largest triangle {self.area:.4g} px\u00b2 (the vertices once "
+                               "the contour is closed)")
+            return
+        counted = self._counted
+        if counted is not None and counted[:2] == (self.contour.tobytes(), self.area):
+            self.label.setText(_density_text(counted[2], self.area, True))
+        else:
+            self.label.setText(_density_text(self.estimate(), self.area, False))
 
     def _moved(self, _) -> None:
-        self.label.setText(_area_text(self.value()))
-        self.valueChanged.emit(self.value())
+        area = max_area_for_vertices(self.contour, 2.0 ** self.slider.value())
+        self.area = float(f"{area:.4g}")
+        self._show()
+        self.valueChanged.emit(self.area)
 
 
 @dataclass(frozen=True)
@@ -104,13 +146,13 @@ def _make_control(field: Field) -> _Control:
         w.setRange(*field.limits)
         w.setSuffix(f" {field.suffix}" if field.suffix else "")
         c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(int(v)))
-    elif field.kind in ("slider", "area"):
+    elif field.kind in ("slider", "density"):
         if field.kind == "slider":
             w = QLabeledDoubleSlider(Qt.Horizontal)
             w.setRange(*field.limits)
             w.setDecimals(field.decimals)
         else:
-            w = _AreaSlider()
+            w = _DensitySlider()
         c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(float(v)))
     elif field.kind == "button":
         w = QPushButton(field.title)
@@ -200,8 +242,8 @@ class DeformPanel(_Panel):
                       "term (repeatable, rigid detail); ebd-paper: the paper's exact energy; "
                       "arap: rigid everywhere; arap-imh05: LSCM then one rigid iteration; "
                       "lscm; mls"),
-            Field("max_area", "Mesh density", "area", defaults.MAX_AREA,
-                  tip="Right: a denser mesh (smaller triangles)"),
+            Field("max_area", "Mesh density", "density", defaults.MAX_AREA,
+                  tip="Right: more vertices (smaller triangles)"),
             Field("saliency_enabled", "Image saliency", "bool", True,
                   tip="Rigid where the image is detailed"),
             Field("lambda_s", "lambda_s", "slider", defaults.LAMBDA_S, (0.01, 0.98)),
@@ -211,6 +253,14 @@ class DeformPanel(_Panel):
                   tip="Export over transparency (PNG) or over the original image with the "
                       "vacated area inpainted"),
         ], parent)
+
+    def show_state(self, s) -> None:
+        self.params.widget("max_area").set_contour(s.contour if s.closed else None)
+        super().show_state(s)
+
+    def show_vertices(self, vertices: int, contour, max_area: float) -> None:
+        """The vertex count of the mesh made (of ``contour`` at ``max_area``)."""
+        self.params.widget("max_area").show_vertices(vertices, contour, max_area)
 
 
 class ResizePanel(_Panel):
@@ -232,7 +282,7 @@ class ResizePanel(_Panel):
                   tip="log2 of the width factor at the current height"),
             Field("resize_method", "Method", "choice", defaults.RESIZE_METHOD, RESIZE_METHODS),
             Field("gamma", "gamma", "slider", defaults.GAMMA, (1.0, 4.0)),
-            Field("cell", "Cell size", "int", int(defaults.CELL), (4, 128), suffix="px"),
+            Field("cell", "Cell size", "int", int(defaults.CELL), CELL_RANGE, suffix="px"),
             Field("brush", "Brush radius", "slider", brush_radius, (2.0, 200.0), decimals=0),
             Field("clear", "Clear protection", "button"),
         ], parent)

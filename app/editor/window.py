@@ -12,21 +12,21 @@ from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressDialog, QStackedWidget, QWidget)
-from superqt.utils import WorkerBase, qthrottled
+from superqt.utils import WorkerBase, create_worker, qthrottled
 
 from ebd.solver.animation import Keyframe
 
 from ..edits import EditError, rest_point
 from ..errors import UserError
-from ..files import check_writable, image_format, save_image
-from ..model import DeformProblem, ResizeProblem
+from ..files import check_writable, image_format
+from ..model import DeformProblem, ResizeProblem, inpaint_vacated
 from ..project import image_outside, load_project
 from ..resources import asset_path
 from . import recovery
 from .canvas import Canvas
 from .document import Document
 from .compare_view import run_comparison
-from .exporter import export_animation
+from .exporter import export_animation, export_picture, picture_job
 from .panel import DeformPanel, ResizePanel
 from .settings import recent_files, remember_recent
 from .timeline import TimelinePanel
@@ -260,7 +260,7 @@ class MainWindow(QMainWindow):
             self.set_tool("handles" if self.doc.state.closed else "contour")
         else:
             self.set_tool("none")
-        self.canvas.set_background(self.doc.image)
+        self.canvas.show_vacated(False)
         self._show_panels()
         self.sync()
         self.canvas.fit()
@@ -526,6 +526,11 @@ class MainWindow(QMainWindow):
             return
         self.mesh = ready
         self.canvas.set_mesh(ready)
+        self.canvas.set_vacated(None)
+        if ready.kind == "triangle":
+            self._inpaint_proxy(ready)
+            problem = ready.prepared.problem
+            self.deform_panel.show_vertices(len(ready.rest), problem.contour, problem.max_area)
         kind = "triangles" if ready.kind == "triangle" else "grid triangles"
         info = (f"{len(ready.rest)} vertices, {len(ready.triangles)} {kind}; "
                 f"precompute {ready.precompute_ms:.0f} ms")
@@ -536,6 +541,20 @@ class MainWindow(QMainWindow):
             self.post_targets()
         self.poses = {}
         self._update_onion(request=True)
+
+    def _inpaint_proxy(self, ready: MeshReady) -> None:
+        """Fill the object's area on the canvas's proxy in a worker thread: the display's
+        background once the object moves (the export inpaints the full image)."""
+        contour = ready.prepared.mesh.contour * self.canvas.proxy_factors()
+        worker = create_worker(inpaint_vacated, self.canvas.proxy, contour,
+                               _start_thread=False, _ignore_errors=True)
+
+        def done(vacated: np.ndarray) -> None:
+            if not self._closed and ready is self.mesh:
+                self.canvas.set_vacated(vacated)
+        worker.returned.connect(done)
+        self.keep_job(worker)
+        worker.start()
 
     def _frame(self, frame: Frame) -> None:
         stale = self._closed or frame.generation != self.generation or self.mesh is None
@@ -548,7 +567,7 @@ class MainWindow(QMainWindow):
                                  settled=frame.converged)
         if self.doc.mode == "deform":
             moved = np.abs(frame.vertices - self.mesh.rest).max(initial=0.0) > 0.5
-            self.canvas.set_background(self.mesh.background if moved else self.doc.image)
+            self.canvas.show_vacated(moved)
         elif self.canvas.output_size and not self.canvas.show_source:
             sw, sh = self.canvas.scene_size()
             if sw * self.canvas.zoom > self.canvas.width() or sh * self.canvas.zoom > self.canvas.height():
@@ -626,7 +645,7 @@ class MainWindow(QMainWindow):
                 if slot is None and not self._open_project(path):
                     return False
             else:
-                self.doc.open_image(path)
+                self.doc.open_image(path, self.canvas.proxy_bound())
                 slot = None
         except UserError as exc:
             QMessageBox.warning(self, "Cannot open", str(exc))
@@ -686,15 +705,18 @@ class MainWindow(QMainWindow):
         stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
         path, _ = QFileDialog.getSaveFileName(
             self, "Export image", str(self._last_dir() / f"{stem}-{self.doc.mode}.png"),
-            "PNG (*.png);;JPEG (*.jpg *.jpeg)")
+            "PNG (*.png);;JPEG (*.jpg *.jpeg);;Mesh JSON (*.json)")
         if path:
             self.export(path)
 
     def export(self, path: str | Path) -> bool:
-        """Render the converged result at full size and write it (PNG keeps alpha)."""
+        """Export the settled picture at full resolution (PNG keeps alpha) or its mesh
+        (``.json``, MESH.json), drawn in a worker thread as ``ebd deform`` or ``ebd
+        resize`` draws it, with a progress dialog that can cancel."""
         path = Path(path)
         try:
-            fmt = image_format(path)
+            if path.suffix.lower() != ".json":
+                fmt = image_format(path)
             check_writable(path)
         except UserError as exc:
             QMessageBox.warning(self, "Cannot export", str(exc))
@@ -705,23 +727,19 @@ class MainWindow(QMainWindow):
             return False
         if not self._await_settled():
             return False
-        if self.doc.mode == "deform":
-            size = self.doc.size
-            transparent = fmt == "PNG" and self.deform_panel.params["background"] == "transparent"
-            background = None if transparent else self.canvas.background
-            rgba = self.canvas.render_offscreen(size, background)
-            keep_alpha = transparent
-        else:
-            rgba = self.canvas.render_offscreen(self.last_frame.output_size, None, samples=0)
-            keep_alpha = self.doc.has_alpha and fmt == "PNG"
-            if not keep_alpha:
-                rgba[..., 3] = 255
-        try:
-            save_image(path, rgba, keep_alpha)
-        except (UserError, OSError) as exc:
-            QMessageBox.warning(self, "Cannot export", str(exc))
+        transparent = (path.suffix.lower() != ".json" and fmt == "PNG"
+                       and self.deform_panel.params["background"] == "transparent")
+        background = "transparent" if transparent else "original"
+        job = picture_job(self.mesh.prepared, self.doc.to_project(), self.last_frame,
+                          self.doc.has_alpha, background)
+        error = export_picture(self, path, job, background, parent=self)
+        if error == "cancelled":
+            self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
             return False
-        self.statusBar().showMessage(f"Exported {path} ({rgba.shape[1]}x{rgba.shape[0]})", 5000)
+        if error is not None:
+            QMessageBox.warning(self, "Cannot export", error)
+            return False
+        self.statusBar().showMessage(f"Exported {path}", 5000)
         return True
 
     def _settled(self) -> bool:
@@ -865,6 +883,7 @@ class MainWindow(QMainWindow):
             event.ignore()
             return
         self.worker.stop()
+        self.mesh = None  # and with it the factorisations
         if any(not ended for _, ended in self._jobs):
             QThreadPool.globalInstance().waitForDone()  # a cancelled job finishes first
         self._replace_slot(None)

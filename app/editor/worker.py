@@ -50,7 +50,7 @@ class MeshReady:
     triangles: np.ndarray
     saliency: np.ndarray  # per triangle (deform) or per quad (resize)
     handles: np.ndarray
-    background: np.ndarray | None = None  # the image with the object's area inpainted
+    prepared: Prepared  # the problem in full-resolution image pixels (for exports)
     precompute_ms: float = 0.0
 
 
@@ -200,7 +200,7 @@ class SolverWorker(QThread):
         prepared = prepare(problem)
         solver = prepared.solver
         ready = MeshReady(generation, prepared.kind, solver.rest, solver.triangles,
-                          solver.saliency, prepared.handles, prepared.background)
+                          solver.saliency, prepared.handles, prepared)
         self._prepared = prepared
         ready.precompute_ms = (time.perf_counter() - t0) * 1e3
         self.signals.mesh_ready.emit(ready)
