@@ -79,9 +79,10 @@ class EditState:
     @classmethod
     def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
         """A new document's state on an image of ``size`` (w, h) shown at ``display_scale``
-        (at most 1) display pixels per image pixel: the mesh density and the grid's cell
-        are the defaults' sizes on the display, so that a big photograph's object gets as
-        many vertices as a small one's on the same screen, not tens of thousands."""
+        display pixels per image pixel: the mesh density and the grid's cell are the
+        defaults' sizes on the display (at most the defaults in image pixels), so that a
+        big photograph's object gets as many vertices as a small one's of the same size
+        on screen, not tens of thousands."""
         scale = min(1.0, display_scale)
         return cls(out_size=(int(size[0]), int(size[1])),
                    max_area=round(defaults.MAX_AREA / scale ** 2, 1),

@@ -66,7 +66,6 @@ class Canvas(QOpenGLWindow):
         self.on_drop = None  # called with a local file path dropped on the canvas
         self.ctx: moderngl.Context | None = None
         self.image_renderer: MeshRenderer | None = None
-        self.back_renderer: MeshRenderer | None = None
         self.mask_renderer: MeshRenderer | None = None
         self.zoom, self.offset = 1.0, np.zeros(2)
         self.tool = None
@@ -92,11 +91,12 @@ class Canvas(QOpenGLWindow):
         self._spare_image: np.ndarray | None = None
         self._spare_mesh: tuple[np.ndarray, np.ndarray] | None = None  # its rest, triangles
         self._edges = self._boundary = np.zeros((0, 2), dtype=np.int64)
-        self._dirty = {"image": False, "background": False, "mask": False, "mesh": False,
-                       "vertices": False, "image_detail": False, "back_detail": False}
-        self._back_fbo: moderngl.Framebuffer | None = None  # the background at this view
-        self._back_key: tuple | None = None
-        self._background_version = 0
+        self._dirty = {"image": False, "vacated": False, "mask": False, "mesh": False,
+                       "vertices": False, "image_detail": False, "vacated_detail": False}
+        # what is drawn under the object: the image, or the vacated area inpainted
+        self._backdrops: dict[bool, _Backdrop] = {}  # by "vacated"
+        self._last_view: tuple | None = None  # (target size, view matrix) drawn last
+        self._draw_ahead = False  # draw the backdrop not shown, while the view rests
         # the level of detail: the request drawn and its pictures (the image's, and the
         # vacated background's or None), the request being made, and one made but not drawn
         self.detail: DetailRequest | None = None
@@ -137,7 +137,7 @@ class Canvas(QOpenGLWindow):
             self.proxy_scale = fit_scale((w, h), self.proxy_bound())
             self.proxy = downscale(rgba, self.proxy_scale)
             self._opaque = bool((self.proxy[..., 3] == 255).all())
-        self._dirty.update(image=True, background=True, mesh=True)
+        self._dirty.update(image=True, vacated=True, mesh=True)
         self.update()
 
     def proxy_factors(self) -> np.ndarray:
@@ -154,9 +154,9 @@ class Canvas(QOpenGLWindow):
             if self.detail is not None:  # its vacated part is made again
                 self._detail_parts = (self._detail_parts[0], None)
             self._detail_refresh = True
-            self._detail_timer.start()
+        self._dirty.update(vacated=True, vacated_detail=True)
+        self._detail_timer.start()  # and the backdrop is drawn ahead (_request_detail)
         if self.showing_vacated:
-            self._dirty["background"] = True
             self.update()
 
     def show_vacated(self, on: bool) -> None:
@@ -165,7 +165,6 @@ class Canvas(QOpenGLWindow):
             return
         self.showing_vacated = on
         if self.vacated is not None:
-            self._dirty["background"] = True
             self.update()
 
     def set_mask(self, mask: np.ndarray | None) -> None:
@@ -215,11 +214,20 @@ class Canvas(QOpenGLWindow):
             return (1.0, 1.0)
         return (self.image.shape[1], self.image.shape[0])
 
+    def display_scale(self, size: tuple[float, float]) -> float:
+        """The zoom (device pixels per scene pixel) at which :meth:`fit` shows a scene of
+        ``size`` (W, H)."""
+        return self._fit_zoom(size) * self.devicePixelRatio()
+
+    def _fit_zoom(self, size: tuple[float, float]) -> float:
+        w, h = max(self.width(), 1), max(self.height(), 1)
+        return 0.95 * min(w / size[0], h / size[1])
+
     def fit(self) -> None:
         """Fit the scene into the window."""
         sw, sh = self.scene_size()
         w, h = max(self.width(), 1), max(self.height(), 1)
-        self.zoom = 0.95 * min(w / sw, h / sh)
+        self.zoom = self._fit_zoom((sw, sh))
         self.offset = np.array([(w - sw * self.zoom) / 2, (h - sh * self.zoom) / 2])
         self.update()
 
@@ -253,9 +261,8 @@ class Canvas(QOpenGLWindow):
         try:
             self.ctx = _current_context()
             self.image_renderer = MeshRenderer(self.ctx)
-            self.back_renderer = MeshRenderer(self.ctx)
+            self._backdrops = {False: _Backdrop(self.ctx), True: _Backdrop(self.ctx)}
             self.mask_renderer = MeshRenderer(self.ctx)
-            self._back_fbo = self._back_key = None
             self.detail = None
         except Exception as exc:  # no usable OpenGL 3.3: say so instead of crashing
             self.ctx, self.gl_error = None, str(exc)
@@ -268,13 +275,14 @@ class Canvas(QOpenGLWindow):
         if self._detail_made is not None:
             request, *parts = self._detail_made
             self.detail, self._detail_parts, self._detail_made = request, tuple(parts), None
-            d.update(image_detail=True, back_detail=True)
+            d.update(image_detail=True, vacated_detail=True)
         if d["image"] and self.proxy is not None:
             self.image_renderer.set_image(self.proxy, size)  # which drops its detail
+            self._backdrops[False].set_picture(self.proxy, size)
             d.update(mesh=True, image_detail=True)
-        if d["background"] and self.proxy is not None:
-            _set_rect(self.back_renderer, self._background(), size)
-            d["back_detail"] = True
+        if d["vacated"] and self.proxy is not None:
+            self._backdrops[True].set_picture(self.vacated, size)
+            d["vacated_detail"] = True
         if d["mask"] and self.mask_rgba is not None:
             _set_rect(self.mask_renderer, self.mask_rgba, size)
         if d["mesh"] and self.mesh is not None and self.proxy is not None:
@@ -282,29 +290,22 @@ class Canvas(QOpenGLWindow):
             d["vertices"] = False
         if d["vertices"] and self.mesh is not None and self.vertices is not None:
             self.image_renderer.update_positions(self.vertices)
-        if (d["image_detail"] or d["back_detail"]) and self.proxy is not None:
-            self._upload_detail(d["image_detail"], d["back_detail"])
+        if (d["image_detail"] or d["vacated_detail"]) and self.proxy is not None:
+            self._upload_detail(d["image_detail"], d["vacated_detail"])
         for key in d:
             d[key] = False
 
-    def _background(self) -> np.ndarray:
-        """The display-resolution picture under the object."""
-        return self.vacated if self.showing_vacated and self.vacated is not None else self.proxy
-
-    def _upload_detail(self, image: bool, back: bool) -> None:
-        """Give the image's and the background's renderers the detail drawn (or none);
-        the background shares the image's texture unless it shows the vacated area."""
+    def _upload_detail(self, image: bool, vacated: bool) -> None:
+        """Give the mesh and the backdrops the detail drawn (or none): the image's
+        backdrop shares the mesh's texture; the vacated one waits for its own part."""
         t0 = time.perf_counter()
         rect = None if self.detail is None else self.detail.rect
         image_part, vacated_part = self._detail_parts or (None, None)
         if image:
             self.image_renderer.set_detail(image_part, rect)
-        if image or back:
-            if not (self.showing_vacated and self.vacated is not None):
-                self.back_renderer.set_detail(self.image_renderer.detail, rect)
-            else:  # the proxy's fill alone until the detail's is made
-                self.back_renderer.set_detail(vacated_part, rect)
-            self._background_version += 1
+            self._backdrops[False].set_detail(self.image_renderer.detail, rect)
+        if vacated:
+            self._backdrops[True].set_detail(vacated_part, rect)
         self.detail_upload_ms = (time.perf_counter() - t0) * 1e3
 
     def _schedule_detail(self) -> None:
@@ -337,8 +338,14 @@ class Canvas(QOpenGLWindow):
         return detail_request(view, zoom, size, self.proxy_scale, sampled, margin)
 
     def _request_detail(self) -> None:
-        """Start making the level of detail the view needs, or drop the one drawn when
-        the proxy is sharp enough there."""
+        """Once the view rests: draw the backdrop not shown ahead, and start making the
+        level of detail the view needs (or drop the one drawn when the proxy is sharp
+        enough there)."""
+        if self.settled and self.mode == "deform" and self._last_view is not None and any(
+                b.picture is not None and b.stale(*self._last_view)
+                for b in self._backdrops.values()):
+            self._draw_ahead = True
+            self.update()
         if self.image is None or self.proxy_scale >= 1.0:
             return
         need = self._detail_need(0.0)
@@ -391,8 +398,15 @@ class Canvas(QOpenGLWindow):
         view = pixel_view(w, h, self.zoom * dpr, tuple(self.offset * dpr))
         self._set_filter()
         source = self.mode == "deform" or self.show_source or self.mesh is None
+        self._last_view = ((w, h), view)
         if source and self.proxy is not None:
-            self._draw_background(fbo, view, (w, h))
+            vacated = self.showing_vacated and self.vacated is not None
+            self._backdrops[vacated].copy_to(fbo, (w, h), view)
+            other = self._backdrops[not vacated]
+            if self._draw_ahead and other.picture is not None and other.stale((w, h), view):
+                other.draw((w, h), view)  # the view rests: ready before a drag needs it
+                fbo.use()
+        self._draw_ahead = False
         if self.mesh is not None and not (self.mode == "resize" and self.show_source):
             self.image_renderer.draw(view, blend=not self._opaque)
         if self.mode == "resize" and self.show_source and self.mask_rgba is not None:
@@ -402,27 +416,6 @@ class Canvas(QOpenGLWindow):
         self.frame_times.append(time.perf_counter())
         del self.frame_times[:-120]
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
-
-    def _draw_background(self, fbo: moderngl.Framebuffer, view: np.ndarray,
-                         size: tuple[int, int]) -> None:
-        """Copy the background, drawn once per view into a framebuffer of its own: while
-        handles move only the mesh changes, and a copy costs a fraction of a textured
-        draw in a software renderer."""
-        key = (size, view.tobytes(), self._background_version)
-        if self._back_key != key:
-            if self._back_fbo is None or self._back_fbo.size != size:
-                if self._back_fbo is not None:
-                    self._back_fbo.color_attachments[0].release()
-                    self._back_fbo.release()
-                self._back_fbo = self.ctx.framebuffer(
-                    color_attachments=[self.ctx.texture(size, 4)])
-            self._back_fbo.use()
-            self.ctx.clear(*BACKGROUND)
-            self.back_renderer.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            self.back_renderer.draw(view)
-            fbo.use()
-            self._back_key = key
-        self.ctx.copy_framebuffer(fbo, self._back_fbo)
 
     def _set_filter(self) -> None:
         """The mesh's filter: trilinear where the image is shrunk and the picture has
@@ -614,6 +607,58 @@ def _current_context() -> moderngl.Context:
     ctx.fbo = ctx.detect_framebuffer()
     ctx.mglo.fbo = ctx.fbo.mglo
     return ctx
+
+
+class _Backdrop:
+    """A picture under the object (the image, or its vacated area inpainted) drawn once per
+    view into a framebuffer of its own: while handles move only the mesh changes, and a
+    copy costs a fraction of a textured draw in a software renderer."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.renderer = MeshRenderer(ctx)
+        self.picture: np.ndarray | None = None
+        self.fbo: moderngl.Framebuffer | None = None
+        self._key: tuple | None = None
+        self._version = 0
+
+    def set_picture(self, rgba: np.ndarray | None, size: tuple[int, int]) -> None:
+        """Show ``rgba`` (a display copy of the image's ``size``), or nothing."""
+        self.picture = rgba
+        if rgba is not None:
+            _set_rect(self.renderer, rgba, size)
+        self._version += 1
+
+    def set_detail(self, detail, rect) -> None:
+        """The picture's level of detail (see :meth:`MeshRenderer.set_detail`)."""
+        if self.picture is not None:
+            self.renderer.set_detail(detail, rect)
+            self._version += 1
+
+    def stale(self, size: tuple[int, int], view: np.ndarray) -> bool:
+        return self._key != (size, view.tobytes(), self._version)
+
+    def draw(self, size: tuple[int, int], view: np.ndarray) -> None:
+        """Draw the picture (trilinear) into the framebuffer, at ``view``."""
+        if self.fbo is None or self.fbo.size != size:
+            if self.fbo is not None:
+                self.fbo.color_attachments[0].release()
+                self.fbo.release()
+            self.fbo = self.ctx.framebuffer(color_attachments=[self.ctx.texture(size, 4)])
+        self.fbo.use()
+        self.ctx.clear(*BACKGROUND)
+        self.renderer.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        self.renderer.draw(view)
+        self._key = (size, view.tobytes(), self._version)
+
+    def copy_to(self, fbo: moderngl.Framebuffer, size: tuple[int, int], view: np.ndarray) -> None:
+        """Copy the picture at ``view`` into ``fbo`` (drawn first when out of date)."""
+        if self.picture is None:
+            return
+        if self.stale(size, view):
+            self.draw(size, view)
+            fbo.use()
+        self.ctx.copy_framebuffer(fbo, self.fbo)
 
 
 def _set_rect(renderer: MeshRenderer, rgba: np.ndarray, size: tuple[int, int]) -> None:

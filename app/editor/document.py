@@ -6,13 +6,13 @@ and writes project files through ``EditState.from_project`` and ``to_project``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from ..display import fit_scale
 from ..edits import EditState
 from ..errors import UserError
 from ..files import load_image
@@ -91,15 +91,17 @@ class Document(QObject):
         return not self.undo_stack.isClean()
 
     # --- files ----------------------------------------------------------------------
-    def open_image(self, path: str | Path, display: tuple[int, int] | None = None) -> None:
+    def open_image(self, path: str | Path,
+                   display_scale: Callable[[tuple[int, int]], float] | None = None) -> None:
         """Start a new document on an image file, with the mesh density and grid cell of
-        a ``display`` (W, H, device pixels) that shows it (none: at full size); raises
-        UserError and keeps the current document when the file cannot be read."""
+        the view that shows it: ``display_scale(size)`` display pixels per image pixel
+        (none: at full size); raises UserError and keeps the current document when the
+        file cannot be read."""
         rgba, has_alpha = load_image(path)
         self._set_image(rgba, has_alpha, Path(path))
         self.path = None
         self.extra = {}
-        scale = 1.0 if display is None else fit_scale(self.size, display)
+        scale = 1.0 if display_scale is None else display_scale(self.size)
         self.state = EditState.for_image(self.size, scale)
         self.undo_stack.clear()
         self.image_changed.emit()

@@ -105,7 +105,11 @@ def export_picture(window, path: str | Path, job, background: str, parent=None) 
             cancel.set()  # the thread stops at its next step and keeps nothing
         progress.done(0)
 
-    worker.yielded.connect(progress.setLabelText)
+    def step(text: str) -> None:
+        progress.setLabelText(text)
+        if progress.wasCanceled():  # cancel() says so here, not by the canceled signal
+            end("cancelled")
+    worker.yielded.connect(step)
     worker.errored.connect(lambda exc: end(first_line(exc)))
     worker.finished.connect(lambda: end(None))
     progress.canceled.connect(lambda: end("cancelled"))

@@ -74,14 +74,20 @@ class _DensitySlider(QWidget):
         layout.addWidget(self.slider)
         layout.addWidget(self.label)
         self.contour: np.ndarray | None = None
+        self._contour_points: list | None = None  # as given, to see that it changed
         self.area = defaults.MAX_AREA
         self._counted: tuple | None = None  # (contour bytes, area, vertices) of the mesh made
+        self._estimated: tuple | None = None  # (area, vertices) for the current contour
         self.slider.valueChanged.connect(self._moved)
         self.set_contour(None)
 
     def set_contour(self, contour) -> None:
         """The closed contour the density applies to (None: none yet)."""
+        if contour == self._contour_points:
+            return
+        self._contour_points = None if contour is None else list(contour)
         self.contour = None if contour is None else np.asarray(contour, float).reshape(-1, 2)
+        self._estimated = None
         self.slider.setEnabled(self.contour is not None)
 
     def value(self) -> float:
@@ -97,7 +103,9 @@ class _DensitySlider(QWidget):
 
     def estimate(self) -> float:
         """The vertices the contour's mesh at the current area will have, about."""
-        return estimate_vertices(self.contour, self.area)
+        if self._estimated is None or self._estimated[0] != self.area:
+            self._estimated = (self.area, estimate_vertices(self.contour, self.area))
+        return self._estimated[1]
 
     def show_vertices(self, vertices: int, contour, area: float) -> None:
         """The vertex count of the mesh made of ``contour`` at ``area``."""

@@ -173,14 +173,21 @@ class TimelinePanel(QWidget):
         self.set_frame((self.bar.frame + 1) % self.bar.n_frames)
 
     def show_state(self, s) -> None:
-        """Show the document's timeline settings and keys without emitting changes."""
+        """Show the document's timeline settings and keys without emitting changes (and
+        without repainting when they did not change: a slider step changes the state)."""
+        keys = sorted(f for f, _ in s.keyframes)
+        shown = (self.fps.value(), self.length.value(), self.interp.currentText(),
+                 self.bar.n_frames, self.bar.keys, self.del_button.isEnabled())
+        if shown == (s.fps, s.n_frames, s.interpolation, s.n_frames, keys,
+                     self.bar.frame in keys) and self.bar.frame < s.n_frames:
+            return
         with signals_blocked(self.fps, self.length, self.interp, self.frame):
             self.fps.setValue(s.fps)
             self.length.setValue(s.n_frames)
             self.interp.setCurrentText(s.interpolation)
             self.frame.setRange(0, s.n_frames - 1)
         self.bar.n_frames = s.n_frames
-        self.bar.keys = sorted(f for f, _ in s.keyframes)
+        self.bar.keys = keys
         self.bar.frame = min(self.bar.frame, s.n_frames - 1)
         self.del_button.setEnabled(self.bar.frame in self.bar.keys)
         if self.timer.isActive():

@@ -645,7 +645,7 @@ class MainWindow(QMainWindow):
                 if slot is None and not self._open_project(path):
                     return False
             else:
-                self.doc.open_image(path, self.canvas.proxy_bound())
+                self.doc.open_image(path, self.canvas.display_scale)
                 slot = None
         except UserError as exc:
             QMessageBox.warning(self, "Cannot open", str(exc))

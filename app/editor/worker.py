@@ -7,7 +7,8 @@ solver through :mod:`ebd.solver.protocol`.
 A newer target replaces one still waiting, which is counted as dropped, never
 queued. Each target gets one iteration from a start extrapolated from the last
 two solutions, sent back at once; once the GUI says that frame is on screen,
-the event's remaining iterations run (giving way to a newer target) and improve
+the event's remaining iterations run (giving way to a newer target, and starting
+only soon enough after the event to end before the next one) and improve
 the next start without costing a second draw while the mouse moves. No solve
 starts while a frame is being drawn: with software OpenGL both need the CPU,
 and overlapping them slows each down (a 5 ms iteration took 16 ms). Warm starts
@@ -38,6 +39,9 @@ ITERATIONS_PER_EVENT = 4
 REFINE_DELAY = 0.05
 #: Longest wait, in seconds, for the GUI to show the last frame sent before solving on.
 SHOW_TIMEOUT = 0.05
+#: An event's remaining iterations start only within this many seconds of its posting,
+#: so that they end before a 60 Hz mouse's next event instead of delaying it.
+REST_WINDOW = 0.012
 
 
 @dataclass
@@ -171,6 +175,7 @@ class SolverWorker(QThread):
                     return
                 setup, self._setup = self._setup, None
                 target, self._target = self._target, None
+                posted = self._last_target
                 poses = None
                 if setup is None and target is None and self._converged:
                     poses, self._poses = self._poses, None
@@ -179,7 +184,7 @@ class SolverWorker(QThread):
                 if setup is not None:
                     self._build(setup, generation)
                 if target is not None:
-                    self._solve_target(target, generation)
+                    self._solve_target(target, generation, posted)
                 elif setup is None and not self._converged:
                     self._refine(generation)
                 elif poses is not None:
@@ -207,7 +212,7 @@ class SolverWorker(QThread):
         self._current = (0, request)
         self._settle(generation)
 
-    def _solve_target(self, target, generation: int) -> None:
+    def _solve_target(self, target, generation: int, posted: float) -> None:
         if self._prepared is None:
             return
         self._current = target
@@ -221,8 +226,12 @@ class SolverWorker(QThread):
         self._accept(first, generation, seq, final=False)
         self._await_drawn()
         if ITERATIONS_PER_EVENT > 1 and not self._pending():
+            late = posted + REST_WINDOW
+
+            def give_way() -> bool:
+                return self._pending() or time.perf_counter() > late
             rest = self._solve_once(value, self._vertices, ITERATIONS_PER_EVENT - 1,
-                                    interrupt=self._pending)
+                                    interrupt=give_way)
             if rest.iterations:  # kept for the next start; shown if the settle gives way
                 self._accept(rest, generation, seq, final=False, emit=False)
 
