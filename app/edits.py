@@ -168,13 +168,16 @@ class EditState:
         return Animation(self.fps, self.n_frames, self.interpolation, keys)
 
     def copy(self) -> EditState:
-        return copy.deepcopy(self)
+        """A copy sharing the protect mask: a state's mask is never painted into once
+        handed out (:meth:`mask_to_paint`), and a photograph's is tens of megabytes."""
+        return copy.deepcopy(self, {id(self.protect): self.protect})
 
     def same(self, other: EditState) -> bool:
         """Whether two states are equal (masks compared by value)."""
         a, b = vars(self).copy(), vars(other).copy()
         pa, pb = a.pop("protect"), b.pop("protect")
-        if (pa is None) != (pb is None) or (pa is not None and not np.array_equal(pa, pb)):
+        if (pa is None) != (pb is None) or (
+                pa is not None and pa is not pb and not np.array_equal(pa, pb)):
             return False
         return a == b
 

@@ -172,13 +172,13 @@ class Canvas(QOpenGLWindow):
         if mask is None:
             self.mask_rgba = None
         else:
-            cover = mask.astype(np.uint8) * 255
+            cover = mask.view(np.uint8)  # 0 or 1
             if self.proxy is not None and self.proxy.shape[:2] != mask.shape:
-                ph, pw = self.proxy.shape[:2]
+                ph, pw = self.proxy.shape[:2]  # where most of a proxy pixel is painted
                 cover = cv2.resize(cover, (pw, ph), interpolation=cv2.INTER_AREA)
             rgba = np.empty(cover.shape + (4,), np.uint8)
             rgba[..., :3] = MASK_COLOUR[:3]
-            rgba[..., 3] = (cover.astype(np.uint16) * MASK_COLOUR[3] // 255).astype(np.uint8)
+            rgba[..., 3] = cover * MASK_COLOUR[3]
             self.mask_rgba = rgba
         self._dirty["mask"] = True
         self.update()
