@@ -79,6 +79,7 @@ class MeshRenderer:
         self._detail_rect = (0.0, 0.0, 1.0, 1.0)
         self.image_size = (0, 0)
         self._vao = None
+        self._detail_prog = self._detail_vao = None  # made with the first level of detail
         self._pos = self._uv = self._ibo = None
         self.n_vertices = 0
         self._targets: list = []
@@ -120,6 +121,10 @@ class MeshRenderer:
             self._owns_detail = True
         else:
             self.detail = detail
+        if self._detail_prog is None:  # a program of its own: the plain one stays as cheap
+            self._detail_prog = self.ctx.program(
+                vertex_shader=shader_source("mesh.vert"),
+                fragment_shader=shader_source("mesh_detail.frag"))
         w, h = self.image_size
         x0, y0, x1, y1 = map(float, rect)
         self._detail_rect = (x0 / w, y0 / h, w / (x1 - x0), h / (y1 - y0))
@@ -144,9 +149,10 @@ class MeshRenderer:
         """Set the mesh: rest positions give texture coordinates."""
         if self.texture is None:
             raise RuntimeError("set_image must come before set_mesh")
-        for buf in (self._vao, self._pos, self._uv, self._ibo):
+        for buf in (self._vao, self._detail_vao, self._pos, self._uv, self._ibo):
             if buf is not None:
                 buf.release()
+        self._detail_vao = None
         w, h = self.image_size
         uv = (np.asarray(rest, np.float64) / np.array([w, h])).astype("f4")
         pos = np.asarray(rest if deformed is None else deformed, dtype="f4")
@@ -172,15 +178,20 @@ class MeshRenderer:
         """Draw the textured mesh into the bound framebuffer with premultiplied blending
         (``blend`` False: replacing what is there, the same for an opaque image and cheaper
         in a software renderer)."""
-        prog = self.mesh_prog
         self.texture.use(0)
-        prog["u_image"].value = 0
-        use_detail = self.detail is not None
-        if use_detail:
+        if self.detail is None:
+            prog, vao = self.mesh_prog, self._vao
+        else:
+            prog = self._detail_prog
+            if self._detail_vao is None:
+                self._detail_vao = self.ctx.vertex_array(
+                    prog, [(self._pos, "2f", "in_pos"), (self._uv, "2f", "in_uv")],
+                    index_buffer=self._ibo)
+            vao = self._detail_vao
             self.detail.use(1)
             prog["u_detail"].value = 1
             prog["u_detail_rect"].value = self._detail_rect
-        prog["u_use_detail"].value = use_detail
+        prog["u_image"].value = 0
         prog["u_opacity"].value = float(opacity)
         prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
         if blend:
@@ -188,9 +199,7 @@ class MeshRenderer:
             self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         else:
             self.ctx.disable(moderngl.BLEND)
-        self._vao.render(moderngl.TRIANGLES)
-        if use_detail:  # the program also draws render()'s backgrounds
-            prog["u_use_detail"].value = False
+        vao.render(moderngl.TRIANGLES)
 
     def draw_flat(self, view: np.ndarray, points: np.ndarray, colors: np.ndarray,
                   mode: int = moderngl.LINES, point_size: float = 1.0) -> None:
