@@ -7,6 +7,7 @@ exports stay in the full image's pixels.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -22,6 +23,10 @@ DETAIL_MAGNIFICATION = 1.25
 #: The most pixels a detail has (its scale drops to stay under): a strongly deformed
 #: mesh samples parts of the image far from the view.
 DETAIL_PIXELS = 4_000_000
+
+#: The display's inpainted background is made at no more than this many pixels a side and
+#: enlarged: the fill is smooth, and inpainting costs in proportion to its area.
+INPAINT_SIDE = 640
 
 Rect = tuple[int, int, int, int]  # x0, y0, x1, y1 in image pixels
 Box = tuple[float, float, float, float]  # the same, not rounded
@@ -39,6 +44,24 @@ def downscale(rgba: np.ndarray, scale: float) -> np.ndarray:
     h, w = rgba.shape[:2]
     size = (max(1, round(w * scale)), max(1, round(h * scale)))
     return cv2.resize(rgba, size, interpolation=cv2.INTER_AREA)
+
+
+def vacated_proxy(proxy: np.ndarray, contour: np.ndarray,
+                  inpaint: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+    """The proxy with the area inside ``contour`` (proxy pixels) filled by ``inpaint``
+    (image, contour -> image), made at most ``INPAINT_SIDE`` pixels a side: only the
+    filled pixels are enlarged into the proxy."""
+    ph, pw = proxy.shape[:2]
+    small = downscale(proxy, fit_scale((pw, ph), (INPAINT_SIDE, INPAINT_SIDE)))
+    if small is proxy:
+        return inpaint(proxy, contour)
+    sh, sw = small.shape[:2]
+    filled = inpaint(small, np.asarray(contour, float) * (sw / pw, sh / ph))
+    changed = cv2.dilate(np.any(filled != small, axis=2).astype(np.uint8),
+                         np.ones((3, 3), np.uint8))
+    fill = cv2.resize(filled, (pw, ph), interpolation=cv2.INTER_LINEAR)
+    mask = cv2.resize(changed, (pw, ph), interpolation=cv2.INTER_NEAREST)
+    return np.where(mask[..., None] > 0, fill, proxy)
 
 
 @dataclass(frozen=True)

@@ -159,8 +159,12 @@ class Bench:
                              f"{w.worker.solved - solved0} solves"))
 
     def drag(self, name: str, mesh: str, step=(1.5, -1.0)) -> None:
-        """Drag the second handle by ``step`` scene pixels per event, then let it settle."""
+        """Drag the second handle by ``step`` scene pixels per event, then let it settle
+        (once the display's inpainted background, made in a worker thread, is there)."""
         w, c = self.w, self.c
+        if not _wait(self.app, lambda: c.vacated is not None, 20):
+            raise SystemExit("no inpainted background")
+        spin(self.app, time.perf_counter() + 0.3)  # and drawn ahead, while the view rests
         start = np.array(w.doc.state.targets[1])
         send_button(c, start, True)
 

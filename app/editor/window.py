@@ -16,6 +16,7 @@ from superqt.utils import WorkerBase, create_worker, qthrottled
 
 from ebd.solver.animation import Keyframe
 
+from ..display import vacated_proxy
 from ..edits import EditError, rest_point
 from ..errors import UserError
 from ..files import check_writable, image_format
@@ -546,7 +547,7 @@ class MainWindow(QMainWindow):
         """Fill the object's area on the canvas's proxy in a worker thread: the display's
         background once the object moves (the export inpaints the full image)."""
         contour = ready.prepared.mesh.contour * self.canvas.proxy_factors()
-        worker = create_worker(inpaint_vacated, self.canvas.proxy, contour,
+        worker = create_worker(vacated_proxy, self.canvas.proxy, contour, inpaint_vacated,
                                _start_thread=False, _ignore_errors=True)
 
         def done(vacated: np.ndarray) -> None:
