@@ -233,6 +233,7 @@ def main() -> int:
         w.doc.undo_stack.setClean()
         if not args.no_big:
             photo = make_photo(Path(tmp))
+            w.set_mode("deform")  # a new image keeps the mode: no resize precompute first
             seconds = first_frame(app, w, photo)
             size = w.doc.size
             proxy = f"proxy {c.proxy.shape[1]}x{c.proxy.shape[0]}"
