@@ -19,7 +19,7 @@ from ebd.project import Handle, Project
 from ebd.solver.trimesh import estimate_vertices, max_area_for_vertices
 
 from .conftest import run_cli
-from .test_editor import dialogs, editor, frame_array, make_window  # noqa: F401 - fixtures
+from .test_editor import dialogs, editor, frame_array  # noqa: F401 - the fixtures
 
 SIZE = (1200, 800)
 SCREEN = (300, 240)  # the proxy is 300x200: a quarter of the image a side

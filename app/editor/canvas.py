@@ -109,7 +109,6 @@ class Canvas(QOpenGLWindow):
         self._detail_timer.setInterval(DETAIL_DELAY_MS)
         self._detail_timer.timeout.connect(self._request_detail)
         self._detail_view: tuple | None = None
-        self.detail_upload_ms = 0.0
         self._pan_from: QPointF | None = None
         self._space = False
         self.frame_times: list[float] = []
@@ -298,7 +297,6 @@ class Canvas(QOpenGLWindow):
     def _upload_detail(self, image: bool, vacated: bool) -> None:
         """Give the mesh and the backdrops the detail drawn (or none): the image's
         backdrop shares the mesh's texture; the vacated one waits for its own part."""
-        t0 = time.perf_counter()
         rect = None if self.detail is None else self.detail.rect
         image_part, vacated_part = self._detail_parts or (None, None)
         if image:
@@ -306,7 +304,6 @@ class Canvas(QOpenGLWindow):
             self._backdrops[False].set_detail(self.image_renderer.detail, rect)
         if vacated:
             self._backdrops[True].set_detail(vacated_part, rect)
-        self.detail_upload_ms = (time.perf_counter() - t0) * 1e3
 
     def _schedule_detail(self) -> None:
         """Once the view (or the settled picture) rests, see whether it needs a (new)
@@ -353,7 +350,7 @@ class Canvas(QOpenGLWindow):
             self._detail_pending = None
             if self.detail is not None:
                 self.detail = self._detail_parts = None
-                self._dirty.update(image_detail=True, back_detail=True)
+                self._dirty.update(image_detail=True, vacated_detail=True)
                 self.update()
             return
         if self._detail_pending is not None and self._detail_pending.serves(need):
