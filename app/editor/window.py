@@ -549,9 +549,10 @@ class MainWindow(QMainWindow):
         contour = ready.prepared.mesh.contour * self.canvas.proxy_factors()
         worker = create_worker(vacated_proxy, self.canvas.proxy, contour, inpaint_vacated,
                                _start_thread=False, _ignore_errors=True)
+        generation = ready.generation  # not the mesh: the kept job must not keep its solver
 
         def done(vacated: np.ndarray) -> None:
-            if not self._closed and ready is self.mesh:
+            if not self._closed and self.mesh is not None and self.mesh.generation == generation:
                 self.canvas.set_vacated(vacated)
         worker.returned.connect(done)
         self.keep_job(worker)
@@ -885,6 +886,7 @@ class MainWindow(QMainWindow):
             return
         self.worker.stop()
         self.mesh = None  # and with it the factorisations
+        self.canvas.set_mesh(None)
         if any(not ended for _, ended in self._jobs):
             QThreadPool.globalInstance().waitForDone()  # a cancelled job finishes first
         self._replace_slot(None)
