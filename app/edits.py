@@ -84,9 +84,10 @@ class EditState:
         big photograph's object gets as many vertices as a small one's of the same size
         on screen, not tens of thousands."""
         scale = min(1.0, display_scale)
-        return cls(out_size=(int(size[0]), int(size[1])),
-                   max_area=round(defaults.MAX_AREA / scale ** 2, 1),
-                   cell=float(round(defaults.CELL / scale)))
+        w, h = int(size[0]), int(size[1])
+        cell = max(1, min(round(defaults.CELL / scale), min(w, h) // 2))  # 2x2 cells at least
+        return cls(out_size=(w, h), max_area=round(defaults.MAX_AREA / scale ** 2, 1),
+                   cell=float(cell))
 
     @classmethod
     def from_project(cls, project: Project, size: tuple[int, int],
