@@ -77,6 +77,19 @@ class EditState:
     interpolation: str = defaults.INTERPOLATION
 
     @classmethod
+    def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
+        """A new document's state on an image of ``size`` (w, h) shown at ``display_scale``
+        display pixels per image pixel: the mesh density and the grid's cell are the
+        defaults' sizes on the display (at most the defaults in image pixels), so that a
+        big photograph's object gets as many vertices as a small one's of the same size
+        on screen, not tens of thousands."""
+        scale = min(1.0, display_scale)
+        w, h = int(size[0]), int(size[1])
+        cell = max(1, min(round(defaults.CELL / scale), min(w, h) // 2))  # 2x2 cells at least
+        return cls(out_size=(w, h), max_area=round(defaults.MAX_AREA / scale ** 2, 1),
+                   cell=float(cell))
+
+    @classmethod
     def from_project(cls, project: Project, size: tuple[int, int],
                      path: Path) -> tuple[EditState, str, dict]:
         """The state a project file describes, for an image of ``size`` (w, h), with the
@@ -156,13 +169,16 @@ class EditState:
         return Animation(self.fps, self.n_frames, self.interpolation, keys)
 
     def copy(self) -> EditState:
-        return copy.deepcopy(self)
+        """A copy sharing the protect mask: a state's mask is never painted into once
+        handed out (:meth:`mask_to_paint`), and a photograph's is tens of megabytes."""
+        return copy.deepcopy(self, {id(self.protect): self.protect})
 
     def same(self, other: EditState) -> bool:
         """Whether two states are equal (masks compared by value)."""
         a, b = vars(self).copy(), vars(other).copy()
         pa, pb = a.pop("protect"), b.pop("protect")
-        if (pa is None) != (pb is None) or (pa is not None and not np.array_equal(pa, pb)):
+        if (pa is None) != (pb is None) or (
+                pa is not None and pa is not pb and not np.array_equal(pa, pb)):
             return False
         return a == b
 

@@ -6,6 +6,7 @@ and writes project files through ``EditState.from_project`` and ``to_project``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -90,14 +91,18 @@ class Document(QObject):
         return not self.undo_stack.isClean()
 
     # --- files ----------------------------------------------------------------------
-    def open_image(self, path: str | Path) -> None:
-        """Start a new document on an image file; raises UserError and keeps the
-        current document when the file cannot be read."""
+    def open_image(self, path: str | Path,
+                   display_scale: Callable[[tuple[int, int]], float] | None = None) -> None:
+        """Start a new document on an image file, with the mesh density and grid cell of
+        the view that shows it: ``display_scale(size)`` display pixels per image pixel
+        (none: at full size); raises UserError and keeps the current document when the
+        file cannot be read."""
         rgba, has_alpha = load_image(path)
         self._set_image(rgba, has_alpha, Path(path))
         self.path = None
         self.extra = {}
-        self.state = EditState(out_size=self.size)
+        scale = 1.0 if display_scale is None else display_scale(self.size)
+        self.state = EditState.for_image(self.size, scale)
         self.undo_stack.clear()
         self.image_changed.emit()
         self.state_changed.emit()
