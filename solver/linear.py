@@ -7,10 +7,19 @@ removing a handle) costs a few back-substitutions instead of a new factorisation
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import qdldl
 import scipy.linalg
 import scipy.sparse as sp
+
+
+#: Systems with at least this many unknowns solve their right-hand sides (and
+#: :func:`factor_pair` its two factorisations) on two threads: QDLDL releases the GIL,
+#: and below this size a thread's hand-off costs more than it saves.
+PARALLEL_UNKNOWNS = 20_000
+_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="ebd-solve")
 
 
 def _complement(n: int, fixed: np.ndarray) -> np.ndarray:
@@ -50,8 +59,10 @@ class ReducedSystem:
         b = np.asarray(b_free, dtype=np.float64)
         if b.ndim == 1:
             return self._factor.solve(b)
-        return np.stack([self._factor.solve(np.ascontiguousarray(column)) for column in b.T],
-                        axis=1)
+        columns = [np.ascontiguousarray(column) for column in b.T]
+        if len(columns) > 1 and len(self.free) >= PARALLEL_UNKNOWNS:
+            return np.stack(list(_pool.map(self._factor.solve, columns)), axis=1)
+        return np.stack([self._factor.solve(column) for column in columns], axis=1)
 
     def solve(self, b: np.ndarray, fixed_values: np.ndarray) -> np.ndarray:
         """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
@@ -151,6 +162,28 @@ class RefixedSystem:
     def solve(self, b: np.ndarray, fixed_values: np.ndarray) -> np.ndarray:
         """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
         return _solve(self, b, fixed_values)
+
+
+def factor_pair(L: sp.spmatrix, fixed_a: np.ndarray, fixed_b: np.ndarray
+                ) -> tuple[ReducedSystem, ReducedSystem]:
+    """Two ReducedSystems of one matrix (a resize's x and y systems), factored on two
+    threads when they are big."""
+    if L.shape[0] < PARALLEL_UNKNOWNS:
+        return ReducedSystem(L, fixed_a), ReducedSystem(L, fixed_b)
+    first = _pool.submit(ReducedSystem, L, fixed_a)
+    second = ReducedSystem(L, fixed_b)
+    return first.result(), second
+
+
+def solve_pair(a: ReducedSystem, b_a: np.ndarray, b: ReducedSystem, b_b: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``a.solve_free(b_a)`` and ``b.solve_free(b_b)`` for one right-hand side each (F,),
+    on two threads when they are big."""
+    if len(a.free) < PARALLEL_UNKNOWNS:
+        return a.solve_free(b_a), b.solve_free(b_b)
+    first = _pool.submit(a.solve_free, b_a)
+    second = b.solve_free(b_b)
+    return first.result(), second
 
 
 def _solve(system: ReducedSystem | RefixedSystem, b: np.ndarray,

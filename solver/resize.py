@@ -21,7 +21,7 @@ import scipy.sparse as sp
 
 from . import defaults
 from .grid import QuadGrid, check_grid, make_grid
-from .linear import ReducedSystem
+from .linear import ReducedSystem, factor_pair, solve_pair
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
 from .resize_local import anisotropy_bound, gamma_objective, local_step
@@ -141,8 +141,7 @@ class ResizeSolver:
         self._left, self._top = borders["left"], borders["top"]
         self.L = (self.BT @ self.B).tocsr()  # the grid's Laplacian: sum |B f|^2 = f'Lf
         if method == "ebd":
-            self.sys_x = ReducedSystem(self.L, self.fixed_x)
-            self.sys_y = ReducedSystem(self.L, self.fixed_y)
+            self.sys_x, self.sys_y = factor_pair(self.L, self.fixed_x, self.fixed_y)
             self._PxT_free = self.PxT[self.sys_x.free]
             self._PyT_free = self.PyT[self.sys_y.free]
         elif method == "ebd-global":
@@ -283,8 +282,8 @@ class ResizeSolver:
     def _global(self, scalings: tuple[np.ndarray, np.ndarray], target: _Target) -> np.ndarray:
         """The global step's free coordinates."""
         a, b = scalings
-        return np.concatenate([self.sys_x.solve_free(self._PxT_free @ a - target.rhs_x),
-                               self.sys_y.solve_free(self._PyT_free @ b - target.rhs_y)])
+        return np.concatenate(solve_pair(self.sys_x, self._PxT_free @ a - target.rhs_x,
+                                         self.sys_y, self._PyT_free @ b - target.rhs_y))
 
     def _solve_ebd(self, out_w, out_h, start, accelerate, stop, interrupt,
                    measure_last) -> SolveResult:
