@@ -46,7 +46,7 @@ SETTLED_DECREASE = 1e-7
 EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 #: About how many vertices the coarse LSCM start's mesh has (used on meshes with at
 #: least twice as many).
-COARSE_START_VERTICES = 1000
+COARSE_START_VERTICES = 500
 
 
 def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
@@ -182,9 +182,9 @@ class TriangleLocator:
             w = _barycentric(self._corners[near], at[todo])  # (m, k, 3)
             pick = w.min(axis=-1).argmax(axis=1)
             rows = np.arange(len(todo))
-            better = w[rows, pick].min(axis=1) > best_w[todo].min(axis=1)
-            best_w[todo[better]] = w[rows, pick][better]
-            best_t[todo[better]] = near[rows, pick][better]
+            found, found_t = w[rows, pick], near[rows, pick]
+            better = found.min(axis=1) > best_w[todo].min(axis=1)
+            best_w[todo[better]], best_t[todo[better]] = found[better], found_t[better]
             todo = todo[best_w[todo].min(axis=1) < -1e-9]
             if not len(todo) or k == n_t:
                 break

@@ -49,7 +49,7 @@ class ReducedSystem:
             raise ValueError("every unknown is fixed")
         rows = self.L[self.free]
         self.L_fc = rows[:, self.fixed].tocsr()
-        self._factor = qdldl.Solver(sp.triu(rows[:, self.free], format="csc"))
+        self._factor = qdldl.Solver(rows[:, self.free].tocsc())  # reads the upper triangle
         #: ``L_ff^-1`` of the columns of ``L`` (or of unit vectors) a RefixedSystem needs,
         #: by the unknown they belong to: each is computed once for all fixed sets.
         self._columns: dict[tuple[str, int], np.ndarray] = {}
