@@ -15,9 +15,9 @@ import scipy.linalg
 import scipy.sparse as sp
 
 
-#: Systems with at least this many unknowns solve their right-hand sides (and
-#: :func:`factor_pair` its two factorisations) on two threads: QDLDL releases the GIL,
-#: and below this size a thread's hand-off costs more than it saves.
+#: Systems with at least this many unknowns solve their right-hand sides on two threads
+#: (QDLDL and numpy's products release the GIL); below this size a thread's hand-off
+#: costs more than it saves.
 PARALLEL_UNKNOWNS = 20_000
 _pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="ebd-solve")
 
@@ -164,18 +164,47 @@ class RefixedSystem:
         return _solve(self, b, fixed_values)
 
 
-def factor_pair(L: sp.spmatrix, fixed_a: np.ndarray, fixed_b: np.ndarray
-                ) -> tuple[ReducedSystem, ReducedSystem]:
-    """Two ReducedSystems of one matrix (a resize's x and y systems), factored on two
-    threads when they are big."""
-    if L.shape[0] < PARALLEL_UNKNOWNS:
-        return ReducedSystem(L, fixed_a), ReducedSystem(L, fixed_b)
-    first = _pool.submit(ReducedSystem, L, fixed_a)
-    second = ReducedSystem(L, fixed_b)
-    return first.result(), second
+class KroneckerSystem:
+    """``L u = b`` where, with the unknowns in ``fixed`` eliminated, the free ones form a
+    ``rows x cols`` array (row-major) and ``L_ff = kron(R1, C1) + kron(R2, C2)`` with
+    ``R1`` and ``C2`` diagonal and positive (a quad grid's Laplacian, see
+    :func:`ebd.solver.resize.grid_system`).
+
+    No factorisation: the generalised eigenvectors ``R2 V = R1 V diag(l)`` and
+    ``C1 U = C2 U diag(m)`` turn ``L_ff`` into the diagonal ``l_i + m_j``, so a solve is
+    ``V ((V^T B U) / (l_i + m_j)) U^T`` for the right-hand side as an array ``B``: two
+    small dense products. Offers ReducedSystem's ``free``, ``fixed``, ``L_fc`` and solves.
+    """
+
+    def __init__(self, L: sp.spmatrix, fixed: np.ndarray, r1: np.ndarray, c1: np.ndarray,
+                 r2: np.ndarray, c2: np.ndarray):
+        self.L = sp.csr_matrix(L)
+        self.n = self.L.shape[0]
+        self.fixed = np.asarray(fixed, dtype=np.int64)
+        self.free = _complement(self.n, self.fixed)
+        self.L_fc = self.L[self.free][:, self.fixed].tocsr()
+        row_values, self._V = scipy.linalg.eigh(r2, np.diag(r1))
+        col_values, self._U = scipy.linalg.eigh(c1, np.diag(c2))
+        self._shape = (len(row_values), len(col_values))
+        if self._shape[0] * self._shape[1] != len(self.free):
+            raise ValueError("the free unknowns do not form the system's rows x cols")
+        self._denominator = row_values[:, None] + col_values[None, :]
+
+    def solve_free(self, b_free: np.ndarray) -> np.ndarray:
+        """Solve for the free unknowns alone (``b`` of shape (F,) or (F, k))."""
+        b = np.asarray(b_free, dtype=np.float64)
+        if b.ndim == 2:
+            return np.stack([self.solve_free(column) for column in b.T], axis=1)
+        spectral = self._V.T @ b.reshape(self._shape) @ self._U
+        return (self._V @ (spectral / self._denominator) @ self._U.T).ravel()
+
+    def solve(self, b: np.ndarray, fixed_values: np.ndarray) -> np.ndarray:
+        """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
+        return _solve(self, b, fixed_values)
 
 
-def solve_pair(a: ReducedSystem, b_a: np.ndarray, b: ReducedSystem, b_b: np.ndarray
+def solve_pair(a: ReducedSystem | KroneckerSystem, b_a: np.ndarray,
+               b: ReducedSystem | KroneckerSystem, b_b: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """``a.solve_free(b_a)`` and ``b.solve_free(b_b)`` for one right-hand side each (F,),
     on two threads when they are big."""
@@ -186,7 +215,7 @@ def solve_pair(a: ReducedSystem, b_a: np.ndarray, b: ReducedSystem, b_b: np.ndar
     return first.result(), second
 
 
-def _solve(system: ReducedSystem | RefixedSystem, b: np.ndarray,
+def _solve(system: ReducedSystem | RefixedSystem | KroneckerSystem, b: np.ndarray,
            fixed_values: np.ndarray) -> np.ndarray:
     b = np.asarray(b, dtype=np.float64)
     fixed_values = np.asarray(fixed_values, dtype=np.float64)

@@ -21,7 +21,7 @@ import scipy.sparse as sp
 
 from . import defaults
 from .grid import QuadGrid, check_grid, make_grid
-from .linear import ReducedSystem, factor_pair, solve_pair
+from .linear import KroneckerSystem, ReducedSystem, solve_pair
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
 from .resize_local import anisotropy_bound, gamma_objective, local_step
@@ -141,7 +141,8 @@ class ResizeSolver:
         self._left, self._top = borders["left"], borders["top"]
         self.L = (self.BT @ self.B).tocsr()  # the grid's Laplacian: sum |B f|^2 = f'Lf
         if method == "ebd":
-            self.sys_x, self.sys_y = factor_pair(self.L, self.fixed_x, self.fixed_y)
+            self.sys_x = grid_system(grid, self.L, "x", self.fixed_x)
+            self.sys_y = grid_system(grid, self.L, "y", self.fixed_y)
             self._PxT_free = self.PxT[self.sys_x.free]
             self._PyT_free = self.PyT[self.sys_y.free]
         elif method == "ebd-global":
@@ -321,6 +322,40 @@ class ResizeSolver:
         _, e0 = self._global_energy(self.uniform((out_w, out_h)))
         return SolveResult(f, "ebd-global", 1, True, [energy], e0, self.corners.foldovers(f),
                            (out_w, out_h), extra={"scales": (s, s)})
+
+
+def grid_system(grid: QuadGrid, L: sp.csr_matrix, axis: str, fixed: np.ndarray
+                ) -> KroneckerSystem:
+    """The grid's Laplacian ``L = B^T B`` with the ``axis`` coordinate's borders fixed
+    (left and right columns for x, top and bottom rows for y), as a Kronecker sum.
+
+    An edge along a grid row belongs to the quads above and below it: weight 2, or 1 on
+    the top and bottom rows; an edge along a column likewise by its column. So ``L`` is
+    ``kron(W_rows, P_cols) + kron(P_rows, W_cols)``, with ``P`` a path's Laplacian and
+    ``W`` those weights; fixing columns (rows) keeps their interior part.
+    """
+    rows, cols = len(grid.ys), len(grid.xs)
+    w_rows, w_cols = _edge_weights(rows), _edge_weights(cols)
+    p_rows, p_cols = _path_laplacian(rows), _path_laplacian(cols)
+    if axis == "x":
+        inner = slice(1, cols - 1)
+        return KroneckerSystem(L, fixed, w_rows, p_cols[inner, inner], p_rows, w_cols[inner])
+    inner = slice(1, rows - 1)
+    return KroneckerSystem(L, fixed, w_rows[inner], p_cols, p_rows[inner, inner], w_cols)
+
+
+def _edge_weights(n: int) -> np.ndarray:
+    """How many quads each of ``n`` grid lines' edges belongs to: 1 on the border, else 2."""
+    w = np.full(n, 2.0)
+    w[[0, -1]] = 1.0
+    return w
+
+
+def _path_laplacian(n: int) -> np.ndarray:
+    """The (dense) Laplacian of a path of ``n`` vertices with unit edges."""
+    p = 2.0 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
+    p[0, 0] = p[-1, -1] = 1.0
+    return p
 
 
 def rescale(positions: np.ndarray, from_size: tuple[float, float],

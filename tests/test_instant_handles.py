@@ -145,19 +145,17 @@ def test_any_walk_through_handle_sets_equals_a_full_rebuild(walk, dx, dy):
         assert np.abs(a.vertices - b.vertices).max() <= 1e-7 * scale
 
 
-def test_solves_and_factorisations_on_two_threads_equal_those_on_one(monkeypatch):
+def test_solves_on_two_threads_equal_those_on_one(monkeypatch):
     import ebd.solver.linear as linear
 
     mesh = triangulate(CUP, REST, 100.0)
     L = DeformSolver(mesh, method="arap").L
     b = np.random.default_rng(5).normal(size=(L.shape[0], 2))
-    fixed_a, fixed_b = np.array([0, 5, 9]), np.array([1, 2])
-    one = linear.factor_pair(L, fixed_a, fixed_b)
-    serial = [one[0].solve_free(b[one[0].free]), *linear.solve_pair(
-        one[0], b[one[0].free, 0], one[1], b[one[1].free, 1])]
+    one, other = ReducedSystem(L, np.array([0, 5, 9])), ReducedSystem(L, np.array([1, 2]))
+    serial = [one.solve_free(b[one.free]),
+              *linear.solve_pair(one, b[one.free, 0], other, b[other.free, 1])]
     monkeypatch.setattr(linear, "PARALLEL_UNKNOWNS", 0)
-    two = linear.factor_pair(L, fixed_a, fixed_b)
-    threaded = [two[0].solve_free(b[two[0].free]), *linear.solve_pair(
-        two[0], b[two[0].free, 0], two[1], b[two[1].free, 1])]
+    threaded = [one.solve_free(b[one.free]),
+                *linear.solve_pair(one, b[one.free, 0], other, b[other.free, 1])]
     for x, y in zip(serial, threaded):
         assert np.array_equal(x, y)

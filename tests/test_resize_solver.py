@@ -148,12 +148,12 @@ def test_foldover_count_detects_a_flipped_quad():
     assert quad_foldovers(f, g.quads, g.rest) > 0
 
 
-def test_resolve_reuses_the_factorisation(solvers):
+def test_resolve_reuses_the_precompute(solvers):
     s = solvers["rocket.jpg"]
-    before = (s.sys_x._factor, s.sys_y._factor)
+    before = (s.sys_x._V, s.sys_x._U, s.sys_y._V, s.sys_y._U)
     s.solve((500, 427))
     s.solve((700, 300))
-    assert (s.sys_x._factor, s.sys_y._factor) == before
+    assert all(a is b for a, b in zip((s.sys_x._V, s.sys_x._U, s.sys_y._V, s.sys_y._U), before))
     assert sp.issparse(s.B)
 
 
@@ -243,3 +243,22 @@ def test_the_directly_assembled_operators_are_the_products_they_stand_for():
     assert abs(s.B - B).max() == 0
     for P, axis in ((s.Px, 0), (s.Py, 1)):
         assert abs(P - sum_q @ sp.diags(s.d_rest[:, axis]) @ B).max() <= 1e-12
+
+
+@pytest.mark.parametrize("size, cell", [((200, 120), 16.0), ((97, 61), 10.0), ((64, 45), 20.0)])
+def test_the_grid_systems_are_dense_solves_with_the_borders_fixed(size, cell):
+    """The x and y systems, solved through the grid Laplacian's Kronecker structure, equal
+    dense solves of L with the left and right (top and bottom) borders fixed."""
+    from ebd.solver.grid import make_grid
+    from ebd.solver.resize import ResizeSolver
+
+    grid = make_grid(*size, cell)
+    s = ResizeSolver(grid, np.random.default_rng(0).random(len(grid.quads)))
+    L = s.L.toarray()
+    rng = np.random.default_rng(1)
+    for system in (s.sys_x, s.sys_y):
+        free, fixed = system.free, system.fixed
+        b, values = rng.normal(size=len(L)), rng.normal(size=len(fixed))
+        expected = np.linalg.solve(L[np.ix_(free, free)], b[free] - L[np.ix_(free, fixed)] @ values)
+        assert np.abs(system.solve(b, values)[free] - expected).max() <= 1e-9 * np.abs(expected).max()
+        assert np.array_equal(system.solve(b, values)[fixed], values)
