@@ -1,9 +1,10 @@
 """The factorisation: QDLDL (what ebd uses) against CHOLMOD through cholespy.
 
 For the cotangent systems of deformation meshes of about 1k, 5k, 20k and 70k vertices
-(handles eliminated) and the x system of resize grids on 1, 6 and 24 megapixel images,
-prints a Markdown table of medians: the factorisation, and a back-substitution of two
-right-hand sides (a deformation's global step) and of one (a resize's, per axis).
+(handles eliminated), prints a Markdown table of medians: the factorisation, and a
+back-substitution of two right-hand sides (a deformation's global step, here one after
+the other) and of one. (A resize's grid systems are not factored: see
+``ebd.solver.resize.grid_system``.)
 cholespy comes with the ``bench`` extra: ``pip install -e ".[bench]"``.
 
     .venv/bin/python benchmarks/bench_factor.py [--repeats N]
@@ -19,8 +20,6 @@ import qdldl
 import scipy.sparse as sp
 
 from ebd.solver.deform import DeformSolver
-from ebd.solver.grid import make_grid
-from ebd.solver.resize import ResizeSolver
 from ebd.solver.trimesh import triangulate
 
 CUP = np.array([(180, 80), (420, 80), (470, 180), (430, 330), (200, 330), (150, 200)]) * 10.0
@@ -42,11 +41,6 @@ def systems():
         s = DeformSolver(mesh, method="arap")
         free = s.system.free
         yield f"mesh, {len(mesh.points)} vertices", s.L[free][:, free].tocsc()
-    for w, h in ((1200, 800), (3000, 2000), (6000, 4000)):
-        grid = make_grid(w, h, 16.0)
-        s = ResizeSolver(grid, np.zeros(len(grid.quads)), "ebd")
-        free = s.sys_x.free
-        yield f"grid {w}x{h}, {len(grid.rest)} vertices", (s.BT @ s.B)[free][:, free].tocsc()
 
 
 def main() -> None:

@@ -367,7 +367,7 @@ class DeformSolver:
 
         Well-posed energies (``ebd``, ``arap``) are solved to their minimum: moves under
         0.2% of an edge and a last decrease under 1e-7 of the whole, which measured
-        within 0.03 px and 4e-7 (relative energy) of 20,000 further plain iterations.
+        within 0.06 px and 9e-7 (relative energy) of 20,000 further plain iterations.
         The paper's energy has flat valleys where no such rule can tell how far the
         minimum is: it stops at moves under 2% and a last decrease under 1e-4.
         """

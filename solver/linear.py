@@ -34,9 +34,9 @@ class ReducedSystem:
     ``L`` is symmetric positive semi-definite and becomes definite once the
     fixed rows and columns are eliminated. Only right-hand sides and fixed
     values change between solves. The factorisation is QDLDL's ``L D L^T`` with an
-    AMD ordering: 2.3-2.6 times faster to factor than CHOLMOD through cholespy on
-    these meshes and grids, for back-substitutions about twice as slow
-    (benchmarks/bench_factor.py).
+    AMD ordering: 1.8-2.8 times faster to factor than CHOLMOD through cholespy on
+    deformation meshes, for back-substitutions about twice as slow, which big systems
+    run on two threads (benchmarks/bench_factor.py).
     """
 
     def __init__(self, L: sp.spmatrix, fixed: np.ndarray):
