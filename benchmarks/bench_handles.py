@@ -13,36 +13,18 @@ rebuild.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from timing import median_time, rocket_ellipse
 
 from ebd.model import DeformProblem, prepare
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def median_ms(fn, repeats: int):
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times), out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
-    image = np.asarray(Image.open(ROOT / "assets" / "rocket.jpg").convert("RGBA")
-                       .resize((1024, 768)))
-    theta = np.linspace(0, 2 * np.pi, 120, endpoint=False)
-    contour = np.stack([512 + 380 * np.cos(theta), 384 + 300 * np.sin(theta)], 1)
-    rest = [(200.0, 384.0), (824.0, 384.0), (512.0, 150.0), (512.0, 600.0)]
+    image, contour, rest = rocket_ellipse()
     changes = {"add": rest + [(600.0, 420.0)], "remove": rest[:3],
                "move rest point": rest[:3] + [(540.0, 560.0)]}
     header = ("| vertices | full precompute ms | " + " | ".join(f"{k} ms" for k in changes)
@@ -51,11 +33,11 @@ def main() -> None:
     print("|" + "---|" * (header.count("|") - 1))
     for area in (300.0, 62.0, 15.5):
         problem = DeformProblem(image, contour, rest, max_area=area)
-        full_ms, base = median_ms(lambda: prepare(problem), args.repeats)
+        full_ms, base = median_time(lambda: prepare(problem), args.repeats)
         row, gap = [], 0.0
         for hp in changes.values():
             changed = DeformProblem(image, contour, hp, max_area=area)
-            ms, quick = median_ms(lambda: prepare(changed, base), args.repeats)
+            ms, quick = median_time(lambda: prepare(changed, base), args.repeats)
             row.append(f"{ms:.1f}")
             targets = np.array(hp) + 20.0
             fresh = prepare(changed)

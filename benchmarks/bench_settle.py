@@ -14,17 +14,14 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from timing import rocket_ellipse
 
 from ebd.model import mesh_saliency
 from ebd.solver.deform import DeformSolver
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import triangulate
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:
@@ -34,11 +31,7 @@ def main() -> None:
                         help="compare with 20,000 further plain iterations")
     parser.add_argument("--methods", default="ebd,ebd-paper,arap")
     args = parser.parse_args()
-    image = np.asarray(Image.open(ROOT / "assets" / "rocket.jpg").convert("RGBA")
-                       .resize((1024, 768)))
-    theta = np.linspace(0, 2 * np.pi, 120, endpoint=False)
-    contour = np.stack([512 + 380 * np.cos(theta), 384 + 300 * np.sin(theta)], 1)
-    handles = [(200, 384), (824, 384), (512, 150), (512, 600)]
+    image, contour, handles = rocket_ellipse()
     bend = np.array([[0, 0], [60, -80], [20, 10], [0, 0]], float)
     header = ("| method | vertices | settle ms | settle iterations | drag event ms (4 it.) | "
               "warm solve to the rule ms (iterations) |")

@@ -110,13 +110,19 @@ def export_picture(window, path: str | Path, job, background: str, parent=None) 
         if progress.wasCanceled():  # cancel() says so here, not by the canceled signal
             end("cancelled")
     worker.yielded.connect(step)
+    _run(window, worker, progress, end)
+    return outcome.get("error")
+
+
+def _run(window, worker, progress, end) -> None:
+    """Start ``worker`` under the modal ``progress`` dialog until ``end`` closes it: an
+    error, the worker's end or Cancel each call ``end`` with what happened."""
     worker.errored.connect(lambda exc: end(first_line(exc)))
     worker.finished.connect(lambda: end(None))
     progress.canceled.connect(lambda: end("cancelled"))
     window.keep_job(worker)
     worker.start()
     progress.exec()
-    return outcome.get("error")
 
 
 def solve_animation(problem: DeformProblem, anim: Animation, background: bool
@@ -184,12 +190,7 @@ def export_animation(window, path: str | Path, anim: Animation, problem: DeformP
         progress.done(0)
 
     worker.yielded.connect(on_frame)
-    worker.errored.connect(lambda exc: end(first_line(exc)))
-    worker.finished.connect(lambda: end(None))
-    progress.canceled.connect(lambda: end("cancelled"))
-    window.keep_job(worker)
-    worker.start()
-    progress.exec()
+    _run(window, worker, progress, end)
     error = outcome.get("error")
     if error is None and len(results) != anim.frames:
         error = f"only {len(results)} of {anim.frames} frames were solved"
