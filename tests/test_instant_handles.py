@@ -159,3 +159,15 @@ def test_solves_on_two_threads_equal_those_on_one(monkeypatch):
                 *linear.solve_pair(one, b[one.free, 0], other, b[other.free, 1])]
     for x, y in zip(serial, threaded):
         assert np.array_equal(x, y)
+
+
+def test_past_the_schur_bound_the_handles_are_factored_afresh(monkeypatch):
+    mesh = triangulate(CUP, REST[:2], 200.0)
+    solver = DeformSolver(mesh, None, "arap")
+    monkeypatch.setattr(deform, "MAX_SCHUR_ENTRIES", 0)
+    moved = solver.with_handles(mesh.with_handles(REST))
+    assert isinstance(moved.system, ReducedSystem)
+    assert np.array_equal(moved.system.fixed, moved.handles)
+    fresh = DeformSolver(triangulate(CUP, REST, 200.0), None, "arap")
+    targets = np.array(TARGETS, float)
+    assert np.abs(moved.solve(targets).vertices - fresh.solve(targets).vertices).max() <= 1e-9
