@@ -122,9 +122,11 @@ class ConformalStart:
         out = copy.copy(self)
         handles = mesh.handles
         if self.coarse is None:
-            out.system = RefixedSystem(self._base, np.concatenate([handles, self.n + handles]))
+            fixed = np.concatenate([handles, self.n + handles])
+            out.system = RefixedSystem(self._base, fixed)
+            if out.system.size * len(out.system.free) > MAX_SCHUR_ENTRIES:
+                self._base = out._base = out.system = ReducedSystem(self.Q, fixed)
             return out
-        nc = len(self.coarse.points)
         rows = self._locator.rows(mesh.points[handles])
         B = sp.block_diag([rows, rows]).tocsr()  # (2H, 2Nc): x rows, then y rows
         # the LSCM energy is invariant to similarities, so Q is singular; two distinct

@@ -71,7 +71,9 @@ class ReducedSystem:
     def inverse_columns(self, kinds: list[tuple[str, int]]) -> np.ndarray:
         """``L_ff^-1 g`` for each ``(kind, unknown)``: ``g`` is column ``unknown`` of
         ``L`` restricted to the free rows (``"column"``), or the unit vector of that free
-        unknown (``"unit"``). Cached: an unknown's column is solved once."""
+        unknown (``"unit"``). Cached for the next fixed set, which mostly shares them (a
+        drag adds or removes one handle); columns it no longer needs are dropped, so the
+        cache is never larger than one Schur complement's."""
         missing = [k for k in kinds if k not in self._columns]
         if missing:
             g = np.zeros((len(self.free), len(missing)))
@@ -83,6 +85,7 @@ class ReducedSystem:
             solved = self.solve_free(g)
             for j, key in enumerate(missing):
                 self._columns[key] = solved[:, j]
+        self._columns = {k: self._columns[k] for k in kinds}
         if not kinds:
             return np.zeros((len(self.free), 0))
         return np.stack([self._columns[k] for k in kinds], axis=1)

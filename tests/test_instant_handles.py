@@ -25,6 +25,14 @@ def dense_reduced_solve(L: np.ndarray, fixed, b: np.ndarray, values: np.ndarray)
     return x
 
 
+def test_the_schur_columns_kept_are_those_of_the_last_fixed_set():
+    mesh = triangulate(CUP, (), 400.0)
+    base = ReducedSystem(DeformSolver(mesh, method="arap").L, np.array([3]))
+    for v in range(10, 60):  # a handle re-pinned over fifty vertices
+        RefixedSystem(base, np.array([3, v]))
+    assert set(base._columns) == {("unit", 59)}
+
+
 def test_a_refixed_system_is_a_dense_solve_with_the_new_fixed_set():
     mesh = triangulate(CUP, (), 400.0)
     L = DeformSolver(mesh, method="arap").L
@@ -168,6 +176,8 @@ def test_past_the_schur_bound_the_handles_are_factored_afresh(monkeypatch):
     moved = solver.with_handles(mesh.with_handles(REST))
     assert isinstance(moved.system, ReducedSystem)
     assert np.array_equal(moved.system.fixed, moved.handles)
+    exact = DeformSolver(mesh, None, "lscm").with_handles(mesh.with_handles(REST))
+    assert isinstance(exact._lscm.system, ReducedSystem)
     fresh = DeformSolver(triangulate(CUP, REST, 200.0), None, "arap")
     targets = np.array(TARGETS, float)
     assert np.abs(moved.solve(targets).vertices - fresh.solve(targets).vertices).max() <= 1e-9
