@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from . import defaults
 from .deform_local import AllowedSets, project_entries
 from .limits import MAX_SCHUR_ENTRIES
-from .linear import ReducedSystem, RefixedSystem
+from .linear import ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
 from .trimesh import TriMesh, gradient_operators, triangle_areas, triangulate
@@ -123,9 +123,9 @@ class ConformalStart:
         handles = mesh.handles
         if self.coarse is None:
             fixed = np.concatenate([handles, self.n + handles])
+            if schur_size(self._base, fixed) * 2 * self.n > MAX_SCHUR_ENTRIES:
+                self._base = out._base = ReducedSystem(self.Q, fixed)
             out.system = RefixedSystem(self._base, fixed)
-            if out.system.size * len(out.system.free) > MAX_SCHUR_ENTRIES:
-                self._base = out._base = out.system = ReducedSystem(self.Q, fixed)
             return out
         rows = self._locator.rows(mesh.points[handles])
         B = sp.block_diag([rows, rows]).tocsr()  # (2H, 2Nc): x rows, then y rows
@@ -301,12 +301,12 @@ class DeformSolver:
         self._offset = self.rest[self.handles] - mesh.handle_points
         self.system: ReducedSystem | RefixedSystem | None = None
         if len(self.handles) and self._base is not None:
+            if schur_size(self._base, self.handles) * len(self.rest) > MAX_SCHUR_ENTRIES:
+                self._base = ReducedSystem(self.L, self.handles)  # factored afresh
             if np.array_equal(self._base.fixed, self.handles):
                 self.system = self._base
             else:
                 self.system = RefixedSystem(self._base, self.handles)
-                if self.system.size * len(self.system.free) > MAX_SCHUR_ENTRIES:
-                    self._base = self.system = ReducedSystem(self.L, self.handles)
             self._DT_A_free = self._DT_A[self.system.free]
         self._lscm = (self._start.with_handles(mesh)
                       if self._start is not None and len(self.handles) >= 2 else None)

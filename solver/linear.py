@@ -91,6 +91,12 @@ class ReducedSystem:
         return np.stack([self._columns[k] for k in kinds], axis=1)
 
 
+def schur_size(base: ReducedSystem, fixed: np.ndarray) -> int:
+    """Unknowns of the Schur complement a RefixedSystem of ``base`` with ``fixed`` needs:
+    those fixed in one set and not the other (counted before anything is solved)."""
+    return int(np.setxor1d(base.fixed, fixed).size)
+
+
 class RefixedSystem:
     """``L u = b`` with another fixed set than a factored :class:`ReducedSystem`'s.
 

@@ -177,7 +177,7 @@ def test_past_the_schur_bound_the_handles_are_factored_afresh(monkeypatch):
     assert isinstance(moved.system, ReducedSystem)
     assert np.array_equal(moved.system.fixed, moved.handles)
     exact = DeformSolver(mesh, None, "lscm").with_handles(mesh.with_handles(REST))
-    assert isinstance(exact._lscm.system, ReducedSystem)
+    assert isinstance(exact._lscm.system, RefixedSystem) and exact._lscm.system.size == 0
     fresh = DeformSolver(triangulate(CUP, REST, 200.0), None, "arap")
     targets = np.array(TARGETS, float)
     assert np.abs(moved.solve(targets).vertices - fresh.solve(targets).vertices).max() <= 1e-9
