@@ -161,23 +161,48 @@ def conformal_matrix(points: np.ndarray, triangles: np.ndarray) -> sp.csr_matrix
 
 
 class TriangleLocator:
-    """Finds the triangle of a mesh each point lies in, by the nearest centroids."""
+    """Finds the triangle of a mesh each point lies in: first by a map of the triangles'
+    ids rasterised at an eighth of the mean edge, then, for the points that map does not
+    place (near edges), by the triangles nearest by centroid."""
+
+    #: The id map's cell, in mean edge lengths, and its largest side, in cells.
+    CELL = 1 / 8
+    MAX_SIDE = 1024
 
     def __init__(self, points: np.ndarray, triangles: np.ndarray):
+        import cv2
+
         self.points, self.triangles = points, triangles
         self._corners = points[triangles]
         self._tree = cKDTree(self._corners.mean(axis=1))
+        edge = float(np.linalg.norm(self._corners - np.roll(self._corners, 1, axis=1),
+                                    axis=2).mean())
+        self._low = points.min(axis=0)
+        span = points.max(axis=0) - self._low
+        self._cell = max(edge * self.CELL, float(span.max()) / self.MAX_SIDE, 1e-12)
+        w, h = (np.ceil(span / self._cell).astype(int) + 1).tolist()
+        self._ids = np.full((h, w), -1, dtype=np.int32)
+        fixed = np.round((self._corners - self._low) / self._cell * 16).astype(np.int32)
+        for t, corners in enumerate(fixed):  # pixel centres inside triangle t get t
+            cv2.fillConvexPoly(self._ids, corners, int(t), lineType=cv2.LINE_8, shift=4)
 
     def rows(self, at: np.ndarray) -> sp.csr_matrix:
         """Sparse (M, N) rows of the barycentric coordinates of the points ``at``: each in
-        the triangle it lies most inside among those nearest by centroid (4, then 16,
-        then 64 for the points not inside any yet), clamped onto it (for points a
-        rounding outside the mesh)."""
+        the triangle the id map gives, where it lies inside it; else in the triangle it
+        lies most inside among those nearest by centroid (4, then 16, then 64), clamped
+        onto it (for points a rounding outside the mesh)."""
         n_t = len(self.triangles)
-        best_w = np.full((len(at), 3), -np.inf)
-        best_t = np.zeros(len(at), dtype=np.int64)
-        todo = np.arange(len(at))
+        cell = np.floor((at - self._low) / self._cell).astype(np.int64)
+        h, w = self._ids.shape
+        cell = np.clip(cell, 0, [w - 1, h - 1])
+        best_t = self._ids[cell[:, 1], cell[:, 0]].astype(np.int64)
+        best_w = _barycentric(self._corners[np.maximum(best_t, 0)][:, None], at)[:, 0]
+        best_w[best_t < 0] = -np.inf
+        best_t = np.maximum(best_t, 0)
+        todo = np.flatnonzero(best_w.min(axis=1) < -1e-9)
         for k in (4, 16, 64):
+            if not len(todo):
+                break
             k = min(k, n_t)
             _, near = self._tree.query(at[todo], k=k)
             near = np.asarray(near).reshape(len(todo), k)
@@ -188,7 +213,7 @@ class TriangleLocator:
             better = found.min(axis=1) > best_w[todo].min(axis=1)
             best_w[todo[better]], best_t[todo[better]] = found[better], found_t[better]
             todo = todo[best_w[todo].min(axis=1) < -1e-9]
-            if not len(todo) or k == n_t:
+            if k == n_t:
                 break
         weights = np.clip(best_w, 0.0, None)
         weights /= weights.sum(axis=1, keepdims=True)
