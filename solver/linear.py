@@ -50,8 +50,7 @@ class ReducedSystem:
         rows = self.L[self.free]
         self.L_fc = rows[:, self.fixed].tocsr()
         self._factor = qdldl.Solver(rows[:, self.free].tocsc())  # reads the upper triangle
-        #: ``L_ff^-1`` of the columns of ``L`` (or of unit vectors) a RefixedSystem needs,
-        #: by the unknown they belong to: each is computed once for all fixed sets.
+        #: ``L_ff^-1`` of the last RefixedSystem's columns of ``G`` (inverse_columns)
         self._columns: dict[tuple[str, int], np.ndarray] = {}
 
     def solve_free(self, b_free: np.ndarray) -> np.ndarray:
@@ -68,27 +67,20 @@ class ReducedSystem:
         """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
         return _solve(self, b, fixed_values)
 
-    def inverse_columns(self, kinds: list[tuple[str, int]]) -> np.ndarray:
-        """``L_ff^-1 g`` for each ``(kind, unknown)``: ``g`` is column ``unknown`` of
-        ``L`` restricted to the free rows (``"column"``), or the unit vector of that free
-        unknown (``"unit"``). Cached for the next fixed set, which mostly shares them (a
-        drag adds or removes one handle); columns it no longer needs are dropped, so the
-        cache is never larger than one Schur complement's."""
-        missing = [k for k in kinds if k not in self._columns]
+    def inverse_columns(self, keys: list[tuple[str, int]], g: np.ndarray) -> np.ndarray:
+        """``L_ff^-1 g`` for the columns of ``g`` (F, m), one per key: a column solved
+        for an earlier fixed set under the same key is reused (a drag adds or removes one
+        handle), and columns the keys no longer name are dropped, so the cache is never
+        larger than one Schur complement's."""
+        missing = [j for j, key in enumerate(keys) if key not in self._columns]
         if missing:
-            g = np.zeros((len(self.free), len(missing)))
-            for j, (kind, unknown) in enumerate(missing):
-                if kind == "column":
-                    g[:, j] = self.L[self.free, unknown].toarray().ravel()
-                else:
-                    g[np.searchsorted(self.free, unknown), j] = 1.0
-            solved = self.solve_free(g)
-            for j, key in enumerate(missing):
-                self._columns[key] = solved[:, j]
-        self._columns = {k: self._columns[k] for k in kinds}
-        if not kinds:
+            solved = self.solve_free(g[:, missing])
+            for i, j in enumerate(missing):
+                self._columns[keys[j]] = solved[:, i]
+        self._columns = {key: self._columns[key] for key in keys}
+        if not keys:
             return np.zeros((len(self.free), 0))
-        return np.stack([self._columns[k] for k in kinds], axis=1)
+        return np.stack([self._columns[key] for key in keys], axis=1)
 
 
 def schur_size(base: ReducedSystem, fixed: np.ndarray) -> int:
@@ -115,20 +107,18 @@ class RefixedSystem:
         self.free = _complement(self.n, self.fixed)
         if self.free.size == 0:
             raise ValueError("every unknown is fixed")
-        now_fixed = np.zeros(self.n, dtype=bool)
-        now_fixed[self.fixed] = True
-        was_fixed = np.zeros(self.n, dtype=bool)
-        was_fixed[base.fixed] = True
-        self.added = np.flatnonzero(now_fixed & ~was_fixed)
-        self.removed = np.flatnonzero(was_fixed & ~now_fixed)
+        self.added = np.setdiff1d(self.fixed, base.fixed)
+        self.removed = np.setdiff1d(base.fixed, self.fixed)
         L = base.L
-        rows = L[self.free]
-        self.L_fc = rows[:, self.fixed].tocsr()
+        self.L_fc = L[self.free][:, self.fixed].tocsr()
         self._added_at = np.searchsorted(base.free, self.added)  # places in the base's free
         r, a = len(self.removed), len(self.added)
-        self._W = base.inverse_columns([("column", int(v)) for v in self.removed]
-                                       + [("unit", int(v)) for v in self.added])
         G_r = L[base.free][:, self.removed].toarray()  # (F, r)
+        G = np.zeros((len(base.free), r + a))  # [L_fr, E_a]
+        G[:, :r] = G_r
+        G[self._added_at, r + np.arange(a)] = 1.0
+        self._W = base.inverse_columns([("removed", int(v)) for v in self.removed]
+                                       + [("added", int(v)) for v in self.added], G)
         GtW = np.empty((r + a, r + a))
         GtW[:r] = G_r.T @ self._W
         GtW[r:] = self._W[self._added_at]

@@ -30,7 +30,7 @@ def test_the_schur_columns_kept_are_those_of_the_last_fixed_set():
     base = ReducedSystem(DeformSolver(mesh, method="arap").L, np.array([3]))
     for v in range(10, 60):  # a handle re-pinned over fifty vertices
         RefixedSystem(base, np.array([3, v]))
-    assert set(base._columns) == {("unit", 59)}
+    assert set(base._columns) == {("added", 59)}
 
 
 def test_a_refixed_system_is_a_dense_solve_with_the_new_fixed_set():
