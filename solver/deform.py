@@ -244,9 +244,10 @@ def coarse_mesh(mesh: TriMesh) -> TriMesh | None:
     n = len(mesh.points)
     if n < 2 * COARSE_START_VERTICES:
         return None
-    area = float(mesh.areas().sum())
-    max_area = 1.1 * area / COARSE_START_VERTICES  # the estimate of trimesh.estimate_vertices
-    coarse = triangulate(mesh.contour, (), max_area)
+    # the interior term of trimesh.estimate_vertices, 0.81 vertices per max_area, inverted
+    # (max_area_for_vertices inverts the whole estimate, but by a bisection of 2 ms)
+    coarse = triangulate(mesh.contour, (),
+                         0.81 * float(mesh.areas().sum()) / COARSE_START_VERTICES)
     return coarse if 2 * len(coarse.points) <= n else None
 
 
