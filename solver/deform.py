@@ -46,7 +46,7 @@ SETTLED_DECREASE = 1e-7
 EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 #: About how many vertices the coarse LSCM start's mesh has (used on meshes with at
 #: least twice as many).
-COARSE_START_VERTICES = 500
+COARSE_START_VERTICES = 400
 
 
 def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
