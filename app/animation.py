@@ -41,7 +41,7 @@ from . import defaults
 from .errors import UserError
 from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, remove_leftovers,
                     save_json, temp_path, to_pil, write_error)
-from .values import check_near_image, number, point, whole
+from .values import number, point, whole
 
 KINDS = ("gif", "mp4", "png")
 #: Frame rates an export accepts, in frames per second.
@@ -52,26 +52,37 @@ PR_SET_PDEATHSIG = 1
 
 
 @dataclass
-class Animation:
-    """Frame rate, length, interpolation and keyframes."""
+class Timeline:
+    """Frame rate, length and interpolation: what an animation's objects share."""
 
     fps: float = defaults.FPS
     frames: int = defaults.FRAMES
     interpolation: str = defaults.INTERPOLATION
-    keyframes: list[Keyframe] = field(default_factory=list)
-
-    def targets(self, frame: float) -> np.ndarray:
-        """The handle targets at a frame."""
-        return interpolate_targets(self.keyframes, frame, self.interpolation)
 
     def to_json(self) -> dict:
-        return {"fps": self.fps, "frames": self.frames, "interpolation": self.interpolation,
-                "keyframes": [{"frame": int(k.frame), "targets": np.asarray(k.targets).tolist()}
-                              for k in sorted(self.keyframes, key=lambda k: k.frame)]}
+        return {"fps": self.fps, "frames": self.frames, "interpolation": self.interpolation}
 
 
-def parse_animation(doc, n_handles: int) -> Animation:
-    """Check a project's ``animation`` section; a UserError names any problem."""
+@dataclass
+class Animation(Timeline):
+    """A timeline and one track of keyframes per object (each at least one key)."""
+
+    tracks: list[list[Keyframe]] = field(default_factory=list)
+
+    def targets(self, frame: float) -> np.ndarray:
+        """Every object's handle targets at a frame, in object order."""
+        return np.concatenate([interpolate_targets(t, frame, self.interpolation)
+                               for t in self.tracks]).reshape(-1, 2)
+
+
+def keyframes_json(keys: list[Keyframe]) -> list[dict]:
+    return [{"frame": int(k.frame), "targets": np.asarray(k.targets).tolist()}
+            for k in sorted(keys, key=lambda k: k.frame)]
+
+
+def parse_timeline(doc) -> Timeline:
+    """Check a project's ``animation`` section (its keyframes aside); a UserError names
+    any problem."""
     if not isinstance(doc, dict):
         raise UserError("the project's 'animation' must be an object")
     fps = number(doc.get("fps", defaults.FPS), "animation.fps")
@@ -83,9 +94,15 @@ def parse_animation(doc, n_handles: int) -> Animation:
     mode = doc.get("interpolation", defaults.INTERPOLATION)
     if mode not in INTERPOLATIONS:
         raise UserError(f"unknown interpolation {mode!r} (choose from {', '.join(INTERPOLATIONS)})")
-    keys_doc = doc.get("keyframes", [])
+    return Timeline(fps, frames, mode)
+
+
+def parse_keyframes(keys_doc, n_handles: int, frames: int, owner: str = "project"
+                    ) -> list[Keyframe]:
+    """Check one object's keyframes (one target per handle of the ``owner``, frames in
+    0..frames-1)."""
     if not isinstance(keys_doc, list):
-        raise UserError("animation.keyframes must be a list")
+        raise UserError("keyframes must be a list")
     keys, seen = [], set()
     for i, k in enumerate(keys_doc):
         if not isinstance(k, dict) or "frame" not in k or "targets" not in k:
@@ -100,24 +117,17 @@ def parse_animation(doc, n_handles: int) -> Animation:
         if not isinstance(t, list) or len(t) != n_handles:
             got = len(t) if isinstance(t, list) else "no"
             raise UserError(f"keyframe {i + 1} (frame {f}) has {got} targets; "
-                            f"the project has {n_handles} handles")
+                            f"the {owner} has {n_handles} handles")
         pts = [point(p, f"keyframe {i + 1} target") for p in t]
         keys.append(Keyframe(f, np.asarray(pts, dtype=np.float64).reshape(-1, 2)))
-    return Animation(fps, frames, mode, keys)
-
-
-def check_keyframes(anim: Animation, size: tuple[int, int]) -> None:
-    """Refuse keyframe targets far outside the ``size`` = (W, H) image."""
-    for key in anim.keyframes:
-        check_near_image(key.targets, size, f"keyframe at frame {key.frame}: target")
+    return sorted(keys, key=lambda k: k.frame)
 
 
 def project_animation(project) -> Animation:
-    """A project's animation; without keyframes, one key holding its handle targets."""
-    anim = parse_animation(project.extra.get("animation", {}), len(project.handles))
-    if not anim.keyframes:
-        anim.keyframes = [Keyframe(0, project.targets())]
-    return anim
+    """A project's animation; an object without keyframes holds its handle targets."""
+    timeline = project.timeline or Timeline()
+    tracks = [o.keyframes or [Keyframe(0, o.targets())] for o in project.objects]
+    return Animation(timeline.fps, timeline.frames, timeline.interpolation, tracks)
 
 
 def export_kind(path: str | Path) -> str:
@@ -412,7 +422,7 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
     out_size = size or (w, h)
     renderer = headless_renderer()
     renderer.set_image(job.image)
-    renderer.set_mesh(job.mesh.points, job.mesh.triangles)
+    renderer.set_mesh(job.mesh.points, job.prepared.drawn_triangles)
     bg = job.prepared.background if background == "original" else None
 
     def render(vertices: np.ndarray) -> np.ndarray:
@@ -434,8 +444,7 @@ def write_frames(job, anim: Animation, writer: FrameWriter,
 
     results = []
     try:
-        for res in solve_frames(job.solver.solve, anim.keyframes, range(anim.frames),
-                                anim.interpolation):
+        for res in solve_frames(job.solver.solve, anim.targets, range(anim.frames)):
             writer.add(render(res.vertices))
             results.append(res)
             if progress is not None and progress(len(results), anim.frames, res) is False:
@@ -451,7 +460,10 @@ def mesh_animation_document(job, anim: Animation, results: list) -> dict:
     """The rest mesh, texture coordinates and per-frame vertices, for game pipelines."""
     h, w = job.image.shape[:2]
     rest = job.mesh.points
+    from .deforming import MESH_VERSION, object_documents
+
     return {
+        "version": MESH_VERSION,
         "kind": "triangle-animation",
         "image_size": [w, h],
         "fps": anim.fps,
@@ -459,6 +471,8 @@ def mesh_animation_document(job, anim: Animation, results: list) -> dict:
         "uv": (rest / np.array([w, h])).tolist(),
         "faces": job.mesh.triangles.tolist(),
         "handles": job.mesh.handles.tolist(),
+        "draw_order": job.prepared.draw_order.tolist(),
+        "objects": object_documents(job.prepared),
         "frames": [{"frame": r.frame, "vertices": np.round(r.vertices, 4).tolist(),
                     "iterations": r.iterations} for r in results],
     }

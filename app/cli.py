@@ -198,6 +198,7 @@ def _run_deform(args: argparse.Namespace) -> None:
     _check_outputs(args)
     project = _load_project(args.project, args.allow_outside)
     job = deforming.solve_project(project, args.method)
+    _note_angles(project, job)
     out = deforming.render_deformation(job, args.background)
     _save_image(args, out, args.background == "transparent", job.times)
     _write_documents(args, deforming.mesh_document, deforming.report_document, job)
@@ -205,6 +206,15 @@ def _run_deform(args: argparse.Namespace) -> None:
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
           f"iterations ({'converged' if res.converged else 'not converged'}), "
           f"{res.flipped} flipped triangles")
+
+
+def _note_angles(project: Project, job) -> None:
+    """Say on stderr when a job's method cannot turn pins (lscm and mls have no local
+    step) though the project's handles have angles."""
+    if not job.solver_parts()[0].honours_angles and any(
+            h.angle is not None for o in project.objects for h in o.handles):
+        sys.stderr.write(f"ebd: note: {job.prepared.problem.method} has no rotation at a "
+                         "handle; the handles' angles are not used\n")
 
 
 def _add_animate(sub) -> None:
@@ -283,13 +293,13 @@ def _run_animate(args: argparse.Namespace) -> None:
     try:
         job = deforming.prepare_project(project, args.method)
         h, w = job.image.shape[:2]
-        animation.check_keyframes(anim, (w, h))
         frame_size = _frame_size(args.size, (w, h))
         check_output_size(frame_size or (w, h), "the frame")
         render = animation.frame_renderer(job, frame_size, background)
     except BaseException:
         writer.abort()
         raise
+    _note_angles(project, job)
     try:
         results = animation.write_frames(job, anim, writer, render, _progress_bar)
     except KeyboardInterrupt:

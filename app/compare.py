@@ -18,7 +18,7 @@ from PIL import Image, ImageDraw, ImageFont
 from ebd.solver.metrics import salient_distortion
 
 from . import defaults, resizing
-from .model import DeformProblem, ResizeProblem, prepare_methods
+from .model import ResizeProblem, SceneProblem, prepare_methods
 from .project import Project
 
 RESIZE_METHODS = ("uniform", "seam", "oss", "ebd-global", "ebd")
@@ -85,13 +85,13 @@ def compare_resize(name: str, rgba: np.ndarray, out_size: tuple[int, int],
 
 def compare_deform(name: str, project: Project, image: np.ndarray,
                    methods=DEFORM_COMPARE) -> Comparison:
-    """Deform one project's object by every method, on one mesh."""
+    """Deform one project's objects by every method, on one mesh each."""
     if not methods:
         raise ValueError("at least one method is needed")
     h, w = image.shape[:2]
     project.check_targets((w, h))
     entries = []
-    for prepared in prepare_methods(DeformProblem.from_project(project, image), methods):
+    for prepared in prepare_methods(SceneProblem.from_project(project, image), methods):
         res = prepared.solver.solve(project.targets())
         mesh, sal = prepared.mesh, prepared.solver.saliency
         args = (mesh.points, res.vertices, mesh.triangles, sal)
@@ -101,7 +101,8 @@ def compare_deform(name: str, project: Project, image: np.ndarray,
                    "rigidity": salient_distortion(*args, rigid=True)}
         entries.append(Entry(name, prepared.problem.method, (w, h), res.vertices, None,
                              metrics))
-    return Comparison(name, "deform", image, mesh.points, mesh.triangles, sal,
+    order = prepared.draw_order
+    return Comparison(name, "deform", image, mesh.points, mesh.triangles[order], sal[order],
                       prepared.background, entries)
 
 

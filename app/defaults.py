@@ -10,6 +10,12 @@ FPS = 24.0
 FRAMES = 48
 #: How an animation moves between keyframes.
 INTERPOLATION = "linear"
+#: How far (px) a new object's mesh grows beyond its contour, so that anti-aliased edge
+#: pixels come along; a project file without the field has none (its picture as before).
+EXPANSION = 2.0
+#: The largest expansion a project or the editor accepts (px).
+MAX_EXPANSION = 200.0
 
-__all__ = ["BETA", "CELL", "DEFORM_METHOD", "ETA", "FPS", "FRAMES", "GAMMA", "INTERPOLATION",
-           "LAMBDA_R", "LAMBDA_S", "MAX_AREA", "RESIZE_METHOD"]
+__all__ = ["BETA", "CELL", "DEFORM_METHOD", "ETA", "EXPANSION", "FPS", "FRAMES", "GAMMA",
+           "INTERPOLATION", "LAMBDA_R", "LAMBDA_S", "MAX_AREA", "MAX_EXPANSION",
+           "RESIZE_METHOD"]

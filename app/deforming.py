@@ -12,12 +12,15 @@ from ebd.solver.trimesh import TriMesh
 
 from .errors import UserError
 from .files import image_size, load_image
-from .model import DeformProblem, Prepared, prepare
+from .model import Prepared, SceneProblem, prepare
 from .project import Project
 from .platform import check_memory, check_output_size, headless_renderer
 from .renderer import MeshRenderer
 
 BACKGROUNDS = ("transparent", "original")
+#: The version of MESH.json, the lossless mesh format (docs/design.md); 2 added the
+#: objects, their handles' depths and angles, and the draw order.
+MESH_VERSION = 2
 
 
 @dataclass
@@ -49,6 +52,10 @@ class DeformJob:
     def times(self) -> dict:
         return self.prepared.times
 
+    def solver_parts(self) -> list[DeformSolver]:
+        """Each object's own solver."""
+        return [p.solver for p in self.prepared.objects]
+
 
 def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
                     ) -> DeformJob:
@@ -64,7 +71,7 @@ def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | N
     h, w = image.shape[:2]
     check_output_size((w, h), "the image")
     project.check_targets((w, h))
-    job = DeformJob(project, prepare(DeformProblem.from_project(project, image, method)))
+    job = DeformJob(project, prepare(SceneProblem.from_project(project, image, method)))
     job.times["load"] = load_time
     return job
 
@@ -92,7 +99,7 @@ def render_deformation(job: DeformJob, background: str = "transparent",
     renderer = renderer or headless_renderer()
     h, w = job.image.shape[:2]
     renderer.set_image(job.image)
-    renderer.set_mesh(job.mesh.points, job.mesh.triangles, job.result.vertices)
+    renderer.set_mesh(job.mesh.points, job.prepared.drawn_triangles, job.result.vertices)
     out = renderer.render((w, h), background=bg, samples=4)
     job.times["render"] = time.perf_counter() - t0
     return out
@@ -103,6 +110,7 @@ def mesh_document(job: DeformJob) -> dict:
     res, p = job.result, job.project
     h, w = job.image.shape[:2]
     return {
+        "version": MESH_VERSION,
         "kind": "triangle",
         "method": res.method,
         "image_size": [w, h],
@@ -110,13 +118,30 @@ def mesh_document(job: DeformJob) -> dict:
         "deformed": res.vertices.tolist(),
         "faces": job.mesh.triangles.tolist(),
         "saliency": job.saliency.tolist(),
-        "params": {"lambda_s": p.lambda_s, "lambda_r": p.lambda_r, "eta": p.eta,
-                   "max_area": p.max_area, "saliency": p.saliency_enabled},
+        "params": {"lambda_s": p.lambda_s, "lambda_r": p.lambda_r, "eta": p.eta},
         "handles": job.mesh.handles.tolist(),
+        "draw_order": job.prepared.drawn_triangles.tolist(),
+        "objects": object_documents(job.prepared),
         "iterations": res.iterations,
         "converged": bool(res.converged),
         "energy": [float(e) for e in res.energies],
     }
+
+
+def object_documents(prepared: Prepared) -> list[dict]:
+    """Each object's share of a scene's mesh (its vertices ``vertex_offset`` on, its
+    triangles ``triangle_offset`` on) and its settings."""
+    docs, v0, t0 = [], 0, 0
+    for part in prepared.objects:
+        obj, mesh = part.problem, part.mesh
+        angles = [None if np.isnan(a) else float(a) for a in obj.angles]
+        docs.append({"vertex_offset": v0, "vertices": len(mesh.points),
+                     "triangle_offset": t0, "triangles": len(mesh.triangles),
+                     "max_area": obj.max_area, "saliency": obj.saliency_enabled,
+                     "handles": [{"vertex": int(v + v0), "depth": float(d), "angle": a}
+                                 for v, d, a in zip(mesh.handles, obj.depths, angles)]})
+        v0, t0 = v0 + len(mesh.points), t0 + len(mesh.triangles)
+    return docs
 
 
 def report_document(job: DeformJob) -> dict:

@@ -46,17 +46,17 @@ def downscale(rgba: np.ndarray, scale: float) -> np.ndarray:
     return cv2.resize(rgba, size, interpolation=cv2.INTER_AREA)
 
 
-def vacated_proxy(proxy: np.ndarray, contour: np.ndarray,
-                  inpaint: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
-    """The proxy with the area inside ``contour`` (proxy pixels) filled by ``inpaint``
-    (image, contour -> image), made at most ``INPAINT_SIDE`` pixels a side: only the
-    filled pixels are enlarged into the proxy."""
+def vacated_proxy(proxy: np.ndarray, regions: list[np.ndarray],
+                  inpaint: Callable[[np.ndarray, list[np.ndarray]], np.ndarray]) -> np.ndarray:
+    """The proxy with the areas inside the ``regions`` (contours, proxy pixels) filled by
+    ``inpaint`` (image, contours -> image), made at most ``INPAINT_SIDE`` pixels a side:
+    only the filled pixels are enlarged into the proxy."""
     ph, pw = proxy.shape[:2]
     small = downscale(proxy, fit_scale((pw, ph), (INPAINT_SIDE, INPAINT_SIDE)))
     if small is proxy:
-        return inpaint(proxy, contour)
+        return inpaint(proxy, regions)
     sh, sw = small.shape[:2]
-    filled = inpaint(small, np.asarray(contour, float) * (sw / pw, sh / ph))
+    filled = inpaint(small, [np.asarray(c, float) * (sw / pw, sh / ph) for c in regions])
     changed = cv2.dilate(np.any(filled != small, axis=2).astype(np.uint8),
                          np.ones((3, 3), np.uint8))
     fill = cv2.resize(filled, (pw, ph), interpolation=cv2.INTER_LINEAR)

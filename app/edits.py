@@ -1,9 +1,11 @@
 """The editor's state and the rules for editing it, without Qt.
 
 :class:`EditState` is everything undo restores, read from and written to project
-files. Its methods are the edits the editor's tools, panels and timeline make
-(handles, keyframes, the contour, the protect brush, parameters); an edit that
-breaks a rule raises :class:`EditError` and leaves the state as it was. The
+files: the objects (:class:`ObjectState`), one of them active, and the settings
+they share. Its methods are the edits the editor's tools, panels and timeline
+make (objects, handles, keyframes, the contour, the protect brush, parameters),
+on the active object; an edit that breaks a rule raises :class:`EditError` and
+leaves the state as it was. The
 module-level functions are the tools' geometry: picking, rubber bands, lassos,
 brush strokes and the rest point under a click on the deformed mesh. Points are pixels, ``(x, y)``, y down.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import base64
 import copy
+import dataclasses
 import io
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -21,14 +24,14 @@ from PIL import Image
 
 from ebd.solver.animation import Keyframe
 from ebd.solver.deform import METHODS as DEFORM_METHODS
-from ebd.solver.limits import MAX_GAMMA, MAX_SIDE
+from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
 from ebd.solver.trimesh import ContourError, point_in_polygon, validate_contour
 
 from . import defaults
-from .animation import Animation, check_keyframes, parse_animation
+from .animation import Animation, Timeline
 from .errors import UserError
-from .project import Handle, Project
+from .project import MAX_DEPTH, Handle, Project, SceneObject
 from .values import number, whole
 
 Point = tuple[float, float]
@@ -40,7 +43,7 @@ MIN_HANDLE_GAP = 1.0
 #: The editor's modes, as a project file names them.
 MODES = ("deform", "resize")
 #: The parameters :meth:`EditState.set_param` changes.
-PARAMS = ("deform_method", "max_area", "saliency_enabled", "lambda_s", "lambda_r",
+PARAMS = ("deform_method", "max_area", "expansion", "saliency_enabled", "lambda_s", "lambda_r",
           "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation")
 
 
@@ -53,15 +56,80 @@ def _point(p) -> Point:
 
 
 @dataclass
-class EditState:
-    """What undo and redo restore."""
+class ObjectState:
+    """One object: its outline, its handles (rest points, targets, depths and angles,
+    in step), its mesh settings and its keyframes."""
 
     contour: list[Point] = field(default_factory=list)
     closed: bool = False
+    holes: list[list[Point]] = field(default_factory=list)
     rest: list[Point] = field(default_factory=list)
     targets: list[Point] = field(default_factory=list)
+    depths: list[float] = field(default_factory=list)
+    angles: list[float | None] = field(default_factory=list)  # degrees; None: free
     max_area: float = defaults.MAX_AREA
+    expansion: float = defaults.EXPANSION
     saliency_enabled: bool = True
+    keyframes: list[Key] = field(default_factory=list)  # sorted by frame
+
+    def __post_init__(self) -> None:
+        # handles given by their points alone are at depth 0 and turn freely
+        k = len(self.rest)
+        self.depths = list(self.depths) + [0.0] * (k - len(self.depths))
+        self.angles = list(self.angles) + [None] * (k - len(self.angles))
+
+    @classmethod
+    def from_object(cls, obj: SceneObject, closed: bool) -> ObjectState:
+        return cls(contour=[tuple(p) for p in obj.contour], closed=closed,
+                   holes=[[tuple(p) for p in hole] for hole in obj.holes],
+                   rest=[tuple(h.rest) for h in obj.handles],
+                   targets=[tuple(h.target) for h in obj.handles],
+                   depths=[h.depth for h in obj.handles], angles=[h.angle for h in obj.handles],
+                   max_area=obj.max_area, expansion=obj.expansion,
+                   saliency_enabled=obj.saliency_enabled,
+                   keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in obj.keyframes])
+
+    def to_object(self) -> SceneObject:
+        handles = [Handle(tuple(r), tuple(t), d, a)
+                   for r, t, d, a in zip(self.rest, self.targets, self.depths, self.angles)]
+        keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
+        return SceneObject(list(self.contour), handles, [list(h) for h in self.holes],
+                           self.max_area, self.expansion, self.saliency_enabled, keyframes=keys,
+                           extra={"contour_closed": self.closed})
+
+    def mesh_key(self) -> tuple:
+        """What the object's mesh depends on (the handles excluded)."""
+        return (tuple(self.contour), tuple(map(tuple, self.holes)), self.closed, self.max_area,
+                self.expansion, self.saliency_enabled)
+
+    def track(self) -> list[Keyframe]:
+        """The keyframes, or one key of the targets when there are none."""
+        if not self.keyframes:
+            return [Keyframe(0, np.asarray(self.targets, float).reshape(-1, 2))]
+        return [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
+
+
+class _Active:
+    """An attribute of the active object, read and set as the state's own."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, state, owner=None):
+        return self if state is None else getattr(state.objects[state.active], self.name)
+
+    def __set__(self, state, value) -> None:
+        setattr(state.objects[state.active], self.name, value)
+
+
+@dataclass
+class EditState:
+    """What undo and redo restore: the objects, which one the tools edit, and the
+    settings the objects share. ``contour``, ``rest``, ``targets``, ``keyframes`` and
+    the active object's other attributes read and set that object's."""
+
+    objects: list[ObjectState] = field(default_factory=lambda: [ObjectState()])
+    active: int = 0
     lambda_s: float = defaults.LAMBDA_S
     lambda_r: float = defaults.LAMBDA_R
     eta: float = defaults.ETA  # not shown in the editor, but kept from the project
@@ -71,10 +139,29 @@ class EditState:
     gamma: float = defaults.GAMMA
     cell: float = defaults.CELL
     protect: np.ndarray | None = None  # (H, W) bool
-    keyframes: list[Key] = field(default_factory=list)  # sorted by frame
     fps: float = defaults.FPS
     n_frames: int = defaults.FRAMES
     interpolation: str = defaults.INTERPOLATION
+
+    contour = _Active()
+    closed = _Active()
+    holes = _Active()
+    rest = _Active()
+    targets = _Active()
+    depths = _Active()
+    angles = _Active()
+    max_area = _Active()
+    expansion = _Active()
+    saliency_enabled = _Active()
+    keyframes = _Active()
+
+    @classmethod
+    def single(cls, **fields) -> EditState:
+        """A state of one object, given the object's attributes and the shared settings
+        by name."""
+        own = {f.name for f in dataclasses.fields(ObjectState)}
+        obj = ObjectState(**{k: v for k, v in fields.items() if k in own})
+        return cls([obj], **{k: v for k, v in fields.items() if k not in own})
 
     @classmethod
     def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
@@ -86,8 +173,8 @@ class EditState:
         scale = min(1.0, display_scale)
         w, h = int(size[0]), int(size[1])
         cell = max(1, min(round(defaults.CELL / scale), min(w, h) // 2))  # 2x2 cells at least
-        return cls(out_size=(w, h), max_area=round(defaults.MAX_AREA / scale ** 2, 1),
-                   cell=float(cell))
+        return cls([ObjectState(max_area=round(defaults.MAX_AREA / scale ** 2, 1))],
+                   out_size=(w, h), cell=float(cell))
 
     @classmethod
     def from_project(cls, project: Project, size: tuple[int, int],
@@ -95,7 +182,7 @@ class EditState:
         """The state a project file describes, for an image of ``size`` (w, h), with the
         editor's mode and the file's other keys; a UserError names any problem in the
         file ``path``. Besides the project, the file may hold the editor's ``mode``,
-        ``method``, ``contour_closed``, ``animation`` and a ``resize`` section (output
+        ``method``, ``contour_closed`` (an object's) and a ``resize`` section (output
         size, method, parameters and the protect mask as an embedded PNG)."""
         extra = dict(project.extra)
         w, h = size
@@ -105,7 +192,7 @@ class EditState:
         method = extra.pop("method", defaults.DEFORM_METHOD)
         if method not in DEFORM_METHODS:
             raise UserError(f"project {path}: unknown deformation method {method!r}")
-        closed = extra.pop("contour_closed", len(project.contour) >= 3)
+        single_closed = extra.pop("contour_closed", None)
         resize = extra.pop("resize", {}) or {}
         if not isinstance(resize, dict):
             raise UserError(f"project {path}: 'resize' must be an object")
@@ -118,8 +205,6 @@ class EditState:
                            high=MAX_GAMMA)
             cell = number(resize.get("cell"), "resize.cell", defaults.CELL, low=1e-3)
             project.check_targets((w, h))
-            anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
-            check_keyframes(anim, (w, h))
         except UserError as exc:
             raise UserError(f"project {path}: {exc}") from None
         r_method = resize.get("method", defaults.RESIZE_METHOD)
@@ -128,13 +213,15 @@ class EditState:
         protect = None
         if resize.get("protect_png"):
             protect = _mask_from_png(resize["protect_png"], (w, h), path)
+        objects = []
+        for obj in project.objects:
+            closed = obj.extra.get("contour_closed", single_closed)
+            objects.append(ObjectState.from_object(
+                obj, bool(len(obj.contour) >= 3 if closed is None else closed)))
+        timeline = project.timeline or Timeline()
         state = cls(
-            keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
-            fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
-            contour=[tuple(p) for p in project.contour], closed=bool(closed),
-            rest=[tuple(hd.rest) for hd in project.handles],
-            targets=[tuple(hd.target) for hd in project.handles],
-            max_area=project.max_area, saliency_enabled=project.saliency_enabled,
+            objects, fps=timeline.fps, n_frames=timeline.frames,
+            interpolation=timeline.interpolation,
             lambda_s=project.lambda_s, lambda_r=project.lambda_r, eta=project.eta,
             deform_method=method,
             out_size=out_size, resize_method=r_method, gamma=gamma, cell=cell, protect=protect)
@@ -146,27 +233,24 @@ class EditState:
         extra = dict(extra)
         extra["mode"] = mode
         extra["method"] = self.deform_method
-        extra["contour_closed"] = self.closed
         resize = {"size": list(map(int, self.out_size)), "method": self.resize_method,
                   "gamma": self.gamma, "cell": self.cell}
         if self.protect is not None and self.protect.any():
             resize["protect_png"] = _mask_to_png(self.protect)
         extra["resize"] = resize
-        timeline = (self.fps, self.n_frames, self.interpolation)
-        if self.keyframes or timeline != (defaults.FPS, defaults.FRAMES, defaults.INTERPOLATION):
-            extra["animation"] = self.animation().to_json()
-        else:
-            extra.pop("animation", None)
-        handles = [Handle(tuple(r), tuple(t)) for r, t in zip(self.rest, self.targets)]
-        return Project(image=image, contour=list(self.contour), handles=handles,
-                       max_area=self.max_area, saliency_enabled=self.saliency_enabled,
+        timeline = Timeline(self.fps, self.n_frames, self.interpolation)
+        keyed = any(o.keyframes for o in self.objects)
+        return Project(image=image, objects=[o.to_object() for o in self.objects],
                        lambda_s=self.lambda_s, lambda_r=self.lambda_r, eta=self.eta,
+                       timeline=timeline if keyed or timeline != Timeline() else None,
                        extra=extra)
 
-    def animation(self) -> Animation:
-        """The timeline as an :class:`ebd.animation.Animation`."""
-        keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
-        return Animation(self.fps, self.n_frames, self.interpolation, keys)
+    def animation(self, objects: Sequence[int] | None = None) -> Animation:
+        """The timeline and the tracks of ``objects`` (indices; all by default) as an
+        :class:`ebd.animation.Animation`."""
+        chosen = range(len(self.objects)) if objects is None else objects
+        return Animation(self.fps, self.n_frames, self.interpolation,
+                         [self.objects[i].track() for i in chosen])
 
     def copy(self) -> EditState:
         """A copy sharing the protect mask: a state's mask is never painted into once
@@ -183,9 +267,54 @@ class EditState:
         return a == b
 
     def mesh_key(self) -> tuple:
-        """What a deformation's mesh and factorisation depend on (the handles excluded)."""
-        return (tuple(self.contour), self.closed, self.max_area, self.saliency_enabled,
-                self.lambda_s, self.lambda_r, self.eta, self.deform_method)
+        """What the objects' meshes and factorisations depend on (the handles excluded)."""
+        return (tuple(o.mesh_key() for o in self.objects), self.lambda_s, self.lambda_r,
+                self.eta, self.deform_method)
+
+    # --- objects ----------------------------------------------------------------------
+    def add_object(self) -> int:
+        """A new, empty object after the others, made the active one (its mesh settings
+        those of the active object). Returns its index."""
+        if not self.closed:
+            raise EditError("Close this object's contour before adding another")
+        if len(self.objects) >= MAX_OBJECTS:
+            raise EditError(f"A project holds at most {MAX_OBJECTS} objects")
+        self.objects.append(ObjectState(max_area=self.max_area, expansion=self.expansion,
+                                        saliency_enabled=self.saliency_enabled))
+        self.active = len(self.objects) - 1
+        return self.active
+
+    def select_object(self, index: int) -> None:
+        if not 0 <= index < len(self.objects):
+            raise EditError(f"There is no object {index + 1}")
+        self.active = index
+
+    def delete_object(self) -> None:
+        """Remove the active object (the last one left is emptied instead)."""
+        if len(self.objects) == 1:
+            self.clear_contour()
+            return
+        del self.objects[self.active]
+        self.active = min(self.active, len(self.objects) - 1)
+
+    def object_at(self, p) -> int | None:
+        """The object whose closed contour holds ``p`` (the active one first)."""
+        order = [self.active] + [i for i in range(len(self.objects)) if i != self.active]
+        for i in order:
+            o = self.objects[i]
+            if o.closed and point_in_polygon(np.array([p], float),
+                                             np.asarray(o.contour, float))[0]:
+                return i
+        return None
+
+    def ready_objects(self) -> list[int]:
+        """The objects with a closed contour (those meshed and solved), in order."""
+        return [i for i, o in enumerate(self.objects) if o.closed and len(o.contour) >= 3]
+
+    def scene_targets(self) -> np.ndarray:
+        """The handle targets of the ready objects, in order: the scene's request."""
+        return np.array([t for i in self.ready_objects() for t in self.objects[i].targets],
+                        dtype=np.float64).reshape(-1, 2)
 
     def grid_key(self) -> tuple:
         """What a resizing precompute depends on (the output size excluded)."""
@@ -216,6 +345,8 @@ class EditState:
         t = _point(target)
         self.rest.append(_point(r))
         self.targets.append(t)
+        self.depths.append(0.0)
+        self.angles.append(None)
         self.keyframes = [(f, tuple(k) + (t,)) for f, k in self.keyframes]
         return len(self.rest) - 1
 
@@ -237,6 +368,8 @@ class EditState:
     def _keep_handles(self, keep: Sequence[int]) -> None:
         self.rest = [self.rest[i] for i in keep]
         self.targets = [self.targets[i] for i in keep]
+        self.depths = [self.depths[i] for i in keep]
+        self.angles = [self.angles[i] for i in keep]
         self.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in self.keyframes]
 
     def drag_handles(self, start: Sequence[Point], indices: Iterable[int], offset) -> None:
@@ -244,6 +377,26 @@ class EditState:
         t = np.asarray(start, float).reshape(-1, 2).copy()
         t[sorted(indices)] += np.asarray(offset, float)
         self.targets = [_point(q) for q in t]
+
+    def move_in_depth(self, indices: Iterable[int], step: float) -> None:
+        """Bring handles forward (``step`` > 0) or send them backward by ``step``; with
+        no ``indices``, all of the object's handles (the whole object)."""
+        chosen = sorted(indices) or list(range(len(self.rest)))
+        if not chosen:
+            raise EditError("Add handles to set the object's depth")
+        depths = list(self.depths)
+        for i in chosen:
+            depths[i] = float(np.clip(depths[i] + step, -MAX_DEPTH, MAX_DEPTH))
+        self.depths = depths
+
+    def set_angle(self, index: int, degrees: float | None) -> None:
+        """Fix handle ``index``'s rotation at ``degrees`` counter-clockwise on screen,
+        or free it (None)."""
+        if degrees is not None and not np.isfinite(degrees):
+            raise EditError("A handle's angle must be a finite number")
+        angles = list(self.angles)
+        angles[index] = None if degrees is None else float(degrees)
+        self.angles = angles
 
     def reset_pose(self) -> None:
         """Put every handle back at its rest point: the rest picture."""
@@ -288,13 +441,24 @@ class EditState:
         w, h = size
         poly[:, 0] = np.clip(poly[:, 0], 0, w)
         poly[:, 1] = np.clip(poly[:, 1], 0, h)
+        from .model import check_separate  # its image libraries only once objects meet
+
+        others = [np.asarray(o.contour, float) for k, o in enumerate(self.objects)
+                  if k != self.active and o.closed]
+        try:
+            check_separate(others + [poly], size)
+        except UserError:
+            raise EditError("The contour reaches into another object; objects must not "
+                            "overlap") from None
         self.contour = [_point(q) for q in poly]
         self.closed = True
         self._keep_handles([i for i, r in enumerate(self.rest) if self.inside(r)])
 
     def clear_contour(self) -> None:
-        """No contour, and so no handles or keyframes."""
-        self.contour, self.closed, self.rest, self.targets, self.keyframes = [], False, [], [], []
+        """No contour, and so no holes, handles or keyframes."""
+        o = self.objects[self.active]
+        o.contour, o.closed, o.holes, o.keyframes = [], False, [], []
+        o.rest, o.targets, o.depths, o.angles = [], [], [], []
 
     # --- keyframes --------------------------------------------------------------------
     def has_keyframe(self, frame: int) -> bool:
@@ -326,11 +490,14 @@ class EditState:
         return (before[-1] if before else None), (after[0] if after else None)
 
     def show_frame(self, frame: int) -> bool:
-        """Set the targets to the timeline's at ``frame``; false without keyframes."""
-        if not self.keyframes:
-            return False
-        self.targets = [_point(q) for q in self.animation().targets(frame)]
-        return True
+        """Set each keyed object's targets to its track's at ``frame``; false when no
+        object has keyframes."""
+        keyed = [o for o in self.objects if o.keyframes]
+        for o in keyed:
+            targets = Animation(self.fps, self.n_frames, self.interpolation,
+                                [o.track()]).targets(frame)
+            o.targets = [_point(q) for q in targets]
+        return bool(keyed)
 
     # --- the protect mask ----------------------------------------------------------------
     def mask_to_paint(self, size: tuple[int, int]) -> np.ndarray:
@@ -425,11 +592,9 @@ def paint_segment(mask: np.ndarray, a, b, radius: float, value: bool) -> None:
     mask[y0:y1, x0:x1][d <= radius] = value
 
 
-def rest_point(p, vertices: np.ndarray, triangles: np.ndarray,
-               rest: np.ndarray) -> np.ndarray | None:
-    """The rest-shape point under ``p`` on a mesh shown deformed to ``vertices`` (the
-    same barycentric coordinates in the first triangle that holds it), or None when
-    no triangle does."""
+def _barycentric(p, vertices: np.ndarray, triangles: np.ndarray):
+    """The second and third barycentric coordinates of ``p`` in every triangle, and
+    which triangles hold it."""
     v, tris = np.asarray(vertices, float), np.asarray(triangles)
     a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
     d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
@@ -437,9 +602,23 @@ def rest_point(p, vertices: np.ndarray, triangles: np.ndarray,
     d = np.where(ok, d, 1.0)
     l1 = ((p[0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (p[1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / d
     l2 = ((b[:, 0] - a[:, 0]) * (p[1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (p[0] - a[:, 0])) / d
-    hit = np.flatnonzero(ok & (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9))
+    return l1, l2, ok & (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9)
+
+
+def triangles_at(p, vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Which triangles of a mesh shown at ``vertices`` hold the point ``p`` (T,) bool."""
+    return _barycentric(p, vertices, triangles)[2]
+
+
+def rest_point(p, vertices: np.ndarray, triangles: np.ndarray,
+               rest: np.ndarray) -> np.ndarray | None:
+    """The rest-shape point under ``p`` on a mesh shown deformed to ``vertices`` (the
+    same barycentric coordinates in the first triangle that holds it), or None when
+    no triangle does."""
+    l1, l2, holds = _barycentric(p, vertices, triangles)
+    hit = np.flatnonzero(holds)
     if len(hit) == 0:
         return None
-    t, r = hit[0], np.asarray(rest, float)
+    t, r, tris = hit[0], np.asarray(rest, float), np.asarray(triangles)
     l1, l2 = l1[t], l2[t]
     return (1 - l1 - l2) * r[tris[t, 0]] + l1 * r[tris[t, 1]] + l2 * r[tris[t, 2]]

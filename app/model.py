@@ -8,14 +8,17 @@ size) is what changes between solves of one prepared problem (:mod:`ebd.solver.p
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from scipy import ndimage
 
 from ebd.solver.deform import DeformSolver
+from ebd.solver.depth import draw_order, vertex_depth
 from ebd.solver.grid import GridError, check_grid
 from ebd.solver.limits import (DEFORM_BYTES_PER_VERTEX, MAX_BETA, MAX_GAMMA,
                                 MAX_INPAINT_PIXELS, MAX_STEINER_POINTS)
@@ -23,6 +26,7 @@ from ebd.solver.protocol import Solver
 from ebd.solver.resize import METHODS as GRID_METHODS
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import FILTER_MARGIN, saliency_map, triangle_means
+from ebd.solver.scene import SceneSolver
 from ebd.solver.trimesh import (ContourError, TriMesh, estimate_vertices, triangulate,
                                 validate_contour)
 
@@ -66,23 +70,67 @@ class DeformProblem:
     lambda_r: float = defaults.LAMBDA_R
     eta: float = defaults.ETA
     method: str = defaults.DEFORM_METHOD
+    angles: np.ndarray = ()  # (K,) degrees, NaN: none; empty: none at all
+    depths: np.ndarray = ()  # (K,) higher in front; empty: all 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "contour", _frozen(self.contour, shape=(-1, 2)))
         object.__setattr__(self, "rest", _frozen(self.rest, shape=(-1, 2)))
+        k = len(self.rest)
+        angles = np.full(k, np.nan) if len(self.angles) == 0 else self.angles
+        depths = np.zeros(k) if len(self.depths) == 0 else self.depths
+        object.__setattr__(self, "angles", _frozen(angles, shape=(-1,)))
+        object.__setattr__(self, "depths", _frozen(depths, shape=(-1,)))
+        if len(self.angles) != k or len(self.depths) != k:
+            raise ValueError("one angle and one depth per handle")
 
     @classmethod
-    def from_project(cls, project, image: np.ndarray, method: str | None = None
-                     ) -> "DeformProblem":
-        """A project's object (its own method unless ``method`` is given)."""
-        return cls(image, project.contour, project.rest_points(), project.max_area,
-                   project.saliency_enabled, project.lambda_s, project.lambda_r, project.eta,
-                   method or defaults.DEFORM_METHOD)
+    def from_object(cls, obj, project, image: np.ndarray, method: str | None = None
+                    ) -> "DeformProblem":
+        """One object of a project (the project's method unless ``method`` is given)."""
+        return cls(image, obj.contour, obj.rest_points(), obj.max_area, obj.saliency_enabled,
+                   project.lambda_s, project.lambda_r, project.eta,
+                   method or defaults.DEFORM_METHOD, obj.angles(), obj.depths())
 
     @property
     def ready(self) -> bool:
         """Whether there is a shape to mesh (a contour still being drawn has none)."""
         return len(self.contour) >= 3
+
+
+@dataclass(frozen=True, eq=False)
+class SceneProblem:
+    """The objects of one image, each deformed on its own mesh and all drawn together
+    in their depth order; its request is every object's handle targets, in order."""
+
+    objects: tuple[DeformProblem, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "objects", tuple(self.objects))
+        if not self.objects:
+            raise ValueError("a scene needs an object")
+
+    @classmethod
+    def from_project(cls, project, image: np.ndarray, method: str | None = None
+                     ) -> "SceneProblem":
+        """A project's objects (the project's method unless ``method`` is given)."""
+        return cls(tuple(DeformProblem.from_object(o, project, image, method)
+                         for o in project.objects))
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.objects[0].image
+
+    @property
+    def method(self) -> str:
+        return self.objects[0].method
+
+    @property
+    def ready(self) -> bool:
+        return all(o.ready for o in self.objects)
+
+    def with_method(self, method: str) -> "SceneProblem":
+        return SceneProblem(tuple(dataclasses.replace(o, method=method) for o in self.objects))
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,38 +153,76 @@ class ResizeProblem:
 
 @dataclass(eq=False)
 class Prepared:
-    """A precomputed problem: its solver, and what drawing and reporting need."""
+    """A precomputed problem: its solver, and what drawing and reporting need.
 
-    problem: DeformProblem | ResizeProblem
+    A scene's ``parts`` are its objects, each prepared on its own; its ``mesh`` is
+    theirs joined (vertices, triangles and handles in object order) and its
+    ``solver`` solves each part (:class:`ebd.solver.scene.SceneSolver`, or the one
+    part's own solver).
+    """
+
+    problem: DeformProblem | SceneProblem | ResizeProblem
     solver: Solver
     kind: str  # "triangle" (a deformation's mesh) or "quad" (a resize's grid)
     handles: np.ndarray  # vertex ids of the handles (none on a grid)
     mesh: TriMesh | None = None
     times: dict = field(default_factory=dict)
+    parts: tuple["Prepared", ...] = ()
+
+    @property
+    def objects(self) -> tuple["Prepared", ...]:
+        """The prepared objects: a scene's parts, or this deformation alone."""
+        return self.parts or ((self,) if self.mesh is not None else ())
+
+    @property
+    def regions(self) -> list[np.ndarray]:
+        """The objects' original areas, as contours in image pixels."""
+        return [p.mesh.contour for p in self.objects]
 
     @cached_property
     def vacated(self) -> Patch | None:
-        """A deformed object's original area inpainted, as a patch of the image (None for
-        a grid)."""
+        """The objects' original areas inpainted, as a patch of the image (None for a
+        grid)."""
         if self.mesh is None:
             return None
-        return inpaint_patch(self.problem.image, self.mesh.contour)
+        return inpaint_patch(self.problem.image, self.regions)
 
     @cached_property
     def background(self) -> np.ndarray | None:
-        """The image with a deformed object's original area inpainted (None for a grid)."""
+        """The image with the objects' original areas inpainted (None for a grid)."""
         return None if self.vacated is None else self.vacated.applied_to(self.problem.image)
 
+    @cached_property
+    def draw_order(self) -> np.ndarray:
+        """The order the mesh's triangles are drawn in, back to front: by the depth the
+        handles' depths give each triangle (:mod:`ebd.solver.depth`), objects in order
+        where depths tie (None for a grid)."""
+        if self.mesh is None:
+            return None
+        depth = np.concatenate([vertex_depth(p.solver, p.problem.depths)[p.mesh.triangles]
+                                .mean(axis=1) for p in self.objects])
+        return draw_order(depth)
 
-def prepare(problem: DeformProblem | ResizeProblem, previous: Prepared | None = None
-            ) -> Prepared:
+    @cached_property
+    def drawn_triangles(self) -> np.ndarray:
+        """The triangles in :attr:`draw_order` (a grid's as they are)."""
+        order = self.draw_order
+        return self.solver.triangles if order is None else self.mesh.triangles[order]
+
+
+def prepare(problem: DeformProblem | SceneProblem | ResizeProblem,
+            previous: Prepared | None = None) -> Prepared:
     """Check, mesh (or grid), compute the saliency and precompute ``problem``'s solver.
 
-    When ``previous`` is the same deformation but for its handles' rest points, its mesh,
-    saliency and factorisation are kept: the handles are attached to the mesh and imposed
-    by a small Schur complement (:meth:`ebd.solver.deform.DeformSolver.with_handles`),
-    which gives the same solutions. Bad values raise :class:`UserError` naming the problem.
+    When ``previous`` is the same deformation but for its handles (their rest points,
+    angles and depths), its mesh, saliency and factorisation are kept: the handles
+    are attached to the mesh and imposed by a small Schur complement
+    (:meth:`ebd.solver.deform.DeformSolver.with_handles`), which gives the same
+    solutions; a scene does so object by object. Bad values raise
+    :class:`UserError` naming the problem.
     """
+    if isinstance(problem, SceneProblem):
+        return _prepare_scene(problem, previous)
     if isinstance(problem, DeformProblem):
         if previous is not None and same_mesh(previous.problem, problem):
             return _rehandle(previous, problem)
@@ -144,8 +230,88 @@ def prepare(problem: DeformProblem | ResizeProblem, previous: Prepared | None = 
     return _prepare_resize(problem)
 
 
-def same_mesh(a: DeformProblem | ResizeProblem, b: DeformProblem) -> bool:
-    """Whether two deformation problems differ at most in their handles' rest points."""
+def _prepare_scene(scene: SceneProblem, previous: Prepared | None) -> Prepared:
+    """Each object prepared on its own (from its match in ``previous``, if any), and
+    the parts joined."""
+    earlier = list(previous.objects) if previous is not None else []
+    parts = []
+    for i, obj in enumerate(scene.objects):
+        match = _earlier_object(earlier, i, obj)
+        parts.append(match if match is not None and _same_handles(match.problem, obj)
+                     else prepare(obj, match))
+    out = _joined_scene(scene, parts)
+    if (previous is not None and len(previous.objects) == len(parts)
+            and all(np.array_equal(a, b) for a, b in zip(previous.regions, out.regions))):
+        _keep_fill(previous, out)
+    return out
+
+
+def _keep_fill(previous: Prepared, new: Prepared) -> None:
+    """Hand ``previous``'s inpainted area on to ``new``, whose objects have the same
+    contours (it depends on them alone)."""
+    for name in ("vacated", "background"):
+        if name in vars(previous):
+            setattr(new, name, getattr(previous, name))
+
+
+def _joined_scene(scene: SceneProblem, parts: list[Prepared]) -> Prepared:
+    """A scene of prepared objects, checked to be apart."""
+    h, w = scene.image.shape[:2]
+    check_separate([p.mesh.contour for p in parts], (w, h))
+    solver = parts[0].solver if len(parts) == 1 else SceneSolver([p.solver for p in parts])
+    mesh = parts[0].mesh if len(parts) == 1 else _joined(
+        [p.mesh for p in parts], solver.vertex_offsets)
+    times: dict[str, float] = {}
+    for p in parts:
+        for key, value in p.times.items():
+            times[key] = times.get(key, 0.0) + value
+    return Prepared(scene, solver, "triangle", mesh.handles, mesh, times, tuple(parts))
+
+
+def _earlier_object(earlier: list[Prepared], index: int, obj: DeformProblem
+                    ) -> Prepared | None:
+    """The earlier prepared object with ``obj``'s mesh: the one at the same place, else
+    the first."""
+    if index < len(earlier) and same_mesh(earlier[index].problem, obj):
+        return earlier[index]
+    return next((p for p in earlier if same_mesh(p.problem, obj)), None)
+
+
+def _same_handles(a: DeformProblem, b: DeformProblem) -> bool:
+    return (np.array_equal(a.rest, b.rest) and np.array_equal(a.angles, b.angles, equal_nan=True)
+            and np.array_equal(a.depths, b.depths))
+
+
+def _joined(meshes: list[TriMesh], offsets: np.ndarray) -> TriMesh:
+    """Several meshes as one (vertex ids offset); its contour is empty: the objects'
+    own are in their parts."""
+    return TriMesh(np.concatenate([m.points for m in meshes]),
+                   np.concatenate([m.triangles + o for m, o in zip(meshes, offsets)]),
+                   np.concatenate([m.handles + o for m, o in zip(meshes, offsets)]),
+                   np.zeros((0, 2)),
+                   np.concatenate([m.handle_points for m in meshes]).reshape(-1, 2))
+
+
+def check_separate(contours: list[np.ndarray], size: tuple[int, int]) -> None:
+    """Refuse objects whose areas overlap (more than a pixel's width along a shared
+    edge), naming the first two."""
+    boxes = [crop_box(c, size, 0) for c in contours]
+    for i, j in itertools.combinations(range(len(contours)), 2):
+        (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[i], boxes[j]
+        x0, y0, x1, y1 = max(ax0, bx0), max(ay0, by0), min(ax1, bx1), min(ay1, by1)
+        if x0 >= x1 or y0 >= y1:
+            continue
+        both = np.ones((y1 - y0, x1 - x0), bool)
+        for c in (contours[i], contours[j]):
+            inside = polygon_mask(c - (x0, y0), (x1 - x0, y1 - y0))
+            both &= ndimage.binary_erosion(inside, border_value=1)
+        if both.any():
+            raise UserError(f"objects {i + 1} and {j + 1} overlap; an object's contour must "
+                            "not reach into another's")
+
+
+def same_mesh(a: DeformProblem | SceneProblem | ResizeProblem, b: DeformProblem) -> bool:
+    """Whether two deformation problems differ at most in their handles."""
     return (isinstance(a, DeformProblem) and a.image is b.image
             and np.array_equal(a.contour, b.contour)
             and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method)
@@ -159,11 +325,10 @@ def _rehandle(previous: Prepared, problem: DeformProblem) -> Prepared:
         mesh = previous.mesh.with_handles(problem.rest)
     except ContourError as exc:
         raise UserError(str(exc)) from None
-    solver = previous.solver.with_handles(mesh)
+    solver = previous.solver.with_handles(mesh, problem.angles)
     times = dict(previous.times, handles=time.perf_counter() - t0)
     out = Prepared(problem, solver, "triangle", mesh.handles, mesh, times)
-    if "background" in vars(previous):  # it depends on the contour alone
-        out.background = previous.background
+    _keep_fill(previous, out)
     return out
 
 
@@ -184,21 +349,22 @@ def _deform_solver(problem: DeformProblem, mesh: TriMesh, saliency: np.ndarray,
     """The precomputed solver of ``problem`` on an already built mesh and saliency."""
     try:
         solver = DeformSolver(mesh, saliency, problem.method, problem.lambda_s,
-                              problem.lambda_r, problem.eta)
+                              problem.lambda_r, problem.eta, problem.angles)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     times["precompute"] = solver.precompute_time
     return Prepared(problem, solver, "triangle", mesh.handles, mesh, times)
 
 
-def prepare_methods(problem: DeformProblem, methods) -> Iterator[Prepared]:
-    """``problem`` prepared under each of ``methods`` in turn, meshed and its saliency
-    computed once (the compare view's and ``ebd compare``'s shared mesh)."""
-    first = prepare(dataclasses.replace(problem, method=methods[0]))
+def prepare_methods(problem: SceneProblem, methods) -> Iterator[Prepared]:
+    """``problem`` prepared under each of ``methods`` in turn, each object meshed and its
+    saliency computed once (the compare view's and ``ebd compare``'s shared mesh)."""
+    first = prepare(problem.with_method(methods[0]))
     yield first
     for method in methods[1:]:
-        yield _deform_solver(dataclasses.replace(problem, method=method), first.mesh,
-                             first.solver.saliency, dict(first.times))
+        parts = [_deform_solver(dataclasses.replace(p.problem, method=method), p.mesh,
+                                p.solver.saliency, dict(p.times)) for p in first.objects]
+        yield _joined_scene(problem.with_method(method), parts)
 
 
 def _prepare_resize(problem: ResizeProblem) -> Prepared:
@@ -312,17 +478,17 @@ def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.nd
     return lam
 
 
-def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
-                    ) -> np.ndarray:
-    """The image with the object's original region filled in (OpenCV's Telea inpainting,
-    :func:`inpaint_patch`)."""
-    return inpaint_patch(image, contour, radius).applied_to(image)
+def inpaint_vacated(image: np.ndarray, regions: list[np.ndarray],
+                    radius: int = INPAINT_RADIUS) -> np.ndarray:
+    """The image with the objects' original regions filled in (OpenCV's Telea
+    inpainting, :func:`inpaint_patch`)."""
+    return inpaint_patch(image, regions, radius).applied_to(image)
 
 
-def inpaint_patch(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
+def inpaint_patch(image: np.ndarray, regions: list[np.ndarray], radius: int = INPAINT_RADIUS
                   ) -> Patch:
-    """The object's original region filled in, as a patch of the image (OpenCV's Telea
-    inpainting).
+    """The objects' original regions (contours) filled in together, as a patch of the
+    image (OpenCV's Telea inpainting).
 
     Only the region's bounding box and the pixels the fill reads around it are
     inpainted (the patch's border keeps the image's pixels). A region of more than ``MAX_INPAINT_PIXELS`` is first filled at a
@@ -333,8 +499,10 @@ def inpaint_patch(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_
     import cv2
 
     h, w = image.shape[:2]
-    x0, y0, x1, y1 = crop_box(contour, (w, h), _DILATION + radius + 2)
-    mask = polygon_mask(contour, (w, h))[y0:y1, x0:x1]
+    x0, y0, x1, y1 = crop_box(np.concatenate(regions), (w, h), _DILATION + radius + 2)
+    mask = np.zeros((y1 - y0, x1 - x0), bool)
+    for contour in regions:
+        mask |= polygon_mask(contour - (x0, y0), (x1 - x0, y1 - y0))
     mask = cv2.dilate(mask.astype(np.uint8) * 255, np.ones((2 * _DILATION + 1,) * 2, np.uint8))
     rgb = np.ascontiguousarray(image[y0:y1, x0:x1, :3])
     masked = int(np.count_nonzero(mask))

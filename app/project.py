@@ -1,39 +1,64 @@
-"""Project files (``*.ebd.json``): an image, a contour, handles and settings."""
+"""Project files (``*.ebd.json``): an image and its objects, each with a contour,
+handles, mesh settings and keyframes, and the settings they share.
+
+Two forms load: the single-object form (``contour``, ``handles``, ``mesh``,
+``saliency`` and ``animation.keyframes`` at the top level) and the ``objects``
+form (a list of such objects, each with its own ``keyframes``). A project is
+written back in the single-object form when it holds one object, so files of
+one object keep their shape.
+"""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ebd.solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES
+from ebd.solver.animation import Keyframe
+from ebd.solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_HOLES, MAX_OBJECTS
 
 from . import defaults
+from .animation import Timeline, keyframes_json, parse_keyframes, parse_timeline
 from .errors import UserError
 from .files import save_json
 from .values import check_near_image, number, point, read_json
 
+Point = tuple[float, float]
+#: A contour that is traced from the image's alpha channel when the image is loaded.
+ALPHA = "alpha"
+#: The keys of an object; in the single-object form they sit at the top level.
+OBJECT_KEYS = ("contour", "holes", "handles", "mesh", "saliency", "keyframes")
+#: Pin depths and angles are bounded so that their arithmetic stays exact and finite.
+MAX_DEPTH = 1e6
+MAX_ANGLE = 36_000.0
+
 
 @dataclass
 class Handle:
-    """A control point: where it sits on the rest shape and where it is dragged."""
+    """A control point: where it sits on the rest shape and where it is dragged; its
+    ``depth`` (higher in front) and its ``angle`` (degrees counter-clockwise on
+    screen; None: the triangles around it turn freely)."""
 
-    rest: tuple[float, float]
-    target: tuple[float, float]
+    rest: Point
+    target: Point
+    depth: float = 0.0
+    angle: float | None = None
 
 
 @dataclass
-class Project:
-    """The contents of a project file; ``image`` is resolved against the file's folder."""
+class SceneObject:
+    """One object: its outline (``contour`` and ``holes``; with ``from_alpha``, traced
+    from the image's alpha channel instead), handles, mesh settings and keyframes."""
 
-    image: Path
-    contour: list[tuple[float, float]]
+    contour: list[Point]
     handles: list[Handle] = field(default_factory=list)
+    holes: list[list[Point]] = field(default_factory=list)
     max_area: float = defaults.MAX_AREA
+    expansion: float = 0.0
     saliency_enabled: bool = True
-    lambda_s: float = defaults.LAMBDA_S
-    lambda_r: float = defaults.LAMBDA_R
-    eta: float = defaults.ETA
+    from_alpha: bool = False
+    keyframes: list[Keyframe] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
 
     def rest_points(self) -> np.ndarray:
@@ -42,9 +67,61 @@ class Project:
     def targets(self) -> np.ndarray:
         return np.array([h.target for h in self.handles], dtype=np.float64).reshape(-1, 2)
 
+    def depths(self) -> np.ndarray:
+        return np.array([h.depth for h in self.handles], dtype=np.float64)
+
+    def angles(self) -> np.ndarray:
+        """The handles' angles in degrees, NaN where a handle has none."""
+        return np.array([math.nan if h.angle is None else h.angle for h in self.handles],
+                        dtype=np.float64)
+
+    def to_json(self) -> dict:
+        doc = dict(self.extra)
+        doc["contour"] = ALPHA if self.from_alpha else [list(map(float, p)) for p in self.contour]
+        if self.holes and not self.from_alpha:
+            doc["holes"] = [[list(map(float, p)) for p in hole] for hole in self.holes]
+        doc["handles"] = [_handle_json(h) for h in self.handles]
+        doc["mesh"] = {"max_area": float(self.max_area), "expansion": float(self.expansion)}
+        doc["saliency"] = {"enabled": bool(self.saliency_enabled)}
+        return doc
+
+
+def _handle_json(h: Handle) -> dict:
+    doc = {"rest": list(map(float, h.rest)), "target": list(map(float, h.target))}
+    if h.depth:
+        doc["depth"] = float(h.depth)
+    if h.angle is not None:
+        doc["angle"] = float(h.angle)
+    return doc
+
+
+@dataclass
+class Project:
+    """The contents of a project file; ``image`` is resolved against the file's folder."""
+
+    image: Path
+    objects: list[SceneObject]
+    lambda_s: float = defaults.LAMBDA_S
+    lambda_r: float = defaults.LAMBDA_R
+    eta: float = defaults.ETA
+    timeline: Timeline | None = None  # None: no animation section (the defaults)
+    extra: dict = field(default_factory=dict)
+
+    def rest_points(self) -> np.ndarray:
+        """Every object's handle rest points, in object order."""
+        return np.concatenate([o.rest_points() for o in self.objects]).reshape(-1, 2)
+
+    def targets(self) -> np.ndarray:
+        """Every object's handle targets, in object order (a scene's request)."""
+        return np.concatenate([o.targets() for o in self.objects]).reshape(-1, 2)
+
     def check_targets(self, size: tuple[int, int]) -> None:
-        """Refuse handle targets far outside the ``size`` = (W, H) image."""
-        check_near_image(self.targets(), size, "handle target")
+        """Refuse handle targets and keyframes far outside the ``size`` = (W, H) image."""
+        for i, obj in enumerate(self.objects):
+            what = "handle target" if len(self.objects) == 1 else f"object {i + 1}: handle target"
+            check_near_image(obj.targets(), size, what)
+            for key in obj.keyframes:
+                check_near_image(key.targets, size, f"keyframe at frame {key.frame}: target")
 
     def to_json(self, path: Path) -> dict:
         """The document written to ``path`` (the image path made relative to it)."""
@@ -53,15 +130,20 @@ class Project:
         except ValueError:
             image = Path(self.image).resolve()
         doc = dict(self.extra)
-        doc.update({
-            "image": image.as_posix(),
-            "contour": [list(map(float, p)) for p in self.contour],
-            "handles": [{"rest": list(map(float, h.rest)), "target": list(map(float, h.target))}
-                        for h in self.handles],
-            "mesh": {"max_area": float(self.max_area)},
-            "saliency": {"enabled": bool(self.saliency_enabled)},
-            "params": {"lambda_s": self.lambda_s, "lambda_r": self.lambda_r, "eta": self.eta},
-        })
+        doc["image"] = image.as_posix()
+        animation = None if self.timeline is None else self.timeline.to_json()
+        if len(self.objects) == 1:
+            obj = self.objects[0]
+            doc.update(obj.to_json())
+            if obj.keyframes:
+                animation = animation or Timeline().to_json()
+                animation["keyframes"] = keyframes_json(obj.keyframes)
+        else:
+            doc["objects"] = [dict(o.to_json(), keyframes=keyframes_json(o.keyframes))
+                              for o in self.objects]
+        doc["params"] = {"lambda_s": self.lambda_s, "lambda_r": self.lambda_r, "eta": self.eta}
+        if animation is not None:
+            doc["animation"] = animation
         return doc
 
     def save(self, path: str | Path) -> None:
@@ -76,37 +158,13 @@ def load_project(path: str | Path) -> Project:
     doc = read_json(path, "project")
     if not isinstance(doc, dict):
         raise UserError(f"project {path} must hold a JSON object")
-    for key in ("image", "contour"):
-        if key not in doc:
-            raise UserError(f"project {path} has no {key!r}")
+    if "image" not in doc:
+        raise UserError(f"project {path} has no 'image'")
     if not isinstance(doc["image"], str) or not doc["image"]:
         raise UserError("the project's 'image' must be a file path")
-    if not isinstance(doc["contour"], list):
-        raise UserError("the project's 'contour' must be a list of [x, y] points")
-    if len(doc["contour"]) > MAX_CONTOUR_POINTS + 1:
-        raise UserError(f"the contour has {len(doc['contour'])} points; at most "
-                        f"{MAX_CONTOUR_POINTS} are allowed")
-    contour = [point(p, f"contour point {i + 1}") for i, p in enumerate(doc["contour"])]
-    handles_doc = doc.get("handles", [])
-    if not isinstance(handles_doc, list):
-        raise UserError("the project's 'handles' must be a list")
-    if len(handles_doc) > MAX_HANDLES:
-        raise UserError(f"the project has {len(handles_doc)} handles; at most {MAX_HANDLES} "
-                        "are allowed")
-    handles = []
-    for i, h in enumerate(handles_doc):
-        if not isinstance(h, dict) or "rest" not in h:
-            raise UserError(f"handle {i + 1} must be an object with 'rest' and 'target'")
-        rest = point(h["rest"], f"handle {i + 1} rest")
-        handles.append(Handle(rest, point(h.get("target", h["rest"]), f"handle {i + 1} target")))
-    mesh = doc.get("mesh") or {}
-    sal = doc.get("saliency") or {}
     params = doc.get("params") or {}
-    if not all(isinstance(v, dict) for v in (mesh, sal, params)):
-        raise UserError("the project's 'mesh', 'saliency' and 'params' must be objects")
-    max_area = number(mesh.get("max_area"), "mesh.max_area", defaults.MAX_AREA)
-    if max_area <= 0:
-        raise UserError("mesh.max_area must be positive")
+    if not isinstance(params, dict):
+        raise UserError("the project's 'params' must be an object")
     lambda_s = number(params.get("lambda_s"), "params.lambda_s", defaults.LAMBDA_S)
     lambda_r = number(params.get("lambda_r"), "params.lambda_r", defaults.LAMBDA_R)
     if not 0 < lambda_s < lambda_r <= 1:
@@ -115,14 +173,97 @@ def load_project(path: str | Path) -> Project:
     eta = number(params.get("eta"), "params.eta", defaults.ETA)
     if not eta > 0:
         raise UserError("params.eta must be positive")
+    anim_doc = doc.get("animation")
+    timeline = None if anim_doc is None else parse_timeline(anim_doc)
+    frames = (timeline or Timeline()).frames
+    if "objects" in doc:
+        if "contour" in doc:
+            raise UserError("the project has both 'objects' and a top-level 'contour'")
+        if not isinstance(doc["objects"], list) or not doc["objects"]:
+            raise UserError("the project's 'objects' must be a non-empty list")
+        if len(doc["objects"]) > MAX_OBJECTS:
+            raise UserError(f"the project has {len(doc['objects'])} objects; at most "
+                            f"{MAX_OBJECTS} are allowed")
+        if isinstance(anim_doc, dict) and anim_doc.get("keyframes"):
+            raise UserError("with 'objects', keyframes belong to each object, not to "
+                            "'animation'")
+        objects = []
+        for i, obj in enumerate(doc["objects"]):
+            if not isinstance(obj, dict):
+                raise UserError(f"object {i + 1} must be a JSON object")
+            try:
+                objects.append(parse_object(obj, obj.get("keyframes", []), frames, True))
+            except UserError as exc:
+                raise UserError(f"object {i + 1}: {exc}") from None
+    else:
+        keys = anim_doc.get("keyframes", []) if isinstance(anim_doc, dict) else []
+        objects = [parse_object(doc, keys, frames, False)]
     extra = {k: v for k, v in doc.items()
-             if k not in ("image", "contour", "handles", "mesh", "saliency", "params")}
-    return Project(
-        image=(path.parent / doc["image"]),
-        contour=contour, handles=handles, max_area=max_area,
-        saliency_enabled=bool(sal.get("enabled", True)),
-        lambda_s=lambda_s, lambda_r=lambda_r, eta=eta, extra=extra,
-    )
+             if k not in ("image", "objects", "params", "animation") + OBJECT_KEYS}
+    if sum(len(o.handles) for o in objects) > MAX_HANDLES:
+        raise UserError(f"the project has {sum(len(o.handles) for o in objects)} handles; at "
+                        f"most {MAX_HANDLES} are allowed")
+    return Project(image=(path.parent / doc["image"]), objects=objects, lambda_s=lambda_s,
+                   lambda_r=lambda_r, eta=eta, timeline=timeline, extra=extra)
+
+
+def _points(value, what: str) -> list[Point]:
+    if not isinstance(value, list):
+        raise UserError(f"the {what} must be a list of [x, y] points")
+    if len(value) > MAX_CONTOUR_POINTS + 1:
+        raise UserError(f"the {what} has {len(value)} points; at most "
+                        f"{MAX_CONTOUR_POINTS} are allowed")
+    return [point(p, f"{what} point {i + 1}") for i, p in enumerate(value)]
+
+
+def parse_object(doc: dict, keys_doc, frames: int, own_keys: bool) -> SceneObject:
+    """One object's keys (``doc``) and its keyframes (``keys_doc``, on a timeline of
+    ``frames``); its other keys are kept with it when ``own_keys`` (in the ``objects``
+    form; in the single-object form they are the project's). A UserError names any
+    problem."""
+    if "contour" not in doc:
+        raise UserError("no 'contour' (a list of points, or \"alpha\")")
+    from_alpha = doc["contour"] == ALPHA
+    contour = [] if from_alpha else _points(doc["contour"], "contour")
+    holes_doc = doc.get("holes", [])
+    if not isinstance(holes_doc, list) or len(holes_doc) > MAX_HOLES:
+        raise UserError(f"'holes' must be a list of at most {MAX_HOLES} point lists")
+    if holes_doc and from_alpha:
+        raise UserError("a contour traced from alpha has its own holes; drop 'holes'")
+    holes = [_points(h, f"hole {i + 1}") for i, h in enumerate(holes_doc)]
+    handles_doc = doc.get("handles", [])
+    if not isinstance(handles_doc, list):
+        raise UserError("'handles' must be a list")
+    if len(handles_doc) > MAX_HANDLES:
+        raise UserError(f"{len(handles_doc)} handles; at most {MAX_HANDLES} are allowed")
+    handles = [_parse_handle(h, i) for i, h in enumerate(handles_doc)]
+    mesh, sal = doc.get("mesh") or {}, doc.get("saliency") or {}
+    if not all(isinstance(v, dict) for v in (mesh, sal)):
+        raise UserError("'mesh' and 'saliency' must be objects")
+    max_area = number(mesh.get("max_area"), "mesh.max_area", defaults.MAX_AREA)
+    if max_area <= 0:
+        raise UserError("mesh.max_area must be positive")
+    # a file from before the expansion existed keeps its picture: no expansion
+    expansion = number(mesh.get("expansion"), "mesh.expansion",
+                       defaults.EXPANSION if from_alpha else 0.0, low=0.0,
+                       high=defaults.MAX_EXPANSION)
+    keyframes = parse_keyframes(keys_doc, len(handles), frames,
+                                "object" if own_keys else "project")
+    extra = {k: v for k, v in doc.items() if k not in OBJECT_KEYS} if own_keys else {}
+    return SceneObject(contour, handles, holes, max_area, expansion,
+                       bool(sal.get("enabled", True)), from_alpha, keyframes, extra)
+
+
+def _parse_handle(doc, i: int) -> Handle:
+    if not isinstance(doc, dict) or "rest" not in doc:
+        raise UserError(f"handle {i + 1} must be an object with 'rest' and 'target'")
+    rest = point(doc["rest"], f"handle {i + 1} rest")
+    target = point(doc.get("target", doc["rest"]), f"handle {i + 1} target")
+    depth = number(doc.get("depth"), f"handle {i + 1} depth", 0.0, -MAX_DEPTH, MAX_DEPTH)
+    angle = doc.get("angle")
+    if angle is not None:
+        angle = number(angle, f"handle {i + 1} angle", low=-MAX_ANGLE, high=MAX_ANGLE)
+    return Handle(rest, target, depth, angle)
 
 
 def image_outside(project_path: str | Path, image: str | Path) -> bool:

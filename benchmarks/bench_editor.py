@@ -29,7 +29,7 @@ from PySide6.QtWidgets import QApplication
 from ebd.edits import EditState
 from ebd.editor.main import start_application
 from ebd.editor.window import MainWindow
-from ebd.project import Handle, Project
+from ebd.project import Handle, Project, SceneObject
 
 ROOT = Path(__file__).resolve().parent.parent
 PERIOD = 1 / 60
@@ -111,8 +111,8 @@ def _ellipse_project(path: Path, image: Path, size: tuple[int, int], max_area: f
     t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
     contour = np.stack([sx * (512 + 380 * np.cos(t)), sy * (384 + 300 * np.sin(t))], 1)
     handles = [(sx * x, sy * y) for x, y in ((200, 384), (824, 384), (512, 150), (512, 600))]
-    p = Project(image, [tuple(q) for q in contour], [Handle(h, h) for h in handles],
-                max_area=max_area)
+    p = Project(image, [SceneObject([tuple(q) for q in contour], [Handle(h, h) for h in handles],
+                                    max_area=max_area)])
     p.save(path)
     return path
 

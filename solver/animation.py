@@ -74,9 +74,10 @@ class FrameResult:
     converged: bool
 
 
-def solve_frames(solve: Callable[..., object], keys: list[Keyframe], frames: range,
-                 mode: str = "linear") -> Iterator[FrameResult]:
-    """Solve each frame from its targets alone.
+def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.ndarray],
+                 frames: range) -> Iterator[FrameResult]:
+    """Solve each frame from its targets alone (``targets_at(frame)``, for instance an
+    animation's interpolated keyframes).
 
     ``solve(targets)`` is a deformation solver's ``solve`` from its own start (LSCM), so
     a frame equals a still of the same targets, whatever came before it; a held pose
@@ -84,7 +85,7 @@ def solve_frames(solve: Callable[..., object], keys: list[Keyframe], frames: ran
     """
     prev_targets, res = None, None
     for f in frames:
-        targets = interpolate_targets(keys, f, mode)
+        targets = targets_at(f)
         if prev_targets is None or not np.array_equal(targets, prev_targets):
             res = solve(targets)
         prev_targets = targets

@@ -22,8 +22,12 @@ MAX_CONTOUR_POINTS = 20_000
 #: new factorisation (handles added or removed since the last one, times the free
 #: vertices): 160 MB; past it the system is factored afresh.
 MAX_SCHUR_ENTRIES = 20_000_000
-#: Handles of one object (each one is a constrained mesh vertex).
+#: Handles of a project, all objects together (each one is a constrained mesh vertex).
 MAX_HANDLES = 1_000
+#: Objects of one project (each is meshed, factored and solved on its own), and holes
+#: of one object.
+MAX_OBJECTS = 64
+MAX_HOLES = 256
 #: Vertices of a resize grid, all pyramid levels' finest one: 250,000 vertices took
 #: 0.85 GB and 5.5 s to precompute, so the cap is about 1.7 GB and 11 s.
 MAX_GRID_VERTICES = 500_000

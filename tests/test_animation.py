@@ -65,7 +65,7 @@ def two_key_project(tmp_path, frames=6):
 
 def keyframe_render(path, targets) -> np.ndarray:
     project = load_project(path)
-    for h, t in zip(project.handles, targets):
+    for h, t in zip(project.objects[0].handles, targets):
         h.target = tuple(t)
     job = deforming.solve_project(project)
     return deforming.render_deformation(job, "original")
@@ -205,5 +205,5 @@ def test_bad_animations_give_clear_errors(tmp_path):
 def test_projects_without_keyframes_still_load():
     project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
     anim = animation.project_animation(project)
-    assert len(anim.keyframes) == 1 and np.array_equal(anim.keyframes[0].targets,
+    assert len(anim.tracks[0]) == 1 and np.array_equal(anim.tracks[0][0].targets,
                                                        project.targets())

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
 from ebd.deforming import prepare_project
-from ebd.project import Handle, Project, load_project
+from ebd.project import Handle, Project, SceneObject, load_project
 from ebd.solver.deform import EBD_RIGIDITY, DeformSolver, saliency_ranks
 from ebd.solver.deform_local import AllowedSets, project, project_entries, rotation, signed_svd
 from ebd.solver.local_global import StopCriterion
@@ -108,21 +108,19 @@ def test_the_settled_solve_is_at_the_minimum():
 
 
 def _cat_head() -> Project:
-    return Project(image=ROOT / "assets" / "chelsea.png",
-                   contour=[(60, 30), (200, 10), (380, 20), (370, 200), (300, 285), (150, 285),
-                            (40, 200)],
-                   handles=[Handle((150, 270), (150, 270)), Handle((300, 270), (300, 270)),
-                            Handle((120, 60), (60, 110)), Handle((350, 60), (300, 20))],
-                   max_area=40.0)
+    return Project(ROOT / "assets" / "chelsea.png", [SceneObject(
+        contour=[(60, 30), (200, 10), (380, 20), (370, 200), (300, 285), (150, 285), (40, 200)],
+        handles=[Handle((150, 270), (150, 270)), Handle((300, 270), (300, 270)),
+                 Handle((120, 60), (60, 110)), Handle((350, 60), (300, 20))],
+        max_area=40.0)])
 
 
 def _coffee_cup() -> Project:
-    return Project(image=ROOT / "assets" / "coffee.jpg",
-                   contour=[(150, 60), (450, 60), (470, 250), (400, 360), (200, 360),
-                            (130, 250)],
-                   handles=[Handle((200, 340), (200, 340)), Handle((400, 340), (400, 340)),
-                            Handle((170, 90), (240, 110)), Handle((430, 90), (490, 150))],
-                   max_area=40.0)
+    return Project(ROOT / "assets" / "coffee.jpg", [SceneObject(
+        contour=[(150, 60), (450, 60), (470, 250), (400, 360), (200, 360), (130, 250)],
+        handles=[Handle((200, 340), (200, 340)), Handle((400, 340), (400, 340)),
+                 Handle((170, 90), (240, 110)), Handle((430, 90), (490, 150))],
+        max_area=40.0)])
 
 
 def rigidity_and_area(job, vertices: np.ndarray) -> tuple[float, float]:

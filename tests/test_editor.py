@@ -156,7 +156,7 @@ def test_handles_added_removed_and_repinned_keep_the_mesh(editor, qtbot):
     qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.generation == w.generation,
                     timeout=10000)
     assert w.wait_converged() and w.mesh.rest is rest
-    assert tuple(w.worker._prepared.problem.rest[1]) == w.doc.state.rest[1]
+    assert tuple(w.worker._prepared.problem.objects[0].rest[1]) == w.doc.state.rest[1]
     w.doc.state.targets[2] = (330.0, 310.0)
     w.sync()
     assert w.wait_converged()

@@ -15,7 +15,7 @@ from PySide6.QtWidgets import QProgressDialog
 
 from ebd.edits import EditState
 from ebd.editor.canvas import Canvas
-from ebd.project import Handle, Project
+from ebd.project import Handle, Project, SceneObject
 from ebd.solver.trimesh import estimate_vertices, max_area_for_vertices
 
 from .conftest import run_cli
@@ -52,8 +52,9 @@ def photo_project(folder, photo, max_area=400.0, targets=None):
     targets = targets or [(330.0, 400.0), (930.0, 300.0)]
     image = folder / photo.name
     shutil.copyfile(photo, image)
-    project = Project(image, [tuple(p) for p in CONTOUR],
-                      [Handle(r, t) for r, t in zip(HANDLES, targets)], max_area=max_area)
+    project = Project(image, [SceneObject([tuple(p) for p in CONTOUR],
+                                          [Handle(r, t) for r, t in zip(HANDLES, targets)],
+                                          max_area=max_area)])
     path = folder / "photo.ebd.json"
     project.save(path)
     return path
@@ -146,7 +147,7 @@ def test_the_density_control_says_the_vertices_it_makes(editor, qtbot, photo, tm
     assert area == pytest.approx(max_area_for_vertices(CONTOUR, 3000), rel=1e-3)
     estimate = estimate_vertices(CONTOUR, area)
     assert density.label.text().startswith(f"about {estimate:,.0f} vertices")
-    qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.prepared.problem.max_area == area,
+    qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.prepared.problem.objects[0].max_area == area,
                     timeout=10000)
     made = len(w.mesh.rest)
     assert density.label.text().startswith(f"{made:,} vertices")

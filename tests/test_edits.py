@@ -33,7 +33,7 @@ def states(draw, max_handles: int = 6) -> EditState:
     targets = draw(st.lists(point, min_size=n, max_size=n))
     frames = draw(st.lists(st.integers(0, 47), unique=True, max_size=5)) if n else []
     keys = sorted((f, tuple(draw(st.lists(point, min_size=n, max_size=n)))) for f in frames)
-    return EditState(contour=list(SQUARE), closed=True, rest=rest, targets=targets,
+    return EditState.single(contour=list(SQUARE), closed=True, rest=rest, targets=targets,
                      keyframes=keys)
 
 
@@ -88,7 +88,7 @@ def test_adding_a_handle_adds_it_to_every_keyframe(s, target):
 
 
 def test_a_handle_on_another_is_refused():
-    s = EditState(rest=[(50.0, 50.0)], targets=[(60.0, 60.0)])
+    s = EditState.single(rest=[(50.0, 50.0)], targets=[(60.0, 60.0)])
     before = s.copy()
     with pytest.raises(EditError):
         s.add_handle((50.5, 50.2), (0, 0))
@@ -107,7 +107,7 @@ def test_dragging_moves_only_the_selection(s, data):
 
 
 def test_reset_pose_puts_handles_at_rest():
-    s = EditState(rest=[(1.0, 2.0)], targets=[(5.0, 6.0)])
+    s = EditState.single(rest=[(1.0, 2.0)], targets=[(5.0, 6.0)])
     s.reset_pose()
     assert s.targets == s.rest
     with pytest.raises(EditError, match="no handles"):
@@ -143,7 +143,7 @@ def test_keyframe_edits_keep_the_timeline_consistent(s, ops):
 
 
 def test_scrubbing_interpolates_between_keys():
-    s = EditState(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
+    s = EditState.single(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
     assert not s.show_frame(3)  # no keyframes: the targets stay
     s.set_keyframe(0)
     s.targets = [(10.0, 20.0)]
@@ -152,7 +152,7 @@ def test_scrubbing_interpolates_between_keys():
 
 
 def test_a_shorter_timeline_drops_later_keys():
-    s = EditState(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
+    s = EditState.single(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
     for f in (0, 20, 40):
         s.set_keyframe(f)
     s.set_param("n_frames", 30)
@@ -205,7 +205,7 @@ def test_contour_points_are_added_removed_and_moved():
 
 
 def test_closing_clips_to_the_image_and_drops_outside_handles():
-    s = EditState(rest=[(30.0, 70.0), (70.0, 30.0)], targets=[(30.0, 70.0), (75.0, 35.0)],
+    s = EditState.single(rest=[(30.0, 70.0), (70.0, 30.0)], targets=[(30.0, 70.0), (75.0, 35.0)],
                   keyframes=[(0, ((1.0, 1.0), (2.0, 2.0)))])
     s.close_contour([(-10, -10), (120, -10), (120, 120)], (100, 100))
     assert s.closed and s.contour == [(0.0, 0.0), (100.0, 0.0), (100.0, 100.0)]
@@ -218,7 +218,7 @@ def test_closing_clips_to_the_image_and_drops_outside_handles():
 
 
 def test_clearing_the_contour_clears_handles_and_keys():
-    s = EditState(contour=list(SQUARE), closed=True, rest=[(50.0, 50.0)],
+    s = EditState.single(contour=list(SQUARE), closed=True, rest=[(50.0, 50.0)],
                   targets=[(50.0, 50.0)], keyframes=[(0, ((50.0, 50.0),))])
     s.clear_contour()
     assert s.same(EditState())
@@ -323,14 +323,14 @@ def test_the_rest_point_undoes_the_shown_deformation(angle, scale, shift, r):
 
 
 def test_inside_needs_a_closed_contour():
-    s = EditState(contour=list(SQUARE))
+    s = EditState.single(contour=list(SQUARE))
     assert not s.inside((50, 50))
     s.closed = True
     assert s.inside((50, 50)) and not s.inside((95, 50))
 
 
 def test_the_keys_around_a_frame():
-    s = EditState(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
+    s = EditState.single(rest=[(0.0, 0.0)], targets=[(0.0, 0.0)])
     assert s.neighbouring_keys(5) == (None, None)
     for f in (0, 10, 20):
         s.set_keyframe(f)

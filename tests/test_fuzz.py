@@ -360,8 +360,8 @@ def test_the_project_loader_raises_only_user_errors(tmp_path_factory, edits, tex
     except UserError as exc:
         assert "\n" not in str(exc)
         return
-    assert all(math.isfinite(v) for p in project.contour for v in p)
-    assert all(math.isfinite(v) for h in project.handles for v in (*h.rest, *h.target))
+    assert all(math.isfinite(v) for p in project.objects[0].contour for v in p)
+    assert all(math.isfinite(v) for h in project.objects[0].handles for v in (*h.rest, *h.target))
 
 
 # --- keyframes ------------------------------------------------------------------

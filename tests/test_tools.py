@@ -96,6 +96,15 @@ class FakeEditor:
     def rest_point(self, p):
         return np.asarray(p, float) if self.doc.state.inside(p) else None
 
+    def object_under(self, p):
+        return self.doc.state.object_at(p)
+
+    def select_object(self, index: int) -> None:
+        self.doc.state.select_object(index)
+
+    def shown_part(self):
+        return None
+
 
 def click(tool, p, **kw) -> None:
     p = np.asarray(p, float)
@@ -130,7 +139,7 @@ def test_a_refused_contour_warns_and_changes_nothing():
 
 
 def test_a_contour_point_dragged_across_goes_back():
-    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    editor = FakeEditor(EditState.single(contour=list(CUP), closed=True))
     tool = ContourTool(editor)
     drag(tool, CUP[1], (170, 380))  # over the opposite side
     assert editor.doc.state.contour == CUP and editor.warnings
@@ -139,7 +148,7 @@ def test_a_contour_point_dragged_across_goes_back():
 
 
 def test_handles_are_added_selected_dragged_and_deleted():
-    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    editor = FakeEditor(EditState.single(contour=list(CUP), closed=True))
     tool = HandleTool(editor)
     for p in [(250, 200), (300, 200), (400, 220)]:
         click(tool, p)
@@ -157,7 +166,7 @@ def test_handles_are_added_selected_dragged_and_deleted():
 
 
 def test_no_handle_is_added_on_a_vertex_that_has_one():
-    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    editor = FakeEditor(EditState.single(contour=list(CUP), closed=True))
     editor.taken = [(250.0, 200.0)]
     tool = HandleTool(editor)
     click(tool, (252, 201))
@@ -168,7 +177,7 @@ def test_no_handle_is_added_on_a_vertex_that_has_one():
 
 
 def test_a_ctrl_drag_pins_another_point_of_the_shape_with_the_handle():
-    editor = FakeEditor(EditState(contour=list(CUP), closed=True))
+    editor = FakeEditor(EditState.single(contour=list(CUP), closed=True))
     tool = HandleTool(editor)
     click(tool, (250, 200))
     click(tool, (350, 200))

@@ -15,14 +15,13 @@ from superqt.utils import create_worker
 
 from ebd.solver.animation import solve_frames
 from ebd.solver.protocol import SolveResult
-from ebd.solver.trimesh import TriMesh
 
 from .. import deforming, resizing
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError
 from ..files import (AtomicFile, check_writable, encode_image, image_format, save_json,
                      write_error)
-from ..model import DeformProblem, Prepared, prepare
+from ..model import Prepared, SceneProblem, prepare
 from ..platform import headless_renderer
 from ..project import Project
 from .worker import Frame, first_line
@@ -125,19 +124,18 @@ def _run(window, worker, progress, end) -> None:
     progress.exec()
 
 
-def solve_animation(problem: DeformProblem, anim: Animation, background: bool
-                    ) -> Iterator[tuple[TriMesh, np.ndarray | None, object]]:
+def solve_animation(problem: SceneProblem, anim: Animation, background: bool
+                    ) -> Iterator[tuple[Prepared, np.ndarray | None, object]]:
     """Solve every frame of ``anim`` in order, each from its own targets; yields the
-    mesh, the inpainted image (with ``background``) and each frame's result (run as a
-    superqt generator worker)."""
+    prepared scene, the inpainted image (with ``background``) and each frame's result
+    (run as a superqt generator worker)."""
     prepared = prepare(problem)
     under = prepared.background if background else None
-    for res in solve_frames(prepared.solver.solve, anim.keyframes, range(anim.frames),
-                            anim.interpolation):
-        yield prepared.mesh, under, res
+    for res in solve_frames(prepared.solver.solve, anim.targets, range(anim.frames)):
+        yield prepared, under, res
 
 
-def export_animation(window, path: str | Path, anim: Animation, problem: DeformProblem,
+def export_animation(window, path: str | Path, anim: Animation, problem: SceneProblem,
                      parent=None) -> str | None:
     """Export ``anim``: a GIF, an MP4, PNG frames (a folder) or the mesh animation (.json).
 
@@ -163,20 +161,21 @@ def export_animation(window, path: str | Path, anim: Animation, problem: DeformP
     progress.setAutoReset(False)  # the export ends when the worker does
     worker = create_worker(solve_animation, problem, anim, background, _start_thread=False,
                            _ignore_errors=True)
-    results, meshes, outcome = [], [], {}
+    results, scenes, outcome = [], [], {}
 
     def on_frame(item) -> None:
         if outcome:
             return
-        mesh, under, res = item
+        prepared, under, res = item
         try:
             if writer is not None:
-                writer.add(canvas.render_mesh(window.doc.image, mesh.points, mesh.triangles,
-                                              res.vertices, size, under))
+                writer.add(canvas.render_mesh(window.doc.image, prepared.mesh.points,
+                                              prepared.drawn_triangles, res.vertices, size,
+                                              under))
         except Exception as exc:  # a render or write error ends the export
             end(str(exc))
             return
-        meshes[:] = [mesh]
+        scenes[:] = [prepared]
         results.append(res)
         progress.setValue(len(results))
         if progress.wasCanceled():  # cancel() says so here, not by the canceled signal
@@ -202,7 +201,8 @@ def export_animation(window, path: str | Path, anim: Animation, problem: DeformP
         if writer is not None:
             writer.commit()
         else:
-            job = SimpleNamespace(image=window.doc.image, mesh=meshes[0])
+            job = SimpleNamespace(image=window.doc.image, mesh=scenes[0].mesh,
+                                  prepared=scenes[0])
             save_json(path_text, mesh_animation_document(job, anim, results))
     except (UserError, OSError) as exc:
         return str(exc)

@@ -20,6 +20,13 @@ SELECTED = (1.0, 0.85, 0.1, 1.0)
 OUTLINE = (0.0, 0.0, 0.0, 1.0)
 
 
+def screen_angle(centre: np.ndarray, p: np.ndarray) -> float:
+    """The direction from ``centre`` to ``p`` in degrees, counter-clockwise on screen
+    (y points down)."""
+    d = np.asarray(p, float) - centre
+    return float(np.degrees(np.arctan2(-d[1], d[0])))
+
+
 def _colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
 
@@ -158,9 +165,13 @@ class ContourTool(Tool):
 
 
 class HandleTool(Tool):
-    """Click inside the shape to add a handle; drag handles (Shift adds to the
-    selection, a drag on empty space selects with a rubber band); Ctrl-drag a handle
-    to pin another point of the shape with it; Del deletes."""
+    """Click inside the shape to add a handle (inside another object: edit that one);
+    drag handles (Shift adds to the selection, a drag on empty space selects with a
+    rubber band); Ctrl-drag a handle to pin another point of the shape with it;
+    Alt-drag around a handle to fix the rotation there; Del deletes."""
+
+    #: Length (screen px) of the tick that shows a handle's fixed angle.
+    TICK = 16.0
 
     def __init__(self, editor):
         super().__init__(editor)
@@ -169,6 +180,7 @@ class HandleTool(Tool):
         self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
         self._repin: int | None = None  # the handle a Ctrl-drag moves over the shape
+        self._turn: tuple[int, float, float] | None = None  # handle, its angle, the mouse's
         self._before = None
 
     def handle_at(self, p) -> int | None:
@@ -181,13 +193,21 @@ class HandleTool(Tool):
         shift = bool(event.modifiers() & Qt.ShiftModifier)
         i = self.handle_at(p)
         self._before = self.doc.snapshot()
-        if i is not None and event.modifiers() & Qt.ControlModifier:
+        if i is not None and event.modifiers() & Qt.AltModifier:
+            self.selected = {i}
+            start = s.angles[i] or 0.0
+            self._turn = (i, start, screen_angle(np.asarray(s.targets[i]), p))
+        elif i is not None and event.modifiers() & Qt.ControlModifier:
             self.selected, self._repin = {i}, i
         elif i is not None:
             self.selected = click_selection(self.selected, i, shift)
             self._drag_from = p
             self._start_targets = list(s.targets)
         else:
+            under = self.editor.object_under(p)
+            if under is not None and under != s.active and not shift:
+                self.editor.select_object(under)
+                return
             rest = self.editor.rest_point(p)
             if rest is None or shift:
                 self._band = (p, p)
@@ -206,7 +226,14 @@ class HandleTool(Tool):
         self.canvas.update()
 
     def move(self, p, event) -> None:
-        if self._repin is not None:
+        if self._turn is not None:
+            i, start, grabbed = self._turn
+            s = self.doc.state
+            turned = screen_angle(np.asarray(s.targets[i]), p) - grabbed
+            s.set_angle(i, round(start + (turned + 180.0) % 360.0 - 180.0, 1))
+            self.editor.sync()  # the same mesh and handles: new local-step targets
+            self.canvas.update()
+        elif self._repin is not None:
             rest = self.editor.rest_point(p)
             if rest is not None and not self.editor.vertex_taken(rest, self._repin):
                 try:
@@ -227,7 +254,10 @@ class HandleTool(Tool):
     def release(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
             return
-        if self._repin is not None:
+        if self._turn is not None:
+            self._turn = None
+            self.doc.commit(self._before, "Turn handle")
+        elif self._repin is not None:
             self._repin = None
             self.doc.commit(self._before, "Re-pin handle")
         elif self._drag_from is not None:
@@ -267,18 +297,36 @@ class HandleTool(Tool):
         menu = QMenu(self.editor)
         n = len(self.selected)
         menu.addAction("Delete handle" if n == 1 else f"Delete {n} handles", self.delete_selected)
+        menu.addAction("Bring Forward", lambda: self.editor.move_in_depth(1.0))
+        menu.addAction("Send Backward", lambda: self.editor.move_in_depth(-1.0))
+        if self.doc.state.angles[i] is not None:
+            menu.addAction("Free Rotation", lambda: self.free_rotation(i))
         menu.exec(global_pos)
+
+    def free_rotation(self, i: int) -> None:
+        """Let the triangles around handle ``i`` turn freely again."""
+        before = self.doc.snapshot()
+        self.doc.state.set_angle(i, None)
+        self.doc.commit(before, "Free rotation")
 
     def overlays(self) -> list:
         out = []
-        t = np.asarray(self.doc.state.targets, float).reshape(-1, 2)
-        mesh, shown = self.editor.mesh, self.canvas.vertices
-        if mesh is not None and shown is not None and len(mesh.handles) == len(t):
-            t = shown[mesh.handles]  # where the shown picture has them
+        s = self.doc.state
+        t = np.asarray(s.targets, float).reshape(-1, 2)
+        shown = self.editor.shown_part()
+        if shown is not None and len(shown[1]) == len(t):
+            t = shown[0][shown[1]]  # where the shown picture has them
         if len(t):
             cols = np.array([SELECTED if i in self.selected else HANDLE for i in range(len(t))])
             out.append((t, _colours(OUTLINE, len(t)), moderngl.POINTS, 13.0))
             out.append((t, cols, moderngl.POINTS, 9.0))
+            fixed = [i for i, a in enumerate(s.angles) if a is not None]
+            if fixed:  # a tick along each fixed angle (counter-clockwise on screen)
+                a = np.radians([s.angles[i] for i in fixed])
+                tip = t[fixed] + self.TICK / self.canvas.zoom * np.stack(
+                    [np.cos(a), -np.sin(a)], axis=1)
+                ticks = np.stack([t[fixed], tip], axis=1).reshape(-1, 2)
+                out.append((ticks, _colours(SELECTED, len(ticks)), moderngl.LINES, 1.0))
         if self._band is not None:
             (x0, y0), (x1, y1) = self._band
             rect = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])

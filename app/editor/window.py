@@ -17,10 +17,10 @@ from superqt.utils import WorkerBase, create_worker, qthrottled
 from ebd.solver.animation import Keyframe
 
 from ..display import vacated_proxy
-from ..edits import EditError, rest_point
+from ..edits import EditError, rest_point, triangles_at
 from ..errors import UserError
 from ..files import check_writable, image_format
-from ..model import DeformProblem, ResizeProblem, inpaint_vacated
+from ..model import DeformProblem, ResizeProblem, SceneProblem, inpaint_vacated
 from ..project import image_outside, load_project
 from ..resources import asset_path
 from . import recovery
@@ -200,6 +200,17 @@ class MainWindow(QMainWindow):
         self._action(e, "Clear &Contour", self.clear_contour)
         self._action(e, "Reset &Pose", self.reset_pose, "Ctrl+Shift+R",
                      tip="Put every handle back at its rest point")
+        e.addSeparator()
+        self._action(e, "Bring &Forward", lambda: self.move_in_depth(1.0), "Ctrl+]",
+                     tip="The selected handles (or the whole object) nearer the viewer")
+        self._action(e, "Send &Backward", lambda: self.move_in_depth(-1.0), "Ctrl+[",
+                     tip="The selected handles (or the whole object) further back")
+        e.addSeparator()
+        self._action(e, "&New Object", self.new_object, "Ctrl+Shift+N",
+                     tip="Draw another object's contour")
+        self._action(e, "Next &Object", self.next_object, "O",
+                     tip="Edit the next object (a click inside an object selects it too)")
+        self._action(e, "Delete Ob&ject", self.delete_object, "Ctrl+Shift+Del")
         m = bar.addMenu("&Mode")
         group = QActionGroup(self)
         self.mode_actions = {}
@@ -327,6 +338,36 @@ class MainWindow(QMainWindow):
         self._edit("Clear contour", lambda s: s.clear_contour())
         self.set_tool("contour")
 
+    # --- objects and pins -----------------------------------------------------------------
+    def new_object(self) -> None:
+        """Start another object: its contour is drawn next."""
+        if self._edit("New object", lambda s: s.add_object()):
+            self.set_tool("contour")
+            self.note(f"Object {self.doc.state.active + 1}: draw its contour")
+
+    def next_object(self) -> None:
+        s = self.doc.state
+        if len(s.objects) > 1:
+            self.select_object((s.active + 1) % len(s.objects))
+
+    def select_object(self, index: int) -> None:
+        if self._edit(f"Select object {index + 1}", lambda s: s.select_object(index)):
+            self.tools["handles"].selected = set()
+            self.note(f"Object {index + 1} of {len(self.doc.state.objects)}")
+            self._show_active_vertices()
+
+    def delete_object(self) -> None:
+        n = self.doc.state.active + 1
+        self._edit(f"Delete object {n}", lambda s: s.delete_object())
+        self.tools["handles"].selected = set()
+
+    def move_in_depth(self, step: float) -> None:
+        """Bring the selected handles (all the object's with none selected) forward
+        (``step`` > 0) or send them backward: an overlap shows what is in front."""
+        chosen = set(self.tools["handles"].selected)
+        text = "Bring forward" if step > 0 else "Send backward"
+        self._edit(text, lambda s: s.move_in_depth(chosen, step))
+
     def _show_panels(self) -> None:
         self.deform_panel.show_state(self.doc.state)
         if self.doc.image is not None:
@@ -439,9 +480,7 @@ class MainWindow(QMainWindow):
         if self.doc.mode != "deform" or self.mesh is None:
             QMessageBox.warning(self, "Cannot export", "Draw a contour and add handles first.")
             return False
-        anim = s.animation()
-        if not anim.keyframes:
-            anim.keyframes = [Keyframe(0, np.asarray(s.targets, float).reshape(-1, 2))]
+        anim = s.animation(s.ready_objects())
         error = export_animation(self, path, anim, self._deform_problem(), parent=self)
         if error == "cancelled":
             self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
@@ -480,7 +519,8 @@ class MainWindow(QMainWindow):
         if doc.image is None:
             return False
         if doc.mode == "deform":
-            key = ("deform", id(doc.image), s.mesh_key(), tuple(s.rest))
+            key = ("deform", id(doc.image), s.mesh_key(),
+                   tuple((tuple(o.rest), tuple(o.depths), tuple(o.angles)) for o in s.objects))
         else:
             key = ("resize", id(doc.image), s.grid_key(), ())
         value = self._request_value()
@@ -495,7 +535,7 @@ class MainWindow(QMainWindow):
                 self.canvas.set_mesh(None)
             if doc.mode == "deform":
                 problem = self._deform_problem()
-                request = np.asarray(s.targets, float).reshape(-1, 2)
+                request = s.scene_targets()
             else:
                 problem = ResizeProblem(doc.image, s.protect, s.cell, s.gamma,
                                         method=s.resize_method)
@@ -512,14 +552,20 @@ class MainWindow(QMainWindow):
     def _request_value(self) -> tuple:
         """What a solve is asked for beyond the precompute: handle targets or output size."""
         s = self.doc.state
-        return tuple(s.targets) if self.doc.mode == "deform" else tuple(s.out_size)
+        if self.doc.mode == "deform":
+            return tuple(map(tuple, s.scene_targets()))
+        return tuple(s.out_size)
 
-    def _deform_problem(self) -> DeformProblem:
-        """The deformation problem of the current state (no shape while the contour is open)."""
+    def _deform_problem(self) -> SceneProblem:
+        """The deformation problem of the current state: its objects with a closed
+        contour (none to mesh while the first contour is open)."""
         s = self.doc.state
-        return DeformProblem(self.doc.image, s.contour if s.closed else [], s.rest, s.max_area,
-                             s.saliency_enabled, s.lambda_s, s.lambda_r, s.eta,
-                             s.deform_method)
+        objects = [s.objects[i] for i in s.ready_objects()]
+        return SceneProblem(tuple(
+            DeformProblem(self.doc.image, o.contour, o.rest, o.max_area, o.saliency_enabled,
+                          s.lambda_s, s.lambda_r, s.eta, s.deform_method,
+                          [np.nan if a is None else a for a in o.angles], o.depths)
+            for o in objects) or (DeformProblem(self.doc.image, [], []),))
 
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
@@ -527,8 +573,7 @@ class MainWindow(QMainWindow):
         if self.mesh is None:  # sent once the precompute is done (_mesh_ready)
             return
         self._posted_value = self._request_value()
-        value = (np.asarray(s.targets, float).reshape(-1, 2) if self.doc.mode == "deform"
-                 else self._posted_value)
+        value = s.scene_targets() if self.doc.mode == "deform" else self._posted_value
         self.posted_seq = self.worker.post_target(value)
 
     def _mesh_ready(self, ready: MeshReady) -> None:
@@ -539,8 +584,7 @@ class MainWindow(QMainWindow):
         self.canvas.set_vacated(None)
         if ready.kind == "triangle":
             self._inpaint_proxy(ready)
-            problem = ready.prepared.problem
-            self.deform_panel.show_vertices(len(ready.rest), problem.contour, problem.max_area)
+            self._show_active_vertices()
         kind = "triangles" if ready.kind == "triangle" else "grid triangles"
         info = (f"{len(ready.rest)} vertices, {len(ready.triangles)} {kind}; "
                 f"precompute {ready.precompute_ms:.0f} ms")
@@ -555,8 +599,8 @@ class MainWindow(QMainWindow):
     def _inpaint_proxy(self, ready: MeshReady) -> None:
         """Fill the object's area on the canvas's proxy in a worker thread: the display's
         background once the object moves (the export inpaints the full image)."""
-        contour = ready.prepared.mesh.contour * self.canvas.proxy_factors()
-        worker = create_worker(vacated_proxy, self.canvas.proxy, contour, inpaint_vacated,
+        regions = [c * self.canvas.proxy_factors() for c in ready.prepared.regions]
+        worker = create_worker(vacated_proxy, self.canvas.proxy, regions, inpaint_vacated,
                                _start_thread=False, _ignore_errors=True)
         generation = ready.generation  # not the mesh: the kept job must not keep its solver
 
@@ -607,22 +651,70 @@ class MainWindow(QMainWindow):
         self.status_fps.setText(f"{self.canvas.fps():.0f} fps, draw "
                                 f"{self.canvas.last_paint_ms:.1f} ms")
 
+    def active_part(self):
+        """The active object's prepared part of the mesh on screen (None when it is not
+        meshed)."""
+        if self.mesh is None or self.mesh.kind != "triangle":
+            return None
+        ready = self.doc.state.ready_objects()
+        if self.doc.state.active not in ready:
+            return None
+        return self.mesh.prepared.objects[ready.index(self.doc.state.active)]
+
+    def _show_active_vertices(self) -> None:
+        part = self.active_part()
+        if part is not None:
+            self.deform_panel.show_vertices(len(part.mesh.points), part.problem.contour,
+                                            part.problem.max_area)
+
     def vertex_taken(self, rest: np.ndarray, ignore: int | None = None) -> bool:
-        """Whether the mesh vertex a handle at ``rest`` would attach to already has one
-        (other than handle ``ignore``)."""
-        if self.mesh is None or self.mesh.kind != "triangle" or not len(self.mesh.handles):
+        """Whether the active object's mesh vertex a handle at ``rest`` would attach to
+        already has one (other than handle ``ignore``)."""
+        part = self.active_part()
+        if part is None or not len(part.mesh.handles):
             return False
-        nearest = int(np.argmin(np.sum((self.mesh.rest - rest) ** 2, axis=1)))
-        taken = self.mesh.handles.tolist()
+        nearest = int(np.argmin(np.sum((part.mesh.points - rest) ** 2, axis=1)))
+        taken = part.mesh.handles.tolist()
         if ignore is not None and ignore < len(taken):
             taken.pop(ignore)
         return nearest in taken
 
+    def shown_part(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The active object's vertices as shown, and its handles' ids among them (None
+        when it is not on screen)."""
+        part, shown = self.active_part(), self.canvas.vertices
+        if part is None or shown is None or len(shown) != len(self.mesh.rest):
+            return None
+        first = self._vertex_offset(part)
+        return shown[first:first + len(part.mesh.points)], part.mesh.handles
+
+    def _vertex_offset(self, part) -> int:
+        offset = 0
+        for other in self.mesh.prepared.objects:
+            if other is part:
+                return offset
+            offset += len(other.mesh.points)
+        raise ValueError("not a part of the mesh on screen")
+
     def rest_point(self, p: np.ndarray) -> np.ndarray | None:
-        """The rest-shape point under the scene point ``p``, or None outside the shape."""
-        if self.mesh is not None and self.canvas.vertices is not None:
-            return rest_point(p, self.canvas.vertices, self.mesh.triangles, self.mesh.rest)
+        """The active object's rest-shape point under the scene point ``p``, or None
+        outside it."""
+        part, shown = self.active_part(), self.shown_part()
+        if part is not None and shown is not None:
+            return rest_point(p, shown[0], part.mesh.triangles, part.mesh.points)
         return np.asarray(p, float) if self.doc.state.inside(p) else None
+
+    def object_under(self, p: np.ndarray) -> int | None:
+        """The object shown in front at the scene point ``p`` (None: none is)."""
+        if self.mesh is None or self.mesh.kind != "triangle" or self.canvas.vertices is None:
+            return self.doc.state.object_at(p)
+        hits = np.flatnonzero(triangles_at(p, self.canvas.vertices, self.mesh.triangles))
+        if not len(hits):
+            return None
+        vertex = self.mesh.triangles[hits[-1], 0]  # the last drawn is in front
+        ready = self.doc.state.ready_objects()
+        ends = np.cumsum([len(o.mesh.points) for o in self.mesh.prepared.objects])
+        return ready[int(np.searchsorted(ends, vertex, side="right"))]
 
     def wait_converged(self, timeout_s: float = 30.0) -> bool:
         """Let the solver finish (events keep flowing); true once a final frame is shown."""

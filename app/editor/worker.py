@@ -31,7 +31,7 @@ from PySide6.QtCore import QObject, QThread, Signal
 
 from ebd.solver.trimesh import triangle_areas
 
-from ..model import DeformProblem, Prepared, ResizeProblem, prepare
+from ..model import Prepared, ResizeProblem, SceneProblem, prepare
 
 #: Iterations run for each target before its frame is sent.
 ITERATIONS_PER_EVENT = 4
@@ -88,7 +88,7 @@ class SolverWorker(QThread):
         super().__init__(parent)
         self.signals = _Signals()
         self._cond = threading.Condition()
-        self._setup: tuple[DeformProblem | ResizeProblem, object] | None = None
+        self._setup: tuple[SceneProblem | ResizeProblem, object] | None = None
         self._target: tuple[int, object] | None = None
         self._poses: dict | None = None
         self._shown_seq = 0
@@ -100,6 +100,7 @@ class SolverWorker(QThread):
         self.solved = 0
         # state owned by the thread
         self._prepared: Prepared | None = None
+        self._triangles: np.ndarray | None = None  # as drawn (MeshReady.triangles)
         self._current: tuple[int, object] | None = None
         self._vertices: np.ndarray | None = None
         self._converged = True
@@ -110,7 +111,7 @@ class SolverWorker(QThread):
         self._unshown: Frame | None = None  # a better frame than the one on screen
 
     # --- GUI thread -----------------------------------------------------------
-    def post_setup(self, problem: DeformProblem | ResizeProblem, request) -> int:
+    def post_setup(self, problem: SceneProblem | ResizeProblem, request) -> int:
         """Ask for a new precompute, then a settled solve of ``request``; returns its
         generation number."""
         with self._cond:
@@ -205,8 +206,12 @@ class SolverWorker(QThread):
             return
         prepared = prepare(problem, previous)
         solver = prepared.solver
-        ready = MeshReady(generation, prepared.kind, solver.rest, solver.triangles,
-                          solver.saliency, prepared.handles, prepared)
+        triangles, saliency = solver.triangles, solver.saliency
+        if prepared.draw_order is not None:  # drawn back to front, by the handles' depths
+            triangles, saliency = triangles[prepared.draw_order], saliency[prepared.draw_order]
+        ready = MeshReady(generation, prepared.kind, solver.rest, triangles, saliency,
+                          prepared.handles, prepared)
+        self._triangles = triangles
         self._prepared = prepared
         ready.precompute_ms = (time.perf_counter() - t0) * 1e3
         self.signals.mesh_ready.emit(ready)
@@ -299,7 +304,7 @@ class SolverWorker(QThread):
         size = None if res.output_size is None else tuple(int(round(v))
                                                             for v in res.output_size)
         # rest triangles are positive in the y-down frame: negative ones are flipped
-        flipped = np.flatnonzero(triangle_areas(vertices, self._prepared.solver.triangles) < 0)
+        flipped = np.flatnonzero(triangle_areas(vertices, self._triangles) < 0)
         self._vertices = vertices
         request = np.asarray(self._current[1], float)
         if self._history and np.array_equal(self._history[-1][0], request):
