@@ -1,0 +1,110 @@
+"""Several objects in the editor: a second object drawn, selected by a click, brought
+forward and sent backward (the overlap on screen shows the one in front), a handle
+turned by an Alt-drag, all undoable and saved."""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import Qt
+
+from ebd.project import load_project
+
+from .test_editor import click, dialogs, editor, frame_array, mouse  # noqa: F401 - fixtures
+from .test_objects import BLUE, BLUE_SQUARE, RED, RED_SQUARE, squares_image
+
+
+def draw(w, contour) -> None:
+    for p in contour:
+        click(w.canvas, p)
+    click(w.canvas, contour[0])
+    assert w.doc.state.closed
+
+
+def shown_colour(w, p) -> np.ndarray:
+    """The canvas's colour at the scene point ``p``."""
+    pixels = frame_array(w.canvas)
+    x, y = (w.canvas.to_widget(np.asarray(p, float)) * w.canvas.devicePixelRatio()).astype(int)
+    return pixels[y, x, :3].astype(int)
+
+
+def settle(w, qtbot, handles: int) -> None:
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == handles,
+                    timeout=15000)
+    assert w.wait_converged()
+    qtbot.wait(50)
+
+
+def two_squares(w, qtbot, tmp_path) -> None:
+    """Both squares outlined, two handles each; the red one's dragged onto the blue."""
+    w.open_path(tmp_path / squares_image(tmp_path))
+    draw(w, RED_SQUARE)
+    for p in [(60, 100), (110, 100)]:
+        click(w.canvas, p)
+    w.new_object()
+    assert w.doc.state.active == 1 and w.canvas.tool is w.tools["contour"]
+    draw(w, BLUE_SQUARE)
+    for p in [(190, 100), (240, 100)]:
+        click(w.canvas, p)
+    settle(w, qtbot, 4)
+    click(w.canvas, (85, 80))  # inside the red square: it becomes the one edited
+    assert w.doc.state.active == 0 and w.doc.undo_stack.undoText() == "Select object 1"
+    w.tools["handles"].selected = {0, 1}
+    mouse(w.canvas, "press", (60, 100))
+    for k in range(1, 14):
+        mouse(w.canvas, "move", (60 + 10 * k, 100))
+    mouse(w.canvas, "release", (190, 100))
+    settle(w, qtbot, 4)
+
+
+def test_objects_overlap_in_the_order_their_depths_give(editor, qtbot, tmp_path):
+    w = editor
+    two_squares(w, qtbot, tmp_path)
+    assert np.abs(shown_colour(w, (215, 100)) - BLUE).max() < 40  # ties: the later in front
+    w.tools["handles"].selected = set()
+    w.move_in_depth(1.0)  # the whole red object forward
+    assert w.doc.state.depths == [1.0, 1.0]
+    settle(w, qtbot, 4)
+    assert np.abs(shown_colour(w, (215, 100)) - RED).max() < 40
+    w.doc.undo_stack.undo()
+    settle(w, qtbot, 4)
+    assert np.abs(shown_colour(w, (215, 100)) - BLUE).max() < 40
+    w.doc.undo_stack.redo()
+    path = tmp_path / "two.ebd.json"
+    assert w._save_to(path)
+    project = load_project(path)
+    assert len(project.objects) == 2 and list(project.objects[0].depths()) == [1.0, 1.0]
+
+
+def test_an_alt_drag_turns_a_handle(editor, qtbot, tmp_path):
+    w = editor
+    w.open_path(tmp_path / squares_image(tmp_path))
+    draw(w, RED_SQUARE)
+    for p in [(50, 100), (120, 100)]:
+        click(w.canvas, p)
+    settle(w, qtbot, 2)
+    # grab to the right of the handle, then go round to above it: 90 degrees
+    mouse(w.canvas, "press", (50, 100), modifiers=Qt.AltModifier)
+    for a in np.radians(np.linspace(0, 90, 10)):
+        mouse(w.canvas, "move", (50 + 20 * np.cos(a), 100 - 20 * np.sin(a)),
+              modifiers=Qt.AltModifier)
+    mouse(w.canvas, "release", (50, 80), modifiers=Qt.AltModifier)
+    assert w.doc.state.angles[0] == 90.0 and w.doc.undo_stack.undoText() == "Turn handle"
+    settle(w, qtbot, 2)
+    assert np.isclose(w.worker._prepared.problem.objects[0].angles[0], 90.0)
+    w.tools["handles"].free_rotation(0)
+    assert w.doc.state.angles[0] is None
+    w.doc.undo_stack.undo()
+    assert w.doc.state.angles[0] == 90.0
+
+
+def test_an_overlapping_contour_is_refused_and_the_work_kept(editor, qtbot, tmp_path):
+    w = editor
+    w.open_path(tmp_path / squares_image(tmp_path))
+    draw(w, RED_SQUARE)
+    w.new_object()
+    for p in [(100, 50), (200, 50), (200, 150), (100, 150)]:
+        click(w.canvas, p)
+    click(w.canvas, (100, 50))
+    assert not w.doc.state.closed and "another object" in w.statusBar().currentMessage()
+    assert w.doc.state.objects[0].closed and len(w.doc.state.objects) == 2
+    w.delete_object()
+    assert len(w.doc.state.objects) == 1 and w.doc.state.closed
