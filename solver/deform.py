@@ -12,6 +12,10 @@ Methods:
 * ``arap-imh05``: LSCM, then one rigid local-global iteration [IMH05].
 * ``lscm``: as-similar-as-possible, the initialisation.
 * ``mls``: rigid moving least squares [SMW06] evaluated at the vertices.
+
+A handle may carry an angle (Puppet Warp's fixed pin rotation): the triangles around its
+vertex then turn by it, rigidly (:meth:`DeformSolver.with_angles`). ``lscm`` and ``mls``
+have no local step and ignore angles (:attr:`DeformSolver.honours_angles`).
 """
 from __future__ import annotations
 
@@ -47,6 +51,39 @@ EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 #: About how many vertices the coarse LSCM start's mesh has (used on meshes with at
 #: least twice as many).
 COARSE_START_VERTICES = 400
+#: The methods with a local step, which honour handle angles.
+ANGLE_METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05")
+
+
+def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
+    """``vectors`` (M, 2) turned by ``degrees`` (M,) counter-clockwise as seen on screen
+    (y down): by the matrices ``[[cos, sin], [-sin, cos]]``."""
+    theta = np.radians(degrees)
+    c, s = np.cos(theta), np.sin(theta)
+    x, y = vectors[:, 0], vectors[:, 1]
+    return np.stack([c * x + s * y, c * y - s * x], axis=1)
+
+
+def screen_angle(a, b, c, d) -> np.ndarray:
+    """The angle in degrees (counter-clockwise on screen, in (-180, 180]) of the nearest
+    rotation of each Jacobian ``[[a, b], [c, d]]`` (that of its similarity part)."""
+    return np.degrees(np.arctan2((np.asarray(b) - c) / 2, (np.asarray(a) + d) / 2))
+
+
+def check_angles(angles, handles: int) -> np.ndarray:
+    """Handle angles as an (H,) float array of degrees, NaN for none (all NaN for None);
+    a ValueError for a wrong count or an infinite angle."""
+    if angles is None:
+        return np.full(handles, np.nan)
+    try:
+        out = np.array(angles, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError("handle angles must be numbers (degrees)") from None
+    if len(out) != handles:
+        raise ValueError(f"{len(out)} handle angles for {handles} handles")
+    if np.isinf(out).any():
+        raise ValueError("a handle angle is infinite")
+    return out
 
 
 def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
@@ -264,7 +301,7 @@ class DeformSolver:
 
     def __init__(self, mesh: TriMesh, saliency: np.ndarray | None = None, method: str = "ebd",
                  lambda_s: float = defaults.LAMBDA_S, lambda_r: float = defaults.LAMBDA_R,
-                 eta: float = defaults.ETA):
+                 eta: float = defaults.ETA, angles: np.ndarray | None = None):
         if method not in METHODS:
             raise ValueError(f"unknown deformation method {method!r} "
                              f"(choose from {', '.join(METHODS)})")
@@ -274,6 +311,8 @@ class DeformSolver:
             raise ValueError("eta must be positive")
         t0 = time.perf_counter()
         self.method = method
+        #: Whether handle angles steer the solve (methods with a local step).
+        self.honours_angles = method in ANGLE_METHODS
         self.rest, self.triangles = mesh.points, mesh.triangles
         self.lambda_s, self.lambda_r, self.eta = float(lambda_s), float(lambda_r), float(eta)
         n_t = len(mesh.triangles)
@@ -294,6 +333,11 @@ class DeformSolver:
         edges = np.linalg.norm(mesh.points[mesh.triangles] -
                                mesh.points[np.roll(mesh.triangles, 1, axis=1)], axis=2)
         self.edge_length = float(edges.mean())
+        # the vertices' neighbours (N, N) in the mesh, for the one-rings of angled handles
+        incidence = sp.csr_matrix(
+            (np.ones(3 * n_t), (mesh.triangles.ravel(), np.repeat(np.arange(n_t), 3))),
+            shape=(len(mesh.points), n_t))
+        self._neighbours = (incidence @ incidence.T).tocsr()
         self._sets = AllowedSets.from_saliency(self.set_lambda, self.lambda_s, self.lambda_r,
                                                self.eta)
         self._base: ReducedSystem | None = None
@@ -304,38 +348,104 @@ class DeformSolver:
             self._base = ReducedSystem(self.L, held)
             exact = method in EXACT_START_METHODS
             self._start = ConformalStart(mesh, None if exact else coarse_mesh(mesh))
+        self.system: ReducedSystem | RefixedSystem | None = None
         self._attach(mesh)
+        self._set_angles(angles)
         self.precompute_time = time.perf_counter() - t0
 
-    def with_handles(self, mesh: TriMesh) -> "DeformSolver":
+    def with_handles(self, mesh: TriMesh, angles: np.ndarray | None = None) -> "DeformSolver":
         """This solver for ``mesh``, the same mesh with another handle set
-        (:meth:`ebd.solver.trimesh.TriMesh.with_handles`): no factorisation, a Schur
-        complement of the handles added and removed since this solver's first set."""
+        (:meth:`ebd.solver.trimesh.TriMesh.with_handles`) and its handles' ``angles``: no
+        factorisation, a Schur complement of the handles added and removed since this
+        solver's first set."""
         if mesh.points is not self.rest and not np.array_equal(mesh.points, self.rest):
             raise ValueError("with_handles needs the same mesh")
         t0 = time.perf_counter()
         out = copy.copy(self)
         out._attach(mesh)
+        out._set_angles(angles)
+        out.precompute_time = time.perf_counter() - t0
+        return out
+
+    def with_angles(self, angles: np.ndarray | None) -> "DeformSolver":
+        """This solver with other handle ``angles`` (:meth:`_set_angles`): new angles for
+        the same angled handles change only the fixed values; angling or freeing a handle
+        changes the system by a small Schur complement, as a handle does."""
+        t0 = time.perf_counter()
+        out = copy.copy(self)
+        out._set_angles(angles)
         out.precompute_time = time.perf_counter() - t0
         return out
 
     def _attach(self, mesh: TriMesh) -> None:
-        """Set up the handle-dependent parts for ``mesh``'s handles."""
+        """Set up the handle-dependent parts for ``mesh``'s handles (the system follows
+        in :meth:`_set_angles`)."""
         self.mesh = mesh
         self.handles = np.asarray(mesh.handles, dtype=np.int64)
         # a handle moves its vertex by its own displacement (its rest point is near it)
         self._offset = self.rest[self.handles] - mesh.handle_points
-        self.system: ReducedSystem | RefixedSystem | None = None
+        self._handles_lscm = (self._start.with_handles(mesh)
+                              if self._start is not None and len(self.handles) >= 2 else None)
+
+    def _set_angles(self, angles: np.ndarray | None) -> None:
+        """Turn the one-ring of every angled handle rigidly by its angle, and set up the
+        system with those vertices fixed.
+
+        ``angles`` (H,) are degrees counter-clockwise on screen, one per handle, NaN (or
+        None for all) for a handle without one. The neighbours of an angled handle's
+        vertex are held at ``target + R (rest - rest_handle)``, so the triangles around it
+        are turned by exactly ``R``: the limit of an infinite weight on a rotation target
+        for them, which needs no new factorisation (they are fixed as handles are, through
+        :class:`ebd.solver.linear.RefixedSystem`); a target of finite weight in the local
+        step left the one-ring 10 to 35 degrees short of 90 (docs/deformation.md). A
+        neighbour of several angled handles takes the mean of their places for it; a
+        neighbour that is itself a handle follows its own target. Methods without a local
+        step (``lscm``, ``mls``) keep the angles but do not use them.
+        """
+        self.angles = check_angles(angles, len(self.handles))
+        angled = np.flatnonzero(~np.isnan(self.angles))
+        if not self.honours_angles or self._base is None:
+            angled = angled[:0]
+        ring_handle, ring_vertex = self._neighbours[self.handles[angled]].nonzero()
+        keep = ~np.isin(ring_vertex, self.handles)
+        ring_handle, ring_vertex = angled[ring_handle[keep]], ring_vertex[keep]
+        #: The angled handles' neighbours held with them (E,), after the handles.
+        self.ring_vertices, slot = np.unique(ring_vertex, return_inverse=True)
+        share = 1.0 / np.bincount(slot, minlength=len(self.ring_vertices))[slot]
+        # a neighbour's place: the mean of its handles' vertex targets plus turned offsets
+        self._ring_mix = sp.csr_matrix((share, (slot, ring_handle)),
+                                       shape=(len(self.ring_vertices), len(self.handles)))
+        turned = screen_rotate(self.rest[ring_vertex] - self.rest[self.handles[ring_handle]],
+                               self.angles[ring_handle])
+        self._ring_offset = np.stack(
+            [np.bincount(slot, share * turned[:, i], len(self.ring_vertices))
+             for i in (0, 1)], axis=1)
+        self.fixed = np.concatenate([self.handles, self.ring_vertices])
+        # the exact LSCM start holds the turned neighbours too (the coarse one cannot: many
+        # points in one coarse triangle make its constraints dependent)
+        self._lscm, self._lscm_fixed = self._handles_lscm, self.handles
+        if len(self.ring_vertices) and self._start.coarse is None:
+            self._lscm_fixed = self.fixed
+            self._lscm = self._start.with_handles(dataclasses.replace(
+                self.mesh, handles=self.fixed, handle_points=self.rest[self.fixed]))
+        if self.system is not None and np.array_equal(self.system.fixed, self.fixed):
+            return  # new angles of the same handles: the same system
+        self.system = None
         if len(self.handles) and self._base is not None:
-            if schur_size(self._base, self.handles) * len(self.rest) > MAX_SCHUR_ENTRIES:
-                self._base = ReducedSystem(self.L, self.handles)  # factored afresh
-            if np.array_equal(self._base.fixed, self.handles):
+            if schur_size(self._base, self.fixed) * len(self.rest) > MAX_SCHUR_ENTRIES:
+                self._base = ReducedSystem(self.L, self.fixed)  # factored afresh
+            if np.array_equal(self._base.fixed, self.fixed):
                 self.system = self._base
             else:
-                self.system = RefixedSystem(self._base, self.handles)
+                self.system = RefixedSystem(self._base, self.fixed)
             self._DT_A_free = self._DT_A[self.system.free]
-        self._lscm = (self._start.with_handles(mesh)
-                      if self._start is not None and len(self.handles) >= 2 else None)
+
+    def fixed_values(self, targets: np.ndarray) -> np.ndarray:
+        """Where the fixed vertices (:attr:`fixed`: the handles' vertices, then the angled
+        handles' neighbours) go for the handles' vertex ``targets`` (:meth:`vertex_targets`)."""
+        if not len(self.ring_vertices):
+            return targets
+        return np.concatenate([targets, self._ring_mix @ targets + self._ring_offset])
 
     def vertex_targets(self, targets: np.ndarray) -> np.ndarray:
         """Where the handles' vertices go for handle ``targets`` (H, 2)."""
@@ -355,29 +465,32 @@ class DeformSolver:
     def global_step(self, entries: tuple[np.ndarray, ...], targets: np.ndarray) -> np.ndarray:
         """Global step: the vertices minimising ``sum A ||J - G||^2`` for the per-triangle
         targets ``G`` given by their ``entries``, with the handles' vertices at ``targets``
-        (:meth:`vertex_targets`)."""
+        (:meth:`vertex_targets`) and the angled handles' neighbours turned with them."""
         a, b, c, d = entries
         g = np.stack([np.concatenate([a, b]), np.concatenate([c, d])], axis=1)
+        held = self.fixed_values(targets)
         f = np.empty_like(self.rest)
         f[self.system.free] = self.system.solve_free(self._DT_A_free @ g
-                                                     - self.system.L_fc @ targets)
-        f[self.handles] = targets
+                                                     - self.system.L_fc @ held)
+        f[self.fixed] = held
         return f
 
     def lscm(self, targets: np.ndarray) -> np.ndarray:
         """Least-squares conformal map with the handles' vertices at ``targets`` (exact,
         or from the coarse mesh: :class:`ConformalStart`); the handles' vertices are put
-        at their targets.
+        at their targets. The exact one also holds the angled handles' turned neighbours.
 
-        With one handle it is that handle's translation, with none the identity.
+        With one handle it is that handle's translation (its rotation, exactly, where it
+        has an angle and the start is exact), with none the identity.
         """
         rest = self.rest
         if len(self.handles) == 0:
             return rest.copy()
-        if len(self.handles) == 1:
+        if self._lscm is None:  # one handle
             return rest + (targets[0] - rest[self.handles[0]])
-        f = self._lscm(targets)
-        f[self.handles] = targets
+        held = self.fixed_values(targets)[:len(self._lscm_fixed)]
+        f = self._lscm(held)
+        f[self._lscm_fixed] = held
         return f
 
     def predict(self, history: History, targets: np.ndarray) -> np.ndarray | None:
@@ -446,12 +559,12 @@ class DeformSolver:
             # measure the decrease from the LSCM start, as for a cold solve
             stop = dataclasses.replace(stop, reference_energy=self.local(self.lscm(targets))[1])
         u0 = (self.lscm(targets) if start is None else np.asarray(start, np.float64))
-        free = self.system.free
+        free, held = self.system.free, self.fixed_values(targets)
 
         def vertices(u: np.ndarray) -> np.ndarray:
             f = np.empty_like(self.rest)
             f[free] = u.reshape(-1, 2)
-            f[self.handles] = targets
+            f[self.fixed] = held
             return f
 
         it = iterate(lambda u: self.local(vertices(u)),
