@@ -445,7 +445,12 @@ class DeformSolver:
         handles' neighbours) go for the handles' vertex ``targets`` (:meth:`vertex_targets`)."""
         if not len(self.ring_vertices):
             return targets
-        return np.concatenate([targets, self._ring_mix @ targets + self._ring_offset])
+        return np.concatenate([targets, self.ring_means(targets) + self._ring_offset])
+
+    def ring_means(self, values: np.ndarray) -> np.ndarray:
+        """For per-handle ``values`` (H,) or (H, k), each of :attr:`ring_vertices`' mean of
+        its angled handles' values."""
+        return self._ring_mix @ values
 
     def vertex_targets(self, targets: np.ndarray) -> np.ndarray:
         """Where the handles' vertices go for handle ``targets`` (H, 2)."""
