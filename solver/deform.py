@@ -404,7 +404,7 @@ class DeformSolver:
         """
         self.angles = check_angles(angles, len(self.handles))
         angled = np.flatnonzero(~np.isnan(self.angles))
-        if not self.honours_angles or self._base is None:
+        if not self.honours_angles:
             angled = angled[:0]
         ring_handle, ring_vertex = self._neighbours[self.handles[angled]].nonzero()
         keep = ~np.isin(ring_vertex, self.handles)

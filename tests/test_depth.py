@@ -3,7 +3,6 @@ show where objects, or one object, overlap."""
 import cv2
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from ebd.cpu_renderer import CpuRenderer
 from ebd.renderer import MeshRenderer
