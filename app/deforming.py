@@ -120,7 +120,7 @@ def mesh_document(job: DeformJob) -> dict:
         "saliency": job.saliency.tolist(),
         "params": {"lambda_s": p.lambda_s, "lambda_r": p.lambda_r, "eta": p.eta},
         "handles": job.mesh.handles.tolist(),
-        "draw_order": job.prepared.drawn_triangles.tolist(),
+        "draw_order": job.prepared.draw_order.tolist(),
         "objects": object_documents(job.prepared),
         "iterations": res.iterations,
         "converged": bool(res.converged),

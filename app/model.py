@@ -18,7 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from ebd.solver.deform import DeformSolver
-from ebd.solver.depth import draw_order, vertex_depth
+from ebd.solver.depth import scene_draw_order
 from ebd.solver.grid import GridError, check_grid
 from ebd.solver.limits import (DEFORM_BYTES_PER_VERTEX, MAX_BETA, MAX_GAMMA,
                                 MAX_INPAINT_PIXELS, MAX_STEINER_POINTS)
@@ -199,9 +199,8 @@ class Prepared:
         where depths tie (None for a grid)."""
         if self.mesh is None:
             return None
-        depth = np.concatenate([vertex_depth(p.solver, p.problem.depths)[p.mesh.triangles]
-                                .mean(axis=1) for p in self.objects])
-        return draw_order(depth)
+        return scene_draw_order([p.solver for p in self.objects],
+                                [p.problem.depths for p in self.objects])
 
     @cached_property
     def drawn_triangles(self) -> np.ndarray:
@@ -233,6 +232,8 @@ def prepare(problem: DeformProblem | SceneProblem | ResizeProblem,
 def _prepare_scene(scene: SceneProblem, previous: Prepared | None) -> Prepared:
     """Each object prepared on its own (from its match in ``previous``, if any), and
     the parts joined."""
+    h, w = scene.image.shape[:2]
+    check_separate([o.contour for o in scene.objects if o.ready], (w, h))
     earlier = list(previous.objects) if previous is not None else []
     parts = []
     for i, obj in enumerate(scene.objects):
@@ -255,9 +256,7 @@ def _keep_fill(previous: Prepared, new: Prepared) -> None:
 
 
 def _joined_scene(scene: SceneProblem, parts: list[Prepared]) -> Prepared:
-    """A scene of prepared objects, checked to be apart."""
-    h, w = scene.image.shape[:2]
-    check_separate([p.mesh.contour for p in parts], (w, h))
+    """A scene of prepared objects."""
     solver = parts[0].solver if len(parts) == 1 else SceneSolver([p.solver for p in parts])
     mesh = parts[0].mesh if len(parts) == 1 else _joined(
         [p.mesh for p in parts], solver.vertex_offsets)

@@ -96,7 +96,7 @@ def test_an_alt_drag_turns_a_handle(editor, qtbot, tmp_path):
     assert w.doc.state.angles[0] == 90.0
 
 
-def test_an_overlapping_contour_is_refused_and_the_work_kept(editor, qtbot, tmp_path):
+def test_an_overlapping_contour_is_refused_and_the_work_kept(editor, qtbot, tmp_path, dialogs):
     w = editor
     w.open_path(tmp_path / squares_image(tmp_path))
     draw(w, RED_SQUARE)
@@ -104,7 +104,7 @@ def test_an_overlapping_contour_is_refused_and_the_work_kept(editor, qtbot, tmp_
     for p in [(100, 50), (200, 50), (200, 150), (100, 150)]:
         click(w.canvas, p)
     click(w.canvas, (100, 50))
-    assert not w.doc.state.closed and "another object" in w.statusBar().currentMessage()
+    assert not w.doc.state.closed and "another object" in dialogs.messages[-1]
     assert w.doc.state.objects[0].closed and len(w.doc.state.objects) == 2
     w.delete_object()
     assert len(w.doc.state.objects) == 1 and w.doc.state.closed

@@ -161,3 +161,25 @@ def test_the_vacated_areas_of_all_objects_are_filled(tmp_path):
     top = out[62:80, :, :3].astype(int)  # where both squares were, and no longer are
     for x0, x1, colour in ((45, 125, RED), (175, 255, BLUE)):
         assert np.abs(top[:, x0:x1] - colour).max(axis=2).min() > 60
+
+
+def test_a_handle_angle_turns_its_ring_and_methods_without_one_say_so(tmp_path):
+    doc = scene_doc(tmp_path, shift=0.0)
+    doc["objects"] = doc["objects"][:1]
+    doc["objects"][0]["handles"][0]["angle"] = 90.0
+    path = write(tmp_path, doc)
+    mesh_path = tmp_path / "mesh.json"
+    code, err = run_cli("deform", path, "-o", tmp_path / "out.png", "--mesh-out", mesh_path)
+    assert code == 0 and "note" not in err, err
+    mesh = json.loads(mesh_path.read_text())
+    rest, deformed = np.array(mesh["rest"]), np.array(mesh["deformed"])
+    centre = mesh["handles"][0]
+    ring = {v for f in mesh["faces"] if centre in f for v in f} - {centre}
+    turned = [np.degrees(np.arctan2(-(deformed[v] - deformed[centre])[1],
+                                    (deformed[v] - deformed[centre])[0])
+                         - np.arctan2(-(rest[v] - rest[centre])[1], (rest[v] - rest[centre])[0]))
+              for v in ring]
+    assert np.allclose(np.mod(np.array(turned) - 90.0 + 180.0, 360.0) - 180.0, 0.0, atol=2.0)
+    assert mesh["objects"][0]["handles"][0]["angle"] == 90.0
+    code, err = run_cli("deform", path, "-o", tmp_path / "out.png", "--method", "lscm")
+    assert code == 0 and "angles are not used" in err
