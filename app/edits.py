@@ -73,10 +73,16 @@ class ObjectState:
     keyframes: list[Key] = field(default_factory=list)  # sorted by frame
 
     def __post_init__(self) -> None:
-        # handles given by their points alone are at depth 0 and turn freely
+        self.depths, self.angles = self.pins()
+
+    def pins(self) -> tuple[list[float], list[float | None]]:
+        """The handles' depths and angles, one each: handles given by their points
+        alone (set without :meth:`EditState.add_handle`) are at depth 0 and turn
+        freely."""
         k = len(self.rest)
-        self.depths = list(self.depths) + [0.0] * (k - len(self.depths))
-        self.angles = list(self.angles) + [None] * (k - len(self.angles))
+        depths = list(self.depths[:k]) + [0.0] * (k - len(self.depths))
+        angles = list(self.angles[:k]) + [None] * (k - len(self.angles))
+        return depths, angles
 
     @classmethod
     def from_object(cls, obj: SceneObject, closed: bool) -> ObjectState:
@@ -91,7 +97,7 @@ class ObjectState:
 
     def to_object(self) -> SceneObject:
         handles = [Handle(tuple(r), tuple(t), d, a)
-                   for r, t, d, a in zip(self.rest, self.targets, self.depths, self.angles)]
+                   for r, t, d, a in zip(self.rest, self.targets, *self.pins())]
         keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
         return SceneObject(list(self.contour), handles, [list(h) for h in self.holes],
                            self.max_area, self.expansion, self.saliency_enabled, keyframes=keys,
@@ -384,7 +390,7 @@ class EditState:
         chosen = sorted(indices) or list(range(len(self.rest)))
         if not chosen:
             raise EditError("Add handles to set the object's depth")
-        depths = list(self.depths)
+        depths = self.objects[self.active].pins()[0]
         for i in chosen:
             depths[i] = float(np.clip(depths[i] + step, -MAX_DEPTH, MAX_DEPTH))
         self.depths = depths
@@ -394,7 +400,7 @@ class EditState:
         or free it (None)."""
         if degrees is not None and not np.isfinite(degrees):
             raise EditError("A handle's angle must be a finite number")
-        angles = list(self.angles)
+        angles = self.objects[self.active].pins()[1]
         angles[index] = None if degrees is None else float(degrees)
         self.angles = angles
 

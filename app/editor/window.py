@@ -520,7 +520,7 @@ class MainWindow(QMainWindow):
             return False
         if doc.mode == "deform":
             key = ("deform", id(doc.image), s.mesh_key(),
-                   tuple((tuple(o.rest), tuple(o.depths), tuple(o.angles)) for o in s.objects))
+                   tuple((tuple(o.rest), *map(tuple, o.pins())) for o in s.objects))
         else:
             key = ("resize", id(doc.image), s.grid_key(), ())
         value = self._request_value()
@@ -560,12 +560,14 @@ class MainWindow(QMainWindow):
         """The deformation problem of the current state: its objects with a closed
         contour (none to mesh while the first contour is open)."""
         s = self.doc.state
-        objects = [s.objects[i] for i in s.ready_objects()]
-        return SceneProblem(tuple(
-            DeformProblem(self.doc.image, o.contour, o.rest, o.max_area, o.saliency_enabled,
-                          s.lambda_s, s.lambda_r, s.eta, s.deform_method,
-                          [np.nan if a is None else a for a in o.angles], o.depths)
-            for o in objects) or (DeformProblem(self.doc.image, [], []),))
+        problems = []
+        for o in (s.objects[i] for i in s.ready_objects()):
+            depths, angles = o.pins()
+            problems.append(DeformProblem(
+                self.doc.image, o.contour, o.rest, o.max_area, o.saliency_enabled, s.lambda_s,
+                s.lambda_r, s.eta, s.deform_method, [np.nan if a is None else a for a in angles],
+                depths))
+        return SceneProblem(tuple(problems) or (DeformProblem(self.doc.image, [], []),))
 
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
