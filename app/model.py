@@ -87,18 +87,27 @@ class DeformProblem:
 
 @dataclass(frozen=True, eq=False)
 class ResizeProblem:
-    """An image to resize on a quad grid, with its protect mask and parameters."""
+    """An image to resize on a quad grid, with its masks and parameters.
+
+    ``protect`` and ``keep`` are (H, W) weights in [0, 1] (bool is taken as 0 or 1),
+    copied as float32: protected regions keep their shape (they may scale uniformly),
+    kept ones their size too. ``amount`` blends the result with the uniform scaling
+    (0: uniform, 1: the method's own).
+    """
 
     image: np.ndarray
-    protect: np.ndarray | None = None  # (H, W) bool, copied
+    protect: np.ndarray | None = None  # (H, W) float32 in [0, 1], copied
     cell: float = defaults.CELL
     gamma: float = defaults.GAMMA
     beta: float = defaults.BETA
     method: str = defaults.RESIZE_METHOD
+    keep: np.ndarray | None = None  # (H, W) float32 in [0, 1], copied
+    amount: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.protect is not None:
-            object.__setattr__(self, "protect", _frozen(self.protect, dtype=bool))
+        for name in ("protect", "keep"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _frozen(getattr(self, name), dtype=np.float32))
 
     ready = True
 
@@ -211,7 +220,8 @@ def _prepare_resize(problem: ResizeProblem) -> Prepared:
     t0 = time.perf_counter()
     try:
         solver = build_resize_solver(lam, problem.cell, problem.method, problem.gamma,
-                                     problem.beta)
+                                     problem.beta, protect=problem.protect, keep=problem.keep,
+                                     amount=problem.amount)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     times["precompute"] = time.perf_counter() - t0
@@ -234,6 +244,27 @@ def check_grid_parameters(width: int, height: int, problem: ResizeProblem) -> No
         raise UserError(f"gamma must be from 1 to {MAX_GAMMA:g} (got {problem.gamma:g})")
     if not 0.0 <= problem.beta <= MAX_BETA:
         raise UserError(f"beta must be from 0 to {MAX_BETA:g} (got {problem.beta:g})")
+    check_masks((width, height), problem)
+
+
+def check_masks(size: tuple[int, int], problem: ResizeProblem) -> None:
+    """Refuse masks of another size than the image's, weights outside [0, 1], an amount
+    outside [0, 1], and what a method cannot do: the amount and keep-size regions are
+    ``ebd``'s (and the amount ``ebd-global``'s and ``uniform``'s)."""
+    if not 0.0 <= problem.amount <= 1.0:  # NaN fails too
+        raise UserError(f"the amount must be from 0 to 1 (got {problem.amount:g})")
+    for name, mask in (("protect", problem.protect), ("keep-size", problem.keep)):
+        if mask is None:
+            continue
+        if mask.shape != (size[1], size[0]):
+            raise UserError(f"the {name} mask is {mask.shape[1]}x{mask.shape[0]}, "
+                            f"the image {size[0]}x{size[1]}: they must match")
+        if not np.all((mask >= 0.0) & (mask <= 1.0)):
+            raise UserError(f"the {name} mask's weights must be from 0 to 1")
+    if problem.keep is not None and problem.keep.any() and problem.method != "ebd":
+        raise UserError(f"keep-size regions need the ebd method (not {problem.method})")
+    if problem.amount != 1.0 and problem.method not in ("ebd", "ebd-global", "uniform"):
+        raise UserError(f"the amount applies to ebd and ebd-global (not {problem.method})")
 
 
 def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> TriMesh:
@@ -305,10 +336,11 @@ def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.
 
 
 def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.ndarray:
-    """Per-pixel lambda of an image (float32), forced to 1 where ``protect`` is set."""
+    """Per-pixel lambda of an image (float32), raised towards 1 by the ``protect`` weights
+    (``lam + w (1 - lam)``: 1 where fully protected)."""
     lam = saliency_map(rgba)
     if protect is not None:
-        lam[protect] = 1.0
+        lam += np.asarray(protect, np.float32) * (np.float32(1.0) - lam)
     return lam
 
 

@@ -17,7 +17,7 @@ from ebd.solver.saliency import luminance
 
 from .errors import UserError
 from .files import load_image
-from .model import ResizeProblem, prepare
+from .model import ResizeProblem, check_masks, prepare
 from .platform import headless_renderer
 from .renderer import MeshRenderer
 
@@ -95,6 +95,7 @@ def solve_resize(problem: ResizeProblem, out_size: tuple[int, int],
     check_method(problem)
     if problem.method == "seam":
         h, w = problem.image.shape[:2]
+        check_masks((w, h), problem)
         check_seam_work((w, h), out_size)
         return _carve(problem, out_size, has_alpha)
     prepared = prepare(problem)
@@ -122,7 +123,8 @@ def _carve(problem: ResizeProblem, out_size, has_alpha: bool) -> ResizeJob:
         sys.stderr.write("note: seam carving keeps no transparency; the output is opaque\n")
     t0 = time.perf_counter()
     rgb = seam_carving.resize(np.ascontiguousarray(rgba[..., :3]), tuple(out_size),
-                              energy_mode="forward", order="width-first", keep_mask=protect)
+                              energy_mode="forward", order="width-first",
+                              keep_mask=None if protect is None else protect >= 0.5)
     times["iterations"] = time.perf_counter() - t0
     out = np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])
     result = SolveResult(np.zeros((0, 2)), "seam", 0, True, [], float("nan"), 0,

@@ -23,4 +23,9 @@ fi
 PYTHON="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
+# OpenCV's plain and contrib packages both install cv2/: the contrib one (with the face
+# cascades) replaces the plain one an older checkout installed
+if .venv/bin/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
+    .venv/bin/python -m pip uninstall -q -y opencv-python-headless
+fi
 .venv/bin/python -m pip install -q -e ".[test,editor,baselines]"

@@ -8,6 +8,14 @@ Methods:
   isotropic scalings s_q I allowed everywhere, saliency as a weight
   ``lambda_q + floor`` of each quad's energy; one weighted least-squares solve.
 * ``uniform``: plain scaling.
+
+Protection (``ebd``): a quad's protect weight ``w`` blends its allowed set towards the
+uniform scalings, its keep-size weight ``k`` towards the identity
+(:func:`ebd.solver.resize_local.protected_step`), and both make its energy up to
+``PROTECT_WEIGHT`` times heavier, so that a protected region keeps its aspect and a
+kept one its size. The weighted grid Laplacian is no Kronecker sum: those systems are
+factored (:class:`ebd.solver.linear.ReducedSystem`). ``amount`` blends the vertices
+with the uniform scaling's.
 """
 from __future__ import annotations
 
@@ -24,7 +32,7 @@ from .grid import QuadGrid, check_grid, make_grid
 from .linear import KroneckerSystem, ReducedSystem, solve_pair
 from .local_global import IterationResult, StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
-from .resize_local import anisotropy_bound, gamma_objective, local_step
+from .resize_local import anisotropy_bound, gamma_objective, local_step, protected_step
 from .saliency import grid_means
 
 if TYPE_CHECKING:
@@ -35,6 +43,11 @@ METHODS = ("ebd", "ebd-global", "uniform", "oss")
 _OWN_METHODS = ("ebd", "ebd-global", "uniform")
 #: Weight of a quad of zero saliency in ``ebd-global`` (keeps the system definite).
 GLOBAL_WEIGHT_FLOOR = 0.05
+#: How much heavier a fully protected (or kept) quad's energy is than another's. With
+#: the similarity set alone (weight 1) a region protected on a photograph widened 1.5x
+#: still came out 7.5% wider than tall, 21% at 2x; 10 gave 1-3% there but 7% on a
+#: detailed (noise) background; 100 keeps it under 1% on both (docs/design.md).
+PROTECT_WEIGHT = 100.0
 
 
 class QuadCorners:
@@ -97,7 +110,8 @@ class ResizeSolver:
 
     def __init__(self, grid: QuadGrid, saliency: np.ndarray, method: str = "ebd",
                  gamma: float = defaults.GAMMA, beta: float = defaults.BETA,
-                 coarse: "ResizeSolver | None" = None):
+                 coarse: "ResizeSolver | None" = None, protect: np.ndarray | None = None,
+                 keep: np.ndarray | None = None, amount: float = 1.0):
         if method not in _OWN_METHODS:
             raise ValueError(f"unknown resize method {method!r} "
                              f"(choose from {', '.join(_OWN_METHODS)})")
@@ -108,6 +122,16 @@ class ResizeSolver:
             raise ValueError("gamma must be at least 1")
         if beta < 0.0:
             raise ValueError("beta must be non-negative")
+        if not 0.0 <= amount <= 1.0:
+            raise ValueError("the amount must be from 0 to 1")
+        self.protect = _quad_weights(protect, len(grid.quads), "protect")
+        self.keep = _quad_weights(keep, len(grid.quads), "keep-size")
+        if self.keep.any() and method != "ebd":
+            raise ValueError("keep-size regions need the ebd method")
+        self.amount = float(amount)
+        #: each quad's weight in the energy: heavier where protected or kept
+        self.quad_weight = 1.0 + (PROTECT_WEIGHT - 1.0) * np.maximum(self.protect, self.keep)
+        self.weighted = bool((self.quad_weight != 1.0).any())
         t0 = time.perf_counter()
         self.grid, self.method = grid, method
         self.rest, self.triangles = grid.rest, grid.triangles()
@@ -140,11 +164,18 @@ class ResizeSolver:
         self.fixed_y = np.concatenate([borders["top"], borders["bottom"]])
         self._left, self._top = borders["left"], borders["top"]
         self.L = (self.BT @ self.B).tocsr()  # the grid's Laplacian: sum |B f|^2 = f'Lf
-        if method == "ebd":
+        if method == "ebd" and self.weighted:
+            # sum over quads of weight * |B_q f|^2 = f' L_w f: factored, no Kronecker sum
+            self.L = (self.BT @ sp.diags(np.repeat(self.quad_weight, 4)) @ self.B).tocsr()
+            self.sys_x = ReducedSystem(self.L, self.fixed_x)
+            self.sys_y = ReducedSystem(self.L, self.fixed_y)
+        elif method == "ebd":
             self.sys_x = grid_system(grid, self.L, "x", self.fixed_x)
             self.sys_y = grid_system(grid, self.L, "y", self.fixed_y)
-            self._PxT_free = self.PxT[self.sys_x.free]
-            self._PyT_free = self.PyT[self.sys_y.free]
+        if method == "ebd":
+            weight = sp.diags(self.quad_weight)
+            self._PxT_free = (self.PxT @ weight).tocsr()[self.sys_x.free]
+            self._PyT_free = (self.PyT @ weight).tocsr()[self.sys_y.free]
         elif method == "ebd-global":
             self._build_global()
         self.precompute_time = time.perf_counter() - t0
@@ -154,7 +185,7 @@ class ResizeSolver:
         """Assemble the weighted energy with the per-quad isotropic scale eliminated."""
         grid, n = self.grid, len(self.grid.rest)
         n_q = len(grid.quads)
-        w = self.saliency + GLOBAL_WEIGHT_FLOOR
+        w = (self.saliency + GLOBAL_WEIGHT_FLOOR) * self.quad_weight
         self.weights = w
         we = np.repeat(w, 4)
         Wb = sp.diags(we) @ self.B
@@ -220,20 +251,29 @@ class ResizeSolver:
         if max_iterations is not None:
             stop = dataclasses.replace(stop, max_iterations=max_iterations)
         coarse_iterations = 0
+        uniform = self.uniform(size)
+        if self.amount == 0.0 or self.method == "uniform":
+            res = SolveResult(uniform, self.method, 0, True, [0.0], 0.0, 0, size)
+            res.solve_time = time.perf_counter() - t0
+            res.extra["coarse_iterations"] = 0
+            return res
         if start is not None:
-            start = np.asarray(start, dtype=np.float64)
+            # a start of the blended grid is unblended (exact: the uniform grid is known)
+            start = (np.asarray(start, dtype=np.float64) - (1.0 - self.amount) * uniform
+                     ) / self.amount
         elif self.coarse is not None and self.method == "ebd":
             coarse = self.coarse.solve(size, accelerate=accelerate)
             coarse_iterations = coarse.iterations + coarse.extra["coarse_iterations"]
             start = self.coarse.interpolate(coarse.vertices, self.grid.rest)
         else:
-            start = self.uniform(size)
-        if self.method == "uniform":
-            res = SolveResult(self.uniform(size), "uniform", 0, True, [0.0], 0.0, 0, size)
-        elif self.method == "ebd-global":
+            start = uniform
+        if self.method == "ebd-global":
             res = self._solve_global(out_w, out_h)
         else:
             res = self._solve_ebd(out_w, out_h, start, accelerate, stop, interrupt, measure_last)
+        if self.amount < 1.0:
+            res.vertices = (1.0 - self.amount) * uniform + self.amount * res.vertices
+            res.flipped = self.corners.foldovers(res.vertices)
         res.solve_time = time.perf_counter() - t0
         res.extra["coarse_iterations"] = coarse_iterations
         return res
@@ -269,9 +309,15 @@ class ResizeSolver:
     def _local(self, f: np.ndarray, target: _Target
                ) -> tuple[tuple[np.ndarray, np.ndarray], float]:
         E1, E2 = self.Px @ f[:, 0], self.Py @ f[:, 1]
-        a, b = local_step(self.D1, E1, self.D2, E2, target.psi, target.wide)
-        # sum over edges of |df - diag(a, b) d|^2, expanded per quad (sum |df|^2 = f'Lf)
-        gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
+        if self.weighted:
+            (a, b), gam = protected_step(self.D1, E1, self.D2, E2, target.psi, target.wide,
+                                         self.protect, self.keep)
+            gam = gam * self.quad_weight
+        else:
+            a, b = local_step(self.D1, E1, self.D2, E2, target.psi, target.wide)
+            gam = gamma_objective(a, b, self.D1, E1, self.D2, E2)
+        # sum over edges of |df - diag(a, b) d|^2, expanded per quad (sum |df|^2 = f'Lf,
+        # each quad's edges weighted by its quad_weight)
         return (a, b), float(np.einsum("ij,ij->", f, self.L @ f) + gam.sum())
 
     def global_step(self, scalings: tuple[np.ndarray, np.ndarray], size) -> np.ndarray:
@@ -322,6 +368,18 @@ class ResizeSolver:
         _, e0 = self._global_energy(self.uniform((out_w, out_h)))
         return SolveResult(f, "ebd-global", 1, True, [energy], e0, self.corners.foldovers(f),
                            (out_w, out_h), extra={"scales": (s, s)})
+
+
+def _quad_weights(values: np.ndarray | None, count: int, name: str) -> np.ndarray:
+    """Per-quad weights in [0, 1] (zeros for None)."""
+    if values is None:
+        return np.zeros(count)
+    values = np.asarray(values, dtype=np.float64)
+    if values.shape != (count,):
+        raise ValueError(f"one {name} weight per quad is required")
+    if not np.all((values >= 0.0) & (values <= 1.0)):  # NaN fails too
+        raise ValueError(f"{name} weights must be from 0 to 1")
+    return values
 
 
 def grid_system(grid: QuadGrid, L: sp.csr_matrix, axis: str, fixed: np.ndarray
@@ -384,7 +442,8 @@ def predict_grid(history: History, size: tuple[float, float], max_step: float = 
 def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL,
                         method: str = defaults.RESIZE_METHOD, gamma: float = defaults.GAMMA,
                         beta: float = defaults.BETA, coarse_levels: int | None = None,
-                        ) -> ResizeSolver | OSSSolver:
+                        protect: np.ndarray | None = None, keep: np.ndarray | None = None,
+                        amount: float = 1.0) -> ResizeSolver | OSSSolver:
     """Grid, per-quad saliency and solver for an image's per-pixel lambda map.
 
     For ``ebd`` a pyramid of grids with cells 2x, 4x, ... larger is built
@@ -392,7 +451,9 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL
     across its shorter side): each solve starts from the solution one level
     coarser, interpolated, which removes most of the smooth error that plain
     local-global iterations are slow to remove. Every level's cell means come from
-    one integral image of the map.
+    one integral image of the map. ``protect`` and ``keep`` are per-pixel weights in
+    [0, 1] (:class:`ResizeSolver` gets each quad's mean); ``amount`` is the finest
+    level's (the coarse levels only give it a start).
     """
     height, width = saliency_pixels.shape
     check_grid(width, height, cell)
@@ -403,12 +464,23 @@ def build_resize_solver(saliency_pixels: np.ndarray, cell: float = defaults.CELL
     if method != "ebd":
         coarse_levels = 0
     grids = [make_grid(width, height, cell * 2 ** level) for level in range(coarse_levels, -1, -1)]
-    means = grid_means(saliency_pixels, [(g.xs, g.ys) for g in grids])
+    lines = [(g.xs, g.ys) for g in grids]
+    means = grid_means(saliency_pixels, lines)
     if method == "oss":
         from .oss import OSSSolver
 
         return OSSSolver(grids[-1], means[-1])
+    protects, keeps = ([None] * len(grids) if m is None else grid_means(m, lines)
+                       for m in (protect, keep))
     solver = None
-    for grid, saliency in zip(grids, means):
-        solver = ResizeSolver(grid, saliency, method, gamma, beta, coarse=solver)
+    for level, grid in enumerate(grids):
+        finest = level == len(grids) - 1
+        solver = ResizeSolver(grid, means[level], method, gamma, beta, coarse=solver,
+                              protect=_clip01(protects[level]), keep=_clip01(keeps[level]),
+                              amount=amount if finest else 1.0)
     return solver
+
+
+def _clip01(values: np.ndarray | None) -> np.ndarray | None:
+    """Cell means of a [0, 1] map, with float32 rounding clipped back into [0, 1]."""
+    return None if values is None else np.clip(values, 0.0, 1.0)

@@ -63,3 +63,31 @@ def local_step(D1, E1, D2, E2, psi_q, wide: bool):
         return project_cone(D1, E1, D2, E2, psi_q)
     b, a = project_cone(D2, E2, D1, E1, psi_q)
     return a, b
+
+
+def project_similarity(D1, E1, D2, E2):
+    """Minimise Gamma over the uniform scalings ``a = b = t >= 0``: ``t = max((E1 + E2) /
+    (D1 + D2), 0)`` (the paper's similarity set on an axis-aligned quad)."""
+    return np.maximum((np.asarray(E1) + E2) / (np.asarray(D1) + D2), 0.0)
+
+
+def protected_step(D1, E1, D2, E2, psi_q, wide: bool, protect, keep):
+    """The local step of a grid whose quads are partly protected and partly kept in size.
+
+    A quad's energy is ``(1 - k) ((1 - w) d_S^2 + w d_U^2) + k |J - I|^2`` for its
+    protect weight ``w`` and keep-size weight ``k`` (both in [0, 1]): ``d_S`` is the
+    distance to the saliency's cone (:func:`local_step`), ``d_U`` to the uniform scalings
+    (:func:`project_similarity`), and ``I`` the identity. For fixed ``J`` it is
+    ``|J - g|^2`` plus a constant, with ``g`` the same blend of the three minimisers,
+    so the global step needs only ``g``. Returns the scalings ``g = (a, b)`` and each
+    quad's Gamma part of the energy (the blend of the three Gammas).
+    """
+    a_s, b_s = local_step(D1, E1, D2, E2, psi_q, wide)
+    t = project_similarity(D1, E1, D2, E2)
+    w, k = np.asarray(protect, np.float64), np.asarray(keep, np.float64)
+    a = (1.0 - k) * ((1.0 - w) * a_s + w * t) + k
+    b = (1.0 - k) * ((1.0 - w) * b_s + w * t) + k
+    gam = ((1.0 - k) * ((1.0 - w) * gamma_objective(a_s, b_s, D1, E1, D2, E2)
+                        + w * gamma_objective(t, t, D1, E1, D2, E2))
+           + k * gamma_objective(1.0, 1.0, D1, E1, D2, E2))
+    return (a, b), gam
