@@ -34,6 +34,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _unit_float(text: str) -> float:
+    value = _positive_float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be from 0 to 1: {text!r}")
+    return value
+
+
 def _colour(text: str) -> tuple[int, int, int]:
     from PIL import ImageColor
 
@@ -125,7 +132,16 @@ def _add_resize(sub) -> None:
     p.add_argument("--beta", type=_positive_float, default=defaults.BETA, metavar="B",
                    help=f"how fast detail makes cells isotropic (default {defaults.BETA:g})")
     p.add_argument("--protect", metavar="MASK.png",
-                   help="mask of the image's size; white regions are kept undistorted")
+                   help="mask of the image's size; white regions keep their shape (they may "
+                        "scale uniformly), grey ones in part")
+    p.add_argument("--keep-size", metavar="MASK.png",
+                   help="mask of the image's size; white regions keep their size (ebd only)")
+    p.add_argument("--protect-faces", action="store_true",
+                   help="protect the frontal faces OpenCV's Haar cascade finds")
+    p.add_argument("--protect-skin", action="store_true", help="protect skin-toned regions")
+    p.add_argument("--amount", type=_unit_float, default=1.0, metavar="A",
+                   help="0 is the uniform scaling, 1 (default) the method's own; between, "
+                        "each grid point moves that far from the one to the other")
     p.add_argument("--solver", choices=("accelerated", "paper"), default="accelerated",
                    help="accelerated (default: coarse-to-fine and Anderson, scale-free stop) "
                         "or the paper's plain iteration with its 0.5 px rule")
@@ -156,8 +172,16 @@ def _run_resize(args: argparse.Namespace) -> None:
     rgba, has_alpha = load_image(args.image)
     load_time = time.perf_counter() - t0
     protect = resizing.protect_mask(args.protect, (h, w)) if args.protect else None
-    problem = ResizeProblem(rgba, protect, args.cell, args.gamma, args.beta, args.method)
+    keep = resizing.protect_mask(args.keep_size, (h, w), "keep-size") if args.keep_size else None
+    protect, protection = resizing.auto_protect(rgba, protect, args.protect_faces,
+                                                args.protect_skin)
+    if protection.get("faces") == 0:
+        print(f"note: no faces found in {args.image}; --protect-faces protects nothing",
+              file=sys.stderr)
+    problem = ResizeProblem(rgba, protect, args.cell, args.gamma, args.beta, args.method,
+                            keep, args.amount)
     job = resizing.solve_resize(problem, out_size, args.solver, args.max_iterations, has_alpha)
+    job.protection = protection
     job.times["load"] = load_time
     out = resizing.render_resize(job)
     _save_image(args, out, has_alpha, job.times)

@@ -36,6 +36,8 @@ class ResizeJob:
     solver_kind: str  # "accelerated" or "paper" (plain iterations, the 0.5 px rule)
     times: dict = field(default_factory=dict)
     carved: np.ndarray | None = None  # seam carving's output image
+    #: what was protected automatically: ``faces`` (how many were found), ``skin``
+    protection: dict = field(default_factory=dict)
 
     @property
     def image(self) -> np.ndarray:
@@ -61,13 +63,34 @@ def target_size(width: int, height: int, size: str | None, new_w: int | None,
     return out
 
 
-def protect_mask(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
-    """Boolean mask of the white pixels of a protect image of the same size as the input."""
+def protect_mask(path: str | Path, shape: tuple[int, int], name: str = "protect"
+                 ) -> np.ndarray:
+    """Weights in [0, 1] (float32): the luminance of a mask image of the input's size
+    (white protects fully, grey in part)."""
     rgba, _ = load_image(path)
     if rgba.shape[:2] != shape:
-        raise UserError(f"protect mask {path} is {rgba.shape[1]}x{rgba.shape[0]}, "
+        raise UserError(f"{name} mask {path} is {rgba.shape[1]}x{rgba.shape[0]}, "
                         f"the image is {shape[1]}x{shape[0]}: they must match")
-    return luminance(rgba[..., :3]) > 0.5
+    return np.clip(luminance(rgba[..., :3]), 0.0, 1.0)
+
+
+def auto_protect(image: np.ndarray, protect: np.ndarray | None, faces: bool, skin: bool
+                 ) -> tuple[np.ndarray | None, dict]:
+    """``protect`` with the image's faces and skin tones added (the larger weight wins),
+    and what was added: ``faces`` (the number found) and ``skin`` where asked for."""
+    from .protection import face_mask, skin_mask
+
+    found: dict = {}
+    added = []
+    if faces:
+        mask, found["faces"] = face_mask(image)
+        added.append(mask)
+    if skin:
+        added.append(skin_mask(image))
+        found["skin"] = True
+    for mask in added:
+        protect = mask if protect is None else np.maximum(protect, mask)
+    return protect, found
 
 
 def check_method(problem: ResizeProblem) -> None:
@@ -164,11 +187,21 @@ def mesh_document(job: ResizeJob) -> dict:
         "deformed": res.vertices.tolist(),
         "faces": grid.quads.tolist(),
         "saliency": job.solver.saliency.tolist(),
-        "params": {"gamma": p.gamma, "beta": p.beta, "cell": p.cell, "solver": job.solver_kind},
+        "params": {"gamma": p.gamma, "beta": p.beta, "cell": p.cell, "solver": job.solver_kind,
+                   "amount": p.amount, "protect": p.protect is not None,
+                   "keep_size": p.keep is not None, **job.protection},
+        # each quad's protect and keep-size weight, the mean of its mask's pixels (None
+        # for oss, whose protection is in its saliency)
+        "protect": _listed(getattr(job.solver, "protect", None)),
+        "keep_size": _listed(getattr(job.solver, "keep", None)),
         "iterations": res.iterations,
         "converged": bool(res.converged),
         "energy": [float(e) for e in res.energies],
     }
+
+
+def _listed(values: np.ndarray | None) -> list | None:
+    return None if values is None else values.tolist()
 
 
 def report_document(job: ResizeJob) -> dict:

@@ -442,7 +442,8 @@ def _seam_work(size: tuple[str, str]) -> float:
                       st.tuples(st.sampled_from(["--width", "--height"]), side_texts)),
        method=st.sampled_from(["ebd", "ebd-global", "uniform", "oss", "seam", "bogus"]),
        options=st.dictionaries(
-           st.sampled_from(["--cell", "--gamma", "--beta", "--max-iterations", "--solver"]),
+           st.sampled_from(["--cell", "--gamma", "--beta", "--max-iterations", "--solver",
+                            "--amount"]),
            st.one_of(number_texts.filter(_not_a_slow_grid), st.sampled_from(["paper", "x"])),
            max_size=3),
        documents=st.booleans())
