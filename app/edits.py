@@ -41,7 +41,10 @@ MIN_HANDLE_GAP = 1.0
 MODES = ("deform", "resize")
 #: The parameters :meth:`EditState.set_param` changes.
 PARAMS = ("deform_method", "max_area", "saliency_enabled", "lambda_s", "lambda_r",
-          "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation")
+          "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation",
+          "amount")
+#: The resize masks a brush paints: protect (keep the shape) and keep (keep the size too).
+MASKS = ("protect", "keep")
 
 
 class EditError(ValueError):
@@ -70,11 +73,13 @@ class EditState:
     resize_method: str = defaults.RESIZE_METHOD
     gamma: float = defaults.GAMMA
     cell: float = defaults.CELL
-    protect: np.ndarray | None = None  # (H, W) bool
+    protect: np.ndarray | None = None  # (H, W) uint8 weights, 255 = fully protected
     keyframes: list[Key] = field(default_factory=list)  # sorted by frame
     fps: float = defaults.FPS
     n_frames: int = defaults.FRAMES
     interpolation: str = defaults.INTERPOLATION
+    keep: np.ndarray | None = None  # (H, W) uint8 keep-size weights, like protect
+    amount: float = 1.0  # resize: 0 uniform scaling .. 1 the method's own
 
     @classmethod
     def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
@@ -117,6 +122,7 @@ class EditState:
             gamma = number(resize.get("gamma"), "resize.gamma", defaults.GAMMA, low=1.0,
                            high=MAX_GAMMA)
             cell = number(resize.get("cell"), "resize.cell", defaults.CELL, low=1e-3)
+            amount = number(resize.get("amount"), "resize.amount", 1.0, low=0.0, high=1.0)
             project.check_targets((w, h))
             anim = parse_animation(extra.pop("animation", {}) or {}, len(project.handles))
             check_keyframes(anim, (w, h))
@@ -125,9 +131,8 @@ class EditState:
         r_method = resize.get("method", defaults.RESIZE_METHOD)
         if r_method not in RESIZE_METHODS:
             raise UserError(f"project {path}: unknown resize method {r_method!r}")
-        protect = None
-        if resize.get("protect_png"):
-            protect = _mask_from_png(resize["protect_png"], (w, h), path)
+        masks = {name: _mask_from_png(resize[f"{name}_png"], (w, h), path, name)
+                 if resize.get(f"{name}_png") else None for name in MASKS}
         state = cls(
             keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
             fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
@@ -137,7 +142,8 @@ class EditState:
             max_area=project.max_area, saliency_enabled=project.saliency_enabled,
             lambda_s=project.lambda_s, lambda_r=project.lambda_r, eta=project.eta,
             deform_method=method,
-            out_size=out_size, resize_method=r_method, gamma=gamma, cell=cell, protect=protect)
+            out_size=out_size, resize_method=r_method, gamma=gamma, cell=cell, amount=amount,
+            **masks)
         return state, mode, extra
 
     def to_project(self, image: Path, mode: str, extra: dict) -> Project:
@@ -148,9 +154,11 @@ class EditState:
         extra["method"] = self.deform_method
         extra["contour_closed"] = self.closed
         resize = {"size": list(map(int, self.out_size)), "method": self.resize_method,
-                  "gamma": self.gamma, "cell": self.cell}
-        if self.protect is not None and self.protect.any():
-            resize["protect_png"] = _mask_to_png(self.protect)
+                  "gamma": self.gamma, "cell": self.cell, "amount": self.amount}
+        for name in MASKS:
+            mask = getattr(self, name)
+            if mask is not None and mask.any():
+                resize[f"{name}_png"] = _mask_to_png(mask)
         extra["resize"] = resize
         timeline = (self.fps, self.n_frames, self.interpolation)
         if self.keyframes or timeline != (defaults.FPS, defaults.FRAMES, defaults.INTERPOLATION):
@@ -169,17 +177,18 @@ class EditState:
         return Animation(self.fps, self.n_frames, self.interpolation, keys)
 
     def copy(self) -> EditState:
-        """A copy sharing the protect mask: a state's mask is never painted into once
-        handed out (:meth:`mask_to_paint`), and a photograph's is tens of megabytes."""
-        return copy.deepcopy(self, {id(self.protect): self.protect})
+        """A copy sharing the masks: a state's mask is never painted into once handed out
+        (:meth:`mask_to_paint`), and a photograph's is tens of megabytes."""
+        return copy.deepcopy(self, {id(self.protect): self.protect, id(self.keep): self.keep})
 
     def same(self, other: EditState) -> bool:
         """Whether two states are equal (masks compared by value)."""
         a, b = vars(self).copy(), vars(other).copy()
-        pa, pb = a.pop("protect"), b.pop("protect")
-        if (pa is None) != (pb is None) or (
-                pa is not None and pa is not pb and not np.array_equal(pa, pb)):
-            return False
+        for name in MASKS:
+            pa, pb = a.pop(name), b.pop(name)
+            if (pa is None) != (pb is None) or (
+                    pa is not None and pa is not pb and not np.array_equal(pa, pb)):
+                return False
         return a == b
 
     def mesh_key(self) -> tuple:
@@ -189,8 +198,8 @@ class EditState:
 
     def grid_key(self) -> tuple:
         """What a resizing precompute depends on (the output size excluded)."""
-        mask = None if self.protect is None else self.protect.tobytes()
-        return (self.resize_method, self.gamma, self.cell, hash(mask))
+        masks = tuple(None if m is None else hash(m.tobytes()) for m in (self.protect, self.keep))
+        return (self.resize_method, self.gamma, self.cell, masks, self.amount)
 
     # --- parameters -----------------------------------------------------------------
     def set_param(self, name: str, value) -> None:
@@ -333,31 +342,42 @@ class EditState:
         return True
 
     # --- the protect mask ----------------------------------------------------------------
-    def mask_to_paint(self, size: tuple[int, int]) -> np.ndarray:
-        """A copy of the protect mask (empty when none, of the image's ``size``) that
-        becomes the state's, for a brush stroke to paint into: arrays handed out
-        before, to a solver or an undo step, stay as they were."""
+    def mask_to_paint(self, size: tuple[int, int], name: str = "protect") -> np.ndarray:
+        """A copy of the mask ``name`` (:data:`MASKS`; empty when none, uint8 of the
+        image's ``size``) that becomes the state's, for a brush stroke to paint into:
+        arrays handed out before, to a solver or an undo step, stay as they were."""
         w, h = size
-        self.protect = np.zeros((h, w), bool) if self.protect is None else self.protect.copy()
-        return self.protect
+        mask = getattr(self, name)
+        mask = np.zeros((h, w), np.uint8) if mask is None else mask.copy()
+        setattr(self, name, mask)
+        return mask
+
+    def add_to_mask(self, weights: np.ndarray, name: str = "protect") -> None:
+        """Paint ``weights`` (H, W) in [0, 1] into the mask ``name`` (the larger wins)."""
+        h, w = weights.shape
+        mask = self.mask_to_paint((w, h), name)
+        np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
 
 
 def _mask_to_png(mask: np.ndarray) -> str:
     buf = io.BytesIO()
-    Image.fromarray(mask.astype(np.uint8) * 255).save(buf, "PNG", optimize=True)
+    weights = mask.astype(np.uint8) * np.uint8(255) if mask.dtype == bool else mask
+    Image.fromarray(np.asarray(weights, np.uint8)).save(buf, "PNG", optimize=True)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def _mask_from_png(text: str, size: tuple[int, int], path: Path) -> np.ndarray:
+def _mask_from_png(text: str, size: tuple[int, int], path: Path, name: str = "protect"
+                   ) -> np.ndarray:
+    """A mask's uint8 weights from its embedded PNG (a bool mask's PNG reads as 0 and 255)."""
     try:
         im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)), formats=["PNG"])
         im.load()
     except Exception:
-        raise UserError(f"project {path}: the protect mask is not a readable PNG") from None
+        raise UserError(f"project {path}: the {name} mask is not a readable PNG") from None
     if im.size != size:
-        raise UserError(f"project {path}: the protect mask is {im.size[0]}x{im.size[1]}, "
+        raise UserError(f"project {path}: the {name} mask is {im.size[0]}x{im.size[1]}, "
                         f"the image {size[0]}x{size[1]}")
-    return np.asarray(im.convert("L")) > 127
+    return np.array(im.convert("L"), np.uint8)
 
 
 # --- the tools' geometry ---------------------------------------------------------------------
@@ -406,9 +426,14 @@ def extend_lasso(lasso: list[Point] | None, press, p, step: float,
     return lasso
 
 
-def paint_segment(mask: np.ndarray, a, b, radius: float, value: bool) -> None:
-    """Set ``mask`` (H, W) to ``value`` at the pixels whose centres lie within
-    ``radius`` of the segment a-b."""
+def paint_segment(mask: np.ndarray, a, b, radius: float, value: bool,
+                  hardness: float = 1.0) -> None:
+    """Paint (``value`` true) or erase the segment a-b into ``mask`` (H, W).
+
+    A bool mask is set to ``value`` at the pixels whose centres lie within ``radius`` of
+    the segment. A uint8 mask (weights, 255 full) gets a feathered stroke: full within
+    ``hardness * radius``, falling linearly to nothing at ``radius``; painting keeps the
+    larger weight, erasing lowers each pixel to at most one minus the stroke's."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     h, w = mask.shape
     lo = np.floor(np.minimum(a, b) - radius).astype(int)
@@ -422,7 +447,16 @@ def paint_segment(mask: np.ndarray, a, b, radius: float, value: bool) -> None:
     ab = b - a
     t = np.clip(((px - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
     d = np.linalg.norm(px - (a + t[..., None] * ab), axis=-1)
-    mask[y0:y1, x0:x1][d <= radius] = value
+    if mask.dtype == bool:
+        mask[y0:y1, x0:x1][d <= radius] = value
+        return
+    soft = max(radius * (1.0 - hardness), 1e-9)
+    stroke = np.round(255.0 * np.clip((radius - d) / soft, 0.0, 1.0)).astype(np.uint8)
+    part = mask[y0:y1, x0:x1]
+    if value:
+        np.maximum(part, stroke, out=part)
+    else:
+        np.minimum(part, 255 - stroke, out=part)
 
 
 def rest_point(p, vertices: np.ndarray, triangles: np.ndarray,

@@ -89,8 +89,8 @@ class DeformProblem:
 class ResizeProblem:
     """An image to resize on a quad grid, with its masks and parameters.
 
-    ``protect`` and ``keep`` are (H, W) weights in [0, 1] (bool is taken as 0 or 1),
-    copied as float32: protected regions keep their shape (they may scale uniformly),
+    ``protect`` and ``keep`` are (H, W) weights in [0, 1] (bool is taken as 0 or 1,
+    uint8 as 0 to 255, the editor's masks), copied as float32: protected regions keep their shape (they may scale uniformly),
     kept ones their size too. ``amount`` blends the result with the uniform scaling
     (0: uniform, 1: the method's own).
     """
@@ -106,8 +106,12 @@ class ResizeProblem:
 
     def __post_init__(self) -> None:
         for name in ("protect", "keep"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, _frozen(getattr(self, name), dtype=np.float32))
+            mask = getattr(self, name)
+            if mask is not None:
+                mask = np.asarray(mask)
+                if mask.dtype == np.uint8:
+                    mask = mask * np.float32(1.0 / 255.0)
+                object.__setattr__(self, name, _frozen(mask, dtype=np.float32))
 
     ready = True
 

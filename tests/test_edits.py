@@ -282,6 +282,29 @@ def test_a_brush_stroke_sets_the_pixels_within_its_radius(a, b, radius, value):
     assert np.array_equal(mask == value, d <= radius)
 
 
+@settings(max_examples=40)
+@given(point, point, st.floats(0.5, 20), st.floats(0.0, 1.0), st.booleans())
+def test_a_feathered_stroke_falls_off_from_its_hard_core(a, b, radius, hardness, erase):
+    """A weight mask's stroke is full within hardness * radius, nothing beyond radius,
+    linear between; painting keeps the larger weight, erasing the smaller."""
+    rng = np.random.default_rng(0)
+    mask = rng.integers(0, 256, (60, 80)).astype(np.uint8)
+    before = mask.copy()
+    paint_segment(mask, a, b, radius, not erase, hardness)
+    ys, xs = np.mgrid[0:60, 0:80]
+    px = np.stack([xs + 0.5, ys + 0.5], axis=-1)
+    ab = np.subtract(b, a)
+    t = np.clip(((px - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
+    d = np.linalg.norm(px - (np.asarray(a) + t[..., None] * ab), axis=-1)
+    soft = max(radius * (1 - hardness), 1e-9)
+    stroke = np.round(255 * np.clip((radius - d) / soft, 0, 1))
+    expected = np.minimum(before, 255 - stroke) if erase else np.maximum(before, stroke)
+    assert np.array_equal(mask, expected)
+    assert np.array_equal(mask[d > radius], before[d > radius])
+    core = d <= hardness * radius
+    assert np.all(mask[core] == (0 if erase else 255))
+
+
 def test_painting_leaves_masks_handed_out_before():
     s = EditState()
     first = s.mask_to_paint((8, 6))
@@ -349,8 +372,11 @@ def test_a_state_survives_its_project_file(s, mode, protect, out_size, n_frames)
     s.keyframes = [(f, t) for f, t in s.keyframes if f < n_frames]
     s.lambda_s, s.gamma, s.resize_method, s.eta = 0.25, 3.5, "oss", 1.7
     if protect:
-        s.protect = np.zeros((100, 120), bool)
-        paint_segment(s.protect, (10, 10), (60, 40), 6.0, True)
+        s.protect = np.zeros((100, 120), np.uint8)
+        paint_segment(s.protect, (10, 10), (60, 40), 6.0, True, hardness=0.3)
+        s.keep = np.zeros((100, 120), np.uint8)
+        paint_segment(s.keep, (90, 10), (90, 80), 9.0, True)
+        s.amount = 0.4
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "p.ebd.json"
         s.to_project(Path(folder) / "image.png", mode, {"note": 1}).save(path)

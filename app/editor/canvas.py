@@ -33,8 +33,9 @@ from ..renderer import MeshRenderer, pixel_view
 from .worker import MeshReady
 
 BACKGROUND = (0.17, 0.17, 0.18, 1.0)
-#: The protect mask's overlay colour (straight alpha).
+#: The protect and keep-size masks' overlay colours (straight alpha, at full weight).
 MASK_COLOUR = (255, 60, 60, 110)
+KEEP_COLOUR = (60, 140, 255, 110)
 #: Milliseconds the view must rest before a level of detail is made for it.
 DETAIL_DELAY_MS = 120
 #: The proxy's bound where the screen is unknown (device pixels).
@@ -72,7 +73,8 @@ class Canvas(QOpenGLWindow):
         self.mode = "deform"
         self.show_wireframe = False
         self.show_saliency = False
-        self.show_source = False  # resize: show the source image (protect brush)
+        self.show_mask = False  # resize: the masks over the picture (the brush)
+        self._mask_geometry: int | None = None  # id of the grid the overlay is laid on
         self.image: np.ndarray | None = None  # the full image
         self.proxy: np.ndarray | None = None  # the image at screen size (ebd.display)
         self.proxy_scale = 1.0  # proxy pixels per image pixel
@@ -166,26 +168,43 @@ class Canvas(QOpenGLWindow):
         if self.vacated is not None:
             self.update()
 
-    def set_mask(self, mask: np.ndarray | None) -> None:
-        """The protect mask overlay (resize mode), (H, W) bool, drawn at the proxy's size."""
-        if mask is None:
+    def set_mask(self, protect: np.ndarray | None, keep: np.ndarray | None = None) -> None:
+        """The resize masks' overlay, (H, W) uint8 weights (255 full), drawn at the proxy's
+        size on the shown grid: protection red, keep-size blue."""
+        covers = [self._proxy_cover(m) for m in (protect, keep)]
+        if all(c is None for c in covers):
             self.mask_rgba = None
         else:
-            cover = mask.view(np.uint8)  # 0 or 1
-            if self.proxy is not None and self.proxy.shape[:2] != mask.shape:
-                ph, pw = self.proxy.shape[:2]  # where most of a proxy pixel is painted
-                cover = cv2.resize(cover, (pw, ph), interpolation=cv2.INTER_AREA)
-            rgba = np.empty(cover.shape + (4,), np.uint8)
-            rgba[..., :3] = MASK_COLOUR[:3]
-            rgba[..., 3] = cover * MASK_COLOUR[3]
+            shape = next(c.shape for c in covers if c is not None)
+            p, k = (np.zeros(shape, np.uint8) if c is None else c for c in covers)
+            rgba = np.empty(shape + (4,), np.uint8)
+            rgba[...] = MASK_COLOUR
+            rgba[k > p, :3] = KEEP_COLOUR[:3]
+            rgba[..., 3] = (np.maximum(p, k).astype(np.uint16) * MASK_COLOUR[3] // 255)
             self.mask_rgba = rgba
         self._dirty["mask"] = True
         self.update()
 
-    def set_mesh(self, mesh: MeshReady | None) -> None:
+    def _proxy_cover(self, mask: np.ndarray | None) -> np.ndarray | None:
+        """A mask's weights as uint8 at the proxy's size (where most of a proxy pixel is
+        painted)."""
+        if mask is None:
+            return None
+        cover = mask.astype(np.uint8) * np.uint8(255) if mask.dtype == bool else mask
+        if self.proxy is not None and self.proxy.shape[:2] != mask.shape:
+            ph, pw = self.proxy.shape[:2]
+            cover = cv2.resize(cover, (pw, ph), interpolation=cv2.INTER_AREA)
+        return cover
+
+    def set_mesh(self, mesh: MeshReady | None, keep_shown: bool = False) -> None:
+        """Show a new mesh at rest; ``keep_shown``: a grid of the same vertices as the one
+        shown stays where it is until its first result (new masks, the same grid)."""
+        kept = (keep_shown and mesh is not None and self.vertices is not None
+                and len(self.vertices) == len(mesh.rest))
         self.mesh = mesh
-        self.vertices = None if mesh is None else mesh.rest.copy()
-        self.output_size = None
+        if not kept:
+            self.vertices = None if mesh is None else mesh.rest.copy()
+            self.output_size = None
         self.flipped = np.zeros(0, dtype=np.int64)
         if mesh is not None:
             self._edges, self._boundary = unique_edges(mesh.triangles)
@@ -207,7 +226,7 @@ class Canvas(QOpenGLWindow):
 
     # --- view ----------------------------------------------------------------------
     def scene_size(self) -> tuple[float, float]:
-        if self.mode == "resize" and self.output_size and not self.show_source:
+        if self.mode == "resize" and self.output_size:
             return self.output_size
         if self.image is None:
             return (1.0, 1.0)
@@ -282,8 +301,8 @@ class Canvas(QOpenGLWindow):
         if d["vacated"] and self.proxy is not None:
             self._backdrops[True].set_picture(self.vacated, size)
             d["vacated_detail"] = True
-        if d["mask"] and self.mask_rgba is not None:
-            _set_rect(self.mask_renderer, self.mask_rgba, size)
+        if self.mask_rgba is not None and (d["mask"] or d["mesh"] or d["vertices"]):
+            self._upload_mask(d["mask"], size)
         if d["mesh"] and self.mesh is not None and self.proxy is not None:
             self.image_renderer.set_mesh(self.mesh.rest, self.mesh.triangles, self.vertices)
             d["vertices"] = False
@@ -293,6 +312,24 @@ class Canvas(QOpenGLWindow):
             self._upload_detail(d["image_detail"], d["vacated_detail"])
         for key in d:
             d[key] = False
+
+    def _upload_mask(self, new_image: bool, size: tuple[int, int]) -> None:
+        """Lay the masks' overlay on the grid shown (the live result), or on the image
+        while no grid is."""
+        if new_image:
+            self.mask_renderer.set_image(self.mask_rgba, size)
+        on_grid = self.mode == "resize" and self.mesh is not None and self.vertices is not None
+        key = id(self.mesh) if on_grid else None
+        if new_image or key != self._mask_geometry:
+            if on_grid:
+                self.mask_renderer.set_mesh(self.mesh.rest, self.mesh.triangles, self.vertices)
+            else:
+                w, h = size
+                rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
+                self.mask_renderer.set_mesh(rect, np.array([[0, 1, 2], [0, 2, 3]]))
+            self._mask_geometry = key
+        elif on_grid:
+            self.mask_renderer.update_positions(self.vertices)
 
     def _upload_detail(self, image: bool, vacated: bool) -> None:
         """Give the mesh and the backdrops the detail drawn (or none): the image's
@@ -309,7 +346,7 @@ class Canvas(QOpenGLWindow):
         """Once the view (or the settled picture) rests, see whether it needs a (new)
         level of detail."""
         key = (self.zoom, tuple(self.offset), self.width(), self.height(),
-               self.devicePixelRatio(), self.mode, self.show_source,
+               self.devicePixelRatio(), self.mode,
                self.shown_seq if self.settled else None)
         if key != self._detail_view:
             self._detail_view = key
@@ -321,7 +358,7 @@ class Canvas(QOpenGLWindow):
         zoom = self.zoom * self.devicePixelRatio()  # device pixels per scene pixel
         size = (self.image.shape[1], self.image.shape[0])
         sampled = None
-        if self.mesh is not None and self.vertices is not None and not self.show_source:
+        if self.mesh is not None and self.vertices is not None:
             # the image the mesh in view samples: its vertices' rest positions
             v = self.vertices
             x0, y0, x1, y1 = view
@@ -394,7 +431,7 @@ class Canvas(QOpenGLWindow):
         self._upload()
         view = pixel_view(w, h, self.zoom * dpr, tuple(self.offset * dpr))
         self._set_filter()
-        source = self.mode == "deform" or self.show_source or self.mesh is None
+        source = self.mode == "deform" or self.mesh is None
         self._last_view = ((w, h), view)
         if source and self.proxy is not None:
             vacated = self.showing_vacated and self.vacated is not None
@@ -404,9 +441,9 @@ class Canvas(QOpenGLWindow):
                 other.draw((w, h), view)  # the view rests: ready before a drag needs it
                 fbo.use()
         self._draw_ahead = False
-        if self.mesh is not None and not (self.mode == "resize" and self.show_source):
+        if self.mesh is not None:
             self.image_renderer.draw(view, blend=not self._opaque)
-        if self.mode == "resize" and self.show_source and self.mask_rgba is not None:
+        if self.mode == "resize" and self.show_mask and self.mask_rgba is not None:
             self.mask_renderer.draw(view)
         self._draw_overlays(view)
         self._schedule_detail()
@@ -425,8 +462,7 @@ class Canvas(QOpenGLWindow):
 
     def _draw_overlays(self, view: np.ndarray) -> None:
         r = self.image_renderer
-        if self.mesh is not None and self.vertices is not None and not (
-                self.mode == "resize" and self.show_source):
+        if self.mesh is not None and self.vertices is not None:
             v, tris = self.vertices, self.mesh.triangles
             if self.show_saliency:
                 sal = self.mesh.saliency
@@ -447,7 +483,7 @@ class Canvas(QOpenGLWindow):
                 for pose, colour in self.onion:
                     if len(pose) == len(v):
                         r.draw_flat(view, pose[b], np.tile(colour, (len(b), 1)))
-        if self.mode == "resize" and self.output_size and not self.show_source:
+        if self.mode == "resize" and self.output_size:
             w, h = self.output_size
             frame = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
             r.draw_flat(view, frame, np.tile([1.0, 1.0, 1.0, 0.6], (4, 1)), moderngl.LINE_LOOP)

@@ -272,12 +272,20 @@ class DeformPanel(_Panel):
 
 
 class ResizePanel(_Panel):
-    """Output size with an aspect lock and slider, method, gamma, cell size, protect brush."""
+    """Output size with an aspect lock and slider, method, gamma, cell size, the amount,
+    the brush (radius, hardness, what it paints) and automatic protection."""
 
-    STATE = {"resize_method": str, "gamma": _two_decimals, "cell": float}
+    STATE = {"resize_method": str, "gamma": _two_decimals, "cell": float,
+             "amount": _two_decimals}
     clear_protect = Signal()
     #: the protect brush's radius changed (px)
     brush_changed = Signal(float)
+    #: a brush setting changed: "hardness" (0-1) or "paints" (a mask of ebd.edits.MASKS)
+    brush_setting = Signal(str, object)
+    #: a command: "faces" or "skin" (paint them into the protect mask)
+    protect_auto = Signal(str)
+    #: what the brush's choices paint, by the name shown
+    BRUSH_MASKS = {"protect shape": "protect", "keep size": "keep"}
 
     ASPECT_RANGE = 1.5  # the slider spans widths of 2^-1.5 .. 2^1.5 of the source aspect
 
@@ -291,7 +299,15 @@ class ResizePanel(_Panel):
             Field("resize_method", "Method", "choice", defaults.RESIZE_METHOD, RESIZE_METHODS),
             Field("gamma", "gamma", "slider", defaults.GAMMA, (1.0, 4.0)),
             Field("cell", "Cell size", "int", int(defaults.CELL), CELL_RANGE, suffix="px"),
+            Field("amount", "Amount", "slider", 1.0, (0.0, 1.0),
+                  tip="0: uniform scaling, 1: the method's own; each grid point moves that far"),
+            Field("paints", "Brush paints", "choice", "protect shape", tuple(self.BRUSH_MASKS),
+                  tip="protect shape: may scale uniformly; keep size: neither grows nor shrinks"),
             Field("brush", "Brush radius", "slider", brush_radius, (2.0, 200.0), decimals=0),
+            Field("hardness", "Brush hardness", "slider", 0.5, (0.0, 1.0),
+                  tip="the part of the radius painted fully; beyond it the stroke fades out"),
+            Field("faces", "Protect faces", "button"),
+            Field("skin", "Protect skin tones", "button"),
             Field("clear", "Clear protection", "button"),
         ], parent)
         self.source = (1, 1)
@@ -311,6 +327,12 @@ class ResizePanel(_Panel):
             self.brush_changed.emit(float(value))
         elif name == "clear":
             self.clear_protect.emit()
+        elif name == "hardness":
+            self.brush_setting.emit(name, float(value))
+        elif name == "paints":
+            self.brush_setting.emit(name, self.BRUSH_MASKS[value])
+        elif name in ("faces", "skin"):
+            self.protect_auto.emit(name)
         if name in ("width", "height", "aspect"):
             self._show_size(w, h)
             self.changed.emit("out_size", (w, h))

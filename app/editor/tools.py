@@ -13,7 +13,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMenu
 
 from ..edits import (EditError, band_selection, click_selection, contour_click, extend_lasso,
-                     paint_segment, pick)
+                     paint_segment, pick, rest_point)
 
 HANDLE = (0.25, 0.8, 1.0, 1.0)
 SELECTED = (1.0, 0.85, 0.1, 1.0)
@@ -287,11 +287,15 @@ class HandleTool(Tool):
 
 
 class BrushTool(Tool):
-    """Paint the protect mask (left button) or erase it (right button) on the source image."""
+    """Paint a resize mask (left button) or erase it (right button), feathered by the
+    hardness, over the live result: a point on the resized picture paints the image
+    point the grid shows there. Escape puts the brush down."""
 
     def __init__(self, editor):
         super().__init__(editor)
         self.radius = 24.0
+        self.hardness = 0.5
+        self.paints = "protect"  # the mask painted (ebd.edits.MASKS)
         self.cursor: np.ndarray | None = None
         self._value: bool | None = None
         self._mask: np.ndarray | None = None
@@ -302,17 +306,36 @@ class BrushTool(Tool):
         if event.button() not in (Qt.LeftButton, Qt.RightButton):
             return
         self._before = self.doc.snapshot()
-        self._mask = self.doc.state.mask_to_paint(self.doc.size)
+        self._mask = self.doc.state.mask_to_paint(self.doc.size, self.paints)
         self._value = event.button() == Qt.LeftButton
-        self._last = p
-        self._stamp(p, p)
+        self._last = self._image_point(p)
+        self._stamp(self._last, self._last)
 
     def move(self, p, event) -> None:
         self.cursor = p
         if self._value is not None:
-            self._stamp(self._last, p)
-            self._last = p
+            q = self._image_point(p)
+            self._stamp(self._last, q)
+            self._last = q
         self.canvas.update()
+
+    def key(self, event) -> bool:
+        if event.key() == Qt.Key_Escape and self._value is None:
+            self.editor.set_tool("none")
+            return True
+        return False
+
+    def _image_point(self, p) -> np.ndarray:
+        """The image point under ``p``: where the shown grid takes it from (the point
+        itself while the source image is shown), clipped to the grid."""
+        c = self.canvas
+        p = np.asarray(p, float)
+        if c.mesh is None or c.vertices is None or not c.output_size:
+            return p
+        w, h = c.output_size
+        q = rest_point(np.clip(p, 0, [w - 1e-6, h - 1e-6]), c.vertices, c.mesh.triangles,
+                       c.mesh.rest)
+        return p if q is None else q
 
     def release(self, p, event) -> None:
         if self._value is None:
@@ -323,8 +346,9 @@ class BrushTool(Tool):
 
     def _stamp(self, a, b) -> None:
         """Paint the segment a-b with the brush's radius, and show the mask."""
-        paint_segment(self._mask, a, b, self.radius, self._value)
-        self.canvas.set_mask(self._mask)
+        paint_segment(self._mask, a, b, self.radius, self._value, self.hardness)
+        s = self.doc.state
+        self.canvas.set_mask(s.protect, s.keep)
 
     def overlays(self) -> list:
         if self.cursor is None:

@@ -126,6 +126,9 @@ class MainWindow(QMainWindow):
         self.resize_panel.changed.connect(self._param_changed)
         self.resize_panel.clear_protect.connect(self._clear_protect)
         self.resize_panel.brush_changed.connect(self._brush_radius)
+        self.resize_panel.brush_setting.connect(
+            lambda name, value: setattr(self.tools["brush"], name, value))
+        self.resize_panel.protect_auto.connect(self.protect_automatically)
         self.panels = QStackedWidget()
         self.panels.addWidget(self.deform_panel)
         self.panels.addWidget(self.resize_panel)
@@ -212,9 +215,17 @@ class MainWindow(QMainWindow):
         self.tool_actions = {}
         for key, name, sc in (("contour", "&Contour", "C"), ("handles", "&Handles", "V"),
                               ("brush", "&Protect Brush", "B")):
-            act = self._action(t, name, lambda _=False, k=key: self.set_tool(k), sc, True)
+            act = self._action(t, name, lambda _=False, k=key: self._tool_action(k), sc, True)
             tool_group.addAction(act)
             self.tool_actions[key] = act
+        tool_group.setExclusionPolicy(QActionGroup.ExclusionPolicy.ExclusiveOptional)
+        t.addSeparator()
+        self.protect_actions = {
+            "faces": self._action(t, "Protect &Faces", lambda: self.protect_automatically("faces"),
+                                  tip="Paint the faces found into the protect mask"),
+            "skin": self._action(t, "Protect &Skin Tones",
+                                 lambda: self.protect_automatically("skin"),
+                                 tip="Paint the skin-toned regions into the protect mask")}
         a = bar.addMenu("&Animation")
         self._action(a, "Set &Keyframe", self.set_keyframe, "K")
         self._action(a, "&Delete Keyframe", lambda: self.delete_keyframe(self.current_frame),
@@ -257,6 +268,8 @@ class MainWindow(QMainWindow):
         self.tool_actions["contour"].setEnabled(mode == "deform")
         self.tool_actions["handles"].setEnabled(mode == "deform")
         self.tool_actions["brush"].setEnabled(mode == "resize")
+        for act in self.protect_actions.values():
+            act.setEnabled(mode == "resize")
         if mode == "deform":
             self.set_tool("handles" if self.doc.state.closed else "contour")
         else:
@@ -274,15 +287,16 @@ class MainWindow(QMainWindow):
                 act.setChecked(False)
         self.canvas.tool = self.tools[key]
         brushing = key == "brush"
-        if self.canvas.show_source != brushing:
-            self.canvas.show_source = brushing
-            self.canvas.set_mask(self.doc.state.protect if brushing else None)
-            self.canvas.fit()
+        if self.canvas.show_mask != brushing:
+            self.canvas.show_mask = brushing  # over the live result
+            s = self.doc.state
+            self.canvas.set_mask(s.protect if brushing else None, s.keep if brushing else None)
         hints = {"contour": "Click points around the object (Enter or the first point closes, "
                             "Backspace removes the last), or drag a lasso",
                  "handles": "Click inside the shape to add a handle, drag handles to deform; "
                             "Shift or a rubber band selects several, Del deletes",
-                 "brush": "Paint regions to protect (left button), erase (right button)"}
+                 "brush": "Paint regions to protect (left button), erase (right button); "
+                          "B or Escape puts the brush down"}
         self.statusBar().showMessage(hints.get(key, ""), 8000)
         self.canvas.update()
 
@@ -311,10 +325,41 @@ class MainWindow(QMainWindow):
         merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
         self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
 
+    def _tool_action(self, key: str) -> None:
+        """A tool's action (its shortcut or menu entry): the brush's again puts it down."""
+        if key == "brush" and self.canvas.tool is self.tools["brush"]:
+            self.set_tool("none")
+        else:
+            self.set_tool(key)
+
     def _clear_protect(self) -> None:
         before = self.doc.snapshot()
-        self.doc.state.protect = None
+        self.doc.state.protect = self.doc.state.keep = None
         self.doc.commit(before, "Clear protection")
+
+    def protect_automatically(self, what: str) -> None:
+        """Paint the image's faces (``faces``) or skin tones (``skin``) into the protect
+        mask, one undo step; no face found is a note in the status bar."""
+        if self.doc.image is None:
+            return
+        from ..protection import face_mask, skin_mask
+
+        if what == "faces":
+            weights, count = face_mask(self.doc.image)
+            if count == 0:
+                self.note("No faces found; nothing was protected")
+                return
+            label, message = "Protect faces", f"Protected {count} face{'s' * (count > 1)}"
+        else:
+            weights = skin_mask(self.doc.image)
+            if not weights.any():
+                self.note("No skin tones found; nothing was protected")
+                return
+            label, message = "Protect skin tones", "Protected the skin tones"
+        before = self.doc.snapshot()
+        self.doc.state.add_to_mask(weights)
+        self.doc.commit(before, label)
+        self.note(message)
 
     def _brush_radius(self, r: float) -> None:
         self.tools["brush"].radius = float(r)
@@ -456,8 +501,8 @@ class MainWindow(QMainWindow):
     def _state_changed(self) -> None:
         s, tools = self.doc.state, self.tools
         tools["handles"].selected &= set(range(len(s.targets)))
-        if self.canvas.show_source:
-            self.canvas.set_mask(s.protect)
+        if self.canvas.show_mask:
+            self.canvas.set_mask(s.protect, s.keep)
         if self.doc.mode == "deform" and not s.closed and self.canvas.tool is tools["handles"]:
             self.set_tool("contour")
         self._show_panels()
@@ -482,7 +527,8 @@ class MainWindow(QMainWindow):
         if doc.mode == "deform":
             key = ("deform", id(doc.image), s.mesh_key(), tuple(s.rest))
         else:
-            key = ("resize", id(doc.image), s.grid_key(), ())
+            # the grid depends on the cell alone: a brush stroke keeps the picture shown
+            key = ("resize", id(doc.image), s.cell, s.grid_key())
         value = self._request_value()
         if key != self._posted_key:
             # new handles on the same mesh: it stays on screen, and the solver attaches them
@@ -498,7 +544,7 @@ class MainWindow(QMainWindow):
                 request = np.asarray(s.targets, float).reshape(-1, 2)
             else:
                 problem = ResizeProblem(doc.image, s.protect, s.cell, s.gamma,
-                                        method=s.resize_method)
+                                        method=s.resize_method, keep=s.keep, amount=s.amount)
                 request = tuple(s.out_size)
             self.generation = self.worker.post_setup(problem, request)
             self.posted_seq = 0
@@ -535,7 +581,7 @@ class MainWindow(QMainWindow):
         if self._closed or ready.generation != self.generation:
             return
         self.mesh = ready
-        self.canvas.set_mesh(ready)
+        self.canvas.set_mesh(ready, keep_shown=ready.kind == "quad")
         self.canvas.set_vacated(None)
         if ready.kind == "triangle":
             self._inpaint_proxy(ready)
@@ -579,7 +625,7 @@ class MainWindow(QMainWindow):
         if self.doc.mode == "deform":
             moved = np.abs(frame.vertices - self.mesh.rest).max(initial=0.0) > 0.5
             self.canvas.show_vacated(moved)
-        elif self.canvas.output_size and not self.canvas.show_source:
+        elif self.canvas.output_size:
             sw, sh = self.canvas.scene_size()
             if sw * self.canvas.zoom > self.canvas.width() or sh * self.canvas.zoom > self.canvas.height():
                 self.canvas.fit()
