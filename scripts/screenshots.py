@@ -1,4 +1,5 @@
-"""Screenshots of the editor in both modes, for the README (run on a display or Xvfb).
+"""Screenshots of the editor in both modes and the protection figure, for the README (run
+on a display or Xvfb).
 
     xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python scripts/screenshots.py docs
 """
@@ -7,6 +8,9 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
+from PIL import Image
 
 from ebd.editor.main import start_application
 from ebd.editor.window import MainWindow
@@ -48,10 +52,47 @@ def main() -> int:
     w.canvas.fit()
     app.processEvents()
     w.screenshot().save(str(out / "editor-resize.jpg"), quality=88)
+
+    w.saliency_action.trigger()
+    w.open_path(ROOT / "assets" / "astronaut.jpg")
+    w.set_mode("resize")
+    w.resize_panel.params["width"] = 768
+    w.protect_actions["faces"].trigger()
+    w.set_tool("brush")
+    if not w.wait_converged(60):
+        raise SystemExit("the protected resize did not converge")
+    w.canvas.fit()
+    app.processEvents()
+    w.screenshot().save(str(out / "editor-protect.jpg"), quality=88)
     w.doc.undo_stack.setClean()
     w.close()
-    print(f"wrote {out / 'editor-deform.jpg'} and {out / 'editor-resize.jpg'}")
+    protection_figure(out / "resize-faces.jpg")
+    print(f"wrote {out / 'editor-deform.jpg'}, {out / 'editor-resize.jpg'}, "
+          f"{out / 'editor-protect.jpg'} and {out / 'resize-faces.jpg'}")
     return 0
+
+
+def protection_figure(path: Path, height: int = 256) -> None:
+    """The astronaut widened 1.5x: uniform scaling (amount 0), ebd, ebd with amount 0.5,
+    and ebd with her face protected, side by side."""
+    from ebd.files import load_image
+    from ebd.model import ResizeProblem
+    from ebd.protection import face_mask
+    from ebd.resizing import render_resize, solve_resize
+
+    image, _ = load_image(ROOT / "assets" / "astronaut.jpg")
+    h, w = image.shape[:2]
+    faces, _ = face_mask(image)
+    panels = []
+    for problem in (ResizeProblem(image, amount=0.0), ResizeProblem(image),
+                    ResizeProblem(image, amount=0.5), ResizeProblem(image, faces)):
+        picture = render_resize(solve_resize(problem, (round(1.5 * w), h)))
+        small = Image.fromarray(picture[..., :3]).resize(
+            (round(1.5 * w * height / h), height), Image.LANCZOS)
+        panels.append(np.asarray(small))
+    gap = np.full((height, 6, 3), 255, np.uint8)
+    row = np.concatenate([part for panel in panels for part in (panel, gap)][:-1], axis=1)
+    Image.fromarray(row).save(path, quality=85)
 
 
 if __name__ == "__main__":
