@@ -38,14 +38,16 @@ class FakeEvent:
 class FakeCanvas:
     zoom = 1.0
     vertices = None
+    mesh = None
+    output_size = None
 
     def pick_radius(self) -> float:
         return 8.0
 
     def update(self) -> None: ...
 
-    def set_mask(self, mask) -> None:
-        self.mask = mask
+    def set_mask(self, mask, keep=None) -> None:
+        self.mask, self.keep = mask, keep
 
 
 @dataclass
@@ -194,3 +196,23 @@ def test_a_brush_stroke_paints_and_erases():
     assert not editor.doc.state.protect[100, 150] and editor.doc.state.protect[100, 110]
     assert mask[100, 150]  # the first stroke's array, which a solver may hold, is untouched
     assert [text for _, text in editor.doc.steps] == ["Paint protection", "Erase protection"]
+
+
+def test_the_brush_paints_the_image_point_the_shown_grid_takes_from():
+    """Over a result widened 2x, a stroke at output x paints image x / 2; keep-size
+    strokes go to the keep mask."""
+    from types import SimpleNamespace
+
+    from ebd.solver.grid import make_grid
+
+    editor = FakeEditor()
+    grid = make_grid(600, 400, 50.0)
+    editor.canvas.mesh = SimpleNamespace(rest=grid.rest, triangles=grid.triangles())
+    editor.canvas.vertices = grid.rest * [2.0, 1.0]
+    editor.canvas.output_size = (1200, 400)
+    tool = BrushTool(editor)
+    tool.radius, tool.hardness, tool.paints = 5.0, 1.0, "keep"
+    drag(tool, (400, 200), (400, 200))
+    keep = editor.doc.state.keep
+    assert keep[200, 200] == 255 and keep[200, 400] == 0 and editor.doc.state.protect is None
+    assert editor.canvas.keep is keep
