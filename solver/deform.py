@@ -239,7 +239,7 @@ def _two_far_vertices(points: np.ndarray) -> np.ndarray:
 
 
 def coarse_mesh(mesh: TriMesh) -> TriMesh | None:
-    """A mesh of the same contour with about ``COARSE_START_VERTICES`` vertices for the
+    """A mesh of the same contour and holes with about ``COARSE_START_VERTICES`` vertices for the
     coarse LSCM start, or None where it would not be much smaller than ``mesh``."""
     n = len(mesh.points)
     if n < 2 * COARSE_START_VERTICES:
@@ -247,7 +247,8 @@ def coarse_mesh(mesh: TriMesh) -> TriMesh | None:
     # the interior term of trimesh.estimate_vertices, 0.81 vertices per max_area, inverted
     # (max_area_for_vertices inverts the whole estimate, but by a bisection of 2 ms)
     coarse = triangulate(mesh.contour, (),
-                         0.81 * float(mesh.areas().sum()) / COARSE_START_VERTICES)
+                         0.81 * float(mesh.areas().sum()) / COARSE_START_VERTICES,
+                         holes=mesh.holes)
     return coarse if 2 * len(coarse.points) <= n else None
 
 

@@ -20,19 +20,21 @@ class ContourError(ValueError):
 
 @dataclass(frozen=True)
 class TriMesh:
-    """A triangulated shape: ``points`` (N, 2), ``triangles`` (T, 3), its ``contour``, and
-    its handles: their vertex ids ``handles`` (H,) and their rest points
-    ``handle_points`` (H, 2), each near its vertex (:func:`attach_handles`)."""
+    """A triangulated shape: ``points`` (N, 2), ``triangles`` (T, 3), its ``contour``, its
+    handles: their vertex ids ``handles`` (H,) and their rest points ``handle_points``
+    (H, 2), each near its vertex (:func:`attach_handles`), and the ``holes`` (each (C, 2))
+    the mesh leaves out."""
 
     points: np.ndarray
     triangles: np.ndarray
     handles: np.ndarray
     contour: np.ndarray
     handle_points: np.ndarray
+    holes: tuple[np.ndarray, ...] = ()
 
     def with_handles(self, handle_points) -> "TriMesh":
         """The same mesh with another handle set (checked as :func:`triangulate` does)."""
-        hp = check_handle_points(handle_points, self.contour)
+        hp = check_handle_points(handle_points, self.contour, holes=self.holes)
         return dataclasses.replace(self, handles=attach_handles(self.points, hp),
                                    handle_points=hp)
 
@@ -61,8 +63,9 @@ def snap(points: np.ndarray) -> np.ndarray:
     return np.round(points / COORDINATE_STEP) * COORDINATE_STEP
 
 
-def validate_contour(contour) -> np.ndarray:
-    """A contour as an (N, 2) float array, or a ContourError naming what is wrong.
+def validate_contour(contour, name: str = "the contour") -> np.ndarray:
+    """A contour as an (N, 2) float array, or a ContourError naming what is wrong
+    (and the polygon as ``name``: "the contour", "hole 2").
 
     Checks: at least 3 and at most ``MAX_CONTOUR_POINTS`` points, finite and
     within ``MAX_COORDINATE``, then (rounded by :func:`snap`) no repeated point,
@@ -70,34 +73,71 @@ def validate_contour(contour) -> np.ndarray:
     through shapely).
     """
     if hasattr(contour, "__len__") and len(contour) > MAX_CONTOUR_POINTS + 1:
-        raise ContourError(f"the contour has {len(contour)} points; at most "
+        raise ContourError(f"{name} has {len(contour)} points; at most "
                            f"{MAX_CONTOUR_POINTS} are allowed")
     try:
         poly = np.asarray(contour, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ContourError("the contour must be a list of [x, y] points") from None
+        raise ContourError(f"{name} must be a list of [x, y] points") from None
     if poly.ndim != 2 or poly.shape[1] != 2:
-        raise ContourError("the contour must be a list of [x, y] points")
+        raise ContourError(f"{name} must be a list of [x, y] points")
     if len(poly) > 1 and np.all(poly[0] == poly[-1]):
         poly = poly[:-1]
     if len(poly) < 3:
-        raise ContourError(f"the contour has {len(poly)} points; at least 3 are needed")
+        raise ContourError(f"{name} has {len(poly)} points; at least 3 are needed")
     if len(poly) > MAX_CONTOUR_POINTS:
-        raise ContourError(f"the contour has {len(poly)} points; at most "
+        raise ContourError(f"{name} has {len(poly)} points; at most "
                            f"{MAX_CONTOUR_POINTS} are allowed")
     if not np.isfinite(poly).all():
-        raise ContourError("the contour contains NaN or infinite coordinates")
+        raise ContourError(f"{name} contains NaN or infinite coordinates")
     if np.abs(poly).max() > MAX_COORDINATE:
-        raise ContourError(f"the contour has a coordinate beyond {MAX_COORDINATE:g} px")
+        raise ContourError(f"{name} has a coordinate beyond {MAX_COORDINATE:g} px")
     poly = snap(poly)
     if len(np.unique(poly, axis=0)) < len(poly):
-        raise ContourError("the contour repeats a point")
+        raise ContourError(f"{name} repeats a point")
     scale = max(np.ptp(poly[:, 0]), np.ptp(poly[:, 1]), 1e-12)
     if abs(polygon_area(poly)) <= 1e-9 * scale * scale:
-        raise ContourError("the contour encloses no area")
+        raise ContourError(f"{name} encloses no area")
     if not shapely.LinearRing(poly).is_simple:
-        raise ContourError("the contour intersects itself")
+        raise ContourError(f"{name} intersects itself")
     return poly
+
+
+def validate_holes(holes, contour: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The holes of a validated ``contour`` as (C, 2) float arrays, or a ContourError
+    naming the one that is wrong: each a polygon that :func:`validate_contour` accepts,
+    strictly inside the contour (not touching it), none touching or holding another,
+    and the contour and holes together at most ``MAX_CONTOUR_POINTS`` points."""
+    if not hasattr(holes, "__len__"):
+        raise ContourError("the holes must be a list of polygons")
+    if len(holes) > MAX_CONTOUR_POINTS // 3:
+        raise ContourError(f"{len(holes)} holes; at most {MAX_CONTOUR_POINTS // 3} are allowed")
+    out, total = [], len(contour)
+    for k, hole in enumerate(holes):
+        poly = validate_contour(hole, f"hole {k + 1}")
+        total += len(poly)
+        if total > MAX_CONTOUR_POINTS:
+            raise ContourError(f"the contour and its holes have more than "
+                               f"{MAX_CONTOUR_POINTS} points")
+        out.append(poly)
+    if not out:
+        return ()
+    rings = _polygons(out)
+    inside = shapely.contains_properly(shapely.Polygon(contour), rings)
+    if not inside.all():
+        k = int(np.flatnonzero(~inside)[0])
+        raise ContourError(f"hole {k + 1} is not inside the contour (it crosses or touches it)")
+    pairs = shapely.STRtree(rings).query(rings, predicate="intersects")
+    pairs = pairs[:, pairs[0] < pairs[1]]
+    if pairs.size:
+        first, second = sorted(map(int, pairs[:, 0]))
+        raise ContourError(f"holes {first + 1} and {second + 1} overlap or touch")
+    return tuple(out)
+
+
+def _polygons(rings) -> np.ndarray:
+    """Shapely polygons of (C, 2) rings of any lengths."""
+    return np.array([shapely.Polygon(r) for r in rings], dtype=object)
 
 
 def point_in_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -120,7 +160,13 @@ def distance_to_segments(points: np.ndarray, poly: np.ndarray):
     return out_d, out_e
 
 
-def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float = 30.0) -> float:
+def _area(poly: np.ndarray, holes: tuple[np.ndarray, ...]) -> float:
+    """The area of a polygon less its holes'."""
+    return abs(polygon_area(poly)) - sum(abs(polygon_area(h)) for h in holes)
+
+
+def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float = 30.0,
+                      holes: tuple[np.ndarray, ...] = ()) -> float:
     """About how many vertices Triangle's quality mesh of ``poly`` will have, before any is made.
 
     Fitted to 420 meshes of ellipses, lassos, clicked polygons, stars and strips, and
@@ -133,9 +179,11 @@ def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float
     ``sqrt(max_area)`` of its length, or, where the contour's points lie closer than
     that, 2.3 for its point and the graded layer of smaller triangles around it, plus
     a little for each halving of the spacing (a pair of points very close together).
+    ``holes`` take their area off the shape's and add their edges to its contour's.
     """
-    area = abs(polygon_area(poly))
-    edges = np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1)
+    area = _area(poly, holes)
+    edges = np.concatenate([np.linalg.norm(ring - np.roll(ring, -1, axis=0), axis=1)
+                            for ring in (poly, *holes)])
     perimeter = float(edges.sum())
     by_shape = 0.26 * (min_angle / 30.0) * perimeter * perimeter / area
     side = np.sqrt(max_area) if max_area is not None else np.inf
@@ -147,17 +195,18 @@ def estimate_vertices(poly: np.ndarray, max_area: float | None, min_angle: float
     return float(interior + boundary.sum())
 
 
-def max_area_for_vertices(poly: np.ndarray, vertices: float, min_angle: float = 30.0) -> float:
-    """The largest triangle area (px^2) whose mesh of ``poly`` :func:`estimate_vertices`
-    puts at ``vertices``; the shape's own area where even that makes more (the fewest a
-    shape can have)."""
-    area = abs(polygon_area(poly))
+def max_area_for_vertices(poly: np.ndarray, vertices: float, min_angle: float = 30.0,
+                          holes: tuple[np.ndarray, ...] = ()) -> float:
+    """The largest triangle area (px^2) whose mesh of ``poly`` (less its ``holes``)
+    :func:`estimate_vertices` puts at ``vertices``; the shape's own area where even that
+    makes more (the fewest a shape can have)."""
+    area = _area(poly, holes)
     low, high = np.log(area) - 60.0, np.log(area)  # the estimate falls as the area grows
-    if estimate_vertices(poly, area, min_angle) >= vertices:
+    if estimate_vertices(poly, area, min_angle, holes) >= vertices:
         return float(area)
     for _ in range(40):
         mid = 0.5 * (low + high)
-        if estimate_vertices(poly, float(np.exp(mid)), min_angle) > vertices:
+        if estimate_vertices(poly, float(np.exp(mid)), min_angle, holes) > vertices:
             low = mid
         else:
             high = mid
@@ -165,34 +214,44 @@ def max_area_for_vertices(poly: np.ndarray, vertices: float, min_angle: float = 
 
 
 def triangulate(contour, handles=(), max_area: float | None = None,
-                min_angle: float = 30.0) -> TriMesh:
-    """Quality-triangulate the contour's interior, then attach the handles to it.
+                min_angle: float = 30.0, holes=()) -> TriMesh:
+    """Quality-triangulate the region inside the contour and outside its ``holes``
+    (:func:`validate_holes`), then attach the handles to it.
 
-    The mesh depends on the contour and the density alone, never on the handles
-    (:func:`attach_handles`), so that adding, moving or removing a handle changes no
-    vertex. Raises ContourError for a bad handle set (see there), or for a mesh
+    The mesh depends on the contour, the holes and the density alone, never on the
+    handles (:func:`attach_handles`), so that adding, moving or removing a handle changes
+    no vertex. Raises ContourError for a bad handle set (see there), or for a mesh
     estimated (:func:`estimate_vertices`) or found to need more than ``MAX_TRIANGLES``
     triangles: Triangle may add at most ``MAX_STEINER_POINTS`` points, which bounds its
     time and memory.
     """
     poly = validate_contour(contour)
-    hp = check_handle_points(handles, poly)
+    gaps = validate_holes(holes, poly)
+    hp = check_handle_points(handles, poly, holes=gaps)
     if max_area is not None and not (np.isfinite(max_area) and max_area > 0):
         raise ContourError("the maximum triangle area must be a positive number")
-    estimate = estimate_vertices(poly, max_area, min_angle)
+    estimate = estimate_vertices(poly, max_area, min_angle, gaps)
     if estimate > MAX_STEINER_POINTS:
-        area = abs(polygon_area(poly))
+        area = _area(poly, gaps)
         bound = "none" if max_area is None else f"{max_area:g} px^2"
         raise ContourError(f"the mesh would have about {estimate:.3g} vertices (contour area "
                            f"{area:.4g} px^2, maximum triangle area {bound}, "
                            f"{len(poly)} points); at most {MAX_STEINER_POINTS} are allowed: "
                            "choose a larger maximum area or a less thin contour")
-    n_c = len(poly)
-    segments = np.stack([np.arange(n_c), (np.arange(n_c) + 1) % n_c], axis=1)
+    rings = (poly, *gaps)
+    starts = np.cumsum([0] + [len(r) for r in rings])
+    n_c = int(starts[-1])
+    segments = np.concatenate([np.stack([np.arange(len(r)), (np.arange(len(r)) + 1) % len(r)],
+                                        axis=1) + start for r, start in zip(rings, starts)])
+    vertices = np.concatenate(rings)
     opts = (f"pq{min_angle:g}QS{MAX_STEINER_POINTS}"
             + (f"a{max_area:.12g}" if max_area is not None else ""))
+    shape = {"vertices": vertices, "segments": segments}
+    if gaps:  # a point inside each hole: Triangle eats the triangles around it
+        inner = shapely.point_on_surface(_polygons(gaps))
+        shape["holes"] = shapely.get_coordinates(inner)
     try:
-        out = tr.triangulate({"vertices": poly, "segments": segments}, opts)
+        out = tr.triangulate(shape, opts)
     except Exception as exc:  # Triangle reports problems as plain exceptions
         raise ContourError(f"triangulation failed: {exc}") from None
     points, tris = out["vertices"].astype(np.float64), out["triangles"].astype(np.int64)
@@ -203,19 +262,21 @@ def triangulate(contour, handles=(), max_area: float | None = None,
                            "area or a less thin contour")
     if len(tris) == 0:
         raise ContourError("triangulation produced no triangles")
-    if not np.allclose(points[:n_c], poly):
+    if not np.allclose(points[:n_c], vertices):
         raise ContourError("triangulation moved an input point (points too close together)")
     tris = np.where((triangle_areas(points, tris) < 0)[:, None], tris[:, [0, 2, 1]], tris)
     used = np.zeros(len(points), bool)
     used[tris.ravel()] = True
     if not used[:n_c].all():
         raise ContourError("a contour point is not part of the mesh")
-    return TriMesh(points, tris, attach_handles(points, hp), poly, hp)
+    return TriMesh(points, tris, attach_handles(points, hp), poly, hp, gaps)
 
 
-def check_handle_points(handles, poly: np.ndarray, on_edge_tol: float = 1e-6) -> np.ndarray:
+def check_handle_points(handles, poly: np.ndarray, on_edge_tol: float = 1e-6,
+                        holes: tuple[np.ndarray, ...] = ()) -> np.ndarray:
     """Handle rest points as an (H, 2) array, or a ContourError: over ``MAX_HANDLES``
-    handles, a point that is not finite, outside the contour or repeated."""
+    handles, a point that is not finite, outside the contour, inside one of its
+    ``holes`` (more than ``on_edge_tol`` from its edge) or repeated."""
     hp = np.asarray(handles, dtype=np.float64).reshape(-1, 2)
     if len(hp) > MAX_HANDLES:
         raise ContourError(f"{len(hp)} handles; at most {MAX_HANDLES} are allowed")
@@ -232,6 +293,15 @@ def check_handle_points(handles, poly: np.ndarray, on_edge_tol: float = 1e-6) ->
         k = int(np.flatnonzero(away)[0])
         raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies outside the "
                            "contour")
+    if holes and len(hp):
+        gaps = shapely.MultiPolygon(list(_polygons(holes)))
+        shapely.prepare(gaps)
+        inside = np.flatnonzero(shapely.contains_xy(gaps, hp[:, 0], hp[:, 1]))
+        far = inside[shapely.distance(gaps.boundary, shapely.points(hp[inside])) > on_edge_tol]
+        if far.size:
+            k = int(far[0])
+            raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies in a hole "
+                               "of the shape")
     hp = snap(hp)
     if len(hp) > 1:
         d, j = cKDTree(hp).query(hp, k=2)
