@@ -4,6 +4,10 @@ own. The command line, project files, the model and the editor read them here.""
 from ebd.solver.defaults import (BETA, CELL, DEFORM_METHOD, ETA, GAMMA, LAMBDA_R, LAMBDA_S,
                              MAX_AREA, RESIZE_METHOD)
 
+#: How far (px) an object's mesh reaches beyond its contour (a project's ``expansion``):
+#: an edge anti-aliased over one pixel, followed by the contour, still has partly
+#: transparent pixels up to 1.5 px outside it (tests/test_outline.py; 1 px leaves some).
+EXPANSION = 2.0
 #: Frame rate of an animation.
 FPS = 24.0
 #: Length of an animation, in frames.
@@ -11,5 +15,5 @@ FRAMES = 48
 #: How an animation moves between keyframes.
 INTERPOLATION = "linear"
 
-__all__ = ["BETA", "CELL", "DEFORM_METHOD", "ETA", "FPS", "FRAMES", "GAMMA", "INTERPOLATION",
+__all__ = ["BETA", "CELL", "DEFORM_METHOD", "ETA", "EXPANSION", "FPS", "FRAMES", "GAMMA", "INTERPOLATION",
            "LAMBDA_R", "LAMBDA_S", "MAX_AREA", "RESIZE_METHOD"]

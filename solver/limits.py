@@ -83,3 +83,8 @@ MAX_JSON_NUMBER_CHARS = 40
 #: object of 7 million pixels took 15 s); a larger region is filled at a reduced scale
 #: first (``ebd.model.inpaint_vacated``).
 MAX_INPAINT_PIXELS = 250_000
+#: Pixels GrabCut segments (the selection and its margin are reduced to this many
+#: first): its time grows with them, and with how alike object and background are (here,
+#: on 2 busy cores: 0.17 s for the rocket of assets/rocket.jpg, 86,000 pixels; 2.5 s for
+#: the cat of assets/chelsea.png, 135,000 pixels; 9.7 s for the cat enlarged to 650,000).
+MAX_GRABCUT_PIXELS = 500_000
