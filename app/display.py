@@ -47,16 +47,18 @@ def downscale(rgba: np.ndarray, scale: float) -> np.ndarray:
 
 
 def vacated_proxy(proxy: np.ndarray, contour: np.ndarray,
-                  inpaint: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
-    """The proxy with the area inside ``contour`` (proxy pixels) filled by ``inpaint``
-    (image, contour -> image), made at most ``INPAINT_SIDE`` pixels a side: only the
-    filled pixels are enlarged into the proxy."""
+                  inpaint: Callable[..., np.ndarray], holes=()) -> np.ndarray:
+    """The proxy with the area inside ``contour`` and outside its ``holes`` (proxy pixels)
+    filled by ``inpaint`` (image, contour, holes=... -> image), made at most
+    ``INPAINT_SIDE`` pixels a side: only the filled pixels are enlarged into the proxy."""
     ph, pw = proxy.shape[:2]
     small = downscale(proxy, fit_scale((pw, ph), (INPAINT_SIDE, INPAINT_SIDE)))
     if small is proxy:
-        return inpaint(proxy, contour)
+        return inpaint(proxy, contour, holes=holes)
     sh, sw = small.shape[:2]
-    filled = inpaint(small, np.asarray(contour, float) * (sw / pw, sh / ph))
+    factors = (sw / pw, sh / ph)
+    filled = inpaint(small, np.asarray(contour, float) * factors,
+                     holes=[np.asarray(h, float) * factors for h in holes])
     changed = cv2.dilate(np.any(filled != small, axis=2).astype(np.uint8),
                          np.ones((3, 3), np.uint8))
     fill = cv2.resize(filled, (pw, ph), interpolation=cv2.INTER_LINEAR)

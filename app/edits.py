@@ -23,13 +23,14 @@ from ebd.solver.animation import Keyframe
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
-from ebd.solver.trimesh import ContourError, point_in_polygon, validate_contour
+from ebd.solver.trimesh import ContourError, point_in_polygon, validate_contour, validate_holes
 
 from . import defaults
 from .animation import Animation, check_keyframes, parse_animation
 from .errors import UserError
+from .outline import MAX_EXPANSION
 from .project import Handle, Project
-from .values import number, whole
+from .values import number, point, whole
 
 Point = tuple[float, float]
 #: a keyframe: (frame, one target per handle)
@@ -41,7 +42,7 @@ MIN_HANDLE_GAP = 1.0
 MODES = ("deform", "resize")
 #: The parameters :meth:`EditState.set_param` changes.
 PARAMS = ("deform_method", "max_area", "saliency_enabled", "lambda_s", "lambda_r",
-          "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation")
+          "expansion", "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation")
 
 
 class EditError(ValueError):
@@ -75,6 +76,8 @@ class EditState:
     fps: float = defaults.FPS
     n_frames: int = defaults.FRAMES
     interpolation: str = defaults.INTERPOLATION
+    holes: list[list[Point]] = field(default_factory=list)  # of the closed contour
+    expansion: float = 0.0  # px the mesh reaches beyond the contour
 
     @classmethod
     def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
@@ -87,7 +90,7 @@ class EditState:
         w, h = int(size[0]), int(size[1])
         cell = max(1, min(round(defaults.CELL / scale), min(w, h) // 2))  # 2x2 cells at least
         return cls(out_size=(w, h), max_area=round(defaults.MAX_AREA / scale ** 2, 1),
-                   cell=float(cell))
+                   cell=float(cell), expansion=defaults.EXPANSION)
 
     @classmethod
     def from_project(cls, project: Project, size: tuple[int, int],
@@ -128,7 +131,13 @@ class EditState:
         protect = None
         if resize.get("protect_png"):
             protect = _mask_from_png(resize["protect_png"], (w, h), path)
-        state = cls(
+        holes = extra.pop("holes", []) or []
+        if not isinstance(holes, list) or not all(isinstance(h, list) for h in holes):
+            raise UserError(f"project {path}: 'holes' must be a list of contours")
+        holes = [[point(p, f"project {path}: a hole's point") for p in h] for h in holes]
+        expansion = number(extra.pop("expansion", None), f"project {path}: expansion", 0.0,
+                           low=0.0, high=MAX_EXPANSION)
+        state = cls(holes=holes, expansion=expansion,
             keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in anim.keyframes],
             fps=anim.fps, n_frames=anim.frames, interpolation=anim.interpolation,
             contour=[tuple(p) for p in project.contour], closed=bool(closed),
@@ -147,6 +156,8 @@ class EditState:
         extra["mode"] = mode
         extra["method"] = self.deform_method
         extra["contour_closed"] = self.closed
+        extra["holes"] = [[list(p) for p in h] for h in self.holes]
+        extra["expansion"] = self.expansion
         resize = {"size": list(map(int, self.out_size)), "method": self.resize_method,
                   "gamma": self.gamma, "cell": self.cell}
         if self.protect is not None and self.protect.any():
@@ -185,7 +196,8 @@ class EditState:
     def mesh_key(self) -> tuple:
         """What a deformation's mesh and factorisation depend on (the handles excluded)."""
         return (tuple(self.contour), self.closed, self.max_area, self.saliency_enabled,
-                self.lambda_s, self.lambda_r, self.eta, self.deform_method)
+                self.lambda_s, self.lambda_r, self.eta, self.deform_method,
+                tuple(map(tuple, self.holes)), self.expansion)
 
     def grid_key(self) -> tuple:
         """What a resizing precompute depends on (the output size excluded)."""
@@ -252,9 +264,10 @@ class EditState:
         self.targets = list(self.rest)
 
     def inside(self, p) -> bool:
-        """Whether ``p`` lies inside the closed contour."""
-        return self.closed and bool(point_in_polygon(np.array([p], float),
-                                                     np.asarray(self.contour, float))[0])
+        """Whether ``p`` lies inside the closed contour and outside its holes."""
+        at = np.array([p], float)
+        return (self.closed and bool(point_in_polygon(at, np.asarray(self.contour, float))[0])
+                and not any(point_in_polygon(at, np.asarray(h, float))[0] for h in self.holes))
 
     # --- the contour ------------------------------------------------------------------
     def add_contour_point(self, p) -> None:
@@ -272,11 +285,13 @@ class EditState:
         self.contour[i] = _point(p)
 
     def check_contour(self) -> None:
-        """Raise EditError unless the contour is a simple polygon."""
+        """Raise EditError unless the contour is a simple polygon; holes no longer inside
+        it go."""
         try:
-            validate_contour(self.contour)
+            poly = validate_contour(self.contour)
         except ContourError as exc:
             raise EditError(str(exc)) from None
+        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
 
     def close_contour(self, points: Sequence, size: tuple[int, int]) -> None:
         """Make ``points`` the closed contour, clipped to the image of ``size`` (w, h);
@@ -290,11 +305,25 @@ class EditState:
         poly[:, 1] = np.clip(poly[:, 1], 0, h)
         self.contour = [_point(q) for q in poly]
         self.closed = True
+        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
         self._keep_handles([i for i, r in enumerate(self.rest) if self.inside(r)])
 
+    def set_outline(self, contour, holes, size: tuple[int, int]) -> None:
+        """Make ``contour`` with its ``holes`` the closed shape (an object traced from alpha
+        or proposed by GrabCut), clipped to the image of ``size``; handles outside the
+        new shape go."""
+        try:
+            poly = validate_contour(contour)
+            gaps = validate_holes(list(holes), poly)
+        except ContourError as exc:
+            raise EditError(str(exc)) from None
+        self.holes = [[_point(q) for q in h] for h in gaps]
+        self.close_contour(poly, size)
+
     def clear_contour(self) -> None:
-        """No contour, and so no handles or keyframes."""
+        """No contour, and so no holes, handles or keyframes."""
         self.contour, self.closed, self.rest, self.targets, self.keyframes = [], False, [], [], []
+        self.holes = []
 
     # --- keyframes --------------------------------------------------------------------
     def has_keyframe(self, frame: int) -> bool:
@@ -340,6 +369,15 @@ class EditState:
         w, h = size
         self.protect = np.zeros((h, w), bool) if self.protect is None else self.protect.copy()
         return self.protect
+
+
+def _hole_fits(hole, contour: np.ndarray) -> bool:
+    """Whether a hole lies inside ``contour`` as a mesh needs it (validate_holes)."""
+    try:
+        validate_holes([hole], contour)
+    except ContourError:
+        return False
+    return True
 
 
 def _mask_to_png(mask: np.ndarray) -> str:

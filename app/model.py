@@ -24,10 +24,12 @@ from ebd.solver.resize import METHODS as GRID_METHODS
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import FILTER_MARGIN, saliency_map, triangle_means
 from ebd.solver.trimesh import (ContourError, TriMesh, estimate_vertices, triangulate,
-                                validate_contour)
+                                validate_contour, validate_holes)
 
 from . import defaults
 from .errors import UserError
+from .outline import Outline, expand, region_mask
+from .outline import polygon_mask  # noqa: F401 - ebd.model.polygon_mask, as before
 from .platform import available_memory
 from .renderer import Patch
 
@@ -51,10 +53,11 @@ def _frozen(value, dtype=np.float64, shape=None) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class DeformProblem:
-    """An object to deform: the image, its contour, handle rest points, mesh and energy.
+    """An object to deform: the image, its contour, handle rest points, mesh and energy,
+    the holes its mesh leaves out and how far (px) the mesh reaches beyond the contour.
 
     ``image`` is (H, W, 3 or 4) uint8 and is not copied (callers replace images, they do
-    not paint into them); the contour and rest points are copied, read-only.
+    not paint into them); the contour, holes and rest points are copied, read-only.
     """
 
     image: np.ndarray
@@ -66,10 +69,13 @@ class DeformProblem:
     lambda_r: float = defaults.LAMBDA_R
     eta: float = defaults.ETA
     method: str = defaults.DEFORM_METHOD
+    holes: tuple[np.ndarray, ...] = ()  # each (K, 2)
+    expansion: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "contour", _frozen(self.contour, shape=(-1, 2)))
         object.__setattr__(self, "rest", _frozen(self.rest, shape=(-1, 2)))
+        object.__setattr__(self, "holes", tuple(_frozen(h, shape=(-1, 2)) for h in self.holes))
 
     @classmethod
     def from_project(cls, project, image: np.ndarray, method: str | None = None
@@ -120,7 +126,7 @@ class Prepared:
         a grid)."""
         if self.mesh is None:
             return None
-        return inpaint_patch(self.problem.image, self.mesh.contour)
+        return inpaint_patch(self.problem.image, self.mesh.contour, holes=self.mesh.holes)
 
     @cached_property
     def background(self) -> np.ndarray | None:
@@ -148,8 +154,12 @@ def same_mesh(a: DeformProblem | ResizeProblem, b: DeformProblem) -> bool:
     """Whether two deformation problems differ at most in their handles' rest points."""
     return (isinstance(a, DeformProblem) and a.image is b.image
             and np.array_equal(a.contour, b.contour)
-            and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method)
-            == (b.max_area, b.saliency_enabled, b.lambda_s, b.lambda_r, b.eta, b.method))
+            and len(a.holes) == len(b.holes)
+            and all(np.array_equal(p, q) for p, q in zip(a.holes, b.holes))
+            and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method,
+                 a.expansion)
+            == (b.max_area, b.saliency_enabled, b.lambda_s, b.lambda_r, b.eta, b.method,
+                b.expansion))
 
 
 def _rehandle(previous: Prepared, problem: DeformProblem) -> Prepared:
@@ -171,7 +181,8 @@ def _prepare_deform(problem: DeformProblem) -> Prepared:
     times: dict[str, float] = {}
     h, w = problem.image.shape[:2]
     t0 = time.perf_counter()
-    mesh = build_mesh(problem.contour, problem.rest, problem.max_area, (w, h))
+    mesh = build_mesh(problem.contour, problem.rest, problem.max_area, (w, h), problem.holes,
+                      problem.expansion)
     times["triangulation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     sal = mesh_saliency(problem.image, mesh, problem.saliency_enabled)
@@ -236,9 +247,11 @@ def check_grid_parameters(width: int, height: int, problem: ResizeProblem) -> No
         raise UserError(f"beta must be from 0 to {MAX_BETA:g} (got {problem.beta:g})")
 
 
-def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> TriMesh:
-    """Triangulate a contour inside a ``image_size`` image and attach its handles,
-    refusing bad geometry with a :class:`UserError`."""
+def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int], holes=(),
+               expansion: float = 0.0) -> TriMesh:
+    """Triangulate a contour less its ``holes`` inside a ``image_size`` image, grown by
+    ``expansion`` px (:func:`ebd.outline.expand`, clipped to the image), and attach its
+    handles, refusing bad geometry with a :class:`UserError`."""
     w, h = image_size
     pts = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
     outside = (pts < 0).any(1) | (pts[:, 0] > w) | (pts[:, 1] > h)
@@ -247,18 +260,23 @@ def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> T
         raise UserError(f"contour point {k + 1} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies outside the "
                         f"{w}x{h} image; refusing (move it inside)")
     try:
-        check_factorisable(validate_contour(pts), max_area)
-        return triangulate(pts, rest, max_area)
+        poly = validate_contour(pts)
+        if not len(holes) and not expansion:
+            check_factorisable(poly, max_area)
+            return triangulate(pts, rest, max_area)
+        shape = expand(Outline(poly, validate_holes(holes, poly)), expansion, (w, h))
+        check_factorisable(shape.contour, max_area, shape.holes)
+        return triangulate(shape.contour, rest, max_area, holes=shape.holes)
     except ContourError as exc:
         raise UserError(str(exc)) from None
 
 
-def check_factorisable(contour: np.ndarray, max_area: float) -> None:
+def check_factorisable(contour: np.ndarray, max_area: float, holes=()) -> None:
     """Refuse a mesh whose deformation needs more memory than the machine has free
-    (estimated from the contour and density, before anything is made)."""
+    (estimated from the contour, holes and density, before anything is made)."""
     if not (np.isfinite(max_area) and max_area > 0):
         return  # triangulate names the bad density
-    vertices = estimate_vertices(contour, max_area)
+    vertices = estimate_vertices(contour, max_area, holes=tuple(holes))
     if vertices > MAX_STEINER_POINTS:
         return  # triangulate refuses it with the cap
     need, free = vertices * DEFORM_BYTES_PER_VERTEX, available_memory()
@@ -266,15 +284,6 @@ def check_factorisable(contour: np.ndarray, max_area: float) -> None:
         raise UserError(f"the mesh would have about {vertices:.3g} vertices, which need about "
                         f"{need / 1e9:.1f} GB to factor and solve; this machine has "
                         f"{free / 1e9:.1f} GB free: choose a larger maximum area")
-
-
-def polygon_mask(contour: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """Boolean mask (H, W) of the pixels whose centres lie inside a polygon."""
-    from PIL import Image, ImageDraw
-
-    im = Image.new("L", size, 0)
-    ImageDraw.Draw(im).polygon([(float(x) - 0.5, float(y) - 0.5) for x, y in contour], fill=255)
-    return np.asarray(im) > 0
 
 
 def crop_box(contour: np.ndarray, size: tuple[int, int], margin: int
@@ -299,7 +308,7 @@ def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.
         return np.zeros(len(mesh.triangles))
     h, w = image.shape[:2]
     x0, y0, x1, y1 = crop_box(mesh.contour, (w, h), FILTER_MARGIN)
-    region = polygon_mask(mesh.contour, (w, h))[y0:y1, x0:x1]
+    region = region_mask(mesh.contour, mesh.holes, (w, h))[y0:y1, x0:x1]
     lam = saliency_map(image[y0:y1, x0:x1], region if region.any() else None)
     return triangle_means(lam, mesh.points - (x0, y0), mesh.triangles)
 
@@ -312,17 +321,17 @@ def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.nd
     return lam
 
 
-def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
-                    ) -> np.ndarray:
+def inpaint_vacated(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS,
+                    holes=()) -> np.ndarray:
     """The image with the object's original region filled in (OpenCV's Telea inpainting,
     :func:`inpaint_patch`)."""
-    return inpaint_patch(image, contour, radius).applied_to(image)
+    return inpaint_patch(image, contour, radius, holes).applied_to(image)
 
 
-def inpaint_patch(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS
-                  ) -> Patch:
-    """The object's original region filled in, as a patch of the image (OpenCV's Telea
-    inpainting).
+def inpaint_patch(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_RADIUS,
+                  holes=()) -> Patch:
+    """The object's original region, less its ``holes`` (which show the background and
+    are not vacated), filled in, as a patch of the image (OpenCV's Telea inpainting).
 
     Only the region's bounding box and the pixels the fill reads around it are
     inpainted (the patch's border keeps the image's pixels). A region of more than ``MAX_INPAINT_PIXELS`` is first filled at a
@@ -334,7 +343,7 @@ def inpaint_patch(image: np.ndarray, contour: np.ndarray, radius: int = INPAINT_
 
     h, w = image.shape[:2]
     x0, y0, x1, y1 = crop_box(contour, (w, h), _DILATION + radius + 2)
-    mask = polygon_mask(contour, (w, h))[y0:y1, x0:x1]
+    mask = region_mask(contour, holes, (w, h))[y0:y1, x0:x1]
     mask = cv2.dilate(mask.astype(np.uint8) * 255, np.ones((2 * _DILATION + 1,) * 2, np.uint8))
     rgb = np.ascontiguousarray(image[y0:y1, x0:x1, :3])
     masked = int(np.count_nonzero(mask))

@@ -85,7 +85,7 @@ def test_the_display_inpainting_is_made_small_and_fills_only_its_area(monkeypatc
     proxy[..., 0] = np.arange(120, dtype=np.uint8)[None, :]
     seen = []
 
-    def inpaint(small, contour):
+    def inpaint(small, contour, holes=()):
         seen.append((small.shape, np.asarray(contour)))
         out = small.copy()
         out[10:20, 15:25] = 0

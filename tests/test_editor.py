@@ -204,8 +204,9 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
     # same targets as the command line makes, whatever path the drag took
     assert w.last_frame.converged
     assert np.array_equal(c.vertices, w.last_frame.vertices)
-    mesh = TriMesh(w.mesh.rest, w.mesh.triangles, w.mesh.handles, np.asarray(CUP, float),
-                   np.asarray(w.doc.state.rest, float))
+    # the contour meshed: the cup's, grown by the expansion
+    mesh = TriMesh(w.mesh.rest, w.mesh.triangles, w.mesh.handles,
+                   w.mesh.prepared.mesh.contour, np.asarray(w.doc.state.rest, float))
     solver = DeformSolver(mesh, w.mesh.saliency)
     targets = np.array([start[0], path[-1]])
     cold = solver.solve(targets)

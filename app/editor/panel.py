@@ -30,6 +30,9 @@ from .. import defaults
 VERTEX_RANGE = (50.0, float(MAX_STEINER_POINTS))
 
 
+#: The expansion control's range (px).
+EXPANSION_RANGE = (0.0, 20.0)
+
 #: The resize grid's cell sizes (px); a big photograph's default is large (edits.EditState.for_image).
 CELL_RANGE = (4, 1024)
 
@@ -238,10 +241,12 @@ def _two_decimals(v: float) -> float:
 
 
 class DeformPanel(_Panel):
-    """Method, mesh density, saliency, the two saliency thresholds, export background."""
+    """Method, mesh density, expansion, saliency, the two saliency thresholds, export
+    background."""
 
     STATE = {"deform_method": str, "max_area": float, "saliency_enabled": bool,
-             "lambda_s": _two_decimals, "lambda_r": _two_decimals}
+             "lambda_s": _two_decimals, "lambda_r": _two_decimals,
+             "expansion": lambda v: round(float(v), 1)}
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__([
@@ -252,6 +257,10 @@ class DeformPanel(_Panel):
                       "lscm; mls"),
             Field("max_area", "Mesh density", "density", defaults.MAX_AREA,
                   tip="Right: more vertices (smaller triangles)"),
+            Field("expansion", "Expansion (px)", "slider", defaults.EXPANSION,
+                  EXPANSION_RANGE, decimals=1,
+                  tip="How far the mesh reaches beyond the contour, so that anti-aliased "
+                      "edges come along"),
             Field("saliency_enabled", "Image saliency", "bool", True,
                   tip="Rigid where the image is detailed"),
             Field("lambda_s", "lambda_s", "slider", defaults.LAMBDA_S, (0.01, 0.98)),

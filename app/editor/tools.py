@@ -1,4 +1,5 @@
-"""Mouse tools: draw and edit the contour, place and drag handles, paint the protect mask.
+"""Mouse tools: draw and edit the contour, select an object for GrabCut, place and drag
+handles, paint the protect mask.
 
 A tool receives events in image coordinates from the canvas, decides with the
 Qt-free geometry of :mod:`ebd.edits`, edits the document's state through its
@@ -151,10 +152,70 @@ class ContourTool(Tool):
         mode = moderngl.LINE_LOOP if s.closed else moderngl.LINE_STRIP
         out.append((line, _colours((0.3, 1.0, 0.4, 1.0), len(line)), mode, 1.0))
         if self._lasso is None:
+            for hole in s.holes:  # drawn like the contour, not edited point by point
+                ring = np.asarray(hole, float)
+                out.append((ring, _colours((0.3, 1.0, 0.4, 1.0), len(ring)),
+                            moderngl.LINE_LOOP, 1.0))
+        if self._lasso is None:
             dots = np.asarray(pts, float)
             out.append((dots, _colours(OUTLINE, len(dots)), moderngl.POINTS, 8.0))
             out.append((dots, _colours((0.3, 1.0, 0.4, 1.0), len(dots)), moderngl.POINTS, 6.0))
         return out
+
+
+class SelectTool(Tool):
+    """Drag a rectangle around an object (or, with Shift, a lasso) for GrabCut to propose
+    its outline (:meth:`ebd.editor.window.MainWindow.select_object`)."""
+
+    LASSO_STEP = 4.0  # screen px between lasso points
+
+    def __init__(self, editor):
+        super().__init__(editor)
+        self._press: np.ndarray | None = None
+        self._corner: np.ndarray | None = None
+        self._lasso: list | None = None
+
+    def press(self, p, event) -> None:
+        if event.button() == Qt.LeftButton:
+            self._press, self._corner = p, p
+            self._lasso = [tuple(p)] if event.modifiers() & Qt.ShiftModifier else None
+
+    def move(self, p, event) -> None:
+        if self._press is None:
+            return
+        self._corner = p
+        if self._lasso is not None:
+            self._lasso = extend_lasso(self._lasso, self._press, p,
+                                       self.LASSO_STEP / self.canvas.zoom, True)
+        self.canvas.update()
+
+    def release(self, p, event) -> None:
+        if event.button() != Qt.LeftButton or self._press is None:
+            return
+        press, lasso = self._press, self._lasso
+        self._press = self._corner = self._lasso = None
+        self.canvas.update()
+        if lasso is not None and len(lasso) >= 3:
+            self.editor.select_object(lasso=np.asarray(lasso, float))
+        elif lasso is None:
+            self.editor.select_object(rect=(*press, *p))
+
+    def key(self, event) -> bool:
+        if event.key() == Qt.Key_Escape and self._press is not None:
+            self._press = self._corner = self._lasso = None
+            self.canvas.update()
+            return True
+        return False
+
+    def overlays(self) -> list:
+        if self._lasso is not None:
+            line = np.asarray(self._lasso, float)
+        elif self._press is not None:
+            (x0, y0), (x1, y1) = self._press, self._corner
+            line = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+        else:
+            return []
+        return [(line, _colours((1, 1, 1, 0.9), len(line)), moderngl.LINE_LOOP, 1.0)]
 
 
 class HandleTool(Tool):

@@ -11,7 +11,8 @@ from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
-                               QProgressDialog, QStackedWidget, QWidget)
+                               QProgressBar, QProgressDialog, QPushButton, QStackedWidget,
+                               QWidget)
 from superqt.utils import WorkerBase, create_worker, qthrottled
 
 from ebd.solver.animation import Keyframe
@@ -21,6 +22,7 @@ from ..edits import EditError, rest_point
 from ..errors import UserError
 from ..files import check_writable, image_format
 from ..model import DeformProblem, ResizeProblem, inpaint_vacated
+from ..outline import alpha_channel, grabcut_outline, trace_alpha
 from ..project import image_outside, load_project
 from ..resources import asset_path
 from . import recovery
@@ -31,8 +33,8 @@ from .exporter import export_animation, export_picture, picture_job
 from .panel import DeformPanel, ResizePanel
 from .settings import recent_files, remember_recent
 from .timeline import TimelinePanel
-from .tools import BrushTool, ContourTool, HandleTool, Tool
-from .worker import Frame, MeshReady, SolverWorker
+from .tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
+from .worker import Frame, MeshReady, SolverWorker, first_line
 
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
@@ -41,7 +43,7 @@ SAMPLE = "rocket-bend.ebd.json"
 ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
 #: Parameters whose changes in a row merge into one undo step (a slider's drag).
 MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
-                 "n_frames")
+                 "n_frames", "expansion")
 
 
 _collector: GarbageCollector | None = None
@@ -95,8 +97,9 @@ class MainWindow(QMainWindow):
         self.worker.signals.poses.connect(self._poses_ready)
         self._posted_key = None
         self._posted_value = None
-        self.tools = {"contour": ContourTool(self), "handles": HandleTool(self),
-                      "brush": BrushTool(self), "none": Tool(self)}
+        self.tools = {"contour": ContourTool(self), "select": SelectTool(self),
+                      "handles": HandleTool(self), "brush": BrushTool(self), "none": Tool(self)}
+        self.outline_job: WorkerBase | None = None  # GrabCut or alpha tracing under way
         self._build_panels()
         self._build_actions()
         self._build_status()
@@ -198,6 +201,9 @@ class MainWindow(QMainWindow):
         self._action(e, "&Delete Handles", lambda: self.tools["handles"].delete_selected(),
                      QKeySequence.Delete)
         self._action(e, "Clear &Contour", self.clear_contour)
+        self.alpha_action = self._action(
+            e, "Object from &Alpha", self.object_from_alpha,
+            tip="Make the image's opaque region the object (its holes kept)")
         self._action(e, "Reset &Pose", self.reset_pose, "Ctrl+Shift+R",
                      tip="Put every handle back at its rest point")
         m = bar.addMenu("&Mode")
@@ -210,8 +216,8 @@ class MainWindow(QMainWindow):
         t = bar.addMenu("&Tools")
         tool_group = QActionGroup(self)
         self.tool_actions = {}
-        for key, name, sc in (("contour", "&Contour", "C"), ("handles", "&Handles", "V"),
-                              ("brush", "&Protect Brush", "B")):
+        for key, name, sc in (("contour", "&Contour", "C"), ("select", "&Select Object", "G"),
+                              ("handles", "&Handles", "V"), ("brush", "&Protect Brush", "B")):
             act = self._action(t, name, lambda _=False, k=key: self.set_tool(k), sc, True)
             tool_group.addAction(act)
             self.tool_actions[key] = act
@@ -245,7 +251,16 @@ class MainWindow(QMainWindow):
 
     def _build_status(self) -> None:
         self.status_iter, self.status_time, self.status_fps = QLabel(), QLabel(), QLabel()
-        for w in (self.status_iter, self.status_time, self.status_fps):
+        self.alpha_button = QPushButton("Use opaque region")
+        self.alpha_button.setToolTip("Make the image's opaque region the object")
+        self.alpha_button.clicked.connect(self.object_from_alpha)
+        self.alpha_button.hide()
+        self.busy = QProgressBar()
+        self.busy.setRange(0, 0)  # busy, no percentage
+        self.busy.setMaximumWidth(120)
+        self.busy.hide()
+        for w in (self.alpha_button, self.busy, self.status_iter, self.status_time,
+                  self.status_fps):
             self.statusBar().addPermanentWidget(w)
 
     # --- modes and tools -------------------------------------------------------------
@@ -255,6 +270,7 @@ class MainWindow(QMainWindow):
         self.canvas.mode = mode
         self.panels.setCurrentIndex(0 if mode == "deform" else 1)
         self.tool_actions["contour"].setEnabled(mode == "deform")
+        self.tool_actions["select"].setEnabled(mode == "deform")
         self.tool_actions["handles"].setEnabled(mode == "deform")
         self.tool_actions["brush"].setEnabled(mode == "resize")
         if mode == "deform":
@@ -280,6 +296,8 @@ class MainWindow(QMainWindow):
             self.canvas.fit()
         hints = {"contour": "Click points around the object (Enter or the first point closes, "
                             "Backspace removes the last), or drag a lasso",
+                 "select": "Drag a rectangle around the object (Shift: a lasso) for GrabCut "
+                           "to outline it",
                  "handles": "Click inside the shape to add a handle, drag handles to deform; "
                             "Shift or a rubber band selects several, Del deletes",
                  "brush": "Paint regions to protect (left button), erase (right button)"}
@@ -288,7 +306,7 @@ class MainWindow(QMainWindow):
 
     def tool_done(self, key: str) -> None:
         """A tool finished its job (the contour closed): move on to the next tool."""
-        if key == "contour":
+        if key in ("contour", "select"):
             self.set_tool("handles")
 
     def warn(self, text: str) -> None:
@@ -326,6 +344,76 @@ class MainWindow(QMainWindow):
     def clear_contour(self) -> None:
         self._edit("Clear contour", lambda s: s.clear_contour())
         self.set_tool("contour")
+
+    # --- objects from pixels -------------------------------------------------------------
+    def object_from_alpha(self) -> None:
+        """Trace the image's opaque region (with its holes) as the object, in a worker
+        thread; one undo step."""
+        self.alpha_button.hide()
+        if self.doc.image is None:
+            return
+        try:
+            alpha = alpha_channel(self.doc.image, self.doc.has_alpha)
+        except UserError as exc:
+            self.note(str(exc))
+            return
+        self._propose_outline("Object from alpha", trace_alpha, alpha)
+
+    def select_object(self, rect=None, lasso=None) -> None:
+        """Let GrabCut outline the object in a rough rectangle (x0, y0, x1, y1) or lasso,
+        in a worker thread; the outline becomes the closed contour (one undo step)."""
+        if self.doc.image is not None:
+            self._propose_outline("Select object", grabcut_outline, self.doc.image, rect, lasso)
+
+    def _propose_outline(self, text: str, make, *args) -> None:
+        """Run ``make(*args)`` (an Outline) in a worker with the busy indicator, then make
+        it the shape; a UserError goes to the status bar and the state stays as it was."""
+        if self.outline_job is not None:
+            self.note("An outline is still being made")
+            return
+        image = self.doc.image
+        worker = create_worker(make, *args, _start_thread=False, _ignore_errors=True)
+        self.outline_job = worker
+
+        def done(outline) -> None:
+            if self._closed or self.doc.image is not image:
+                return  # another image was opened meanwhile
+            if self._edit(text, lambda s: s.set_outline(outline.contour, outline.holes,
+                                                        self.doc.size)):
+                holes = len(outline.holes)
+                self.note(f"{text}: {len(outline.contour)} points"
+                          + (f", {holes} hole{'s' if holes > 1 else ''}" if holes else ""))
+                self.tool_done("select")
+
+        def failed(exc: Exception) -> None:
+            if not self._closed:
+                self.statusBar().showMessage(f"{text}: {first_line(exc)}", 8000)
+
+        def ended() -> None:
+            self.outline_job = None
+            if not self._closed:
+                self.busy.hide()
+        worker.returned.connect(done)
+        worker.errored.connect(failed)
+        worker.finished.connect(ended)
+        self.keep_job(worker)
+        self.busy.show()
+        self.statusBar().showMessage(f"{text}…")
+        worker.start()
+
+    def _offer_alpha(self) -> None:
+        """Offer an image's opaque region as the object when it has a transparent part
+        and an opaque one and no contour is drawn yet."""
+        image, s = self.doc.image, self.doc.state
+        usable = (self.doc.has_alpha and image is not None and image.shape[2] == 4)
+        self.alpha_action.setEnabled(usable)
+        alpha = image[..., 3] if usable else None
+        offer = usable and not s.contour and bool((alpha > 0).any()) and not bool(
+            (alpha > 0).all())
+        self.alpha_button.setVisible(offer)
+        if offer:
+            self.statusBar().showMessage("This image has transparency: Use opaque region "
+                                         "makes its opaque part the object", 15000)
 
     def _show_panels(self) -> None:
         self.deform_panel.show_state(self.doc.state)
@@ -458,6 +546,8 @@ class MainWindow(QMainWindow):
         tools["handles"].selected &= set(range(len(s.targets)))
         if self.canvas.show_source:
             self.canvas.set_mask(s.protect)
+        if s.contour:
+            self.alpha_button.hide()
         if self.doc.mode == "deform" and not s.closed and self.canvas.tool is tools["handles"]:
             self.set_tool("contour")
         self._show_panels()
@@ -472,6 +562,7 @@ class MainWindow(QMainWindow):
         self.canvas.set_image(self.doc.image)
         self.set_mode(self.doc.mode)
         self._remember_recent(self.doc.path or self.doc.image_path)
+        self._offer_alpha()
 
     def sync(self) -> bool:
         """Post what changed to the solver thread: a precompute, or only new targets.
@@ -519,7 +610,8 @@ class MainWindow(QMainWindow):
         s = self.doc.state
         return DeformProblem(self.doc.image, s.contour if s.closed else [], s.rest, s.max_area,
                              s.saliency_enabled, s.lambda_s, s.lambda_r, s.eta,
-                             s.deform_method)
+                             s.deform_method, tuple(s.holes) if s.closed else (),
+                             s.expansion)
 
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
@@ -555,8 +647,10 @@ class MainWindow(QMainWindow):
     def _inpaint_proxy(self, ready: MeshReady) -> None:
         """Fill the object's area on the canvas's proxy in a worker thread: the display's
         background once the object moves (the export inpaints the full image)."""
-        contour = ready.prepared.mesh.contour * self.canvas.proxy_factors()
-        worker = create_worker(vacated_proxy, self.canvas.proxy, contour, inpaint_vacated,
+        factors = self.canvas.proxy_factors()
+        mesh = ready.prepared.mesh
+        worker = create_worker(vacated_proxy, self.canvas.proxy, mesh.contour * factors,
+                               inpaint_vacated, [h * factors for h in mesh.holes],
                                _start_thread=False, _ignore_errors=True)
         generation = ready.generation  # not the mesh: the kept job must not keep its solver
 
