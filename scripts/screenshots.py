@@ -1,4 +1,5 @@
-"""Screenshots of the editor in both modes, for the README (run on a display or Xvfb).
+"""Screenshots of the editor in both modes and of a cut-out's traced mesh, for the README
+(run on a display or Xvfb).
 
     xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python scripts/screenshots.py docs
 """
@@ -48,9 +49,28 @@ def main() -> int:
     w.canvas.fit()
     app.processEvents()
     w.screenshot().save(str(out / "editor-resize.jpg"), quality=88)
+
+    w.set_mode("deform")
+    w.open_path(ROOT / "assets" / "rocket-cutout.png")
+    w.object_from_alpha()  # traced in a worker thread
+    deadline = time.perf_counter() + 30
+    while w.mesh is None and time.perf_counter() < deadline:
+        app.processEvents()
+        time.sleep(0.01)
+    if w.mesh is None:
+        raise SystemExit("the cut-out's object was not meshed")
+    w.wire_action.trigger()
+    w.saliency_action.trigger()  # off again: the mesh alone
+    w.resize(900, 700)
+    w.canvas.fit()
+    app.processEvents()
+    time.sleep(0.2)
+    app.processEvents()
+    w.screenshot().save(str(out / "editor-cutout.jpg"), quality=85)
     w.doc.undo_stack.setClean()
     w.close()
-    print(f"wrote {out / 'editor-deform.jpg'} and {out / 'editor-resize.jpg'}")
+    print(f"wrote {out / 'editor-deform.jpg'}, {out / 'editor-resize.jpg'} and "
+          f"{out / 'editor-cutout.jpg'}")
     return 0
 
 

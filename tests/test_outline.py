@@ -288,3 +288,40 @@ def test_the_cutout_asset_is_small():
     assert path.stat().st_size < 150_000
     with Image.open(path) as im:
         assert im.mode == "RGBA"
+
+
+# --- the model ------------------------------------------------------------------------------
+
+
+def test_the_model_meshes_holes_and_expansion():
+    from ebd.model import DeformProblem, build_mesh, inpaint_patch, prepare, same_mesh
+
+    square = [(40, 40), (160, 40), (160, 140), (40, 140)]
+    hole = [(80, 70), (120, 70), (120, 110), (80, 110)]
+    plain = build_mesh(square, [(50, 50)], 60.0, (200, 180))
+    assert np.array_equal(plain.points, triangulate(square, [(50, 50)], 60.0).points)
+    grown = build_mesh(square, [(50, 50)], 60.0, (200, 180), [hole], 3.0)
+    assert grown.points[:, 0].min() == pytest.approx(37.0, abs=0.3)
+    (inner,) = grown.holes
+    assert inner[:, 0].min() == pytest.approx(83.0, abs=0.3)  # the hole shrank
+    with pytest.raises(UserError, match="lies in a hole"):
+        build_mesh(square, [(100, 90)], 60.0, (200, 180), [hole])
+    with pytest.raises(UserError, match="hole 1 is not inside"):
+        build_mesh(square, [], 60.0, (200, 180), [[(150, 70), (190, 70), (190, 110)]])
+    image = np.zeros((180, 200, 4), np.uint8)
+    image[..., 0] = np.arange(200)[None, :]
+    image[..., 3] = 255
+    a = DeformProblem(image, square, [(50, 50)], holes=[hole], expansion=3.0)
+    assert not same_mesh(a, DeformProblem(image, square, [(50, 50)], expansion=3.0))
+    assert not same_mesh(a, DeformProblem(image, square, [(50, 50)], holes=[hole]))
+    assert same_mesh(a, DeformProblem(image, square, [(60, 60)], holes=[hole], expansion=3.0))
+    prepared = prepare(a)
+    assert len(prepared.mesh.holes) == 1
+    # the hole shows the background: it is not inpainted; the vacated ring is
+    image[90, 100, :3] = (255, 255, 255)
+    patch = inpaint_patch(image, prepared.mesh.contour, holes=prepared.mesh.holes)
+    x0, y0 = patch.origin
+    filled = patch.pixels[90 - y0, 100 - x0, :3]
+    assert tuple(filled) == (255, 255, 255)
+    whole = inpaint_patch(image, prepared.mesh.contour)
+    assert tuple(whole.pixels[90 - y0, 100 - x0, :3]) != (255, 255, 255)
