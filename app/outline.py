@@ -223,15 +223,16 @@ def _outline_of(shape) -> Outline:
 def expand(outline: Outline, pixels: float, size: tuple[int, int]) -> Outline:
     """The outline grown by ``pixels`` px on every side (a round buffer: its holes shrink,
     and vanish once closed), clipped to an image of ``size`` (W, H); the same outline for
-    0. Every point within ``pixels`` of the shape is inside the result, within 0.25 px
-    (the grown outline is simplified that far to keep its point count down)."""
+    0. Every point within ``pixels`` of the shape is inside the result, within about
+    0.3 px (its arcs are chords, 16 to a quarter circle, and the grown outline is
+    simplified within 0.25 px to keep its point count down)."""
     if not 0.0 <= pixels <= MAX_EXPANSION:
         raise UserError(f"the expansion must be from 0 to {MAX_EXPANSION:g} px "
                         f"(got {pixels:g})")
     if pixels == 0:
         return outline
     w, h = size
-    grown = shapely.buffer(outline.polygon(), pixels, quad_segs=4)
+    grown = shapely.buffer(outline.polygon(), pixels, quad_segs=16)
     grown = shapely.simplify(grown, 0.25, preserve_topology=True)
     return _outline_of(shapely.intersection(grown, shapely.box(0, 0, w, h)))
 

@@ -170,12 +170,12 @@ def test_expanding_grows_the_shape_by_the_pixels():
     shape = Outline([(60, 60), (200, 70), (180, 200), (70, 170)],
                     ([(100, 100), (140, 100), (120, 140)],))
     assert expand(shape, 0.0, (300, 300)) is shape
-    for pixels in (1.0, 2.0, 7.5):
+    for pixels in (1.0, 2.0, 7.5, 40.0):
         grown = expand(shape, pixels, (300, 300))
         exact = shapely.buffer(shape.polygon(), pixels)
         assert grown.polygon().covers(shapely.buffer(shape.polygon(), pixels - 0.3))
         assert shapely.buffer(exact, 0.3).covers(grown.polygon())
-        assert len(grown.holes) == 1
+        assert len(grown.holes) == (1 if pixels < 10 else 0)  # closed at 40
     assert expand(shape, 20.0, (300, 300)).holes == ()  # the hole closed
     clipped = expand(shape, 80.0, (300, 300))  # clipped to the image
     assert clipped.contour.min() == 0.0 and clipped.contour.max() <= 300.0
