@@ -13,6 +13,7 @@ from ebd.solver.trimesh import TriMesh
 from .errors import UserError
 from .files import image_size, load_image
 from .model import Prepared, SceneProblem, prepare
+from .outline import trace_alpha_objects
 from .project import Project
 from .platform import check_memory, check_output_size, headless_renderer
 from .renderer import MeshRenderer
@@ -60,17 +61,18 @@ class DeformJob:
 def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
                     ) -> DeformJob:
     """Load the image, mesh and precompute a project's deformation (``result`` is None)."""
-    load_time = 0.0
+    load_time, has_alpha = 0.0, True
     if image is None:
         w, h = image_size(project.image)  # bounded before any pixel is decoded
         check_output_size((w, h), "the image")
         check_memory(f"deforming {project.image.name} ({w}x{h})", (w, h), (w, h))
         t0 = time.perf_counter()
-        image, _ = load_image(project.image)
+        image, has_alpha = load_image(project.image)
         load_time = time.perf_counter() - t0
     h, w = image.shape[:2]
     check_output_size((w, h), "the image")
     project.check_targets((w, h))
+    trace_alpha_objects(project, image, has_alpha)
     job = DeformJob(project, prepare(SceneProblem.from_project(project, image, method)))
     job.times["load"] = load_time
     return job

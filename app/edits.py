@@ -26,7 +26,7 @@ from ebd.solver.animation import Keyframe
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
-from ebd.solver.trimesh import ContourError, point_in_polygon, validate_contour
+from ebd.solver.trimesh import ContourError, point_in_polygon, validate_contour, validate_holes
 
 from . import defaults
 from .animation import Animation, Timeline
@@ -420,9 +420,10 @@ class EditState:
         self.targets = list(self.rest)
 
     def inside(self, p) -> bool:
-        """Whether ``p`` lies inside the closed contour."""
-        return self.closed and bool(point_in_polygon(np.array([p], float),
-                                                     np.asarray(self.contour, float))[0])
+        """Whether ``p`` lies inside the closed contour and outside its holes."""
+        at = np.array([p], float)
+        return (self.closed and bool(point_in_polygon(at, np.asarray(self.contour, float))[0])
+                and not any(point_in_polygon(at, np.asarray(h, float))[0] for h in self.holes))
 
     # --- the contour ------------------------------------------------------------------
     def add_contour_point(self, p) -> None:
@@ -440,11 +441,13 @@ class EditState:
         self.contour[i] = _point(p)
 
     def check_contour(self) -> None:
-        """Raise EditError unless the contour is a simple polygon."""
+        """Raise EditError unless the contour is a simple polygon; holes no longer inside
+        it go."""
         try:
-            validate_contour(self.contour)
+            poly = validate_contour(self.contour)
         except ContourError as exc:
             raise EditError(str(exc)) from None
+        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
 
     def close_contour(self, points: Sequence, size: tuple[int, int]) -> None:
         """Make ``points`` the closed contour, clipped to the image of ``size`` (w, h);
@@ -467,7 +470,25 @@ class EditState:
                             "overlap") from None
         self.contour = [_point(q) for q in poly]
         self.closed = True
+        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
         self._keep_handles([i for i, r in enumerate(self.rest) if self.inside(r)])
+
+    def set_outline(self, contour, holes, size: tuple[int, int]) -> None:
+        """Make ``contour`` with its ``holes`` the closed shape (an object traced from alpha
+        or proposed by GrabCut), clipped to the image of ``size``; handles outside the
+        new shape go."""
+        try:
+            poly = validate_contour(contour)
+            gaps = validate_holes(list(holes), poly)
+        except ContourError as exc:
+            raise EditError(str(exc)) from None
+        before = self.holes
+        self.holes = [[_point(q) for q in h] for h in gaps]
+        try:
+            self.close_contour(poly, size)
+        except EditError:
+            self.holes = before
+            raise
 
     def clear_contour(self) -> None:
         """No contour, and so no holes, handles or keyframes."""
@@ -530,6 +551,15 @@ class EditState:
         h, w = weights.shape
         mask = self.mask_to_paint((w, h), name)
         np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
+
+
+def _hole_fits(hole, contour: np.ndarray) -> bool:
+    """Whether a hole lies inside ``contour`` as a mesh needs it (validate_holes)."""
+    try:
+        validate_holes([hole], contour)
+    except ContourError:
+        return False
+    return True
 
 
 def _mask_to_png(mask: np.ndarray) -> str:

@@ -28,10 +28,11 @@ from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import FILTER_MARGIN, saliency_map, triangle_means
 from ebd.solver.scene import SceneSolver
 from ebd.solver.trimesh import (ContourError, TriMesh, estimate_vertices, triangulate,
-                                validate_contour)
+                                validate_contour, validate_holes)
 
 from . import defaults
 from .errors import UserError
+from .outline import Outline, expand, polygon_mask, region_mask
 from .platform import available_memory
 from .renderer import Patch
 
@@ -55,10 +56,11 @@ def _frozen(value, dtype=np.float64, shape=None) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class DeformProblem:
-    """An object to deform: the image, its contour, handle rest points, mesh and energy.
+    """An object to deform: the image, its contour, handle rest points, mesh and energy,
+    the holes its mesh leaves out and how far (px) the mesh reaches beyond the contour.
 
     ``image`` is (H, W, 3 or 4) uint8 and is not copied (callers replace images, they do
-    not paint into them); the contour and rest points are copied, read-only.
+    not paint into them); the contour, holes and rest points are copied, read-only.
     """
 
     image: np.ndarray
@@ -72,10 +74,13 @@ class DeformProblem:
     method: str = defaults.DEFORM_METHOD
     angles: np.ndarray = ()  # (K,) degrees, NaN: none; empty: none at all
     depths: np.ndarray = ()  # (K,) higher in front; empty: all 0
+    holes: tuple[np.ndarray, ...] = ()  # each (K, 2)
+    expansion: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "contour", _frozen(self.contour, shape=(-1, 2)))
         object.__setattr__(self, "rest", _frozen(self.rest, shape=(-1, 2)))
+        object.__setattr__(self, "holes", tuple(_frozen(h, shape=(-1, 2)) for h in self.holes))
         k = len(self.rest)
         angles = np.full(k, np.nan) if len(self.angles) == 0 else self.angles
         depths = np.zeros(k) if len(self.depths) == 0 else self.depths
@@ -90,7 +95,8 @@ class DeformProblem:
         """One object of a project (the project's method unless ``method`` is given)."""
         return cls(image, obj.contour, obj.rest_points(), obj.max_area, obj.saliency_enabled,
                    project.lambda_s, project.lambda_r, project.eta,
-                   method or defaults.DEFORM_METHOD, obj.angles(), obj.depths())
+                   method or defaults.DEFORM_METHOD, obj.angles(), obj.depths(),
+                   tuple(np.asarray(h, float) for h in obj.holes), obj.expansion)
 
     @property
     def ready(self) -> bool:
@@ -188,9 +194,9 @@ class Prepared:
         return self.parts or ((self,) if self.mesh is not None else ())
 
     @property
-    def regions(self) -> list[np.ndarray]:
-        """The objects' original areas, as contours in image pixels."""
-        return [p.mesh.contour for p in self.objects]
+    def regions(self) -> list[Outline]:
+        """The objects' original areas (their meshes' outlines), in image pixels."""
+        return [Outline(p.mesh.contour, p.mesh.holes) for p in self.objects]
 
     @cached_property
     def vacated(self) -> Patch | None:
@@ -254,10 +260,15 @@ def _prepare_scene(scene: SceneProblem, previous: Prepared | None) -> Prepared:
         parts.append(match if match is not None and _same_handles(match.problem, obj)
                      else prepare(obj, match))
     out = _joined_scene(scene, parts)
-    if (previous is not None and len(previous.objects) == len(parts)
-            and all(np.array_equal(a, b) for a, b in zip(previous.regions, out.regions))):
+    if previous is not None and _same_regions(previous.regions, out.regions):
         _keep_fill(previous, out)
     return out
+
+
+def _same_regions(a: list[Outline], b: list[Outline]) -> bool:
+    return len(a) == len(b) and all(
+        np.array_equal(x.contour, y.contour) and len(x.holes) == len(y.holes)
+        and all(np.array_equal(g, h) for g, h in zip(x.holes, y.holes)) for x, y in zip(a, b))
 
 
 def _keep_fill(previous: Prepared, new: Prepared) -> None:
@@ -326,8 +337,12 @@ def same_mesh(a: DeformProblem | SceneProblem | ResizeProblem, b: DeformProblem)
     """Whether two deformation problems differ at most in their handles."""
     return (isinstance(a, DeformProblem) and a.image is b.image
             and np.array_equal(a.contour, b.contour)
-            and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method)
-            == (b.max_area, b.saliency_enabled, b.lambda_s, b.lambda_r, b.eta, b.method))
+            and len(a.holes) == len(b.holes)
+            and all(np.array_equal(p, q) for p, q in zip(a.holes, b.holes))
+            and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method,
+                 a.expansion)
+            == (b.max_area, b.saliency_enabled, b.lambda_s, b.lambda_r, b.eta, b.method,
+                b.expansion))
 
 
 def _rehandle(previous: Prepared, problem: DeformProblem) -> Prepared:
@@ -348,7 +363,8 @@ def _prepare_deform(problem: DeformProblem) -> Prepared:
     times: dict[str, float] = {}
     h, w = problem.image.shape[:2]
     t0 = time.perf_counter()
-    mesh = build_mesh(problem.contour, problem.rest, problem.max_area, (w, h))
+    mesh = build_mesh(problem.contour, problem.rest, problem.max_area, (w, h), problem.holes,
+                      problem.expansion)
     times["triangulation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     sal = mesh_saliency(problem.image, mesh, problem.saliency_enabled)
@@ -436,9 +452,11 @@ def check_masks(size: tuple[int, int], problem: ResizeProblem) -> None:
         raise UserError(f"the amount applies to ebd and ebd-global (not {problem.method})")
 
 
-def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> TriMesh:
-    """Triangulate a contour inside a ``image_size`` image and attach its handles,
-    refusing bad geometry with a :class:`UserError`."""
+def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int], holes=(),
+               expansion: float = 0.0) -> TriMesh:
+    """Triangulate a contour less its ``holes`` inside a ``image_size`` image, grown by
+    ``expansion`` px (:func:`ebd.outline.expand`, clipped to the image), and attach its
+    handles, refusing bad geometry with a :class:`UserError`."""
     w, h = image_size
     pts = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
     outside = (pts < 0).any(1) | (pts[:, 0] > w) | (pts[:, 1] > h)
@@ -447,18 +465,23 @@ def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int]) -> T
         raise UserError(f"contour point {k + 1} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies outside the "
                         f"{w}x{h} image; refusing (move it inside)")
     try:
-        check_factorisable(validate_contour(pts), max_area)
-        return triangulate(pts, rest, max_area)
+        poly = validate_contour(pts)
+        if not len(holes) and not expansion:
+            check_factorisable(poly, max_area)
+            return triangulate(pts, rest, max_area)
+        shape = expand(Outline(poly, validate_holes(holes, poly)), expansion, (w, h))
+        check_factorisable(shape.contour, max_area, shape.holes)
+        return triangulate(shape.contour, rest, max_area, holes=shape.holes)
     except ContourError as exc:
         raise UserError(str(exc)) from None
 
 
-def check_factorisable(contour: np.ndarray, max_area: float) -> None:
+def check_factorisable(contour: np.ndarray, max_area: float, holes=()) -> None:
     """Refuse a mesh whose deformation needs more memory than the machine has free
-    (estimated from the contour and density, before anything is made)."""
+    (estimated from the contour, holes and density, before anything is made)."""
     if not (np.isfinite(max_area) and max_area > 0):
         return  # triangulate names the bad density
-    vertices = estimate_vertices(contour, max_area)
+    vertices = estimate_vertices(contour, max_area, holes=tuple(holes))
     if vertices > MAX_STEINER_POINTS:
         return  # triangulate refuses it with the cap
     need, free = vertices * DEFORM_BYTES_PER_VERTEX, available_memory()
@@ -466,15 +489,6 @@ def check_factorisable(contour: np.ndarray, max_area: float) -> None:
         raise UserError(f"the mesh would have about {vertices:.3g} vertices, which need about "
                         f"{need / 1e9:.1f} GB to factor and solve; this machine has "
                         f"{free / 1e9:.1f} GB free: choose a larger maximum area")
-
-
-def polygon_mask(contour: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """Boolean mask (H, W) of the pixels whose centres lie inside a polygon."""
-    from PIL import Image, ImageDraw
-
-    im = Image.new("L", size, 0)
-    ImageDraw.Draw(im).polygon([(float(x) - 0.5, float(y) - 0.5) for x, y in contour], fill=255)
-    return np.asarray(im) > 0
 
 
 def crop_box(contour: np.ndarray, size: tuple[int, int], margin: int
@@ -499,7 +513,7 @@ def mesh_saliency(image: np.ndarray, mesh: TriMesh, enabled: bool = True) -> np.
         return np.zeros(len(mesh.triangles))
     h, w = image.shape[:2]
     x0, y0, x1, y1 = crop_box(mesh.contour, (w, h), FILTER_MARGIN)
-    region = polygon_mask(mesh.contour, (w, h))[y0:y1, x0:x1]
+    region = region_mask(mesh.contour, mesh.holes, (w, h))[y0:y1, x0:x1]
     lam = saliency_map(image[y0:y1, x0:x1], region if region.any() else None)
     return triangle_means(lam, mesh.points - (x0, y0), mesh.triangles)
 
@@ -513,17 +527,18 @@ def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.nd
     return lam
 
 
-def inpaint_vacated(image: np.ndarray, regions: list[np.ndarray],
+def inpaint_vacated(image: np.ndarray, regions: list[Outline],
                     radius: int = INPAINT_RADIUS) -> np.ndarray:
     """The image with the objects' original regions filled in (OpenCV's Telea
     inpainting, :func:`inpaint_patch`)."""
     return inpaint_patch(image, regions, radius).applied_to(image)
 
 
-def inpaint_patch(image: np.ndarray, regions: list[np.ndarray], radius: int = INPAINT_RADIUS
+def inpaint_patch(image: np.ndarray, regions: list[Outline], radius: int = INPAINT_RADIUS
                   ) -> Patch:
-    """The objects' original regions (contours) filled in together, as a patch of the
-    image (OpenCV's Telea inpainting).
+    """The objects' original regions, less their holes (which show the background and
+    are not vacated), filled in together, as a patch of the image (OpenCV's Telea
+    inpainting).
 
     Only the region's bounding box and the pixels the fill reads around it are
     inpainted (the patch's border keeps the image's pixels). A region of more than ``MAX_INPAINT_PIXELS`` is first filled at a
@@ -534,10 +549,12 @@ def inpaint_patch(image: np.ndarray, regions: list[np.ndarray], radius: int = IN
     import cv2
 
     h, w = image.shape[:2]
-    x0, y0, x1, y1 = crop_box(np.concatenate(regions), (w, h), _DILATION + radius + 2)
+    x0, y0, x1, y1 = crop_box(np.concatenate([r.contour for r in regions]), (w, h),
+                              _DILATION + radius + 2)
     mask = np.zeros((y1 - y0, x1 - x0), bool)
-    for contour in regions:
-        mask |= polygon_mask(contour - (x0, y0), (x1 - x0, y1 - y0))
+    for r in regions:
+        mask |= region_mask(r.contour - (x0, y0), [h - (x0, y0) for h in r.holes],
+                            (x1 - x0, y1 - y0))
     mask = cv2.dilate(mask.astype(np.uint8) * 255, np.ones((2 * _DILATION + 1,) * 2, np.uint8))
     rgb = np.ascontiguousarray(image[y0:y1, x0:x1, :3])
     masked = int(np.count_nonzero(mask))

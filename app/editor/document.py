@@ -16,6 +16,7 @@ from PySide6.QtGui import QUndoCommand, QUndoStack
 from ..edits import EditState
 from ..errors import UserError
 from ..files import load_image
+from ..outline import trace_alpha_objects
 from ..project import Project, load_project
 
 
@@ -121,6 +122,7 @@ class Document(QObject):
 
     def _show(self, project: Project, source: Path, path: Path | None) -> None:
         rgba, has_alpha = load_image(project.image)
+        trace_alpha_objects(project, rgba, has_alpha)
         state, mode, extra = EditState.from_project(project, (rgba.shape[1], rgba.shape[0]),
                                                     source)
         self._set_image(rgba, has_alpha, Path(project.image))
