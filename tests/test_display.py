@@ -6,6 +6,7 @@ import pytest
 from ebd import display
 from ebd.display import (DetailRequest, detail_request, fit_scale, make_detail,
                          vacated_detail, vacated_proxy)
+from ebd.outline import Outline
 
 SIZE = (6000, 4000)
 
@@ -85,13 +86,13 @@ def test_the_display_inpainting_is_made_small_and_fills_only_its_area(monkeypatc
     proxy[..., 0] = np.arange(120, dtype=np.uint8)[None, :]
     seen = []
 
-    def inpaint(small, contour, holes=()):
-        seen.append((small.shape, np.asarray(contour)))
+    def inpaint(small, regions):
+        seen.append((small.shape, np.asarray(regions[0].contour)))
         out = small.copy()
         out[10:20, 15:25] = 0
         return out
     contour = np.array([[60.0, 40.0], [90.0, 40.0], [90.0, 60.0]])
-    out = vacated_proxy(proxy, contour, inpaint)
+    out = vacated_proxy(proxy, [Outline(contour)], inpaint)
     assert seen[0][0] == (33, 50, 4)  # made at 50 px a side
     assert np.allclose(seen[0][1], contour * (50 / 120, 33 / 80))
     assert out.shape == proxy.shape

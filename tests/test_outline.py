@@ -319,9 +319,9 @@ def test_the_model_meshes_holes_and_expansion():
     assert len(prepared.mesh.holes) == 1
     # the hole shows the background: it is not inpainted; the vacated ring is
     image[90, 100, :3] = (255, 255, 255)
-    patch = inpaint_patch(image, prepared.mesh.contour, holes=prepared.mesh.holes)
+    patch = inpaint_patch(image, prepared.regions)
     x0, y0 = patch.origin
     filled = patch.pixels[90 - y0, 100 - x0, :3]
     assert tuple(filled) == (255, 255, 255)
-    whole = inpaint_patch(image, prepared.mesh.contour)
+    whole = inpaint_patch(image, [Outline(prepared.mesh.contour)])
     assert tuple(whole.pixels[90 - y0, 100 - x0, :3]) != (255, 255, 255)

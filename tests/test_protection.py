@@ -105,8 +105,9 @@ def test_amount_zero_is_uniform_and_one_is_ebd(tmp_path):
         meshes[name] = json.loads(mesh.read_text())
         meshes[name]["picture"] = np.asarray(Image.open(out))
     for a, b in (("a0", "uniform"), ("a1", "ebd")):
-        assert np.array_equal(meshes[a]["deformed"], meshes[b]["deformed"])
-        assert np.array_equal(meshes[a]["picture"], meshes[b]["picture"])
+        # two runs agree to rounding (1e-9 px seen when other tests ran in the process)
+        assert np.abs(np.subtract(meshes[a]["deformed"], meshes[b]["deformed"])).max() <= 1e-6
+        assert np.abs(meshes[a]["picture"].astype(int) - meshes[b]["picture"]).max() <= 1
     half = np.array(meshes["half"]["deformed"])
     ends = (np.array(meshes["uniform"]["deformed"]) + np.array(meshes["ebd"]["deformed"])) / 2
     assert np.abs(half - ends).max() <= 1e-6
