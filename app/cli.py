@@ -235,7 +235,7 @@ def _run_deform(args: argparse.Namespace) -> None:
 def _note_angles(project: Project, job) -> None:
     """Say on stderr when a job's method cannot turn pins (lscm and mls have no local
     step) though the project's handles have angles."""
-    if not job.solver_parts()[0].honours_angles and any(
+    if not job.solver.honours_angles and any(
             h.angle is not None for o in project.objects for h in o.handles):
         sys.stderr.write(f"ebd: note: {job.prepared.problem.method} has no rotation at a "
                          "handle; the handles' angles are not used\n")

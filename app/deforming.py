@@ -8,6 +8,7 @@ import numpy as np
 
 from ebd.solver.deform import DeformSolver
 from ebd.solver.protocol import SolveResult
+from ebd.solver.scene import SceneSolver
 from ebd.solver.trimesh import TriMesh
 
 from .errors import UserError
@@ -42,7 +43,7 @@ class DeformJob:
         return self.prepared.mesh
 
     @property
-    def solver(self) -> DeformSolver:
+    def solver(self) -> DeformSolver | SceneSolver:
         return self.prepared.solver
 
     @property
@@ -52,10 +53,6 @@ class DeformJob:
     @property
     def times(self) -> dict:
         return self.prepared.times
-
-    def solver_parts(self) -> list[DeformSolver]:
-        """Each object's own solver."""
-        return [p.solver for p in self.prepared.objects]
 
 
 def prepare_project(project: Project, method: str = "ebd", image: np.ndarray | None = None,
