@@ -92,7 +92,9 @@ class DeformProblem:
     @classmethod
     def from_object(cls, obj, project, image: np.ndarray, method: str | None = None
                     ) -> "DeformProblem":
-        """One object of a project (the project's method unless ``method`` is given)."""
+        """One object of a project (``project``: what holds the shared ``lambda_s``,
+        ``lambda_r`` and ``eta``, a Project or the editor's state; the default method
+        unless ``method`` is given)."""
         return cls(image, obj.contour, obj.rest_points(), obj.max_area, obj.saliency_enabled,
                    project.lambda_s, project.lambda_r, project.eta,
                    method or defaults.DEFORM_METHOD, obj.angles(), obj.depths(),
@@ -251,9 +253,12 @@ def prepare(problem: DeformProblem | SceneProblem | ResizeProblem,
 def _prepare_scene(scene: SceneProblem, previous: Prepared | None) -> Prepared:
     """Each object prepared on its own (from its match in ``previous``, if any), and
     the parts joined."""
-    h, w = scene.image.shape[:2]
-    check_separate([o.contour for o in scene.objects if o.ready], (w, h))
     earlier = list(previous.objects) if previous is not None else []
+    contours = [o.contour for o in scene.objects if o.ready]
+    if not (len(earlier) == len(contours) and all(
+            np.array_equal(p.problem.contour, c) for p, c in zip(earlier, contours))):
+        h, w = scene.image.shape[:2]
+        check_separate(contours, (w, h))  # checked once for the same contours
     parts = []
     for i, obj in enumerate(scene.objects):
         match = _earlier_object(earlier, i, obj)
