@@ -614,13 +614,18 @@ class MainWindow(QMainWindow):
             return False
         anim = s.animation(s.ready_objects())
         error = export_animation(self, path, anim, self._deform_problem(), parent=self)
+        return self._exported(error, f"Exported {anim.frames} frames to {path}")
+
+    def _exported(self, error: str | None, done: str) -> bool:
+        """Say how an export ended (``error``: what went wrong, "cancelled" or None, then
+        ``done`` is said); true when it succeeded."""
         if error == "cancelled":
             self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
             return False
         if error is not None:
             QMessageBox.warning(self, "Cannot export", error)
             return False
-        self.statusBar().showMessage(f"Exported {anim.frames} frames to {path}", 5000)
+        self.statusBar().showMessage(done, 5000)
         return True
 
     # --- the solver thread -------------------------------------------------------------
@@ -696,14 +701,10 @@ class MainWindow(QMainWindow):
         """The deformation problem of the current state: its objects with a closed
         contour (none to mesh while the first contour is open)."""
         s = self.doc.state
-        problems = []
-        for o in (s.objects[i] for i in s.ready_objects()):
-            depths, angles = o.pins()
-            problems.append(DeformProblem(
-                self.doc.image, o.contour, o.rest, o.max_area, o.saliency_enabled, s.lambda_s,
-                s.lambda_r, s.eta, s.deform_method, [np.nan if a is None else a for a in angles],
-                depths, tuple(o.holes), o.expansion))
-        return SceneProblem(tuple(problems) or (DeformProblem(self.doc.image, [], []),))
+        problems = tuple(DeformProblem.from_object(s.objects[i].to_object(), s, self.doc.image,
+                                                   s.deform_method)
+                         for i in s.ready_objects())
+        return SceneProblem(problems or (DeformProblem(self.doc.image, [], []),))
 
     def post_targets(self) -> None:
         """Send the current handle targets (or output size) to the solver thread."""
@@ -985,14 +986,7 @@ class MainWindow(QMainWindow):
         job = picture_job(self.mesh.prepared, self.doc.to_project(), self.last_frame,
                           self.doc.has_alpha, background)
         error = export_picture(self, path, job, background, parent=self)
-        if error == "cancelled":
-            self.statusBar().showMessage("Export cancelled; nothing was written", 5000)
-            return False
-        if error is not None:
-            QMessageBox.warning(self, "Cannot export", error)
-            return False
-        self.statusBar().showMessage(f"Exported {path}", 5000)
-        return True
+        return self._exported(error, f"Exported {path}")
 
     def _settled(self) -> bool:
         """Whether the picture shown is the settled one of the last request."""
