@@ -15,6 +15,7 @@ from .errors import UserError, one_line
 if TYPE_CHECKING:
     import numpy as np
 
+    from .outputs import OutputPlan
     from .project import Project
 
 
@@ -72,6 +73,12 @@ def _add_allow_outside(p: argparse.ArgumentParser) -> None:
                    help="load a project's image even when it lies outside the project's folder")
 
 
+def _add_replace_side_files(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--replace-side-files", action="store_true",
+                   help="let a glTF's .bin or a Spine skeleton's .atlas and .spine.png replace "
+                        "files of those names that ebd did not write (by default refused)")
+
+
 def _load_project(path: str, allow_outside: bool) -> Project:
     """A project, refusing an image outside its folder unless ``allow_outside``."""
     from .project import image_outside, load_project
@@ -83,37 +90,35 @@ def _load_project(path: str, allow_outside: bool) -> Project:
     return project
 
 
-def _check_outputs(args: argparse.Namespace, meshes: bool = False, layered: bool = False
-                   ) -> list[tuple[str, str | Path | None]]:
-    """Refuse an unknown output type (a picture; with ``meshes``, glTF or Spine too; with
-    ``layered``, OpenRaster too), an unwritable output path or two outputs on one path,
-    before any work; the outputs, as (option, path) pairs."""
-    from .files import check_distinct, check_writable, image_format
+def _output_plan(args: argparse.Namespace, meshes: bool = False, layered: bool = False
+                 ) -> OutputPlan:
+    """The outputs of ``args`` in a plan (:class:`ebd.outputs.OutputPlan`), an unknown
+    output type refused (a picture; with ``meshes``, glTF or Spine too, with the files
+    beside them; with ``layered``, OpenRaster too). The caller adds the inputs and
+    checks the plan before any work."""
+    from .files import image_format
     from .mesh_exports import export_outputs, mesh_export_kind
     from .openraster import is_openraster
+    from .outputs import OutputPlan
 
+    plan = OutputPlan(replace_side_files=getattr(args, "replace_side_files", False))
     if meshes and mesh_export_kind(args.output) is not None:
-        outputs = export_outputs(args.output)
+        for what, path, side in export_outputs(args.output):
+            plan.write(what, path, side=side)
     else:
         if not (layered and is_openraster(args.output)):
             image_format(args.output)
-        outputs = [("-o", args.output)]
-    outputs += [("--mesh-out", args.mesh_out), ("--report", getattr(args, "report", None))]
-    check_distinct(outputs)
-    for _, path in outputs:
-        if path:
-            check_writable(path)
-    return outputs
+        plan.write("-o", args.output)
+    plan.write("--mesh-out", args.mesh_out)
+    plan.write("--report", getattr(args, "report", None))
+    return plan
 
 
-def _check_inputs(outputs: list[tuple[str, str | Path | None]], project_path: str,
-                  project: Project) -> None:
-    """Refuse outputs (as :func:`_check_outputs` gives them: a mesh export's files beside
-    it too) that would replace the project file or its image."""
-    from .files import check_distinct
-
-    check_distinct([("the project", project_path), ("the project's image", project.image),
-                    *outputs])
+def _read_project(plan: OutputPlan, path: str, project: Project) -> None:
+    """Add a project file and the file it names (its image, or PSD) to ``plan``'s
+    inputs."""
+    plan.read("the project", path)
+    plan.read("the project's image", project.image)
 
 
 def _save_image(args: argparse.Namespace, rgba: np.ndarray, keep_alpha: bool,
@@ -259,16 +264,19 @@ def _option(name: str) -> str:
 
 def _run_resize_video(args: argparse.Namespace) -> None:
     from . import video
-    from .files import check_distinct, check_writable, save_json
+    from .files import save_json
+    from .outputs import OutputPlan
 
     resize = _resize_options(args)
     refused = [name for name, default in _IMAGE_FILES.items() if getattr(args, name) != default]
     refused += video.image_only_options(resize)
     if refused:
         raise UserError(f"{_option(refused[0])} is not available for a video")
-    check_distinct([("-o", args.output), ("--report", args.report)])
-    if args.report:
-        check_writable(args.report)
+    plan = OutputPlan()
+    plan.read("the video", args.image)
+    plan.write("-o", args.output)
+    plan.write("--report", args.report)
+    plan.check()
     options = video.VideoOptions.of(_size_rule(args), resize, **_video_flags(args))
     try:
         report = video.resize_video(args.image, args.output, options, _progress_bar)
@@ -277,6 +285,7 @@ def _run_resize_video(args: argparse.Namespace) -> None:
         raise
     if args.report:
         save_json(args.report, report.document())
+    plan.remember()
     w, h = report.output_size
     iterations = report.iterations
     shots = f"{len(report.shots)} shot{'s' if len(report.shots) != 1 else ''}"
@@ -296,7 +305,11 @@ def _run_resize(args: argparse.Namespace) -> None:
     video_flags = list(_video_flags(args))
     if video_flags:
         raise UserError(f"{_option(video_flags[0])} is for videos ({args.image} is an image)")
-    _check_outputs(args)
+    plan = _output_plan(args)
+    plan.read("the image", args.image)
+    plan.read("--protect", args.protect)
+    plan.read("--keep-size", args.keep_size)
+    plan.check()
     options = _resize_options(args)
     if args.method == "seam" and args.mesh_out:
         raise UserError("seam carving has no mesh: --mesh-out needs a grid-based method")
@@ -307,6 +320,7 @@ def _run_resize(args: argparse.Namespace) -> None:
               file=sys.stderr)
     _save_image(args, out, job.has_alpha, job.times)
     _write_documents(args, resizing.mesh_document, resizing.report_document, job)
+    plan.remember()
     res, out_size = job.result, job.result.output_size
     if job.solver is None:
         print(f"{args.output}: {out_size[0]}x{out_size[1]} by seam carving")
@@ -412,7 +426,7 @@ def _add_deform(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT",
                    help="output PNG or JPEG; OpenRaster (.ora: a layer per object and the "
                         "background); or the deformed mesh as glTF (.glb, or .gltf with its "
-                        ".bin) or Spine JSON (.spine.json with its .atlas and .png)")
+                        ".bin) or Spine JSON (.spine.json with its .atlas and .spine.png)")
     p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHODS)
     p.add_argument("--background", default="transparent", choices=BACKGROUNDS,
                    help="transparent (RGBA) or the original image with the vacated area filled "
@@ -423,6 +437,7 @@ def _add_deform(sub) -> None:
     p.add_argument("--report", metavar="REPORT.json", help="write iterations, energies, times")
     _add_jpeg_background(p)
     _add_allow_outside(p)
+    _add_replace_side_files(p)
     p.set_defaults(run=_run_deform)
 
 
@@ -431,9 +446,11 @@ def _run_deform(args: argparse.Namespace) -> None:
 
     from .openraster import is_openraster, write_openraster
 
-    outputs = _check_outputs(args, meshes=True, layered=True)
+    plan = _output_plan(args, meshes=True, layered=True)
+    plan.check()  # the outputs alone first, before the project is read
     project = _load_project(args.project, args.allow_outside)
-    _check_inputs(outputs, args.project, project)
+    _read_project(plan, args.project, project)
+    plan.check()
     as_mesh = mesh_exports.mesh_export_kind(args.output) is not None
     job = deforming.solve_project(project, args.method, fill=args.fill)
     _note_angles(project, job)
@@ -449,6 +466,7 @@ def _run_deform(args: argparse.Namespace) -> None:
         out = deforming.render_deformation(job, args.background)
         _save_image(args, out, deforming.output_has_alpha(job, args.background), job.times)
     _write_documents(args, deforming.mesh_document, deforming.report_document, job)
+    plan.remember()
     res = job.result
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
           f"iterations ({'converged' if res.converged else 'not converged'}), "
@@ -475,7 +493,7 @@ def _add_animate(sub) -> None:
                                    "and write an animated GIF, an MP4, a folder of PNG "
                                    "frames (a path ending in /), or the mesh: glTF (.glb, "
                                    "or .gltf with its .bin; one morph target per frame) or "
-                                   "Spine JSON (.spine.json with its .atlas and .png).")
+                                   "Spine JSON (.spine.json with its .atlas and .spine.png).")
     p.add_argument("project", metavar="PROJECT.json")
     p.add_argument("-o", "--output", required=True,
                    metavar="OUT.gif|OUT.mp4|DIR/|OUT.glb|OUT.gltf|OUT.spine.json")
@@ -490,6 +508,7 @@ def _add_animate(sub) -> None:
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the rest mesh, texture "
                    "coordinates and the vertices of every frame")
     _add_allow_outside(p)
+    _add_replace_side_files(p)
     p.set_defaults(run=_run_animate)
 
 
@@ -523,31 +542,32 @@ def _progress_bar(done: int, total: int, res) -> bool:
 
 def _run_animate(args: argparse.Namespace) -> None:
     from . import animation, deforming, mesh_exports
-    from .files import check_distinct, check_writable
+    from .outputs import OutputPlan
     from .platform import check_output_size
 
     mesh_kind = mesh_exports.mesh_export_kind(args.output)
     if mesh_kind is not None:
-        outputs = _check_outputs(args, meshes=True)
+        plan = _output_plan(args, meshes=True)
         if args.size is not None or args.background != "auto":
             raise UserError(f"--size and --background are for pictures: {args.output} holds "
                             "the mesh")
     else:
         writer_kind = animation.export_kind(args.output)
-        outputs = [("-o", args.output), ("--mesh-out", args.mesh_out)]
-        check_distinct(outputs)
-        if args.mesh_out:
-            check_writable(args.mesh_out)
-        if writer_kind == "png":  # a frames folder replaces only its own earlier frames
-            outputs = outputs[1:]
+        plan = OutputPlan()
+        # a frames folder replaces only its own earlier frames (FrameWriter checks them)
+        plan.write("-o", args.output, folder=writer_kind == "png")
+        plan.write("--mesh-out", args.mesh_out)
+    plan.check()  # the outputs alone first, before the project is read
     project = _load_project(args.project, args.allow_outside)
-    _check_inputs(outputs, args.project, project)
+    _read_project(plan, args.project, project)
+    plan.check()
     anim = animation.project_animation(project)
     if args.fps is not None:
         anim.fps = args.fps
     if mesh_kind is not None:
         animation.check_fps(anim.fps, mesh_kind)
         _animate_mesh(args, project, anim)
+        plan.remember()
         return
     background = args.background
     if background == "auto":
@@ -569,6 +589,7 @@ def _run_animate(args: argparse.Namespace) -> None:
     with _cancel_note(args.output):
         results = animation.write_frames(job, anim, writer, render, _progress_bar)
     _animate_done(args, job, anim, results)
+    plan.remember()
 
 
 def _animate_mesh(args: argparse.Namespace, project: Project, anim) -> None:
@@ -651,17 +672,23 @@ def _run_compare(args: argparse.Namespace) -> None:
     import numpy as np
 
     from . import compare, deforming
-    from .files import (atomic_write, check_distinct, check_writable, image_format, load_image,
-                        save_image)
+    from .files import atomic_write, image_format, load_image, save_image
     from .model import ResizeProblem, check_grid_parameters
+    from .outputs import OutputPlan
 
     image_format(args.output)
-    outputs = [("-o", args.output), ("--table", args.table), ("--csv", args.csv)]
-    check_distinct(outputs)
-    for _, path in outputs:
-        if path:
-            check_writable(path)
+    plan = OutputPlan()
+    plan.write("-o", args.output)
+    plan.write("--table", args.table)
+    plan.write("--csv", args.csv)
+    plan.check()  # the outputs alone first, before the inputs are read
     kind = compare.input_kind(args.inputs)
+    for path in args.inputs:
+        if kind == "deform":
+            _read_project(plan, path, _load_project(path, args.allow_outside))
+        else:
+            plan.read("the input", path)
+    plan.check()
     known = compare.DEFORM_COMPARE if kind == "deform" else compare.RESIZE_METHODS
     methods = tuple(args.methods.split(",")) if args.methods else known
     unknown = [m for m in methods if m not in known]
@@ -699,6 +726,7 @@ def _run_compare(args: argparse.Namespace) -> None:
     if args.csv:
         text = compare.csv_table(table)
         atomic_write(args.csv, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    plan.remember()
     print(markdown, end="")
 
 

@@ -39,7 +39,8 @@ def mesh_export_kind(path: str | os.PathLike) -> str | None:
 
 def export_files(path: str | os.PathLike) -> list[Path]:
     """The files an export to ``path`` writes, ``path`` first: a ``.gltf``'s ``.bin``, a
-    Spine skeleton's ``.atlas`` and its page ``.png``."""
+    Spine skeleton's ``.atlas`` and its page ``.spine.png`` (never the ``.png`` of the
+    same name, which is likely the project's own image)."""
     path = Path(path)
     kind = mesh_export_kind(path)
     if kind == "gltf":
@@ -52,15 +53,17 @@ def export_files(path: str | os.PathLike) -> list[Path]:
             # Spine's atlas reader takes the page's name from its own line, trimmed
             raise UserError(f"cannot write {path}: a Spine atlas cannot name a page whose name "
                             "starts with a space or holds a control character")
-        return [path, path.with_name(f"{stem}.atlas"), path.with_name(f"{stem}.png")]
+        return [path, path.with_name(f"{stem}.atlas"), path.with_name(f"{stem}.spine.png")]
     return [path]
 
 
-def export_outputs(path: str | os.PathLike) -> list[tuple[str, Path]]:
-    """The files of an export (:func:`export_files`) as (option, path) pairs, as
-    :func:`ebd.files.check_distinct` takes outputs."""
+def export_outputs(path: str | os.PathLike, option: str = "-o") -> list[tuple[str, Path, bool]]:
+    """The files of an export (:func:`export_files`) as (what, path, side) triples, as
+    :meth:`ebd.outputs.OutputPlan.write` takes them: the files beside the one named are
+    side files."""
     files = export_files(path)
-    return [("-o", files[0])] + [(f"-o's {f.suffix} beside it", f) for f in files[1:]]
+    return [(option, files[0], False)] + [(f"the {f.suffix} beside {option}", f, True)
+                                           for f in files[1:]]
 
 
 def check_export_size(kind: str, frames: int, vertices: int) -> None:

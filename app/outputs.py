@@ -122,6 +122,15 @@ def check_inside(folder: str | os.PathLike, path: str | os.PathLike, what: str) 
                         f"(to {shown(parent)}, through a symlink); refusing to write there")
 
 
+class SideFileExists(UserError):
+    """A side file the user did not name would replace a file this program did not
+    write; ``path`` is that file."""
+
+    def __init__(self, message: str, path: Path):
+        super().__init__(message)
+        self.path = path
+
+
 @dataclass(frozen=True)
 class Planned:
     """One path a run writes: ``what`` names it in messages (an option, or "the glTF's
@@ -179,16 +188,19 @@ class OutputPlan:
                 raise UserError(f"cannot write {out.what} {shown(out.path)}: it is {kind}; "
                                 "only regular files are replaced")
             for what, path in self.inputs:
+                if out.folder and _inside(os.path.realpath(path), os.path.realpath(out.path)):
+                    raise UserError(f"{out.what} {shown(out.path)} holds {what} "
+                                    f"{shown(path)}: write the output into another folder")
                 if same_file(out.path, path):
-                    raise UserError(f"{out.what} {shown(out.path)} would replace {what} "
-                                    f"{shown(path)}: give the output another path")
+                    raise UserError(f"{out.what} {shown(out.path)} and {what} {shown(path)} "
+                                    "are the same file: give the output another path")
             for other in seen:
                 _check_apart(other, out)
             if (out.side and kind == "file" and not self.replace_side_files
                     and not was_written(out.path)):
-                raise UserError(f"{out.what} {shown(out.path)} exists, and this program did "
-                                "not write it: move it away, choose another output name, or "
-                                "allow it with --replace-side-files")
+                raise SideFileExists(f"{out.what} {shown(out.path)} exists, and this program "
+                                     "did not write it: move it away, choose another output "
+                                     "name, or allow it with --replace-side-files", out.path)
             check_writable(out.path, folder=out.folder)
             seen.append(out)
 

@@ -1,6 +1,6 @@
 """Spine JSON exports (the format of Spine 4.2, as its authors document it and their
 runtimes read it): ``NAME.spine.json`` with its texture atlas ``NAME.atlas`` and the
-atlas's page ``NAME.png`` (the image, with its alpha) beside it.
+atlas's page ``NAME.spine.png`` (the image, with its alpha) beside it.
 
 The skeleton has one bone, ``root``, at the image's bottom-left corner, and one slot
 per object (back to front, Spine's draw order) holding a mesh attachment: the rest

@@ -62,6 +62,7 @@ def pytest_configure(config) -> None:
     home = tempfile.mkdtemp(prefix="ebd-test-home-")
     os.environ["XDG_CONFIG_HOME"] = os.path.join(home, "config")
     os.environ["XDG_DATA_HOME"] = os.path.join(home, "data")
+    os.environ["XDG_STATE_HOME"] = os.path.join(home, "state")
     atexit.register(shutil.rmtree, home, ignore_errors=True)
     from ebd.editor.main import configure_qt
     configure_qt()

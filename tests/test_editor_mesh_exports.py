@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from PySide6.QtWidgets import QFileDialog
+from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from .test_editor import SAMPLE, SWAY, dialogs, editor  # noqa: F401 - fixtures
 from .test_mesh_exports import (accessor, node_vertices_px, object_rows, read_gltf,
@@ -55,7 +55,7 @@ def test_the_animation_dialog_exports_gltf_and_spine_of_the_solved_frames(
         "object-1"]["deform"]
     assert len(deform) == 6  # the sample is a Catmull-Rom spline: a key per frame
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "sway.atlas", "sway.glb", "sway.json", "sway.png", "sway.spine.json"]
+        "sway.atlas", "sway.glb", "sway.json", "sway.spine.json", "sway.spine.png"]
 
 
 def test_the_picture_dialog_exports_the_settled_pose_as_gltf(editor, qtbot, tmp_path,
@@ -80,9 +80,14 @@ def test_a_mesh_export_that_cannot_be_written_says_why_and_leaves_nothing(
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
     (tmp_path / "sway.atlas").write_text("an earlier atlas")
     (tmp_path / "sway.atlas").chmod(0o444)
+    assert not w.export_animation(tmp_path / "sway.spine.json")  # asked, and cancelled
+    assert not w.export(tmp_path / "sway.spine.json")
+    assert len(dialogs.messages) == 2 and all("ebd did not write it" in m
+                                              for m in dialogs.messages)
+    dialogs.answers = [QMessageBox.Yes, QMessageBox.Yes]  # replace it: it is read-only
     assert not w.export_animation(tmp_path / "sway.spine.json")
     assert not w.export(tmp_path / "sway.spine.json")
-    assert len(dialogs.messages) == 2 and all("read-only" in m for m in dialogs.messages)
+    assert len(dialogs.messages) == 6 and all("read-only" in m for m in dialogs.messages[3::2])
     assert [p.name for p in tmp_path.iterdir()] == ["sway.atlas"]
     w.set_mode("resize")
     assert not w.export(tmp_path / "grid.glb")

@@ -115,7 +115,8 @@ def test_spine_and_gltf_take_other_odd_names(tmp_path, layered):
     doc, blob = read_gltf(tmp_path / "a b#%20?.gltf")
     assert doc["buffers"][0]["uri"] == "a%20b%23%2520%3F.bin" and len(blob)
     atlas = (tmp_path / "ünï.atlas").read_text(encoding="utf-8")
-    assert atlas.splitlines()[0].strip() == "ünï.png" and (tmp_path / "ünï.png").is_file()
+    assert atlas.splitlines()[0].strip() == "ünï.spine.png"
+    assert (tmp_path / "ünï.spine.png").is_file()
 
 
 # --- hostile layer names into OpenRaster -------------------------------------------------
@@ -306,8 +307,10 @@ def test_an_export_over_symlinks_replaces_the_links_not_what_they_name(tmp_path,
     victim.write_text("precious")
     for link in ("link.ora", "x.bin", "s.atlas", "l.png"):
         (tmp_path / link).symlink_to(victim.name)
+    for out in ("x.gltf", "s.spine.json"):  # side files ebd did not write: refused
+        one_line_error(*run_cli("deform", layered, "-o", tmp_path / out), "did not write")
     for out in ("link.ora", "x.gltf", "s.spine.json", "l.png"):
-        code, err = run_cli("deform", layered, "-o", tmp_path / out)
+        code, err = run_cli("deform", layered, "-o", tmp_path / out, "--replace-side-files")
         assert code == 0, err
     assert victim.read_text() == "precious"
     assert not any((tmp_path / link).is_symlink() for link in ("link.ora", "x.bin", "s.atlas"))

@@ -406,7 +406,7 @@ def test_an_export_into_a_read_only_folder_is_refused(tmp_path, name):
 
 @pytest.mark.parametrize("name, locked", [("out.gltf", "out.bin"),
                                           ("out.spine.json", "out.atlas"),
-                                          ("out.spine.json", "out.png")])
+                                          ("out.spine.json", "out.spine.png")])
 def test_a_read_only_file_beside_the_export_keeps_everything(tmp_path, name, locked):
     project = sway_project(tmp_path, frames=3)
     out = tmp_path / "out"
@@ -416,18 +416,20 @@ def test_a_read_only_file_beside_the_export_keeps_everything(tmp_path, name, loc
     (out / locked).chmod(0o444)
     before = listing(out)
     one_line_error(*run_cli("animate", project, "-o", out / name, "--allow-outside"),
-                   "read-only", locked)
+                   "did not write", locked)  # neither file is ebd's
+    one_line_error(*run_cli("animate", project, "-o", out / name, "--allow-outside",
+                            "--replace-side-files"), "read-only", locked)
     assert listing(out) == before
 
 
-def test_a_spine_page_that_would_replace_the_image_is_refused(tmp_path):
+def test_a_spine_page_is_never_the_image_of_its_name(tmp_path):
     doc = scene_doc(tmp_path)  # its image is squares.png beside the project
     project = write(tmp_path, doc)
     before = (tmp_path / "squares.png").read_bytes()
-    one_line_error(*run_cli("animate", project, "-o", tmp_path / "squares.spine.json"),
-                   "image", "same file")
+    code, err = run_cli("animate", project, "-o", tmp_path / "squares.spine.json")
+    assert code == 0, err
     assert (tmp_path / "squares.png").read_bytes() == before
-    assert not (tmp_path / "squares.spine.json").exists()
+    assert (tmp_path / "squares.atlas").read_text().splitlines()[0] == "squares.spine.png"
 
 
 def test_mesh_exports_refuse_picture_options_and_oversized_animations(tmp_path):

@@ -18,7 +18,7 @@ from PIL import Image
 
 from ebd import animation
 
-from .conftest import ROOT, run_cli
+from .conftest import ROOT, one_line_error, run_cli
 
 ENOSPC = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
@@ -44,14 +44,6 @@ def snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-def one_line_error(code: int, err: str, *words: str) -> None:
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for w in words:
-        assert w in lines[0].lower(), lines[0]
-
-
 def temporaries(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name.endswith(".part"))
 
@@ -70,7 +62,9 @@ def test_frames_export_refuses_a_folder_that_holds_other_files(tmp_path, monkeyp
     before = snapshot(tmp_path)
     out = target.replace("FOLDER", str(work / "own"))
     code, err = run_cli("animate", project, "-o", out)
-    one_line_error(code, err, "cannot write frames into", "no earlier frames export wrote")
+    line = one_line_error(code, err)  # the folder holds the project, or another file
+    assert ("holds the project" in line
+            or "cannot write frames into" in line and "no earlier frames export wrote" in line)
     assert snapshot(tmp_path) == before
     assert temporaries(tmp_path) == temporaries(work) == []
 

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QProgressDialog
+from PySide6.QtWidgets import QMessageBox, QProgressDialog
 from superqt.utils import create_worker
 
 from ebd.solver.animation import solve_frames
@@ -20,28 +20,44 @@ from ebd.solver.protocol import SolveResult
 from .. import deforming, resizing
 from ..animation import Animation, FrameWriter, mesh_animation_document
 from ..errors import UserError
-from ..files import (AtomicFile, check_distinct, check_writable, encode_image, image_format,
-                     save_json, write_error)
-from ..mesh_exports import check_export_size, export_files, mesh_export_kind, save_mesh_export
+from ..files import AtomicFile, encode_image, image_format, save_json, write_error
+from ..mesh_exports import check_export_size, export_outputs, mesh_export_kind, save_mesh_export
 from ..model import Prepared, SceneProblem, prepare
 from ..openraster import is_openraster, write_openraster_to
+from ..outputs import OutputPlan, SideFileExists
 from ..platform import headless_renderer
 from ..project import Project
 from .worker import Frame, first_line
 
 
-def check_not_inputs(doc, path: str | Path) -> None:
-    """Refuse an export whose files (a Spine skeleton's page beside it, say) would replace
-    the open image or project file of ``doc``."""
-    check_distinct([("the image", doc.image_path), ("the project", doc.path),
-                    *(("the export", file) for file in export_files(path))])
-
-
-def check_export_paths(doc, path: str | Path) -> None:
-    """Refuse an export whose files would replace ``doc``'s inputs or cannot be written."""
-    check_not_inputs(doc, path)
-    for file in export_files(path):
-        check_writable(file)
+def check_export_paths(doc, path: str | Path, parent=None, folder: bool = False
+                       ) -> OutputPlan:
+    """The checked plan of an export to ``path`` (its side files too, or a ``folder`` of
+    frames): nothing may replace ``doc``'s image or project file or a special file. A
+    side file that exists and that ebd did not write is replaced only once the user
+    agrees, asked in a dialog over ``parent`` (none: refused); declining is a
+    UserError("cancelled")."""
+    plan = OutputPlan()
+    plan.read("the image", doc.image_path)
+    plan.read("the project", doc.path)
+    for what, file, side in export_outputs(path, "the export"):
+        plan.write(what, file, side=side, folder=folder)
+    try:
+        plan.check()
+    except SideFileExists as exc:
+        if parent is None:
+            raise
+        answer = QMessageBox.question(
+            parent, "Replace a file beside the export?",
+            f"{exc.path.name} exists beside the export, and ebd did not write it.\n\n"
+            f"Replace {exc.path.name}?",
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.Cancel,
+            QMessageBox.StandardButton.Cancel)
+        if answer != QMessageBox.StandardButton.Yes:
+            raise UserError("cancelled") from None
+        plan.replace_side_files = True
+        plan.check()
+    return plan
 
 
 def picture_job(prepared: Prepared, project: Project, frame: Frame, has_alpha: bool,
@@ -180,10 +196,10 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     writer = None
     try:
         if mesh_kind is not None or path_text.lower().endswith(".json"):
-            check_export_paths(window.doc, path_text)
+            plan = check_export_paths(window.doc, path_text, parent)
         else:
             writer = FrameWriter(path_text, anim.fps)
-            check_not_inputs(window.doc, path_text)
+            plan = check_export_paths(window.doc, path_text, parent, writer.kind == "png")
     except UserError as exc:
         if writer is not None:
             writer.abort()
@@ -249,4 +265,5 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
             save_json(path_text, mesh_animation_document(job, anim, results))
     except (UserError, OSError) as exc:
         return str(exc), False
+    plan.remember()
     return None, still

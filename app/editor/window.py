@@ -1098,10 +1098,9 @@ class MainWindow(QMainWindow):
                                 "in Deform mode")
             if mesh_kind is None and path.suffix.lower() != ".json" and not layered:
                 fmt = image_format(path)
-            check_export_paths(self.doc, path)
+            plan = check_export_paths(self.doc, path, self)
         except UserError as exc:
-            QMessageBox.warning(self, "Cannot export", str(exc))
-            return False
+            return self._exported(str(exc), "")
         if self.mesh is None:
             QMessageBox.warning(self, "Cannot export", "There is nothing to export yet: "
                                 "draw a contour (Deform) or choose a size (Resize).")
@@ -1115,6 +1114,8 @@ class MainWindow(QMainWindow):
         job = picture_job(self.mesh.prepared, self.doc.to_project(), self.last_frame,
                           self.doc.has_alpha, background)
         error = export_picture(self, path, job, background, parent=self)
+        if error is None:
+            plan.remember()
         return self._exported(error, f"Exported {path}")
 
     def _settled(self) -> bool:
