@@ -1,7 +1,9 @@
 """Sizes are bounded before any work: meshes, grids, contours, handles, pictures, seam carving."""
 import json
-import time
+import tracemalloc
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import pytest
@@ -16,33 +18,65 @@ from ebd.solver.trimesh import ContourError, estimate_vertices, triangulate, val
 from .conftest import ROOT, one_line_error, run_cli
 
 
+@contextmanager
+def peak_memory() -> Iterator[list[int]]:
+    """The most bytes Python and numpy held at once inside the block (tracemalloc), in a
+    list that holds it once the block ends: work bounded by its allocations, not by a
+    clock."""
+    peak: list[int] = []
+    tracemalloc.start()
+    try:
+        yield peak
+    finally:
+        peak.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+
+
+def triangle_calls(monkeypatch) -> list[str]:
+    """The option strings of every call into the Triangle library, recorded."""
+    import triangle
+
+    from ebd.solver import trimesh
+
+    calls: list[str] = []
+    real = triangle.triangulate
+
+    def spy(shape, opts=""):
+        calls.append(opts)
+        return real(shape, opts)
+
+    monkeypatch.setattr(trimesh.tr, "triangulate", spy)
+    return calls
+
+
 def _circle(n: int, radius: float = 200.0, centre: float = 300.0) -> np.ndarray:
     a = np.linspace(0, 2 * np.pi, n, endpoint=False)
     return np.stack([centre + radius * np.cos(a), centre + radius * np.sin(a)], axis=1)
 
 
 @pytest.mark.parametrize("thickness", [1e-6, 1e-4])
-def test_a_sliver_is_refused_at_once_with_its_numbers(thickness):
+def test_a_sliver_is_refused_at_once_with_its_numbers(thickness, monkeypatch):
     # 200 px long: the old guard passed it, then Triangle took all memory (1e-6) or
     # ran for minutes (1e-4)
     sliver = [[10, 10], [210, 10], [210, 10 + thickness], [10, 10 + thickness]]
-    t0 = time.perf_counter()
+    calls = triangle_calls(monkeypatch)
     with pytest.raises(ContourError, match=rf"about [\d.e+]+ vertices.*at most {MAX_STEINER_POINTS}"):
         triangulate(sliver, (), 60.0)
-    assert time.perf_counter() - t0 < 0.5
+    assert calls == []  # refused from the estimate, before Triangle runs
 
 
-def test_a_thin_neck_the_estimate_misses_stops_at_the_vertex_cap():
+def test_a_thin_neck_the_estimate_misses_stops_at_the_vertex_cap(monkeypatch):
     a = np.linspace(0.01, 2 * np.pi - 0.01, 200)
     disc = np.stack([500 + 300 * np.cos(a), 500 + 300 * np.sin(a)], axis=1)
     half = 0.15e-3
     neck = [[799.9, 500 - half], [1000, 500 - half], [1000, 500 + half], [799.9, 500 + half]]
     poly = np.vstack([disc, neck])
     assert estimate_vertices(poly, 60.0) < MAX_STEINER_POINTS  # a fat shape with a thin part
-    t0 = time.perf_counter()
+    calls = triangle_calls(monkeypatch)
     with pytest.raises(ContourError, match=f"needs more than {MAX_STEINER_POINTS} vertices"):
         triangulate(poly, (), 60.0)
-    assert time.perf_counter() - t0 < 5.0
+    # one run of Triangle, told to add at most the cap of points: that bounds its work
+    assert len(calls) == 1 and f"S{MAX_STEINER_POINTS}" in calls[0]
 
 
 def test_the_vertex_estimate_is_close_for_strips():
@@ -54,14 +88,14 @@ def test_the_vertex_estimate_is_close_for_strips():
 
 def test_a_10000_point_contour_and_many_handles_are_quick():
     contour = _circle(10_000)
-    t0 = time.perf_counter()
-    mesh = triangulate(contour, (), 60.0)
-    assert time.perf_counter() - t0 < 3.0  # was 24 s and 6.3 GB for the contour alone
+    with peak_memory() as peak:
+        mesh = triangulate(contour, (), 60.0)
+    assert peak[0] < 64e6  # 6.5 MB here; was 24 s and 6.3 GB for the contour alone
     every = np.arange(len(mesh.points))[:: len(mesh.points) // MAX_HANDLES][:MAX_HANDLES]
     handles = mesh.points[every]  # the most handles, each at its own vertex
-    t0 = time.perf_counter()
-    attached = mesh.with_handles(handles)
-    assert time.perf_counter() - t0 < 3.0
+    with peak_memory() as peak:
+        attached = mesh.with_handles(handles)
+    assert peak[0] < 64e6  # 3.2 MB here: no handles x vertices table
     assert np.array_equal(attached.handles, every)
 
 
@@ -97,10 +131,10 @@ def test_duplicate_handles_are_found_among_many():
 def test_a_tiny_cell_is_refused_before_the_grid_is_built(cell):
     with pytest.raises(GridError, match=f"at most {MAX_GRID_VERTICES} vertices"):
         check_grid(640, 427, cell)
-    t0 = time.perf_counter()
-    with pytest.raises(GridError):
-        build_resize_solver(np.zeros((427, 640)), cell)
-    assert time.perf_counter() - t0 < 0.1
+    saliency = np.zeros((427, 640))
+    with peak_memory() as peak, pytest.raises(GridError):
+        build_resize_solver(saliency, cell)
+    assert peak[0] < 1e6  # refused before any array of the grid's size
 
 
 @pytest.mark.parametrize("size,cell", [((2, 2), 2.0), ((640, 427), 300.0)])
@@ -123,7 +157,7 @@ def test_the_largest_suggested_cell_works_on_a_tiny_image(tmp_path):
                                         ("1e-300", ("at most 500000 vertices",)),
                                         ("300", ("at least 2x2", "640x427")),
                                         ("2", ("at least 2x2", "2x2 image"))])
-def test_resize_cell_errors_areone_line_error(tmp_path, cell, words):
+def test_resize_cell_errors_are_one_line(tmp_path, cell, words):
     image = tmp_path / "in.png"
     side = (2, 2) if cell == "2" else (427, 640)
     Image.fromarray(np.full((*side, 3), 128, np.uint8)).save(image)
@@ -132,7 +166,7 @@ def test_resize_cell_errors_areone_line_error(tmp_path, cell, words):
     assert not (tmp_path / "o.png").exists()
 
 
-def test_a_sliver_project_givesone_line_error(tmp_path):
+def test_a_sliver_project_gives_one_line(tmp_path):
     Image.new("RGB", (300, 100), "grey").save(tmp_path / "img.png")
     doc = {"image": "img.png", "contour": [[10, 10], [210, 10], [210, 10.000001], [10, 10.000001]]}
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
@@ -150,13 +184,16 @@ def _sample_like_project(tmp_path: Path, size: tuple[int, int] = (640, 427)) -> 
     return path
 
 
-def test_animate_at_a_size_past_the_limits_is_refused_inone_line_error(tmp_path):
+def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path, monkeypatch):
     # ended in moderngl's "framebuffer not complete"
+    from ebd import animation
+
     project = _sample_like_project(tmp_path)
-    t0 = time.perf_counter()
+    solved = []
+    monkeypatch.setattr(animation, "write_frames", lambda *a, **k: solved.append(a))
     code, err = run_cli("animate", project, "-o", tmp_path / "a.gif", "--size", "16384x10932")
     one_line_error(code, err, "the frame is 16384x10932", f"at most {MAX_OUTPUT_PIXELS}")
-    assert time.perf_counter() - t0 < 10
+    assert solved == []  # refused before any frame is solved or drawn
     assert not (tmp_path / "a.gif").exists()
 
 
@@ -175,12 +212,12 @@ def test_deform_on_an_image_wider_than_the_renderer_is_refused(tmp_path):
 def test_resize_to_more_pixels_than_ebd_reads_is_refused_before_any_work(tmp_path):
     # took 87 s and 3.8 GB, then wrote a PNG that ebd itself refused to read
     Image.new("RGB", (64, 64), "grey").save(tmp_path / "in.png")
-    t0 = time.perf_counter()
-    code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
-                        "16384x16384")
+    with peak_memory() as peak:
+        code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
+                            "16384x16384")
     one_line_error(code, err, "the output is 16384x16384 = 268435456 pixels",
-              f"at most {MAX_OUTPUT_PIXELS}")
-    assert time.perf_counter() - t0 < 2
+                   f"at most {MAX_OUTPUT_PIXELS}")
+    assert peak[0] < 16e6  # the output alone would be 1 GB
     assert not (tmp_path / "o.png").exists()
 
 
@@ -222,14 +259,14 @@ def test_huge_gamma_or_beta_is_refused_before_it_overflows(tmp_path, flag, value
 def test_seam_carving_past_its_work_cap_is_refused_at_once(tmp_path):
     # found by tests/test_fuzz.py: 64x48 to 426x3641 ran for 90 s
     Image.new("RGB", (64, 48), "grey").save(tmp_path / "in.png")
-    t0 = time.perf_counter()
-    code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
-                        "1000x10000", "--method", "seam")
+    with peak_memory() as peak:
+        code, err = run_cli("resize", tmp_path / "in.png", "-o", tmp_path / "o.png", "--size",
+                            "1000x10000", "--method", "seam")
     one_line_error(code, err, "moves 10888 seams over up to 10000000 pixels", "at most 2e+10")
-    assert time.perf_counter() - t0 < 2
+    assert peak[0] < 16e6  # the output alone would be 40 MB
 
 
-def test_an_error_naming_a_file_with_a_newline_stays_onone_line_error(tmp_path):
+def test_an_error_naming_a_file_with_a_newline_stays_on_one_line(tmp_path):
     # found by tests/test_fuzz.py: a project whose image is "\r" printed two lines
     Image.new("RGB", (64, 48), "grey").save(tmp_path / "img.png")
     doc = {"image": "bad\nname\u2028.png", "contour": [[1, 1], [60, 1], [60, 40]]}

@@ -1,7 +1,6 @@
 """Outlines from pixels (ebd.outline): alpha tracing with holes on generated shapes and a
 real cut-out, counted for empty triangles and uncovered opaque pixels; expansion;
 GrabCut from a rough selection; the masks' pixel convention; bad input."""
-import time
 
 import cv2
 import numpy as np
@@ -17,6 +16,7 @@ from ebd.files import load_image
 from ebd.outline import (Outline, alpha_channel, coverage, expand, grabcut_outline,
                          polygon_mask, region_mask, trace_alpha)
 from ebd.resources import asset_path
+from ebd.solver.limits import MAX_GRABCUT_PIXELS
 from ebd.solver.trimesh import triangulate
 
 #: Mesh densities (largest triangle, px^2): fine, the default, coarse.
@@ -221,12 +221,20 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return np.count_nonzero(a & b) / np.count_nonzero(a | b)
 
 
-def test_grabcut_finds_the_rocket_from_a_rough_rectangle():
+def test_grabcut_finds_the_rocket_from_a_rough_rectangle(monkeypatch):
     rgba, _ = load_image(asset_path("rocket.jpg"))
-    t0 = time.perf_counter()
+    runs = []
+    real = cv2.grabCut
+
+    def spy(img, *args):
+        runs.append((img.shape[0] * img.shape[1],))
+        return real(img, *args)
+
+    monkeypatch.setattr(cv2, "grabCut", spy)
     found = grabcut_outline(rgba, ROCKET_RECT)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 5.0
+    monkeypatch.undo()
+    # its work is bounded: one run on a crop of at most the cap's pixels
+    assert len(runs) == 1 and runs[0][0] <= MAX_GRABCUT_PIXELS
     shape = found.polygon()
     assert shape.covers(ROCKET_BODY) and not shape.intersects(SKY).any()
     x0, y0, x1, y1 = shape.bounds

@@ -42,7 +42,7 @@ def _doc(**fields) -> dict:
     ('{"image": "img.png", "x": ' + "{\"a\": " * 10_000 + "1" + "}" * 10_000 + ', "contour": []}',
      ("nested 10001 levels deep",)),
 ])
-def test_hostile_json_numbers_and_nesting_giveone_line_error(tmp_path, text, words):
+def test_hostile_json_numbers_and_nesting_give_one_line(tmp_path, text, words):
     # were OverflowError, ValueError (int digits limit) and RecursionError tracebacks
     code, err = run_cli("deform", _project(tmp_path, text), "-o", tmp_path / "o.png")
     one_line_error(code, err, *words)
