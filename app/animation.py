@@ -29,19 +29,20 @@ import threading
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import BinaryIO, Callable, Iterator
 
 import numpy as np
-from PIL import Image
+from PIL import GifImagePlugin, Image, ImageChops
 
 from ebd.solver.animation import (INTERPOLATIONS, FrameResult, Keyframe,
                                   interpolate_targets, solve_frames)
-from ebd.solver.limits import MAX_FRAMES
+from ebd.solver.limits import EXPORT_BYTES_PER_FRAME_PIXEL, MAX_FRAMES
 
 from . import defaults
 from .errors import UserError
-from .files import (AtomicFile, atomic_write, check_writable, new_file_mode, remove_leftovers,
+from .files import (AtomicFile, check_writable, image_size, new_file_mode, remove_leftovers,
                     save_json, temp_path, to_pil, write_error)
+from .psd import PSD_BYTES_PER_PIXEL, is_psd, psd_size
 from .values import number, point, whole
 
 KINDS = ("gif", "mp4", "png")
@@ -157,6 +158,36 @@ def check_fps(fps: float, kind: str) -> float:
         what = "PNG frames" if kind == "png" else kind.upper()
         raise UserError(f"{fps:g} fps is outside {low:g}..{high:g} for {what}{why}")
     return fps
+
+
+def picture_size(project) -> tuple[int, int]:
+    """The (W, H) of a project's picture, read from its file's header."""
+    return psd_size(project.image) if is_psd(project.image) else image_size(project.image)
+
+
+def export_bytes(kind: str, frame_size: tuple[int, int], held: int = 0) -> int:
+    """The bytes an export of ``kind`` needs beyond its deformation: the few frames in
+    flight, whatever the frame count (every export streams its frames), and ``held``
+    bytes it keeps for every frame (a mesh export's vertices)."""
+    return EXPORT_BYTES_PER_FRAME_PIXEL.get(kind, 0) * frame_size[0] * frame_size[1] + held
+
+
+def check_export_memory(kind: str, frame_size: tuple[int, int], frames: int, held: int = 0,
+                        project=None) -> None:
+    """Refuse an export past the machine's available memory, before any work: with the
+    ``project`` (the command line, its picture not loaded yet) its deformation's memory
+    too; without (the editor, which holds the picture) the export's own."""
+    from .platform import check_free, check_memory
+
+    what = f"an export of {frames} frames of {frame_size[0]}x{frame_size[1]} to {kind}"
+    need = export_bytes(kind, frame_size, held)
+    advice = "use a smaller --size" if kind in KINDS else "use fewer frames or a coarser mesh"
+    if project is None:
+        check_free(what, need, advice)
+        return
+    size = picture_size(project)
+    layered = PSD_BYTES_PER_PIXEL * size[0] * size[1] if is_psd(project.image) else 0
+    check_memory(what, size, frame_size, need + layered, advice)
 
 
 def _child_setup() -> Callable[[], None] | None:
@@ -320,15 +351,14 @@ class FrameWriter:
         self.kind = export_kind(path)
         self.fps = check_fps(fps, self.kind)
         self.count = 0
-        self._gif: list[Image.Image] = []
-        self._palette: Image.Image | None = None
+        self._gif: GifStream | None = None
+        self._gif_file: BinaryIO | None = None
         self._mp4: Ffmpeg | None = None
         self._file: AtomicFile | None = None
         self._tmp: Path | None = None
         if self.kind != "png":
             self.path = check_writable(path)
-            if self.kind == "mp4":
-                self._file = AtomicFile(self.path)
+            self._file = AtomicFile(self.path)
             return
         self.path = Path(path).resolve()  # ".", "..", symlinks: the real folder
         if self.path.exists() and not self.path.is_dir():
@@ -355,10 +385,10 @@ class FrameWriter:
         if self.kind == "png":
             to_pil(rgba, True).save(self._tmp / f"frame_{self.count:05d}.png")
         elif self.kind == "gif":
-            rgb = Image.fromarray(rgba, "RGBA").convert("RGB")
-            if not self._gif:  # one palette for all frames: steady colours, small deltas
-                self._palette = rgb.quantize(255, method=Image.Quantize.MEDIANCUT)
-            self._gif.append(rgb.quantize(palette=self._palette, dither=Image.Dither.NONE))
+            if self._gif is None:
+                self._gif_file = open(self._file.tmp, "wb")  # noqa: SIM115 - closed by commit
+                self._gif = GifStream(self._gif_file, round(1000 / self.fps))
+            self._gif.add(Image.fromarray(rgba, "RGBA").convert("RGB"))
         else:
             rgb = np.ascontiguousarray(rgba[..., :3])
             h, w = rgb.shape[:2]
@@ -379,9 +409,13 @@ class FrameWriter:
             self.abort()
             raise UserError("no frames to write")
         if self.kind == "gif":
-            atomic_write(self.path, lambda tmp: self._gif[0].save(
-                tmp, format="GIF", save_all=True, append_images=self._gif[1:], loop=0,
-                duration=round(1000 / self.fps), disposal=1))
+            try:
+                self._gif.close()
+                self._gif_file.close()
+            except OSError as exc:
+                self.abort()
+                raise write_error(self.path, exc) from None
+            self._file.commit()
         elif self.kind == "mp4":
             self._mp4.close()
             self._file.commit()
@@ -413,6 +447,8 @@ class FrameWriter:
         """Drop everything written so far."""
         if self._mp4 is not None:
             self._mp4.kill()
+        if self._gif_file is not None:
+            self._gif_file.close()
         if self._file is not None:
             self._file.discard()
         if self._tmp is not None and self._tmp.is_dir():
@@ -420,6 +456,79 @@ class FrameWriter:
                 for frame in os.scandir(self._tmp):
                     os.unlink(frame.path)
                 os.rmdir(self._tmp)
+
+
+class GifStream:
+    """A looping GIF written to ``fp`` a frame at a time, as Pillow's multi-frame save
+    writes it, without holding every frame as that save does: one palette (the first
+    frame's) for all frames, so colours stay steady; each later frame only where it differs
+    from the one before, its unchanged pixels transparent; a frame equal to the one before
+    lengthens that one's delay. At most three frames are held: the one shown, the one
+    waiting for its delay, and the one coming in."""
+
+    def __init__(self, fp: BinaryIO, delay_ms: int):
+        self._fp = fp
+        self._delay = delay_ms
+        self._palette: Image.Image | None = None
+        self._clear = 0  # a palette index no colour uses: a later frame's unchanged pixels
+        self._shown: Image.Image | None = None
+        self._waiting: tuple[Image.Image, tuple[int, int], dict] | None = None
+        self._started = False
+        #: The frames handed to the file so far.
+        self.written = 0
+
+    @property
+    def held(self) -> int:
+        """The frames held now."""
+        return (self._shown is not None) + (self._waiting is not None)
+
+    def add(self, rgb: Image.Image) -> None:
+        """Take one RGB frame."""
+        if self._palette is None:
+            self._palette = rgb.quantize(255, method=Image.Quantize.MEDIANCUT)
+            self._clear = len(self._palette.getpalette()) // 3
+        frame = rgb.quantize(palette=self._palette, dither=Image.Dither.NONE)
+        if self._shown is None:
+            self._waiting = (frame, (0, 0), {"duration": self._delay})
+            self._shown = frame
+            return
+        delta = ImageChops.subtract_modulo(frame, self._shown)
+        box = delta.getbbox(alpha_only=False)
+        if box is None:  # as shown: the frame shown stays longer
+            self._waiting[2]["duration"] += self._delay
+            return
+        self._flush()
+        patch = frame.copy()
+        patch.paste(self._clear, mask=delta.point([255, *(0,) * 255], "1"))
+        del delta
+        self._waiting = (patch.crop(box), box[:2],
+                         {"duration": self._delay, "transparency": self._clear})
+        self._shown = frame
+
+    def _flush(self) -> None:
+        """Write the waiting frame (after the file's header, before the first)."""
+        im, offset, params = self._waiting
+        if not self._started:
+            header, _ = GifImagePlugin.getheader(im, info={"loop": 0, **params})
+            self._fp.write(b"".join(header))
+            self._started = True
+        self._fp.write(b"".join(GifImagePlugin.getdata(im, offset, disposal=1, **params)))
+        self._waiting = None
+        self.written += 1
+
+    def close(self) -> None:
+        """Write the last frame and end the file (one frame: a still, as Pillow saves it)."""
+        if self._waiting is None:
+            raise ValueError("no frames")
+        if self._started:
+            self._flush()
+            self._fp.write(b";")
+        else:
+            im, _, params = self._waiting
+            im.save(self._fp, format="GIF", loop=0, disposal=1, **params)
+            self._waiting = None
+            self.written += 1
+        self._shown = None
 
 
 def frame_renderer(job, size: tuple[int, int] | None, background: str):
@@ -455,40 +564,104 @@ def frames_solved(job, anim: Animation,
             raise KeyboardInterrupt
 
 
+@dataclass
+class FramesDone:
+    """What an export keeps of its solved frames: their count and iterations."""
+
+    count: int = 0
+    iterations: int = 0
+    most: int = 0
+
+    def add(self, res: FrameResult) -> None:
+        self.count += 1
+        self.iterations += res.iterations
+        self.most = max(self.most, res.iterations)
+
+
+class MeshAnimationWriter:
+    """The mesh animation document (the rest mesh, texture coordinates and every frame's
+    vertices, for game pipelines) written to ``path`` a frame at a time, as
+    :func:`ebd.files.save_json` writes the whole: nothing but the frame coming in is held.
+    Replaces ``path`` atomically on :meth:`commit`; :meth:`abort` leaves nothing."""
+
+    def __init__(self, path: str | Path, job, anim: Animation):
+        h, w = job.image.shape[:2]
+        rest = job.mesh.points
+        from .deforming import MESH_VERSION, object_documents
+
+        head = json.dumps({
+            "version": MESH_VERSION,
+            "kind": "triangle-animation",
+            "image_size": [w, h],
+            "fps": anim.fps,
+            "rest": rest.tolist(),
+            "uv": (rest / np.array([w, h])).tolist(),
+            "faces": job.mesh.triangles.tolist(),
+            "handles": job.mesh.handles.tolist(),
+            "draw_order": job.prepared.draw_order.tolist(),
+            "objects": object_documents(job.prepared),
+            "frames": [],
+        }, indent=1, allow_nan=False)
+        self._file = AtomicFile(path)
+        self._out = None
+        self.count = 0
+        try:
+            self._out = open(self._file.tmp, "w", encoding="utf-8")  # noqa: SIM115
+            self._out.write(head[:-len("]\n}")])  # the frames follow
+        except OSError as exc:
+            self.abort()
+            raise write_error(self._file.path, exc) from None
+
+    def add(self, res: FrameResult) -> None:
+        """Append one frame's vertices."""
+        text = json.dumps({"frame": res.frame, "vertices": np.round(res.vertices, 4).tolist(),
+                           "iterations": res.iterations}, indent=1, allow_nan=False)
+        try:
+            self._out.write(("\n" if self.count == 0 else ",\n")
+                            + "\n".join("  " + line for line in text.splitlines()))
+        except OSError as exc:
+            self.abort()
+            raise write_error(self._file.path, exc) from None
+        self.count += 1
+
+    def commit(self) -> None:
+        """End the document and move it to its path."""
+        try:
+            self._out.write("\n ]\n}\n" if self.count else "]\n}\n")
+            self._out.close()
+        except OSError as exc:
+            self.abort()
+            raise write_error(self._file.path, exc) from None
+        self._file.commit()
+
+    def abort(self) -> None:
+        """Drop the document."""
+        if self._out is not None:
+            with contextlib.suppress(OSError):
+                self._out.close()
+        self._file.discard()
+
+
 def write_frames(job, anim: Animation, writer: FrameWriter,
                  render: Callable[[np.ndarray], np.ndarray],
-                 progress: Callable[[int, int, object], bool] | None = None) -> list:
-    """Solve (:func:`frames_solved`), render and write every frame; a cancel through
-    ``progress`` aborts the export. Returns the frame results."""
-    results = []
+                 progress: Callable[[int, int, object], bool] | None = None,
+                 mesh: MeshAnimationWriter | None = None) -> FramesDone:
+    """Solve (:func:`frames_solved`), render and write every frame (and its vertices to
+    ``mesh``), each handed on as it comes; a cancel through ``progress`` aborts the
+    export, which leaves nothing. Returns what was done."""
+    done = FramesDone()
     try:
         for res in frames_solved(job, anim, progress):
             writer.add(render(res.vertices))
-            results.append(res)
+            if mesh is not None:
+                mesh.add(res)
+            done.add(res)
         writer.commit()
+        if mesh is not None:
+            mesh.commit()
     except BaseException:
         writer.abort()
+        if mesh is not None:
+            mesh.abort()
         raise
-    return results
-
-
-def mesh_animation_document(job, anim: Animation, results: list) -> dict:
-    """The rest mesh, texture coordinates and per-frame vertices, for game pipelines."""
-    h, w = job.image.shape[:2]
-    rest = job.mesh.points
-    from .deforming import MESH_VERSION, object_documents
-
-    return {
-        "version": MESH_VERSION,
-        "kind": "triangle-animation",
-        "image_size": [w, h],
-        "fps": anim.fps,
-        "rest": rest.tolist(),
-        "uv": (rest / np.array([w, h])).tolist(),
-        "faces": job.mesh.triangles.tolist(),
-        "handles": job.mesh.handles.tolist(),
-        "draw_order": job.prepared.draw_order.tolist(),
-        "objects": object_documents(job.prepared),
-        "frames": [{"frame": r.frame, "vertices": np.round(r.vertices, 4).tolist(),
-                    "iterations": r.iterations} for r in results],
-    }
+    return done

@@ -555,20 +555,25 @@ def _run_animate(args: argparse.Namespace) -> None:
     if background == "transparent" and writer_kind != "png":
         raise UserError(f"{writer_kind.upper()} has no transparency: use --background original "
                         "or PNG frames")
+    image_size = animation.picture_size(project)
+    frame_size = _frame_size(args.size, image_size)
+    check_output_size(frame_size or image_size, "the frame")
+    animation.check_export_memory(writer_kind, frame_size or image_size, anim.frames,
+                                  project=project)
     writer = animation.FrameWriter(args.output, anim.fps)
+    mesh = None
     try:
         job = deforming.prepare_project(project, args.method, fill=args.fill)
-        h, w = job.image.shape[:2]
-        frame_size = _frame_size(args.size, (w, h))
-        check_output_size(frame_size or (w, h), "the frame")
         render = animation.frame_renderer(job, frame_size, background)
+        if args.mesh_out:
+            mesh = animation.MeshAnimationWriter(args.mesh_out, job, anim)
     except BaseException:
         writer.abort()
         raise
     _note_angles(project, job)
     with _cancel_note(args.output):
-        results = animation.write_frames(job, anim, writer, render, _progress_bar)
-    _animate_done(args, job, anim, results)
+        done = animation.write_frames(job, anim, writer, render, _progress_bar, mesh)
+    _animate_done(args, job, anim, done)
 
 
 def _animate_mesh(args: argparse.Namespace, project: Project, anim) -> None:
@@ -576,17 +581,32 @@ def _animate_mesh(args: argparse.Namespace, project: Project, anim) -> None:
     without motion as a still, with a note)."""
     from . import animation, deforming, mesh_exports
 
+    kind = mesh_exports.mesh_export_kind(args.output)
     job = deforming.prepare_project(project, args.method)
-    mesh_exports.check_export_size(mesh_exports.mesh_export_kind(args.output), anim.frames,
-                                   len(job.mesh.points))
+    mesh_exports.check_export_size(kind, anim.frames, len(job.mesh.points))
+    animation.check_export_memory(kind, job.image.shape[1::-1], anim.frames,
+                                  mesh_exports.held_bytes(kind, anim.frames,
+                                                          len(job.mesh.points)))
     _note_angles(project, job)
-    with _cancel_note(args.output):
-        results = list(animation.frames_solved(job, anim, _progress_bar))
-    if mesh_exports.save_mesh_export(args.output, job.prepared, job.image,
-                                     [r.vertices for r in results], anim):
-        print(f"ebd: note: {args.project} does not move: {args.output} holds its still pose, "
-              "without an animation", file=sys.stderr)
-    _animate_done(args, job, anim, results)
+    mesh = animation.MeshAnimationWriter(args.mesh_out, job, anim) if args.mesh_out else None
+    vertices, done = [], animation.FramesDone()
+    try:
+        with _cancel_note(args.output):
+            for res in animation.frames_solved(job, anim, _progress_bar):
+                vertices.append(res.vertices)
+                done.add(res)
+                if mesh is not None:
+                    mesh.add(res)
+        if mesh_exports.save_mesh_export(args.output, job.prepared, job.image, vertices, anim):
+            print(f"ebd: note: {args.project} does not move: {args.output} holds its still "
+                  "pose, without an animation", file=sys.stderr)
+        if mesh is not None:
+            mesh.commit()
+    except BaseException:
+        if mesh is not None:
+            mesh.abort()
+        raise
+    _animate_done(args, job, anim, done)
 
 
 @contextlib.contextmanager
@@ -599,17 +619,11 @@ def _cancel_note(output: str) -> Iterator[None]:
         raise
 
 
-def _animate_done(args: argparse.Namespace, job, anim, results: list) -> None:
-    """Write ``--mesh-out`` and say what was written."""
-    from . import animation
-    from .files import save_json
-
-    if args.mesh_out:
-        save_json(args.mesh_out, animation.mesh_animation_document(job, anim, results))
-    its = [r.iterations for r in results]
-    print(f"{args.output}: {len(results)} frames at {anim.fps:g} fps, {len(job.mesh.points)} "
-          f"vertices, {sum(its) / len(its):.1f} iterations per frame on average "
-          f"(at most {max(its)}), each frame solved from its own targets")
+def _animate_done(args: argparse.Namespace, job, anim, done) -> None:
+    """Say what was written (``done``: an :class:`ebd.animation.FramesDone`)."""
+    print(f"{args.output}: {done.count} frames at {anim.fps:g} fps, {len(job.mesh.points)} "
+          f"vertices, {done.iterations / done.count:.1f} iterations per frame on average "
+          f"(at most {done.most}), each frame solved from its own targets")
 
 
 def _add_compare(sub) -> None:

@@ -62,6 +62,17 @@ def export_outputs(path: str | os.PathLike) -> list[tuple[str, Path]]:
     files = export_files(path)
     return [("-o", files[0])] + [(f"-o's {f.suffix} beside it", f) for f in files[1:]]
 
+#: Bytes a mesh export holds per vertex and frame while it is written, beyond the file's
+#: own: the solved vertices (float64 pairs), the scene's copy of them, and the y-up and
+#: rounded copies the writers make.
+HELD_BYTES_PER_VERTEX_FRAME = 64
+
+
+def held_bytes(kind: str, frames: int, vertices: int) -> int:
+    """The bytes a mesh export of ``frames`` frames of ``vertices`` vertices holds: every
+    frame's vertices (it needs them all) and its file's data, twice (built, then encoded)."""
+    return (HELD_BYTES_PER_VERTEX_FRAME + 2 * BYTES_PER_VERTEX_FRAME[kind]) * frames * vertices
+
 
 def check_export_size(kind: str, frames: int, vertices: int) -> None:
     """Refuse an export whose per-frame vertex data (and a glTF's weights, one per frame

@@ -106,10 +106,16 @@ def memory_needed(image_size: tuple[int, int], output_size: tuple[int, int]) -> 
 
 
 def check_memory(job: str, image_size: tuple[int, int], output_size: tuple[int, int],
-                 extra: int = 0) -> None:
+                 extra: int = 0, advice: str = "use a smaller image") -> None:
     """Refuse, before the image is decoded, a ``job`` that would need more memory than the
     machine has available (``extra`` bytes beyond a flat image's job)."""
-    need, free = memory_needed(image_size, output_size) + extra, available_memory()
+    check_free(job, memory_needed(image_size, output_size) + extra, advice)
+
+
+def check_free(job: str, need: int, advice: str) -> None:
+    """Refuse a ``job`` of ``need`` bytes past the machine's available memory, in one line
+    that ends with ``advice``."""
+    free = available_memory()
     if free is not None and need > free:
         raise UserError(f"{job} needs about {need / 1e9:.1f} GB of memory and "
-                        f"{free / 1e9:.1f} GB is available: free some, or use a smaller image")
+                        f"{free / 1e9:.1f} GB is available: free some, or {advice}")

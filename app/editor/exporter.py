@@ -18,11 +18,13 @@ from ebd.solver.animation import solve_frames
 from ebd.solver.protocol import SolveResult
 
 from .. import deforming, resizing
-from ..animation import Animation, FrameWriter, mesh_animation_document
+from ..animation import (Animation, FramesDone, FrameWriter, MeshAnimationWriter,
+                         check_export_memory, export_kind)
 from ..errors import UserError
 from ..files import (AtomicFile, check_distinct, check_writable, encode_image, image_format,
                      save_json, write_error)
-from ..mesh_exports import check_export_size, export_files, mesh_export_kind, save_mesh_export
+from ..mesh_exports import (check_export_size, export_files, held_bytes, mesh_export_kind,
+                            save_mesh_export)
 from ..model import Prepared, SceneProblem, prepare
 from ..openraster import is_openraster, write_openraster_to
 from ..platform import headless_renderer
@@ -126,6 +128,17 @@ def export_picture(window, path: str | Path, job, background: str, parent=None) 
                            _start_thread=False, _ignore_errors=True)
     outcome: dict = {}
 
+    def start(prepared: Prepared) -> None:
+        """Check a mesh export's size and memory, or start the mesh animation's file."""
+        points = len(prepared.mesh.points)
+        if mesh_kind is not None:
+            check_export_size(mesh_kind, anim.frames, points)
+            check_export_memory(mesh_kind, size, anim.frames,
+                                held_bytes(mesh_kind, anim.frames, points))
+        elif writer is None:
+            job = SimpleNamespace(image=window.doc.image, mesh=prepared.mesh, prepared=prepared)
+            documents.append(MeshAnimationWriter(path_text, job, anim))
+
     def end(error: str | None) -> None:
         """The first call says how the export ended."""
         if not outcome:
@@ -169,7 +182,8 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
                      parent=None) -> tuple[str | None, bool]:
     """Export ``anim``: a GIF, an MP4, PNG frames (a folder), glTF or Spine (a morph
     target or deform key per frame, :mod:`ebd.mesh_exports`; a still as its one pose) or
-    the mesh animation (.json).
+    the mesh animation (.json). Frames go to their file as they are solved; only a mesh
+    export keeps every frame's vertices, which it needs.
 
     Shows a progress dialog that can cancel. Returns None on success, else what went
     wrong (or "cancelled"), and whether a glTF or Spine export held a still; nothing is
@@ -182,6 +196,7 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
         if mesh_kind is not None or path_text.lower().endswith(".json"):
             check_export_paths(window.doc, path_text)
         else:
+            check_export_memory(export_kind(path_text), window.doc.size, anim.frames)
             writer = FrameWriter(path_text, anim.fps)
             check_not_inputs(window.doc, path_text)
     except UserError as exc:
@@ -197,27 +212,43 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     progress.setAutoReset(False)  # the export ends when the worker does
     worker = create_worker(solve_animation, problem, anim, background, _start_thread=False,
                            _ignore_errors=True)
-    results, scenes, outcome = [], [], {}
+    vertices, scenes, outcome, done = [], [], {}, FramesDone()
+    documents: list[MeshAnimationWriter] = []
 
     def on_frame(item) -> None:
         if outcome:
             return
         prepared, under, res = item
         try:
-            if mesh_kind is not None and not results:
-                check_export_size(mesh_kind, anim.frames, len(prepared.mesh.points))
+            if not scenes:
+                start(prepared)
             if writer is not None:
                 writer.add(canvas.render_mesh(window.doc.image, prepared.mesh.points,
                                               prepared.drawn_triangles, res.vertices, size,
                                               under))
+            elif mesh_kind is not None:
+                vertices.append(res.vertices)
+            else:
+                documents[0].add(res)
         except Exception as exc:  # a render or write error ends the export
             end(str(exc))
             return
         scenes[:] = [prepared]
-        results.append(res)
-        progress.setValue(len(results))
+        done.add(res)
+        progress.setValue(done.count)
         if progress.wasCanceled():  # cancel() says so here, not by the canceled signal
             end("cancelled")
+
+    def start(prepared: Prepared) -> None:
+        """Check a mesh export's size and memory, or start the mesh animation's file."""
+        points = len(prepared.mesh.points)
+        if mesh_kind is not None:
+            check_export_size(mesh_kind, anim.frames, points)
+            check_export_memory(mesh_kind, size, anim.frames,
+                                held_bytes(mesh_kind, anim.frames, points))
+        elif writer is None:
+            job = SimpleNamespace(image=window.doc.image, mesh=prepared.mesh, prepared=prepared)
+            documents.append(MeshAnimationWriter(path_text, job, anim))
 
     def end(error: str | None) -> None:
         """The first call says how the export ended (a Cancel pressed before the worker's
@@ -230,23 +261,21 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     worker.yielded.connect(on_frame)
     _run(window, worker, progress, end)
     error = outcome.get("error")
-    if error is None and len(results) != anim.frames:
-        error = f"only {len(results)} of {anim.frames} frames were solved"
+    if error is None and done.count != anim.frames:
+        error = f"only {done.count} of {anim.frames} frames were solved"
     if error is not None:
-        if writer is not None:
-            writer.abort()
+        for out in [writer, *documents]:
+            if out is not None:
+                out.abort()
         return error, False
     still = False
     try:
         if writer is not None:
             writer.commit()
         elif mesh_kind is not None:
-            still = save_mesh_export(path_text, scenes[0], window.doc.image,
-                                     [r.vertices for r in results], anim)
+            still = save_mesh_export(path_text, scenes[0], window.doc.image, vertices, anim)
         else:
-            job = SimpleNamespace(image=window.doc.image, mesh=scenes[0].mesh,
-                                  prepared=scenes[0])
-            save_json(path_text, mesh_animation_document(job, anim, results))
+            documents[0].commit()
     except (UserError, OSError) as exc:
         return str(exc), False
     return None, still
