@@ -19,7 +19,7 @@ from ebd.solver.protocol import SolveResult
 
 from .. import deforming, resizing
 from ..animation import (Animation, FramesDone, FrameWriter, MeshAnimationWriter,
-                         check_export_memory, export_kind)
+                         check_export_memory)
 from ..errors import UserError
 from ..files import (AtomicFile, check_distinct, check_writable, encode_image, image_format,
                      save_json, write_error)
@@ -196,9 +196,9 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
         if mesh_kind is not None or path_text.lower().endswith(".json"):
             check_export_paths(window.doc, path_text)
         else:
-            check_export_memory(export_kind(path_text), window.doc.size, anim.frames)
             writer = FrameWriter(path_text, anim.fps)
             check_not_inputs(window.doc, path_text)
+            check_export_memory(writer.kind, window.doc.size, anim.frames)
     except UserError as exc:
         if writer is not None:
             writer.abort()
