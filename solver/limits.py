@@ -113,6 +113,10 @@ MAX_BATCH_VIDEO_GRID_BYTES = 2_000_000_000
 #: Images of one ``ebd batch``: its client holds each one's paths (about 400 bytes), so a
 #: batch of this many takes about 1 GB there; a larger set is split into several batches.
 MAX_BATCH_ITEMS = 2_000_000
-#: Memory an animation export holds beyond its deformation, per pixel of a frame, whatever
-#: the frame count (frames stream to their encoder or files; only a few are in flight).
-EXPORT_BYTES_PER_FRAME_PIXEL = {"gif": 40, "mp4": 100, "png": 20}
+#: Memory an animation export holds beyond its deformation (MEMORY_* above), per pixel of
+#: a frame, whatever the frame count: frames stream to their encoder or files, so only a
+#: few are in flight. Upper estimates of the peaks measured over 100 frames at 640x427 and
+#: 1920x1281 (ebd and ffmpeg together): a GIF grew 23 bytes a frame pixel, PNG frames
+#: less, an MP4 232 (x264's look-ahead holds some 40 frames); 1,000 GIF frames peaked
+#: as 100 did.
+EXPORT_BYTES_PER_FRAME_PIXEL = {"gif": 40, "mp4": 250, "png": 20}
