@@ -21,6 +21,7 @@ from ebd import animation, platform
 from ebd.solver.limits import MAX_FRAMES
 
 from .conftest import run_cli
+from .test_editor import SWAY, dialogs, editor  # noqa: F401 - the editor's fixtures
 from .test_outputs import small_project
 
 
@@ -221,3 +222,16 @@ def test_the_writer_leaves_nothing_when_aborted(tmp_path):
     writer.abort()
     assert os.listdir(tmp_path) == []
     assert not Path(tmp_path / "out.gif").exists()
+
+
+def test_the_editor_refuses_an_export_past_the_free_memory_and_keeps_the_work(
+        editor, dialogs, qtbot, tmp_path, monkeypatch):
+    w = editor
+    assert w.open_path(SWAY)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    monkeypatch.setattr(platform, "available_memory", lambda: 1_000_000)
+    for name in ("anim.gif", "frames", "anim.glb"):
+        assert not w.export_animation(tmp_path / name)
+    assert len(dialogs.messages) == 3 and all("memory" in m for m in dialogs.messages)
+    assert list(tmp_path.iterdir()) == []
+    assert w.doc.path == SWAY and w.mesh is not None
