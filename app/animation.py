@@ -339,7 +339,7 @@ def earlier_frames(folder: Path) -> list[str]:
 
 
 class FrameWriter:
-    """Collects frames and commits them to ``path`` (or aborts, leaving nothing).
+    """Streams frames to ``path`` as they come and commits them (or aborts, leaving nothing).
 
     A GIF or MP4 replaces ``path`` atomically. PNG frames go into a new folder,
     an empty one, or one that holds only an earlier frames export (see
