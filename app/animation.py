@@ -448,7 +448,7 @@ def frames_solved(job, anim: Animation,
     ``progress(done, total, frame_result)`` is called after each frame has been
     used; when it returns False, KeyboardInterrupt is raised.
     """
-    for done, res in enumerate(solve_frames(job.solver.solve, anim.targets,
+    for done, res in enumerate(solve_frames(job.prepared.solve, anim.targets,
                                             range(anim.frames)), 1):
         yield res
         if progress is not None and progress(done, anim.frames, res) is False:

@@ -94,7 +94,7 @@ def compare_deform(name: str, project: Project, image: np.ndarray,
     entries = []
     problem = SceneProblem.from_project(project, image, backdrop=backdrop)
     for prepared in prepare_methods(problem, methods):
-        res = prepared.solver.solve(project.targets())
+        res = prepared.solve(project.targets())
         mesh, sal = prepared.mesh, prepared.solver.saliency
         args = (mesh.points, res.vertices, mesh.triangles, sal)
         metrics = {"time_s": prepared.solver.precompute_time + res.solve_time,

@@ -102,7 +102,7 @@ def solve_project(project: Project, method: str = "ebd", fill: str | None = None
                   ) -> DeformJob:
     """Load the image, mesh, precompute and solve a project's deformation."""
     job = prepare_project(project, method, fill)
-    job.result = job.solver.solve(project.targets())
+    job.result = job.prepared.solve(project.targets())
     job.times["solve"] = job.result.solve_time
     return job
 

@@ -17,12 +17,13 @@ from functools import cached_property
 import numpy as np
 from scipy import ndimage
 
-from ebd.solver.deform import DeformSolver
+from ebd.solver.deform import DeformSolver, HandleConflict
 from ebd.solver.depth import scene_draw_order
 from ebd.solver.grid import GridError, check_grid
 from ebd.solver.limits import (DEFORM_BYTES_PER_VERTEX, MAX_BETA, MAX_FILL_PIXELS, MAX_GAMMA,
                                 MAX_INPAINT_PIXELS, MAX_STEINER_POINTS)
-from ebd.solver.protocol import Solver
+from ebd.solver.linear import SingularSystemError
+from ebd.solver.protocol import Solver, SolveResult
 from ebd.solver.resize import METHODS as GRID_METHODS
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import FILTER_MARGIN, saliency_map, triangle_means
@@ -214,6 +215,23 @@ class Prepared:
     times: dict = field(default_factory=dict)
     parts: tuple["Prepared", ...] = ()
 
+    def solve(self, request, **options) -> SolveResult:
+        """The solver's solve of ``request`` (its ``options`` passed on); a request it
+        cannot solve (handles that pull one vertex apart) is a UserError."""
+        try:
+            return self.solver.solve(request, **options)
+        except (HandleConflict, SingularSystemError) as exc:
+            raise UserError(str(exc)) from None
+
+    def check_request(self, request) -> None:
+        """A UserError where :meth:`solve` would refuse ``request`` for its handle targets,
+        found before any solve."""
+        if self.kind == "triangle":
+            try:
+                self.solver.check_targets(request)
+            except HandleConflict as exc:
+                raise UserError(str(exc)) from None
+
     @property
     def objects(self) -> tuple["Prepared", ...]:
         """The prepared objects: a scene's parts, or this deformation alone."""
@@ -391,7 +409,10 @@ def _rehandle(previous: Prepared, problem: DeformProblem) -> Prepared:
         mesh = previous.mesh.with_handles(problem.rest)
     except ContourError as exc:
         raise UserError(str(exc)) from None
-    solver = previous.solver.with_handles(mesh, problem.angles)
+    try:
+        solver = previous.solver.with_handles(mesh, problem.angles)
+    except ValueError as exc:  # angles that do not fit (HandleConflict, ...)
+        raise UserError(str(exc)) from None
     times = dict(previous.times, handles=time.perf_counter() - t0)
     out = Prepared(problem, solver, "triangle", mesh.handles, mesh, times)
     _keep_fill(previous, out)

@@ -26,13 +26,12 @@ from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from . import defaults
 from .deform_local import AllowedSets, project_entries
 from .limits import MAX_SCHUR_ENTRIES
-from .linear import ReducedSystem, RefixedSystem, schur_size
+from .linear import ReducedSystem, RefixedSystem, factor, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
 from .trimesh import TriMesh, gradient_operators, triangle_areas, triangulate
@@ -53,6 +52,23 @@ EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 COARSE_START_VERTICES = 400
 #: The methods with a local step, which honour handle angles.
 ANGLE_METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05")
+#: The coarse LSCM start holds its handles by a penalty of this weight, relative to the
+#: LSCM matrix's mean diagonal: they land within about a millionth of their targets.
+COARSE_PENALTY = 1e6
+#: Handles on one vertex are merged where they move it to places at most this far
+#: apart (px); farther apart, they are refused (:class:`HandleConflict`).
+MERGE_TOLERANCE = 1e-6
+
+
+class HandleConflict(ValueError):
+    """Handles that hold one mesh vertex but ask different things of it; the message names
+    them by number (from 1)."""
+
+
+def distinct(ids: np.ndarray) -> np.ndarray:
+    """The distinct values of ``ids`` in the order they first appear."""
+    ids = np.asarray(ids, dtype=np.int64)
+    return ids[np.sort(np.unique(ids, return_index=True)[1])]
 
 
 def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
@@ -141,6 +157,7 @@ class ConformalStart:
     """
 
     def __init__(self, mesh: TriMesh, coarse: TriMesh | None = None):
+        self.points = mesh.points
         self.n = len(mesh.points)
         self.coarse = coarse
         on = coarse if coarse is not None else mesh
@@ -148,42 +165,48 @@ class ConformalStart:
         if coarse is None:
             # eliminate the handles' coordinates, or (with fewer than two, where LSCM is
             # not used) two far-apart vertices' so that the factored system is definite
-            held = mesh.handles if len(mesh.handles) >= 2 else _two_far_vertices(mesh.points)
+            held = distinct(mesh.handles)
+            if len(held) < 2:
+                held = _two_far_vertices(mesh.points)
             self._base = ReducedSystem(self.Q, np.concatenate([held, self.n + held]))
         else:
             self._locator = TriangleLocator(coarse.points, coarse.triangles)
             self.to_fine = self._locator.rows(mesh.points)
 
-    def with_handles(self, mesh: TriMesh) -> "ConformalStart":
-        """This start for ``mesh``'s handles (at least two; the factor is shared)."""
+    def with_vertices(self, held: np.ndarray) -> "ConformalStart":
+        """This start with the distinct vertices ``held`` (at least two) at their targets
+        (the factor is shared on the exact start's mesh)."""
         out = copy.copy(self)
-        handles = mesh.handles
         if self.coarse is None:
-            fixed = np.concatenate([handles, self.n + handles])
+            fixed = np.concatenate([held, self.n + held])
             if schur_size(self._base, fixed) * 2 * self.n > MAX_SCHUR_ENTRIES:
                 self._base = out._base = ReducedSystem(self.Q, fixed)
             out.system = RefixedSystem(self._base, fixed)
             return out
-        rows = self._locator.rows(mesh.points[handles])
+        rows = self._locator.rows(self.points[held])
         B = sp.block_diag([rows, rows]).tocsr()  # (2H, 2Nc): x rows, then y rows
-        # the LSCM energy is invariant to similarities, so Q is singular; two distinct
-        # handle points make the constrained (KKT) system regular
-        out._kkt = splu(sp.bmat([[self.Q, B.T], [B, None]], format="csc"))
+        # held by a stiff penalty, not by constraints: handles in one coarse triangle, or
+        # more handles than the coarse mesh has vertices, make constraints dependent (a
+        # singular system); the penalised one is definite for two distinct points (Q's
+        # null space is the similarities), and fits the handles by least squares where
+        # they ask more than a coarse mesh can give
+        weight = COARSE_PENALTY * float(self.Q.diagonal().mean())
+        out._pull = (weight * B.T).tocsr()
+        out._factor = factor(self.Q + weight * (B.T @ B), "the coarse LSCM start's system")
         # where each handle's point sits in the coarse mesh, against its vertex (0 unless
         # clamped onto the coarse mesh)
-        out._located = rows @ self.coarse.points - mesh.points[handles]
+        out._located = rows @ self.coarse.points - self.points[held]
         return out
 
     def __call__(self, targets: np.ndarray) -> np.ndarray:
-        """LSCM vertices (N, 2) for handle vertex targets (H, 2)."""
+        """LSCM vertices (N, 2) for the held vertices' targets (H, 2)."""
         if self.coarse is None:
             sys_l = self.system
             z = sys_l.solve(np.zeros(2 * self.n), np.concatenate([targets[:, 0], targets[:, 1]]))
             return np.stack([z[: self.n], z[self.n:]], axis=1)
         nc = len(self.coarse.points)
         goal = targets + self._located
-        rhs = np.concatenate([np.zeros(2 * nc), goal[:, 0], goal[:, 1]])
-        z = self._kkt.solve(rhs)
+        z = self._factor.solve(self._pull @ np.concatenate([goal[:, 0], goal[:, 1]]))
         coarse = np.stack([z[:nc], z[nc:2 * nc]], axis=1)
         return self.to_fine @ coarse
 
@@ -345,7 +368,7 @@ class DeformSolver:
         self._start: ConformalStart | None = None
         if method != "mls":
             # the handles eliminated, or (with none) one vertex, so that it is definite
-            held = mesh.handles if len(mesh.handles) else np.zeros(1, dtype=np.int64)
+            held = distinct(mesh.handles) if len(mesh.handles) else np.zeros(1, dtype=np.int64)
             self._base = ReducedSystem(self.L, held)
             exact = method in EXACT_START_METHODS
             self._start = ConformalStart(mesh, None if exact else coarse_mesh(mesh))
@@ -382,11 +405,51 @@ class DeformSolver:
         """Set up the handle-dependent parts for ``mesh``'s handles (the system follows
         in :meth:`_set_angles`)."""
         self.mesh = mesh
+        #: Each handle's vertex (H,); handles close together may share one.
         self.handles = np.asarray(mesh.handles, dtype=np.int64)
+        #: The distinct vertices the handles hold (V,), in the order of their first handles.
+        self.handle_vertices = distinct(self.handles)
         # a handle moves its vertex by its own displacement (its rest point is near it)
         self._offset = self.rest[self.handles] - mesh.handle_points
-        self._handles_lscm = (self._start.with_handles(mesh)
-                              if self._start is not None and len(self.handles) >= 2 else None)
+        slot = np.argsort(self.handle_vertices)
+        slot = slot[np.searchsorted(self.handle_vertices[slot], self.handles)]
+        self._slot = slot
+        count = np.bincount(slot, minlength=len(self.handle_vertices))
+        # the handles that share a vertex, each group in handle order
+        self._shared = [np.flatnonzero(slot == v) for v in np.flatnonzero(count > 1)]
+        # the mean over each held vertex's handles (V, H), or None where none share one
+        self._merge = None if not self._shared else sp.csr_matrix(
+            (1.0 / count[slot], (slot, np.arange(len(self.handles)))),
+            shape=(len(self.handle_vertices), len(self.handles)))
+        self._handles_lscm = (self._start.with_vertices(self.handle_vertices)
+                              if self._start is not None and len(self.handle_vertices) >= 2
+                              else None)
+
+    def merged(self, values: np.ndarray) -> np.ndarray:
+        """Per-handle ``values`` (H,) or (H, k) as per held vertex (:attr:`handle_vertices`):
+        the mean of the handles on each."""
+        values = np.asarray(values, dtype=np.float64)
+        return values if self._merge is None else self._merge @ values
+
+    def check_targets(self, targets) -> None:
+        """A :class:`HandleConflict` where handles on one vertex move it to different
+        places for handle ``targets`` (H, 2); handles that move it alike are merged."""
+        if self._shared:
+            self._check_shared(self.vertex_targets(targets), "pull it to different places")
+
+    def _check_shared(self, values: np.ndarray, what: str) -> None:
+        """A :class:`HandleConflict` naming the first two handles on one vertex whose
+        ``values`` (H,) or (H, 2) differ by more than ``MERGE_TOLERANCE`` (NaN: none given,
+        which agrees with any)."""
+        values = values.reshape(len(self.handles), -1)
+        for group in self._shared:
+            given = group[~np.isnan(values[group]).any(axis=1)]
+            apart = np.abs(values[given] - values[given[:1]]).max(axis=1, initial=0.0)
+            if len(given) and apart.max() > MERGE_TOLERANCE:
+                a, b = int(given[0]), int(given[np.argmax(apart > MERGE_TOLERANCE)])
+                raise HandleConflict(f"handles {a + 1} and {b + 1} hold one mesh vertex but "
+                                     f"{what}: move them apart, make them agree, or make the "
+                                     "mesh finer")
 
     def _set_angles(self, angles: np.ndarray | None) -> None:
         """Turn the one-ring of every angled handle rigidly by its angle, and set up the
@@ -401,34 +464,43 @@ class DeformSolver:
         step left the one-ring 10 to 35 degrees short of 90 (docs/deformation.md). A
         neighbour of several angled handles takes the mean of their places for it; a
         neighbour that is itself a handle follows its own target. Methods without a local
-        step (``lscm``, ``mls``) keep the angles but do not use them.
+        step (``lscm``, ``mls``) keep the angles but do not use them. Handles on one vertex
+        turn it by the angle those of them with one give (a HandleConflict where they
+        differ).
         """
         self.angles = check_angles(angles, len(self.handles))
-        angled = np.flatnonzero(~np.isnan(self.angles))
+        if self._shared:
+            self._check_shared(self.angles, "turn it by different angles")
+        given = ~np.isnan(self.angles)
+        vertex_angles = np.full(len(self.handle_vertices), np.nan)
+        vertex_angles[self._slot[given]] = self.angles[given]
+        # ring_handle below: the angled held vertex (an index into handle_vertices)
+        angled = np.flatnonzero(~np.isnan(vertex_angles))
         if not self.honours_angles:
             angled = angled[:0]
-        ring_handle, ring_vertex = self._neighbours[self.handles[angled]].nonzero()
-        keep = ~np.isin(ring_vertex, self.handles)
+        ring_handle, ring_vertex = self._neighbours[self.handle_vertices[angled]].nonzero()
+        keep = ~np.isin(ring_vertex, self.handle_vertices)
         ring_handle, ring_vertex = angled[ring_handle[keep]], ring_vertex[keep]
         #: The angled handles' neighbours held with them (E,), after the handles.
         self.ring_vertices, slot = np.unique(ring_vertex, return_inverse=True)
         share = 1.0 / np.bincount(slot, minlength=len(self.ring_vertices))[slot]
         # a neighbour's place: the mean of its handles' vertex targets plus turned offsets
-        self._ring_mix = sp.csr_matrix((share, (slot, ring_handle)),
-                                       shape=(len(self.ring_vertices), len(self.handles)))
-        turned = screen_rotate(self.rest[ring_vertex] - self.rest[self.handles[ring_handle]],
-                               self.angles[ring_handle])
+        self._ring_mix = sp.csr_matrix(
+            (share, (slot, ring_handle)),
+            shape=(len(self.ring_vertices), len(self.handle_vertices)))
+        turned = screen_rotate(
+            self.rest[ring_vertex] - self.rest[self.handle_vertices[ring_handle]],
+            vertex_angles[ring_handle])
         self._ring_offset = np.stack(
             [np.bincount(slot, share * turned[:, i], len(self.ring_vertices))
              for i in (0, 1)], axis=1)
-        self.fixed = np.concatenate([self.handles, self.ring_vertices])
-        # the exact LSCM start holds the turned neighbours too (the coarse one cannot: many
-        # points in one coarse triangle make its constraints dependent)
-        self._lscm, self._lscm_fixed = self._handles_lscm, self.handles
+        self.fixed = np.concatenate([self.handle_vertices, self.ring_vertices])
+        # the exact LSCM start holds the turned neighbours too (the coarse one does not:
+        # many points in one coarse triangle would pull its few vertices every way)
+        self._lscm, self._lscm_fixed = self._handles_lscm, self.handle_vertices
         if len(self.ring_vertices) and self._start.coarse is None:
             self._lscm_fixed = self.fixed
-            self._lscm = self._start.with_handles(dataclasses.replace(
-                self.mesh, handles=self.fixed, handle_points=self.rest[self.fixed]))
+            self._lscm = self._start.with_vertices(self.fixed)
         if self.system is not None and np.array_equal(self.system.fixed, self.fixed):
             return  # new angles of the same handles: the same system
         self.system = None
@@ -442,16 +514,17 @@ class DeformSolver:
             self._DT_A_free = self._DT_A[self.system.free]
 
     def fixed_values(self, targets: np.ndarray) -> np.ndarray:
-        """Where the fixed vertices (:attr:`fixed`: the handles' vertices, then the angled
+        """Where the fixed vertices (:attr:`fixed`: the held vertices, then the angled
         handles' neighbours) go for the handles' vertex ``targets`` (:meth:`vertex_targets`)."""
+        held = self.merged(targets)
         if not len(self.ring_vertices):
-            return targets
-        return np.concatenate([targets, self.ring_means(targets) + self._ring_offset])
+            return held
+        return np.concatenate([held, self._ring_mix @ held + self._ring_offset])
 
     def ring_means(self, values: np.ndarray) -> np.ndarray:
         """For per-handle ``values`` (H,) or (H, k), each of :attr:`ring_vertices`' mean of
-        its angled handles' values."""
-        return self._ring_mix @ values
+        its angled held vertices' values (:meth:`merged`)."""
+        return self._ring_mix @ self.merged(values)
 
     def vertex_targets(self, targets: np.ndarray) -> np.ndarray:
         """Where the handles' vertices go for handle ``targets`` (H, 2)."""
@@ -492,8 +565,8 @@ class DeformSolver:
         rest = self.rest
         if len(self.handles) == 0:
             return rest.copy()
-        if self._lscm is None:  # one handle
-            return rest + (targets[0] - rest[self.handles[0]])
+        if self._lscm is None:  # one held vertex
+            return rest + (self.merged(targets)[0] - rest[self.handle_vertices[0]])
         held = self.fixed_values(targets)[:len(self._lscm_fixed)]
         f = self._lscm(held)
         f[self._lscm_fixed] = held
@@ -539,16 +612,18 @@ class DeformSolver:
         if not np.isfinite(targets).all():
             raise ValueError("handle targets must be finite")
         targets = self.vertex_targets(targets)
+        if self._shared:
+            self._check_shared(targets, "pull it to different places")
         stop = stop or self.default_stop()
         if max_iterations is not None:
             stop = dataclasses.replace(stop, max_iterations=max_iterations)
         if self.method == "mls":
-            f = mls_rigid(self.rest, self.rest[self.handles], targets)
+            f = mls_rigid(self.rest, self.rest[self.handle_vertices], self.merged(targets))
             res = self._result(f, 0, True, [], float("nan"))
         elif self.method == "lscm" or self.system is None:
             f = self.lscm(targets) if start is None or self.method == "lscm" else start.copy()
             if len(self.handles):
-                f[self.handles] = targets
+                f[self.handle_vertices] = self.merged(targets)
             _, e = self.local(f)
             res = self._result(f, 0, True, [e], e)
         else:

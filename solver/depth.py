@@ -51,10 +51,10 @@ def interpolated_depth(solver: DeformSolver, depths) -> np.ndarray:
     if (d == d[0]).all():
         return np.full(n, d[0])
     if solver.system is not None:
-        held = np.concatenate([d, solver.ring_means(d)])  # in the order of solver.fixed
+        held = np.concatenate([solver.merged(d), solver.ring_means(d)])  # solver.fixed's order
         z = solver.system.solve(np.zeros(n), held)
     else:
-        z = ReducedSystem(solver.L, solver.handles).solve(np.zeros(n), d)
+        z = ReducedSystem(solver.L, solver.handle_vertices).solve(np.zeros(n), solver.merged(d))
     return np.clip(z, d.min(), d.max())
 
 

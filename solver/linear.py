@@ -23,6 +23,19 @@ PARALLEL_UNKNOWNS = 20_000
 _pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="ebd-solve")
 
 
+class SingularSystemError(ValueError):
+    """A linear system that cannot be factored or solved (it is singular)."""
+
+
+def factor(matrix: sp.spmatrix, what: str) -> qdldl.Solver:
+    """QDLDL's ``L D L^T`` factor of the symmetric quasi-definite ``matrix`` (it reads the
+    upper triangle), or a :class:`SingularSystemError` naming ``what``."""
+    try:
+        return qdldl.Solver(sp.csc_matrix(matrix))
+    except RuntimeError:  # QDLDL's only report of a zero pivot
+        raise SingularSystemError(f"{what} is singular and cannot be factored") from None
+
+
 def _spread(indices: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     """A length-``n`` vector of zeros with ``values`` at ``indices``."""
     out = np.zeros(n)
@@ -57,7 +70,7 @@ class ReducedSystem:
             raise ValueError("every unknown is fixed")
         rows = self.L[self.free]
         self.L_fc = rows[:, self.fixed].tocsr()
-        self._factor = qdldl.Solver(rows[:, self.free].tocsc())  # reads the upper triangle
+        self._factor = factor(rows[:, self.free], "the system with its fixed unknowns")
         #: ``L_ff^-1`` of the last RefixedSystem's columns of ``G`` (inverse_columns)
         self._columns: dict[tuple[str, int], np.ndarray] = {}
 
@@ -133,7 +146,7 @@ class RefixedSystem:
         H = np.zeros((r + a, r + a))
         H[:r, :r] = L[self.removed][:, self.removed].toarray()
         self._G_r = G_r
-        self._schur = scipy.linalg.lu_factor(H - GtW) if r + a else None
+        self._schur = _lu(H - GtW) if r + a else None
         # where the new free unknowns sit among the base's free ones and the removed ones
         in_base = np.isin(self.free, base.free)
         self._from_base = np.searchsorted(base.free, self.free[in_base])
@@ -169,6 +182,16 @@ class RefixedSystem:
     def solve(self, b: np.ndarray, fixed_values: np.ndarray) -> np.ndarray:
         """Full solution for right-hand side ``b`` (N,) or (N, k) and the fixed values."""
         return _solve(self, b, fixed_values)
+
+
+def _lu(matrix: np.ndarray):
+    """LAPACK's LU of a dense Schur complement, or a SingularSystemError where a pivot is
+    zero or not finite (LAPACK only warns)."""
+    lu, piv = scipy.linalg.lu_factor(matrix, check_finite=False)
+    pivots = np.abs(np.diag(lu))
+    if not (np.isfinite(pivots).all() and pivots.min() > 0):
+        raise SingularSystemError("the system with the new fixed unknowns is singular")
+    return lu, piv
 
 
 class KroneckerSystem:

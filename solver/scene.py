@@ -7,6 +7,7 @@ draws one object, in :meth:`SceneSolver.draw_order`.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import time
@@ -16,7 +17,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .deform import DeformSolver
+from .deform import DeformSolver, HandleConflict
 from .depth import scene_draw_order
 from .local_global import StopCriterion
 from .protocol import History, SolveResult
@@ -103,6 +104,24 @@ class SceneSolver:
         split = self.split_handles(np.asarray(targets, dtype=np.float64).reshape(-1, 2))
         return np.concatenate([part.vertex_targets(t) for part, t in zip(self.parts, split)])
 
+    def check_targets(self, request) -> None:
+        """A :class:`ebd.solver.deform.HandleConflict` naming the object and its handles
+        where handles on one vertex move it to different places for ``request`` (H, 2)."""
+        split = self.split_handles(np.asarray(request, dtype=np.float64).reshape(-1, 2))
+        for k, (part, targets) in enumerate(zip(self.parts, split)):
+            with self._named(k):
+                part.check_targets(targets)
+
+    @contextlib.contextmanager
+    def _named(self, index: int):
+        """Name part ``index`` in a HandleConflict's message (of a scene of several)."""
+        try:
+            yield
+        except HandleConflict as exc:
+            if len(self.parts) == 1:
+                raise
+            raise HandleConflict(f"object {index + 1}: {exc}") from None
+
     def draw_order(self, depths: np.ndarray) -> np.ndarray:
         """The triangles' order back to front for handle ``depths`` (H,) in part order
         (:func:`ebd.solver.depth.scene_draw_order`)."""
@@ -158,9 +177,11 @@ class SceneSolver:
         stops = self._part_stops(stop)
 
         def one(k: int) -> SolveResult:
-            return self.parts[k].solve(split[k], starts[k], stop=stops[k],
-                                       max_iterations=max_iterations, accelerate=accelerate,
-                                       interrupt=interrupt, measure_last=measure_last)
+            with self._named(k):
+                return self.parts[k].solve(split[k], starts[k], stop=stops[k],
+                                           max_iterations=max_iterations,
+                                           accelerate=accelerate, interrupt=interrupt,
+                                           measure_last=measure_last)
 
         if len(self.parts) > 1 and len(self.rest) >= PARALLEL_VERTICES:
             results = list(_pool.map(one, range(len(self.parts))))

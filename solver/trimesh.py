@@ -22,8 +22,8 @@ class ContourError(ValueError):
 class TriMesh:
     """A triangulated shape: ``points`` (N, 2), ``triangles`` (T, 3), its ``contour``, its
     handles: their vertex ids ``handles`` (H,) and their rest points ``handle_points``
-    (H, 2), each near its vertex (:func:`attach_handles`), and the ``holes`` (each (C, 2))
-    the mesh leaves out."""
+    (H, 2), each near its vertex (:func:`attach_handles`; close handles may share one),
+    and the ``holes`` (each (C, 2)) the mesh leaves out."""
 
     points: np.ndarray
     triangles: np.ndarray
@@ -275,8 +275,9 @@ def triangulate(contour, handles=(), max_area: float | None = None,
 def check_handle_points(handles, poly: np.ndarray, on_edge_tol: float = 1e-6,
                         holes: tuple[np.ndarray, ...] = ()) -> np.ndarray:
     """Handle rest points as an (H, 2) array, or a ContourError: over ``MAX_HANDLES``
-    handles, a point that is not finite, outside the contour, inside one of its
-    ``holes`` (more than ``on_edge_tol`` from its edge) or repeated."""
+    handles, a point that is not finite, outside the contour or inside one of its
+    ``holes`` (more than ``on_edge_tol`` from its edge). Repeated points share a vertex
+    (:func:`attach_handles`)."""
     hp = np.asarray(handles, dtype=np.float64).reshape(-1, 2)
     if len(hp) > MAX_HANDLES:
         raise ContourError(f"{len(hp)} handles; at most {MAX_HANDLES} are allowed")
@@ -302,31 +303,17 @@ def check_handle_points(handles, poly: np.ndarray, on_edge_tol: float = 1e-6,
             k = int(far[0])
             raise ContourError(f"handle {k + 1} at ({hp[k, 0]:g}, {hp[k, 1]:g}) lies in a hole "
                                "of the shape")
-    hp = snap(hp)
-    if len(hp) > 1:
-        d, j = cKDTree(hp).query(hp, k=2)
-        i = int(d[:, 1].argmin())
-        if d[i, 1] <= on_edge_tol:
-            first, second = sorted((i, int(j[i, 1])))
-            raise ContourError(f"handles {first + 1} and {second + 1} are at the same point")
-    return hp
+    return snap(hp)
 
 
 def attach_handles(points: np.ndarray, handle_points: np.ndarray) -> np.ndarray:
-    """Each handle's mesh vertex: the one nearest its rest point (a ContourError when two
-    handles would share one). A handle moves its vertex by its own displacement."""
+    """Each handle's mesh vertex: the one nearest its rest point. A handle moves its
+    vertex by its own displacement; handles closer than the mesh's edges may share one,
+    and are merged where they move it alike (:class:`ebd.solver.deform.DeformSolver`)."""
     if len(handle_points) == 0:
         return np.zeros(0, dtype=np.int64)
     _, ids = cKDTree(points).query(handle_points)
-    ids = np.asarray(ids, dtype=np.int64)
-    order = np.argsort(ids, kind="stable")
-    same = np.flatnonzero(np.diff(ids[order]) == 0)
-    if same.size:
-        first, second = sorted((int(order[same[0]]), int(order[same[0] + 1])))
-        raise ContourError(f"handles {first + 1} and {second + 1} attach to the same mesh "
-                           "vertex (closer than the mesh's edges): move them apart or make "
-                           "the mesh finer")
-    return ids
+    return np.asarray(ids, dtype=np.int64)
 
 
 def gradient_operators(points: np.ndarray, triangles: np.ndarray):

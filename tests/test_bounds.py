@@ -86,10 +86,10 @@ def test_contour_checks_still_find_self_contact_and_repeats():
         validate_contour([[0, 0], [20, 0], [10, 0], [10, 10]])  # doubles back on an edge
 
 
-def test_duplicate_handles_are_found_among_many():
+def test_duplicate_handles_among_many_share_their_vertex():
     handles = [[250 + i % 30, 250 + i // 30] for i in range(900)] + [[251, 250]]
-    with pytest.raises(ContourError, match="handles 2 and 901 are at the same point"):
-        triangulate(_circle(100), handles, 60.0)
+    mesh = triangulate(_circle(100), handles, 60.0)
+    assert mesh.handles[1] == mesh.handles[900]
 
 
 # 0.1 and 1e-300 grew past 4.9 GB; 5e-324 (found by tests/test_fuzz.py) was an OverflowError

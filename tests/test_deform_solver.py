@@ -58,8 +58,8 @@ def test_bad_contours_are_refused(bad, message):
 def test_bad_handles_are_refused():
     with pytest.raises(ContourError, match="outside"):
         triangulate(BAR, [(400, 30)], 40)
-    with pytest.raises(ContourError, match="same point"):
-        triangulate(BAR, [(50, 30), (50, 30)], 40)
+    same = triangulate(BAR, [(50, 30), (50, 30)], 40)  # one vertex: merged or refused
+    assert same.handles[0] == same.handles[1]
     with pytest.raises(ContourError, match="would have about"):
         triangulate(BAR, [], 1e-4)
 

@@ -9,7 +9,7 @@ import ebd.solver.deform as deform
 from ebd.model import DeformProblem, prepare
 from ebd.solver.deform import DeformSolver, TriangleLocator
 from ebd.solver.linear import ReducedSystem, RefixedSystem
-from ebd.solver.trimesh import ContourError, triangulate
+from ebd.solver.trimesh import triangulate
 
 CUP = [(180, 80), (420, 80), (470, 180), (430, 330), (200, 330), (150, 200)]
 REST = [(200, 300), (420, 110), (300, 200)]
@@ -93,10 +93,9 @@ def test_the_model_keeps_the_mesh_and_saliency_for_new_handles():
     assert other.mesh.points is not first.mesh.points  # another density: a new mesh
 
 
-def test_two_handles_on_one_vertex_are_refused():
-    mesh = triangulate(CUP, (), 600.0)
-    with pytest.raises(ContourError, match="attach to the same mesh vertex"):
-        mesh.with_handles([(300, 200), (300.5, 200.2)])
+def test_two_handles_on_one_vertex_share_it():
+    mesh = triangulate(CUP, (), 600.0).with_handles([(300, 200), (300.5, 200.2)])
+    assert mesh.handles[0] == mesh.handles[1]
 
 
 def test_barycentric_rows_reproduce_points_inside_the_mesh():

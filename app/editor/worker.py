@@ -31,6 +31,7 @@ from PySide6.QtCore import QObject, QThread, Signal
 
 from ebd.solver.trimesh import triangle_areas
 
+from ..errors import UserError
 from ..model import Prepared, ResizeProblem, SceneProblem, prepare
 
 #: Iterations run for each target before its frame is sent.
@@ -109,6 +110,8 @@ class SolverWorker(QThread):
         self._last_target = 0.0
         self._history: list = []  # the last two (request, solution), for warm starts
         self._unshown: Frame | None = None  # a better frame than the one on screen
+        self._spare: Prepared | None = None  # the last problem, where a new one failed
+        self._unsent: MeshReady | None = None  # a mesh to send with its first frame
 
     # --- GUI thread -----------------------------------------------------------
     def post_setup(self, problem: SceneProblem | ResizeProblem, request) -> int:
@@ -192,13 +195,15 @@ class SolverWorker(QThread):
                     self._solve_poses(poses, generation)
             except Exception as exc:  # an error must reach the status bar, not kill the editor
                 self._converged = True
-                traceback.print_exc()
+                if not isinstance(exc, UserError):  # a user's error needs no traceback
+                    traceback.print_exc()
                 self.signals.failed.emit(first_line(exc))
 
     def _build(self, setup, generation: int) -> None:
         t0 = time.perf_counter()
-        previous = self._prepared  # its mesh and factorisation serve new handles
-        self._prepared = self._vertices = None
+        # its mesh and factorisation serve new handles (kept where this setup fails)
+        previous = self._spare = self._prepared or self._spare
+        self._prepared = self._vertices = self._unsent = None
         self._history = []
         self._converged = True
         problem, request = setup
@@ -212,10 +217,16 @@ class SolverWorker(QThread):
         ready = MeshReady(generation, prepared.kind, solver.rest, triangles, saliency,
                           prepared.handles, prepared)
         self._triangles = triangles
-        self._prepared = prepared
+        self._prepared, self._spare = prepared, None
         ready.precompute_ms = (time.perf_counter() - t0) * 1e3
-        self.signals.mesh_ready.emit(ready)
         self._current = (0, request)
+        try:
+            prepared.check_request(request)
+        except UserError:
+            # the canvas keeps the last good picture until a request of this problem solves
+            self._unsent = ready
+            raise
+        self.signals.mesh_ready.emit(ready)
         self._settle(generation)
 
     def _solve_target(self, target, generation: int, posted: float) -> None:
@@ -261,12 +272,11 @@ class SolverWorker(QThread):
                     measure_last: bool = True):
         """One solve from ``start`` (the problem's own start when None): capped at
         ``iterations`` (a preview), or by the command line's rule (``None``)."""
-        solver = self._prepared.solver
-        stop = solver.default_stop(value)
+        stop = self._prepared.solver.default_stop(value)
         if iterations is not None:  # no reference energy needed for a capped solve
             stop = dataclasses.replace(stop, max_iterations=iterations, reference_energy=np.inf)
-        return solver.solve(value, start, stop=stop, interrupt=interrupt,
-                            measure_last=measure_last)
+        return self._prepared.solve(value, start=start, stop=stop, interrupt=interrupt,
+                                    measure_last=measure_last)
 
     def _refine(self, generation: int) -> None:
         if self._unshown is not None:  # the event's last iterations, not drawn yet
@@ -294,7 +304,7 @@ class SolverWorker(QThread):
                     if self._poses is None:
                         self._poses = poses
                 return
-            out[key] = self._prepared.solver.solve(request).vertices
+            out[key] = self._prepared.solve(request).vertices
         self.signals.poses.emit(generation, out)
 
     def _accept(self, res, generation: int, seq: int, final: bool, emit: bool = True) -> None:
@@ -325,6 +335,9 @@ class SolverWorker(QThread):
             self._unshown = frame
 
     def _send(self, frame: Frame) -> None:
+        if self._unsent is not None:  # the mesh this frame belongs to, held back till now
+            self.signals.mesh_ready.emit(self._unsent)
+            self._unsent = None
         with self._cond:
             self._sent_seq = frame.seq
         self.signals.frame.emit(frame)
