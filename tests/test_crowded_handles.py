@@ -16,6 +16,7 @@ from ebd.solver.deform import ConformalStart, DeformSolver, HandleConflict, coar
 from ebd.solver.trimesh import triangulate
 
 from .conftest import run_cli
+from .test_editor import dialogs  # noqa: F401 - a fixture
 
 SQUARE = np.array([[0.0, 0.0], [400.0, 0.0], [400.0, 400.0], [0.0, 400.0]])
 #: about 12,000 vertices, as the mesh the crash was found on
@@ -235,3 +236,73 @@ def test_deform_merges_handles_with_one_target_and_close_handles_solve(tmp_path)
     code, err = run_cli("deform", project, "-o", tmp_path / "out.png")
     assert (code, err) == (0, "")
     assert (tmp_path / "out.png").exists()
+
+
+# --- the editor --------------------------------------------------------------------------
+
+def test_the_solver_thread_reports_a_refused_request_and_solves_the_next(qtbot):
+    """A setup whose handles pull one vertex apart is refused in one line; its mesh is
+    held back (the last picture stays) and the thread solves the next good request."""
+    from ebd.editor.worker import SolverWorker
+    from ebd.model import SceneProblem
+
+    w = SolverWorker()
+    meshes, frames, failures = [], [], []
+    w.signals.mesh_ready.connect(meshes.append)
+    w.signals.frame.connect(lambda f: (frames.append(f), w.frame_shown(f.seq)))
+    w.signals.failed.connect(failures.append)
+    w.start()
+    try:
+        image = np.full((60, 300, 3), 128, np.uint8)
+        problem = DeformProblem(image, BAR, [A, NEAR_A, B], 40.0)
+        w.post_setup(SceneProblem((problem,)), [A + [0, 20], NEAR_A, B])
+        qtbot.waitUntil(lambda: bool(failures), timeout=10000)
+        assert failures[0].startswith("handles 1 and 2 hold one mesh vertex")
+        assert not meshes and not frames and w.isRunning()
+        seq = w.post_target([A + [0, 20], NEAR_A + [0, 20], B])  # now they agree
+        qtbot.waitUntil(lambda: any(f.seq == seq and f.converged for f in frames),
+                        timeout=20000)
+        assert len(meshes) == 1 and len(failures) == 1
+    finally:
+        w.stop()
+
+
+def test_a_refused_solve_in_the_editor_reaches_the_status_bar_and_keeps_the_picture(
+        qtbot, dialogs):
+    """A new handle on a moved handle's rest point pulls its vertex elsewhere: the status
+    bar says so, the picture stays, and once they agree the thread draws again."""
+    from .test_editor import click, draw_cup, make_window, mouse
+
+    w = make_window(qtbot)
+    try:
+        c = w.canvas
+        draw_cup(w, qtbot)
+        for p in [(230, 200), (400, 200)]:
+            click(c, p)
+        qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 2,
+                        timeout=10000)
+        mouse(c, "press", (230, 200))
+        mouse(c, "move", (260, 210))
+        mouse(c, "release", (260, 210))
+        assert w.wait_converged()
+        picture = c.vertices.copy()
+        # a handle beside handle 1's rest point, on its vertex, where it left it (as a
+        # project can hold; the editor's tool refuses to add one there)
+        before, state = w.doc.snapshot(), w.doc.state
+        state.add_handle((231.0, 200.4), (231.0, 200.4))
+        w.doc.commit(before, "Add handle")
+        qtbot.waitUntil(lambda: "Solver error: handles 1 and 3 hold one mesh vertex"
+                        in w.statusBar().currentMessage(), timeout=10000)
+        assert w.worker.isRunning() and len(w.mesh.handles) == 2
+        assert np.array_equal(c.vertices, picture)  # the last good picture stays
+        before = w.doc.snapshot()  # handle 3 moved as handle 1 was: they agree
+        state.targets[2] = tuple(np.add(state.rest[2], np.subtract(state.targets[0],
+                                                                   state.rest[0])))
+        w.doc.commit(before, "Move handle")
+        qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 3,
+                        timeout=10000)
+        assert w.wait_converged()
+        assert np.abs(c.vertices - picture).max() <= 1e-6  # the same state's picture
+    finally:
+        w.doc.undo_stack.setClean()
+        w.close()
