@@ -144,17 +144,6 @@ def export_picture(window, path: str | Path, job, background: str, parent=None) 
                            _start_thread=False, _ignore_errors=True)
     outcome: dict = {}
 
-    def start(prepared: Prepared) -> None:
-        """Check a mesh export's size and memory, or start the mesh animation's file."""
-        points = len(prepared.mesh.points)
-        if mesh_kind is not None:
-            check_export_size(mesh_kind, anim.frames, points)
-            check_export_memory(mesh_kind, size, anim.frames,
-                                held_bytes(mesh_kind, anim.frames, points))
-        elif writer is None:
-            job = SimpleNamespace(image=window.doc.image, mesh=prepared.mesh, prepared=prepared)
-            documents.append(MeshAnimationWriter(path_text, job, anim))
-
     def end(error: str | None) -> None:
         """The first call says how the export ended."""
         if not outcome:
