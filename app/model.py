@@ -36,10 +36,15 @@ from .outline import Outline, expand, polygon_mask, region_mask
 from .platform import available_memory
 from .renderer import Patch
 
-#: Telea inpainting's radius, and how far the vacated region is grown beyond the contour
-#: (px), so that no outline pixel of the object is left in the background.
+#: Telea inpainting's radius (px).
 INPAINT_RADIUS = 6
-_DILATION = 2
+#: The margin (px) a vacated region is grown by before it is filled: ``FILL_MARGIN_PX``
+#: plus ``FILL_MARGIN_FRACTION`` of the square root of the object's area. An outline
+#: misses the object's anti-aliased edge (1-2 px) and, drawn roughly or by GrabCut, a
+#: rim that grows with the object (stray hair, a GrabCut edge: a few per cent of its
+#: size). The margin is filled too, so none of its pixels is ever a source of any fill.
+FILL_MARGIN_PX = 3
+FILL_MARGIN_FRACTION = 0.04
 #: Width (px) of the band along a large vacated region's edge inpainted at full
 #: resolution after the region was filled at a reduced scale (Telea).
 INPAINT_BAND = 12
@@ -577,8 +582,8 @@ def inpaint_patch(image: np.ndarray, regions: list[Outline], fill: str = default
     """The objects' original regions, less their holes (which show the background and
     are not vacated), filled in together by ``fill`` (one of :data:`FILLS`), as a patch
     of the image: only the regions' bounding box and the pixels the fill reads around it
-    are changed or read. The regions are grown by ``_DILATION`` px, so that no outline
-    pixel of an object is left."""
+    are changed or read. Each region is grown by its :func:`fill_margin` first and the
+    grown area is filled whole, so no pixel of an object or of its rim is a source."""
     if fill not in FILLS:
         raise UserError(f"unknown fill {fill!r} (choose from {', '.join(FILLS)})")
     if fill == "telea":
@@ -586,24 +591,44 @@ def inpaint_patch(image: np.ndarray, regions: list[Outline], fill: str = default
     return _exemplar_patch(image, regions, fill)
 
 
+def fill_margin(region: Outline) -> int:
+    """The margin (px) a vacated region is grown by: ``FILL_MARGIN_PX`` plus
+    ``FILL_MARGIN_FRACTION`` of the square root of its area."""
+    area = max(float(region.polygon().area), 0.0)
+    return FILL_MARGIN_PX + int(np.ceil(FILL_MARGIN_FRACTION * np.sqrt(area)))
+
+
+def fill_mask(regions: list[Outline], size: tuple[int, int]) -> np.ndarray:
+    """The pixels (bool (H, W), of an image of ``size`` = (W, H)) that a fill of
+    ``regions`` replaces and never reads: each region, less its holes, grown by its
+    :func:`fill_margin`."""
+    (x0, y0, x1, y1), mask = _region(regions, size, 0)
+    out = np.zeros((size[1], size[0]), bool)
+    out[y0:y1, x0:x1] = mask > 0
+    return out
+
+
 def _outline_points(regions: list[Outline]) -> np.ndarray:
     """The regions' outer contour points, together (N, 2)."""
     return np.concatenate([np.asarray(r.contour, float).reshape(-1, 2) for r in regions])
 
 
-def _region(image: np.ndarray, regions: list[Outline], margin: int
+def _region(regions: list[Outline], size: tuple[int, int], margin: int
             ) -> tuple[tuple[int, int, int, int], np.ndarray]:
-    """The box of the regions grown by ``margin`` px, and the vacated area's mask in it
-    (uint8, 255 inside the regions, less their holes, grown by ``_DILATION``)."""
+    """The box of the regions grown by their fill margins and ``margin`` px, and the
+    area to fill in it (uint8, 255 inside the regions, less their holes, each grown by
+    its :func:`fill_margin`)."""
     import cv2
 
-    h, w = image.shape[:2]
-    box = x0, y0, x1, y1 = crop_box(_outline_points(regions), (w, h), margin)
-    mask = np.zeros((y1 - y0, x1 - x0), bool)
+    w, h = size
+    grow = max(fill_margin(r) for r in regions)
+    box = x0, y0, x1, y1 = crop_box(_outline_points(regions), (w, h), grow + margin)
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
     for r in regions:
-        mask |= region_mask(r.contour - (x0, y0), [h - (x0, y0) for h in r.holes],
-                            (x1 - x0, y1 - y0))
-    mask = cv2.dilate(mask.astype(np.uint8) * 255, np.ones((2 * _DILATION + 1,) * 2, np.uint8))
+        own = region_mask(r.contour - (x0, y0), [g - (x0, y0) for g in r.holes],
+                          (x1 - x0, y1 - y0)).astype(np.uint8) * 255
+        k = 2 * fill_margin(r) + 1
+        mask |= cv2.dilate(own, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
     return box, mask
 
 
@@ -633,7 +658,8 @@ def _telea_patch(image: np.ndarray, regions: list[Outline], radius: int = INPAIN
     ``INPAINT_BAND`` px along its edge, from the image outside and the scaled fill inside."""
     import cv2
 
-    (x0, y0, x1, y1), mask = _region(image, regions, _DILATION + radius + 2)
+    h, w = image.shape[:2]
+    (x0, y0, x1, y1), mask = _region(regions, (w, h), radius + 2)
     rgb = image[y0:y1, x0:x1, :3].copy()  # C-contiguous, and never the caller's
     scale = _reduction(int(np.count_nonzero(mask)), MAX_INPAINT_PIXELS)
     if scale > 1:
@@ -659,7 +685,8 @@ def _exemplar_patch(image: np.ndarray, regions: list[Outline], fill: str) -> Pat
 
     pts = _outline_points(regions)
     side = float((pts.max(axis=0) - pts.min(axis=0)).max())
-    (x0, y0, x1, y1), mask = _region(image, regions, max(FILL_CONTEXT, int(side / 2)))
+    h, w = image.shape[:2]
+    (x0, y0, x1, y1), mask = _region(regions, (w, h), max(FILL_CONTEXT, int(side / 2)))
     if not mask.any():  # no pixel centre inside (xphoto crashes on an empty area)
         return Patch(image[y0:y1, x0:x1].copy(), (x0, y0))
     rgb = image[y0:y1, x0:x1, :3].copy()  # C-contiguous, and never the caller's
@@ -687,8 +714,7 @@ def _exemplar_patch(image: np.ndarray, regions: list[Outline], fill: str) -> Pat
         filled = cv2.resize(filled, (rgb.shape[1], rgb.shape[0]), interpolation=cv2.INTER_LINEAR)
     cv2.copyTo(filled, mask, rgb)
     # the patch is the region's own box: the image around it was only read
-    h, w = image.shape[:2]
-    bx0, by0, bx1, by1 = crop_box(pts, (w, h), _DILATION + 1)
+    bx0, by0, bx1, by1 = crop_box(pts, (w, h), max(fill_margin(r) for r in regions) + 1)
     pixels = image[by0:by1, bx0:bx1].copy()
     pixels[..., :3] = rgb[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0]
     return Patch(pixels, (bx0, by0))

@@ -34,9 +34,8 @@ def stripes(size=(160, 120)) -> np.ndarray:
 
 
 def vacated(size, contour) -> np.ndarray:
-    """The pixels a fill may change: the contour's, grown by the model's dilation."""
-    k = 2 * model._DILATION + 1
-    return cv2.dilate(polygon_mask(contour, size).astype(np.uint8), np.ones((k, k))) > 0
+    """The pixels a fill may change: the contour's, grown by the model's fill margin."""
+    return model.fill_mask([Outline(contour)], size)
 
 
 def detail(image: np.ndarray, where: np.ndarray) -> float:
