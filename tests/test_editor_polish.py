@@ -103,14 +103,14 @@ def test_the_fill_combo_sets_the_state_and_refills_on_the_same_mesh(editor, qtbo
     assert w.open_path(SAMPLE)
     qtbot.waitUntil(lambda: w.mesh is not None and w.canvas.vacated is not None,
                     timeout=20000)
-    mesh_rest, shiftmap = w.mesh.rest, w.canvas.vacated
-    w.deform_panel.params["fill"] = "telea"
-    assert w.doc.state.fill == "telea"
-    qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.prepared.problem.fill == "telea"
+    mesh_rest, telea = w.mesh.rest, w.canvas.vacated
+    w.deform_panel.params["fill"] = "shiftmap"
+    assert w.doc.state.fill == "shiftmap"
+    qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.prepared.problem.fill == "shiftmap"
                     and w.canvas.vacated is not None, timeout=20000)
     assert w.mesh.rest is mesh_rest  # kept: the fill is not the mesh's
-    assert not np.array_equal(w.canvas.vacated, shiftmap)
-    assert w.doc.to_project().fill == "telea"
+    assert not np.array_equal(w.canvas.vacated, telea)
+    assert w.doc.to_project().fill == "shiftmap"
 
 
 def wrapped_lines(text: str, font, width: float) -> list[str]:

@@ -108,15 +108,16 @@ def test_an_unknown_fill_is_one_line():
 def test_the_fill_is_a_project_field_and_a_command_line_option(tmp_path):
     project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
     state, mode, extra = EditState.from_project(project, (640, 427), tmp_path / "p.ebd.json")
-    assert state.fill == "shiftmap"
-    state.set_param("fill", "telea")
+    assert state.fill == "telea"
+    state.set_param("fill", "shiftmap")
     saved = state.to_project(project.image, mode, extra)
     saved.save(tmp_path / "p.ebd.json")
-    assert json.loads((tmp_path / "p.ebd.json").read_text())["fill"] == "telea"
+    assert json.loads((tmp_path / "p.ebd.json").read_text())["fill"] == "shiftmap"
     reloaded = load_project(tmp_path / "p.ebd.json")
-    assert EditState.from_project(reloaded, (640, 427), tmp_path / "p.ebd.json")[0].fill == "telea"
+    state = EditState.from_project(reloaded, (640, 427), tmp_path / "p.ebd.json")[0]
+    assert state.fill == "shiftmap"
     (tmp_path / "bad.ebd.json").write_text(
-        (tmp_path / "p.ebd.json").read_text().replace('"telea"', '"blur"'))
+        (tmp_path / "p.ebd.json").read_text().replace('"shiftmap"', '"blur"'))
     with pytest.raises(UserError, match="'fill' must be one of"):
         load_project(tmp_path / "bad.ebd.json")
     outputs = {}

@@ -278,9 +278,9 @@ class DeformPanel(_Panel):
                   tip="Export over transparency (PNG) or over the original image with the "
                       "vacated area inpainted"),
             Field("fill", "Fill vacated area", "choice", defaults.FILL, FILLS,
-                  tip="How the area the object leaves is filled: shiftmap copies the image's "
-                      "own texture, telea is smooth (made for thin areas), fsr fits "
-                      "frequencies"),
+                  tip="How the area the object leaves is filled: telea continues the image "
+                      "smoothly, shiftmap copies pieces of its texture (it can paste "
+                      "structure and leave seams), fsr fits frequencies"),
         ], parent)
 
     def show_state(self, s) -> None:
