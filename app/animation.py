@@ -424,11 +424,16 @@ class FrameWriter:
 
 def frame_renderer(job, size: tuple[int, int] | None, background: str):
     """A function drawing a job's mesh at given vertices: over transparency or over the
-    inpainted original, at ``size`` (default: the image's), on a headless context."""
+    inpainted original, on the job's canvas (:attr:`ebd.deforming.DeformJob.frame`) scaled
+    by ``size`` (default: the image's; the canvas at the image's scale), headless."""
     from .platform import headless_renderer
 
     h, w = job.image.shape[:2]
-    out_size = size or (w, h)
+    frame = job.frame
+    zoom = 1.0 if size is None else size[0] / w
+    out_size = size if frame.size == (w, h) and size else tuple(
+        math.ceil(v * zoom) for v in frame.size)
+    offset = tuple(round(v * zoom) for v in frame.offset)
     renderer = headless_renderer()
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.prepared.drawn_triangles)
@@ -436,7 +441,7 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
 
     def render(vertices: np.ndarray) -> np.ndarray:
         renderer.update_positions(vertices)
-        return renderer.render(out_size, background=bg, samples=4, zoom=out_size[0] / w)
+        return renderer.render(out_size, background=bg, samples=4, zoom=zoom, offset=offset)
     return render
 
 
@@ -457,12 +462,14 @@ def frames_solved(job, anim: Animation,
 
 def write_frames(job, anim: Animation, writer: FrameWriter,
                  render: Callable[[np.ndarray], np.ndarray],
-                 progress: Callable[[int, int, object], bool] | None = None) -> list:
-    """Solve (:func:`frames_solved`), render and write every frame; a cancel through
-    ``progress`` aborts the export. Returns the frame results."""
+                 progress: Callable[[int, int, object], bool] | None = None,
+                 solved: list | None = None) -> list:
+    """Solve (:func:`frames_solved`; or take the frames ``solved`` already), render and
+    write every frame; a cancel through ``progress`` aborts the export. Returns the frame
+    results."""
     results = []
     try:
-        for res in frames_solved(job, anim, progress):
+        for res in frames_solved(job, anim, progress) if solved is None else solved:
             writer.add(render(res.vertices))
             results.append(res)
         writer.commit()
@@ -482,6 +489,8 @@ def mesh_animation_document(job, anim: Animation, results: list) -> dict:
         "version": MESH_VERSION,
         "kind": "triangle-animation",
         "image_size": [w, h],
+        "output_size": list(job.frame.size),
+        "canvas_offset": list(job.frame.offset),
         "fps": anim.fps,
         "rest": rest.tolist(),
         "uv": (rest / np.array([w, h])).tolist(),

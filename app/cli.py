@@ -136,6 +136,14 @@ def _save_image(args: argparse.Namespace, rgba: np.ndarray, keep_alpha: bool,
               f"over {colour} (--jpeg-background)", file=sys.stderr)
 
 
+def _add_canvas(p: argparse.ArgumentParser) -> None:
+    from .deforming import CANVASES
+
+    p.add_argument("--canvas", choices=CANVASES, help="the output's canvas: the image's, or "
+                   "fit: grown to hold all of the deformed objects (default: image over "
+                   "the original, fit over transparency)")
+
+
 def _write_documents(args: argparse.Namespace, mesh_document, report_document, job) -> None:
     """Write the ``--mesh-out`` and ``--report`` JSON files that were asked for."""
     from .files import save_json
@@ -432,6 +440,7 @@ def _add_deform(sub) -> None:
                    help="transparent (RGBA) or the original image with the vacated area filled "
                         "(in an .ora file the background layer is there either way, hidden "
                         "with transparent)")
+    _add_canvas(p)
     _add_fill(p)
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the mesh before and after")
     p.add_argument("--report", metavar="REPORT.json", help="write iterations, energies, times")
@@ -453,6 +462,8 @@ def _run_deform(args: argparse.Namespace) -> None:
     plan.check()
     as_mesh = mesh_exports.mesh_export_kind(args.output) is not None
     job = deforming.solve_project(project, args.method, fill=args.fill)
+    if not as_mesh:
+        job.fit(args.canvas or deforming.default_canvas(args.background))
     _note_angles(project, job)
     if as_mesh:
         mesh_exports.save_mesh_export(args.output, job.prepared, job.image,
@@ -504,6 +515,7 @@ def _add_animate(sub) -> None:
     p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHODS)
     p.add_argument("--background", default="auto", choices=("auto", "transparent", "original"),
                    help="auto: transparent for PNG frames, the inpainted original for GIF/MP4")
+    _add_canvas(p)
     _add_fill(p)
     p.add_argument("--mesh-out", metavar="MESH.json", help="write the rest mesh, texture "
                    "coordinates and the vertices of every frame")
@@ -548,9 +560,9 @@ def _run_animate(args: argparse.Namespace) -> None:
     mesh_kind = mesh_exports.mesh_export_kind(args.output)
     if mesh_kind is not None:
         plan = _output_plan(args, meshes=True)
-        if args.size is not None or args.background != "auto":
-            raise UserError(f"--size and --background are for pictures: {args.output} holds "
-                            "the mesh")
+        if args.size is not None or args.background != "auto" or args.canvas is not None:
+            raise UserError(f"--size, --background and --canvas are for pictures: {args.output} "
+                            "holds the mesh")
     else:
         writer_kind = animation.export_kind(args.output)
         plan = OutputPlan()
@@ -581,13 +593,19 @@ def _run_animate(args: argparse.Namespace) -> None:
         h, w = job.image.shape[:2]
         frame_size = _frame_size(args.size, (w, h))
         check_output_size(frame_size or (w, h), "the frame")
-        render = animation.frame_renderer(job, frame_size, background)
+        canvas = args.canvas or deforming.default_canvas(background)
+        _note_angles(project, job)
+        with _cancel_note(args.output):
+            solved = None
+            if canvas == "fit":  # the canvas holds every frame: all are solved first
+                solved = list(animation.frames_solved(job, anim, _progress_bar))
+                job.canvas = deforming.fit_canvas((w, h), [r.vertices for r in solved])
+            render = animation.frame_renderer(job, frame_size, background)
     except BaseException:
         writer.abort()
         raise
-    _note_angles(project, job)
     with _cancel_note(args.output):
-        results = animation.write_frames(job, anim, writer, render, _progress_bar)
+        results = animation.write_frames(job, anim, writer, render, _progress_bar, solved)
     _animate_done(args, job, anim, results)
     plan.remember()
 

@@ -22,9 +22,49 @@ from .psd import PSD_BYTES_PER_PIXEL, Pictures, is_psd, load_psd, psd_size
 from .renderer import MeshRenderer
 
 BACKGROUNDS = ("transparent", "original")
+#: An output's canvas: the image's, or grown to fit the deformed objects (:func:`fit_canvas`).
+CANVASES = ("image", "fit")
+#: Transparent pixels a fit canvas keeps beyond the deformed objects (their antialiasing).
+CANVAS_MARGIN = 1
 #: The version of MESH.json, the lossless mesh format (docs/design.md); 2 added the
 #: objects, their handles' depths and angles, and the draw order.
 MESH_VERSION = 2
+
+
+@dataclass(frozen=True)
+class Canvas:
+    """An output's frame: ``size`` (W, H) px, the image's top-left corner at ``offset``
+    (x, y) in it (an image pixel p is output pixel p + offset)."""
+
+    size: tuple[int, int]
+    offset: tuple[int, int] = (0, 0)
+
+
+def default_canvas(background: str) -> str:
+    """The canvas an output gets unless told: the image's over the original (the picture is
+    the photograph, whose frame stays), else one that fits what is drawn (a cut-out over
+    transparency is never cut off)."""
+    return "image" if background == "original" else "fit"
+
+
+def fit_canvas(image_size: tuple[int, int], frames: list[np.ndarray], canvas: str = "fit"
+               ) -> Canvas:
+    """The canvas of an output: the image's (``canvas`` "image"), or the image grown to hold
+    every frame's vertices (N, 2) and ``CANVAS_MARGIN`` px around them, refused (a
+    :class:`UserError` with the size it would have had) beyond the output limits."""
+    if canvas not in CANVASES:
+        raise UserError(f"unknown canvas {canvas!r} (choose from {', '.join(CANVASES)})")
+    w, h = image_size
+    if canvas == "image" or not frames:
+        return Canvas((w, h))
+    points = np.concatenate([np.asarray(v, float).reshape(-1, 2) for v in frames])
+    if not np.isfinite(points).all():
+        raise UserError("the deformed mesh has vertices that are not finite numbers")
+    low = np.minimum(np.floor(points.min(axis=0)) - CANVAS_MARGIN, 0)
+    high = np.maximum(np.ceil(points.max(axis=0)) + CANVAS_MARGIN, (w, h))
+    size = tuple(int(v) for v in high - low)
+    check_output_size(size, "the fit canvas (--canvas fit)")
+    return Canvas(size, (int(-low[0]), int(-low[1])))
 
 
 @dataclass
@@ -35,6 +75,7 @@ class DeformJob:
     project: Project
     prepared: Prepared
     result: SolveResult | None = None  # None until solved (an animation solves its frames)
+    canvas: Canvas | None = None  # the output's (None: the image's)
 
     @property
     def image(self) -> np.ndarray:
@@ -55,6 +96,17 @@ class DeformJob:
     @property
     def times(self) -> dict:
         return self.prepared.times
+
+    @property
+    def frame(self) -> Canvas:
+        """The output's canvas: :attr:`canvas`, else the image's."""
+        h, w = self.image.shape[:2]
+        return self.canvas or Canvas((w, h))
+
+    def fit(self, canvas: str) -> None:
+        """Set the output's canvas (:func:`fit_canvas`) around the solved result."""
+        h, w = self.image.shape[:2]
+        self.canvas = fit_canvas((w, h), [self.result.vertices], canvas)
 
 
 def load_pictures(project: Project) -> Pictures:
@@ -127,19 +179,22 @@ def render_deformation(job: DeformJob, background: str = "transparent",
 def _render(job: DeformJob, renderer: MeshRenderer, triangles: np.ndarray, background
             ) -> np.ndarray:
     """``triangles`` of the deformed mesh, in their order, over ``background`` (None:
-    transparency), at the image's size."""
-    h, w = job.image.shape[:2]
+    transparency), on the job's canvas."""
+    frame = job.frame
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, triangles, job.result.vertices)
-    return renderer.render((w, h), background=background, samples=4)
+    return renderer.render(frame.size, background=background, samples=4, offset=frame.offset)
 
 
 def output_has_alpha(job: DeformJob, background: str) -> bool:
-    """Whether a picture drawn over ``background`` keeps its alpha: over transparency,
-    or over a backdrop with transparent parts."""
-    backdrop = getattr(job.prepared.problem, "backdrop", None)
-    return background == "transparent" or (
-        backdrop is not None and bool((backdrop[..., 3] < 255).any()))
+    """Whether a picture drawn over ``background`` keeps its alpha: over transparency, over
+    a picture with transparent parts (the image, or a layered file's backdrop), or on a
+    canvas grown beyond the image."""
+    under = getattr(job.prepared.problem, "backdrop", None)
+    under = job.image if under is None else under
+    h, w = job.image.shape[:2]
+    return (background == "transparent" or bool((under[..., 3] < 255).any())
+            or job.frame.size != (w, h))
 
 
 def render_layers(job: DeformJob, background: str = "transparent",
@@ -152,7 +207,7 @@ def render_layers(job: DeformJob, background: str = "transparent",
     merged = render_deformation(job, background, renderer)
     renderer = renderer or headless_renderer()
     back = job.prepared.background
-    layers = [Layer("background", back, visible=background == "original")]
+    layers = [Layer("background", back, job.frame.offset, visible=background == "original")]
     order, start = job.prepared.draw_order, 0
     drawn = []
     for i, part in enumerate(job.prepared.objects):
@@ -168,14 +223,18 @@ def render_layers(job: DeformJob, background: str = "transparent",
 
 
 def mesh_document(job: DeformJob) -> dict:
-    """MESH.json for a deformation (docs/design.md's contract)."""
+    """MESH.json for a deformation (docs/design.md's contract): coordinates are the image's
+    pixels, which are the output's less ``canvas_offset``."""
     res, p = job.result, job.project
     h, w = job.image.shape[:2]
+    frame = job.frame
     return {
         "version": MESH_VERSION,
         "kind": "triangle",
         "method": res.method,
         "image_size": [w, h],
+        "output_size": list(frame.size),
+        "canvas_offset": list(frame.offset),
         "rest": job.mesh.points.tolist(),
         "deformed": res.vertices.tolist(),
         "faces": job.mesh.triangles.tolist(),

@@ -234,7 +234,9 @@ class Prepared:
         backdrop = getattr(self.problem, "backdrop", None)
         if backdrop is not None:
             return backdrop
-        return inpaint_patch(self.problem.image, self.regions, self.problem.fill)
+        image, regions = self.problem.image, self.regions
+        return transparent_vacated(image, regions, inpaint_patch(image, regions,
+                                                                 self.problem.fill))
 
     @cached_property
     def background(self) -> np.ndarray | None:
@@ -568,8 +570,36 @@ def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.nd
 
 def inpaint_vacated(image: np.ndarray, regions: list[Outline], fill: str = defaults.FILL
                     ) -> np.ndarray:
-    """The image with the objects' original regions filled in (:func:`inpaint_patch`)."""
-    return inpaint_patch(image, regions, fill).applied_to(image)
+    """The image with the objects' original regions filled in (:func:`inpaint_patch`), as
+    transparent as the image around them (:func:`transparent_vacated`)."""
+    return transparent_vacated(image, regions, inpaint_patch(image, regions, fill)
+                               ).applied_to(image)
+
+
+def transparent_vacated(image: np.ndarray, regions: list[Outline], patch: Patch) -> Patch:
+    """``patch``, a fill of the objects' vacated ``regions``, with the vacated pixels' alpha
+    taken from the nearest pixel of the image outside them: a cut-out's vacated area stays
+    transparent, an opaque picture's opaque, and only the colours come from the fill."""
+    import cv2
+
+    h, w = image.shape[:2]
+    (px, py), (ph, pw) = patch.origin, patch.pixels.shape[:2]
+    x0, y0 = max(px - 2, 0), max(py - 2, 0)
+    x1, y1 = min(px + pw + 2, w), min(py + ph + 2, h)
+    mask = np.zeros((y1 - y0, x1 - x0), bool)
+    for r in regions:
+        mask |= region_mask(r.contour - (x0, y0), [g - (x0, y0) for g in r.holes],
+                            (x1 - x0, y1 - y0))
+    mask = cv2.dilate(mask.astype(np.uint8), np.ones((2 * _DILATION + 1,) * 2, np.uint8)) > 0
+    if not mask.any() or mask.all():
+        return patch
+    alpha = image[y0:y1, x0:x1, 3]
+    _, (iy, ix) = ndimage.distance_transform_edt(mask, return_indices=True)
+    inside = mask[py - y0:py - y0 + ph, px - x0:px - x0 + pw]
+    nearest = alpha[iy, ix][py - y0:py - y0 + ph, px - x0:px - x0 + pw]
+    pixels = patch.pixels.copy()
+    pixels[..., 3] = np.where(inside, nearest, pixels[..., 3])
+    return Patch(pixels, patch.origin)
 
 
 def inpaint_patch(image: np.ndarray, regions: list[Outline], fill: str = defaults.FILL

@@ -99,6 +99,7 @@ class MeshRenderer:
         self._vao = None
         self._detail_prog = self._detail_vao = None  # made with the first level of detail
         self._hatch_prog = None  # made with the first hatched draw
+        self._checker_prog = None  # made with the first checkerboard
         self._pos = self._uv = self._ibo = None
         self.n_vertices = 0
         self._targets: list = []
@@ -221,9 +222,10 @@ class MeshRenderer:
 
     def draw_flat(self, view: np.ndarray, points: np.ndarray, colors: np.ndarray,
                   mode: int = moderngl.LINES, point_size: float = 1.0,
-                  hatch: bool = False) -> None:
+                  hatch: bool = False, checker: bool = False) -> None:
         """Draw untextured primitives (points (N, 2), colours (N, 4) in [0, 1]); with
-        ``hatch``, black and white stripes instead of the colours (their alpha kept)."""
+        ``hatch``, black and white stripes instead of the colours (their alpha kept); with
+        ``checker``, an opaque grey checkerboard (under transparent pixels)."""
         if len(points) == 0:
             return
         data = np.hstack([np.asarray(points, "f4"), np.asarray(colors, "f4")])
@@ -231,7 +233,10 @@ class MeshRenderer:
         if hatch and self._hatch_prog is None:
             self._hatch_prog = self.ctx.program(vertex_shader=shader_source("flat.vert"),
                                                 fragment_shader=shader_source("hatch.frag"))
-        prog = (self.point_prog if mode == moderngl.POINTS
+        if checker and self._checker_prog is None:
+            self._checker_prog = self.ctx.program(vertex_shader=shader_source("flat.vert"),
+                                                  fragment_shader=shader_source("checker.frag"))
+        prog = (self.point_prog if mode == moderngl.POINTS else self._checker_prog if checker
                 else self._hatch_prog if hatch else self.flat_prog)
         vao = self.ctx.vertex_array(prog, [(vbo, "2f 4f", "in_pos", "in_color")])
         prog["u_view"].write(np.asarray(view, "f4").T.tobytes())
@@ -243,14 +248,16 @@ class MeshRenderer:
         vbo.release()
 
     def render(self, size: tuple[int, int], background: np.ndarray | None = None,
-               samples: int = 0, zoom: float = 1.0) -> np.ndarray:
+               samples: int = 0, zoom: float = 1.0, offset: tuple[int, int] = (0, 0)
+               ) -> np.ndarray:
         """Render the mesh into an offscreen ``size`` = (W, H) image; (H, W, 4) uint8 RGBA.
 
         ``background`` is an optional (H, W, 4) uint8 image, or a :class:`Patch` of
         the image, drawn first (the mesh is composited over it); otherwise the
         background is transparent.
         ``samples`` > 0 antialiases the object's outline by multisampling.
-        ``zoom`` scales mesh and background (a frame at another size than the image).
+        ``zoom`` scales mesh and background (a frame at another size than the image);
+        ``offset`` (output pixels) moves them (a canvas grown beyond the image's).
         A picture larger than :attr:`tile_side` is drawn tile by tile: each tile is the
         same viewport over the whole picture, shifted, so the tiles' pixels are the
         whole picture's but for the rounding of the driver's tile-relative arithmetic
@@ -262,7 +269,7 @@ class MeshRenderer:
         side = self.tile_side
         fbo, resolved = self._offscreen(min(w, side), min(h, side),
                                         min(samples, ctx.max_samples))
-        view = pixel_view(w, h, zoom)
+        view = pixel_view(w, h, zoom, offset)
         back = self._background(background) if background is not None else []
         out = np.empty((h, w, 4), np.uint8)
         try:

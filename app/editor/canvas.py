@@ -89,6 +89,8 @@ class Canvas(QOpenGLWindow):
         self.settled = True
         self.onion: list[tuple[np.ndarray, tuple]] = []  # outlines of other keyframes
         self._opaque = True  # the proxy has no transparency: the mesh is drawn unblended
+        #: what transparent pixels are drawn over: an RGB colour (0-255), or a checkerboard
+        self.transparency: tuple[int, int, int] | None = None
         self._spare: MeshRenderer | None = None  # for render_mesh
         self._spare_image: np.ndarray | None = None
         self._spare_mesh: tuple[np.ndarray, np.ndarray] | None = None  # its rest, triangles
@@ -159,6 +161,13 @@ class Canvas(QOpenGLWindow):
         self._detail_timer.start()  # and the backdrop is drawn ahead (_request_detail)
         if self.showing_vacated:
             self.update()
+
+    def set_transparency(self, colour: tuple[int, int, int] | None) -> None:
+        """Draw transparent pixels over ``colour`` (RGB, 0-255), or a checkerboard (None)."""
+        self.transparency = None if colour is None else tuple(int(c) for c in colour)
+        for backdrop in self._backdrops.values():
+            backdrop.under = self.transparency
+        self.update()
 
     def show_vacated(self, on: bool) -> None:
         """Draw the inpainted background (while the object has moved) or the image."""
@@ -280,6 +289,8 @@ class Canvas(QOpenGLWindow):
             self.ctx = _current_context()
             self.image_renderer = MeshRenderer(self.ctx)
             self._backdrops = {False: _Backdrop(self.ctx), True: _Backdrop(self.ctx)}
+            for backdrop in self._backdrops.values():
+                backdrop.under = self.transparency
             self.mask_renderer = MeshRenderer(self.ctx)
             self.detail = None
         except Exception as exc:  # no usable OpenGL 3.3: say so instead of crashing
@@ -441,6 +452,8 @@ class Canvas(QOpenGLWindow):
                 other.draw((w, h), view)  # the view rests: ready before a drag needs it
                 fbo.use()
         self._draw_ahead = False
+        if not source and not self._opaque and self.output_size is not None:
+            draw_transparency(self.image_renderer, view, self.output_size, self.transparency)
         if self.mesh is not None:
             self.image_renderer.draw(view, blend=not self._opaque)
         if self.mode == "resize" and self.show_mask and self.mask_rgba is not None:
@@ -652,14 +665,19 @@ class _Backdrop:
         self.renderer = MeshRenderer(ctx)
         self.picture: np.ndarray | None = None
         self.fbo: moderngl.Framebuffer | None = None
+        #: what the picture's transparent pixels are drawn over (see Canvas.transparency)
+        self.under: tuple[int, int, int] | None = None
         self._key: tuple | None = None
         self._version = 0
+        self._size = (0, 0)
+        self._opaque = True
 
     def set_picture(self, rgba: np.ndarray | None, size: tuple[int, int]) -> None:
         """Show ``rgba`` (a display copy of the image's ``size``), or nothing."""
         self.picture = rgba
         if rgba is not None:
             _set_rect(self.renderer, rgba, size)
+            self._size, self._opaque = size, bool((rgba[..., 3] == 255).all())
         self._version += 1
 
     def set_detail(self, detail, rect) -> None:
@@ -669,7 +687,7 @@ class _Backdrop:
             self._version += 1
 
     def stale(self, size: tuple[int, int], view: np.ndarray) -> bool:
-        return self._key != (size, view.tobytes(), self._version)
+        return self._key != (size, view.tobytes(), self._version, self.under)
 
     def draw(self, size: tuple[int, int], view: np.ndarray) -> None:
         """Draw the picture (trilinear) into the framebuffer, at ``view``."""
@@ -680,9 +698,11 @@ class _Backdrop:
             self.fbo = self.ctx.framebuffer(color_attachments=[self.ctx.texture(size, 4)])
         self.fbo.use()
         self.ctx.clear(*BACKGROUND)
+        if not self._opaque:
+            draw_transparency(self.renderer, view, self._size, self.under)
         self.renderer.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         self.renderer.draw(view)
-        self._key = (size, view.tobytes(), self._version)
+        self._key = (size, view.tobytes(), self._version, self.under)
 
     def copy_to(self, fbo: moderngl.Framebuffer, size: tuple[int, int], view: np.ndarray) -> None:
         """Copy the picture at ``view`` into ``fbo`` (drawn first when out of date)."""
@@ -692,6 +712,17 @@ class _Backdrop:
             self.draw(size, view)
             fbo.use()
         self.ctx.copy_framebuffer(fbo, self.fbo)
+
+
+def draw_transparency(renderer: MeshRenderer, view: np.ndarray, size: tuple[int, int],
+                      colour: tuple[int, int, int] | None) -> None:
+    """Fill the rectangle of ``size`` (W, H) at the origin, what transparent pixels are drawn
+    over: ``colour`` (RGB, 0-255), or a checkerboard (None)."""
+    w, h = size
+    rect = np.array([[0, 0], [w, 0], [w, h], [0, 0], [w, h], [0, h]], float)
+    rgb = (0.0, 0.0, 0.0) if colour is None else tuple(c / 255 for c in colour)
+    renderer.draw_flat(view, rect, np.tile([*rgb, 1.0], (6, 1)), moderngl.TRIANGLES,
+                       checker=colour is None)
 
 
 def _set_rect(renderer: MeshRenderer, rgba: np.ndarray, size: tuple[int, int]) -> None:

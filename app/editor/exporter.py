@@ -98,7 +98,7 @@ def write_picture(path: str, job, background: str, cancel: threading.Event) -> I
             job.prepared.background  # noqa: B018 - computed here, in the thread
         if cancel.is_set():
             return
-        w, h = job.image.shape[1::-1] if deform else job.result.output_size
+        w, h = job.frame.size if deform else job.result.output_size
         yield f"Drawing {w}x{h} pixels…"
         renderer = headless_renderer()
         try:

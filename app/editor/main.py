@@ -10,6 +10,7 @@ from PySide6.QtGui import QSurfaceFormat
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ..resources import asset_path
+from .settings import parse_backdrop
 from .window import SAMPLE, MainWindow
 
 
@@ -42,9 +43,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--screenshot", metavar="PNG",
                         help="save a screenshot of the window once the solver has converged, "
                              "then quit (exit code 1 if it did not converge)")
+    parser.add_argument("--backdrop", metavar="COLOUR|checkerboard",
+                        help="what transparent pixels are drawn over, kept for the next "
+                             "editors (default: as last chosen, at first a checkerboard)")
     args = parser.parse_args(argv)
+    try:
+        backdrop = None if args.backdrop is None else parse_backdrop(args.backdrop)
+    except ValueError as exc:
+        parser.exit(2, f"ebd-editor: error: --backdrop: {exc}\n")
     app = start_application()
     window = MainWindow()
+    if args.backdrop is not None:
+        window.set_backdrop(backdrop)
     window.show()
     app.processEvents()
     if window.canvas.gl_error:

@@ -277,6 +277,9 @@ class DeformPanel(_Panel):
                   ("transparent", "original"),
                   tip="Export over transparency (PNG) or over the original image with the "
                       "vacated area inpainted"),
+            Field("canvas", "Export canvas", "choice", "auto", ("auto", "fit", "image"),
+                  tip="fit: grown to hold all of the deformed objects; image: the image's; "
+                      "auto: as ebd deform, fit over transparency and image over the original"),
             Field("fill", "Fill vacated area", "choice", defaults.FILL, FILLS,
                   tip="How the area the object leaves is filled: shiftmap copies the image's "
                       "own texture, telea is smooth (made for thin areas), fsr fits "

@@ -43,3 +43,42 @@ def remember_recent(path: Path) -> None:
 def _recent(settings: QSettings) -> list[str]:
     value = settings.value("recent", []) or []
     return [value] if isinstance(value, str) else [str(p) for p in value]
+
+
+#: The word the backdrop setting takes for the checkerboard under transparent pixels.
+CHECKERBOARD = "checkerboard"
+
+
+def parse_backdrop(text: str) -> tuple[int, int, int] | None:
+    """The canvas's backdrop named by ``text``: ``checkerboard`` (None) or a colour (RGB):
+    a name or ``#rrggbb``; a ValueError says when it is neither."""
+    from PIL import ImageColor
+
+    if text.strip().lower() == CHECKERBOARD:
+        return None
+    try:
+        return ImageColor.getrgb(text.strip())[:3]
+    except ValueError:
+        raise ValueError(f"not a colour: {text!r} (try checkerboard, white, black or "
+                         "#rrggbb)") from None
+
+
+def backdrop_text(colour: tuple[int, int, int] | None) -> str:
+    """The setting's text of a backdrop (:func:`parse_backdrop` reads it back)."""
+    return CHECKERBOARD if colour is None else "#{:02x}{:02x}{:02x}".format(*colour)
+
+
+def transparency_backdrop() -> tuple[int, int, int] | None:
+    """What the canvas draws transparent pixels over, as last chosen: a colour, or the
+    checkerboard (None, also where the setting holds no colour)."""
+    try:
+        return parse_backdrop(str(QSettings().value("canvas/backdrop", CHECKERBOARD)))
+    except ValueError:
+        return None
+
+
+def remember_backdrop(colour: tuple[int, int, int] | None) -> None:
+    """Keep the canvas's backdrop for the next editor."""
+    settings = QSettings()
+    settings.setValue("canvas/backdrop", backdrop_text(colour))
+    settings.sync()

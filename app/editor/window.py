@@ -10,13 +10,14 @@ import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
-from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QPainter
-from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
+from PySide6.QtGui import QAction, QActionGroup, QColor, QKeySequence, QPainter
+from PySide6.QtWidgets import (QColorDialog, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
                                QProgressBar, QProgressDialog, QPushButton, QStackedWidget,
                                QWidget)
 from superqt.utils import WorkerBase, create_worker, qthrottled
 
 
+from ..deforming import default_canvas
 from ..display import downscale, vacated_proxy
 from ..edits import EditError, rest_point, triangles_at
 from ..errors import UserError
@@ -34,7 +35,7 @@ from .layers import LayerDialog
 from .compare_view import run_comparison
 from .exporter import check_export_paths, export_animation, export_picture, picture_job
 from .panel import NBSP, DeformPanel, ResizePanel
-from .settings import recent_files, remember_recent
+from .settings import recent_files, remember_backdrop, remember_recent, transparency_backdrop
 from .shortcuts import WindowShortcuts
 from .timeline import TimelinePanel
 from .tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
@@ -84,6 +85,7 @@ class MainWindow(QMainWindow):
         self.doc = Document(self)
         self.canvas = Canvas(self)
         self.canvas.on_drop = self._dropped
+        self.canvas.set_transparency(transparency_backdrop())
         self.canvas_box = QWidget.createWindowContainer(self.canvas, self)
         self.canvas_box.setMinimumSize(320, 240)
         self.canvas_box.setFocusPolicy(Qt.StrongFocus)
@@ -282,6 +284,12 @@ class MainWindow(QMainWindow):
                                             True)
         v.addAction(self.plot_dock.toggleViewAction())
         v.addAction(self.timeline_dock.toggleViewAction())
+        v.addSeparator()
+        b = v.addMenu("Transparency &Backdrop")
+        self._action(b, "&Checkerboard", lambda: self.set_backdrop(None),
+                     tip="Draw transparent pixels over a grey checkerboard")
+        self._action(b, "C&olour…", self._pick_backdrop,
+                     tip="Draw transparent pixels over a colour of your choice")
         v.addSeparator()
         self._action(v, "&Compare Methods…", self.compare_methods, "Ctrl+M")
         tb = self.addToolBar("Tools")
@@ -1069,6 +1077,18 @@ class MainWindow(QMainWindow):
         self._update_title()
         return True
 
+    def set_backdrop(self, colour: tuple[int, int, int] | None) -> None:
+        """Draw transparent pixels over ``colour`` (RGB), or a checkerboard (None), in this
+        editor and the next ones."""
+        self.canvas.set_transparency(colour)
+        remember_backdrop(colour)
+
+    def _pick_backdrop(self) -> None:
+        current = self.canvas.transparency or (255, 255, 255)
+        colour = QColorDialog.getColor(QColor(*current), self, "Transparency backdrop")
+        if colour.isValid():
+            self.set_backdrop((colour.red(), colour.green(), colour.blue()))
+
     def export_dialog(self) -> None:
         if self.doc.image is None:
             return
@@ -1113,6 +1133,12 @@ class MainWindow(QMainWindow):
         background = "transparent" if transparent else "original"
         job = picture_job(self.mesh.prepared, self.doc.to_project(), self.last_frame,
                           self.doc.has_alpha, background)
+        if self.mesh.prepared.kind == "triangle" and mesh_kind is None:
+            canvas = self.deform_panel.params["canvas"]
+            try:
+                job.fit(default_canvas(background) if canvas == "auto" else canvas)
+            except UserError as exc:
+                return self._exported(str(exc), "")
         error = export_picture(self, path, job, background, parent=self)
         if error is None:
             plan.remember()
