@@ -260,8 +260,9 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
             still = save_mesh_export(path_text, scenes[0], window.doc.image,
                                      [r.vertices for r in results], anim)
         else:
+            h, w = window.doc.image.shape[:2]
             job = SimpleNamespace(image=window.doc.image, mesh=scenes[0].mesh,
-                                  prepared=scenes[0])
+                                  prepared=scenes[0], frame=deforming.Canvas((w, h)))
             save_json(path_text, mesh_animation_document(job, anim, results))
     except (UserError, OSError) as exc:
         return str(exc), False
