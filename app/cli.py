@@ -461,6 +461,9 @@ def _run_deform(args: argparse.Namespace) -> None:
     _read_project(plan, args.project, project)
     plan.check()
     as_mesh = mesh_exports.mesh_export_kind(args.output) is not None
+    if as_mesh and args.canvas is not None:
+        raise UserError(f"--canvas is for pictures: {args.output} holds the mesh, in the "
+                        "image's coordinates")
     job = deforming.solve_project(project, args.method, fill=args.fill)
     if not as_mesh:
         job.fit(args.canvas or deforming.default_canvas(args.background))
