@@ -179,6 +179,7 @@ def test_the_canvas_draws_a_transparent_edge_without_a_fringe(editor, qtbot, tmp
     c = w.canvas
     edge = np.array([centre[0] + radius * 0.8, centre[1] - radius * 0.6])
     under = np.rint(np.array(BACKGROUND[:3]) * 255)
+    c.set_transparency(tuple(under))  # one colour under the disc, not the checkerboard
 
     def zoomed(name: str) -> np.ndarray:
         c.zoom = 12.0
