@@ -533,11 +533,16 @@ class GifStream:
 
 def frame_renderer(job, size: tuple[int, int] | None, background: str):
     """A function drawing a job's mesh at given vertices: over transparency or over the
-    inpainted original, at ``size`` (default: the image's), on a headless context."""
+    inpainted original, on the job's canvas (:attr:`ebd.deforming.DeformJob.frame`) scaled
+    by ``size`` (default: the image's; the canvas at the image's scale), headless."""
     from .platform import headless_renderer
 
     h, w = job.image.shape[:2]
-    out_size = size or (w, h)
+    frame = job.frame
+    zoom = 1.0 if size is None else size[0] / w
+    out_size = size if frame.size == (w, h) and size else tuple(
+        math.ceil(v * zoom) for v in frame.size)
+    offset = tuple(round(v * zoom) for v in frame.offset)
     renderer = headless_renderer()
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.prepared.drawn_triangles)
@@ -545,7 +550,7 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
 
     def render(vertices: np.ndarray) -> np.ndarray:
         renderer.update_positions(vertices)
-        return renderer.render(out_size, background=bg, samples=4, zoom=out_size[0] / w)
+        return renderer.render(out_size, background=bg, samples=4, zoom=zoom, offset=offset)
     return render
 
 
@@ -587,12 +592,15 @@ class MeshAnimationWriter:
     def __init__(self, path: str | Path, job, anim: Animation):
         h, w = job.image.shape[:2]
         rest = job.mesh.points
+        frame = getattr(job, "frame", None)  # the output's canvas (none: the image's)
         from .deforming import MESH_VERSION, object_documents
 
         head = json.dumps({
             "version": MESH_VERSION,
             "kind": "triangle-animation",
             "image_size": [w, h],
+            "output_size": list(frame.size) if frame is not None else [w, h],
+            "canvas_offset": list(frame.offset) if frame is not None else [0, 0],
             "fps": anim.fps,
             "rest": rest.tolist(),
             "uv": (rest / np.array([w, h])).tolist(),
@@ -645,13 +653,14 @@ class MeshAnimationWriter:
 def write_frames(job, anim: Animation, writer: FrameWriter,
                  render: Callable[[np.ndarray], np.ndarray],
                  progress: Callable[[int, int, object], bool] | None = None,
-                 mesh: MeshAnimationWriter | None = None) -> FramesDone:
-    """Solve (:func:`frames_solved`), render and write every frame (and its vertices to
-    ``mesh``), each handed on as it comes; a cancel through ``progress`` aborts the
-    export, which leaves nothing. Returns what was done."""
+                 mesh: MeshAnimationWriter | None = None, solved=None) -> FramesDone:
+    """Solve (:func:`frames_solved`; or take the results ``solved`` already, which a fit
+    canvas needs first), render and write every frame (and its vertices to ``mesh``),
+    each handed on as it comes; a cancel through ``progress`` aborts the export, which
+    leaves nothing. Returns what was done."""
     done = FramesDone()
     try:
-        for res in frames_solved(job, anim, progress):
+        for res in frames_solved(job, anim, progress) if solved is None else solved:
             writer.add(render(res.vertices))
             if mesh is not None:
                 mesh.add(res)

@@ -257,7 +257,9 @@ class Prepared:
         backdrop = getattr(self.problem, "backdrop", None)
         if backdrop is not None:
             return backdrop
-        return inpaint_patch(self.problem.image, self.regions, self.problem.fill)
+        image, regions = self.problem.image, self.regions
+        return transparent_vacated(image, regions, inpaint_patch(image, regions,
+                                                                 self.problem.fill))
 
     @cached_property
     def background(self) -> np.ndarray | None:
@@ -594,8 +596,34 @@ def image_saliency(rgba: np.ndarray, protect: np.ndarray | None = None) -> np.nd
 
 def inpaint_vacated(image: np.ndarray, regions: list[Outline], fill: str = defaults.FILL
                     ) -> np.ndarray:
-    """The image with the objects' original regions filled in (:func:`inpaint_patch`)."""
-    return inpaint_patch(image, regions, fill).applied_to(image)
+    """The image with the objects' original regions filled in (:func:`inpaint_patch`), as
+    transparent as the image around them (:func:`transparent_vacated`)."""
+    return transparent_vacated(image, regions, inpaint_patch(image, regions, fill)
+                               ).applied_to(image)
+
+
+def transparent_vacated(image: np.ndarray, regions: list[Outline], patch: Patch) -> Patch:
+    """``patch``, a fill of the objects' vacated ``regions``, with the vacated pixels' alpha
+    taken from the nearest pixel of the image outside them: a cut-out's vacated area stays
+    transparent, an opaque picture's opaque, and only the colours come from the fill."""
+    h, w = image.shape[:2]
+    (px, py), (ph, pw) = patch.origin, patch.pixels.shape[:2]
+    x0, y0 = max(px - 2, 0), max(py - 2, 0)
+    x1, y1 = min(px + pw + 2, w), min(py + ph + 2, h)
+    (bx0, by0, bx1, by1), grown = _region(regions, (w, h), 0)  # what the fill replaced
+    mask = np.zeros((y1 - y0, x1 - x0), bool)
+    ox0, oy0, ox1, oy1 = max(bx0, x0), max(by0, y0), min(bx1, x1), min(by1, y1)
+    mask[oy0 - y0:oy1 - y0, ox0 - x0:ox1 - x0] = grown[oy0 - by0:oy1 - by0,
+                                                       ox0 - bx0:ox1 - bx0] > 0
+    if not mask.any() or mask.all():
+        return patch
+    alpha = image[y0:y1, x0:x1, 3]
+    _, (iy, ix) = ndimage.distance_transform_edt(mask, return_indices=True)
+    inside = mask[py - y0:py - y0 + ph, px - x0:px - x0 + pw]
+    nearest = alpha[iy, ix][py - y0:py - y0 + ph, px - x0:px - x0 + pw]
+    pixels = patch.pixels.copy()
+    pixels[..., 3] = np.where(inside, nearest, pixels[..., 3])
+    return Patch(pixels, patch.origin)
 
 
 def inpaint_patch(image: np.ndarray, regions: list[Outline], fill: str = defaults.FILL
