@@ -28,6 +28,7 @@ import json
 import logging
 import os
 import re
+import stat
 import sys
 import tempfile
 import threading
@@ -44,9 +45,11 @@ from . import video
 from .errors import UserError, WriteError, one_line
 from .files import (check_writable, encode_image, image_format, image_size, load_image,
                     remove_folder_leftovers, save_image, save_json)
+from .outputs import check_inside, check_name, existing_kind, shown
 from .platform import headless_renderer
 from .renderer import MeshRenderer
 from .resizing import ResizeOptions, SizeRule, resize_file
+from .values import parse_json, read_json
 
 #: What ``--format`` makes of an image's name: ``keep`` keeps a PNG's or JPEG's suffix
 #: (anything else becomes a PNG). A video's output is always an MP4.
@@ -56,8 +59,9 @@ RESULT_FIELDS = ("input", "output", "status", "width", "height", "iterations", "
                  "time_s", "error", "note")
 #: A row's status: resized, already complete (a rerun), failed, or where the batch stopped.
 STATUSES = ("ok", "skipped", "failed", "stopped")
-#: The file in an output folder that records the options its batch ran with.
-STATE_FILE = ".ebd-batch.json"
+#: The file in an output folder that records the options its batch ran with, and the
+#: file a running batch holds locked (:func:`outdir_lock`).
+STATE_FILE, LOCK_FILE = ".ebd-batch.json", ".ebd-batch.lock"
 #: Errors of a write that no other image can escape: the batch stops.
 FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 #: How long a ``--scheduler`` has to answer.
@@ -73,7 +77,8 @@ _GLOB = re.compile(r"[*?[]")
 @dataclass(frozen=True, slots=True)
 class BatchItem:
     """One input of a batch: where it is read, where its output goes, its size rule and
-    mask files, and its kind (a key of :data:`RESIZERS`: image or video)."""
+    mask files, its kind (a key of :data:`RESIZERS`: image or video), and the output
+    folder its output must stay inside ("": unchecked)."""
 
     source: str
     output: str
@@ -81,6 +86,7 @@ class BatchItem:
     protect: str | None = None
     keep: str | None = None
     kind: str = "image"
+    outdir: str = ""
 
 
 @dataclass(frozen=True)
@@ -96,12 +102,14 @@ class BatchSettings:
 
 @dataclass
 class Collected:
-    """A batch's items, the rows of inputs refused before any work, and how many files
-    were left out for lying inside the output folder."""
+    """A batch's items, the rows of inputs refused before any work, how many files were
+    left out for lying inside the output folder, and how many inputs were named again
+    (each is resized once: by its first row)."""
 
     items: list[BatchItem]
     refused: list[dict]
     inside_output: int = 0
+    repeated: int = 0
 
 
 # --- where files are --------------------------------------------------------------
@@ -151,62 +159,116 @@ def _inside(key: str, folder_key: str) -> bool:
 
 def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
                   protect: str | None = None, keep: str | None = None,
-                  output_format: str = "keep", exclude: Sequence[str] = ()) -> Collected:
-    """The items of ``inputs`` (folders, globs, CSV manifests, files): each input once,
-    those inside ``outdir``, the mask files the ``protect`` and ``keep`` patterns name
-    and the paths in ``exclude`` left out; two inputs with one output refused."""
+                  output_format: str = "keep", others: Sequence[tuple[str, str | None]] = ()
+                  ) -> Collected:
+    """The items of ``inputs`` (folders, globs, CSV manifests, files): each input once
+    (the repeats counted), those inside ``outdir`` and the mask files the ``protect`` and
+    ``keep`` patterns name left out. ``others`` are the run's other outputs, as (option,
+    path): never inputs, and never an item's output. A bad manifest row, two inputs with
+    one output, and an output onto a file the batch reads or writes otherwise are failed
+    rows."""
     out_key = _key(outdir)
-    skip = {_key(p) for p in exclude if p} | {_key(p) for p in inputs if _is_manifest(p)}
+    reserved = {_key(p): what for what, p in others if p}
+    reserved_inodes = {_inode(p) for _, p in others if p and not is_url(p)} - {None}
+    manifests = {_key(p): f"manifest {p}" for p in inputs if _is_manifest(p)}
     found: dict[str, tuple[str, str, SizeRule | None]] = {}
-    inside = 0
+    refused: list[dict] = []
+    inside = repeated = 0
     for text in inputs:
-        for source, relative, row_rule in _sources(text):
+        for source, relative, row_rule, error in _sources(text):
+            if error is not None:
+                refused.append(_row(one_line(source), "", "failed", error=one_line(error)))
+                continue
             key = _key(source)
             if _inside(key, out_key):
                 inside += 1
-            elif key not in skip and key not in found:
+            elif key in found:
+                repeated += 1
+            elif (key not in reserved and key not in manifests
+                  and not (reserved_inodes and _inode(source) in reserved_inodes)):
                 found[key] = (source, relative, row_rule)
                 if len(found) > MAX_BATCH_ITEMS:
                     raise UserError(f"more than {MAX_BATCH_ITEMS} images: split the set into "
                                     "several batches")
-    masks = {_key(m) for source, _, _ in found.values()
+    masks = {_key(m): f"mask {m}" for source, _, _ in found.values()
              for m in (_mask_path(source, protect), _mask_path(source, keep)) if m}
-    items, refused, outputs = [], [], {}
+    read = {**manifests, **masks, **reserved}
+    items, outputs = [], {}
     for key, (source, relative, row_rule) in found.items():
         if key in masks:
             continue
         kind = "video" if video.is_video(source) else "image"
-        output = _join(outdir, _output_name(relative, output_format, kind))
-        if output in outputs:
-            refused.append(_row(source, output, "failed", error=(
-                f"{outputs[output]} is written to {output} too: give the inputs other names")))
+        item = BatchItem(source, _join(outdir, _output_name(relative, output_format, kind)),
+                         row_rule or rule, _mask_path(source, protect), _mask_path(source, keep),
+                         kind, outdir)
+        error = outputs.get(item.output)
+        if error is not None:
+            error = f"{error} is written to {item.output} too: give the inputs other names"
+        elif _output_key(item.output) in read:
+            error = (f"output {item.output} would replace "
+                     f"{read[_output_key(item.output)]}: give it another name")
+        else:
+            try:
+                check_output(item)
+            except UserError as exc:
+                error = str(exc)
+        if error is not None:
+            refused.append(_row(source, item.output, "failed", error=one_line(error)))
             continue
-        outputs[output] = source
-        items.append(BatchItem(source, output, row_rule or rule, _mask_path(source, protect),
-                               _mask_path(source, keep), kind))
-    return Collected(items, refused, inside)
+        outputs[item.output] = source
+        items.append(item)
+    return Collected(items, refused, inside, repeated)
+
+
+def _inode(path: str) -> tuple[int, int] | None:
+    """A local file's device and inode (hard links share them), or None."""
+    try:
+        st = os.stat(_local(path))
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _output_key(output: str) -> str:
+    """The entry an output replaces: its folder resolved, its own name kept (a write
+    replaces a symlink there, not the file it points to)."""
+    if is_url(output):
+        return output
+    path = Path(_local(output))
+    return os.path.join(os.path.realpath(path.parent), path.name)
+
+
+def check_output(item: BatchItem) -> None:
+    """Refuse an item whose local output's folder leads out of its output folder through
+    a symlink (:func:`ebd.outputs.check_inside`)."""
+    if item.outdir and not is_url(item.output):
+        check_inside(_local(item.outdir), _local(item.output), "output")
 
 
 def _is_manifest(text: str) -> bool:
     return text.lower().endswith(".csv") and not _GLOB.search(text)
 
 
-def _sources(text: str) -> Iterator[tuple[str, str, SizeRule | None]]:
-    """(source, its output's name relative to the output folder, a manifest row's size
-    rule) of one INPUT argument."""
+#: What :func:`_sources` yields: a source, its output's name relative to the output
+#: folder, a manifest row's size rule, and the error of a bad manifest row (or None).
+Source = tuple[str, str, "SizeRule | None", "str | None"]
+
+
+def _sources(text: str) -> Iterator[Source]:
+    """The sources of one INPUT argument (see :data:`Source`)."""
     if _is_manifest(text):
         yield from _manifest(text)
     elif _GLOB.search(text):
         base = _glob_base(text)
         for source in _glob(text):
-            yield source, _relative(source, base), None
+            yield source, _relative(source, base), None, None
     elif _is_dir(text):
         for source in _walk(text):
-            yield source, _relative(source, text), None
+            yield source, _relative(source, text), None, None
     elif _exists(text):
-        yield text, PurePosixPath(text.replace(os.sep, "/")).name, None
+        yield text, PurePosixPath(text.replace(os.sep, "/")).name, None, None
     else:
-        raise UserError(f"no such file or folder: {text}")
+        raise UserError(f"no such file or folder: {shown(text)}")
 
 
 def _glob_base(pattern: str) -> str:
@@ -268,44 +330,70 @@ def _relative(source: str, base: str) -> str:
     return Path(os.path.relpath(_local(source), _local(base))).as_posix()
 
 
-def _manifest(path: str) -> Iterator[tuple[str, str, SizeRule | None]]:
-    """The rows of a CSV manifest: ``path`` (relative to the manifest's folder),
-    optionally ``size`` (WxH) and ``output`` (a name inside the output folder)."""
+def _manifest(path: str) -> Iterator[Source]:
+    """The rows of a CSV manifest, a regular file: ``path`` (relative to the manifest's
+    folder), optionally ``size`` (WxH) and ``output`` (a name inside the output folder).
+    A name that is not UTF-8 is read as its bytes (``surrogateescape``)."""
     folder = _parent(path)
     try:
         if is_url(path):
             fs, remote = _filesystem(path)
-            opened = fs.open(remote, "r", encoding="utf-8", newline="")
+            opened = fs.open(remote, "r", encoding="utf-8", errors="surrogateescape",
+                             newline="")
         else:
-            opened = open(_local(path), encoding="utf-8", newline="")
+            kind = existing_kind(check_name(_local(path), "manifest"), "manifest")
+            if kind is None:
+                raise UserError(f"no such manifest: {shown(path)}")
+            if kind != "file":
+                raise UserError(f"manifest {shown(path)} is {_a(kind)}: a manifest must be a "
+                                "regular file")
+            opened = open(_local(path), encoding="utf-8", errors="surrogateescape",
+                          newline="")
     except OSError as exc:
-        raise UserError(f"cannot read manifest {path}: {exc.strerror or exc}") from None
+        raise UserError(f"cannot read manifest {shown(path)}: {exc.strerror or exc}") from None
     with opened as f:
         try:
             for number, row in enumerate(csv.DictReader(f), start=2):
                 if number == 2 and "path" not in row:
-                    raise UserError(f"manifest {path} has no 'path' column (its first row "
-                                    "names the columns: path, and optionally size and output)")
+                    raise UserError(f"manifest {shown(path)} has no 'path' column (its first "
+                                    "row names the columns: path, and optionally size and "
+                                    "output)")
                 yield _manifest_row(path, folder, number, row)
-        except (csv.Error, UnicodeDecodeError) as exc:
-            raise UserError(f"cannot read manifest {path}: {exc}") from None
+        except csv.Error as exc:
+            raise UserError(f"cannot read manifest {shown(path)}: {exc}") from None
 
 
-def _manifest_row(manifest: str, folder: str, number: int, row: dict
-                  ) -> tuple[str, str, SizeRule | None]:
+def _a(kind: str) -> str:
+    """:func:`ebd.outputs.existing_kind`'s word with its article."""
+    return f"a {kind}" if kind in ("file", "folder") else kind
+
+
+def _manifest_row(manifest: str, folder: str, number: int, row: dict) -> Source:
+    """One row's source; a bad row (no path, a name the system cannot hold, an output
+    outside the output folder or hidden in it) is its error."""
     name = (row.get("path") or "").strip()
+    output = (row.get("output") or "").strip()
+    where = f"manifest {shown(manifest)}, row {number}"
     if not name:
-        raise UserError(f"manifest {manifest}, row {number}: no path")
+        return "", output, None, f"{where}: no path"
     absolute = is_url(name) or os.path.isabs(name)
     source = name if absolute else _join(folder, name)
-    output = (row.get("output") or "").strip() or (PurePosixPath(name).name if absolute
-                                                   else name)
+    output = output or (PurePosixPath(name).name if absolute else name)
     parts = PurePosixPath(output).parts
+    try:
+        if not is_url(source):
+            check_name(_local(source), "path")
+        check_name(output, "output")
+    except UserError as exc:
+        return one_line(source), one_line(output), None, f"{where}: {exc}"
     if PurePosixPath(output).is_absolute() or ".." in parts or not parts:
-        raise UserError(f"manifest {manifest}, row {number}: output {output!r} must be a "
-                        "name inside the output folder")
+        return source, output, None, (f"{where}: output {shown(output)} must be a name "
+                                      "inside the output folder")
+    if any(part.startswith(".") for part in parts):
+        return source, output, None, (f"{where}: output {shown(output)} is hidden (the "
+                                      "output folder's own files are)")
     size = (row.get("size") or "").strip()
-    return source, output, SizeRule(size=size) if size else None
+    return source, output, SizeRule(size=size) if size else None, None
 
 
 def _mask_path(source: str, pattern: str | None) -> str | None:
@@ -334,34 +422,110 @@ def _output_name(relative: str, output_format: str, kind: str) -> str:
 
 # --- the output folder -------------------------------------------------------------
 
+@contextlib.contextmanager
+def outdir_lock(outdir: str) -> Iterator[None]:
+    """Make the local folder ``outdir`` (its parent must exist) and hold its lock,
+    :data:`LOCK_FILE` (an advisory ``flock``, removed at the end), until the block ends:
+    a second batch on the folder is refused at once, in one line. A folder made here
+    that is empty at the end (a run refused before any work) is removed again. URLs and
+    systems without ``fcntl`` get no lock."""
+    if is_url(outdir):
+        yield
+        return
+    folder = Path(_local(outdir))
+    check_writable(folder, folder=True)
+    kind = existing_kind(folder, "OUTDIR")
+    if kind not in (None, "folder"):
+        raise UserError(f"cannot write into {shown(outdir)}: it is {_a(kind)}, not a folder")
+    try:
+        folder.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot make {shown(outdir)}: {exc.strerror or exc}") from None
+    try:
+        with _locked(folder / LOCK_FILE, outdir):
+            yield
+    finally:
+        if kind is None:
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty
+
+
+@contextlib.contextmanager
+def _locked(path: Path, outdir: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the regular file ``path`` (made if missing, never
+    through a symlink, and removed at the end), or refuse in one line if another process
+    holds it."""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    for _ in range(3):  # a lock file removed by the batch that held it: open the new one
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+        except OSError as exc:
+            raise UserError(f"cannot lock {shown(outdir)}: {shown(path)}: "
+                            f"{exc.strerror or exc}") from None
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise UserError(f"cannot lock {shown(outdir)}: {shown(path)} is not a "
+                                "regular file")
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise UserError(f"another ebd batch is writing into {shown(outdir)} (it holds "
+                            f"{LOCK_FILE} there): one batch at a time per folder; wait for "
+                            "it to end, or choose another folder") from None
+        except BaseException:
+            os.close(fd)
+            raise
+        if _inode(str(path)) == (os.fstat(fd).st_dev, os.fstat(fd).st_ino):
+            break
+        os.close(fd)
+    else:
+        raise UserError(f"cannot lock {shown(outdir)}: its lock file keeps changing")
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):  # a batch waiting on it then opens a new one
+            os.unlink(path)
+        os.close(fd)  # which releases the lock
+
+
 def prepare_outdir(outdir: str, state: dict, overwrite: bool) -> None:
-    """Make ``outdir`` (its parent must exist), refuse one that an earlier batch filled
-    with other options (unless ``overwrite``), record ``state`` in it, and remove what
-    killed writers left there."""
+    """In ``outdir`` (made by :func:`outdir_lock`, or a URL), refuse an earlier batch's
+    state file (:data:`STATE_FILE`) with other options, or one that cannot be read (unless
+    ``overwrite``), record ``state``, and remove what killed writers left there."""
     state_path = _join(outdir, STATE_FILE)
     if is_url(outdir):
         fs, state_remote = _filesystem(state_path)
         earlier = fs.cat_file(state_remote) if fs.exists(state_remote) else None
+        if earlier is not None and not overwrite:
+            try:
+                earlier = parse_json(earlier.decode("utf-8"))
+            except (UnicodeDecodeError, UserError) as exc:
+                raise UserError(f"the batch state file {state_path} cannot be read ({exc}): "
+                                "give --overwrite to redo the outputs, or another folder"
+                                ) from None
     else:
-        folder = Path(_local(outdir))
-        check_writable(folder, folder=True)
-        if folder.exists() and not folder.is_dir():
-            raise UserError(f"cannot write into {outdir}: it is not a folder")
-        try:
-            folder.mkdir(exist_ok=True)
-        except OSError as exc:
-            raise UserError(f"cannot make {outdir}: {exc.strerror or exc}") from None
-        earlier = Path(state_path).read_bytes() if Path(state_path).is_file() else None
-        remove_folder_leftovers(folder)
+        kind = existing_kind(Path(state_path), "the batch state file")
+        if kind not in (None, "file"):
+            raise UserError(f"the batch state file {shown(state_path)} is {_a(kind)}: move it "
+                            "away, or choose another folder")
+        earlier = None
+        if kind == "file" and not overwrite:
+            try:
+                earlier = read_json(state_path, "the batch state file")
+            except UserError as exc:
+                raise UserError(f"{exc}: give --overwrite to redo the outputs, or another "
+                                "folder") from None
+        remove_folder_leftovers(Path(_local(outdir)))
     if earlier is not None and not overwrite:
-        try:
-            before = json.loads(earlier).get("options")
-        except (ValueError, AttributeError):
-            before = None
+        before = earlier.get("options") if isinstance(earlier, dict) else None
         if before != state["options"]:
-            changed = sorted(k for k in state["options"]
-                             if not isinstance(before, dict) or before.get(k) != state["options"][k])
-            raise UserError(f"{outdir} holds the outputs of a batch with other options "
+            changed = sorted(k for k, v in state["options"].items()
+                             if not isinstance(before, dict) or before.get(k) != v)
+            raise UserError(f"{shown(outdir)} holds the outputs of a batch with other options "
                             f"({', '.join(changed) or 'unreadable'}): give --overwrite to "
                             "redo them, or another folder")
     if is_url(outdir):
@@ -435,9 +599,19 @@ def run_item(item: BatchItem, settings: BatchSettings) -> dict:
         if item.rule is None:
             raise UserError("no size: give a size rule (--size, --width, --height, --aspect or "
                             "--scale) or a size column in the manifest")
+        _check_source(item.source)
+        check_output(item)  # again here: the folders may have changed since the batch began
         RESIZERS[item.kind](item, settings, row)
 
     return _guarded(item, resize)
+
+
+def _check_source(source: str) -> None:
+    """Refuse a local input that is not a regular file (a FIFO would block its reader)."""
+    if not is_url(source):
+        kind = existing_kind(Path(_local(source)), "input")
+        if kind not in (None, "file"):
+            raise UserError(f"input {shown(source)} is {_a(kind)}: only regular files are read")
 
 
 def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
@@ -454,7 +628,7 @@ def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
                  if path and local is None]
         job, picture = resize_file(source, item.rule, settings.options, protect, keep,
                                    renderer=_renderer())
-        if _write(item.output, picture, job.has_alpha, settings.jpeg_background):
+        if _write(item, picture, job.has_alpha, settings.jpeg_background):
             notes.append("JPEG has no transparency: laid over --jpeg-background")
         if job.protection.get("faces") == 0:
             notes.append("no faces found")
@@ -533,7 +707,7 @@ def _write_video(item: BatchItem, plan: VideoPlan, shots: list[video.ShotGrids],
     its audio (:func:`ebd.video.write_video`, atomically); its row, whose time is that of
     all its tasks (``seconds``: its first one's). Never raises."""
     def write(row: dict) -> None:
-        _make_parent(item.output)
+        _make_parent(item)
         audio = video.write_video(item.source, item.output, plan.options,
                                   (grid for shot in shots for grid in shot.grids))
         iterations = [n for shot in shots for n in shot.iterations]
@@ -590,11 +764,12 @@ def _complete(path: str, size: tuple[int, int]) -> bool:
     return (rgba.shape[1], rgba.shape[0]) == tuple(size)
 
 
-def _write(output: str, picture, keep_alpha: bool, jpeg_background) -> bool:
-    """Write the picture to ``output`` (a path: atomically, by ``ebd resize``'s writer;
-    a URL: one upload); whether JPEG flattened its transparency."""
+def _write(item: BatchItem, picture, keep_alpha: bool, jpeg_background) -> bool:
+    """Write the picture to the item's output (a path: atomically, by ``ebd resize``'s
+    writer; a URL: one upload); whether JPEG flattened its transparency."""
+    output = item.output
     if not is_url(output):
-        _make_parent(output)
+        _make_parent(item)
         return save_image(_local(output), picture, keep_alpha, jpeg_background, clean=False)
     fs, remote = _filesystem(output)
     data = io.BytesIO()
@@ -606,12 +781,16 @@ def _write(output: str, picture, keep_alpha: bool, jpeg_background) -> bool:
     return flattened
 
 
-def _make_parent(output: str) -> None:
-    """Make the folder of the local path ``output`` (and those above it)."""
+def _make_parent(item: BatchItem) -> None:
+    """Make the folder of the item's local output (and those above it), inside its output
+    folder (:func:`check_output`, before and after)."""
+    check_output(item)
     try:
-        os.makedirs(Path(_local(output)).parent, exist_ok=True)
+        os.makedirs(Path(_local(item.output)).parent, exist_ok=True)
     except OSError as exc:
-        raise WriteError(f"cannot write {output}: {exc.strerror or exc}", exc.errno) from None
+        raise WriteError(f"cannot write {item.output}: {exc.strerror or exc}",
+                         exc.errno) from None
+    check_output(item)
 
 
 # --- results -------------------------------------------------------------------------
@@ -619,22 +798,50 @@ def _make_parent(output: str) -> None:
 class ResultsFile:
     """A results file, CSV or JSON Lines (``.jsonl``, ``.ndjson``) by its suffix. Rows are
     appended and flushed one at a time, so a killed batch leaves the rows it finished;
-    a rerun appends its own (an input's last row is its state)."""
+    a rerun appends its own (an input's last row is its state). Rows are only appended
+    to a results file: an existing file whose first row is not this one's is refused.
+    A name that is not UTF-8 is written as its bytes (``surrogateescape``; JSON Lines
+    escape it as ``\\udcXX``)."""
 
     SUFFIXES = (".csv", ".jsonl", ".ndjson")
 
     @classmethod
     def check(cls, path: str) -> None:
-        """Refuse a results path of another type, or one that cannot be written."""
+        """Refuse a results path of another type, one that cannot be written, one that is
+        not a regular file, or an existing file that is not a batch's results."""
         if Path(path).suffix.lower() not in cls.SUFFIXES:
-            raise UserError(f"cannot write results {path}: use a .csv or .jsonl file")
+            raise UserError(f"cannot write results {shown(path)}: use a .csv or .jsonl file")
+        kind = existing_kind(check_name(path, "--results"), "--results")
+        if kind not in (None, "file"):
+            raise UserError(f"cannot write results {shown(path)}: it is {_a(kind)}; only "
+                            "regular files are appended to")
         check_writable(path)
+        if kind == "file" and not cls._results(path):
+            raise UserError(f"cannot write results {shown(path)}: it exists and is not the "
+                            f"results of a batch (its first row is not "
+                            f"{','.join(RESULT_FIELDS)}); give another --results file")
+
+    @staticmethod
+    def _results(path: str) -> bool:
+        """Whether the file at ``path`` is empty or starts with a results row."""
+        try:
+            with open(path, "rb") as f:
+                first = f.readline(64 * 1024)
+        except OSError as exc:
+            raise UserError(f"cannot read results {shown(path)}: {exc.strerror or exc}") from None
+        line = first.rstrip(b"\r\n")  # a whole first row, or one torn by a kill
+        if Path(path).suffix.lower() == ".csv":
+            header = ",".join(RESULT_FIELDS).encode()
+            return line == header or header.startswith(line)
+        start = b'{"input": '  # how json.dumps writes a row's first field
+        return line.startswith(start) or start.startswith(line)
 
     def __init__(self, path: str):
         self.check(path)
         self.path, self.csv = path, Path(path).suffix.lower() == ".csv"
         try:
-            self._file = open(path, "a+", encoding="utf-8", newline="")
+            self._file = open(path, "a+", encoding="utf-8", errors="surrogateescape",
+                              newline="")
             self._file.seek(0, os.SEEK_END)
             if self._file.tell() > 0:
                 self._file.seek(self._file.tell() - 1)
@@ -642,7 +849,8 @@ class ResultsFile:
             else:
                 torn = False
         except OSError as exc:
-            raise UserError(f"cannot write results {path}: {exc.strerror or exc}") from None
+            raise UserError(f"cannot write results {shown(path)}: {exc.strerror or exc}"
+                            ) from None
         if torn:
             self._append("\n")
         if self._file.tell() == 0 and self.csv:

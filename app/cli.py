@@ -358,6 +358,7 @@ def _add_batch(sub) -> None:
 
 def _run_batch(args: argparse.Namespace) -> int:
     from . import batch
+    from .outputs import shown
 
     if args.workers is not None and (args.scheduler or args.workers < 1):
         raise UserError("--workers is the local cluster's size, at least 1 (not with "
@@ -367,15 +368,19 @@ def _run_batch(args: argparse.Namespace) -> int:
             else None)
     settings = batch.BatchSettings(_resize_options(args), args.jpeg_background, args.overwrite,
                                    _video_flags(args))
-    if args.results:
-        batch.ResultsFile.check(args.results)
+    _check_batch_outputs(args)
     collected = batch.collect_items(args.inputs, args.output, rule, args.protect,
-                                    args.keep_size, args.format, exclude=[args.results])
+                                    args.keep_size, args.format,
+                                    others=[("--results", args.results)])
     if collected.inside_output:
         print(f"ebd: note: {collected.inside_output} files inside the output folder "
-              f"{args.output} are not read", file=sys.stderr)
+              f"{shown(args.output)} are not read", file=sys.stderr)
+    if collected.repeated:
+        print(f"ebd: note: {collected.repeated} inputs named again (the same file twice, "
+              "through one spelling or another) are resized once, as first named",
+              file=sys.stderr)
     if not collected.items and not collected.refused:
-        raise UserError(f"no images in {', '.join(args.inputs)}")
+        raise UserError(f"no images in {', '.join(map(shown, args.inputs))}")
     state = batch.batch_state(settings, rule, {"protect": args.protect,
                                                "keep_size": args.keep_size,
                                                "format": args.format})
@@ -383,20 +388,39 @@ def _run_batch(args: argparse.Namespace) -> int:
 
     def report(row: dict) -> None:
         if row["status"] == "failed" and not args.results:
-            print(f"ebd: failed: {row['input']}: {row['error']}", file=sys.stderr)
+            print(f"ebd: failed: {shown(row['input'])}: {row['error']}", file=sys.stderr)
 
-    with batch.dask_client(args.scheduler, args.workers) as client:
+    with batch.outdir_lock(args.output), batch.dask_client(args.scheduler,
+                                                            args.workers) as client:
         batch.prepare_outdir(args.output, state, args.overwrite)
         with (batch.ResultsFile(args.results) if args.results
               else contextlib.nullcontext()) as results:
             summary = batch.run_batch(client, collected, settings, results, progress, report)
     c = summary.counts
-    print(f"{args.output}: {c['ok']} resized, {c['skipped']} already complete, {c['failed']} "
-          f"failed in {summary.seconds:.1f} s ({c['ok'] / max(summary.seconds, 1e-9):.2f} "
-          f"images/s)" + (f"; results in {args.results}" if args.results else ""))
+    print(f"{shown(args.output)}: {c['ok']} resized, {c['skipped']} already complete, "
+          f"{c['failed']} failed in {summary.seconds:.1f} s "
+          f"({c['ok'] / max(summary.seconds, 1e-9):.2f} images/s)" + (f"; results in {shown(args.results)}" if args.results else ""))
     if summary.stopped:
         raise UserError(summary.stopped)
     return 1 if c["failed"] else 0
+
+
+def _check_batch_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, a ``--results`` file that is an input argument (a
+    manifest, say, through symlinks and hard links too), not a regular file, or not a
+    batch's results (the batch's items are checked by :func:`ebd.batch.collect_items`)."""
+    from . import batch
+    from .outputs import OutputPlan
+
+    if not args.results:
+        return
+    plan = OutputPlan()
+    for text in args.inputs:
+        if not batch.is_url(text):
+            plan.read("input", text)
+    plan.write("--results", args.results)
+    plan.check()
+    batch.ResultsFile.check(args.results)
 
 
 def _add_deform(sub) -> None:

@@ -102,7 +102,8 @@ def test_resume_after_a_kill(tmp_path):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
-            if out.is_dir() and len([p for p in out.iterdir() if p.suffix != ".part"]) >= 4:
+            if out.is_dir() and len([p for p in out.iterdir()
+                                     if not p.name.startswith(".")]) >= 3:
                 break
             time.sleep(0.02)
     finally:
