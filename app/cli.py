@@ -399,7 +399,8 @@ def _run_batch(args: argparse.Namespace) -> int:
     c = summary.counts
     print(f"{shown(args.output)}: {c['ok']} resized, {c['skipped']} already complete, "
           f"{c['failed']} failed in {summary.seconds:.1f} s "
-          f"({c['ok'] / max(summary.seconds, 1e-9):.2f} images/s)" + (f"; results in {shown(args.results)}" if args.results else ""))
+          f"({c['ok'] / max(summary.seconds, 1e-9):.2f} images/s)"
+          + (f"; results in {shown(args.results)}" if args.results else ""))
     if summary.stopped:
         raise UserError(summary.stopped)
     return 1 if c["failed"] else 0
