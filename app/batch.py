@@ -170,7 +170,7 @@ def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
     out_key = _key(outdir)
     reserved = {_key(p): what for what, p in others if p}
     reserved_inodes = {_inode(p) for _, p in others if p and not is_url(p)} - {None}
-    manifests = {_key(p): f"manifest {p}" for p in inputs if _is_manifest(p)}
+    manifests = {_key(p): f"manifest {p}" for p in inputs if is_manifest(p)}
     found: dict[str, tuple[str, str, SizeRule | None]] = {}
     refused: list[dict] = []
     inside = repeated = 0
@@ -245,7 +245,8 @@ def check_output(item: BatchItem) -> None:
         check_inside(_local(item.outdir), _local(item.output), "output")
 
 
-def _is_manifest(text: str) -> bool:
+def is_manifest(text: str) -> bool:
+    """Whether the INPUT ``text`` names a CSV manifest."""
     return text.lower().endswith(".csv") and not _GLOB.search(text)
 
 
@@ -256,7 +257,7 @@ Source = tuple[str, str, "SizeRule | None", "str | None"]
 
 def _sources(text: str) -> Iterator[Source]:
     """The sources of one INPUT argument (see :data:`Source`)."""
-    if _is_manifest(text):
+    if is_manifest(text):
         yield from _manifest(text)
     elif _GLOB.search(text):
         base = _glob_base(text)

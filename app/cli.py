@@ -418,7 +418,7 @@ def _check_batch_outputs(args: argparse.Namespace) -> None:
     plan = OutputPlan()
     for text in args.inputs:
         if not batch.is_url(text):
-            plan.read("input", text)
+            plan.read("manifest" if batch.is_manifest(text) else "input", text)
     plan.write("--results", args.results)
     plan.check()
     batch.ResultsFile.check(args.results)

@@ -1,0 +1,276 @@
+"""``ebd batch`` on hostile folders and manifests: symlinks leading out of the output
+folder, results onto inputs, repeated and bad manifest rows, special files, a second
+batch on one folder, names that are not UTF-8, and a state file nested too deep."""
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from ebd import batch
+from ebd.errors import UserError
+from ebd.resizing import ResizeOptions, SizeRule
+
+from .conftest import one_line_error, run_cli
+from .test_batch import _images, _rows
+
+distributed = pytest.importorskip("distributed", reason="ebd batch needs the batch extra")
+
+RULE = ("--width", "40", "--cell", "8")
+
+
+@pytest.fixture(scope="module")
+def threads():
+    """A one-worker Dask cluster in this process, shared by this module's tests."""
+    with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1,
+                                  dashboard_address=":0") as local:
+        yield local
+
+
+def _batch(threads, *args) -> tuple[int, str]:
+    return run_cli("batch", *args, "--scheduler", threads.scheduler_address)
+
+
+@contextlib.contextmanager
+def _fifo(path: Path):
+    """A FIFO at ``path``, with a writer waiting on it: code that wrongly reads it gets an
+    empty file (and so another error than the one expected) instead of blocking."""
+    os.mkfifo(path)
+    writer = threading.Thread(target=lambda: open(path, "wb").close(), daemon=True)
+    writer.start()
+    try:
+        yield
+    finally:  # a reader of our own, so that the writer ends whether or not it was read
+        os.close(os.open(path, os.O_RDONLY | os.O_NONBLOCK))
+        writer.join()
+
+
+def test_a_symlinked_subfolder_of_the_output_folder_is_a_failed_row(tmp_path, threads):
+    """IN/sub/photo.png with OUT/sub a symlink to another folder: that folder's photo.png
+    is kept, the row fails naming the symlink, the other image is written."""
+    _images(tmp_path / "in" / "sub", 1)
+    _images(tmp_path / "in", 1)
+    elsewhere = tmp_path / "elsewhere"
+    _images(elsewhere, 1, seed=5)
+    before = (elsewhere / "img00.png").read_bytes()
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "sub").symlink_to(elsewhere, target_is_directory=True)
+    results = tmp_path / "r.csv"
+    code, err = _batch(threads, tmp_path / "in", "-o", tmp_path / "out", *RULE,
+                       "--results", results)
+    assert code == 1, err
+    rows = {os.path.relpath(r["input"], tmp_path / "in"): r for r in _rows(results)}
+    assert rows["img00.png"]["status"] == "ok"
+    assert rows["sub/img00.png"]["status"] == "failed"
+    assert "leads out of" in rows["sub/img00.png"]["error"]
+    assert (elsewhere / "img00.png").read_bytes() == before
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["img00.png"]
+
+
+def test_the_worker_checks_the_output_folder_again(tmp_path):
+    """A symlink made after the items were collected still fails the row, on the worker."""
+    _images(tmp_path / "in" / "sub", 1)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    collected = batch.collect_items([str(tmp_path / "in")], str(tmp_path / "out"),
+                                    SizeRule(width=20))
+    assert not collected.refused
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "sub").symlink_to(elsewhere, target_is_directory=True)
+    settings = batch.BatchSettings(ResizeOptions())
+    row = batch.run_item(collected.items[0], settings)
+    assert row["status"] == "failed" and "leads out of" in row["error"], row
+    assert not any(elsewhere.iterdir())
+
+
+def _manifest(path: Path, rows: list[list[str]], header=("path", "size", "output")) -> Path:
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        csv.writer(f).writerows([list(header), *rows])
+    return path
+
+
+@pytest.mark.parametrize("link", ["same", "symlink", "hardlink"])
+def test_results_onto_the_manifest_are_refused(tmp_path, link):
+    paths = _images(tmp_path / "in", 1)
+    manifest = _manifest(tmp_path / "in" / "list.csv", [[paths[0].name, "", ""]])
+    before = manifest.read_bytes()
+    results = manifest if link == "same" else tmp_path / "r.csv"
+    if link == "symlink":
+        results.symlink_to(manifest)
+    elif link == "hardlink":
+        os.link(manifest, results)
+    code, err = run_cli("batch", manifest, "-o", tmp_path / "out", *RULE, "--results", results)
+    one_line_error(code, err, "--results", "manifest")
+    assert manifest.read_bytes() == before and not (tmp_path / "out").exists()
+
+
+def test_results_onto_a_file_that_is_no_results_are_refused(tmp_path):
+    """An image (hard-linked under a .csv name) or another CSV is never appended to."""
+    paths = _images(tmp_path / "in", 1)
+    image = tmp_path / "image.csv"
+    os.link(paths[0], image)
+    other = tmp_path / "other.jsonl"
+    other.write_text('{"a": 1}\n')
+    for results in (image, other):
+        before = results.read_bytes()
+        code, err = run_cli("batch", tmp_path / "in", "-o", tmp_path / "out", *RULE,
+                            "--results", results)
+        one_line_error(code, err, "not the results of a batch")
+        assert results.read_bytes() == before and not (tmp_path / "out").exists()
+
+
+def test_an_output_onto_a_mask_is_a_failed_row(tmp_path, threads):
+    """A manifest's output onto the file that --protect names for every image (outputs
+    are images: they cannot fall on the results or a manifest, .csv files)."""
+    out = tmp_path / "out"
+    paths = _images(tmp_path / "in", 2)
+    manifest = _manifest(tmp_path / "in" / "list.csv", [[paths[0].name, "", "m.png"],
+                                                        [paths[1].name, "", ""]])
+    results = tmp_path / "r.csv"
+    code, err = _batch(threads, manifest, "-o", out, *RULE, "--protect", out / "m.png",
+                       "--results", results)
+    assert code == 1, err
+    rows = {os.path.basename(r["input"]): r for r in _rows(results)}
+    assert [rows[p.name]["status"] for p in paths] == ["failed", "ok"]
+    assert "would replace mask" in rows[paths[0].name]["error"]
+    assert not (out / "m.png").exists()
+
+
+def test_repeated_rows_get_a_note_with_their_count(tmp_path, threads):
+    """31 rows naming 13 files (through two spellings too): 13 rows, and a note of 18."""
+    (tmp_path / "in").mkdir()
+    names = [f"f{i:02d}.txt" for i in range(13)]  # not images: each fails at once
+    for name in names:
+        (tmp_path / "in" / name).write_text("not an image")
+    rows = [[name, "", ""] for name in names] + [[names[i % 13], "", ""] for i in range(9)]
+    rows += [[f"./{names[i]}", "", ""] for i in range(9)]
+    manifest = _manifest(tmp_path / "in" / "list.csv", rows)
+    results = tmp_path / "r.csv"
+    code, err = _batch(threads, manifest, "-o", tmp_path / "out", *RULE, "--results", results)
+    assert code == 1, err
+    assert len(_rows(results)) == 13
+    notes = [line for line in err.splitlines() if "named again" in line]
+    assert len(notes) == 1 and "18 inputs" in notes[0], err
+
+
+def test_bad_manifest_rows_are_failed_rows(tmp_path, threads):
+    paths = _images(tmp_path / "in", 1)
+    manifest = _manifest(tmp_path / "in" / "list.csv", [
+        [paths[0].name, "", ""], [paths[0].name, "", "../up.png"],
+        [paths[0].name, "", "/abs.png"], [paths[0].name, "", ".ebd-batch.json"],
+        ["", "", "x.png"], ["nul\x00.png", "", ""], ["x" * 300 + ".png", "", ""]])
+    results = tmp_path / "r.jsonl"
+    code, err = _batch(threads, manifest, "-o", tmp_path / "out", *RULE, "--results", results)
+    assert code == 1, err
+    rows = [json.loads(line) for line in results.read_text().splitlines()]
+    assert [r["status"] for r in rows].count("ok") == 1 and len(rows) == 7
+    errors = " | ".join(r["error"] for r in rows if r["status"] == "failed")
+    for words in ("must be a name inside", "hidden", "no path", "NUL", "bytes, over the"):
+        assert words in errors, errors
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [".ebd-batch.json",
+                                                                    paths[0].name]
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_a_manifest_must_be_a_regular_file(tmp_path, kind):
+    _images(tmp_path / "in", 1)
+    manifest = tmp_path / "list.csv"
+    with _fifo(manifest) if kind == "fifo" else contextlib.nullcontext():
+        if kind == "device":
+            manifest.symlink_to("/dev/null")
+        code, err = run_cli("batch", manifest, "-o", tmp_path / "out", *RULE)
+    one_line_error(code, err, "manifest", "regular file")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_fifo_in_a_folder_is_a_failed_row(tmp_path, threads):
+    _images(tmp_path / "in", 1)
+    results = tmp_path / "r.csv"
+    with _fifo(tmp_path / "in" / "pipe.png"):
+        code, err = _batch(threads, tmp_path / "in", "-o", tmp_path / "out", *RULE,
+                           "--results", results)
+    assert code == 1, err
+    rows = {os.path.basename(r["input"]): r for r in _rows(results)}
+    assert rows["img00.png"]["status"] == "ok"
+    assert rows["pipe.png"]["status"] == "failed" and "a FIFO" in rows["pipe.png"]["error"]
+
+
+def test_a_second_batch_on_one_folder_is_refused(tmp_path, threads):
+    """While the lock is held (here, by the test, with the batch's own lock), a real
+    second ``ebd batch`` process refuses at once in one line, naming the folder."""
+    _images(tmp_path / "in", 1)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "ebd", "batch", str(tmp_path / "in"), "-o", str(out),
+               *RULE, "--workers", "1"]
+    with batch.outdir_lock(str(out)):
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    one_line_error(proc.returncode, proc.stderr, "another ebd batch", str(out))
+    assert not out.exists()  # the lock's folder, made for it and empty, is removed again
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == [".ebd-batch.json", "img00.png"]
+
+
+def test_the_lock_refuses_in_process_too(tmp_path):
+    out = tmp_path / "out"
+    with batch.outdir_lock(str(out)):
+        with pytest.raises(UserError, match="another ebd batch .* one batch at a time"):
+            with batch.outdir_lock(str(out)):
+                pass
+        assert (out / batch.LOCK_FILE).is_file()
+    with batch.outdir_lock(str(out)):  # free again
+        pass
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".jsonl"])
+def test_names_that_are_not_utf8_are_written_with_surrogateescape(tmp_path, threads, suffix):
+    """7 images, one of them named by bytes that are not UTF-8: the batch completes, and
+    its row names the file as its bytes (CSV) or as \\udcXX escapes (JSON Lines)."""
+    paths = _images(tmp_path / "in", 7)
+    odd = os.fsdecode(os.fsencode(str(tmp_path / "in")) + b"/caf\xe9.png")
+    os.rename(paths[0], odd)
+    results = tmp_path / f"r{suffix}"
+    code, err = _batch(threads, tmp_path / "in", "-o", tmp_path / "out", *RULE,
+                       "--results", results)
+    assert code == 0, err
+    if suffix == ".csv":
+        with open(results, newline="", encoding="utf-8", errors="surrogateescape") as f:
+            rows = list(csv.DictReader(f))
+        assert b"caf\xe9.png" in results.read_bytes()
+    else:
+        rows = [json.loads(line) for line in results.read_text(encoding="ascii").splitlines()]
+    assert len(rows) == 7 and {r["status"] for r in rows} == {"ok"}
+    assert odd in {r["input"] for r in rows}
+    assert os.path.isfile(os.fsencode(str(tmp_path / "out")) + b"/caf\xe9.png")
+
+
+def test_a_state_file_nested_too_deep_is_one_line(tmp_path, threads):
+    """100,000 nested brackets in .ebd-batch.json: one line (not RecursionError) that
+    names the file and --overwrite, which then redoes the folder."""
+    _images(tmp_path / "in", 1)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / batch.STATE_FILE).write_text("[" * 100_000 + "]" * 100_000)
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE)
+    one_line_error(code, err, batch.STATE_FILE, "nested", "--overwrite")
+    assert not (out / "img00.png").exists()
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
+    assert code == 0, err
+    assert json.loads((out / batch.STATE_FILE).read_text())["version"] == 1
+
+
+def test_a_state_file_that_is_a_fifo_is_one_line(tmp_path, threads):
+    _images(tmp_path / "in", 1)
+    out = tmp_path / "out"
+    out.mkdir()
+    with _fifo(out / batch.STATE_FILE):
+        code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
+    one_line_error(code, err, batch.STATE_FILE, "a FIFO")
+    assert not (out / "img00.png").exists()
