@@ -309,7 +309,7 @@ def test_aspect_texts_give_a_size_or_one_line(text, fit, w, h):
 
 
 @given(st.lists(st.lists(st.text(max_size=8), max_size=4), max_size=6))
-def test_manifests_give_items_or_one_line(tmp_path_factory, table):
+def test_manifests_give_items_or_rows_or_one_line(tmp_path_factory, table):
     from ebd.batch import collect_items
 
     folder = tmp_path_factory.mktemp("manifest")
@@ -323,6 +323,8 @@ def test_manifests_give_items_or_one_line(tmp_path_factory, table):
     else:
         for item in collected.items:
             assert os.path.commonpath([item.output, str(folder / "out")]) == str(folder / "out")
+        for row in collected.refused:  # a bad row is a failed row, its error one line
+            assert row["status"] == "failed" and "\n" not in row["error"]
 
 
 def test_a_glob_keeps_the_folders_below_its_base(tmp_path, thread_cluster):
