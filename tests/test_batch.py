@@ -102,7 +102,8 @@ def test_resume_after_a_kill(tmp_path):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
-            if out.is_dir() and len([p for p in out.iterdir() if p.suffix != ".part"]) >= 4:
+            if out.is_dir() and len([p for p in out.iterdir()
+                                     if not p.name.startswith(".")]) >= 3:
                 break
             time.sleep(0.02)
     finally:
@@ -306,7 +307,7 @@ def test_aspect_texts_give_a_size_or_one_line(text, fit, w, h):
 
 
 @given(st.lists(st.lists(st.text(max_size=8), max_size=4), max_size=6))
-def test_manifests_give_items_or_one_line(tmp_path_factory, table):
+def test_manifests_give_items_or_rows_or_one_line(tmp_path_factory, table):
     from ebd.batch import collect_items
 
     folder = tmp_path_factory.mktemp("manifest")
@@ -320,6 +321,8 @@ def test_manifests_give_items_or_one_line(tmp_path_factory, table):
     else:
         for item in collected.items:
             assert os.path.commonpath([item.output, str(folder / "out")]) == str(folder / "out")
+        for row in collected.refused:  # a bad row is a failed row, its error one line
+            assert row["status"] == "failed" and "\n" not in row["error"]
 
 
 def test_a_glob_keeps_the_folders_below_its_base(tmp_path, thread_cluster):
