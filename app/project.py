@@ -9,7 +9,10 @@ one object keep their shape.
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -306,3 +309,29 @@ def image_outside(project_path: str | Path, image: str | Path) -> bool:
     Loading such an image needs the user's consent: a shared project could otherwise
     pull any file the user can read into its pictures."""
     return not Path(image).resolve().is_relative_to(Path(project_path).parent.resolve())
+
+
+#: The hash of a file's fingerprint.
+FINGERPRINT = "sha256"
+#: A fingerprint that no file has: of a file that is not known.
+UNKNOWN_FINGERPRINT = "unknown"
+
+
+def file_fingerprint(path: str | Path) -> str | None:
+    """The SHA-256 of a file's bytes (hex), or None when there is no file at ``path``: what
+    a writer compares to learn whether the file is still the one it read or wrote. A
+    UserError refuses what is not a regular file (opened without waiting on a FIFO)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        return None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise UserError(f"{path} is not a regular file")
+    with os.fdopen(fd, "rb") as f:
+        return hashlib.file_digest(f, FINGERPRINT).hexdigest()
+
+
+def bytes_fingerprint(data: bytes) -> str:
+    """The fingerprint :func:`file_fingerprint` gives a file of ``data``."""
+    return hashlib.new(FINGERPRINT, data).hexdigest()

@@ -2,10 +2,13 @@
 
 Everything undoable lives in :class:`ebd.edits.EditState`; an undo step stores the
 state before and after a change (a whole drag is one step). The document reads
-and writes project files through ``EditState.from_project`` and ``to_project``.
+and writes project files through ``EditState.from_project`` and ``to_project``, and
+keeps the fingerprint of the project file as it last read or wrote it, so that a save
+over a file another editor has changed since can be asked about.
 """
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,7 +20,8 @@ from ..deforming import load_traced
 from ..edits import EditState
 from ..errors import UserError
 from ..files import load_image
-from ..project import Project, load_project
+from ..project import (UNKNOWN_FINGERPRINT, Project, bytes_fingerprint, file_fingerprint,
+                       load_project)
 from ..psd import Pictures, is_psd, layer_names, load_psd
 
 
@@ -68,6 +72,9 @@ class Document(QObject):
         self._pictures: dict[tuple[str, ...], Pictures] = {}  # of this file, by layers
         self._layers: tuple[str, ...] = ()  # the layers the pictures are for
         self.path: Path | None = None  # the project file, once saved or opened
+        #: the fingerprint of that file as this document read or last wrote it (None: the
+        #: file did not exist)
+        self.disk_fingerprint: str | None = None
         self.mode = "deform"
         self.state = EditState()
         self.undo_stack = QUndoStack(self)
@@ -134,7 +141,7 @@ class Document(QObject):
         else:
             names, pictures = [], Pictures(*load_image(path))
         self._set_image(pictures, path, (), names)
-        self.path = None
+        self.path, self.disk_fingerprint = None, None
         self.extra = {}
         scale = 1.0 if display_scale is None else display_scale(self.size)
         self.state = EditState.for_image(self.size, scale)
@@ -142,20 +149,60 @@ class Document(QObject):
         self.image_changed.emit()
         self.state_changed.emit()
 
-    def open_project(self, path: str | Path, project: Project | None = None) -> None:
-        """Open a project file (``project``: its contents, when already read); raises
-        UserError and keeps the current document on failure."""
+    def open_project(self, path: str | Path, project: Project | None = None,
+                     fingerprint: str | None = None) -> None:
+        """Open a project file (``project``: its contents, when already read, and
+        ``fingerprint`` the file's, taken before it was read); raises UserError and keeps
+        the current document on failure."""
         path = Path(path)
-        self._show(project or load_project(path), path, path)
+        if project is None:
+            fingerprint = file_fingerprint(path)
+            project = load_project(path)
+        self._show(project, path, path)
+        self.disk_fingerprint = fingerprint
 
-    def restore(self, project: Project, source: Path, path: Path | None) -> None:
+    def restore(self, project: Project, source: Path, path: Path | None,
+                base: str | None) -> None:
         """Show work read from the autosave file ``source`` as unsaved changes to the
-        project file ``path`` (None: never saved); raises UserError as open_project."""
+        project file ``path`` (None: never saved) as it was when its fingerprint was
+        ``base``; raises UserError as open_project."""
         self._show(project, source, path)
+        self.disk_fingerprint = base
         self.undo_stack.resetClean()
 
-    def _show(self, project: Project, source: Path, path: Path | None) -> None:
+    def disk_changed(self) -> bool:
+        """Whether the project file is no longer the one this document read or last wrote:
+        another writer changed, replaced or deleted it since (a UserError when it is no
+        longer a regular file)."""
+        return self.path is not None and file_fingerprint(self.path) != self.disk_fingerprint
+
+    def reload(self, project: Project, fingerprint: str | None, replace: bool) -> bool:
+        """Replace the work with the project file's ``project`` as just read again (its
+        ``fingerprint`` taken before), as one undo step when it is of the same image;
+        otherwise only with ``replace``, as a new document. False when nothing changed
+        (an undo step could not hold it and ``replace`` was not given)."""
+        if Path(project.image).resolve() != self.image_path:
+            if not replace:
+                return False
+            self.open_project(self.path, project, fingerprint)
+            return True
         pictures = load_traced(project)
+        size = (pictures.image.shape[1], pictures.image.shape[0])
+        if size != self.size:
+            if not replace:
+                return False
+            self._show(project, self.path, self.path, pictures)
+        else:
+            state, self.mode, self.extra = EditState.from_project(project, size, self.path)
+            before, self.state = self.state, state
+            self.commit(before, "Reload from disk")
+        self.disk_fingerprint = fingerprint
+        self.undo_stack.setClean()
+        return True
+
+    def _show(self, project: Project, source: Path, path: Path | None,
+              pictures: Pictures | None = None) -> None:
+        pictures = pictures or load_traced(project)
         rgba = pictures.image
         state, mode, extra = EditState.from_project(project, (rgba.shape[1], rgba.shape[0]),
                                                     source)
@@ -172,20 +219,35 @@ class Document(QObject):
                    names: list[str] | None = None) -> None:
         """Show ``pictures`` of the file ``path`` with ``layers`` as objects (``names``: a
         new file's layers offered; None: the same file's)."""
+        resolved = path.resolve()  # first: a failure changes nothing
         if names is not None:
             self.layer_names, self._pictures = names, {layers: pictures}
         self.image, self.has_alpha = pictures.image, pictures.has_alpha
         self.backdrop, self._layers = pictures.backdrop, layers
-        self.image_path = path.resolve()
+        self.image_path = resolved
 
     def to_project(self) -> Project:
         """The document as a project (image path absolute; made relative on save)."""
         return self.state.to_project(self.image_path, self.mode, self.extra)
 
     def save(self, path: str | Path) -> None:
-        """Write the project atomically and mark the document clean."""
+        """Write the project atomically, keep the fingerprint of what was written, and mark
+        the document clean."""
         if self.image is None:
             raise UserError("there is no image to save a project for")
-        self.to_project().save(path)
-        self.path = Path(path)
+        path, project = Path(path), self.to_project()
+        project.save(path)
+        self.path, self.disk_fingerprint = path, written_fingerprint(path, project)
         self.undo_stack.setClean()
+
+
+def written_fingerprint(path: Path, project: Project) -> str:
+    """The fingerprint of the project file just written at ``path``, read back: when it no
+    longer holds ``project`` (another writer replaced it at once), one no file has."""
+    try:
+        data = path.read_bytes()
+        held = json.loads(data)
+    except (OSError, ValueError):
+        return UNKNOWN_FINGERPRINT
+    ours = json.loads(json.dumps(project.to_json(path)))
+    return bytes_fingerprint(data) if held == ours else UNKNOWN_FINGERPRINT

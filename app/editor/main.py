@@ -9,8 +9,9 @@ import sys
 from PySide6.QtGui import QSurfaceFormat
 from PySide6.QtWidgets import QApplication, QMessageBox
 
+from ..errors import UserError
 from ..resources import asset_path
-from .window import SAMPLE, MainWindow
+from .window import SAMPLE, MainWindow, one_line
 
 
 def configure_qt() -> None:
@@ -45,13 +46,27 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     app = start_application()
     window = MainWindow()
+    try:
+        return run(app, window, args)
+    finally:
+        window.worker.stop()  # on every way out: Qt aborts on a QThread destroyed running
+
+
+def run(app: QApplication, window: MainWindow, args: argparse.Namespace) -> int:
+    """Show the window on the work ``args`` name and run the editor; 2 (and one line on
+    stderr) when the file named cannot be opened."""
     window.show()
     app.processEvents()
     if window.canvas.gl_error:
         QMessageBox.critical(window, "No OpenGL", f"OpenGL 3.3 is not available: "
                              f"{window.canvas.gl_error}")
     if args.path:
-        window.open_path(args.path)
+        try:
+            window.load_path(args.path)
+        except UserError as exc:
+            print(f"ebd-editor: {one_line(exc)}", file=sys.stderr)
+            window.close()
+            return 2
     elif args.screenshot or not window.offer_recovery():
         window.open_path(asset_path(SAMPLE))
     if args.screenshot:

@@ -2,7 +2,10 @@
 
 A recovery file lives in the application's data folder, named by a hash of its
 project's absolute path (``untitled-<uuid>`` for a document never saved), with
-``-2``, ``-3``... when several editors have the same project open. Its lock is a
+``-2``, ``-3``... when several editors have the same project open. Beside the work it
+records the project file it is the unsaved state of and that file's fingerprint as
+the editor had read or written it, so that saving recovered work over a file changed
+since is asked about first. Its lock is a
 :class:`QLockFile`, which records the editor's PID, process name, host and boot id:
 a lock whose process is gone, or that was taken before the last reboot, is stale.
 A file whose lock can be taken is therefore an orphan, the work of an editor that
@@ -12,12 +15,13 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import os
 import uuid
 from pathlib import Path
 
 from PySide6.QtCore import QLockFile, QStandardPaths
 
-from ..project import Project, load_project
+from ..project import UNKNOWN_FINGERPRINT, Project, load_project
 
 SUFFIX = ".ebd.json"
 
@@ -29,7 +33,7 @@ def recovery_folder() -> Path:
 
 def project_key(project: Path) -> str:
     """The name a project's recovery files start with: a hash of its absolute path."""
-    return hashlib.sha256(str(Path(project).resolve()).encode("utf-8")).hexdigest()[:32]
+    return hashlib.sha256(os.fsencode(Path(project).resolve())).hexdigest()[:32]
 
 
 class Slot:
@@ -57,16 +61,21 @@ class Slot:
         self.path.unlink(missing_ok=True)
         self._lock.unlock()
 
-    def write(self, project: Project, original: Path | None) -> None:
-        """Autosave ``project``, the unsaved state of the project file ``original``."""
+    def write(self, project: Project, original: Path | None, base: str | None) -> None:
+        """Autosave ``project``, the unsaved state of the project file ``original`` as it
+        was when its fingerprint was ``base`` (None: there was no file)."""
         project.extra["recovery_of"] = str(original.resolve()) if original else None
+        project.extra["recovery_base"] = base
         project.save(self.path)
 
-    def read(self) -> tuple[Project, Path | None]:
-        """The autosaved project and the project file it is the unsaved state of."""
+    def read(self) -> tuple[Project, Path | None, str | None]:
+        """The autosaved project, the project file it is the unsaved state of, and the
+        fingerprint that file had (:data:`UNKNOWN_FINGERPRINT` when the autosave does not say)."""
         project = load_project(self.path)
         original = project.extra.pop("recovery_of", None)
-        return project, Path(original) if isinstance(original, str) else None
+        base = project.extra.pop("recovery_base", UNKNOWN_FINGERPRINT)
+        return (project, Path(original) if isinstance(original, str) else None,
+                base if base is None or isinstance(base, str) else UNKNOWN_FINGERPRINT)
 
 
 def claim(project: Path | None) -> Slot:

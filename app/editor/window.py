@@ -25,7 +25,7 @@ from ..mesh_exports import mesh_export_kind
 from ..model import DeformProblem, ResizeProblem, SceneProblem, inpaint_vacated
 from ..openraster import is_openraster
 from ..outline import alpha_channel, grabcut_outline, trace_alpha, trace_layer
-from ..project import image_outside, load_project
+from ..project import file_fingerprint, image_outside, load_project
 from ..resources import asset_path
 from . import recovery
 from .canvas import Canvas
@@ -49,6 +49,16 @@ ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
 #: Parameters whose changes in a row merge into one undo step (a slider's drag).
 MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
                  "n_frames", "expansion")
+#: What opening a file can raise for a bad file or name: a UserError, or what the system
+#: and pathlib raise for names over the limit, with a NUL or a lone surrogate, and for
+#: symlink loops (RuntimeError before Python 3.13).
+OPEN_ERRORS = (UserError, OSError, ValueError, UnicodeError, RuntimeError)
+
+
+def one_line(exc: BaseException) -> str:
+    """An error's message as one line that can be shown and printed (a lone surrogate in a
+    name escaped)."""
+    return first_line(exc).encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 _collector: GarbageCollector | None = None
@@ -1008,18 +1018,30 @@ class MainWindow(QMainWindow):
         """Open an image or a project, offering first the unsaved work of an editor that
         did not close on it; a message names any problem and the work is kept. False
         when nothing was opened."""
+        try:
+            return self.load_path(path)
+        except OPEN_ERRORS as exc:
+            QMessageBox.warning(self, "Cannot open", one_line(exc))
+            return False
+
+    def load_path(self, path: str | Path) -> bool:
+        """:meth:`open_path` raising what it would show, as a UserError."""
         path = Path(path)
         try:
-            if path.name.endswith(".json"):
-                slot = self._offer_recovery(self._orphans(path))
-                if slot is None and not self._open_project(path):
-                    return False
-            else:
-                self.doc.open_image(path, self.canvas.display_scale)
-                slot = None
-        except UserError as exc:
-            QMessageBox.warning(self, "Cannot open", str(exc))
-            return False
+            return self._load(path)
+        except OPEN_ERRORS as exc:
+            if isinstance(exc, UserError):
+                raise
+            raise UserError(f"cannot open {path}: {one_line(exc)}") from exc
+
+    def _load(self, path: Path) -> bool:
+        if path.name.endswith(".json"):
+            slot = self._offer_recovery(self._orphans(path))
+            if slot is None and not self._open_project(path):
+                return False
+        else:
+            self.doc.open_image(path, self.canvas.display_scale)
+            slot = None
         self._replace_slot(slot)
         self._update_title()
         return True
@@ -1027,17 +1049,24 @@ class MainWindow(QMainWindow):
     def _open_project(self, path: Path) -> bool:
         """Open a project, asking first when its image lies outside its folder; false
         when the user declined."""
+        fingerprint = file_fingerprint(path)  # before the read: a change since is seen
         project = load_project(path)
-        if image_outside(path, project.image):
-            answer = QMessageBox.question(
-                self, "Image outside the project",
-                f"The project {path.name} uses an image outside its folder:\n"
-                f"{Path(project.image).resolve()}\n\nLoad this image?",
-                QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
-            if answer != QMessageBox.Yes:
-                return False
-        self.doc.open_project(path, project)
+        if not self._image_allowed(path, project):
+            return False
+        self.doc.open_project(path, project, fingerprint)
         return True
+
+    def _image_allowed(self, path: Path, project) -> bool:
+        """Whether to load the image of the project file ``path``: asked when it lies
+        outside the project's folder."""
+        if not image_outside(path, project.image):
+            return True
+        answer = QMessageBox.question(
+            self, "Image outside the project",
+            f"The project {path.name} uses an image outside its folder:\n"
+            f"{Path(project.image).resolve()}\n\nLoad this image?",
+            QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+        return answer == QMessageBox.Yes
 
     def save(self) -> bool:
         if self.doc.path is None or not self.doc.path.name.endswith(".ebd.json"):
@@ -1057,15 +1086,79 @@ class MainWindow(QMainWindow):
         return self._save_to(Path(path))
 
     def _save_to(self, path: Path) -> bool:
+        """Save the project to ``path``; over its own file, once that file changed on disk
+        since it was read or written here, only after asking. False when not saved."""
         try:
             check_writable(path)
+            if self._own_file(path) and self.doc.disk_changed():
+                answer = self.ask_changed_on_disk(path)
+                if answer == "save as":
+                    return self.save_as()
+                if answer == "reload":
+                    self.reload_from_disk()
+                    return False
+                if answer != "overwrite":
+                    return False
             self.doc.save(path)
-        except (UserError, OSError) as exc:
-            QMessageBox.warning(self, "Cannot save", str(exc))
+        except OPEN_ERRORS as exc:
+            QMessageBox.warning(self, "Cannot save", one_line(exc))
             return False
         self._replace_slot(None)
         self._remember_recent(path)
         self.statusBar().showMessage(f"Saved {path}", 4000)
+        self._update_title()
+        return True
+
+    def _own_file(self, path: Path) -> bool:
+        """Whether ``path`` is the document's own project file."""
+        return self.doc.path is not None and path.resolve() == self.doc.path.resolve()
+
+    def ask_changed_on_disk(self, path: Path) -> str:
+        """Ask what to do with work whose project file ``path`` another writer changed or
+        deleted: "overwrite", "save as", "reload" (when it still exists) or "cancel"."""
+        gone = not path.exists()
+        text = (f"{path.name} was deleted or moved since this editor opened or saved it. "
+                f"Save it there again?" if gone else
+                f"{path.name} has changed on disk since this editor opened or saved it: "
+                f"another editor or program wrote it. Overwrite it with this work, save "
+                f"this work under another name, or reload the file from disk (Edit > Undo "
+                f"brings this work back)?")
+        box = QMessageBox(QMessageBox.Warning, "Changed on disk", text, QMessageBox.NoButton,
+                          self)
+        answers = {box.addButton("Save" if gone else "Overwrite",
+                                 QMessageBox.DestructiveRole): "overwrite",
+                   box.addButton("Save As…", QMessageBox.AcceptRole): "save as"}
+        if not gone:
+            answers[box.addButton("Reload", QMessageBox.ResetRole)] = "reload"
+        box.setDefaultButton(box.addButton(QMessageBox.Cancel))
+        box.exec()
+        return answers.get(box.clickedButton(), "cancel")
+
+    def reload_from_disk(self) -> bool:
+        """Read the project file again over the work: as one undo step when it is of the
+        same image, else after asking; false when nothing was read (a message says why)."""
+        path = self.doc.path
+        try:
+            fingerprint = file_fingerprint(path)
+            project = load_project(path)
+            if not self._image_allowed(path, project):
+                return False
+            if not self.doc.reload(project, fingerprint, replace=False):
+                answer = QMessageBox.question(
+                    self, "Reload from disk",
+                    f"{path.name} is now of another image: reloading it discards this "
+                    f"work, and cannot be undone. Reload?",
+                    QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
+                if answer != QMessageBox.Yes:
+                    return False
+                self.doc.reload(project, fingerprint, replace=True)
+        except OPEN_ERRORS as exc:
+            QMessageBox.warning(self, "Cannot reload", one_line(exc))
+            return False
+        if self.doc.mode != self.canvas.mode:
+            self.set_mode(self.doc.mode)
+        self.statusBar().showMessage(f"Reloaded {path} (Edit > Undo brings the work back)",
+                                     8000)
         self._update_title()
         return True
 
@@ -1171,7 +1264,8 @@ class MainWindow(QMainWindow):
         try:
             if self.recovery_slot is None:
                 self.recovery_slot = recovery.claim(self.doc.path)
-            self.recovery_slot.write(self.doc.to_project(), self.doc.path)
+            self.recovery_slot.write(self.doc.to_project(), self.doc.path,
+                                     self.doc.disk_fingerprint)
         except (UserError, OSError) as exc:
             self.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
             return
@@ -1217,25 +1311,29 @@ class MainWindow(QMainWindow):
                 slot.release()
                 continue
             try:
-                project, original = slot.read()
+                project, original, base = slot.read()
                 stamp = time.strftime("%Y-%m-%d %H:%M",
                                       time.localtime(slot.path.stat().st_mtime))
-            except (UserError, OSError) as exc:
-                QMessageBox.warning(self, "Cannot restore", str(exc))
+                changed = original is not None and file_fingerprint(original) != base
+            except OPEN_ERRORS as exc:
+                QMessageBox.warning(self, "Cannot restore", one_line(exc))
                 slot.release()
                 continue
             name = original or f"an unsaved document on {Path(project.image).name}"
+            since = (" The project file has changed on disk since: saving will ask before "
+                     "replacing it." if changed else "")
             answer = QMessageBox.question(
                 self, "Restore unsaved work",
                 f"An editor that did not close left unsaved changes to {name} (autosaved "
-                f"{stamp}). Restore them?", QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
+                f"{stamp}).{since} Restore them?", QMessageBox.Yes | QMessageBox.No,
+                QMessageBox.Yes)
             if answer != QMessageBox.Yes:
                 slot.discard()
                 continue
             try:
-                self.doc.restore(project, slot.path, original)
-            except UserError as exc:
-                QMessageBox.warning(self, "Cannot restore", str(exc))
+                self.doc.restore(project, slot.path, original, base)
+            except OPEN_ERRORS as exc:
+                QMessageBox.warning(self, "Cannot restore", one_line(exc))
                 slot.release()
                 continue
             restored = slot
