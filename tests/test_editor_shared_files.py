@@ -62,6 +62,7 @@ def handle_project(folder: Path) -> Path:
     path = cup_project(folder)
     doc = json.loads(path.read_text())
     doc["handles"] = [{"rest": list(HANDLE), "target": list(HANDLE)}]
+    doc["fill"] = "telea"  # the quickest fill of the vacated areas: windows close at once
     path.write_text(json.dumps(doc))
     return path
 
