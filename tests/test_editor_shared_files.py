@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -249,3 +250,26 @@ def test_the_command_line_on_a_bad_project_is_one_line_and_exit_2(tmp_path, name
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and lines[0].startswith("ebd-editor: "), proc.stderr
     assert "Traceback" not in proc.stderr and "QThread" not in proc.stderr
+
+
+def test_reloading_a_file_now_of_another_image_asks_first(qtbot, dialogs, boxes, tmp_path,
+                                                          recovery_dir):
+    project = handle_project(tmp_path)
+    w = open_and_move(qtbot, project, (330.0, 170.0))
+    work = w.doc.snapshot()
+    shutil.copy(tmp_path / "coffee.jpg", tmp_path / "other.jpg")
+    doc = json.loads(project.read_text())
+    project.write_text(json.dumps(dict(doc, image="other.jpg")))  # another program's edit
+    boxes.answers.append("Reload")
+    dialogs.answers.append(QMessageBox.No)
+    press_save(w)
+    assert "cannot be undone" in dialogs.messages[-1]
+    assert w.doc.state.same(work) and w.doc.dirty and w.doc.image_path.name == "coffee.jpg"
+    boxes.answers.append("Reload")
+    dialogs.answers.append(QMessageBox.Yes)
+    press_save(w)
+    assert len(boxes.texts) == 2 and w.doc.image_path.name == "other.jpg"
+    assert np.allclose(w.doc.state.targets, [HANDLE]) and not w.doc.dirty
+    press_save(w)  # the file is the one just read: no question
+    assert len(boxes.texts) == 2 and on_disk(project, HANDLE)
+    close(w)
