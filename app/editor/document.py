@@ -202,7 +202,8 @@ class Document(QObject):
 
     def _show(self, project: Project, source: Path, path: Path | None,
               pictures: Pictures | None = None) -> None:
-        pictures = pictures or load_traced(project)
+        if pictures is None:
+            pictures = load_traced(project)
         rgba = pictures.image
         state, mode, extra = EditState.from_project(project, (rgba.shape[1], rgba.shape[0]),
                                                     source)
