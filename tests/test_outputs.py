@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
+from PIL import GifImagePlugin, Image
 
 from ebd import animation
 
@@ -117,7 +117,11 @@ def test_a_full_disk_is_one_line_and_keeps_the_old_output(tmp_path, monkeypatch,
         Path(fp).write_bytes(b"partial")
         raise ENOSPC
 
+    def full_stream(*a, **k):  # a GIF is written a frame at a time by Pillow's getdata
+        raise ENOSPC
+
     monkeypatch.setattr(Image.Image, "save", full)
+    monkeypatch.setattr(GifImagePlugin, "getdata", full_stream)
     one_line_error(*run_cli(command, project, "-o", old), "no space left")
     assert snapshot(tmp_path) == before
 
