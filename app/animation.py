@@ -42,8 +42,9 @@ from . import defaults
 from .errors import UserError
 from .files import (AtomicFile, check_writable, image_size, new_file_mode, remove_leftovers,
                     save_json, temp_path, to_pil, write_error)
+from .outputs import ffmpeg_file
 from .psd import PSD_BYTES_PER_PIXEL, is_psd, psd_size
-from .values import number, point, whole
+from .values import number, point, read_json, whole
 
 KINDS = ("gif", "mp4", "png")
 #: Frame rates an export accepts, in frames per second.
@@ -305,7 +306,7 @@ def h264_encoder(path: Path, size: tuple[int, int], fps: float | Fraction) -> Ff
     return Ffmpeg(["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
                    "-r", str(Fraction(fps).limit_denominator(1001)), "-i", "pipe:0", "-an",
                    "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "10", "-f", "mp4",
-                   str(path)], path.name)
+                   ffmpeg_file(path)], path.name)
 
 
 FRAME_NAME = re.compile(r"frame_\d{5}\.png")
@@ -323,13 +324,13 @@ def earlier_frames(folder: Path) -> list[str]:
         names = sorted(os.listdir(folder))
         listed: set[str] = set()
         if MANIFEST in names and stat.S_ISREG(os.lstat(folder / MANIFEST).st_mode):
-            doc = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+            doc = read_json(folder / MANIFEST, "the frames manifest")
             if isinstance(doc, dict) and isinstance(doc.get("frames"), list):
                 listed = {n for n in doc["frames"] if isinstance(n, str)}
             names.remove(MANIFEST)
         frames = [n for n in names if n in listed and FRAME_NAME.fullmatch(n)
                   and stat.S_ISREG(os.lstat(folder / n).st_mode)]
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, UserError) as exc:
         raise UserError(f"cannot write frames into {folder}: {exc}") from None
     foreign = [n for n in names if n not in frames]
     if foreign:

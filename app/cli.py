@@ -813,8 +813,18 @@ def _terminate(signum: int, frame) -> NoReturn:
     raise Terminated
 
 
+def _reconfigure_streams() -> None:
+    """Let standard output and error print any file name: the bytes of a name that is not
+    UTF-8 (held as lone surrogates) are written as they are (``surrogateescape``), and any
+    other character the stream cannot encode as a backslash escape."""
+    for stream, errors in ((sys.stdout, "surrogateescape"), (sys.stderr, "backslashreplace")):
+        with contextlib.suppress(AttributeError, ValueError):  # not a text file of its own
+            stream.reconfigure(errors=errors)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; user errors print one line and return 2."""
+    _reconfigure_streams()
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _terminate)
@@ -825,6 +835,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except MemoryError:
         print("ebd: error: out of memory (try a smaller size or a coarser mesh)", file=sys.stderr)
+        return 2
+    except (OSError, ValueError, UnicodeError) as exc:  # the last guard: readers say more
+        print(f"ebd: error: {one_line(str(exc) or type(exc).__name__)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         terminated = isinstance(exc, Terminated)

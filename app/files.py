@@ -22,6 +22,7 @@ import numpy as np
 from PIL import ExifTags, Image, ImageOps, UnidentifiedImageError
 
 from .errors import UserError, WriteError
+from .outputs import check_name, existing_kind, input_file
 
 #: Output formats by file extension.
 IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
@@ -41,9 +42,7 @@ def _opened(path: str | os.PathLike) -> Iterator[Image.Image]:
     """An image file opened by Pillow (its header read, no pixels decoded), with bad files
     refused in one line: only :data:`RASTER_FORMATS`, nothing over Pillow's
     decompression-bomb limit."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"cannot read image {path}: no such file")
+    path = input_file(path, "image")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
@@ -110,14 +109,16 @@ def _read_only(path: Path) -> bool:
 
 def check_writable(path: str | os.PathLike, folder: bool = False) -> Path:
     """Refuse an output path whose folder is missing, not writable or read-only, that is
-    a folder (unless ``folder``: the output is one), or a read-only file."""
-    path = Path(path)
+    a folder (unless ``folder``: the output is one) or a read-only file, a name the system
+    cannot hold (:func:`ebd.outputs.check_name`) and a symlink loop."""
+    path = check_name(path, "output")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise UserError(f"cannot write {path}: folder {parent} does not exist")
     if (not os.access(parent, os.W_OK, effective_ids=os.access in os.supports_effective_ids)
             or _read_only(parent)):
         raise UserError(f"cannot write {path}: folder {parent} is not writable")
+    existing_kind(path, "output")  # a symlink loop is refused
     if path.is_dir() and not folder:
         raise UserError(f"cannot write {path}: it is a folder")
     if path.is_file() and _read_only(path):
@@ -133,6 +134,7 @@ def check_distinct(outputs: Iterable[tuple[str, str | os.PathLike | None]]) -> N
     for option, path in outputs:
         if not path:
             continue
+        check_name(path, option)
         real = os.path.realpath(path)
         for other_option, other, other_real in seen:
             same = real == other_real or (os.path.exists(path) and os.path.exists(other)

@@ -157,7 +157,7 @@ def save(path: str | os.PathLike, motions: Sequence[ObjectMotion], image: np.nda
         doc.set_binary_blob(blob)
         atomic_write_all([(files[0], lambda tmp: doc.save_binary(str(tmp)))])
         return
-    doc.buffers[0].uri = quote(files[1].name)
+    doc.buffers[0].uri = quote(os.fsencode(files[1].name))  # the name's bytes (RFC 3986)
     text = doc.gltf_to_json()
     atomic_write_all([(files[0], lambda tmp: tmp.write_text(text, encoding="utf-8")),
                       (files[1], lambda tmp: tmp.write_bytes(blob))])

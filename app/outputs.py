@@ -296,3 +296,24 @@ def remember_written(paths: list[Path]) -> None:
                     record[key] = now
             kept = dict(list(record.items())[-MAX_REMEMBERED:])
             save_json(_record_path(), kept)
+
+
+def input_file(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a Path when it names a file to read (through symlinks); one line
+    naming ``what`` otherwise: a name the system cannot hold (:func:`check_name`), a
+    symlink loop, nothing there, or a folder or special file."""
+    checked = check_name(path, what)
+    kind = existing_kind(checked, what)
+    if kind is None:
+        raise UserError(f"cannot read {what} {shown(checked)}: no such file")
+    if kind != "file":
+        article = "a " if kind == "folder" else ""
+        raise UserError(f"cannot read {what} {shown(checked)}: it is {article}{kind}, not a "
+                        "regular file")
+    return checked
+
+
+def ffmpeg_file(path: str | os.PathLike) -> str:
+    """``path`` as ffmpeg must get it: absolute, after ``file:``, so that no name is read
+    as one of its protocols (``concat:a|b``, ``pipe:0``, ``http://...``)."""
+    return "file:" + os.path.abspath(path)

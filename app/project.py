@@ -10,6 +10,7 @@ one object keep their shape.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from . import defaults
 from .animation import Timeline, keyframes_json, parse_keyframes, parse_timeline
 from .errors import UserError
 from .files import save_json
+from .outputs import check_name, shown
 from .psd import is_psd
 from .values import check_near_image, number, point, read_json
 
@@ -171,6 +173,7 @@ def load_project(path: str | Path) -> Project:
         raise UserError(f"project {path} has no 'image'")
     if not isinstance(doc["image"], str) or not doc["image"]:
         raise UserError("the project's 'image' must be a file path")
+    image = check_name(path.parent / doc["image"], f"project {shown(path)}'s image")
     params = doc.get("params") or {}
     if not isinstance(params, dict):
         raise UserError("the project's 'params' must be an object")
@@ -217,7 +220,7 @@ def load_project(path: str | Path) -> Project:
     if sum(len(o.handles) for o in objects) > MAX_HANDLES:
         raise UserError(f"the project has {sum(len(o.handles) for o in objects)} handles; at "
                         f"most {MAX_HANDLES} are allowed")
-    return Project(image=(path.parent / doc["image"]), objects=objects, lambda_s=lambda_s,
+    return Project(image=image, objects=objects, lambda_s=lambda_s,
                    lambda_r=lambda_r, eta=eta, timeline=timeline, extra=extra, fill=fill)
 
 
@@ -305,4 +308,5 @@ def image_outside(project_path: str | Path, image: str | Path) -> bool:
     elsewhere, or a symlink (the file's or a folder's on the way) pointing elsewhere.
     Loading such an image needs the user's consent: a shared project could otherwise
     pull any file the user can read into its pictures."""
-    return not Path(image).resolve().is_relative_to(Path(project_path).parent.resolve())
+    real = Path(os.path.realpath(image))  # a symlink loop stays where it is (not outside)
+    return not real.is_relative_to(os.path.realpath(Path(project_path).parent))

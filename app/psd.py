@@ -23,6 +23,7 @@ from PIL import Image
 
 from .errors import UserError
 from .files import to_rgba
+from .outputs import input_file
 
 #: The length of a Photoshop file's header.
 HEADER_BYTES = 26
@@ -91,8 +92,7 @@ def _header(path: Path) -> tuple[tuple[int, int], int]:
     """(W, H) and the PSD version of a checked header."""
     from psd_tools.psd.header import FileHeader
 
-    if not path.is_file():
-        raise UserError(f"cannot read image {path}: no such file")
+    path = input_file(path, "image")
     if path.stat().st_size > MAX_FILE_BYTES:
         raise UserError(f"cannot read {path}: over {MAX_FILE_BYTES >> 30} GiB")
     try:

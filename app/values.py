@@ -19,6 +19,7 @@ from ebd.solver.limits import (COORDINATE_MARGIN, MAX_JSON_DEPTH, MAX_JSON_NUMBE
                            MAX_PROJECT_BYTES)
 
 from .errors import UserError
+from .outputs import input_file, shown
 
 _STRING = re.compile(r'"(?:[^"\\]++|\\.)*+"')
 
@@ -66,18 +67,21 @@ def parse_json(text: str) -> Any:
 
 def read_json(path: str | Path, what: str) -> Any:
     """Read ``path`` as bounded JSON (:func:`parse_json`); errors name ``what`` and the path."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"cannot read {what} {path}: no such file")
-    size = path.stat().st_size
-    if size > MAX_PROJECT_BYTES:
-        raise UserError(f"{what} {path} is {size} bytes; at most {MAX_PROJECT_BYTES} are read")
+    path = input_file(path, what)
     try:
-        return parse_json(path.read_text(encoding="utf-8"))
+        with open(path, "rb") as f:
+            data = f.read(MAX_PROJECT_BYTES + 1)
+    except OSError as exc:
+        raise UserError(f"cannot read {what} {shown(path)}: {exc.strerror or exc}") from None
+    if len(data) > MAX_PROJECT_BYTES:
+        raise UserError(f"{what} {shown(path)} is over {MAX_PROJECT_BYTES} bytes, the most "
+                        "that is read")
+    try:
+        return parse_json(data.decode("utf-8"))
     except UnicodeDecodeError:
-        raise UserError(f"{what} {path} is not a text file") from None
+        raise UserError(f"{what} {shown(path)} is not a text file") from None
     except UserError as exc:
-        raise UserError(f"{what} {path}: {exc}") from None
+        raise UserError(f"{what} {shown(path)}: {exc}") from None
 
 
 def number(value: Any, what: str, default: float | None = None, low: float = -math.inf,

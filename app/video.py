@@ -38,6 +38,7 @@ from .animation import Ffmpeg, check_fps, h264_encoder
 from .errors import UserError
 from .files import AtomicFile
 from .model import ResizeProblem, check_grid_parameters, image_saliency, prepare
+from .outputs import ffmpeg_file, input_file
 from .platform import check_memory, check_output_size, headless_renderer
 from .resizing import ResizeOptions, SizeRule, draw_grid
 
@@ -200,12 +201,11 @@ def probe(path: str | Path) -> VideoInfo:
     frame is decoded): one :class:`UserError` line for a missing or unreadable file, one
     without a video stream, without frames, of a variable frame rate, or of frames too
     large."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"cannot read video {path}: no such file")
+    path = input_file(path, "video")
     with tempfile.TemporaryFile() as log:
-        proc = subprocess.Popen([_ffmpeg_exe(), "-hide_banner", "-nostdin", "-i", str(path),
-                                 "-map", "0:v:0", "-c", "copy", "-f", "framecrc", "-"],
+        proc = subprocess.Popen([_ffmpeg_exe(), "-hide_banner", "-nostdin",
+                                 "-i", ffmpeg_file(path), "-map", "0:v:0", "-c", "copy",
+                                 "-f", "framecrc", "-"],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=log)
         time_base, stamps = None, []
         with proc:
@@ -287,7 +287,7 @@ def read_frames(info: VideoInfo, shot: Shot | None = None) -> Iterator[np.ndarra
         "-ss", f"{(info.times[shot.start - 1] + info.times[shot.start]) / 2:.6f}"]
     w, h = info.size
     frames = imageio_ffmpeg.read_frames(
-        str(info.path), input_params=["-nostdin", *seek],
+        ffmpeg_file(info.path), input_params=["-nostdin", *seek],
         output_params=["-map", "0:v:0", "-fps_mode", "passthrough",
                        "-frames:v", str(len(shot))])
     count = 0
@@ -490,9 +490,10 @@ class VideoWriter:
             return
         self._muxed = AtomicFile(self._video.path)
         codec = ["copy"] if self.audio == "copied" else ["aac", "-b:a", "192k"]
-        self._mux = Ffmpeg(["-i", str(self._video.tmp), "-i", str(self.info.path),
+        self._mux = Ffmpeg(["-i", ffmpeg_file(self._video.tmp),
+                            "-i", ffmpeg_file(self.info.path),
                             "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", *codec,
-                            "-f", "mp4", str(self._muxed.tmp)], self._video.path.name)
+                            "-f", "mp4", ffmpeg_file(self._muxed.tmp)], self._video.path.name)
         self._mux.start()
         self._mux.close()
         self._muxed.commit()

@@ -23,6 +23,23 @@ try {
     console.error("gltf-validator is not installed: run bash scripts/setup.sh (it needs npm)");
     process.exit(2);
 }
+// A relative URI as the bytes of a file name: its percent escapes are bytes (RFC 3986),
+// which need not be UTF-8, as the name of a file need not be.
+function uriBytes(uri) {
+    const parts = [];
+    for (let i = 0; i < uri.length;) {
+        if (uri[i] === "%" && /^[0-9A-Fa-f]{2}$/.test(uri.slice(i + 1, i + 3))) {
+            parts.push(Buffer.from([parseInt(uri.slice(i + 1, i + 3), 16)]));
+            i += 3;
+        } else {
+            const ch = String.fromCodePoint(uri.codePointAt(i));
+            parts.push(Buffer.from(ch, "utf8"));
+            i += ch.length;
+        }
+    }
+    return Buffer.concat(parts);
+}
+
 let bytes;
 try {
     bytes = new Uint8Array(await readFile(file));
@@ -34,8 +51,8 @@ const report = await validator.validateBytes(bytes, {
     uri: path.basename(file),
     maxIssues: 0,
     externalResourceFunction: (uri) =>
-        readFile(path.resolve(path.dirname(file), decodeURIComponent(uri))).then(
-            (data) => new Uint8Array(data)),
+        readFile(Buffer.concat([Buffer.from(path.dirname(file) + path.sep), uriBytes(uri)]))
+            .then((data) => new Uint8Array(data)),
 });
 console.log(JSON.stringify(report, null, 1));
 process.exit(report.issues.numErrors === 0 && report.issues.numWarnings === 0 ? 0 : 1);
