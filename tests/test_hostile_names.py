@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import event, given
 from hypothesis import strategies as st
 from PIL import Image
 
@@ -299,5 +299,6 @@ def test_any_path_either_works_or_is_one_line_and_exit_2(fuzz_folder, role, name
         "project": ["deform", path, "-o", folder / "out.png", "--allow-outside"],
     }[role]
     code, err = run_cli(*command)
+    event(f"{role}: exit {code}")
     if code != 0:
         one_line_error(code, err)
