@@ -138,6 +138,8 @@ def save(path: str | os.PathLike, motions: Sequence[ObjectMotion], image: np.nda
                       allow_nan=False)
     png = png_bytes(image)
     atlas_doc = atlas_text(page.name, (w, h))
+    # the atlas names its page by the bytes of its file name, UTF-8 or not
+    atlas_bytes = atlas_doc.encode("utf-8", "surrogateescape")
     atomic_write_all([(skeleton, lambda tmp: tmp.write_text(text + "\n", encoding="utf-8")),
-                      (atlas, lambda tmp: tmp.write_text(atlas_doc, encoding="utf-8")),
+                      (atlas, lambda tmp: tmp.write_bytes(atlas_bytes)),
                       (page, lambda tmp: tmp.write_bytes(png))])

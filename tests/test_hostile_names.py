@@ -233,6 +233,30 @@ def test_a_gltf_whose_name_is_not_utf8_names_its_buffer_by_the_bytes(tmp_path):
     assert report["info"]["resources"][0]["byteLength"] > 0
 
 
+def test_a_spine_atlas_names_a_page_that_is_not_utf8_by_its_bytes(tmp_path):
+    write_project(tmp_path / "p.ebd.json")
+    noise_png(tmp_path / "img.png")
+    run = ebd("animate", "p.ebd.json", "-o", b"\xff.spine.json", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    atlas = (tmp_path / os.fsdecode(b"\xff.atlas")).read_bytes()
+    assert atlas.startswith(b"\xff.spine.png\n")
+    assert (tmp_path / os.fsdecode(b"\xff.spine.png")).is_file()
+
+
+def test_an_unexpected_os_error_is_one_line_as_a_last_guard(tmp_path, monkeypatch):
+    """What the readers and writers do not catch themselves is still one line."""
+    from ebd import resizing
+
+    def broken(*args, **kwargs):
+        raise OSError(5, "Input/output error", "img.png")
+
+    monkeypatch.setattr(resizing, "resize_file", broken)
+    noise_png(tmp_path / "img.png")
+    code, err = run_cli("resize", tmp_path / "img.png", "-o", tmp_path / "out.png",
+                        "--width", "20")
+    one_line_error(code, err, "input/output error", "img.png")
+
+
 # --- the bounded reader ------------------------------------------------------------------
 
 def test_a_deeply_nested_frames_manifest_is_one_line(tmp_path):
