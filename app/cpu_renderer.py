@@ -54,24 +54,32 @@ class CpuRenderer:
         self.deformed = np.asarray(deformed, dtype=np.float64)
 
     def render(self, size: tuple[int, int], background: np.ndarray | Patch | None = None,
-               samples: int = 0, zoom: float = 1.0) -> np.ndarray:
+               samples: int = 0, zoom: float = 1.0, offset: tuple[int, int] = (0, 0)
+               ) -> np.ndarray:
         """Render into a ``size`` = (W, H) image; (H, W, 4) uint8 RGBA (straight alpha).
 
         ``background`` (H, W, 4) uint8, or a :class:`~ebd.renderer.Patch` of the image,
         is drawn under the mesh, scaled by ``zoom``; ``samples`` > 0 antialiases the
-        outline (2x supersampling).
+        outline (2x supersampling); ``offset`` (whole output pixels) moves mesh and
+        background (a canvas grown beyond the image's).
         """
         if isinstance(background, Patch):
             background = background.applied_to(self.source)
         w, h = int(size[0]), int(size[1])
         check_render_size((w, h), "the output", self.max_side)
         scale = 2 if samples > 0 else 1
-        corners = self.deformed[self.triangles] * (zoom * scale)  # (T, 3, 2) canvas px
+        ox, oy = int(offset[0]), int(offset[1])
+        corners = (self.deformed[self.triangles] * zoom + (ox, oy)) * scale  # (T, 3, 2)
         low, high = corners.min(axis=1), corners.max(axis=1)
         back = None
         if background is not None:
             back = premultiply(cv2.resize(np.asarray(background, np.uint8), None, fx=zoom,
                                           fy=zoom, interpolation=cv2.INTER_NEAREST))
+            if (ox, oy) != (0, 0):  # the background at the offset, in the output's frame
+                moved = np.zeros((h, w, 4), back.dtype)
+                bh, bw = min(back.shape[0], h - oy), min(back.shape[1], w - ox)
+                moved[oy:oy + bh, ox:ox + bw] = back[:bh, :bw]
+                back = moved
         out = np.zeros((h, w, 4), np.uint8)
         for x0, bottom, tw, th in tiles((w, h), self.tile_side):
             y0 = h - bottom - th  # rows count down from the top here

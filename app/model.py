@@ -606,6 +606,8 @@ def transparent_vacated(image: np.ndarray, regions: list[Outline], patch: Patch)
     """``patch``, a fill of the objects' vacated ``regions``, with the vacated pixels' alpha
     taken from the nearest pixel of the image outside them: a cut-out's vacated area stays
     transparent, an opaque picture's opaque, and only the colours come from the fill."""
+    if image.ndim < 3 or image.shape[2] < 4:
+        return patch  # no alpha: nothing to keep
     h, w = image.shape[:2]
     (px, py), (ph, pw) = patch.origin, patch.pixels.shape[:2]
     x0, y0 = max(px - 2, 0), max(py - 2, 0)

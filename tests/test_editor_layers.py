@@ -128,9 +128,13 @@ def test_editor_exports_never_replace_the_open_image_or_project(editor, tmp_path
     assert w.open_path(project)
     assert w.wait_converged()
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    for name in ("squares.spine.json", "squares.png", "squares.ebd.json"):
+    for name in ("squares.png", "squares.ebd.json"):
         assert not w.export(tmp_path / name)
         assert "same file" in dialogs.messages[-1], dialogs.messages
-    assert not w.export_animation(tmp_path / "squares.spine.json")
+    assert not w.export_animation(tmp_path / "squares.ebd.json")
     assert "same file" in dialogs.messages[-1]
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    assert w.export(tmp_path / "squares.spine.json")  # its page is squares.spine.png
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert {name: after[name] for name in before} == before
+    assert (tmp_path / "squares.atlas").read_text().splitlines()[0] == "squares.spine.png"

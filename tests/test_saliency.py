@@ -9,7 +9,7 @@ import pytest
 from scipy import ndimage
 
 from ebd import model
-from ebd.model import inpaint_vacated, mesh_saliency, polygon_mask
+from ebd.model import fill_mask, inpaint_vacated, mesh_saliency, polygon_mask
 from ebd.outline import Outline
 from ebd.solver import saliency
 from ebd.solver.grid import make_grid
@@ -132,8 +132,7 @@ def test_cropped_mesh_saliency_equals_the_whole_images(sample_images, project):
 def whole_image_inpaint(image, contour):
     """The vacated area inpainted on the whole image (the former implementation)."""
     h, w = image.shape[:2]
-    mask = cv2.dilate(polygon_mask(contour, (w, h)).astype(np.uint8) * 255,
-                      np.ones((5, 5), np.uint8))
+    mask = fill_mask([Outline(contour)], (w, h)).astype(np.uint8) * 255
     out = image.copy()
     out[..., :3] = cv2.inpaint(np.ascontiguousarray(image[..., :3]), mask, 6,
                                cv2.INPAINT_TELEA)
@@ -143,6 +142,7 @@ def whole_image_inpaint(image, contour):
 def test_cropped_inpainting_equals_the_whole_images():
     rng = np.random.default_rng(5)
     image = rng.integers(0, 256, (150, 200, 4), dtype=np.uint8)
+    image[..., 3] = 255  # opaque: the vacated area keeps the alpha around it
     contours = [rng.uniform([-10, -10], [210, 160], (3, 2)) for _ in range(12)]
     contours.append(np.array([[0.3, 0.2], [60, 0.4], [30, 40]]))  # at the image's corner
     for contour in contours:
@@ -161,7 +161,7 @@ def test_a_large_vacated_region_is_filled_at_a_reduced_scale(monkeypatch):
     image = np.dstack([ramp, np.full((300, 400), 255.0)]).astype(np.uint8)
     contour = np.array([[100.0, 60.0], [330.0, 90.0], [280.0, 250.0], [80.0, 220.0]])
     image[polygon_mask(contour, (400, 300))] = (255, 0, 255, 255)  # a magenta object
-    mask = cv2.dilate(polygon_mask(contour, (400, 300)).astype(np.uint8), np.ones((5, 5))) > 0
+    mask = fill_mask([Outline(contour)], (400, 300))
     out = inpaint_vacated(image, [Outline(contour)], "telea")
     full = whole_image_inpaint(image, contour)
     assert np.array_equal(out[~mask], image[~mask])

@@ -70,7 +70,8 @@ def test_a_target_far_outside_the_image_is_refused(tmp_path, target):
 def test_a_target_within_the_margin_is_accepted(tmp_path):
     doc = _doc(handles=[{"rest": [20, 50], "target": [20, 50]},
                         {"rest": [180, 50], "target": [900, -350]}])  # 4 W right, 3.5 H up
-    code, err = run_cli("deform", _project(tmp_path, doc), "-o", tmp_path / "o.png")
+    code, err = run_cli("deform", _project(tmp_path, doc), "-o", tmp_path / "o.png",
+                        "--canvas", "image")
     assert code == 0, err
     assert Image.open(tmp_path / "o.png").size == (200, 100)
 

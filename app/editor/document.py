@@ -23,6 +23,7 @@ from ..files import load_image
 from ..project import (UNKNOWN_FINGERPRINT, Project, bytes_fingerprint, file_fingerprint,
                        load_project)
 from ..psd import Pictures, is_psd, layer_names, load_psd
+from ..values import parse_json
 
 
 class _Snapshot(QUndoCommand):
@@ -247,8 +248,8 @@ def written_fingerprint(path: Path, project: Project) -> str:
     longer holds ``project`` (another writer replaced it at once), one no file has."""
     try:
         data = path.read_bytes()
-        held = json.loads(data)
-    except (OSError, ValueError):
+        held = parse_json(data.decode("utf-8"))
+    except (OSError, ValueError, UserError):  # UnicodeDecodeError is a ValueError
         return UNKNOWN_FINGERPRINT
-    ours = json.loads(json.dumps(project.to_json(path)))
+    ours = parse_json(json.dumps(project.to_json(path)))
     return bytes_fingerprint(data) if held == ours else UNKNOWN_FINGERPRINT
