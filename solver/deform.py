@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 from . import defaults
 from .deform_local import AllowedSets, project_entries
+from .fold_free import FoldFreeProblem, refine, untangle
 from .limits import MAX_SCHUR_ENTRIES
 from .linear import ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
@@ -53,6 +54,8 @@ EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 COARSE_START_VERTICES = 400
 #: The methods with a local step, which honour handle angles.
 ANGLE_METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05")
+#: The methods whose settled map is made fold-free where it folds (solver.fold_free).
+FOLD_FREE_METHODS = ("ebd",)
 
 
 def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
@@ -577,8 +580,47 @@ class DeformSolver:
                      lambda entries: self.global_step(entries, targets)[free].ravel(),
                      u0[free].ravel(), stop, accelerate, interrupt=interrupt,
                      measure_last=measure_last)
-        return self._result(vertices(it.u), it.iterations, it.converged, it.energies,
-                            it.initial_energy, it.rejected)
+        res = self._result(vertices(it.u), it.iterations, it.converged, it.energies,
+                           it.initial_energy, it.rejected)
+        if self.method in FOLD_FREE_METHODS and it.converged:
+            res = self._unfold(res, held, interrupt)
+        return res
+
+    def _unfold(self, res: SolveResult, held: np.ndarray,
+                interrupt: Callable[[], bool] | None) -> SolveResult:
+        """A converged map made fold-free where it folds (:mod:`ebd.solver.fold_free`):
+        untangled from it, then refined on the method's energy with a barrier, the fixed
+        vertices held. Where the untangling finds no fold-free map, the folding map is kept
+        and ``fold_free`` is False; an interrupted stage gives an unconverged result."""
+        if res.flipped == 0:
+            res.fold_free = True
+            return res
+        system = self.system
+        problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, system.free,
+                                  self.fixed, held, system.solve_free, self.edge_length)
+        u0 = res.vertices[system.free]
+        tangle = untangle(problem, u0, interrupt)
+        res.extra["untangle_iterations"] = tangle.iterations
+        if tangle.interrupted or not tangle.converged:
+            res.converged = not tangle.interrupted
+            res.fold_free = False
+            return res
+        smooth = refine(problem, tangle.u, self._energy_derivatives, 2.0 * (1.0 + self.rigidity),
+                        interrupt)
+        res.extra["refine_iterations"] = smooth.iterations
+        out = self._result(problem.vertices(smooth.u), res.iterations,
+                           smooth.converged and not smooth.interrupted, res.energies,
+                           res.initial_energy, res.rejected)
+        out.extra, out.fold_free = res.extra, out.flipped == 0
+        return out
+
+    def _energy_derivatives(self, J: tuple[np.ndarray, ...]
+                            ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """Per triangle, the energy of the Jacobians of entries ``J`` and its derivatives by
+        them: ``2 (1 + mu) (J - T)`` for the local step's target ``T``."""
+        entries, dist2 = project_entries(*J, self._sets, self.rigidity)
+        k = 2.0 * (1.0 + self.rigidity)
+        return dist2, tuple(k * (x - t) for x, t in zip(J, entries))
 
     def _result(self, f: np.ndarray, iterations: int, converged: bool, energies: list[float],
                 initial_energy: float, rejected: int = 0) -> SolveResult:

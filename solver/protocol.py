@@ -31,6 +31,10 @@ class SolveResult:
     rejected: int = 0  # extrapolations refused for raising the energy
     solve_time: float = 0.0
     extra: dict = field(default_factory=dict)  # per-method figures (scales, coarse iterations)
+    #: True where a fold-free method's settled map folds nowhere, False where it found no
+    #: fold-free map through the handles (the map kept folds), None where not settled so
+    #: or the method has no fold-free stage.
+    fold_free: bool | None = None
 
 
 class Solver(Protocol):

@@ -1,0 +1,349 @@
+"""Fold-free settling: where a settled map folds, untangle it, then refine it without folds.
+
+Two stages over the free vertices, the fixed ones (handles, angled handles' one-rings)
+held exactly:
+
+1. **Untangling** (Garanzha, Kaporin, Kudryavtseva, Protais, Ray, Sokolov: "Foldover-free
+   maps in 50 lines of code", 2021): the energy ``sum A ((1 - theta) |J|^2 + theta (det^2 +
+   1)) / chi(det, eps)`` with ``chi(D, eps) = (D + sqrt(eps^2 + D^2)) / 2``, minimised for
+   a decreasing ``eps`` from the folding map, until no triangle is flipped.
+2. **Refinement**: the method's own energy plus a barrier ``w sum A (s / det - 1)^2`` on the
+   triangles with ``det < s`` (zero elsewhere, so the picture only changes near the folds),
+   minimised with a line search that never crosses a flip (the largest flip-free step of
+   Smith and Schaefer 2015), to a tight rule.
+
+Both use L-BFGS preconditioned by the mesh's factored cotangent system. Everything is a
+deterministic function of the folding map it starts from.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import qdldl
+import scipy.sparse as sp
+
+#: Garanzha et al.'s weight of the area term against the shape term.
+UNTANGLE_THETA = 1.0 / 128.0
+#: The untangling's outer (``eps``) steps, and L-BFGS iterations in each.
+UNTANGLE_ROUNDS = 40
+UNTANGLE_ITERATIONS = 100
+#: The barrier's threshold ``s`` on ``det J`` and its weight ``w`` against the energy.
+BARRIER_DET = 0.1
+BARRIER_WEIGHT = 1.0
+#: The refinement stops when no vertex moved more than this many mean rest edge lengths
+#: and the last decrease is under ``REFINE_DECREASE`` of the whole, or after
+#: ``REFINE_ITERATIONS`` iterations.
+REFINE_MOVE = 1e-4
+REFINE_DECREASE = 1e-10
+REFINE_ITERATIONS = 2000
+#: Past iterations L-BFGS keeps.
+MEMORY = 8
+
+
+def chi(d: np.ndarray, eps: float) -> np.ndarray:
+    """Garanzha et al.'s regularised ``max(d, 0)``: ``(d + sqrt(eps^2 + d^2)) / 2``,
+    computed without cancellation for negative ``d``."""
+    r = np.sqrt(eps * eps + d * d)
+    return np.where(d >= 0, 0.5 * (d + r), 0.5 * eps * eps / np.maximum(r - d, 1e-300))
+
+
+def untangling_energy(a, b, c, d, eps: float, theta: float = UNTANGLE_THETA):
+    """Per triangle, the untangling energy of ``J = [[a, b], [c, d]]`` and its derivatives
+    by ``(a, b, c, d)``."""
+    det = a * d - b * c
+    ch = chi(det, eps)
+    dch = ch / np.sqrt(eps * eps + det * det)  # d chi / d det
+    norm = a * a + b * b + c * c + d * d
+    num = (1 - theta) * norm + theta * (det * det + 1)
+    e = num / ch
+    # d e / d det, and d e / d J = (2 (1 - theta) J + g_det cof J) / chi
+    g_det = 2 * theta * det / ch - num * dch / (ch * ch)
+    k = 2 * (1 - theta) / ch
+    return e, (k * a + g_det * d, k * b - g_det * c, k * c - g_det * b, k * d + g_det * a)
+
+
+def barrier(det: np.ndarray, s: float = BARRIER_DET):
+    """``(s / det - 1)^2`` where ``0 < det < s`` (0 above, inf at or below 0) and its first
+    and second derivatives by ``det``."""
+    low = det < s
+    safe = np.where(det > 0, det, 1.0)
+    q = np.where(low, s / safe - 1, 0.0)
+    e = np.where(det > 0, q * q, np.inf)
+    first = np.where(low, -2 * q * s / (safe * safe), 0.0)
+    second = np.where(low, 2 * s * (3 * s - 2 * safe) / safe ** 4, 0.0)
+    return e, first, second
+
+
+def barrier_hessians(a, b, c, d, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The barrier's Hessians (T, 4, 4) by ``(a, b, c, d)``, each made positive
+    semi-definite (its negative eigenvalues set to 0), from its derivatives by ``det``."""
+    grad = np.stack([d, -c, -b, a], axis=1)
+    H = second[:, None, None] * grad[:, :, None] * grad[:, None, :]
+    H[:, 0, 3] += first
+    H[:, 3, 0] += first
+    H[:, 1, 2] -= first
+    H[:, 2, 1] -= first
+    w, v = np.linalg.eigh(H)
+    return np.einsum("tij,tj,tkj->tik", v, np.maximum(w, 0.0), v)
+
+
+def largest_flip_free_step(f: np.ndarray, p: np.ndarray, triangles: np.ndarray) -> float:
+    """The smallest ``t > 0`` at which a triangle of vertices ``f + t p`` has zero area
+    (inf where none does): Smith and Schaefer's bound on a step that folds nothing."""
+    i, j, k = triangles.T
+    e1, e2, d1, d2 = f[j] - f[i], f[k] - f[i], p[j] - p[i], p[k] - p[i]
+
+    def cross(u, v):
+        return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+    qa, qb, qc = cross(d1, d2), cross(e1, d2) + cross(d1, e2), cross(e1, e2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = qb * qb - 4 * qa * qc
+        root = np.sqrt(np.maximum(disc, 0))
+        # the two roots in a stable form; a linear one where qa vanishes
+        q = -0.5 * (qb + np.copysign(root, qb))
+        t1, t2 = q / qa, qc / q
+        lin = -qc / qb
+    ts = np.stack([np.where(np.abs(qa) > 1e-300, t1, lin),
+                   np.where(np.abs(qa) > 1e-300, t2, lin)], axis=1)
+    ts[(disc < 0)[:, None] & (np.abs(qa) > 1e-300)[:, None] | ~np.isfinite(ts) | (ts <= 0)] = np.inf
+    return float(ts.min(initial=np.inf))
+
+
+@dataclass
+class Outcome:
+    """How a fold-free stage went."""
+
+    u: np.ndarray
+    iterations: int
+    converged: bool
+    interrupted: bool = False
+
+
+class FoldFreeProblem:
+    """The free vertices' part of a mesh map, with its fixed vertices held at ``held``.
+
+    ``Dx``, ``Dy`` are the rest mesh's gradient operators (T, N), ``area`` its triangle
+    areas, ``precondition`` solves the free vertices' cotangent system for (F, 2)
+    right-hand sides.
+    """
+
+    def __init__(self, Dx: sp.csr_matrix, Dy: sp.csr_matrix, area: np.ndarray,
+                 triangles: np.ndarray, free: np.ndarray, fixed: np.ndarray, held: np.ndarray,
+                 precondition: Callable[[np.ndarray], np.ndarray], edge_length: float):
+        self.area, self.triangles, self.free, self.fixed = area, triangles, free, fixed
+        self.held = held
+        self.precondition, self.edge_length = precondition, edge_length
+        self.n = Dx.shape[1]
+        self._Dx, self._Dy = Dx[:, free].tocsr(), Dy[:, free].tocsr()
+        # the entries (a, b, c, d) of all Jacobians from the free coordinates [x; y]
+        zero = sp.csr_matrix(self._Dx.shape)
+        self._K = sp.bmat([[self._Dx, zero], [self._Dy, zero], [zero, self._Dx],
+                           [zero, self._Dy]], format="csr")
+        self._DxT, self._DyT = self._Dx.T.tocsr(), self._Dy.T.tocsr()
+        # the fixed vertices' constant part of every Jacobian
+        self._Jx, self._Jy = Dx[:, fixed] @ held, Dy[:, fixed] @ held
+
+    def vertices(self, u: np.ndarray) -> np.ndarray:
+        """All vertices (N, 2) for the free ones ``u`` (F, 2)."""
+        f = np.empty((self.n, 2))
+        f[self.free], f[self.fixed] = u, self.held
+        return f
+
+    def jacobians(self, u: np.ndarray):
+        """The entries ``(a, b, c, d)`` of every triangle's ``[[a, b], [c, d]]``."""
+        gx, gy = self._Dx @ u + self._Jx, self._Dy @ u + self._Jy
+        return gx[:, 0], gy[:, 0], gx[:, 1], gy[:, 1]
+
+    def pull_back(self, da, db, dc, dd) -> np.ndarray:
+        """The gradient (F, 2) of ``sum A e`` from the derivatives of ``e`` by the entries."""
+        A = self.area
+        return np.stack([self._DxT @ (A * da) + self._DyT @ (A * db),
+                         self._DxT @ (A * dc) + self._DyT @ (A * dd)], axis=1)
+
+    def hessian_solver(self, base: sp.csc_matrix, active: np.ndarray,
+                       weights: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """Solves (F, 2) right-hand sides with ``base + K_a^T W K_a``: ``base`` (2F, 2F)
+        over the free coordinates ``[x; y]``, ``K_a`` the map from them to the ``active``
+        triangles' Jacobian entries and ``W`` their (M, 4, 4) ``weights``, ordered
+        ``(a, b, c, d)``."""
+        t, m = len(self.area), len(active)
+        rows = (np.arange(4)[None] * t + active[:, None]).ravel()  # triangle by triangle
+        K = self._K[rows]
+        local = np.arange(4 * m).reshape(m, 4)
+        W = sp.csr_matrix((weights.ravel(), (np.repeat(local, 4, axis=1).ravel(),
+                                             np.tile(local, (1, 4)).ravel())),
+                          shape=(4 * m, 4 * m))
+        H = base + (K.T @ W @ K)
+        factor = qdldl.Solver(sp.triu(H, format="csc"), upper=True)
+        f = len(self.free)
+
+        def solve(r: np.ndarray) -> np.ndarray:
+            z = factor.solve(np.concatenate([r[:, 0], r[:, 1]]))
+            return np.stack([z[:f], z[f:]], axis=1)
+        return solve
+
+    def base_hessian(self, weight: float) -> sp.csc_matrix:
+        """``weight`` times the area-weighted squared Jacobians' Hessian (2F, 2F): the
+        cotangent system of the free vertices, once per coordinate."""
+        A = sp.diags(np.tile(self.area, 4) * weight)
+        return (self._K.T @ A @ self._K).tocsc()
+
+    def flip_free_step(self, u: np.ndarray, p: np.ndarray) -> float:
+        """:func:`largest_flip_free_step` of the free vertices' direction ``p``."""
+        full = np.zeros((self.n, 2))
+        full[self.free] = p
+        return largest_flip_free_step(self.vertices(u), full, self.triangles)
+
+
+def lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], u0: np.ndarray,
+          problem: FoldFreeProblem, max_iterations: int, move_tol: float, decrease_tol: float,
+          keep_orientation: bool = False, interrupt: Callable[[], bool] | None = None,
+          stop_when: Callable[[np.ndarray], bool] | None = None,
+          preconditioner_at: Callable[[np.ndarray], Callable] | None = None) -> Outcome:
+    """Minimise ``fun`` (energy and gradient of (F, 2) free vertices) from ``u0`` by L-BFGS
+    with the cotangent system as its initial inverse Hessian (or, with
+    ``preconditioner_at``, the solver it gives at each iterate, unscaled) and a backtracking
+    (Armijo) line search; with ``keep_orientation``, steps stay below the largest flip-free
+    one.
+
+    Stops when no vertex moved more than ``move_tol`` and the last decrease is at most
+    ``decrease_tol`` of the whole, when ``stop_when(u)``, or after ``max_iterations``.
+    """
+    u = np.array(u0, dtype=np.float64)
+    e, g = fun(u)
+    e0 = e
+    s_list: list[np.ndarray] = []
+    y_list: list[np.ndarray] = []
+    gamma = 0.5
+    for k in range(1, max_iterations + 1):
+        if interrupt is not None and interrupt():
+            return Outcome(u, k - 1, False, True)
+        precondition = problem.precondition
+        if preconditioner_at is not None:
+            precondition, gamma = preconditioner_at(u), 1.0
+        # two-loop recursion, the preconditioner in the middle
+        q = g.copy()
+        alphas = []
+        for s, y in zip(reversed(s_list), reversed(y_list)):
+            rho = 1.0 / np.vdot(y, s)
+            alpha = rho * np.vdot(s, q)
+            q -= alpha * y
+            alphas.append((rho, alpha))
+        r = gamma * precondition(q)
+        for (s, y), (rho, alpha) in zip(zip(s_list, y_list), reversed(alphas)):
+            r += (alpha - rho * np.vdot(y, r)) * s
+        p = -r
+        slope = float(np.vdot(g, p))
+        if not slope < 0:  # not a descent direction: restart from the preconditioned gradient
+            s_list.clear()
+            y_list.clear()
+            p = -gamma * precondition(g)
+            slope = float(np.vdot(g, p))
+            if not slope < 0:
+                return Outcome(u, k - 1, True)
+        t = 1.0
+        if keep_orientation:
+            t = min(1.0, 0.9 * problem.flip_free_step(u, p))
+        for _ in range(60):
+            u_new = u + t * p
+            e_new, g_new = fun(u_new)
+            if e_new <= e + 1e-4 * t * slope:
+                break
+            t *= 0.5
+        else:
+            return Outcome(u, k - 1, True)  # no decrease along a descent direction: done
+        s, y = u_new - u, g_new - g
+        move = float(np.abs(s).max(initial=0.0))
+        decrease = e - e_new
+        u, e, g = u_new, e_new, g_new
+        sy = float(np.vdot(s, y))
+        if sy > 1e-12 * float(np.vdot(y, y)):
+            s_list.append(s)
+            y_list.append(y)
+            if len(s_list) > MEMORY:
+                s_list.pop(0)
+                y_list.pop(0)
+            if preconditioner_at is None:
+                gamma = sy / float(np.vdot(y, precondition(y)))
+        if stop_when is not None and stop_when(u):
+            return Outcome(u, k, True)
+        if move <= move_tol and decrease <= decrease_tol * max(e0 - e, 0.0):
+            return Outcome(u, k, True)
+    return Outcome(u, max_iterations, False)
+
+
+def untangle(problem: FoldFreeProblem, u0: np.ndarray,
+             interrupt: Callable[[], bool] | None = None) -> Outcome:
+    """Garanzha et al.'s untangling from ``u0``: rounds of L-BFGS on the untangling energy,
+    ``eps`` lowered after each as in their paper, until no triangle is flipped (converged)
+    or the rounds run out."""
+    u = np.array(u0, dtype=np.float64)
+
+    def det_of(v):
+        a, b, c, d = problem.jacobians(v)
+        return a * d - b * c
+
+    mindet = float(det_of(u).min())
+    eps = float(np.sqrt(1e-12 + 0.04 * min(mindet, 0.0) ** 2))
+    total = problem.area.sum()
+
+    def energy(v, eps_now):
+        e, de = untangling_energy(*problem.jacobians(v), eps_now)
+        return float(problem.area @ e) / total, problem.pull_back(*de) / total
+
+    iterations = 0
+    e_prev = energy(u, eps)[0]
+    for _ in range(UNTANGLE_ROUNDS):
+        out = lbfgs(lambda v, eps_now=eps: energy(v, eps_now), u, problem, UNTANGLE_ITERATIONS,
+                    1e-3 * problem.edge_length, 1e-6, interrupt=interrupt,
+                    stop_when=lambda v: bool(det_of(v).min() > 0))
+        u, iterations = out.u, iterations + out.iterations
+        if out.interrupted:
+            return Outcome(u, iterations, False, True)
+        mindet = float(det_of(u).min())
+        if mindet > 0:
+            return Outcome(u, iterations, True)
+        e_now = energy(u, eps)[0]
+        sigma = max(1.0 - e_now / e_prev, 0.1)
+        mu = (1 - sigma) * float(chi(np.array(mindet), eps))
+        eps = 2 * np.sqrt(mu * (mu - mindet)) if mindet < mu else 1e-10
+        e_prev = energy(u, eps)[0]
+    return Outcome(u, iterations, False)
+
+
+def refine(problem: FoldFreeProblem, u0: np.ndarray,
+           energy: Callable[[tuple[np.ndarray, ...]], tuple[np.ndarray, tuple[np.ndarray, ...]]],
+           curvature: float, interrupt: Callable[[], bool] | None = None) -> Outcome:
+    """Minimise ``sum A (energy(J) + w barrier(det J))`` from the fold-free ``u0`` without
+    ever folding; ``energy`` gives per triangle the energy and its derivatives by the
+    entries of ``J``. L-BFGS is preconditioned at each iterate by ``curvature`` times the
+    identity (the energy's Hessian by ``J`` where no set bounds it: the local-global step)
+    plus the barrier's own Hessian, made positive semi-definite."""
+    total = problem.area.sum()
+
+    def fun(v):
+        a, b, c, d = problem.jacobians(v)
+        e, (da, db, dc, dd) = energy((a, b, c, d))
+        bar, first, _ = barrier(a * d - b * c)
+        e = e + BARRIER_WEIGHT * bar
+        first = BARRIER_WEIGHT * first
+        grad = problem.pull_back(da + first * d, db - first * c, dc - first * b, dd + first * a)
+        return float(problem.area @ e) / total, grad / total
+
+    base = problem.base_hessian(curvature / total)
+
+    def preconditioner_at(v):
+        a, b, c, d = problem.jacobians(v)
+        det = a * d - b * c
+        active = np.flatnonzero(det < BARRIER_DET)
+        a, b, c, d = a[active], b[active], c[active], d[active]
+        _, first, second = barrier(det[active])
+        H = BARRIER_WEIGHT * barrier_hessians(a, b, c, d, first, second)
+        return problem.hessian_solver(base, active, H * (problem.area[active] / total)[:, None, None])
+
+    return lbfgs(fun, u0, problem, REFINE_ITERATIONS, REFINE_MOVE * problem.edge_length,
+                 REFINE_DECREASE, keep_orientation=True, interrupt=interrupt,
+                 preconditioner_at=preconditioner_at)
