@@ -7,8 +7,9 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, NoReturn, Sequence
+from typing import TYPE_CHECKING, NoReturn
 
 from .errors import UserError, one_line
 
@@ -443,7 +444,6 @@ def _add_deform(sub) -> None:
 
 def _run_deform(args: argparse.Namespace) -> None:
     from . import deforming, mesh_exports
-
     from .openraster import is_openraster, write_openraster
 
     plan = _output_plan(args, meshes=True, layered=True)
@@ -471,6 +471,17 @@ def _run_deform(args: argparse.Namespace) -> None:
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
           f"iterations ({'converged' if res.converged else 'not converged'}), "
           f"{res.flipped} flipped triangles")
+    _note_folds([res])
+
+
+def _note_folds(results: list) -> None:
+    """Say on stderr when a fold-free method found no fold-free map through the handles."""
+    folding = [res for res in results if res.fold_free is False]
+    if folding:
+        most = max(res.flipped for res in folding)
+        frames = f" in {len(folding)} frames" if len(results) > 1 else ""
+        sys.stderr.write(f"ebd: note: no fold-free map reaches these handles{frames}; "
+                         f"{most} triangles fold\n")
 
 
 def _note_angles(project: Project, job) -> None:
@@ -631,6 +642,7 @@ def _animate_done(args: argparse.Namespace, job, anim, results: list) -> None:
     print(f"{args.output}: {len(results)} frames at {anim.fps:g} fps, {len(job.mesh.points)} "
           f"vertices, {sum(its) / len(its):.1f} iterations per frame on average "
           f"(at most {max(its)}), each frame solved from its own targets")
+    _note_folds(results)
 
 
 def _add_compare(sub) -> None:

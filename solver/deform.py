@@ -22,7 +22,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -157,7 +157,7 @@ class ConformalStart:
             self._locator = TriangleLocator(coarse.points, coarse.triangles)
             self.to_fine = self._locator.rows(mesh.points)
 
-    def with_handles(self, mesh: TriMesh) -> "ConformalStart":
+    def with_handles(self, mesh: TriMesh) -> ConformalStart:
         """This start for ``mesh``'s handles (at least two; the factor is shared)."""
         out = copy.copy(self)
         handles = mesh.handles
@@ -330,6 +330,8 @@ class DeformSolver:
         self.set_lambda = {"ebd": saliency_ranks(sal, self.area), "ebd-paper": sal}.get(
             method, np.ones(n_t))
         self.rigidity = EBD_RIGIDITY if method == "ebd" else 0.0
+        #: Whether a converged map that folds is made fold-free (solver.fold_free).
+        self.unfolds = method in FOLD_FREE_METHODS
         self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)
         self._D = sp.vstack([self.Dx, self.Dy]).tocsr()
         self._DT_A = (self._D.T @ sp.diags(np.concatenate([self.area, self.area]))).tocsr()
@@ -357,7 +359,7 @@ class DeformSolver:
         self._set_angles(angles)
         self.precompute_time = time.perf_counter() - t0
 
-    def with_handles(self, mesh: TriMesh, angles: np.ndarray | None = None) -> "DeformSolver":
+    def with_handles(self, mesh: TriMesh, angles: np.ndarray | None = None) -> DeformSolver:
         """This solver for ``mesh``, the same mesh with another handle set
         (:meth:`ebd.solver.trimesh.TriMesh.with_handles`) and its handles' ``angles``: no
         factorisation, a Schur complement of the handles added and removed since this
@@ -371,7 +373,7 @@ class DeformSolver:
         out.precompute_time = time.perf_counter() - t0
         return out
 
-    def with_angles(self, angles: np.ndarray | None) -> "DeformSolver":
+    def with_angles(self, angles: np.ndarray | None) -> DeformSolver:
         """This solver with other handle ``angles`` (:meth:`_set_angles`): new angles for
         the same angled handles change only the fixed values; angling or freeing a handle
         changes the system by a small Schur complement, as a handle does."""
@@ -582,7 +584,7 @@ class DeformSolver:
                      measure_last=measure_last)
         res = self._result(vertices(it.u), it.iterations, it.converged, it.energies,
                            it.initial_energy, it.rejected)
-        if self.method in FOLD_FREE_METHODS and it.converged:
+        if self.unfolds and it.converged:
             res = self._unfold(res, held, interrupt)
         return res
 
@@ -594,6 +596,10 @@ class DeformSolver:
         and ``fold_free`` is False; an interrupted stage gives an unconverged result."""
         if res.flipped == 0:
             res.fold_free = True
+            return res
+        held_only = np.isin(self.triangles, self.fixed).all(axis=1)
+        if (triangle_areas(res.vertices, self.triangles[held_only]) < 0).any():
+            res.fold_free = False  # a triangle of fixed vertices alone is flipped
             return res
         system = self.system
         problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, system.free,

@@ -17,8 +17,8 @@ deterministic function of the folding map it starts from.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import qdldl

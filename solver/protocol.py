@@ -5,8 +5,9 @@ targets (H, 2) of a deformation, or the output size ``(width, height)`` of a res
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 

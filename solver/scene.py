@@ -10,9 +10,9 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -68,17 +68,17 @@ class SceneSolver:
         self.saliency = np.concatenate([part.saliency for part in self.parts])
         self.precompute_time = float(sum(part.precompute_time for part in self.parts))
 
-    def with_parts(self, parts: Sequence[DeformSolver]) -> "SceneSolver":
+    def with_parts(self, parts: Sequence[DeformSolver]) -> SceneSolver:
         """A scene of other parts (unchanged ones keep their precomputation)."""
         return SceneSolver(parts)
 
-    def replace(self, index: int, part: DeformSolver) -> "SceneSolver":
+    def replace(self, index: int, part: DeformSolver) -> SceneSolver:
         """This scene with part ``index`` replaced by ``part``."""
         parts = list(self.parts)
         parts[index] = part
         return SceneSolver(parts)
 
-    def with_angles(self, angles: np.ndarray | None) -> "SceneSolver":
+    def with_angles(self, angles: np.ndarray | None) -> SceneSolver:
         """This scene with other handle ``angles`` (H,) in part order (None: none)."""
         split = (None,) * len(self.parts) if angles is None else self.split_handles(
             np.asarray(angles, dtype=np.float64).reshape(-1))
@@ -175,7 +175,8 @@ def join_results(results: Sequence[SolveResult], method: str) -> SolveResult:
     """One result of the parts' ``results``: vertices concatenated, the most iterations,
     converged when all are, energies per iteration summed over the parts that record any
     (a part that finished sooner counts with its last), folds and rejections summed, and
-    the parts' own results in ``extra["parts"]``."""
+    the parts' own results in ``extra["parts"]``; fold-free where every part is, not where
+    one part is not."""
     recorded = [res.energies for res in results if res.energies]
     longest = max((len(e) for e in recorded), default=0)
     energies = [float(sum(e[min(i, len(e) - 1)] for e in recorded)) for i in range(longest)]
@@ -185,4 +186,11 @@ def join_results(results: Sequence[SolveResult], method: str) -> SolveResult:
                        float(sum(res.initial_energy for res in results)),
                        sum(res.flipped for res in results),
                        rejected=sum(res.rejected for res in results),
-                       extra={"parts": list(results)})
+                       extra={"parts": list(results)}, fold_free=_fold_free(results))
+
+
+def _fold_free(results: Sequence[SolveResult]) -> bool | None:
+    flags = [res.fold_free for res in results]
+    if False in flags:
+        return False
+    return True if all(flags) else None

@@ -1,0 +1,188 @@
+"""The default method folds no triangle where a fold-free map through the handles exists:
+the gestures of benchmarks/bench_gestures.py, repeatably; a note where none exists; the
+untangling and refinement's pieces against finite differences and scipy.optimize."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.optimize
+from ebd.project import load_project
+from ebd.solver import fold_free
+from ebd.solver.deform import DeformSolver, flipped_triangles
+from ebd.solver.trimesh import triangulate
+
+from .conftest import ROOT, run_cli
+
+#: The coarse meshes' scale of the benchmark's largest triangle area.
+SCALE = 4.0
+
+
+@pytest.fixture(scope="module")
+def bench():
+    pytest.MonkeyPatch().syspath_prepend(str(ROOT / "benchmarks"))
+    import bench_gestures
+    return bench_gestures
+
+
+def rocket_pinned():
+    """assets/rocket-bend.ebd.json with 90 degrees on its last handle (it folded 1)."""
+    from ebd import deforming
+
+    project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
+    job = deforming.prepare_project(project, "ebd")
+    angles = np.full(len(job.solver.handles), np.nan)
+    angles[-1] = 90
+    return job.mesh, job.saliency, np.asarray(project.targets(), float), angles
+
+
+
+
+def gestures(bench):
+    out = [(g.name, g.mesh, g.saliency, g.targets, g.angles) for g in bench.generated(SCALE)]
+    return out + [("rocket-bend, 90 at the nose", *rocket_pinned())]
+
+
+def test_every_gesture_is_fold_free_and_repeatable(bench):
+    """0 flipped triangles; where the fold-free stage ran, cold and along a warm detour
+    (the handles and angles swept a little past their targets and back, four iterations a
+    step) the same mesh; the rest mesh at rest."""
+    for name, mesh, sal, targets, angles in gestures(bench):
+        solver = DeformSolver(mesh, sal, "ebd", angles=angles)
+        cold = solver.solve(targets)
+        assert cold.flipped == 0 and cold.fold_free is True, name
+        assert cold.converged, name
+        rest_targets, turned = mesh.handle_points, np.nan_to_num(angles)
+        prev = None
+        for t in list(np.linspace(0, 1.05, 13)) + [1.02]:
+            pose = solver.with_angles(np.where(np.isnan(angles), np.nan, t * turned))
+            prev = pose.solve(rest_targets + t * (targets - rest_targets), start=prev,
+                              max_iterations=4).vertices
+        warm = solver.solve(targets, start=prev)
+        assert warm.flipped == 0, name
+        if "refine_iterations" not in cold.extra:
+            # the first stage alone: its warm detours may end in another of its local
+            # minima (1-170 px away on the cactus and the limb), and the settled picture
+            # always starts cold (docs/deformation.md)
+            continue
+        # the first stage stops within 0.06 px of its minimum (docs/deformation.md)
+        assert np.abs(warm.vertices - cold.vertices).max() <= 0.1, name
+        at_rest = solver.with_angles(np.where(np.isnan(angles), np.nan, 0.0)).solve(rest_targets)
+        assert np.abs(at_rest.vertices - mesh.points).max() <= 1e-9, name
+
+
+def test_ebd_before_the_fold_free_stage_folds_some_gestures(bench):
+    """The gestures are hard: the local-global stage alone folds some of them."""
+    folded = 0
+    for name, mesh, sal, targets, angles in gestures(bench):
+        solver = DeformSolver(mesh, sal, "ebd", angles=angles)
+        solver.unfolds = False
+        folded += solver.solve(targets).flipped > 0
+    assert folded >= 2
+
+
+SQUARE = [(100, 100), (300, 100), (300, 300), (100, 300)]
+CORNERS = [(105, 105), (295, 105), (295, 295), (105, 295)]
+
+
+def test_handles_dragged_through_each_other_fold_with_a_note(tmp_path):
+    """The three corners of one triangle of the mesh dragged through each other (mirrored):
+    no map through them is fold-free; the folding map is kept, fold_free is False, and the
+    command line says so in one note line."""
+    corners = triangulate(SQUARE, (), 2000.0)
+    rest = corners.points[corners.triangles[len(corners.triangles) // 2]]
+    mirrored = rest * [-1, 1] + [2 * rest[:, 0].mean(), 0]
+    mesh = triangulate(SQUARE, rest, 2000.0)
+    res = DeformSolver(mesh, None, "ebd").solve(mirrored)
+    assert res.fold_free is False and res.flipped > 0 and res.converged
+    assert np.abs(res.vertices[mesh.handles] - mirrored).max() <= 1e-5
+    image = tmp_path / "i.png"
+    from PIL import Image
+    Image.new("RGB", (400, 400), (200, 120, 40)).save(image)
+    project = tmp_path / "p.ebd.json"
+    project.write_text(json.dumps({
+        "image": "i.png", "contour": SQUARE, "mesh": {"max_area": 2000},
+        "handles": [{"rest": r, "target": t} for r, t in zip(rest.tolist(), mirrored.tolist())]}))
+    code, err = run_cli("deform", project, "-o", tmp_path / "o.png")
+    assert code == 0, err
+    notes = [line for line in err.splitlines() if "fold-free" in line]
+    assert len(notes) == 1
+    assert notes[0].startswith("ebd: note: no fold-free map reaches these handles; ")
+    assert notes[0].endswith(" triangles fold")
+
+
+def test_untangling_energy_and_barrier_derivatives_match_finite_differences():
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(4, 50))
+    J[:, :10] *= 1e-3  # near-degenerate Jacobians too
+    for eps in (1.0, 1e-3):
+        _, grads = fold_free.untangling_energy(*J, eps)
+        for i in range(4):
+            h = np.zeros((4, 1))
+            h[i] = 1e-7
+            up = fold_free.untangling_energy(*(J + h), eps)[0]
+            down = fold_free.untangling_energy(*(J - h), eps)[0]
+            np.testing.assert_allclose(grads[i], (up - down) / 2e-7, rtol=1e-4, atol=1e-4)
+    det = np.linspace(0.01, 0.3, 40)
+    _, first, second = fold_free.barrier(det)
+    h = 1e-7
+    np.testing.assert_allclose(first, (fold_free.barrier(det + h)[0]
+                                       - fold_free.barrier(det - h)[0]) / (2 * h),
+                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(second, (fold_free.barrier(det + h)[1]
+                                        - fold_free.barrier(det - h)[1]) / (2 * h),
+                               rtol=1e-4, atol=1e-4)
+    assert np.isinf(fold_free.barrier(np.array([0.0, -1.0]))[0]).all()
+
+
+def test_the_largest_flip_free_step_is_where_a_triangle_first_folds():
+    rng = np.random.default_rng(2)
+    mesh = triangulate(SQUARE, (), 2000.0)
+    for _ in range(5):
+        p = rng.normal(size=mesh.points.shape) * 40
+        t = fold_free.largest_flip_free_step(mesh.points, p, mesh.triangles)
+        assert np.isfinite(t) and t > 0
+        assert flipped_triangles(mesh.points + 0.999 * t * p, mesh.triangles) == 0
+        assert flipped_triangles(mesh.points + 1.001 * t * p, mesh.triangles) > 0
+
+
+def tiny_problem():
+    """A folded map of a small square, its corners held."""
+    mesh = triangulate(SQUARE, CORNERS, 1500.0)
+    solver = DeformSolver(mesh, None, "ebd")
+    held = mesh.points[solver.fixed]
+    problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, solver.triangles,
+                                        solver.system.free, solver.fixed, held,
+                                        solver.system.solve_free, solver.edge_length)
+    u0 = mesh.points[solver.system.free].copy()
+    u0[0] = u0[0] + (mesh.points[solver.system.free][1] - u0[0]) * 2.5  # drag one across
+    return solver, problem, u0
+
+
+def test_untangling_and_refinement_reach_a_generic_minimiser():
+    """The untangling unfolds a folded start; the refinement's minimum equals
+    scipy.optimize's L-BFGS-B on the same energy from the same start."""
+    solver, problem, u0 = tiny_problem()
+    assert flipped_triangles(problem.vertices(u0), solver.triangles) > 0
+    tangle = fold_free.untangle(problem, u0)
+    assert tangle.converged
+    assert flipped_triangles(problem.vertices(tangle.u), solver.triangles) == 0
+    mine = fold_free.refine(problem, tangle.u, solver._energy_derivatives, 2.2)
+    assert mine.converged
+    total = problem.area.sum()
+
+    def energy(x):
+        a, b, c, d = problem.jacobians(x.reshape(-1, 2))
+        e, de = solver._energy_derivatives((a, b, c, d))
+        bar, first, _ = fold_free.barrier(a * d - b * c)
+        first = fold_free.BARRIER_WEIGHT * first
+        grad = problem.pull_back(de[0] + first * d, de[1] - first * c, de[2] - first * b,
+                                 de[3] + first * a)
+        value = float(problem.area @ (e + fold_free.BARRIER_WEIGHT * bar)) / total
+        return (value, grad.ravel() / total) if np.isfinite(value) else (1e10, grad.ravel())
+
+    ref = scipy.optimize.minimize(energy, tangle.u.ravel(), jac=True, method="L-BFGS-B",
+                                  options={"maxiter": 20000, "ftol": 1e-15, "gtol": 1e-12})
+    assert energy(mine.u.ravel())[0] <= ref.fun + 1e-9
+    assert np.abs(mine.u.ravel() - ref.x).max() <= 0.05
