@@ -577,11 +577,17 @@ class FramesDone:
     count: int = 0
     iterations: int = 0
     most: int = 0
+    #: Frames where no fold-free map reaches the handles, and the most triangles folded.
+    folding: int = 0
+    most_folded: int = 0
 
     def add(self, res: FrameResult) -> None:
         self.count += 1
         self.iterations += res.iterations
         self.most = max(self.most, res.iterations)
+        if res.fold_free is False:
+            self.folding += 1
+            self.most_folded = max(self.most_folded, res.flipped)
 
 
 class MeshAnimationWriter:

@@ -7,8 +7,9 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, NoReturn, Sequence
+from typing import TYPE_CHECKING, NoReturn
 
 from .errors import UserError, one_line
 
@@ -477,7 +478,6 @@ def _add_deform(sub) -> None:
 
 def _run_deform(args: argparse.Namespace) -> None:
     from . import deforming, mesh_exports
-
     from .openraster import is_openraster, write_openraster
 
     plan = _output_plan(args, meshes=True, layered=True)
@@ -510,6 +510,16 @@ def _run_deform(args: argparse.Namespace) -> None:
     print(f"{args.output}: {res.method}, {len(job.mesh.points)} vertices, {res.iterations} "
           f"iterations ({'converged' if res.converged else 'not converged'}), "
           f"{res.flipped} flipped triangles")
+    _note_folds(int(res.fold_free is False), res.flipped)
+
+
+def _note_folds(folding: int, most: int, frames: int = 1) -> None:
+    """Say on stderr when a fold-free method found no fold-free map through the handles
+    (in ``folding`` of ``frames`` frames; ``most`` triangles fold at the most)."""
+    if folding:
+        where = f" in {folding} frames" if frames > 1 else ""
+        sys.stderr.write(f"ebd: note: no fold-free map reaches these handles{where}; "
+                         f"{most} triangles fold\n")
 
 
 def _note_angles(project: Project, job) -> None:
@@ -691,6 +701,7 @@ def _animate_done(args: argparse.Namespace, job, anim, done) -> None:
     print(f"{args.output}: {done.count} frames at {anim.fps:g} fps, {len(job.mesh.points)} "
           f"vertices, {done.iterations / done.count:.1f} iterations per frame on average "
           f"(at most {done.most}), each frame solved from its own targets")
+    _note_folds(done.folding, done.most_folded, done.count)
 
 
 def _add_compare(sub) -> None:

@@ -72,6 +72,9 @@ class FrameResult:
     vertices: np.ndarray
     iterations: int
     converged: bool
+    flipped: int = 0
+    #: False where a fold-free method found no fold-free map through the handles.
+    fold_free: bool | None = None
 
 
 def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.ndarray],
@@ -89,4 +92,5 @@ def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.nd
         if prev_targets is None or not np.array_equal(targets, prev_targets):
             res = solve(targets)
         prev_targets = targets
-        yield FrameResult(f, targets, res.vertices, res.iterations, bool(res.converged))
+        yield FrameResult(f, targets, res.vertices, res.iterations, bool(res.converged),
+                          int(getattr(res, "flipped", 0)), getattr(res, "fold_free", None))

@@ -22,7 +22,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 
 from . import defaults
 from .deform_local import AllowedSets, project_entries
+from .fold_free import FoldFreeProblem, refine, untangle
 from .limits import MAX_SCHUR_ENTRIES
 from .linear import ReducedSystem, RefixedSystem, factor, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
@@ -69,6 +70,9 @@ def distinct(ids: np.ndarray) -> np.ndarray:
     """The distinct values of ``ids`` in the order they first appear."""
     ids = np.asarray(ids, dtype=np.int64)
     return ids[np.sort(np.unique(ids, return_index=True)[1])]
+
+#: The methods whose settled map is made fold-free where it folds (solver.fold_free).
+FOLD_FREE_METHODS = ("ebd",)
 
 
 def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
@@ -350,6 +354,8 @@ class DeformSolver:
         self.set_lambda = {"ebd": saliency_ranks(sal, self.area), "ebd-paper": sal}.get(
             method, np.ones(n_t))
         self.rigidity = EBD_RIGIDITY if method == "ebd" else 0.0
+        #: Whether a converged map that folds is made fold-free (solver.fold_free).
+        self.unfolds = method in FOLD_FREE_METHODS
         self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)
         self._D = sp.vstack([self.Dx, self.Dy]).tocsr()
         self._DT_A = (self._D.T @ sp.diags(np.concatenate([self.area, self.area]))).tocsr()
@@ -377,7 +383,7 @@ class DeformSolver:
         self._set_angles(angles)
         self.precompute_time = time.perf_counter() - t0
 
-    def with_handles(self, mesh: TriMesh, angles: np.ndarray | None = None) -> "DeformSolver":
+    def with_handles(self, mesh: TriMesh, angles: np.ndarray | None = None) -> DeformSolver:
         """This solver for ``mesh``, the same mesh with another handle set
         (:meth:`ebd.solver.trimesh.TriMesh.with_handles`) and its handles' ``angles``: no
         factorisation, a Schur complement of the handles added and removed since this
@@ -391,7 +397,7 @@ class DeformSolver:
         out.precompute_time = time.perf_counter() - t0
         return out
 
-    def with_angles(self, angles: np.ndarray | None) -> "DeformSolver":
+    def with_angles(self, angles: np.ndarray | None) -> DeformSolver:
         """This solver with other handle ``angles`` (:meth:`_set_angles`): new angles for
         the same angled handles change only the fixed values; angling or freeing a handle
         changes the system by a small Schur complement, as a handle does."""
@@ -652,8 +658,51 @@ class DeformSolver:
                      lambda entries: self.global_step(entries, targets)[free].ravel(),
                      u0[free].ravel(), stop, accelerate, interrupt=interrupt,
                      measure_last=measure_last)
-        return self._result(vertices(it.u), it.iterations, it.converged, it.energies,
-                            it.initial_energy, it.rejected)
+        res = self._result(vertices(it.u), it.iterations, it.converged, it.energies,
+                           it.initial_energy, it.rejected)
+        if self.unfolds and it.converged:
+            res = self._unfold(res, held, interrupt)
+        return res
+
+    def _unfold(self, res: SolveResult, held: np.ndarray,
+                interrupt: Callable[[], bool] | None) -> SolveResult:
+        """A converged map made fold-free where it folds (:mod:`ebd.solver.fold_free`):
+        untangled from it, then refined on the method's energy with a barrier, the fixed
+        vertices held. Where the untangling finds no fold-free map, the folding map is kept
+        and ``fold_free`` is False; an interrupted stage gives an unconverged result."""
+        if res.flipped == 0:
+            res.fold_free = True
+            return res
+        held_only = np.isin(self.triangles, self.fixed).all(axis=1)
+        if (triangle_areas(res.vertices, self.triangles[held_only]) < 0).any():
+            res.fold_free = False  # a triangle of fixed vertices alone is flipped
+            return res
+        system = self.system
+        problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, system.free,
+                                  self.fixed, held, system.solve_free, self.edge_length)
+        u0 = res.vertices[system.free]
+        tangle = untangle(problem, u0, interrupt)
+        res.extra["untangle_iterations"] = tangle.iterations
+        if tangle.interrupted or not tangle.converged:
+            res.converged = not tangle.interrupted
+            res.fold_free = False
+            return res
+        smooth = refine(problem, tangle.u, self._energy_derivatives, 2.0 * (1.0 + self.rigidity),
+                        interrupt)
+        res.extra["refine_iterations"] = smooth.iterations
+        out = self._result(problem.vertices(smooth.u), res.iterations,
+                           smooth.converged and not smooth.interrupted, res.energies,
+                           res.initial_energy, res.rejected)
+        out.extra, out.fold_free = res.extra, out.flipped == 0
+        return out
+
+    def _energy_derivatives(self, J: tuple[np.ndarray, ...]
+                            ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """Per triangle, the energy of the Jacobians of entries ``J`` and its derivatives by
+        them: ``2 (1 + mu) (J - T)`` for the local step's target ``T``."""
+        entries, dist2 = project_entries(*J, self._sets, self.rigidity)
+        k = 2.0 * (1.0 + self.rigidity)
+        return dist2, tuple(k * (x - t) for x, t in zip(J, entries))
 
     def _result(self, f: np.ndarray, iterations: int, converged: bool, energies: list[float],
                 initial_energy: float, rejected: int = 0) -> SolveResult:

@@ -5,8 +5,9 @@ targets (H, 2) of a deformation, or the output size ``(width, height)`` of a res
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -31,6 +32,10 @@ class SolveResult:
     rejected: int = 0  # extrapolations refused for raising the energy
     solve_time: float = 0.0
     extra: dict = field(default_factory=dict)  # per-method figures (scales, coarse iterations)
+    #: True where a fold-free method's settled map folds nowhere, False where it found no
+    #: fold-free map through the handles (the map kept folds), None where not settled so
+    #: or the method has no fold-free stage.
+    fold_free: bool | None = None
 
 
 class Solver(Protocol):
