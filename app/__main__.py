@@ -1,6 +1,6 @@
 """``python -m ebd``: the command line."""
 import sys
 
-from .cli import main
+from ebd.cli import main
 
 sys.exit(main())

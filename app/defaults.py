@@ -1,8 +1,19 @@
 """Every default, in one place: the problem parameters (kept with the solvers, in
 :mod:`ebd.solver.defaults`, which cannot import the application) and the application's
 own. The command line, project files, the model and the editor read them here."""
-from ebd.solver.defaults import (BETA, CELL, DEFORM_METHOD, ETA, GAMMA, LAMBDA_R, LAMBDA_S,
-                             MAX_AREA, RESIZE_METHOD, SALIENCY_SMOOTHING, TEMPORAL_WEIGHT)
+from ebd.solver.defaults import (
+                             BETA,
+                             CELL,
+                             DEFORM_METHOD,
+                             ETA,
+                             GAMMA,
+                             LAMBDA_R,
+                             LAMBDA_S,
+                             MAX_AREA,
+                             RESIZE_METHOD,
+                             SALIENCY_SMOOTHING,
+                             TEMPORAL_WEIGHT,
+)
 
 #: How far (px) an object's mesh reaches beyond its contour (a project's ``expansion``):
 #: an edge anti-aliased over one pixel, followed by the contour, still has partly

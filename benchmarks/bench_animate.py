@@ -1,6 +1,6 @@
 """Frames per second of ``ebd animate`` on a ~5k-vertex project at 1024x768; Markdown table.
 
-    .venv/bin/python benchmarks/bench_animate.py [--frames N]
+    .venv/bin/python -m benchmarks.bench_animate [--frames N]
 """
 from __future__ import annotations
 
@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from ebd import animation, deforming
-from ebd.project import load_project
+from ebd.exports import frames as exports_frames
+from ebd.jobs import animating, deforming
+from ebd.project import timeline
+from ebd.project.document import load_project
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,11 +50,11 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         project = load_project(make_project(folder, args.frames))
-        anim = animation.project_animation(project)
+        anim = timeline.project_animation(project)
         for name in ("out.gif", "out.mp4", "frames/"):
             t0 = time.perf_counter()
             job = deforming.prepare_project(project)
-            render = animation.frame_renderer(job, None, "original" if name != "frames/"
+            render = animating.frame_renderer(job, None, "original" if name != "frames/"
                                               else "transparent")
             solve_times = []
             solve = job.solver.solve
@@ -63,7 +65,7 @@ def main() -> int:
                 solve_times.append(time.perf_counter() - s0)
                 return res
             job.solver.solve = timed_solve
-            results = animation.write_frames(job, anim, animation.FrameWriter(folder / name,
+            results = animating.write_frames(job, anim, exports_frames.FrameWriter(folder / name,
                                                                               anim.fps), render)
             total = time.perf_counter() - t0
             its = [r.iterations for r in results[1:]]

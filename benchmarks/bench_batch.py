@@ -2,7 +2,7 @@
 ``ebd batch`` on a local Dask cluster of 1 and 2 workers, and where one image's time
 goes at 1 and 12 megapixels in a warm worker; prints Markdown tables (medians).
 
-    .venv/bin/python benchmarks/bench_batch.py [--count 100] [--repeats 1] [--big-repeats 3]
+    .venv/bin/python -m benchmarks.bench_batch [--count 100] [--repeats 1] [--big-repeats 3]
 
 The images are the bundled photographs, cropped at random places and scaled to about
 1 MP (1224x816), each made 16:9 by growing its width (``--aspect 16:9``).
@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from ebd.files import save_image
-from ebd.resizing import ResizeOptions, SizeRule, resize_file
+from ebd.io.files import save_image
+from ebd.jobs.resizing import ResizeOptions, SizeRule, resize_file
 from ebd.solver.resize import grid_operators
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -98,7 +98,7 @@ def throughput_table(work: Path, count: int, repeats: int) -> None:
 def cost_table(work: Path, repeats: int) -> None:
     """Where one image's time goes in a warm worker (its renderer made, its grids'
     operators cached or not), and the bytes it moves through storage."""
-    from ebd.batch import _renderer
+    from ebd.jobs.batch import _renderer
 
     print("\n| image | precompute ms, grid cached | precompute ms, grid new | saliency ms | "
           "iterations ms | render ms | load ms | save ms | total ms | bytes in | bytes out |")
@@ -136,7 +136,7 @@ def startup_table(work: Path, repeats: int) -> None:
     the OpenGL context) over the next ones'."""
     from dask.distributed import Client, LocalCluster
 
-    from ebd.batch import BatchItem, BatchSettings, run_item
+    from ebd.jobs.batch import BatchItem, BatchSettings, run_item
 
     paths = make_images(work / "start", 3, ONE_MP, seed=7)
     settings, rule = BatchSettings(ResizeOptions(), overwrite=True), SizeRule(aspect="16:9")

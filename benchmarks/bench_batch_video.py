@@ -4,7 +4,7 @@ workers (one task per shot), and where a batch's time on the video goes (its sta
 this process: the shots found, each shot solved, the video drawn and written); prints
 Markdown tables of medians.
 
-    .venv/bin/python benchmarks/bench_batch_video.py [--size 720x540] [--shots 4]
+    .venv/bin/python -m benchmarks.bench_batch_video [--size 720x540] [--shots 4]
         [--frames 40] [--repeats 1]
 
 Each command's seconds include its process's start and, for a batch, its cluster's.
@@ -20,10 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import clips
-
-from ebd import video
-from ebd.resizing import SizeRule
+from benchmarks import clips
+from ebd.jobs import video
+from ebd.jobs.resizing import SizeRule
 
 RULE = ["--aspect", "16:9"]
 

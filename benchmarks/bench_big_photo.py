@@ -2,7 +2,7 @@
 and Pillow's resize of the same image as the anchor; then the two renderers at that
 size, and what a saliency level of detail would cost in accuracy. Markdown tables.
 
-    .venv/bin/python benchmarks/bench_big_photo.py [--repeats N] [--size WxH] [--stages-only]
+    .venv/bin/python -m benchmarks.bench_big_photo [--repeats N] [--size WxH] [--stages-only]
 
 A photo-like JPEG (the coffee sample upscaled, with grain) and a project of about 50k
 vertices on it are generated in a temporary folder. Each ``ebd`` run is a process of
@@ -123,9 +123,9 @@ def stage_table(size: tuple[int, int], repeats: int, folder: Path) -> None:
 def renderer_table(size: tuple[int, int], repeats: int) -> None:
     """The OpenGL renderer (tiled) against the CPU warp, for the resize's grid and the
     deformation's mesh at the photograph's size."""
-    from ebd.cpu_renderer import CpuRenderer
-    from ebd.platform import standalone_context
-    from ebd.renderer import MeshRenderer
+    from ebd.render.cpu_renderer import CpuRenderer
+    from ebd.render.platform import standalone_context
+    from ebd.render.renderer import MeshRenderer
     from ebd.solver.grid import make_grid
     from ebd.solver.trimesh import triangulate
 
@@ -171,7 +171,7 @@ def level_of_detail_table(size: tuple[int, int]) -> None:
     what that saves."""
     import cv2
 
-    from ebd.model import polygon_mask
+    from ebd.model.outline import polygon_mask
     from ebd.solver.deform import DeformSolver
     from ebd.solver.resize import build_resize_solver
     from ebd.solver.saliency import saliency_map, triangle_means

@@ -1,6 +1,6 @@
 """Deformation speed per mesh size; prints a Markdown table (medians).
 
-    .venv/bin/python benchmarks/bench_deform.py [--repeats N]
+    .venv/bin/python -m benchmarks.bench_deform [--repeats N]
 """
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ import moderngl
 import numpy as np
 from PIL import Image
 
-from ebd.platform import standalone_context
-from ebd.renderer import MeshRenderer, pixel_view
+from benchmarks.timing import median_time
+from ebd.render.platform import standalone_context
+from ebd.render.renderer import MeshRenderer, pixel_view
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import triangulate
-from timing import median_time
 
 ROOT = Path(__file__).resolve().parent.parent
 

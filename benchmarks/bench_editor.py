@@ -1,6 +1,6 @@
 """Event-to-frame latency of the real editor (a window on a display or Xvfb); Markdown tables.
 
-    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_editor.py
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python -m benchmarks.bench_editor
 
 A drag of 100 mouse moves at 60 Hz on a ~5k-vertex mesh, and 100 aspect-slider
 steps on a 1024x768 image; then the same on a generated 6000x4000 photograph
@@ -26,10 +26,10 @@ from PySide6.QtCore import QEvent, QEventLoop, QPointF, Qt, QTimer
 from PySide6.QtGui import QMouseEvent
 from PySide6.QtWidgets import QApplication
 
-from ebd.edits import EditState
 from ebd.editor.main import start_application
 from ebd.editor.window import MainWindow
-from ebd.project import Handle, Project, SceneObject
+from ebd.project.document import Handle, Project, SceneObject
+from ebd.project.edits import EditState
 
 ROOT = Path(__file__).resolve().parent.parent
 PERIOD = 1 / 60

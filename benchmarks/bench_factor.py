@@ -7,7 +7,7 @@ the other) and of one. (A resize's grid systems are not factored: see
 ``ebd.solver.resize.grid_system``.)
 cholespy comes with the ``bench`` extra: ``pip install -e ".[bench]"``.
 
-    .venv/bin/python benchmarks/bench_factor.py [--repeats N]
+    .venv/bin/python -m benchmarks.bench_factor [--repeats N]
 """
 from __future__ import annotations
 

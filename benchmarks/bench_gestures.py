@@ -1,6 +1,6 @@
 """Gestures that fold ARAP: flipped triangles, settle time and rigidity per method.
 
-    .venv/bin/python benchmarks/bench_gestures.py [--quick] [--repeats N]
+    .venv/bin/python -m benchmarks.bench_gestures [--quick] [--repeats N]
 
 Gestures: bends of 90 and 180 degrees of a bar; pinned rotations of 30, 90 and 180 degrees
 at the end of a bar and in its middle; a limb pulled through a body; the samples
@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from ebd.solver.deform import DeformSolver, flipped_triangles
 from ebd.solver.deform_local import signed_svd
 from ebd.solver.trimesh import TriMesh, triangulate
@@ -112,8 +113,8 @@ def generated(scale: float = 1.0) -> list[Gesture]:
 
 def samples(quick: bool) -> list[Gesture]:
     """The sample projects, as their own meshes and saliency (the first object's)."""
-    from ebd import deforming
-    from ebd.project import load_project
+    from ebd.jobs import deforming
+    from ebd.project.document import load_project
 
     out = []
     for path in sorted((ROOT / "assets").glob("*.ebd.json")):

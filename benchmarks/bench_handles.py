@@ -8,16 +8,17 @@ editor's path: the mesh, saliency and factorisation are kept, the handles impose
 Schur complement), with the largest difference of the settled pictures from a full
 rebuild.
 
-    .venv/bin/python benchmarks/bench_handles.py [--repeats N]
+    .venv/bin/python -m benchmarks.bench_handles [--repeats N]
 """
 from __future__ import annotations
 
 import argparse
 
 import numpy as np
-from timing import median_time, rocket_ellipse
 
-from ebd.model import DeformProblem, prepare
+from benchmarks.timing import median_time, rocket_ellipse
+from ebd.model.prepare import prepare
+from ebd.model.problems import DeformProblem
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ that of a ring of the image around it, and the seam. Every fill fills the area
 ebd.model.fill_mask gives (the outline grown by its margin).
 ``--best`` adds xphoto's FSR "best" quality, which is not offered (tens of seconds).
 
-    .venv/bin/python benchmarks/bench_inpaint.py [--repeats N] [--best]
+    .venv/bin/python -m benchmarks.bench_inpaint [--repeats N] [--best]
 """
 from __future__ import annotations
 
@@ -30,9 +30,9 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from ebd.model import FILLS, fill_mask, inpaint_vacated
-from ebd.outline import Outline
-from timing import median_time
+from benchmarks.timing import median_time
+from ebd.model.fill import FILLS, fill_mask, inpaint_vacated
+from ebd.model.outline import Outline
 
 ROOT = Path(__file__).resolve().parent.parent
 ASSETS = ROOT / "assets"

@@ -3,25 +3,24 @@ files' size, and how far vertices blended linearly between the keyframes (what
 per-keyframe morph targets or Spine keys would play) are from the solved frames.
 Markdown tables.
 
-    .venv/bin/python benchmarks/bench_mesh_exports.py [--repeats N]
+    .venv/bin/python -m benchmarks.bench_mesh_exports [--repeats N]
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ebd import animation, deforming
-from ebd.mesh_exports import export_files, save_mesh_export
-from ebd.project import load_project
+from benchmarks.timing import median_time
+from ebd.exports.mesh.motion import export_files
+from ebd.exports.mesh.save import save_mesh_export
+from ebd.jobs import animating, deforming
+from ebd.project import timeline
+from ebd.project.document import load_project
 from ebd.solver.animation import INTERPOLATIONS
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from timing import median_time  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SWAY = ROOT / "assets" / "rocket-sway.ebd.json"
@@ -45,7 +44,7 @@ def main() -> None:
     args = parser.parse_args()
     project = load_project(SWAY)
     job = deforming.prepare_project(project)
-    base = animation.project_animation(project)
+    base = timeline.project_animation(project)
     keys = [k.frame for k in base.tracks[0]]
     print(f"rocket-sway: {base.frames} frames at {base.fps:g} fps, {len(job.mesh.points)} "
           f"vertices, keyframes at {keys}\n")
@@ -55,7 +54,7 @@ def main() -> None:
     solved = {}
     for mode in INTERPOLATIONS:
         anim = dataclasses.replace(base, interpolation=mode)
-        solved[mode] = np.array([r.vertices for r in animation.frames_solved(job, anim)])
+        solved[mode] = np.array([r.vertices for r in animating.frames_solved(job, anim)])
         print(f"| {mode} | {keyframe_blend_error(solved[mode], keys):.2f} |")
     print("\n| export | interpolation | median time (ms) | size (kB, all files) |")
     print("|---|---|---|---|")

@@ -1,6 +1,6 @@
 """Every method on the same inputs in one run, times as ratios to ebd; Markdown tables.
 
-    .venv/bin/python benchmarks/bench_methods.py [--repeats N]
+    .venv/bin/python -m benchmarks.bench_methods [--repeats N]
 
 Resizing: the three samples to width x1.5 (precompute and solve, medians).
 Deformation: a ~5k-vertex ellipse on a 1024x768 image, four handles, one bend
@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from ebd import compare, resizing
-from ebd.model import ResizeProblem
+from benchmarks.timing import median_time
+from ebd.jobs import compare, resizing
+from ebd.model.problems import ResizeProblem
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import triangulate
-from timing import median_time
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]

@@ -1,6 +1,6 @@
 """Resizing speed and convergence; prints Markdown tables (medians).
 
-    .venv/bin/python benchmarks/bench_resize.py [--repeats N]
+    .venv/bin/python -m benchmarks.bench_resize [--repeats N]
 """
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from ebd.platform import standalone_context
-from ebd.renderer import MeshRenderer
+from benchmarks.timing import median_time
+from ebd.render.platform import standalone_context
+from ebd.render.renderer import MeshRenderer
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.resize import build_resize_solver
 from ebd.solver.saliency import saliency_map
-from timing import median_time
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]

@@ -17,7 +17,7 @@ the elements energy, and ``igl.arap_solve`` with ``max_iter = 1`` repeated) runs
 same process, after ebd, on the same mesh, handles and start; ``pip install -e ".[bench]"``
 installs it. Sizes the mesh limits refuse are skipped with a note.
 
-    .venv/bin/python benchmarks/bench_scaling.py [--sizes 1k,5k,20k] [--repeats N] [--steps N]
+    .venv/bin/python -m benchmarks.bench_scaling [--sizes 1k,5k,20k] [--repeats N] [--steps N]
 """
 from __future__ import annotations
 
@@ -33,12 +33,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from benchmarks.timing import median_time, peak_rss_mb
 from ebd.errors import UserError
-from ebd.model import mesh_saliency
-from ebd.platform import check_output_size, headless_renderer
+from ebd.model.prepare import mesh_saliency
+from ebd.render.platform import check_output_size, headless_renderer
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import ContourError, TriMesh, triangulate
-from timing import median_time, peak_rss_mb
 
 ROOT = Path(__file__).resolve().parent.parent
 PHOTO = ROOT / "assets" / "coffee.jpg"
@@ -213,10 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     print("|" + "---|" * (header.count("|") - 1), flush=True)
     notes = []
     for label in args.sizes.split(","):
-        command = [sys.executable, str(Path(__file__).resolve()), "--measure",
+        command = [sys.executable, "-m", "benchmarks.bench_scaling", "--measure",
                    str(vertex_count(label)), "--repeats", str(args.repeats),
                    "--steps", str(args.steps)] + (["--libigl"] if libigl else [])
-        done = subprocess.run(command, stdout=subprocess.PIPE, text=True)
+        done = subprocess.run(command, stdout=subprocess.PIPE, text=True,
+                              cwd=Path(__file__).resolve().parent.parent)
         if done.returncode != 0:
             notes.append(f"about {label} vertices: the measuring process failed "
                          f"(exit code {done.returncode})")

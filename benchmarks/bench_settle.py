@@ -7,7 +7,7 @@ warm iterations), and a warm-started solve to the same rule, against the paper's
 iterations. With ``--check``, also how far the settled picture is from 20,000 further
 plain iterations (slow: minutes at 20k vertices).
 
-    .venv/bin/python benchmarks/bench_settle.py [--repeats N] [--check] [--methods ebd,arap]
+    .venv/bin/python -m benchmarks.bench_settle [--repeats N] [--check] [--methods ebd,arap]
 """
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ import statistics
 import time
 
 import numpy as np
-from timing import rocket_ellipse
 
-from ebd.model import mesh_saliency
+from benchmarks.timing import rocket_ellipse
+from ebd.model.prepare import mesh_saliency
 from ebd.solver.deform import DeformSolver
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import triangulate

@@ -8,7 +8,7 @@ imageio-ffmpeg (H.264), optionally with a sine tone as an AAC audio track.
 * :func:`pan_clip`: a moving, slowly zooming crop of a real photograph (a pan over
   ``assets/astronaut.jpg`` by default), standing in for a real camera clip.
 
-The scripts import this module by its bare name (``benchmarks/`` on ``sys.path``).
+The benchmarks, scripts and tests import it as ``benchmarks.clips``.
 """
 from __future__ import annotations
 

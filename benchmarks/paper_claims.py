@@ -1,6 +1,6 @@
 """The paper's resizing claims, measured on the samples; prints Markdown tables.
 
-    .venv/bin/python benchmarks/paper_claims.py
+    .venv/bin/python -m benchmarks.paper_claims
 
 1. Width x2.4 (Figure 3): foldovers per method.
 2. A uniform target scale gives uniform scaling: the largest vertex distance from
@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from ebd import resizing
-from ebd.model import ResizeProblem
+from ebd.jobs import resizing
+from ebd.model.problems import ResizeProblem
 from ebd.solver.local_global import StopCriterion
 
 ROOT = Path(__file__).resolve().parent.parent

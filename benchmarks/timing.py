@@ -1,8 +1,8 @@
 """What the benchmark scripts share: medians of repeated calls, peak memory, and the
 ellipse on the rocket photograph that the settling and handle benchmarks deform.
 
-The scripts run as ``.venv/bin/python benchmarks/NAME.py``, so they import this module
-by its bare name.
+The scripts run as ``.venv/bin/python -m benchmarks.NAME`` from the repository root and
+import this module as ``benchmarks.timing``.
 """
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ handle and spoon) moved far to the left and the bent rocket
 each fill (``ebd deform --background original --fill``), and a hole cut in the table's
 wood, where the truth is known.
 
-    .venv/bin/python scripts/fill_figure.py [docs/fill-telea-shiftmap-fsr.jpg]
+    .venv/bin/python -m scripts.fill_figure [docs/fill-telea-shiftmap-fsr.jpg]
 """
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ebd import compare, deforming
-from ebd.model import FILLS, fill_mask, inpaint_vacated
-from ebd.outline import Outline
-from ebd.project import Handle, Project, SceneObject, load_project
+from ebd.jobs import compare, deforming
+from ebd.model.fill import FILLS, fill_mask, inpaint_vacated
+from ebd.model.outline import Outline
+from ebd.project.document import Handle, Project, SceneObject, load_project
 
 ROOT = Path(__file__).resolve().parent.parent
 ASSETS = ROOT / "assets"

@@ -2,7 +2,7 @@
 AnimationMixer, installed by scripts/setup.sh into .tools/) in headless Chromium,
 served from this machine only, at the given animation times side by side.
 
-    .venv/bin/python scripts/gltf_viewer_shot.py SCENE.glb OUT.jpg [--times 0,0.5,1]
+    .venv/bin/python -m scripts.gltf_viewer_shot SCENE.glb OUT.jpg [--times 0,0.5,1]
         [--tile 240x360]
 
 Needs node's npm (for three) and Chromium (Debian: apt-get install chromium).

@@ -2,7 +2,7 @@
 the rocket of assets/rocket.jpg cut out by GrabCut (ebd.outline.grabcut_outline, from a
 rough rectangle), its edge feathered (a Gaussian blur of the mask, sigma 1 px).
 
-    .venv/bin/python scripts/make_cutout.py
+    .venv/bin/python -m scripts.make_cutout
 """
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from ebd.files import load_image
-from ebd.outline import grabcut_outline, region_mask
+from ebd.io.files import load_image
+from ebd.model.outline import grabcut_outline, region_mask
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The rough rectangle around the rocket, and the part of the photograph kept.

@@ -1,8 +1,8 @@
 """Write the command line's outputs on the bundled samples, or compare them with a folder
 written earlier, byte for byte (a refactoring must not change a single output).
 
-    .venv/bin/python scripts/sample_outputs.py write OUT_DIR
-    .venv/bin/python scripts/sample_outputs.py compare OUT_DIR   # exit 1 on any difference
+    .venv/bin/python -m scripts.sample_outputs write OUT_DIR
+    .venv/bin/python -m scripts.sample_outputs compare OUT_DIR   # exit 1 on any difference
 
 A file that differs is measured: a picture by its largest difference of a channel
 and the share of pixels that differ, a mesh by its largest vertex move in pixels.

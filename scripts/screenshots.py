@@ -1,7 +1,7 @@
 """Screenshots of the editor in both modes, the protection figure and a cut-out's traced
 mesh, for the README (run on a display or Xvfb).
 
-    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python scripts/screenshots.py docs
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python -m scripts.screenshots docs
 """
 from __future__ import annotations
 
@@ -94,10 +94,10 @@ def main() -> int:
 def protection_figure(path: Path, height: int = 256) -> None:
     """The astronaut widened 1.5x: uniform scaling (amount 0), ebd, ebd with amount 0.5,
     and ebd with her face protected, side by side."""
-    from ebd.files import load_image
-    from ebd.model import ResizeProblem
-    from ebd.protection import face_mask
-    from ebd.resizing import render_resize, solve_resize
+    from ebd.io.files import load_image
+    from ebd.jobs.resizing import render_resize, solve_resize
+    from ebd.model.problems import ResizeProblem
+    from ebd.model.protection import face_mask
 
     image, _ = load_image(ROOT / "assets" / "astronaut.jpg")
     h, w = image.shape[:2]

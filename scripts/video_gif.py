@@ -2,7 +2,7 @@
 single image (left) and with the temporal term and smoothed saliency (right), the grid
 drawn over each.
 
-Run as ``.venv/bin/python scripts/video_gif.py [OUT.gif]`` (default docs/video-jitter.gif).
+Run as ``.venv/bin/python -m scripts.video_gif [OUT.gif]`` (default docs/video-jitter.gif).
 The clip is the pan over assets/astronaut.jpg of benchmarks/clips.py.
 """
 from __future__ import annotations
@@ -15,15 +15,13 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "benchmarks"))
-import clips  # noqa: E402
-
-from ebd import video  # noqa: E402
-from ebd.animation import FrameWriter  # noqa: E402
-from ebd.model import prepare  # noqa: E402
-from ebd.platform import headless_renderer  # noqa: E402
-from ebd.resizing import SizeRule, draw_grid  # noqa: E402
-from ebd.solver.grid import make_grid  # noqa: E402
+from benchmarks import clips
+from ebd.exports.frames import FrameWriter
+from ebd.jobs import video
+from ebd.jobs.resizing import SizeRule, draw_grid
+from ebd.model.prepare import prepare
+from ebd.render.platform import headless_renderer
+from ebd.solver.grid import make_grid
 
 SIZE, FRAMES, FPS = (160, 120), 24, 10.0
 

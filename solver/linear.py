@@ -15,7 +15,6 @@ import qdldl
 import scipy.linalg
 import scipy.sparse as sp
 
-
 #: Systems with at least this many unknowns solve their right-hand sides on two threads
 #: (QDLDL and numpy's products release the GIL); below this size a thread's hand-off
 #: costs more than it saves.

@@ -10,8 +10,14 @@ import shapely
 import triangle as tr
 from scipy.spatial import cKDTree
 
-from .limits import (COORDINATE_STEP, MAX_CONTOUR_POINTS, MAX_COORDINATE, MAX_HANDLES,
-                     MAX_STEINER_POINTS, MAX_TRIANGLES)
+from .limits import (
+    COORDINATE_STEP,
+    MAX_CONTOUR_POINTS,
+    MAX_COORDINATE,
+    MAX_HANDLES,
+    MAX_STEINER_POINTS,
+    MAX_TRIANGLES,
+)
 
 
 class ContourError(ValueError):

@@ -71,7 +71,7 @@ def pytest_configure(config) -> None:
 @pytest.fixture(scope="session")
 def gl_context():
     """One standalone EGL context for the whole session."""
-    from ebd.platform import standalone_context
+    from ebd.render.platform import standalone_context
     return standalone_context()
 
 
@@ -85,13 +85,8 @@ def sample_images():
 @pytest.fixture(scope="session")
 def clips_module():
     """``benchmarks/clips.py``: the generated video clips of the benchmarks and tests."""
-    import sys
+    from benchmarks import clips
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import clips
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
     return clips
 
 

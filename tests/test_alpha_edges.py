@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd.display import DetailRequest, downscale, make_detail
-from ebd.renderer import MeshRenderer
+from ebd.model.display import DetailRequest, downscale, make_detail
+from ebd.render.renderer import MeshRenderer
 from ebd.solver.grid import make_grid
 
 from .conftest import run_cli

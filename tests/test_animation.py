@@ -12,8 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd import animation, deforming
-from ebd.project import load_project
+from ebd.exports import frames as exports_frames
+from ebd.jobs import animating, deforming
+from ebd.project import timeline
+from ebd.project.document import load_project
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .conftest import ROOT, run_cli
@@ -95,7 +97,7 @@ def test_png_frames_keep_alpha_and_size(tmp_path):
     code, err = run_cli("animate", path, "-o", f"{out}/", "--size", "320x214",
                         "--mesh-out", tmp_path / "mesh.json", "--allow-outside")
     assert code == 0, err
-    names = sorted(p.name for p in out.iterdir() if p.name != animation.MANIFEST)
+    names = sorted(p.name for p in out.iterdir() if p.name != exports_frames.MANIFEST)
     assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
     im = Image.open(out / names[0])
     assert im.mode == "RGBA" and im.size == (320, 214)
@@ -134,7 +136,7 @@ def test_frames_are_a_function_of_their_targets(tmp_path):
     assert np.array_equal(frames[4], frames[13])  # the same state, the same numbers
     for f in (2, 11, 13):  # a still of the frame's targets, by the command line
         still = dict(doc, handles=[{"rest": r, "target": t} for r, t in
-                                   zip(rest, animation.project_animation(
+                                   zip(rest, timeline.project_animation(
                                        load_project(project)).targets(f).tolist())])
         still.pop("animation")
         (tmp_path / "still.ebd.json").write_text(json.dumps(still))
@@ -147,27 +149,27 @@ def test_frames_are_a_function_of_their_targets(tmp_path):
 
 def test_cancel_leaves_no_partial_file(tmp_path):
     project = load_project(SWAY)
-    anim = animation.project_animation(project)
+    anim = timeline.project_animation(project)
     job = deforming.solve_project(project)
-    render = animation.frame_renderer(job, None, "original")
+    render = animating.frame_renderer(job, None, "original")
     for name in ("cancel.gif", "cancel.mp4", "frames/"):
         target = tmp_path / name
-        writer = animation.FrameWriter(target, anim.fps)
+        writer = exports_frames.FrameWriter(target, anim.fps)
         with pytest.raises(KeyboardInterrupt):
-            animation.write_frames(job, anim, writer, render, lambda done, total, r: done < 3)
+            animating.write_frames(job, anim, writer, render, lambda done, total, r: done < 3)
         assert not (tmp_path / name.rstrip("/")).exists()
         assert [p.name for p in tmp_path.iterdir()] == []
 
 
 def test_existing_export_is_kept_when_cancelled(tmp_path):
     project = load_project(SWAY)
-    anim = animation.project_animation(project)
+    anim = timeline.project_animation(project)
     job = deforming.solve_project(project)
     target = tmp_path / "keep.gif"
     target.write_bytes(b"old")
-    writer = animation.FrameWriter(target, anim.fps)
+    writer = exports_frames.FrameWriter(target, anim.fps)
     with pytest.raises(KeyboardInterrupt):
-        animation.write_frames(job, anim, writer, animation.frame_renderer(job, None, "original"),
+        animating.write_frames(job, anim, writer, animating.frame_renderer(job, None, "original"),
                                lambda done, total, r: False)
     assert target.read_bytes() == b"old"
 
@@ -204,6 +206,6 @@ def test_bad_animations_give_clear_errors(tmp_path):
 
 def test_projects_without_keyframes_still_load():
     project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
-    anim = animation.project_animation(project)
+    anim = timeline.project_animation(project)
     assert len(anim.tracks[0]) == 1 and np.array_equal(anim.tracks[0][0].targets,
                                                        project.targets())

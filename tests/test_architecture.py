@@ -23,7 +23,7 @@ def test_import_linter_contracts_hold(tmp_path):
     proc = subprocess.run([exe, "--config", str(ROOT / "pyproject.toml")], cwd=tmp_path,
                           capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "3 kept, 0 broken" in proc.stdout
+    assert "4 kept, 0 broken" in proc.stdout
 
 
 def test_solver_imports_without_qt_or_gl():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd import compare
+from ebd.jobs import compare
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.oss import OSSSolver
 from ebd.solver.resize import build_resize_solver

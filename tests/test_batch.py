@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
-from ebd.resizing import SizeRule
+from ebd.jobs.resizing import SizeRule
 
 from .conftest import one_line_error, run_cli
 
@@ -201,10 +201,10 @@ def test_a_full_disk_stops_the_batch_and_keeps_what_is_done(tmp_path, monkeypatc
     """The third write fails with ENOSPC after writing part of its file: the two done
     are kept, the partial one is removed, no more are started, the results say where
     the batch stopped, and the command ends with one line and code 2."""
-    import ebd.files
+    import ebd.io.files
 
     paths = _images(tmp_path / "in", 8)
-    real, calls = ebd.files.encode_image, []
+    real, calls = ebd.io.files.encode_image, []
 
     def encode(path, *args, **kwargs):
         calls.append(path)
@@ -214,7 +214,7 @@ def test_a_full_disk_stops_the_batch_and_keeps_what_is_done(tmp_path, monkeypatc
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real(path, *args, **kwargs)
 
-    monkeypatch.setattr(ebd.files, "encode_image", encode)
+    monkeypatch.setattr(ebd.io.files, "encode_image", encode)
     results = tmp_path / "r.csv"
     code, err = run_cli("batch", tmp_path / "in", "-o", tmp_path / "out", "--width", "50",
                         "--cell", "8", "--results", results, "--scheduler",
@@ -308,7 +308,7 @@ def test_aspect_texts_give_a_size_or_one_line(text, fit, w, h):
 
 @given(st.lists(st.lists(st.text(max_size=8), max_size=4), max_size=6))
 def test_manifests_give_items_or_rows_or_one_line(tmp_path_factory, table):
-    from ebd.batch import collect_items
+    from ebd.jobs.batch import collect_items
 
     folder = tmp_path_factory.mktemp("manifest")
     manifest = folder / "m.csv"

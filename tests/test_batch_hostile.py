@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from ebd import batch
 from ebd.errors import UserError
-from ebd.resizing import ResizeOptions, SizeRule
+from ebd.jobs import batch
+from ebd.jobs.resizing import ResizeOptions, SizeRule
 
 from .conftest import one_line_error, run_cli
 from .test_batch import _images, _rows
@@ -47,9 +47,10 @@ def _fifo(path: Path):
     writer.start()
     try:
         yield
-    finally:  # a reader of our own, so that the writer ends whether or not it was read
-        os.close(os.open(path, os.O_RDONLY | os.O_NONBLOCK))
+    finally:  # a reader of our own, held open until the writer has opened and closed its end
+        reader = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
         writer.join()
+        os.close(reader)
 
 
 def test_a_symlinked_subfolder_of_the_output_folder_is_a_failed_row(tmp_path, threads):

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd import batch, video
-from ebd.resizing import SizeRule
+from ebd.jobs import batch, video
+from ebd.jobs.resizing import SizeRule
 
 from .conftest import decoded, ffmpeg, run_cli
 

@@ -5,15 +5,12 @@ import importlib.util
 
 import pytest
 
-from .conftest import ROOT
-
 ARGS = ["--sizes", "1k", "--repeats", "1", "--steps", "2"]
 
 
 @pytest.fixture
-def bench(monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    import bench_scaling
+def bench():
+    from benchmarks import bench_scaling
     return bench_scaling
 
 

@@ -17,7 +17,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from PIL import Image, ImageSequence
 
-from ebd import animation, platform
+from ebd import errors
+from ebd.exports import frames as exports_frames
+from ebd.jobs import animating
+from ebd.render import platform
 from ebd.solver.limits import MAX_FRAMES
 
 from .conftest import run_cli
@@ -64,7 +67,7 @@ def pillow_gif(frames: list, fps: float) -> bytes:
 
 def streamed_gif(frames: list, fps: float) -> bytes:
     out = io.BytesIO()
-    stream = animation.GifStream(out, round(1000 / fps))
+    stream = exports_frames.GifStream(out, round(1000 / fps))
     for f in frames:
         stream.add(Image.fromarray(f))
     stream.close()
@@ -118,7 +121,7 @@ class LiveFrames:
 def test_the_gif_writer_holds_a_fixed_few_frames_and_writes_as_they_come(tmp_path,
                                                                          monkeypatch):
     frames = LiveFrames(monkeypatch)
-    writer = animation.FrameWriter(tmp_path / "out.gif", 24)
+    writer = exports_frames.FrameWriter(tmp_path / "out.gif", 24)
     held = []
     for i, rgb in enumerate(moving_frames(40, size=(64, 48))):
         writer.add(np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]))
@@ -131,10 +134,10 @@ def test_the_gif_writer_holds_a_fixed_few_frames_and_writes_as_they_come(tmp_pat
 
 def test_mp4_frames_go_to_ffmpeg_one_at_a_time(tmp_path, monkeypatch):
     sent = []
-    write = animation.Ffmpeg.write
-    monkeypatch.setattr(animation.Ffmpeg, "write",
+    write = exports_frames.Ffmpeg.write
+    monkeypatch.setattr(exports_frames.Ffmpeg, "write",
                         lambda self, rgb: (sent.append(rgb.shape), write(self, rgb))[1])
-    writer = animation.FrameWriter(tmp_path / "out.mp4", 24)
+    writer = exports_frames.FrameWriter(tmp_path / "out.mp4", 24)
     for i, rgb in enumerate(moving_frames(5, size=(64, 48))):
         writer.add(np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]))
         assert len(sent) == i + 1  # sent before the next frame is drawn
@@ -144,21 +147,21 @@ def test_mp4_frames_go_to_ffmpeg_one_at_a_time(tmp_path, monkeypatch):
 
 def test_an_export_keeps_no_frame_results(tmp_path, monkeypatch):
     """The command line's export drops each frame's result once the frame is written."""
-    solved, live = animation.frames_solved, []
+    solved, live = animating.frames_solved, []
 
     def watched(job, anim, progress=None):
         for res in solved(job, anim, progress):
             live.append(weakref.ref(res))
             yield res
-    monkeypatch.setattr(animation, "frames_solved", watched)
+    monkeypatch.setattr(animating, "frames_solved", watched)
     alive = []
-    add = animation.FrameWriter.add
+    add = exports_frames.FrameWriter.add
 
     def counting_add(self, rgba):
         gc.collect()
         alive.append(sum(r() is not None for r in live))
         add(self, rgba)
-    monkeypatch.setattr(animation.FrameWriter, "add", counting_add)
+    monkeypatch.setattr(exports_frames.FrameWriter, "add", counting_add)
     project = small_project(tmp_path, frames=12)
     code, err = run_cli("animate", project, "-o", tmp_path / "out.mp4",
                         "--mesh-out", tmp_path / "mesh.json")
@@ -187,7 +190,7 @@ def test_an_export_past_the_free_memory_is_refused_before_any_work(tmp_path, mon
     before = sorted(os.listdir(tmp_path))
     monkeypatch.setattr(platform, "available_memory", lambda: 1_000_000)
     work = []
-    monkeypatch.setattr(animation, "frames_solved", lambda *a, **k: work.append(a) or iter(()))
+    monkeypatch.setattr(animating, "frames_solved", lambda *a, **k: work.append(a) or iter(()))
     code, err = run_cli("animate", project, "-o", tmp_path / name,
                         "--mesh-out", tmp_path / "mesh.json")
     assert code == 2 and work == []
@@ -198,26 +201,26 @@ def test_an_export_past_the_free_memory_is_refused_before_any_work(tmp_path, mon
 
 def test_a_long_streamed_export_needs_no_more_memory_than_a_short_one(tmp_path, monkeypatch):
     size = (5120, 3416)
-    need = animation.export_bytes("gif", size)
+    need = exports_frames.export_bytes("gif", size)
     assert need < 2e9
     monkeypatch.setattr(platform, "available_memory", lambda: need)
     for frames in (10, MAX_FRAMES):  # the editor's check (its picture is loaded): not refused
-        animation.check_export_memory("gif", size, frames)
+        exports_frames.check_export_memory("gif", size, frames)
     monkeypatch.setattr(platform, "available_memory", lambda: need - 1)
-    with pytest.raises(animation.UserError, match=f"{MAX_FRAMES} frames of 5120x3416"):
-        animation.check_export_memory("gif", size, MAX_FRAMES)
+    with pytest.raises(errors.UserError, match=f"{MAX_FRAMES} frames of 5120x3416"):
+        exports_frames.check_export_memory("gif", size, MAX_FRAMES)
 
 
 def test_a_mesh_export_counts_the_vertices_it_keeps_for_every_frame():
-    from ebd import mesh_exports
+    from ebd.exports.mesh import motion
 
-    one = mesh_exports.held_bytes("glb", 1, 1000)
-    assert mesh_exports.held_bytes("glb", MAX_FRAMES, 1000) == MAX_FRAMES * one > 0
-    assert animation.export_bytes("glb", (640, 427), MAX_FRAMES * one) == MAX_FRAMES * one
+    one = motion.held_bytes("glb", 1, 1000)
+    assert motion.held_bytes("glb", MAX_FRAMES, 1000) == MAX_FRAMES * one > 0
+    assert exports_frames.export_bytes("glb", (640, 427), MAX_FRAMES * one) == MAX_FRAMES * one
 
 
 def test_the_writer_leaves_nothing_when_aborted(tmp_path):
-    writer = animation.FrameWriter(tmp_path / "out.gif", 10)
+    writer = exports_frames.FrameWriter(tmp_path / "out.gif", 10)
     writer.add(np.zeros((8, 8, 4), np.uint8))
     writer.abort()
     assert os.listdir(tmp_path) == []

@@ -10,10 +10,20 @@ import pytest
 from PIL import Image
 
 from ebd.solver.grid import GridError, check_grid, make_grid
-from ebd.solver.limits import (MAX_CONTOUR_POINTS, MAX_GRID_VERTICES, MAX_HANDLES,
-                           MAX_OUTPUT_PIXELS, MAX_STEINER_POINTS)
+from ebd.solver.limits import (
+    MAX_CONTOUR_POINTS,
+    MAX_GRID_VERTICES,
+    MAX_HANDLES,
+    MAX_OUTPUT_PIXELS,
+    MAX_STEINER_POINTS,
+)
 from ebd.solver.resize import build_resize_solver
-from ebd.solver.trimesh import ContourError, estimate_vertices, triangulate, validate_contour
+from ebd.solver.trimesh import (
+    ContourError,
+    estimate_vertices,
+    triangulate,
+    validate_contour,
+)
 
 from .conftest import ROOT, one_line_error, run_cli
 
@@ -186,11 +196,11 @@ def _sample_like_project(tmp_path: Path, size: tuple[int, int] = (640, 427)) -> 
 
 def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path, monkeypatch):
     # ended in moderngl's "framebuffer not complete"
-    from ebd import animation
+    from ebd.jobs import animating
 
     project = _sample_like_project(tmp_path)
     solved = []
-    monkeypatch.setattr(animation, "write_frames", lambda *a, **k: solved.append(a))
+    monkeypatch.setattr(animating, "write_frames", lambda *a, **k: solved.append(a))
     code, err = run_cli("animate", project, "-o", tmp_path / "a.gif", "--size", "16384x10932")
     one_line_error(code, err, "the frame is 16384x10932", f"at most {MAX_OUTPUT_PIXELS}")
     assert solved == []  # refused before any frame is solved or drawn
@@ -198,7 +208,7 @@ def test_animate_at_a_size_past_the_limits_is_refused_in_one_line(tmp_path, monk
 
 
 def test_deform_on_an_image_wider_than_the_renderer_is_refused(tmp_path):
-    from ebd.platform import headless_max_side
+    from ebd.render.platform import headless_max_side
 
     width = headless_max_side() + 616  # 17,000 px here
     Image.new("RGB", (width, 20), "grey").save(tmp_path / "wide.png")
@@ -229,7 +239,7 @@ def test_a_framebuffer_the_driver_refuses_is_a_user_error(gl_context, monkeypatc
     import moderngl
 
     from ebd.errors import UserError
-    from ebd.renderer import MeshRenderer
+    from ebd.render.renderer import MeshRenderer
 
     renderer = MeshRenderer(gl_context)
     renderer.set_image(np.zeros((8, 8, 4), np.uint8))
@@ -313,9 +323,9 @@ def test_subnormal_coordinates_do_not_crash_triangle():
 def test_a_mesh_the_machine_cannot_factor_is_refused_in_one_line(tmp_path, monkeypatch):
     """The memory a mesh needs is estimated from its contour and density before anything is
     made, and compared with what the machine has free (here pretended to be 64 MB)."""
-    import ebd.model
+    import ebd.model.prepare
 
-    monkeypatch.setattr(ebd.model, "available_memory", lambda: 64 * 2 ** 20)
+    monkeypatch.setattr(ebd.model.prepare, "available_memory", lambda: 64 * 2 ** 20)
     Image.new("RGB", (800, 600), "grey").save(tmp_path / "im.png")
     project = tmp_path / "p.ebd.json"
     project.write_text(json.dumps({"image": "im.png", "contour": [[10, 10], [790, 10],
@@ -354,7 +364,9 @@ def test_a_job_bigger_than_the_available_memory_is_refused_before_loading(tmp_pa
                                                                           monkeypatch):
     """The peak memory is estimated from the sizes in the header (limits.py's measured
     bytes a pixel) and compared with what the machine has available."""
-    from ebd import deforming, files, platform
+    from ebd.io import files
+    from ebd.jobs import deforming
+    from ebd.render import platform
 
     Image.new("RGB", (600, 400), "grey").save(tmp_path / "in.png")
     (tmp_path / "p.ebd.json").write_text(json.dumps(

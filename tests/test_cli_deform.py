@@ -38,7 +38,7 @@ def test_deform_each_method(tmp_path, method):
 
 
 def test_original_background_fills_the_vacated_area(tmp_path):
-    from ebd.model import polygon_mask
+    from ebd.model.outline import polygon_mask
 
     code, err = run_cli("deform", PROJECT, "-o", tmp_path / "o.png", "--background", "original")
     assert code == 0, err

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
-from ebd.model import DeformProblem, prepare
+from ebd.model.prepare import prepare
+from ebd.model.problems import DeformProblem
 from ebd.solver.deform import ConformalStart, DeformSolver, HandleConflict, coarse_mesh
 from ebd.solver.trimesh import triangulate
 
@@ -244,7 +245,7 @@ def test_the_solver_thread_reports_a_refused_request_and_solves_the_next(qtbot):
     """A setup whose handles pull one vertex apart is refused in one line; its mesh is
     held back (the last picture stays) and the thread solves the next good request."""
     from ebd.editor.worker import SolverWorker
-    from ebd.model import SceneProblem
+    from ebd.model.problems import SceneProblem
 
     w = SolverWorker()
     meshes, frames, failures = [], [], []

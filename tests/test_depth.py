@@ -4,11 +4,17 @@ import cv2
 import numpy as np
 import pytest
 
-from ebd.cpu_renderer import CpuRenderer
-from ebd.renderer import MeshRenderer
+from ebd.render.cpu_renderer import CpuRenderer
+from ebd.render.renderer import MeshRenderer
 from ebd.solver.deform import DeformSolver
-from ebd.solver.depth import (DEPTH_TIE_BREAK, draw_order, interpolated_depth,
-                              scene_draw_order, tie_share, vertex_depth)
+from ebd.solver.depth import (
+    DEPTH_TIE_BREAK,
+    draw_order,
+    interpolated_depth,
+    scene_draw_order,
+    tie_share,
+    vertex_depth,
+)
 from ebd.solver.trimesh import triangulate
 
 STRIP = [(10, 90), (250, 90), (250, 110), (10, 110)]

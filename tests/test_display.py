@@ -3,10 +3,16 @@ the inpainted fill enlarged from the proxy, checked against sampling by hand."""
 import numpy as np
 import pytest
 
-from ebd import display
-from ebd.display import (DetailRequest, detail_request, fit_scale, make_detail,
-                         vacated_detail, vacated_proxy)
-from ebd.outline import Outline
+from ebd.model import display
+from ebd.model.display import (
+    DetailRequest,
+    detail_request,
+    fit_scale,
+    make_detail,
+    vacated_detail,
+    vacated_proxy,
+)
+from ebd.model.outline import Outline
 
 SIZE = (6000, 4000)
 

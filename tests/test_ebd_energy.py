@@ -9,15 +9,22 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
-from ebd.deforming import prepare_project
-from ebd.project import Handle, Project, SceneObject, load_project
+from ebd.jobs.deforming import prepare_project
+from ebd.project.document import Handle, Project, SceneObject, load_project
 from ebd.solver.deform import EBD_RIGIDITY, DeformSolver, saliency_ranks
-from ebd.solver.deform_local import AllowedSets, project, project_entries, rotation, signed_svd
+from ebd.solver.deform_local import (
+    AllowedSets,
+    project,
+    project_entries,
+    rotation,
+    signed_svd,
+)
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import triangulate
 
 from .conftest import ROOT
 from .test_deform_solver import BAR, bend
+
 
 def nearest_rotation_brute_force(J: np.ndarray) -> np.ndarray:
     """argmin over angles of ||J - R||^2, by a dense scan refined by a scalar minimiser."""

@@ -20,8 +20,8 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 from ebd.editor.recovery import recovery_folder
 from ebd.editor.settings import RECENT_MAX
 from ebd.editor.window import MainWindow
-from ebd.model import prepare
-from ebd.project import image_outside
+from ebd.model.prepare import prepare
+from ebd.project.document import image_outside
 from ebd.solver.deform import DeformSolver
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import TriMesh

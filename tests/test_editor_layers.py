@@ -7,7 +7,7 @@ from PIL import Image
 from PySide6.QtCore import Qt
 
 from ebd.editor.layers import LayerDialog
-from ebd.project import load_project
+from ebd.project.document import load_project
 
 from .conftest import run_cli
 from .test_editor import dialogs, editor  # noqa: F401 - fixtures

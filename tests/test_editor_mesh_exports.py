@@ -9,8 +9,13 @@ import numpy as np
 from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from .test_editor import SAMPLE, SWAY, dialogs, editor  # noqa: F401 - fixtures
-from .test_mesh_exports import (accessor, node_vertices_px, object_rows, read_gltf,
-                                sample_weights)
+from .test_mesh_exports import (
+    accessor,
+    node_vertices_px,
+    object_rows,
+    read_gltf,
+    sample_weights,
+)
 
 
 def short_sway(w, frames: int = 6) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtCore import Qt
 
-from ebd.project import load_project
+from ebd.project.document import load_project
 
 from .test_editor import click, dialogs, editor, frame_array, mouse  # noqa: F401 - fixtures
 from .test_objects import BLUE, BLUE_SQUARE, RED, RED_SQUARE, squares_image

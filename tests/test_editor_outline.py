@@ -12,7 +12,7 @@ from PIL import Image
 from PySide6.QtCore import Qt
 
 from ebd.defaults import EXPANSION
-from ebd.edits import EditState
+from ebd.project.edits import EditState
 
 from .conftest import ROOT
 from .test_editor import dialogs, editor, frame_array, mouse  # noqa: F401 - fixtures

@@ -13,9 +13,9 @@ from PIL import Image
 from PySide6.QtCore import QPointF, QThreadPool
 from PySide6.QtWidgets import QProgressDialog
 
-from ebd.edits import EditState
 from ebd.editor.canvas import Canvas
-from ebd.project import Handle, Project, SceneObject
+from ebd.project.document import Handle, Project, SceneObject
+from ebd.project.edits import EditState
 from ebd.solver.trimesh import estimate_vertices, max_area_for_vertices
 
 from .conftest import run_cli

@@ -8,8 +8,15 @@ from PIL import Image
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QFileDialog
 
-from .test_editor import (COFFEE, SAMPLE, dialogs, editor, frame_array,  # noqa: F401
-                          make_window, open_small_coffee_to_resize)
+from .test_editor import (  # noqa: F401
+    COFFEE,
+    SAMPLE,
+    dialogs,
+    editor,
+    frame_array,
+    make_window,
+    open_small_coffee_to_resize,
+)
 
 
 def test_ctrl_e_in_a_number_field_opens_the_export_dialog(editor, qtbot, monkeypatch):

@@ -19,8 +19,16 @@ from PySide6.QtWidgets import QApplication, QFileDialog, QMessageBox
 from ebd.editor.window import MainWindow
 
 from .conftest import ROOT
-from .test_editor import (CUP, click, crash, cup_project, dialogs, make_window,  # noqa: F401
-                          mouse, recovery_dir)
+from .test_editor import (  # noqa: F401
+    CUP,
+    click,
+    crash,
+    cup_project,
+    dialogs,
+    make_window,
+    mouse,
+    recovery_dir,
+)
 
 HANDLE = (300.0, 200.0)
 

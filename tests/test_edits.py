@@ -13,10 +13,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ebd import defaults
-from ebd.edits import (EditError, EditState, band_selection, click_selection, contour_click,
-                       extend_lasso, paint_segment, pick, rest_point)
 from ebd.errors import UserError
-from ebd.project import load_project
+from ebd.project.document import load_project
+from ebd.project.edits import EditError, EditState
+from ebd.project.picking import (
+    band_selection,
+    click_selection,
+    contour_click,
+    extend_lasso,
+    paint_segment,
+    pick,
+    rest_point,
+)
 
 from .conftest import ROOT
 
@@ -53,7 +61,7 @@ def test_defaults_live_in_one_module():
 
 
 def test_edits_import_no_qt():
-    code = ("import sys, ebd.edits, ebd.defaults, ebd.project;"
+    code = ("import sys, ebd.project.edits, ebd.defaults, ebd.project.document;"
             "bad = [m for m in sys.modules if m.split('.')[0] in "
             "('PySide6', 'superqt', 'pyqtgraph', 'moderngl')]; print(bad); assert not bad")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)

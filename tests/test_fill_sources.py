@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from PIL import Image, ImageDraw
 
-from ebd.display import vacated_proxy
-from ebd.model import FILLS, fill_mask, inpaint_vacated
-from ebd.outline import Outline
+from ebd.model.display import vacated_proxy
+from ebd.model.fill import FILLS, fill_mask, inpaint_vacated
+from ebd.model.outline import Outline
 
 from .conftest import ROOT, run_cli
 

@@ -8,7 +8,8 @@ import json
 import numpy as np
 import pytest
 import scipy.optimize
-from ebd.project import load_project
+
+from ebd.project.document import load_project
 from ebd.solver import fold_free
 from ebd.solver.deform import DeformSolver, flipped_triangles
 from ebd.solver.trimesh import triangulate
@@ -21,14 +22,13 @@ SCALE = 4.0
 
 @pytest.fixture(scope="module")
 def bench():
-    pytest.MonkeyPatch().syspath_prepend(str(ROOT / "benchmarks"))
-    import bench_gestures
+    from benchmarks import bench_gestures
     return bench_gestures
 
 
 def rocket_pinned():
     """assets/rocket-bend.ebd.json with 90 degrees on its last handle (it folded 1)."""
-    from ebd import deforming
+    from ebd.jobs import deforming
 
     project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
     job = deforming.prepare_project(project, "ebd")

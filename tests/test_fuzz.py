@@ -33,8 +33,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
-from ebd.project import load_project
-from ebd.resizing import target_size
+from ebd.jobs.resizing import target_size
+from ebd.project.document import load_project
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_OUTPUT_PIXELS
 
@@ -230,7 +230,7 @@ def _check_output(path: Path) -> None:
     elif path.suffix in (".bin", ".atlas"):  # beside a .gltf, a Spine skeleton
         assert path.stat().st_size > 0
     else:  # a folder of PNG frames, and the export's manifest naming them
-        from ebd.animation import MANIFEST
+        from ebd.exports.frames import MANIFEST
 
         frames = sorted(f for f in path.iterdir() if f.name != MANIFEST)
         assert frames and all(f.name.startswith("frame_") for f in frames)

@@ -7,8 +7,13 @@ import pytest
 import shapely
 
 from ebd.solver.deform import DeformSolver, coarse_mesh
-from ebd.solver.trimesh import (ContourError, estimate_vertices, max_area_for_vertices,
-                                polygon_area, triangulate)
+from ebd.solver.trimesh import (
+    ContourError,
+    estimate_vertices,
+    max_area_for_vertices,
+    polygon_area,
+    triangulate,
+)
 
 
 def _circle(r, cx=200.0, cy=150.0, n=64):

@@ -19,8 +19,9 @@ from hypothesis import event, given
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd import animation, video
 from ebd.errors import UserError
+from ebd.exports import frames as exports_frames
+from ebd.jobs import video
 
 from .conftest import ROOT, ffmpeg, one_line_error, run_cli
 
@@ -118,7 +119,7 @@ def test_an_mp4_output_of_a_protocol_name_is_that_file(clips, tmp_path, monkeypa
 
 def test_every_path_ffmpeg_gets_is_an_absolute_file_path(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    encoder = animation.h264_encoder(Path("pipe:0.mp4"), (16, 12), 10)
+    encoder = exports_frames.h264_encoder(Path("pipe:0.mp4"), (16, 12), 10)
     assert encoder._args[-1] == f"file:{tmp_path}/pipe:0.mp4"
     assert "pipe:0" in encoder._args  # its frames still come on its standard input
 
@@ -245,7 +246,7 @@ def test_a_spine_atlas_names_a_page_that_is_not_utf8_by_its_bytes(tmp_path):
 
 def test_an_unexpected_os_error_is_one_line_as_a_last_guard(tmp_path, monkeypatch):
     """What the readers and writers do not catch themselves is still one line."""
-    from ebd import resizing
+    from ebd.jobs import resizing
 
     def broken(*args, **kwargs):
         raise OSError(5, "Input/output error", "img.png")
@@ -264,12 +265,12 @@ def test_a_deeply_nested_frames_manifest_is_one_line(tmp_path):
     noise_png(tmp_path / "img.png")
     frames = tmp_path / "frames"
     frames.mkdir()
-    (frames / animation.MANIFEST).write_text("[" * 100_000 + "]" * 100_000)
+    (frames / exports_frames.MANIFEST).write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(UserError, match="nested 100000 levels deep"):
-        animation.earlier_frames(frames)
+        exports_frames.earlier_frames(frames)
     code, err = run_cli("animate", tmp_path / "p.ebd.json", "-o", f"{frames}/")
     one_line_error(code, err, "nested")
-    assert os.listdir(frames) == [animation.MANIFEST]
+    assert os.listdir(frames) == [exports_frames.MANIFEST]
 
 
 def test_no_json_is_parsed_outside_the_bounded_reader():

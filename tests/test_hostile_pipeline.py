@@ -19,14 +19,23 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd import compare, defaults, deforming
+from ebd import defaults
 from ebd.errors import UserError
-from ebd.project import load_project
+from ebd.jobs import compare, deforming
+from ebd.project.document import load_project
 
 from .conftest import ROOT, one_line_error, run_cli
 from .test_mesh_exports import read_gltf, validate
-from .test_psd import (H, W, background_pixels, ball_layer, box_layer, layered_doc, make_psd,
-                       write_project)
+from .test_psd import (
+    H,
+    W,
+    background_pixels,
+    ball_layer,
+    box_layer,
+    layered_doc,
+    make_psd,
+    write_project,
+)
 
 
 def listing(folder: Path) -> dict[str, bytes]:

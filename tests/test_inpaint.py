@@ -13,12 +13,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd import model
-from ebd.edits import EditState
 from ebd.errors import UserError
-from ebd.model import FILLS, inpaint_vacated, polygon_mask
-from ebd.outline import Outline
-from ebd.project import load_project
+from ebd.model import fill as model_fill
+from ebd.model.fill import FILLS, inpaint_vacated
+from ebd.model.outline import Outline, polygon_mask
+from ebd.project.document import load_project
+from ebd.project.edits import EditState
 
 from .conftest import ROOT, run_cli
 
@@ -35,7 +35,7 @@ def stripes(size=(160, 120)) -> np.ndarray:
 
 def vacated(size, contour) -> np.ndarray:
     """The pixels a fill may change: the contour's, grown by the model's fill margin."""
-    return model.fill_mask([Outline(contour)], size)
+    return model_fill.fill_mask([Outline(contour)], size)
 
 
 def detail(image: np.ndarray, where: np.ndarray) -> float:
@@ -73,7 +73,7 @@ def test_shiftmap_keeps_the_texture_that_telea_smears():
 def test_a_large_area_is_filled_at_a_bounded_size(monkeypatch):
     """Over MAX_FILL_PIXELS the exemplar fills work on a reduced copy (a power of two
     smaller), and the result still covers the object."""
-    monkeypatch.setattr(model, "MAX_FILL_PIXELS", 2000)
+    monkeypatch.setattr(model_fill, "MAX_FILL_PIXELS", 2000)
     seen = []
     original = cv2.xphoto.inpaint
 
@@ -148,7 +148,7 @@ def test_two_objects_areas_are_filled_together_and_only_they(fill):
 
 
 def test_a_scene_has_one_fill():
-    from ebd.model import DeformProblem, SceneProblem
+    from ebd.model.problems import DeformProblem, SceneProblem
 
     image = stripes()
     a = DeformProblem(image, SQUARE, [(70, 50)], fill="telea")

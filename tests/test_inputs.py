@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from PIL import EpsImagePlugin, Image
 
-from ebd.files import load_image
-from ebd.project import image_outside
+from ebd.io.files import load_image
+from ebd.project.document import image_outside
 
 from .conftest import run_cli
 from .test_outputs import one_line_error, small_project
@@ -140,8 +140,8 @@ def test_images_outside_the_project_folder_need_consent(tmp_path):
 def test_a_projects_protect_mask_is_read_as_png_only(tmp_path, monkeypatch):
     import base64
 
-    from ebd.edits import _mask_from_png
     from ebd.errors import UserError
+    from ebd.project.edits import _mask_from_png
 
     calls = []
     monkeypatch.setattr(EpsImagePlugin, "Ghostscript", lambda *a, **k: calls.append(a))

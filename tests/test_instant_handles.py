@@ -6,7 +6,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import ebd.solver.deform as deform
-from ebd.model import DeformProblem, prepare
+from ebd.model.prepare import prepare
+from ebd.model.problems import DeformProblem
 from ebd.solver.deform import DeformSolver, TriangleLocator
 from ebd.solver.linear import ReducedSystem, RefixedSystem
 from ebd.solver.trimesh import triangulate

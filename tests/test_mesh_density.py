@@ -3,8 +3,12 @@ real meshes of shapes it was not fitted to, and its inverse, the editor's vertex
 import numpy as np
 import pytest
 
-from ebd.solver.trimesh import (estimate_vertices, max_area_for_vertices, polygon_area,
-                                triangulate)
+from ebd.solver.trimesh import (
+    estimate_vertices,
+    max_area_for_vertices,
+    polygon_area,
+    triangulate,
+)
 
 
 def _lasso(radius: float, step: float, seed: int, aspect: float = 1.0) -> np.ndarray:

@@ -18,11 +18,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd.mesh_exports import export_files
+from ebd.exports.mesh.motion import export_files
 
 from .conftest import ROOT, one_line_error, run_cli
-from .test_fuzz import (BUDGET, _animation_base, _case_folder, _project_text, mutations,
-                        run_case, text_edits)
+from .test_fuzz import (
+    BUDGET,
+    _animation_base,
+    _case_folder,
+    _project_text,
+    mutations,
+    run_case,
+    text_edits,
+)
 from .test_objects import scene_doc, write
 
 SWAY = ROOT / "assets" / "rocket-sway.ebd.json"

@@ -10,9 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd import deforming
-from ebd.model import DeformProblem, SceneProblem, prepare
-from ebd.project import load_project
+from ebd.jobs import deforming
+from ebd.model.prepare import prepare
+from ebd.model.problems import DeformProblem, SceneProblem
+from ebd.project.document import load_project
 
 from .conftest import ROOT, one_line_error, run_cli
 

@@ -226,7 +226,7 @@ def test_krita_opens_the_ora_and_its_psd_comes_back_as_objects(tmp_path):
     krita("krita.png")
     assert_close(flat(tmp_path / "krita.png"), flat(tmp_path / "out.png"))
     krita("krita.psd")
-    from ebd.psd import layer_names, load_psd
+    from ebd.io.psd import layer_names, load_psd
     assert layer_names(tmp_path / "krita.psd") == ["background", "object 1"]
     ora = read_ora(tmp_path / "out.ora")
     layer = next(entry for entry in ora["layers"] if entry["name"] == "object 1")

@@ -10,11 +10,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd import outline as outline_module
 from ebd.errors import UserError
-from ebd.files import load_image
-from ebd.outline import (Outline, alpha_channel, coverage, expand, grabcut_outline,
-                         polygon_mask, region_mask, trace_alpha)
+from ebd.io.files import load_image
+from ebd.model import outline as outline_module
+from ebd.model.outline import (
+    Outline,
+    alpha_channel,
+    coverage,
+    expand,
+    grabcut_outline,
+    polygon_mask,
+    region_mask,
+    trace_alpha,
+)
 from ebd.resources import asset_path
 from ebd.solver.limits import MAX_GRABCUT_PIXELS
 from ebd.solver.trimesh import triangulate
@@ -302,7 +310,9 @@ def test_the_cutout_asset_is_small():
 
 
 def test_the_model_meshes_holes_and_expansion():
-    from ebd.model import DeformProblem, build_mesh, inpaint_patch, prepare, same_mesh
+    from ebd.model.fill import inpaint_patch
+    from ebd.model.prepare import build_mesh, prepare, same_mesh
+    from ebd.model.problems import DeformProblem
 
     square = [(40, 40), (160, 40), (160, 140), (40, 140)]
     hole = [(80, 70), (120, 70), (120, 110), (80, 110)]

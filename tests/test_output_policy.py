@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
-from ebd.outputs import OutputPlan, SideFileExists, check_inside, was_written
+from ebd.io.outputs import OutputPlan, SideFileExists, check_inside, was_written
 
 from .conftest import ROOT, one_line_error, run_cli
 

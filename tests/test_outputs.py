@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from PIL import GifImagePlugin, Image
 
-from ebd import animation
+from ebd.exports import frames as exports_frames
+from ebd.project import timeline
 
 from .conftest import ROOT, one_line_error, run_cli
 
@@ -74,13 +75,13 @@ def test_frames_export_replaces_only_its_own_frames(tmp_path):
     out = tmp_path / "frames"
     out.mkdir()  # an empty folder is accepted
     assert run_cli("animate", project, "-o", out)[0] == 0
-    assert sorted(os.listdir(out)) == [animation.MANIFEST, "frame_00000.png", "frame_00001.png",
+    assert sorted(os.listdir(out)) == [exports_frames.MANIFEST, "frame_00000.png", "frame_00001.png",
                                        "frame_00002.png"]
     first = (out / "frame_00000.png").read_bytes()
     shorter = small_project(tmp_path, frames=2, name="short.ebd.json")
     code, err = run_cli("animate", shorter, "-o", f"{out}/", "--size", "24x16")
     assert code == 0, err
-    assert sorted(os.listdir(out)) == [animation.MANIFEST, "frame_00000.png", "frame_00001.png"]
+    assert sorted(os.listdir(out)) == [exports_frames.MANIFEST, "frame_00000.png", "frame_00001.png"]
     assert (out / "frame_00000.png").read_bytes() != first
     assert Image.open(out / "frame_00001.png").size == (24, 16)
     (out / "notes.txt").write_text("mine")
@@ -94,7 +95,7 @@ def test_editor_frames_export_goes_through_the_same_checks(tmp_path):
     from ebd.editor.exporter import export_animation
 
     (tmp_path / "sentinel.txt").write_text("keep me")
-    message, _ = export_animation(None, tmp_path, animation.Animation(), None)
+    message, _ = export_animation(None, tmp_path, timeline.Animation(), None)
     assert message is not None and "cannot write frames into" in message
     assert sorted(os.listdir(tmp_path)) == ["sentinel.txt"]
 
@@ -312,7 +313,7 @@ def test_a_replaced_file_gets_the_umask_mode_not_the_old_one(tmp_path):
 def test_a_zombie_writer_is_dead_and_its_leftovers_go(tmp_path):
     """A killed writer that nobody reaped (an orphan where nothing reaps) is no live
     writer: the temporary file it left is removed, as is a whole folder's in one pass."""
-    from ebd import files
+    from ebd.io import files
 
     child = subprocess.Popen([sys.executable, "-c", "pass"])
     try:

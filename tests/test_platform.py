@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd import platform
-from ebd.cpu_renderer import CpuRenderer
-from ebd.renderer import MeshRenderer
+from ebd.render import platform
+from ebd.render.cpu_renderer import CpuRenderer
+from ebd.render.renderer import MeshRenderer
 
 from .conftest import ROOT, run_cli
 

@@ -6,7 +6,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from ebd.model import ResizeProblem, prepare
+from ebd.model.prepare import prepare
+from ebd.model.problems import ResizeProblem
 from ebd.solver.grid import make_grid
 from ebd.solver.resize import ResizeSolver
 from ebd.solver.resize_local import gamma_objective, local_step, protected_step

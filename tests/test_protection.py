@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ebd.protection import DETECTION_SIDE, face_boxes, face_mask, skin_mask
+from ebd.model.protection import DETECTION_SIDE, face_boxes, face_mask, skin_mask
 
 from .conftest import ROOT, one_line_error, run_cli
 

@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image, ImageDraw
 
-from ebd import deforming
 from ebd.errors import UserError
-from ebd.project import load_project
-from ebd.psd import layer_names, load_psd, psd_size
+from ebd.io.psd import layer_names, load_psd, psd_size
+from ebd.jobs import deforming
+from ebd.project.document import load_project
 
 from .conftest import one_line_error, run_cli
 

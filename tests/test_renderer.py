@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd import deforming
-from ebd.cpu_renderer import CpuRenderer
-from ebd.project import load_project
-from ebd.renderer import MeshRenderer, unpremultiply
+from ebd.jobs import deforming
+from ebd.project.document import load_project
+from ebd.render.cpu_renderer import CpuRenderer
+from ebd.render.renderer import MeshRenderer, unpremultiply
 from ebd.resources import resource_dir, shader_source
 from ebd.solver.grid import make_grid
 

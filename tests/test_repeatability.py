@@ -10,14 +10,23 @@ import pytest
 from PIL import Image
 from PySide6.QtWidgets import QMessageBox
 
-from ebd import deforming
-from ebd.model import ResizeProblem, image_saliency
-from ebd.project import load_project
+from ebd.jobs import deforming
+from ebd.model.prepare import image_saliency
+from ebd.model.problems import ResizeProblem
+from ebd.project.document import load_project
 from ebd.solver.resize import build_resize_solver
 
 from .conftest import ROOT
 from .test_editor import (  # noqa: F401 - fixtures
-    crash, cup_project, dialogs, editor, make_window, mouse, recovery_dir, vertex_targets)
+    crash,
+    cup_project,
+    dialogs,
+    editor,
+    make_window,
+    mouse,
+    recovery_dir,
+    vertex_targets,
+)
 from .test_worker import recording_worker
 
 SAMPLE = ROOT / "assets" / "rocket-bend.ebd.json"
@@ -121,7 +130,7 @@ def test_a_slider_detour_settles_to_the_cold_solve(resize_worker, qtbot):
 def test_scrub_onion_skin_and_compare_view_agree(editor, qtbot):
     """A keyframe's picture: scrubbed to, as an onion-skin outline, and in the
     compare view, all the same vertices."""
-    from ebd.compare import compare_deform
+    from ebd.jobs.compare import compare_deform
 
     w = editor
     assert w.open_path(SAMPLE)

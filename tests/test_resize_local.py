@@ -4,8 +4,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from ebd.solver.resize_local import (anisotropy_bound, gamma_objective, local_step,
-                                     project_cone, psi)
+from ebd.solver.resize_local import (
+    anisotropy_bound,
+    gamma_objective,
+    local_step,
+    project_cone,
+    psi,
+)
 
 finite = st.floats(-50, 50, allow_nan=False)
 positive = st.floats(0.1, 50, allow_nan=False)

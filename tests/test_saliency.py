@@ -8,13 +8,19 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from ebd import model
-from ebd.model import fill_mask, inpaint_vacated, mesh_saliency, polygon_mask
-from ebd.outline import Outline
+from ebd.model import fill
+from ebd.model.fill import fill_mask, inpaint_vacated
+from ebd.model.outline import Outline, polygon_mask
+from ebd.model.prepare import mesh_saliency
 from ebd.solver import saliency
 from ebd.solver.grid import make_grid
-from ebd.solver.saliency import (grid_means, percentile, quad_means, saliency_map,
-                                 triangle_means)
+from ebd.solver.saliency import (
+    grid_means,
+    percentile,
+    quad_means,
+    saliency_map,
+    triangle_means,
+)
 from ebd.solver.trimesh import triangulate
 
 from .conftest import ROOT, SAMPLES
@@ -155,7 +161,7 @@ def test_a_large_vacated_region_is_filled_at_a_reduced_scale(monkeypatch):
     resolution along the edge: none of the object's colour is left, the rest of the
     image is untouched, and the smooth ramp underneath is continued as well as by the
     fill at full resolution."""
-    monkeypatch.setattr(model, "MAX_INPAINT_PIXELS", 2000)  # 37,000 pixels: an 8x smaller fill
+    monkeypatch.setattr(fill, "MAX_INPAINT_PIXELS", 2000)  # 37,000 pixels: an 8x smaller fill
     ys, xs = np.mgrid[0:300, 0:400]
     ramp = np.dstack([xs * 0.5, ys * 0.6, np.full((300, 400), 90.0)])
     image = np.dstack([ramp, np.full((300, 400), 255.0)]).astype(np.uint8)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-import ebd.platform
+import ebd.render.platform
 from ebd.editor.settings import parse_backdrop
 
 from .conftest import ROOT, run_cli
@@ -130,7 +130,7 @@ def test_an_openraster_file_of_a_fit_canvas_places_its_layers_by_the_offset(tmp_
 
 
 def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch):
-    monkeypatch.setattr(ebd.platform, "headless_max_side", lambda: 320)  # the image's height
+    monkeypatch.setattr(ebd.render.platform, "headless_max_side", lambda: 320)  # the image's height
     out = tmp_path / "o.png"
     code, err = run_cli("deform", bent(tmp_path, -240), "-o", out, "--canvas", "fit")
     assert code == 2 and len(err.strip().splitlines()) == 1, err

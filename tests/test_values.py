@@ -6,7 +6,7 @@ import pytest
 from PIL import Image
 
 from ebd.errors import UserError
-from ebd.values import json_depth, parse_json
+from ebd.io.values import json_depth, parse_json
 from ebd.solver.animation import Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_JSON_DEPTH
 

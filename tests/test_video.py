@@ -13,9 +13,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ebd import video
 from ebd.errors import UserError
-from ebd.resizing import SizeRule, parse_aspect, solve_resize
+from ebd.jobs import video
+from ebd.jobs.resizing import SizeRule, parse_aspect, solve_resize
 from ebd.solver.temporal import Jitter
 
 from .conftest import ROOT, decoded, ffmpeg, one_line_error, run_cli
@@ -211,8 +211,7 @@ def test_a_damaged_video_reads_or_is_one_user_error(clip, tmp_path_factory, junk
 
 
 def test_the_jitter_benchmark_prints_its_rows(monkeypatch, capsys):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    import bench_video_jitter
+    from benchmarks import bench_video_jitter
 
     assert bench_video_jitter.main(["--size", "96x72", "--frames", "9"]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines()
@@ -225,8 +224,7 @@ def test_the_jitter_benchmark_prints_its_rows(monkeypatch, capsys):
 def test_the_gif_script_writes_a_side_by_side_gif(monkeypatch, tmp_path):
     from PIL import Image
 
-    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
-    import video_gif
+    from scripts import video_gif
 
     monkeypatch.setattr(video_gif, "FRAMES", 3)
     target = tmp_path / "side.gif"

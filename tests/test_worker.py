@@ -9,7 +9,7 @@ from PIL import Image
 
 from ebd.editor import worker as worker_module
 from ebd.editor.worker import SolverWorker
-from ebd.model import DeformProblem
+from ebd.model.problems import DeformProblem
 
 from .conftest import ROOT
 

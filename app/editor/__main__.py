@@ -1,6 +1,6 @@
 """``python -m ebd.editor``: the editor."""
 import sys
 
-from . import main
+from ebd.editor import main
 
 sys.exit(main())

@@ -23,14 +23,27 @@ import cv2
 import moderngl
 import numpy as np
 from PySide6.QtCore import QEvent, QPointF, Qt, QTimer
-from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QOpenGLContext, QWheelEvent
+from PySide6.QtGui import (
+    QAction,
+    QKeySequence,
+    QMouseEvent,
+    QOpenGLContext,
+    QWheelEvent,
+)
 from PySide6.QtOpenGL import QOpenGLWindow
 from superqt.utils import create_worker
 
-from ..display import (DETAIL_MARGIN, DetailRequest, detail_request, downscale, fit_scale,
-                       make_detail, vacated_detail)
-from ..renderer import MeshRenderer, pixel_view
-from .worker import MeshReady
+from ebd.editor.worker import MeshReady
+from ebd.model.display import (
+    DETAIL_MARGIN,
+    DetailRequest,
+    detail_request,
+    downscale,
+    fit_scale,
+    make_detail,
+    vacated_detail,
+)
+from ebd.render.renderer import MeshRenderer, pixel_view
 
 BACKGROUND = (0.17, 0.17, 0.18, 1.0)
 #: The protect and keep-size masks' overlay colours (straight alpha, at full weight).

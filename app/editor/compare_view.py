@@ -6,18 +6,30 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QImage, QPixmap
-from PySide6.QtWidgets import (QDialog, QDialogButtonBox, QFileDialog, QGridLayout,
-                               QHBoxLayout, QLabel, QMessageBox, QProgressDialog, QPushButton,
-                               QScrollArea, QSlider, QTableWidget, QTableWidgetItem,
-                               QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (
+    QDialog,
+    QDialogButtonBox,
+    QFileDialog,
+    QGridLayout,
+    QHBoxLayout,
+    QLabel,
+    QMessageBox,
+    QProgressDialog,
+    QPushButton,
+    QScrollArea,
+    QSlider,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
 from superqt.utils import create_worker
 
+from ebd.editor.worker import first_line
+from ebd.io.files import save_image
+from ebd.jobs import compare
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.resize import METHODS as RESIZE_METHODS
-
-from .. import compare
-from ..files import save_image
-from .worker import first_line
 
 #: The thumbnails' height (px) when the dialog opens, and the zoom slider's range (% of
 #: the pictures' own size).

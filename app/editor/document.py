@@ -16,14 +16,19 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from ..deforming import load_traced
-from ..edits import EditState
-from ..errors import UserError
-from ..files import load_image
-from ..project import (UNKNOWN_FINGERPRINT, Project, bytes_fingerprint, file_fingerprint,
-                       load_project)
-from ..psd import Pictures, is_psd, layer_names, load_psd
-from ..values import parse_json
+from ebd.errors import UserError
+from ebd.io.files import load_image
+from ebd.io.psd import Pictures, is_psd, layer_names, load_psd
+from ebd.io.values import parse_json
+from ebd.jobs.deforming import load_traced
+from ebd.project.document import (
+    UNKNOWN_FINGERPRINT,
+    Project,
+    bytes_fingerprint,
+    file_fingerprint,
+    load_project,
+)
+from ebd.project.edits import EditState
 
 
 class _Snapshot(QUndoCommand):

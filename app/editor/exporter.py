@@ -14,22 +14,28 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMessageBox, QProgressDialog
 from superqt.utils import create_worker
 
+from ebd.editor.worker import Frame, first_line
+from ebd.errors import UserError
+from ebd.exports.frames import FrameWriter, check_export_memory
+from ebd.exports.mesh.motion import (
+    check_export_size,
+    export_outputs,
+    held_bytes,
+    mesh_export_kind,
+)
+from ebd.exports.mesh.save import save_mesh_export
+from ebd.exports.openraster import is_openraster, write_openraster_to
+from ebd.io.files import AtomicFile, encode_image, image_format, save_json, write_error
+from ebd.io.outputs import OutputPlan, SideFileExists
+from ebd.jobs import deforming, resizing
+from ebd.jobs.animating import FramesDone, MeshAnimationWriter
+from ebd.model.prepare import Prepared, prepare
+from ebd.model.problems import SceneProblem
+from ebd.project.document import Project
+from ebd.project.timeline import Animation
+from ebd.render.platform import headless_renderer
 from ebd.solver.animation import solve_frames
 from ebd.solver.protocol import SolveResult
-
-from .. import deforming, resizing
-from ..animation import (Animation, FramesDone, FrameWriter, MeshAnimationWriter,
-                         check_export_memory)
-from ..errors import UserError
-from ..files import AtomicFile, encode_image, image_format, save_json, write_error
-from ..mesh_exports import (check_export_size, export_outputs, held_bytes, mesh_export_kind,
-                            save_mesh_export)
-from ..model import Prepared, SceneProblem, prepare
-from ..openraster import is_openraster, write_openraster_to
-from ..outputs import OutputPlan, SideFileExists
-from ..platform import headless_renderer
-from ..project import Project
-from .worker import Frame, first_line
 
 
 def check_export_paths(doc, path: str | Path, parent=None, folder: bool = False

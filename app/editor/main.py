@@ -9,10 +9,10 @@ import sys
 from PySide6.QtGui import QSurfaceFormat
 from PySide6.QtWidgets import QApplication, QMessageBox
 
-from ..errors import UserError
-from ..resources import asset_path
-from .settings import parse_backdrop
-from .window import SAMPLE, MainWindow, one_line
+from ebd.editor.settings import parse_backdrop
+from ebd.editor.window import SAMPLE, MainWindow, one_line
+from ebd.errors import UserError
+from ebd.resources import asset_path
 
 
 def configure_qt() -> None:

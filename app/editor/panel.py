@@ -14,18 +14,25 @@ from typing import Callable
 
 import numpy as np
 from PySide6.QtCore import QObject, Qt, Signal
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QLabel, QPushButton,
-                               QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QFormLayout,
+    QLabel,
+    QPushButton,
+    QSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
 from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
+from ebd import defaults
+from ebd.model.fill import FILLS
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_SIDE, MAX_STEINER_POINTS
 from ebd.solver.resize import METHODS as RESIZE_METHODS
 from ebd.solver.trimesh import estimate_vertices, max_area_for_vertices
-
-from .. import defaults
-from ..model import FILLS
 
 #: The mesh density slider's range of vertex budgets.
 VERTEX_RANGE = (50.0, float(MAX_STEINER_POINTS))

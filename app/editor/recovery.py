@@ -21,7 +21,7 @@ from pathlib import Path
 
 from PySide6.QtCore import QLockFile, QStandardPaths
 
-from ..project import UNKNOWN_FINGERPRINT, Project, load_project
+from ebd.project.document import UNKNOWN_FINGERPRINT, Project, load_project
 
 SUFFIX = ".ebd.json"
 

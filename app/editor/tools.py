@@ -13,8 +13,16 @@ import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMenu
 
-from ..edits import (EditError, band_selection, click_selection, contour_click, extend_lasso,
-                     paint_segment, pick, rest_point)
+from ebd.project.edits import EditError
+from ebd.project.picking import (
+    band_selection,
+    click_selection,
+    contour_click,
+    extend_lasso,
+    paint_segment,
+    pick,
+    rest_point,
+)
 
 HANDLE = (0.25, 0.8, 1.0, 1.0)
 SELECTED = (1.0, 0.85, 0.1, 1.0)

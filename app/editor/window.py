@@ -11,35 +11,56 @@ import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QEventLoop, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QColor, QKeySequence, QPainter
-from PySide6.QtWidgets import (QColorDialog, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
-                               QProgressBar, QProgressDialog, QPushButton, QStackedWidget,
-                               QWidget)
+from PySide6.QtWidgets import (
+    QColorDialog,
+    QDockWidget,
+    QFileDialog,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QProgressBar,
+    QProgressDialog,
+    QPushButton,
+    QStackedWidget,
+    QWidget,
+)
 from superqt.utils import WorkerBase, create_worker, qthrottled
 
-
-from ..deforming import default_canvas
-from ..display import downscale, vacated_proxy
-from ..edits import EditError, rest_point, triangles_at
-from ..errors import UserError
-from ..files import check_writable, image_format
-from ..mesh_exports import mesh_export_kind
-from ..model import DeformProblem, ResizeProblem, SceneProblem, inpaint_vacated
-from ..openraster import is_openraster
-from ..outline import alpha_channel, grabcut_outline, trace_alpha, trace_layer
-from ..project import file_fingerprint, image_outside, load_project
-from ..resources import asset_path
-from . import recovery
-from .canvas import Canvas
-from .document import Document
-from .layers import LayerDialog
-from .compare_view import run_comparison
-from .exporter import check_export_paths, export_animation, export_picture, picture_job
-from .panel import NBSP, DeformPanel, ResizePanel
-from .settings import recent_files, remember_backdrop, remember_recent, transparency_backdrop
-from .shortcuts import WindowShortcuts
-from .timeline import TimelinePanel
-from .tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
-from .worker import Frame, MeshReady, SolverWorker, first_line
+from ebd.editor import recovery
+from ebd.editor.canvas import Canvas
+from ebd.editor.compare_view import run_comparison
+from ebd.editor.document import Document
+from ebd.editor.exporter import (
+    check_export_paths,
+    export_animation,
+    export_picture,
+    picture_job,
+)
+from ebd.editor.layers import LayerDialog
+from ebd.editor.panel import NBSP, DeformPanel, ResizePanel
+from ebd.editor.settings import (
+    recent_files,
+    remember_backdrop,
+    remember_recent,
+    transparency_backdrop,
+)
+from ebd.editor.shortcuts import WindowShortcuts
+from ebd.editor.timeline import TimelinePanel
+from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
+from ebd.editor.worker import Frame, MeshReady, SolverWorker, first_line
+from ebd.errors import UserError
+from ebd.exports.mesh.motion import mesh_export_kind
+from ebd.exports.openraster import is_openraster
+from ebd.io.files import check_writable, image_format
+from ebd.jobs.deforming import default_canvas
+from ebd.model.display import downscale, vacated_proxy
+from ebd.model.fill import inpaint_vacated
+from ebd.model.outline import alpha_channel, grabcut_outline, trace_alpha, trace_layer
+from ebd.model.problems import DeformProblem, ResizeProblem, SceneProblem
+from ebd.project.document import file_fingerprint, image_outside, load_project
+from ebd.project.edits import EditError
+from ebd.project.picking import rest_point, triangles_at
+from ebd.resources import asset_path
 
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp *.psd *.psb)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
@@ -413,7 +434,7 @@ class MainWindow(QMainWindow):
         mask, one undo step; no face found is a note in the status bar."""
         if self.doc.image is None:
             return
-        from ..protection import face_mask, skin_mask
+        from ebd.model.protection import face_mask, skin_mask
 
         if what == "faces":
             weights, count = face_mask(self.doc.image)

@@ -29,10 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal
 
+from ebd.errors import UserError
+from ebd.model.prepare import Prepared, prepare
+from ebd.model.problems import ResizeProblem, SceneProblem
 from ebd.solver.trimesh import triangle_areas
-
-from ..errors import UserError
-from ..model import Prepared, ResizeProblem, SceneProblem, prepare
 
 #: Iterations run for each target before its frame is sent.
 ITERATIONS_PER_EVENT = 4

@@ -1,0 +1,1 @@
+"""Exports: frames (GIF, MP4, PNG), OpenRaster, and meshes."""

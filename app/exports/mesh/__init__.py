@@ -1,0 +1,1 @@
+"""Mesh exports for engines and animation editors: glTF 2.0 and Spine."""

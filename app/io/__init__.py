@@ -1,0 +1,1 @@
+"""Files in and out: images, bounded JSON, Photoshop layers, the output policy."""

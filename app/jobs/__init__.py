@@ -1,0 +1,1 @@
+"""Jobs: deforming, resizing, animating, comparing, videos and batches."""

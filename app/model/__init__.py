@@ -1,0 +1,1 @@
+"""The model: deformation and resize problems as frozen values, and prepare()."""

@@ -1,0 +1,1 @@
+"""Projects: the file, its timeline, and the editor's state and rules."""

@@ -1,0 +1,624 @@
+"""The editor's state and the rules for editing it, without Qt."""
+from __future__ import annotations
+
+import base64
+import copy
+import dataclasses
+import io
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from PIL import Image
+
+from ebd import defaults
+from ebd.errors import UserError
+from ebd.io.values import number, whole
+from ebd.project.document import MAX_DEPTH, Handle, Project, SceneObject
+from ebd.project.timeline import Animation, Timeline
+from ebd.solver.animation import Keyframe
+from ebd.solver.deform import METHODS as DEFORM_METHODS
+from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
+from ebd.solver.resize import METHODS as RESIZE_METHODS
+from ebd.solver.trimesh import (
+    ContourError,
+    point_in_polygon,
+    validate_contour,
+    validate_holes,
+)
+
+if TYPE_CHECKING:
+    from ebd.model.outline import Outline
+
+
+Point = tuple[float, float]
+
+
+#: a keyframe: (frame, one target per handle)
+Key = tuple[int, tuple[Point, ...]]
+
+
+#: Handles closer than this (px, on the rest shape) to an existing one are not added.
+MIN_HANDLE_GAP = 1.0
+
+
+#: The editor's modes, as a project file names them.
+MODES = ("deform", "resize")
+
+
+#: The parameters :meth:`EditState.set_param` changes.
+PARAMS = ("deform_method", "max_area", "expansion", "saliency_enabled", "lambda_s", "lambda_r",
+          "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation",
+          "amount", "fill")
+
+
+#: The resize masks a brush paints: protect (keep the shape) and keep (keep the size too).
+MASKS = ("protect", "keep")
+
+
+class EditError(ValueError):
+    """An edit the rules refuse; the message says why, for the status bar."""
+
+
+def as_point(p) -> Point:
+    return float(p[0]), float(p[1])
+
+
+@dataclass
+class ObjectState:
+    """One object: its outline, its handles (rest points, targets, depths and angles,
+    in step), its mesh settings and its keyframes."""
+
+    contour: list[Point] = field(default_factory=list)
+    closed: bool = False
+    holes: list[list[Point]] = field(default_factory=list)
+    rest: list[Point] = field(default_factory=list)
+    targets: list[Point] = field(default_factory=list)
+    depths: list[float] = field(default_factory=list)
+    angles: list[float | None] = field(default_factory=list)  # degrees; None: free
+    max_area: float = defaults.MAX_AREA
+    expansion: float = defaults.EXPANSION
+    saliency_enabled: bool = True
+    keyframes: list[Key] = field(default_factory=list)  # sorted by frame
+    layer: str | None = None  # the Photoshop layer whose pixels the object is
+
+    def __post_init__(self) -> None:
+        self.depths, self.angles = self.pins()
+
+    def pins(self) -> tuple[list[float], list[float | None]]:
+        """The handles' depths and angles, one each: handles given by their points
+        alone (set without :meth:`EditState.add_handle`) are at depth 0 and turn
+        freely."""
+        k = len(self.rest)
+        depths = list(self.depths[:k]) + [0.0] * (k - len(self.depths))
+        angles = list(self.angles[:k]) + [None] * (k - len(self.angles))
+        return depths, angles
+
+    @classmethod
+    def from_object(cls, obj: SceneObject, closed: bool) -> ObjectState:
+        return cls(contour=[tuple(p) for p in obj.contour], closed=closed,
+                   holes=[[tuple(p) for p in hole] for hole in obj.holes],
+                   rest=[tuple(h.rest) for h in obj.handles],
+                   targets=[tuple(h.target) for h in obj.handles],
+                   depths=[h.depth for h in obj.handles], angles=[h.angle for h in obj.handles],
+                   max_area=obj.max_area, expansion=obj.expansion,
+                   saliency_enabled=obj.saliency_enabled,
+                   keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in obj.keyframes],
+                   layer=obj.layer)
+
+    def to_object(self) -> SceneObject:
+        handles = [Handle(tuple(r), tuple(t), d, a)
+                   for r, t, d, a in zip(self.rest, self.targets, *self.pins())]
+        keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
+        return SceneObject(list(self.contour), handles, [list(h) for h in self.holes],
+                           self.max_area, self.expansion, self.saliency_enabled, keyframes=keys,
+                           extra={"contour_closed": self.closed}, layer=self.layer)
+
+    def mesh_key(self) -> tuple:
+        """What the object's mesh depends on (the handles excluded)."""
+        return (tuple(self.contour), tuple(map(tuple, self.holes)), self.closed, self.max_area,
+                self.expansion, self.saliency_enabled)
+
+    def track(self) -> list[Keyframe]:
+        """The keyframes, or one key of the targets when there are none."""
+        if not self.keyframes:
+            return [Keyframe(0, np.asarray(self.targets, float).reshape(-1, 2))]
+        return [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
+
+
+class _Active:
+    """An attribute of the active object, read and set as the state's own."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, state, owner=None):
+        return self if state is None else getattr(state.objects[state.active], self.name)
+
+    def __set__(self, state, value) -> None:
+        setattr(state.objects[state.active], self.name, value)
+
+
+@dataclass
+class EditState:
+    """What undo and redo restore: the objects, which one the tools edit, and the
+    settings the objects share. ``contour``, ``rest``, ``targets``, ``keyframes`` and
+    the active object's other attributes read and set that object's."""
+
+    objects: list[ObjectState] = field(default_factory=lambda: [ObjectState()])
+    active: int = 0
+    lambda_s: float = defaults.LAMBDA_S
+    lambda_r: float = defaults.LAMBDA_R
+    eta: float = defaults.ETA  # not shown in the editor, but kept from the project
+    deform_method: str = defaults.DEFORM_METHOD
+    out_size: tuple[int, int] = (0, 0)
+    resize_method: str = defaults.RESIZE_METHOD
+    gamma: float = defaults.GAMMA
+    cell: float = defaults.CELL
+    protect: np.ndarray | None = None  # (H, W) uint8 weights, 255 = fully protected
+    fps: float = defaults.FPS
+    n_frames: int = defaults.FRAMES
+    interpolation: str = defaults.INTERPOLATION
+    keep: np.ndarray | None = None  # (H, W) uint8 keep-size weights, like protect
+    amount: float = 1.0  # resize: 0 uniform scaling .. 1 the method's own
+    fill: str = defaults.FILL  # of the areas the objects leave (defaults.FILLS)
+
+    contour = _Active()
+    closed = _Active()
+    holes = _Active()
+    rest = _Active()
+    targets = _Active()
+    depths = _Active()
+    angles = _Active()
+    max_area = _Active()
+    expansion = _Active()
+    saliency_enabled = _Active()
+    keyframes = _Active()
+
+    @classmethod
+    def single(cls, **fields) -> EditState:
+        """A state of one object, given the object's attributes and the shared settings
+        by name."""
+        own = {f.name for f in dataclasses.fields(ObjectState)}
+        obj = ObjectState(**{k: v for k, v in fields.items() if k in own})
+        return cls([obj], **{k: v for k, v in fields.items() if k not in own})
+
+    @classmethod
+    def for_image(cls, size: tuple[int, int], display_scale: float = 1.0) -> EditState:
+        """A new document's state on an image of ``size`` (w, h) shown at ``display_scale``
+        display pixels per image pixel: the mesh density and the grid's cell are the
+        defaults' sizes on the display (at most the defaults in image pixels), so that a
+        big photograph's object gets as many vertices as a small one's of the same size
+        on screen, not tens of thousands."""
+        scale = min(1.0, display_scale)
+        w, h = int(size[0]), int(size[1])
+        cell = max(1, min(round(defaults.CELL / scale), min(w, h) // 2))  # 2x2 cells at least
+        return cls([ObjectState(max_area=round(defaults.MAX_AREA / scale ** 2, 1))],
+                   out_size=(w, h), cell=float(cell))
+
+    @classmethod
+    def from_project(cls, project: Project, size: tuple[int, int],
+                     path: Path) -> tuple[EditState, str, dict]:
+        """The state a project file describes, for an image of ``size`` (w, h), with the
+        editor's mode and the file's other keys; a UserError names any problem in the
+        file ``path``. Besides the project, the file may hold the editor's ``mode``,
+        ``method``, ``contour_closed`` (an object's) and a ``resize`` section (output
+        size, method, parameters and the protect mask as an embedded PNG)."""
+        extra = dict(project.extra)
+        w, h = size
+        mode = extra.pop("mode", "deform")
+        if mode not in MODES:
+            raise UserError(f"project {path}: unknown mode {mode!r}")
+        method = extra.pop("method", defaults.DEFORM_METHOD)
+        if method not in DEFORM_METHODS:
+            raise UserError(f"project {path}: unknown deformation method {method!r}")
+        single_closed = extra.pop("contour_closed", None)
+        resize = extra.pop("resize", {}) or {}
+        if not isinstance(resize, dict):
+            raise UserError(f"project {path}: 'resize' must be an object")
+        out_size = resize.get("size", [w, h])
+        if not isinstance(out_size, list) or len(out_size) != 2:
+            raise UserError(f"project {path}: resize.size must be two positive numbers")
+        try:
+            out_size = tuple(whole(v, "resize.size", 1, MAX_SIDE) for v in out_size)
+            gamma = number(resize.get("gamma"), "resize.gamma", defaults.GAMMA, low=1.0,
+                           high=MAX_GAMMA)
+            cell = number(resize.get("cell"), "resize.cell", defaults.CELL, low=1e-3)
+            amount = number(resize.get("amount"), "resize.amount", 1.0, low=0.0, high=1.0)
+            project.check_targets((w, h))
+        except UserError as exc:
+            raise UserError(f"project {path}: {exc}") from None
+        r_method = resize.get("method", defaults.RESIZE_METHOD)
+        if r_method not in RESIZE_METHODS:
+            raise UserError(f"project {path}: unknown resize method {r_method!r}")
+        masks = {name: _mask_from_png(resize[f"{name}_png"], (w, h), path, name)
+                 if resize.get(f"{name}_png") else None for name in MASKS}
+        objects = []
+        for obj in project.objects:
+            closed = obj.extra.get("contour_closed", single_closed)
+            objects.append(ObjectState.from_object(
+                obj, bool(len(obj.contour) >= 3 if closed is None else closed)))
+        timeline = project.timeline or Timeline()
+        state = cls(
+            objects, fps=timeline.fps, n_frames=timeline.frames,
+            interpolation=timeline.interpolation,
+            lambda_s=project.lambda_s, lambda_r=project.lambda_r, eta=project.eta,
+            deform_method=method, fill=project.fill,
+            out_size=out_size, resize_method=r_method, gamma=gamma, cell=cell, amount=amount,
+            **masks)
+        return state, mode, extra
+
+    def to_project(self, image: Path, mode: str, extra: dict) -> Project:
+        """The state as a project on ``image`` in ``mode``, keeping the other keys
+        ``extra`` of the file it came from (see :meth:`from_project`)."""
+        extra = dict(extra)
+        extra["mode"] = mode
+        extra["method"] = self.deform_method
+        resize = {"size": list(map(int, self.out_size)), "method": self.resize_method,
+                  "gamma": self.gamma, "cell": self.cell, "amount": self.amount}
+        for name in MASKS:
+            mask = getattr(self, name)
+            if mask is not None and mask.any():
+                resize[f"{name}_png"] = _mask_to_png(mask)
+        extra["resize"] = resize
+        timeline = Timeline(self.fps, self.n_frames, self.interpolation)
+        keyed = any(o.keyframes for o in self.objects)
+        return Project(image=image, objects=[o.to_object() for o in self.objects],
+                       lambda_s=self.lambda_s, lambda_r=self.lambda_r, eta=self.eta,
+                       timeline=timeline if keyed or timeline != Timeline() else None,
+                       extra=extra, fill=self.fill)
+
+    def animation(self, objects: Sequence[int] | None = None) -> Animation:
+        """The timeline and the tracks of ``objects`` (indices; all by default) as an
+        :class:`ebd.animation.Animation`."""
+        chosen = range(len(self.objects)) if objects is None else objects
+        return Animation(self.fps, self.n_frames, self.interpolation,
+                         [self.objects[i].track() for i in chosen])
+
+    def copy(self) -> EditState:
+        """A copy sharing the masks: a state's mask is never painted into once handed out
+        (:meth:`mask_to_paint`), and a photograph's is tens of megabytes."""
+        return copy.deepcopy(self, {id(self.protect): self.protect, id(self.keep): self.keep})
+
+    def same(self, other: EditState) -> bool:
+        """Whether two states are equal (masks compared by value)."""
+        a, b = vars(self).copy(), vars(other).copy()
+        for name in MASKS:
+            pa, pb = a.pop(name), b.pop(name)
+            if (pa is None) != (pb is None) or (
+                    pa is not None and pa is not pb and not np.array_equal(pa, pb)):
+                return False
+        return a == b
+
+    def mesh_key(self) -> tuple:
+        """What the objects' meshes and factorisations depend on (the handles excluded)."""
+        return (tuple(o.mesh_key() for o in self.objects), self.lambda_s, self.lambda_r,
+                self.eta, self.deform_method)
+
+    # --- objects ----------------------------------------------------------------------
+    def add_object(self) -> int:
+        """A new, empty object after the others, made the active one (its mesh settings
+        those of the active object). Returns its index."""
+        if not self.closed:
+            raise EditError("Close this object's contour before adding another")
+        if len(self.objects) >= MAX_OBJECTS:
+            raise EditError(f"A project holds at most {MAX_OBJECTS} objects")
+        self.objects.append(ObjectState(max_area=self.max_area, expansion=self.expansion,
+                                        saliency_enabled=self.saliency_enabled))
+        self.active = len(self.objects) - 1
+        return self.active
+
+    def layers(self) -> tuple[str, ...]:
+        """The Photoshop layers the objects are, in object order."""
+        return tuple(o.layer for o in self.objects if o.layer is not None)
+
+    def set_layer_objects(self, outlines: Sequence[tuple[str, Outline]],
+                          size: tuple[int, int]) -> None:
+        """Make each (layer name, outline) an object of that layer in place of the
+        objects there were (with the active one's mesh settings); the state is kept
+        when an outline is refused."""
+        if not outlines:
+            raise EditError("Choose a layer")
+        if len(outlines) > MAX_OBJECTS:
+            raise EditError(f"A project holds at most {MAX_OBJECTS} objects")
+        before = (self.objects, self.active)
+        settings = {"max_area": self.max_area, "expansion": self.expansion,
+                    "saliency_enabled": self.saliency_enabled}
+        self.objects = []
+        try:
+            for name, outline in outlines:
+                self.objects.append(ObjectState(layer=name, **settings))
+                self.active = len(self.objects) - 1
+                try:
+                    self.set_outline(outline.contour, outline.holes, size)
+                except EditError as exc:
+                    raise EditError(f"Layer {name!r}: {exc}") from None
+        except EditError:
+            self.objects, self.active = before
+            raise
+        self.active = 0
+
+    def select_object(self, index: int) -> None:
+        if not 0 <= index < len(self.objects):
+            raise EditError(f"There is no object {index + 1}")
+        self.active = index
+
+    def delete_object(self) -> None:
+        """Remove the active object (the last one left is emptied instead)."""
+        if len(self.objects) == 1:
+            self.clear_contour()
+            return
+        del self.objects[self.active]
+        self.active = min(self.active, len(self.objects) - 1)
+
+    def object_at(self, p) -> int | None:
+        """The object whose closed contour holds ``p`` (the active one first)."""
+        order = [self.active] + [i for i in range(len(self.objects)) if i != self.active]
+        for i in order:
+            o = self.objects[i]
+            if o.closed and point_in_polygon(np.array([p], float),
+                                             np.asarray(o.contour, float))[0]:
+                return i
+        return None
+
+    def ready_objects(self) -> list[int]:
+        """The objects with a closed contour (those meshed and solved), in order."""
+        return [i for i, o in enumerate(self.objects) if o.closed and len(o.contour) >= 3]
+
+    def scene_targets(self) -> np.ndarray:
+        """The handle targets of the ready objects, in order: the scene's request."""
+        return np.array([t for i in self.ready_objects() for t in self.objects[i].targets],
+                        dtype=np.float64).reshape(-1, 2)
+
+    def grid_key(self) -> tuple:
+        """What a resizing precompute depends on (the output size excluded)."""
+        masks = tuple(None if m is None else hash(m.tobytes()) for m in (self.protect, self.keep))
+        return (self.resize_method, self.gamma, self.cell, masks, self.amount)
+
+    # --- parameters -----------------------------------------------------------------
+    def set_param(self, name: str, value) -> None:
+        """Set one of :data:`PARAMS`; lambda_s must stay below lambda_r, and keyframes
+        beyond a shortened timeline go."""
+        if name not in PARAMS:
+            raise KeyError(f"unknown parameter {name!r}")
+        lambda_s = value if name == "lambda_s" else self.lambda_s
+        lambda_r = value if name == "lambda_r" else self.lambda_r
+        if not lambda_s < lambda_r:
+            raise EditError("lambda_s must stay below lambda_r")
+        setattr(self, name, value)
+        if name == "n_frames":
+            self.keyframes = [(f, t) for f, t in self.keyframes if f < value]
+
+    # --- handles ----------------------------------------------------------------------
+    def add_handle(self, rest, target) -> int:
+        """Add a handle at ``rest`` on the rest shape, dragged to ``target``; every
+        keyframe gets it at ``target``. Returns its index."""
+        r = np.asarray(rest, float)
+        if any(np.hypot(*(np.asarray(q) - r)) < MIN_HANDLE_GAP for q in self.rest):
+            raise EditError("a handle is already there")
+        t = as_point(target)
+        self.rest.append(as_point(r))
+        self.targets.append(t)
+        self.depths.append(0.0)
+        self.angles.append(None)
+        self.keyframes = [(f, tuple(k) + (t,)) for f, k in self.keyframes]
+        return len(self.rest) - 1
+
+    def repin_handle(self, index: int, rest, target) -> None:
+        """Move handle ``index`` to another point of the shape: its rest point to ``rest``
+        and its target to ``target`` (its keyframes keep their targets)."""
+        r = np.asarray(rest, float)
+        if any(np.hypot(*(np.asarray(q) - r)) < MIN_HANDLE_GAP
+               for k, q in enumerate(self.rest) if k != index):
+            raise EditError("a handle is already there")
+        self.rest[index] = as_point(r)
+        self.targets[index] = as_point(target)
+
+    def remove_handles(self, indices: Iterable[int]) -> None:
+        """Remove handles, and their targets from every keyframe."""
+        gone = set(indices)
+        self._keep_handles([i for i in range(len(self.rest)) if i not in gone])
+
+    def _keep_handles(self, keep: Sequence[int]) -> None:
+        self.rest = [self.rest[i] for i in keep]
+        self.targets = [self.targets[i] for i in keep]
+        self.depths = [self.depths[i] for i in keep]
+        self.angles = [self.angles[i] for i in keep]
+        self.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in self.keyframes]
+
+    def drag_handles(self, start: Sequence[Point], indices: Iterable[int], offset) -> None:
+        """Targets ``start`` with the handles ``indices`` moved by ``offset``."""
+        t = np.asarray(start, float).reshape(-1, 2).copy()
+        t[sorted(indices)] += np.asarray(offset, float)
+        self.targets = [as_point(q) for q in t]
+
+    def move_in_depth(self, indices: Iterable[int], step: float) -> None:
+        """Bring handles forward (``step`` > 0) or send them backward by ``step``; with
+        no ``indices``, all of the object's handles (the whole object)."""
+        chosen = sorted(indices) or list(range(len(self.rest)))
+        if not chosen:
+            raise EditError("Add handles to set the object's depth")
+        depths = self.objects[self.active].pins()[0]
+        for i in chosen:
+            depths[i] = float(np.clip(depths[i] + step, -MAX_DEPTH, MAX_DEPTH))
+        self.depths = depths
+
+    def set_angle(self, index: int, degrees: float | None) -> None:
+        """Fix handle ``index``'s rotation at ``degrees`` counter-clockwise on screen,
+        or free it (None)."""
+        if degrees is not None and not np.isfinite(degrees):
+            raise EditError("A handle's angle must be a finite number")
+        angles = self.objects[self.active].pins()[1]
+        angles[index] = None if degrees is None else float(degrees)
+        self.angles = angles
+
+    def reset_pose(self) -> None:
+        """Put every handle back at its rest point: the rest picture."""
+        if not self.rest:
+            raise EditError("There are no handles to reset")
+        self.targets = list(self.rest)
+
+    def inside(self, p) -> bool:
+        """Whether ``p`` lies inside the closed contour and outside its holes."""
+        at = np.array([p], float)
+        return (self.closed and bool(point_in_polygon(at, np.asarray(self.contour, float))[0])
+                and not any(point_in_polygon(at, np.asarray(h, float))[0] for h in self.holes))
+
+    # --- the contour ------------------------------------------------------------------
+    def add_contour_point(self, p) -> None:
+        if self.closed:
+            raise EditError("the contour is closed")
+        self.contour.append(as_point(p))
+
+    def remove_last_contour_point(self) -> None:
+        if self.closed or not self.contour:
+            raise EditError("there is no open contour point to remove")
+        self.contour.pop()
+
+    def move_contour_point(self, i: int, p) -> None:
+        """Move a point (a drag moves it live; :meth:`check_contour` judges the end)."""
+        self.contour[i] = as_point(p)
+
+    def check_contour(self) -> None:
+        """Raise EditError unless the contour is a simple polygon; holes no longer inside
+        it go."""
+        try:
+            poly = validate_contour(self.contour)
+        except ContourError as exc:
+            raise EditError(str(exc)) from None
+        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
+
+    def close_contour(self, points: Sequence, size: tuple[int, int]) -> None:
+        """Make ``points`` the closed contour, clipped to the image of ``size`` (w, h);
+        handles outside the new shape go."""
+        try:
+            poly = validate_contour(points)
+        except ContourError as exc:
+            raise EditError(str(exc)) from None
+        w, h = size
+        poly[:, 0] = np.clip(poly[:, 0], 0, w)
+        poly[:, 1] = np.clip(poly[:, 1], 0, h)
+        from ebd.model.prepare import check_separate
+
+        others = [np.asarray(o.contour, float) for k, o in enumerate(self.objects)
+                  if k != self.active and o.closed]
+        try:
+            check_separate(others + [poly], size)
+        except UserError:
+            raise EditError("The contour reaches into another object; objects must not "
+                            "overlap") from None
+        self.contour = [as_point(q) for q in poly]
+        self.closed = True
+        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
+        self._keep_handles([i for i, r in enumerate(self.rest) if self.inside(r)])
+
+    def set_outline(self, contour, holes, size: tuple[int, int]) -> None:
+        """Make ``contour`` with its ``holes`` the closed shape (an object traced from alpha
+        or proposed by GrabCut), clipped to the image of ``size``; handles outside the
+        new shape go."""
+        try:
+            poly = validate_contour(contour)
+            gaps = validate_holes(list(holes), poly)
+        except ContourError as exc:
+            raise EditError(str(exc)) from None
+        before = self.holes
+        self.holes = [[as_point(q) for q in h] for h in gaps]
+        try:
+            self.close_contour(poly, size)
+        except EditError:
+            self.holes = before
+            raise
+
+    def clear_contour(self) -> None:
+        """No contour, and so no holes, handles or keyframes."""
+        o = self.objects[self.active]
+        o.contour, o.closed, o.holes, o.keyframes = [], False, [], []
+        o.rest, o.targets, o.depths, o.angles = [], [], [], []
+
+    # --- keyframes --------------------------------------------------------------------
+    def has_keyframe(self, frame: int) -> bool:
+        return any(f == frame for f, _ in self.keyframes)
+
+    def set_keyframe(self, frame: int) -> None:
+        """Store the current targets as the keyframe at ``frame`` (replacing one there)."""
+        if not self.targets:
+            raise EditError("Add handles before setting keyframes")
+        keys = [(f, t) for f, t in self.keyframes if f != frame]
+        self.keyframes = sorted(keys + [(frame, tuple(self.targets))])
+
+    def delete_keyframe(self, frame: int) -> None:
+        if not self.has_keyframe(frame):
+            raise EditError(f"Frame {frame} has no keyframe")
+        self.keyframes = [(f, t) for f, t in self.keyframes if f != frame]
+
+    def move_keyframe(self, src: int, dst: int) -> None:
+        if not self.has_keyframe(src):
+            raise EditError(f"Frame {src} has no keyframe")
+        if src != dst and self.has_keyframe(dst):
+            raise EditError(f"Frame {dst} already has a keyframe")
+        self.keyframes = sorted((dst if f == src else f, t) for f, t in self.keyframes)
+
+    def neighbouring_keys(self, frame: int) -> tuple[Key | None, Key | None]:
+        """The last keyframe before ``frame`` and the first after it (None: there is none)."""
+        before = [k for k in self.keyframes if k[0] < frame]
+        after = [k for k in self.keyframes if k[0] > frame]
+        return (before[-1] if before else None), (after[0] if after else None)
+
+    def show_frame(self, frame: int) -> bool:
+        """Set each keyed object's targets to its track's at ``frame``; false when no
+        object has keyframes."""
+        keyed = [o for o in self.objects if o.keyframes]
+        for o in keyed:
+            targets = Animation(self.fps, self.n_frames, self.interpolation,
+                                [o.track()]).targets(frame)
+            o.targets = [as_point(q) for q in targets]
+        return bool(keyed)
+
+    # --- the protect mask ----------------------------------------------------------------
+    def mask_to_paint(self, size: tuple[int, int], name: str = "protect") -> np.ndarray:
+        """A copy of the mask ``name`` (:data:`MASKS`; empty when none, uint8 of the
+        image's ``size``) that becomes the state's, for a brush stroke to paint into:
+        arrays handed out before, to a solver or an undo step, stay as they were."""
+        w, h = size
+        mask = getattr(self, name)
+        mask = np.zeros((h, w), np.uint8) if mask is None else mask.copy()
+        setattr(self, name, mask)
+        return mask
+
+    def add_to_mask(self, weights: np.ndarray, name: str = "protect") -> None:
+        """Paint ``weights`` (H, W) in [0, 1] into the mask ``name`` (the larger wins)."""
+        h, w = weights.shape
+        mask = self.mask_to_paint((w, h), name)
+        np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
+
+
+def _hole_fits(hole, contour: np.ndarray) -> bool:
+    """Whether a hole lies inside ``contour`` as a mesh needs it (validate_holes)."""
+    try:
+        validate_holes([hole], contour)
+    except ContourError:
+        return False
+    return True
+
+
+def _mask_to_png(mask: np.ndarray) -> str:
+    buf = io.BytesIO()
+    weights = mask.astype(np.uint8) * np.uint8(255) if mask.dtype == bool else mask
+    Image.fromarray(np.asarray(weights, np.uint8)).save(buf, "PNG", optimize=True)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _mask_from_png(text: str, size: tuple[int, int], path: Path, name: str = "protect"
+                   ) -> np.ndarray:
+    """A mask's uint8 weights from its embedded PNG (a bool mask's PNG reads as 0 and 255)."""
+    try:
+        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)), formats=["PNG"])
+        im.load()
+    except Exception:
+        raise UserError(f"project {path}: the {name} mask is not a readable PNG") from None
+    if im.size != size:
+        raise UserError(f"project {path}: the {name} mask is {im.size[0]}x{im.size[1]}, "
+                        f"the image {size[0]}x{size[1]}")
+    return np.array(im.convert("L"), np.uint8)

@@ -1,0 +1,1 @@
+"""Drawing a textured mesh: OpenGL, the CPU fallback, premultiplied alpha."""
