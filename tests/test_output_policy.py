@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
-from ebd.io.outputs import OutputPlan, SideFileExists, check_inside, was_written
+from ebd.io.outputs import OutputPlan, SideFileExists, was_written
+from ebd.io.paths import check_inside
 
 from .conftest import ROOT, one_line_error, run_cli
 

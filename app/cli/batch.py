@@ -61,7 +61,7 @@ def add_batch(sub) -> None:
 
 
 def _run_batch(args: argparse.Namespace) -> int:
-    from ebd.io.outputs import shown
+    from ebd.io.paths import shown
     from ebd.jobs import batch
 
     if args.workers is not None and (args.scheduler or args.workers < 1):

@@ -33,7 +33,7 @@ from ebd.io.files import (
     to_pil,
     write_error,
 )
-from ebd.io.outputs import ffmpeg_file
+from ebd.io.paths import ffmpeg_file
 from ebd.io.psd import PSD_BYTES_PER_PIXEL, is_psd, psd_size
 from ebd.io.values import read_json
 from ebd.project.timeline import FPS_RANGE

@@ -22,7 +22,7 @@ import numpy as np
 from PIL import ExifTags, Image, ImageOps, UnidentifiedImageError
 
 from ebd.errors import UserError, WriteError
-from ebd.io.outputs import check_name, existing_kind, input_file
+from ebd.io.paths import check_name, existing_kind, input_file
 
 #: Output formats by file extension.
 IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}

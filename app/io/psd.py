@@ -23,7 +23,7 @@ from PIL import Image
 
 from ebd.errors import UserError
 from ebd.io.files import to_rgba
-from ebd.io.outputs import input_file
+from ebd.io.paths import input_file
 
 #: The length of a Photoshop file's header.
 HEADER_BYTES = 26

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ebd.errors import UserError
-from ebd.io.outputs import input_file, shown
+from ebd.io.paths import input_file, shown
 from ebd.solver.limits import (
     COORDINATE_MARGIN,
     MAX_JSON_DEPTH,

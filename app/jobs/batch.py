@@ -49,7 +49,7 @@ from ebd.io.files import (
     save_image,
     save_json,
 )
-from ebd.io.outputs import check_inside, check_name, existing_kind, shown
+from ebd.io.paths import check_inside, check_name, existing_kind, shown
 from ebd.io.values import parse_json, read_json
 from ebd.jobs import video
 from ebd.jobs.resizing import ResizeOptions, SizeRule, resize_file

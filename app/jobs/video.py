@@ -31,7 +31,7 @@ from ebd import defaults
 from ebd.errors import UserError
 from ebd.exports.frames import Ffmpeg, check_fps, h264_encoder
 from ebd.io.files import AtomicFile
-from ebd.io.outputs import ffmpeg_file, input_file
+from ebd.io.paths import ffmpeg_file, input_file
 from ebd.jobs.resizing import ResizeOptions, SizeRule, draw_grid
 from ebd.model.prepare import check_grid_parameters, image_saliency, prepare
 from ebd.model.problems import ResizeProblem

@@ -21,7 +21,7 @@ import numpy as np
 from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.files import save_json
-from ebd.io.outputs import check_name, shown
+from ebd.io.paths import check_name, shown
 from ebd.io.psd import is_psd
 from ebd.io.values import check_near_image, number, point, read_json
 from ebd.project.timeline import (
