@@ -642,6 +642,7 @@ class DeformSolver:
         if self.method == "arap-imh05":
             stop = StopCriterion("paper", 0.0, 1.0, 1)
             accelerate = False
+        cold_stop = stop
         if start is not None and stop.rule == "relative" and stop.reference_energy == -np.inf:
             # measure the decrease from the LSCM start, as for a cold solve
             stop = dataclasses.replace(stop, reference_energy=self.local(self.lscm(targets))[1])
@@ -660,19 +661,23 @@ class DeformSolver:
                      measure_last=measure_last)
         res = self._result(vertices(it.u), it.iterations, it.converged, it.energies,
                            it.initial_energy, it.rejected)
+        if self.unfolds and it.converged and res.flipped:
+            if start is not None:
+                # the fold-free stage starts from the cold first stage's map: warm starts
+                # may settle in another of its minima, and must not pick the picture
+                return self._iterate(targets, None, cold_stop, accelerate, interrupt,
+                                     measure_last)
+            return self._unfold(res, held, interrupt)
         if self.unfolds and it.converged:
-            res = self._unfold(res, held, interrupt)
+            res.fold_free = True
         return res
 
     def _unfold(self, res: SolveResult, held: np.ndarray,
                 interrupt: Callable[[], bool] | None) -> SolveResult:
-        """A converged map made fold-free where it folds (:mod:`ebd.solver.fold_free`):
+        """A converged map that folds made fold-free (:mod:`ebd.solver.fold_free`):
         untangled from it, then refined on the method's energy with a barrier, the fixed
         vertices held. Where the untangling finds no fold-free map, the folding map is kept
         and ``fold_free`` is False; an interrupted stage gives an unconverged result."""
-        if res.flipped == 0:
-            res.fold_free = True
-            return res
         held_only = np.isin(self.triangles, self.fixed).all(axis=1)
         if (triangle_areas(res.vertices, self.triangles[held_only]) < 0).any():
             res.fold_free = False  # a triangle of fixed vertices alone is flipped

@@ -26,18 +26,23 @@ import scipy.sparse as sp
 
 #: Garanzha et al.'s weight of the area term against the shape term.
 UNTANGLE_THETA = 1.0 / 128.0
-#: The untangling's outer (``eps``) steps, and L-BFGS iterations in each.
+#: The untangling's outer (``eps``) steps, L-BFGS iterations in each, and in all: past
+#: them no fold-free map is taken to reach the handles.
 UNTANGLE_ROUNDS = 40
 UNTANGLE_ITERATIONS = 100
+UNTANGLE_WORK = 600
 #: The barrier's threshold ``s`` on ``det J`` and its weight ``w`` against the energy.
 BARRIER_DET = 0.1
 BARRIER_WEIGHT = 1.0
 #: The refinement stops when no vertex moved more than this many mean rest edge lengths
 #: and the last decrease is under ``REFINE_DECREASE`` of the whole, or after
-#: ``REFINE_ITERATIONS`` iterations.
+#: ``REFINE_ITERATIONS`` iterations (unconverged, fold-free).
 REFINE_MOVE = 1e-4
 REFINE_DECREASE = 1e-10
-REFINE_ITERATIONS = 2000
+REFINE_ITERATIONS = 400
+#: The refinement's preconditioner (the cotangent system plus the barrier's Hessian) is
+#: factored afresh every this many iterations, and L-BFGS corrects it in between.
+REFACTOR_EVERY = 10
 #: Past iterations L-BFGS keeps.
 MEMORY = 8
 
@@ -279,7 +284,7 @@ def untangle(problem: FoldFreeProblem, u0: np.ndarray,
              interrupt: Callable[[], bool] | None = None) -> Outcome:
     """Garanzha et al.'s untangling from ``u0``: rounds of L-BFGS on the untangling energy,
     ``eps`` lowered after each as in their paper, until no triangle is flipped (converged)
-    or the rounds run out."""
+    or the rounds or ``UNTANGLE_WORK`` iterations in all run out."""
     u = np.array(u0, dtype=np.float64)
 
     def det_of(v):
@@ -297,7 +302,10 @@ def untangle(problem: FoldFreeProblem, u0: np.ndarray,
     iterations = 0
     e_prev = energy(u, eps)[0]
     for _ in range(UNTANGLE_ROUNDS):
-        out = lbfgs(lambda v, eps_now=eps: energy(v, eps_now), u, problem, UNTANGLE_ITERATIONS,
+        budget = min(UNTANGLE_ITERATIONS, UNTANGLE_WORK - iterations)
+        if budget <= 0:
+            break
+        out = lbfgs(lambda v, eps_now=eps: energy(v, eps_now), u, problem, budget,
                     1e-3 * problem.edge_length, 1e-6, interrupt=interrupt,
                     stop_when=lambda v: bool(det_of(v).min() > 0))
         u, iterations = out.u, iterations + out.iterations
@@ -319,9 +327,10 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
            curvature: float, interrupt: Callable[[], bool] | None = None) -> Outcome:
     """Minimise ``sum A (energy(J) + w barrier(det J))`` from the fold-free ``u0`` without
     ever folding; ``energy`` gives per triangle the energy and its derivatives by the
-    entries of ``J``. L-BFGS is preconditioned at each iterate by ``curvature`` times the
-    identity (the energy's Hessian by ``J`` where no set bounds it: the local-global step)
-    plus the barrier's own Hessian, made positive semi-definite."""
+    entries of ``J``. L-BFGS is preconditioned by ``curvature`` times the identity (the
+    energy's Hessian by ``J`` where no set bounds it: the local-global step) plus the
+    barrier's own Hessian, made positive semi-definite, taken at every ``REFACTOR_EVERY``-th
+    iterate (one factorisation serves that many iterations)."""
     total = problem.area.sum()
 
     def fun(v):
@@ -335,7 +344,15 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
 
     base = problem.base_hessian(curvature / total)
 
+    lagged: list = [0, None]  # iterations since the last factorisation, its solver
+
     def preconditioner_at(v):
+        if lagged[1] is None or lagged[0] >= REFACTOR_EVERY:
+            lagged[:] = [0, hessian_at(v)]
+        lagged[0] += 1
+        return lagged[1]
+
+    def hessian_at(v):
         a, b, c, d = problem.jacobians(v)
         det = a * d - b * c
         active = np.flatnonzero(det < BARRIER_DET)

@@ -45,9 +45,10 @@ def gestures(bench):
 
 
 def test_every_gesture_is_fold_free_and_repeatable(bench):
-    """0 flipped triangles; where the fold-free stage ran, cold and along a warm detour
-    (the handles and angles swept a little past their targets and back, four iterations a
-    step) the same mesh; the rest mesh at rest."""
+    """0 flipped triangles; cold and along a warm detour (the handles and angles swept a
+    little past their targets and back, four iterations a step) the same mesh within
+    1e-3 px wherever the fold-free stage ran on either; the rest mesh at rest."""
+    ran = 0
     for name, mesh, sal, targets, angles in gestures(bench):
         solver = DeformSolver(mesh, sal, "ebd", angles=angles)
         cold = solver.solve(targets)
@@ -60,16 +61,18 @@ def test_every_gesture_is_fold_free_and_repeatable(bench):
             prev = pose.solve(rest_targets + t * (targets - rest_targets), start=prev,
                               max_iterations=4).vertices
         warm = solver.solve(targets, start=prev)
-        assert warm.flipped == 0, name
-        if "refine_iterations" not in cold.extra:
-            # the first stage alone: its warm detours may end in another of its local
-            # minima (1-170 px away on the cactus and the limb), and the settled picture
-            # always starts cold (docs/deformation.md)
-            continue
-        # the first stage stops within 0.06 px of its minimum (docs/deformation.md)
-        assert np.abs(warm.vertices - cold.vertices).max() <= 0.1, name
+        assert warm.flipped == 0 and warm.fold_free is True, name
         at_rest = solver.with_angles(np.where(np.isnan(angles), np.nan, 0.0)).solve(rest_targets)
         assert np.abs(at_rest.vertices - mesh.points).max() <= 1e-9, name
+        if "refine_iterations" not in cold.extra and "refine_iterations" not in warm.extra:
+            # the first stage alone on both: its warm detours may end in another of its
+            # local minima (1-170 px away on the cactus and the limb), and the settled
+            # picture always starts cold (docs/deformation.md)
+            continue
+        # the fold-free stage always starts from the cold first stage's map
+        ran += 1
+        assert np.abs(warm.vertices - cold.vertices).max() <= 1e-3, name
+    assert ran >= 2
 
 
 def test_ebd_before_the_fold_free_stage_folds_some_gestures(bench):
