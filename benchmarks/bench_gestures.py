@@ -1,15 +1,19 @@
 """Gestures that fold ARAP: flipped triangles, settle time and rigidity per method.
 
-    .venv/bin/python benchmarks/bench_gestures.py [--quick] [--repeats N]
+    .venv/bin/python benchmarks/bench_gestures.py [--quick] [--repeats N] [--scale S]
+        [--only TEXT] [--methods M,...]
 
 Gestures: bends of 90 and 180 degrees of a bar; pinned rotations of 30, 90 and 180 degrees
 at the end of a bar and in its middle; a limb pulled through a body; the samples
-(assets/*.ebd.json); a cartoon cactus, its head dragged and pinned. Methods: ``ebd
+(assets/*.ebd.json); a cartoon cactus, its head dragged and pinned; an ellipse pulled
+and twisted by four handles. Methods: ``ebd
 before`` (the local-global first stage alone), ``ebd``, ``arap``, ``ebd-paper``, and
 libigl's SLIM (symmetric Dirichlet from the rest mesh, the handles as soft constraints,
 100 iterations) where libigl is installed. Rigidity is the area-weighted mean of
 ``(sigma - 1)^2`` over the most detailed 30% of the triangles. Each row's settle time is
-a median; ``--quick`` uses coarse meshes and one repeat.
+a median; ``--quick`` uses coarse meshes and one repeat; ``--scale`` multiplies the
+generated meshes' largest triangle area (0.2: about 5,000 vertices on the bar, 0.1: 9,000
+on the cactus); ``--only`` keeps the gestures whose name holds the text.
 """
 from __future__ import annotations
 
@@ -102,12 +106,27 @@ def cactus_pin(degrees: float, scale: float) -> Gesture:
                     [(220, 450), (220, 75)], [np.nan, degrees], 40 * scale)
 
 
+def ellipse_twist(scale: float) -> Gesture:
+    """An ellipse held by four handles, pulled out and twisted: the pair on its long axis
+    turned 60 degrees one way about the centre, the pair on its short axis the other."""
+    theta = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    contour = np.stack([300 + 150 * np.cos(theta), 300 + 100 * np.sin(theta)], 1)
+    rest = np.array([(180, 300), (420, 300), (300, 220), (300, 380)], float)
+    turn = np.radians([60, 60, -60, -60])
+    offset = (rest - 300) * 1.3
+    c, s = np.cos(turn), np.sin(turn)
+    targets = 300 + np.stack([c * offset[:, 0] - s * offset[:, 1],
+                              s * offset[:, 0] + c * offset[:, 1]], 1)
+    return _gesture("ellipse pulled and twisted", contour, rest, targets, [np.nan] * 4,
+                    25 * scale)
+
+
 def generated(scale: float = 1.0) -> list[Gesture]:
     """Every generated gesture (``scale`` multiplies the meshes' largest triangle area)."""
     return ([bend(90, scale), bend(180, scale)]
             + [pin(d, scale) for pin in (pin_end, pin_middle) for d in (30, 90, 180)]
             + [limb_through_body(scale), cactus_drag(scale)]
-            + [cactus_pin(d, scale) for d in (90, 180)])
+            + [cactus_pin(d, scale) for d in (90, 180)] + [ellipse_twist(scale)])
 
 
 def samples(quick: bool) -> list[Gesture]:
@@ -186,12 +205,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="coarse meshes, one repeat")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scale", type=float, default=None)
+    parser.add_argument("--only", default="")
+    parser.add_argument("--methods", default=",".join(METHODS))
     args = parser.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
-    methods = METHODS if libigl_installed() else METHODS[:-1]
-    if "slim" not in methods:
+    methods = [m for m in args.methods.split(",") if m in METHODS]
+    if "slim" in methods and not libigl_installed():
+        methods.remove("slim")
         print(INSTALL_LIBIGL)
-    gestures = generated(4.0 if args.quick else 1.0) + samples(args.quick)
+    scale = args.scale if args.scale is not None else 4.0 if args.quick else 1.0
+    gestures = [g for g in generated(scale) + samples(args.quick) if args.only in g.name]
     print("| gesture | vertices | " + " | ".join(f"{m}: flips, ms, rigidity" for m in methods)
           + " |")
     print("|---|---|" + "---|" * len(methods))

@@ -72,17 +72,18 @@ def test_every_gesture_is_fold_free_and_repeatable(bench):
         # the fold-free stage always starts from the cold first stage's map
         ran += 1
         assert np.abs(warm.vertices - cold.vertices).max() <= 1e-3, name
-    assert ran >= 2
+    assert ran >= 4
 
 
 def test_ebd_before_the_fold_free_stage_folds_some_gestures(bench):
-    """The gestures are hard: the local-global stage alone folds some of them."""
+    """The gestures are hard: the local-global stage alone folds four of them (pins of 180
+    degrees at an end, in the middle and on the cactus, and the twisted ellipse)."""
     folded = 0
     for name, mesh, sal, targets, angles in gestures(bench):
         solver = DeformSolver(mesh, sal, "ebd", angles=angles)
         solver.unfolds = False
         folded += solver.solve(targets).flipped > 0
-    assert folded >= 2
+    assert folded >= 4
 
 
 SQUARE = [(100, 100), (300, 100), (300, 300), (100, 300)]
