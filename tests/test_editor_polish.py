@@ -150,3 +150,15 @@ def test_the_panel_says_which_vertices_are_the_objects_and_which_the_scenes(edit
         for width in widths:
             for line in wrapped_lines(label.text(), label.font(), width)[1:]:
                 assert not line.startswith(("px", "vertices", "triangles", "ms")), (width, line)
+
+
+def test_the_status_bar_says_when_no_fold_free_map_reaches_the_handles(editor):
+    """A settled frame whose fold_free is False: the one line names the folding triangles."""
+    from ebd.editor.worker import Frame
+
+    frame = Frame(0, 0, np.zeros((3, 2)), 5, True, [1.0], 2.0, np.arange(4), None, False)
+    editor._solve_status(frame)
+    assert editor.status_time.text().endswith(
+        "; no fold-free map reaches these handles; 4 triangles fold")
+    editor._solve_status(Frame(0, 0, np.zeros((3, 2)), 5, True, [1.0], 2.0, np.arange(4)))
+    assert editor.status_time.text().endswith(", 4 flipped")

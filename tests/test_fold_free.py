@@ -190,3 +190,4 @@ def test_untangling_and_refinement_reach_a_generic_minimiser():
                                   options={"maxiter": 20000, "ftol": 1e-15, "gtol": 1e-12})
     assert energy(mine.u.ravel())[0] <= ref.fun + 1e-9
     assert np.abs(mine.u.ravel() - ref.x).max() <= 0.05
+

@@ -910,8 +910,9 @@ class MainWindow(QMainWindow):
         state = "converged" if frame.converged else "refining…"
         self.status_iter.setText(f"{frame.iterations} iterations, {state}")
         flips = len(frame.flipped) if frame.flipped is not None else 0
-        self.status_time.setText(f"solve {frame.solve_ms:.1f} ms"
-                                 + (f", {flips} flipped" if flips else ""))
+        folds = (f"; no fold-free map reaches these handles; {flips} triangles fold"
+                 if frame.fold_free is False else f", {flips} flipped" if flips else "")
+        self.status_time.setText(f"solve {frame.solve_ms:.1f} ms" + folds)
         if frame.energies:
             e = np.maximum(np.asarray(frame.energies), 1e-12)
             self.curve.setData(np.arange(1, len(e) + 1), e)

@@ -73,6 +73,7 @@ class Frame:
     solve_ms: float = 0.0
     flipped: np.ndarray | None = None  # indices of flipped elements
     output_size: tuple[int, int] | None = None
+    fold_free: bool | None = None  # False: no fold-free map reaches the handles
 
 
 class _Signals(QObject):
@@ -328,7 +329,8 @@ class SolverWorker(QThread):
         self._iterations += res.iterations
         self.solved += 1
         frame = Frame(generation, seq, vertices.copy(), self._iterations, self._converged,
-                      list(self._energies), res.solve_time * 1e3, flipped, size)
+                      list(self._energies), res.solve_time * 1e3, flipped, size,
+                      res.fold_free)
         if emit:
             self._send(frame)
         else:
