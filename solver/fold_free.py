@@ -359,7 +359,8 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
         a, b, c, d = a[active], b[active], c[active], d[active]
         _, first, second = barrier(det[active])
         H = BARRIER_WEIGHT * barrier_hessians(a, b, c, d, first, second)
-        return problem.hessian_solver(base, active, H * (problem.area[active] / total)[:, None, None])
+        weights = H * (problem.area[active] / total)[:, None, None]
+        return problem.hessian_solver(base, active, weights)
 
     return lbfgs(fun, u0, problem, REFINE_ITERATIONS, REFINE_MOVE * problem.edge_length,
                  REFINE_DECREASE, keep_orientation=True, interrupt=interrupt,
