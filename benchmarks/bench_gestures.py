@@ -30,7 +30,7 @@ from ebd.solver.deform_local import signed_svd
 from ebd.solver.trimesh import TriMesh, triangulate
 
 ROOT = Path(__file__).resolve().parent.parent
-METHODS = ("ebd before", "ebd", "arap", "ebd-paper", "slim")
+METHODS = ("ebd", "ebd-fold-free", "arap", "ebd-paper", "slim")
 INSTALL_LIBIGL = 'SLIM needs libigl: .venv/bin/pip install "libigl>=2.5"'
 
 
@@ -140,7 +140,7 @@ def samples(quick: bool) -> list[Gesture]:
         project = load_project(path)
         if len(project.objects) != 1:
             continue
-        job = deforming.prepare_project(project, "ebd")
+        job = deforming.prepare_project(project, "ebd-fold-free")
         if quick and len(job.mesh.points) > 1500:
             continue
         out.append(Gesture(path.name, job.mesh, job.saliency,
@@ -163,10 +163,7 @@ def solve(g: Gesture, method: str) -> tuple[np.ndarray, float]:
     """The settled vertices of a gesture by a method, and the solve's time."""
     if method == "slim":
         return slim(g)
-    name = "ebd" if method == "ebd before" else method
-    solver = DeformSolver(g.mesh, g.saliency, name, angles=g.angles)
-    solver.unfolds = method != "ebd before"
-    res = solver.solve(g.targets)
+    res = DeformSolver(g.mesh, g.saliency, method, angles=g.angles).solve(g.targets)
     return res.vertices, res.solve_time
 
 

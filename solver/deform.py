@@ -37,7 +37,7 @@ from .local_global import StopCriterion, extrapolate, iterate
 from .protocol import History, SolveResult
 from .trimesh import TriMesh, gradient_operators, triangle_areas, triangulate
 
-METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
+METHODS = ("ebd", "ebd-fold-free", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
 
 #: Weight ``mu`` of the rigidity term that ``ebd`` adds to the paper's energy.
 EBD_RIGIDITY = 0.1
@@ -52,7 +52,7 @@ EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 #: least twice as many).
 COARSE_START_VERTICES = 400
 #: The methods with a local step, which honour handle angles.
-ANGLE_METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05")
+ANGLE_METHODS = ("ebd", "ebd-fold-free", "ebd-paper", "arap", "arap-imh05")
 #: The coarse LSCM start holds its handles by a penalty of this weight, relative to the
 #: LSCM matrix's mean diagonal: they land within about a millionth of their targets.
 COARSE_PENALTY = 1e6
@@ -71,8 +71,11 @@ def distinct(ids: np.ndarray) -> np.ndarray:
     ids = np.asarray(ids, dtype=np.int64)
     return ids[np.sort(np.unique(ids, return_index=True)[1])]
 
-#: The methods whose settled map is made fold-free where it folds (solver.fold_free).
-FOLD_FREE_METHODS = ("ebd",)
+#: The methods whose settled map is made fold-free where it folds (solver.fold_free):
+#: ``ebd-fold-free`` is ``ebd`` with that stage. It is not the default, because the stage
+#: does not yet give the same map from starts that agree only to rounding (an editor's
+#: factorisation and a cold one): see docs/deformation.md.
+FOLD_FREE_METHODS = ("ebd-fold-free",)
 
 
 def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
@@ -351,9 +354,10 @@ class DeformSolver:
         self.area = mesh.areas()
         # the sets each method uses: rigid is lambda >= lambda_r everywhere; ebd ranks
         # the saliency within the shape and adds a rigidity term
-        self.set_lambda = {"ebd": saliency_ranks(sal, self.area), "ebd-paper": sal}.get(
+        ranks = saliency_ranks(sal, self.area)
+        self.set_lambda = {"ebd": ranks, "ebd-fold-free": ranks, "ebd-paper": sal}.get(
             method, np.ones(n_t))
-        self.rigidity = EBD_RIGIDITY if method == "ebd" else 0.0
+        self.rigidity = EBD_RIGIDITY if method in ("ebd", "ebd-fold-free") else 0.0
         #: Whether a converged map that folds is made fold-free (solver.fold_free).
         self.unfolds = method in FOLD_FREE_METHODS
         self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)

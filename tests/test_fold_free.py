@@ -1,6 +1,6 @@
-"""The default method folds no triangle where a fold-free map through the handles exists:
-the gestures of benchmarks/bench_gestures.py, repeatably; a note where none exists; the
-untangling and refinement's pieces against finite differences and scipy.optimize."""
+"""The fold-free method (ebd-fold-free) folds no triangle where a fold-free map through the
+handles exists: the gestures of benchmarks/bench_gestures.py, repeatably; a note where none
+exists; the untangling and refinement's pieces against finite differences and scipy.optimize."""
 from __future__ import annotations
 
 import json
@@ -31,7 +31,7 @@ def rocket_pinned():
     from ebd.jobs import deforming
 
     project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
-    job = deforming.prepare_project(project, "ebd")
+    job = deforming.prepare_project(project, "ebd-fold-free")
     angles = np.full(len(job.solver.handles), np.nan)
     angles[-1] = 90
     return job.mesh, job.saliency, np.asarray(project.targets(), float), angles
@@ -50,7 +50,7 @@ def test_every_gesture_is_fold_free_and_repeatable(bench):
     1e-3 px wherever the fold-free stage ran on either; the rest mesh at rest."""
     ran = 0
     for name, mesh, sal, targets, angles in gestures(bench):
-        solver = DeformSolver(mesh, sal, "ebd", angles=angles)
+        solver = DeformSolver(mesh, sal, "ebd-fold-free", angles=angles)
         cold = solver.solve(targets)
         assert cold.flipped == 0 and cold.fold_free is True, name
         assert cold.converged, name
@@ -80,7 +80,7 @@ def test_ebd_before_the_fold_free_stage_folds_some_gestures(bench):
     degrees at an end, in the middle and on the cactus, and the twisted ellipse)."""
     folded = 0
     for name, mesh, sal, targets, angles in gestures(bench):
-        solver = DeformSolver(mesh, sal, "ebd", angles=angles)
+        solver = DeformSolver(mesh, sal, "ebd-fold-free", angles=angles)
         solver.unfolds = False
         folded += solver.solve(targets).flipped > 0
     assert folded >= 4
@@ -98,7 +98,7 @@ def test_handles_dragged_through_each_other_fold_with_a_note(tmp_path):
     rest = corners.points[corners.triangles[len(corners.triangles) // 2]]
     mirrored = rest * [-1, 1] + [2 * rest[:, 0].mean(), 0]
     mesh = triangulate(SQUARE, rest, 2000.0)
-    res = DeformSolver(mesh, None, "ebd").solve(mirrored)
+    res = DeformSolver(mesh, None, "ebd-fold-free").solve(mirrored)
     assert res.fold_free is False and res.flipped > 0 and res.converged
     assert np.abs(res.vertices[mesh.handles] - mirrored).max() <= 1e-5
     image = tmp_path / "i.png"
@@ -108,7 +108,7 @@ def test_handles_dragged_through_each_other_fold_with_a_note(tmp_path):
     project.write_text(json.dumps({
         "image": "i.png", "contour": SQUARE, "mesh": {"max_area": 2000},
         "handles": [{"rest": r, "target": t} for r, t in zip(rest.tolist(), mirrored.tolist())]}))
-    code, err = run_cli("deform", project, "-o", tmp_path / "o.png")
+    code, err = run_cli("deform", project, "-o", tmp_path / "o.png", "--method", "ebd-fold-free")
     assert code == 0, err
     notes = [line for line in err.splitlines() if "fold-free" in line]
     assert len(notes) == 1
@@ -154,7 +154,7 @@ def test_the_largest_flip_free_step_is_where_a_triangle_first_folds():
 def tiny_problem():
     """A folded map of a small square, its corners held."""
     mesh = triangulate(SQUARE, CORNERS, 1500.0)
-    solver = DeformSolver(mesh, None, "ebd")
+    solver = DeformSolver(mesh, None, "ebd-fold-free")
     held = mesh.points[solver.fixed]
     problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, solver.triangles,
                                         solver.system.free, solver.fixed, held,

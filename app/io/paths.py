@@ -98,7 +98,7 @@ def inside(inner: str, outer: str) -> bool:
         return False
 
 
-def checkinside(folder: str | os.PathLike, path: str | os.PathLike, what: str) -> None:
+def check_inside(folder: str | os.PathLike, path: str | os.PathLike, what: str) -> None:
     """Refuse a write at ``path`` that would leave ``folder``: every folder on the way
     must resolve inside ``folder`` (a symlink among them may not lead out)."""
     root = os.path.realpath(folder)
