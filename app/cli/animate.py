@@ -69,25 +69,23 @@ def _frame_size(text: str | None, image_size: tuple[int, int]) -> tuple[int, int
 
 
 def _run_animate(args: argparse.Namespace) -> None:
-    from ebd.exports import frames
+    from ebd.exports import frames, kinds
     from ebd.exports.mesh import motion
-    from ebd.io.outputs import OutputPlan
     from ebd.jobs import animating, deforming
     from ebd.project import timeline
     from ebd.render.platform import check_output_size
 
-    mesh_kind = motion.mesh_export_kind(args.output)
+    takes = (kinds.MESH, kinds.GIF, kinds.MP4, kinds.FRAMES)
+    kind = kinds.output_kind(args.output, takes)
+    mesh_kind = motion.mesh_export_kind(args.output) if kind == kinds.MESH else None
+    # a frames folder replaces only its own earlier frames (FrameWriter checks them)
+    plan = output_plan(args, takes)
     if mesh_kind is not None:
-        plan = output_plan(args, meshes=True)
         if args.size is not None or args.background != "auto" or args.canvas is not None:
             raise UserError(f"--size, --background and --canvas are for pictures: {args.output} "
                             "holds the mesh")
     else:
-        writer_kind = frames.export_kind(args.output)
-        plan = OutputPlan()
-        # a frames folder replaces only its own earlier frames (FrameWriter checks them)
-        plan.write("-o", args.output, folder=writer_kind == "png")
-        plan.write("--mesh-out", args.mesh_out)
+        writer_kind = kind
     plan.check()  # the outputs alone first, before the project is read
     project = load_checked_project(args.project, args.allow_outside)
     read_project_inputs(plan, args.project, project)

@@ -50,16 +50,18 @@ def add_deform(sub) -> None:
 
 
 def _run_deform(args: argparse.Namespace) -> None:
-    from ebd.exports.mesh import motion, save
-    from ebd.exports.openraster import is_openraster, write_openraster
+    from ebd.exports import kinds
+    from ebd.exports.mesh import save
+    from ebd.exports.openraster import write_openraster
     from ebd.jobs import deforming
 
-    plan = output_plan(args, meshes=True, layered=True)
+    plan = output_plan(args, (kinds.PICTURE, kinds.LAYERED, kinds.MESH))
+    kind = kinds.output_kind(args.output, (kinds.PICTURE, kinds.LAYERED, kinds.MESH))
     plan.check()  # the outputs alone first, before the project is read
     project = load_checked_project(args.project, args.allow_outside)
     read_project_inputs(plan, args.project, project)
     plan.check()
-    as_mesh = motion.mesh_export_kind(args.output) is not None
+    as_mesh = kind == kinds.MESH
     if as_mesh and args.canvas is not None:
         raise UserError(f"--canvas is for pictures: {args.output} holds the mesh, in the "
                         "image's coordinates")
@@ -70,7 +72,7 @@ def _run_deform(args: argparse.Namespace) -> None:
     if as_mesh:
         save.save_mesh_export(args.output, job.prepared, job.image,
                                       [job.result.vertices])
-    elif is_openraster(args.output):
+    elif kind == kinds.LAYERED:
         layers, merged = deforming.render_layers(job, args.background)
         t0 = time.perf_counter()
         write_openraster(args.output, layers, merged)

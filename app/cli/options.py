@@ -84,25 +84,22 @@ def load_checked_project(path: str, allow_outside: bool) -> Project:
     return project
 
 
-def output_plan(args: argparse.Namespace, meshes: bool = False, layered: bool = False
-                 ) -> OutputPlan:
-    """The outputs of ``args`` in a plan (:class:`ebd.outputs.OutputPlan`), an unknown
-    output type refused (a picture; with ``meshes``, glTF or Spine too, with the files
-    beside them; with ``layered``, OpenRaster too). The caller adds the inputs and
-    checks the plan before any work."""
-    from ebd.exports.mesh.motion import export_outputs, mesh_export_kind
-    from ebd.exports.openraster import is_openraster
-    from ebd.io.files import image_format
+def output_plan(args: argparse.Namespace, takes: tuple[str, ...]) -> OutputPlan:
+    """The outputs of ``args`` in a plan (:class:`ebd.io.outputs.OutputPlan`), an output
+    of a kind the command does not take (:func:`ebd.exports.kinds.output_kind`) refused; a
+    mesh export's files beside it are side files. The caller adds the inputs and checks
+    the plan before any work."""
+    from ebd.exports.kinds import MESH, output_kind
+    from ebd.exports.mesh.motion import export_outputs
     from ebd.io.outputs import OutputPlan
 
     plan = OutputPlan(replace_side_files=getattr(args, "replace_side_files", False))
-    if meshes and mesh_export_kind(args.output) is not None:
+    kind = output_kind(args.output, takes)
+    if kind == MESH:
         for what, path, side in export_outputs(args.output):
             plan.write(what, path, side=side)
     else:
-        if not (layered and is_openraster(args.output)):
-            image_format(args.output)
-        plan.write("-o", args.output)
+        plan.write("-o", args.output, folder=kind == "png")
     plan.write("--mesh-out", args.mesh_out)
     plan.write("--report", getattr(args, "report", None))
     return plan

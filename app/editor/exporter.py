@@ -17,6 +17,7 @@ from superqt.utils import create_worker
 from ebd.editor.worker import Frame, first_line
 from ebd.errors import UserError
 from ebd.exports.frames import FrameWriter, check_export_memory
+from ebd.exports.kinds import FRAMES, GIF, LAYERED, MESH, MESH_JSON, MP4, PICTURE, output_kind
 from ebd.exports.mesh.motion import (
     check_export_size,
     export_outputs,
@@ -24,7 +25,7 @@ from ebd.exports.mesh.motion import (
     mesh_export_kind,
 )
 from ebd.exports.mesh.save import save_mesh_export
-from ebd.exports.openraster import is_openraster, write_openraster_to
+from ebd.exports.openraster import write_openraster_to
 from ebd.io.files import AtomicFile, encode_image, image_format, save_json, write_error
 from ebd.io.outputs import OutputPlan, SideFileExists
 from ebd.jobs import deforming, resizing
@@ -89,15 +90,17 @@ def write_picture(path: str, job, background: str, cancel: threading.Event) -> I
     before it starts; once ``cancel`` is set it stops at the next step, and the file is
     not replaced."""
     deform = isinstance(job, deforming.DeformJob)
-    if deform and mesh_export_kind(path) is not None:
+    takes = (PICTURE, MESH_JSON) + ((LAYERED, MESH) if deform else ())
+    kind = output_kind(path, takes)
+    if kind == MESH:
         yield "Writing the mesh…"
         save_mesh_export(path, job.prepared, job.image, [job.result.vertices])
         return
-    if path.lower().endswith(".json"):
+    if kind == MESH_JSON:
         yield "Writing the mesh…"
         save_json(path, (deforming if deform else resizing).mesh_document(job))
         return
-    layered = deform and is_openraster(path)
+    layered = kind == LAYERED
     fmt = None if layered else image_format(path)
     out = AtomicFile(path)
     try:
@@ -201,10 +204,11 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     left under ``path`` unless it succeeded.
     """
     path_text = str(path)
-    mesh_kind = mesh_export_kind(path_text)
     writer = None
     try:
-        if mesh_kind is not None or path_text.lower().endswith(".json"):
+        kind = output_kind(path_text, (MESH, MESH_JSON, GIF, MP4, FRAMES))
+        mesh_kind = mesh_export_kind(path_text) if kind == MESH else None
+        if kind in (MESH, MESH_JSON):
             plan = check_export_paths(window.doc, path_text, parent)
         else:
             writer = FrameWriter(path_text, anim.fps)
