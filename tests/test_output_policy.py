@@ -11,11 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
+from ebd.exports.mesh.motion import export_files
 from ebd.io.outputs import OutputPlan, SideFileExists, was_written
 from ebd.io.paths import check_inside
 
@@ -215,7 +216,6 @@ NAMES = ["in.png", "mask.png", "link.png", "hard.png", "o.png", "o.json", "r.jso
          "sub/o.png", "sub"]
 
 
-@settings(max_examples=40)
 @given(outputs=st.lists(st.sampled_from(NAMES), min_size=1, max_size=3))
 def test_fuzzed_output_paths_never_replace_an_input(tmp_path_factory, outputs):
     """Any choice of -o, --mesh-out and --report among the inputs, links to them, each
@@ -240,3 +240,71 @@ def test_fuzzed_output_paths_never_replace_an_input(tmp_path_factory, outputs):
         one_line_error(code, err)
     assert {n: (folder / n).read_bytes() for n in inputs} == inputs
     assert (folder / "fifo").is_fifo() and (folder / "sub").is_dir()
+
+
+SIDE_NAMES = ["model", "rocket", "s", "in"]
+
+
+@given(stem=st.sampled_from(SIDE_NAMES), kind=st.sampled_from([".gltf", ".spine.json", ".glb"]),
+       existing=st.sets(st.sampled_from([".bin", ".atlas", ".spine.png", ".png", ".gltf"])),
+       ours=st.booleans(), allow=st.booleans())
+def test_fuzzed_side_files_are_replaced_only_when_ebd_wrote_them(tmp_path_factory, stem, kind,
+                                                                   existing, ours, allow):
+    """An export beside files of its side files' names, foreign or ebd's own: a foreign one
+    is kept (one line, exit 2) unless --replace-side-files; the project and its image never
+    change."""
+    folder = tmp_path_factory.mktemp("side")
+    shutil.copy(ROOT / "assets" / "rocket.jpg", folder / "rocket.jpg")
+    doc = json.loads((ROOT / "assets" / "rocket-bend.ebd.json").read_text())
+    doc["image"] = "rocket.jpg"
+    (folder / "p.ebd.json").write_text(json.dumps(doc))
+    out = folder / f"{stem}{kind}"
+    if ours:  # ebd's own earlier export of the same name
+        assert run_cli("deform", folder / "p.ebd.json", "-o", out, "--replace-side-files")[0] == 0
+    for suffix in existing:
+        side = folder / f"{stem}{suffix}"
+        if not side.exists() or not ours:
+            side.write_bytes(b"someone else's " + suffix.encode())
+    inputs = {n: (folder / n).read_bytes() for n in ("p.ebd.json", "rocket.jpg")}
+    before = listing(folder)
+    code, err = run_cli("deform", folder / "p.ebd.json", "-o", out,
+                        *(["--replace-side-files"] if allow else []))
+    sides = {f.name for f in export_files(out)[1:]}
+    foreign = {p for p in before if b"someone else's" in before[p]}
+    if foreign & sides and not allow:
+        one_line_error(code, err, "did not write")
+        assert listing(folder) == before
+    else:
+        assert code == 0, err
+        for name in foreign - sides - {out.name}:  # not this export's: never touched
+            assert (folder / name).read_bytes() == before[name], name
+    assert {n: (folder / n).read_bytes() for n in inputs} == inputs
+
+
+@given(fps=st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                     st.sampled_from(["0", "-1", "1e400", "nan", "24", "0.1", "240", "241",
+                                      "abc", ""])),
+       out=st.sampled_from(["a.gif", "a.mp4", "frames/", "a.glb", "a.spine.json"]))
+def test_fuzzed_fps_values_are_taken_or_one_line(tmp_path_factory, sway_doc, fps, out):
+    """Any --fps for every animation output: written, or one line with exit code 2 and
+    nothing written."""
+    folder = tmp_path_factory.mktemp("fps")
+    shutil.copy(ROOT / "assets" / "rocket.jpg", folder / "rocket.jpg")
+    (folder / "s.ebd.json").write_text(json.dumps(sway_doc))
+    before = listing(folder)
+    code, err = run_cli("animate", folder / "s.ebd.json", "-o", f"{folder}/{out}", "--fps",
+                        str(fps))
+    if code != 0:
+        one_line_error(code, err)
+        assert listing(folder) == before
+
+
+@pytest.fixture(scope="module")
+def sway_doc() -> dict:
+    """The rocket's animation, 3 frames."""
+    doc = json.loads((ROOT / "assets" / "rocket-sway.ebd.json").read_text())
+    doc["image"] = "rocket.jpg"
+    keys = doc["animation"]["keyframes"][:2]
+    keys[1]["frame"] = 2
+    doc["animation"].update(frames=3, keyframes=keys)
+    return doc
