@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -138,6 +139,33 @@ def run_cli(*args: str) -> tuple[int, str]:
         except SystemExit as exc:  # argparse usage errors
             code = int(exc.code or 0)
     return code, err.getvalue()
+
+
+def wait_for(condition, what: str, timeout: float = 60.0):
+    """Poll ``condition`` until it gives a true value, and return that value; fail after
+    ``timeout`` seconds. For files and other processes, which send the tests no signal to
+    wait on: the poll ends on the condition itself, not after a fixed time."""
+    end = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def group_running(group: int) -> bool:
+    """Whether a process of the process group ``group`` still runs (a zombie, dead and
+    unreaped where nothing reaps orphans, does not)."""
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            state, _parent, pgrp = stat_file.read_text().rsplit(")", 1)[1].split()[:3]
+        except OSError:
+            continue
+        if int(pgrp) == group and state != "Z":
+            return True
+    return False
 
 
 def one_line_error(code: int, err: str, *words: str) -> str:

@@ -17,7 +17,7 @@ from ebd.render.renderer import MeshRenderer
 from ebd.solver.grid import make_grid
 
 from .conftest import run_cli
-from .test_editor import dialogs, editor, frame_array  # noqa: F401 - fixtures
+from .test_editor import dialogs, drawn, editor, frame_array  # noqa: F401 - fixtures
 from .test_editor_outline import shoot
 from .test_renderer import renderer  # noqa: F401 - the fixture: GPU and CPU
 
@@ -184,8 +184,7 @@ def test_the_canvas_draws_a_transparent_edge_without_a_fringe(editor, qtbot, tmp
     def zoomed(name: str) -> np.ndarray:
         c.zoom = 12.0
         c.offset = np.array([c.width() / 2, c.height() / 2]) - c.zoom * edge
-        c.update()
-        qtbot.wait(200)
+        drawn(c, qtbot)
         shoot(w, tmp_path, name)
         return frame_array(c)
 

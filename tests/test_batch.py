@@ -10,7 +10,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from PIL import Image
 from ebd.errors import UserError
 from ebd.jobs.resizing import SizeRule
 
-from .conftest import one_line_error, run_cli
+from .conftest import group_running, one_line_error, run_cli, wait_for
 
 pytest.importorskip("distributed", reason="ebd batch needs the batch extra")
 
@@ -100,16 +99,12 @@ def test_resume_after_a_kill(tmp_path):
     proc = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            if out.is_dir() and len([p for p in out.iterdir()
-                                     if not p.name.startswith(".")]) >= 3:
-                break
-            time.sleep(0.02)
+        wait_for(lambda: proc.poll() is not None or out.is_dir() and len(
+            [p for p in out.iterdir() if not p.name.startswith(".")]) >= 3, "three outputs")
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the batch and its worker processes
         proc.wait()
-    _wait_gone(proc.pid)
+    wait_for(lambda: not group_running(proc.pid), "the killed workers to stop", timeout=10)
     done_before = {p.name for p in out.iterdir() if not p.name.startswith(".")}
     assert 3 <= len(done_before) < len(paths), "the kill came too late to test a resume"
     first = [json.loads(line) for line in results.read_text().splitlines() if line.strip()]
@@ -127,17 +122,6 @@ def test_resume_after_a_kill(tmp_path):
         single.parent.mkdir(exist_ok=True)
         assert run_cli("resize", path, "-o", single, *RULE)[0] == 0
         assert (out / path.name).read_bytes() == single.read_bytes(), path.name
-
-
-def _wait_gone(group: int) -> None:
-    """Wait until no process of a killed process group is left running."""
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        try:
-            os.killpg(group, 0)
-        except ProcessLookupError:
-            return
-        time.sleep(0.02)
 
 
 def test_bad_files_are_rows_with_their_errors(tmp_path):

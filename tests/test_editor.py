@@ -6,7 +6,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -105,6 +104,19 @@ def key(widget, k, modifiers=Qt.NoModifier) -> None:
     QApplication.sendEvent(widget, QKeyEvent(QEvent.KeyPress, k, modifiers))
 
 
+def drawn(canvas, qtbot) -> None:
+    """Wait until the canvas has drawn what it holds now: its next frame is on screen."""
+    with qtbot.waitSignal(canvas.frameSwapped, timeout=10000):
+        canvas.update()
+
+
+def caught_up(w: MainWindow, qtbot) -> None:
+    """Wait until the canvas shows a frame of the last request posted (a drag that pauses
+    until the picture follows)."""
+    qtbot.waitUntil(lambda: w.last_frame is not None and w.last_frame.seq == w.posted_seq,
+                    timeout=10000)
+
+
 def frame_array(canvas) -> np.ndarray:
     img = canvas.grabFramebuffer().convertToFormat(canvas.grabFramebuffer().Format.Format_RGBA8888)
     ptr = img.constBits()
@@ -188,7 +200,7 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
         mouse(c, "move", p)
         posted.append(w.posted_seq)
         if k % 10 == 0:
-            qtbot.wait(5)
+            caught_up(w, qtbot)
     mouse(c, "release", path[-1])
     assert w.wait_converged()
     assert len(set(posted)) == 60
@@ -317,7 +329,7 @@ def test_aspect_slider_sets_the_rendered_size(editor, qtbot):
     assert rendered.shape == (out_h, out_w, 4)
     # on screen: the drawn picture has the output's aspect ratio
     w.canvas.fit()
-    qtbot.wait(50)
+    drawn(w.canvas, qtbot)
     frame = frame_array(w.canvas)
     bg = np.array([43, 43, 46])
     lit = np.abs(frame[..., :3].astype(int) - bg).sum(axis=2) > 30
@@ -727,17 +739,17 @@ def test_killed_editor_is_restored_on_relaunch(qtbot, dialogs, tmp_path, monkeyp
         # the canvas is the editor's native child window
         [canvas] = [w for w in xdotool("search", "--onlyvisible", "--pid", editor.pid).split()
                     if xdotool("getwindowname", w).strip() == "ebd-editor"]
-        geometry, last = xdotool("getwindowgeometry", "--shell", canvas), None
-        while geometry != last:  # until the layout settles
-            time.sleep(1.0)
-            geometry, last = xdotool("getwindowgeometry", "--shell", canvas), geometry
-        geometry = dict(line.split("=") for line in geometry.split())
+        # the window is laid out before it is shown, and named once the project is open
+        shown = xdotool("getwindowgeometry", "--shell", canvas)
+        geometry = dict(line.split("=") for line in shown.split())
         cw, ch = int(geometry["WIDTH"]), int(geometry["HEIGHT"])
         zoom = 0.95 * min(cw / 600, ch / 400)  # the canvas fits the 600x400 image
         offset = np.array([(cw - 600 * zoom) / 2, (ch - 400 * zoom) / 2])
         press, release = np.array([cw // 2, ch // 2]), np.array([cw // 2 + 40, ch // 2 - 30])
         xdotool("mousemove", "--window", canvas, *press, "click", "1")  # a handle
-        time.sleep(0.5)
+        # the edit marks the title: the handle is there to be dragged
+        xdotool("search", "--sync", "--all", "--pid", editor.pid, "--name", r"cup\.ebd\.json\*")
+        assert xdotool("getwindowgeometry", "--shell", canvas) == shown  # the layout held
         xdotool("mousemove", "--window", canvas, *press, "mousedown", "1",  # dragged
                 "mousemove", "--window", canvas, *(press + release) // 2,
                 "mousemove", "--window", canvas, *release, "mouseup", "1")

@@ -8,7 +8,7 @@ from PySide6.QtCore import Qt
 
 from ebd.project.document import load_project
 
-from .test_editor import click, dialogs, editor, frame_array, mouse  # noqa: F401 - fixtures
+from .test_editor import click, dialogs, drawn, editor, frame_array, mouse  # noqa: F401 - fixtures
 from .test_objects import BLUE, BLUE_SQUARE, RED, RED_SQUARE, squares_image
 
 
@@ -30,7 +30,7 @@ def settle(w, qtbot, handles: int) -> None:
     qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == handles,
                     timeout=15000)
     assert w.wait_converged()
-    qtbot.wait(50)
+    drawn(w.canvas, qtbot)
 
 
 def two_squares(w, qtbot, tmp_path) -> None:

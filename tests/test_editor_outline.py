@@ -15,7 +15,7 @@ from ebd.defaults import EXPANSION
 from ebd.project.edits import EditState
 
 from .conftest import ROOT
-from .test_editor import dialogs, editor, frame_array, mouse  # noqa: F401 - fixtures
+from .test_editor import dialogs, drawn, editor, frame_array, mouse  # noqa: F401 - fixtures
 
 ROCKET = ROOT / "assets" / "rocket.jpg"
 
@@ -61,7 +61,7 @@ def test_an_image_with_transparency_offers_its_opaque_region(editor, qtbot, tmp_
     mouse(w.canvas, "release", (120, 40))
     assert len(w.doc.state.rest) == 1
     w.set_tool("contour")
-    qtbot.wait(200)
+    drawn(w.canvas, qtbot)
     shoot(w, tmp_path, "alpha.png")
     w.doc.undo_stack.undo()  # the handle
     w.doc.undo_stack.undo()  # the object
@@ -102,7 +102,8 @@ def test_select_object_outlines_the_rocket_in_a_worker(editor, qtbot, tmp_path):
     mouse(c, "release", contour[top] + (0, -6))
     assert w.doc.state.contour[top][1] == pytest.approx(contour[top, 1] - 6)
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
-    qtbot.wait(200)
+    assert w.wait_converged()
+    drawn(w.canvas, qtbot)
     shoot(w, tmp_path, "grabcut.png")
 
 

@@ -19,7 +19,7 @@ from ebd.project.edits import EditState
 from ebd.solver.trimesh import estimate_vertices, max_area_for_vertices
 
 from .conftest import run_cli
-from .test_editor import dialogs, editor, frame_array  # noqa: F401 - the fixtures
+from .test_editor import dialogs, drawn, editor, frame_array  # noqa: F401 - the fixtures
 
 SIZE = (1200, 800)
 SCREEN = (300, 240)  # the proxy is 300x200: a quarter of the image a side
@@ -66,7 +66,7 @@ def test_a_photo_is_drawn_from_a_mipmapped_screen_size_proxy(editor, qtbot, smal
     assert w.open_path(photo)
     qtbot.waitUntil(lambda: c.image_renderer is not None and c.image_renderer.texture
                     is not None, timeout=5000)
-    qtbot.wait(50)
+    drawn(c, qtbot)
     assert w.doc.size == SIZE and c.scene_size() == SIZE  # coordinates: the image's pixels
     assert c.proxy.shape == (200, 300, 4) and c.proxy_scale == 0.25
     c.makeCurrent()
@@ -94,8 +94,7 @@ def test_zoomed_in_the_canvas_draws_a_level_of_detail(editor, qtbot, small_scree
     c.zoom_by(1.0 / (c.zoom * dpr), QPointF(*c.to_widget(np.array([500.0, 350.0]))))
     qtbot.waitUntil(lambda: c.detail is not None and c.detail.scale == 1.0, timeout=5000)
     c.zoom, c.offset = 1.0 / dpr, np.round(c.offset * dpr) / dpr  # texels on pixels
-    c.update()
-    qtbot.wait(50)
+    drawn(c, qtbot)
     x0, y0, x1, y1 = c.view_rect()
     rect = c.detail.rect
     assert rect[0] <= x0 and rect[1] <= y0 and x1 <= rect[2] and y1 <= rect[3]
@@ -147,8 +146,8 @@ def test_the_density_control_says_the_vertices_it_makes(editor, qtbot, photo, tm
     assert area == pytest.approx(max_area_for_vertices(CONTOUR, 3000), rel=1e-3)
     estimate = estimate_vertices(CONTOUR, area)
     assert density.label.text().startswith(f"this object: about {estimate:,.0f}\u00a0vertices")
-    qtbot.waitUntil(lambda: w.mesh is not None and w.mesh.prepared.problem.objects[0].max_area == area,
-                    timeout=10000)
+    qtbot.waitUntil(lambda: w.mesh is not None
+                    and w.mesh.prepared.problem.objects[0].max_area == area, timeout=10000)
     made = len(w.mesh.rest)
     assert density.label.text().startswith(f"this object: {made:,}\u00a0vertices")
     assert made == pytest.approx(3000, rel=0.12)

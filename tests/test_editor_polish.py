@@ -12,6 +12,7 @@ from .test_editor import (  # noqa: F401
     COFFEE,
     SAMPLE,
     dialogs,
+    drawn,
     editor,
     frame_array,
     make_window,
@@ -57,12 +58,17 @@ def test_another_image_leaves_no_old_figures_in_the_panel(editor, qtbot):
     w.set_mode("resize")
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
     assert "grid triangles" in w.resize_panel.info.text()
+    frames = []
+    w.worker.signals.frame.connect(frames.append)
     assert w.open_path(SAMPLE)  # a deformation: the grid's figures go
+    sample = w.generation
     assert w.resize_panel.info.text() == ""
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
     assert "vertices" in w.deform_panel.info.text()
     w.open_path(COFFEE)  # no contour there yet: nothing to precompute
-    qtbot.wait(100)
+    # the solver's last word on the sample, its settled frame, has come: nothing follows
+    qtbot.waitUntil(lambda: any(f.generation == sample and f.converged for f in frames),
+                    timeout=30000)
     assert w.deform_panel.info.text() == "" and w.resize_panel.info.text() == ""
     assert "Precomputing" not in w.statusBar().currentMessage()
 
@@ -77,7 +83,7 @@ def test_flipped_elements_show_on_a_red_subject(editor, qtbot, tmp_path):
     assert w.wait_converged()
     n = len(w.mesh.triangles)
     c.set_vertices(w.mesh.rest, c.shown_seq, np.arange(n // 2), (300, 200))
-    qtbot.wait(100)
+    drawn(c, qtbot)
     x0, y0 = np.round(c.to_widget((10, 10)) * c.devicePixelRatio()).astype(int)
     x1, y1 = np.round(c.to_widget((290, 190)) * c.devicePixelRatio()).astype(int)
     rgb = frame_array(c)[y0:y1, x0:x1, :3].astype(int)

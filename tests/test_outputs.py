@@ -9,7 +9,6 @@ import signal
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,7 @@ from PIL import GifImagePlugin, Image
 from ebd.exports import frames as exports_frames
 from ebd.project import timeline
 
-from .conftest import ROOT, one_line_error, run_cli
+from .conftest import ROOT, one_line_error, run_cli, wait_for
 
 ENOSPC = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
@@ -75,13 +74,14 @@ def test_frames_export_replaces_only_its_own_frames(tmp_path):
     out = tmp_path / "frames"
     out.mkdir()  # an empty folder is accepted
     assert run_cli("animate", project, "-o", out)[0] == 0
-    assert sorted(os.listdir(out)) == [exports_frames.MANIFEST, "frame_00000.png", "frame_00001.png",
-                                       "frame_00002.png"]
+    assert sorted(os.listdir(out)) == [exports_frames.MANIFEST, "frame_00000.png",
+                                       "frame_00001.png", "frame_00002.png"]
     first = (out / "frame_00000.png").read_bytes()
     shorter = small_project(tmp_path, frames=2, name="short.ebd.json")
     code, err = run_cli("animate", shorter, "-o", f"{out}/", "--size", "24x16")
     assert code == 0, err
-    assert sorted(os.listdir(out)) == [exports_frames.MANIFEST, "frame_00000.png", "frame_00001.png"]
+    assert sorted(os.listdir(out)) == [exports_frames.MANIFEST, "frame_00000.png",
+                                       "frame_00001.png"]
     assert (out / "frame_00000.png").read_bytes() != first
     assert Image.open(out / "frame_00001.png").size == (24, 16)
     (out / "notes.txt").write_text("mine")
@@ -188,16 +188,6 @@ def start_animate(tmp_path: Path, out: Path, env: dict | None = None) -> subproc
                "--size", "96x64"]
     return subprocess.Popen(command, cwd=ROOT, env={**os.environ, **(env or {})},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-
-
-def wait_for(condition, what: str, timeout: float = 60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def partial_frames(folder: Path) -> bool:
@@ -317,10 +307,9 @@ def test_a_zombie_writer_is_dead_and_its_leftovers_go(tmp_path):
 
     child = subprocess.Popen([sys.executable, "-c", "pass"])
     try:
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not files._zombie(child.pid):
-            time.sleep(0.01)  # exited, not yet waited for: a zombie
-        assert not files._alive(child.pid)
+        # until it has exited, left unreaped (WNOWAIT): a zombie
+        os.waitid(os.P_PID, child.pid, os.WEXITED | os.WNOWAIT)
+        assert files._zombie(child.pid) and not files._alive(child.pid)
         (tmp_path / "sub").mkdir()
         left = [tmp_path / f".a.png.ebd-{child.pid}-x1y2.part",
                 tmp_path / "sub" / f".b.png.ebd-{child.pid}-x3y4.part"]

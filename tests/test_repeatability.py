@@ -18,6 +18,7 @@ from ebd.solver.resize import build_resize_solver
 
 from .conftest import ROOT
 from .test_editor import (  # noqa: F401 - fixtures
+    caught_up,
     crash,
     cup_project,
     dialogs,
@@ -52,7 +53,7 @@ def test_drag_undo_reset_and_reopen_show_the_state_picture(editor, qtbot, tmp_pa
         a = k / 79 * 2 * np.pi
         mouse(c, "move", nose + [-150 * np.sin(a), 120 * (1 - np.cos(a)) + 40 * np.sin(3 * a)])
         if k % 8 == 0:
-            qtbot.wait(5)
+            caught_up(w, qtbot)
     mouse(c, "move", nose + [-60.0, 90.0])
     mouse(c, "release", nose + [-60.0, 90.0])
     dragged = settled_vertices(w)

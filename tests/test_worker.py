@@ -1,11 +1,12 @@
 """The editor's solver thread on its own: frames, acknowledgements, stale requests."""
 from __future__ import annotations
 
-import time
+import threading
 
 import numpy as np
 import pytest
 from PIL import Image
+from PySide6.QtWidgets import QApplication
 
 from ebd.editor import worker as worker_module
 from ebd.editor.worker import SolverWorker
@@ -16,10 +17,28 @@ from .conftest import ROOT
 REST = np.array([[60.0, 100.0], [240.0, 100.0]])
 
 
+class WatchedCondition(threading.Condition):
+    """The thread's condition, counting the waits on it begun (``waits``) and not yet
+    over (``waiting``): a new wait, and no frame, shows the thread parked, not busy."""
+
+    def __init__(self):
+        super().__init__()
+        self.waits = self.waiting = 0
+
+    def wait(self, timeout: float | None = None) -> bool:
+        self.waits += 1  # the lock is held here, and again after the wait
+        self.waiting += 1
+        try:
+            return super().wait(timeout)
+        finally:
+            self.waiting -= 1
+
+
 def recording_worker(monkeypatch, show_timeout: float) -> SolverWorker:
     """A started solver thread whose frames are kept in its ``frames`` list."""
     monkeypatch.setattr(worker_module, "SHOW_TIMEOUT", show_timeout)
     w = SolverWorker()
+    w._cond = WatchedCondition()  # before the thread starts: it waits on this one
     w.frames = []
     w.signals.frame.connect(w.frames.append)
     w.start()
@@ -44,22 +63,34 @@ def frames_for(w: SolverWorker, seq: int) -> list:
     return [f for f in w.frames if f.seq == seq]
 
 
+def post_while_parked(w: SolverWorker, qtbot, post) -> None:
+    """Call ``post`` while the thread waits, and wait until it has woken on it, looked, and
+    waits again: whatever it would do without an acknowledgement, it has done."""
+    qtbot.waitUntil(lambda: w._cond.waiting == 1, timeout=5000)
+    before = w._cond.waits
+    post()
+    qtbot.waitUntil(lambda: w._cond.waits > before and w._cond.waiting == 1, timeout=5000)
+    QApplication.processEvents()  # the frames it sent before it waited
+
+
 def test_no_solve_starts_before_the_last_frame_is_shown(worker, qtbot):
     w = worker
     qtbot.waitUntil(lambda: w.frames[-1].converged, timeout=10000)  # the cold start settled
     w.frame_shown(w.frames[-1].seq)
     first = w.post_target(REST + [[0, 0], [10, -5]])
     qtbot.waitUntil(lambda: bool(frames_for(w, first)), timeout=5000)
-    second = w.post_target(REST + [[0, 0], [20, -10]])
+    posted = []
     # the first frame is "being drawn" (not acknowledged): the thread must not solve on
-    qtbot.wait(400)
+    post_while_parked(w, qtbot, lambda: posted.append(w.post_target(REST + [[0, 0], [20, -10]])))
+    [second] = posted
     assert not frames_for(w, second)
     assert len(frames_for(w, first)) == 1  # the remaining iterations send no second frame
     w.frame_shown(first)
     qtbot.waitUntil(lambda: bool(frames_for(w, second)), timeout=5000)
     shown = frames_for(w, second)[0]
     vertex = w._prepared.handles[1]  # moved by its handle's displacement
-    assert np.abs(shown.vertices[vertex] - (w._prepared.mesh.points[vertex] + [20, -10])).max() < 1e-9
+    moved = w._prepared.mesh.points[vertex] + [20, -10]
+    assert np.abs(shown.vertices[vertex] - moved).max() < 1e-9
     assert not shown.converged
     # once nothing newer comes, the event's later iterations and the refinement follow,
     # ending in a converged frame for the same request
@@ -78,8 +109,9 @@ def test_a_newer_request_replaces_a_waiting_one(worker, qtbot):
     first = w.post_target(REST + [[0, 0], [5, 0]])
     qtbot.waitUntil(lambda: bool(frames_for(w, first)), timeout=5000)
     dropped = w.dropped
-    later = [w.post_target(REST + [[0, 0], [5 + k, 0]]) for k in range(1, 6)]
-    time.sleep(0.05)
+    later = []
+    post_while_parked(w, qtbot, lambda: later.extend(w.post_target(REST + [[0, 0], [5 + k, 0]])
+                                                     for k in range(1, 6)))
     w.frame_shown(first)
     qtbot.waitUntil(lambda: bool(frames_for(w, later[-1])), timeout=5000)
     assert w.dropped - dropped == 4
