@@ -100,6 +100,16 @@ def test_an_animated_gif_export_reads_back_with_its_frames_durations_and_loop(tm
     assert iio.immeta(out)["loop"] == 0
 
 
+@pytest.fixture
+def frozen_heap():
+    """What lived before the test set aside from the collector (gc.freeze): a collection
+    per frame then looks at the test's own objects only, and costs little."""
+    gc.collect()
+    gc.freeze()
+    yield
+    gc.unfreeze()
+
+
 class LiveFrames:
     """Every picture Pillow quantises (one a frame), while it lives."""
 
@@ -118,8 +128,8 @@ class LiveFrames:
         return sum(r() is not None for r in self.live)
 
 
-def test_the_gif_writer_holds_a_fixed_few_frames_and_writes_as_they_come(tmp_path,
-                                                                         monkeypatch):
+def test_the_gif_writer_holds_a_fixed_few_frames_and_writes_as_they_come(tmp_path, monkeypatch,
+                                                                         frozen_heap):
     frames = LiveFrames(monkeypatch)
     writer = exports_frames.FrameWriter(tmp_path / "out.gif", 24)
     held = []
@@ -145,7 +155,7 @@ def test_mp4_frames_go_to_ffmpeg_one_at_a_time(tmp_path, monkeypatch):
     assert sent == [(48, 64, 3)] * 5 and (tmp_path / "out.mp4").stat().st_size > 0
 
 
-def test_an_export_keeps_no_frame_results(tmp_path, monkeypatch):
+def test_an_export_keeps_no_frame_results(tmp_path, monkeypatch, frozen_heap):
     """The command line's export drops each frame's result once the frame is written."""
     solved, live = animating.frames_solved, []
 
