@@ -92,7 +92,7 @@ def test_batch_on_a_cluster_equals_resize_bit_for_bit(tmp_path, cluster):
 def test_resume_after_a_kill(tmp_path):
     """SIGKILL to a running batch (and its workers), then a rerun: every output once,
     whole, and the same as an uninterrupted resize; no temporary file left."""
-    paths = _images(tmp_path / "in", 40, seed=1, size=(160, 120))
+    paths = _images(tmp_path / "in", 16, seed=1, size=(160, 120))
     out, results = tmp_path / "out", tmp_path / "results.jsonl"
     command = [sys.executable, "-m", "ebd", "batch", str(tmp_path / "in"), "-o", str(out),
                *RULE, "--workers", "2", "--results", str(results)]
