@@ -226,7 +226,8 @@ def main() -> int:
         img.save(Path(tmp) / "coffee-1024.png")
         w.open_path(Path(tmp) / "coffee-1024.png")
         w.set_mode("resize")
-        w.resize_panel.params["cell"] = 16  # the earlier rounds' grid (the default follows the view)
+        # the earlier rounds' grid (the default follows the view)
+        w.resize_panel.params["cell"] = 16
         if not w.wait_converged(60):
             raise SystemExit("no converged start")
         b.slide("aspect slider", f"1024x768, {len(w.mesh.rest)} grid vertices")

@@ -78,7 +78,8 @@ def main() -> int:
             job_t, out_t = resize(img, tall_size, m, tight=True)
             if job_d.solver is not None:
                 scale = np.array(direct_size) / np.array(tall_size)
-                dist.append(f"{np.abs(job_d.result.vertices - job_t.result.vertices * scale).max():.2f}")
+                moved = np.abs(job_d.result.vertices - job_t.result.vertices * scale).max()
+                dist.append(f"{moved:.2f}")
                 out_d = resizing.render_resize(job_d)
                 out_t = resizing.render_resize(job_t)
             indirect = np.asarray(Image.fromarray(out_t).resize(direct_size, Image.BICUBIC))

@@ -34,7 +34,8 @@ def interpolate_targets(keys: list[Keyframe], frame: float,
     keys doubled), which is linear when there are only two.
     """
     if mode not in INTERPOLATIONS:
-        raise ValueError(f"unknown interpolation {mode!r} (choose from {', '.join(INTERPOLATIONS)})")
+        raise ValueError(f"unknown interpolation {mode!r} "
+                         f"(choose from {', '.join(INTERPOLATIONS)})")
     keys = _ordered(keys)
     if not keys:
         raise ValueError("no keyframes")

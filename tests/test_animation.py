@@ -185,7 +185,8 @@ def test_bad_animations_give_clear_errors(tmp_path):
         return run_cli("animate", p, "-o", tmp_path / "out.gif", "--allow-outside", *extra)
 
     keys = doc["animation"]["keyframes"]
-    code, err = run(dict(doc["animation"], keyframes=[dict(keys[0], targets=keys[0]["targets"][:3])]))
+    three = dict(keys[0], targets=keys[0]["targets"][:3])
+    code, err = run(dict(doc["animation"], keyframes=[three]))
     assert code == 2 and "has 3 targets; the project has 5 handles" in err
     code, err = run(dict(doc["animation"], keyframes=[dict(keys[0], frame=99)]))
     assert code == 2 and "outside 0..47" in err

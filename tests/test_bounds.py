@@ -70,7 +70,8 @@ def test_a_sliver_is_refused_at_once_with_its_numbers(thickness, monkeypatch):
     # ran for minutes (1e-4)
     sliver = [[10, 10], [210, 10], [210, 10 + thickness], [10, 10 + thickness]]
     calls = triangle_calls(monkeypatch)
-    with pytest.raises(ContourError, match=rf"about [\d.e+]+ vertices.*at most {MAX_STEINER_POINTS}"):
+    refusal = rf"about [\d.e+]+ vertices.*at most {MAX_STEINER_POINTS}"
+    with pytest.raises(ContourError, match=refusal):
         triangulate(sliver, (), 60.0)
     assert calls == []  # refused from the estimate, before Triangle runs
 

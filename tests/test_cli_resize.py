@@ -55,7 +55,8 @@ def test_protect_mask_keeps_region(tmp_path):
     mask[:, 340:] = 255
     Image.fromarray(mask).save(tmp_path / "mask.png")
     args = ("resize", SAMPLE, "-o", tmp_path / "o.png", "--width", 330)
-    code, err = run_cli(*args, "--protect", tmp_path / "mask.png", "--mesh-out", tmp_path / "p.json")
+    code, err = run_cli(*args, "--protect", tmp_path / "mask.png", "--mesh-out",
+                        tmp_path / "p.json")
     assert code == 0, err
     code, err = run_cli(*args, "--mesh-out", tmp_path / "n.json")
     assert code == 0, err

@@ -40,7 +40,8 @@ def brute_force(J, lam):
 # random cases as the Hypothesis profile says (tests/conftest.py: 20 in CI, 1000 with
 # HYPOTHESIS_PROFILE=long), on top of the pinned ones below; each costs 12 minimisations
 @settings(deadline=None)
-@given(entries, entries, entries, entries, st.sampled_from([0.0, 0.1, 0.2, 0.33, 0.4, 0.6, 0.75, 0.9]))
+@given(entries, entries, entries, entries,
+       st.sampled_from([0.0, 0.1, 0.2, 0.33, 0.4, 0.6, 0.75, 0.9]))
 # every case of the closed form: inside G_as, its anisotropy bound binding, its limit at
 # lambda = 0 with a reflection; G_sr's scale clamped low and high; rigid sets with a
 # shear, a reflection, a pure anti-similarity and the zero matrix

@@ -65,8 +65,8 @@ def test_shiftmap_keeps_the_texture_that_telea_smears():
     image = truth.copy()
     image[polygon_mask(SQUARE, (160, 120))] = MAGENTA
     inner = cv2.erode(polygon_mask(SQUARE, (160, 120)).astype(np.uint8), np.ones((5, 5))) > 0
-    ratio = {fill: detail(inpaint_vacated(image, [Outline(SQUARE)], fill), inner) / detail(truth, inner)
-             for fill in ("shiftmap", "telea")}
+    ratio = {fill: detail(inpaint_vacated(image, [Outline(SQUARE)], fill), inner)
+             / detail(truth, inner) for fill in ("shiftmap", "telea")}
     assert ratio["shiftmap"] > 0.6 and ratio["telea"] < 0.3, ratio
 
 

@@ -125,7 +125,8 @@ def test_the_coarse_lscm_start_settles_where_the_exact_one_does(monkeypatch):
     start_gap = np.abs(coarse.lscm(coarse.vertex_targets(targets))
                        - exact.lscm(exact.vertex_targets(targets))).max()
     a, b = coarse.solve(targets), exact.solve(targets)
-    print(f"LSCM starts {start_gap:.2f} px apart; settles {np.abs(a.vertices - b.vertices).max():.4f} px")
+    settled_gap = np.abs(a.vertices - b.vertices).max()
+    print(f"LSCM starts {start_gap:.2f} px apart; settles {settled_gap:.4f} px")
     assert a.converged and b.converged
     assert np.abs(a.vertices - b.vertices).max() <= 0.5
 

@@ -97,7 +97,8 @@ def test_bad_objects_get_one_line(tmp_path, change, words):
 
 
 def test_a_nan_angle_is_refused_in_one_line(tmp_path):
-    text = json.dumps(scene_doc(tmp_path)).replace('"depth": 0.0}', '"depth": 0.0, "angle": NaN}', 1)
+    text = json.dumps(scene_doc(tmp_path)).replace('"depth": 0.0}',
+                                                   '"depth": 0.0, "angle": NaN}', 1)
     path = tmp_path / "nan.ebd.json"
     path.write_text(text)
     code, err = run_cli("deform", path, "-o", tmp_path / "out.png")

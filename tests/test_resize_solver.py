@@ -265,5 +265,6 @@ def test_the_grid_systems_are_dense_solves_with_the_borders_fixed(size, cell):
         free, fixed = system.free, system.fixed
         b, values = rng.normal(size=len(L)), rng.normal(size=len(fixed))
         expected = np.linalg.solve(L[np.ix_(free, free)], b[free] - L[np.ix_(free, fixed)] @ values)
-        assert np.abs(system.solve(b, values)[free] - expected).max() <= 1e-9 * np.abs(expected).max()
+        error = np.abs(system.solve(b, values)[free] - expected).max()
+        assert error <= 1e-9 * np.abs(expected).max()
         assert np.array_equal(system.solve(b, values)[fixed], values)

@@ -63,7 +63,8 @@ def test_a_target_far_outside_the_image_is_refused(tmp_path, target):
                         {"rest": [180, 50], "target": [target, 20]}])
     code, err = run_cli("deform", _project(tmp_path, doc), "-o", tmp_path / "o.png",
                         "--report", tmp_path / "r.json")
-    one_line_error(code, err, "handle target 2", "more than 4 image sizes outside the 200x100 image")
+    one_line_error(code, err, "handle target 2",
+                   "more than 4 image sizes outside the 200x100 image")
     assert not (tmp_path / "o.png").exists() and not (tmp_path / "r.json").exists()
 
 

@@ -112,7 +112,8 @@ def _jitter(frames) -> float:
 
 def test_the_temporal_term_lowers_the_jitter(clip, whole):
     info = video.probe(clip)
-    options = video.VideoOptions(SizeRule(aspect="16:9"), temporal_weight=0.0, saliency_smoothing=0.0)
+    options = video.VideoOptions(SizeRule(aspect="16:9"), temporal_weight=0.0,
+                                 saliency_smoothing=0.0)
     alone = list(video.solve_video(info, options.output_size(info.size), options))
     assert _jitter(whole) < 0.5 * _jitter(alone)
 

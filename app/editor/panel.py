@@ -41,7 +41,8 @@ VERTEX_RANGE = (50.0, float(MAX_STEINER_POINTS))
 #: The expansion control's range (px).
 EXPANSION_RANGE = (0.0, 20.0)
 
-#: The resize grid's cell sizes (px); a big photograph's default is large (edits.EditState.for_image).
+#: The resize grid's cell sizes (px); a big photograph's default is large
+#: (edits.EditState.for_image).
 CELL_RANGE = (4, 1024)
 
 

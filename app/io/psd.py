@@ -3,7 +3,8 @@ some pixel layers as objects over the composite of the others.
 
 A file is checked from its 26-byte header before psd-tools parses it: the fields'
 ranges of Adobe's file format specification (1 to 56 channels, sides of 1 to 30,000
-px, 300,000 in a PSB), RGB or greyscale at 8 bits per channel, at most Pillow's decompression-bomb limit of
+px, 300,000 in a PSB), RGB or greyscale at 8 bits per channel, at most Pillow's
+decompression-bomb limit of
 pixels (the largest image ebd reads), and within the machine's memory. Whatever
 psd-tools raises on a corrupt file becomes one line; it also bounds what it
 allocates for a layer (``max_alloc_bytes``) and what it parses (``ParseLimits``).

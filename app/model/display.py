@@ -79,7 +79,8 @@ class DetailRequest:
         it covers it, and is neither much blurrier nor much finer."""
         (x0, y0, x1, y1), (u0, v0, u1, v1) = self.rect, need.rect
         inside = x0 <= u0 and y0 <= v0 and u1 <= x1 and v1 <= y1
-        return inside and need.scale / DETAIL_MAGNIFICATION <= self.scale <= need.scale * DETAIL_MAGNIFICATION
+        low, high = need.scale / DETAIL_MAGNIFICATION, need.scale * DETAIL_MAGNIFICATION
+        return inside and low <= self.scale <= high
 
 
 def detail_request(view: Box, zoom: float, image_size: tuple[int, int], proxy_scale: float,

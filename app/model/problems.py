@@ -128,8 +128,8 @@ class ResizeProblem:
 
     ``protect`` and ``keep`` are (H, W) weights in [0, 1] (bool is taken as 0 or 1,
     uint8 as 0 to 255, the editor's masks), copied as float32: protected regions keep
-    their shape (they may scale uniformly), kept ones their size too. ``amount`` blends the result with the uniform scaling
-    (0: uniform, 1: the method's own).
+    their shape (they may scale uniformly), kept ones their size too. ``amount`` blends
+    the result with the uniform scaling (0: uniform, 1: the method's own).
     """
 
     image: np.ndarray
