@@ -160,7 +160,7 @@ def test_handles_added_removed_and_repinned_keep_the_mesh(editor, qtbot):
     w.doc.state.targets[2] = (330.0, 310.0)
     w.sync()
     assert w.wait_converged()
-    rebuilt = prepare(w._deform_problem()).solver.solve(np.array(w.doc.state.targets))
+    rebuilt = prepare(w.session.deform_problem()).solver.solve(np.array(w.doc.state.targets))
     assert np.abs(c.vertices - rebuilt.vertices).max() <= 1e-6
     w.tools["handles"].selected = {0}
     w.tools["handles"].delete_selected()
@@ -382,7 +382,7 @@ def test_save_then_load_gives_the_same_project(editor, qtbot, tmp_path, dialogs)
     mouse(c, "release", (100, 100))
     w.resize_panel.params["width"] = 500
     path = tmp_path / "cup.ebd.json"
-    assert w._save_to(path)
+    assert w.files.save_to(path)
     assert not w.doc.dirty
     saved = w.doc.snapshot()
     doc = json.loads(path.read_text())
@@ -477,7 +477,7 @@ def test_timeline_keys_scrub_undo_and_round_trip(editor, qtbot, tmp_path, dialog
     click(c, (300, 250))
     assert all(len(t) == 3 for _, t in w.doc.state.keyframes)
     path = tmp_path / "anim.ebd.json"
-    assert w._save_to(path)
+    assert w.files.save_to(path)
     saved = w.doc.snapshot()
     doc = json.loads(path.read_text())
     assert [k["frame"] for k in doc["animation"]["keyframes"]] == [0, 20]
@@ -691,7 +691,7 @@ def test_reopening_a_project_offers_its_unsaved_work(qtbot, tmp_path, recovery_d
     assert len(asked) == 1 and asked[0][1] and "cup.ebd.json" in asked[0][0]
     assert w2.doc.state.same(edited) and w2.doc.dirty and w2.doc.path == project
     assert autosave.is_file()  # now the autosave of this window, until it saves
-    assert w2._save_to(project)
+    assert w2.files.save_to(project)
     assert not autosave.exists()
     saved = w2.doc.snapshot()
     # Open Recent, after another crash: No deletes the autosave, the project opens as saved

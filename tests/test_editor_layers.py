@@ -47,7 +47,7 @@ def test_layers_become_objects_over_the_other_layers_and_export_as_ora(editor, q
         state.add_handle((55, 60), (61, 66))
         state.select_object(1)
         state.add_handle((110, 50), (110, 50))
-    assert w._edit("Pose", pose)
+    assert w.objects.edit("Pose", pose)
     assert w.wait_converged()
     assert w.canvas.showing_vacated  # the other layers are shown under the objects
     ora, png = tmp_path / "out.ora", tmp_path / "out.png"
@@ -58,7 +58,7 @@ def test_layers_become_objects_over_the_other_layers_and_export_as_ora(editor, q
     assert_close(composite(stack), flat(png))
     # the saved project draws the same picture on the command line
     project = tmp_path / "art.ebd.json"
-    assert w._save_to(project)
+    assert w.files.save_to(project)
     assert [o.layer for o in load_project(project).objects] == ["ball", "box"]
     code, err = run_cli("deform", project, "-o", tmp_path / "cli.png", "--background", "original")
     assert code == 0, err
@@ -96,7 +96,7 @@ def layered_window(w, tmp_path):
         state.select_object(0)
         state.add_handle((35, 60), (41, 66))
         state.add_handle((55, 60), (61, 66))
-    assert w._edit("Pose", pose)
+    assert w.objects.edit("Pose", pose)
     assert w.wait_converged()
 
 

@@ -69,7 +69,7 @@ def test_objects_overlap_in_the_order_their_depths_give(editor, qtbot, tmp_path)
     assert np.abs(shown_colour(w, (215, 100)) - BLUE).max() < 40
     w.doc.undo_stack.redo()
     path = tmp_path / "two.ebd.json"
-    assert w._save_to(path)
+    assert w.files.save_to(path)
     project = load_project(path)
     assert len(project.objects) == 2 and list(project.objects[0].depths()) == [1.0, 1.0]
 
@@ -90,7 +90,7 @@ def test_an_alt_drag_turns_a_handle(editor, qtbot, tmp_path):
     assert w.doc.state.angles[0] == 90.0 and w.doc.undo_stack.undoText() == "Turn handle"
     # the turn is a new setup on the same mesh: the old settled frame stays on screen, and
     # is not the new state's picture (an export waits for that)
-    assert w.last_frame.generation != w.generation and not w._settled()
+    assert w.last_frame.generation != w.generation and not w.session.settled()
     settle(w, qtbot, 2)
     assert np.isclose(w.worker._prepared.problem.objects[0].angles[0], 90.0)
     w.tools["handles"].free_rotation(0)

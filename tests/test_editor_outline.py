@@ -49,7 +49,7 @@ def test_an_image_with_transparency_offers_its_opaque_region(editor, qtbot, tmp_
     assert len(s.holes) == 1 and not w.alpha_button.isVisible()
     assert w.canvas.tool is w.tools["handles"]
     assert w.doc.undo_stack.count() == 1  # one step
-    problem = w._deform_problem()
+    problem = w.session.deform_problem()
     assert len(problem.objects[0].holes) == 1 and problem.objects[0].expansion == EXPANSION
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
     centroids = w.mesh.rest[w.mesh.triangles].mean(axis=1)
@@ -147,7 +147,7 @@ def test_holes_and_expansion_survive_a_save(editor, qtbot, tmp_path):
     w.object_from_alpha()
     qtbot.waitUntil(lambda: w.doc.state.closed, timeout=10000)
     project = tmp_path / "ring.ebd.json"
-    assert w._save_to(project)
+    assert w.files.save_to(project)
     state, _, _ = EditState.from_project(w.doc.to_project(), w.doc.size, project)
     assert state.same(w.doc.state)
     w.open_path(project)

@@ -164,8 +164,8 @@ def test_the_status_bar_says_when_no_fold_free_map_reaches_the_handles(editor):
     from ebd.editor.worker import Frame
 
     frame = Frame(0, 0, np.zeros((3, 2)), 5, True, [1.0], 2.0, np.arange(4), None, False)
-    editor._solve_status(frame)
+    editor.show_solve_status(frame)
     assert editor.status_time.text().endswith(
         "; no fold-free map reaches these handles; 4 triangles fold")
-    editor._solve_status(Frame(0, 0, np.zeros((3, 2)), 5, True, [1.0], 2.0, np.arange(4)))
+    editor.show_solve_status(Frame(0, 0, np.zeros((3, 2)), 5, True, [1.0], 2.0, np.arange(4)))
     assert editor.status_time.text().endswith(", 4 flipped")

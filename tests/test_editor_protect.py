@@ -70,7 +70,7 @@ def test_keep_size_brush_and_amount_survive_save_and_undo(editor, qtbot, tmp_pat
     assert w.wait_converged()
     shown = c.vertices.copy()
     path = tmp_path / "coffee.ebd.json"
-    assert w._save_to(path)
+    assert w.files.save_to(path)
     section = json.loads(path.read_text())["resize"]
     assert section["amount"] == 0.4 and section["keep_png"]
     saved = w.doc.snapshot()

@@ -67,7 +67,7 @@ def test_drag_undo_reset_and_reopen_show_the_state_picture(editor, qtbot, tmp_pa
     assert np.abs(settled_vertices(w) - bent).max() <= 0.25
     # saved and reopened in another window: the same picture
     path = tmp_path / "again.ebd.json"
-    assert w._save_to(path)
+    assert w.files.save_to(path)
     w2 = make_window(qtbot)
     dialogs.answers.append(QMessageBox.Yes)  # the sample's image lies outside tmp_path
     assert w2.open_path(path)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6.QtCore import Qt
 
-from ebd.editor.tools import BrushTool, ContourTool, HandleTool
+from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, ToolHost
 from ebd.project.edits import EditState
 
 CUP = [(180.0, 80.0), (420.0, 80.0), (470.0, 180.0), (430.0, 330.0), (200.0, 330.0),
@@ -77,6 +77,7 @@ class FakeEditor:
         self.taken: list[tuple[float, float]] = []  # rest points whose vertex has a handle
         self.synced = 0
         self.done: list[str] = []
+        self.grabcuts: list = []
 
     def warn(self, text: str) -> None:
         self.warnings.append(text)
@@ -107,6 +108,14 @@ class FakeEditor:
     def shown_part(self):
         return None
 
+    def set_tool(self, key: str) -> None:
+        self.done.append(f"set {key}")
+
+    def grabcut_object(self, rect=None, lasso=None) -> None:
+        self.grabcuts.append((rect, lasso))
+
+    def move_in_depth(self, step: float) -> None: ...
+
 
 def click(tool, p, **kw) -> None:
     p = np.asarray(p, float)
@@ -118,6 +127,15 @@ def drag(tool, a, b, **kw) -> None:
     tool.press(np.asarray(a, float), FakeEvent(**kw))
     tool.move(np.asarray(b, float), FakeEvent(**kw))
     tool.release(np.asarray(b, float), FakeEvent(**kw))
+
+
+def test_the_tools_talk_to_a_fake_through_the_tool_host_interface():
+    """The fake is a ToolHost, and the select tool's rectangle reaches it as a GrabCut."""
+    editor = FakeEditor()
+    assert isinstance(editor, ToolHost)
+    tool = SelectTool(editor)
+    drag(tool, (10, 20), (200, 150))
+    assert editor.grabcuts == [((10.0, 20.0, 200.0, 150.0), None)]
 
 
 def test_clicks_draw_and_close_a_contour():
@@ -225,3 +243,13 @@ def test_the_brush_paints_the_image_point_the_shown_grid_takes_from():
     keep = editor.doc.state.keep
     assert keep[200, 200] == 255 and keep[200, 400] == 0 and editor.doc.state.protect is None
     assert editor.canvas.keep is keep
+
+
+def test_the_shortcut_sheet_lists_every_action_with_a_shortcut(qapp):
+    from ebd.editor.actions import ACTIONS, shortcut_sheet
+
+    sheet = shortcut_sheet()
+    with_keys = [a for a in ACTIONS if a.shortcut]
+    assert len(sheet) == len(with_keys) and all(keys for _, _, keys in sheet)
+    assert [text for _, text, _ in sheet] == [a.text.replace("&", "") for a in with_keys]
+    assert ("Edit", "Next Object", "O") in sheet

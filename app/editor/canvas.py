@@ -74,16 +74,16 @@ def heat_colours(values: np.ndarray, alpha: float) -> np.ndarray:
 class Canvas(QOpenGLWindow):
     """Draws the document and forwards input to a tool."""
 
-    def __init__(self, owner=None):
+    def __init__(self, owner=None, doc=None):
         super().__init__()
         self.owner = owner  # the main window: its actions take the keys the tool leaves
+        self.doc = doc  # the document, whose mode this canvas shows
         self.on_drop = None  # called with a local file path dropped on the canvas
         self.ctx: moderngl.Context | None = None
         self.image_renderer: MeshRenderer | None = None
         self.mask_renderer: MeshRenderer | None = None
         self.zoom, self.offset = 1.0, np.zeros(2)
         self.tool = None
-        self.mode = "deform"
         self.show_wireframe = False
         self.show_saliency = False
         self.show_mask = False  # resize: the masks over the picture (the brush)
@@ -131,6 +131,11 @@ class Canvas(QOpenGLWindow):
         self.frame_times: list[float] = []
         self.last_paint_ms = 0.0
         self.gl_error: str | None = None
+
+    @property
+    def mode(self) -> str:
+        """The document's mode, "deform" or "resize" (the document owns it)."""
+        return "deform" if self.doc is None else self.doc.mode
 
     # --- data from the window --------------------------------------------------
     def proxy_bound(self) -> tuple[int, int]:

@@ -9,8 +9,9 @@ import sys
 from PySide6.QtGui import QSurfaceFormat
 from PySide6.QtWidgets import QApplication, QMessageBox
 
+from ebd.editor.files import SAMPLE, one_line
 from ebd.editor.settings import parse_backdrop
-from ebd.editor.window import SAMPLE, MainWindow, one_line
+from ebd.editor.window import MainWindow
 from ebd.errors import UserError
 from ebd.resources import asset_path
 

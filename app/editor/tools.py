@@ -8,6 +8,8 @@ lists what it draws: ``(points, colours, primitive, point size)``.
 """
 from __future__ import annotations
 
+from typing import Any, Protocol, runtime_checkable
+
 import moderngl
 import numpy as np
 from PySide6.QtCore import Qt
@@ -40,10 +42,33 @@ def _colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
 
 
+@runtime_checkable
+class ToolHost(Protocol):
+    """What the tools use of the editor (the main window; a fake in the tests)."""
+
+    doc: Any  # the Document: its state, snapshot() and commit()
+    canvas: Any  # the Canvas: zoom, pick_radius(), vertices, mesh, update(), set_mask()
+    mesh: Any  # the mesh on screen (a MeshReady), or None
+
+    def warn(self, text: str) -> None: ...
+    def note(self, text: str) -> None: ...
+    def tool_done(self, key: str) -> None: ...
+    def set_tool(self, key: str) -> None: ...
+    def sync(self) -> bool: ...
+    def post_targets(self) -> None: ...
+    def rest_point(self, p: np.ndarray) -> np.ndarray | None: ...
+    def object_under(self, p: np.ndarray) -> int | None: ...
+    def vertex_taken(self, rest: np.ndarray, ignore: int | None = None) -> bool: ...
+    def shown_part(self) -> tuple[np.ndarray, np.ndarray] | None: ...
+    def select_object(self, index: int) -> None: ...
+    def grabcut_object(self, rect=None, lasso=None) -> None: ...
+    def move_in_depth(self, step: float) -> None: ...
+
+
 class Tool:
     """Base tool: does nothing; subclasses override what they handle."""
 
-    def __init__(self, editor):
+    def __init__(self, editor: ToolHost):
         self.editor = editor
 
     @property
@@ -73,7 +98,7 @@ class ContourTool(Tool):
 
     LASSO_STEP = 4.0  # screen px between lasso points
 
-    def __init__(self, editor):
+    def __init__(self, editor: ToolHost):
         super().__init__(editor)
         self.cursor: np.ndarray | None = None
         self._press: np.ndarray | None = None
@@ -180,11 +205,11 @@ class ContourTool(Tool):
 
 class SelectTool(Tool):
     """Drag a rectangle around an object (or, with Shift, a lasso) for GrabCut to propose
-    its outline (:meth:`ebd.editor.window.MainWindow.select_object`)."""
+    its outline (:meth:`ToolHost.grabcut_object`)."""
 
     LASSO_STEP = 4.0  # screen px between lasso points
 
-    def __init__(self, editor):
+    def __init__(self, editor: ToolHost):
         super().__init__(editor)
         self._press: np.ndarray | None = None
         self._corner: np.ndarray | None = None
@@ -242,7 +267,7 @@ class HandleTool(Tool):
     #: Length (screen px) of the tick that shows a handle's fixed angle.
     TICK = 16.0
 
-    def __init__(self, editor):
+    def __init__(self, editor: ToolHost):
         super().__init__(editor)
         self.selected: set[int] = set()
         self._drag_from: np.ndarray | None = None
@@ -363,7 +388,7 @@ class HandleTool(Tool):
             return
         if i not in self.selected:
             self.selected = {i}
-        menu = QMenu(self.editor)
+        menu = QMenu(self.editor)  # the window
         n = len(self.selected)
         menu.addAction("Delete handle" if n == 1 else f"Delete {n} handles", self.delete_selected)
         menu.addAction("Bring Forward", lambda: self.editor.move_in_depth(1.0))
@@ -408,7 +433,7 @@ class BrushTool(Tool):
     hardness, over the live result: a point on the resized picture paints the image
     point the grid shows there. Escape puts the brush down."""
 
-    def __init__(self, editor):
+    def __init__(self, editor: ToolHost):
         super().__init__(editor)
         self.radius = 24.0
         self.hardness = 0.5

@@ -1,0 +1,140 @@
+"""The editor's exports: the dialogs for a picture or a mesh and for an animation, each
+run as the command line runs it, in a worker thread with a progress dialog."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QFileDialog, QMessageBox, QProgressDialog
+
+from ebd.editor.exporter import check_export_paths, export_picture, picture_job
+from ebd.editor.exporter import export_animation as run_animation_export
+from ebd.errors import UserError
+from ebd.exports.mesh.motion import mesh_export_kind
+from ebd.exports.openraster import is_openraster
+from ebd.io.files import image_format
+from ebd.jobs.deforming import default_canvas
+
+if TYPE_CHECKING:  # for the annotations only
+    from ebd.editor.window import MainWindow
+
+
+class ExportsController:
+    """Exports of the window's document and its solved picture."""
+
+    def __init__(self, window: MainWindow):
+        self.w, self.doc, self.session = window, window.doc, window.session
+
+    def export_animation_dialog(self) -> None:
+        if self.doc.image is None:
+            return
+        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
+        path, chosen = QFileDialog.getSaveFileName(
+            self.w, "Export animation", str(self.w.files.last_dir() / f"{stem}.gif"),
+            "Animated GIF (*.gif);;MP4 video (*.mp4);;PNG frames, a folder (*);;"
+            "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
+            "Spine JSON with its atlas (*.spine.json);;Mesh animation JSON (*.json)")
+        if not path:
+            return
+        if chosen.startswith("PNG frames"):
+            path = path.rstrip("/") + "/"
+        self.export_animation(path)
+
+    def export_animation(self, path: str | Path) -> bool:
+        """Export the timeline (every frame solved from its own targets) with a progress dialog."""
+        s = self.doc.state
+        if self.doc.mode != "deform" or self.session.mesh is None:
+            QMessageBox.warning(self.w, "Cannot export", "Draw a contour and add handles first.")
+            return False
+        anim = s.animation(s.ready_objects())
+        error, still = run_animation_export(self.w, path, anim, self.session.deform_problem(),
+                                            parent=self.w)
+        done = (f"Exported the still pose to {path}: the animation does not move" if still
+                else f"Exported {anim.frames} frames to {path}")
+        return self._exported(error, done)
+
+    def _exported(self, error: str | None, done: str) -> bool:
+        """Say how an export ended (``error``: what went wrong, "cancelled" or None, then
+        ``done`` is said); true when it succeeded."""
+        if error == "cancelled":
+            self.w.statusBar().showMessage("Export cancelled; nothing was written", 5000)
+            return False
+        if error is not None:
+            QMessageBox.warning(self.w, "Cannot export", error)
+            return False
+        self.w.statusBar().showMessage(done, 5000)
+        return True
+
+    def export_dialog(self) -> None:
+        if self.doc.image is None:
+            return
+        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
+        path, _ = QFileDialog.getSaveFileName(
+            self.w, "Export image", str(self.w.files.last_dir() / f"{stem}-{self.doc.mode}.png"),
+            "PNG (*.png);;JPEG (*.jpg *.jpeg);;OpenRaster, a layer per object (*.ora);;"
+            "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
+            "Spine JSON with its atlas (*.spine.json);;Mesh JSON (*.json)")
+        if path:
+            self.export(path)
+
+    def export(self, path: str | Path) -> bool:
+        """Export the settled picture at full resolution (PNG keeps alpha) or its mesh
+        (``.json``, MESH.json; a deformation's also as glTF or Spine), drawn in a worker
+        thread as ``ebd deform`` or ``ebd resize`` draws it, with a progress dialog that
+        can cancel."""
+        path = Path(path)
+        mesh_kind = mesh_export_kind(path)
+        layered = is_openraster(path)
+        try:
+            if mesh_kind is not None and self.doc.mode != "deform":
+                raise UserError("glTF and Spine exports hold a deformed object's mesh: "
+                                "switch to Deform mode")
+            if layered and self.doc.mode != "deform":
+                raise UserError("an OpenRaster file holds a deformation's objects: export it "
+                                "in Deform mode")
+            if mesh_kind is None and path.suffix.lower() != ".json" and not layered:
+                fmt = image_format(path)
+            plan = check_export_paths(self.doc, path, self.w)
+        except UserError as exc:
+            return self._exported(str(exc), "")
+        if self.session.mesh is None:
+            QMessageBox.warning(self.w, "Cannot export", "There is nothing to export yet: "
+                                "draw a contour (Deform) or choose a size (Resize).")
+            return False
+        if not self._await_settled():
+            return False
+        transparent = ((layered or mesh_kind is None and path.suffix.lower() != ".json"
+                        and fmt == "PNG")
+                       and self.w.deform_panel.params["background"] == "transparent")
+        background = "transparent" if transparent else "original"
+        prepared = self.session.mesh.prepared
+        job = picture_job(prepared, self.doc.to_project(), self.session.last_frame,
+                          self.doc.has_alpha, background)
+        if prepared.kind == "triangle" and mesh_kind is None:
+            canvas = self.w.deform_panel.params["canvas"]
+            try:
+                job.fit(default_canvas(background) if canvas == "auto" else canvas)
+            except UserError as exc:
+                return self._exported(str(exc), "")
+        error = export_picture(self.w, path, job, background, parent=self.w)
+        if error is None:
+            plan.remember()
+        return self._exported(error, f"Exported {path}")
+
+    def _await_settled(self) -> bool:
+        """Wait for the settled picture, in a progress dialog that can cancel; false when
+        cancelled."""
+        if self.session.settled():
+            return True
+        progress = QProgressDialog("Waiting for the solver to converge…", "Cancel", 0, 0, self.w)
+        progress.setWindowModality(Qt.WindowModal)
+
+        def shown(_) -> None:  # after _frame, which keeps the frame as last_frame
+            if self.session.settled():
+                progress.done(0)
+        self.session.worker.signals.frame.connect(shown)
+        progress.exec()
+        self.session.worker.signals.frame.disconnect(shown)
+        return self.session.settled()
+

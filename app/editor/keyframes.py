@@ -1,0 +1,84 @@
+"""The editor's timeline: scrubbing, keyframes, and the onion skin of the keyframes
+around the current frame."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # for the annotations only
+    from ebd.editor.window import MainWindow
+
+#: Outline colours of the keyframes before and after the current frame.
+ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
+
+
+class KeyframesController:
+    """The current frame and the keyframes of the window's document."""
+
+    def __init__(self, window: MainWindow):
+        self.w, self.doc, self.session = window, window.doc, window.session
+        self.current_frame = 0
+        timeline = window.timeline
+        timeline.frame_changed.connect(self.scrub)
+        timeline.set_key.connect(self.set_keyframe)
+        timeline.delete_key.connect(self.delete_current_keyframe)
+        timeline.bar.key_deleted.connect(self.delete_keyframe)
+        timeline.bar.key_moved.connect(self.move_keyframe)
+        timeline.onion.toggled.connect(lambda _: self.update_onion(request=True))
+        self.session.poses_ready.connect(self.update_onion)
+
+    def scrub(self, frame: int) -> None:
+        """Show a frame: the handle targets interpolated between the keyframes."""
+        self.current_frame = frame
+        s = self.doc.state
+        self.w.timeline.del_button.setEnabled(s.has_keyframe(frame))
+        if self.doc.mode == "deform" and s.show_frame(frame):
+            self.session.post_targets()
+        self.update_onion()
+        self.w.canvas.update()
+
+    def step_frame(self, step: int) -> None:
+        """Go ``step`` frames on (back when negative)."""
+        self.w.timeline.set_frame(self.current_frame + step)
+
+    def set_keyframe(self) -> None:
+        """Store the current handle targets as the keyframe at the current frame."""
+        frame = self.current_frame
+        self.w.objects.edit(f"Set keyframe {frame}", lambda s: s.set_keyframe(frame))
+
+    def delete_current_keyframe(self) -> None:
+        self.delete_keyframe(self.current_frame)
+
+    def delete_keyframe(self, frame: int) -> None:
+        if self.doc.state.has_keyframe(frame):
+            self.w.objects.edit(f"Delete keyframe {frame}", lambda s: s.delete_keyframe(frame))
+
+    def move_keyframe(self, src: int, dst: int) -> None:
+        if not self.w.objects.edit(f"Move keyframe {src} to {dst}",
+                                   lambda s: s.move_keyframe(src, dst)):
+            self.w.timeline.show_state(self.doc.state)  # the diamond goes back
+
+    def update_onion(self, request: bool = False) -> None:
+        """Outlines of the keyframes before and after the current frame."""
+        s, poses = self.doc.state, self.session.poses
+        if not (self.w.timeline.onion.isChecked() and s.keyframes
+                and self.session.mesh is not None):
+            self._show_onion([])
+            return
+        missing = {key: key[1] for key in s.keyframes if key not in poses}
+        if request and missing:  # each keyframe's pose is solved once per mesh
+            self.session.post_poses(missing)
+        onion = []
+        for key, colour in zip(s.neighbouring_keys(self.current_frame), ONION_COLOURS):
+            pose = None if key is None else poses.get(key)
+            if pose is not None:
+                onion.append((pose, colour))
+        self._show_onion(onion)
+
+    def _show_onion(self, onion: list) -> None:
+        """Repaint for new outlines only (a slider step must not cost a second frame)."""
+        def key(outlines):
+            return [(id(pose), colour) for pose, colour in outlines]
+        canvas = self.w.canvas
+        if key(onion) != key(canvas.onion):
+            canvas.onion = onion
+            canvas.update()
