@@ -30,7 +30,7 @@ class Action:
     checkable: bool = False
     group: str = ""  # actions of one group exclude each other
     toolbar: bool = False
-    separated: bool = False  # a separator before it in its menu (and the toolbar)
+    separated: bool = False  # a separator before it (not at the top of a menu or toolbar)
 
 
 ACTIONS: tuple[Action, ...] = (
@@ -78,10 +78,10 @@ ACTIONS: tuple[Action, ...] = (
            checkable=True, group="tool", toolbar=True),
     Action("brush", "&Protect Brush", "&Tools", "tool_action", ("B",), args=("brush",),
            checkable=True, group="tool", toolbar=True),
-    Action("protect_faces", "Protect &Faces", "&Tools", "protect_automatically",
+    Action("protect_faces", "Protect &Faces", "&Tools", "params.protect_automatically",
            tip="Paint the faces found into the protect mask", args=("faces",),
            separated=True),
-    Action("protect_skin", "Protect &Skin Tones", "&Tools", "protect_automatically",
+    Action("protect_skin", "Protect &Skin Tones", "&Tools", "params.protect_automatically",
            tip="Paint the skin-toned regions into the protect mask", args=("skin",)),
     Action("set_key", "Set &Keyframe", "&Animation", "keyframes.set_keyframe", ("K",)),
     Action("delete_key", "&Delete Keyframe", "&Animation", "keyframes.delete_current_keyframe",
@@ -168,7 +168,7 @@ def build_actions(window: QMainWindow, made: dict[str, QAction | QMenu]
             menu = _menu(window, action.menu, menus)
         else:
             menu = _menu(window, action.menu, menus)
-            if action.separated:
+            if action.separated and menu.actions():  # none at a menu's top
                 menu.addSeparator()
         item = _make(window, action, made)
         if isinstance(item, QMenu):

@@ -36,18 +36,15 @@ from ebd.editor.files import FilesController
 from ebd.editor.keyframes import KeyframesController
 from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP, DeformPanel, ResizePanel
+from ebd.editor.params import ParamsController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
 from ebd.editor.timeline import TimelinePanel
 from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
 from ebd.editor.worker import Frame, MeshReady
-from ebd.project.edits import EditError
 
 PRECOMPUTING = "Precomputing…"
-#: Parameters whose changes in a row merge into one undo step (a slider's drag).
-MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
-                 "n_frames", "expansion")
 _collector: GarbageCollector | None = None
 
 
@@ -100,6 +97,7 @@ class MainWindow(QMainWindow):
         self.files = FilesController(self)
         self.objects = ObjectsController(self)
         self.exports = ExportsController(self)
+        self.params = ParamsController(self)
         self._build_panels()
         self.keyframes = KeyframesController(self)
         self._build_actions()
@@ -126,13 +124,13 @@ class MainWindow(QMainWindow):
         self.deform_panel = DeformPanel()
         self._fill_tip = self.deform_panel.params.widget("fill").toolTip()
         self.resize_panel = ResizePanel(self.tools["brush"].radius)
-        self.deform_panel.changed.connect(self._param_changed)
-        self.resize_panel.changed.connect(self._param_changed)
-        self.resize_panel.clear_protect.connect(self._clear_protect)
+        self.deform_panel.changed.connect(self.params.param_changed)
+        self.resize_panel.changed.connect(self.params.param_changed)
+        self.resize_panel.clear_protect.connect(self.params.clear_protect)
         self.resize_panel.brush_changed.connect(self._brush_radius)
         self.resize_panel.brush_setting.connect(
             lambda name, value: setattr(self.tools["brush"], name, value))
-        self.resize_panel.protect_auto.connect(self.protect_automatically)
+        self.resize_panel.protect_auto.connect(self.params.protect_automatically)
         self.panels = QStackedWidget()
         self.panels.addWidget(self.deform_panel)
         self.panels.addWidget(self.resize_panel)
@@ -156,7 +154,7 @@ class MainWindow(QMainWindow):
         self.timeline_dock.setObjectName("timeline")
         self.timeline_dock.setWidget(self.timeline)
         self.addDockWidget(Qt.BottomDockWidgetArea, self.timeline_dock)
-        self.timeline.setting_changed.connect(self._param_changed)
+        self.timeline.setting_changed.connect(self.params.param_changed)
         self.timeline.export.connect(self.exports.export_animation_dialog)
         self.resizeDocks([dock], [340], Qt.Horizontal)
         self.resizeDocks([dock, self.plot_dock], [300, 380], Qt.Vertical)
@@ -210,7 +208,7 @@ class MainWindow(QMainWindow):
         else:
             self.set_tool("none")
         self.canvas.show_vacated(False)
-        self._show_panels()
+        self.show_panels()
         self.session.sync()
         self.canvas.fit()
 
@@ -250,18 +248,6 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(text, 6000)
 
     # --- parameters --------------------------------------------------------------------
-    def _param_changed(self, name: str, value) -> None:
-        before = self.doc.snapshot()
-        try:
-            self.doc.state.set_param(name, value)
-        except EditError as exc:
-            self.statusBar().showMessage(str(exc), 5000)
-            self._show_panels()
-            return
-        # a slider's drag is one undo step
-        merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
-        self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
-
     def tool_action(self, key: str) -> None:
         """A tool's action (its shortcut or menu entry): the brush's again puts it down."""
         if key == "brush" and self.canvas.tool is self.tools["brush"]:
@@ -269,39 +255,10 @@ class MainWindow(QMainWindow):
         else:
             self.set_tool(key)
 
-    def _clear_protect(self) -> None:
-        before = self.doc.snapshot()
-        self.doc.state.protect = self.doc.state.keep = None
-        self.doc.commit(before, "Clear protection")
-
-    def protect_automatically(self, what: str) -> None:
-        """Paint the image's faces (``faces``) or skin tones (``skin``) into the protect
-        mask, one undo step; no face found is a note in the status bar."""
-        if self.doc.image is None:
-            return
-        from ebd.model.protection import face_mask, skin_mask
-
-        if what == "faces":
-            weights, count = face_mask(self.doc.image)
-            if count == 0:
-                self.note("No faces found; nothing was protected")
-                return
-            label, message = "Protect faces", f"Protected {count} face{'s' * (count > 1)}"
-        else:
-            weights = skin_mask(self.doc.image)
-            if not weights.any():
-                self.note("No skin tones found; nothing was protected")
-                return
-            label, message = "Protect skin tones", "Protected the skin tones"
-        before = self.doc.snapshot()
-        self.doc.state.add_to_mask(weights)
-        self.doc.commit(before, label)
-        self.note(message)
-
     def _brush_radius(self, r: float) -> None:
         self.tools["brush"].radius = float(r)
 
-    def _show_panels(self) -> None:
+    def show_panels(self) -> None:
         self.deform_panel.show_state(self.doc.state)
         if self.doc.image is not None:
             self.resize_panel.show_state(self.doc.state, self.doc.size)
@@ -357,7 +314,7 @@ class MainWindow(QMainWindow):
             self.alpha_button.hide()
         if self.doc.mode == "deform" and not s.closed and self.canvas.tool is tools["handles"]:
             self.set_tool("contour")
-        self._show_panels()
+        self.show_panels()
         self.timeline.show_state(s)
         frame_follows = self.session.sync()
         self.keyframes.update_onion(request=True)
@@ -512,6 +469,7 @@ class MainWindow(QMainWindow):
     export = _delegate("exports", "export")
     export_animation_dialog = _delegate("exports", "export_animation_dialog")
     export_animation = _delegate("exports", "export_animation")
+    protect_automatically = _delegate("params", "protect_automatically")
     set_keyframe = _delegate("keyframes", "set_keyframe")
     move_keyframe = _delegate("keyframes", "move_keyframe")
 

@@ -1,0 +1,62 @@
+"""The editor's parameters: a panel's change as an undo step, and the protect mask's
+automatic fills."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ebd.project.edits import EditError
+
+if TYPE_CHECKING:  # for the annotations only
+    from ebd.editor.window import MainWindow
+
+#: Parameters whose changes in a row merge into one undo step (a slider's drag).
+MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
+                 "n_frames", "expansion")
+
+
+class ParamsController:
+    """Changes of the document's parameters and masks, each one undo step."""
+
+    def __init__(self, window: MainWindow):
+        self.w, self.doc = window, window.doc
+
+    def param_changed(self, name: str, value) -> None:
+        before = self.doc.snapshot()
+        try:
+            self.doc.state.set_param(name, value)
+        except EditError as exc:
+            self.w.statusBar().showMessage(str(exc), 5000)
+            self.w.show_panels()
+            return
+        # a slider's drag is one undo step
+        merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
+        self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
+
+    def clear_protect(self) -> None:
+        before = self.doc.snapshot()
+        self.doc.state.protect = self.doc.state.keep = None
+        self.doc.commit(before, "Clear protection")
+
+    def protect_automatically(self, what: str) -> None:
+        """Paint the image's faces (``faces``) or skin tones (``skin``) into the protect
+        mask, one undo step; no face found is a note in the status bar."""
+        if self.doc.image is None:
+            return
+        from ebd.model.protection import face_mask, skin_mask
+
+        if what == "faces":
+            weights, count = face_mask(self.doc.image)
+            if count == 0:
+                self.w.note("No faces found; nothing was protected")
+                return
+            label, message = "Protect faces", f"Protected {count} face{'s' * (count > 1)}"
+        else:
+            weights = skin_mask(self.doc.image)
+            if not weights.any():
+                self.w.note("No skin tones found; nothing was protected")
+                return
+            label, message = "Protect skin tones", "Protected the skin tones"
+        before = self.doc.snapshot()
+        self.doc.state.add_to_mask(weights)
+        self.doc.commit(before, label)
+        self.w.note(message)
