@@ -11,8 +11,7 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox, QProgressDialog
 from ebd.editor.exporter import check_export_paths, export_picture, picture_job
 from ebd.editor.exporter import export_animation as run_animation_export
 from ebd.errors import UserError
-from ebd.exports.mesh.motion import mesh_export_kind
-from ebd.exports.openraster import is_openraster
+from ebd.exports.kinds import LAYERED, MESH, MESH_JSON, PICTURE, output_kind
 from ebd.io.files import image_format
 from ebd.jobs.deforming import default_canvas
 
@@ -84,17 +83,14 @@ class ExportsController:
         thread as ``ebd deform`` or ``ebd resize`` draws it, with a progress dialog that
         can cancel."""
         path = Path(path)
-        mesh_kind = mesh_export_kind(path)
-        layered = is_openraster(path)
         try:
-            if mesh_kind is not None and self.doc.mode != "deform":
+            kind = output_kind(path, (PICTURE, MESH_JSON, LAYERED, MESH))
+            if kind == MESH and self.doc.mode != "deform":
                 raise UserError("glTF and Spine exports hold a deformed object's mesh: "
                                 "switch to Deform mode")
-            if layered and self.doc.mode != "deform":
+            if kind == LAYERED and self.doc.mode != "deform":
                 raise UserError("an OpenRaster file holds a deformation's objects: export it "
                                 "in Deform mode")
-            if mesh_kind is None and path.suffix.lower() != ".json" and not layered:
-                fmt = image_format(path)
             plan = check_export_paths(self.doc, path, self.w)
         except UserError as exc:
             return self._exported(str(exc), "")
@@ -104,14 +100,13 @@ class ExportsController:
             return False
         if not self._await_settled():
             return False
-        transparent = ((layered or mesh_kind is None and path.suffix.lower() != ".json"
-                        and fmt == "PNG")
+        transparent = ((kind == LAYERED or kind == PICTURE and image_format(path) == "PNG")
                        and self.w.deform_panel.params["background"] == "transparent")
         background = "transparent" if transparent else "original"
         prepared = self.session.mesh.prepared
         job = picture_job(prepared, self.doc.to_project(), self.session.last_frame,
                           self.doc.has_alpha, background)
-        if prepared.kind == "triangle" and mesh_kind is None:
+        if prepared.kind == "triangle" and kind != MESH:
             canvas = self.w.deform_panel.params["canvas"]
             try:
                 job.fit(default_canvas(background) if canvas == "auto" else canvas)

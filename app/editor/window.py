@@ -8,43 +8,36 @@ window through :class:`ebd.editor.tools.ToolHost`.
 from __future__ import annotations
 
 import numpy as np
-import pyqtgraph as pg
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QColor, QPainter
 from PySide6.QtWidgets import (
     QColorDialog,
-    QDockWidget,
-    QLabel,
     QMainWindow,
     QMessageBox,
-    QProgressBar,
-    QPushButton,
-    QStackedWidget,
     QWidget,
 )
 from superqt.utils import WorkerBase, qthrottled
 
-from ebd.editor import shown
+from ebd.editor import docks, shown
 from ebd.editor.actions import build_actions
 from ebd.editor.canvas import Canvas
 from ebd.editor.compare_view import run_comparison
+from ebd.editor.docks import build_panels, build_status
 from ebd.editor.document import Document
 from ebd.editor.exports import ExportsController
 from ebd.editor.files import FilesController
 from ebd.editor.keyframes import KeyframesController
 from ebd.editor.objects import ObjectsController
-from ebd.editor.panel import NBSP, DeformPanel, ResizePanel
+from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
-from ebd.editor.timeline import TimelinePanel
 from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
 from ebd.editor.worker import Frame, MeshReady
 
-PRECOMPUTING = "Precomputing…"
 _collector: GarbageCollector | None = None
 
 
@@ -85,11 +78,11 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(self.canvas_box)
         self._jobs: list[tuple[WorkerBase, list]] = []  # background jobs, with "ended" flags
         self.session = SolverSession(self.doc, self.canvas, self.keep_job, self)
-        self.session.precomputing.connect(self._show_precomputing)
+        self.session.precomputing.connect(self.show_precomputing)
         self.session.mesh_shown.connect(self._mesh_shown)
         self.session.frame_shown.connect(self._frame_shown)
         self.worker = self.session.worker
-        self.worker.signals.failed.connect(self._solver_failed)
+        self.worker.signals.failed.connect(self.show_solver_failure)
         # widgets outside the canvas cost a window composition each: a few updates a second
         self._throttled_status = qthrottled(self.show_solve_status, timeout=250, parent=self)
         self.tools = {"contour": ContourTool(self), "select": SelectTool(self),
@@ -98,11 +91,11 @@ class MainWindow(QMainWindow):
         self.objects = ObjectsController(self)
         self.exports = ExportsController(self)
         self.params = ParamsController(self)
-        self._build_panels()
+        build_panels(self)
         self.keyframes = KeyframesController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
-        self._build_status()
+        build_status(self)
         self.doc.state_changed.connect(self._state_changed)
         self.doc.image_changed.connect(self._image_changed)
         # the window's own slot: Qt drops it with the window (the undo stack outlives it)
@@ -114,51 +107,12 @@ class MainWindow(QMainWindow):
         self.autosave_timer.start()
         self._status_timer = QTimer(self)
         self._status_timer.setInterval(500)
-        self._status_timer.timeout.connect(self._update_fps)
+        self._status_timer.timeout.connect(self.show_fps)
         self._status_timer.start()
         self.set_mode("deform")
         self.files.update_title()
 
     # --- construction -------------------------------------------------------------
-    def _build_panels(self) -> None:
-        self.deform_panel = DeformPanel()
-        self._fill_tip = self.deform_panel.params.widget("fill").toolTip()
-        self.resize_panel = ResizePanel(self.tools["brush"].radius)
-        self.deform_panel.changed.connect(self.params.param_changed)
-        self.resize_panel.changed.connect(self.params.param_changed)
-        self.resize_panel.clear_protect.connect(self.params.clear_protect)
-        self.resize_panel.brush_changed.connect(self._brush_radius)
-        self.resize_panel.brush_setting.connect(
-            lambda name, value: setattr(self.tools["brush"], name, value))
-        self.resize_panel.protect_auto.connect(self.params.protect_automatically)
-        self.panels = QStackedWidget()
-        self.panels.addWidget(self.deform_panel)
-        self.panels.addWidget(self.resize_panel)
-        dock = QDockWidget("Parameters", self)
-        dock.setObjectName("parameters")
-        dock.setWidget(self.panels)
-        self.addDockWidget(Qt.RightDockWidgetArea, dock)
-        self.plot = pg.PlotWidget()
-        self.plot.setLabel("bottom", "iteration")
-        self.plot.setLabel("left", "energy")
-        self.plot.setLogMode(y=True)
-        self.plot.setMinimumHeight(120)
-        self.curve = self.plot.plot([], [], pen=pg.mkPen((80, 180, 255), width=2), symbol="o",
-                                    symbolSize=4)
-        self.plot_dock = QDockWidget("Energy per iteration", self)
-        self.plot_dock.setObjectName("energy")
-        self.plot_dock.setWidget(self.plot)
-        self.addDockWidget(Qt.RightDockWidgetArea, self.plot_dock)
-        self.timeline = TimelinePanel()
-        self.timeline_dock = QDockWidget("Timeline", self)
-        self.timeline_dock.setObjectName("timeline")
-        self.timeline_dock.setWidget(self.timeline)
-        self.addDockWidget(Qt.BottomDockWidgetArea, self.timeline_dock)
-        self.timeline.setting_changed.connect(self.params.param_changed)
-        self.timeline.export.connect(self.exports.export_animation_dialog)
-        self.resizeDocks([dock], [340], Qt.Horizontal)
-        self.resizeDocks([dock, self.plot_dock], [300, 380], Qt.Vertical)
-
     def _build_actions(self) -> None:
         undo = self.doc.undo_stack.createUndoAction(self, "&Undo")
         redo = self.doc.undo_stack.createRedoAction(self, "&Redo")
@@ -173,24 +127,6 @@ class MainWindow(QMainWindow):
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
         self.files.rebuild_recent()
-
-    def _build_status(self) -> None:
-        self.status_iter, self.status_time, self.status_fps = QLabel(), QLabel(), QLabel()
-        self.alpha_button = QPushButton("Use opaque region")
-        self.alpha_button.setToolTip("Make the image's opaque region the object")
-        self.alpha_button.clicked.connect(self.objects.object_from_alpha)
-        self.alpha_button.hide()
-        self.layers_button = QPushButton("Use layers as objects")
-        self.layers_button.setToolTip("Make some of the file's layers the objects")
-        self.layers_button.clicked.connect(lambda: self.objects.objects_from_layers())
-        self.layers_button.hide()
-        self.busy = QProgressBar()
-        self.busy.setRange(0, 0)  # busy, no percentage
-        self.busy.setMaximumWidth(120)
-        self.busy.hide()
-        for w in (self.alpha_button, self.layers_button, self.busy, self.status_iter,
-                  self.status_time, self.status_fps):
-            self.statusBar().addPermanentWidget(w)
 
     # --- modes and tools -------------------------------------------------------------
     def set_mode(self, mode: str) -> None:
@@ -255,7 +191,7 @@ class MainWindow(QMainWindow):
         else:
             self.set_tool(key)
 
-    def _brush_radius(self, r: float) -> None:
+    def set_brush_radius(self, r: float) -> None:
         self.tools["brush"].radius = float(r)
 
     def show_panels(self) -> None:
@@ -339,36 +275,11 @@ class MainWindow(QMainWindow):
         layered = self.doc.backdrop is not None
         combo.setEnabled(not layered)
         combo.setToolTip("The file's other layers are under the objects: nothing is filled"
-                         if layered else self._fill_tip)
+                         if layered else self.fill_tip)
 
-    def _show_precomputing(self, ready: bool) -> None:
-        """Say in the panel and the status bar that a precompute runs (``ready``), or
-        show no figures (nothing to mesh yet)."""
-        panel = self.deform_panel if self.doc.mode == "deform" else self.resize_panel
-        panel.info.setText(PRECOMPUTING if ready else "")
-        if ready:
-            self.statusBar().showMessage(PRECOMPUTING)
-        elif self.statusBar().currentMessage() == PRECOMPUTING:
-            self.statusBar().clearMessage()
 
-    def show_solve_status(self, frame: Frame) -> None:
-        """Iterations, solve time and the energy plot of a frame."""
-        state = "converged" if frame.converged else "refining…"
-        self.status_iter.setText(f"{frame.iterations} iterations, {state}")
-        flips = len(frame.flipped) if frame.flipped is not None else 0
-        folds = (f"; no fold-free map reaches these handles; {flips} triangles fold"
-                 if frame.fold_free is False else f", {flips} flipped" if flips else "")
-        self.status_time.setText(f"solve {frame.solve_ms:.1f} ms" + folds)
-        if frame.energies:
-            e = np.maximum(np.asarray(frame.energies), 1e-12)
-            self.curve.setData(np.arange(1, len(e) + 1), e)
 
-    def _solver_failed(self, message: str) -> None:
-        self.statusBar().showMessage(f"Solver error: {message}", 15000)
 
-    def _update_fps(self) -> None:
-        self.status_fps.setText(f"{self.canvas.fps():.0f} fps, draw "
-                                f"{self.canvas.last_paint_ms:.1f} ms")
 
     def show_active_vertices(self) -> None:
         """The active object's vertex count and density in its panel."""
@@ -472,6 +383,12 @@ class MainWindow(QMainWindow):
     protect_automatically = _delegate("params", "protect_automatically")
     set_keyframe = _delegate("keyframes", "set_keyframe")
     move_keyframe = _delegate("keyframes", "move_keyframe")
+
+    # the status bar's figures (ebd.editor.docks)
+    show_precomputing = docks.show_precomputing
+    show_solve_status = docks.show_solve_status
+    show_solver_failure = docks.show_solver_failure
+    show_fps = docks.show_fps
 
     # --- window events ------------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
