@@ -105,7 +105,7 @@ class SolverSession(QObject):
                 self.canvas.set_mesh(None)
             if doc.mode == "deform":
                 problem = self.deform_problem()
-                request = s.scene_targets()
+                request = value
             else:
                 problem = ResizeProblem(doc.image, s.protect, s.cell, s.gamma,
                                         method=s.resize_method, keep=s.keep, amount=s.amount)
@@ -114,16 +114,17 @@ class SolverSession(QObject):
             self.posted_seq = 0
             if not same_mesh:  # the old mesh's figures go (no figures without a shape)
                 self.precomputing.emit(problem.ready)
-        elif value != self._posted_value:
-            self.post_targets()
+        elif not np.array_equal(value, self._posted_value):
+            self.post_targets(value)
             return self.mesh is not None
         return False
 
-    def request_value(self) -> tuple:
-        """What a solve is asked for beyond the precompute: handle targets or output size."""
+    def request_value(self) -> np.ndarray | tuple[int, int]:
+        """What a solve is asked for beyond the precompute: the scene's handle targets
+        (H, 2), or the output size (W, H)."""
         s = self.doc.state
         if self.doc.mode == "deform":
-            return tuple(map(tuple, s.scene_targets()))
+            return s.scene_targets()
         return tuple(s.out_size)
 
     def deform_problem(self) -> SceneProblem:
@@ -136,14 +137,13 @@ class SolverSession(QObject):
         return SceneProblem(problems or (DeformProblem(self.doc.image, [], []),),
                             self.doc.backdrop)
 
-    def post_targets(self) -> None:
-        """Send the current handle targets (or output size) to the solver thread."""
-        s = self.doc.state
+    def post_targets(self, value: np.ndarray | tuple[int, int] | None = None) -> None:
+        """Send the current handle targets (or output size; ``value``, when the caller has
+        it already) to the solver thread."""
         if self.mesh is None:  # sent once the precompute is done (_mesh_ready)
             return
-        self._posted_value = self.request_value()
-        value = s.scene_targets() if self.doc.mode == "deform" else self._posted_value
-        self.posted_seq = self.worker.post_target(value)
+        self._posted_value = self.request_value() if value is None else value
+        self.posted_seq = self.worker.post_target(self._posted_value)
 
     def post_poses(self, missing: dict) -> None:
         """Ask for the poses of keyframes (key -> targets) on the current mesh."""
@@ -176,8 +176,9 @@ class SolverSession(QObject):
         if ready.kind == "triangle":
             self._inpaint_proxy(ready)
         # targets that changed while the precompute ran
-        if self._posted_value != self.request_value():
-            self.post_targets()
+        value = self.request_value()
+        if not np.array_equal(self._posted_value, value):
+            self.post_targets(value)
         self.poses = {}
         self.mesh_shown.emit(ready)
 

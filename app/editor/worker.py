@@ -212,11 +212,9 @@ class SolverWorker(QThread):
             return
         prepared = prepare(problem, previous)
         solver = prepared.solver
-        triangles, saliency = solver.triangles, solver.saliency
-        if prepared.draw_order is not None:  # drawn back to front, by the handles' depths
-            triangles, saliency = triangles[prepared.draw_order], saliency[prepared.draw_order]
-        ready = MeshReady(generation, prepared.kind, solver.rest, triangles, saliency,
-                          prepared.handles, prepared)
+        triangles = prepared.drawn_triangles  # back to front, by the handles' depths
+        ready = MeshReady(generation, prepared.kind, solver.rest, triangles,
+                          prepared.drawn_saliency, prepared.handles, prepared)
         self._triangles = triangles
         self._prepared, self._spare = prepared, None
         ready.precompute_ms = (time.perf_counter() - t0) * 1e3
@@ -314,8 +312,10 @@ class SolverWorker(QThread):
         vertices = res.vertices
         size = None if res.output_size is None else tuple(int(round(v))
                                                             for v in res.output_size)
-        # rest triangles are positive in the y-down frame: negative ones are flipped
-        flipped = np.flatnonzero(triangle_areas(vertices, self._triangles) < 0)
+        # which are flipped, where the solver counted any (rest triangles are positive in the
+        # y-down frame: negative ones are flipped)
+        flipped = (np.flatnonzero(triangle_areas(vertices, self._triangles) < 0)
+                   if res.flipped else np.empty(0, np.int64))
         self._vertices = vertices
         request = np.asarray(self._current[1], float)
         if self._history and np.array_equal(self._history[-1][0], request):

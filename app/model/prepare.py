@@ -127,6 +127,12 @@ class Prepared:
         order = self.draw_order
         return self.solver.triangles if order is None else self.mesh.triangles[order]
 
+    @cached_property
+    def drawn_saliency(self) -> np.ndarray:
+        """The triangles' (or cells') saliency in :attr:`draw_order`."""
+        order = self.draw_order
+        return self.solver.saliency if order is None else self.solver.saliency[order]
+
 
 def prepare(problem: DeformProblem | SceneProblem | ResizeProblem,
             previous: Prepared | None = None) -> Prepared:
