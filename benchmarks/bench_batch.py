@@ -98,7 +98,7 @@ def throughput_table(work: Path, count: int, repeats: int) -> None:
 def cost_table(work: Path, repeats: int) -> None:
     """Where one image's time goes in a warm worker (its renderer made, its grids'
     operators cached or not), and the bytes it moves through storage."""
-    from ebd.jobs.batch import _renderer
+    from ebd.jobs.batch.worker import _renderer
 
     print("\n| image | precompute ms, grid cached | precompute ms, grid new | saliency ms | "
           "iterations ms | render ms | load ms | save ms | total ms | bytes in | bytes out |")
@@ -136,7 +136,8 @@ def startup_table(work: Path, repeats: int) -> None:
     the OpenGL context) over the next ones'."""
     from dask.distributed import Client, LocalCluster
 
-    from ebd.jobs.batch import BatchItem, BatchSettings, run_item
+    from ebd.jobs.batch.inputs import BatchItem, BatchSettings
+    from ebd.jobs.batch.worker import run_item
 
     paths = make_images(work / "start", 3, ONE_MP, seed=7)
     settings, rule = BatchSettings(ResizeOptions(), overwrite=True), SizeRule(aspect="16:9")

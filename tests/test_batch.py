@@ -292,7 +292,7 @@ def test_aspect_texts_give_a_size_or_one_line(text, fit, w, h):
 
 @given(st.lists(st.lists(st.text(max_size=8), max_size=4), max_size=6))
 def test_manifests_give_items_or_rows_or_one_line(tmp_path_factory, table):
-    from ebd.jobs.batch import collect_items
+    from ebd.jobs.batch.inputs import collect_items
 
     folder = tmp_path_factory.mktemp("manifest")
     manifest = folder / "m.csv"

@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 
 from ebd.errors import UserError
-from ebd.jobs import batch
+from ebd.jobs.batch.inputs import BatchSettings, collect_items
+from ebd.jobs.batch.outdir import LOCK_FILE, STATE_FILE, outdir_lock
+from ebd.jobs.batch.worker import run_item
 from ebd.jobs.resizing import ResizeOptions, SizeRule
 
 from .conftest import one_line_error, run_cli
@@ -80,13 +82,13 @@ def test_the_worker_checks_the_output_folder_again(tmp_path):
     _images(tmp_path / "in" / "sub", 1)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    collected = batch.collect_items([str(tmp_path / "in")], str(tmp_path / "out"),
-                                    SizeRule(width=20))
+    collected = collect_items([str(tmp_path / "in")], str(tmp_path / "out"),
+                              SizeRule(width=20))
     assert not collected.refused
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "sub").symlink_to(elsewhere, target_is_directory=True)
-    settings = batch.BatchSettings(ResizeOptions())
-    row = batch.run_item(collected.items[0], settings)
+    settings = BatchSettings(ResizeOptions())
+    row = run_item(collected.items[0], settings)
     assert row["status"] == "failed" and "leads out of" in row["error"], row
     assert not any(elsewhere.iterdir())
 
@@ -210,7 +212,7 @@ def test_a_second_batch_on_one_folder_is_refused(tmp_path, threads):
     out = tmp_path / "out"
     command = [sys.executable, "-m", "ebd", "batch", str(tmp_path / "in"), "-o", str(out),
                *RULE, "--workers", "1"]
-    with batch.outdir_lock(str(out)):
+    with outdir_lock(str(out)):
         proc = subprocess.run(command, capture_output=True, text=True, timeout=120)
     one_line_error(proc.returncode, proc.stderr, "another ebd batch", str(out))
     assert not out.exists()  # the lock's folder, made for it and empty, is removed again
@@ -221,12 +223,12 @@ def test_a_second_batch_on_one_folder_is_refused(tmp_path, threads):
 
 def test_the_lock_refuses_in_process_too(tmp_path):
     out = tmp_path / "out"
-    with batch.outdir_lock(str(out)):
+    with outdir_lock(str(out)):
         with pytest.raises(UserError, match="another ebd batch .* one batch at a time"):
-            with batch.outdir_lock(str(out)):
+            with outdir_lock(str(out)):
                 pass
-        assert (out / batch.LOCK_FILE).is_file()
-    with batch.outdir_lock(str(out)):  # free again
+        assert (out / LOCK_FILE).is_file()
+    with outdir_lock(str(out)):  # free again
         pass
 
 
@@ -258,20 +260,20 @@ def test_a_state_file_nested_too_deep_is_one_line(tmp_path, threads):
     _images(tmp_path / "in", 1)
     out = tmp_path / "out"
     out.mkdir()
-    (out / batch.STATE_FILE).write_text("[" * 100_000 + "]" * 100_000)
+    (out / STATE_FILE).write_text("[" * 100_000 + "]" * 100_000)
     code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE)
-    one_line_error(code, err, batch.STATE_FILE, "nested", "--overwrite")
+    one_line_error(code, err, STATE_FILE, "nested", "--overwrite")
     assert not (out / "img00.png").exists()
     code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
     assert code == 0, err
-    assert json.loads((out / batch.STATE_FILE).read_text())["version"] == 1
+    assert json.loads((out / STATE_FILE).read_text())["version"] == 1
 
 
 def test_a_state_file_that_is_a_fifo_is_one_line(tmp_path, threads):
     _images(tmp_path / "in", 1)
     out = tmp_path / "out"
     out.mkdir()
-    with _fifo(out / batch.STATE_FILE):
+    with _fifo(out / STATE_FILE):
         code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
-    one_line_error(code, err, batch.STATE_FILE, "a FIFO")
+    one_line_error(code, err, STATE_FILE, "a FIFO")
     assert not (out / "img00.png").exists()

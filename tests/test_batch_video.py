@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd.jobs import batch, video
+from ebd.jobs import video
+from ebd.jobs.batch.cluster import SHOT_TASK, WRITE_TASK
+from ebd.jobs.batch.inputs import collect_items
 from ebd.jobs.resizing import SizeRule
 
 from .conftest import decoded, ffmpeg, run_cli
@@ -78,12 +80,12 @@ def test_videos_are_split_by_shots_over_the_workers(batched, cluster):
     code, err, out, results, stream = batched
     assert code == 1, err  # the two bad files failed
     shots = sorted(tuple(int(n) for n in key.split("-")[1:3])
-                   for key in _task_keys(stream, batch.SHOT_TASK))
+                   for key in _task_keys(stream, SHOT_TASK))
     # one task per shot: the clip with a cut gives two, the other one
     assert shots == sorted([(0, CUT), (CUT, CUT_FRAMES), (0, STILL_FRAMES)])
-    assert len(_task_keys(stream, batch.WRITE_TASK)) == 2
+    assert len(_task_keys(stream, WRITE_TASK)) == 2
     assert len(_task_keys(stream, "run_item")) == 5  # each input's first task: shots found there
-    workers = {t["worker"] for t in stream if str(t["key"]).startswith(batch.SHOT_TASK)}
+    workers = {t["worker"] for t in stream if str(t["key"]).startswith(SHOT_TASK)}
     assert workers and workers <= set(cluster.scheduler_info["workers"])
 
 
@@ -136,7 +138,7 @@ def test_a_rerun_skips_complete_videos_and_redoes_a_damaged_one(batched, cluster
     assert rows["still.mp4"]["status"] == "ok"
     assert (again / "still.mp4").read_bytes() == whole
     assert (again / "cut.mp4").read_bytes() == (out / "cut.mp4").read_bytes()
-    shots = [key.split("-")[1:3] for key in _task_keys(tasks.data, batch.SHOT_TASK)]
+    shots = [key.split("-")[1:3] for key in _task_keys(tasks.data, SHOT_TASK)]
     assert shots == [["0", str(STILL_FRAMES)]]  # the skipped video's shots were not redone
     assert imageio_ffmpeg.count_frames_and_secs(str(again / "still.mp4"))[0] == STILL_FRAMES
 
@@ -165,7 +167,7 @@ def test_video_options_reach_videos_and_image_only_ones_are_noted(inputs, cluste
 
 
 def test_a_video_too_long_to_join_is_one_line(inputs, thread_cluster, monkeypatch, tmp_path):
-    monkeypatch.setattr(batch, "MAX_BATCH_VIDEO_GRID_BYTES", 10_000)
+    monkeypatch.setattr("ebd.jobs.batch.worker.MAX_BATCH_VIDEO_GRID_BYTES", 10_000)
     code, err = run_cli("batch", inputs / "still.mp4", "-o", tmp_path / "out", *RULE,
                         "--results", tmp_path / "r.csv", "--scheduler",
                         thread_cluster.scheduler_address)
@@ -186,8 +188,8 @@ def test_a_shot_too_long_is_refused_before_it_is_solved(inputs, monkeypatch):
 def test_a_video_output_is_an_mp4_whatever_the_format(tmp_path):
     for name in ("a.mov", "b.mkv", "c.png", "a.mp4"):
         (tmp_path / name).write_bytes(b"")
-    collected = batch.collect_items([str(tmp_path)], str(tmp_path / "out"), SizeRule(width=8),
-                                    output_format="jpg")
+    collected = collect_items([str(tmp_path)], str(tmp_path / "out"), SizeRule(width=8),
+                              output_format="jpg")
     outputs = {item.source.rsplit("/", 1)[-1]: (item.kind, item.output.rsplit("/", 1)[-1])
                for item in collected.items}
     assert outputs == {"a.mov": ("video", "a.mp4"), "b.mkv": ("video", "b.mp4"),

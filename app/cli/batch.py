@@ -21,7 +21,7 @@ from ebd.cli.options import (
 
 
 def add_batch(sub) -> None:
-    from ebd.jobs.batch import OUTPUT_FORMATS
+    from ebd.jobs.batch.inputs import OUTPUT_FORMATS
 
     p = sub.add_parser("batch", help="resize a set of images and videos, in parallel",
                        description="Resize every image and video of INPUT (folders, globs, CSV "
@@ -62,7 +62,10 @@ def add_batch(sub) -> None:
 
 def _run_batch(args: argparse.Namespace) -> int:
     from ebd.io.paths import shown
-    from ebd.jobs import batch
+    from ebd.jobs.batch.cluster import dask_client, run_batch
+    from ebd.jobs.batch.inputs import BatchSettings, collect_items
+    from ebd.jobs.batch.outdir import batch_state, outdir_lock, prepare_outdir
+    from ebd.jobs.batch.results import ResultsFile
 
     if args.workers is not None and (args.scheduler or args.workers < 1):
         raise UserError("--workers is the local cluster's size, at least 1 (not with "
@@ -70,12 +73,11 @@ def _run_batch(args: argparse.Namespace) -> int:
     rule = (size_rule(args) if any(v is not None for v in (args.size, args.width, args.height,
                                                             args.aspect, args.scale))
             else None)
-    settings = batch.BatchSettings(resize_options(args), args.jpeg_background, args.overwrite,
-                                   given_video_flags(args))
+    settings = BatchSettings(resize_options(args), args.jpeg_background, args.overwrite,
+                             given_video_flags(args))
     _check_batch_outputs(args)
-    collected = batch.collect_items(args.inputs, args.output, rule, args.protect,
-                                    args.keep_size, args.format,
-                                    others=[("--results", args.results)])
+    collected = collect_items(args.inputs, args.output, rule, args.protect, args.keep_size,
+                              args.format, others=[("--results", args.results)])
     if collected.inside_output:
         print(f"ebd: note: {collected.inside_output} files inside the output folder "
               f"{shown(args.output)} are not read", file=sys.stderr)
@@ -85,21 +87,19 @@ def _run_batch(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if not collected.items and not collected.refused:
         raise UserError(f"no images in {', '.join(map(shown, args.inputs))}")
-    state = batch.batch_state(settings, rule, {"protect": args.protect,
-                                               "keep_size": args.keep_size,
-                                               "format": args.format})
+    state = batch_state(settings, rule, {"protect": args.protect, "keep_size": args.keep_size,
+                                         "format": args.format})
     progress = sys.stderr.isatty() if args.progress is None else args.progress
 
     def report(row: dict) -> None:
         if row["status"] == "failed" and not args.results:
             print(f"ebd: failed: {shown(row['input'])}: {row['error']}", file=sys.stderr)
 
-    with batch.outdir_lock(args.output), batch.dask_client(args.scheduler,
-                                                            args.workers) as client:
-        batch.prepare_outdir(args.output, state, args.overwrite)
-        with (batch.ResultsFile(args.results) if args.results
+    with outdir_lock(args.output), dask_client(args.scheduler, args.workers) as client:
+        prepare_outdir(args.output, state, args.overwrite)
+        with (ResultsFile(args.results) if args.results
               else contextlib.nullcontext()) as results:
-            summary = batch.run_batch(client, collected, settings, results, progress, report)
+            summary = run_batch(client, collected, settings, results, progress, report)
     c = summary.counts
     print(f"{shown(args.output)}: {c['ok']} resized, {c['skipped']} already complete, "
           f"{c['failed']} failed in {summary.seconds:.1f} s "
@@ -113,16 +113,19 @@ def _run_batch(args: argparse.Namespace) -> int:
 def _check_batch_outputs(args: argparse.Namespace) -> None:
     """Refuse, before any work, a ``--results`` file that is an input argument (a
     manifest, say, through symlinks and hard links too), not a regular file, or not a
-    batch's results (the batch's items are checked by :func:`ebd.batch.collect_items`)."""
+    batch's results (the batch's items are checked by
+    :func:`ebd.jobs.batch.inputs.collect_items`)."""
     from ebd.io.outputs import OutputPlan
-    from ebd.jobs import batch
+    from ebd.jobs.batch.inputs import is_manifest
+    from ebd.jobs.batch.places import is_url
+    from ebd.jobs.batch.results import ResultsFile
 
     if not args.results:
         return
     plan = OutputPlan()
     for text in args.inputs:
-        if not batch.is_url(text):
-            plan.read("manifest" if batch.is_manifest(text) else "input", text)
+        if not is_url(text):
+            plan.read("manifest" if is_manifest(text) else "input", text)
     plan.write("--results", args.results)
     plan.check()
-    batch.ResultsFile.check(args.results)
+    ResultsFile.check(args.results)

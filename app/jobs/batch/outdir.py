@@ -1,0 +1,147 @@
+"""A batch's output folder: its lock, which keeps a second batch out, and its state
+file, which records the options its outputs were made with."""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import stat
+from pathlib import Path
+from typing import Iterator
+
+from ebd.errors import UserError
+from ebd.io.files import check_writable, remove_folder_leftovers, save_json
+from ebd.io.paths import existing_kind, shown
+from ebd.io.values import parse_json, read_json
+from ebd.jobs import video
+from ebd.jobs.batch.inputs import BatchSettings
+from ebd.jobs.batch.places import filesystem, inode, is_url, join, local_path, with_article
+from ebd.jobs.resizing import SizeRule
+
+#: The file in an output folder that records the options its batch ran with, and the
+#: file a running batch holds locked (:func:`outdir_lock`).
+STATE_FILE, LOCK_FILE = ".ebd-batch.json", ".ebd-batch.lock"
+
+
+@contextlib.contextmanager
+def outdir_lock(outdir: str) -> Iterator[None]:
+    """Make the local folder ``outdir`` (its parent must exist) and hold its lock,
+    :data:`LOCK_FILE` (an advisory ``flock``, removed at the end), until the block ends:
+    a second batch on the folder is refused at once, in one line. A folder made here
+    that is empty at the end (a run refused before any work) is removed again. URLs and
+    systems without ``fcntl`` get no lock."""
+    if is_url(outdir):
+        yield
+        return
+    folder = Path(local_path(outdir))
+    check_writable(folder, folder=True)
+    kind = existing_kind(folder, "OUTDIR")
+    if kind not in (None, "folder"):
+        raise UserError(f"cannot write into {shown(outdir)}: it is {with_article(kind)}, "
+                        "not a folder")
+    try:
+        folder.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot make {shown(outdir)}: {exc.strerror or exc}") from None
+    try:
+        with _locked(folder / LOCK_FILE, outdir):
+            yield
+    finally:
+        if kind is None:
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty
+
+
+@contextlib.contextmanager
+def _locked(path: Path, outdir: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the regular file ``path`` (made if missing, never
+    through a symlink, and removed at the end), or refuse in one line if another process
+    holds it."""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    for _ in range(3):  # a lock file removed by the batch that held it: open the new one
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+        except OSError as exc:
+            raise UserError(f"cannot lock {shown(outdir)}: {shown(path)}: "
+                            f"{exc.strerror or exc}") from None
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise UserError(f"cannot lock {shown(outdir)}: {shown(path)} is not a "
+                                "regular file")
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise UserError(f"another ebd batch is writing into {shown(outdir)} (it holds "
+                            f"{LOCK_FILE} there): one batch at a time per folder; wait for "
+                            "it to end, or choose another folder") from None
+        except BaseException:
+            os.close(fd)
+            raise
+        if inode(str(path)) == (os.fstat(fd).st_dev, os.fstat(fd).st_ino):
+            break
+        os.close(fd)
+    else:
+        raise UserError(f"cannot lock {shown(outdir)}: its lock file keeps changing")
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):  # a batch waiting on it then opens a new one
+            os.unlink(path)
+        os.close(fd)  # which releases the lock
+
+
+def prepare_outdir(outdir: str, state: dict, overwrite: bool) -> None:
+    """In ``outdir`` (made by :func:`outdir_lock`, or a URL), refuse an earlier batch's
+    state file (:data:`STATE_FILE`) with other options, or one that cannot be read (unless
+    ``overwrite``), record ``state``, and remove what killed writers left there."""
+    state_path = join(outdir, STATE_FILE)
+    if is_url(outdir):
+        fs, state_remote = filesystem(state_path)
+        earlier = fs.cat_file(state_remote) if fs.exists(state_remote) else None
+        if earlier is not None and not overwrite:
+            try:
+                earlier = parse_json(earlier.decode("utf-8"))
+            except (UnicodeDecodeError, UserError) as exc:
+                raise UserError(f"the batch state file {state_path} cannot be read ({exc}): "
+                                "give --overwrite to redo the outputs, or another folder"
+                                ) from None
+    else:
+        kind = existing_kind(Path(state_path), "the batch state file")
+        if kind not in (None, "file"):
+            raise UserError(f"the batch state file {shown(state_path)} is {with_article(kind)}: "
+                            "move it away, or choose another folder")
+        earlier = None
+        if kind == "file" and not overwrite:
+            try:
+                earlier = read_json(state_path, "the batch state file")
+            except UserError as exc:
+                raise UserError(f"{exc}: give --overwrite to redo the outputs, or another "
+                                "folder") from None
+        remove_folder_leftovers(Path(local_path(outdir)))
+    if earlier is not None and not overwrite:
+        before = earlier.get("options") if isinstance(earlier, dict) else None
+        if before != state["options"]:
+            changed = sorted(k for k, v in state["options"].items()
+                             if not isinstance(before, dict) or before.get(k) != v)
+            raise UserError(f"{shown(outdir)} holds the outputs of a batch with other options "
+                            f"({', '.join(changed) or 'unreadable'}): give --overwrite to "
+                            "redo them, or another folder")
+    if is_url(outdir):
+        fs.pipe_file(state_remote, (json.dumps(state, indent=1) + "\n").encode())
+    else:
+        save_json(state_path, state)
+
+
+def batch_state(settings: BatchSettings, rule: SizeRule | None, patterns: dict) -> dict:
+    """What an output folder records of its batch: the options every output depends on."""
+    video_defaults = video.VideoOptions()
+    return {"version": 1, "options": {
+        **dataclasses.asdict(settings.options), "jpeg_background": list(settings.jpeg_background),
+        **{name: settings.video_flags.get(name, getattr(video_defaults, name))
+           for name in video.VIDEO_FLAGS},
+        "rule": dataclasses.asdict(rule) if rule else None, **patterns}}
