@@ -23,7 +23,7 @@ from PIL import Image
 
 from ebd.io.files import save_image
 from ebd.jobs.resizing import ResizeOptions, SizeRule, resize_file
-from ebd.solver.resize import grid_operators
+from ebd.solver.resize_grid import grid_operators
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]

@@ -4,7 +4,7 @@ For the cotangent systems of deformation meshes of about 1k, 5k, 20k and 70k ver
 (handles eliminated), prints a Markdown table of medians: the factorisation, and a
 back-substitution of two right-hand sides (a deformation's global step, here one after
 the other) and of one. (A resize's grid systems are not factored: see
-``ebd.solver.resize.grid_system``.)
+``ebd.solver.resize_grid.grid_system``.)
 cholespy comes with the ``bench`` extra: ``pip install -e ".[bench]"``.
 
     .venv/bin/python -m benchmarks.bench_factor [--repeats N]

@@ -197,7 +197,7 @@ class KroneckerSystem:
     """``L u = b`` where, with the unknowns in ``fixed`` eliminated, the free ones form a
     ``rows x cols`` array (row-major) and ``L_ff = kron(R1, C1) + kron(R2, C2)`` with
     ``R1`` and ``C2`` diagonal and positive (a quad grid's Laplacian, see
-    :func:`ebd.solver.resize.grid_system`).
+    :func:`ebd.solver.resize_grid.grid_system`).
 
     No factorisation: the generalised eigenvectors ``R2 V = R1 V diag(l)`` and
     ``C1 U = C2 U diag(m)`` turn ``L_ff`` into the diagonal ``l_i + m_j``, so a solve is

@@ -26,7 +26,7 @@ from .grid import QuadGrid
 from .linear import ReducedSystem
 from .local_global import StopCriterion, iterate
 from .protocol import History, SolveResult
-from .resize import QuadCorners, predict_grid
+from .resize_grid import QuadCorners, predict_grid
 
 #: The paper's lower bound on significance, so that no quad is free to collapse.
 MIN_SIGNIFICANCE = 0.1
@@ -136,7 +136,8 @@ class OSSSolver:
         return res
 
     def predict(self, history: History, size) -> np.ndarray | None:
-        """A warm start for ``size`` along a slider (:func:`ebd.solver.resize.predict_grid`)."""
+        """A warm start for ``size`` along a slider
+        (:func:`ebd.solver.resize_grid.predict_grid`)."""
         return predict_grid(history, size) if history else None
 
 

@@ -5,12 +5,8 @@ import scipy.sparse as sp
 
 from ebd.solver.grid import grid_lines, make_grid
 from ebd.solver.local_global import StopCriterion
-from ebd.solver.resize import (
-    ResizeSolver,
-    build_resize_solver,
-    predict_grid,
-    quad_foldovers,
-)
+from ebd.solver.resize import ResizeSolver, build_resize_solver
+from ebd.solver.resize_grid import predict_grid, quad_foldovers
 from ebd.solver.saliency import quad_means, saliency_map
 
 from .conftest import SAMPLES

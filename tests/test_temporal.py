@@ -7,7 +7,8 @@ from scipy.optimize import minimize
 from ebd.solver.grid import make_grid
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.resize import ResizeSolver
-from ebd.solver.temporal import Jitter, ShotResizer, vertex_mass
+from ebd.solver.temporal import Jitter, ShotResizer
+from ebd.solver.temporal_term import vertex_mass
 
 SIZE = (150, 60)  # a 100x60 image widened 1.5x
 

@@ -7,7 +7,7 @@ one Dask task, :func:`~ebd.jobs.batch.worker.run_item`, which resizes it exactly
 ``ebd resize`` does (:func:`ebd.jobs.resizing.resize_file`), on a local cluster of
 processes or on the cluster of ``--scheduler`` (:mod:`~ebd.jobs.batch.cluster`). Each
 worker keeps its renderer, and its grids' operators
-(:func:`ebd.solver.resize.grid_operators`), for its next images. A task never raises: it
+(:func:`ebd.solver.resize_grid.grid_operators`), for its next images. A task never raises: it
 returns a row (:data:`~ebd.jobs.batch.results.RESULT_FIELDS`), and a failed image is a row
 with its error. An input kind is resized by its function in
 :data:`~ebd.jobs.batch.worker.RESIZERS`. The output folder holds a lock and a state file
