@@ -13,7 +13,8 @@ from PIL import Image
 from ebd.errors import UserError
 from ebd.model.prepare import prepare
 from ebd.model.problems import DeformProblem
-from ebd.solver.deform import ConformalStart, DeformSolver, HandleConflict, coarse_mesh
+from ebd.solver.conformal_start import ConformalStart, coarse_mesh
+from ebd.solver.deform import DeformSolver, HandleConflict
 from ebd.solver.trimesh import triangulate
 
 from .conftest import run_cli

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import shapely
 
-from ebd.solver.deform import DeformSolver, coarse_mesh
+from ebd.solver.conformal_start import coarse_mesh
+from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import (
     ContourError,
     estimate_vertices,

@@ -5,10 +5,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import ebd.solver.conformal_start as conformal_start
 import ebd.solver.deform as deform
 from ebd.model.prepare import prepare
 from ebd.model.problems import DeformProblem
-from ebd.solver.deform import DeformSolver, TriangleLocator
+from ebd.solver.deform import DeformSolver
 from ebd.solver.linear import ReducedSystem, RefixedSystem
 from ebd.solver.trimesh import triangulate
 
@@ -105,7 +106,7 @@ def test_barycentric_rows_reproduce_points_inside_the_mesh():
     tri = mesh.points[mesh.triangles[rng.integers(0, len(mesh.triangles), 200)]]
     w = rng.dirichlet(np.ones(3), 200)
     at = np.einsum("mk,mkd->md", w, tri)
-    rows = TriangleLocator(mesh.points, mesh.triangles).rows(at)
+    rows = conformal_start.TriangleLocator(mesh.points, mesh.triangles).rows(at)
     assert rows.min() >= 0 and np.allclose(rows.sum(axis=1), 1)
     assert np.abs(rows @ mesh.points - at).max() <= 1e-9
 
@@ -114,11 +115,11 @@ def test_the_coarse_lscm_start_settles_where_the_exact_one_does(monkeypatch):
     """ebd on a 5k-vertex mesh, started from a 1k-vertex mesh's LSCM, ends within 0.5 px of
     its settle from the exact LSCM (the start only needs to be in the minimum's basin)."""
     mesh = triangulate(CUP, REST, 12.0)
-    assert len(mesh.points) > 4 * deform.COARSE_START_VERTICES
+    assert len(mesh.points) > 4 * conformal_start.COARSE_START_VERTICES
     saliency = np.random.default_rng(1).random(len(mesh.triangles))
     coarse = DeformSolver(mesh, saliency)
     assert coarse._start.coarse is not None
-    monkeypatch.setattr(deform, "COARSE_START_VERTICES", 10 ** 9)
+    monkeypatch.setattr(conformal_start, "COARSE_START_VERTICES", 10 ** 9)
     exact = DeformSolver(mesh, saliency)
     assert exact._start.coarse is None
     targets = np.array(TARGETS, float)
@@ -174,6 +175,7 @@ def test_past_the_schur_bound_the_handles_are_factored_afresh(monkeypatch):
     mesh = triangulate(CUP, REST[:2], 200.0)
     solver = DeformSolver(mesh, None, "arap")
     monkeypatch.setattr(deform, "MAX_SCHUR_ENTRIES", 0)
+    monkeypatch.setattr(conformal_start, "MAX_SCHUR_ENTRIES", 0)
     moved = solver.with_handles(mesh.with_handles(REST))
     assert isinstance(moved.system, ReducedSystem)
     assert np.array_equal(moved.system.fixed, moved.handles)
