@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import clips
-from ebd.jobs import video
+from ebd.jobs import video, video_files
 from ebd.jobs.resizing import SizeRule
 from ebd.model.prepare import prepare
 from ebd.solver.resize import ResizeSolver
@@ -67,7 +67,7 @@ class Single:
         return (energy - self.energy) / (self.uniform_energy - self.energy)
 
 
-def measure(info: video.VideoInfo, options: video.VideoOptions, single: list[Single]
+def measure(info: video_files.VideoInfo, options: video.VideoOptions, single: list[Single]
             ) -> tuple[float, float, float, float, float]:
     """Jitter, lag from and energy left over ``single`` (each frame's single-image
     resize), and the median iterations and solve milliseconds per frame, of one way."""
@@ -86,13 +86,13 @@ def measure(info: video.VideoInfo, options: video.VideoOptions, single: list[Sin
             statistics.median(iterations), statistics.median(times))
 
 
-def single_images(info: video.VideoInfo, options: video.VideoOptions
+def single_images(info: video_files.VideoInfo, options: video.VideoOptions
                   ) -> tuple[list[Single], tuple[float, float, float, float, float]]:
     """Each frame's single-image resize, and the figures of those grids as a video."""
     out_size = options.output_size(info.size)
     starts = {s.start for s in video.find_shots(info.path, options.cut_threshold)}
     single, jitter, iterations, times = [], Jitter(), [], []
-    for index, rgba in enumerate(video.read_frames(info)):
+    for index, rgba in enumerate(video_files.read_frames(info)):
         solver = prepare(options.problem(rgba)).solver
         res = solver.solve(out_size, max_iterations=options.max_iterations)
         uniform = solver.local(solver.uniform(out_size), out_size)[1]
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                                                           frames=args.frames), "16:9")]
         made += [(Path(clip).name, Path(clip), args.clip_aspect) for clip in args.clip]
         for name, path, aspect in made:
-            info = video.probe(path)
+            info = video_files.probe(path)
             base = video.VideoOptions(SizeRule(aspect=aspect))
             out_w, out_h = base.output_size(info.size)
             shots = len(video.find_shots(path, base.cut_threshold))

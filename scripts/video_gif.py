@@ -17,7 +17,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 from benchmarks import clips
 from ebd.exports.frames import FrameWriter
-from ebd.jobs import video
+from ebd.jobs import video, video_files
 from ebd.jobs.resizing import SizeRule, draw_grid
 from ebd.model.prepare import prepare
 from ebd.render.platform import headless_renderer
@@ -43,7 +43,7 @@ def main(argv: list[str]) -> int:
     target = Path(argv[0]) if argv else ROOT / "docs" / "video-jitter.gif"
     options = video.VideoOptions(SizeRule(aspect="16:9"))
     with tempfile.TemporaryDirectory() as tmp:
-        info = video.probe(clips.pan_clip(Path(tmp, "pan.mp4"), size=SIZE, frames=FRAMES))
+        info = video_files.probe(clips.pan_clip(Path(tmp, "pan.mp4"), size=SIZE, frames=FRAMES))
         out_size = options.output_size(info.size)
         grid = make_grid(*info.size, options.cell)
         triangles, renderer = grid.triangles(), headless_renderer()

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ebd.jobs import video
+from ebd.jobs import video, video_files
 from ebd.jobs.batch.cluster import SHOT_TASK, WRITE_TASK
 from ebd.jobs.batch.inputs import collect_items
 from ebd.jobs.resizing import SizeRule
@@ -182,7 +182,7 @@ def test_a_shot_too_long_is_refused_before_it_is_solved(inputs, monkeypatch):
     monkeypatch.setattr(video, "MAX_SHOT_GRID_BYTES", 10_000)
     options = video.VideoOptions(SizeRule(aspect="16:9"), cell=8)
     with pytest.raises(video.UserError, match="one shot.*larger cell"):
-        video.solve_shot(inputs / "still.mp4", video.Shot(0, STILL_FRAMES), options)
+        video.solve_shot(inputs / "still.mp4", video_files.Shot(0, STILL_FRAMES), options)
 
 
 def test_a_video_output_is_an_mp4_whatever_the_format(tmp_path):

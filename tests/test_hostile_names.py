@@ -21,7 +21,7 @@ from PIL import Image
 
 from ebd.errors import UserError
 from ebd.exports import frames as exports_frames
-from ebd.jobs import video
+from ebd.jobs import video_files
 
 from .conftest import ROOT, ffmpeg, one_line_error, run_cli
 
@@ -66,7 +66,7 @@ def clips(tmp_path_factory) -> dict[str, Path]:
 
 def frames_of(path: str | Path) -> tuple[int, tuple[int, int]]:
     """A video's frame count and size, probed by ebd (whose paths ffmpeg reads as files)."""
-    info = video.probe(path)
+    info = video_files.probe(path)
     return info.frames, info.size
 
 

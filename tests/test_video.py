@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ebd.errors import UserError
-from ebd.jobs import video
+from ebd.jobs import video, video_files
 from ebd.jobs.resizing import SizeRule, parse_aspect, solve_resize
 from ebd.solver.temporal import Jitter
 
@@ -33,7 +33,7 @@ def clip(tmp_path_factory, clips_module):
 @pytest.fixture(scope="module")
 def whole(clip):
     """The whole-video pass's frames (index, shot, pixels, result) at the defaults."""
-    info = video.probe(clip)
+    info = video_files.probe(clip)
     options = video.VideoOptions(SizeRule(aspect="16:9"))
     return list(video.solve_video(info, options.output_size(info.size), options))
 
@@ -64,7 +64,7 @@ def test_the_video_is_resized_frame_for_frame_with_its_audio_copied(clip, tmp_pa
 
 
 def test_the_shots_are_found_at_the_cut(clip):
-    assert video.find_shots(clip) == [video.Shot(0, CUT), video.Shot(CUT, FRAMES)]
+    assert video.find_shots(clip) == [video_files.Shot(0, CUT), video_files.Shot(CUT, FRAMES)]
 
 
 def test_the_cut_resets_the_temporal_state(whole):
@@ -80,9 +80,9 @@ def test_the_cut_resets_the_temporal_state(whole):
 
 
 def test_a_shot_read_by_seeking_has_the_pixels_of_the_whole_pass(clip, whole):
-    info = video.probe(clip)
-    for shot in (video.Shot(CUT, FRAMES), video.Shot(7, 11)):
-        seeked = list(video.read_frames(info, shot))
+    info = video_files.probe(clip)
+    for shot in (video_files.Shot(CUT, FRAMES), video_files.Shot(7, 11)):
+        seeked = list(video_files.read_frames(info, shot))
         assert len(seeked) == len(shot)
         for frame, rgba in zip(whole[shot.start:shot.stop], seeked):
             assert np.array_equal(frame.rgba, rgba)
@@ -111,7 +111,7 @@ def _jitter(frames) -> float:
 
 
 def test_the_temporal_term_lowers_the_jitter(clip, whole):
-    info = video.probe(clip)
+    info = video_files.probe(clip)
     options = video.VideoOptions(SizeRule(aspect="16:9"), temporal_weight=0.0,
                                  saliency_smoothing=0.0)
     alone = list(video.solve_video(info, options.output_size(info.size), options))
@@ -203,8 +203,8 @@ def test_a_damaged_video_reads_or_is_one_user_error(clip, tmp_path_factory, junk
     path = tmp_path_factory.mktemp("damaged") / "damaged.mp4"
     path.write_bytes(bytes(data))
     try:
-        info = video.probe(path)
-        frames = sum(1 for _ in video.read_frames(info))
+        info = video_files.probe(path)
+        frames = sum(1 for _ in video_files.read_frames(info))
     except UserError as exc:
         assert "\n" not in str(exc)
     else:

@@ -81,7 +81,7 @@ def _run_resize_video(args: argparse.Namespace) -> None:
 def _run_resize(args: argparse.Namespace) -> None:
     from ebd.exports import kinds
     from ebd.jobs import resizing
-    from ebd.jobs.video import is_video
+    from ebd.jobs.video_files import is_video
 
     if is_video(args.image):
         _run_resize_video(args)

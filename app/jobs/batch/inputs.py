@@ -13,7 +13,7 @@ from typing import Iterator, Sequence
 
 from ebd.errors import UserError, one_line
 from ebd.io.paths import check_inside, check_name, existing_kind, shown
-from ebd.jobs import video
+from ebd.jobs import video_files
 from ebd.jobs.batch.places import (
     filesystem,
     inode,
@@ -113,7 +113,7 @@ def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
     for key, (source, relative, row_rule) in found.items():
         if key in masks:
             continue
-        kind = "video" if video.is_video(source) else "image"
+        kind = "video" if video_files.is_video(source) else "image"
         item = BatchItem(source, join(outdir, _output_name(relative, output_format, kind)),
                          row_rule or rule, _mask_path(source, protect), _mask_path(source, keep),
                          kind, outdir)

@@ -16,7 +16,7 @@ from typing import Callable, Iterator
 from ebd.errors import UserError, WriteError, one_line
 from ebd.io.files import encode_image, image_format, image_size, load_image, save_image
 from ebd.io.paths import existing_kind, shown
-from ebd.jobs import video
+from ebd.jobs import video, video_files
 from ebd.jobs.batch.inputs import BatchItem, BatchSettings, check_output
 from ebd.jobs.batch.places import filesystem, is_url, local_path, with_article
 from ebd.jobs.batch.results import result_row
@@ -128,7 +128,7 @@ class VideoPlan:
     size, and the notes of its row."""
 
     options: video.VideoOptions
-    shots: list[video.Shot]
+    shots: list[video_files.Shot]
     out_size: tuple[int, int]
     notes: list[str]
 
@@ -163,10 +163,10 @@ def _video_notes(item: BatchItem, settings: BatchSettings) -> list[str]:
 
 
 def _complete_video(path: str, size: tuple[int, int], frames: int) -> bool:
-    """Whether a video at ``path`` reads (its packets, by :func:`ebd.video.probe`), with
+    """Whether a video at ``path`` reads (its packets, by :func:`ebd.jobs.video_files.probe`), with
     ``frames`` frames of ``size``."""
     try:
-        info = video.probe(path)
+        info = video_files.probe(path)
     except UserError:
         return False
     return info.size == tuple(size) and info.frames == frames
