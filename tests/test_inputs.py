@@ -141,10 +141,10 @@ def test_a_projects_protect_mask_is_read_as_png_only(tmp_path, monkeypatch):
     import base64
 
     from ebd.errors import UserError
-    from ebd.project.edits import _mask_from_png
+    from ebd.project.masks import mask_from_png
 
     calls = []
     monkeypatch.setattr(EpsImagePlugin, "Ghostscript", lambda *a, **k: calls.append(a))
     with pytest.raises(UserError, match="not a readable PNG"):
-        _mask_from_png(base64.b64encode(EPS).decode(), (16, 16), tmp_path / "p.ebd.json")
+        mask_from_png(base64.b64encode(EPS).decode(), (16, 16), tmp_path / "p.ebd.json")
     assert calls == []

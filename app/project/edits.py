@@ -1,24 +1,22 @@
 """The editor's state and the rules for editing it, without Qt."""
 from __future__ import annotations
 
-import base64
 import copy
 import dataclasses
-import io
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from PIL import Image
 
 from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, whole
-from ebd.project.document import MAX_DEPTH, Handle, Project, SceneObject
+from ebd.project.document import MAX_DEPTH, Project
+from ebd.project.masks import MASKS, mask_from_png, mask_to_png
+from ebd.project.objects import ActiveAttribute, Key, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline
-from ebd.solver.animation import Keyframe
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
@@ -31,13 +29,6 @@ from ebd.solver.trimesh import (
 
 if TYPE_CHECKING:
     from ebd.model.outline import Outline
-
-
-Point = tuple[float, float]
-
-
-#: a keyframe: (frame, one target per handle)
-Key = tuple[int, tuple[Point, ...]]
 
 
 #: Handles closer than this (px, on the rest shape) to an existing one are not added.
@@ -54,91 +45,8 @@ PARAMS = ("deform_method", "max_area", "expansion", "saliency_enabled", "lambda_
           "amount", "fill")
 
 
-#: The resize masks a brush paints: protect (keep the shape) and keep (keep the size too).
-MASKS = ("protect", "keep")
-
-
 class EditError(ValueError):
     """An edit the rules refuse; the message says why, for the status bar."""
-
-
-def as_point(p) -> Point:
-    return float(p[0]), float(p[1])
-
-
-@dataclass
-class ObjectState:
-    """One object: its outline, its handles (rest points, targets, depths and angles,
-    in step), its mesh settings and its keyframes."""
-
-    contour: list[Point] = field(default_factory=list)
-    closed: bool = False
-    holes: list[list[Point]] = field(default_factory=list)
-    rest: list[Point] = field(default_factory=list)
-    targets: list[Point] = field(default_factory=list)
-    depths: list[float] = field(default_factory=list)
-    angles: list[float | None] = field(default_factory=list)  # degrees; None: free
-    max_area: float = defaults.MAX_AREA
-    expansion: float = defaults.EXPANSION
-    saliency_enabled: bool = True
-    keyframes: list[Key] = field(default_factory=list)  # sorted by frame
-    layer: str | None = None  # the Photoshop layer whose pixels the object is
-
-    def __post_init__(self) -> None:
-        self.depths, self.angles = self.pins()
-
-    def pins(self) -> tuple[list[float], list[float | None]]:
-        """The handles' depths and angles, one each: handles given by their points
-        alone (set without :meth:`EditState.add_handle`) are at depth 0 and turn
-        freely."""
-        k = len(self.rest)
-        depths = list(self.depths[:k]) + [0.0] * (k - len(self.depths))
-        angles = list(self.angles[:k]) + [None] * (k - len(self.angles))
-        return depths, angles
-
-    @classmethod
-    def from_object(cls, obj: SceneObject, closed: bool) -> ObjectState:
-        return cls(contour=[tuple(p) for p in obj.contour], closed=closed,
-                   holes=[[tuple(p) for p in hole] for hole in obj.holes],
-                   rest=[tuple(h.rest) for h in obj.handles],
-                   targets=[tuple(h.target) for h in obj.handles],
-                   depths=[h.depth for h in obj.handles], angles=[h.angle for h in obj.handles],
-                   max_area=obj.max_area, expansion=obj.expansion,
-                   saliency_enabled=obj.saliency_enabled,
-                   keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in obj.keyframes],
-                   layer=obj.layer)
-
-    def to_object(self) -> SceneObject:
-        handles = [Handle(tuple(r), tuple(t), d, a)
-                   for r, t, d, a in zip(self.rest, self.targets, *self.pins())]
-        keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
-        return SceneObject(list(self.contour), handles, [list(h) for h in self.holes],
-                           self.max_area, self.expansion, self.saliency_enabled, keyframes=keys,
-                           extra={"contour_closed": self.closed}, layer=self.layer)
-
-    def mesh_key(self) -> tuple:
-        """What the object's mesh depends on (the handles excluded)."""
-        return (tuple(self.contour), tuple(map(tuple, self.holes)), self.closed, self.max_area,
-                self.expansion, self.saliency_enabled)
-
-    def track(self) -> list[Keyframe]:
-        """The keyframes, or one key of the targets when there are none."""
-        if not self.keyframes:
-            return [Keyframe(0, np.asarray(self.targets, float).reshape(-1, 2))]
-        return [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
-
-
-class _Active:
-    """An attribute of the active object, read and set as the state's own."""
-
-    def __set_name__(self, owner, name: str) -> None:
-        self.name = name
-
-    def __get__(self, state, owner=None):
-        return self if state is None else getattr(state.objects[state.active], self.name)
-
-    def __set__(self, state, value) -> None:
-        setattr(state.objects[state.active], self.name, value)
 
 
 @dataclass
@@ -165,17 +73,17 @@ class EditState:
     amount: float = 1.0  # resize: 0 uniform scaling .. 1 the method's own
     fill: str = defaults.FILL  # of the areas the objects leave (defaults.FILLS)
 
-    contour = _Active()
-    closed = _Active()
-    holes = _Active()
-    rest = _Active()
-    targets = _Active()
-    depths = _Active()
-    angles = _Active()
-    max_area = _Active()
-    expansion = _Active()
-    saliency_enabled = _Active()
-    keyframes = _Active()
+    contour = ActiveAttribute()
+    closed = ActiveAttribute()
+    holes = ActiveAttribute()
+    rest = ActiveAttribute()
+    targets = ActiveAttribute()
+    depths = ActiveAttribute()
+    angles = ActiveAttribute()
+    max_area = ActiveAttribute()
+    expansion = ActiveAttribute()
+    saliency_enabled = ActiveAttribute()
+    keyframes = ActiveAttribute()
 
     @classmethod
     def single(cls, **fields) -> EditState:
@@ -233,7 +141,7 @@ class EditState:
         r_method = resize.get("method", defaults.RESIZE_METHOD)
         if r_method not in RESIZE_METHODS:
             raise UserError(f"project {path}: unknown resize method {r_method!r}")
-        masks = {name: _mask_from_png(resize[f"{name}_png"], (w, h), path, name)
+        masks = {name: mask_from_png(resize[f"{name}_png"], (w, h), path, name)
                  if resize.get(f"{name}_png") else None for name in MASKS}
         objects = []
         for obj in project.objects:
@@ -261,7 +169,7 @@ class EditState:
         for name in MASKS:
             mask = getattr(self, name)
             if mask is not None and mask.any():
-                resize[f"{name}_png"] = _mask_to_png(mask)
+                resize[f"{name}_png"] = mask_to_png(mask)
         extra["resize"] = resize
         timeline = Timeline(self.fps, self.n_frames, self.interpolation)
         keyed = any(o.keyframes for o in self.objects)
@@ -488,7 +396,7 @@ class EditState:
             poly = validate_contour(self.contour)
         except ContourError as exc:
             raise EditError(str(exc)) from None
-        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
+        self.holes = [h for h in self.holes if hole_fits(h, poly)]
 
     def close_contour(self, points: Sequence, size: tuple[int, int]) -> None:
         """Make ``points`` the closed contour, clipped to the image of ``size`` (w, h);
@@ -511,7 +419,7 @@ class EditState:
                             "overlap") from None
         self.contour = [as_point(q) for q in poly]
         self.closed = True
-        self.holes = [h for h in self.holes if _hole_fits(h, poly)]
+        self.holes = [h for h in self.holes if hole_fits(h, poly)]
         self._keep_handles([i for i, r in enumerate(self.rest) if self.inside(r)])
 
     def set_outline(self, contour, holes, size: tuple[int, int]) -> None:
@@ -593,32 +501,3 @@ class EditState:
         mask = self.mask_to_paint((w, h), name)
         np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
 
-
-def _hole_fits(hole, contour: np.ndarray) -> bool:
-    """Whether a hole lies inside ``contour`` as a mesh needs it (validate_holes)."""
-    try:
-        validate_holes([hole], contour)
-    except ContourError:
-        return False
-    return True
-
-
-def _mask_to_png(mask: np.ndarray) -> str:
-    buf = io.BytesIO()
-    weights = mask.astype(np.uint8) * np.uint8(255) if mask.dtype == bool else mask
-    Image.fromarray(np.asarray(weights, np.uint8)).save(buf, "PNG", optimize=True)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _mask_from_png(text: str, size: tuple[int, int], path: Path, name: str = "protect"
-                   ) -> np.ndarray:
-    """A mask's uint8 weights from its embedded PNG (a bool mask's PNG reads as 0 and 255)."""
-    try:
-        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)), formats=["PNG"])
-        im.load()
-    except Exception:
-        raise UserError(f"project {path}: the {name} mask is not a readable PNG") from None
-    if im.size != size:
-        raise UserError(f"project {path}: the {name} mask is {im.size[0]}x{im.size[1]}, "
-                        f"the image {size[0]}x{size[1]}")
-    return np.array(im.convert("L"), np.uint8)

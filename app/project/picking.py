@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ebd.project.edits import Point, as_point
+from ebd.project.objects import Point, as_point
 
 
 def pick(points: Sequence, p, radius: float) -> int | None:

@@ -1,0 +1,36 @@
+"""The resize masks of the editor's state, and their coding as PNGs embedded in a project
+file."""
+from __future__ import annotations
+
+import base64
+import io
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from ebd.errors import UserError
+
+#: The resize masks a brush paints: protect (keep the shape) and keep (keep the size too).
+MASKS = ("protect", "keep")
+
+
+def mask_to_png(mask: np.ndarray) -> str:
+    buf = io.BytesIO()
+    weights = mask.astype(np.uint8) * np.uint8(255) if mask.dtype == bool else mask
+    Image.fromarray(np.asarray(weights, np.uint8)).save(buf, "PNG", optimize=True)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def mask_from_png(text: str, size: tuple[int, int], path: Path, name: str = "protect"
+                   ) -> np.ndarray:
+    """A mask's uint8 weights from its embedded PNG (a bool mask's PNG reads as 0 and 255)."""
+    try:
+        im = Image.open(io.BytesIO(base64.b64decode(text, validate=True)), formats=["PNG"])
+        im.load()
+    except Exception:
+        raise UserError(f"project {path}: the {name} mask is not a readable PNG") from None
+    if im.size != size:
+        raise UserError(f"project {path}: the {name} mask is {im.size[0]}x{im.size[1]}, "
+                        f"the image {size[0]}x{size[1]}")
+    return np.array(im.convert("L"), np.uint8)
