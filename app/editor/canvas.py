@@ -17,35 +17,28 @@ main window's actions, since shortcuts do not reach an embedded window.
 from __future__ import annotations
 
 import time
-from collections import deque
 
 import cv2
 import moderngl
 import numpy as np
 from PySide6.QtCore import QEvent, QPointF, Qt, QTimer
-from PySide6.QtGui import (
-    QAction,
-    QKeySequence,
-    QMouseEvent,
-    QOpenGLContext,
-    QWheelEvent,
-)
+from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QWheelEvent
 from PySide6.QtOpenGL import QOpenGLWindow
-from superqt.utils import create_worker
 
-from ebd.editor.worker import MeshReady
-from ebd.model.display import (
-    DETAIL_MARGIN,
-    DetailRequest,
-    detail_request,
-    downscale,
-    fit_scale,
-    make_detail,
-    vacated_detail,
+from ebd.editor.canvas_detail import DetailLevels
+from ebd.editor.canvas_gl import (
+    BACKGROUND,
+    Backdrop,
+    current_context,
+    draw_transparency,
+    heat_colours,
+    unique_edges,
 )
+from ebd.editor.canvas_view import ViewTransform
+from ebd.editor.worker import MeshReady
+from ebd.model.display import DetailRequest, downscale, fit_scale
 from ebd.render.renderer import MeshRenderer, pixel_view
 
-BACKGROUND = (0.17, 0.17, 0.18, 1.0)
 #: The protect and keep-size masks' overlay colours (straight alpha, at full weight).
 MASK_COLOUR = (255, 60, 60, 110)
 KEEP_COLOUR = (60, 140, 255, 110)
@@ -55,23 +48,7 @@ DETAIL_DELAY_MS = 120
 FALLBACK_SCREEN = (1920, 1080)
 
 
-def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All edges (E, 2) of a triangle mesh, and those on its boundary."""
-    e = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
-                                triangles[:, [2, 0]]]), axis=1)
-    edges, counts = np.unique(e, axis=0, return_counts=True)
-    return edges, edges[counts == 1]
-
-
-def heat_colours(values: np.ndarray, alpha: float) -> np.ndarray:
-    """A blue-to-red colour (N, 4) for values in [0, 1]."""
-    v = np.clip(np.asarray(values, float), 0, 1)[:, None]
-    low, mid, high = np.array([0.1, 0.2, 0.9]), np.array([0.1, 0.9, 0.2]), np.array([0.95, 0.1, 0.1])
-    rgb = np.where(v < 0.5, low + (mid - low) * (v * 2), mid + (high - mid) * (v * 2 - 1))
-    return np.hstack([rgb, np.full((len(v), 1), alpha)])
-
-
-class Canvas(QOpenGLWindow):
+class Canvas(ViewTransform, DetailLevels, QOpenGLWindow):
     """Draws the document and forwards input to a tool."""
 
     def __init__(self, owner=None, doc=None):
@@ -111,7 +88,7 @@ class Canvas(QOpenGLWindow):
         self._dirty = {"image": False, "vacated": False, "mask": False, "mesh": False,
                        "vertices": False, "image_detail": False, "vacated_detail": False}
         # what is drawn under the object: the image, or the vacated area inpainted
-        self._backdrops: dict[bool, _Backdrop] = {}  # by "vacated"
+        self._backdrops: dict[bool, Backdrop] = {}  # by "vacated"
         self._last_view: tuple | None = None  # (target size, view matrix) drawn last
         self._draw_ahead = False  # draw the backdrop not shown, while the view rests
         # the level of detail: the request drawn and its pictures (the image's, and the
@@ -251,62 +228,12 @@ class Canvas(QOpenGLWindow):
         self._dirty["vertices"] = True
         self.update()
 
-    # --- view ----------------------------------------------------------------------
-    def scene_size(self) -> tuple[float, float]:
-        if self.mode == "resize" and self.output_size:
-            return self.output_size
-        if self.image is None:
-            return (1.0, 1.0)
-        return (self.image.shape[1], self.image.shape[0])
-
-    def display_scale(self, size: tuple[float, float]) -> float:
-        """The zoom (device pixels per scene pixel) at which :meth:`fit` shows a scene of
-        ``size`` (W, H)."""
-        return self._fit_zoom(size) * self.devicePixelRatio()
-
-    def _fit_zoom(self, size: tuple[float, float]) -> float:
-        w, h = max(self.width(), 1), max(self.height(), 1)
-        return 0.95 * min(w / size[0], h / size[1])
-
-    def fit(self) -> None:
-        """Fit the scene into the window."""
-        sw, sh = self.scene_size()
-        w, h = max(self.width(), 1), max(self.height(), 1)
-        self.zoom = self._fit_zoom((sw, sh))
-        self.offset = np.array([(w - sw * self.zoom) / 2, (h - sh * self.zoom) / 2])
-        self.update()
-
-    def zoom_by(self, factor: float, about: QPointF | None = None) -> None:
-        """Zoom by ``factor`` keeping the scene point under ``about`` (widget px) fixed."""
-        about = about or QPointF(self.width() / 2, self.height() / 2)
-        p = np.array([about.x(), about.y()])
-        new_zoom = float(np.clip(self.zoom * factor, 0.02, 64.0))
-        self.offset = p - (p - self.offset) * (new_zoom / self.zoom)
-        self.zoom = new_zoom
-        self.update()
-
-    def to_scene(self, pos: QPointF) -> np.ndarray:
-        return (np.array([pos.x(), pos.y()]) - self.offset) / self.zoom
-
-    def to_widget(self, p: np.ndarray) -> np.ndarray:
-        return np.asarray(p) * self.zoom + self.offset
-
-    def view_rect(self) -> tuple[float, float, float, float]:
-        """The part of the scene in view (x0, y0, x1, y1, scene pixels)."""
-        x0, y0 = self.to_scene(QPointF(0, 0))
-        x1, y1 = self.to_scene(QPointF(self.width(), self.height()))
-        return (x0, y0, x1, y1)
-
-    def pick_radius(self) -> float:
-        """Eight screen pixels in scene units."""
-        return 8.0 / self.zoom
-
     # --- GL ------------------------------------------------------------------------
     def initializeGL(self) -> None:  # noqa: N802 - Qt API
         try:
-            self.ctx = _current_context()
+            self.ctx = current_context()
             self.image_renderer = MeshRenderer(self.ctx)
-            self._backdrops = {False: _Backdrop(self.ctx), True: _Backdrop(self.ctx)}
+            self._backdrops = {False: Backdrop(self.ctx), True: Backdrop(self.ctx)}
             for backdrop in self._backdrops.values():
                 backdrop.under = self.transparency
             self.mask_renderer = MeshRenderer(self.ctx)
@@ -359,90 +286,6 @@ class Canvas(QOpenGLWindow):
             self._mask_geometry = key
         elif on_grid:
             self.mask_renderer.update_positions(self.vertices)
-
-    def _upload_detail(self, image: bool, vacated: bool) -> None:
-        """Give the mesh and the backdrops the detail drawn (or none): the image's
-        backdrop shares the mesh's texture; the vacated one waits for its own part."""
-        rect = None if self.detail is None else self.detail.rect
-        image_part, vacated_part = self._detail_parts or (None, None)
-        if image:
-            self.image_renderer.set_detail(image_part, rect)
-            self._backdrops[False].set_detail(self.image_renderer.detail, rect)
-        if vacated:
-            self._backdrops[True].set_detail(vacated_part, rect)
-
-    def _schedule_detail(self) -> None:
-        """Once the view (or the settled picture) rests, see whether it needs a (new)
-        level of detail."""
-        key = (self.zoom, tuple(self.offset), self.width(), self.height(),
-               self.devicePixelRatio(), self.mode,
-               self.shown_seq if self.settled else None)
-        if key != self._detail_view:
-            self._detail_view = key
-            self._detail_timer.start()
-
-    def _detail_need(self, margin: float) -> DetailRequest | None:
-        """The level of detail the view needs, reaching ``margin`` of it beyond."""
-        view = self.view_rect()
-        zoom = self.zoom * self.devicePixelRatio()  # device pixels per scene pixel
-        size = (self.image.shape[1], self.image.shape[0])
-        sampled = None
-        if self.mesh is not None and self.vertices is not None:
-            # the image the mesh in view samples: its vertices' rest positions
-            v = self.vertices
-            x0, y0, x1, y1 = view
-            seen = (v[:, 0] >= x0) & (v[:, 0] <= x1) & (v[:, 1] >= y0) & (v[:, 1] <= y1)
-            if seen.any():
-                rest = self.mesh.rest[seen]
-                sampled = (*rest.min(axis=0), *rest.max(axis=0))
-            if self.mode == "resize" and self.output_size:  # the view is of the output
-                view = sampled or view
-                zoom *= float(np.max(np.divide(self.output_size, size)))
-        return detail_request(view, zoom, size, self.proxy_scale, sampled, margin)
-
-    def _request_detail(self) -> None:
-        """Once the view rests: draw the backdrop not shown ahead, and start making the
-        level of detail the view needs (or drop the one drawn when the proxy is sharp
-        enough there)."""
-        if self.settled and self.mode == "deform" and self._last_view is not None and any(
-                b.picture is not None and b.stale(*self._last_view)
-                for b in self._backdrops.values()):
-            self._draw_ahead = True
-            self.update()
-        if self.image is None or self.proxy_scale >= 1.0:
-            return
-        need = self._detail_need(0.0)
-        if need is None:
-            self._detail_pending = None
-            if self.detail is not None:
-                self.detail = self._detail_parts = None
-                self._dirty.update(image_detail=True, vacated_detail=True)
-                self.update()
-            return
-        if self._detail_pending is not None and self._detail_pending.serves(need):
-            return
-        if self.detail is not None and self.detail.serves(need):
-            if not self._detail_refresh:
-                return
-            request = self.detail  # the same part, with its vacated background made again
-        else:
-            request = self._detail_need(DETAIL_MARGIN)
-        self._detail_refresh = False
-        self._detail_pending = request
-        worker = create_worker(_make_details, self.image, request, self.proxy, self.vacated,
-                               _start_thread=False, _ignore_errors=True)
-        worker.returned.connect(self._detail_arrived)
-        keep = getattr(self.owner, "keep_job", None)
-        if keep is not None:
-            keep(worker)  # freed in this thread (see MainWindow.keep_job)
-        worker.start()
-
-    def _detail_arrived(self, made: tuple) -> None:
-        if made[0] is not self._detail_pending:
-            return  # an older request's, or the view no longer needs one
-        self._detail_pending = None
-        self._detail_made = made
-        self.update()
 
     def paintGL(self) -> None:  # noqa: N802 - Qt API
         if self.ctx is None:
@@ -632,130 +475,3 @@ class Canvas(QOpenGLWindow):
         shown = self.vertices if vertices is None else vertices
         return self.render_mesh(self.image, self.mesh.rest, self.mesh.triangles, shown, size,
                                 background, samples)
-
-
-class _QtLoader:
-    """Gives moderngl the functions of the OpenGL context Qt made current."""
-
-    def __init__(self, context: QOpenGLContext):
-        self.context = context
-
-    def load_opengl_function(self, name: str) -> int:
-        return int(self.context.getProcAddress(name.encode()) or 0)
-
-    def release(self) -> None:
-        """Qt owns the context."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *args) -> None:
-        """Qt makes the context current."""
-
-
-def _current_context() -> moderngl.Context:
-    """A moderngl context over Qt's current one, whatever the platform (GLX, EGL).
-
-    ``moderngl.create_context()`` would hand every window the first window's
-    context (it keeps one process-wide) and detects only GLX on X11, so the
-    context is built from Qt's function loader instead.
-    """
-    loader = _QtLoader(QOpenGLContext.currentContext())
-    ctx = moderngl.Context.__new__(moderngl.Context)
-    ctx.mglo, ctx.version_code = moderngl.mgl.create_context(context=loader)
-    if ctx.version_code < 330:
-        raise RuntimeError(f"OpenGL 3.3 is needed, the context has {ctx.version_code}")
-    ctx._info = ctx._extensions = ctx.extra = ctx._gc_mode = None
-    ctx._objects = deque()
-    ctx._screen = ctx.detect_framebuffer(0)
-    ctx.fbo = ctx.detect_framebuffer()
-    ctx.mglo.fbo = ctx.fbo.mglo
-    return ctx
-
-
-class _Backdrop:
-    """A picture under the object (the image, or its vacated area inpainted) drawn once per
-    view into a framebuffer of its own: while handles move only the mesh changes, and a
-    copy costs a fraction of a textured draw in a software renderer."""
-
-    def __init__(self, ctx: moderngl.Context):
-        self.ctx = ctx
-        self.renderer = MeshRenderer(ctx)
-        self.picture: np.ndarray | None = None
-        self.fbo: moderngl.Framebuffer | None = None
-        #: what the picture's transparent pixels are drawn over (see Canvas.transparency)
-        self.under: tuple[int, int, int] | None = None
-        self._key: tuple | None = None
-        self._version = 0
-        self._size = (0, 0)
-        self._opaque = True
-
-    def set_picture(self, rgba: np.ndarray | None, size: tuple[int, int]) -> None:
-        """Show ``rgba`` (a display copy of the image's ``size``), or nothing."""
-        self.picture = rgba
-        if rgba is not None:
-            _set_rect(self.renderer, rgba, size)
-            self._size, self._opaque = size, bool((rgba[..., 3] == 255).all())
-        self._version += 1
-
-    def set_detail(self, detail, rect) -> None:
-        """The picture's level of detail (see :meth:`MeshRenderer.set_detail`)."""
-        if self.picture is not None:
-            self.renderer.set_detail(detail, rect)
-            self._version += 1
-
-    def stale(self, size: tuple[int, int], view: np.ndarray) -> bool:
-        return self._key != (size, view.tobytes(), self._version, self.under)
-
-    def draw(self, size: tuple[int, int], view: np.ndarray) -> None:
-        """Draw the picture (trilinear) into the framebuffer, at ``view``."""
-        if self.fbo is None or self.fbo.size != size:
-            if self.fbo is not None:
-                self.fbo.color_attachments[0].release()
-                self.fbo.release()
-            self.fbo = self.ctx.framebuffer(color_attachments=[self.ctx.texture(size, 4)])
-        self.fbo.use()
-        self.ctx.clear(*BACKGROUND)
-        if not self._opaque:
-            draw_transparency(self.renderer, view, self._size, self.under)
-        self.renderer.texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        self.renderer.draw(view)
-        self._key = (size, view.tobytes(), self._version, self.under)
-
-    def copy_to(self, fbo: moderngl.Framebuffer, size: tuple[int, int], view: np.ndarray) -> None:
-        """Copy the picture at ``view`` into ``fbo`` (drawn first when out of date)."""
-        if self.picture is None:
-            return
-        if self.stale(size, view):
-            self.draw(size, view)
-            fbo.use()
-        self.ctx.copy_framebuffer(fbo, self.fbo)
-
-
-def draw_transparency(renderer: MeshRenderer, view: np.ndarray, size: tuple[int, int],
-                      colour: tuple[int, int, int] | None) -> None:
-    """Fill the rectangle of ``size`` (W, H) at the origin, what transparent pixels are drawn
-    over: ``colour`` (RGB, 0-255), or a checkerboard (None)."""
-    w, h = size
-    rect = np.array([[0, 0], [w, 0], [w, h], [0, 0], [w, h], [0, h]], float)
-    rgb = (0.0, 0.0, 0.0) if colour is None else tuple(c / 255 for c in colour)
-    renderer.draw_flat(view, rect, np.tile([*rgb, 1.0], (6, 1)), moderngl.TRIANGLES,
-                       checker=colour is None)
-
-
-def _set_rect(renderer: MeshRenderer, rgba: np.ndarray, size: tuple[int, int]) -> None:
-    """Show an image (a display copy) as one rectangle of the full image's ``size``."""
-    renderer.set_image(rgba, size)
-    w, h = size
-    rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
-    renderer.set_mesh(rect, np.array([[0, 1, 2], [0, 2, 3]]))
-
-
-def _make_details(image: np.ndarray, request: DetailRequest, proxy: np.ndarray,
-                  vacated: np.ndarray | None) -> tuple:
-    """A level of detail of ``image`` and, with ``vacated``, of its inpainted background
-    (run in a worker thread)."""
-    part = make_detail(image, request)
-    size = (image.shape[1], image.shape[0])
-    filled = None if vacated is None else vacated_detail(part, request, size, proxy, vacated)
-    return request, part, filled
