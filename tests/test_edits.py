@@ -401,3 +401,24 @@ def test_bad_editor_sections_name_the_problem(tmp_path):
         path.write_text(json.dumps({"image": "x.png", "contour": SQUARE, **section}))
         with pytest.raises(UserError, match=message):
             EditState.from_project(load_project(path), (100, 100), path)
+
+
+def test_the_grid_key_follows_the_masks_version_not_their_bytes():
+    """A resize precompute's key names the masks' content by a version number (no hash of
+    24 MB a slider tick): painting or clearing gives a new one, a copy keeps it, and a
+    mask undone then painted differently never gets an old number back."""
+    s = EditState()
+    s.out_size = (120, 100)
+    before = s.grid_key()
+    assert s.grid_key() == before  # nothing changed: the same key, nothing read
+    mask = s.mask_to_paint((120, 100))
+    paint_segment(mask, (10, 10), (60, 40), 6.0, True)
+    painted = s.grid_key()
+    assert painted != before
+    copy = s.copy()
+    assert copy.grid_key() == painted and copy.same(s)
+    s.clear_masks()
+    cleared = s.grid_key()
+    assert cleared not in (before, painted)
+    again = EditState()
+    assert again.grid_key() not in (before, painted, cleared)

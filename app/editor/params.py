@@ -34,7 +34,7 @@ class ParamsController:
 
     def clear_protect(self) -> None:
         before = self.doc.snapshot()
-        self.doc.state.protect = self.doc.state.keep = None
+        self.doc.state.clear_masks()
         self.doc.commit(before, "Clear protection")
 
     def protect_automatically(self, what: str) -> None:

@@ -490,6 +490,7 @@ class BrushTool(Tool):
         """Paint the segment a-b with the brush's radius, and show the mask."""
         paint_segment(self._mask, a, b, self.radius, self._value, self.hardness)
         s = self.doc.state
+        s.masks_changed()
         self.canvas.set_mask(s.protect, s.keep)
 
     def overlays(self) -> list:

@@ -14,7 +14,7 @@ from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, whole
 from ebd.project.document import MAX_DEPTH, Project
-from ebd.project.masks import MASKS, mask_from_png, mask_to_png
+from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, Key, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline
 from ebd.solver.deform import METHODS as DEFORM_METHODS
@@ -72,6 +72,8 @@ class EditState:
     keep: np.ndarray | None = None  # (H, W) uint8 keep-size weights, like protect
     amount: float = 1.0  # resize: 0 uniform scaling .. 1 the method's own
     fill: str = defaults.FILL  # of the areas the objects leave (defaults.FILLS)
+    #: Which content the masks have: a new number whenever they change (copies share it)
+    mask_version: int = field(default_factory=lambda: next(MASK_VERSIONS), compare=False)
 
     contour = ActiveAttribute()
     closed = ActiveAttribute()
@@ -191,8 +193,9 @@ class EditState:
         return copy.deepcopy(self, {id(self.protect): self.protect, id(self.keep): self.keep})
 
     def same(self, other: EditState) -> bool:
-        """Whether two states are equal (masks compared by value)."""
+        """Whether two states are equal (masks compared by value, not by version)."""
         a, b = vars(self).copy(), vars(other).copy()
+        a.pop("mask_version"), b.pop("mask_version")
         for name in MASKS:
             pa, pb = a.pop(name), b.pop(name)
             if (pa is None) != (pb is None) or (
@@ -282,8 +285,7 @@ class EditState:
 
     def grid_key(self) -> tuple:
         """What a resizing precompute depends on (the output size excluded)."""
-        masks = tuple(None if m is None else hash(m.tobytes()) for m in (self.protect, self.keep))
-        return (self.resize_method, self.gamma, self.cell, masks, self.amount)
+        return (self.resize_method, self.gamma, self.cell, self.mask_version, self.amount)
 
     # --- parameters -----------------------------------------------------------------
     def set_param(self, name: str, value) -> None:
@@ -493,11 +495,22 @@ class EditState:
         mask = getattr(self, name)
         mask = np.zeros((h, w), np.uint8) if mask is None else mask.copy()
         setattr(self, name, mask)
+        self.masks_changed()
         return mask
+
+    def masks_changed(self) -> None:
+        """Say that a mask was set or painted (:attr:`mask_version`)."""
+        self.mask_version = next(MASK_VERSIONS)
+
+    def clear_masks(self) -> None:
+        """Remove the protect and keep masks."""
+        self.protect = self.keep = None
+        self.masks_changed()
 
     def add_to_mask(self, weights: np.ndarray, name: str = "protect") -> None:
         """Paint ``weights`` (H, W) in [0, 1] into the mask ``name`` (the larger wins)."""
         h, w = weights.shape
         mask = self.mask_to_paint((w, h), name)
         np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
+        self.masks_changed()
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import io
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,9 @@ from ebd.errors import UserError
 
 #: The resize masks a brush paints: protect (keep the shape) and keep (keep the size too).
 MASKS = ("protect", "keep")
+#: The masks' content versions (:attr:`ebd.project.edits.EditState.mask_version`): a number
+#: is never given twice, so that an undone and repainted mask is never taken for the other.
+MASK_VERSIONS = itertools.count(1)
 
 
 def mask_to_png(mask: np.ndarray) -> str:
