@@ -64,6 +64,9 @@ def pytest_configure(config) -> None:
     os.environ["XDG_CONFIG_HOME"] = os.path.join(home, "config")
     os.environ["XDG_DATA_HOME"] = os.path.join(home, "data")
     os.environ["XDG_STATE_HOME"] = os.path.join(home, "state")
+    # Mesa's shader cache too: test processes sharing one could read each other's
+    # half-written entries
+    os.environ["XDG_CACHE_HOME"] = os.path.join(home, "cache")
     atexit.register(shutil.rmtree, home, ignore_errors=True)
     from ebd.editor.main import configure_qt
     configure_qt()
