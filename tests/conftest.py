@@ -73,10 +73,18 @@ def pytest_configure(config) -> None:
 
 
 @pytest.fixture(scope="session")
-def gl_context():
+def session_gl_context():
     """One standalone EGL context for the whole session."""
     from ebd.render.platform import standalone_context
     return standalone_context()
+
+
+@pytest.fixture
+def gl_context(session_gl_context):
+    """The session's context, made current for the test: the command line's runs in the
+    same process make contexts of their own, and the last one made is current."""
+    with session_gl_context:
+        yield session_gl_context
 
 
 @pytest.fixture(scope="session")

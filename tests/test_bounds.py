@@ -77,17 +77,21 @@ def test_a_sliver_is_refused_at_once_with_its_numbers(thickness, monkeypatch):
 
 
 def test_a_thin_neck_the_estimate_misses_stops_at_the_vertex_cap(monkeypatch):
+    from ebd.solver import trimesh
+
+    cap = 30_000  # a smaller cap than the real one: the same refusal, a tenth of the work
+    monkeypatch.setattr(trimesh, "MAX_STEINER_POINTS", cap)
     a = np.linspace(0.01, 2 * np.pi - 0.01, 200)
     disc = np.stack([500 + 300 * np.cos(a), 500 + 300 * np.sin(a)], axis=1)
     half = 0.15e-3
     neck = [[799.9, 500 - half], [1000, 500 - half], [1000, 500 + half], [799.9, 500 + half]]
     poly = np.vstack([disc, neck])
-    assert estimate_vertices(poly, 60.0) < MAX_STEINER_POINTS  # a fat shape with a thin part
+    assert estimate_vertices(poly, 60.0) < cap  # a fat shape with a thin part
     calls = triangle_calls(monkeypatch)
-    with pytest.raises(ContourError, match=f"needs more than {MAX_STEINER_POINTS} vertices"):
+    with pytest.raises(ContourError, match=f"needs more than {cap} vertices"):
         triangulate(poly, (), 60.0)
     # one run of Triangle, told to add at most the cap of points: that bounds its work
-    assert len(calls) == 1 and f"S{MAX_STEINER_POINTS}" in calls[0]
+    assert len(calls) == 1 and f"S{cap}" in calls[0]
 
 
 def test_the_vertex_estimate_is_close_for_strips():
