@@ -81,6 +81,8 @@ def _run_compare(args: argparse.Namespace) -> None:
     if unknown:
         raise UserError(f"unknown {kind} method {unknown[0]!r} (choose from {', '.join(known)})")
     sx, sy = _scale(args.scale)
+    if not 16 <= args.thumb_height <= 2000:
+        raise UserError("--thumb-height must be between 16 and 2000")
     render = compare.headless_renderer()
     comps, rows = [], []
     for path in args.inputs:
@@ -101,8 +103,6 @@ def _run_compare(args: argparse.Namespace) -> None:
         rows.append((name, [(e.method, pic, compare.caption(e))
                             for e, pic in zip(comp.entries, pictures)]))
         print(f"{name}: {', '.join(e.method for e in comp.entries)}", file=sys.stderr)
-    if not 16 <= args.thumb_height <= 2000:
-        raise UserError("--thumb-height must be between 16 and 2000")
     fig = compare.figure(rows, cell_height=args.thumb_height)
     save_image(args.output, np.dstack([np.asarray(fig), np.full(fig.size[::-1], 255, np.uint8)]))
     table = compare.table_rows(comps)

@@ -109,8 +109,9 @@ def _read_only(path: Path) -> bool:
 
 def check_writable(path: str | os.PathLike, folder: bool = False) -> Path:
     """Refuse an output path whose folder is missing, not writable or read-only, that is
-    a folder (unless ``folder``: the output is one) or a read-only file, a name the system
-    cannot hold (:func:`ebd.outputs.check_name`) and a symlink loop."""
+    a folder (unless ``folder``: the output is one), a read-only file or a special file (a
+    device, a FIFO, a socket), a name the system cannot hold
+    (:func:`ebd.outputs.check_name`) and a symlink loop."""
     path = check_name(path, "output")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
@@ -118,7 +119,9 @@ def check_writable(path: str | os.PathLike, folder: bool = False) -> Path:
     if (not os.access(parent, os.W_OK, effective_ids=os.access in os.supports_effective_ids)
             or _read_only(parent)):
         raise UserError(f"cannot write {path}: folder {parent} is not writable")
-    existing_kind(path, "output")  # a symlink loop is refused
+    kind = existing_kind(path, "output")  # a symlink loop is refused
+    if kind not in (None, "file", "folder"):
+        raise UserError(f"cannot write {path}: it is {kind}; only regular files are replaced")
     if path.is_dir() and not folder:
         raise UserError(f"cannot write {path}: it is a folder")
     if path.is_file() and _read_only(path):

@@ -162,10 +162,14 @@ def _read_record() -> dict[str, list[int]]:
 
 @contextlib.contextmanager
 def _record_locked() -> Iterator[None]:
-    """The record's lock (POSIX advisory locks; nothing elsewhere)."""
-    path = _record_path()
+    """The record's lock (POSIX advisory locks; nothing elsewhere): a regular file, never
+    opened through a symlink nor blocking on a FIFO (an OSError otherwise)."""
+    path = _record_path().with_suffix(".lock")
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_suffix(".lock"), "a") as lock:
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    with open(os.open(path, flags, 0o666), "rb") as lock:
+        if not stat.S_ISREG(os.fstat(lock.fileno()).st_mode):
+            raise OSError(f"{shown(path)} is not a regular file")
         try:
             import fcntl
         except ImportError:
