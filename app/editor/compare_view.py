@@ -25,6 +25,7 @@ from PySide6.QtWidgets import (
 )
 from superqt.utils import create_worker
 
+from ebd.editor.exporter import check_export_paths
 from ebd.editor.worker import first_line
 from ebd.io.files import save_image
 from ebd.jobs import compare
@@ -130,7 +131,9 @@ class CompareDialog(QDialog):
             return
         rgba = np.dstack([self.figure, np.full(self.figure.shape[:2], 255, np.uint8)])
         try:
+            plan = check_export_paths(self.parent().doc, path)
             save_image(path, rgba)
+            plan.remember()
         except Exception as exc:  # UserError or OSError: say it, keep the dialog
             QMessageBox.warning(self, "Cannot save", str(exc))
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from PySide6.QtGui import QSurfaceFormat
 from PySide6.QtWidgets import QApplication, QMessageBox
@@ -12,6 +13,8 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 from ebd.editor.settings import parse_backdrop
 from ebd.editor.window import SAMPLE, MainWindow, one_line
 from ebd.errors import UserError
+from ebd.io.files import atomic_write
+from ebd.io.outputs import OutputPlan
 from ebd.resources import asset_path
 
 
@@ -80,12 +83,39 @@ def run(app: QApplication, window: MainWindow, args: argparse.Namespace) -> int:
     elif args.screenshot or not window.offer_recovery():
         window.open_path(asset_path(SAMPLE))
     if args.screenshot:
-        converged = window.wait_converged(120, background=True)
-        window.screenshot().save(args.screenshot)
+        try:
+            plan = screenshot_plan(args, window.doc)
+            converged = window.wait_converged(120, background=True)
+            image = window.screenshot()
+            atomic_write(args.screenshot, lambda tmp: _save_qimage(image, tmp, args.screenshot))
+        except UserError as exc:
+            print(f"ebd-editor: error: {one_line(exc)}", file=sys.stderr)
+            window.close()
+            return 2
+        plan.remember()
         window.doc.undo_stack.setClean()
         window.close()
         return 0 if converged else 1
     return app.exec()
+
+
+def screenshot_plan(args: argparse.Namespace, doc) -> OutputPlan:
+    """The checked plan of ``--screenshot``: it may replace neither the file opened nor the
+    document's image or project, nor a special file (:class:`ebd.io.outputs.OutputPlan`)."""
+    plan = OutputPlan()
+    plan.read("the file opened", args.path)
+    plan.read("the image", doc.image_path)
+    plan.read("the project", doc.path)
+    plan.write("--screenshot", args.screenshot)
+    plan.check()
+    return plan
+
+
+def _save_qimage(image, tmp: Path, path: str) -> None:
+    """Encode ``image`` into ``tmp`` in the format of ``path``'s suffix (PNG without one)."""
+    fmt = Path(path).suffix.lstrip(".").upper() or "PNG"
+    if not image.save(str(tmp), fmt):
+        raise OSError(f"Qt cannot write a {fmt} image")
 
 
 if __name__ == "__main__":
