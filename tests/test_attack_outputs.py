@@ -145,16 +145,12 @@ def test_the_compare_figure_is_never_saved_over_the_image(qtbot, photo, monkeypa
     assert warnings and "same file" in warnings[0]
 
 
-@pytest.mark.xfail(strict=True, reason="ebd.jobs.batch.collect_items keys the outputs it has "
-                   "seen by their spelling (item.output); it must key them by "
-                   "_output_key(item.output), the entry a write replaces (its folder "
-                   "resolved), so that two outputs through a symlink inside OUTDIR meet")
 def test_two_inputs_written_to_one_file_through_a_symlink_inside_outdir(tmp_path):
     """Defect: with ``OUT/sub`` a symlink to ``OUT/other`` (inside OUT, so allowed),
     ``IN/sub/b.png`` and ``IN/other/b.png`` both write ``OUT/other/b.png``: the second is
     reported "already complete" (holding the other's picture) or replaces it. One of them
     must be a failed row ("is written to ... too")."""
-    from ebd.jobs import batch
+    from ebd.jobs.batch.inputs import collect_items
     from ebd.jobs.resizing import SizeRule
 
     for sub in ("sub", "other"):
@@ -162,7 +158,7 @@ def test_two_inputs_written_to_one_file_through_a_symlink_inside_outdir(tmp_path
         Image.new("RGB", (32, 24)).save(tmp_path / "IN" / sub / "b.png")
     (tmp_path / "OUT" / "other").mkdir(parents=True)
     (tmp_path / "OUT" / "sub").symlink_to("other")
-    collected = batch.collect_items([str(tmp_path / "IN")], str(tmp_path / "OUT"),
+    collected = collect_items([str(tmp_path / "IN")], str(tmp_path / "OUT"),
                                     SizeRule(width=40))
     assert len(collected.items) == 1
     assert len(collected.refused) == 1 and "too" in collected.refused[0]["error"]

@@ -117,7 +117,7 @@ def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
         item = BatchItem(source, join(outdir, _output_name(relative, output_format, kind)),
                          row_rule or rule, _mask_path(source, protect), _mask_path(source, keep),
                          kind, outdir)
-        error = outputs.get(item.output)
+        error = outputs.get(_output_key(item.output))  # two spellings of one entry meet
         if error is not None:
             error = f"{error} is written to {item.output} too: give the inputs other names"
         elif _output_key(item.output) in read:
@@ -131,7 +131,7 @@ def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
         if error is not None:
             refused.append(result_row(source, item.output, "failed", error=one_line(error)))
             continue
-        outputs[item.output] = source
+        outputs[_output_key(item.output)] = source
         items.append(item)
     return Collected(items, refused, inside, repeated)
 
