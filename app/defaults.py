@@ -36,7 +36,7 @@ CUT_THRESHOLD = 0.5
 
 #: The fills of the area a deformed object leaves (ebd.model.inpaint_patch), and the default.
 FILLS = ("shiftmap", "telea", "fsr")
-FILL = "telea"  # no seam, no pasted structure (README: "The fill")
+FILL = "telea"  # no seam, no pasted structure (docs/cli.md: the fill)
 
 __all__ = ["BETA", "CELL", "CUT_THRESHOLD", "DEFORM_METHOD", "ETA", "EXPANSION", "FILL", "FILLS",
            "FPS", "FRAMES", "GAMMA", "INTERPOLATION", "LAMBDA_R", "LAMBDA_S", "MAX_AREA",

@@ -144,7 +144,7 @@ def _frame_rate(path: Path, ticks: np.ndarray, tick: Fraction) -> Fraction:
         ms = float(tick) * 1000.0
         raise UserError(f"video {path} has a variable frame rate (frames {low * ms:.4g} to "
                         f"{high * ms:.4g} ms apart): convert it to a constant rate first "
-                        "(README, Video)")
+                        "(docs/pipelines.md, Video)")
     rate = Fraction(len(ticks) - 1) / (int(ticks[-1] - ticks[0]) * tick)
     return check_rate(path, rate.limit_denominator(1001))
 
