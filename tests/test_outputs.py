@@ -207,6 +207,21 @@ def children(pid: int) -> list[int]:
     return found
 
 
+def ffmpeg_children(pid: int) -> list[int]:
+    """The children of ``pid`` that run ffmpeg (or the fake one, or the ``sleep`` it
+    execs): not the other processes a start-up spawns (ctypes' ``ldconfig`` looking for
+    libEGL)."""
+    found = []
+    for child in children(pid):
+        try:
+            cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"ffmpeg" in cmdline or cmdline.startswith(b"sleep"):
+            found.append(child)
+    return found
+
+
 def gone(pid: int) -> bool:
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
@@ -223,7 +238,7 @@ def test_sigterm_cleans_up_like_ctrl_c(tmp_path, name):
         if name == "frames/":
             wait_for(lambda: partial_frames(tmp_path), "frames in the temporary folder")
         else:
-            wait_for(lambda: children(proc.pid), "ffmpeg")
+            wait_for(lambda: ffmpeg_children(proc.pid), "ffmpeg")
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
     finally:
@@ -244,7 +259,7 @@ def test_sigkill_leftovers_go_at_the_next_write_and_ffmpeg_dies_too(tmp_path, na
         if name == "frames/":
             wait_for(lambda: partial_frames(tmp_path), "frames in the temporary folder")
         else:
-            child = wait_for(lambda: children(proc.pid), "ffmpeg")[0]
+            child = wait_for(lambda: ffmpeg_children(proc.pid), "ffmpeg")[0]
         proc.kill()
         proc.wait(timeout=30)
     finally:
