@@ -76,10 +76,9 @@ def _run_animate(args: argparse.Namespace) -> None:
     from ebd.render.platform import check_output_size
 
     takes = (kinds.MESH, kinds.GIF, kinds.MP4, kinds.FRAMES)
-    kind = kinds.output_kind(args.output, takes)
-    mesh_kind = motion.mesh_export_kind(args.output) if kind == kinds.MESH else None
     # a frames folder replaces only its own earlier frames (FrameWriter checks them)
-    plan = output_plan(args, takes)
+    plan, kind = output_plan(args, takes)
+    mesh_kind = motion.mesh_export_kind(args.output) if kind == kinds.MESH else None
     if mesh_kind is not None:
         if args.size is not None or args.background != "auto" or args.canvas is not None:
             raise UserError(f"--size, --background and --canvas are for pictures: {args.output} "

@@ -55,8 +55,7 @@ def _run_deform(args: argparse.Namespace) -> None:
     from ebd.exports.openraster import write_openraster
     from ebd.jobs import deforming
 
-    plan = output_plan(args, (kinds.PICTURE, kinds.LAYERED, kinds.MESH))
-    kind = kinds.output_kind(args.output, (kinds.PICTURE, kinds.LAYERED, kinds.MESH))
+    plan, kind = output_plan(args, (kinds.PICTURE, kinds.LAYERED, kinds.MESH))
     plan.check()  # the outputs alone first, before the project is read
     project = load_checked_project(args.project, args.allow_outside)
     read_project_inputs(plan, args.project, project)

@@ -84,11 +84,11 @@ def load_checked_project(path: str, allow_outside: bool) -> Project:
     return project
 
 
-def output_plan(args: argparse.Namespace, takes: tuple[str, ...]) -> OutputPlan:
-    """The outputs of ``args`` in a plan (:class:`ebd.io.outputs.OutputPlan`), an output
-    of a kind the command does not take (:func:`ebd.exports.kinds.output_kind`) refused; a
-    mesh export's files beside it are side files. The caller adds the inputs and checks
-    the plan before any work."""
+def output_plan(args: argparse.Namespace, takes: tuple[str, ...]) -> tuple[OutputPlan, str]:
+    """The outputs of ``args`` in a plan (:class:`ebd.io.outputs.OutputPlan`), and the
+    kind of ``-o`` (:func:`ebd.exports.kinds.output_kind`; a kind the command does not
+    take is refused); a mesh export's files beside it are side files. The caller adds the
+    inputs and checks the plan before any work."""
     from ebd.exports.kinds import MESH, output_kind
     from ebd.exports.mesh.motion import export_outputs
     from ebd.io.outputs import OutputPlan
@@ -102,7 +102,7 @@ def output_plan(args: argparse.Namespace, takes: tuple[str, ...]) -> OutputPlan:
         plan.write("-o", args.output, folder=kind == "png")
     plan.write("--mesh-out", args.mesh_out)
     plan.write("--report", getattr(args, "report", None))
-    return plan
+    return plan, kind
 
 
 def read_project_inputs(plan: OutputPlan, path: str, project: Project) -> None:

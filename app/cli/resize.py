@@ -89,7 +89,7 @@ def _run_resize(args: argparse.Namespace) -> None:
     video_flags = list(given_video_flags(args))
     if video_flags:
         raise UserError(f"{flag_name(video_flags[0])} is for videos ({args.image} is an image)")
-    plan = output_plan(args, (kinds.PICTURE,))
+    plan, _ = output_plan(args, (kinds.PICTURE,))
     plan.read("the image", args.image)
     plan.read("--protect", args.protect)
     plan.read("--keep-size", args.keep_size)

@@ -129,26 +129,6 @@ def check_writable(path: str | os.PathLike, folder: bool = False) -> Path:
     return path
 
 
-def check_distinct(outputs: Iterable[tuple[str, str | os.PathLike | None]]) -> None:
-    """Refuse two outputs, given as (option, path) pairs, that name the same file or one
-    inside the other: compared after resolving symlinks, and by inode where both exist
-    (hard links)."""
-    seen: list[tuple[str, str, str]] = []
-    for option, path in outputs:
-        if not path:
-            continue
-        check_name(path, option)
-        real = os.path.realpath(path)
-        for other_option, other, other_real in seen:
-            same = real == other_real or (os.path.exists(path) and os.path.exists(other)
-                                          and os.path.samefile(path, other))
-            if same or os.path.commonpath([real, other_real]) in (real, other_real):
-                relation = "are the same file" if same else "overlap (one is inside the other)"
-                raise UserError(f"{other_option} {other} and {option} {path} {relation}: give "
-                                "each output its own path")
-        seen.append((option, str(path), real))
-
-
 def _read_umask() -> int:
     umask = os.umask(0)
     os.umask(umask)
