@@ -16,6 +16,7 @@ from ebd import defaults
 from ebd.errors import UserError
 from ebd.project.document import load_project
 from ebd.project.edits import EditError, EditState
+from ebd.project.objects import ObjectState
 from ebd.project.picking import (
     band_selection,
     click_selection,
@@ -365,8 +366,16 @@ def test_the_keys_around_a_frame():
     assert s.neighbouring_keys(5) == (None, None)
     for f in (0, 10, 20):
         s.set_keyframe(f)
-    assert [k and k[0] for k in s.neighbouring_keys(10)] == [0, 20]
-    assert [k and k[0] for k in s.neighbouring_keys(25)] == [20, None]
+    assert s.neighbouring_keys(10) == (0, 20)
+    assert s.neighbouring_keys(25) == (20, None)
+    # another object's keys count too, and each object's targets come from its own track
+    s.objects.append(ObjectState(contour=list(SQUARE), closed=True, rest=[(5.0, 5.0)],
+                                 targets=[(5.0, 5.0)], keyframes=[(12, ((9.0, 5.0),))]))
+    s.objects[0].closed, s.objects[0].contour = True, list(SQUARE)
+    assert s.neighbouring_keys(10) == (0, 12)
+    s.objects[0].keyframes[1] = (10, ((4.0, 0.0),))
+    assert s.scene_targets_at(10).tolist() == [[4.0, 0.0], [9.0, 5.0]]
+    assert s.scene_targets_at(5).tolist() == [[2.0, 0.0], [9.0, 5.0]]
 
 
 # --- project files ---------------------------------------------------------------------------

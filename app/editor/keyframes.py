@@ -50,26 +50,37 @@ class KeyframesController:
 
     def delete_keyframe(self, frame: int) -> None:
         if self.doc.state.has_keyframe(frame):
-            self.w.objects.edit(f"Delete keyframe {frame}", lambda s: s.delete_keyframe(frame))
+            self._edit_keys(f"Delete keyframe {frame}", lambda s: s.delete_keyframe(frame))
 
     def move_keyframe(self, src: int, dst: int) -> None:
-        if not self.w.objects.edit(f"Move keyframe {src} to {dst}",
-                                   lambda s: s.move_keyframe(src, dst)):
+        if not self._edit_keys(f"Move keyframe {src} to {dst}",
+                               lambda s: s.move_keyframe(src, dst)):
             self.w.timeline.show_state(self.doc.state)  # the diamond goes back
 
+    def _edit_keys(self, text: str, change) -> bool:
+        """Change the keyframes as one undo step, the targets with them: the current
+        frame then shows the new keys' pose, as a scrub to it would."""
+        def keys_and_pose(s) -> None:
+            change(s)
+            s.show_frame(self.current_frame)
+        return self.w.objects.edit(text, keys_and_pose)
+
     def update_onion(self, request: bool = False) -> None:
-        """Outlines of the keyframes before and after the current frame."""
+        """Outlines of the scene at the keyframes before and after the current frame (of
+        any object; each object at its own track's targets there)."""
         s, poses = self.doc.state, self.session.poses
-        if not (self.w.timeline.onion.isChecked() and s.keyframes
-                and self.session.mesh is not None):
+        keyed = sorted({f for o in s.objects for f, _ in o.keyframes})
+        if not (self.w.timeline.onion.isChecked() and keyed and self.session.mesh is not None):
             self._show_onion([])
             return
-        missing = {key: key[1] for key in s.keyframes if key not in poses}
+        targets = {f: s.scene_targets_at(f) for f in keyed}
+        keys = {f: (f, t.tobytes()) for f, t in targets.items()}
+        missing = {keys[f]: t for f, t in targets.items() if keys[f] not in poses}
         if request and missing:  # each keyframe's pose is solved once per mesh
             self.session.post_poses(missing)
         onion = []
-        for key, colour in zip(s.neighbouring_keys(self.current_frame), ONION_COLOURS):
-            pose = None if key is None else poses.get(key)
+        for frame, colour in zip(s.neighbouring_keys(self.current_frame), ONION_COLOURS):
+            pose = None if frame is None else poses.get(keys[frame])
             if pose is not None:
                 onion.append((pose, colour))
         self._show_onion(onion)

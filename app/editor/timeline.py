@@ -22,22 +22,32 @@ from ebd.solver.animation import INTERPOLATIONS
 
 
 class KeyBar(QWidget):
-    """A track of frames: keyframes as diamonds, the playhead as a line.
+    """A ruler over a key track: keyframes as diamonds on the track, the playhead as a
+    line through both.
 
-    Click or drag to scrub; drag a diamond to move its keyframe; right-click a
-    diamond to delete it.
+    Press or drag on the ruler to scrub, and on the track away from the diamonds; the
+    playhead wins over a key under it. Drag a diamond on the track to move its
+    keyframe (the playhead stays); right-click a diamond to delete it.
     """
 
     scrubbed = Signal(int)
     key_moved = Signal(int, int)  # from frame, to frame
     key_deleted = Signal(int)
 
+    #: The ruler's height (px), over the key track.
+    RULER = 16
+    #: How near the playhead (px) a press takes the playhead rather than a key.
+    PLAYHEAD_GRIP = 3.0
+    #: How near a diamond's centre (px) a press takes its key.
+    KEY_GRIP = 6.0
+
     def __init__(self, parent=None):
         super().__init__(parent)
-        self.setMinimumHeight(34)
+        self.setMinimumHeight(self.RULER + 26)
         self.n_frames, self.frame, self.keys = defaults.FRAMES, 0, []
         self._dragging_key: int | None = None
         self._drag_to: int | None = None
+        self._scrubbing = False
 
     def _x(self, frame: float) -> float:
         return 8 + (self.width() - 16) * frame / max(self.n_frames - 1, 1)
@@ -46,26 +56,33 @@ class KeyBar(QWidget):
         f = (x - 8) / max(self.width() - 16, 1) * max(self.n_frames - 1, 1)
         return int(min(max(round(f), 0), self.n_frames - 1))
 
-    def _key_at(self, x: float) -> int | None:
-        for k in self.keys:
-            if abs(self._x(k) - x) <= 6:
-                return k
-        return None
+    def track_y(self) -> float:
+        """The key track's middle, where the diamonds are drawn."""
+        return self.RULER + (self.height() - self.RULER) / 2
+
+    def key_at(self, x: float, y: float) -> int | None:
+        """The key a press at (x, y) takes: one on the track, not under the playhead."""
+        if y < self.RULER or abs(x - self._x(self.frame)) <= self.PLAYHEAD_GRIP:
+            return None
+        near = [k for k in self.keys if abs(self._x(k) - x) <= self.KEY_GRIP]
+        return min(near, key=lambda k: abs(self._x(k) - x)) if near else None
 
     def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
         p = QPainter(self)
         p.setRenderHint(QPainter.Antialiasing)
-        h = self.height()
+        h, ruler = self.height(), self.RULER
         p.fillRect(self.rect(), QColor(40, 40, 44))
+        p.fillRect(QRectF(0, 0, self.width(), ruler), QColor(56, 56, 62))
         p.setPen(QPen(QColor(110, 110, 120), 1))
         step = max(1, self.n_frames // 24)
         for f in range(0, self.n_frames, step):
             x = self._x(f)
-            p.drawLine(QPointF(x, h - 8), QPointF(x, h - 3))
+            p.drawLine(QPointF(x, ruler - 5), QPointF(x, ruler - 1))
         keys = [self._drag_to if k == self._dragging_key and self._drag_to is not None else k
                 for k in self.keys]
+        y = self.track_y()
         for k in keys:
-            x, y = self._x(k), h / 2 - 2
+            x = self._x(k)
             diamond = QPolygonF([QPointF(x, y - 7), QPointF(x + 6, y), QPointF(x, y + 7),
                                  QPointF(x - 6, y)])
             p.setBrush(QColor(255, 200, 40) if k == self.frame else QColor(200, 160, 60))
@@ -74,12 +91,15 @@ class KeyBar(QWidget):
         x = self._x(self.frame)
         p.setPen(QPen(QColor(80, 180, 255), 2))
         p.drawLine(QPointF(x, 0), QPointF(x, h))
+        p.setBrush(QColor(80, 180, 255))
+        p.drawPolygon(QPolygonF([QPointF(x - 5, 0), QPointF(x + 5, 0), QPointF(x, 7)]))
         p.setPen(QColor(220, 220, 220))
-        p.drawText(QRectF(0, 0, self.width() - 4, 14), Qt.AlignRight, f"{self.frame}")
+        p.drawText(QRectF(0, 0, self.width() - 4, ruler), Qt.AlignRight | Qt.AlignVCenter,
+                   f"{self.frame}")
 
     def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt API
-        x = event.position().x()
-        key = self._key_at(x)
+        x, y = event.position().x(), event.position().y()
+        key = self.key_at(x, y)
         if event.button() == Qt.RightButton and key is not None:
             menu = QMenu(self)
             menu.addAction(f"Delete keyframe {key}", lambda: self.key_deleted.emit(key))
@@ -89,6 +109,9 @@ class KeyBar(QWidget):
             return
         if key is not None:
             self._dragging_key, self._drag_to = key, key
+            self.update()
+            return
+        self._scrubbing = True
         self.scrubbed.emit(self._frame_at(x))
 
     def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt API
@@ -98,9 +121,11 @@ class KeyBar(QWidget):
         if self._dragging_key is not None:
             self._drag_to = f
             self.update()
-        self.scrubbed.emit(f)
+        elif self._scrubbing:
+            self.scrubbed.emit(f)
 
     def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
+        self._scrubbing = False
         if self._dragging_key is not None:
             src, dst = self._dragging_key, self._drag_to
             self._dragging_key = self._drag_to = None

@@ -15,7 +15,7 @@ from ebd.errors import UserError
 from ebd.io.values import number, whole
 from ebd.project.document import MAX_DEPTH, Project
 from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
-from ebd.project.objects import ActiveAttribute, Key, ObjectState, Point, as_point, hole_fits
+from ebd.project.objects import ActiveAttribute, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
@@ -470,11 +470,18 @@ class EditState:
             raise EditError(f"Frame {dst} already has a keyframe")
         self.keyframes = sorted((dst if f == src else f, t) for f, t in self.keyframes)
 
-    def neighbouring_keys(self, frame: int) -> tuple[Key | None, Key | None]:
-        """The last keyframe before ``frame`` and the first after it (None: there is none)."""
-        before = [k for k in self.keyframes if k[0] < frame]
-        after = [k for k in self.keyframes if k[0] > frame]
-        return (before[-1] if before else None), (after[0] if after else None)
+    def neighbouring_keys(self, frame: int) -> tuple[int | None, int | None]:
+        """The last frame before ``frame`` where any object has a keyframe, and the first
+        after it (None: there is none)."""
+        keyed = {f for o in self.objects for f, _ in o.keyframes}
+        before = [f for f in keyed if f < frame]
+        after = [f for f in keyed if f > frame]
+        return (max(before) if before else None), (min(after) if after else None)
+
+    def scene_targets_at(self, frame: float) -> np.ndarray:
+        """The scene's handle targets at ``frame`` (as :meth:`scene_targets`)."""
+        tracks = [self.objects[i].track() for i in self.ready_objects()]
+        return Animation(self.fps, self.n_frames, self.interpolation, tracks).targets(frame)
 
     def show_frame(self, frame: int) -> bool:
         """Set each keyed object's targets to its track's at ``frame``; false when no

@@ -1,0 +1,141 @@
+"""The timeline with several objects: the onion skin of a scene whose objects have their
+own handles and keys, and the key track's gestures (the playhead over a key, a key
+dragged, the picture after a scrub)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from PIL import Image
+from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtGui import QMouseEvent
+from PySide6.QtWidgets import QApplication
+
+from ebd.jobs import deforming
+
+from .test_editor import dialogs, editor  # noqa: F401 - fixtures
+
+#: Three squares of a 300x200 image, and the handles (rest points) of each: 1, 2 and 3.
+SQUARES = [[(20, 60), (90, 60), (90, 140), (20, 140)],
+           [(115, 60), (185, 60), (185, 140), (115, 140)],
+           [(210, 60), (280, 60), (280, 140), (210, 140)]]
+HANDLES = [[(55, 100)], [(130, 100), (170, 100)], [(225, 80), (265, 80), (245, 125)]]
+
+
+def three_squares(folder) -> str:
+    """A project of three objects: the first keyed at frames 0 and 10, the second at 0
+    and 20, the third not keyed (its handles hold still)."""
+    img = np.full((200, 300, 3), 255, np.uint8)
+    for (x0, y0), _, (x1, y1), _ in SQUARES:
+        img[y0:y1, x0:x1] = (200, 40 + x0 // 2, 60)
+    Image.fromarray(img).save(folder / "three.png")
+    moves = [(0, 30), (15, 0), None]
+    objects = []
+    for contour, rest, move in zip(SQUARES, HANDLES, moves):
+        handles = [{"rest": list(p), "target": list(p)} for p in rest]
+        obj = {"contour": contour, "handles": handles, "mesh": {"max_area": 120}}
+        if move is not None:
+            last = 10 if move[1] else 20
+            moved = [[x + move[0], y + move[1]] for x, y in rest]
+            obj["keyframes"] = [{"frame": 0, "targets": [list(p) for p in rest]},
+                                {"frame": last, "targets": moved}]
+        objects.append(obj)
+    doc = {"image": "three.png", "animation": {"frames": 24}, "objects": objects}
+    path = folder / "three.ebd.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def at_handles(w, vertices: np.ndarray) -> np.ndarray:
+    return vertices[w.mesh.handles]
+
+
+def vertex_targets(w, targets: np.ndarray) -> np.ndarray:
+    """Where the handles' vertices go for scene ``targets``."""
+    rest = np.concatenate([np.asarray(o.rest, float) for o in w.doc.state.objects])
+    return targets + w.mesh.rest[w.mesh.handles] - rest
+
+
+def test_onion_skin_with_three_objects_of_their_own_handles(editor, qtbot, tmp_path):
+    w = editor
+    failures: list[str] = []
+    w.worker.signals.failed.connect(failures.append)
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 6, timeout=15000)
+    w.doc.state.select_object(1)  # the edited object is not the one whose keys are nearest
+    w.timeline.onion.setChecked(True)
+    w.timeline.set_frame(5)
+    qtbot.waitUntil(lambda: len(w.canvas.onion) == 2, timeout=20000)
+    assert not failures
+    (before, _), (after, _) = w.canvas.onion
+    s = w.doc.state
+    assert s.neighbouring_keys(5) == (0, 10)
+    for pose, frame in ((before, 0), (after, 10)):
+        expected = vertex_targets(w, s.scene_targets_at(frame))
+        assert np.abs(at_handles(w, pose) - expected).max() < 1e-6
+    # at frame 10 the second object is halfway to its last key, the third where it was
+    assert np.allclose(s.scene_targets_at(10)[1:3], [[137.5, 100], [177.5, 100]])
+    assert np.allclose(s.scene_targets_at(10)[3:], HANDLES[2])
+    # past the first object's last key, the next key is the second object's
+    w.timeline.set_frame(15)
+    qtbot.waitUntil(lambda: len(w.canvas.onion) == 2 and np.abs(
+        at_handles(w, w.canvas.onion[1][0])
+        - vertex_targets(w, s.scene_targets_at(20))).max() < 1e-6, timeout=20000)
+    assert not failures
+
+
+def bar_event(bar, kind: str, x: float, y: float) -> None:
+    """A left-button mouse event on the timeline's key bar, at widget point (x, y)."""
+    local = QPointF(x, y)
+    glob = QPointF(bar.mapToGlobal(local.toPoint()))
+    types = {"press": QEvent.MouseButtonPress, "move": QEvent.MouseMove,
+             "release": QEvent.MouseButtonRelease}
+    held = Qt.NoButton if kind == "release" else Qt.LeftButton
+    button = Qt.NoButton if kind == "move" else Qt.LeftButton
+    QApplication.sendEvent(bar, QMouseEvent(types[kind], local, glob, button, held,
+                                            Qt.NoModifier))
+
+
+def settled_solve(w, frame: int) -> np.ndarray:
+    """The command line's picture of the project at ``frame`` (a cold solve)."""
+    w.doc.state.show_frame(frame)
+    return deforming.solve_project(w.doc.to_project()).result.vertices
+
+
+def test_a_scrub_from_a_key_leaves_the_key_and_shows_the_frame(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    bar, s = w.timeline.bar, w.doc.state
+    w.timeline.set_frame(10)  # the playhead on the first object's last key
+    assert w.wait_converged()
+    keys = [list(o.keyframes) for o in s.objects]
+    # pressed on the playhead, on the key track and on the ruler: a scrub each time
+    for y in (bar.track_y(), bar.RULER / 2):
+        x = bar._x(10)
+        bar_event(bar, "press", x, y)
+        for f in (9, 7, 4):
+            bar_event(bar, "move", bar._x(f), y)
+        bar_event(bar, "release", bar._x(4), y)
+        assert w.current_frame == 4 and bar.frame == 4
+        assert [list(o.keyframes) for o in s.objects] == keys
+        w.timeline.set_frame(10)
+    # after the scrub, the canvas settles on the frame's own picture
+    bar_event(bar, "press", bar._x(10), bar.RULER / 2)
+    bar_event(bar, "move", bar._x(6), bar.RULER / 2)
+    bar_event(bar, "release", bar._x(6), bar.RULER / 2)
+    assert w.wait_converged()
+    shown = w.canvas.vertices.copy()
+    assert np.abs(shown - settled_solve(w, 6)).max() <= 0.25
+    # a key beside the playhead is dragged on the key track, and the playhead stays:
+    # the frame shows the moved keys' pose at once, and settles on its picture
+    w.timeline.set_frame(4)
+    assert w.wait_converged()
+    bar_event(bar, "press", bar._x(10), bar.track_y())
+    bar_event(bar, "move", bar._x(14), bar.track_y())
+    bar_event(bar, "release", bar._x(14), bar.track_y())
+    assert w.current_frame == 4 and [f for f, _ in s.objects[0].keyframes] == [0, 14]
+    assert w.doc.undo_stack.undoText() == "Move keyframe 10 to 14"
+    assert np.allclose(s.scene_targets(), s.scene_targets_at(4))
+    assert w.wait_converged()
+    assert np.abs(w.canvas.vertices - settled_solve(w, 4)).max() <= 0.25
