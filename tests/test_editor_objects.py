@@ -111,3 +111,48 @@ def test_an_overlapping_contour_is_refused_and_the_work_kept(editor, qtbot, tmp_
     assert w.doc.state.objects[0].closed and len(w.doc.state.objects) == 2
     w.delete_object()
     assert len(w.doc.state.objects) == 1 and w.doc.state.closed
+
+
+def ring_point(w, centre, degrees: float) -> np.ndarray:
+    """The scene point on the rotation ring around ``centre`` at ``degrees``
+    (counter-clockwise on screen)."""
+    r = w.tools["handles"].RING / w.canvas.zoom
+    a = np.radians(degrees)
+    return np.asarray(centre, float) + r * np.array([np.cos(a), -np.sin(a)])
+
+
+def test_the_rotation_ring_and_the_angle_field_turn_a_handle(editor, qtbot, tmp_path):
+    w = editor
+    w.open_path(tmp_path / squares_image(tmp_path))
+    draw(w, RED_SQUARE)
+    for p in [(50, 100), (120, 100)]:
+        click(w.canvas, p)
+    settle(w, qtbot, 2)
+    click(w.canvas, (50, 100))  # the handle alone is selected: its ring shows
+    field = w.pins.field
+    assert w.tools["handles"].selected == {0} and field.fixed.isEnabled()
+    assert not field.fixed.isChecked()
+    centre = w.doc.state.targets[0]
+    # grab the ring at 20 degrees, go round by 125 degrees
+    mouse(w.canvas, "press", ring_point(w, centre, 20.0))
+    for a in np.linspace(20.0, 145.0, 12):
+        mouse(w.canvas, "move", ring_point(w, centre, a))
+    mouse(w.canvas, "release", ring_point(w, centre, 145.0))
+    assert abs(w.doc.state.angles[0] - 125.0) <= 1.0
+    assert w.doc.undo_stack.undoText() == "Turn handle" and w.doc.state.targets[0] == centre
+    assert field.fixed.isChecked() and abs(field.angle.value() - 125.0) <= 1.0
+    settle(w, qtbot, 2)
+    # the panel's field sets the angle exactly, as one undo step
+    field.angle.setValue(-30.0)
+    assert w.doc.state.angles[0] == -30.0
+    assert w.doc.undo_stack.undoText() == "Set handle angle"
+    w.doc.undo_stack.undo()
+    assert abs(w.doc.state.angles[0] - 125.0) <= 1.0 and abs(field.angle.value() - 125.0) <= 1.0
+    field.fixed.setChecked(False)
+    assert w.doc.state.angles[0] is None
+    # with two handles selected there is no ring, and the field is off: the press on
+    # the shape where the ring was adds a handle
+    w.tools["handles"].selected = {0, 1}
+    assert not field.fixed.isEnabled()
+    click(w.canvas, ring_point(w, centre, 0.0))
+    assert w.doc.state.angles[0] is None and len(w.doc.state.targets) == 3

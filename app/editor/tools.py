@@ -261,15 +261,21 @@ class SelectTool(Tool):
 class HandleTool(Tool):
     """Click inside the shape to add a handle (inside another object: edit that one);
     drag handles (Shift adds to the selection, a drag on empty space selects with a
-    rubber band); Ctrl-drag a handle to pin another point of the shape with it;
-    Alt-drag around a handle to fix the rotation there; Del deletes."""
+    rubber band); Ctrl-drag a handle to pin another point of the shape with it; drag
+    the ring around a selected handle (or Alt-drag around a handle) to fix the rotation
+    there; Del deletes."""
 
     #: Length (screen px) of the tick that shows a handle's fixed angle.
     TICK = 16.0
+    #: The rotation ring's radius around a selected handle, and how near it a press
+    #: takes it (screen px).
+    RING, RING_GRIP = 32.0, 6.0
 
     def __init__(self, editor: ToolHost):
         super().__init__(editor)
-        self.selected: set[int] = set()
+        self._selected: frozenset[int] = frozenset()
+        #: called with the selection whenever it changes (the panel's angle field)
+        self.selection_changed: list = []
         self._drag_from: np.ndarray | None = None
         self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
@@ -277,8 +283,37 @@ class HandleTool(Tool):
         self._turn: tuple[int, float, float] | None = None  # handle, its angle, the mouse's
         self._before = None
 
+    @property
+    def selected(self) -> frozenset[int]:
+        """The selected handles' indices in the active object."""
+        return self._selected
+
+    @selected.setter
+    def selected(self, indices) -> None:
+        indices = frozenset(indices)
+        if indices != self._selected:
+            self._selected = indices
+            for listener in self.selection_changed:
+                listener(indices)
+
     def handle_at(self, p) -> int | None:
         return pick(self.doc.state.targets, p, self.canvas.pick_radius())
+
+    def ring_at(self, p) -> int | None:
+        """The handle whose rotation ring lies under ``p`` (the one selected handle's)."""
+        if len(self.selected) != 1:
+            return None
+        i = next(iter(self.selected))
+        if i >= len(self.doc.state.targets):
+            return None
+        gap = np.linalg.norm(np.subtract(p, self.doc.state.targets[i])) * self.canvas.zoom
+        return i if abs(gap - self.RING) <= self.RING_GRIP else None
+
+    def _start_turn(self, i: int, p) -> None:
+        """Turn handle ``i`` with the mouse, from its angle and the press at ``p``."""
+        self.selected = {i}
+        start = self.doc.state.angles[i] or 0.0
+        self._turn = (i, start, screen_angle(np.asarray(self.doc.state.targets[i]), p))
 
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -286,11 +321,12 @@ class HandleTool(Tool):
         s = self.doc.state
         shift = bool(event.modifiers() & Qt.ShiftModifier)
         i = self.handle_at(p)
+        ring = self.ring_at(p) if i is None else None
         self._before = self.doc.snapshot()
         if i is not None and event.modifiers() & Qt.AltModifier:
-            self.selected = {i}
-            start = s.angles[i] or 0.0
-            self._turn = (i, start, screen_angle(np.asarray(s.targets[i]), p))
+            self._start_turn(i, p)
+        elif ring is not None:
+            self._start_turn(ring, p)
         elif i is not None and event.modifiers() & Qt.ControlModifier:
             self.selected, self._repin = {i}, i
         elif i is not None:
@@ -321,10 +357,12 @@ class HandleTool(Tool):
 
     def move(self, p, event) -> None:
         if self._turn is not None:
-            i, start, grabbed = self._turn
+            i, angle, last = self._turn
             s = self.doc.state
-            turned = screen_angle(np.asarray(s.targets[i]), p) - grabbed
-            s.set_angle(i, round(start + (turned + 180.0) % 360.0 - 180.0, 1))
+            now = screen_angle(np.asarray(s.targets[i]), p)
+            angle += (now - last + 180.0) % 360.0 - 180.0  # round and round: whole turns add
+            self._turn = (i, angle, now)
+            s.set_angle(i, round(angle, 1))
             self.editor.sync()  # the same mesh and handles: new local-step targets
             self.canvas.update()
         elif self._repin is not None:
@@ -369,7 +407,7 @@ class HandleTool(Tool):
         before = self.doc.snapshot()
         n = len(self.selected)
         self.doc.state.remove_handles(self.selected)
-        self.selected = set()
+        self.selected = frozenset()
         self.doc.commit(before, "Delete handle" if n == 1 else f"Delete {n} handles")
 
     def key(self, event) -> bool:
@@ -421,11 +459,28 @@ class HandleTool(Tool):
                     [np.cos(a), -np.sin(a)], axis=1)
                 ticks = np.stack([t[fixed], tip], axis=1).reshape(-1, 2)
                 out.append((ticks, _colours(SELECTED, len(ticks)), moderngl.LINES, 1.0))
+            if len(self.selected) == 1 and next(iter(self.selected)) < len(t):
+                out.extend(self._ring(t[next(iter(self.selected))]))
         if self._band is not None:
             (x0, y0), (x1, y1) = self._band
             rect = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
             out.append((rect, _colours((1, 1, 1, 0.8), 4), moderngl.LINE_LOOP, 1.0))
         return out
+
+    def _ring(self, centre: np.ndarray) -> list:
+        """The rotation ring around the selected handle at ``centre``, with a knob at its
+        angle (at 0 degrees while it turns freely)."""
+        i = next(iter(self.selected))
+        r = self.RING / self.canvas.zoom
+        a = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+        ring = centre + r * np.stack([np.cos(a), np.sin(a)], axis=1)
+        angle = np.radians(self.doc.state.angles[i] or 0.0)
+        knob = centre + r * np.array([[np.cos(angle), -np.sin(angle)]])
+        edge = centre + (r + 1.0 / self.canvas.zoom) * (ring - centre) / r
+        return [(edge, _colours(OUTLINE, len(edge)), moderngl.LINE_LOOP, 1.0),
+                (ring, _colours(SELECTED, len(ring)), moderngl.LINE_LOOP, 1.0),
+                (knob, _colours(OUTLINE, 1), moderngl.POINTS, 9.0),
+                (knob, _colours(SELECTED, 1), moderngl.POINTS, 6.0)]
 
 
 class BrushTool(Tool):
