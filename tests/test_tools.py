@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from PySide6.QtCore import Qt
 
-from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, ToolHost
+from ebd.editor.brush import BrushTool
+from ebd.editor.tools import ContourTool, HandleTool, SelectTool, ToolHost
 from ebd.project.edits import EditState
 
 CUP = [(180.0, 80.0), (420.0, 80.0), (470.0, 180.0), (430.0, 330.0), (200.0, 330.0),

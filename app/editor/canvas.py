@@ -1,7 +1,7 @@
 """The editor's canvas: an OpenGL window drawing with the project's moderngl renderer.
 
 It shows the (deformed or resized) image mesh and the overlays, keeps the
-view (zoom about the cursor, pan, fit) and hands mouse and key events, in
+view (zoom about the cursor, pan, fit) and hands mouse, pen and key events, in
 image coordinates, to the active tool (:mod:`ebd.editor.tools`).
 
 It draws a display-resolution copy of the image (:mod:`ebd.display`): the proxy, a
@@ -22,7 +22,7 @@ import cv2
 import moderngl
 import numpy as np
 from PySide6.QtCore import QEvent, QPointF, Qt, QTimer
-from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QWheelEvent
+from PySide6.QtGui import QAction, QKeySequence, QMouseEvent, QTabletEvent, QWheelEvent
 from PySide6.QtOpenGL import QOpenGLWindow
 
 from ebd.editor.canvas_detail import DetailLevels
@@ -400,6 +400,15 @@ class Canvas(ViewTransform, DetailLevels, QOpenGLWindow):
             if event.button() == Qt.RightButton:
                 self.tool.context_menu(self.to_scene(event.position()),
                                        event.globalPosition().toPoint())
+
+    def tabletEvent(self, event: QTabletEvent) -> None:  # noqa: N802 - Qt API
+        """A pen: the tool takes it (the brush reads its pressure and eraser end), or Qt
+        sends it again as a mouse event."""
+        if event.type() == QEvent.TabletPress:
+            self.requestActivate()
+        taken = (self.tool is not None and self.image is not None and self._pan_from is None
+                 and self.tool.tablet(self.to_scene(event.position()), event))
+        event.setAccepted(bool(taken))
 
     def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
         if event.key() == Qt.Key_Space and not event.isAutoRepeat():

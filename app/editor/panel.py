@@ -28,6 +28,7 @@ from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
 from ebd import defaults
+from ebd.editor.brush import PRESSURES
 from ebd.model.fill import FILLS
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_SIDE, MAX_STEINER_POINTS
@@ -312,7 +313,8 @@ class ResizePanel(_Panel):
     clear_protect = Signal()
     #: the protect brush's radius changed (px)
     brush_changed = Signal(float)
-    #: a brush setting changed: "hardness" (0-1) or "paints" (a mask of ebd.edits.MASKS)
+    #: a brush setting changed: "hardness" (0-1), "paints" (a mask of ebd.edits.MASKS) or
+    #: "pressure" (what a pen's pressure scales, ebd.editor.brush.PRESSURES)
     brush_setting = Signal(str, object)
     #: a command: "faces" or "skin" (paint them into the protect mask)
     protect_auto = Signal(str)
@@ -338,6 +340,9 @@ class ResizePanel(_Panel):
             Field("brush", "Brush radius", "slider", brush_radius, (2.0, 200.0), decimals=0),
             Field("hardness", "Brush hardness", "slider", 0.5, (0.0, 1.0),
                   tip="the part of the radius painted fully; beyond it the stroke fades out"),
+            Field("pressure", "Pen pressure sets", "choice", PRESSURES[0], PRESSURES,
+                  tip="What a tablet pen's pressure scales: the brush's radius, or its "
+                      "strength (how fully a stroke paints); the pen's eraser end erases"),
             Field("faces", "Protect faces", "button"),
             Field("skin", "Protect skin tones", "button"),
             Field("clear", "Clear protection", "button"),
@@ -361,6 +366,8 @@ class ResizePanel(_Panel):
             self.clear_protect.emit()
         elif name == "hardness":
             self.brush_setting.emit(name, float(value))
+        elif name == "pressure":
+            self.brush_setting.emit(name, value)
         elif name == "paints":
             self.brush_setting.emit(name, self.BRUSH_MASKS[value])
         elif name in ("faces", "skin"):

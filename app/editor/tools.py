@@ -1,5 +1,5 @@
 """Mouse tools: draw and edit the contour, select an object for GrabCut, place and drag
-handles, paint the protect mask.
+handles (the brush that paints the resize masks is :mod:`ebd.editor.brush`).
 
 A tool receives events in image coordinates from the canvas, decides with the
 Qt-free geometry of :mod:`ebd.edits`, edits the document's state through its
@@ -21,9 +21,7 @@ from ebd.project.picking import (
     click_selection,
     contour_click,
     extend_lasso,
-    paint_segment,
     pick,
-    rest_point,
 )
 
 HANDLE = (0.25, 0.8, 1.0, 1.0)
@@ -38,7 +36,7 @@ def screen_angle(centre: np.ndarray, p: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(-d[1], d[0])))
 
 
-def _colours(colour, n: int) -> np.ndarray:
+def colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
 
 
@@ -84,6 +82,10 @@ class Tool:
     def release(self, p, event) -> None: ...
 
     def key(self, event) -> bool:
+        return False
+
+    def tablet(self, p, event) -> bool:
+        """A pen's event; False: Qt sends it again as a mouse event."""
         return False
 
     def context_menu(self, p, global_pos) -> None: ...
@@ -190,16 +192,16 @@ class ContourTool(Tool):
         if not s.closed and self._lasso is None and self.cursor is not None:
             line = np.vstack([line, self.cursor])
         mode = moderngl.LINE_LOOP if s.closed else moderngl.LINE_STRIP
-        out.append((line, _colours((0.3, 1.0, 0.4, 1.0), len(line)), mode, 1.0))
+        out.append((line, colours((0.3, 1.0, 0.4, 1.0), len(line)), mode, 1.0))
         if self._lasso is None:
             for hole in s.holes:  # drawn like the contour, not edited point by point
                 ring = np.asarray(hole, float)
-                out.append((ring, _colours((0.3, 1.0, 0.4, 1.0), len(ring)),
+                out.append((ring, colours((0.3, 1.0, 0.4, 1.0), len(ring)),
                             moderngl.LINE_LOOP, 1.0))
         if self._lasso is None:
             dots = np.asarray(pts, float)
-            out.append((dots, _colours(OUTLINE, len(dots)), moderngl.POINTS, 8.0))
-            out.append((dots, _colours((0.3, 1.0, 0.4, 1.0), len(dots)), moderngl.POINTS, 6.0))
+            out.append((dots, colours(OUTLINE, len(dots)), moderngl.POINTS, 8.0))
+            out.append((dots, colours((0.3, 1.0, 0.4, 1.0), len(dots)), moderngl.POINTS, 6.0))
         return out
 
 
@@ -255,7 +257,7 @@ class SelectTool(Tool):
             line = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
         else:
             return []
-        return [(line, _colours((1, 1, 1, 0.9), len(line)), moderngl.LINE_LOOP, 1.0)]
+        return [(line, colours((1, 1, 1, 0.9), len(line)), moderngl.LINE_LOOP, 1.0)]
 
 
 class HandleTool(Tool):
@@ -450,7 +452,7 @@ class HandleTool(Tool):
             t = shown[0][shown[1]]  # where the shown picture has them
         if len(t):
             cols = np.array([SELECTED if i in self.selected else HANDLE for i in range(len(t))])
-            out.append((t, _colours(OUTLINE, len(t)), moderngl.POINTS, 13.0))
+            out.append((t, colours(OUTLINE, len(t)), moderngl.POINTS, 13.0))
             out.append((t, cols, moderngl.POINTS, 9.0))
             fixed = [i for i, a in enumerate(s.angles) if a is not None]
             if fixed:  # a tick along each fixed angle (counter-clockwise on screen)
@@ -458,13 +460,13 @@ class HandleTool(Tool):
                 tip = t[fixed] + self.TICK / self.canvas.zoom * np.stack(
                     [np.cos(a), -np.sin(a)], axis=1)
                 ticks = np.stack([t[fixed], tip], axis=1).reshape(-1, 2)
-                out.append((ticks, _colours(SELECTED, len(ticks)), moderngl.LINES, 1.0))
+                out.append((ticks, colours(SELECTED, len(ticks)), moderngl.LINES, 1.0))
             if len(self.selected) == 1 and next(iter(self.selected)) < len(t):
                 out.extend(self._ring(t[next(iter(self.selected))]))
         if self._band is not None:
             (x0, y0), (x1, y1) = self._band
             rect = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-            out.append((rect, _colours((1, 1, 1, 0.8), 4), moderngl.LINE_LOOP, 1.0))
+            out.append((rect, colours((1, 1, 1, 0.8), 4), moderngl.LINE_LOOP, 1.0))
         return out
 
     def _ring(self, centre: np.ndarray) -> list:
@@ -477,80 +479,7 @@ class HandleTool(Tool):
         angle = np.radians(self.doc.state.angles[i] or 0.0)
         knob = centre + r * np.array([[np.cos(angle), -np.sin(angle)]])
         edge = centre + (r + 1.0 / self.canvas.zoom) * (ring - centre) / r
-        return [(edge, _colours(OUTLINE, len(edge)), moderngl.LINE_LOOP, 1.0),
-                (ring, _colours(SELECTED, len(ring)), moderngl.LINE_LOOP, 1.0),
-                (knob, _colours(OUTLINE, 1), moderngl.POINTS, 9.0),
-                (knob, _colours(SELECTED, 1), moderngl.POINTS, 6.0)]
-
-
-class BrushTool(Tool):
-    """Paint a resize mask (left button) or erase it (right button), feathered by the
-    hardness, over the live result: a point on the resized picture paints the image
-    point the grid shows there. Escape puts the brush down."""
-
-    def __init__(self, editor: ToolHost):
-        super().__init__(editor)
-        self.radius = 24.0
-        self.hardness = 0.5
-        self.paints = "protect"  # the mask painted (ebd.edits.MASKS)
-        self.cursor: np.ndarray | None = None
-        self._value: bool | None = None
-        self._mask: np.ndarray | None = None
-        self._last: np.ndarray | None = None
-        self._before = None
-
-    def press(self, p, event) -> None:
-        if event.button() not in (Qt.LeftButton, Qt.RightButton):
-            return
-        self._before = self.doc.snapshot()
-        self._mask = self.doc.state.mask_to_paint(self.doc.size, self.paints)
-        self._value = event.button() == Qt.LeftButton
-        self._last = self._image_point(p)
-        self._stamp(self._last, self._last)
-
-    def move(self, p, event) -> None:
-        self.cursor = p
-        if self._value is not None:
-            q = self._image_point(p)
-            self._stamp(self._last, q)
-            self._last = q
-        self.canvas.update()
-
-    def key(self, event) -> bool:
-        if event.key() == Qt.Key_Escape and self._value is None:
-            self.editor.set_tool("none")
-            return True
-        return False
-
-    def _image_point(self, p) -> np.ndarray:
-        """The image point under ``p``: where the shown grid takes it from (the point
-        itself while the source image is shown), clipped to the grid."""
-        c = self.canvas
-        p = np.asarray(p, float)
-        if c.mesh is None or c.vertices is None or not c.output_size:
-            return p
-        w, h = c.output_size
-        q = rest_point(np.clip(p, 0, [w - 1e-6, h - 1e-6]), c.vertices, c.mesh.triangles,
-                       c.mesh.rest)
-        return p if q is None else q
-
-    def release(self, p, event) -> None:
-        if self._value is None:
-            return
-        erase = not self._value
-        self._value = self._mask = None
-        self.doc.commit(self._before, "Erase protection" if erase else "Paint protection")
-
-    def _stamp(self, a, b) -> None:
-        """Paint the segment a-b with the brush's radius, and show the mask."""
-        paint_segment(self._mask, a, b, self.radius, self._value, self.hardness)
-        s = self.doc.state
-        s.masks_changed()
-        self.canvas.set_mask(s.protect, s.keep)
-
-    def overlays(self) -> list:
-        if self.cursor is None:
-            return []
-        a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
-        ring = self.cursor + self.radius * np.stack([np.cos(a), np.sin(a)], axis=1)
-        return [(ring, _colours((1, 1, 1, 0.9), len(ring)), moderngl.LINE_LOOP, 1.0)]
+        return [(edge, colours(OUTLINE, len(edge)), moderngl.LINE_LOOP, 1.0),
+                (ring, colours(SELECTED, len(ring)), moderngl.LINE_LOOP, 1.0),
+                (knob, colours(OUTLINE, 1), moderngl.POINTS, 9.0),
+                (knob, colours(SELECTED, 1), moderngl.POINTS, 6.0)]

@@ -22,6 +22,7 @@ from superqt.utils import WorkerBase, qthrottled
 
 from ebd.editor import docks, shown
 from ebd.editor.actions import build_actions
+from ebd.editor.brush import BrushTool
 from ebd.editor.canvas import Canvas
 from ebd.editor.compare_view import run_comparison
 from ebd.editor.docks import build_panels, build_status
@@ -36,7 +37,7 @@ from ebd.editor.pins import PinAngleController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
-from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
+from ebd.editor.tools import ContourTool, HandleTool, SelectTool, Tool
 from ebd.editor.worker import Frame, MeshReady
 
 _collector: GarbageCollector | None = None

@@ -54,13 +54,14 @@ def extend_lasso(lasso: list[Point] | None, press, p, step: float,
 
 
 def paint_segment(mask: np.ndarray, a, b, radius: float, value: bool,
-                  hardness: float = 1.0) -> None:
+                  hardness: float = 1.0, strength: float = 1.0) -> None:
     """Paint (``value`` true) or erase the segment a-b into ``mask`` (H, W).
 
     A bool mask is set to ``value`` at the pixels whose centres lie within ``radius`` of
-    the segment. A uint8 mask (weights, 255 full) gets a feathered stroke: full within
-    ``hardness * radius``, falling linearly to nothing at ``radius``; painting keeps the
-    larger weight, erasing lowers each pixel to at most one minus the stroke's."""
+    the segment. A uint8 mask (weights, 255 full) gets a feathered stroke of weight
+    ``strength`` (0-1): full within ``hardness * radius``, falling linearly to nothing at
+    ``radius``; painting keeps the larger weight, erasing lowers each pixel to at most
+    one minus the stroke's."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     h, w = mask.shape
     lo = np.floor(np.minimum(a, b) - radius).astype(int)
@@ -78,7 +79,8 @@ def paint_segment(mask: np.ndarray, a, b, radius: float, value: bool,
         mask[y0:y1, x0:x1][d <= radius] = value
         return
     soft = max(radius * (1.0 - hardness), 1e-9)
-    stroke = np.round(255.0 * np.clip((radius - d) / soft, 0.0, 1.0)).astype(np.uint8)
+    weight = 255.0 * float(np.clip(strength, 0.0, 1.0))
+    stroke = np.round(weight * np.clip((radius - d) / soft, 0.0, 1.0)).astype(np.uint8)
     part = mask[y0:y1, x0:x1]
     if value:
         np.maximum(part, stroke, out=part)
