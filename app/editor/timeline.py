@@ -27,7 +27,8 @@ class KeyBar(QWidget):
 
     Press or drag on the ruler to scrub, and on the track away from the diamonds; the
     playhead wins over a key under it. Drag a diamond on the track to move its
-    keyframe (the playhead stays); right-click a diamond to delete it.
+    keyframe (the playhead stays); right-click a diamond (under the playhead too) to
+    delete it.
     """
 
     scrubbed = Signal(int)
@@ -60,9 +61,11 @@ class KeyBar(QWidget):
         """The key track's middle, where the diamonds are drawn."""
         return self.RULER + (self.height() - self.RULER) / 2
 
-    def key_at(self, x: float, y: float) -> int | None:
-        """The key a press at (x, y) takes: one on the track, not under the playhead."""
-        if y < self.RULER or abs(x - self._x(self.frame)) <= self.PLAYHEAD_GRIP:
+    def key_at(self, x: float, y: float | None = None) -> int | None:
+        """The key a press at (x, y) takes: one on the track, not under the playhead
+        (``y`` None: any key near ``x``, as the context menu takes it)."""
+        if y is not None and (y < self.RULER or abs(x - self._x(self.frame))
+                              <= self.PLAYHEAD_GRIP):
             return None
         near = [k for k in self.keys if abs(self._x(k) - x) <= self.KEY_GRIP]
         return min(near, key=lambda k: abs(self._x(k) - x)) if near else None
@@ -99,7 +102,7 @@ class KeyBar(QWidget):
 
     def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt API
         x, y = event.position().x(), event.position().y()
-        key = self.key_at(x, y)
+        key = self.key_at(x, None if event.button() == Qt.RightButton else y)
         if event.button() == Qt.RightButton and key is not None:
             menu = QMenu(self)
             menu.addAction(f"Delete keyframe {key}", lambda: self.key_deleted.emit(key))
