@@ -141,7 +141,6 @@ def test_the_rotation_ring_and_the_angle_field_turn_a_handle(editor, qtbot, tmp_
     assert abs(w.doc.state.angles[0] - 125.0) <= 1.0
     assert w.doc.undo_stack.undoText() == "Turn handle" and w.doc.state.targets[0] == centre
     assert field.fixed.isChecked() and abs(field.angle.value() - 125.0) <= 1.0
-    settle(w, qtbot, 2)
     # the panel's field sets the angle exactly, as one undo step
     field.angle.setValue(-30.0)
     assert w.doc.state.angles[0] == -30.0

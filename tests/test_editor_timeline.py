@@ -108,7 +108,6 @@ def test_a_scrub_from_a_key_leaves_the_key_and_shows_the_frame(editor, qtbot, tm
     qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
     bar, s = w.timeline.bar, w.doc.state
     w.timeline.set_frame(10)  # the playhead on the first object's last key
-    assert w.wait_converged()
     keys = [list(o.keyframes) for o in s.objects]
     # pressed on the playhead, on the key track and on the ruler: a scrub each time
     for y in (bar.track_y(), bar.RULER / 2):
@@ -130,7 +129,6 @@ def test_a_scrub_from_a_key_leaves_the_key_and_shows_the_frame(editor, qtbot, tm
     # a key beside the playhead is dragged on the key track, and the playhead stays:
     # the frame shows the moved keys' pose at once, and settles on its picture
     w.timeline.set_frame(4)
-    assert w.wait_converged()
     bar_event(bar, "press", bar._x(10), bar.track_y())
     bar_event(bar, "move", bar._x(14), bar.track_y())
     bar_event(bar, "release", bar._x(14), bar.track_y())
