@@ -283,6 +283,7 @@ class HandleTool(Tool):
         self._band: tuple[np.ndarray, np.ndarray] | None = None
         self._repin: int | None = None  # the handle a Ctrl-drag moves over the shape
         self._turn: tuple[int, float, float] | None = None  # handle, its angle, the mouse's
+        self._over_ring = False  # the mouse rests on the ring
         self._before = None
 
     @property
@@ -384,6 +385,9 @@ class HandleTool(Tool):
         elif self._band is not None:
             self._band = (self._band[0], p)
             self.canvas.update()
+        elif (self.ring_at(p) is not None) != self._over_ring:  # the ring lights up
+            self._over_ring = not self._over_ring
+            self.canvas.update()
 
     def release(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -470,16 +474,20 @@ class HandleTool(Tool):
         return out
 
     def _ring(self, centre: np.ndarray) -> list:
-        """The rotation ring around the selected handle at ``centre``, with a knob at its
-        angle (at 0 degrees while it turns freely)."""
+        """The rotation ring around the selected handle at ``centre`` (white under the
+        mouse or while it turns), with a knob at its fixed angle."""
         i = next(iter(self.selected))
         r = self.RING / self.canvas.zoom
         a = np.linspace(0, 2 * np.pi, 64, endpoint=False)
         ring = centre + r * np.stack([np.cos(a), np.sin(a)], axis=1)
-        angle = np.radians(self.doc.state.angles[i] or 0.0)
-        knob = centre + r * np.array([[np.cos(angle), -np.sin(angle)]])
         edge = centre + (r + 1.0 / self.canvas.zoom) * (ring - centre) / r
-        return [(edge, colours(OUTLINE, len(edge)), moderngl.LINE_LOOP, 1.0),
-                (ring, colours(SELECTED, len(ring)), moderngl.LINE_LOOP, 1.0),
-                (knob, colours(OUTLINE, 1), moderngl.POINTS, 9.0),
-                (knob, colours(SELECTED, 1), moderngl.POINTS, 6.0)]
+        lit = self._over_ring or self._turn is not None
+        colour = (1.0, 1.0, 1.0, 1.0) if lit else SELECTED
+        out = [(edge, colours(OUTLINE, len(edge)), moderngl.LINE_LOOP, 1.0),
+               (ring, colours(colour, len(ring)), moderngl.LINE_LOOP, 1.0)]
+        angle = self.doc.state.angles[i]
+        if angle is not None:
+            knob = centre + r * np.array([[np.cos(np.radians(angle)), -np.sin(np.radians(angle))]])
+            out += [(knob, colours(OUTLINE, 1), moderngl.POINTS, 9.0),
+                    (knob, colours(colour, 1), moderngl.POINTS, 6.0)]
+        return out
