@@ -35,6 +35,7 @@ from .limits import MAX_SCHUR_ENTRIES
 from .linear import ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
 from .mls import mls_rigid
+from .pin_angles import check_angles, screen_rotate
 from .protocol import History, SolveResult
 from .trimesh import TriMesh, gradient_operators, triangle_areas
 
@@ -66,37 +67,6 @@ class HandleConflict(ValueError):
 #: does not yet give the same map from starts that agree only to rounding (an editor's
 #: factorisation and a cold one): see docs/deformation.md.
 FOLD_FREE_METHODS = ("ebd-fold-free",)
-
-
-def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
-    """``vectors`` (M, 2) turned by ``degrees`` (M,) counter-clockwise as seen on screen
-    (y down): by the matrices ``[[cos, sin], [-sin, cos]]``."""
-    theta = np.radians(degrees)
-    c, s = np.cos(theta), np.sin(theta)
-    x, y = vectors[:, 0], vectors[:, 1]
-    return np.stack([c * x + s * y, c * y - s * x], axis=1)
-
-
-def screen_angle(a, b, c, d) -> np.ndarray:
-    """The angle in degrees (counter-clockwise on screen, in (-180, 180]) of the nearest
-    rotation of each Jacobian ``[[a, b], [c, d]]`` (that of its similarity part)."""
-    return np.degrees(np.arctan2((np.asarray(b) - c) / 2, (np.asarray(a) + d) / 2))
-
-
-def check_angles(angles, handles: int) -> np.ndarray:
-    """Handle angles as an (H,) float array of degrees, NaN for none (all NaN for None);
-    a ValueError for a wrong count or an infinite angle."""
-    if angles is None:
-        return np.full(handles, np.nan)
-    try:
-        out = np.array(angles, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError("handle angles must be numbers (degrees)") from None
-    if len(out) != handles:
-        raise ValueError(f"{len(out)} handle angles for {handles} handles")
-    if np.isinf(out).any():
-        raise ValueError("a handle angle is infinite")
-    return out
 
 
 def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:

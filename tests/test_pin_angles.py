@@ -5,7 +5,8 @@ import scipy.optimize
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ebd.solver.deform import ANGLE_METHODS, DeformSolver, screen_angle
+from ebd.solver.deform import ANGLE_METHODS, DeformSolver
+from ebd.solver.pin_angles import screen_angle
 from ebd.solver.trimesh import triangulate
 
 BAR = [(0, 0), (300, 0), (300, 60), (0, 60)]

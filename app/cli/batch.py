@@ -4,12 +4,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-from typing import TYPE_CHECKING
 
-from ebd.errors import UserError
-
-if TYPE_CHECKING:
-    pass
 from ebd.cli.options import (
     add_resize_options,
     add_size_rule,
@@ -18,6 +13,7 @@ from ebd.cli.options import (
     resize_options,
     size_rule,
 )
+from ebd.errors import UserError
 
 
 def add_batch(sub) -> None:

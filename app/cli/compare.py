@@ -4,18 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-from ebd.errors import UserError
-
-if TYPE_CHECKING:
-    pass
 from ebd.cli.options import (
     add_allow_outside,
     load_checked_project,
     positive_float,
     read_project_inputs,
 )
+from ebd.errors import UserError
 
 
 def add_compare(sub) -> None:

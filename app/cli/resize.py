@@ -3,12 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING
 
-from ebd.errors import UserError
-
-if TYPE_CHECKING:
-    pass
 from ebd.cli.options import (
     add_resize_options,
     add_size_rule,
@@ -22,6 +17,7 @@ from ebd.cli.options import (
     size_rule,
     write_documents,
 )
+from ebd.errors import UserError
 
 
 def add_resize(sub) -> None:

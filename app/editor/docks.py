@@ -1,26 +1,22 @@
 """The editor window's docks and status bar: the parameter panels, the energy plot, the
-timeline, and the status bar's labels and buttons, built onto a :class:`MainWindow`."""
+timeline, and the status bar's labels and buttons, built onto the main window."""
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDockWidget, QLabel, QProgressBar, QPushButton, QStackedWidget
 
+from ebd.editor.host import EditorWindow
 from ebd.editor.panel import DeformPanel, ResizePanel
 from ebd.editor.timeline import TimelinePanel
-
-if TYPE_CHECKING:
-    from ebd.editor.window import MainWindow
-    from ebd.editor.worker import Frame
+from ebd.editor.worker import Frame
 
 #: What the panel and the status bar say while a precompute runs.
 PRECOMPUTING = "Precomputing…"
 
 
-def build_panels(window: MainWindow) -> None:
+def build_panels(window: EditorWindow) -> None:
     """The parameter panels (one per mode), the energy plot and the timeline, docked."""
     window.deform_panel = DeformPanel()
     window.fill_tip = window.deform_panel.params.widget("fill").toolTip()
@@ -61,7 +57,7 @@ def build_panels(window: MainWindow) -> None:
     window.resizeDocks([dock, window.plot_dock], [300, 380], Qt.Vertical)
 
 
-def build_status(window: MainWindow) -> None:
+def build_status(window: EditorWindow) -> None:
     """The status bar's labels, the alpha and layer buttons and the busy bar."""
     window.status_iter, window.status_time, window.status_fps = QLabel(), QLabel(), QLabel()
     window.alpha_button = QPushButton("Use opaque region")
@@ -81,7 +77,7 @@ def build_status(window: MainWindow) -> None:
         window.statusBar().addPermanentWidget(w)
 
 
-def show_precomputing(window: MainWindow, ready: bool) -> None:
+def show_precomputing(window: EditorWindow, ready: bool) -> None:
     """Say in the panel and the status bar that a precompute runs (``ready``), or
     show no figures (nothing to mesh yet)."""
     panel = window.deform_panel if window.doc.mode == "deform" else window.resize_panel
@@ -92,7 +88,7 @@ def show_precomputing(window: MainWindow, ready: bool) -> None:
         window.statusBar().clearMessage()
 
 
-def show_solve_status(window: MainWindow, frame: Frame) -> None:
+def show_solve_status(window: EditorWindow, frame: Frame) -> None:
     """Iterations, solve time and the energy plot of a frame."""
     state = "converged" if frame.converged else "refining…"
     window.status_iter.setText(f"{frame.iterations} iterations, {state}")
@@ -105,10 +101,10 @@ def show_solve_status(window: MainWindow, frame: Frame) -> None:
         window.curve.setData(np.arange(1, len(e) + 1), e)
 
 
-def show_solver_failure(window: MainWindow, message: str) -> None:
+def show_solver_failure(window: EditorWindow, message: str) -> None:
     window.statusBar().showMessage(f"Solver error: {message}", 15000)
 
 
-def show_fps(window: MainWindow) -> None:
+def show_fps(window: EditorWindow) -> None:
     window.status_fps.setText(f"{window.canvas.fps():.0f} fps, draw "
                             f"{window.canvas.last_paint_ms:.1f} ms")

@@ -3,26 +3,23 @@ run as the command line runs it, in a worker thread with a progress dialog."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QFileDialog, QMessageBox, QProgressDialog
 
 from ebd.editor.exporter import check_export_paths, export_picture, picture_job
 from ebd.editor.exporter import export_animation as run_animation_export
+from ebd.editor.host import EditorWindow
 from ebd.errors import UserError
 from ebd.exports.kinds import LAYERED, MESH, MESH_JSON, PICTURE, output_kind
 from ebd.io.files import image_format
 from ebd.jobs.deforming import default_canvas
 
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
-
 
 class ExportsController:
     """Exports of the window's document and its solved picture."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         self.w, self.doc, self.session = window, window.doc, window.session
 
     def export_animation_dialog(self) -> None:

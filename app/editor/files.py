@@ -4,20 +4,17 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from PySide6.QtWidgets import QFileDialog, QMenu, QMessageBox
 
 from ebd.editor import recovery
+from ebd.editor.host import EditorWindow
 from ebd.editor.settings import recent_files, remember_recent
 from ebd.editor.worker import first_line
 from ebd.errors import UserError
 from ebd.io.files import check_writable
 from ebd.project.document import file_fingerprint, image_outside, load_project
 from ebd.resources import asset_path
-
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
 
 IMAGE_FILTER = "Images (*.png *.jpg *.jpeg *.bmp *.tif *.tiff *.webp *.psd *.psb)"
 PROJECT_FILTER = "Projects (*.ebd.json)"
@@ -37,7 +34,7 @@ def one_line(exc: BaseException) -> str:
 class FilesController:
     """The window's document on disk: its project file, recent files and recovery file."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         self.recent_menu = QMenu("Open &Recent", window)
         #: where this window autosaves its document (None until the first autosave)

@@ -2,10 +2,7 @@
 around the current frame."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
+from ebd.editor.host import EditorWindow
 
 #: Outline colours of the keyframes before and after the current frame.
 ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
@@ -14,7 +11,7 @@ ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
 class KeyframesController:
     """The current frame and the keyframes of the window's document."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         self.w, self.doc, self.session = window, window.doc, window.session
         self.current_frame = 0
         timeline = window.timeline

@@ -2,25 +2,21 @@
 image's pixels (its alpha, GrabCut, a Photoshop file's layers)."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from PySide6.QtWidgets import QMessageBox
 from superqt.utils import WorkerBase, create_worker
 
+from ebd.editor.host import EditorWindow
 from ebd.editor.layers import LayerDialog
 from ebd.editor.worker import first_line
 from ebd.errors import UserError
 from ebd.model.outline import alpha_channel, grabcut_outline, trace_alpha, trace_layer
 from ebd.project.edits import EditError
 
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
-
 
 class ObjectsController:
     """Edits of the document's objects, each one undo step."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         self.outline_job: WorkerBase | None = None  # GrabCut or alpha tracing under way
 

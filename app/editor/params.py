@@ -2,12 +2,8 @@
 automatic fills."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
+from ebd.editor.host import EditorWindow
 from ebd.project.edits import EditError
-
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
 
 #: Parameters whose changes in a row merge into one undo step (a slider's drag).
 MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell", "fps",
@@ -17,7 +13,7 @@ MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell"
 class ParamsController:
     """Changes of the document's parameters and masks, each one undo step."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
 
     def param_changed(self, name: str, value) -> None:
