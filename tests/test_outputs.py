@@ -182,10 +182,12 @@ def test_two_outputs_on_one_path_are_refused_before_any_work(tmp_path):
 # --- signals -------------------------------------------------------------------------------
 
 def start_animate(tmp_path: Path, out: Path, env: dict | None = None) -> subprocess.Popen:
-    """``ebd animate`` of a long animation, as a separate process."""
+    """``ebd animate`` of a long animation, as a separate process, writing from its first
+    frame on (on the image's canvas: a fit canvas, PNG frames' default, solves every frame
+    before it writes one)."""
     project = small_project(tmp_path, frames=2000, name="long.ebd.json")
     command = [sys.executable, "-m", "ebd.cli", "animate", str(project), "-o", str(out),
-               "--size", "96x64"]
+               "--size", "96x64", "--canvas", "image"]
     return subprocess.Popen(command, cwd=ROOT, env={**os.environ, **(env or {})},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
