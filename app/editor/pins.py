@@ -3,16 +3,12 @@ selected handle, and set exactly there as one undo step (the rotation ring and t
 Alt-drag set the same angle with the mouse)."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from PySide6.QtCore import Signal
 from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QWidget
 from superqt.utils import signals_blocked
 
+from ebd.editor.host import EditorWindow
 from ebd.project.document import MAX_ANGLE
-
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
 
 
 class PinAngleField(QWidget):
@@ -59,7 +55,7 @@ class PinAngleField(QWidget):
 class PinAngleController:
     """Keeps the panel's angle field on the selected handle and sets its angle."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         self.tool = window.tools["handles"]
         self.field = PinAngleField()
