@@ -4,7 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QEvent, Qt
+from PySide6.QtGui import QPointingDevice
 
 from ebd.editor.brush import BrushTool
 from ebd.editor.tools import ContourTool, HandleTool, SelectTool, ToolHost
@@ -224,6 +225,54 @@ def test_a_brush_stroke_paints_and_erases():
     assert not editor.doc.state.protect[100, 150] and editor.doc.state.protect[100, 110]
     assert mask[100, 150]  # the first stroke's array, which a solver may hold, is untouched
     assert [text for _, text in editor.doc.steps] == ["Paint protection", "Erase protection"]
+
+
+@dataclass
+class FakePen:
+    """What the brush reads from a tablet event."""
+
+    kind: QEvent.Type
+    pressure_: float = 1.0
+    pressed: Qt.MouseButton = Qt.LeftButton
+    pointer: QPointingDevice.PointerType = QPointingDevice.PointerType.Pen
+
+    def type(self):
+        return self.kind
+
+    def button(self):
+        return self.pressed
+
+    def pressure(self):
+        return self.pressure_
+
+    def pointerType(self):  # noqa: N802 - Qt's name
+        return self.pointer
+
+
+def test_a_pen_stroke_and_a_mouse_stroke_do_not_mix():
+    """A pen press during a mouse stroke is absorbed (the mouse's goes on); a barrel
+    button is left to come again as a mouse event; mouse events during a pen stroke are
+    the pen's own, sent again by Qt, and ignored."""
+    editor = FakeEditor()
+    tool = BrushTool(editor)
+    tool.radius, tool.hardness = 10.0, 1.0
+    tool.press(np.array([100.0, 100.0]), FakeEvent())
+    assert tool.tablet(np.array([300.0, 300.0]), FakePen(QEvent.TabletPress))
+    assert not tool.tablet(np.array([300.0, 300.0]), FakePen(QEvent.TabletMove))
+    tool.release(np.array([100.0, 100.0]), FakeEvent())
+    assert len(editor.doc.steps) == 1 and not editor.doc.state.protect[300, 300]
+    assert not tool.tablet(np.array([50.0, 50.0]),
+                           FakePen(QEvent.TabletPress, pressed=Qt.RightButton))
+    assert tool.tablet(np.array([200.0, 200.0]), FakePen(QEvent.TabletPress, 0.5))
+    tool.press(np.array([200.0, 200.0]), FakeEvent())
+    tool.move(np.array([200.0, 260.0]), FakeEvent())
+    assert tool.tablet(np.array([260.0, 200.0]), FakePen(QEvent.TabletMove, 0.5))
+    tool.release(np.array([200.0, 260.0]), FakeEvent())
+    assert tool.tablet(np.array([260.0, 200.0]), FakePen(QEvent.TabletRelease, 0.0))
+    mask = editor.doc.state.protect
+    assert mask[200, 255] and not mask[255, 200]  # the pen's path, not the mouse's
+    assert mask[203, 200] and not mask[207, 200]  # half the radius at half the pressure
+    assert len(editor.doc.steps) == 2
 
 
 def test_the_brush_paints_the_image_point_the_shown_grid_takes_from():
