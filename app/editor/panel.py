@@ -231,7 +231,7 @@ class _Panel(QWidget):
     def __init__(self, fields: list[Field], parent: QWidget | None = None):
         super().__init__(parent)
         layout = QVBoxLayout(self)
-        form = QFormLayout()
+        self.form = form = QFormLayout()  # a controller may add a row of its own
         layout.addLayout(form)
         self.params = Fields(fields, form)
         self.info = QLabel()

@@ -4,7 +4,7 @@ Alt-drag set the same angle with the mouse)."""
 from __future__ import annotations
 
 from PySide6.QtCore import Signal
-from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QWidget
+from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QHBoxLayout, QWidget
 from superqt.utils import signals_blocked
 
 from ebd.editor.host import EditorWindow
@@ -59,11 +59,7 @@ class PinAngleController:
         self.w, self.doc = window, window.doc
         self.tool = window.tools["handles"]
         self.field = PinAngleField()
-        box = QWidget()
-        form = QFormLayout(box)
-        form.setContentsMargins(0, 0, 0, 0)
-        form.addRow("Pin angle", self.field)
-        window.deform_panel.layout().insertWidget(1, box)  # under the panel's own fields
+        window.deform_panel.form.addRow("Pin angle", self.field)
         self.field.changed.connect(self.set_angle)
         self.tool.selection_changed.append(lambda _: self.show())
         self.doc.state_changed.connect(self.show)

@@ -8,6 +8,7 @@ lists what it draws: ``(points, colours, primitive, point size)``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import moderngl
@@ -277,7 +278,7 @@ class HandleTool(Tool):
         super().__init__(editor)
         self._selected: frozenset[int] = frozenset()
         #: called with the selection whenever it changes (the panel's angle field)
-        self.selection_changed: list = []
+        self.selection_changed: list[Callable[[frozenset[int]], None]] = []
         self._drag_from: np.ndarray | None = None
         self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
