@@ -23,6 +23,9 @@ settings.register_profile("ci", max_examples=20, deadline=None, derandomize=True
 settings.register_profile("long", max_examples=1000, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+#: The profile's examples per test; a test that needs more asks for a multiple of it, so
+#: that the long profile runs it longer too.
+BUDGET = settings.default.max_examples
 
 SAMPLES = ["chelsea.png", "coffee.jpg", "rocket.jpg"]
 
@@ -102,7 +105,7 @@ def clips_module():
     return clips
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def cluster():
     """A real local Dask cluster of two worker processes, one thread each."""
     distributed = pytest.importorskip("distributed", reason="ebd batch needs the batch extra")

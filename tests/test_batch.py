@@ -124,7 +124,7 @@ def test_resume_after_a_kill(tmp_path):
         assert (out / path.name).read_bytes() == single.read_bytes(), path.name
 
 
-def test_bad_files_are_rows_with_their_errors(tmp_path):
+def test_bad_files_are_rows_with_their_errors(tmp_path, thread_cluster):
     paths = _images(tmp_path / "in", 2)
     (tmp_path / "in" / "notes.txt").write_text("not an image")
     (tmp_path / "in" / "empty.png").write_bytes(b"")
@@ -136,7 +136,8 @@ def test_bad_files_are_rows_with_their_errors(tmp_path):
     unreadable = not os.access(locked, os.R_OK)  # root reads it anyway
     results = tmp_path / "r.csv"
     code, err = run_cli("batch", tmp_path / "in", "-o", tmp_path / "out", "--width", "50",
-                        "--cell", "8", "--workers", "1", "--results", results)
+                        "--cell", "8", "--results", results, "--scheduler",
+                        thread_cluster.scheduler_address)
     assert code == 1, err
     rows = {os.path.basename(r["input"]): r for r in _rows(results)}
     assert set(rows) == {"img00.png", "img01.png", "notes.txt", "empty.png", "cut.png",
@@ -164,13 +165,13 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path):
     assert not (tmp_path / "out").exists() and not (tmp_path / "r.csv").exists()
 
 
-def test_an_output_folder_inside_the_input_folder_is_not_read(tmp_path):
+def test_an_output_folder_inside_the_input_folder_is_not_read(tmp_path, thread_cluster):
     _images(tmp_path / "in", 3)
     out = tmp_path / "in" / "out"
     for overwrite in ((), ("--overwrite",)):
         code, err = run_cli("batch", tmp_path / "in", "-o", out, "--width", "50", "--cell",
-                            "8", "--workers", "1", "--results", tmp_path / "in" / "r.csv",
-                            *overwrite)
+                            "8", "--results", tmp_path / "in" / "r.csv", *overwrite,
+                            "--scheduler", thread_cluster.scheduler_address)
         assert code == 0, err
     assert "3 files inside the output folder" in err
     rows = _rows(tmp_path / "in" / "r.csv")

@@ -22,7 +22,7 @@ from ebd.solver.deform_local import (
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.trimesh import triangulate
 
-from .conftest import ROOT
+from .conftest import BUDGET, ROOT
 from .test_deform_solver import BAR, bend
 
 
@@ -37,7 +37,7 @@ def nearest_rotation_brute_force(J: np.ndarray) -> np.ndarray:
     return rotation(np.array([res.x]))[0]
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=BUDGET * 4, deadline=None)
 @given(st.lists(st.floats(-3, 3), min_size=4, max_size=4), st.floats(0, 1),
        st.floats(0.01, 2.0))
 def test_rigidity_local_step_matches_brute_force(entries, lam, mu):

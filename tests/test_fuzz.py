@@ -38,10 +38,8 @@ from ebd.project.document import load_project
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_OUTPUT_PIXELS
 
-from .conftest import ROOT, run_cli
+from .conftest import BUDGET, ROOT, run_cli
 
-#: Examples per test are multiples of the profile's budget ("ci": 20).
-BUDGET = settings.default.max_examples
 #: A run longer than this is a hang.
 CASE_SECONDS = 30
 SAMPLE = json.loads((ROOT / "assets" / "rocket-sway.ebd.json").read_text())

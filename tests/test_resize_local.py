@@ -12,6 +12,8 @@ from ebd.solver.resize_local import (
     psi,
 )
 
+from .conftest import BUDGET
+
 finite = st.floats(-50, 50, allow_nan=False)
 positive = st.floats(0.1, 50, allow_nan=False)
 
@@ -39,7 +41,7 @@ def brute_force(D1, E1, D2, E2, lo_ratio_axis, psi_q):
     return best
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=BUDGET * 5, deadline=None)
 @given(positive, finite, positive, finite, st.floats(1.0, 6.0))
 def test_cone_projection_matches_brute_force(D1, E1, D2, E2, psi_q):
     a, b = project_cone(D1, E1, D2, E2, psi_q)
@@ -50,7 +52,7 @@ def test_cone_projection_matches_brute_force(D1, E1, D2, E2, psi_q):
     assert ours <= ref + 1e-7 * (1 + abs(ref))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=BUDGET * 4, deadline=None)
 @given(positive, finite, positive, finite, st.floats(0.0, 1.0), st.floats(0.2, 5.0),
        st.floats(1.0, 3.0), st.floats(0.0, 20.0))
 def test_local_step_both_axis_orders(D1, E1, D2, E2, lam, r, gamma, beta):
