@@ -727,6 +727,9 @@ def test_killed_editor_is_restored_on_relaunch(qtbot, dialogs, tmp_path, monkeyp
     project = cup_project(tmp_path)
     env = dict(os.environ, XDG_DATA_HOME=str(tmp_path / "data"),
                XDG_CONFIG_HOME=str(tmp_path / "config"))
+    config = tmp_path / "config" / "ebd-editor" / "ebd-editor.conf"
+    config.parent.mkdir(parents=True)
+    config.write_text("[recovery]\nautosave_seconds=0.5\n")  # the autosave comes sooner
     log = (tmp_path / "editor.log").open("w")
     editor = subprocess.Popen([sys.executable, "-m", "ebd.editor.main", str(project)], cwd=ROOT,
                               env=env, stdout=log, stderr=subprocess.STDOUT)
@@ -878,3 +881,24 @@ def test_a_wait_with_background_shows_the_filled_vacated_area(editor, qtbot):
     before = w.canvas.proxy[y0:y1, x0:x1, :3].astype(int)
     after = w.canvas.vacated[y0:y1, x0:x1, :3].astype(int)
     assert np.abs(after - before).mean() > 10  # the white rocket's gone from under it
+
+
+@pytest.mark.parametrize("value, seconds", [(None, 5.0), ("2", 2.0), ("0", 0.5), ("1e9", 600.0),
+                                            ("nan", 5.0), ("soon", 5.0)])
+def test_the_autosave_interval_is_a_bounded_setting(qtbot, value, seconds):
+    from PySide6.QtCore import QSettings
+
+    from ebd.editor.settings import autosave_seconds
+
+    name_application("ebd-editor-tests")  # the settings of the window made below
+    settings = QSettings()
+    if value is None:
+        settings.remove("recovery/autosave_seconds")
+    else:
+        settings.setValue("recovery/autosave_seconds", value)
+    try:
+        assert autosave_seconds() == seconds
+        w = make_window(qtbot)
+        assert w.autosave_timer.interval() == round(seconds * 1000)
+    finally:
+        settings.remove("recovery/autosave_seconds")

@@ -82,3 +82,20 @@ def remember_backdrop(colour: tuple[int, int, int] | None) -> None:
     settings = QSettings()
     settings.setValue("canvas/backdrop", backdrop_text(colour))
     settings.sync()
+
+
+#: How often the editor autosaves its unsaved work, in seconds, and the bounds a setting
+#: ``recovery/autosave_seconds`` is held to.
+AUTOSAVE_SECONDS, AUTOSAVE_BOUNDS = 5.0, (0.5, 600.0)
+
+
+def autosave_seconds() -> float:
+    """The autosave interval: the setting ``recovery/autosave_seconds`` within
+    :data:`AUTOSAVE_BOUNDS`, or :data:`AUTOSAVE_SECONDS` where it holds no number."""
+    try:
+        seconds = float(QSettings().value("recovery/autosave_seconds", AUTOSAVE_SECONDS))
+    except (TypeError, ValueError):
+        return AUTOSAVE_SECONDS
+    if seconds != seconds:  # NaN
+        return AUTOSAVE_SECONDS
+    return min(max(seconds, AUTOSAVE_BOUNDS[0]), AUTOSAVE_BOUNDS[1])

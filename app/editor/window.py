@@ -35,7 +35,7 @@ from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
 from ebd.editor.pins import PinAngleController
 from ebd.editor.session import SolverSession
-from ebd.editor.settings import remember_backdrop, transparency_backdrop
+from ebd.editor.settings import autosave_seconds, remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
 from ebd.editor.tools import ContourTool, HandleTool, SelectTool, Tool
 from ebd.editor.worker import Frame, MeshReady
@@ -105,7 +105,7 @@ class MainWindow(QMainWindow):
         self.doc.undo_stack.cleanChanged.connect(self._update_title)
         self.doc.undo_stack.indexChanged.connect(self._update_title)
         self.autosave_timer = QTimer(self)
-        self.autosave_timer.setInterval(5000)
+        self.autosave_timer.setInterval(round(autosave_seconds() * 1000))
         self.autosave_timer.timeout.connect(self.files.autosave)
         self.autosave_timer.start()
         self._status_timer = QTimer(self)
