@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+from ebd import __version__
 from ebd.cli.animate import add_animate
 from ebd.cli.batch import add_batch
 from ebd.cli.compare import add_compare
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ebd", description="Energy-based image deformation "
                      "(Karni, Freedman, Gotsman 2009): content-aware resizing and "
                      "image-sensitive shape deformation.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=_Parser)
     add_resize(sub)
