@@ -20,16 +20,17 @@ for ep in sorted(entry_points(group="console_scripts"), key=lambda e: e.name):
     module, func = ep.value.split(":")
     # (a launcher named ebd.py would be imported as the package ebd)
     script = WORK / f"launch_{ep.name.replace('-', '_')}.py"
-    script.write_text(f"import sys\n\nfrom {module} import {func}\n\nsys.exit({func}())\n")
+    # freeze_support: the batch's Dask workers are this executable started again
+    script.write_text(f"import multiprocessing\nimport sys\n\nmultiprocessing.freeze_support()\n"
+                      f"from {module} import {func}\n\nsys.exit({func}())\n")
     launchers.append((ep.name, str(script)))
 assert {name for name, _ in launchers} == {"ebd", "ebd-editor"}, launchers
 
-# what neither executable needs: other Qt bindings, Tk, the test tools, and the optional
-# extras the bundle leaves out (seam carving's numba, the batch's Dask; see docs/install.md)
+# what neither executable needs: other Qt bindings, Tk, the test tools, and the baselines
+# extra (seam carving, which brings numba and llvmlite, about 200 MB; see docs/install.md)
 EXCLUDES = ["tkinter", "_tkinter", "PyQt5", "PyQt6", "PySide2", "IPython", "matplotlib",
             "pytest", "hypothesis", "_pytest", "importlinter", "seam_carving", "numba",
-            "llvmlite", "dask", "distributed", "fsspec", "tqdm", "pyqtgraph.opengl",
-            "pyqtgraph.examples", "OpenGL"]
+            "llvmlite", "pyqtgraph.opengl", "pyqtgraph.examples", "OpenGL", "bokeh"]
 
 
 def package_data(kind: str) -> list[tuple[str, str]]:
