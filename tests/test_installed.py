@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import ebd
+
 from .conftest import ROOT
 
 
@@ -92,3 +94,9 @@ def test_the_wheel_installs_one_package(tmp_path):
                                                  + wheel.name.split("-")[1] + ".dist-info"}
     assert {"ebd/solver/deform.py", "ebd/editor/window.py", "ebd/shaders/mesh.vert",
             "ebd/assets/rocket.jpg"} <= set(names)
+
+
+def test_ebd_says_its_version():
+    proc = subprocess.run([sys.executable, "-m", "ebd", "--version"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout == f"ebd {ebd.__version__}\n", proc.stderr
