@@ -65,6 +65,21 @@ def test_the_folder_holds_both_commands_the_menu_entry_and_the_icon(app):
     assert (app / "ebd-editor.svg").read_text(encoding="utf-8").startswith("<svg")
 
 
+def test_install_sh_puts_the_commands_and_the_menu_entry_in_the_users_home(app, tmp_path):
+    run(["sh", app / "install.sh"], tmp_path)
+    home = tmp_path / "home"
+    assert run([home / ".local" / "bin" / "ebd", "--version"], tmp_path).stdout.strip() \
+        == f"ebd {ebd.__version__}"
+    entry = home / ".local" / "share" / "applications" / "ebd-editor.desktop"
+    assert f'Exec="{app}/ebd-editor" %f' in entry.read_text(encoding="utf-8")
+    assert (home / ".local/share/icons/hicolor/scalable/apps/ebd-editor.svg").is_file()
+    validate = shutil.which("desktop-file-validate")
+    if validate:  # desktop-file-utils, where installed
+        for path in (app / "ebd-editor.desktop", entry):
+            proc = subprocess.run([validate, str(path)], capture_output=True, text=True)
+            assert proc.returncode == 0 and not proc.stdout, proc.stdout
+
+
 def test_bundled_ebd_says_its_version(app, tmp_path):
     proc = run([app / "ebd", "--version"], tmp_path)
     assert proc.stdout.strip() == f"ebd {ebd.__version__}"
