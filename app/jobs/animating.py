@@ -101,6 +101,7 @@ class MeshAnimationWriter:
             "handles": job.mesh.handles.tolist(),
             "draw_order": job.prepared.draw_order.tolist(),
             "objects": object_documents(job.prepared),
+            **anim.rig_document(),  # the bones and their angles at every frame, if any
             "frames": [],
         }, indent=1, allow_nan=False)
         self._file = AtomicFile(path)

@@ -6,6 +6,11 @@ Two forms load: the single-object form (``contour``, ``handles``, ``mesh``,
 form (a list of such objects, each with its own ``keyframes``). A project is
 written back in the single-object form when it holds one object, so files of
 one object keep their shape.
+
+An object may have ``bones`` (:mod:`ebd.project.bones`) and ``keys`` on channels
+(:mod:`ebd.project.channels`) instead of whole-pose ``keyframes``. A project with either
+is written with ``"version": 2`` (:data:`PROJECT_VERSION`); one without is written as
+before, without a version (version 1), so older readers still read it.
 """
 from __future__ import annotations
 
@@ -24,6 +29,8 @@ from ebd.io.files import save_json
 from ebd.io.paths import check_name, shown
 from ebd.io.psd import is_psd
 from ebd.io.values import check_near_image, number, point, read_json
+from ebd.project.bones import Bone, bone_samples, parse_bones, sample_spacing, sample_targets
+from ebd.project.channels import Key, parse_keys
 from ebd.project.timeline import (
     Timeline,
     keyframes_json,
@@ -32,12 +39,17 @@ from ebd.project.timeline import (
 )
 from ebd.solver.animation import Keyframe
 from ebd.solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_HOLES, MAX_OBJECTS
+from ebd.solver.trimesh import ContourError, check_handle_points
 
 Point = tuple[float, float]
 #: A contour that is traced from the image's alpha channel when the image is loaded.
 ALPHA = "alpha"
 #: The keys of an object; in the single-object form they sit at the top level.
-OBJECT_KEYS = ("contour", "holes", "handles", "mesh", "saliency", "keyframes", "layer")
+OBJECT_KEYS = ("contour", "holes", "handles", "mesh", "saliency", "keyframes", "layer",
+               "bones", "keys")
+#: The project format's version: 2 added bones and keys per channel (files without a
+#: version are version 1).
+PROJECT_VERSION = 2
 #: The longest layer name (Photoshop's own limit is 255 characters).
 MAX_LAYER_NAME = 255
 #: Pin depths and angles are bounded so that their arithmetic stays exact and finite.
@@ -61,7 +73,12 @@ class Handle:
 class SceneObject:
     """One object: its outline (``contour`` and ``holes``; with ``from_alpha``, traced
     from the image's alpha channel instead), handles, mesh settings and keyframes; with
-    a ``layer`` (of a Photoshop image), its pixels are that layer's."""
+    a ``layer`` (of a Photoshop image), its pixels are that layer's; its ``bones`` and
+    its ``keys`` per channel.
+
+    The solve's handles are the object's handles followed by the points that hold the
+    mesh to its bones (:meth:`bone_points`): :meth:`rest_points`, :meth:`targets`,
+    :meth:`depths` and :meth:`angles` give them all."""
 
     contour: list[Point]
     handles: list[Handle] = field(default_factory=list)
@@ -73,20 +90,41 @@ class SceneObject:
     keyframes: list[Keyframe] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
     layer: str | None = None
+    bones: tuple[Bone, ...] = ()
+    keys: tuple[Key, ...] = ()
+
+    def bone_points(self) -> tuple[np.ndarray, list[int]]:
+        """The points along the bones that hold the mesh, and each one's bone
+        (:func:`ebd.project.bones.bone_samples`, about a mesh edge apart)."""
+        return bone_samples(self.bones, sample_spacing(self.max_area))
 
     def rest_points(self) -> np.ndarray:
-        return np.array([h.rest for h in self.handles], dtype=np.float64).reshape(-1, 2)
+        own = np.array([h.rest for h in self.handles], dtype=np.float64).reshape(-1, 2)
+        return np.concatenate([own, self.bone_points()[0]]) if self.bones else own
 
-    def targets(self) -> np.ndarray:
-        return np.array([h.target for h in self.handles], dtype=np.float64).reshape(-1, 2)
+    def targets(self, pose: dict[str, float] | None = None) -> np.ndarray:
+        """The handles' targets, then the bone points' where the bones of ``pose``
+        (default: their still angles) carry them."""
+        own = np.array([h.target for h in self.handles], dtype=np.float64).reshape(-1, 2)
+        if not self.bones:
+            return own
+        rest, owners = self.bone_points()
+        return np.concatenate([own, sample_targets(self.bones, rest, owners, pose)])
 
     def depths(self) -> np.ndarray:
-        return np.array([h.depth for h in self.handles], dtype=np.float64)
+        own = np.array([h.depth for h in self.handles], dtype=np.float64)
+        return np.concatenate([own, np.zeros(self.solve_handles() - len(own))])
 
     def angles(self) -> np.ndarray:
-        """The handles' angles in degrees, NaN where a handle has none."""
-        return np.array([math.nan if h.angle is None else h.angle for h in self.handles],
-                        dtype=np.float64)
+        """The handles' angles in degrees, NaN where a handle has none (a bone point
+        has none: the mesh turns freely around it)."""
+        own = np.array([math.nan if h.angle is None else h.angle for h in self.handles],
+                       dtype=np.float64)
+        return np.concatenate([own, np.full(self.solve_handles() - len(own), math.nan)])
+
+    def solve_handles(self) -> int:
+        """How many handles the solve has: the object's and its bone points."""
+        return len(self.handles) + (len(self.bone_points()[0]) if self.bones else 0)
 
     def to_json(self) -> dict:
         doc = dict(self.extra)
@@ -98,6 +136,10 @@ class SceneObject:
         doc["saliency"] = {"enabled": bool(self.saliency_enabled)}
         if self.layer is not None:
             doc["layer"] = self.layer
+        if self.bones:
+            doc["bones"] = [b.to_json() for b in self.bones]
+        if self.keys:
+            doc["keys"] = [k.to_json() for k in self.keys]
         return doc
 
 
@@ -161,6 +203,8 @@ class Project:
         doc["fill"] = self.fill
         if animation is not None:
             doc["animation"] = animation
+        if any(o.bones or o.keys for o in self.objects):
+            doc["version"] = PROJECT_VERSION
         return doc
 
     def save(self, path: str | Path) -> None:
@@ -180,6 +224,10 @@ def load_project(path: str | Path) -> Project:
     if not isinstance(doc["image"], str) or not doc["image"]:
         raise UserError("the project's 'image' must be a file path")
     image = check_name(path.parent / doc["image"], f"project {shown(path)}'s image")
+    version = doc.get("version", 1)
+    if version not in (1, PROJECT_VERSION) or isinstance(version, bool):
+        raise UserError(f"project {shown(path)} is of version {str(version)[:20]}; this ebd "
+                        f"reads versions 1 and {PROJECT_VERSION}")
     params = doc.get("params") or {}
     if not isinstance(params, dict):
         raise UserError("the project's 'params' must be an object")
@@ -220,12 +268,13 @@ def load_project(path: str | Path) -> Project:
     else:
         keys = anim_doc.get("keyframes", []) if isinstance(anim_doc, dict) else []
         objects = [parse_object(doc, keys, frames, False)]
-    extra = {k: v for k, v in doc.items()
-             if k not in ("image", "objects", "params", "animation", "fill") + OBJECT_KEYS}
+    extra = {k: v for k, v in doc.items() if k not in
+             ("image", "objects", "params", "animation", "fill", "version") + OBJECT_KEYS}
     check_layers(objects, doc["image"])
-    if sum(len(o.handles) for o in objects) > MAX_HANDLES:
-        raise UserError(f"the project has {sum(len(o.handles) for o in objects)} handles; at "
-                        f"most {MAX_HANDLES} are allowed")
+    count = sum(o.solve_handles() for o in objects)
+    if count > MAX_HANDLES:
+        raise UserError(f"the project has {count} handles and bone points; at most "
+                        f"{MAX_HANDLES} are allowed")
     return Project(image=image, objects=objects, lambda_s=lambda_s,
                    lambda_r=lambda_r, eta=eta, timeline=timeline, extra=extra, fill=fill)
 
@@ -275,9 +324,33 @@ def parse_object(doc: dict, keys_doc, frames: int, own_keys: bool) -> SceneObjec
                        high=defaults.MAX_EXPANSION)
     keyframes = parse_keyframes(keys_doc, len(handles), frames,
                                 "object" if own_keys else "project")
+    bones = parse_bones(doc.get("bones", []))
+    keys = parse_keys(doc.get("keys", []), len(handles), [b.name for b in bones], frames)
+    if keys and keyframes:
+        raise UserError("an object has whole-pose 'keyframes' or 'keys' per channel, not "
+                        "both")
     extra = {k: v for k, v in doc.items() if k not in OBJECT_KEYS} if own_keys else {}
-    return SceneObject(contour, handles, holes, max_area, expansion,
-                       bool(sal.get("enabled", True)), from_alpha, keyframes, extra, layer)
+    obj = SceneObject(contour, handles, holes, max_area, expansion,
+                      bool(sal.get("enabled", True)), from_alpha, keyframes, extra, layer,
+                      bones, keys)
+    if not from_alpha:
+        check_bones_inside(obj)
+    return obj
+
+
+def check_bones_inside(obj: SceneObject) -> None:
+    """Refuse a bone reaching outside its object's contour or into a hole (its points
+    that hold the mesh are checked as handles are)."""
+    if not obj.bones:
+        return
+    rest, owners = obj.bone_points()
+    for i, bone in enumerate(obj.bones):
+        mine = rest[[k for k, o in enumerate(owners) if o == i]]
+        try:
+            check_handle_points(mine, np.asarray(obj.contour, dtype=np.float64),
+                                holes=tuple(np.asarray(h, float) for h in obj.holes))
+        except ContourError:
+            raise UserError(f"bone {bone.name!r} lies outside its object") from None
 
 
 def check_layers(objects: list[SceneObject], image: str) -> None:

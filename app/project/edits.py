@@ -174,7 +174,7 @@ class EditState:
                 resize[f"{name}_png"] = mask_to_png(mask)
         extra["resize"] = resize
         timeline = Timeline(self.fps, self.n_frames, self.interpolation)
-        keyed = any(o.keyframes for o in self.objects)
+        keyed = any(o.keyframes or o.keys for o in self.objects)
         return Project(image=image, objects=[o.to_object() for o in self.objects],
                        lambda_s=self.lambda_s, lambda_r=self.lambda_r, eta=self.eta,
                        timeline=timeline if keyed or timeline != Timeline() else None,
@@ -280,7 +280,8 @@ class EditState:
 
     def scene_targets(self) -> np.ndarray:
         """The handle targets of the ready objects, in order: the scene's request."""
-        return np.array([t for i in self.ready_objects() for t in self.objects[i].targets],
+        return np.array([t for i in self.ready_objects()
+                         for t in self.objects[i].solve_targets()],
                         dtype=np.float64).reshape(-1, 2)
 
     def grid_key(self) -> tuple:

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ebd import defaults
+from ebd.project.bones import Bone, bone_samples, sample_spacing, sample_targets
+from ebd.project.channels import Key as ChannelKey
 from ebd.project.document import Handle, SceneObject
 from ebd.solver.animation import Keyframe
 from ebd.solver.trimesh import ContourError, validate_holes
@@ -48,6 +50,8 @@ class ObjectState:
     saliency_enabled: bool = True
     keyframes: list[Key] = field(default_factory=list)  # sorted by frame
     layer: str | None = None  # the Photoshop layer whose pixels the object is
+    bones: tuple[Bone, ...] = ()  # with their still angles
+    keys: tuple[ChannelKey, ...] = ()  # per channel (ebd.project.channels)
 
     def __post_init__(self) -> None:
         self.depths, self.angles = self.pins()
@@ -71,7 +75,7 @@ class ObjectState:
                    max_area=obj.max_area, expansion=obj.expansion,
                    saliency_enabled=obj.saliency_enabled,
                    keyframes=[(k.frame, tuple(map(tuple, k.targets))) for k in obj.keyframes],
-                   layer=obj.layer)
+                   layer=obj.layer, bones=tuple(obj.bones), keys=tuple(obj.keys))
 
     def to_object(self) -> SceneObject:
         handles = [Handle(tuple(r), tuple(t), d, a)
@@ -79,7 +83,17 @@ class ObjectState:
         keys = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in self.keyframes]
         return SceneObject(list(self.contour), handles, [list(h) for h in self.holes],
                            self.max_area, self.expansion, self.saliency_enabled, keyframes=keys,
-                           extra={"contour_closed": self.closed}, layer=self.layer)
+                           extra={"contour_closed": self.closed}, layer=self.layer,
+                           bones=self.bones, keys=self.keys)
+
+    def solve_targets(self) -> list[Point]:
+        """The solve's targets: the handles', then the bone points' of the still pose
+        (:meth:`ebd.project.document.SceneObject.targets`)."""
+        if not self.bones:
+            return list(self.targets)
+        rest, owners = bone_samples(self.bones, sample_spacing(self.max_area))
+        return list(self.targets) + [as_point(p) for p in
+                                     sample_targets(self.bones, rest, owners)]
 
     def mesh_key(self) -> tuple:
         """What the object's mesh depends on (the handles excluded)."""

@@ -8,6 +8,8 @@ import numpy as np
 from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, point, whole
+from ebd.project.bones import Bone, sample_targets
+from ebd.project.channels import BONE, HANDLE, PIN, Channels, Key, legacy_keys, tracks
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_FRAMES
 
@@ -28,15 +30,65 @@ class Timeline:
 
 
 @dataclass
+class ObjectAnimation:
+    """One object's channels: a track per handle (its position), per bone (its angle) and
+    per pinned handle (its angle); a channel without keys holds the still value."""
+
+    still: np.ndarray  # (H, 2) the handles' still targets
+    channels: Channels
+    bones: tuple[Bone, ...] = ()
+    bone_rest: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    bone_owners: list[int] = field(default_factory=list)
+    pins: tuple[float | None, ...] = ()  # the handles' still pinned angles
+
+    def pose(self, frame: float) -> dict[str, float]:
+        """Every bone's angle at ``frame`` (degrees; angles run on unwrapped)."""
+        return {b.name: float(self.channels.value((BONE, b.name), frame, [b.angle])[0])
+                for b in self.bones}
+
+    def targets(self, frame: float) -> np.ndarray:
+        """The handles' targets at ``frame``, then the bone points' (the solve's request)."""
+        own = np.array([self.channels.value((HANDLE, h), frame, p)
+                        for h, p in enumerate(self.still)]).reshape(-1, 2)
+        if not self.bones:
+            return own
+        bones = sample_targets(self.bones, self.bone_rest, self.bone_owners, self.pose(frame))
+        return np.concatenate([own, bones])
+
+    def pin_angles(self, frame: float) -> list[float | None]:
+        """The handles' pinned angles at ``frame`` (None: free)."""
+        return [a if a is None else float(self.channels.value((PIN, h), frame, [a])[0])
+                for h, a in enumerate(self.pins)]
+
+
+@dataclass
 class Animation(Timeline):
-    """A timeline and one track of keyframes per object (each at least one key)."""
+    """A timeline and one track of keyframes per object (each at least one key); with
+    ``objects``, each object's channels (:class:`ObjectAnimation`) give the frames."""
 
     tracks: list[list[Keyframe]] = field(default_factory=list)
+    objects: list[ObjectAnimation] | None = None
 
     def targets(self, frame: float) -> np.ndarray:
         """Every object's handle targets at a frame, in object order."""
+        if self.objects is not None:
+            return np.concatenate([o.targets(frame) for o in self.objects]).reshape(-1, 2)
         return np.concatenate([interpolate_targets(t, frame, self.interpolation)
                                for t in self.tracks]).reshape(-1, 2)
+
+    @property
+    def whole_pose(self) -> bool:
+        """Whether the frames are whole-pose keyframes of the one interpolation (no bones,
+        no keys per channel): what a Spine export may key at the keyframes alone."""
+        return self.objects is None or all(o.channels.legacy for o in self.objects)
+
+    def rig_document(self) -> dict:
+        """The bones of every object and their angles at every frame, for MESH.json
+        (empty without bones)."""
+        bones = [dict(b.to_json(), object=i, angles=[o.pose(f)[b.name]
+                                                    for f in range(self.frames)])
+                 for i, o in enumerate(self.objects or ()) for b in o.bones]
+        return {"bones": bones} if bones else {}
 
 
 def keyframes_json(keys: list[Keyframe]) -> list[dict]:
@@ -87,8 +139,20 @@ def parse_keyframes(keys_doc, n_handles: int, frames: int, owner: str = "project
     return sorted(keys, key=lambda k: k.frame)
 
 
+def object_animation(obj, interpolation: str) -> ObjectAnimation:
+    """A project object's channels: its keys, or its whole-pose keyframes read as keys on
+    every handle (:func:`ebd.project.channels.legacy_keys`)."""
+    legacy = not obj.keys and not obj.bones
+    keys: tuple[Key, ...] = obj.keys or legacy_keys(obj.keyframes, interpolation)
+    still = np.array([h.target for h in obj.handles], dtype=np.float64).reshape(-1, 2)
+    rest, owners = obj.bone_points() if obj.bones else (np.zeros((0, 2)), [])
+    return ObjectAnimation(still, Channels(tracks(keys), legacy), obj.bones, rest, owners,
+                           tuple(h.angle for h in obj.handles))
+
+
 def project_animation(project) -> Animation:
     """A project's animation; an object without keyframes holds its handle targets."""
     timeline = project.timeline or Timeline()
     tracks = [o.keyframes or [Keyframe(0, o.targets())] for o in project.objects]
-    return Animation(timeline.fps, timeline.frames, timeline.interpolation, tracks)
+    return Animation(timeline.fps, timeline.frames, timeline.interpolation, tracks,
+                     [object_animation(o, timeline.interpolation) for o in project.objects])

@@ -24,7 +24,9 @@ def save_mesh_export(path: str | os.PathLike, prepared, image: np.ndarray,
     motions = scene_motions(prepared, frames[:1] if still else frames, tracks)
     fps = defaults.FPS if anim is None else anim.fps
     if mesh_export_kind(path) == "spine":
-        interpolation = defaults.INTERPOLATION if anim is None else anim.interpolation
+        # keys per channel and bones: no one interpolation between keyframes, every frame
+        interpolation = (defaults.INTERPOLATION if anim is None else
+                         anim.interpolation if anim.whole_pose else "per-frame")
         spine.save(path, motions, image, fps, interpolation, still)
     else:
         gltf.save(path, motions, image, fps, still)
