@@ -220,9 +220,10 @@ def max_area_for_vertices(poly: np.ndarray, vertices: float, min_angle: float = 
 
 
 def triangulate(contour, handles=(), max_area: float | None = None,
-                min_angle: float = 30.0, holes=()) -> TriMesh:
+                min_angle: float = 30.0, holes=(), inner=()) -> TriMesh:
     """Quality-triangulate the region inside the contour and outside its ``holes``
-    (:func:`validate_holes`), then attach the handles to it.
+    (:func:`validate_holes`), through the points ``inner`` (vertices of the mesh, for
+    instance points along bones; checked as handles are), then attach the handles to it.
 
     The mesh depends on the contour, the holes and the density alone, never on the
     handles (:func:`attach_handles`), so that adding, moving or removing a handle changes
@@ -234,6 +235,7 @@ def triangulate(contour, handles=(), max_area: float | None = None,
     poly = validate_contour(contour)
     gaps = validate_holes(holes, poly)
     hp = check_handle_points(handles, poly, holes=gaps)
+    through = check_handle_points(inner, poly, holes=gaps)
     if max_area is not None and not (np.isfinite(max_area) and max_area > 0):
         raise ContourError("the maximum triangle area must be a positive number")
     estimate = estimate_vertices(poly, max_area, min_angle, gaps)
@@ -249,7 +251,7 @@ def triangulate(contour, handles=(), max_area: float | None = None,
     n_c = int(starts[-1])
     segments = np.concatenate([np.stack([np.arange(len(r)), (np.arange(len(r)) + 1) % len(r)],
                                         axis=1) + start for r, start in zip(rings, starts)])
-    vertices = np.concatenate(rings)
+    vertices = np.concatenate(rings + ((through,) if len(through) else ()))
     opts = (f"pq{min_angle:g}QS{MAX_STEINER_POINTS}"
             + (f"a{max_area:.12g}" if max_area is not None else ""))
     shape = {"vertices": vertices, "segments": segments}
@@ -268,7 +270,7 @@ def triangulate(contour, handles=(), max_area: float | None = None,
                            "area or a less thin contour")
     if len(tris) == 0:
         raise ContourError("triangulation produced no triangles")
-    if not np.allclose(points[:n_c], vertices):
+    if not np.allclose(points[:len(vertices)], vertices):
         raise ContourError("triangulation moved an input point (points too close together)")
     tris = np.where((triangle_areas(points, tris) < 0)[:, None], tris[:, [0, 2, 1]], tris)
     used = np.zeros(len(points), bool)

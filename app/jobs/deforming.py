@@ -13,7 +13,7 @@ from ebd.io.psd import PSD_BYTES_PER_PIXEL, Pictures, is_psd, load_psd, psd_size
 from ebd.model.outline import trace_alpha_objects
 from ebd.model.prepare import Prepared, prepare
 from ebd.model.problems import SceneProblem
-from ebd.project.document import Project
+from ebd.project.document import Project, check_bones_inside
 from ebd.render.platform import check_memory, check_output_size, headless_renderer
 from ebd.render.renderer import MeshRenderer
 from ebd.solver.deform import DeformSolver
@@ -143,6 +143,12 @@ def prepare_project(project: Project, method: str = "ebd", fill: str | None = No
     check_output_size((w, h), "the image")
     project.check_targets((w, h))
     trace_alpha_objects(project, pictures.image, pictures.has_alpha, pictures.alphas)
+    for i, obj in enumerate(project.objects):
+        if obj.from_alpha:  # the others' bones were checked as the project was read
+            try:
+                check_bones_inside(obj)
+            except UserError as exc:
+                raise UserError(f"object {i + 1}: {exc}") from None
     problem = SceneProblem.from_project(project, pictures.image, method, fill,
                                           pictures.backdrop)
     job = DeformJob(project, prepare(problem))
@@ -246,7 +252,17 @@ def mesh_document(job: DeformJob) -> dict:
         "iterations": res.iterations,
         "converged": bool(res.converged),
         "energy": [float(e) for e in res.energies],
+        **bones_document(p),
     }
+
+
+def bones_document(project: Project) -> dict:
+    """The bones of a project's objects in MESH.json (none: nothing), each with its
+    object's index and its ``angle`` in the still pose; each object's bone points are the
+    last of its ``handles``."""
+    bones = [dict(b.to_json(), object=i, angle=float(b.angle))
+             for i, o in enumerate(project.objects) for b in o.bones]
+    return {"bones": bones} if bones else {}
 
 
 def object_documents(prepared: Prepared) -> list[dict]:

@@ -248,7 +248,7 @@ def check_separate(contours: list[np.ndarray], size: tuple[int, int]) -> None:
 def same_mesh(a: DeformProblem | SceneProblem | ResizeProblem, b: DeformProblem) -> bool:
     """Whether two deformation problems differ at most in their handles."""
     return (isinstance(a, DeformProblem) and a.image is b.image
-            and np.array_equal(a.contour, b.contour)
+            and np.array_equal(a.contour, b.contour) and np.array_equal(a.inner, b.inner)
             and len(a.holes) == len(b.holes)
             and all(np.array_equal(p, q) for p, q in zip(a.holes, b.holes))
             and (a.max_area, a.saliency_enabled, a.lambda_s, a.lambda_r, a.eta, a.method,
@@ -279,7 +279,7 @@ def _prepare_deform(problem: DeformProblem) -> Prepared:
     h, w = problem.image.shape[:2]
     t0 = time.perf_counter()
     mesh = build_mesh(problem.contour, problem.rest, problem.max_area, (w, h), problem.holes,
-                      problem.expansion)
+                      problem.expansion, problem.inner)
     times["triangulation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     sal = mesh_saliency(problem.image, mesh, problem.saliency_enabled)
@@ -368,10 +368,11 @@ def check_masks(size: tuple[int, int], problem: ResizeProblem) -> None:
 
 
 def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int], holes=(),
-               expansion: float = 0.0) -> TriMesh:
+               expansion: float = 0.0, inner=()) -> TriMesh:
     """Triangulate a contour less its ``holes`` inside a ``image_size`` image, grown by
-    ``expansion`` px (:func:`ebd.outline.expand`, clipped to the image), and attach its
-    handles, refusing bad geometry with a :class:`UserError`."""
+    ``expansion`` px (:func:`ebd.outline.expand`, clipped to the image), through the
+    points ``inner`` (along the bones), and attach its handles, refusing bad geometry
+    with a :class:`UserError`."""
     w, h = image_size
     pts = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
     outside = (pts < 0).any(1) | (pts[:, 0] > w) | (pts[:, 1] > h)
@@ -383,10 +384,10 @@ def build_mesh(contour, rest, max_area: float, image_size: tuple[int, int], hole
         poly = validate_contour(pts)
         if not len(holes) and not expansion:
             check_factorisable(poly, max_area)
-            return triangulate(pts, rest, max_area)
+            return triangulate(pts, rest, max_area, inner=inner)
         shape = expand(Outline(poly, validate_holes(holes, poly)), expansion, (w, h))
         check_factorisable(shape.contour, max_area, shape.holes)
-        return triangulate(shape.contour, rest, max_area, holes=shape.holes)
+        return triangulate(shape.contour, rest, max_area, holes=shape.holes, inner=inner)
     except ContourError as exc:
         raise UserError(str(exc)) from None
 

@@ -41,11 +41,13 @@ class DeformProblem:
     holes: tuple[np.ndarray, ...] = ()  # each (K, 2)
     expansion: float = 0.0
     fill: str = defaults.FILL  # of the area the object leaves (FILLS); not the mesh's
+    inner: np.ndarray = ()  # (P, 2) points the mesh passes through (along the bones)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "contour", _frozen(self.contour, shape=(-1, 2)))
         object.__setattr__(self, "rest", _frozen(self.rest, shape=(-1, 2)))
         object.__setattr__(self, "holes", tuple(_frozen(h, shape=(-1, 2)) for h in self.holes))
+        object.__setattr__(self, "inner", _frozen(self.inner, shape=(-1, 2)))
         k = len(self.rest)
         angles = np.full(k, np.nan) if len(self.angles) == 0 else self.angles
         depths = np.zeros(k) if len(self.depths) == 0 else self.depths
@@ -64,7 +66,7 @@ class DeformProblem:
                    project.lambda_s, project.lambda_r, project.eta,
                    method or defaults.DEFORM_METHOD, obj.angles(), obj.depths(),
                    tuple(np.asarray(h, float) for h in obj.holes), obj.expansion,
-                   fill or project.fill)
+                   fill or project.fill, obj.bone_points()[0] if obj.bones else ())
 
     @property
     def ready(self) -> bool:
