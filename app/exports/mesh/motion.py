@@ -116,9 +116,14 @@ def scene_motions(prepared, frames: Sequence[np.ndarray],
         triangles = part.mesh.triangles[drawn][:, [0, 2, 1]]  # y up turns the winding
         keys = tuple(int(f) for f in keyframes[i]) if i < len(keyframes) else ()
         motions.append((place[t0:t0 + nt].mean(), i, ObjectMotion(
-            f"object-{i + 1}", part.mesh.points, triangles, frames[:, v0:v0 + nv], keys)))
+            object_name(i), part.mesh.points, triangles, frames[:, v0:v0 + nv], keys)))
         v0, t0 = v0 + nv, t0 + nt
     return [m for _, _, m in sorted(motions, key=lambda item: item[:2])]
+
+
+def object_name(index: int) -> str:
+    """The name of a scene's object ``index`` (from 0) in the exports: ``object-N``."""
+    return f"object-{index + 1}"
 
 
 def is_still(frames: Sequence[np.ndarray]) -> bool:

@@ -9,7 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from ebd import defaults
-from ebd.exports.mesh.motion import is_still, mesh_export_kind, scene_motions
+from ebd.exports.mesh.motion import is_still, mesh_export_kind, object_name, scene_motions
 
 
 def save_mesh_export(path: str | os.PathLike, prepared, image: np.ndarray,
@@ -27,7 +27,9 @@ def save_mesh_export(path: str | os.PathLike, prepared, image: np.ndarray,
         # keys per channel and bones: no one interpolation between keyframes, every frame
         interpolation = (defaults.INTERPOLATION if anim is None else
                          anim.interpolation if anim.whole_pose else "per-frame")
-        spine.save(path, motions, image, fps, interpolation, still)
+        rigs = {object_name(i): o for i, o in enumerate(
+            getattr(anim, "objects", None) or ()) if o.bones}
+        spine.save(path, motions, image, fps, interpolation, still, rigs)
     else:
         gltf.save(path, motions, image, fps, still)
     return still

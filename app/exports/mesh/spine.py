@@ -9,6 +9,10 @@ triangles, and ``hull``, the number of vertices of the outer boundary, which com
 The animation ``animation`` holds each mesh's deform keys: offsets from the rest
 vertices at the keyframes (and at the first and last frame) when the interpolation is
 linear, at every frame otherwise; Spine blends its keys linearly.
+
+A project's bones (:mod:`ebd.exports.mesh.spine_bones`) come under ``root`` with their
+rotate timelines; the slots stay on ``root``, so the deform keys alone give the picture,
+which is the solve's.
 """
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from ebd.exports.mesh.motion import ObjectMotion, export_files, png_bytes, y_up
+from ebd.exports.mesh.spine_bones import rotate_timelines, setup_bones
 from ebd.io.files import atomic_write_all
 from ebd.solver.trimesh import polygon_area
 
@@ -82,10 +87,11 @@ def _deform_key(time: float, offsets: np.ndarray) -> dict:
 
 
 def document(motions: Sequence[ObjectMotion], size: tuple[int, int], fps: float,
-             interpolation: str, still: bool) -> dict:
-    """The skeleton of ``motions`` over a ``size`` (W, H) image, the atlas's one region.
-    With ``still``, each object's first frame is its setup pose and there is no
-    animation."""
+             interpolation: str, still: bool, rigs=None) -> dict:
+    """The skeleton of ``motions`` over a ``size`` (W, H) image, the atlas's one region,
+    with the bones of ``rigs`` (object name -> :class:`ebd.project.timeline.ObjectAnimation`
+    of an object with bones). With ``still``, each object's first frame is its setup pose
+    and there is no animation."""
     w, h = size
     slots, attachments, timelines, corners = [], {}, {}, []
     for m in motions:
@@ -110,12 +116,15 @@ def document(motions: Sequence[ObjectMotion], size: tuple[int, int], fps: float,
         "skeleton": {"spine": SPINE_VERSION, "x": float(low[0]), "y": float(low[1]),
                      "width": float(high[0] - low[0]), "height": float(high[1] - low[1]),
                      "fps": fps, "images": "./"},
-        "bones": [{"name": ROOT}],
+        "bones": [{"name": ROOT}] + setup_bones(rigs or {}, h, ROOT, still),
         "slots": slots,
         "skins": [{"name": SKIN, "attachments": attachments}],
     }
     if not still:
         doc["animations"] = {ANIMATION: {"attachments": {SKIN: timelines}}}
+        if rigs:
+            doc["animations"][ANIMATION]["bones"] = rotate_timelines(
+                rigs, fps, len(motions[0].frames))
     return doc
 
 
@@ -128,12 +137,12 @@ def atlas_text(page: str, size: tuple[int, int]) -> str:
 
 
 def save(path: str | os.PathLike, motions: Sequence[ObjectMotion], image: np.ndarray,
-         fps: float, interpolation: str, still: bool) -> None:
-    """Write ``motions`` over ``image`` as a Spine skeleton, its atlas and its page,
-    atomically (every file or none)."""
+         fps: float, interpolation: str, still: bool, rigs=None) -> None:
+    """Write ``motions`` over ``image`` as a Spine skeleton (with the bones of ``rigs``,
+    see :func:`document`), its atlas and its page, atomically (every file or none)."""
     h, w = image.shape[:2]
     skeleton, atlas, page = export_files(path)
-    text = json.dumps(document(motions, (w, h), fps, interpolation, still), indent=1,
+    text = json.dumps(document(motions, (w, h), fps, interpolation, still, rigs), indent=1,
                       allow_nan=False)
     png = png_bytes(image)
     atlas_doc = atlas_text(page.name, (w, h))

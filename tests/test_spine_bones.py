@@ -1,0 +1,104 @@
+"""The Spine export with bones, read back by the reader written from Spine's documented
+format (tests/spine_reader.py): the bone hierarchy, rotate timelines whose curves give the
+project's angles at every frame (and between), and world vertices equal to --mesh-out."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ebd.project.channels import BONE, value_at
+from ebd.project.document import load_project
+from ebd.project.timeline import project_animation
+
+from .conftest import run_cli
+from .spine_reader import Skeleton
+from .test_bones import TWO, limb_project
+
+FPS, FRAMES = 12, 13
+KEYS = [
+    {"channel": "bone", "bone": "upper", "frame": 0, "value": 0.0, "easing": "ease-in-out"},
+    {"channel": "bone", "bone": "upper", "frame": 4, "value": 50.0, "easing": "step"},
+    {"channel": "bone", "bone": "upper", "frame": 6, "value": 20.0, "easing": "catmull-rom"},
+    {"channel": "bone", "bone": "upper", "frame": 9, "value": -40.0, "easing": "ease-out"},
+    {"channel": "bone", "bone": "upper", "frame": 12, "value": 170.0},
+    {"channel": "bone", "bone": "lower", "frame": 2, "value": 0.0, "easing": "bezier",
+     "curve": [0.7, -0.2, 0.1, 1.3]},
+    {"channel": "bone", "bone": "lower", "frame": 10, "value": -80.0, "easing": "ease-in"}]
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("spine-bones")
+    project = limb_project(folder, TWO, keys=KEYS, frames=FRAMES)
+    doc = json.loads(project.read_text())
+    doc["animation"]["fps"] = FPS
+    project.write_text(json.dumps(doc))
+    code, err = run_cli("animate", project, "-o", folder / "limb.spine.json", "--mesh-out",
+                        folder / "mesh.json")
+    assert code == 0, err
+    return (project, json.loads((folder / "limb.spine.json").read_text()),
+            json.loads((folder / "mesh.json").read_text()))
+
+
+def test_the_bones_are_a_hierarchy_under_root_with_rotate_timelines(exported):
+    _, skeleton, _ = exported
+    bones = skeleton["bones"]
+    assert [b["name"] for b in bones] == ["root", "upper", "lower"]
+    assert [b.get("parent") for b in bones] == [None, "root", "upper"]
+    assert bones[1]["x"] == 160 and bones[1]["y"] == 300 - 150 and bones[1]["rotation"] == 0
+    assert bones[2]["x"] == 50 and bones[2]["y"] == 0 and bones[2]["length"] == 50
+    timelines = skeleton["animations"]["animation"]["bones"]
+    for name in ("upper", "lower"):
+        keys = timelines[name]["rotate"]
+        times = [k["time"] for k in keys]
+        assert times == sorted(times) and len(set(times)) == len(times)
+        assert all(k.get("curve", "stepped") == "stepped" or (
+            isinstance(k["curve"], list) and len(k["curve"]) == 4) for k in keys)
+    upper = timelines["upper"]["rotate"]
+    assert {"time": round(4 / FPS, 9), "value": 50.0, "curve": "stepped"} in upper
+    # the slot stays on root: the deform keys alone place the mesh
+    assert [s["bone"] for s in skeleton["slots"]] == ["root"]
+
+
+def test_bone_rotations_and_world_vertices_match_the_project_at_every_frame(exported):
+    project_path, doc, mesh = exported
+    skeleton = Skeleton(doc)
+    project = load_project(project_path)
+    rig = project_animation(project).objects[0]
+    bones = {b["name"]: b for b in doc["bones"]}
+    h = mesh["image_size"][1]
+    rest = np.array(mesh["rest"])
+    slot = doc["slots"][0]["name"]
+    setup = np.array(doc["skins"][0]["attachments"][slot][slot]["vertices"]).reshape(-1, 2)
+    setup_px = np.column_stack([setup[:, 0], h - setup[:, 1]])
+    for f in range(FRAMES):
+        t = f / FPS
+        rotations = skeleton.rotations(t)
+        for bone in rig.bones:
+            angle = rotations[bone.name] - bones[bone.name]["rotation"]
+            assert angle == pytest.approx(rig.pose(f)[bone.name], abs=0.01)
+            assert angle == pytest.approx(mesh["bones"][[b["name"] for b in mesh["bones"]]
+                                                        .index(bone.name)]["angles"][f], abs=0.01)
+        # the bones' world tails are the posed tails (y up)
+        tail = rig.bone_rest[-1], rig.targets(f)[-1]
+        assert np.abs(skeleton.tip("lower", t) - [tail[1][0], h - tail[1][1]]).max() < 1e-3
+        vertices = skeleton.mesh_vertices(slot, t)
+        world = np.column_stack([vertices[:, 0], h - vertices[:, 1]])
+        solved = np.array(mesh["frames"][f]["vertices"])
+        perm = [int(np.argmin(np.abs(rest - p).sum(axis=1))) for p in setup_px]
+        assert np.abs(world - solved[perm]).max() < 1e-3
+
+
+def test_the_curves_follow_the_easing_between_frames(exported):
+    project_path, doc, _ = exported
+    skeleton = Skeleton(doc)
+    rig = project_animation(load_project(project_path)).objects[0]
+    setup = {b["name"]: b.get("rotation", 0) for b in doc["bones"]}
+    for name in ("upper", "lower"):
+        track = rig.channels.by_channel[(BONE, name)]
+        values = rig.channels.values[(BONE, name)]
+        for f in np.arange(0, FRAMES - 1, 0.25):
+            spine = skeleton.rotations(f / FPS)[name] - setup[name]
+            assert spine == pytest.approx(value_at(track, f, values)[0], abs=0.01), (name, f)
