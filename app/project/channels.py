@@ -84,11 +84,11 @@ def parse_keys(doc, handles: int, bones: Sequence[str], frames: int) -> tuple[Ke
         else:
             which = k.get("handle")
             if not isinstance(which, int) or isinstance(which, bool) or not 0 <= which < handles:
-                raise UserError(f"{what}: a key on handle {str(which)[:20]}, which the object "
+                raise UserError(f"{what}: a key on handle {str(which)[:20]!r}, which the object "
                                 f"does not have (it has handles 0..{handles - 1})")
         f = k["frame"]
         if not isinstance(f, int) or isinstance(f, bool) or not 0 <= f < frames:
-            raise UserError(f"{what}: frame {str(f)[:20]} is outside 0..{frames - 1}")
+            raise UserError(f"{what}: frame {str(f)[:20]!r} is outside 0..{frames - 1}")
         if (kind, which, f) in seen:
             raise UserError(f"{what}: the {kind} {which!r} has two keys at frame {f}")
         seen.add((kind, which, f))

@@ -226,7 +226,7 @@ def load_project(path: str | Path) -> Project:
     image = check_name(path.parent / doc["image"], f"project {shown(path)}'s image")
     version = doc.get("version", 1)
     if version not in (1, PROJECT_VERSION) or isinstance(version, bool):
-        raise UserError(f"project {shown(path)} is of version {str(version)[:20]}; this ebd "
+        raise UserError(f"project {shown(path)} is of version {str(version)[:20]!r}; this ebd "
                         f"reads versions 1 and {PROJECT_VERSION}")
     params = doc.get("params") or {}
     if not isinstance(params, dict):

@@ -1,0 +1,132 @@
+"""Bad rigs and keys: each refused in one line (exit 2 on the command line, a UserError
+from the loader), and the loader fuzzed over the rig's fields."""
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from PIL import Image
+
+from ebd.errors import UserError
+from ebd.project.document import load_project
+
+from .conftest import one_line_error, run_cli
+from .test_bones import TWO, limb_project
+from .test_fuzz import BUDGET, DELETE, _mutate, index, values, wrong_types
+
+SQUARE_A = [[20, 20], [120, 20], [120, 120], [20, 120]]
+SQUARE_B = [[160, 20], [260, 20], [260, 120], [160, 120]]
+
+
+def two_bones(changes: dict) -> list[dict]:
+    bones = copy.deepcopy(TWO)
+    for (i, key), value in changes.items():
+        bones[i][key] = value
+    return bones
+
+
+BAD = [
+    ("outside", two_bones({(1, "tail"): [290.0, 150.0]}), (), "lies outside its object"),
+    ("zero length", two_bones({(0, "tail"): [160.0, 150.0]}), (), "zero length"),
+    ("cycle", two_bones({(0, "parent"): "lower"}), (), "cycle"),
+    ("no parent", two_bones({(1, "parent"): "elbow"}), (), "not a bone of the same object"),
+    ("limits", two_bones({(1, "limits"): [30, -30]}), (), "min 30 greater than max -30"),
+    ("bone key", TWO, [{"channel": "bone", "bone": "wrist", "frame": 0, "value": 1}],
+     "does not have"),
+    ("handle key", TWO, [{"channel": "handle", "handle": 3, "frame": 0, "value": [1, 2]}],
+     "does not have"),
+    ("pin key", TWO, [{"channel": "pin", "handle": 0, "frame": 0, "value": 1}], "does not have"),
+    ("backwards", TWO, [{"channel": "bone", "bone": "upper", "frame": 0, "value": 0,
+                         "easing": "bezier", "curve": [0.5, 0, 1.5, 1]}],
+     "run backwards in time"),
+    ("nan head", two_bones({(0, "head"): [math.nan, 150.0]}), (), "nan"),
+    ("nan key", TWO, [{"channel": "bone", "bone": "upper", "frame": 0, "value": math.nan}],
+     "nan"),
+    ("nan curve", TWO, [{"channel": "bone", "bone": "upper", "frame": 0, "value": 1,
+                         "easing": "bezier", "curve": [0.5, math.nan, 0.5, 1]}], "nan"),
+]
+
+
+@pytest.mark.parametrize("name, bones, keys, words", BAD, ids=[b[0] for b in BAD])
+def test_bad_rigs_are_refused_in_one_line(tmp_path, name, bones, keys, words):
+    project = limb_project(tmp_path, bones, keys)
+    line = one_line_error(*run_cli("animate", project, "-o", tmp_path / "out.gif"))
+    assert words.lower() in line.lower()
+    assert not (tmp_path / "out.gif").exists()
+    with pytest.raises(UserError):
+        load_project(project)
+
+
+def test_a_parent_in_another_object_is_refused(tmp_path):
+    limb_project(tmp_path)  # the image
+    doc = {"image": "limb.png", "objects": [
+        {"contour": SQUARE_A, "bones": [{"name": "a", "head": [40, 70], "tail": [100, 70]}]},
+        {"contour": SQUARE_B, "bones": [{"name": "b", "parent": "a", "head": [180, 70],
+                                         "tail": [240, 70]}]}]}
+    path = tmp_path / "two.ebd.json"
+    path.write_text(json.dumps(doc))
+    one_line_error(*run_cli("deform", path, "-o", tmp_path / "out.png"), "object 2",
+                   "'a' is not a bone of the same object")
+
+
+def test_a_bone_outside_an_alpha_traced_object_is_refused(tmp_path):
+    img = np.zeros((100, 100, 4), np.uint8)
+    img[30:70, 30:70] = (200, 50, 50, 255)
+    Image.fromarray(img).save(tmp_path / "cut.png")
+    path = tmp_path / "cut.ebd.json"
+    path.write_text(json.dumps({"image": "cut.png", "contour": "alpha", "bones": [
+        {"name": "a", "head": [40, 50], "tail": [90, 50]}]}))
+    one_line_error(*run_cli("deform", path, "-o", tmp_path / "out.png"),
+                   "bone 'a' lies outside its object")
+
+
+bone_fields = st.sampled_from(["name", "parent", "head", "tail", "angle", "limits"])
+key_fields = st.sampled_from(["channel", "bone", "handle", "frame", "value", "easing",
+                              "curve", "turn"])
+rig_mutations = st.one_of(
+    st.tuples(st.just(("bones",)), st.one_of(wrong_types, st.just(DELETE))),
+    st.tuples(st.tuples(st.just("bones"), index, bone_fields),
+              st.one_of(values, st.just(DELETE), st.sampled_from(["upper", "lower"]))),
+    st.tuples(st.tuples(st.just("bones"), index, st.sampled_from(["head", "tail", "limits"]),
+                        st.integers(0, 1)), values),
+    st.tuples(st.just(("keys",)), st.one_of(wrong_types, st.just(DELETE))),
+    st.tuples(st.tuples(st.just("keys"), index, key_fields),
+              st.one_of(values, st.just(DELETE), st.sampled_from(
+                  ["bone", "handle", "pin", "upper", "bezier", "step", "as-written"]))),
+    st.tuples(st.tuples(st.just("keys"), index, st.just("curve"), st.integers(0, 3)), values),
+    st.tuples(st.just(("version",)), st.one_of(values, st.just(2))),
+)
+RIG_KEYS = [{"channel": "bone", "bone": "upper", "frame": 0, "value": 0.0, "easing": "bezier",
+             "curve": [0.2, 0.0, 0.8, 1.0]},
+            {"channel": "bone", "bone": "lower", "frame": 3, "value": 40.0},
+            {"channel": "handle", "handle": 0, "frame": 2, "value": [265.0, 150.0]}]
+
+
+@settings(max_examples=BUDGET * 5)
+@given(edits=st.lists(rig_mutations, min_size=1, max_size=4))
+def test_the_loader_refuses_bad_rigs_only_as_user_errors(tmp_path_factory, edits):
+    folder = tmp_path_factory.getbasetemp() / "rig-loader"
+    path = folder / "limb.ebd.json"
+    if not folder.exists():
+        folder.mkdir()
+        limb_project(folder, TWO, RIG_KEYS, [{"rest": [265, 150], "target": [265, 150]}],
+                     frames=5)
+        (folder / "base.json").write_text(path.read_text())
+    doc = json.loads((folder / "base.json").read_text())
+    for where, value in edits:
+        doc = _mutate(doc, where, copy.deepcopy(value))
+    path.write_text(json.dumps(doc))
+    try:
+        project = load_project(path)
+    except UserError as exc:
+        assert "\n" not in str(exc)
+        return
+    for obj in project.objects:
+        points = np.array([p for b in obj.bones for p in (b.head, b.tail)]).reshape(-1, 2)
+        assert np.isfinite(points).all()
+        assert all(math.isfinite(v) for k in obj.keys for v in k.value)
