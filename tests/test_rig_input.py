@@ -62,6 +62,15 @@ def test_bad_rigs_are_refused_in_one_line(tmp_path, name, bones, keys, words):
         load_project(project)
 
 
+def test_keys_turning_a_pinned_angle_are_refused_until_solved(tmp_path):
+    handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
+    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
+    project = limb_project(tmp_path, TWO, pins, handle, frames=5)
+    assert load_project(project).objects[0].keys  # kept in the project
+    one_line_error(*run_cli("animate", project, "-o", tmp_path / "out.gif"),
+                   "pinned angle of handle 0", "not solved yet")
+
+
 def test_a_parent_in_another_object_is_refused(tmp_path):
     limb_project(tmp_path)  # the image
     doc = {"image": "limb.png", "objects": [

@@ -82,6 +82,16 @@ class Animation(Timeline):
         no keys per channel): what a Spine export may key at the keyframes alone."""
         return self.objects is None or all(o.channels.legacy for o in self.objects)
 
+    def check_pins_still(self) -> None:
+        """Refuse keys that turn a pinned angle over time: the frames are solved with each
+        handle's one pinned angle (keys on pins are kept in the project, not yet solved)."""
+        for i, o in enumerate(self.objects or ()):
+            for (kind, which), track in o.channels.by_channel.items():
+                if kind == PIN and len({k.value for k in track} | {(o.pins[which],)}) > 1:
+                    raise UserError(f"object {i + 1}: keys turn the pinned angle of handle "
+                                    f"{which}; animated pins are not solved yet (key the "
+                                    "handle's bone or position instead)")
+
     def rig_document(self) -> dict:
         """The bones of every object and their angles at every frame, for MESH.json
         (empty without bones)."""
