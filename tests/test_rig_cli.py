@@ -7,8 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from ebd.model.problems import DeformProblem
 from ebd.project.bones import Bone, posed_segments
 from ebd.project.document import load_project
+from ebd.project.edits import EditState
 from ebd.project.timeline import project_animation
 
 from .conftest import run_cli
@@ -60,3 +62,27 @@ def test_animate_writes_the_bones_and_their_angles_at_every_frame(tmp_path):
         posed = posed_segments(bones, {"upper": upper["angles"][f], "lower": lower["angles"][f]})
         assert np.abs(np.array(frame["vertices"])[tip] - posed[1, 1]).max() < 1e-3
     assert len(list((tmp_path / "frames").glob("*.png"))) == 5
+
+
+def test_the_editors_state_keeps_the_rig_and_solves_its_bone_points(tmp_path):
+    """The editor does not edit bones yet, but a project it opens and saves keeps them, and
+    its request holds the bone points the mesh has."""
+    path = limb_project(tmp_path, [dict(TWO[0], angle=20.0), TWO[1]], keys=SWING, frames=5)
+    project = load_project(path)
+    state, mode, extra = EditState.from_project(project, (300, 300), path)
+    problem = DeformProblem.from_object(state.objects[0].to_object(), state,
+                                        np.zeros((300, 300, 3), np.uint8))
+    assert len(problem.rest) == len(state.scene_targets()) > 0
+    assert np.array_equal(state.scene_targets(), project.targets())
+    state.to_project(project.image, mode, extra).save(tmp_path / "again.ebd.json")
+    again = json.loads((tmp_path / "again.ebd.json").read_text())
+    source = json.loads(path.read_text())
+    assert again["version"] == 2 and again["bones"] == [dict(TWO[0], angle=20.0), TWO[1]]
+    assert again["keys"] == [dict(k, easing=k.get("easing", "linear")) for k in source["keys"]]
+
+
+def test_a_rig_animates_to_gltf_as_before(tmp_path):
+    project = limb_project(tmp_path, TWO, keys=SWING, frames=5)
+    code, err = run_cli("animate", project, "-o", tmp_path / "limb.glb")
+    assert code == 0, err
+    assert (tmp_path / "limb.glb").read_bytes()[:4] == b"glTF"
