@@ -46,7 +46,7 @@ def test_deform_poses_the_mesh_by_the_bones_still_angles(tmp_path):
 
 def test_animate_writes_the_bones_and_their_angles_at_every_frame(tmp_path):
     project = limb_project(tmp_path, TWO, keys=SWING, frames=5)
-    code, err = run_cli("animate", project, "-o", tmp_path / "frames/", "--mesh-out",
+    code, err = run_cli("animate", project, "-o", tmp_path / "limb.glb", "--mesh-out",
                         tmp_path / "mesh.json")
     assert code == 0, err
     mesh = json.loads((tmp_path / "mesh.json").read_text())
@@ -61,7 +61,7 @@ def test_animate_writes_the_bones_and_their_angles_at_every_frame(tmp_path):
     for f, frame in enumerate(mesh["frames"]):
         posed = posed_segments(bones, {"upper": upper["angles"][f], "lower": lower["angles"][f]})
         assert np.abs(np.array(frame["vertices"])[tip] - posed[1, 1]).max() < 1e-3
-    assert len(list((tmp_path / "frames").glob("*.png"))) == 5
+    assert (tmp_path / "limb.glb").read_bytes()[:4] == b"glTF"  # morph targets as before
 
 
 def test_the_editors_state_keeps_the_rig_and_solves_its_bone_points(tmp_path):
@@ -79,10 +79,3 @@ def test_the_editors_state_keeps_the_rig_and_solves_its_bone_points(tmp_path):
     source = json.loads(path.read_text())
     assert again["version"] == 2 and again["bones"] == [dict(TWO[0], angle=20.0), TWO[1]]
     assert again["keys"] == [dict(k, easing=k.get("easing", "linear")) for k in source["keys"]]
-
-
-def test_a_rig_animates_to_gltf_as_before(tmp_path):
-    project = limb_project(tmp_path, TWO, keys=SWING, frames=5)
-    code, err = run_cli("animate", project, "-o", tmp_path / "limb.glb")
-    assert code == 0, err
-    assert (tmp_path / "limb.glb").read_bytes()[:4] == b"glTF"

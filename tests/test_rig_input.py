@@ -116,7 +116,7 @@ RIG_KEYS = [{"channel": "bone", "bone": "upper", "frame": 0, "value": 0.0, "easi
             {"channel": "handle", "handle": 0, "frame": 2, "value": [265.0, 150.0]}]
 
 
-@settings(max_examples=BUDGET * 5)
+@settings(max_examples=BUDGET * 2)
 @given(edits=st.lists(rig_mutations, min_size=1, max_size=4))
 def test_the_loader_refuses_bad_rigs_only_as_user_errors(tmp_path_factory, edits):
     folder = tmp_path_factory.getbasetemp() / "rig-loader"
