@@ -1,7 +1,8 @@
 """The docs' figure and figures of a limb swung half a turn over 24 frames: turned by a bone,
 and dragged by positional keys on a handle at its tip (two keys, and three with a
 Catmull-Rom through a quarter turn). Prints the limb's length (between the midpoints of its
-two ends) at its shortest against its rest length, and writes the figure.
+two ends) at its shortest against its rest length, and writes the figure; then the
+inverse kinematics' errors and times on random reachable targets.
 
     .venv/bin/python -m scripts.limb_swing [docs/limb-bone-vs-handles.jpg]
 """
@@ -10,12 +11,14 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 from ebd.jobs import animating, compare, deforming
+from ebd.project.bones import Bone, end_point, solve_ik
 from ebd.project.document import load_project
 from ebd.project.timeline import project_animation
 
@@ -75,6 +78,35 @@ def swing(folder: Path, name: str, rig: dict) -> tuple[list[float], dict[int, np
     return lengths, shown
 
 
+def ik_errors(bones: list[Bone], reach: tuple[float, float], count: int, seed: int = 0
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The end's distance (px) from ``count`` random targets ``reach`` px from the root,
+    and the seconds each solve took."""
+    rng = np.random.default_rng(seed)
+    errors, times = [], []
+    for r, a in zip(rng.uniform(*reach, count), rng.uniform(0, 2 * np.pi, count)):
+        goal = (r * np.cos(a), r * np.sin(a))
+        bent = {bones[-1].name: float(rng.uniform(-90, 90))}
+        t0 = time.perf_counter()
+        pose = solve_ik(bones, bones[-1].name, goal, bent)
+        times.append(time.perf_counter() - t0)
+        errors.append(float(np.linalg.norm(end_point(bones, bones[-1].name, pose) - goal)))
+    return np.array(errors), np.array(times)
+
+
+def report_ik() -> None:
+    arm = [Bone("upper", (0.0, 0.0), (10.0, 0.0)),
+           Bone("lower", (10.0, 0.0), (18.0, 0.0), parent="upper")]
+    chain = [Bone(f"b{i}", (10.0 * i, 0.0), (10.0 * (i + 1), 0.0),
+                  parent=f"b{i - 1}" if i else None) for i in range(4)]
+    for name, bones, reach, count in (("two bones", arm, (2.5, 17.9), 1000),
+                                      ("four bones", chain, (5.0, 39.0), 200)):
+        errors, times = ik_errors(bones, reach, count)
+        print(f"ik, {name}: {count} targets, error median {np.median(errors):.2g} px, at most "
+              f"{errors.max():.2g} px; {1e3 * np.median(times):.1f} ms median, at most "
+              f"{times.max():.2f} s")
+
+
 def main() -> int:
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "limb-bone-vs-handles.jpg"
     rows = []
@@ -91,6 +123,7 @@ def main() -> int:
                                 for f in SHOWN]))
     compare.figure(rows, cell_height=150).save(out, quality=80)
     print(out)
+    report_ik()
     return 0
 
 

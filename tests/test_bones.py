@@ -112,6 +112,10 @@ def test_a_long_chain_reaches_by_ccd_and_limits_hold():
     goal = (12.0, -25.0)
     free = solve_ik(bones, "b3", goal)
     assert np.linalg.norm(end_point(bones, "b3", free) - goal) < 0.01
+    rng = np.random.default_rng(1)
+    for r, a in zip(rng.uniform(5, 39, 20), rng.uniform(0, 2 * np.pi, 20)):
+        goal = (r * np.cos(a), r * np.sin(a))
+        assert np.linalg.norm(end_point(bones, "b3", solve_ik(bones, "b3", goal)) - goal) < 0.01
     limited = [Bone(b.name, b.head, b.tail, b.parent, limits=(-40.0, 40.0)) for b in bones]
     pose = solve_ik(limited, "b3", goal)
     assert all(-40.0 <= pose[b.name] <= 40.0 for b in limited)

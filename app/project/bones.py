@@ -35,7 +35,7 @@ MAX_BONE_ANGLE = 36_000.0
 MAX_SAMPLES_PER_BONE = 64
 #: Inverse kinematics: sweeps of cyclic coordinate descent, and the distance (px) that ends
 #: them early.
-IK_SWEEPS = 200
+IK_SWEEPS = 1000
 IK_TOLERANCE = 1e-9
 
 
@@ -267,11 +267,12 @@ def solve_ik(bones: Sequence[Bone], end: str, target: Point, pose: Pose | None =
     if (len(links) == 2 and all(b.limits is None for b in links)
             and np.array_equal(links[1].head, links[0].tail)):
         return _two_bone(bones, links, goal, angles)
+    last = by_name[end]
     for _ in range(IK_SWEEPS):
         for b in reversed(links):
             placed = forward(bones, angles)
             pivot = placed[b.name].head
-            tip = end_point(bones, end, angles)
+            tip = placed[end].apply(last.head, last.tail)
             if np.linalg.norm(tip - pivot) < MIN_BONE_LENGTH or np.linalg.norm(
                     goal - pivot) < MIN_BONE_LENGTH:
                 continue
