@@ -1,13 +1,34 @@
-"""A reader of Spine 4.x JSON skeletons, written from Spine's documented format alone
-(nothing of the writer's): bones in their setup pose, rotate timelines (linear, stepped or
-Bezier ``[cx1, cy1, cx2, cy2]`` in seconds and degrees between keys, the first key's
-time back to 0 in the setup pose), the bones' world transforms (rotation inherited, no
-scale or shear) and slots' mesh vertices with their deform keys (linear between keys)."""
+"""A reader of Spine 4.x JSON skeletons and their atlases, written from Spine's documented
+format alone (nothing of the writer's): a one-page atlas, bones in their setup pose,
+rotate timelines (linear, stepped or Bezier ``[cx1, cy1, cx2, cy2]`` in seconds and
+degrees between keys, the setup pose before the first key), the bones' world transforms
+(rotation inherited, no scale or shear) and slots' mesh vertices with their deform keys
+(linear between keys)."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
+
+
+def read_atlas(path: Path) -> dict:
+    """A one-page Spine 4 atlas: the page's name and fields, and its regions' fields."""
+    lines = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+    page, fields, regions, current = lines[0], {}, {}, None
+    for line in lines[1:]:
+        if ":" not in line:
+            current = regions.setdefault(line, {})
+            continue
+        key, value = (part.strip() for part in line.split(":", 1))
+        (fields if current is None else current)[key] = [v.strip() for v in value.split(",")]
+    return {"page": page, "fields": fields, "regions": regions}
+
+
+def spine_mesh_px(setup: list[float], height: float) -> np.ndarray:
+    """Spine's vertices (x, y up) as image pixels."""
+    xy = np.array(setup).reshape(-1, 2)
+    return np.column_stack([xy[:, 0], height - xy[:, 1]])
 
 
 def _cubic(a, b, c, d, s):

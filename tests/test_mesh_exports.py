@@ -21,6 +21,7 @@ from PIL import Image
 from ebd.exports.mesh.motion import export_files
 
 from .conftest import ROOT, one_line_error, run_cli
+from .spine_reader import Skeleton, read_atlas, spine_mesh_px
 from .test_fuzz import (
     BUDGET,
     _animation_base,
@@ -306,25 +307,6 @@ def test_the_validator_sees_a_broken_file(tmp_path):
 
 # --- Spine JSON -------------------------------------------------------------------------
 
-def read_atlas(path: Path) -> dict:
-    """A one-page Spine 4 atlas: the page's name and fields, and its regions' fields."""
-    lines = [line.strip() for line in path.read_text().splitlines() if line.strip()]
-    page, fields, regions, current = lines[0], {}, {}, None
-    for line in lines[1:]:
-        if ":" not in line:
-            current = regions.setdefault(line, {})
-            continue
-        key, value = (part.strip() for part in line.split(":", 1))
-        (fields if current is None else current)[key] = [v.strip() for v in value.split(",")]
-    return {"page": page, "fields": fields, "regions": regions}
-
-
-def spine_mesh_px(setup: list[float], height: float) -> np.ndarray:
-    """Spine's vertices (x, y up) as image pixels."""
-    xy = np.array(setup).reshape(-1, 2)
-    return np.column_stack([xy[:, 0], height - xy[:, 1]])
-
-
 @pytest.mark.parametrize("interpolation", ["catmull-rom", "linear"])
 def test_spine_skeleton_has_the_documented_structure_and_the_frames(tmp_path, interpolation):
     project = sway_project(tmp_path, interpolation=interpolation)
@@ -374,6 +356,14 @@ def test_spine_skeleton_has_the_documented_structure_and_the_frames(tmp_path, in
         assert "curve" not in key  # linear between keys
         posed = spine_mesh_px(np.array(mesh["vertices"]) + offsets, h)
         assert np.abs(posed - np.array(frames[f]["vertices"])[perm]).max() < 1e-4
+    # the shared reader (which the rig's tests use) sees the same mesh at every frame
+    reader = Skeleton(skeleton)
+    for f, frame in enumerate(frames):
+        world = spine_mesh_px(reader.mesh_vertices(slot["name"], f / fps), h)
+        # (key times are written to 1e-6 s: a frame's time lies a hair past its key)
+        assert np.abs(world - np.array(frame["vertices"])[perm]).max() < 1e-3 or (
+            interpolation == "linear" and f not in expected)  # blended between keys
+    assert "bones" not in skeleton["animations"]["animation"]  # no rig: no bone timelines
     # the atlas: its page is the PNG beside it, the image with its size
     atlas = read_atlas(tmp_path / "sway.atlas")
     page = Image.open(tmp_path / atlas["page"])
