@@ -74,6 +74,10 @@ def test_the_editors_state_keeps_the_rig_and_solves_its_bone_points(tmp_path):
                                         np.zeros((300, 300, 3), np.uint8))
     assert len(problem.rest) == len(state.scene_targets()) > 0
     assert np.array_equal(state.scene_targets(), project.targets())
+    # its animation (what its exports and playback solve) is the project's, bones and all
+    for f in range(5):
+        assert np.array_equal(state.animation().targets(f),
+                              project_animation(project).targets(f))
     state.to_project(project.image, mode, extra).save(tmp_path / "again.ebd.json")
     again = json.loads((tmp_path / "again.ebd.json").read_text())
     source = json.loads(path.read_text())

@@ -16,7 +16,7 @@ from ebd.io.values import number, whole
 from ebd.project.document import MAX_DEPTH, Project
 from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, Key, ObjectState, Point, as_point, hole_fits
-from ebd.project.timeline import Animation, Timeline
+from ebd.project.timeline import Animation, Timeline, object_animation
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
@@ -184,8 +184,10 @@ class EditState:
         """The timeline and the tracks of ``objects`` (indices; all by default) as an
         :class:`ebd.animation.Animation`."""
         chosen = range(len(self.objects)) if objects is None else objects
+        scene = [self.objects[i].to_object() for i in chosen]
         return Animation(self.fps, self.n_frames, self.interpolation,
-                         [self.objects[i].track() for i in chosen])
+                         [self.objects[i].track() for i in chosen],
+                         [object_animation(o, self.interpolation) for o in scene])
 
     def copy(self) -> EditState:
         """A copy sharing the masks: a state's mask is never painted into once handed out
