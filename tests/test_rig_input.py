@@ -1,5 +1,5 @@
 """Bad rigs and keys: each refused in one line (exit 2 on the command line, a UserError
-from the loader), and the loader fuzzed over the rig's fields."""
+from the loader), and the loader and the command line fuzzed over the rig's fields."""
 from __future__ import annotations
 
 import copy
@@ -17,7 +17,7 @@ from ebd.project.document import load_project
 
 from .conftest import one_line_error, run_cli
 from .test_bones import TWO, limb_project
-from .test_fuzz import BUDGET, DELETE, _mutate, index, values, wrong_types
+from .test_fuzz import BUDGET, DELETE, _mutate, index, run_case, values, wrong_types
 
 SQUARE_A = [[20, 20], [120, 20], [120, 120], [20, 120]]
 SQUARE_B = [[160, 20], [260, 20], [260, 120], [160, 120]]
@@ -139,3 +139,19 @@ def test_the_loader_refuses_bad_rigs_only_as_user_errors(tmp_path_factory, edits
         points = np.array([p for b in obj.bones for p in (b.head, b.tail)]).reshape(-1, 2)
         assert np.isfinite(points).all()
         assert all(math.isfinite(v) for k in obj.keys for v in k.value)
+
+
+@settings(max_examples=BUDGET)
+@given(edits=st.lists(rig_mutations, min_size=1, max_size=3))
+def test_animate_survives_hostile_rigs(tmp_path_factory, edits):
+    """Exit 0 with a Spine export and MESH.json that read back, or exit 2 and one line."""
+    folder = tmp_path_factory.mktemp("rig-cli")
+    path = limb_project(folder, TWO, RIG_KEYS, [{"rest": [265, 150], "target": [265, 150]}],
+                        frames=4)
+    doc = json.loads(path.read_text())
+    for where, value in edits:
+        doc = _mutate(doc, where, copy.deepcopy(value))
+    path.write_text(json.dumps(doc))
+    out = folder / "out.spine.json"
+    run_case(folder, ["animate", path, "-o", out, "--mesh-out", folder / "mesh.json"],
+             [out, folder / "out.atlas", folder / "out.spine.png", folder / "mesh.json"])

@@ -102,3 +102,15 @@ def test_the_curves_follow_the_easing_between_frames(exported):
         for f in np.arange(0, FRAMES - 1, 0.25):
             spine = skeleton.rotations(f / FPS)[name] - setup[name]
             assert spine == pytest.approx(value_at(track, f, values)[0], abs=0.01), (name, f)
+
+
+def test_a_still_rig_is_its_posed_setup_without_an_animation(tmp_path):
+    bones = [dict(TWO[0], angle=30.0), dict(TWO[1], angle=-60.0)]
+    project = limb_project(tmp_path, bones)
+    code, err = run_cli("animate", project, "-o", tmp_path / "still.spine.json")
+    assert code == 0 and "does not move" in err, err
+    doc = json.loads((tmp_path / "still.spine.json").read_text())
+    assert "animations" not in doc
+    skeleton = Skeleton(doc)
+    tail = load_project(project).objects[0].targets()[-1]  # the posed tail, image pixels
+    assert np.abs(skeleton.tip("lower", 0.0) - [tail[0], 300 - tail[1]]).max() < 1e-3
