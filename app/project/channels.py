@@ -175,7 +175,3 @@ class Channels:
         if not track:
             return np.asarray(still, dtype=np.float64)
         return value_at(track, frame, self.values[channel])
-
-    def frames(self) -> list[int]:
-        """Every frame some channel has a key on."""
-        return sorted({k.frame for t in self.by_channel.values() for k in t})

@@ -55,11 +55,6 @@ class ObjectAnimation:
         bones = sample_targets(self.bones, self.bone_rest, self.bone_owners, self.pose(frame))
         return np.concatenate([own, bones])
 
-    def pin_angles(self, frame: float) -> list[float | None]:
-        """The handles' pinned angles at ``frame`` (None: free)."""
-        return [a if a is None else float(self.channels.value((PIN, h), frame, [a])[0])
-                for h, a in enumerate(self.pins)]
-
 
 @dataclass
 class Animation(Timeline):
