@@ -11,7 +11,16 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ebd.errors import UserError
-from ebd.project.channels import BONE, HANDLE, Key, key_values, legacy_keys, value_at
+from ebd.project.channels import (
+    BONE,
+    HANDLE,
+    Channels,
+    Key,
+    key_values,
+    legacy_keys,
+    tracks,
+    value_at,
+)
 from ebd.project.document import PROJECT_VERSION, load_project
 from ebd.project.easing import (
     EASINGS,
@@ -23,7 +32,7 @@ from ebd.project.easing import (
     progress,
     split_bezier,
 )
-from ebd.project.timeline import project_animation
+from ebd.project.timeline import ObjectAnimation, project_animation
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 
 from .conftest import ROOT
@@ -119,11 +128,12 @@ def test_whole_pose_keyframes_read_as_keys_give_the_same_targets_bit_for_bit(
     keys = [Keyframe(f, np.array([[rnd.uniform(-1e3, 1e3), rnd.uniform(-1e3, 1e3)]
                                   for _ in range(handles)])) for f in frames]
     channels = legacy_keys(keys, mode)
+    anim = ObjectAnimation(keys[0].targets, Channels(tracks(channels), True))
     for frame in range(-1, 62):
         old = interpolate_targets(keys, frame, mode)
         new = np.array([value_at(sorted((k for k in channels if k.channel == (HANDLE, h)),
                                         key=lambda k: k.frame), frame) for h in range(handles)])
-        assert old.tobytes() == new.tobytes()
+        assert old.tobytes() == new.tobytes() == anim.targets(frame).tobytes()
 
 
 @pytest.mark.parametrize("mode", INTERPOLATIONS)

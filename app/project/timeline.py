@@ -9,7 +9,16 @@ from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, point, whole
 from ebd.project.bones import Bone, sample_targets
-from ebd.project.channels import BONE, HANDLE, PIN, Channels, Key, legacy_keys, tracks
+from ebd.project.channels import (
+    BONE,
+    HANDLE,
+    PIN,
+    Channels,
+    Key,
+    legacy_keys,
+    tracks,
+    value_at,
+)
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_FRAMES
 
@@ -40,6 +49,26 @@ class ObjectAnimation:
     bone_rest: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     bone_owners: list[int] = field(default_factory=list)
     pins: tuple[float | None, ...] = ()  # the handles' still pinned angles
+    #: Handles whose tracks have the same frames and easings, eased together as one array
+    #: (the same arithmetic, element by element): (handle ids, the track or None where
+    #: they hold still, the stacked values at each key).
+    groups: list[tuple[np.ndarray, list[Key] | None, list[np.ndarray]]] = field(
+        init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        shapes: dict = {}
+        for h in range(len(self.still)):
+            track = self.channels.by_channel.get((HANDLE, h))
+            shapes.setdefault(track and tuple((k.frame, k.easing) for k in track), []).append(h)
+        self.groups = []
+        for shape, handles in shapes.items():
+            if not shape:
+                self.groups.append((np.array(handles), None, [self.still[handles]]))
+                continue
+            track = self.channels.by_channel[(HANDLE, handles[0])]
+            values = [np.stack([self.channels.values[(HANDLE, h)][j] for h in handles])
+                      for j in range(len(track))]
+            self.groups.append((np.array(handles), track, values))
 
     def pose(self, frame: float) -> dict[str, float]:
         """Every bone's angle at ``frame`` (degrees; angles run on unwrapped)."""
@@ -48,8 +77,9 @@ class ObjectAnimation:
 
     def targets(self, frame: float) -> np.ndarray:
         """The handles' targets at ``frame``, then the bone points' (the solve's request)."""
-        own = np.array([self.channels.value((HANDLE, h), frame, p)
-                        for h, p in enumerate(self.still)]).reshape(-1, 2)
+        own = np.empty((len(self.still), 2))
+        for handles, track, values in self.groups:
+            own[handles] = values[0] if track is None else value_at(track, frame, values)
         if not self.bones:
             return own
         bones = sample_targets(self.bones, self.bone_rest, self.bone_owners, self.pose(frame))
