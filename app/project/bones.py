@@ -223,9 +223,10 @@ def sample_targets(bones: Sequence[Bone], rest: np.ndarray, owners: Sequence[int
     """Where the bones of ``pose`` carry the points ``rest`` (:func:`bone_samples`)."""
     placed = forward(bones, pose)
     out = np.empty_like(rest)
+    owner = np.asarray(owners, dtype=np.int64)
     for i, b in enumerate(bones):
-        mine = [k for k, o in enumerate(owners) if o == i]
-        if mine:
+        mine = np.flatnonzero(owner == i)
+        if len(mine):
             out[mine] = placed[b.name].apply(b.head, rest[mine])
     return out
 
