@@ -16,7 +16,7 @@ from ebd.io.values import number, whole
 from ebd.project.document import MAX_DEPTH, Project
 from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, ObjectState, Point, as_point, hole_fits
-from ebd.project.timeline import Animation, Timeline
+from ebd.project.timeline import Animation, Timeline, object_animation
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
@@ -174,7 +174,7 @@ class EditState:
                 resize[f"{name}_png"] = mask_to_png(mask)
         extra["resize"] = resize
         timeline = Timeline(self.fps, self.n_frames, self.interpolation)
-        keyed = any(o.keyframes for o in self.objects)
+        keyed = any(o.keyframes or o.keys for o in self.objects)
         return Project(image=image, objects=[o.to_object() for o in self.objects],
                        lambda_s=self.lambda_s, lambda_r=self.lambda_r, eta=self.eta,
                        timeline=timeline if keyed or timeline != Timeline() else None,
@@ -184,8 +184,10 @@ class EditState:
         """The timeline and the tracks of ``objects`` (indices; all by default) as an
         :class:`ebd.animation.Animation`."""
         chosen = range(len(self.objects)) if objects is None else objects
+        scene = [self.objects[i].to_object() for i in chosen]
         return Animation(self.fps, self.n_frames, self.interpolation,
-                         [self.objects[i].track() for i in chosen])
+                         [self.objects[i].track() for i in chosen],
+                         [object_animation(o, self.interpolation) for o in scene])
 
     def copy(self) -> EditState:
         """A copy sharing the masks: a state's mask is never painted into once handed out
@@ -280,7 +282,8 @@ class EditState:
 
     def scene_targets(self) -> np.ndarray:
         """The handle targets of the ready objects, in order: the scene's request."""
-        return np.array([t for i in self.ready_objects() for t in self.objects[i].targets],
+        return np.array([t for i in self.ready_objects()
+                         for t in self.objects[i].solve_targets()],
                         dtype=np.float64).reshape(-1, 2)
 
     def grid_key(self) -> tuple:
@@ -480,17 +483,14 @@ class EditState:
 
     def scene_targets_at(self, frame: float) -> np.ndarray:
         """The scene's handle targets at ``frame`` (as :meth:`scene_targets`)."""
-        tracks = [self.objects[i].track() for i in self.ready_objects()]
-        return Animation(self.fps, self.n_frames, self.interpolation, tracks).targets(frame)
+        return self.animation(self.ready_objects()).targets(frame)
 
     def show_frame(self, frame: int) -> bool:
         """Set each keyed object's targets to its track's at ``frame``; false when no
         object has keyframes."""
-        keyed = [o for o in self.objects if o.keyframes]
-        for o in keyed:
-            targets = Animation(self.fps, self.n_frames, self.interpolation,
-                                [o.track()]).targets(frame)
-            o.targets = [as_point(q) for q in targets]
+        keyed = [i for i, o in enumerate(self.objects) if o.keyframes or o.keys]
+        for i in keyed:
+            self.objects[i].targets = [as_point(q) for q in self.animation([i]).targets(frame)]
         return bool(keyed)
 
     # --- the protect mask ----------------------------------------------------------------

@@ -8,6 +8,17 @@ import numpy as np
 from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, point, whole
+from ebd.project.bones import Bone, sample_targets
+from ebd.project.channels import (
+    BONE,
+    HANDLE,
+    PIN,
+    Channels,
+    Key,
+    legacy_keys,
+    tracks,
+    value_at,
+)
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_FRAMES
 
@@ -28,15 +39,91 @@ class Timeline:
 
 
 @dataclass
+class ObjectAnimation:
+    """One object's channels: a track per handle (its position), per bone (its angle) and
+    per pinned handle (its angle); a channel without keys holds the still value."""
+
+    still: np.ndarray  # (H, 2) the handles' still targets
+    channels: Channels
+    bones: tuple[Bone, ...] = ()
+    bone_rest: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    bone_owners: list[int] = field(default_factory=list)
+    pins: tuple[float | None, ...] = ()  # the handles' still pinned angles
+    #: Handles whose tracks have the same frames and easings, eased together as one array
+    #: (the same arithmetic, element by element): (handle ids, the track or None where
+    #: they hold still, the stacked values at each key).
+    groups: list[tuple[np.ndarray, list[Key] | None, list[np.ndarray]]] = field(
+        init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        shapes: dict = {}
+        for h in range(len(self.still)):
+            track = self.channels.by_channel.get((HANDLE, h))
+            shapes.setdefault(track and tuple((k.frame, k.easing) for k in track), []).append(h)
+        self.groups = []
+        for shape, handles in shapes.items():
+            if not shape:
+                self.groups.append((np.array(handles), None, [self.still[handles]]))
+                continue
+            track = self.channels.by_channel[(HANDLE, handles[0])]
+            values = [np.stack([self.channels.values[(HANDLE, h)][j] for h in handles])
+                      for j in range(len(track))]
+            self.groups.append((np.array(handles), track, values))
+
+    def pose(self, frame: float) -> dict[str, float]:
+        """Every bone's angle at ``frame`` (degrees; angles run on unwrapped)."""
+        return {b.name: float(self.channels.value((BONE, b.name), frame, [b.angle])[0])
+                for b in self.bones}
+
+    def targets(self, frame: float) -> np.ndarray:
+        """The handles' targets at ``frame``, then the bone points' (the solve's request)."""
+        own = np.empty((len(self.still), 2))
+        for handles, track, values in self.groups:
+            own[handles] = values[0] if track is None else value_at(track, frame, values)
+        if not self.bones:
+            return own
+        bones = sample_targets(self.bones, self.bone_rest, self.bone_owners, self.pose(frame))
+        return np.concatenate([own, bones])
+
+
+@dataclass
 class Animation(Timeline):
-    """A timeline and one track of keyframes per object (each at least one key)."""
+    """A timeline and one track of keyframes per object (each at least one key); with
+    ``objects``, each object's channels (:class:`ObjectAnimation`) give the frames."""
 
     tracks: list[list[Keyframe]] = field(default_factory=list)
+    objects: list[ObjectAnimation] | None = None
 
     def targets(self, frame: float) -> np.ndarray:
         """Every object's handle targets at a frame, in object order."""
+        if self.objects is not None:
+            return np.concatenate([o.targets(frame) for o in self.objects]).reshape(-1, 2)
         return np.concatenate([interpolate_targets(t, frame, self.interpolation)
                                for t in self.tracks]).reshape(-1, 2)
+
+    @property
+    def whole_pose(self) -> bool:
+        """Whether the frames are whole-pose keyframes of the one interpolation (no bones,
+        no keys per channel): what a Spine export may key at the keyframes alone."""
+        return self.objects is None or all(o.channels.legacy for o in self.objects)
+
+    def check_pins_still(self) -> None:
+        """Refuse keys that turn a pinned angle over time: the frames are solved with each
+        handle's one pinned angle (keys on pins are kept in the project, not yet solved)."""
+        for i, o in enumerate(self.objects or ()):
+            for (kind, which), track in o.channels.by_channel.items():
+                if kind == PIN and len({k.value for k in track} | {(o.pins[which],)}) > 1:
+                    raise UserError(f"object {i + 1}: keys turn the pinned angle of handle "
+                                    f"{which}; animated pins are not solved yet (key the "
+                                    "handle's bone or position instead)")
+
+    def rig_document(self) -> dict:
+        """The bones of every object and their angles at every frame, for MESH.json
+        (empty without bones)."""
+        bones = [dict(b.to_json(), object=i, angles=[o.pose(f)[b.name]
+                                                    for f in range(self.frames)])
+                 for i, o in enumerate(self.objects or ()) for b in o.bones]
+        return {"bones": bones} if bones else {}
 
 
 def keyframes_json(keys: list[Keyframe]) -> list[dict]:
@@ -87,8 +174,20 @@ def parse_keyframes(keys_doc, n_handles: int, frames: int, owner: str = "project
     return sorted(keys, key=lambda k: k.frame)
 
 
+def object_animation(obj, interpolation: str) -> ObjectAnimation:
+    """A project object's channels: its keys, or its whole-pose keyframes read as keys on
+    every handle (:func:`ebd.project.channels.legacy_keys`)."""
+    legacy = not obj.keys and not obj.bones
+    keys: tuple[Key, ...] = obj.keys or legacy_keys(obj.keyframes, interpolation)
+    still = np.array([h.target for h in obj.handles], dtype=np.float64).reshape(-1, 2)
+    rest, owners = obj.bone_points() if obj.bones else (np.zeros((0, 2)), [])
+    return ObjectAnimation(still, Channels(tracks(keys), legacy), obj.bones, rest, owners,
+                           tuple(h.angle for h in obj.handles))
+
+
 def project_animation(project) -> Animation:
     """A project's animation; an object without keyframes holds its handle targets."""
     timeline = project.timeline or Timeline()
     tracks = [o.keyframes or [Keyframe(0, o.targets())] for o in project.objects]
-    return Animation(timeline.fps, timeline.frames, timeline.interpolation, tracks)
+    return Animation(timeline.fps, timeline.frames, timeline.interpolation, tracks,
+                     [object_animation(o, timeline.interpolation) for o in project.objects])
