@@ -32,6 +32,9 @@ PYTHON="${PYTHON:-python3}"
 .venv/bin/python -c "import cv2; cv2.xphoto.inpaint" 2>/dev/null \
     || .venv/bin/python -m pip install -q --force-reinstall --no-deps opencv-contrib-python-headless
 .venv/bin/python -c "import cv2; cv2.xphoto.inpaint"
+# seam-carving compiles its functions (numba) at its first import and caches them beside
+# it: once here, not in each test process at once
+.venv/bin/python -c "import seam_carving"
 
 # The Khronos glTF-Validator (npm), which the glTF exports' tests run through
 # scripts/validate_gltf.mjs, and three.js, the viewer of scripts/gltf_viewer_shot.py,

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,6 +33,24 @@ def test_baselines_give_the_requested_size(small_cat, tmp_path, method):
                         "--report", tmp_path / "r.json")
     assert code == 0, err
     assert Image.open(out).size == (210, 80)
+
+
+def test_seam_carving_is_imported_under_a_lock_it_does_without(small_cat, tmp_path):
+    """The lock its first import (a compile) is taken under, when it is a FIFO: no hang,
+    no error, the picture all the same."""
+    import os
+
+    lock = Path(os.environ["XDG_CACHE_HOME"]) / "ebd" / "compile.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    lock.unlink(missing_ok=True)
+    os.mkfifo(lock)
+    try:
+        code, err = run_cli("resize", small_cat, "-o", tmp_path / "o.png", "--width", "100",
+                            "--method", "seam")
+    finally:
+        lock.unlink()
+    assert code == 0, err
+    assert Image.open(tmp_path / "o.png").size == (100, 100)
 
 
 def test_seam_has_no_mesh_to_write(small_cat, tmp_path):

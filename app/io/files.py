@@ -22,7 +22,7 @@ import numpy as np
 from PIL import ExifTags, Image, ImageOps, UnidentifiedImageError
 
 from ebd.errors import UserError, WriteError
-from ebd.io.paths import check_name, existing_kind, input_file
+from ebd.io.paths import check_name, existing_kind, input_file, shown
 
 #: Output formats by file extension.
 IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
@@ -371,3 +371,26 @@ def save_json(path: str | os.PathLike, data: Any) -> None:
     """Write JSON atomically (finite numbers only)."""
     text = json.dumps(data, indent=1, allow_nan=False)
     atomic_write(path, lambda tmp: tmp.write_text(text + "\n", encoding="utf-8"))
+
+
+@contextlib.contextmanager
+def held_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock (POSIX ``flock``; nothing elsewhere) on the file
+    ``path``, made with its folder where missing, until the block ends: a regular file,
+    never opened through a symlink nor blocking on a FIFO (an OSError otherwise)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    with open(os.open(path, flags, 0o666), "rb") as lock:
+        if not stat.S_ISREG(os.fstat(lock.fileno()).st_mode):
+            raise OSError(f"{shown(path)} is not a regular file")
+        try:
+            import fcntl
+        except ImportError:
+            yield
+            return
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+

@@ -20,10 +20,9 @@ import os
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 from ebd.errors import UserError
-from ebd.io.files import check_writable, save_json
+from ebd.io.files import check_writable, held_lock, save_json
 from ebd.io.paths import check_name, existing_kind, inside, same_file, shown
 from ebd.io.values import parse_json
 
@@ -160,28 +159,6 @@ def _read_record() -> dict[str, list[int]]:
             and all(isinstance(n, int) for n in v)}
 
 
-@contextlib.contextmanager
-def _record_locked() -> Iterator[None]:
-    """The record's lock (POSIX advisory locks; nothing elsewhere): a regular file, never
-    opened through a symlink nor blocking on a FIFO (an OSError otherwise)."""
-    path = _record_path().with_suffix(".lock")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
-    with open(os.open(path, flags, 0o666), "rb") as lock:
-        if not stat.S_ISREG(os.fstat(lock.fileno()).st_mode):
-            raise OSError(f"{shown(path)} is not a regular file")
-        try:
-            import fcntl
-        except ImportError:
-            yield
-            return
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-
-
 def was_written(path: Path) -> bool:
     """Whether the regular file at ``path`` is, unchanged, one this program wrote."""
     now = _fingerprint(path)
@@ -194,7 +171,7 @@ def remember_written(paths: list[Path]) -> None:
     read-only home) is skipped: later runs then refuse to replace those side files and
     say how to allow it."""
     with contextlib.suppress(OSError, UserError):
-        with _record_locked():
+        with held_lock(_record_path().with_suffix(".lock")):
             record = _read_record()
             for path in paths:
                 now = _fingerprint(path)

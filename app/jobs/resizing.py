@@ -1,6 +1,8 @@
 """Content-aware resizing of an image file: saliency, solve, render, write."""
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -10,7 +12,7 @@ import numpy as np
 
 from ebd import defaults
 from ebd.errors import UserError
-from ebd.io.files import image_size, load_image
+from ebd.io.files import held_lock, image_size, load_image
 from ebd.model.prepare import check_masks, prepare
 from ebd.model.problems import ResizeProblem
 from ebd.render.platform import check_memory, check_output_size, headless_renderer
@@ -231,11 +233,22 @@ def solve_resize(problem: ResizeProblem, out_size: tuple[int, int],
     return ResizeJob(problem, has_alpha, solver, result, solver_kind, times)
 
 
+def _compile_lock() -> Path:
+    """The lock that one user's processes take in turn to import seam-carving: its
+    functions are compiled at import and cached beside it, and processes that did so at
+    once (a batch's workers) could load each other's half-written cache."""
+    base = os.environ.get("XDG_CACHE_HOME")
+    return (Path(base) if base else Path.home() / ".cache") / "ebd" / "compile.lock"
+
+
 def _carve(problem: ResizeProblem, out_size, has_alpha: bool) -> ResizeJob:
     """Seam carving (Avidan and Shamir 2007, with forward energy as Rubinstein et al. 2008)
     by the seam-carving package; protected pixels are never carved."""
     try:
-        import seam_carving
+        with contextlib.ExitStack() as held:  # its first import compiles and caches (numba)
+            with contextlib.suppress(OSError):  # no lock to be had: import all the same
+                held.enter_context(held_lock(_compile_lock()))
+            import seam_carving
     except ImportError:
         raise UserError('seam carving needs the seam-carving package: '
                         'pip install "ebd-editor[baselines]"') from None
