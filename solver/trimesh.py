@@ -102,9 +102,12 @@ def validate_contour(contour, name: str = "the contour") -> np.ndarray:
     if len(np.unique(poly, axis=0)) < len(poly):
         raise ContourError(f"{name} repeats a point")
     scale = max(np.ptp(poly[:, 0]), np.ptp(poly[:, 1]), 1e-12)
-    if abs(polygon_area(poly)) <= 1e-9 * scale * scale:
+    ring = shapely.LinearRing(poly)
+    # a symmetric bow-tie's signed areas cancel too: it crosses itself (not on one line)
+    if abs(polygon_area(poly)) <= 1e-9 * scale * scale and (
+            ring.is_simple or shapely.convex_hull(ring).area <= 1e-9 * scale * scale):
         raise ContourError(f"{name} encloses no area")
-    if not shapely.LinearRing(poly).is_simple:
+    if not ring.is_simple:
         raise ContourError(f"{name} intersects itself")
     return poly
 

@@ -127,6 +127,10 @@ def test_contour_checks_still_find_self_contact_and_repeats():
     assert validate_contour(square).shape == (4, 2)
     with pytest.raises(ContourError, match="intersects itself"):
         validate_contour([[0, 0], [10, 0], [0, 10], [12, 14]])  # a bow tie
+    with pytest.raises(ContourError, match="intersects itself"):  # its signed areas cancel
+        validate_contour([[0, 0], [10, 10], [10, 0], [0, 10]])  # a symmetric bow tie
+    with pytest.raises(ContourError, match="encloses no area"):
+        validate_contour([[0, 0], [10, 0], [20, 0], [5, 0]])  # on one line, doubling back
     with pytest.raises(ContourError, match="intersects itself"):
         validate_contour([[0, 0], [20, 0], [20, 20], [10, 0], [0, 20]])  # touches an edge
     with pytest.raises(ContourError, match="repeats a point"):

@@ -16,6 +16,8 @@ from PySide6.QtCore import QEvent, QPointF, QSettings, Qt
 from PySide6.QtGui import QKeyEvent, QMouseEvent
 from PySide6.QtWidgets import QApplication, QMessageBox
 
+from ebd.editor import files as editor_files
+from ebd.editor.files import outside_image_text
 from ebd.editor.recovery import recovery_folder
 from ebd.editor.settings import RECENT_MAX
 from ebd.editor.window import MainWindow
@@ -46,6 +48,11 @@ class Dialogs:
         self.messages.append(text)
         return self.answers.pop(0) if self.answers else QMessageBox.Discard
 
+    def image_outside(self, parent, project, image) -> tuple[bool, bool]:
+        """The question about a project's image outside its folder, not remembered."""
+        answer = self.question(parent, "", outside_image_text(project, image))
+        return answer == QMessageBox.Yes, False
+
 
 @pytest.fixture
 def dialogs(monkeypatch):
@@ -53,6 +60,7 @@ def dialogs(monkeypatch):
     monkeypatch.setattr(QMessageBox, "warning", d.warning)
     monkeypatch.setattr(QMessageBox, "critical", d.warning)
     monkeypatch.setattr(QMessageBox, "question", d.question)
+    monkeypatch.setattr(editor_files, "ask_image_outside", d.image_outside)
     return d
 
 

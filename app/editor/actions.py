@@ -66,24 +66,34 @@ ACTIONS: tuple[Action, ...] = (
            "Edit the next object (a click inside an object selects it too)"),
     Action("delete_object", "Delete Ob&ject", "&Edit", "objects.delete_object",
            ("Ctrl+Shift+Del",)),
-    Action("deform", "&Deform", "&Mode", "set_mode", ("Ctrl+1",), args=("deform",),
+    Action("escape", "Cancel / Put the Brush Down", "&Edit", "escape", ("Escape",),
+           "Cancel the drag or lasso under way, or put the brush down, wherever the "
+           "keyboard focus is", separated=True),
+    Action("deform", "&Deform", "&Mode", "set_mode", ("Ctrl+1",),
+           "Bend an outlined object by dragging handles", ("deform",),
            checkable=True, group="mode", toolbar=True),
-    Action("resize", "&Resize", "&Mode", "set_mode", ("Ctrl+2",), args=("resize",),
+    Action("resize", "&Resize", "&Mode", "set_mode", ("Ctrl+2",),
+           "Change the picture's size; detail keeps its shape", ("resize",),
            checkable=True, group="mode", toolbar=True),
-    Action("contour", "&Contour", "&Tools", "tool_action", ("C",), args=("contour",),
+    Action("contour", "&Contour", "&Tools", "tool_action", ("C",),
+           "Outline the object: click points around it, or drag a lasso", ("contour",),
            checkable=True, group="tool", toolbar=True, separated=True),
-    Action("select", "&Select Object", "&Tools", "tool_action", ("G",), args=("select",),
+    Action("select", "&Select Object", "&Tools", "tool_action", ("G",),
+           "Drag a rectangle around an object and let GrabCut outline it", ("select",),
            checkable=True, group="tool", toolbar=True),
-    Action("handles", "&Handles", "&Tools", "tool_action", ("V",), args=("handles",),
+    Action("handles", "&Handles", "&Tools", "tool_action", ("V",),
+           "Click inside the object to add a handle; drag handles to bend it", ("handles",),
            checkable=True, group="tool", toolbar=True),
-    Action("brush", "&Protect Brush", "&Tools", "tool_action", ("B",), args=("brush",),
+    Action("brush", "&Protect Brush", "&Tools", "tool_action", ("B",),
+           "Paint the regions that must keep their shape when resizing", ("brush",),
            checkable=True, group="tool", toolbar=True),
     Action("protect_faces", "Protect &Faces", "&Tools", "params.protect_automatically",
            tip="Paint the faces found into the protect mask", args=("faces",),
            separated=True),
     Action("protect_skin", "Protect &Skin Tones", "&Tools", "params.protect_automatically",
            tip="Paint the skin-toned regions into the protect mask", args=("skin",)),
-    Action("set_key", "Set &Keyframe", "&Animation", "keyframes.set_keyframe", ("K",)),
+    Action("set_key", "Set &Keyframe", "&Animation", "keyframes.set_keyframe", ("K",),
+           "Keep the handles' positions at this frame"),
     Action("delete_key", "&Delete Keyframe", "&Animation", "keyframes.delete_current_keyframe",
            ("Shift+K",)),
     Action("play", "&Play / Pause", "&Animation", "timeline.play.toggle", ("P",)),
@@ -97,18 +107,39 @@ ACTIONS: tuple[Action, ...] = (
     Action("zoom_out", "Zoom &Out", "&View", "canvas.zoom_by", (QKeySequence.ZoomOut,),
            args=(0.8,)),
     Action("wireframe", "Mesh &Wireframe", "&View", "toggle_wireframe", ("W",),
-           checkable=True, toolbar=True, separated=True),
+           "Show the triangles the picture is bent with", checkable=True, toolbar=True,
+           separated=True),
     Action("saliency", "&Saliency Heat Map", "&View", "toggle_saliency", ("H",),
+           "Show how detailed each part of the image is (red: detailed, kept rigid)",
            checkable=True, toolbar=True),
+    Action("protect_mask", "&Protect Mask", "&View", "toggle_mask", ("M",),
+           "Show the painted protection over the resized picture", checkable=True),
+    Action("parameters_dock", "Parameters", "&View", "@parameters_dock", separated=True),
     Action("energy_dock", "Energy per iteration", "&View", "@energy_dock"),
     Action("timeline_dock", "Timeline", "&View", "@timeline_dock"),
+    Action("toolbar", "Toolbar", "&View", "@toolbar"),
     Action("checkerboard", "&Checkerboard", "&View/Transparency &Backdrop", "set_backdrop",
            tip="Draw transparent pixels over a grey checkerboard", args=(None,),
            separated=True),
     Action("backdrop_colour", "C&olour…", "&View/Transparency &Backdrop", "pick_backdrop",
            tip="Draw transparent pixels over a colour of your choice"),
     Action("compare", "&Compare Methods…", "&View", "compare_methods", ("Ctrl+M",),
+           "Every method on this image or object, side by side, with figures",
            separated=True),
+    Action("shortcuts", "&Keyboard Shortcuts", "&Help", "help.show_shortcuts", ("F1",),
+           "Every key and mouse gesture of the editor"),
+    Action("about", "&About EBD editor", "&Help", "help.show_about"),
+)
+
+#: What the canvas does with keys and the mouse beyond the actions above: (what, how).
+CANVAS_GESTURES: tuple[tuple[str, str], ...] = (
+    ("Pan the view", "Space + drag, or the middle button"),
+    ("Zoom about the pointer", "Mouse wheel"),
+    ("Close the contour", "Enter, or a click on its first point"),
+    ("Remove the last contour point", "Backspace"),
+    ("Select several handles", "Shift + click, or drag a rubber band"),
+    ("Turn a pinned handle", "Alt + drag on the handle"),
+    ("Protect (brush), erase", "Left button, right button"),
 )
 
 
@@ -117,11 +148,27 @@ def key_text(key: Key) -> str:
     return QKeySequence(key).toString(QKeySequence.NativeText)
 
 
+def plain(text: str) -> str:
+    """A menu text without its mnemonic and ellipsis."""
+    return text.replace("&", "").removesuffix("…")
+
+
+def keys_text(action: Action) -> str:
+    """An action's shortcuts as they read here, joined by "or"."""
+    return " or ".join(key_text(k) for k in action.shortcut)
+
+
 def shortcut_sheet() -> list[tuple[str, str, str]]:
     """Every action with a shortcut: (menu, text, keys), in menu order."""
-    return [(a.menu.replace("&", ""), a.text.replace("&", ""),
-             ", ".join(key_text(k) for k in a.shortcut))
+    return [(a.menu.replace("&", ""), plain(a.text), keys_text(a))
             for a in ACTIONS if a.shortcut]
+
+
+def tooltip(action: Action) -> str:
+    """An action's tooltip: its name and keys, then what it does, in words."""
+    name = plain(action.text)
+    head = f"{name} ({keys_text(action)})" if action.shortcut else name
+    return f"{head}\n{action.tip}" if action.tip else head
 
 
 def _handler(window: QMainWindow, action: Action):
@@ -149,6 +196,7 @@ def _make(window: QMainWindow, action: Action, made: dict[str, QAction | QMenu]
     act.setCheckable(action.checkable)
     if action.tip:
         act.setStatusTip(action.tip)
+    act.setToolTip(tooltip(action))
     act.triggered.connect(_handler(window, action))
     return act
 
@@ -161,6 +209,9 @@ def build_actions(window: QMainWindow, made: dict[str, QAction | QMenu]
     menus: dict[str, QMenu] = {}
     groups: dict[str, QActionGroup] = {}
     actions: dict[str, QAction] = {}
+    bar = window.addToolBar("Tools")
+    bar.setObjectName("tools")
+    made = {**made, "toolbar": bar.toggleViewAction()}
     for action in ACTIONS:
         parent = action.menu.rpartition("/")[0]
         if action.separated and parent and action.menu not in menus:
@@ -181,8 +232,6 @@ def build_actions(window: QMainWindow, made: dict[str, QAction | QMenu]
                 groups[action.group] = QActionGroup(window)
             groups[action.group].addAction(item)
     groups["tool"].setExclusionPolicy(QActionGroup.ExclusionPolicy.ExclusiveOptional)
-    bar = window.addToolBar("Tools")
-    bar.setObjectName("tools")
     for i, action in enumerate(a for a in ACTIONS if a.toolbar):
         if action.separated and i:
             bar.addSeparator()

@@ -27,12 +27,25 @@ class ViewTransform:
         return 0.95 * min(w / size[0], h / size[1])
 
     def fit(self) -> None:
-        """Fit the scene into the window."""
+        """Fit the scene into the window (and again whenever the window is resized, until
+        the view is zoomed or panned)."""
         sw, sh = self.scene_size()
         w, h = max(self.width(), 1), max(self.height(), 1)
         self.zoom = self._fit_zoom((sw, sh))
         self.offset = np.array([(w - sw * self.zoom) / 2, (h - sh * self.zoom) / 2])
+        self._fitted_view = (self.zoom, self.offset.copy())
         self.update()
+
+    def fitted(self) -> bool:
+        """Whether the view is still the one :meth:`fit` made."""
+        view = getattr(self, "_fitted_view", None)
+        return view is not None and view[0] == self.zoom and np.array_equal(view[1], self.offset)
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        refit = self.fitted()
+        super().resizeEvent(event)
+        if refit:
+            self.fit()
 
     def zoom_by(self, factor: float, about: QPointF | None = None) -> None:
         """Zoom by ``factor`` keeping the scene point under ``about`` (widget px) fixed."""

@@ -10,6 +10,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDockWidget, QLabel, QProgressBar, QPushButton, QStackedWidget
 
 from ebd.editor.panel import DeformPanel, ResizePanel
+from ebd.editor.placement import scrolled
 from ebd.editor.timeline import TimelinePanel
 
 if TYPE_CHECKING:
@@ -33,9 +34,9 @@ def build_panels(window: MainWindow) -> None:
         lambda name, value: setattr(window.tools["brush"], name, value))
     window.resize_panel.protect_auto.connect(window.params.protect_automatically)
     window.panels = QStackedWidget()
-    window.panels.addWidget(window.deform_panel)
-    window.panels.addWidget(window.resize_panel)
-    dock = QDockWidget("Parameters", window)
+    window.panels.addWidget(scrolled(window.deform_panel))
+    window.panels.addWidget(scrolled(window.resize_panel))
+    window.params_dock = dock = QDockWidget("Parameters", window)
     dock.setObjectName("parameters")
     dock.setWidget(window.panels)
     window.addDockWidget(Qt.RightDockWidgetArea, dock)
@@ -43,7 +44,7 @@ def build_panels(window: MainWindow) -> None:
     window.plot.setLabel("bottom", "iteration")
     window.plot.setLabel("left", "energy")
     window.plot.setLogMode(y=True)
-    window.plot.setMinimumHeight(120)
+    window.plot.setMinimumHeight(60)
     window.curve = window.plot.plot([], [], pen=pg.mkPen((80, 180, 255), width=2), symbol="o",
                                 symbolSize=4)
     window.plot_dock = QDockWidget("Energy per iteration", window)
@@ -58,12 +59,13 @@ def build_panels(window: MainWindow) -> None:
     window.timeline.setting_changed.connect(window.params.param_changed)
     window.timeline.export.connect(window.exports.export_animation_dialog)
     window.resizeDocks([dock], [340], Qt.Horizontal)
-    window.resizeDocks([dock, window.plot_dock], [300, 380], Qt.Vertical)
+    window.resizeDocks([dock, window.plot_dock], [600, 150], Qt.Vertical)
 
 
 def build_status(window: MainWindow) -> None:
     """The status bar's labels, the alpha and layer buttons and the busy bar."""
     window.status_iter, window.status_time, window.status_fps = QLabel(), QLabel(), QLabel()
+    window.status_mesh = QLabel()  # the mesh's figures, or that it is precomputed
     window.alpha_button = QPushButton("Use opaque region")
     window.alpha_button.setToolTip("Make the image's opaque region the object")
     window.alpha_button.clicked.connect(window.objects.object_from_alpha)
@@ -76,8 +78,8 @@ def build_status(window: MainWindow) -> None:
     window.busy.setRange(0, 0)  # busy, no percentage
     window.busy.setMaximumWidth(120)
     window.busy.hide()
-    for w in (window.alpha_button, window.layers_button, window.busy, window.status_iter,
-              window.status_time, window.status_fps):
+    for w in (window.alpha_button, window.layers_button, window.busy, window.status_mesh,
+              window.status_iter, window.status_time, window.status_fps):
         window.statusBar().addPermanentWidget(w)
 
 
@@ -86,23 +88,26 @@ def show_precomputing(window: MainWindow, ready: bool) -> None:
     show no figures (nothing to mesh yet)."""
     panel = window.deform_panel if window.doc.mode == "deform" else window.resize_panel
     panel.info.setText(PRECOMPUTING if ready else "")
-    if ready:
-        window.statusBar().showMessage(PRECOMPUTING)
-    elif window.statusBar().currentMessage() == PRECOMPUTING:
-        window.statusBar().clearMessage()
+    window.status_mesh.setText(PRECOMPUTING if ready else "")
 
 
 def show_solve_status(window: MainWindow, frame: Frame) -> None:
     """Iterations, solve time and the energy plot of a frame."""
     state = "converged" if frame.converged else "refining…"
-    window.status_iter.setText(f"{frame.iterations} iterations, {state}")
+    window.status_iter.setText(f"{counted(frame.iterations, 'iteration')}, {state}")
     flips = len(frame.flipped) if frame.flipped is not None else 0
-    folds = (f"; no fold-free map reaches these handles; {flips} triangles fold"
+    folds = (f"; no fold-free map reaches these handles; {counted(flips, 'triangle')} "
+             f"fold{'s' * (flips == 1)}"
              if frame.fold_free is False else f", {flips} flipped" if flips else "")
     window.status_time.setText(f"solve {frame.solve_ms:.1f} ms" + folds)
     if frame.energies:
         e = np.maximum(np.asarray(frame.energies), 1e-12)
         window.curve.setData(np.arange(1, len(e) + 1), e)
+
+
+def counted(n: int, noun: str) -> str:
+    """``n`` and ``noun``, agreeing ("1 iteration", "2 iterations")."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def show_solver_failure(window: MainWindow, message: str) -> None:

@@ -6,10 +6,15 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from PySide6.QtWidgets import QFileDialog, QMenu, QMessageBox
+from PySide6.QtWidgets import QCheckBox, QFileDialog, QMenu, QMessageBox
 
 from ebd.editor import recovery
-from ebd.editor.settings import recent_files, remember_recent
+from ebd.editor.settings import (
+    outside_image_answer,
+    recent_files,
+    remember_outside_image_answer,
+    remember_recent,
+)
 from ebd.editor.worker import first_line
 from ebd.errors import UserError
 from ebd.io.files import check_writable
@@ -118,12 +123,14 @@ class FilesController:
         outside the project's folder."""
         if not image_outside(path, project.image):
             return True
-        answer = QMessageBox.question(
-            self.w, "Image outside the project",
-            f"The project {path.name} uses an image outside its folder:\n"
-            f"{Path(project.image).resolve()}\n\nLoad this image?",
-            QMessageBox.Yes | QMessageBox.No, QMessageBox.No)
-        return answer == QMessageBox.Yes
+        image = Path(project.image)
+        kept = outside_image_answer(path, image)
+        if kept is not None:
+            return kept
+        allowed, remember = ask_image_outside(self.w, path, image)
+        if remember:
+            remember_outside_image_answer(path, image, allowed)
+        return allowed
 
     def save(self) -> bool:
         if self.doc.path is None or not self.doc.path.name.endswith(".ebd.json"):
@@ -330,3 +337,24 @@ class FilesController:
         self.w.setWindowTitle(f"{name}[*] — EBD editor")
         self.w.setWindowModified(self.doc.dirty)
 
+
+def outside_image_text(project: Path, image: Path) -> str:
+    """The question asked before opening ``project``, whose ``image`` lies outside its
+    folder: both named."""
+    return (f"The project {project.name} uses the image {image.name}, which lies outside "
+            f"the project's folder:\n{image.resolve()}\n\nOpen the project with this image?")
+
+
+def ask_image_outside(parent, project: Path, image: Path) -> tuple[bool, bool]:
+    """Ask whether to open ``project`` with its ``image`` from outside its folder
+    (opening it is the default): (the answer, whether to keep it for this project)."""
+    box = QMessageBox(QMessageBox.Question, "Image outside the project",
+                      outside_image_text(project, image), QMessageBox.Yes | QMessageBox.No,
+                      parent)
+    box.button(QMessageBox.Yes).setText("Open with this image")
+    box.button(QMessageBox.No).setText("Don't open")
+    box.setDefaultButton(QMessageBox.Yes)
+    remember = QCheckBox("Remember the answer for this project")
+    box.setCheckBox(remember)
+    box.exec()
+    return box.clickedButton() is box.button(QMessageBox.Yes), remember.isChecked()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Callable
 
 import numpy as np
@@ -18,6 +19,7 @@ from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
     QFormLayout,
+    QHBoxLayout,
     QLabel,
     QPushButton,
     QSpinBox,
@@ -28,6 +30,7 @@ from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
 from ebd import defaults
+from ebd.editor.words import methods_tip
 from ebd.model.fill import FILLS
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_SIDE, MAX_STEINER_POINTS
@@ -46,6 +49,9 @@ EXPANSION_RANGE = (0.0, 20.0)
 CELL_RANGE = (4, 1024)
 
 
+#: The largest denominator an aspect ratio is named with ("16:9", "21:9", not "37:20").
+RATIO_DENOMINATOR = 16
+
 #: Joins a number to its unit, so that a wrapped label never starts a line with the unit.
 NBSP = "\u00a0"
 
@@ -55,6 +61,45 @@ def _density_text(vertices: float, area: float, counted: bool) -> str:
     count = f"{vertices:,.0f}{NBSP}vertices"
     return (f"this object: {count if counted else 'about ' + count} "
             f"(largest triangle {area:.4g}{NBSP}px\u00b2)")
+
+
+def ratio_text(w: int, h: int) -> str:
+    """An aspect ratio as a picture's ("16:9 · 1.78"), the near fraction marked "≈", or
+    the number alone where no small fraction is near."""
+    ratio = w / h
+    near = Fraction(w, h).limit_denominator(RATIO_DENOMINATOR)
+    if abs(near - ratio) > 0.005 * ratio:
+        return f"{ratio:.2f}"
+    exact = "" if near == Fraction(w, h) else "≈"
+    return f"{exact}{near.numerator}:{near.denominator} · {ratio:.2f}"
+
+
+class _AspectSlider(QWidget):
+    """The aspect slider: its value is log2 of the width factor at the current height
+    (the panel's), and its label the output's aspect ratio (:meth:`show_ratio`)."""
+
+    valueChanged = Signal(float)
+
+    def __init__(self, limits: tuple[float, float]) -> None:
+        super().__init__()
+        self.slider = QDoubleSlider(Qt.Horizontal)
+        self.slider.setRange(*limits)
+        self.label = QLabel()
+        self.label.setMinimumWidth(self.label.fontMetrics().horizontalAdvance("≈16:10 · 0.00"))
+        layout = QHBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addWidget(self.slider, 1)
+        layout.addWidget(self.label)
+        self.slider.valueChanged.connect(self.valueChanged.emit)
+
+    def value(self) -> float:
+        return self.slider.value()
+
+    def setValue(self, value: float) -> None:  # noqa: N802 - Qt naming
+        self.slider.setValue(value)
+
+    def show_ratio(self, w: int, h: int) -> None:
+        self.label.setText(ratio_text(w, h))
 
 
 @dataclass(frozen=True)
@@ -172,11 +217,13 @@ def _make_control(field: Field) -> _Control:
         w.setRange(*field.limits)
         w.setSuffix(f" {field.suffix}" if field.suffix else "")
         c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(int(v)))
-    elif field.kind in ("slider", "density"):
+    elif field.kind in ("slider", "density", "aspect"):
         if field.kind == "slider":
             w = QLabeledDoubleSlider(Qt.Horizontal)
             w.setRange(*field.limits)
             w.setDecimals(field.decimals)
+        elif field.kind == "aspect":
+            w = _AspectSlider(field.limits)
         else:
             w = _DensitySlider()
         c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(float(v)))
@@ -200,7 +247,8 @@ class Fields(QObject):
         self._controls: dict[str, _Control] = {}
         for field in fields:
             c = _make_control(field)
-            c.widget.setToolTip(field.tip)
+            # rich text, which Qt wraps (a plain tooltip is one long line)
+            c.widget.setToolTip(f"<p>{field.tip}</p>" if field.tip else "")
             if field.kind == "button":
                 form.addRow(c.widget)
             else:
@@ -267,20 +315,25 @@ class DeformPanel(_Panel):
     def __init__(self, parent: QWidget | None = None):
         super().__init__([
             Field("deform_method", "Method", "choice", defaults.DEFORM_METHOD, DEFORM_METHODS,
-                  tip="ebd: saliency-driven sets ranked within the shape, with a rigidity "
-                      "term (repeatable, rigid detail); ebd-paper: the paper's exact energy; "
-                      "arap: rigid everywhere; arap-imh05: LSCM then one rigid iteration; "
-                      "lscm; mls"),
+                  tip=methods_tip("deform", DEFORM_METHODS)),
             Field("max_area", "Mesh density", "density", defaults.MAX_AREA,
                   tip="Right: more vertices (smaller triangles)"),
             Field("expansion", "Expansion (px)", "slider", defaults.EXPANSION,
                   EXPANSION_RANGE, decimals=1,
                   tip="How far the mesh reaches beyond the contour, so that anti-aliased "
                       "edges come along"),
-            Field("saliency_enabled", "Image saliency", "bool", True,
-                  tip="Rigid where the image is detailed"),
-            Field("lambda_s", "lambda_s", "slider", defaults.LAMBDA_S, (0.01, 0.98)),
-            Field("lambda_r", "lambda_r", "slider", defaults.LAMBDA_R, (0.02, 1.0)),
+            Field("saliency_enabled", "Follow image detail", "bool", True,
+                  tip="Image saliency: keep the detailed parts rigid (off: the same "
+                      "everywhere)"),
+            Field("lambda_s", "Free to stretch", "slider", defaults.LAMBDA_S, (0.01, 0.98),
+                  tip="Share of the shape free to stretch (λ<sub>s</sub>, "
+                               "lambda_s): the least detailed part, by area, that may stretch "
+                               "and shear; 0.33 frees the flattest third."),
+            Field("lambda_r", "Rigid from", "slider", defaults.LAMBDA_R, (0.02, 1.0),
+                  tip="Rigidity of detail (λ<sub>r</sub>, lambda_r): the parts "
+                               "more detailed than this share of the shape only turn, never "
+                               "stretch; 0.75 keeps the most detailed quarter rigid. In "
+                               "between, parts may grow or shrink but keep their angles."),
             Field("background", "Export over", "choice", "transparent",
                   ("transparent", "original"),
                   tip="Export over transparency (PNG) or over the original image with the "
@@ -323,24 +376,39 @@ class ResizePanel(_Panel):
 
     def __init__(self, brush_radius: float, parent: QWidget | None = None):
         super().__init__([
-            Field("width", "Width", "int", 1, (1, MAX_SIDE), suffix="px"),
-            Field("height", "Height", "int", 1, (1, MAX_SIDE), suffix="px"),
-            Field("lock", "Lock aspect ratio", "bool", False),
-            Field("aspect", "Aspect", "slider", 0.0, (-self.ASPECT_RANGE, self.ASPECT_RANGE),
-                  tip="log2 of the width factor at the current height"),
-            Field("resize_method", "Method", "choice", defaults.RESIZE_METHOD, RESIZE_METHODS),
-            Field("gamma", "gamma", "slider", defaults.GAMMA, (1.0, 4.0)),
-            Field("cell", "Cell size", "int", int(defaults.CELL), CELL_RANGE, suffix="px"),
+            Field("width", "Width", "int", 1, (1, MAX_SIDE), suffix="px",
+                  tip="The output's width in pixels"),
+            Field("height", "Height", "int", 1, (1, MAX_SIDE), suffix="px",
+                  tip="The output's height in pixels"),
+            Field("lock", "Lock aspect ratio", "bool", False,
+                  tip="Keep the image's own aspect ratio: a new width sets the height, and "
+                      "the other way round"),
+            Field("aspect", "Aspect ratio", "aspect", 0.0,
+                  (-self.ASPECT_RANGE, self.ASPECT_RANGE),
+                  tip="Width to height of the output, at the current height"),
+            Field("resize_method", "Method", "choice", defaults.RESIZE_METHOD, RESIZE_METHODS,
+                  tip=methods_tip("resize", RESIZE_METHODS)),
+            Field("gamma", "Stretch of flat areas", "slider", defaults.GAMMA, (1.0, 4.0),
+                  tip="γ (gamma): how much more a flat region may stretch one way "
+                               "than the other, against a detailed one; higher leaves more "
+                               "of the stretch to flat regions."),
+            Field("cell", "Cell size", "int", int(defaults.CELL), CELL_RANGE, suffix="px",
+                  tip="The side of the grid's squares: smaller ones follow the detail more "
+                      "closely and take longer"),
             Field("amount", "Amount", "slider", 1.0, (0.0, 1.0),
                   tip="0: uniform scaling, 1: the method's own; each grid point moves that far"),
             Field("paints", "Brush paints", "choice", "protect shape", tuple(self.BRUSH_MASKS),
                   tip="protect shape: may scale uniformly; keep size: neither grows nor shrinks"),
-            Field("brush", "Brush radius", "slider", brush_radius, (2.0, 200.0), decimals=0),
+            Field("brush", "Brush radius", "slider", brush_radius, (2.0, 200.0), decimals=0,
+                  tip="The protect brush's radius, in image pixels"),
             Field("hardness", "Brush hardness", "slider", 0.5, (0.0, 1.0),
                   tip="the part of the radius painted fully; beyond it the stroke fades out"),
-            Field("faces", "Protect faces", "button"),
-            Field("skin", "Protect skin tones", "button"),
-            Field("clear", "Clear protection", "button"),
+            Field("faces", "Protect faces", "button",
+                  tip="Find the faces in the image and paint them into the protect mask"),
+            Field("skin", "Protect skin tones", "button",
+                  tip="Paint the skin-toned regions into the protect mask"),
+            Field("clear", "Clear protection", "button",
+                  tip="Erase everything painted: the protect and the keep-size masks"),
         ], parent)
         self.source = (1, 1)
 
@@ -376,6 +444,7 @@ class ResizePanel(_Panel):
         with signals_blocked(self.params):
             self.params["width"], self.params["height"] = w, h
             self.params["aspect"] = math.log2((w / h) / (sw / sh))
+        self.params.widget("aspect").show_ratio(w, h)
 
     def show_state(self, s, source: tuple[int, int]) -> None:
         self.source = source

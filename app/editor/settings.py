@@ -1,9 +1,10 @@
 """The editor's settings, safe to change from several editors running at once."""
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
-from PySide6.QtCore import QLockFile, QSettings
+from PySide6.QtCore import QByteArray, QLockFile, QSettings
 
 RECENT_MAX = 8
 
@@ -82,3 +83,42 @@ def remember_backdrop(colour: tuple[int, int, int] | None) -> None:
     settings = QSettings()
     settings.setValue("canvas/backdrop", backdrop_text(colour))
     settings.sync()
+
+
+def window_layout() -> tuple[bytes, bytes] | None:
+    """The main window's geometry and dock state as the last editor closed it (None:
+    none kept)."""
+    settings = QSettings()
+    geometry, state = settings.value("window/geometry"), settings.value("window/state")
+    if not all(isinstance(v, (bytes, QByteArray)) for v in (geometry, state)):
+        return None
+    return bytes(geometry), bytes(state)
+
+
+def remember_window_layout(geometry: bytes, state: bytes) -> None:
+    """Keep the main window's geometry and dock state for the next editor."""
+    settings = QSettings()
+    settings.setValue("window/geometry", QByteArray(geometry))
+    settings.setValue("window/state", QByteArray(state))
+    settings.sync()
+
+
+def outside_image_answer(project: Path, image: Path) -> bool | None:
+    """The answer kept for opening ``project`` with ``image`` outside its folder (None:
+    ask)."""
+    value = QSettings().value(_outside_key(project, image))
+    return None if value is None else str(value).lower() == "true"
+
+
+def remember_outside_image_answer(project: Path, image: Path, answer: bool) -> None:
+    """Keep the answer for opening ``project`` with ``image``, asked no more."""
+    settings = QSettings()
+    settings.setValue(_outside_key(project, image), answer)
+    settings.sync()
+
+
+def _outside_key(project: Path, image: Path) -> str:
+    """The setting of one project and its image: a digest of both resolved paths (a
+    path's slashes would make setting groups)."""
+    both = f"{Path(project).resolve()}\0{Path(image).resolve()}"
+    return "outside-images/" + hashlib.sha256(both.encode()).hexdigest()[:32]

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from PySide6.QtCore import QPoint, Qt, QThreadPool, QTimer
-from PySide6.QtGui import QColor, QPainter
+from PySide6.QtCore import QEvent, QPoint, Qt, QThreadPool, QTimer
+from PySide6.QtGui import QColor, QKeyEvent, QPainter
 from PySide6.QtWidgets import (
     QColorDialog,
     QMainWindow,
@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (
 )
 from superqt.utils import WorkerBase, qthrottled
 
-from ebd.editor import docks, shown
+from ebd.editor import docks, placement, shown
 from ebd.editor.actions import build_actions
 from ebd.editor.canvas import Canvas
 from ebd.editor.compare_view import run_comparison
@@ -28,6 +28,8 @@ from ebd.editor.docks import build_panels, build_status
 from ebd.editor.document import Document
 from ebd.editor.exports import ExportsController
 from ebd.editor.files import FilesController
+from ebd.editor.help import HelpController
+from ebd.editor.hints import HintLine
 from ebd.editor.keyframes import KeyframesController
 from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP
@@ -66,7 +68,6 @@ class MainWindow(QMainWindow):
         super().__init__()
         collect_garbage_in_gui_thread()
         self.setWindowTitle("EBD editor")
-        self.resize(1280, 820)
         self.setAcceptDrops(True)
         self.doc = Document(self)
         self.canvas = Canvas(self, self.doc)
@@ -91,11 +92,14 @@ class MainWindow(QMainWindow):
         self.objects = ObjectsController(self)
         self.exports = ExportsController(self)
         self.params = ParamsController(self)
+        self.help = HelpController(self)
         build_panels(self)
         self.keyframes = KeyframesController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
+        self.hint_line = HintLine(self)
+        placement.place(self)
         self.doc.state_changed.connect(self._state_changed)
         self.doc.image_changed.connect(self._image_changed)
         # the window's own slot: Qt drops it with the window (the undo stack outlives it)
@@ -118,6 +122,7 @@ class MainWindow(QMainWindow):
         redo = self.doc.undo_stack.createRedoAction(self, "&Redo")
         acts, menus = build_actions(self, {
             "undo": undo, "redo": redo, "recent": self.files.recent_menu,
+            "parameters_dock": self.params_dock.toggleViewAction(),
             "energy_dock": self.plot_dock.toggleViewAction(),
             "timeline_dock": self.timeline_dock.toggleViewAction()})
         menus["&File"].aboutToShow.connect(self.files.rebuild_recent)  # other editors add to it
@@ -126,6 +131,8 @@ class MainWindow(QMainWindow):
         self.protect_actions = {"faces": acts["protect_faces"], "skin": acts["protect_skin"]}
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
+        self.mask_action = acts["protect_mask"]
+        self._mask_for_brush = False  # the brush turned the mask on (and puts it off)
         self.files.rebuild_recent()
 
     # --- modes and tools -------------------------------------------------------------
@@ -143,6 +150,7 @@ class MainWindow(QMainWindow):
             self.set_tool("handles" if self.doc.state.closed else "contour")
         else:
             self.set_tool("none")
+        placement.show_mode_docks(self, mode)
         self.canvas.show_vacated(False)
         self.show_panels()
         self.session.sync()
@@ -156,20 +164,36 @@ class MainWindow(QMainWindow):
                 act.setChecked(False)
         self.canvas.tool = self.tools[key]
         brushing = key == "brush"
-        if self.canvas.show_mask != brushing:
-            self.canvas.show_mask = brushing  # over the live result
-            s = self.doc.state
-            self.canvas.set_mask(s.protect if brushing else None, s.keep if brushing else None)
-        hints = {"contour": "Click points around the object (Enter or the first point closes, "
-                            "Backspace removes the last), or drag a lasso",
-                 "select": "Drag a rectangle around the object (Shift: a lasso) for GrabCut "
-                           "to outline it",
-                 "handles": "Click inside the shape to add a handle, drag handles to deform; "
-                            "Shift or a rubber band selects several, Del deletes",
-                 "brush": "Paint regions to protect (left button), erase (right button); "
-                          "B or Escape puts the brush down"}
-        self.statusBar().showMessage(hints.get(key, ""), 8000)
+        if brushing and not self.mask_action.isChecked():
+            self._mask_for_brush = True
+            self.show_mask(True)
+        elif not brushing and self._mask_for_brush:
+            self._mask_for_brush = False
+            self.show_mask(False)
+        self.show_hint()
         self.canvas.update()
+
+    def show_mask(self, on: bool) -> None:
+        """Show the protect and keep-size masks over the resized picture, or not."""
+        self.mask_action.setChecked(on)
+        self.canvas.show_mask = on
+        s = self.doc.state
+        self.canvas.set_mask(s.protect if on else None, s.keep if on else None)
+        self.canvas.update()
+
+    def toggle_mask(self, on: bool) -> None:
+        """View > Protect Mask: the user's choice, which putting the brush down keeps."""
+        self._mask_for_brush = False
+        self.show_mask(on)
+
+    def escape(self) -> None:
+        """Escape, wherever the focus is in the window: the canvas's tool takes it (a drag
+        or lasso cancelled, the brush put down)."""
+        self.canvas.tool.key(QKeyEvent(QEvent.KeyPress, Qt.Key_Escape, Qt.NoModifier))
+
+    def show_hint(self) -> None:
+        """Say in the status bar what to do next (ebd.editor.hints)."""
+        self.hint_line.refresh()
 
     def tool_done(self, key: str) -> None:
         """A tool finished its job (the contour closed): move on to the next tool."""
@@ -217,7 +241,7 @@ class MainWindow(QMainWindow):
         info = (f"{scene}{len(ready.rest)}{NBSP}vertices, {len(ready.triangles)}{NBSP}{kind}; "
                 f"precompute {ready.precompute_ms:.0f}{NBSP}ms")
         (self.deform_panel if deform else self.resize_panel).info.setText(info)
-        self.statusBar().showMessage(info, 4000)
+        self.status_mesh.setText(info)
         self.keyframes.update_onion(request=True)
 
     def _frame_shown(self, frame: Frame) -> None:
@@ -252,6 +276,7 @@ class MainWindow(QMainWindow):
             self.set_tool("contour")
         self.show_panels()
         self.timeline.show_state(s)
+        self.show_hint()
         frame_follows = self.session.sync()
         self.keyframes.update_onion(request=True)
         if not frame_follows:  # otherwise the solver's frame repaints, with everything new
@@ -276,10 +301,6 @@ class MainWindow(QMainWindow):
         combo.setEnabled(not layered)
         combo.setToolTip("The file's other layers are under the objects: nothing is filled"
                          if layered else self.fill_tip)
-
-
-
-
 
     def show_active_vertices(self) -> None:
         """The active object's vertex count and density in its panel."""
@@ -395,6 +416,7 @@ class MainWindow(QMainWindow):
         if not self.files.maybe_save():
             event.ignore()
             return
+        placement.remember(self)
         self.session.close()
         if any(not ended for _, ended in self._jobs):
             QThreadPool.globalInstance().waitForDone()  # a cancelled job finishes first

@@ -1,0 +1,73 @@
+"""The hint line: the status bar's left part says what to do next, and keeps saying it
+until the user has done it (passing messages cover it for a moment; the mesh's and the
+solver's figures have labels of their own)."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QLabel, QSizePolicy
+
+if TYPE_CHECKING:
+    from ebd.editor.window import MainWindow
+
+OPEN = "Open an image (Ctrl+O), or drop one here"
+DRAW = "Draw a contour (C)"
+ADD = "Click inside to add handles (V)"
+DRAG = "Drag a handle to bend the object"
+
+#: What each tool does, said once its step is done (or before a step, after a colon).
+TOOL_HINTS = {
+    "contour": "click points around the object (Enter or the first point closes, Backspace "
+               "removes the last), or drag a lasso",
+    "select": "drag a rectangle around the object (Shift: a lasso) for GrabCut to outline it",
+    "handles": "drag handles to deform; Shift or a rubber band selects several, Del deletes, "
+               "K keeps a keyframe",
+    "brush": "paint regions to protect (left button), erase (right button); B or Escape puts "
+             "the brush down",
+}
+RESIZE = "Drag the aspect slider or type a size; B paints regions that keep their shape"
+
+
+def next_step(window: MainWindow) -> str:
+    """What the user is to do next in ``window``, in words."""
+    doc, s = window.doc, window.doc.state
+    tool = next((k for k, t in window.tools.items() if t is window.canvas.tool), "none")
+    detail = TOOL_HINTS.get(tool, "")
+    if doc.image is None:
+        return OPEN
+    if doc.mode == "resize":
+        return f"Protect brush: {detail}" if tool == "brush" else RESIZE
+    if not s.closed:
+        if tool == "select":
+            return f"Select an object: {detail}"
+        return f"{DRAW}: {TOOL_HINTS['contour']}" if tool == "contour" else DRAW
+    if not s.rest:
+        return ADD
+    if all(tuple(r) == tuple(t) for r, t in zip(s.rest, s.targets)):
+        return DRAG
+    return f"Handles: {detail}" if tool == "handles" else ""
+
+
+class HintLine(QLabel):
+    """The status bar's hint, refreshed by :meth:`refresh` from the window's state, and
+    elided to the room it has (whole in its tooltip): it never widens the window."""
+
+    def __init__(self, window: MainWindow):
+        super().__init__()
+        self.window_ = window
+        self.hint = ""
+        self.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
+        window.statusBar().addWidget(self, 1)
+
+    def refresh(self) -> None:
+        self.hint = next_step(self.window_)
+        self.setToolTip(self.hint)
+        self._elide()
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        self._elide()
+
+    def _elide(self) -> None:
+        self.setText(self.fontMetrics().elidedText(self.hint, Qt.ElideRight, self.width()))

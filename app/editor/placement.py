@@ -1,0 +1,75 @@
+"""Where the main window lies and what it shows: its first size from the screen, its
+geometry and docks as the last editor left them, and the docks each mode shows."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from PySide6.QtCore import QRect, QSize
+from PySide6.QtWidgets import QFrame, QScrollArea, QWidget
+
+from ebd.editor.settings import remember_window_layout, window_layout
+
+if TYPE_CHECKING:
+    from ebd.editor.window import MainWindow
+
+#: The share of the available screen a first window takes, and the size it takes at
+#: least (where the screen has it).
+SCREEN_SHARE = 0.85
+PREFERRED_MIN = QSize(960, 600)
+
+
+def first_geometry(available: QRect) -> QRect:
+    """A first window's frame: :data:`SCREEN_SHARE` of the ``available`` screen (no
+    smaller than :data:`PREFERRED_MIN`, no larger than the screen), centred on it."""
+    width = min(available.width(), max(round(available.width() * SCREEN_SHARE),
+                                       PREFERRED_MIN.width()))
+    height = min(available.height(), max(round(available.height() * SCREEN_SHARE),
+                                         PREFERRED_MIN.height()))
+    rect = QRect(0, 0, width, height)
+    rect.moveCenter(available.center())
+    return rect
+
+
+def scrolled(panel: QWidget) -> QScrollArea:
+    """``panel`` in a frameless scroll area: a short dock scrolls it rather than squeeze
+    its rows over each other."""
+    area = QScrollArea()
+    area.setFrameShape(QFrame.NoFrame)
+    area.setWidgetResizable(True)
+    area.setWidget(panel)
+    return area
+
+
+def place(window: MainWindow) -> None:
+    """Give ``window`` the geometry and dock state the last editor closed with, or else
+    a first size from its screen."""
+    kept = window_layout()
+    if kept is not None and window.restoreGeometry(kept[0]):
+        window.restoreState(kept[1])
+    else:
+        frame = first_geometry(window.screen().availableGeometry())
+        window.resize(frame.size())
+        window.move(frame.topLeft())
+    window.timeline_wanted = not window.timeline_dock.isHidden()
+
+
+def remember(window: MainWindow) -> None:
+    """Keep ``window``'s geometry and docks for the next editor, with the timeline as the
+    user left it (Resize mode hides it only while it lasts)."""
+    if window.doc.mode == "resize" and window.timeline_wanted:
+        window.timeline_dock.show()
+    remember_window_layout(bytes(window.saveGeometry()), bytes(window.saveState()))
+
+
+def show_mode_docks(window: MainWindow, mode: str) -> None:
+    """The timeline only in Deform mode (it animates handles), as the user left it
+    there; its View entry is off in Resize mode."""
+    dock, toggle = window.timeline_dock, window.timeline_dock.toggleViewAction()
+    if mode == "resize":
+        if toggle.isEnabled():
+            window.timeline_wanted = not dock.isHidden()
+        dock.hide()
+        toggle.setEnabled(False)
+    else:
+        toggle.setEnabled(True)
+        dock.setVisible(window.timeline_wanted)
