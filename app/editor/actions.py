@@ -149,8 +149,8 @@ def key_text(key: Key) -> str:
 
 
 def plain(text: str) -> str:
-    """A menu text without its mnemonic and ellipsis."""
-    return text.replace("&", "").removesuffix("…")
+    """A menu text without its mnemonics."""
+    return text.replace("&", "")
 
 
 def keys_text(action: Action) -> str:
@@ -166,7 +166,7 @@ def shortcut_sheet() -> list[tuple[str, str, str]]:
 
 def tooltip(action: Action) -> str:
     """An action's tooltip: its name and keys, then what it does, in words."""
-    name = plain(action.text)
+    name = plain(action.text).removesuffix("…")
     head = f"{name} ({keys_text(action)})" if action.shortcut else name
     return f"{head}\n{action.tip}" if action.tip else head
 

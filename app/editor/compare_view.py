@@ -12,6 +12,7 @@ from PySide6.QtWidgets import (
     QFileDialog,
     QGridLayout,
     QHBoxLayout,
+    QHeaderView,
     QLabel,
     QMessageBox,
     QProgressDialog,
@@ -26,6 +27,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import create_worker
 
 from ebd.editor.exporter import check_export_paths
+from ebd.editor.words import FIGURE_WORDS, method_words
 from ebd.editor.worker import first_line
 from ebd.io.files import save_image
 from ebd.jobs import compare
@@ -54,8 +56,10 @@ class CompareDialog(QDialog):
     def __init__(self, parent, comp: compare.Comparison, pictures: list[np.ndarray]):
         super().__init__(parent)
         self.setWindowTitle(f"Compare methods — {comp.name}")
-        self.resize(1200, 640)
+        screen = parent.screen().availableGeometry()
+        self.resize(min(1200, screen.width() * 9 // 10), min(720, screen.height() * 9 // 10))
         self.kind = comp.kind
+        self.fitted = False  # the zoom fits the pictures to the width, until the user zooms
         rows = [(comp.name, [(e.method, pic, compare.caption(e))
                              for e, pic in zip(comp.entries, pictures)])]
         self.figure = np.asarray(compare.figure(rows, cell_height=THUMB_HEIGHT))
@@ -67,30 +71,34 @@ class CompareDialog(QDialog):
             label = QLabel()
             label.setAlignment(Qt.AlignCenter)
             self.pictures[entry.method] = (label, _pixmap(pic))
-            button = QPushButton("Use this method")
+            button = QPushButton("Use")
             button.setEnabled(entry.method in usable)
+            button.setToolTip(f"Use {entry.method} in the editor")
             if entry.method not in usable:
                 button.setToolTip("The editor has no such method (the command line has)")
             button.clicked.connect(lambda _=False, m=entry.method: self.use(m))
             self.use_buttons[entry.method] = button
-            grid.addWidget(QLabel(f"<b>{entry.method}</b>"), 0, j, Qt.AlignCenter)
+            name = _wrapped_label(f"<b>{entry.method}</b><br>"
+                                  f"{method_words(comp.kind, entry.method)}")
+            grid.addWidget(name, 0, j)
             grid.addWidget(label, 1, j, Qt.AlignCenter)
-            grid.addWidget(QLabel(compare.caption(entry)), 2, j, Qt.AlignCenter)
+            grid.addWidget(_wrapped_label(caption_words(entry)), 2, j)
             grid.addWidget(button, 3, j, Qt.AlignCenter)
+        self.columns = len(comp.entries)
         cells = QWidget()
         cells.setLayout(grid)
-        scroll = QScrollArea()
+        self.scroll = scroll = QScrollArea()
         scroll.setWidget(cells)
         scroll.setWidgetResizable(True)
-        picture_h = max(1, max(p.shape[0] for p in pictures))
         self.zoom_label = QLabel()
         self.zoom = QSlider(Qt.Horizontal)
         self.zoom.setRange(*ZOOM_RANGE)
-        self.zoom.setValue(int(np.clip(round(100 * THUMB_HEIGHT / picture_h), *ZOOM_RANGE)))
+        self.zoom.setValue(self.fit_percent())
         self.zoom.valueChanged.connect(self._zoomed)
+        self.zoom.sliderMoved.connect(self._zoomed_by_user)
         actual = QPushButton("1:1")
         actual.setToolTip("The pictures at their own size")
-        actual.clicked.connect(lambda: self.zoom.setValue(100))
+        actual.clicked.connect(lambda: self._zoomed_by_user(100))
         zoom_row = QHBoxLayout()
         zoom_row.addWidget(QLabel("Zoom"))
         zoom_row.addWidget(self.zoom, 1)
@@ -99,11 +107,20 @@ class CompareDialog(QDialog):
         self._zoomed(self.zoom.value())
         table_rows = compare.table_rows([comp])
         self.table = QTableWidget(len(table_rows), len(compare.COLUMNS))
-        self.table.setHorizontalHeaderLabels(list(compare.COLUMNS))
+        for j, c in enumerate(compare.COLUMNS):
+            header = QTableWidgetItem(FIGURE_WORDS[c][0])
+            header.setToolTip(FIGURE_WORDS[c][1])
+            self.table.setHorizontalHeaderItem(j, header)
         for i, r in enumerate(table_rows):
             for j, c in enumerate(compare.COLUMNS):
-                self.table.setItem(i, j, QTableWidgetItem("n/a" if r[c] is None else str(r[c])))
-        self.table.resizeColumnsToContents()
+                item = QTableWidgetItem("n/a" if r[c] is None else str(r[c]))
+                if c == "method":
+                    item.setToolTip(method_words(comp.kind, r[c]))
+                self.table.setItem(i, j, item)
+        self.table.verticalHeader().hide()
+        # the columns share the width: no sideways scrolling
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.Stretch)
+        self.table.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
         buttons = QDialogButtonBox(QDialogButtonBox.Save | QDialogButtonBox.Close)
         buttons.accepted.connect(self.save_figure)
         buttons.rejected.connect(self.reject)
@@ -112,6 +129,31 @@ class CompareDialog(QDialog):
         layout.addWidget(scroll, 3)
         layout.addWidget(self.table, 1)
         layout.addWidget(buttons)
+        self.fitted = True
+
+    def fit_percent(self) -> int:
+        """The zoom (%) at which every picture shows side by side in the dialog's width,
+        at most :data:`THUMB_HEIGHT` high."""
+        sizes = [p.size() for _, p in self.pictures.values()]
+        height = max(1, max(s.height() for s in sizes))
+        width = max(1, sum(s.width() for s in sizes))
+        spacing = self.scroll.widget().layout().horizontalSpacing() * (self.columns + 1)
+        room = self.width() - spacing - 2 * self.layout_margin() - 24  # a vertical scrollbar
+        percent = min(100 * THUMB_HEIGHT / height, 100 * room / width)
+        return int(np.clip(np.floor(percent), *ZOOM_RANGE))
+
+    def layout_margin(self) -> int:
+        layout = self.layout()
+        return 11 if layout is None else layout.contentsMargins().left()
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        if self.fitted:
+            self.zoom.setValue(self.fit_percent())
+
+    def _zoomed_by_user(self, percent: int) -> None:
+        self.fitted = False
+        self.zoom.setValue(percent)
 
     def _zoomed(self, percent: int) -> None:
         """Show every picture at ``percent`` of its own size."""
@@ -136,6 +178,27 @@ class CompareDialog(QDialog):
             plan.remember()
         except Exception as exc:  # UserError or OSError: say it, keep the dialog
             QMessageBox.warning(self, "Cannot save", str(exc))
+
+
+def _wrapped_label(text: str) -> QLabel:
+    """A centred label that wraps rather than widen its column."""
+    label = QLabel(text)
+    label.setWordWrap(True)
+    label.setAlignment(Qt.AlignHCenter | Qt.AlignTop)
+    label.setMinimumWidth(60)
+    return label
+
+
+def caption_words(entry: compare.Entry) -> str:
+    """A method's figures under its picture, in words."""
+    m = entry.metrics
+    if m.get("distortion") is None:
+        return f"{m['time_s'] * 1e3:.0f} ms"
+    parts = [f"{m['foldovers']} folded", f"{m['iterations']} iteration"
+             f"{'' if m['iterations'] == 1 else 's'}", f"distortion {m['distortion']:.3f}"]
+    if m.get("rigidity") is not None:
+        parts.append(f"stretch {m['rigidity']:.3f}")
+    return " \u00b7 ".join(parts)
 
 
 def run_comparison(window) -> CompareDialog | None:

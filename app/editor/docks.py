@@ -9,6 +9,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDockWidget, QLabel, QProgressBar, QPushButton, QStackedWidget
 
+from ebd.editor.hints import ElidedLabel
 from ebd.editor.panel import DeformPanel, ResizePanel
 from ebd.editor.placement import scrolled
 from ebd.editor.timeline import TimelinePanel
@@ -44,7 +45,7 @@ def build_panels(window: MainWindow) -> None:
     window.plot.setLabel("bottom", "iteration")
     window.plot.setLabel("left", "energy")
     window.plot.setLogMode(y=True)
-    window.plot.setMinimumHeight(60)
+    window.plot.setMinimumSize(60, 40)
     window.curve = window.plot.plot([], [], pen=pg.mkPen((80, 180, 255), width=2), symbol="o",
                                 symbolSize=4)
     window.plot_dock = QDockWidget("Energy per iteration", window)
@@ -54,18 +55,17 @@ def build_panels(window: MainWindow) -> None:
     window.timeline = TimelinePanel()
     window.timeline_dock = QDockWidget("Timeline", window)
     window.timeline_dock.setObjectName("timeline")
-    window.timeline_dock.setWidget(window.timeline)
+    window.timeline_dock.setWidget(scrolled(window.timeline, sideways=True))
     window.addDockWidget(Qt.BottomDockWidgetArea, window.timeline_dock)
     window.timeline.setting_changed.connect(window.params.param_changed)
     window.timeline.export.connect(window.exports.export_animation_dialog)
-    window.resizeDocks([dock], [340], Qt.Horizontal)
     window.resizeDocks([dock, window.plot_dock], [600, 150], Qt.Vertical)
 
 
 def build_status(window: MainWindow) -> None:
     """The status bar's labels, the alpha and layer buttons and the busy bar."""
     window.status_iter, window.status_time, window.status_fps = QLabel(), QLabel(), QLabel()
-    window.status_mesh = QLabel()  # the mesh's figures, or that it is precomputed
+    window.status_mesh = ElidedLabel()  # the mesh's figures, or that it is precomputed
     window.alpha_button = QPushButton("Use opaque region")
     window.alpha_button.setToolTip("Make the image's opaque region the object")
     window.alpha_button.clicked.connect(window.objects.object_from_alpha)
@@ -78,8 +78,9 @@ def build_status(window: MainWindow) -> None:
     window.busy.setRange(0, 0)  # busy, no percentage
     window.busy.setMaximumWidth(120)
     window.busy.hide()
-    for w in (window.alpha_button, window.layers_button, window.busy, window.status_mesh,
-              window.status_iter, window.status_time, window.status_fps):
+    window.statusBar().addPermanentWidget(window.status_mesh, 1)
+    for w in (window.alpha_button, window.layers_button, window.busy, window.status_iter,
+              window.status_time, window.status_fps):
         window.statusBar().addPermanentWidget(w)
 
 
@@ -88,7 +89,7 @@ def show_precomputing(window: MainWindow, ready: bool) -> None:
     show no figures (nothing to mesh yet)."""
     panel = window.deform_panel if window.doc.mode == "deform" else window.resize_panel
     panel.info.setText(PRECOMPUTING if ready else "")
-    window.status_mesh.setText(PRECOMPUTING if ready else "")
+    window.status_mesh.set_whole(PRECOMPUTING if ready else "")
 
 
 def show_solve_status(window: MainWindow, frame: Frame) -> None:

@@ -49,20 +49,18 @@ def next_step(window: MainWindow) -> str:
     return f"Handles: {detail}" if tool == "handles" else ""
 
 
-class HintLine(QLabel):
-    """The status bar's hint, refreshed by :meth:`refresh` from the window's state, and
-    elided to the room it has (whole in its tooltip): it never widens the window."""
+class ElidedLabel(QLabel):
+    """A status bar label elided to the room it has (whole in its tooltip): it never
+    widens the window, and shares a narrow one."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self):
         super().__init__()
-        self.window_ = window
-        self.hint = ""
+        self.whole = ""
         self.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
-        window.statusBar().addWidget(self, 1)
 
-    def refresh(self) -> None:
-        self.hint = next_step(self.window_)
-        self.setToolTip(self.hint)
+    def set_whole(self, text: str) -> None:
+        self.whole = text
+        self.setToolTip(text)
         self._elide()
 
     def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
@@ -70,4 +68,20 @@ class HintLine(QLabel):
         self._elide()
 
     def _elide(self) -> None:
-        self.setText(self.fontMetrics().elidedText(self.hint, Qt.ElideRight, self.width()))
+        self.setText(self.fontMetrics().elidedText(self.whole, Qt.ElideRight, self.width()))
+
+
+class HintLine(ElidedLabel):
+    """The status bar's hint, refreshed by :meth:`refresh` from the window's state."""
+
+    def __init__(self, window: MainWindow):
+        super().__init__()
+        self.window_ = window
+        window.statusBar().addWidget(self, 2)
+
+    @property
+    def hint(self) -> str:
+        return self.whole
+
+    def refresh(self) -> None:
+        self.set_whole(next_step(self.window_))

@@ -49,8 +49,12 @@ EXPANSION_RANGE = (0.0, 20.0)
 CELL_RANGE = (4, 1024)
 
 
-#: The largest denominator an aspect ratio is named with ("16:9", "21:9", not "37:20").
-RATIO_DENOMINATOR = 16
+#: The aspect ratios pictures are named by, landscape and portrait; and the largest
+#: terms of another ratio named as a fraction.
+NAMED_RATIOS = [(a, b) for a, b in ((1, 1), (5, 4), (4, 3), (3, 2), (16, 10), (5, 3),
+                                    (16, 9), (2, 1), (21, 9), (32, 9))
+                for a, b in ((a, b), (b, a))]
+RATIO_TERMS = 12
 
 #: Joins a number to its unit, so that a wrapped label never starts a line with the unit.
 NBSP = "\u00a0"
@@ -64,14 +68,20 @@ def _density_text(vertices: float, area: float, counted: bool) -> str:
 
 
 def ratio_text(w: int, h: int) -> str:
-    """An aspect ratio as a picture's ("16:9 · 1.78"), the near fraction marked "≈", or
-    the number alone where no small fraction is near."""
-    ratio = w / h
-    near = Fraction(w, h).limit_denominator(RATIO_DENOMINATOR)
-    if abs(near - ratio) > 0.005 * ratio:
-        return f"{ratio:.2f}"
-    exact = "" if near == Fraction(w, h) else "≈"
-    return f"{exact}{near.numerator}:{near.denominator} · {ratio:.2f}"
+    """An aspect ratio as pictures name it ("16:9 · 1.78"): a common one (marked "≈"
+    when near it), else a fraction of small numbers, else the number alone."""
+    ratio, exact = w / h, Fraction(w, h)
+    named = [Fraction(a, b) for a, b in NAMED_RATIOS]
+    if exact in named:
+        a, b = NAMED_RATIOS[named.index(exact)]
+        return f"{a}:{b} \u00b7 {ratio:.2f}"
+    if exact.numerator <= RATIO_TERMS and exact.denominator <= RATIO_TERMS:
+        return f"{exact.numerator}:{exact.denominator} \u00b7 {ratio:.2f}"
+    near = min(named, key=lambda r: abs(r - exact))
+    if abs(near - exact) <= 0.005 * ratio:
+        a, b = NAMED_RATIOS[named.index(near)]
+        return f"\u2248{a}:{b} \u00b7 {ratio:.2f}"
+    return f"{ratio:.2f}"
 
 
 class _AspectSlider(QWidget):

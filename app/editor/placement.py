@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from PySide6.QtCore import QRect, QSize
+from PySide6.QtCore import QRect, QSize, Qt
 from PySide6.QtWidgets import QFrame, QScrollArea, QWidget
 
 from ebd.editor.settings import remember_window_layout, window_layout
@@ -16,6 +16,8 @@ if TYPE_CHECKING:
 #: least (where the screen has it).
 SCREEN_SHARE = 0.85
 PREFERRED_MIN = QSize(960, 600)
+#: The parameters dock's first width (px), where the window has room.
+PARAMETERS_WIDTH = 340
 
 
 def first_geometry(available: QRect) -> QRect:
@@ -30,13 +32,19 @@ def first_geometry(available: QRect) -> QRect:
     return rect
 
 
-def scrolled(panel: QWidget) -> QScrollArea:
+def scrolled(panel: QWidget, sideways: bool = False) -> QScrollArea:
     """``panel`` in a frameless scroll area: a short dock scrolls it rather than squeeze
-    its rows over each other."""
+    its rows over each other. ``sideways``: a row of controls, scrolled only across in a
+    narrow window (its height kept)."""
     area = QScrollArea()
     area.setFrameShape(QFrame.NoFrame)
     area.setWidgetResizable(True)
     area.setWidget(panel)
+    area.setMinimumSize(60, 40)  # a few rows, and a scroll bar, on the smallest screens
+    if sideways:
+        area.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        bar = area.horizontalScrollBar().sizeHint().height()
+        area.setMinimumHeight(panel.minimumSizeHint().height() + bar)
     return area
 
 
@@ -50,6 +58,9 @@ def place(window: MainWindow) -> None:
         frame = first_geometry(window.screen().availableGeometry())
         window.resize(frame.size())
         window.move(frame.topLeft())
+        # the parameters a third of a narrow window at most: the canvas keeps the rest
+        window.resizeDocks([window.params_dock], [min(PARAMETERS_WIDTH, frame.width() // 3)],
+                           Qt.Horizontal)
     window.timeline_wanted = not window.timeline_dock.isHidden()
 
 

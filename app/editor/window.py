@@ -74,7 +74,7 @@ class MainWindow(QMainWindow):
         self.canvas.on_drop = self._dropped
         self.canvas.set_transparency(transparency_backdrop())
         self.canvas_box = QWidget.createWindowContainer(self.canvas, self)
-        self.canvas_box.setMinimumSize(320, 240)
+        self.canvas_box.setMinimumSize(160, 120)  # the window fits a small screen
         self.canvas_box.setFocusPolicy(Qt.StrongFocus)
         self.setCentralWidget(self.canvas_box)
         self._jobs: list[tuple[WorkerBase, list]] = []  # background jobs, with "ended" flags
@@ -241,7 +241,7 @@ class MainWindow(QMainWindow):
         info = (f"{scene}{len(ready.rest)}{NBSP}vertices, {len(ready.triangles)}{NBSP}{kind}; "
                 f"precompute {ready.precompute_ms:.0f}{NBSP}ms")
         (self.deform_panel if deform else self.resize_panel).info.setText(info)
-        self.status_mesh.setText(info)
+        self.status_mesh.set_whole(info)
         self.keyframes.update_onion(request=True)
 
     def _frame_shown(self, frame: Frame) -> None:

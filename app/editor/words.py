@@ -31,7 +31,7 @@ FIGURE_WORDS = {
     "time_s": ("Time (s)", "Solve time"),
     "distortion": ("Distortion of detail",
                    "How far detailed regions deviate from a pure scaling (lower is better)"),
-    "rigidity": ("Bending of detail",
+    "rigidity": ("Stretch of detail",
                  "How far detailed regions deviate from a pure rotation (lower is better)"),
 }
 
