@@ -22,10 +22,10 @@ from PySide6.QtWidgets import (
 
 from ebd.editor import hints
 from ebd.editor.actions import ACTIONS, plain
-from ebd.editor.docks import counted
 from ebd.editor.panel import ratio_text
 from ebd.editor.placement import PREFERRED_MIN, first_geometry
 from ebd.editor.window import MainWindow
+from ebd.editor.words import counted
 
 from .test_editor import (  # noqa: F401
     COFFEE,

@@ -27,7 +27,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import create_worker
 
 from ebd.editor.exporter import check_export_paths
-from ebd.editor.words import FIGURE_WORDS, method_words
+from ebd.editor.words import FIGURE_WORDS, counted, method_words
 from ebd.editor.worker import first_line
 from ebd.io.files import save_image
 from ebd.jobs import compare
@@ -194,8 +194,8 @@ def caption_words(entry: compare.Entry) -> str:
     m = entry.metrics
     if m.get("distortion") is None:
         return f"{m['time_s'] * 1e3:.0f} ms"
-    parts = [f"{m['foldovers']} folded", f"{m['iterations']} iteration"
-             f"{'' if m['iterations'] == 1 else 's'}", f"distortion {m['distortion']:.3f}"]
+    parts = [f"{m['foldovers']} folded", counted(m["iterations"], "iteration"),
+             f"distortion {m['distortion']:.3f}"]
     if m.get("rigidity") is not None:
         parts.append(f"stretch {m['rigidity']:.3f}")
     return " \u00b7 ".join(parts)

@@ -13,6 +13,7 @@ from ebd.editor.hints import ElidedLabel
 from ebd.editor.panel import DeformPanel, ResizePanel
 from ebd.editor.placement import scrolled
 from ebd.editor.timeline import TimelinePanel
+from ebd.editor.words import counted
 
 if TYPE_CHECKING:
     from ebd.editor.window import MainWindow
@@ -104,11 +105,6 @@ def show_solve_status(window: MainWindow, frame: Frame) -> None:
     if frame.energies:
         e = np.maximum(np.asarray(frame.energies), 1e-12)
         window.curve.setData(np.arange(1, len(e) + 1), e)
-
-
-def counted(n: int, noun: str) -> str:
-    """``n`` and ``noun``, agreeing ("1 iteration", "2 iterations")."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def show_solver_failure(window: MainWindow, message: str) -> None:

@@ -10,6 +10,7 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox, QProgressDialog
 
 from ebd.editor.exporter import check_export_paths, export_picture, picture_job
 from ebd.editor.exporter import export_animation as run_animation_export
+from ebd.editor.words import counted
 from ebd.errors import UserError
 from ebd.exports.kinds import LAYERED, MESH, MESH_JSON, PICTURE, output_kind
 from ebd.io.files import image_format
@@ -50,7 +51,7 @@ class ExportsController:
         error, still = run_animation_export(self.w, path, anim, self.session.deform_problem(),
                                             parent=self.w)
         done = (f"Exported the still pose to {path}: the animation does not move" if still
-                else f"Exported {anim.frames} frames to {path}")
+                else f"Exported {counted(anim.frames, 'frame')} to {path}")
         return self._exported(error, done)
 
     def _exported(self, error: str | None, done: str) -> bool:

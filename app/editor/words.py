@@ -36,6 +36,11 @@ FIGURE_WORDS = {
 }
 
 
+def counted(n: int, noun: str) -> str:
+    """``n`` and ``noun``, agreeing ("1 iteration", "2 iterations")."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def method_words(kind: str, method: str) -> str:
     """A method in words, for a deformation (``kind`` "deform") or a resize."""
     words = DEFORM_WORDS if kind == "deform" else RESIZE_WORDS
