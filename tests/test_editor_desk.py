@@ -12,7 +12,10 @@ import pytest
 from PySide6.QtCore import QPoint, QRect, Qt, QTimer
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (
+    QAbstractButton,
+    QAbstractSpinBox,
     QApplication,
+    QComboBox,
     QDockWidget,
     QMessageBox,
     QToolBar,
@@ -97,7 +100,10 @@ def test_every_parameter_has_plain_words_and_a_narrow_tooltip(editor, qtbot):
                 row, form.ItemRole.SpanningRole)
             if label is not None:
                 assert "_" not in label.widget().text()
-            assert field.widget().toolTip(), (label and label.widget().text())
+            inputs = [c for kind in (QAbstractButton, QAbstractSpinBox, QComboBox)
+                      for c in field.widget().findChildren(kind)]
+            tipped = field.widget().toolTip() or inputs and all(c.toolTip() for c in inputs)
+            assert tipped, (label and label.widget().text())
     labels = {w.deform_panel.layout().itemAt(0).layout().labelForField(
         w.deform_panel.params.widget(n)).text(): n for n in ("lambda_s", "lambda_r")}
     assert labels == {"Free to stretch": "lambda_s", "Rigid from": "lambda_r"}

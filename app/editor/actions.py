@@ -138,8 +138,8 @@ CANVAS_GESTURES: tuple[tuple[str, str], ...] = (
     ("Close the contour", "Enter, or a click on its first point"),
     ("Remove the last contour point", "Backspace"),
     ("Select several handles", "Shift + click, or drag a rubber band"),
-    ("Turn a pinned handle", "Alt + drag on the handle"),
-    ("Protect (brush), erase", "Left button, right button"),
+    ("Turn a pinned handle", "Drag the ring around the selected handle, or Alt + drag"),
+    ("Paint protection, erase it", "Left button, right button; a pen's tip, its eraser"),
 )
 
 

@@ -1,8 +1,6 @@
 """The editor window's docks and status bar: the parameter panels, the energy plot, the
-timeline, and the status bar's labels and buttons, built onto a :class:`MainWindow`."""
+timeline, and the status bar's labels and buttons, built onto the main window."""
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pyqtgraph as pg
@@ -10,20 +8,18 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDockWidget, QLabel, QProgressBar, QPushButton, QStackedWidget
 
 from ebd.editor.hints import ElidedLabel
+from ebd.editor.host import EditorWindow
 from ebd.editor.panel import DeformPanel, ResizePanel
 from ebd.editor.placement import scrolled
 from ebd.editor.timeline import TimelinePanel
 from ebd.editor.words import counted
-
-if TYPE_CHECKING:
-    from ebd.editor.window import MainWindow
-    from ebd.editor.worker import Frame
+from ebd.editor.worker import Frame
 
 #: What the panel and the status bar say while a precompute runs.
 PRECOMPUTING = "Precomputing…"
 
 
-def build_panels(window: MainWindow) -> None:
+def build_panels(window: EditorWindow) -> None:
     """The parameter panels (one per mode), the energy plot and the timeline, docked."""
     window.deform_panel = DeformPanel()
     window.fill_tip = window.deform_panel.params.widget("fill").toolTip()
@@ -63,7 +59,7 @@ def build_panels(window: MainWindow) -> None:
     window.resizeDocks([dock, window.plot_dock], [600, 150], Qt.Vertical)
 
 
-def build_status(window: MainWindow) -> None:
+def build_status(window: EditorWindow) -> None:
     """The status bar's labels, the alpha and layer buttons and the busy bar."""
     window.status_iter, window.status_time, window.status_fps = QLabel(), QLabel(), QLabel()
     window.status_mesh = ElidedLabel()  # the mesh's figures, or that it is precomputed
@@ -85,7 +81,7 @@ def build_status(window: MainWindow) -> None:
         window.statusBar().addPermanentWidget(w)
 
 
-def show_precomputing(window: MainWindow, ready: bool) -> None:
+def show_precomputing(window: EditorWindow, ready: bool) -> None:
     """Say in the panel and the status bar that a precompute runs (``ready``), or
     show no figures (nothing to mesh yet)."""
     panel = window.deform_panel if window.doc.mode == "deform" else window.resize_panel
@@ -93,7 +89,7 @@ def show_precomputing(window: MainWindow, ready: bool) -> None:
     window.status_mesh.set_whole(PRECOMPUTING if ready else "")
 
 
-def show_solve_status(window: MainWindow, frame: Frame) -> None:
+def show_solve_status(window: EditorWindow, frame: Frame) -> None:
     """Iterations, solve time and the energy plot of a frame."""
     state = "converged" if frame.converged else "refining…"
     window.status_iter.setText(f"{counted(frame.iterations, 'iteration')}, {state}")
@@ -107,10 +103,10 @@ def show_solve_status(window: MainWindow, frame: Frame) -> None:
         window.curve.setData(np.arange(1, len(e) + 1), e)
 
 
-def show_solver_failure(window: MainWindow, message: str) -> None:
+def show_solver_failure(window: EditorWindow, message: str) -> None:
     window.statusBar().showMessage(f"Solver error: {message}", 15000)
 
 
-def show_fps(window: MainWindow) -> None:
+def show_fps(window: EditorWindow) -> None:
     window.status_fps.setText(f"{window.canvas.fps():.0f} fps, draw "
                             f"{window.canvas.last_paint_ms:.1f} ms")

@@ -3,13 +3,10 @@ until the user has done it (passing messages cover it for a moment; the mesh's a
 solver's figures have labels of their own)."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QLabel, QSizePolicy
 
-if TYPE_CHECKING:
-    from ebd.editor.window import MainWindow
+from ebd.editor.host import EditorWindow
 
 OPEN = "Open an image (Ctrl+O), or drop one here"
 DRAW = "Draw a contour (C)"
@@ -29,7 +26,7 @@ TOOL_HINTS = {
 RESIZE = "Drag the aspect slider or type a size; B paints regions that keep their shape"
 
 
-def next_step(window: MainWindow) -> str:
+def next_step(window: EditorWindow) -> str:
     """What the user is to do next in ``window``, in words."""
     doc, s = window.doc, window.doc.state
     tool = next((k for k, t in window.tools.items() if t is window.canvas.tool), "none")
@@ -74,7 +71,7 @@ class ElidedLabel(QLabel):
 class HintLine(ElidedLabel):
     """The status bar's hint, refreshed by :meth:`refresh` from the window's state."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         super().__init__()
         self.window_ = window
         window.statusBar().addWidget(self, 2)

@@ -30,6 +30,7 @@ from superqt import QDoubleSlider, QLabeledDoubleSlider
 from superqt.utils import signals_blocked
 
 from ebd import defaults
+from ebd.editor.brush import PRESSURES
 from ebd.editor.words import methods_tip
 from ebd.model.fill import FILLS
 from ebd.solver.deform import METHODS as DEFORM_METHODS
@@ -288,7 +289,7 @@ class _Panel(QWidget):
     def __init__(self, fields: list[Field], parent: QWidget | None = None):
         super().__init__(parent)
         layout = QVBoxLayout(self)
-        form = QFormLayout()
+        self.form = form = QFormLayout()  # a controller may add a row of its own
         layout.addLayout(form)
         self.params = Fields(fields, form)
         self.info = QLabel()
@@ -375,7 +376,8 @@ class ResizePanel(_Panel):
     clear_protect = Signal()
     #: the protect brush's radius changed (px)
     brush_changed = Signal(float)
-    #: a brush setting changed: "hardness" (0-1) or "paints" (a mask of ebd.edits.MASKS)
+    #: a brush setting changed: "hardness" (0-1), "paints" (a mask of ebd.edits.MASKS) or
+    #: "pressure" (what a pen's pressure scales, ebd.editor.brush.PRESSURES)
     brush_setting = Signal(str, object)
     #: a command: "faces" or "skin" (paint them into the protect mask)
     protect_auto = Signal(str)
@@ -413,6 +415,9 @@ class ResizePanel(_Panel):
                   tip="The protect brush's radius, in image pixels"),
             Field("hardness", "Brush hardness", "slider", 0.5, (0.0, 1.0),
                   tip="the part of the radius painted fully; beyond it the stroke fades out"),
+            Field("pressure", "Pen pressure sets", "choice", PRESSURES[0], PRESSURES,
+                  tip="What a tablet pen's pressure scales: the brush's radius, or its "
+                      "strength (how fully a stroke paints); the pen's eraser end erases"),
             Field("faces", "Protect faces", "button",
                   tip="Find the faces in the image and paint them into the protect mask"),
             Field("skin", "Protect skin tones", "button",
@@ -439,6 +444,8 @@ class ResizePanel(_Panel):
             self.clear_protect.emit()
         elif name == "hardness":
             self.brush_setting.emit(name, float(value))
+        elif name == "pressure":
+            self.brush_setting.emit(name, value)
         elif name == "paints":
             self.brush_setting.emit(name, self.BRUSH_MASKS[value])
         elif name in ("faces", "skin"):

@@ -2,15 +2,11 @@
 geometry and docks as the last editor left them, and the docks each mode shows."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from PySide6.QtCore import QRect, QSize, Qt
 from PySide6.QtWidgets import QFrame, QScrollArea, QWidget
 
+from ebd.editor.host import EditorWindow
 from ebd.editor.settings import remember_window_layout, window_layout
-
-if TYPE_CHECKING:
-    from ebd.editor.window import MainWindow
 
 #: The share of the available screen a first window takes, and the size it takes at
 #: least (where the screen has it).
@@ -48,7 +44,7 @@ def scrolled(panel: QWidget, sideways: bool = False) -> QScrollArea:
     return area
 
 
-def place(window: MainWindow) -> None:
+def place(window: EditorWindow) -> None:
     """Give ``window`` the geometry and dock state the last editor closed with, or else
     a first size from its screen."""
     kept = window_layout()
@@ -64,7 +60,7 @@ def place(window: MainWindow) -> None:
     window.timeline_wanted = not window.timeline_dock.isHidden()
 
 
-def remember(window: MainWindow) -> None:
+def remember(window: EditorWindow) -> None:
     """Keep ``window``'s geometry and docks for the next editor, with the timeline as the
     user left it (Resize mode hides it only while it lasts)."""
     if window.doc.mode == "resize" and window.timeline_wanted:
@@ -72,7 +68,7 @@ def remember(window: MainWindow) -> None:
     remember_window_layout(bytes(window.saveGeometry()), bytes(window.saveState()))
 
 
-def show_mode_docks(window: MainWindow, mode: str) -> None:
+def show_mode_docks(window: EditorWindow, mode: str) -> None:
     """The timeline only in Deform mode (it animates handles), as the user left it
     there; its View entry is off in Resize mode."""
     dock, toggle = window.timeline_dock, window.timeline_dock.toggleViewAction()

@@ -1,5 +1,5 @@
 """Mouse tools: draw and edit the contour, select an object for GrabCut, place and drag
-handles, paint the protect mask.
+handles (the brush that paints the resize masks is :mod:`ebd.editor.brush`).
 
 A tool receives events in image coordinates from the canvas, decides with the
 Qt-free geometry of :mod:`ebd.edits`, edits the document's state through its
@@ -8,6 +8,7 @@ lists what it draws: ``(points, colours, primitive, point size)``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import moderngl
@@ -21,9 +22,7 @@ from ebd.project.picking import (
     click_selection,
     contour_click,
     extend_lasso,
-    paint_segment,
     pick,
-    rest_point,
 )
 
 HANDLE = (0.25, 0.8, 1.0, 1.0)
@@ -38,7 +37,7 @@ def screen_angle(centre: np.ndarray, p: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(-d[1], d[0])))
 
 
-def _colours(colour, n: int) -> np.ndarray:
+def colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
 
 
@@ -84,6 +83,10 @@ class Tool:
     def release(self, p, event) -> None: ...
 
     def key(self, event) -> bool:
+        return False
+
+    def tablet(self, p, event) -> bool:
+        """A pen's event; False: Qt sends it again as a mouse event."""
         return False
 
     def context_menu(self, p, global_pos) -> None: ...
@@ -190,16 +193,16 @@ class ContourTool(Tool):
         if not s.closed and self._lasso is None and self.cursor is not None:
             line = np.vstack([line, self.cursor])
         mode = moderngl.LINE_LOOP if s.closed else moderngl.LINE_STRIP
-        out.append((line, _colours((0.3, 1.0, 0.4, 1.0), len(line)), mode, 1.0))
+        out.append((line, colours((0.3, 1.0, 0.4, 1.0), len(line)), mode, 1.0))
         if self._lasso is None:
             for hole in s.holes:  # drawn like the contour, not edited point by point
                 ring = np.asarray(hole, float)
-                out.append((ring, _colours((0.3, 1.0, 0.4, 1.0), len(ring)),
+                out.append((ring, colours((0.3, 1.0, 0.4, 1.0), len(ring)),
                             moderngl.LINE_LOOP, 1.0))
         if self._lasso is None:
             dots = np.asarray(pts, float)
-            out.append((dots, _colours(OUTLINE, len(dots)), moderngl.POINTS, 8.0))
-            out.append((dots, _colours((0.3, 1.0, 0.4, 1.0), len(dots)), moderngl.POINTS, 6.0))
+            out.append((dots, colours(OUTLINE, len(dots)), moderngl.POINTS, 8.0))
+            out.append((dots, colours((0.3, 1.0, 0.4, 1.0), len(dots)), moderngl.POINTS, 6.0))
         return out
 
 
@@ -255,30 +258,66 @@ class SelectTool(Tool):
             line = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
         else:
             return []
-        return [(line, _colours((1, 1, 1, 0.9), len(line)), moderngl.LINE_LOOP, 1.0)]
+        return [(line, colours((1, 1, 1, 0.9), len(line)), moderngl.LINE_LOOP, 1.0)]
 
 
 class HandleTool(Tool):
     """Click inside the shape to add a handle (inside another object: edit that one);
     drag handles (Shift adds to the selection, a drag on empty space selects with a
-    rubber band); Ctrl-drag a handle to pin another point of the shape with it;
-    Alt-drag around a handle to fix the rotation there; Del deletes."""
+    rubber band); Ctrl-drag a handle to pin another point of the shape with it; drag
+    the ring around a selected handle (or Alt-drag around a handle) to fix the rotation
+    there; Del deletes."""
 
     #: Length (screen px) of the tick that shows a handle's fixed angle.
     TICK = 16.0
+    #: The rotation ring's radius around a selected handle, and how near it a press
+    #: takes it (screen px).
+    RING, RING_GRIP = 32.0, 6.0
 
     def __init__(self, editor: ToolHost):
         super().__init__(editor)
-        self.selected: set[int] = set()
+        self._selected: frozenset[int] = frozenset()
+        #: called with the selection whenever it changes (the panel's angle field)
+        self.selection_changed: list[Callable[[frozenset[int]], None]] = []
         self._drag_from: np.ndarray | None = None
         self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
         self._repin: int | None = None  # the handle a Ctrl-drag moves over the shape
         self._turn: tuple[int, float, float] | None = None  # handle, its angle, the mouse's
+        self._over_ring = False  # the mouse rests on the ring
         self._before = None
+
+    @property
+    def selected(self) -> frozenset[int]:
+        """The selected handles' indices in the active object."""
+        return self._selected
+
+    @selected.setter
+    def selected(self, indices) -> None:
+        indices = frozenset(indices)
+        if indices != self._selected:
+            self._selected = indices
+            for listener in self.selection_changed:
+                listener(indices)
 
     def handle_at(self, p) -> int | None:
         return pick(self.doc.state.targets, p, self.canvas.pick_radius())
+
+    def ring_at(self, p) -> int | None:
+        """The handle whose rotation ring lies under ``p`` (the one selected handle's)."""
+        if len(self.selected) != 1:
+            return None
+        i = next(iter(self.selected))
+        if i >= len(self.doc.state.targets):
+            return None
+        gap = np.linalg.norm(np.subtract(p, self.doc.state.targets[i])) * self.canvas.zoom
+        return i if abs(gap - self.RING) <= self.RING_GRIP else None
+
+    def _start_turn(self, i: int, p) -> None:
+        """Turn handle ``i`` with the mouse, from its angle and the press at ``p``."""
+        self.selected = {i}
+        start = self.doc.state.angles[i] or 0.0
+        self._turn = (i, start, screen_angle(np.asarray(self.doc.state.targets[i]), p))
 
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -286,11 +325,12 @@ class HandleTool(Tool):
         s = self.doc.state
         shift = bool(event.modifiers() & Qt.ShiftModifier)
         i = self.handle_at(p)
+        ring = self.ring_at(p) if i is None else None
         self._before = self.doc.snapshot()
         if i is not None and event.modifiers() & Qt.AltModifier:
-            self.selected = {i}
-            start = s.angles[i] or 0.0
-            self._turn = (i, start, screen_angle(np.asarray(s.targets[i]), p))
+            self._start_turn(i, p)
+        elif ring is not None:
+            self._start_turn(ring, p)
         elif i is not None and event.modifiers() & Qt.ControlModifier:
             self.selected, self._repin = {i}, i
         elif i is not None:
@@ -321,10 +361,12 @@ class HandleTool(Tool):
 
     def move(self, p, event) -> None:
         if self._turn is not None:
-            i, start, grabbed = self._turn
+            i, angle, last = self._turn
             s = self.doc.state
-            turned = screen_angle(np.asarray(s.targets[i]), p) - grabbed
-            s.set_angle(i, round(start + (turned + 180.0) % 360.0 - 180.0, 1))
+            now = screen_angle(np.asarray(s.targets[i]), p)
+            angle += (now - last + 180.0) % 360.0 - 180.0  # round and round: whole turns add
+            self._turn = (i, angle, now)
+            s.set_angle(i, round(angle, 1))
             self.editor.sync()  # the same mesh and handles: new local-step targets
             self.canvas.update()
         elif self._repin is not None:
@@ -343,6 +385,9 @@ class HandleTool(Tool):
                 self.canvas.update()
         elif self._band is not None:
             self._band = (self._band[0], p)
+            self.canvas.update()
+        elif (self.ring_at(p) is not None) != self._over_ring:  # the ring lights up
+            self._over_ring = not self._over_ring
             self.canvas.update()
 
     def release(self, p, event) -> None:
@@ -369,7 +414,7 @@ class HandleTool(Tool):
         before = self.doc.snapshot()
         n = len(self.selected)
         self.doc.state.remove_handles(self.selected)
-        self.selected = set()
+        self.selected = frozenset()
         self.doc.commit(before, "Delete handle" if n == 1 else f"Delete {n} handles")
 
     def key(self, event) -> bool:
@@ -412,7 +457,7 @@ class HandleTool(Tool):
             t = shown[0][shown[1]]  # where the shown picture has them
         if len(t):
             cols = np.array([SELECTED if i in self.selected else HANDLE for i in range(len(t))])
-            out.append((t, _colours(OUTLINE, len(t)), moderngl.POINTS, 13.0))
+            out.append((t, colours(OUTLINE, len(t)), moderngl.POINTS, 13.0))
             out.append((t, cols, moderngl.POINTS, 9.0))
             fixed = [i for i, a in enumerate(s.angles) if a is not None]
             if fixed:  # a tick along each fixed angle (counter-clockwise on screen)
@@ -420,82 +465,30 @@ class HandleTool(Tool):
                 tip = t[fixed] + self.TICK / self.canvas.zoom * np.stack(
                     [np.cos(a), -np.sin(a)], axis=1)
                 ticks = np.stack([t[fixed], tip], axis=1).reshape(-1, 2)
-                out.append((ticks, _colours(SELECTED, len(ticks)), moderngl.LINES, 1.0))
+                out.append((ticks, colours(SELECTED, len(ticks)), moderngl.LINES, 1.0))
+            if len(self.selected) == 1 and next(iter(self.selected)) < len(t):
+                out.extend(self._ring(t[next(iter(self.selected))]))
         if self._band is not None:
             (x0, y0), (x1, y1) = self._band
             rect = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-            out.append((rect, _colours((1, 1, 1, 0.8), 4), moderngl.LINE_LOOP, 1.0))
+            out.append((rect, colours((1, 1, 1, 0.8), 4), moderngl.LINE_LOOP, 1.0))
         return out
 
-
-class BrushTool(Tool):
-    """Paint a resize mask (left button) or erase it (right button), feathered by the
-    hardness, over the live result: a point on the resized picture paints the image
-    point the grid shows there. Escape puts the brush down."""
-
-    def __init__(self, editor: ToolHost):
-        super().__init__(editor)
-        self.radius = 24.0
-        self.hardness = 0.5
-        self.paints = "protect"  # the mask painted (ebd.edits.MASKS)
-        self.cursor: np.ndarray | None = None
-        self._value: bool | None = None
-        self._mask: np.ndarray | None = None
-        self._last: np.ndarray | None = None
-        self._before = None
-
-    def press(self, p, event) -> None:
-        if event.button() not in (Qt.LeftButton, Qt.RightButton):
-            return
-        self._before = self.doc.snapshot()
-        self._mask = self.doc.state.mask_to_paint(self.doc.size, self.paints)
-        self._value = event.button() == Qt.LeftButton
-        self._last = self._image_point(p)
-        self._stamp(self._last, self._last)
-
-    def move(self, p, event) -> None:
-        self.cursor = p
-        if self._value is not None:
-            q = self._image_point(p)
-            self._stamp(self._last, q)
-            self._last = q
-        self.canvas.update()
-
-    def key(self, event) -> bool:
-        if event.key() == Qt.Key_Escape and self._value is None:
-            self.editor.set_tool("none")
-            return True
-        return False
-
-    def _image_point(self, p) -> np.ndarray:
-        """The image point under ``p``: where the shown grid takes it from (the point
-        itself while the source image is shown), clipped to the grid."""
-        c = self.canvas
-        p = np.asarray(p, float)
-        if c.mesh is None or c.vertices is None or not c.output_size:
-            return p
-        w, h = c.output_size
-        q = rest_point(np.clip(p, 0, [w - 1e-6, h - 1e-6]), c.vertices, c.mesh.triangles,
-                       c.mesh.rest)
-        return p if q is None else q
-
-    def release(self, p, event) -> None:
-        if self._value is None:
-            return
-        erase = not self._value
-        self._value = self._mask = None
-        self.doc.commit(self._before, "Erase protection" if erase else "Paint protection")
-
-    def _stamp(self, a, b) -> None:
-        """Paint the segment a-b with the brush's radius, and show the mask."""
-        paint_segment(self._mask, a, b, self.radius, self._value, self.hardness)
-        s = self.doc.state
-        s.masks_changed()
-        self.canvas.set_mask(s.protect, s.keep)
-
-    def overlays(self) -> list:
-        if self.cursor is None:
-            return []
-        a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
-        ring = self.cursor + self.radius * np.stack([np.cos(a), np.sin(a)], axis=1)
-        return [(ring, _colours((1, 1, 1, 0.9), len(ring)), moderngl.LINE_LOOP, 1.0)]
+    def _ring(self, centre: np.ndarray) -> list:
+        """The rotation ring around the selected handle at ``centre`` (white under the
+        mouse or while it turns), with a knob at its fixed angle."""
+        i = next(iter(self.selected))
+        r = self.RING / self.canvas.zoom
+        a = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+        ring = centre + r * np.stack([np.cos(a), np.sin(a)], axis=1)
+        edge = centre + (r + 1.0 / self.canvas.zoom) * (ring - centre) / r
+        lit = self._over_ring or self._turn is not None
+        colour = (1.0, 1.0, 1.0, 1.0) if lit else SELECTED
+        out = [(edge, colours(OUTLINE, len(edge)), moderngl.LINE_LOOP, 1.0),
+               (ring, colours(colour, len(ring)), moderngl.LINE_LOOP, 1.0)]
+        angle = self.doc.state.angles[i]
+        if angle is not None:
+            knob = centre + r * np.array([[np.cos(np.radians(angle)), -np.sin(np.radians(angle))]])
+            out += [(knob, colours(OUTLINE, 1), moderngl.POINTS, 9.0),
+                    (knob, colours(colour, 1), moderngl.POINTS, 6.0)]
+        return out

@@ -22,6 +22,7 @@ from superqt.utils import WorkerBase, qthrottled
 
 from ebd.editor import docks, placement, shown
 from ebd.editor.actions import build_actions
+from ebd.editor.brush import BrushTool
 from ebd.editor.canvas import Canvas
 from ebd.editor.compare_view import run_comparison
 from ebd.editor.docks import build_panels, build_status
@@ -34,10 +35,11 @@ from ebd.editor.keyframes import KeyframesController
 from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
+from ebd.editor.pins import PinAngleController
 from ebd.editor.session import SolverSession
-from ebd.editor.settings import remember_backdrop, transparency_backdrop
+from ebd.editor.settings import autosave_seconds, remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
-from ebd.editor.tools import BrushTool, ContourTool, HandleTool, SelectTool, Tool
+from ebd.editor.tools import ContourTool, HandleTool, SelectTool, Tool
 from ebd.editor.worker import Frame, MeshReady
 
 _collector: GarbageCollector | None = None
@@ -95,6 +97,7 @@ class MainWindow(QMainWindow):
         self.help = HelpController(self)
         build_panels(self)
         self.keyframes = KeyframesController(self)
+        self.pins = PinAngleController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
@@ -106,7 +109,7 @@ class MainWindow(QMainWindow):
         self.doc.undo_stack.cleanChanged.connect(self._update_title)
         self.doc.undo_stack.indexChanged.connect(self._update_title)
         self.autosave_timer = QTimer(self)
-        self.autosave_timer.setInterval(5000)
+        self.autosave_timer.setInterval(round(autosave_seconds() * 1000))
         self.autosave_timer.timeout.connect(self.files.autosave)
         self.autosave_timer.start()
         self._status_timer = QTimer(self)
