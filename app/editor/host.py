@@ -39,6 +39,7 @@ class EditorWindow(Protocol):
     alpha_action: Any
     alpha_button: QWidget
     layers_action: Any
+    mask_action: Any  # View > Protect Mask
     layers_button: QWidget
     status_fps: QLabel
     status_iter: QLabel

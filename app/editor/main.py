@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     app = start_application()
     window = MainWindow()
     if args.backdrop is not None:
-        window.set_backdrop(backdrop)
+        window.view.set_backdrop(backdrop)
     try:
         return run(app, window, args)
     finally:

@@ -11,9 +11,8 @@ import numpy as np
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QEvent, QPoint, Qt, QThreadPool, QTimer
-from PySide6.QtGui import QColor, QKeyEvent, QPainter
+from PySide6.QtGui import QKeyEvent, QPainter
 from PySide6.QtWidgets import (
-    QColorDialog,
     QMainWindow,
     QMessageBox,
     QWidget,
@@ -37,9 +36,10 @@ from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
 from ebd.editor.pins import PinAngleController
 from ebd.editor.session import SolverSession
-from ebd.editor.settings import autosave_seconds, remember_backdrop, transparency_backdrop
+from ebd.editor.settings import autosave_seconds, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
 from ebd.editor.tools import ContourTool, HandleTool, SelectTool, Tool
+from ebd.editor.view import ViewController
 from ebd.editor.worker import Frame, MeshReady
 
 _collector: GarbageCollector | None = None
@@ -95,6 +95,7 @@ class MainWindow(QMainWindow):
         self.exports = ExportsController(self)
         self.params = ParamsController(self)
         self.help = HelpController(self)
+        self.view = ViewController(self)
         build_panels(self)
         self.keyframes = KeyframesController(self)
         self.pins = PinAngleController(self)
@@ -135,7 +136,6 @@ class MainWindow(QMainWindow):
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
         self.mask_action = acts["protect_mask"]
-        self._mask_for_brush = False  # the brush turned the mask on (and puts it off)
         self.files.rebuild_recent()
 
     # --- modes and tools -------------------------------------------------------------
@@ -166,28 +166,9 @@ class MainWindow(QMainWindow):
             for act in self.tool_actions.values():
                 act.setChecked(False)
         self.canvas.tool = self.tools[key]
-        brushing = key == "brush"
-        if brushing and not self.mask_action.isChecked():
-            self._mask_for_brush = True
-            self.show_mask(True)
-        elif not brushing and self._mask_for_brush:
-            self._mask_for_brush = False
-            self.show_mask(False)
+        self.view.follow_tool(key == "brush")
         self.show_hint()
         self.canvas.update()
-
-    def show_mask(self, on: bool) -> None:
-        """Show the protect and keep-size masks over the resized picture, or not."""
-        self.mask_action.setChecked(on)
-        self.canvas.show_mask = on
-        s = self.doc.state
-        self.canvas.set_mask(s.protect if on else None, s.keep if on else None)
-        self.canvas.update()
-
-    def toggle_mask(self, on: bool) -> None:
-        """View > Protect Mask: the user's choice, which putting the brush down keeps."""
-        self._mask_for_brush = False
-        self.show_mask(on)
 
     def escape(self) -> None:
         """Escape, wherever the focus is in the window: the canvas's tool takes it (a drag
@@ -225,14 +206,6 @@ class MainWindow(QMainWindow):
         self.deform_panel.show_state(self.doc.state)
         if self.doc.image is not None:
             self.resize_panel.show_state(self.doc.state, self.doc.size)
-
-    def toggle_wireframe(self, on: bool) -> None:
-        self.canvas.show_wireframe = on
-        self.canvas.update()
-
-    def toggle_saliency(self, on: bool) -> None:
-        self.canvas.show_saliency = on
-        self.canvas.update()
 
     # --- what the solver session shows ---------------------------------------------
     def _mesh_shown(self, ready: MeshReady) -> None:
@@ -311,18 +284,6 @@ class MainWindow(QMainWindow):
         if part is not None:
             self.deform_panel.show_vertices(len(part.mesh.points), part.problem.contour,
                                             part.problem.max_area)
-
-    def set_backdrop(self, colour: tuple[int, int, int] | None) -> None:
-        """Draw transparent pixels over ``colour`` (RGB), or a checkerboard (None), in this
-        editor and the next ones."""
-        self.canvas.set_transparency(colour)
-        remember_backdrop(colour)
-
-    def pick_backdrop(self) -> None:
-        current = self.canvas.transparency or (255, 255, 255)
-        colour = QColorDialog.getColor(QColor(*current), self, "Transparency backdrop")
-        if colour.isValid():
-            self.set_backdrop((colour.red(), colour.green(), colour.blue()))
 
     def _update_title(self, *_) -> None:
         self.files.update_title()
