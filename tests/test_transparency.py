@@ -138,23 +138,59 @@ def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch
     assert not out.exists()
 
 
-def test_animate_fits_the_canvas_to_every_frame(tmp_path):
+def bent_animation(tmp_path) -> str:
+    """The cut-out's nose bent 240 px past the image's left edge over three frames."""
     project = json.loads(open(bent(tmp_path, -240)).read())
     project["animation"] = {"fps": 4, "frames": 3, "keyframes": [
         {"frame": 0, "targets": [FOOT[0], FOOT[1], NOSE]},
         {"frame": 2, "targets": [FOOT[0], FOOT[1], [NOSE[0] - 240, 100]]}]}
     path = tmp_path / "anim.ebd.json"
     path.write_text(json.dumps(project))
+    return str(path)
+
+
+def frame_pictures(folder) -> list[np.ndarray]:
+    return [np.asarray(Image.open(p)) for p in sorted(folder.glob("*.png"))]
+
+
+def untouched_border(picture: np.ndarray) -> bool:
+    """No pixel of the picture's edge is drawn: nothing was cut off."""
+    alpha = picture[..., 3]
+    return max(alpha[0].max(), alpha[-1].max(), alpha[:, 0].max(), alpha[:, -1].max()) == 0
+
+
+def test_animate_fits_the_canvas_to_every_frame(tmp_path):
+    path = bent_animation(tmp_path)
     frames, mesh = tmp_path / "frames/", tmp_path / "m.json"
     code, err = run_cli("animate", path, "-o", str(frames) + "/", "--mesh-out", mesh)
     assert code == 0, err
-    pictures = [np.asarray(Image.open(p)) for p in sorted(frames.glob("*.png"))]
+    pictures = frame_pictures(frames)
     assert len(pictures) == 3 and len({p.shape for p in pictures}) == 1
     doc = json.loads(mesh.read_text())
     assert doc["output_size"] == list(pictures[0].shape[1::-1]) and doc["canvas_offset"][0] > 150
-    for picture in pictures:
-        alpha = picture[..., 3]
-        assert max(alpha[0].max(), alpha[-1].max(), alpha[:, 0].max(), alpha[:, -1].max()) == 0
+    assert all(untouched_border(picture) for picture in pictures)
+
+
+def test_the_editors_animation_export_offers_the_canvas(editor, qtbot, tmp_path):  # noqa: F811
+    w = editor
+    path = bent_animation(tmp_path)
+    assert w.open_path(path)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    assert w.deform_panel.params["canvas"] == "auto"  # as the command line: fit here
+    fit, clipped, cli = tmp_path / "fit/", tmp_path / "image/", tmp_path / "cli/"
+    w.deform_panel.params["canvas"] = "fit"
+    assert w.export_animation(str(fit) + "/")
+    w.deform_panel.params["canvas"] = "image"
+    assert w.export_animation(str(clipped) + "/")
+    code, err = run_cli("animate", path, "-o", str(cli) + "/", "--canvas", "fit")
+    assert code == 0, err
+    ours, theirs, cut = frame_pictures(fit), frame_pictures(cli), frame_pictures(clipped)
+    assert len(ours) == len(theirs) == len(cut) == 3
+    assert ours[-1].shape[1] > 300 and cut[-1].shape[:2] == (320, 110)
+    assert all(untouched_border(picture) for picture in ours)
+    assert not untouched_border(cut[-1])  # the image's canvas cuts the bent nose off
+    for mine, reference in zip(ours, theirs):
+        assert np.array_equal(mine, reference)  # the command line's frames, pixel for pixel
 
 
 def test_a_backdrop_that_is_not_a_colour_is_one_line_and_exit_2():

@@ -9,7 +9,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMessageBox, QProgressDialog
 from superqt.utils import create_worker
@@ -29,7 +28,7 @@ from ebd.exports.openraster import write_openraster_to
 from ebd.io.files import AtomicFile, encode_image, image_format, save_json, write_error
 from ebd.io.outputs import OutputPlan, SideFileExists
 from ebd.jobs import deforming, resizing
-from ebd.jobs.animating import FramesDone, MeshAnimationWriter
+from ebd.jobs.animating import FramesDone, MeshAnimationWriter, frame_renderer, frames_solved
 from ebd.model.prepare import Prepared, prepare
 from ebd.model.problems import SceneProblem
 from ebd.project.document import Project
@@ -181,23 +180,77 @@ def _run(window, worker, progress, end) -> None:
     progress.exec()
 
 
-def solve_animation(problem: SceneProblem, anim: Animation, background: bool
-                    ) -> Iterator[tuple[Prepared, np.ndarray | None, object]]:
+def solve_animation(problem: SceneProblem, anim: Animation
+                    ) -> Iterator[tuple[Prepared, object]]:
     """Solve every frame of ``anim`` in order, each from its own targets; yields the
-    prepared scene, the inpainted image (with ``background``) and each frame's result
-    (run as a superqt generator worker)."""
+    prepared scene and each frame's result (run as a superqt generator worker)."""
     prepared = prepare(problem)
-    under = prepared.background if background else None
     for res in solve_frames(prepared.solver.solve, anim.targets, range(anim.frames)):
-        yield prepared, under, res
+        yield prepared, res
+
+
+class AnimationStop:
+    """How a picture animation's thread and the dialog over it part: ``cancel`` (set by
+    the dialog), ``committed`` and ``ended`` (set by the thread)."""
+
+    def __init__(self) -> None:
+        self.cancel, self.ended, self.committed = threading.Event(), threading.Event(), False
+
+
+def draw_animation(problem: SceneProblem, project: Project, anim: Animation,
+                   writer: FrameWriter, background: str, canvas: str, stop: AnimationStop
+                   ) -> Iterator[int]:
+    """Prepare ``problem``, then solve, draw and write every frame of ``anim`` as ``ebd
+    animate`` does, on the ``canvas`` "image" or "fit" (every frame solved first, then the
+    canvas grown to hold them all), headless in this worker thread; yields the count of
+    steps done (a frame solved for a fit canvas, a frame drawn). ``writer`` is committed
+    at the end unless ``stop`` is cancelled, else aborted; ``stop.ended`` is set once the
+    thread lets it go."""
+    try:
+        job = deforming.DeformJob(project, prepare(problem))
+        solved = None
+        count = 0
+        if canvas == "fit":
+            solved = []
+            for res in frames_solved(job, anim):
+                if stop.cancel.is_set():
+                    return
+                solved.append(res)
+                count += 1
+                yield count
+            h, w = job.image.shape[:2]
+            job.canvas = deforming.fit_canvas((w, h), [r.vertices for r in solved])
+            check_export_memory(writer.kind, job.frame.size, anim.frames)
+        renderer = headless_renderer()
+        try:
+            render = frame_renderer(job, None, background, renderer)
+            for res in frames_solved(job, anim) if solved is None else solved:
+                if stop.cancel.is_set():
+                    return
+                writer.add(render(res.vertices))
+                count += 1
+                yield count
+        finally:
+            if getattr(renderer, "ctx", None) is not None:
+                renderer.ctx.release()  # in the thread that made it
+        if not stop.cancel.is_set():
+            writer.commit()
+            stop.committed = True
+    finally:
+        if not stop.committed:
+            writer.abort()
+        stop.ended.set()
 
 
 def export_animation(window, path: str | Path, anim: Animation, problem: SceneProblem,
-                     parent=None) -> tuple[str | None, bool]:
+                     canvas: str = "auto", parent=None) -> tuple[str | None, bool]:
     """Export ``anim``: a GIF, an MP4, PNG frames (a folder), glTF or Spine (a morph
-    target or deform key per frame, :mod:`ebd.mesh_exports`; a still as its one pose) or
-    the mesh animation (.json). Frames go to their file as they are solved; only a mesh
-    export keeps every frame's vertices, which it needs.
+    target or deform key per frame, :mod:`ebd.exports.mesh`; a still as its one pose) or
+    the mesh animation (.json). Pictures are drawn as ``ebd animate`` draws them (PNG
+    frames over transparency, the others over the inpainted original), on the ``canvas``
+    "image", "fit" or "auto" (as the command line: :func:`ebd.jobs.deforming.default_canvas`),
+    and go to their file as they are drawn; a mesh export keeps every frame's vertices,
+    which it needs.
 
     Shows a progress dialog that can cancel. Returns None on success, else what went
     wrong (or "cancelled"), and whether a glTF or Spine export held a still; nothing is
@@ -218,14 +271,59 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
         if writer is not None:
             writer.abort()
         return str(exc), False
-    canvas = window.canvas
+    if writer is not None:
+        error = _export_frames(window, writer, anim, problem, canvas, parent)
+        if error is None:
+            plan.remember()
+        return error, False
+    return _export_mesh_animation(window, path_text, mesh_kind, anim, problem, plan, parent)
+
+
+def _export_frames(window, writer: FrameWriter, anim: Animation, problem: SceneProblem,
+                   canvas: str, parent) -> str | None:
+    """Draw and write a picture animation (:func:`draw_animation`) under a progress
+    dialog; None on success, else what went wrong (or "cancelled")."""
+    background = "transparent" if writer.kind == "png" else "original"
+    canvas = deforming.default_canvas(background) if canvas == "auto" else canvas
+    steps = anim.frames * (2 if canvas == "fit" else 1)
+    stop = AnimationStop()
+    progress = QProgressDialog("Exporting the animation…", "Cancel", 0, steps, parent)
+    progress.setWindowTitle("Export animation")
+    progress.setAutoReset(False)  # the export ends when the worker does
+    worker = create_worker(draw_animation, problem, window.doc.to_project(), anim, writer,
+                           background, canvas, stop, _start_thread=False, _ignore_errors=True)
+    outcome: dict = {}
+
+    def on_step(count: int) -> None:
+        progress.setValue(count)
+        if progress.wasCanceled():  # cancel() says so here, not by the canceled signal
+            end("cancelled")
+
+    def end(error: str | None) -> None:
+        if not outcome:  # closing the finished dialog also says "canceled"
+            outcome["error"] = "cancelled" if error is None and progress.wasCanceled() else error
+        if outcome["error"] is not None:
+            stop.cancel.set()
+        progress.done(0)
+
+    worker.yielded.connect(on_step)
+    _run(window, worker, progress, end)
+    stop.ended.wait()  # the thread stops at its next frame and leaves nothing
+    if stop.committed:
+        return None
+    return outcome.get("error") or "the animation was not written"
+
+
+def _export_mesh_animation(window, path_text: str, mesh_kind: str | None, anim: Animation,
+                           problem: SceneProblem, plan: OutputPlan, parent
+                           ) -> tuple[str | None, bool]:
+    """Solve every frame in a worker thread and write the mesh: glTF or Spine
+    (``mesh_kind``), else the mesh animation document; as :func:`export_animation`."""
     size = window.doc.size
-    # frames move the object, so they go over the inpainted original (PNG frames keep alpha)
-    background = not (writer is None or writer.kind == "png")
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, anim.frames, parent)
     progress.setWindowTitle("Export animation")
     progress.setAutoReset(False)  # the export ends when the worker does
-    worker = create_worker(solve_animation, problem, anim, background, _start_thread=False,
+    worker = create_worker(solve_animation, problem, anim, _start_thread=False,
                            _ignore_errors=True)
     vertices, scenes, outcome, done = [], [], {}, FramesDone()
     documents: list[MeshAnimationWriter] = []
@@ -233,19 +331,15 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     def on_frame(item) -> None:
         if outcome:
             return
-        prepared, under, res = item
+        prepared, res = item
         try:
             if not scenes:
                 start(prepared)
-            if writer is not None:
-                writer.add(canvas.render_mesh(window.doc.image, prepared.mesh.points,
-                                              prepared.drawn_triangles, res.vertices, size,
-                                              under))
-            elif mesh_kind is not None:
+            if mesh_kind is not None:
                 vertices.append(res.vertices)
             else:
                 documents[0].add(res)
-        except Exception as exc:  # a render or write error ends the export
+        except Exception as exc:  # a write error ends the export
             end(str(exc))
             return
         scenes[:] = [prepared]
@@ -261,7 +355,7 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
             check_export_size(mesh_kind, anim.frames, points)
             check_export_memory(mesh_kind, size, anim.frames,
                                 held_bytes(mesh_kind, anim.frames, points))
-        elif writer is None:
+        else:
             job = SimpleNamespace(image=window.doc.image, mesh=prepared.mesh, prepared=prepared)
             documents.append(MeshAnimationWriter(path_text, job, anim))
 
@@ -279,15 +373,12 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     if error is None and done.count != anim.frames:
         error = f"only {done.count} of {anim.frames} frames were solved"
     if error is not None:
-        for out in [writer, *documents]:
-            if out is not None:
-                out.abort()
+        for out in documents:
+            out.abort()
         return error, False
     still = False
     try:
-        if writer is not None:
-            writer.commit()
-        elif mesh_kind is not None:
+        if mesh_kind is not None:
             still = save_mesh_export(path_text, scenes[0], window.doc.image, vertices, anim)
         else:
             documents[0].commit()

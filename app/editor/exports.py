@@ -45,7 +45,7 @@ class ExportsController:
             return False
         anim = s.animation(s.ready_objects())
         error, still = run_animation_export(self.w, path, anim, self.session.deform_problem(),
-                                            parent=self.w)
+                                            self.w.deform_panel.params["canvas"], parent=self.w)
         done = (f"Exported the still pose to {path}: the animation does not move" if still
                 else f"Exported {anim.frames} frames to {path}")
         return self._exported(error, done)

@@ -287,8 +287,12 @@ class DeformPanel(_Panel):
                   tip="Export over transparency (PNG) or over the original image with the "
                       "vacated area inpainted"),
             Field("canvas", "Export canvas", "choice", "auto", ("auto", "fit", "image"),
-                  tip="fit: grown to hold all of the deformed objects; image: the image's; "
-                      "auto: as ebd deform, fit over transparency and image over the original"),
+                  tip="The canvas of an exported picture or animation. fit: grown to hold "
+                      "all of the deformed objects (every frame's), so nothing is cut off; "
+                      "image: the image's, cutting off what leaves it; auto, as ebd deform "
+                      "and ebd animate: image over the original (the picture is the "
+                      "photograph, whose frame stays) and fit over transparency (a cut-out "
+                      "is one object, and nothing of it may be lost)"),
             Field("fill", "Fill vacated area", "choice", defaults.FILL, FILLS,
                   tip="How the area the object leaves is filled: telea continues the image "
                       "smoothly, shiftmap copies pieces of its texture (it can paste "

@@ -18,10 +18,11 @@ from ebd.project.timeline import Animation
 from ebd.solver.animation import FrameResult, solve_frames
 
 
-def frame_renderer(job, size: tuple[int, int] | None, background: str):
+def frame_renderer(job, size: tuple[int, int] | None, background: str, renderer=None):
     """A function drawing a job's mesh at given vertices: over transparency or over the
     inpainted original, on the job's canvas (:attr:`ebd.deforming.DeformJob.frame`) scaled
-    by ``size`` (default: the image's; the canvas at the image's scale), headless."""
+    by ``size`` (default: the image's; the canvas at the image's scale), with ``renderer``
+    (default: a headless one)."""
     from ebd.render.platform import headless_renderer
 
     h, w = job.image.shape[:2]
@@ -30,7 +31,7 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
     out_size = size if frame.size == (w, h) and size else tuple(
         math.ceil(v * zoom) for v in frame.size)
     offset = tuple(round(v * zoom) for v in frame.offset)
-    renderer = headless_renderer()
+    renderer = renderer or headless_renderer()
     renderer.set_image(job.image)
     renderer.set_mesh(job.mesh.points, job.prepared.drawn_triangles)
     bg = job.prepared.background if background == "original" else None
