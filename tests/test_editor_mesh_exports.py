@@ -97,3 +97,27 @@ def test_a_mesh_export_that_cannot_be_written_says_why_and_leaves_nothing(
     w.set_mode("resize")
     assert not w.export(tmp_path / "grid.glb")
     assert "Deform mode" in dialogs.messages[-1]
+
+
+def test_the_animation_export_places_gltf_on_a_fit_canvas_as_the_command_line(
+        editor, qtbot, tmp_path):
+    from .conftest import run_cli
+    from .test_transparency import bent_animation
+
+    w = editor
+    project = bent_animation(tmp_path)
+    assert w.open_path(project)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    w.deform_panel.params["canvas"] = "fit"
+    assert w.export_animation(tmp_path / "ours.glb")
+    code, err = run_cli("animate", project, "-o", tmp_path / "cli.glb", "--canvas", "fit")
+    assert code == 0, err
+    (ours, our_blob), (cli, cli_blob) = read_gltf(tmp_path / "ours.glb"), read_gltf(
+        tmp_path / "cli.glb")
+    extras = cli["scenes"][0]["extras"]
+    assert ours["scenes"][0]["extras"] == extras and extras["canvas_offset"][0] > 150
+    h = extras["canvas_size"][1]
+    for weights in ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]):
+        got = node_vertices_px(ours, our_blob, ours["nodes"][0], weights, h)
+        want = node_vertices_px(cli, cli_blob, cli["nodes"][0], weights, h)
+        assert np.abs(got - want).max() < 1e-4

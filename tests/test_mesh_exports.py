@@ -391,6 +391,110 @@ def test_spine_slots_are_in_drawing_order(tmp_path):
     assert any("vertices" in k for k in timelines["object-1"]["object-1"]["deform"])
 
 
+# --- a canvas grown to fit the deformed objects -----------------------------------------
+
+def spine_world_px(skeleton: dict, setup: list[float], canvas_height: float) -> np.ndarray:
+    """An unweighted mesh attachment of the root bone in world pixels, y down from the top
+    of a canvas ``canvas_height`` px high: the bone's place (x, y; no rotation or scale
+    here) added to the vertices, as a Spine runtime computes them."""
+    (bone,) = skeleton["bones"]
+    assert not {"rotation", "scaleX", "scaleY", "shearX", "shearY"} & set(bone)
+    world = np.array(setup).reshape(-1, 2) + [bone.get("x", 0.0), bone.get("y", 0.0)]
+    return np.column_stack([world[:, 0], canvas_height - world[:, 1]])
+
+
+def test_a_fit_canvas_places_gltf_and_spine_as_the_picture_has_it(tmp_path):
+    from .test_transparency import bent, source_alpha
+
+    project = bent(tmp_path, -170, 160)  # the cut-out's nose past the image's left edge
+    png, mesh_out = tmp_path / "fit.png", tmp_path / "m.json"
+    code, err = run_cli("deform", project, "-o", png, "--canvas", "fit", "--mesh-out", mesh_out)
+    assert code == 0, err
+    mesh_doc = json.loads(mesh_out.read_text())
+    offset, (cw, ch) = np.array(mesh_doc["canvas_offset"]), mesh_doc["output_size"]
+    assert offset[0] > 100 and cw > 200
+    deformed = np.array(mesh_doc["deformed"])
+    alpha = np.asarray(Image.open(png))[..., 3]
+    for name in ("fit.glb", "fit.spine.json"):
+        out_mesh = tmp_path / f"{name}.json"
+        code, err = run_cli("deform", project, "-o", tmp_path / name, "--canvas", "fit",
+                            "--mesh-out", out_mesh)
+        assert code == 0, err
+        doc = json.loads(out_mesh.read_text())
+        assert doc["canvas_offset"] == mesh_doc["canvas_offset"]
+        assert doc["output_size"] == [cw, ch]
+    # glTF: the origin is the fit canvas's bottom-left corner, so the vertices lie on
+    # the picture's pixels where the PNG export on that canvas draws them
+    doc, blob = read_gltf(tmp_path / "fit.glb")
+    (node,) = doc["nodes"]
+    got = node_vertices_px(doc, blob, node, None, ch)
+    assert np.abs(got - offset - deformed).max() < 1e-4
+    assert doc["scenes"][0]["extras"] == {"image_size": mesh_doc["image_size"],
+                                          "canvas_size": [cw, ch],
+                                          "canvas_offset": list(map(int, offset))}
+    pixels = np.floor(got).astype(int)
+    assert (pixels >= 0).all() and (pixels < [cw, ch]).all()
+    # the vertices on the object's opaque pixels at rest lie on the picture's object (the
+    # others are the mesh's margin over transparency)
+    rest = np.floor(mesh_doc["rest"]).astype(int)
+    opaque = source_alpha()[rest[:, 1].clip(0, 319), rest[:, 0].clip(0, 109)] == 255
+    assert opaque.sum() > 100 and (alpha[pixels[:, 1], pixels[:, 0]] > 0)[opaque].mean() > 0.98
+    report = validate(tmp_path / "fit.glb")
+    assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
+    # Spine: the root bone stands at the image's bottom-left corner on the canvas, and
+    # the skeleton's box bounds the setup pose in that frame
+    skeleton = json.loads((tmp_path / "fit.spine.json").read_text())
+    (bone,) = skeleton["bones"]
+    assert (bone["x"], bone["y"]) == (offset[0], ch - mesh_doc["image_size"][1] - offset[1])
+    mesh = skeleton["skins"][0]["attachments"]["object-1"]["object-1"]
+    world = spine_world_px(skeleton, mesh["vertices"], ch)
+    assert max(np.abs(deformed + offset - p).sum(axis=1).min() for p in world) < 2e-4
+    box = skeleton["skeleton"]
+    up = np.array(mesh["vertices"]).reshape(-1, 2) + [bone["x"], bone["y"]]
+    assert np.allclose([box["x"], box["y"]], up.min(axis=0))
+    assert np.allclose([box["width"], box["height"]], np.ptp(up, axis=0))
+    # the image's canvas (the default for a mesh) keeps the image's frame
+    code, err = run_cli("deform", project, "-o", tmp_path / "image.spine.json")
+    assert code == 0, err
+    assert json.loads((tmp_path / "image.spine.json").read_text())["bones"] == [{"name": "root"}]
+
+
+def test_an_animation_on_a_fit_canvas_places_every_frame(tmp_path):
+    from .test_transparency import bent_animation
+
+    project = Path(bent_animation(tmp_path))
+    mesh_doc = animate(project, tmp_path / "anim.glb", "--canvas", "fit")
+    offset, (cw, ch) = np.array(mesh_doc["canvas_offset"]), mesh_doc["output_size"]
+    assert offset[0] > 150
+    doc, blob = read_gltf(tmp_path / "anim.glb")
+    (anim,) = doc["animations"]
+    (channel,) = anim["channels"]
+    sampler = anim["samplers"][channel["sampler"]]
+    times = accessor(doc, blob, sampler["input"])
+    outputs = accessor(doc, blob, sampler["output"])
+    node = doc["nodes"][channel["target"]["node"]]
+    for f, frame in enumerate(mesh_doc["frames"]):
+        got = node_vertices_px(doc, blob, node, sample_weights(times, outputs, times[f]), ch)
+        assert np.abs(got - offset - np.array(frame["vertices"])).max() < 1e-4
+        assert (got > 0).all() and (got < [cw, ch]).all()  # every frame on the canvas
+    issues = validate(tmp_path / "anim.glb")["issues"]
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0
+    spine_doc = animate(project, tmp_path / "anim.spine.json", "--canvas", "fit")
+    assert spine_doc["canvas_offset"] == mesh_doc["canvas_offset"]
+    skeleton = json.loads((tmp_path / "anim.spine.json").read_text())
+    mesh = skeleton["skins"][0]["attachments"]["object-1"]["object-1"]
+    (slot,) = skeleton["slots"]
+    deform = skeleton["animations"]["animation"]["attachments"]["default"][slot["name"]][
+        slot["attachment"]]["deform"]
+    last = deform[-1]
+    offsets = np.zeros(len(mesh["vertices"]))
+    offsets[last.get("offset", 0):last.get("offset", 0) + len(last["vertices"])] = \
+        last["vertices"]
+    world = spine_world_px(skeleton, np.array(mesh["vertices"]) + offsets, ch)
+    final = np.array(mesh_doc["frames"][-1]["vertices"]) + offset
+    assert max(np.abs(final - p).sum(axis=1).min() for p in world) < 2e-4
+
+
 # --- bad output paths: one line, exit 2, nothing written -------------------------------
 
 def listing(folder: Path) -> dict:

@@ -227,9 +227,3 @@ def test_the_canvas_shows_the_checkerboard_where_a_cut_out_was(editor, qtbot,  #
     canvas.set_transparency((255, 0, 0))  # a backdrop colour instead
     colours = shown()[at[:, 1], at[:, 0]]
     assert (np.abs(colours - [255, 0, 0]) <= 2).all()
-
-
-def test_a_canvas_for_a_mesh_export_is_refused(tmp_path):
-    out = tmp_path / "o.glb"
-    code, err = run_cli("deform", bent(tmp_path, 40), "-o", out, "--canvas", "fit")
-    assert code == 2 and "--canvas is for pictures" in err and not out.exists()

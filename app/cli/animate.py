@@ -80,8 +80,8 @@ def _run_animate(args: argparse.Namespace) -> None:
     plan, kind = output_plan(args, takes)
     mesh_kind = motion.mesh_export_kind(args.output) if kind == kinds.MESH else None
     if mesh_kind is not None:
-        if args.size is not None or args.background != "auto" or args.canvas is not None:
-            raise UserError(f"--size, --background and --canvas are for pictures: {args.output} "
+        if args.size is not None or args.background != "auto":
+            raise UserError(f"--size and --background are for pictures: {args.output} "
                             "holds the mesh")
     else:
         writer_kind = kind
@@ -145,16 +145,21 @@ def _animate_mesh(args: argparse.Namespace, project: Project, anim) -> None:
                                   motion.held_bytes(kind, anim.frames,
                                                           len(job.mesh.points)))
     note_angles(project, job)
+    done = animating.FramesDone()
+    with cancel_note(args.output):
+        solved = list(animating.frames_solved(job, anim, progress_bar))
+    for res in solved:
+        done.add(res)
+    h, w = job.image.shape[:2]
+    # the mesh is in the image's coordinates unless told: a canvas is a picture's frame
+    job.canvas = deforming.fit_canvas((w, h), [r.vertices for r in solved],
+                                      args.canvas or "image")
     mesh = animating.MeshAnimationWriter(args.mesh_out, job, anim) if args.mesh_out else None
-    vertices, done = [], animating.FramesDone()
     try:
-        with cancel_note(args.output):
-            for res in animating.frames_solved(job, anim, progress_bar):
-                vertices.append(res.vertices)
-                done.add(res)
-                if mesh is not None:
-                    mesh.add(res)
-        if save.save_mesh_export(args.output, job.prepared, job.image, vertices, anim):
+        for res in solved if mesh is not None else ():
+            mesh.add(res)
+        if save.save_mesh_export(args.output, job.prepared, job.image,
+                                 [r.vertices for r in solved], anim, job.frame):
             print(f"ebd: note: {args.project} does not move: {args.output} holds its still "
                   "pose, without an animation", file=sys.stderr)
         if mesh is not None:

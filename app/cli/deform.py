@@ -18,7 +18,6 @@ from ebd.cli.options import (
     save_output_picture,
     write_documents,
 )
-from ebd.errors import UserError
 
 
 def add_deform(sub) -> None:
@@ -61,16 +60,13 @@ def _run_deform(args: argparse.Namespace) -> None:
     read_project_inputs(plan, args.project, project)
     plan.check()
     as_mesh = kind == kinds.MESH
-    if as_mesh and args.canvas is not None:
-        raise UserError(f"--canvas is for pictures: {args.output} holds the mesh, in the "
-                        "image's coordinates")
     job = deforming.solve_project(project, args.method, fill=args.fill)
-    if not as_mesh:
-        job.fit(args.canvas or deforming.default_canvas(args.background))
+    # a mesh is in the image's coordinates unless told: its canvas is a picture's frame
+    job.fit(args.canvas or ("image" if as_mesh else deforming.default_canvas(args.background)))
     note_angles(project, job)
     if as_mesh:
-        save.save_mesh_export(args.output, job.prepared, job.image,
-                                      [job.result.vertices])
+        save.save_mesh_export(args.output, job.prepared, job.image, [job.result.vertices],
+                              canvas=job.frame)
     elif kind == kinds.LAYERED:
         layers, merged = deforming.render_layers(job, args.background)
         t0 = time.perf_counter()

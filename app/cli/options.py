@@ -132,7 +132,8 @@ def add_canvas(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--canvas", choices=CANVASES, help="the output's canvas: the image's, or "
                    "fit: grown to hold all of the deformed objects (default: image over "
-                   "the original, fit over transparency)")
+                   "the original, fit over transparency; a glTF or Spine mesh: image, "
+                   "and fit places it on the grown canvas)")
 
 
 def write_documents(args: argparse.Namespace, mesh_document, report_document, job) -> None:

@@ -93,7 +93,8 @@ def write_picture(path: str, job, background: str, cancel: threading.Event) -> I
     kind = output_kind(path, takes)
     if kind == MESH:
         yield "Writing the mesh…"
-        save_mesh_export(path, job.prepared, job.image, [job.result.vertices])
+        save_mesh_export(path, job.prepared, job.image, [job.result.vertices],
+                         canvas=job.frame)
         return
     if kind == MESH_JSON:
         yield "Writing the mesh…"
@@ -276,7 +277,8 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
         if error is None:
             plan.remember()
         return error, False
-    return _export_mesh_animation(window, path_text, mesh_kind, anim, problem, plan, parent)
+    return _export_mesh_animation(window, path_text, mesh_kind, anim, problem, plan,
+                                  canvas == "fit", parent)
 
 
 def _export_frames(window, writer: FrameWriter, anim: Animation, problem: SceneProblem,
@@ -315,10 +317,11 @@ def _export_frames(window, writer: FrameWriter, anim: Animation, problem: SceneP
 
 
 def _export_mesh_animation(window, path_text: str, mesh_kind: str | None, anim: Animation,
-                           problem: SceneProblem, plan: OutputPlan, parent
+                           problem: SceneProblem, plan: OutputPlan, fit: bool, parent
                            ) -> tuple[str | None, bool]:
     """Solve every frame in a worker thread and write the mesh: glTF or Spine
-    (``mesh_kind``), else the mesh animation document; as :func:`export_animation`."""
+    (``mesh_kind``; with ``fit``, placed on the canvas grown to hold every frame), else the
+    mesh animation document; as :func:`export_animation`."""
     size = window.doc.size
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, anim.frames, parent)
     progress.setWindowTitle("Export animation")
@@ -379,7 +382,10 @@ def _export_mesh_animation(window, path_text: str, mesh_kind: str | None, anim: 
     still = False
     try:
         if mesh_kind is not None:
-            still = save_mesh_export(path_text, scenes[0], window.doc.image, vertices, anim)
+            h, w = window.doc.image.shape[:2]
+            frame = deforming.fit_canvas((w, h), vertices, "fit" if fit else "image")
+            still = save_mesh_export(path_text, scenes[0], window.doc.image, vertices, anim,
+                                     frame)
         else:
             documents[0].commit()
     except (UserError, OSError) as exc:

@@ -103,10 +103,12 @@ class ExportsController:
         prepared = self.session.mesh.prepared
         job = picture_job(prepared, self.doc.to_project(), self.session.last_frame,
                           self.doc.has_alpha, background)
-        if prepared.kind == "triangle" and kind != MESH:
+        if prepared.kind == "triangle":
             canvas = self.w.deform_panel.params["canvas"]
+            if canvas == "auto":  # a mesh is in the image's coordinates unless told
+                canvas = "image" if kind == MESH else default_canvas(background)
             try:
-                job.fit(default_canvas(background) if canvas == "auto" else canvas)
+                job.fit(canvas)
             except UserError as exc:
                 return self._exported(str(exc), "")
         error = export_picture(self.w, path, job, background, parent=self.w)

@@ -10,7 +10,9 @@ target weighs 1 and every other 0, so a viewer shows exactly the solved frames, 
 between two frames it blends the two linearly. A still is its pose as the mesh itself.
 
 Coordinates: metres, :data:`METRES_PER_PIXEL` a pixel, x right, y up, z toward the
-viewer; the image's bottom-left corner is the origin (:mod:`ebd.mesh_exports`). Each
+viewer; the canvas's bottom-left corner is the origin (:mod:`ebd.exports.mesh.motion`):
+the image's, or a canvas grown to fit the deformed objects, with the image at its
+offset and the offset recorded in the scene's ``extras``. Each
 object's node stands at the centre of its rest vertices' bounding box (its vertices
 are relative to it, so that float32 keeps them to 1e-5 px) and :data:`DEPTH_STEP` in
 front of the object drawn before it.
@@ -24,7 +26,7 @@ from urllib.parse import quote
 import numpy as np
 import pygltflib as gl
 
-from ebd.exports.mesh.motion import ObjectMotion, export_files, png_bytes, y_up
+from ebd.exports.mesh.motion import ObjectMotion, Placement, export_files, png_bytes, y_up
 from ebd.io.files import atomic_write_all
 
 #: The size of an image pixel in metres: a 1000-pixel picture is 1 m wide.
@@ -92,11 +94,15 @@ def _vec3(xy: np.ndarray) -> np.ndarray:
 
 
 def document(motions: Sequence[ObjectMotion], png: bytes, size: tuple[int, int],
-             fps: float, still: bool, transparent: bool = True) -> tuple[gl.GLTF2, bytes]:
+             fps: float, still: bool, transparent: bool = True,
+             place: Placement | None = None) -> tuple[gl.GLTF2, bytes]:
     """The glTF document of ``motions`` over a ``size`` (W, H) image given as ``png``
-    (blended where ``transparent``, else opaque), and its binary buffer. With ``still``,
-    each object's first frame is its mesh."""
+    (blended where ``transparent``, else opaque), on the canvas ``place`` (None: the
+    image's), and its binary buffer. With ``still``, each object's first frame is its
+    mesh."""
     w, h = size
+    place = place or Placement(size)
+    lift = np.array(place.lift(h), dtype=np.float64)
     doc = gl.GLTF2(asset=gl.Asset(version="2.0", generator=GENERATOR), scene=0)
     buf = _Buffer(doc)
     doc.images = [gl.Image(bufferView=buf.view(png), mimeType="image/png", name="image")]
@@ -111,8 +117,8 @@ def document(motions: Sequence[ObjectMotion], png: bytes, size: tuple[int, int],
         extensions={"KHR_materials_unlit": {}})]
     frames = len(motions[0].frames)
     for k, m in enumerate(motions):
-        rest = y_up(m.rest, h) * METRES_PER_PIXEL
-        poses = y_up(m.frames, h) * METRES_PER_PIXEL
+        rest = (y_up(m.rest, h) + lift) * METRES_PER_PIXEL
+        poses = (y_up(m.frames, h) + lift) * METRES_PER_PIXEL
         centre = (rest.min(axis=0) + rest.max(axis=0)) / 2
         base = poses[0] if still else rest
         attributes = gl.Attributes(
@@ -130,6 +136,9 @@ def document(motions: Sequence[ObjectMotion], png: bytes, size: tuple[int, int],
         doc.nodes.append(gl.Node(name=m.name, mesh=k,
                                  translation=[*map(float, centre), k * DEPTH_STEP]))
     doc.scenes = [gl.Scene(nodes=list(range(len(motions))))]
+    if place.grown(size):  # where the image lies on the canvas, for readers that ask
+        doc.scenes[0].extras = {"image_size": [w, h], "canvas_size": list(place.size),
+                                "canvas_offset": list(place.offset)}
     if not still:
         times = buf.accessor((np.arange(frames) / fps).astype(np.float32), gl.SCALAR,
                              bounds=True)
@@ -146,12 +155,12 @@ def document(motions: Sequence[ObjectMotion], png: bytes, size: tuple[int, int],
 
 
 def save(path: str | os.PathLike, motions: Sequence[ObjectMotion], image: np.ndarray,
-         fps: float, still: bool) -> None:
-    """Write ``motions`` over ``image`` as a ``.glb``, or a ``.gltf`` and its ``.bin``,
-    atomically (every file or none)."""
+         fps: float, still: bool, place: Placement | None = None) -> None:
+    """Write ``motions`` over ``image`` on the canvas ``place`` as a ``.glb``, or a
+    ``.gltf`` and its ``.bin``, atomically (every file or none)."""
     h, w = image.shape[:2]
     doc, blob = document(motions, png_bytes(image), (w, h), fps, still,
-                         transparent=bool((image[..., 3] < 255).any()))
+                         transparent=bool((image[..., 3] < 255).any()), place=place)
     files = export_files(path)
     if len(files) == 1:
         doc.set_binary_blob(blob)

@@ -133,6 +133,26 @@ def png_bytes(rgba: np.ndarray) -> bytes:
     return out.getvalue()
 
 
+@dataclass(frozen=True)
+class Placement:
+    """Where a mesh export's coordinates are: on a canvas of ``size`` (W, H) px, grown
+    beyond the image's or the image's own, with the image's top-left corner at ``offset``
+    (x, y) px in it (an image pixel p is canvas pixel p + offset), as the PNG export
+    on that canvas has it."""
+
+    size: tuple[int, int]
+    offset: tuple[int, int] = (0, 0)
+
+    def grown(self, image_size: tuple[int, int]) -> bool:
+        """Whether the canvas is other than the image's."""
+        return self.size != tuple(image_size) or self.offset != (0, 0)
+
+    def lift(self, image_height: int) -> tuple[int, int]:
+        """The image's bottom-left corner on the canvas, x right and y up: where the
+        image's own y-up coordinates (:func:`y_up`) are moved to."""
+        return self.offset[0], self.size[1] - image_height - self.offset[1]
+
+
 def y_up(points: np.ndarray, height: int) -> np.ndarray:
     """Image pixels (x right, y down) as (x, height - y)."""
     return np.stack([points[..., 0], height - points[..., 1]], axis=-1)

@@ -2,7 +2,10 @@
 runtimes read it): ``NAME.spine.json`` with its texture atlas ``NAME.atlas`` and the
 atlas's page ``NAME.spine.png`` (the image, with its alpha) beside it.
 
-The skeleton has one bone, ``root``, at the image's bottom-left corner, and one slot
+The skeleton has one bone, ``root``, at the image's bottom-left corner (the origin, or
+on a canvas grown to fit the deformed objects the image's corner on it, the canvas's
+bottom-left corner being the origin; the skeleton's ``x``, ``y``, ``width`` and
+``height`` bound the setup pose's attachments in that frame, as Spine has them), and one slot
 per object (back to front, Spine's draw order) holding a mesh attachment: the rest
 vertices in pixels, y up (:mod:`ebd.mesh_exports`), the texture coordinates, the
 triangles, and ``hull``, the number of vertices of the outer boundary, which come first.
@@ -18,7 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ebd.exports.mesh.motion import ObjectMotion, export_files, png_bytes, y_up
+from ebd.exports.mesh.motion import ObjectMotion, Placement, export_files, png_bytes, y_up
 from ebd.io.files import atomic_write_all
 from ebd.solver.trimesh import polygon_area
 
@@ -82,11 +85,16 @@ def _deform_key(time: float, offsets: np.ndarray) -> dict:
 
 
 def document(motions: Sequence[ObjectMotion], size: tuple[int, int], fps: float,
-             interpolation: str, still: bool) -> dict:
-    """The skeleton of ``motions`` over a ``size`` (W, H) image, the atlas's one region.
-    With ``still``, each object's first frame is its setup pose and there is no
-    animation."""
+             interpolation: str, still: bool, place: Placement | None = None) -> dict:
+    """The skeleton of ``motions`` over a ``size`` (W, H) image, the atlas's one region,
+    on the canvas ``place`` (None: the image's; else the root bone stands at the image's
+    bottom-left corner on it). With ``still``, each object's first frame is its setup
+    pose and there is no animation."""
     w, h = size
+    place = place or Placement(size)
+    bone = {"name": ROOT}
+    if place.grown(size):
+        bone["x"], bone["y"] = place.lift(h)
     slots, attachments, timelines, corners = [], {}, {}, []
     for m in motions:
         order, hull = hull_first(m.rest, m.triangles)
@@ -105,12 +113,13 @@ def document(motions: Sequence[ObjectMotion], size: tuple[int, int], fps: float,
         timelines[m.name] = {m.name: {"deform": [
             _deform_key(f / fps, np.round(poses[f] - setup, DECIMALS).reshape(-1))
             for f in keys]}}
-    low, high = np.min(corners, axis=0), np.max(corners, axis=0)
+    low = np.min(corners, axis=0) + [bone.get("x", 0), bone.get("y", 0)]  # the world's
+    high = np.max(corners, axis=0) + [bone.get("x", 0), bone.get("y", 0)]
     doc = {
         "skeleton": {"spine": SPINE_VERSION, "x": float(low[0]), "y": float(low[1]),
                      "width": float(high[0] - low[0]), "height": float(high[1] - low[1]),
                      "fps": fps, "images": "./"},
-        "bones": [{"name": ROOT}],
+        "bones": [bone],
         "slots": slots,
         "skins": [{"name": SKIN, "attachments": attachments}],
     }
@@ -128,12 +137,12 @@ def atlas_text(page: str, size: tuple[int, int]) -> str:
 
 
 def save(path: str | os.PathLike, motions: Sequence[ObjectMotion], image: np.ndarray,
-         fps: float, interpolation: str, still: bool) -> None:
-    """Write ``motions`` over ``image`` as a Spine skeleton, its atlas and its page,
-    atomically (every file or none)."""
+         fps: float, interpolation: str, still: bool, place: Placement | None = None) -> None:
+    """Write ``motions`` over ``image`` on the canvas ``place`` as a Spine skeleton, its
+    atlas and its page, atomically (every file or none)."""
     h, w = image.shape[:2]
     skeleton, atlas, page = export_files(path)
-    text = json.dumps(document(motions, (w, h), fps, interpolation, still), indent=1,
+    text = json.dumps(document(motions, (w, h), fps, interpolation, still, place), indent=1,
                       allow_nan=False)
     png = png_bytes(image)
     atlas_doc = atlas_text(page.name, (w, h))
