@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import ebd.jobs.deforming
 import ebd.render.platform
 from ebd.editor.settings import parse_backdrop
 
@@ -129,13 +130,30 @@ def test_an_openraster_file_of_a_fit_canvas_places_its_layers_by_the_offset(tmp_
     assert merged[:, :background["x"] - 2, 3].sum() > 0  # the bent rocket, left of it
 
 
-def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch):
+@pytest.mark.parametrize("command", ["deform", "animate"])
+def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch, command):
+    """Once the solve says how large the fit canvas is (ebd animate: every frame solved),
+    and before anything is drawn or written."""
     monkeypatch.setattr(ebd.render.platform, "headless_max_side", lambda: 320)  # the image's height
-    out = tmp_path / "o.png"
-    code, err = run_cli("deform", bent(tmp_path, -240), "-o", out, "--canvas", "fit")
+    drawn = []
+
+    def no_drawing():
+        drawn.append(True)
+        raise AssertionError("a renderer was made")
+    monkeypatch.setattr(ebd.render.platform, "headless_renderer", no_drawing)
+    monkeypatch.setattr(ebd.jobs.deforming, "headless_renderer", no_drawing)
+    if command == "deform":
+        project, out = bent(tmp_path, -240), tmp_path / "o.png"
+    else:
+        project, out = bent_animation(tmp_path), tmp_path / "frames"
+    before = sorted(tmp_path.iterdir())
+    code, err = run_cli(command, project, "-o", f"{out}/" if command == "animate" else out,
+                        "--canvas", "fit", "--mesh-out", tmp_path / "m.json")
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert "fit canvas" in err and "x320 px" in err and "at most 320" in err
-    assert not out.exists()
+    width = int(err.split("fit canvas (--canvas fit) is ")[1].split("x")[0])
+    assert width > 320  # the size it would have had: the bent nose's 240 px beyond
+    assert not drawn and sorted(tmp_path.iterdir()) == before  # nothing drawn or written
 
 
 def bent_animation(tmp_path) -> str:
