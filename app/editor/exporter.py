@@ -208,6 +208,8 @@ def draw_animation(problem: SceneProblem, project: Project, anim: Animation,
     at the end unless ``stop`` is cancelled, else aborted; ``stop.ended`` is set once the
     thread lets it go."""
     try:
+        if stop.cancel.is_set():  # cancelled before the pool started the thread
+            return
         job = deforming.DeformJob(project, prepare(problem))
         solved = None
         count = 0
