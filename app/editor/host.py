@@ -31,6 +31,7 @@ class EditorWindow(Protocol):
     deform_panel: Any  # the DeformPanel
     resize_panel: Any  # the ResizePanel
     panels: Any  # the dock holding the parameter panels
+    params_dock: QDockWidget
     plot: Any  # the energy plot
     plot_dock: QDockWidget
     curve: Any  # the energy plot's curve
@@ -42,11 +43,20 @@ class EditorWindow(Protocol):
     status_fps: QLabel
     status_iter: QLabel
     status_time: QLabel
+    status_mesh: Any  # the mesh's figures (an ElidedLabel)
+    timeline_wanted: bool  # the timeline's visibility in Deform mode, as the user left it
     busy: QWidget  # the status bar's busy bar
 
     def statusBar(self) -> QStatusBar: ...  # noqa: N802 (Qt's name)
     def addDockWidget(self, *args: Any) -> None: ...  # noqa: N802 (Qt's name)
     def resizeDocks(self, *args: Any) -> None: ...  # noqa: N802 (Qt's name)
+    def screen(self) -> Any: ...
+    def resize(self, *args: Any) -> None: ...
+    def move(self, *args: Any) -> None: ...
+    def saveGeometry(self) -> Any: ...  # noqa: N802 (Qt's name)
+    def restoreGeometry(self, geometry: Any) -> bool: ...  # noqa: N802 (Qt's name)
+    def saveState(self) -> Any: ...  # noqa: N802 (Qt's name)
+    def restoreState(self, state: Any) -> bool: ...  # noqa: N802 (Qt's name)
     def setWindowTitle(self, title: str) -> None: ...  # noqa: N802 (Qt's name)
     def setWindowModified(self, modified: bool) -> None: ...  # noqa: N802 (Qt's name)
     def note(self, text: str) -> None: ...

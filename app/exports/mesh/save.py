@@ -9,7 +9,13 @@ from typing import Sequence
 import numpy as np
 
 from ebd import defaults
-from ebd.exports.mesh.motion import Placement, is_still, mesh_export_kind, scene_motions
+from ebd.exports.mesh.motion import (
+    Placement,
+    is_still,
+    mesh_export_kind,
+    object_name,
+    scene_motions,
+)
 
 
 def save_mesh_export(path: str | os.PathLike, prepared, image: np.ndarray,
@@ -29,8 +35,12 @@ def save_mesh_export(path: str | os.PathLike, prepared, image: np.ndarray,
     place = Placement((w, h)) if canvas is None else Placement(tuple(canvas.size),
                                                                 tuple(canvas.offset))
     if mesh_export_kind(path) == "spine":
-        interpolation = defaults.INTERPOLATION if anim is None else anim.interpolation
-        spine.save(path, motions, image, fps, interpolation, still, place)
+        # keys per channel and bones: no one interpolation between keyframes, every frame
+        interpolation = (defaults.INTERPOLATION if anim is None else
+                         anim.interpolation if anim.whole_pose else "per-frame")
+        rigs = {object_name(i): o for i, o in enumerate(
+            getattr(anim, "objects", None) or ()) if o.bones}
+        spine.save(path, motions, image, fps, interpolation, still, rigs, place)
     else:
         gltf.save(path, motions, image, fps, still, place)
     return still

@@ -12,6 +12,10 @@ triangles, and ``hull``, the number of vertices of the outer boundary, which com
 The animation ``animation`` holds each mesh's deform keys: offsets from the rest
 vertices at the keyframes (and at the first and last frame) when the interpolation is
 linear, at every frame otherwise; Spine blends its keys linearly.
+
+A project's bones (:mod:`ebd.exports.mesh.spine_bones`) come under ``root`` with their
+rotate timelines; the slots stay on ``root``, so the deform keys alone give the picture,
+which is the solve's.
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from ebd.exports.mesh.motion import ObjectMotion, Placement, export_files, png_bytes, y_up
+from ebd.exports.mesh.spine_bones import rotate_timelines, setup_bones
 from ebd.io.files import atomic_write_all
 from ebd.solver.trimesh import polygon_area
 
@@ -85,11 +90,13 @@ def _deform_key(time: float, offsets: np.ndarray) -> dict:
 
 
 def document(motions: Sequence[ObjectMotion], size: tuple[int, int], fps: float,
-             interpolation: str, still: bool, place: Placement | None = None) -> dict:
+             interpolation: str, still: bool, rigs=None, place: Placement | None = None
+             ) -> dict:
     """The skeleton of ``motions`` over a ``size`` (W, H) image, the atlas's one region,
-    on the canvas ``place`` (None: the image's; else the root bone stands at the image's
-    bottom-left corner on it). With ``still``, each object's first frame is its setup
-    pose and there is no animation."""
+    with the bones of ``rigs`` (object name -> :class:`ebd.project.timeline.ObjectAnimation`
+    of an object with bones), on the canvas ``place`` (None: the image's; else the root
+    bone stands at the image's bottom-left corner on it). With ``still``, each object's
+    first frame is its setup pose and there is no animation."""
     w, h = size
     place = place or Placement(size)
     bone = {"name": ROOT}
@@ -119,12 +126,15 @@ def document(motions: Sequence[ObjectMotion], size: tuple[int, int], fps: float,
         "skeleton": {"spine": SPINE_VERSION, "x": float(low[0]), "y": float(low[1]),
                      "width": float(high[0] - low[0]), "height": float(high[1] - low[1]),
                      "fps": fps, "images": "./"},
-        "bones": [bone],
+        "bones": [bone] + setup_bones(rigs or {}, h, ROOT, still),
         "slots": slots,
         "skins": [{"name": SKIN, "attachments": attachments}],
     }
     if not still:
         doc["animations"] = {ANIMATION: {"attachments": {SKIN: timelines}}}
+        if rigs:
+            doc["animations"][ANIMATION]["bones"] = rotate_timelines(
+                rigs, fps, len(motions[0].frames))
     return doc
 
 
@@ -137,13 +147,15 @@ def atlas_text(page: str, size: tuple[int, int]) -> str:
 
 
 def save(path: str | os.PathLike, motions: Sequence[ObjectMotion], image: np.ndarray,
-         fps: float, interpolation: str, still: bool, place: Placement | None = None) -> None:
-    """Write ``motions`` over ``image`` on the canvas ``place`` as a Spine skeleton, its
-    atlas and its page, atomically (every file or none)."""
+         fps: float, interpolation: str, still: bool, rigs=None,
+         place: Placement | None = None) -> None:
+    """Write ``motions`` over ``image`` on the canvas ``place`` as a Spine skeleton (with
+    the bones of ``rigs``, see :func:`document`), its atlas and its page, atomically
+    (every file or none)."""
     h, w = image.shape[:2]
     skeleton, atlas, page = export_files(path)
-    text = json.dumps(document(motions, (w, h), fps, interpolation, still, place), indent=1,
-                      allow_nan=False)
+    text = json.dumps(document(motions, (w, h), fps, interpolation, still, rigs, place),
+                      indent=1, allow_nan=False)
     png = png_bytes(image)
     atlas_doc = atlas_text(page.name, (w, h))
     # the atlas names its page by the bytes of its file name, UTF-8 or not
