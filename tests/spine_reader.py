@@ -112,8 +112,10 @@ class Skeleton:
         name = next(s["attachment"] for s in self.doc["slots"] if s["name"] == slot)
         skin = next(s for s in self.doc["skins"] if s["name"] == "default")
         setup = np.array(skin["attachments"][slot][name]["vertices"], float)
-        keys = self.doc["animations"]["animation"]["attachments"]["default"][slot][name][
-            "deform"]
+        keys = self.doc.get("animations", {}).get("animation", {}).get("attachments", {}).get(
+            "default", {}).get(slot, {}).get(name, {}).get("deform", [])
+        if not keys:  # a still: the setup pose
+            return setup.reshape(-1, 2)
 
         def offsets(k):
             out = np.zeros_like(setup)
@@ -130,3 +132,13 @@ class Skeleton:
             u = (time - times[i]) / (times[i + 1] - times[i])
             d = offsets(keys[i]) + u * (offsets(keys[i + 1]) - offsets(keys[i]))
         return (setup + d).reshape(-1, 2)
+
+    def mesh_world(self, slot: str, time: float) -> np.ndarray:
+        """A slot's unweighted mesh vertices in the world (y up) at ``time``: its bone's
+        world transform (head and rotation) applied to :meth:`mesh_vertices`."""
+        bone = next(s["bone"] for s in self.doc["slots"] if s["name"] == slot)
+        head, turn = self.world(time)[bone]
+        a = math.radians(turn)
+        local = self.mesh_vertices(slot, time)
+        return head + local @ np.array([[math.cos(a), math.sin(a)],
+                                        [-math.sin(a), math.cos(a)]])

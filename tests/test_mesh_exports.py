@@ -383,16 +383,6 @@ def test_spine_slots_are_in_drawing_order(tmp_path):
 
 # --- a canvas grown to fit the deformed objects -----------------------------------------
 
-def spine_world_px(skeleton: dict, setup: list[float], canvas_height: float) -> np.ndarray:
-    """An unweighted mesh attachment of the root bone in world pixels, y down from the top
-    of a canvas ``canvas_height`` px high: the bone's place (x, y; no rotation or scale
-    here) added to the vertices, as a Spine runtime computes them."""
-    (bone,) = skeleton["bones"]
-    assert not {"rotation", "scaleX", "scaleY", "shearX", "shearY"} & set(bone)
-    world = np.array(setup).reshape(-1, 2) + [bone.get("x", 0.0), bone.get("y", 0.0)]
-    return np.column_stack([world[:, 0], canvas_height - world[:, 1]])
-
-
 def test_a_fit_canvas_places_gltf_and_spine_as_the_picture_has_it(tmp_path):
     from .test_transparency import bent, source_alpha
 
@@ -437,7 +427,7 @@ def test_a_fit_canvas_places_gltf_and_spine_as_the_picture_has_it(tmp_path):
     (bone,) = skeleton["bones"]
     assert (bone["x"], bone["y"]) == (offset[0], ch - mesh_doc["image_size"][1] - offset[1])
     mesh = skeleton["skins"][0]["attachments"]["object-1"]["object-1"]
-    world = spine_world_px(skeleton, mesh["vertices"], ch)
+    world = spine_mesh_px(Skeleton(skeleton).mesh_world("object-1", 0.0), ch)
     assert max(np.abs(deformed + offset - p).sum(axis=1).min() for p in world) < 2e-4
     box = skeleton["skeleton"]
     up = np.array(mesh["vertices"]).reshape(-1, 2) + [bone["x"], bone["y"]]
@@ -471,18 +461,12 @@ def test_an_animation_on_a_fit_canvas_places_every_frame(tmp_path):
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0
     spine_doc = animate(project, tmp_path / "anim.spine.json", "--canvas", "fit")
     assert spine_doc["canvas_offset"] == mesh_doc["canvas_offset"]
-    skeleton = json.loads((tmp_path / "anim.spine.json").read_text())
-    mesh = skeleton["skins"][0]["attachments"]["object-1"]["object-1"]
-    (slot,) = skeleton["slots"]
-    deform = skeleton["animations"]["animation"]["attachments"]["default"][slot["name"]][
-        slot["attachment"]]["deform"]
-    last = deform[-1]
-    offsets = np.zeros(len(mesh["vertices"]))
-    offsets[last.get("offset", 0):last.get("offset", 0) + len(last["vertices"])] = \
-        last["vertices"]
-    world = spine_world_px(skeleton, np.array(mesh["vertices"]) + offsets, ch)
-    final = np.array(mesh_doc["frames"][-1]["vertices"]) + offset
-    assert max(np.abs(final - p).sum(axis=1).min() for p in world) < 2e-4
+    reader = Skeleton(json.loads((tmp_path / "anim.spine.json").read_text()))
+    frames = spine_doc["frames"]
+    for f in (0, len(frames) - 1):  # the keyframes (linear keys); --mesh-out's + offset
+        world = spine_mesh_px(reader.mesh_world("object-1", f / spine_doc["fps"]), ch)
+        want = np.array(frames[f]["vertices"]) + offset
+        assert max(np.abs(want - p).sum(axis=1).min() for p in world) < 2e-4
 
 
 # --- bad output paths: one line, exit 2, nothing written -------------------------------

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from ebd.project.channels import BONE, value_at
 from ebd.project.document import load_project
@@ -114,3 +115,26 @@ def test_a_still_rig_is_its_posed_setup_without_an_animation(tmp_path):
     skeleton = Skeleton(doc)
     tail = load_project(project).objects[0].targets()[-1]  # the posed tail, image pixels
     assert np.abs(skeleton.tip("lower", 0.0) - [tail[0], 300 - tail[1]]).max() < 1e-3
+
+
+def test_a_fit_canvas_moves_the_whole_rig_by_its_offset(tmp_path):
+    project = limb_project(tmp_path, TWO, keys=KEYS, frames=FRAMES)
+    limb = Image.open(tmp_path / "limb.png")
+    limb.crop((0, 0, 300, 165)).save(tmp_path / "limb.png")  # the limb swings out below
+    out = {}
+    for canvas in ("image", "fit"):
+        code, err = run_cli("animate", project, "-o", tmp_path / f"{canvas}.spine.json",
+                            "--canvas", canvas, "--mesh-out", tmp_path / f"{canvas}.json")
+        assert code == 0, err
+        out[canvas] = (Skeleton(json.loads((tmp_path / f"{canvas}.spine.json").read_text())),
+                       json.loads((tmp_path / f"{canvas}.json").read_text()))
+    (image, _), (fit, fit_doc) = out["image"], out["fit"]
+    (ox, oy), (_, ch) = fit_doc["canvas_offset"], fit_doc["output_size"]
+    lift = np.array([ox, ch - 165 - oy])
+    assert ch > 165 and lift[1] > 0  # the canvas grew down, and the rig moved up in y-up
+    slot = image.doc["slots"][0]["name"]
+    for f in (0, 6, FRAMES - 1):
+        t = f / FPS
+        for name in ("upper", "lower"):
+            assert np.abs(fit.tip(name, t) - image.tip(name, t) - lift).max() < 1e-6
+        assert np.abs(fit.mesh_world(slot, t) - image.mesh_world(slot, t) - lift).max() < 1e-6
