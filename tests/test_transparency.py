@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import ebd.jobs.deforming
 import ebd.render.platform
 from ebd.editor.settings import parse_backdrop
 
@@ -129,32 +130,85 @@ def test_an_openraster_file_of_a_fit_canvas_places_its_layers_by_the_offset(tmp_
     assert merged[:, :background["x"] - 2, 3].sum() > 0  # the bent rocket, left of it
 
 
-def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch):
+@pytest.mark.parametrize("command", ["deform", "animate"])
+def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch, command):
+    """Once the solve says how large the fit canvas is (ebd animate: every frame solved),
+    and before anything is drawn or written."""
     monkeypatch.setattr(ebd.render.platform, "headless_max_side", lambda: 320)  # the image's height
-    out = tmp_path / "o.png"
-    code, err = run_cli("deform", bent(tmp_path, -240), "-o", out, "--canvas", "fit")
+    drawn = []
+
+    def no_drawing():
+        drawn.append(True)
+        raise AssertionError("a renderer was made")
+    monkeypatch.setattr(ebd.render.platform, "headless_renderer", no_drawing)
+    monkeypatch.setattr(ebd.jobs.deforming, "headless_renderer", no_drawing)
+    if command == "deform":
+        project, out = bent(tmp_path, -240), tmp_path / "o.png"
+    else:
+        project, out = bent_animation(tmp_path), tmp_path / "frames"
+    before = sorted(tmp_path.iterdir())
+    code, err = run_cli(command, project, "-o", f"{out}/" if command == "animate" else out,
+                        "--canvas", "fit", "--mesh-out", tmp_path / "m.json")
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert "fit canvas" in err and "x320 px" in err and "at most 320" in err
-    assert not out.exists()
+    width = int(err.split("fit canvas (--canvas fit) is ")[1].split("x")[0])
+    assert width > 320  # the size it would have had: the bent nose's 240 px beyond
+    assert not drawn and sorted(tmp_path.iterdir()) == before  # nothing drawn or written
 
 
-def test_animate_fits_the_canvas_to_every_frame(tmp_path):
+def bent_animation(tmp_path) -> str:
+    """The cut-out's nose bent 240 px past the image's left edge over three frames."""
     project = json.loads(open(bent(tmp_path, -240)).read())
     project["animation"] = {"fps": 4, "frames": 3, "keyframes": [
         {"frame": 0, "targets": [FOOT[0], FOOT[1], NOSE]},
         {"frame": 2, "targets": [FOOT[0], FOOT[1], [NOSE[0] - 240, 100]]}]}
     path = tmp_path / "anim.ebd.json"
     path.write_text(json.dumps(project))
+    return str(path)
+
+
+def frame_pictures(folder) -> list[np.ndarray]:
+    return [np.asarray(Image.open(p)) for p in sorted(folder.glob("*.png"))]
+
+
+def untouched_border(picture: np.ndarray) -> bool:
+    """No pixel of the picture's edge is drawn: nothing was cut off."""
+    alpha = picture[..., 3]
+    return max(alpha[0].max(), alpha[-1].max(), alpha[:, 0].max(), alpha[:, -1].max()) == 0
+
+
+def test_animate_fits_the_canvas_to_every_frame(tmp_path):
+    path = bent_animation(tmp_path)
     frames, mesh = tmp_path / "frames/", tmp_path / "m.json"
     code, err = run_cli("animate", path, "-o", str(frames) + "/", "--mesh-out", mesh)
     assert code == 0, err
-    pictures = [np.asarray(Image.open(p)) for p in sorted(frames.glob("*.png"))]
+    pictures = frame_pictures(frames)
     assert len(pictures) == 3 and len({p.shape for p in pictures}) == 1
     doc = json.loads(mesh.read_text())
     assert doc["output_size"] == list(pictures[0].shape[1::-1]) and doc["canvas_offset"][0] > 150
-    for picture in pictures:
-        alpha = picture[..., 3]
-        assert max(alpha[0].max(), alpha[-1].max(), alpha[:, 0].max(), alpha[:, -1].max()) == 0
+    assert all(untouched_border(picture) for picture in pictures)
+
+
+def test_the_editors_animation_export_offers_the_canvas(editor, qtbot, tmp_path):  # noqa: F811
+    w = editor
+    path = bent_animation(tmp_path)
+    assert w.open_path(path)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    assert w.deform_panel.params["canvas"] == "auto"  # as the command line: fit here
+    fit, clipped, cli = tmp_path / "fit/", tmp_path / "image/", tmp_path / "cli/"
+    w.deform_panel.params["canvas"] = "fit"
+    assert w.export_animation(str(fit) + "/")
+    w.deform_panel.params["canvas"] = "image"
+    assert w.export_animation(str(clipped) + "/")
+    code, err = run_cli("animate", path, "-o", str(cli) + "/", "--canvas", "fit")
+    assert code == 0, err
+    ours, theirs, cut = frame_pictures(fit), frame_pictures(cli), frame_pictures(clipped)
+    assert len(ours) == len(theirs) == len(cut) == 3
+    assert ours[-1].shape[1] > 300 and cut[-1].shape[:2] == (320, 110)
+    assert all(untouched_border(picture) for picture in ours)
+    assert not untouched_border(cut[-1])  # the image's canvas cuts the bent nose off
+    for mine, reference in zip(ours, theirs):
+        assert np.array_equal(mine, reference)  # the command line's frames, pixel for pixel
 
 
 def test_a_backdrop_that_is_not_a_colour_is_one_line_and_exit_2():
@@ -191,9 +245,3 @@ def test_the_canvas_shows_the_checkerboard_where_a_cut_out_was(editor, qtbot,  #
     canvas.set_transparency((255, 0, 0))  # a backdrop colour instead
     colours = shown()[at[:, 1], at[:, 0]]
     assert (np.abs(colours - [255, 0, 0]) <= 2).all()
-
-
-def test_a_canvas_for_a_mesh_export_is_refused(tmp_path):
-    out = tmp_path / "o.glb"
-    code, err = run_cli("deform", bent(tmp_path, 40), "-o", out, "--canvas", "fit")
-    assert code == 2 and "--canvas is for pictures" in err and not out.exists()

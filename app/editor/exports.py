@@ -46,7 +46,7 @@ class ExportsController:
             return False
         anim = s.animation(s.ready_objects())
         error, still = run_animation_export(self.w, path, anim, self.session.deform_problem(),
-                                            parent=self.w)
+                                            self.w.deform_panel.params["canvas"], parent=self.w)
         done = (f"Exported the still pose to {path}: the animation does not move" if still
                 else f"Exported {counted(anim.frames, 'frame')} to {path}")
         return self._exported(error, done)
@@ -104,10 +104,12 @@ class ExportsController:
         prepared = self.session.mesh.prepared
         job = picture_job(prepared, self.doc.to_project(), self.session.last_frame,
                           self.doc.has_alpha, background)
-        if prepared.kind == "triangle" and kind != MESH:
+        if prepared.kind == "triangle":
             canvas = self.w.deform_panel.params["canvas"]
+            if canvas == "auto":  # a mesh is in the image's coordinates unless told
+                canvas = "image" if kind == MESH else default_canvas(background)
             try:
-                job.fit(default_canvas(background) if canvas == "auto" else canvas)
+                job.fit(canvas)
             except UserError as exc:
                 return self._exported(str(exc), "")
         error = export_picture(self.w, path, job, background, parent=self.w)
