@@ -16,6 +16,19 @@ def member(params, lo, hi):
     return (rotation(np.array([phi]))[0] @ np.diag([t, t / rho]) @ rotation(np.array([psi]))[0])
 
 
+def distance(params, J):
+    """``||J - member(params)||^2`` and its gradient in ``(t, rho, phi, psi)`` (a
+    rotation's derivative is the rotation by a further quarter turn)."""
+    t, rho, phi, psi = params
+    R_phi, R_psi, dR_phi, dR_psi = rotation(np.array([phi, psi, phi + np.pi / 2,
+                                                      psi + np.pi / 2]))
+    S = np.diag([t, t / rho])
+    E = J - R_phi @ S @ R_psi
+    parts = (R_phi @ np.diag([1.0, 1.0 / rho]) @ R_psi, R_phi @ np.diag([0.0, -t / rho ** 2])
+             @ R_psi, dR_phi @ S @ R_psi, R_phi @ S @ dR_psi)
+    return np.sum(E ** 2), np.array([-2 * np.sum(E * d) for d in parts])
+
+
 def brute_force(J, lam):
     in_as, alpha, beta = allowed_set_params(np.array([lam]), LS, LR)
     if in_as[0]:
@@ -31,7 +44,7 @@ def brute_force(J, lam):
         x0 = [rng.uniform(0.1, 3), rng.uniform(*np.clip(ratio, 0.2, 5)),
               rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi, np.pi)]
         x0[0] = np.clip(x0[0], t_bounds[0], t_bounds[1] or np.inf)
-        res = minimize(lambda p: np.sum((J - member(p, *ratio)) ** 2), x0, method="L-BFGS-B",
+        res = minimize(distance, x0, args=(J,), jac=True, method="L-BFGS-B",
                        bounds=[t_bounds, ratio, (None, None), (None, None)])
         best = min(best, res.fun)
     return best

@@ -26,6 +26,9 @@ def brute_force(D1, E1, D2, E2, lo_ratio_axis, psi_q):
     def f(v):
         return gamma_objective(v[0], v[1], D1, E1, D2, E2)
 
+    def grad(v):
+        return np.array([2 * D1 * v[0] - 2 * E1, 2 * D2 * v[1] - 2 * E2])
+
     if lo_ratio_axis == 0:
         cons = [{"type": "ineq", "fun": lambda v: v[0] - v[1]},
                 {"type": "ineq", "fun": lambda v: psi_q * v[1] - v[0]}]
@@ -34,14 +37,14 @@ def brute_force(D1, E1, D2, E2, lo_ratio_axis, psi_q):
                 {"type": "ineq", "fun": lambda v: psi_q * v[0] - v[1]}]
     best = np.inf
     for start in ([0.0, 0.0], [1.0, 1.0], [psi_q, 1.0], [1.0, psi_q], [5.0, 3.0]):
-        res = minimize(f, start, method="SLSQP", bounds=[(0, None), (0, None)],
+        res = minimize(f, start, jac=grad, method="SLSQP", bounds=[(0, None), (0, None)],
                        constraints=cons, options={"ftol": 1e-14, "maxiter": 500})
         if res.success:
             best = min(best, res.fun)
     return best
 
 
-@settings(max_examples=BUDGET * 5, deadline=None)
+@settings(max_examples=BUDGET * 15, deadline=None)
 @given(positive, finite, positive, finite, st.floats(1.0, 6.0))
 def test_cone_projection_matches_brute_force(D1, E1, D2, E2, psi_q):
     a, b = project_cone(D1, E1, D2, E2, psi_q)
@@ -52,7 +55,7 @@ def test_cone_projection_matches_brute_force(D1, E1, D2, E2, psi_q):
     assert ours <= ref + 1e-7 * (1 + abs(ref))
 
 
-@settings(max_examples=BUDGET * 4, deadline=None)
+@settings(max_examples=BUDGET * 10, deadline=None)
 @given(positive, finite, positive, finite, st.floats(0.0, 1.0), st.floats(0.2, 5.0),
        st.floats(1.0, 3.0), st.floats(0.0, 20.0))
 def test_local_step_both_axis_orders(D1, E1, D2, E2, lam, r, gamma, beta):
