@@ -78,6 +78,23 @@ class FrameResult:
     fold_free: bool | None = None
 
 
+def frame_targets(targets_at: Callable[[int], np.ndarray], frames: range
+                  ) -> Iterator[tuple[int, np.ndarray, bool]]:
+    """Each frame, its targets (``targets_at(frame)``), and whether it needs a solve of
+    its own: a held pose (the same targets as the frame before) reuses that frame's."""
+    prev_targets = None
+    for f in frames:
+        targets = targets_at(f)
+        yield f, targets, prev_targets is None or not np.array_equal(targets, prev_targets)
+        prev_targets = targets
+
+
+def frame_result(frame: int, targets: np.ndarray, res) -> FrameResult:
+    """The :class:`FrameResult` of ``frame`` from a deformation solver's result ``res``."""
+    return FrameResult(frame, targets, res.vertices, res.iterations, bool(res.converged),
+                       int(getattr(res, "flipped", 0)), getattr(res, "fold_free", None))
+
+
 def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.ndarray],
                  frames: range) -> Iterator[FrameResult]:
     """Solve each frame from its targets alone (``targets_at(frame)``, for instance an
@@ -85,13 +102,11 @@ def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.nd
 
     ``solve(targets)`` is a deformation solver's ``solve`` from its own start (LSCM), so
     a frame equals a still of the same targets, whatever came before it; a held pose
-    (the same targets as the frame before) reuses that frame's solution.
+    (the same targets as the frame before) reuses that frame's solution
+    (:func:`frame_targets`).
     """
-    prev_targets, res = None, None
-    for f in frames:
-        targets = targets_at(f)
-        if prev_targets is None or not np.array_equal(targets, prev_targets):
+    res = None
+    for f, targets, new in frame_targets(targets_at, frames):
+        if new:
             res = solve(targets)
-        prev_targets = targets
-        yield FrameResult(f, targets, res.vertices, res.iterations, bool(res.converged),
-                          int(getattr(res, "flipped", 0)), getattr(res, "fold_free", None))
+        yield frame_result(f, targets, res)

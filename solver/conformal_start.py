@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .limits import MAX_SCHUR_ENTRIES
-from .linear import ReducedSystem, RefixedSystem, factor, schur_size
+from .linear import Factor, ReducedSystem, RefixedSystem, schur_size
 from .trimesh import TriMesh, gradient_operators, triangle_areas, triangulate
 
 #: About how many vertices the coarse LSCM start's mesh has (used on meshes with at
@@ -75,7 +75,7 @@ class ConformalStart:
         # they ask more than a coarse mesh can give
         weight = COARSE_PENALTY * float(self.Q.diagonal().mean())
         out._pull = (weight * B.T).tocsr()
-        out._factor = factor(self.Q + weight * (B.T @ B), "the coarse LSCM start's system")
+        out._factor = Factor(self.Q + weight * (B.T @ B), "the coarse LSCM start's system")
         # where each handle's point sits in the coarse mesh, against its vertex (0 unless
         # clamped onto the coarse mesh)
         out._located = rows @ self.coarse.points - self.points[held]

@@ -26,13 +26,27 @@ class SingularSystemError(ValueError):
     """A linear system that cannot be factored or solved (it is singular)."""
 
 
-def factor(matrix: sp.spmatrix, what: str) -> qdldl.Solver:
+class Factor:
     """QDLDL's ``L D L^T`` factor of the symmetric quasi-definite ``matrix`` (it reads the
-    upper triangle), or a :class:`SingularSystemError` naming ``what``."""
-    try:
-        return qdldl.Solver(sp.csc_matrix(matrix))
-    except RuntimeError:  # QDLDL's only report of a zero pivot
-        raise SingularSystemError(f"{what} is singular and cannot be factored") from None
+    upper triangle), or a :class:`SingularSystemError` naming ``what``.
+
+    It pickles as its matrix and is factored again when unpickled (QDLDL's own object
+    does not pickle): the same matrix gives the same factor, so a solver sent to another
+    process solves there exactly as here."""
+
+    def __init__(self, matrix: sp.spmatrix, what: str):
+        self._matrix, self._what = sp.csc_matrix(matrix), what
+        try:
+            self._solver = qdldl.Solver(self._matrix)
+        except RuntimeError:  # QDLDL's only report of a zero pivot
+            raise SingularSystemError(f"{what} is singular and cannot be factored") from None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """The solution for one right-hand side (F,) (the GIL is released meanwhile)."""
+        return self._solver.solve(b)
+
+    def __reduce__(self):
+        return Factor, (self._matrix, self._what)
 
 
 def _spread(indices: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
@@ -69,7 +83,7 @@ class ReducedSystem:
             raise ValueError("every unknown is fixed")
         rows = self.L[self.free]
         self.L_fc = rows[:, self.fixed].tocsr()
-        self._factor = factor(rows[:, self.free], "the system with its fixed unknowns")
+        self._factor = Factor(rows[:, self.free], "the system with its fixed unknowns")
         #: ``L_ff^-1`` of the last RefixedSystem's columns of ``G`` (inverse_columns)
         self._columns: dict[tuple[str, int], np.ndarray] = {}
 

@@ -159,8 +159,8 @@ def test_an_export_keeps_no_frame_results(tmp_path, monkeypatch, frozen_heap):
     """The command line's export drops each frame's result once the frame is written."""
     solved, live = animating.frames_solved, []
 
-    def watched(job, anim, progress=None):
-        for res in solved(job, anim, progress):
+    def watched(job, anim, progress=None, workers=None):
+        for res in solved(job, anim, progress, workers):
             live.append(weakref.ref(res))
             yield res
     monkeypatch.setattr(animating, "frames_solved", watched)

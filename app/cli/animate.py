@@ -112,21 +112,28 @@ def _run_animate(args: argparse.Namespace) -> None:
     mesh = None
     try:
         job = deforming.prepare_project(project, args.method, fill=args.fill)
-        canvas = args.canvas or deforming.default_canvas(background)
-        note_angles(project, job)
-        solved = None
-        if canvas == "fit":  # the canvas holds every frame: all are solved first
-            with cancel_note(args.output):
-                solved = list(animating.frames_solved(job, anim, progress_bar))
-            job.canvas = deforming.fit_canvas(image_size, [r.vertices for r in solved])
-        render = animating.frame_renderer(job, frame_size, background)
-        if args.mesh_out:
-            mesh = animating.MeshAnimationWriter(args.mesh_out, job, anim)
+        starting = animating.start_workers(job, anim)  # they load while the renderer does
     except BaseException:
         writer.abort()
         raise
-    with cancel_note(args.output):
-        done = animating.write_frames(job, anim, writer, render, progress_bar, mesh, solved)
+    with starting as workers:
+        try:
+            canvas = args.canvas or deforming.default_canvas(background)
+            note_angles(project, job)
+            solved = None
+            if canvas == "fit":  # the canvas holds every frame: all are solved first
+                with cancel_note(args.output):
+                    solved = list(animating.frames_solved(job, anim, progress_bar, workers))
+                job.canvas = deforming.fit_canvas(image_size, [r.vertices for r in solved])
+            render = animating.frame_renderer(job, frame_size, background)
+            if args.mesh_out:
+                mesh = animating.MeshAnimationWriter(args.mesh_out, job, anim)
+        except BaseException:
+            writer.abort()
+            raise
+        with cancel_note(args.output):
+            done = animating.write_frames(job, anim, writer, render, progress_bar, mesh, solved,
+                                          workers)
     _animate_done(args, job, anim, done)
     plan.remember()
 
@@ -148,8 +155,8 @@ def _animate_mesh(args: argparse.Namespace, project: Project, anim) -> None:
     mesh = animating.MeshAnimationWriter(args.mesh_out, job, anim) if args.mesh_out else None
     vertices, done = [], animating.FramesDone()
     try:
-        with cancel_note(args.output):
-            for res in animating.frames_solved(job, anim, progress_bar):
+        with cancel_note(args.output), animating.start_workers(job, anim) as workers:
+            for res in animating.frames_solved(job, anim, progress_bar, workers):
                 vertices.append(res.vertices)
                 done.add(res)
                 if mesh is not None:

@@ -107,7 +107,7 @@ def check_export_memory(kind: str, frame_size: tuple[int, int], frames: int, hel
     check_memory(what, size, frame_size, need + layered, advice)
 
 
-def _child_setup() -> Callable[[], None] | None:
+def child_setup() -> Callable[[], None] | None:
     """On Linux, a ``preexec_fn`` that has the kernel kill the child when this process (the
     thread that starts it) dies, even by SIGKILL; elsewhere the writer's cleanup kills it."""
     if not sys.platform.startswith("linux"):
@@ -123,7 +123,7 @@ def _child_setup() -> Callable[[], None] | None:
 
 
 @contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
+def signals_held() -> Iterator[None]:
     """Hold SIGINT and SIGTERM back during the block (in the main thread, where handlers
     live) and deliver them after it, so that a child process started inside is always
     recorded before a handler interrupts: a signal landing inside ``Popen`` once left an
@@ -168,11 +168,11 @@ class Ffmpeg:
             raise UserError(str(exc)) from None
         self._log = tempfile.TemporaryFile()
         try:
-            with _signals_held():
+            with signals_held():
                 self._proc = subprocess.Popen([exe, *self._args], stdin=subprocess.PIPE,
                                               stdout=subprocess.DEVNULL, stderr=self._log,
                                               start_new_session=True,
-                                              preexec_fn=_child_setup())
+                                              preexec_fn=child_setup())
         except OSError as exc:
             self._log.close()
             raise UserError(f"cannot start ffmpeg: {exc.strerror or exc}") from None

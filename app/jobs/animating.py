@@ -14,6 +14,7 @@ import numpy as np
 
 from ebd.exports.frames import FrameWriter
 from ebd.io.files import AtomicFile, write_error
+from ebd.jobs.frame_workers import FrameWorkers, worker_count
 from ebd.project.timeline import Animation
 from ebd.solver.animation import FrameResult, solve_frames
 
@@ -41,16 +42,27 @@ def frame_renderer(job, size: tuple[int, int] | None, background: str):
     return render
 
 
+def start_workers(job, anim: Animation) -> FrameWorkers | contextlib.nullcontext:
+    """Worker processes started now to solve ``anim``'s frames of ``job`` (their
+    :func:`worker_count`), or, where solving here is faster, a context holding None; for a
+    ``with`` block around :func:`frames_solved` and whatever is made meanwhile."""
+    count = worker_count(anim.frames, len(job.mesh.points))
+    return FrameWorkers(job.prepared.solver, count) if count else contextlib.nullcontext()
+
+
 def frames_solved(job, anim: Animation,
-                  progress: Callable[[int, int, object], bool] | None = None
-                  ) -> Iterator[FrameResult]:
-    """Solve every frame, each from its own targets, in order.
+                  progress: Callable[[int, int, object], bool] | None = None,
+                  workers: FrameWorkers | None = None) -> Iterator[FrameResult]:
+    """Solve every frame, each from its own targets, in order: here, or ahead on
+    ``workers`` (:func:`start_workers`), which give the same frames to the bit.
 
     ``progress(done, total, frame_result)`` is called after each frame has been
     used; when it returns False, KeyboardInterrupt is raised.
     """
-    for done, res in enumerate(solve_frames(job.prepared.solve, anim.targets,
-                                            range(anim.frames)), 1):
+    frames = range(anim.frames)
+    results = (solve_frames(job.prepared.solve, anim.targets, frames) if workers is None
+               else workers.solve_frames(anim.targets, frames))
+    for done, res in enumerate(results, 1):
         yield res
         if progress is not None and progress(done, anim.frames, res) is False:
             raise KeyboardInterrupt
@@ -146,14 +158,15 @@ class MeshAnimationWriter:
 def write_frames(job, anim: Animation, writer: FrameWriter,
                  render: Callable[[np.ndarray], np.ndarray],
                  progress: Callable[[int, int, object], bool] | None = None,
-                 mesh: MeshAnimationWriter | None = None, solved=None) -> FramesDone:
-    """Solve (:func:`frames_solved`; or take the results ``solved`` already, which a fit
-    canvas needs first), render and write every frame (and its vertices to ``mesh``),
-    each handed on as it comes; a cancel through ``progress`` aborts the export, which
-    leaves nothing. Returns what was done."""
+                 mesh: MeshAnimationWriter | None = None, solved=None,
+                 workers: FrameWorkers | None = None) -> FramesDone:
+    """Solve (:func:`frames_solved`, on ``workers`` if given; or take the results
+    ``solved`` already, which a fit canvas needs first), render and write every frame
+    (and its vertices to ``mesh``), each handed on as it comes; a cancel through
+    ``progress`` aborts the export, which leaves nothing. Returns what was done."""
     done = FramesDone()
     try:
-        for res in frames_solved(job, anim, progress) if solved is None else solved:
+        for res in frames_solved(job, anim, progress, workers) if solved is None else solved:
             writer.add(render(res.vertices))
             if mesh is not None:
                 mesh.add(res)
