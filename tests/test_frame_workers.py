@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from ebd.errors import UserError
 from ebd.exports.frames import FrameWriter
 from ebd.jobs import animating, deforming, frame_workers
 from ebd.jobs.frame_workers import FrameWorkers
@@ -154,3 +155,23 @@ def test_workers_die_with_a_killed_export(tmp_path):
         proc.kill()
     for pid in workers:
         wait_for(lambda pid=pid: gone(pid), "a worker to die with its parent", timeout=10)
+
+
+def test_a_png_frame_that_fails_on_its_thread_fails_the_export_and_leaves_nothing(
+        tmp_path, monkeypatch):
+    saved, save = [], Image.Image.save
+
+    def full_disk(image, path, *args, **kwargs):
+        if saved:
+            raise OSError(28, "No space left on device")
+        saved.append(path)
+        save(image, path, *args, **kwargs)
+    monkeypatch.setattr(Image.Image, "save", full_disk)
+    writer = FrameWriter(tmp_path / "frames/", 12)
+    frame = np.zeros((8, 8, 4), np.uint8)
+    writer.add(frame)
+    writer.add(frame)  # the first is written meanwhile
+    with pytest.raises(UserError, match="No space left"):
+        writer.add(frame)  # the second's error, raised here
+    writer.abort()
+    assert len(saved) == 1 and os.listdir(tmp_path) == []

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 from fractions import Fraction
 from pathlib import Path
 from typing import BinaryIO, Callable, Iterator
@@ -263,7 +264,8 @@ class FrameWriter:
     A GIF or MP4 replaces ``path`` atomically. PNG frames go into a new folder,
     an empty one, or one that holds only an earlier frames export (see
     :func:`earlier_frames`); only that export's files are replaced, each whole,
-    and nothing else in the folder is ever touched.
+    and nothing else in the folder is ever touched. A PNG frame is compressed on a
+    thread of its own while the next is drawn (zlib lets go of the GIL), one at a time.
     """
 
     def __init__(self, path: str | Path, fps: float):
@@ -275,6 +277,9 @@ class FrameWriter:
         self._mp4: Ffmpeg | None = None
         self._file: AtomicFile | None = None
         self._tmp: Path | None = None
+        #: The PNG frame being written, on :attr:`_png_thread`.
+        self._png: Future | None = None
+        self._png_thread: ThreadPoolExecutor | None = None
         if self.kind != "png":
             self.path = check_writable(path)
             self._file = AtomicFile(self.path)
@@ -302,7 +307,12 @@ class FrameWriter:
 
     def _add(self, rgba: np.ndarray) -> None:
         if self.kind == "png":
-            to_pil(rgba, True).save(self._tmp / f"frame_{self.count:05d}.png")
+            image = to_pil(rgba, True)
+            self._png_written()
+            if self._png_thread is None:
+                self._png_thread = ThreadPoolExecutor(1, thread_name_prefix="ebd-png")
+            self._png = self._png_thread.submit(image.save,
+                                                self._tmp / f"frame_{self.count:05d}.png")
         elif self.kind == "gif":
             if self._gif is None:
                 self._gif_file = open(self._file.tmp, "wb")  # noqa: SIM115 - closed by commit
@@ -340,9 +350,24 @@ class FrameWriter:
             self._file.commit()
         else:
             try:
+                self._png_written()
                 self._commit_frames()
             except OSError as exc:
                 raise write_error(self.path, exc) from None
+            finally:
+                self._end_png_thread()
+
+    def _png_written(self) -> None:
+        """Wait for the PNG frame being written; its error raised here."""
+        png, self._png = self._png, None
+        if png is not None:
+            png.result()
+
+    def _end_png_thread(self) -> None:
+        """End the PNG thread, once the frame it writes is written."""
+        if self._png_thread is not None:
+            self._png_thread.shutdown()
+            self._png_thread, self._png = None, None
 
     def _commit_frames(self) -> None:
         new = sorted(os.listdir(self._tmp))
@@ -364,6 +389,7 @@ class FrameWriter:
 
     def abort(self) -> None:
         """Drop everything written so far."""
+        self._end_png_thread()  # the frame being written first
         if self._mp4 is not None:
             self._mp4.kill()
         if self._gif_file is not None:
