@@ -193,11 +193,24 @@ class SolverSession(QObject):
         self.canvas.set_vertices(frame.vertices, frame.seq, frame.flipped, frame.output_size,
                                  settled=frame.converged)
         if self.doc.mode == "deform":
-            moved = np.abs(frame.vertices - self.mesh.rest).max(initial=0.0) > 0.5
-            self.canvas.show_vacated(moved or self.doc.backdrop is not None)
+            self._show_vacated(frame.vertices)
         elif frame.output_size != shown_size:
             self.canvas.fit()  # a new output size: the view fits it
         self.frame_shown.emit(frame)
+
+    def show_pose(self, vertices: np.ndarray) -> None:
+        """Show a deformation's vertices solved apart from the current request (a settled
+        frame that playback kept) on the current mesh."""
+        if self.closed or self.mesh is None:
+            return
+        self.canvas.set_vertices(vertices, self.canvas.shown_seq)
+        self._show_vacated(vertices)
+
+    def _show_vacated(self, vertices: np.ndarray) -> None:
+        """The fill of the vacated areas under the mesh once the object moves (or the
+        backdrop of layered input)."""
+        moved = np.abs(vertices - self.mesh.rest).max(initial=0.0) > 0.5
+        self.canvas.show_vacated(moved or self.doc.backdrop is not None)
 
     def _poses_ready(self, generation: int, poses: dict) -> None:
         if not self.closed and generation == self.generation:

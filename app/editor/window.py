@@ -32,6 +32,7 @@ from ebd.editor.keyframes import KeyframesController
 from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
+from ebd.editor.playback import PlaybackController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
@@ -93,6 +94,7 @@ class MainWindow(QMainWindow):
         self.params = ParamsController(self)
         build_panels(self)
         self.keyframes = KeyframesController(self)
+        self.playback = PlaybackController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)

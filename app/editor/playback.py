@@ -1,0 +1,184 @@
+"""Playback of the settled frames: a cache of frames solved to the end (as an export solves
+them), filled by the solver thread a few frames ahead of the playhead, and a clock that
+shows the frame due at the project's fps and counts the frames it drops.
+
+While playing, the playhead and the handles move without asking the solver for a
+preview (it fills the cache instead); pausing scrubs to the frame shown, as a click on the
+timeline does.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from PySide6.QtCore import QObject
+from superqt.utils import signals_blocked
+
+if TYPE_CHECKING:  # for the annotations only
+    from ebd.editor.window import MainWindow
+
+#: Frames asked of the solver thread at once (it answers with all of them).
+AHEAD = 4
+#: The most bytes of vertices the cache holds; frames past it are dropped while playing.
+CACHE_BYTES = 256 * 2 ** 20
+
+
+class PlaybackClock:
+    """Which frame is due at a time when playing ``n_frames`` in a loop at ``fps`` from
+    ``frame`` (at time ``start``, seconds), and the frames dropped: those due that were not
+    shown, because a tick came late or the frame was not solved yet."""
+
+    def __init__(self, fps: float, n_frames: int, frame: int, start: float):
+        self.fps, self.n_frames, self.first, self.start = fps, n_frames, frame, start
+        self._due = 0  # frames due since the start (the first is due at once)
+        self.shown = 0
+        self.dropped = 0
+
+    def tick(self, now: float, ready: Callable[[int], bool]) -> int | None:
+        """The frame to show at ``now`` (seconds), or None to keep the picture shown;
+        ``ready(frame)`` says whether a frame is solved. The first tick shows the start
+        frame when it is ready."""
+        # a tick a rounding error early is on time
+        due = max(int(math.floor((now - self.start) * self.fps + 1e-6)), 0) + 1
+        if due <= self._due:
+            return None  # no new frame is due yet
+        self.dropped += due - self._due - 1  # due between two ticks: never shown
+        self._due = due
+        frame = (self.first + due - 1) % self.n_frames
+        if not ready(frame):
+            self.dropped += 1
+            return None
+        self.shown += 1
+        return frame
+
+
+class SettledFrames:
+    """Settled vertices of one setup of the solver (a :class:`SolverSession` generation),
+    by frame and handle targets: an edit that changes a frame's targets misses it, and a
+    new setup (a new mesh, new handles, other parameters) empties the cache."""
+
+    def __init__(self, limit_bytes: int = CACHE_BYTES):
+        self.generation: int | None = None
+        self.limit_bytes = limit_bytes
+        self._frames: dict[tuple, np.ndarray] = {}
+        self._bytes = 0
+
+    @staticmethod
+    def key(frame: int, targets: np.ndarray) -> tuple:
+        """The key of a frame's pose (distinct from the onion skin's keyframe keys)."""
+        return ("playback", frame, np.asarray(targets, np.float64).tobytes())
+
+    def use(self, generation: int) -> None:
+        """Hold frames of ``generation``: another empties the cache."""
+        if generation != self.generation:
+            self.generation, self._frames, self._bytes = generation, {}, 0
+
+    def get(self, key: tuple) -> np.ndarray | None:
+        return self._frames.get(key)
+
+    def full(self) -> bool:
+        """Whether no more frames fit."""
+        return self._bytes >= self.limit_bytes
+
+    def add(self, key: tuple, vertices: np.ndarray) -> None:
+        """Keep a frame's vertices, while they fit."""
+        if key not in self._frames and not self.full():
+            self._frames[key] = vertices
+            self._bytes += vertices.nbytes
+
+
+class PlaybackController(QObject):
+    """Plays the window's timeline from :class:`SettledFrames`: the timeline's timer (at the
+    project's fps) ticks a :class:`PlaybackClock`; pausing reports the frames dropped."""
+
+    def __init__(self, window: MainWindow):
+        super().__init__(window)
+        self.w = window
+        self.frames = SettledFrames()
+        self.clock: PlaybackClock | None = None
+        self._asked: set[tuple] = set()
+        #: What the last playback dropped, as the status bar said it.
+        self.report = ""
+        timeline = window.timeline
+        timeline.timer.timeout.disconnect(timeline._tick)  # the clock moves the playhead
+        timeline.timer.timeout.connect(self.tick)
+        timeline.play.toggled.connect(self.toggle)
+        window.session.poses_ready.connect(self._poses_ready)
+
+    @property
+    def playing(self) -> bool:
+        return self.clock is not None
+
+    def toggle(self, on: bool, now: float | None = None) -> None:
+        """Start playing from the current frame, or pause and say what was dropped."""
+        s = self.w.doc.state
+        if on and self.w.doc.mode == "deform" and s.keyframes:
+            self.clock = PlaybackClock(s.fps, s.n_frames, self.w.keyframes.current_frame,
+                                       time.monotonic() if now is None else now)
+            self.frames.use(self.w.session.generation)
+            self._ask()
+            self.tick(now)
+            return
+        clock, self.clock = self.clock, None
+        if clock is not None:
+            self.report = (f"Played {clock.shown} settled frames at {clock.fps:g} fps, "
+                           f"dropped {clock.dropped}")
+            self.w.statusBar().showMessage(self.report, 8000)
+            self.w.timeline.set_frame(self.w.timeline.bar.frame)  # the paused frame, settled
+
+    def tick(self, now: float | None = None) -> None:
+        """Show the frame due now, if it is solved (without keyframes, only move the
+        playhead on)."""
+        clock, session, timeline = self.clock, self.w.session, self.w.timeline
+        if clock is None:
+            if timeline.play.isChecked():
+                timeline.set_frame((timeline.bar.frame + 1) % timeline.bar.n_frames)
+            return
+        if session.mesh is None:
+            return
+        self.frames.use(session.generation)
+        frame = clock.tick(time.monotonic() if now is None else now,
+                           lambda f: self.frames.get(self._key(f)) is not None)
+        if frame is not None:
+            self.w.doc.state.show_frame(frame)  # the handles follow, without a preview solve
+            with signals_blocked(timeline):
+                timeline.set_frame(frame)
+            session.show_pose(self.frames.get(self._key(frame)))
+        self._ask()
+
+    def _key(self, frame: int) -> tuple:
+        s = self.w.doc.state
+        return SettledFrames.key(frame, s.animation(s.ready_objects()).targets(frame))
+
+    def _ask(self) -> None:
+        """Ask the solver thread for the next frames not in the cache, from the playhead
+        on, unless it is at them already."""
+        if self.clock is None or self._asked or self.frames.full():
+            return
+        s, start = self.w.doc.state, self.w.timeline.bar.frame
+        anim = s.animation(s.ready_objects())
+        wanted = {}
+        for step in range(s.n_frames):
+            frame = (start + step) % s.n_frames
+            targets = anim.targets(frame)
+            key = SettledFrames.key(frame, targets)
+            if self.frames.get(key) is None:
+                wanted[key] = targets
+                if len(wanted) == AHEAD:
+                    break
+        if wanted:
+            self._asked = set(wanted)
+            self.w.session.post_poses(wanted)
+
+    def _poses_ready(self) -> None:
+        """Move the frames that arrived into the cache (out of the session's poses, which
+        the onion skin's keyframes share), and ask for the next ones."""
+        session = self.w.session
+        self.frames.use(session.generation)
+        for key in [k for k in session.poses if k[0] == "playback"]:
+            self.frames.add(key, session.poses.pop(key))
+        self._asked = set()
+        self._ask()

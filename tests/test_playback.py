@@ -1,0 +1,69 @@
+"""The editor's playback: settled frames from a cache at the project's fps, and the frames
+it drops (the clock's counts, on given times: no test here waits on real time)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ebd.editor.playback import PlaybackClock, SettledFrames
+
+from .test_editor import SWAY, dialogs, editor, vertex_targets  # noqa: F401 - fixtures
+
+
+def test_the_clock_shows_the_frame_due_and_counts_what_it_drops():
+    clock = PlaybackClock(fps=10, n_frames=5, frame=3, start=100.0)
+    ready = lambda frame: True  # noqa: E731
+    assert clock.tick(100.0, ready) == 3  # the start frame at once
+    assert clock.tick(100.05, ready) is None  # the next is not due yet
+    assert clock.tick(100.1, ready) == 4
+    assert clock.tick(100.35, ready) == 1  # a late tick: frame 0 was due and never shown
+    assert (clock.shown, clock.dropped) == (3, 1)
+    assert clock.tick(100.4, lambda frame: frame != 2) is None  # not solved yet: dropped
+    assert clock.tick(100.45, ready) is None  # and not shown late either
+    assert clock.tick(100.5, ready) == 3  # the loop goes on
+    assert (clock.shown, clock.dropped) == (4, 2)
+
+
+def test_the_cache_misses_other_targets_and_empties_for_another_setup():
+    frames = SettledFrames(limit_bytes=3 * 16 * 10)
+    frames.use(1)
+    pose = np.zeros((10, 2))
+    a = SettledFrames.key(4, np.array([[1.0, 2.0]]))
+    frames.add(a, pose)
+    assert frames.get(a) is pose
+    assert frames.get(SettledFrames.key(4, np.array([[1.0, 2.5]]))) is None  # an edited key
+    assert frames.get(SettledFrames.key(5, np.array([[1.0, 2.0]]))) is None
+    for f in range(5):
+        frames.add(SettledFrames.key(f, np.zeros((1, 2))), pose)
+    assert frames.full() and frames.get(SettledFrames.key(3, np.zeros((1, 2)))) is None
+    frames.use(1)
+    assert frames.get(a) is pose
+    frames.use(2)  # a new mesh, new handles or parameters
+    assert frames.get(a) is None and not frames.full()
+
+
+def test_playback_shows_settled_frames_and_reports_the_dropped(editor, qtbot):
+    w = editor
+    assert w.open_path(SWAY)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    s = w.doc.state
+    s.n_frames = 6
+    s.keyframes = [(0, s.keyframes[0][1]), (5, s.keyframes[1][1])]
+    playback = w.playback
+    playback.toggle(True, now=0.0)  # as the Play button does, on the tests' clock
+    assert playback.clock.dropped == 1  # frame 0 was due before it was solved
+    keys = [playback._key(f) for f in range(6)]
+    qtbot.waitUntil(lambda: all(playback.frames.get(k) is not None for k in keys),
+                    timeout=30000)
+    for step in range(1, 7):
+        playback.tick(now=step / s.fps)
+        frame = step % 6
+        assert w.timeline.bar.frame == frame
+        assert w.canvas.vertices is playback.frames.get(keys[frame])
+        assert np.abs(w.canvas.vertices[w.mesh.handles]
+                      - vertex_targets(w, s.targets)).max() < 1e-6  # settled on its targets
+    assert (playback.clock.shown, playback.clock.dropped) == (6, 1)
+    s.interpolation = "ease"  # an edit: the in-betweens' targets change
+    assert playback.frames.get(playback._key(2)) is None
+    assert playback.frames.get(playback._key(5)) is not None  # a key's: the same targets
+    playback.toggle(False)
+    assert playback.clock is None and "dropped 1" in w.statusBar().currentMessage()
