@@ -84,8 +84,14 @@ def test_workers_give_the_serial_frames_and_files_byte_for_byte(tmp_path):
 
 def test_the_command_line_on_workers_writes_what_it_writes_alone(tmp_path, monkeypatch):
     project = two_objects(tmp_path, frames=7)
+    # a working folder whose modules a worker must not import
+    (tmp_path / "numpy.py").write_text("raise SystemExit('the working folder was imported')")
+    (tmp_path / "ebd").mkdir()
+    (tmp_path / "ebd" / "__init__.py").write_text("raise SystemExit('this is not ebd')")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend("")
     outputs = {}
-    for count in (0, 2):
+    for count in (0, 1):
         monkeypatch.setattr(animating, "worker_count", lambda frames, vertices, n=count: n)
         out = tmp_path / f"out{count}"
         out.mkdir()
@@ -93,7 +99,7 @@ def test_the_command_line_on_workers_writes_what_it_writes_alone(tmp_path, monke
                             out / "m.json")
         assert code == 0, err
         outputs[count] = files(out)
-    assert outputs[0] == outputs[2] and len(outputs[0]) == 2
+    assert outputs[0] == outputs[1] and len(outputs[0]) == 2
 
 
 def test_a_cancel_or_a_dead_worker_ends_the_workers(tmp_path):

@@ -47,7 +47,12 @@ def start_workers(job, anim: Animation) -> FrameWorkers | contextlib.nullcontext
     :func:`worker_count`), or, where solving here is faster, a context holding None; for a
     ``with`` block around :func:`frames_solved` and whatever is made meanwhile."""
     count = worker_count(anim.frames, len(job.mesh.points))
-    return FrameWorkers(job.prepared.solver, count) if count else contextlib.nullcontext()
+    if count:
+        try:
+            return FrameWorkers(job.prepared.solver, count)
+        except OSError:  # no Python to start (a process limit, say): solved here
+            pass
+    return contextlib.nullcontext()
 
 
 def frames_solved(job, anim: Animation,

@@ -34,6 +34,11 @@ PARALLEL_WORK = 100_000
 MAX_WORKERS = 4
 #: Solves dealt to each worker ahead of the frame being handed on.
 AHEAD = 2
+#: A worker's program: isolated (no user site, no environment, and none of the working
+#: folder's modules, which ``python -m`` would import first), on this process's own
+#: module path (its absolute folders), given after it.
+_START = ("import sys; sys.path[:] = sys.argv[1:]; "
+          "from ebd.jobs.solving_process import main; main()")
 
 
 def available_cpus() -> int:
@@ -70,7 +75,8 @@ class FrameWorkers:
             for _ in range(count):
                 with signals_held():
                     proc = subprocess.Popen(
-                        [sys.executable, "-m", "ebd.jobs.solving_process"],
+                        [sys.executable, "-I", "-c", _START,
+                         *(path for path in sys.path if os.path.isabs(path))],
                         stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                         start_new_session=True, preexec_fn=child_setup())
                     self._processes.append(proc)

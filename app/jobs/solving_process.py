@@ -1,8 +1,7 @@
-"""One frame solver process (``python -m ebd.jobs.solving_process``), the other end of
-:class:`ebd.jobs.frame_workers.FrameWorkers`: it reads a pickled solver from its standard
-input, then one frame's handle targets at a time, and writes each solve's result (or the
-error it raised) to its standard output. It imports nothing but numpy and the solver, so
-that it starts fast.
+"""One frame solver process, started by :class:`ebd.jobs.frame_workers.FrameWorkers`
+(:func:`main`): it reads a pickled solver from its standard input, then one frame's handle
+targets at a time, and writes each solve's result (or the error it raised) to its standard
+output. It imports nothing but numpy and the solver, so that it starts fast.
 """
 from __future__ import annotations
 
@@ -64,7 +63,3 @@ def main() -> None:
     replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
     serve(sys.stdin.buffer, replies)
-
-
-if __name__ == "__main__":
-    main()
