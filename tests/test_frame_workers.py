@@ -61,6 +61,7 @@ def test_workers_give_the_serial_frames_and_files_byte_for_byte(tmp_path):
     parallel.mkdir()
     here = list(animating.frames_solved(job, anim))
     with FrameWorkers(job.prepared.solver, 2) as workers:
+        workers.begin(anim.targets, range(2, 5))  # dealt for other frames: their replies go
         ahead = list(animating.frames_solved(job, anim, workers=workers))
         renderers = {background: animating.frame_renderer(job, None, background)
                      for background in ("original", "transparent")}
@@ -107,7 +108,7 @@ def test_a_cancel_or_a_dead_worker_ends_the_workers(tmp_path):
     anim = timeline.project_animation(project)
     job = deforming.prepare_project(project)
     workers = FrameWorkers(job.prepared.solver, 2)
-    processes = list(workers._processes)
+    processes = [worker.proc for worker in workers._workers]
     writer = FrameWriter(tmp_path / "out.gif", anim.fps)
     with pytest.raises(KeyboardInterrupt):
         animating.write_frames(job, anim, writer, animating.frame_renderer(job, None, "original"),
@@ -117,7 +118,7 @@ def test_a_cancel_or_a_dead_worker_ends_the_workers(tmp_path):
     with pytest.raises(RuntimeError, match="closed"):
         next(workers.solve_frames(anim.targets, range(anim.frames)))
     with FrameWorkers(job.prepared.solver, 1) as workers:
-        workers._processes[0].kill()
+        workers._workers[0].proc.kill()
         with pytest.raises(ChildProcessError, match="ended unexpectedly"):
             list(workers.solve_frames(anim.targets, range(anim.frames)))
         assert workers.count == 0

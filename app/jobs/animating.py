@@ -49,9 +49,11 @@ def start_workers(job, anim: Animation) -> FrameWorkers | contextlib.nullcontext
     count = worker_count(anim.frames, len(job.mesh.points))
     if count:
         try:
-            return FrameWorkers(job.prepared.solver, count)
+            workers = FrameWorkers(job.prepared.solver, count)
         except OSError:  # no Python to start (a process limit, say): solved here
-            pass
+            return contextlib.nullcontext()
+        workers.begin(anim.targets, range(anim.frames))  # solved while the renderer is made
+        return workers
     return contextlib.nullcontext()
 
 

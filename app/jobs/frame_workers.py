@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import queue
 import subprocess
 import sys
 import threading
@@ -32,8 +33,9 @@ from ebd.solver.linear import SingularSystemError
 PARALLEL_WORK = 100_000
 #: At most this many workers (each holds its own copy of the solver).
 MAX_WORKERS = 4
-#: Solves dealt to each worker ahead of the frame being handed on.
-AHEAD = 2
+#: Frames dealt to each worker ahead of the one handed on (their results are banked
+#: here: a few vertex arrays).
+AHEAD = 16
 #: A worker's program: isolated (no user site, no environment, and none of the working
 #: folder's modules, which ``python -m`` would import first), on this process's own
 #: module path (its absolute folders), given after it.
@@ -57,44 +59,92 @@ def worker_count(frames: int, vertices: int) -> int:
     return max(1, min(available_cpus() - 1, frames, MAX_WORKERS))
 
 
+class _Worker:
+    """One worker process and its two threads: one sends it the solver and then each
+    request queued for it, the other banks its replies, so that neither this process
+    nor the worker waits on a full pipe."""
+
+    def __init__(self, payload: bytes):
+        with signals_held():
+            self.proc = subprocess.Popen(
+                [sys.executable, "-I", "-c", _START,
+                 *(path for path in sys.path if os.path.isabs(path))],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                start_new_session=True, preexec_fn=child_setup())
+        self.requests: queue.SimpleQueue = queue.SimpleQueue()
+        self.replies: queue.SimpleQueue = queue.SimpleQueue()
+        self._threads = [threading.Thread(target=self._send, args=(payload,), daemon=True,
+                                          name="ebd-frame-worker-send"),
+                         threading.Thread(target=self._receive, daemon=True,
+                                          name="ebd-frame-worker-receive")]
+        for thread in self._threads:
+            thread.start()
+
+    def _send(self, payload: bytes) -> None:
+        try:
+            send_pickled(self.proc.stdin, payload)
+            while (targets := self.requests.get()) is not None:
+                send(self.proc.stdin, targets)
+        except OSError:  # the worker died: its replies end, which says so
+            pass
+
+    def _receive(self) -> None:
+        while True:
+            try:
+                reply = receive(self.proc.stdout)
+            except (EOFError, OSError):
+                self.replies.put(None)
+                return
+            self.replies.put(reply)
+
+    def result(self):
+        """The next solve result; the worker's error raised here as a solve here would
+        raise it (through :meth:`ebd.model.prepare.Prepared.solve`)."""
+        reply = self.replies.get()
+        if reply is None:
+            raise ChildProcessError(f"a frame solver process ended unexpectedly (exit "
+                                    f"status {self.proc.wait()})")
+        kind, value = reply
+        if kind == "done":
+            return value
+        if isinstance(value, (HandleConflict, SingularSystemError)):
+            raise UserError(str(value)) from None
+        raise value
+
+    def close(self) -> None:
+        """Kill the process, at once (it may be mid-solve), and wait for it and its
+        threads."""
+        with contextlib.suppress(OSError):
+            self.proc.kill()
+        self.proc.wait()
+        self.requests.put(None)
+        for thread in self._threads:
+            thread.join()
+        for stream in (self.proc.stdin, self.proc.stdout):
+            with contextlib.suppress(OSError):
+                stream.close()
+
+
 class FrameWorkers:
     """``count`` worker processes solving frames of ``solver`` (a deformation or scene
-    solver), started at once: they load while this process gets on with other work.
-    Each dies with this process (on Linux, even by SIGKILL) and runs in its own session,
-    so that a terminal's Ctrl+C reaches only this process, whose :meth:`close` ends them.
+    solver), started at once: they load while this process gets on with other work, and
+    with :meth:`begin` they solve the first frames meanwhile. Each dies with this process
+    (on Linux, even by SIGKILL) and runs in its own session, so that a terminal's Ctrl+C
+    reaches only this process, whose :meth:`close` ends them.
     """
 
     def __init__(self, solver, count: int):
         if count < 1:
             raise ValueError("a pool of frame workers needs at least one")
-        self._processes: list[subprocess.Popen] = []
-        #: Each worker's thread sending it the solver (while it starts) and its failure.
-        self._loading: dict[subprocess.Popen, tuple[threading.Thread, list]] = {}
+        self._workers: list[_Worker] = []
+        self._run: _Run | None = None
         payload = pickle.dumps(solver, pickle.HIGHEST_PROTOCOL)
         try:
             for _ in range(count):
-                with signals_held():
-                    proc = subprocess.Popen(
-                        [sys.executable, "-I", "-c", _START,
-                         *(path for path in sys.path if os.path.isabs(path))],
-                        stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                        start_new_session=True, preexec_fn=child_setup())
-                    self._processes.append(proc)
-                failed: list[BaseException] = []
-                thread = threading.Thread(target=self._load, args=(proc, payload, failed),
-                                          name="ebd-frame-worker-load", daemon=True)
-                thread.start()
-                self._loading[proc] = thread, failed
+                self._workers.append(_Worker(payload))
         except BaseException:
             self.close()
             raise
-
-    @staticmethod
-    def _load(proc: subprocess.Popen, payload: bytes, failed: list) -> None:
-        try:
-            send_pickled(proc.stdin, payload)
-        except OSError as exc:  # a worker that died: the first request says so
-            failed.append(exc)
 
     def __enter__(self) -> FrameWorkers:
         return self
@@ -104,81 +154,81 @@ class FrameWorkers:
 
     @property
     def count(self) -> int:
-        """The number of workers."""
-        return len(self._processes)
+        """The number of workers (none once closed)."""
+        return len(self._workers)
+
+    def begin(self, targets_at: Callable[[int], np.ndarray], frames: range) -> None:
+        """Deal the first frames of a :meth:`solve_frames` of ``targets_at`` and
+        ``frames`` now, so that they are solved while this process does other work."""
+        if not self._workers:
+            raise RuntimeError("these frame workers are closed")
+        self._run = _Run(self._workers, targets_at, frames)
+        self._run.deal()
 
     def solve_frames(self, targets_at: Callable[[int], np.ndarray],
                      frames: range) -> Iterator[FrameResult]:
         """:func:`ebd.solver.animation.solve_frames` of this solver, on the workers: each
-        frame from its own targets, a held pose reusing the frame before's, in order.
-        Left before its end, it ends the workers."""
-        if not self._processes:
-            raise RuntimeError("these frame workers are closed")
-        dealt: deque[tuple[int, np.ndarray, subprocess.Popen | None]] = deque()
-        todo = frame_targets(targets_at, frames)
-        turn, res = 0, None
-        window = AHEAD * len(self._processes)
+        frame from its own targets, a held pose reusing the frame before's, in order (the
+        run :meth:`begin` dealt, if it is of the same targets and frames). Left before its
+        end, it ends the workers."""
+        run, self._run = self._run, None
+        if run is not None and (run.targets_at, run.frames) != (targets_at, frames):
+            run.discard()  # begun for other frames
+            run = None
+        if run is None:
+            self.begin(targets_at, frames)
+            run, self._run = self._run, None
         try:
-            while True:
-                for f, targets, new in todo:
-                    proc = None
-                    if new:
-                        proc = self._processes[turn % len(self._processes)]
-                        turn += 1
-                        self._write(proc, targets)
-                    dealt.append((f, targets, proc))
-                    if len(dealt) >= window:
-                        break
-                if not dealt:
-                    return
-                f, targets, proc = dealt.popleft()
-                if proc is not None:
-                    res = self._result(proc)
-                yield frame_result(f, targets, res)
+            yield from run.results()
         except BaseException:  # an error, a cancel or a caller gone: replies may be pending
             self.close()
             raise
 
-    def _write(self, proc: subprocess.Popen, targets: np.ndarray) -> None:
-        """Send ``proc`` one frame's ``targets``, once it holds the solver."""
-        loading = self._loading.pop(proc, None)
-        if loading is not None:
-            loading[0].join()
-            if loading[1]:
-                raise self._ended(proc) from None
-        try:
-            send(proc.stdin, targets)
-        except OSError:  # a broken pipe: the worker has died
-            raise self._ended(proc) from None
-
-    def _result(self, proc: subprocess.Popen):
-        """The next solve result from ``proc``; its error raised here as a solve here
-        would raise it (through :meth:`ebd.model.prepare.Prepared.solve`)."""
-        try:
-            kind, value = receive(proc.stdout)
-        except EOFError:
-            raise self._ended(proc) from None
-        if kind == "done":
-            return value
-        if isinstance(value, (HandleConflict, SingularSystemError)):
-            raise UserError(str(value)) from None
-        raise value
-
-    @staticmethod
-    def _ended(proc: subprocess.Popen) -> ChildProcessError:
-        return ChildProcessError(f"a frame solver process ended unexpectedly (exit status "
-                                 f"{proc.wait()})")
-
     def close(self) -> None:
-        """End the workers: at once (a worker may be mid-solve) and waited for."""
-        for proc in self._processes:
-            with contextlib.suppress(OSError):
-                proc.kill()
-            proc.wait()
-            loading = self._loading.pop(proc, None)
-            if loading is not None:
-                loading[0].join()  # its pipe is broken now
-            for stream in (proc.stdin, proc.stdout):
-                with contextlib.suppress(OSError):
-                    stream.close()
-        self._processes = []
+        """End the workers."""
+        for worker in self._workers:
+            worker.close()
+        self._workers, self._run = [], None
+
+
+class _Run:
+    """One pass over an animation's frames on some workers: the frames dealt round-robin
+    (a held pose to none), at most :data:`AHEAD` per worker ahead of the one handed on."""
+
+    def __init__(self, workers: list[_Worker], targets_at: Callable[[int], np.ndarray],
+                 frames: range):
+        self.workers, self.targets_at, self.frames = workers, targets_at, frames
+        self._todo = frame_targets(targets_at, frames)
+        self._dealt: deque[tuple[int, np.ndarray, _Worker | None]] = deque()
+        self._turn = 0
+
+    def deal(self) -> None:
+        """Deal frames until the window is full or none are left."""
+        for f, targets, new in self._todo:
+            worker = None
+            if new:
+                worker = self.workers[self._turn % len(self.workers)]
+                self._turn += 1
+                worker.requests.put(targets)
+            self._dealt.append((f, targets, worker))
+            if len(self._dealt) >= AHEAD * len(self.workers):
+                return
+
+    def discard(self) -> None:
+        """Take the replies to the frames dealt, and drop them."""
+        for _, _, worker in self._dealt:
+            if worker is not None:
+                with contextlib.suppress(Exception):
+                    worker.result()
+        self._dealt.clear()
+
+    def results(self) -> Iterator[FrameResult]:
+        res = None
+        while True:
+            self.deal()
+            if not self._dealt:
+                return
+            f, targets, worker = self._dealt.popleft()
+            if worker is not None:
+                res = worker.result()
+            yield frame_result(f, targets, res)
