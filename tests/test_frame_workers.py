@@ -137,6 +137,21 @@ def test_worker_count_leaves_a_cpu_for_drawing_and_skips_little_work(monkeypatch
     assert frame_workers.worker_count(48, 5000) == 0  # no Python to start
 
 
+def test_workers_take_at_most_half_the_available_memory(tmp_path, monkeypatch):
+    each = frame_workers.WORKER_BYTES + 3 * 10 ** 6
+    monkeypatch.setattr(frame_workers, "available_memory", lambda: 5 * each)
+    assert frame_workers.affordable_workers(4, 10 ** 6) == 2
+    assert frame_workers.affordable_workers(1, 10 ** 6) == 1
+    monkeypatch.setattr(frame_workers, "available_memory", lambda: each)
+    assert frame_workers.affordable_workers(4, 10 ** 6) == 0
+    project = load_project(two_objects(tmp_path))
+    anim = timeline.project_animation(project)
+    job = deforming.prepare_project(project)
+    monkeypatch.setattr(animating, "worker_count", lambda frames, vertices: 2)
+    with animating.start_workers(job, anim) as workers:
+        assert workers is None  # none fits: the frames are solved here
+
+
 def solver_processes(pid: int) -> list[int]:
     found = []
     for child in children(pid):

@@ -50,7 +50,7 @@ def start_workers(job, anim: Animation) -> FrameWorkers | contextlib.nullcontext
     if count:
         try:
             workers = FrameWorkers(job.prepared.solver, count)
-        except OSError:  # no Python to start (a process limit, say): solved here
+        except (OSError, MemoryError):  # no Python to start, or no memory: solved here
             return contextlib.nullcontext()
         workers.begin(anim.targets, range(anim.frames))  # solved while the renderer is made
         return workers

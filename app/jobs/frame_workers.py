@@ -24,6 +24,7 @@ import numpy as np
 from ebd.errors import UserError
 from ebd.exports.frames import child_setup, signals_held
 from ebd.jobs.solving_process import receive, send, send_pickled
+from ebd.render.platform import available_memory
 from ebd.solver.animation import FrameResult, frame_result, frame_targets
 from ebd.solver.deform import HandleConflict
 from ebd.solver.linear import SingularSystemError
@@ -33,6 +34,10 @@ from ebd.solver.linear import SingularSystemError
 PARALLEL_WORK = 100_000
 #: At most this many workers (each holds its own copy of the solver).
 MAX_WORKERS = 4
+#: A worker's memory beside its solver: a Python with numpy and scipy (65 MB measured);
+#: with the solver it holds about three times the solver's pickle (88 MB at 5,000
+#: vertices, 133 MB at 20,000). Workers take at most half the memory available.
+WORKER_BYTES = 80 * 2 ** 20
 #: Frames dealt to each worker ahead of the one handed on (their results are banked
 #: here: a few vertex arrays).
 AHEAD = 16
@@ -48,6 +53,15 @@ def available_cpus() -> int:
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
+
+
+def affordable_workers(count: int, solver_bytes: int) -> int:
+    """At most ``count`` workers, as many as half the available memory holds (each
+    :data:`WORKER_BYTES` and three times its solver's pickle of ``solver_bytes``)."""
+    available = available_memory()
+    if available is None:
+        return count
+    return max(0, min(count, available // 2 // (WORKER_BYTES + 3 * solver_bytes)))
 
 
 def worker_count(frames: int, vertices: int) -> int:
@@ -126,7 +140,8 @@ class _Worker:
 
 
 class FrameWorkers:
-    """``count`` worker processes solving frames of ``solver`` (a deformation or scene
+    """``count`` worker processes (fewer where memory is short: :func:`affordable_workers`;
+    a MemoryError where none fits) solving frames of ``solver`` (a deformation or scene
     solver), started at once: they load while this process gets on with other work, and
     with :meth:`begin` they solve the first frames meanwhile. Each dies with this process
     (on Linux, even by SIGKILL) and runs in its own session, so that a terminal's Ctrl+C
@@ -139,6 +154,9 @@ class FrameWorkers:
         self._workers: list[_Worker] = []
         self._run: _Run | None = None
         payload = pickle.dumps(solver, pickle.HIGHEST_PROTOCOL)
+        count = affordable_workers(count, len(payload))
+        if count < 1:
+            raise MemoryError("no memory for a frame worker")
         try:
             for _ in range(count):
                 self._workers.append(_Worker(payload))
