@@ -35,6 +35,7 @@ from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
 from ebd.editor.pins import PinAngleController
+from ebd.editor.playback import PlaybackController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import autosave_seconds, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
@@ -99,6 +100,7 @@ class MainWindow(QMainWindow):
         build_panels(self)
         self.keyframes = KeyframesController(self)
         self.pins = PinAngleController(self)
+        self.playback = PlaybackController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
