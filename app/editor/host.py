@@ -26,6 +26,7 @@ class EditorWindow(Protocol):
     objects: Any  # the ObjectsController
     exports: Any  # the ExportsController
     params: Any  # the ParamsController
+    keyframes: Any  # the KeyframesController
     timeline: Any  # the Timeline widget
     timeline_dock: QDockWidget
     deform_panel: Any  # the DeformPanel

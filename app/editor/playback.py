@@ -11,14 +11,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 from PySide6.QtCore import QObject
 from superqt.utils import signals_blocked
 
-if TYPE_CHECKING:  # for the annotations only
-    from ebd.editor.window import MainWindow
+from ebd.editor.host import EditorWindow
 
 #: Frames asked of the solver thread at once (it answers with all of them).
 AHEAD = 4
@@ -94,7 +92,7 @@ class PlaybackController(QObject):
     """Plays the window's timeline from :class:`SettledFrames`: the timeline's timer (at the
     project's fps) ticks a :class:`PlaybackClock`; pausing reports the frames dropped."""
 
-    def __init__(self, window: MainWindow):
+    def __init__(self, window: EditorWindow):
         super().__init__(window)
         self.w = window
         self.frames = SettledFrames()
