@@ -14,7 +14,7 @@ from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, whole
 from ebd.project.document import MAX_DEPTH, Project
-from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
+from ebd.project.masks import MASK_VERSIONS, MASKS, MaskEdits, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline, object_animation
 from ebd.solver.deform import METHODS as DEFORM_METHODS
@@ -50,7 +50,7 @@ class EditError(ValueError):
 
 
 @dataclass
-class EditState:
+class EditState(MaskEdits):
     """What undo and redo restore: the objects, which one the tools edit, and the
     settings the objects share. ``contour``, ``rest``, ``targets``, ``keyframes`` and
     the active object's other attributes read and set that object's."""
@@ -492,32 +492,3 @@ class EditState:
         for i in keyed:
             self.objects[i].targets = [as_point(q) for q in self.animation([i]).targets(frame)]
         return bool(keyed)
-
-    # --- the protect mask ----------------------------------------------------------------
-    def mask_to_paint(self, size: tuple[int, int], name: str = "protect") -> np.ndarray:
-        """A copy of the mask ``name`` (:data:`MASKS`; empty when none, uint8 of the
-        image's ``size``) that becomes the state's, for a brush stroke to paint into:
-        arrays handed out before, to a solver or an undo step, stay as they were."""
-        w, h = size
-        mask = getattr(self, name)
-        mask = np.zeros((h, w), np.uint8) if mask is None else mask.copy()
-        setattr(self, name, mask)
-        self.masks_changed()
-        return mask
-
-    def masks_changed(self) -> None:
-        """Say that a mask was set or painted (:attr:`mask_version`)."""
-        self.mask_version = next(MASK_VERSIONS)
-
-    def clear_masks(self) -> None:
-        """Remove the protect and keep masks."""
-        self.protect = self.keep = None
-        self.masks_changed()
-
-    def add_to_mask(self, weights: np.ndarray, name: str = "protect") -> None:
-        """Paint ``weights`` (H, W) in [0, 1] into the mask ``name`` (the larger wins)."""
-        h, w = weights.shape
-        mask = self.mask_to_paint((w, h), name)
-        np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
-        self.masks_changed()
-

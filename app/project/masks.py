@@ -38,3 +38,39 @@ def mask_from_png(text: str, size: tuple[int, int], path: Path, name: str = "pro
         raise UserError(f"project {path}: the {name} mask is {im.size[0]}x{im.size[1]}, "
                         f"the image {size[0]}x{size[1]}")
     return np.array(im.convert("L"), np.uint8)
+
+
+class MaskEdits:
+    """The edits of a state's resize masks (its ``protect`` and ``keep`` arrays, None for
+    none, and its ``mask_version``): the editor's state takes them in."""
+
+    protect: np.ndarray | None
+    keep: np.ndarray | None
+    mask_version: int
+
+    def mask_to_paint(self, size: tuple[int, int], name: str = "protect") -> np.ndarray:
+        """A copy of the mask ``name`` (:data:`MASKS`; empty when none, uint8 of the
+        image's ``size``) that becomes the state's, for a brush stroke to paint into:
+        arrays handed out before, to a solver or an undo step, stay as they were."""
+        w, h = size
+        mask = getattr(self, name)
+        mask = np.zeros((h, w), np.uint8) if mask is None else mask.copy()
+        setattr(self, name, mask)
+        self.masks_changed()
+        return mask
+
+    def masks_changed(self) -> None:
+        """Say that a mask was set or painted (:attr:`mask_version`)."""
+        self.mask_version = next(MASK_VERSIONS)
+
+    def clear_masks(self) -> None:
+        """Remove the protect and keep masks."""
+        self.protect = self.keep = None
+        self.masks_changed()
+
+    def add_to_mask(self, weights: np.ndarray, name: str = "protect") -> None:
+        """Paint ``weights`` (H, W) in [0, 1] into the mask ``name`` (the larger wins)."""
+        h, w = weights.shape
+        mask = self.mask_to_paint((w, h), name)
+        np.maximum(mask, np.round(weights * 255.0).astype(np.uint8), out=mask)
+        self.masks_changed()
