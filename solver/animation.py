@@ -53,15 +53,7 @@ def interpolate_targets(keys: list[Keyframe], frame: float,
         return (1.0 - t) * p1 + t * p2
     p0 = pts[i - 1] if i > 0 else p1
     p3 = pts[i + 2] if i + 2 < len(pts) else p2
-    # the spline as a weighted sum of the keys: the weights sum to 1 and each lies in
-    # [-2/27, 1], so no single term can overflow where the keys are finite
-    t2, t3 = t * t, t * t * t
-    weights = 0.5 * np.array([-t + 2.0 * t2 - t3, 2.0 - 5.0 * t2 + 3.0 * t3,
-                              t + 4.0 * t2 - 3.0 * t3, t3 - t2])
-    with np.errstate(over="ignore"):  # only the final sum of keys near 1e308 can overflow
-        out = sum(w * p for w, p in zip(weights, (p0, p1, p2, p3)))
-    limit = np.finfo(np.float64).max
-    return np.clip(out, -limit, limit)
+    return catmull_rom(p0, p1, p2, p3, t)
 
 
 @dataclass
@@ -110,3 +102,16 @@ def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.nd
         if new:
             res = solve(targets)
         yield frame_result(f, targets, res)
+
+
+def catmull_rom(p0, p1, p2, p3, t: float):
+    """The uniform Catmull-Rom spline through p1 (t = 0) and p2 (t = 1), as a weighted sum
+    of the four keys: the weights sum to 1 and each lies in [-2/27, 1], so no single term
+    can overflow where the keys are finite."""
+    t2, t3 = t * t, t * t * t
+    weights = 0.5 * np.array([-t + 2.0 * t2 - t3, 2.0 - 5.0 * t2 + 3.0 * t3,
+                              t + 4.0 * t2 - 3.0 * t3, t3 - t2])
+    with np.errstate(over="ignore"):  # only the final sum of keys near 1e308 can overflow
+        out = sum(w * p for w, p in zip(weights, (p0, p1, p2, p3)))
+    limit = np.finfo(np.float64).max
+    return np.clip(out, -limit, limit)

@@ -74,13 +74,18 @@ def test_objects_overlap_in_the_order_their_depths_give(editor, qtbot, tmp_path)
     assert len(project.objects) == 2 and list(project.objects[0].depths()) == [1.0, 1.0]
 
 
-def test_an_alt_drag_turns_a_handle(editor, qtbot, tmp_path):
-    w = editor
+def two_handles_on_the_red_square(w, qtbot, tmp_path):
+    """The red square outlined, with handles at (50, 100) and (120, 100), settled."""
     w.open_path(tmp_path / squares_image(tmp_path))
     draw(w, RED_SQUARE)
     for p in [(50, 100), (120, 100)]:
         click(w.canvas, p)
     settle(w, qtbot, 2)
+    return w
+
+
+def test_an_alt_drag_turns_a_handle(editor, qtbot, tmp_path):
+    w = two_handles_on_the_red_square(editor, qtbot, tmp_path)
     # grab to the right of the handle, then go round to above it: 90 degrees
     mouse(w.canvas, "press", (50, 100), modifiers=Qt.AltModifier)
     for a in np.radians(np.linspace(0, 90, 10)):
@@ -122,12 +127,7 @@ def ring_point(w, centre, degrees: float) -> np.ndarray:
 
 
 def test_the_rotation_ring_and_the_angle_field_turn_a_handle(editor, qtbot, tmp_path):
-    w = editor
-    w.open_path(tmp_path / squares_image(tmp_path))
-    draw(w, RED_SQUARE)
-    for p in [(50, 100), (120, 100)]:
-        click(w.canvas, p)
-    settle(w, qtbot, 2)
+    w = two_handles_on_the_red_square(editor, qtbot, tmp_path)
     click(w.canvas, (50, 100))  # the handle alone is selected: its ring shows
     field = w.pins.field
     assert w.tools["handles"].selected == {0} and field.fixed.isEnabled()

@@ -22,11 +22,11 @@ from ebd.project.easing import (
     LEGACY_EASINGS,
     LINEAR,
     Easing,
-    catmull_rom,
     parse_easing,
     progress,
     shorter_turn,
 )
+from ebd.solver.animation import catmull_rom
 
 HANDLE, BONE, PIN = "handle", "bone", "pin"
 CHANNELS = (HANDLE, BONE, PIN)

@@ -21,8 +21,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from ebd.errors import UserError
 from ebd.io.values import number
 
@@ -98,7 +96,7 @@ def bezier_parameter(x1: float, x2: float, t: float) -> float:
 
 def progress(easing: Easing, t: float) -> float:
     """The progress at time ``t`` in [0, 1] between two keys (``catmull-rom``: ``t``; the
-    spline itself is :func:`catmull_rom`)."""
+    spline itself is :func:`ebd.solver.animation.catmull_rom`)."""
     kind = easing.kind
     if kind == "step":
         return 0.0
@@ -114,19 +112,6 @@ def progress(easing: Easing, t: float) -> float:
         x1, y1, x2, y2 = easing.curve
         return cubic(0.0, y1, y2, 1.0, bezier_parameter(x1, x2, t))
     return t
-
-
-def catmull_rom(p0, p1, p2, p3, t: float):
-    """The uniform Catmull-Rom spline through p1 (t = 0) and p2 (t = 1), as a weighted sum
-    of the four keys: the weights sum to 1 and each lies in [-2/27, 1], so no single term
-    can overflow where the keys are finite."""
-    t2, t3 = t * t, t * t * t
-    weights = 0.5 * np.array([-t + 2.0 * t2 - t3, 2.0 - 5.0 * t2 + 3.0 * t3,
-                              t + 4.0 * t2 - 3.0 * t3, t3 - t2])
-    with np.errstate(over="ignore"):  # only the final sum of keys near 1e308 can overflow
-        out = sum(w * p for w, p in zip(weights, (p0, p1, p2, p3)))
-    limit = np.finfo(np.float64).max
-    return np.clip(out, -limit, limit)
 
 
 def bezier_controls(easing: Easing, a: float, b: float, before: float | None = None,
