@@ -281,3 +281,18 @@ def test_reloading_a_file_now_of_another_image_asks_first(qtbot, dialogs, boxes,
     press_save(w)  # the file is the one just read: no question
     assert len(boxes.texts) == 2 and on_disk(project, HANDLE)
     close(w)
+
+
+def test_a_display_without_opengl_is_one_line_and_exit_2(tmp_path):
+    """Qt's offscreen platform without an X display has no OpenGL for the canvas: one
+    line, not a crash."""
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", XDG_DATA_HOME=str(tmp_path / "data"),
+               XDG_CONFIG_HOME=str(tmp_path / "config"))
+    env.pop("DISPLAY", None)
+    proc = subprocess.run([sys.executable, "-m", "ebd.editor.main", "--screenshot",
+                           str(tmp_path / "shot.png")], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=120)
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("ebd-editor: ")]
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "no OpenGL 3.3" in lines[0], proc.stderr
+    assert not (tmp_path / "shot.png").exists()

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from PySide6.QtGui import QSurfaceFormat
+from PySide6.QtGui import QGuiApplication, QOffscreenSurface, QOpenGLContext, QSurfaceFormat
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ebd.editor.files import SAMPLE, one_line
@@ -41,6 +41,24 @@ def start_application(name: str = "ebd-editor") -> QApplication:
     return app
 
 
+def check_opengl() -> None:
+    """A UserError, in one line, where this display gives no OpenGL 3.3 context for the
+    canvas (Qt's offscreen platform, a remote X server without GLX): Qt would crash."""
+    context = QOpenGLContext()
+    surface = QOffscreenSurface()
+    surface.create()
+    fmt = context.format() if context.create() else None
+    works = (fmt is not None and (fmt.majorVersion(), fmt.minorVersion()) >= (3, 3)
+             and surface.isValid() and context.makeCurrent(surface))
+    if works:
+        context.doneCurrent()
+    surface.destroy()
+    if not works:
+        raise UserError(f"no OpenGL 3.3 on this display (Qt platform "
+                        f"{QGuiApplication.platformName()}) for the canvas: start the editor "
+                        "on a desktop, or under Xvfb as scripts/run-editor.sh does")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ebd-editor", description=__doc__)
     parser.add_argument("path", nargs="?", metavar="IMAGE|PROJECT",
@@ -57,6 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.exit(2, f"ebd-editor: error: --backdrop: {exc}\n")
     app = start_application()
+    try:
+        check_opengl()
+    except UserError as exc:
+        print(f"ebd-editor: {exc}", file=sys.stderr)
+        return 2
     window = MainWindow()
     if args.backdrop is not None:
         window.view.set_backdrop(backdrop)
