@@ -167,3 +167,17 @@ def test_compare_refuses_mixed_inputs_and_unknown_methods(small_cat, tmp_path):
     code, err = run_cli("compare", small_cat, "-o", tmp_path / "f.png", "--methods", "ebd,magic")
     assert code == 2 and "unknown resize method 'magic'" in err
     assert list(tmp_path.iterdir()) == []
+
+
+
+def test_seam_in_the_app_bundle_says_the_app_leaves_it_out(small_cat, tmp_path, monkeypatch):
+    """As PyInstaller's app (sys.frozen), without the package (tests/test_installed.py has
+    the Python install's message)."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "seam_carving", None)  # the import fails
+    monkeypatch.setattr(sys, "frozen", True, raising=False)
+    code, err = run_cli("resize", small_cat, "-o", tmp_path / "o.png", "--width", "100",
+                        "--method", "seam")
+    assert code == 2 and "not in this app" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o.png").exists()

@@ -250,6 +250,9 @@ def _carve(problem: ResizeProblem, out_size, has_alpha: bool) -> ResizeJob:
                 held.enter_context(held_lock(_compile_lock()))
             import seam_carving
     except ImportError:
+        if getattr(sys, "frozen", False):  # the app bundle leaves it out (docs/install.md)
+            raise UserError("seam carving is not in this app: it comes with the Python "
+                            'package, pip install "ebd-editor[baselines]"') from None
         raise UserError('seam carving needs the seam-carving package: '
                         'pip install "ebd-editor[baselines]"') from None
     rgba, protect, times = problem.image, problem.protect, {}
