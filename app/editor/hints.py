@@ -11,7 +11,7 @@ from ebd.editor.host import EditorWindow
 OPEN = "Open an image (Ctrl+O), or drop one here"
 DRAW = "Draw a contour (C)"
 ADD = "Click inside to add handles (V)"
-DRAG = "Drag a handle to bend the object"
+DRAG = "Drag a handle to bend the object; the ring round a selected handle turns it"
 
 #: What each tool does, said once its step is done (or before a step, after a colon).
 TOOL_HINTS = {
