@@ -13,7 +13,9 @@ import numpy as np
 from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, whole
+from ebd.project import keying
 from ebd.project.document import MAX_DEPTH, Project
+from ebd.project.keying import EditError
 from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline, object_animation
@@ -43,10 +45,6 @@ MODES = ("deform", "resize")
 PARAMS = ("deform_method", "max_area", "expansion", "saliency_enabled", "lambda_s", "lambda_r",
           "out_size", "resize_method", "gamma", "cell", "fps", "n_frames", "interpolation",
           "amount", "fill")
-
-
-class EditError(ValueError):
-    """An edit the rules refuse; the message says why, for the status bar."""
 
 
 @dataclass
@@ -303,6 +301,8 @@ class EditState:
         setattr(self, name, value)
         if name == "n_frames":
             self.keyframes = [(f, t) for f, t in self.keyframes if f < value]
+            for o in self.objects:
+                o.keys = tuple(k for k in o.keys if k.frame < value)
 
     # --- handles ----------------------------------------------------------------------
     def add_handle(self, rest, target) -> int:
@@ -340,6 +340,8 @@ class EditState:
         self.depths = [self.depths[i] for i in keep]
         self.angles = [self.angles[i] for i in keep]
         self.keyframes = [(f, tuple(t[i] for i in keep)) for f, t in self.keyframes]
+        self.objects[self.active].keys = keying.kept_handles(self.objects[self.active].keys,
+                                                             keep)
 
     def drag_handles(self, start: Sequence[Point], indices: Iterable[int], offset) -> None:
         """Targets ``start`` with the handles ``indices`` moved by ``offset``."""
@@ -448,27 +450,50 @@ class EditState:
         """No contour, and so no holes, handles or keyframes."""
         o = self.objects[self.active]
         o.contour, o.closed, o.holes, o.keyframes = [], False, [], []
+        o.bones, o.keys = (), ()
         o.rest, o.targets, o.depths, o.angles = [], [], [], []
 
     # --- keyframes --------------------------------------------------------------------
     def has_keyframe(self, frame: int) -> bool:
-        return any(f == frame for f, _ in self.keyframes)
+        """Whether the active object has a keyframe, or a key of a channel, at ``frame``."""
+        o = self.objects[self.active]
+        return any(f == frame for f, _ in o.keyframes) or any(k.frame == frame for k in o.keys)
 
     def set_keyframe(self, frame: int) -> None:
-        """Store the current targets as the keyframe at ``frame`` (replacing one there)."""
+        """Store the current targets as the keyframe at ``frame`` (replacing one there); an
+        object keyed per channel or with bones gets a key on every channel there."""
+        o = self.objects[self.active]
+        if o.keys or o.bones:
+            keying.set_keys(o, keying.channel_rows(o), frame, self.interpolation,
+                            self.n_frames)
+            return
         if not self.targets:
             raise EditError("Add handles before setting keyframes")
         keys = [(f, t) for f, t in self.keyframes if f != frame]
         self.keyframes = sorted(keys + [(frame, tuple(self.targets))])
 
     def delete_keyframe(self, frame: int) -> None:
+        """Remove the keyframe at ``frame`` (of an object keyed per channel: its keys
+        there)."""
         if not self.has_keyframe(frame):
             raise EditError(f"Frame {frame} has no keyframe")
+        o = self.objects[self.active]
+        if o.keys:
+            keying.delete_keys(o, [(k.channel, frame) for k in o.keys if k.frame == frame],
+                               self.interpolation, self.n_frames)
+            return
         self.keyframes = [(f, t) for f, t in self.keyframes if f != frame]
 
     def move_keyframe(self, src: int, dst: int) -> None:
+        """Move the keyframe at ``src`` to ``dst`` (of an object keyed per channel: its keys
+        there, refused where a channel has a key at ``dst``)."""
         if not self.has_keyframe(src):
             raise EditError(f"Frame {src} has no keyframe")
+        o = self.objects[self.active]
+        if o.keys:
+            keying.move_keys(o, [(k.channel, src) for k in o.keys if k.frame == src],
+                             dst - src, self.interpolation, self.n_frames)
+            return
         if src != dst and self.has_keyframe(dst):
             raise EditError(f"Frame {dst} already has a keyframe")
         self.keyframes = sorted((dst if f == src else f, t) for f, t in self.keyframes)
@@ -476,7 +501,8 @@ class EditState:
     def neighbouring_keys(self, frame: int) -> tuple[int | None, int | None]:
         """The last frame before ``frame`` where any object has a keyframe, and the first
         after it (None: there is none)."""
-        keyed = {f for o in self.objects for f, _ in o.keyframes}
+        keyed = {f for o in self.objects for f, _ in o.keyframes} | {
+            k.frame for o in self.objects for k in o.keys}
         before = [f for f in keyed if f < frame]
         after = [f for f in keyed if f > frame]
         return (max(before) if before else None), (min(after) if after else None)
@@ -490,7 +516,10 @@ class EditState:
         object has keyframes."""
         keyed = [i for i, o in enumerate(self.objects) if o.keyframes or o.keys]
         for i in keyed:
-            self.objects[i].targets = [as_point(q) for q in self.animation([i]).targets(frame)]
+            o, animation = self.objects[i], self.animation([i])
+            o.targets = [as_point(q) for q in animation.targets(frame)[:len(o.rest)]]
+            if o.bones:
+                o.bones = keying.with_angles(o.bones, animation.objects[0].pose(frame))
         return bool(keyed)
 
     # --- the protect mask ----------------------------------------------------------------

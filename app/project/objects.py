@@ -96,9 +96,10 @@ class ObjectState:
                                      sample_targets(self.bones, rest, owners)]
 
     def mesh_key(self) -> tuple:
-        """What the object's mesh depends on (the handles excluded)."""
+        """What the object's mesh depends on (the handles and the pose excluded)."""
         return (tuple(self.contour), tuple(map(tuple, self.holes)), self.closed, self.max_area,
-                self.expansion, self.saliency_enabled)
+                self.expansion, self.saliency_enabled,
+                tuple((b.head, b.tail) for b in self.bones))  # the bones' points are vertices
 
     def track(self) -> list[Keyframe]:
         """The keyframes, or one key of the targets when there are none."""

@@ -1,0 +1,241 @@
+"""Keys per channel as the editor edits them, without Qt: an object's rows (a handle's
+position, a bone's angle), setting, deleting, moving, copying and pasting keys, their
+easing, whole poses, the auto-key of a move, and the playback order over a range.
+
+The rules work on one :class:`ebd.project.objects.ObjectState` and the timeline's length.
+An object keyed by whole-pose keyframes (an older project) has its keyframes read as keys
+on every handle, with the project's one interpolation, the first time a key of its own is
+edited (:func:`own_keys`); it then holds ``keys`` and no ``keyframes``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ebd.project.bones import Bone
+from ebd.project.channels import BONE, HANDLE, Channel, Key, legacy_keys
+from ebd.project.easing import LINEAR, Easing
+from ebd.project.objects import ObjectState, as_point
+from ebd.solver.animation import Keyframe
+
+#: A key as the dope sheet names it: its channel and frame.
+KeyId = tuple[Channel, int]
+#: Playback over a range: round and round, or forth and back.
+PLAY_MODES = ("loop", "ping-pong")
+
+
+class EditError(ValueError):
+    """An edit the rules refuse; the message says why, for the status bar (the editor's
+    rules in :mod:`ebd.project.edits` raise it too)."""
+
+
+def channel_rows(obj: ObjectState) -> list[Channel]:
+    """The object's channels, one row each: its handles' positions, then its bones'
+    angles."""
+    return [(HANDLE, i) for i in range(len(obj.rest))] + [(BONE, b.name) for b in obj.bones]
+
+
+def object_keys(obj: ObjectState, interpolation: str) -> tuple[Key, ...]:
+    """The object's keys: its own, or its whole-pose keyframes read as keys."""
+    if obj.keys or not obj.keyframes:
+        return tuple(obj.keys)
+    frames = [Keyframe(f, np.asarray(t, float).reshape(-1, 2)) for f, t in obj.keyframes]
+    return legacy_keys(frames, interpolation)
+
+
+def own_keys(obj: ObjectState, interpolation: str) -> list[Key]:
+    """The object's keys as a list to edit (its keyframes read as keys; :func:`store`
+    makes the edited list the object's, in place of both)."""
+    return list(object_keys(obj, interpolation))
+
+
+def store(obj: ObjectState, keys: Iterable[Key], frames: int) -> None:
+    """Make ``keys`` the object's, refusing a frame outside the timeline and two keys on
+    one frame of a channel."""
+    keys = sorted(keys, key=lambda k: (k.channel[0], str(k.channel[1]), k.frame))
+    seen = set()
+    for k in keys:
+        if not 0 <= k.frame < frames:
+            raise EditError(f"Frame {k.frame} is outside the timeline (0..{frames - 1})")
+        if (k.channel, k.frame) in seen:
+            raise EditError(f"The {k.channel[0]} {k.channel[1]} already has a key at frame "
+                            f"{k.frame}")
+        seen.add((k.channel, k.frame))
+    obj.keys, obj.keyframes = tuple(keys), []
+
+
+def kept_handles(keys: Iterable[Key], keep: Sequence[int]) -> tuple[Key, ...]:
+    """Keys after the handles ``keep`` (old indices, in order) stay and the others go: the
+    gone handles' keys go, the kept handles' are renumbered."""
+    new = {old: i for i, old in enumerate(keep)}
+    return tuple(dataclasses.replace(k, channel=(k.channel[0], new[k.channel[1]]))
+                 if k.channel[0] != BONE else k for k in keys
+                 if k.channel[0] == BONE or k.channel[1] in new)
+
+
+def current_value(obj: ObjectState, channel: Channel) -> tuple[float, ...]:
+    """The channel's value as the object stands: a handle's target, a bone's angle."""
+    kind, which = channel
+    if kind == HANDLE:
+        return as_point(obj.targets[which])
+    return (float(next(b.angle for b in obj.bones if b.name == which)),)
+
+
+def set_keys(obj: ObjectState, channels: Iterable[Channel], frame: int, interpolation: str,
+             frames: int) -> None:
+    """Key ``channels`` at ``frame`` with their current values (a key there is replaced,
+    keeping its easing)."""
+    keys = own_keys(obj, interpolation)
+    chosen = set(channels)
+    old = {(k.channel, k.frame): k for k in keys}
+    keys = [k for k in keys if not (k.frame == frame and k.channel in chosen)]
+    for c in chosen:
+        was = old.get((c, frame))
+        easing = was.easing if was is not None else LINEAR
+        keys.append(Key(c, frame, current_value(obj, c), easing))
+    store(obj, keys, frames)
+
+
+def delete_keys(obj: ObjectState, ids: Iterable[KeyId], interpolation: str,
+                frames: int) -> int:
+    """Remove the keys ``ids``; how many went."""
+    gone = set(ids)
+    keys = own_keys(obj, interpolation)
+    kept = [k for k in keys if (k.channel, k.frame) not in gone]
+    store(obj, kept, frames)
+    return len(keys) - len(kept)
+
+
+def move_keys(obj: ObjectState, ids: Iterable[KeyId], offset: int, interpolation: str,
+              frames: int) -> None:
+    """Move the keys ``ids`` by ``offset`` frames, refusing a move off the timeline or onto
+    another key of the same channel."""
+    chosen = set(ids)
+    keys = own_keys(obj, interpolation)
+    moved = [dataclasses.replace(k, frame=k.frame + offset) if (k.channel, k.frame) in chosen
+             else k for k in keys]
+    store(obj, moved, frames)
+
+
+def copy_keys(obj: ObjectState, ids: Iterable[KeyId], interpolation: str) -> list[Key]:
+    """The keys ``ids``, their frames counted from the first of them (a clip to paste)."""
+    chosen = set(ids)
+    keys = [k for k in object_keys(obj, interpolation) if (k.channel, k.frame) in chosen]
+    if not keys:
+        return []
+    first = min(k.frame for k in keys)
+    return [dataclasses.replace(k, frame=k.frame - first) for k in keys]
+
+
+def paste_keys(obj: ObjectState, clip: Sequence[Key], frame: int, interpolation: str,
+               frames: int) -> None:
+    """Put a clip's keys at ``frame`` on, replacing keys there; refuse keys on channels the
+    object does not have, or that fall off the timeline."""
+    rows = set(channel_rows(obj))
+    missing = [k.channel for k in clip if k.channel not in rows]
+    if missing:
+        kind, which = missing[0]
+        raise EditError(f"This object has no {kind} {which} to paste a key on")
+    landed = [dataclasses.replace(k, frame=k.frame + frame) for k in clip]
+    spots = {(k.channel, k.frame) for k in landed}
+    keys = [k for k in own_keys(obj, interpolation) if (k.channel, k.frame) not in spots]
+    store(obj, keys + landed, frames)
+
+
+def set_easing(obj: ObjectState, key: KeyId, easing: Easing, interpolation: str,
+               frames: int) -> None:
+    """Give the key ``key`` the easing to its next key."""
+    keys = own_keys(obj, interpolation)
+    if not any((k.channel, k.frame) == key for k in keys):
+        raise EditError(f"There is no key at frame {key[1]} of that row")
+    store(obj, [dataclasses.replace(k, easing=easing) if (k.channel, k.frame) == key else k
+                for k in keys], frames)
+
+
+def key_at(obj: ObjectState, key: KeyId, interpolation: str) -> Key | None:
+    return next((k for k in object_keys(obj, interpolation) if (k.channel, k.frame) == key),
+                None)
+
+
+def next_key(obj: ObjectState, key: KeyId, interpolation: str) -> Key | None:
+    """The key after ``key`` on its channel (the end of its easing), if any."""
+    later = [k for k in object_keys(obj, interpolation)
+             if k.channel == key[0] and k.frame > key[1]]
+    return min(later, key=lambda k: k.frame) if later else None
+
+
+# --- poses ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Pose:
+    """A whole pose of an object: its handles' targets and its bones' angles."""
+
+    targets: tuple[tuple[float, float], ...]
+    angles: Mapping[str, float]
+
+
+def copy_pose(obj: ObjectState) -> Pose:
+    return Pose(tuple(as_point(t) for t in obj.targets), {b.name: b.angle for b in obj.bones})
+
+
+def with_angles(bones: Sequence[Bone], angles: Mapping[str, float]) -> tuple[Bone, ...]:
+    """The bones with the angles of ``angles`` (others kept), each within its limits."""
+    out = []
+    for b in bones:
+        a = float(angles.get(b.name, b.angle))
+        if b.limits is not None:
+            a = min(max(a, b.limits[0]), b.limits[1])
+        out.append(dataclasses.replace(b, angle=a))
+    return tuple(out)
+
+
+def paste_pose(obj: ObjectState, pose: Pose) -> None:
+    """Give the object a copied pose: the targets when it has as many handles, the angles
+    of its bones of the same names."""
+    if len(pose.targets) != len(obj.targets):
+        raise EditError(f"The pose has {len(pose.targets)} handles; this object has "
+                        f"{len(obj.targets)}")
+    obj.targets = list(pose.targets)
+    obj.bones = with_angles(obj.bones, pose.angles)
+
+
+def moved_channels(before: ObjectState, after: ObjectState) -> list[Channel]:
+    """The channels an edit moved: handles whose targets changed, bones whose angles
+    changed (none when the handles or bones themselves changed)."""
+    if before.rest != after.rest or [b.name for b in before.bones] != [
+            b.name for b in after.bones]:
+        return []
+    moved: list[Channel] = [(HANDLE, i) for i, (a, b) in
+                            enumerate(zip(before.targets, after.targets)) if a != b]
+    moved += [(BONE, b.name) for a, b in zip(before.bones, after.bones) if a.angle != b.angle]
+    return moved
+
+
+def auto_key(before: ObjectState, after: ObjectState, frame: int, interpolation: str,
+             frames: int) -> list[Channel]:
+    """Key at ``frame`` what an edit from ``before`` to ``after`` moved; the channels
+    keyed."""
+    moved = moved_channels(before, after)
+    if moved:
+        set_keys(after, moved, frame, interpolation, frames)
+    return moved
+
+
+# --- playback ------------------------------------------------------------------------
+def next_play_frame(frame: int, step: int, first: int, last: int, mode: str
+                    ) -> tuple[int, int]:
+    """The frame after ``frame`` playing over ``first..last`` by ``step`` (+1 or -1), and
+    the step after it: ``loop`` goes round, ``ping-pong`` turns at each end."""
+    if last <= first:
+        return first, 1
+    if not first <= frame <= last:
+        return (first, 1) if mode == "loop" or frame < first else (last, -1)
+    if mode == "loop":
+        return (first if frame >= last else frame + 1), 1
+    nxt = frame + step
+    if nxt > last or nxt < first:
+        step = -step
+        nxt = frame + step
+    return nxt, step

@@ -1,0 +1,114 @@
+"""The editor's rules for keys per channel and bones, without Qt: refusals keep the
+object as it was, old keyframes turn into keys, a removed handle's keys go, the playback
+order over a range, and an edited rig saves as a project that loads back."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from ebd.project import keying, rigging
+from ebd.project.bones import end_point
+from ebd.project.channels import BONE, HANDLE, Key
+from ebd.project.document import load_project
+from ebd.project.easing import Easing
+from ebd.project.edits import EditError, EditState
+from ebd.project.objects import ObjectState
+
+SQUARE = [(0.0, 0.0), (200.0, 0.0), (200.0, 100.0), (0.0, 100.0)]
+
+
+def rigged() -> ObjectState:
+    o = ObjectState(contour=list(SQUARE), closed=True, rest=[(180.0, 50.0), (190.0, 20.0)],
+                    targets=[(180.0, 50.0), (190.0, 20.0)], max_area=200.0)
+    rigging.add_bone(o, (20, 50), (80, 50))
+    rigging.add_bone(o, (80, 50), (140, 50), parent="bone-1")
+    return o
+
+
+def test_bones_refused_outside_or_of_no_length_and_deleted_with_children():
+    o = rigged()
+    assert [(b.name, b.parent) for b in o.bones] == [("bone-1", None), ("bone-2", "bone-1")]
+    for head, tail, words in [((20, 50), (20, 50), "length"), ((20, 50), (260, 50), "outside")]:
+        with pytest.raises(EditError, match=words):
+            rigging.add_bone(o, head, tail)
+        assert len(o.bones) == 2
+    o.keys = (Key((BONE, "bone-2"), 3, (10.0,)), Key((HANDLE, 0), 3, (1.0, 2.0)))
+    assert rigging.delete_bone(o, "bone-1") == 2
+    assert o.bones == () and [k.channel for k in o.keys] == [(HANDLE, 0)]
+
+
+def test_a_child_drawn_from_a_posed_tail_joins_its_parent_at_rest():
+    o = rigged()
+    rigging.drag_chain(o, "bone-2", (120.0, 80.0))
+    assert np.linalg.norm(end_point(o.bones, "bone-2") - (120, 80)) < 1e-9
+    tail = rigging.posed_tails(o.bones)["bone-2"]
+    name = rigging.add_bone(o, tail, tail + (20.0, 0.0), parent="bone-2")
+    child = o.bones[-1]
+    assert child.name == name and child.head == o.bones[1].tail
+    # posed, it lies where it was drawn
+    assert np.allclose(rigging.posed_tails(o.bones)[name], tail + (20.0, 0.0))
+
+
+def test_key_edits_refuse_collisions_and_keep_the_keys():
+    o, h0, h1 = rigged(), (HANDLE, 0), (HANDLE, 1)
+    keying.set_keys(o, [h0, h1], 0, "linear", 24)
+    o.targets[0] = (170.0, 40.0)
+    keying.set_keys(o, [h0], 10, "linear", 24)
+    kept = o.keys
+    with pytest.raises(EditError, match="already has a key"):
+        keying.move_keys(o, [(h0, 0)], 10, "linear", 24)
+    with pytest.raises(EditError, match="outside the timeline"):
+        keying.move_keys(o, [(h0, 10)], 20, "linear", 24)
+    with pytest.raises(EditError, match="no handle 5"):
+        keying.paste_keys(o, [Key((HANDLE, 5), 0, (0.0, 0.0))], 3, "linear", 24)
+    assert o.keys == kept
+    clip = keying.copy_keys(o, [(h0, 0), (h0, 10)], "linear")
+    keying.paste_keys(o, clip, 12, "linear", 24)
+    assert sorted(k.frame for k in o.keys if k.channel == h0) == [0, 10, 12, 22]
+
+
+def test_keyframes_turn_into_keys_and_a_removed_handle_takes_its_keys():
+    s = EditState([ObjectState(contour=list(SQUARE), closed=True,
+                               rest=[(50.0, 50.0), (150.0, 50.0)],
+                               targets=[(50.0, 50.0), (150.0, 50.0)])])
+    s.set_keyframe(0)
+    s.targets = [(60.0, 50.0), (150.0, 70.0)]
+    s.set_keyframe(8)
+    o = s.objects[0]
+    keying.set_easing(o, ((HANDLE, 1), 0), Easing("ease-in"), s.interpolation, 24)
+    assert o.keyframes == [] and len(o.keys) == 4
+    assert s.scene_targets_at(4).tolist() == [[55.0, 50.0], [150.0, 55.0]]  # t^2 at t=1/2
+    s.remove_handles([0])
+    assert {k.channel for k in o.keys} == {(HANDLE, 0)}
+    assert sorted(k.value for k in o.keys) == [(150.0, 50.0), (150.0, 70.0)]
+
+
+def test_an_edited_rig_saves_and_loads_back(tmp_path):
+    image = tmp_path / "a.png"
+    Image.new("RGB", (200, 100)).save(image)
+    o = rigged()
+    keying.set_keys(o, keying.channel_rows(o), 0, "linear", 24)
+    rigging.turn_bone(o, "bone-1", o.bones, (80, 50), (80, 20))
+    keying.set_keys(o, [(BONE, "bone-1")], 12, "linear", 24)
+    s = EditState([o])
+    path = tmp_path / "a.ebd.json"
+    s.to_project(image, "deform", {}).save(path)
+    back = load_project(path).objects[0]
+    assert back.bones == o.bones and back.keys == o.keys
+    turned = o.bones[0].angle
+    s.show_frame(6)  # halfway between the keys
+    assert s.objects[0].bones[0].angle == pytest.approx(turned / 2)
+
+
+@pytest.mark.parametrize("mode, expected", [
+    ("loop", [5, 6, 2, 3, 4, 5, 6, 2]),
+    ("ping-pong", [5, 6, 5, 4, 3, 2, 3, 4]),
+])
+def test_playback_order_over_a_range(mode, expected):
+    frame, step, seen = 4, 1, []
+    for _ in range(8):
+        frame, step = keying.next_play_frame(frame, step, 2, 6, mode)
+        seen.append(frame)
+    assert seen == expected
+    assert keying.next_play_frame(20, 1, 2, 6, mode)[0] in (2, 6)  # outside: back into it
