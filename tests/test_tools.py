@@ -67,6 +67,9 @@ class FakeDoc:
         self.steps.append((before, text))
         return True
 
+    def commit_pose(self, before: EditState, text: str) -> bool:
+        return self.commit(before, text)  # auto-key off
+
     def set_state(self, state: EditState) -> None:
         self.state = state.copy()
 

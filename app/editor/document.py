@@ -85,6 +85,8 @@ class Document(QObject):
         self.state = EditState()
         self.undo_stack = QUndoStack(self)
         self.extra: dict = {}
+        #: keys what a pose edit moved (the rig's auto-key, when on), or None
+        self.auto_key: Callable[[EditState], None] | None = None
 
     # --- state --------------------------------------------------------------------
     @property
@@ -103,6 +105,13 @@ class Document(QObject):
         self._follow_layers()
         self.state_changed.emit()
         return True
+
+    def commit_pose(self, before: EditState, text: str) -> bool:
+        """Record a move of handles or bones as one undo step, keyed at the current frame
+        first when auto-key is on (:attr:`auto_key`, called with the state before)."""
+        if self.auto_key is not None:
+            self.auto_key(before)
+        return self.commit(before, text)
 
     def set_state(self, state: EditState) -> None:
         """Replace the state (undo, redo, restore) and announce it."""

@@ -66,7 +66,8 @@ class KeyframesController:
         """Outlines of the scene at the keyframes before and after the current frame (of
         any object; each object at its own track's targets there)."""
         s, poses = self.doc.state, self.session.poses
-        keyed = sorted({f for o in s.objects for f, _ in o.keyframes})
+        keyed = sorted({f for o in s.objects for f, _ in o.keyframes}
+                       | {k.frame for o in s.objects for k in o.keys})
         if not (self.w.timeline.onion.isChecked() and keyed and self.session.mesh is not None):
             self._show_onion([])
             return

@@ -18,6 +18,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import signals_blocked
 
 from ebd import defaults
+from ebd.project.keying import PLAY_MODES, next_play_frame
 from ebd.solver.animation import INTERPOLATIONS
 
 
@@ -151,7 +152,16 @@ class TimelinePanel(QWidget):
         self.bar = KeyBar()
         self.play = QPushButton("Play")
         self.play.setCheckable(True)
-        self.play.setToolTip("Play and pause in a loop (P)")
+        self.play.setToolTip("Play and pause over the range from 'in' to 'out' (P)")
+        self.play_mode = QComboBox()
+        self.play_mode.addItems(PLAY_MODES)
+        self.play_mode.setToolTip("Loop: round and round; ping-pong: forth and back")
+        self.range_in, self.range_out = QSpinBox(), QSpinBox()
+        self.range_in.setPrefix("in ")
+        self.range_out.setPrefix("out ")
+        self.range_out.setRange(0, defaults.FRAMES - 1)
+        self.range_out.setValue(defaults.FRAMES - 1)
+        self._step = 1  # playing forward or (ping-pong) back
         self.frame = QSpinBox()
         self.frame.setPrefix("frame ")
         self.key_button = QPushButton("Set keyframe")
@@ -169,7 +179,8 @@ class TimelinePanel(QWidget):
         self.onion.setToolTip("Outlines of the previous and next keyframes")
         self.export_button = QPushButton("Export…")
         row = QHBoxLayout()
-        for w in (self.play, self.frame, self.key_button, self.del_button, QLabel("  "),
+        for w in (self.play, self.play_mode, self.range_in, self.range_out, self.frame,
+                  self.key_button, self.del_button, QLabel("  "),
                   self.fps, self.length, self.interp, self.onion, self.export_button):
             row.addWidget(w)
         row.addStretch(1)
@@ -207,12 +218,16 @@ class TimelinePanel(QWidget):
             self.timer.stop()
 
     def _tick(self) -> None:
-        self.set_frame((self.bar.frame + 1) % self.bar.n_frames)
+        """The next frame of playback over the range, by the play mode."""
+        first, last = sorted((self.range_in.value(), self.range_out.value()))
+        frame, self._step = next_play_frame(self.bar.frame, self._step, first, last,
+                                            self.play_mode.currentText())
+        self.set_frame(frame)
 
     def show_state(self, s) -> None:
         """Show the document's timeline settings and keys without emitting changes (and
         without repainting when they did not change: a slider step changes the state)."""
-        keys = sorted(f for f, _ in s.keyframes)
+        keys = sorted({f for f, _ in s.keyframes} | {k.frame for k in s.objects[s.active].keys})
         shown = (self.fps.value(), self.length.value(), self.interp.currentText(),
                  self.bar.n_frames, self.bar.keys, self.del_button.isEnabled())
         if shown == (s.fps, s.n_frames, s.interpolation, s.n_frames, keys,
@@ -223,6 +238,11 @@ class TimelinePanel(QWidget):
             self.length.setValue(s.n_frames)
             self.interp.setCurrentText(s.interpolation)
             self.frame.setRange(0, s.n_frames - 1)
+            whole = self.range_out.value() == self.range_out.maximum()
+            self.range_in.setRange(0, s.n_frames - 1)
+            self.range_out.setRange(0, s.n_frames - 1)
+            if whole:  # the range ran to the end: it still does
+                self.range_out.setValue(s.n_frames - 1)
         self.bar.n_frames = s.n_frames
         self.bar.keys = keys
         self.bar.frame = min(self.bar.frame, s.n_frames - 1)

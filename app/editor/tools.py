@@ -395,14 +395,15 @@ class HandleTool(Tool):
             return
         if self._turn is not None:
             self._turn = None
-            self.doc.commit(self._before, "Turn handle")
+            self.doc.commit_pose(self._before, "Turn handle")
         elif self._repin is not None:
             self._repin = None
             self.doc.commit(self._before, "Re-pin handle")
         elif self._drag_from is not None:
             self._drag_from = None
             n = len(self.selected)
-            self.doc.commit(self._before, "Move handle" if n == 1 else f"Move {n} handles")
+            self.doc.commit_pose(self._before,
+                                 "Move handle" if n == 1 else f"Move {n} handles")
         elif self._band is not None:
             self.selected |= band_selection(self.doc.state.targets, *self._band)
             self._band = None

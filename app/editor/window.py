@@ -34,6 +34,7 @@ from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
 from ebd.editor.pins import PinAngleController
+from ebd.editor.rig import RigController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import autosave_seconds, remember_backdrop, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
@@ -96,6 +97,7 @@ class MainWindow(QMainWindow):
         build_panels(self)
         self.keyframes = KeyframesController(self)
         self.pins = PinAngleController(self)
+        self.rig = RigController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
@@ -122,10 +124,14 @@ class MainWindow(QMainWindow):
         acts, menus = build_actions(self, {
             "undo": undo, "redo": redo, "recent": self.files.recent_menu,
             "energy_dock": self.plot_dock.toggleViewAction(),
-            "timeline_dock": self.timeline_dock.toggleViewAction()})
+            "timeline_dock": self.timeline_dock.toggleViewAction(),
+            "dope_dock": self.rig.dope_dock.toggleViewAction(),
+            "curve_dock": self.rig.curve_dock.toggleViewAction(),
+            "auto_key": self.rig.auto_key_action})
         menus["&File"].aboutToShow.connect(self.files.rebuild_recent)  # other editors add to it
         self.mode_actions = {key: acts[key] for key in ("deform", "resize")}
-        self.tool_actions = {key: acts[key] for key in ("contour", "select", "handles", "brush")}
+        self.tool_actions = {key: acts[key]
+                             for key in ("contour", "select", "handles", "bones", "brush")}
         self.protect_actions = {"faces": acts["protect_faces"], "skin": acts["protect_skin"]}
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
@@ -139,6 +145,7 @@ class MainWindow(QMainWindow):
         self.tool_actions["contour"].setEnabled(mode == "deform")
         self.tool_actions["select"].setEnabled(mode == "deform")
         self.tool_actions["handles"].setEnabled(mode == "deform")
+        self.tool_actions["bones"].setEnabled(mode == "deform")
         self.tool_actions["brush"].setEnabled(mode == "resize")
         for act in self.protect_actions.values():
             act.setEnabled(mode == "resize")
@@ -169,6 +176,8 @@ class MainWindow(QMainWindow):
                            "to outline it",
                  "handles": "Click inside the shape to add a handle, drag handles to deform; "
                             "Shift or a rubber band selects several, Del deletes",
+                 "bones": "Drag inside the object to draw a bone (Shift from a bone's tail: a "
+                          "child); drag a tail to turn it, Ctrl-drag a chain's end to pose it",
                  "brush": "Paint regions to protect (left button), erase (right button); "
                           "B or Escape puts the brush down"}
         self.statusBar().showMessage(hints.get(key, ""), 8000)

@@ -1,0 +1,129 @@
+"""The bone tool: draw bones inside the active object, select and delete them, and pose
+them by forward kinematics (drag a bone's tail) or inverse kinematics (Ctrl-drag a
+chain's end).
+
+Press at a bone's head and release at its tail to draw it (Shift-press at a bone's tail:
+a child of that bone). A click on a bone selects it; Delete removes it with the bones
+below it. The rules are :mod:`ebd.project.rigging`'s; each gesture is one undo step, and a
+pose goes through :meth:`ebd.editor.document.Document.commit_pose` (auto-key).
+"""
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+from PySide6.QtCore import Qt
+
+from ebd.editor.tools import OUTLINE, SELECTED, Tool, ToolHost, colours
+from ebd.project import rigging
+from ebd.project.keying import EditError
+
+BONE = (0.95, 0.45, 0.95, 1.0)
+JOINT = (1.0, 1.0, 1.0, 1.0)
+DRAFT = (1.0, 1.0, 1.0, 0.8)
+
+
+class BoneTool(Tool):
+    """Draw, select, delete and pose the active object's bones."""
+
+    def __init__(self, editor: ToolHost):
+        super().__init__(editor)
+        self.selected: str | None = None
+        self._draw: tuple[np.ndarray, str | None] | None = None  # head, parent
+        self._cursor: np.ndarray | None = None
+        self._turn: tuple[str, tuple, np.ndarray] | None = None  # bone, start pose, press
+        self._ik: str | None = None  # the chain's end bone
+        self._before = None
+
+    @property
+    def obj(self):
+        s = self.doc.state
+        return s.objects[s.active]
+
+    def press(self, p, event) -> None:
+        if event.button() != Qt.LeftButton:
+            return
+        p = np.asarray(p, float)
+        o, radius = self.obj, self.canvas.pick_radius()
+        mods = event.modifiers()
+        self._before = self.doc.snapshot()
+        tail = rigging.tail_at(o.bones, p, radius)
+        if tail is not None and mods & Qt.ControlModifier:
+            self._ik = self.selected = tail
+        elif tail is not None and mods & Qt.ShiftModifier:
+            self._draw = (rigging.posed_tails(o.bones)[tail], tail)
+        elif tail is not None:
+            self.selected = tail
+            self._turn = (tail, o.bones, p)
+        else:
+            hit = rigging.bone_at(o.bones, p, radius)
+            if hit is not None:
+                self.selected = hit
+            else:
+                self.selected = None
+                self._draw = (p, None)
+        self._cursor = p
+        self.canvas.update()
+
+    def move(self, p, event) -> None:
+        p = np.asarray(p, float)
+        self._cursor = p
+        o = self.obj
+        if self._turn is not None:
+            name, start, p0 = self._turn
+            rigging.turn_bone(o, name, start, p0, p)
+            self.editor.sync()
+        elif self._ik is not None:
+            rigging.drag_chain(o, self._ik, p)
+            self.editor.sync()
+        self.canvas.update()
+
+    def release(self, p, event) -> None:
+        if event.button() != Qt.LeftButton:
+            return
+        if self._turn is not None:
+            self._turn = None
+            self.doc.commit_pose(self._before, "Turn bone")
+        elif self._ik is not None:
+            self._ik = None
+            self.doc.commit_pose(self._before, "Pose chain")
+        elif self._draw is not None:
+            head, parent = self._draw
+            self._draw = None
+            try:
+                self.selected = rigging.add_bone(self.obj, head, p, parent)
+            except EditError as exc:
+                self.editor.note(str(exc))  # the work is kept: nothing changed
+            else:
+                self.doc.commit(self._before, "Add bone")
+        self.canvas.update()
+
+    def delete_selected(self) -> None:
+        if self.selected is None or all(b.name != self.selected for b in self.obj.bones):
+            return
+        before = self.doc.snapshot()
+        n = rigging.delete_bone(self.obj, self.selected)
+        self.selected = None
+        self.doc.commit(before, "Delete bone" if n == 1 else f"Delete {n} bones")
+
+    def key(self, event) -> bool:
+        if event.key() in (Qt.Key_Delete, Qt.Key_Backspace):
+            self.delete_selected()
+            return True
+        return False
+
+    def overlays(self) -> list:
+        bones = self.obj.bones
+        out = []
+        if bones:
+            heads, tails = rigging.posed_heads(bones), rigging.posed_tails(bones)
+            segs = np.array([[heads[b.name], tails[b.name]] for b in bones]).reshape(-1, 2)
+            cols = np.repeat([SELECTED if b.name == self.selected else BONE for b in bones],
+                             2, axis=0)
+            joints = np.concatenate([segs[0::2], segs[1::2]])
+            out += [(segs, cols, moderngl.LINES, 3.0),
+                    (joints, colours(OUTLINE, len(joints)), moderngl.POINTS, 11.0),
+                    (joints, colours(JOINT, len(joints)), moderngl.POINTS, 7.0)]
+        if self._draw is not None and self._cursor is not None:
+            draft = np.array([self._draw[0], self._cursor])
+            out.append((draft, colours(DRAFT, 2), moderngl.LINES, 1.0))
+        return out

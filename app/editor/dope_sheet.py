@@ -1,0 +1,203 @@
+"""The dope sheet: one row per handle and per bone of the active object, its keys as marks
+over the frames.
+
+Click a key to select it (Shift adds or removes it), drag on empty rows for a box
+selection, drag a selected key to move the selection in time; Delete deletes the
+selected keys, Ctrl+C and Ctrl+V copy them and paste them at the playhead. A press on
+the ruler scrubs. The widget only shows and selects: the edits are signals, which the rig
+controller (:mod:`ebd.editor.rig`) makes undo steps of.
+"""
+from __future__ import annotations
+
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
+from PySide6.QtWidgets import QSizePolicy, QWidget
+
+from ebd.project.keying import KeyId
+
+#: Mark colours by easing (the fill of a key's diamond).
+EASING_COLOURS = {"step": (150, 150, 150), "linear": (200, 160, 60), "ease-in": (90, 190, 120),
+                  "ease-out": (90, 160, 220), "ease-in-out": (120, 200, 200),
+                  "bezier": (230, 110, 200), "catmull-rom": (240, 130, 70)}
+
+
+class DopeSheet(QWidget):
+    """Rows of keys: ``rows`` (label, channel), ``keys`` channel -> {frame: easing}."""
+
+    scrubbed = Signal(int)
+    moved = Signal(int)  # the selection, by frames
+    delete_requested = Signal()
+    copy_requested = Signal()
+    paste_requested = Signal()
+    selection_changed = Signal()
+
+    LABELS, RULER, ROW = 96, 18, 20
+    #: How near a mark's centre (px) a press takes its key.
+    GRIP = 6.0
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setFocusPolicy(Qt.StrongFocus)
+        self.setMinimumSize(320, 120)
+        self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Expanding)
+        self.rows: list[tuple[str, tuple]] = []
+        self.keys: dict[tuple, dict[int, str]] = {}
+        self.n_frames, self.frame = 2, 0
+        self.selected: set[KeyId] = set()
+        self._press: QPointF | None = None
+        self._band: QRectF | None = None
+        self._drag_from: int | None = None  # the frame a move started at
+        self._drag_by = 0
+
+    # --- geometry -----------------------------------------------------------------
+    def x_of(self, frame: float) -> float:
+        span = max(self.width() - self.LABELS - 16, 1)
+        return self.LABELS + 8 + span * frame / max(self.n_frames - 1, 1)
+
+    def frame_at(self, x: float) -> int:
+        span = max(self.width() - self.LABELS - 16, 1)
+        f = (x - self.LABELS - 8) / span * max(self.n_frames - 1, 1)
+        return int(min(max(round(f), 0), self.n_frames - 1))
+
+    def y_of(self, row: int) -> float:
+        return self.RULER + self.ROW * (row + 0.5)
+
+    def key_point(self, key: KeyId) -> QPointF:
+        """Where the mark of ``key`` is drawn (widget coordinates)."""
+        row = [c for _, c in self.rows].index(key[0])
+        return QPointF(self.x_of(key[1]), self.y_of(row))
+
+    def key_under(self, pos: QPointF) -> KeyId | None:
+        row = int((pos.y() - self.RULER) // self.ROW)
+        if not 0 <= row < len(self.rows) or pos.x() < self.LABELS:
+            return None
+        channel = self.rows[row][1]
+        near = [f for f in self.keys.get(channel, {})
+                if abs(self.x_of(f) - pos.x()) <= self.GRIP]
+        return (channel, min(near, key=lambda f: abs(self.x_of(f) - pos.x()))) if near else None
+
+    def keys_in(self, rect: QRectF) -> set[KeyId]:
+        out = set()
+        for row, (_, channel) in enumerate(self.rows):
+            for f in self.keys.get(channel, {}):
+                if rect.contains(QPointF(self.x_of(f), self.y_of(row))):
+                    out.add((channel, f))
+        return out
+
+    # --- contents -------------------------------------------------------------------
+    def show_keys(self, rows: list[tuple[str, tuple]], keys: dict[tuple, dict[int, str]],
+                  n_frames: int, frame: int) -> None:
+        """Show these rows and keys (the selection keeps the keys still there)."""
+        self.rows, self.keys, self.n_frames, self.frame = rows, keys, n_frames, frame
+        held = {k for k in self.selected if k[1] in keys.get(k[0], {})}
+        if held != self.selected:
+            self.selected = held
+            self.selection_changed.emit()
+        self.setMinimumHeight(self.RULER + self.ROW * len(rows) + 4)
+        self.update()
+
+    def select(self, keys: set[KeyId]) -> None:
+        if keys != self.selected:
+            self.selected = set(keys)
+            self.selection_changed.emit()
+        self.update()
+
+    # --- painting ---------------------------------------------------------------------
+    def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
+        p = QPainter(self)
+        p.setRenderHint(QPainter.Antialiasing)
+        w, h = self.width(), self.height()
+        p.fillRect(self.rect(), QColor(40, 40, 44))
+        p.fillRect(QRectF(0, 0, w, self.RULER), QColor(56, 56, 62))
+        step = max(1, self.n_frames // 24)
+        p.setPen(QPen(QColor(110, 110, 120), 1))
+        for f in range(0, self.n_frames, step):
+            x = self.x_of(f)
+            p.drawLine(QPointF(x, self.RULER - 5), QPointF(x, self.RULER - 1))
+            if f % (step * 4) == 0:
+                p.drawText(QPointF(x + 2, self.RULER - 6), str(f))
+        for row, (label, channel) in enumerate(self.rows):
+            top = self.RULER + self.ROW * row
+            if row % 2:
+                p.fillRect(QRectF(0, top, w, self.ROW), QColor(46, 46, 52))
+            p.setPen(QColor(210, 210, 210))
+            p.drawText(QRectF(6, top, self.LABELS - 8, self.ROW), Qt.AlignVCenter, label)
+            for f, easing in self.keys.get(channel, {}).items():
+                shown = f + self._drag_by if (channel, f) in self.selected else f
+                x, y = self.x_of(shown), self.y_of(row)
+                mark = QPolygonF([QPointF(x, y - 6), QPointF(x + 5, y), QPointF(x, y + 6),
+                                  QPointF(x - 5, y)])
+                chosen = (channel, f) in self.selected
+                p.setBrush(QColor(255, 240, 90) if chosen
+                           else QColor(*EASING_COLOURS.get(easing, (200, 160, 60))))
+                p.setPen(QPen(QColor(255, 255, 255) if chosen else QColor(20, 20, 20), 1))
+                p.drawPolygon(mark)
+        x = self.x_of(self.frame)
+        p.setPen(QPen(QColor(80, 180, 255), 2))
+        p.drawLine(QPointF(x, 0), QPointF(x, h))
+        if self._band is not None:
+            p.setBrush(QColor(80, 180, 255, 40))
+            p.setPen(QPen(QColor(80, 180, 255), 1, Qt.DashLine))
+            p.drawRect(self._band)
+        p.end()
+
+    # --- input ------------------------------------------------------------------------
+    def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if event.button() != Qt.LeftButton:
+            return
+        pos = event.position()
+        if pos.y() < self.RULER:
+            self.scrubbed.emit(self.frame_at(pos.x()))
+            return
+        key = self.key_under(pos)
+        shift = bool(event.modifiers() & Qt.ShiftModifier)
+        if key is not None:
+            if shift:
+                self.select(self.selected ^ {key})
+            elif key not in self.selected:
+                self.select({key})
+            if key in self.selected:
+                self._drag_from, self._drag_by = key[1], 0
+            return
+        self._press = pos
+        self._band = QRectF(pos, pos)
+        if not shift:
+            self.select(set())
+
+    def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if not event.buttons() & Qt.LeftButton:
+            return
+        pos = event.position()
+        if pos.y() < self.RULER and self._press is None and self._drag_from is None:
+            self.scrubbed.emit(self.frame_at(pos.x()))
+        elif self._drag_from is not None:
+            self._drag_by = self.frame_at(pos.x()) - self._drag_from
+            self.update()
+        elif self._press is not None:
+            self._band = QRectF(self._press, pos).normalized()
+            self.update()
+
+    def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if event.button() != Qt.LeftButton:
+            return
+        if self._drag_from is not None:
+            by, self._drag_from, self._drag_by = self._drag_by, None, 0
+            if by:
+                self.moved.emit(by)
+        elif self._band is not None:
+            self.select(self.selected | self.keys_in(self._band))
+        self._press = self._band = None
+        self.update()
+
+    def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
+        ctrl = bool(event.modifiers() & Qt.ControlModifier)
+        if event.key() in (Qt.Key_Delete, Qt.Key_Backspace) and self.selected:
+            self.delete_requested.emit()
+        elif ctrl and event.key() == Qt.Key_C:
+            self.copy_requested.emit()
+        elif ctrl and event.key() == Qt.Key_V:
+            self.paste_requested.emit()
+        elif ctrl and event.key() == Qt.Key_A:
+            self.select({(c, f) for c, fs in self.keys.items() for f in fs})
+        else:
+            super().keyPressEvent(event)

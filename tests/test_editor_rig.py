@@ -1,0 +1,251 @@
+"""The rig in the editor, driven like a user drives it: bones drawn and posed on the
+canvas (forward and inverse kinematics), the dope sheet's box selection, moves, deletes
+and copy and paste, the curve editor's Bezier handles, auto-key, and loop and ping-pong
+playback; each edit one undo step."""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtGui import QKeyEvent, QMouseEvent
+from PySide6.QtWidgets import QApplication
+
+from ebd.project.bones import end_point, forward, rotate
+from ebd.project.channels import BONE, HANDLE
+from ebd.project.easing import EASINGS
+
+from .test_editor import dialogs, editor, mouse  # noqa: F401 - fixtures
+
+CONTOUR = [(20, 40), (230, 40), (230, 120), (20, 120)]
+
+
+def limb_project(folder: Path, keyed: bool = False) -> Path:
+    """A 240x160 picture of a bar, its outline and one handle; ``keyed``: a bone and keys
+    on the handle (frames 0 and 10) and the bone (0, 10 and 20)."""
+    img = np.full((160, 240, 3), 250, np.uint8)
+    img[50:110, 25:225] = (60, 120, 200)
+    img[50:110, 25:225:12] = (240, 200, 40)
+    Image.fromarray(img).save(folder / "limb.png")
+    doc: dict = {"image": "limb.png", "contour": CONTOUR, "mesh": {"max_area": 150},
+                 "handles": [{"rest": [200, 80], "target": [200, 80]}],
+                 "animation": {"frames": 24}}
+    if keyed:
+        doc["bones"] = [{"name": "arm", "head": [40, 80], "tail": [120, 80]}]
+        doc["keys"] = [
+            {"channel": "handle", "handle": 0, "frame": 0, "value": [200, 80]},
+            {"channel": "handle", "handle": 0, "frame": 10, "value": [200, 95]},
+            {"channel": "bone", "bone": "arm", "frame": 0, "value": 0},
+            {"channel": "bone", "bone": "arm", "frame": 10, "value": 20},
+            {"channel": "bone", "bone": "arm", "frame": 20, "value": 0}]
+    path = folder / "limb.ebd.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def shot(w, tmp_path, name: str) -> None:
+    """A screenshot of the window, in EBD_TEST_SHOTS when set (to look at)."""
+    w.screenshot().save(str(Path(os.environ.get("EBD_TEST_SHOTS") or tmp_path) / name))
+
+
+def drag(canvas, points, modifiers=Qt.NoModifier) -> None:
+    mouse(canvas, "press", points[0], modifiers=modifiers)
+    for p in points[1:]:
+        mouse(canvas, "move", p, modifiers=modifiers)
+    mouse(canvas, "release", points[-1], modifiers=modifiers)
+
+
+def bones_of(w):
+    return w.doc.state.objects[w.doc.state.active].bones
+
+
+def test_bone_chain_drawn_turned_and_posed_by_ik(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(limb_project(tmp_path))
+    w.set_tool("bones")
+    assert w.tool_actions["bones"].isChecked()
+    drag(w.canvas, [(40, 80), (70, 80), (100, 80)])
+    drag(w.canvas, [(100, 80), (130, 80), (160, 80)], Qt.ShiftModifier)  # a child
+    upper, lower = bones_of(w)
+    assert (upper.parent, lower.parent) == (None, upper.name)
+    assert lower.head == upper.tail and np.allclose([upper.tail, lower.tail],
+                                                    [(100, 80), (160, 80)], atol=1e-6)
+    # refusals: one line each, the bones kept
+    drag(w.canvas, [(40, 140), (120, 140)])
+    assert "outside" in w.statusBar().currentMessage() and len(bones_of(w)) == 2
+    drag(w.canvas, [(60, 60), (60, 60)])
+    assert "length" in w.statusBar().currentMessage() and len(bones_of(w)) == 2
+    steps = w.doc.undo_stack.count()
+    # forward kinematics: the root's tail dragged 30 degrees about its head
+    a = math.radians(30)
+    drag(w.canvas, [(100, 80), (40 + 60 * math.cos(a), 80 - 60 * math.sin(a))])
+    upper, lower = bones_of(w)
+    assert abs(upper.angle - 30) < 1e-9 and lower.angle == 0
+    placed = forward(bones_of(w))
+    child_tail = placed[lower.name].apply(lower.head, lower.tail)
+    by_hand = np.array([40, 80]) + rotate([120, 0], 30)  # the child turned with it
+    assert np.abs(child_tail - by_hand).max() < 1e-9
+    # inverse kinematics: the chain's end Ctrl-dragged to a reachable target
+    target = (150.0, 55.0)
+    drag(w.canvas, [tuple(child_tail), (155, 60), target], Qt.ControlModifier)
+    assert np.linalg.norm(end_point(bones_of(w), lower.name) - target) < 0.01
+    assert w.doc.undo_stack.count() == steps + 2
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) > 3, timeout=15000)
+    assert w.wait_converged()
+    shot(w, tmp_path, "rig-posed-chain.png")
+    w.doc.undo_stack.undo()  # the IK pose
+    assert abs(bones_of(w)[0].angle - 30) < 1e-9
+    w.doc.undo_stack.undo()  # the turn
+    assert [b.angle for b in bones_of(w)] == [0, 0]
+    w.tools["bones"].selected = upper.name
+    QApplication.sendEvent(w.canvas, QKeyEvent(QEvent.KeyPress, Qt.Key_Delete, Qt.NoModifier))
+    assert bones_of(w) == ()  # with its child
+    w.doc.undo_stack.undo()
+    assert len(bones_of(w)) == 2
+
+
+def sheet_event(sheet, kind: str, pos: QPointF, modifiers=Qt.NoModifier) -> None:
+    types = {"press": QEvent.MouseButtonPress, "move": QEvent.MouseMove,
+             "release": QEvent.MouseButtonRelease}
+    buttons = Qt.NoButton if kind == "release" else Qt.LeftButton
+    button = Qt.NoButton if kind == "move" else Qt.LeftButton
+    glob = QPointF(sheet.mapToGlobal(pos.toPoint()))
+    QApplication.sendEvent(sheet, QMouseEvent(types[kind], pos, glob, button, buttons,
+                                              modifiers))
+
+
+def frames_of(w, channel) -> list[int]:
+    o = w.doc.state.objects[0]
+    return sorted(k.frame for k in o.keys if k.channel == channel)
+
+
+def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    sheet, arm, handle = w.rig.sheet, (BONE, "arm"), (HANDLE, 0)
+    w.rig.dope_dock.show()
+    qtbot.waitUntil(lambda: sheet.isVisible() and len(sheet.rows) == 2)
+    assert [c for _, c in sheet.rows] == [handle, arm]
+    # a box around the bone's keys at 10 and 20
+    a, b = sheet.key_point((arm, 10)), sheet.key_point((arm, 20))
+    sheet_event(sheet, "press", a + QPointF(-12, -8))
+    sheet_event(sheet, "move", b + QPointF(4, 8))
+    sheet_event(sheet, "release", b + QPointF(4, 8))
+    assert sheet.selected == {(arm, 10), (arm, 20)}
+    # dragged 2 frames later: one undo step
+    to = QPointF(sheet.x_of(12), a.y())
+    sheet_event(sheet, "press", a)
+    sheet_event(sheet, "move", to)
+    sheet_event(sheet, "release", to)
+    assert frames_of(w, arm) == [0, 12, 22] and sheet.selected == {(arm, 12), (arm, 22)}
+    w.doc.undo_stack.undo()
+    assert frames_of(w, arm) == [0, 10, 20]
+    w.doc.undo_stack.redo()
+    sheet.select({(arm, 12), (arm, 22)})  # undo dropped the selection of the keys it moved
+    # copy the two, paste them at frame 2 (over the handle's row too: not on it)
+    sheet.setFocus()
+    QApplication.sendEvent(sheet, QKeyEvent(QEvent.KeyPress, Qt.Key_C, Qt.ControlModifier))
+    w.timeline.set_frame(1)
+    QApplication.sendEvent(sheet, QKeyEvent(QEvent.KeyPress, Qt.Key_V, Qt.ControlModifier))
+    assert frames_of(w, arm) == [0, 1, 11, 12, 22]
+    values = {k.frame: k.value for k in w.doc.state.objects[0].keys if k.channel == arm}
+    assert values[1] == values[12] == (20.0,) and values[11] == values[22] == (0.0,)
+    w.doc.undo_stack.undo()
+    assert frames_of(w, arm) == [0, 12, 22]
+    # a click selects one key, Delete deletes it
+    sheet_event(sheet, "press", sheet.key_point((handle, 10)))
+    sheet_event(sheet, "release", sheet.key_point((handle, 10)))
+    assert sheet.selected == {(handle, 10)}
+    QApplication.sendEvent(sheet, QKeyEvent(QEvent.KeyPress, Qt.Key_Delete, Qt.NoModifier))
+    assert frames_of(w, handle) == [0] and frames_of(w, arm) == [0, 12, 22]
+    w.doc.undo_stack.undo()
+    assert frames_of(w, handle) == [0, 10]
+    sheet.select({(arm, 12), (handle, 10)})
+    assert w.wait_converged()
+    shot(w, tmp_path, "rig-dope-sheet.png")
+
+
+def plot_event(plot, kind: str, pos: QPointF) -> None:
+    types = {"press": QEvent.MouseButtonPress, "move": QEvent.MouseMove,
+             "release": QEvent.MouseButtonRelease}
+    buttons = Qt.NoButton if kind == "release" else Qt.LeftButton
+    button = Qt.NoButton if kind == "move" else Qt.LeftButton
+    glob = QPointF(plot.mapToGlobal(pos.toPoint()))
+    QApplication.sendEvent(plot.viewport(), QMouseEvent(types[kind], pos, glob, button,
+                                                        buttons, Qt.NoModifier))
+
+
+def test_curve_editor_drags_a_bezier_monotone_in_time(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    w.rig.curve_dock.show()
+    sheet, curves, arm = w.rig.sheet, w.rig.curves, (BONE, "arm")
+    sheet.select({(arm, 0)})
+    assert curves.kind.currentText() == "linear" and "frame 0 to 10" in curves.info.text()
+    curves.kind.setCurrentIndex(EASINGS.index("bezier"))
+    curves.kind.activated.emit(EASINGS.index("bezier"))
+    key = next(k for k in w.doc.state.objects[0].keys if (k.channel, k.frame) == (arm, 0))
+    assert key.easing.kind == "bezier"
+    steps = w.doc.undo_stack.count()
+    plot = curves.plot
+    qtbot.waitUntil(lambda: plot.isVisible() and plot.plotItem.vb.width() > 100)
+    start = plot.handle_pos(1)
+    beyond = QPointF(plot.width() + 50, start.y() - 40)  # past x = 1: kept at 1
+    lifted = plot._at(beyond)[1]
+    plot_event(plot, "press", start)
+    plot_event(plot, "move", (start + beyond) / 2)
+    plot_event(plot, "move", beyond)
+    plot_event(plot, "release", beyond)
+    key = next(k for k in w.doc.state.objects[0].keys if (k.channel, k.frame) == (arm, 0))
+    x1, y1, x2, y2 = key.easing.curve
+    assert x2 == 1.0 and y2 == lifted > 2 / 3 and 0 <= x1 <= 1  # from linear's (2/3, 2/3)
+    assert w.doc.undo_stack.count() == steps + 1
+    t = np.linspace(0, 1, 41)  # the curve runs forward in time: x(s) monotone
+    s = np.linspace(0, 1, 41)
+    xs = 3 * (1 - s) ** 2 * s * x1 + 3 * (1 - s) * s ** 2 * x2 + s ** 3
+    assert np.all(np.diff(xs) >= 0) and t[-1] == 1
+    shot(w, tmp_path, "rig-curve-editor.png")
+    w.doc.undo_stack.undo()
+    key = next(k for k in w.doc.state.objects[0].keys if (k.channel, k.frame) == (arm, 0))
+    assert key.easing.curve != (x1, y1, x2, y2)
+
+
+def test_auto_key_keys_a_moved_handle_at_the_current_frame(editor, qtbot, tmp_path):
+    w = editor
+    assert w.open_path(limb_project(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None)
+    w.set_tool("handles")
+    w.timeline.set_frame(6)
+    w.rig.auto_key_action.setChecked(True)
+    drag(w.canvas, [(200, 80), (205, 85), (210, 90)])
+    o = w.doc.state.objects[0]
+    assert [(k.channel, k.frame) for k in o.keys] == [((HANDLE, 0), 6)]
+    assert np.allclose(o.keys[0].value, (210, 90), atol=1e-6)
+    assert w.doc.undo_stack.undoText() == "Move handle"
+    w.doc.undo_stack.undo()  # the move and its key: one step
+    assert w.doc.state.objects[0].keys == () and w.doc.state.targets == [(200.0, 80.0)]
+    w.rig.auto_key_action.setChecked(False)
+    drag(w.canvas, [(200, 80), (210, 90)])
+    assert w.doc.state.objects[0].keys == ()
+
+
+def test_loop_and_ping_pong_over_a_range(editor):
+    timeline = editor.timeline
+    seen: list[int] = []
+    timeline.frame_changed.connect(seen.append)
+    timeline.range_in.setValue(3)
+    timeline.range_out.setValue(6)
+    timeline.set_frame(5)
+    seen.clear()
+    for _ in range(6):
+        timeline.timer.timeout.emit()
+    assert seen == [6, 3, 4, 5, 6, 3]
+    timeline.play_mode.setCurrentText("ping-pong")
+    seen.clear()
+    for _ in range(8):
+        timeline.timer.timeout.emit()
+    assert seen == [4, 5, 6, 5, 4, 3, 4, 5]
