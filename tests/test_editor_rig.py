@@ -13,6 +13,7 @@ import numpy as np
 from PIL import Image
 from PySide6.QtCore import QEvent, QPointF, Qt
 from PySide6.QtGui import QKeyEvent, QMouseEvent
+from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
 from ebd.project.bones import end_point, forward, rotate
@@ -118,6 +119,15 @@ def sheet_event(sheet, kind: str, pos: QPointF, modifiers=Qt.NoModifier) -> None
                                               modifiers))
 
 
+def typed(w, qtbot, widget, key, modifiers=Qt.NoModifier) -> None:
+    """A key typed into the focused ``widget`` as the window system sends it: past the
+    window's shortcuts first."""
+    w.activateWindow()
+    widget.setFocus()
+    qtbot.waitUntil(widget.hasFocus)
+    QTest.keyClick(w.windowHandle(), key, modifiers)
+
+
 def frames_of(w, channel) -> list[int]:
     o = w.doc.state.objects[0]
     return sorted(k.frame for k in o.keys if k.channel == channel)
@@ -147,10 +157,9 @@ def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, t
     w.doc.undo_stack.redo()
     sheet.select({(arm, 12), (arm, 22)})  # undo dropped the selection of the keys it moved
     # copy the two, paste them at frame 2 (over the handle's row too: not on it)
-    sheet.setFocus()
-    QApplication.sendEvent(sheet, QKeyEvent(QEvent.KeyPress, Qt.Key_C, Qt.ControlModifier))
+    typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
     w.timeline.set_frame(1)
-    QApplication.sendEvent(sheet, QKeyEvent(QEvent.KeyPress, Qt.Key_V, Qt.ControlModifier))
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
     assert frames_of(w, arm) == [0, 1, 11, 12, 22]
     values = {k.frame: k.value for k in w.doc.state.objects[0].keys if k.channel == arm}
     assert values[1] == values[12] == (20.0,) and values[11] == values[22] == (0.0,)
@@ -160,8 +169,9 @@ def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, t
     sheet_event(sheet, "press", sheet.key_point((handle, 10)))
     sheet_event(sheet, "release", sheet.key_point((handle, 10)))
     assert sheet.selected == {(handle, 10)}
-    QApplication.sendEvent(sheet, QKeyEvent(QEvent.KeyPress, Qt.Key_Delete, Qt.NoModifier))
+    typed(w, qtbot, sheet, Qt.Key_Delete)  # the keys', not the handles (the window's Delete)
     assert frames_of(w, handle) == [0] and frames_of(w, arm) == [0, 12, 22]
+    assert len(w.doc.state.targets) == 1
     w.doc.undo_stack.undo()
     assert frames_of(w, handle) == [0, 10]
     sheet.select({(arm, 12), (handle, 10)})

@@ -9,7 +9,7 @@ controller (:mod:`ebd.editor.rig`) makes undo steps of.
 """
 from __future__ import annotations
 
-from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
@@ -188,6 +188,17 @@ class DopeSheet(QWidget):
             self.select(self.selected | self.keys_in(self._band))
         self._press = self._band = None
         self.update()
+
+    def event(self, event) -> bool:  # noqa: D401 - Qt API
+        """Take Delete and Ctrl+C, V and A before the window's shortcuts (Delete deletes
+        the selected handles there)."""
+        if event.type() == QEvent.ShortcutOverride and (
+                event.key() in (Qt.Key_Delete, Qt.Key_Backspace) or (
+                    event.modifiers() & Qt.ControlModifier
+                    and event.key() in (Qt.Key_C, Qt.Key_V, Qt.Key_A))):
+            event.accept()
+            return True
+        return super().event(event)
 
     def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
         ctrl = bool(event.modifiers() & Qt.ControlModifier)
