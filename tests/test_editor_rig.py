@@ -236,6 +236,18 @@ def test_auto_key_keys_a_moved_handle_at_the_current_frame(editor, qtbot, tmp_pa
     assert [(k.channel, k.frame) for k in o.keys] == [((HANDLE, 0), 6)]
     assert np.allclose(o.keys[0].value, (210, 90), atol=1e-6)
     assert w.doc.undo_stack.undoText() == "Move handle"
+    # the whole pose copied, and pasted at frame 12 over another: keyed there too
+    w.rig.copy_pose_button.click()
+    w.timeline.set_frame(12)
+    drag(w.canvas, [(210, 90), (190, 70)])
+    w.rig.paste_pose_button.click()
+    assert np.allclose(w.doc.state.targets, [(210, 90)], atol=1e-6)
+    assert [k.frame for k in w.doc.state.objects[0].keys] == [6, 12]
+    assert np.allclose(w.doc.state.objects[0].keys[1].value, (210, 90), atol=1e-6)
+    assert w.doc.undo_stack.undoText() == "Paste pose"
+    w.doc.undo_stack.undo()
+    w.doc.undo_stack.undo()  # the move at 12, keyed there
+    assert [k.frame for k in w.doc.state.objects[0].keys] == [6]
     w.doc.undo_stack.undo()  # the move and its key: one step
     assert w.doc.state.objects[0].keys == () and w.doc.state.targets == [(200.0, 80.0)]
     w.rig.auto_key_action.setChecked(False)

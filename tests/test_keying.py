@@ -112,3 +112,13 @@ def test_playback_order_over_a_range(mode, expected):
         seen.append(frame)
     assert seen == expected
     assert keying.next_play_frame(20, 1, 2, 6, mode)[0] in (2, 6)  # outside: back into it
+
+
+def test_auto_key_keys_the_bones_an_ik_drag_turned():
+    before = rigged()
+    after = rigged()
+    rigging.drag_chain(after, "bone-2", (120.0, 80.0))
+    assert keying.auto_key(before, after, 5, "linear", 24) == [(BONE, "bone-1"), (BONE, "bone-2")]
+    assert {(k.channel, k.frame) for k in after.keys} == {((BONE, "bone-1"), 5),
+                                                          ((BONE, "bone-2"), 5)}
+    assert keying.auto_key(after, after, 5, "linear", 24) == []  # nothing moved
