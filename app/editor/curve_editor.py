@@ -68,6 +68,8 @@ class CurvePlot(pg.PlotWidget):
         self.easing = easing or Easing()
         curve = self.easing.curve
         self.handles = [] if curve is None else [(curve[0], curve[1]), (curve[2], curve[3])]
+        ys = [0.0, 1.0] + [y for _, y in self.handles]  # a drag keeps the range it began in
+        self.setYRange(min(ys) - 0.1, max(ys) + 0.1, padding=0.05)
         self._redraw()
 
     def current(self) -> Easing:
