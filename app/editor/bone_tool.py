@@ -13,12 +13,11 @@ import moderngl
 import numpy as np
 from PySide6.QtCore import Qt
 
-from ebd.editor.tools import OUTLINE, SELECTED, Tool, ToolHost, colours
+from ebd.editor.bone_overlay import bone_overlays
+from ebd.editor.tools import Tool, ToolHost, colours
 from ebd.project import rigging
 from ebd.project.keying import EditError
 
-BONE = (0.95, 0.45, 0.95, 1.0)
-JOINT = (1.0, 1.0, 1.0, 1.0)
 DRAFT = (1.0, 1.0, 1.0, 0.8)
 
 
@@ -112,17 +111,7 @@ class BoneTool(Tool):
         return False
 
     def overlays(self) -> list:
-        bones = self.obj.bones
-        out = []
-        if bones:
-            heads, tails = rigging.posed_heads(bones), rigging.posed_tails(bones)
-            segs = np.array([[heads[b.name], tails[b.name]] for b in bones]).reshape(-1, 2)
-            cols = np.repeat([SELECTED if b.name == self.selected else BONE for b in bones],
-                             2, axis=0)
-            joints = np.concatenate([segs[0::2], segs[1::2]])
-            out += [(segs, cols, moderngl.LINES, 3.0),
-                    (joints, colours(OUTLINE, len(joints)), moderngl.POINTS, 11.0),
-                    (joints, colours(JOINT, len(joints)), moderngl.POINTS, 7.0)]
+        out = bone_overlays(self.obj.bones, self.selected)
         if self._draw is not None and self._cursor is not None:
             draft = np.array([self._draw[0], self._cursor])
             out.append((draft, colours(DRAFT, 2), moderngl.LINES, 1.0))

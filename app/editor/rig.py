@@ -56,7 +56,7 @@ class RigController:
         self.sheet.selection_changed.connect(self.show_curve)
         self.curves.changed.connect(self.set_easing)
         self.doc.state_changed.connect(self.refresh)
-        self.w.timeline.frame_changed.connect(lambda _: self.refresh())
+        self.w.timeline.frame_changed.connect(self.show_frame)
 
     def _sheet_panel(self) -> QWidget:
         box = QWidget()
@@ -102,6 +102,11 @@ class RigController:
             keys.setdefault(k.channel, {})[k.frame] = k.easing.kind
         self.sheet.show_keys(rows, keys, s.n_frames, self.w.timeline.bar.frame)
         self.show_curve()
+
+    def show_frame(self, frame: int) -> None:
+        """Move the dope sheet's playhead (a frame of playback changes no keys)."""
+        self.sheet.frame = frame
+        self.sheet.update()
 
     def curve_key(self) -> keying.KeyId | None:
         """The key the curve editor shows: the first selected (by frame)."""

@@ -16,6 +16,7 @@ import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMenu
 
+from ebd.editor.bone_overlay import RESTING_BONE, bone_overlays
 from ebd.project.edits import EditError
 from ebd.project.picking import (
     band_selection,
@@ -39,6 +40,7 @@ def screen_angle(centre: np.ndarray, p: np.ndarray) -> float:
 
 def colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
+
 
 
 @runtime_checkable
@@ -450,8 +452,8 @@ class HandleTool(Tool):
         self.doc.commit(before, "Free rotation")
 
     def overlays(self) -> list:
-        out = []
         s = self.doc.state
+        out = bone_overlays(s.objects[s.active].bones, colour=RESTING_BONE)
         t = np.asarray(s.targets, float).reshape(-1, 2)
         shown = self.editor.shown_part()
         if shown is not None and len(shown[1]) == len(t):
