@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.project import keying, rigging
 from ebd.project.bones import end_point
-from ebd.project.channels import BONE, HANDLE, Key
+from ebd.project.channels import BONE, HANDLE, Key, parse_keys
 from ebd.project.document import load_project
 from ebd.project.easing import Easing
 from ebd.project.edits import EditError, EditState
@@ -122,3 +124,37 @@ def test_auto_key_keys_the_bones_an_ik_drag_turned():
     assert {(k.channel, k.frame) for k in after.keys} == {((BONE, "bone-1"), 5),
                                                           ((BONE, "bone-2"), 5)}
     assert keying.auto_key(after, after, 5, "linear", 24) == []  # nothing moved
+
+
+edits = st.lists(st.tuples(st.sampled_from(["move", "delete", "paste", "easing"]),
+                           st.integers(-30, 30), st.integers(0, 2 ** 16)), max_size=12)
+
+
+@given(edits)
+def test_fuzzed_key_edits_keep_the_keys_valid_and_refusals_change_nothing(steps):
+    """Whatever a run of key edits does, the keys stay one per channel and frame, inside
+    the timeline, on channels the object has; a refused edit leaves them as they were;
+    and the project they make loads back."""
+    o = rigged()
+    rows = keying.channel_rows(o)
+    keying.set_keys(o, rows, 0, "linear", 24)
+    keying.set_keys(o, rows[:2], 9, "linear", 24)
+    for kind, by, pick in steps:
+        keys = sorted(o.keys, key=lambda k: (k.frame, str(k.channel)))
+        chosen = {(k.channel, k.frame) for i, k in enumerate(keys) if pick >> i & 1}
+        before = o.keys
+        try:
+            if kind == "move":
+                keying.move_keys(o, chosen, by, "linear", 24)
+            elif kind == "delete":
+                keying.delete_keys(o, chosen, "linear", 24)
+            elif kind == "paste":
+                keying.paste_keys(o, keying.copy_keys(o, chosen, "linear"), by, "linear", 24)
+            elif chosen:
+                keying.set_easing(o, min(chosen, key=str), Easing("ease-out"), "linear", 24)
+        except EditError:
+            assert o.keys == before
+        spots = [(k.channel, k.frame) for k in o.keys]
+        assert len(spots) == len(set(spots))
+        assert all(0 <= k.frame < 24 and k.channel in rows for k in o.keys)
+    parse_keys([k.to_json() for k in o.keys], len(o.rest), [b.name for b in o.bones], 24)
