@@ -90,6 +90,13 @@ def test_bone_chain_drawn_turned_and_posed_by_ik(editor, qtbot, tmp_path):
     child_tail = placed[lower.name].apply(lower.head, lower.tail)
     by_hand = np.array([40, 80]) + rotate([120, 0], 30)  # the child turned with it
     assert np.abs(child_tail - by_hand).max() < 1e-9
+    # a turn cancelled by Escape halfway: the pose it began with, no undo step
+    mouse(w.canvas, "press", tuple(child_tail))
+    mouse(w.canvas, "move", (150, 120))
+    QApplication.sendEvent(w.canvas, QKeyEvent(QEvent.KeyPress, Qt.Key_Escape, Qt.NoModifier))
+    mouse(w.canvas, "release", (150, 120))
+    assert [b.angle for b in bones_of(w)] == [upper.angle, 0]
+    assert w.doc.undo_stack.count() == steps + 1
     # inverse kinematics: the chain's end Ctrl-dragged to a reachable target
     target = (150.0, 55.0)
     drag(w.canvas, [tuple(child_tail), (155, 60), target], Qt.ControlModifier)

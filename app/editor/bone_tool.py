@@ -4,8 +4,9 @@ chain's end).
 
 Press at a bone's head and release at its tail to draw it (Shift-press at a bone's tail:
 a child of that bone). A click on a bone selects it; Delete removes it with the bones
-below it. The rules are :mod:`ebd.project.rigging`'s; each gesture is one undo step, and a
-pose goes through :meth:`ebd.editor.document.Document.commit_pose` (auto-key).
+below it; Escape cancels a drag. The rules are :mod:`ebd.project.rigging`'s; each
+gesture is one undo step, and a pose goes through
+:meth:`ebd.editor.document.Document.commit_pose` (auto-key).
 """
 from __future__ import annotations
 
@@ -107,6 +108,12 @@ class BoneTool(Tool):
     def key(self, event) -> bool:
         if event.key() in (Qt.Key_Delete, Qt.Key_Backspace):
             self.delete_selected()
+            return True
+        if event.key() == Qt.Key_Escape and (self._draw or self._turn or self._ik):
+            if self._turn or self._ik:  # the pose goes back to where the drag began
+                self.doc.set_state(self._before)
+            self._draw = self._turn = self._ik = None
+            self.canvas.update()
             return True
         return False
 
