@@ -10,17 +10,16 @@ from __future__ import annotations
 import numpy as np
 import shiboken6
 from pyqtgraph.util.garbage_collector import GarbageCollector
-from PySide6.QtCore import QPoint, Qt, QThreadPool, QTimer
-from PySide6.QtGui import QColor, QPainter
+from PySide6.QtCore import QEvent, QPoint, Qt, QThreadPool, QTimer
+from PySide6.QtGui import QKeyEvent, QPainter
 from PySide6.QtWidgets import (
-    QColorDialog,
     QMainWindow,
     QMessageBox,
     QWidget,
 )
 from superqt.utils import WorkerBase, qthrottled
 
-from ebd.editor import docks, shown
+from ebd.editor import docks, placement, shown
 from ebd.editor.actions import build_actions
 from ebd.editor.brush import BrushTool
 from ebd.editor.canvas import Canvas
@@ -29,6 +28,8 @@ from ebd.editor.docks import build_panels, build_status
 from ebd.editor.document import Document
 from ebd.editor.exports import ExportsController
 from ebd.editor.files import FilesController
+from ebd.editor.help import HelpController
+from ebd.editor.hints import HintLine
 from ebd.editor.keyframes import KeyframesController
 from ebd.editor.objects import ObjectsController
 from ebd.editor.panel import NBSP
@@ -36,9 +37,10 @@ from ebd.editor.params import ParamsController
 from ebd.editor.pins import PinAngleController
 from ebd.editor.rig import RigController
 from ebd.editor.session import SolverSession
-from ebd.editor.settings import autosave_seconds, remember_backdrop, transparency_backdrop
+from ebd.editor.settings import autosave_seconds, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
 from ebd.editor.tools import ContourTool, HandleTool, SelectTool, Tool
+from ebd.editor.view import ViewController
 from ebd.editor.worker import Frame, MeshReady
 
 _collector: GarbageCollector | None = None
@@ -69,14 +71,13 @@ class MainWindow(QMainWindow):
         super().__init__()
         collect_garbage_in_gui_thread()
         self.setWindowTitle("EBD editor")
-        self.resize(1280, 820)
         self.setAcceptDrops(True)
         self.doc = Document(self)
         self.canvas = Canvas(self, self.doc)
         self.canvas.on_drop = self._dropped
         self.canvas.set_transparency(transparency_backdrop())
         self.canvas_box = QWidget.createWindowContainer(self.canvas, self)
-        self.canvas_box.setMinimumSize(320, 240)
+        self.canvas_box.setMinimumSize(160, 120)  # the window fits a small screen
         self.canvas_box.setFocusPolicy(Qt.StrongFocus)
         self.setCentralWidget(self.canvas_box)
         self._jobs: list[tuple[WorkerBase, list]] = []  # background jobs, with "ended" flags
@@ -94,6 +95,8 @@ class MainWindow(QMainWindow):
         self.objects = ObjectsController(self)
         self.exports = ExportsController(self)
         self.params = ParamsController(self)
+        self.help = HelpController(self)
+        self.view = ViewController(self)
         build_panels(self)
         self.keyframes = KeyframesController(self)
         self.pins = PinAngleController(self)
@@ -101,6 +104,8 @@ class MainWindow(QMainWindow):
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
+        self.hint_line = HintLine(self)
+        placement.place(self)
         self.doc.state_changed.connect(self._state_changed)
         self.doc.image_changed.connect(self._image_changed)
         # the window's own slot: Qt drops it with the window (the undo stack outlives it)
@@ -123,6 +128,7 @@ class MainWindow(QMainWindow):
         redo = self.doc.undo_stack.createRedoAction(self, "&Redo")
         acts, menus = build_actions(self, {
             "undo": undo, "redo": redo, "recent": self.files.recent_menu,
+            "parameters_dock": self.params_dock.toggleViewAction(),
             "energy_dock": self.plot_dock.toggleViewAction(),
             "timeline_dock": self.timeline_dock.toggleViewAction(),
             "dope_dock": self.rig.dope_dock.toggleViewAction(),
@@ -135,6 +141,7 @@ class MainWindow(QMainWindow):
         self.protect_actions = {"faces": acts["protect_faces"], "skin": acts["protect_skin"]}
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
+        self.mask_action = acts["protect_mask"]
         self.files.rebuild_recent()
 
     # --- modes and tools -------------------------------------------------------------
@@ -153,6 +160,7 @@ class MainWindow(QMainWindow):
             self.set_tool("handles" if self.doc.state.closed else "contour")
         else:
             self.set_tool("none")
+        placement.show_mode_docks(self, mode)
         self.canvas.show_vacated(False)
         self.show_panels()
         self.session.sync()
@@ -165,23 +173,18 @@ class MainWindow(QMainWindow):
             for act in self.tool_actions.values():
                 act.setChecked(False)
         self.canvas.tool = self.tools[key]
-        brushing = key == "brush"
-        if self.canvas.show_mask != brushing:
-            self.canvas.show_mask = brushing  # over the live result
-            s = self.doc.state
-            self.canvas.set_mask(s.protect if brushing else None, s.keep if brushing else None)
-        hints = {"contour": "Click points around the object (Enter or the first point closes, "
-                            "Backspace removes the last), or drag a lasso",
-                 "select": "Drag a rectangle around the object (Shift: a lasso) for GrabCut "
-                           "to outline it",
-                 "handles": "Click inside the shape to add a handle, drag handles to deform; "
-                            "Shift or a rubber band selects several, Del deletes",
-                 "bones": "Drag inside the object to draw a bone (Shift from a bone's tail: a "
-                          "child); drag a tail to turn it, Ctrl-drag a chain's end to pose it",
-                 "brush": "Paint regions to protect (left button), erase (right button); "
-                          "B or Escape puts the brush down"}
-        self.statusBar().showMessage(hints.get(key, ""), 8000)
+        self.view.follow_tool(key == "brush")
+        self.show_hint()
         self.canvas.update()
+
+    def escape(self) -> None:
+        """Escape, wherever the focus is in the window: the canvas's tool takes it (a drag
+        or lasso cancelled, the brush put down)."""
+        self.canvas.tool.key(QKeyEvent(QEvent.KeyPress, Qt.Key_Escape, Qt.NoModifier))
+
+    def show_hint(self) -> None:
+        """Say in the status bar what to do next (ebd.editor.hints)."""
+        self.hint_line.refresh()
 
     def tool_done(self, key: str) -> None:
         """A tool finished its job (the contour closed): move on to the next tool."""
@@ -211,14 +214,6 @@ class MainWindow(QMainWindow):
         if self.doc.image is not None:
             self.resize_panel.show_state(self.doc.state, self.doc.size)
 
-    def toggle_wireframe(self, on: bool) -> None:
-        self.canvas.show_wireframe = on
-        self.canvas.update()
-
-    def toggle_saliency(self, on: bool) -> None:
-        self.canvas.show_saliency = on
-        self.canvas.update()
-
     # --- what the solver session shows ---------------------------------------------
     def _mesh_shown(self, ready: MeshReady) -> None:
         deform = ready.kind == "triangle"
@@ -229,7 +224,7 @@ class MainWindow(QMainWindow):
         info = (f"{scene}{len(ready.rest)}{NBSP}vertices, {len(ready.triangles)}{NBSP}{kind}; "
                 f"precompute {ready.precompute_ms:.0f}{NBSP}ms")
         (self.deform_panel if deform else self.resize_panel).info.setText(info)
-        self.statusBar().showMessage(info, 4000)
+        self.status_mesh.set_whole(info)
         self.keyframes.update_onion(request=True)
 
     def _frame_shown(self, frame: Frame) -> None:
@@ -264,6 +259,7 @@ class MainWindow(QMainWindow):
             self.set_tool("contour")
         self.show_panels()
         self.timeline.show_state(s)
+        self.show_hint()
         frame_follows = self.session.sync()
         self.keyframes.update_onion(request=True)
         if not frame_follows:  # otherwise the solver's frame repaints, with everything new
@@ -289,28 +285,12 @@ class MainWindow(QMainWindow):
         combo.setToolTip("The file's other layers are under the objects: nothing is filled"
                          if layered else self.fill_tip)
 
-
-
-
-
     def show_active_vertices(self) -> None:
         """The active object's vertex count and density in its panel."""
         part = shown.active_part(self.session.mesh, self.doc.state)
         if part is not None:
             self.deform_panel.show_vertices(len(part.mesh.points), part.problem.contour,
                                             part.problem.max_area)
-
-    def set_backdrop(self, colour: tuple[int, int, int] | None) -> None:
-        """Draw transparent pixels over ``colour`` (RGB), or a checkerboard (None), in this
-        editor and the next ones."""
-        self.canvas.set_transparency(colour)
-        remember_backdrop(colour)
-
-    def pick_backdrop(self) -> None:
-        current = self.canvas.transparency or (255, 255, 255)
-        colour = QColorDialog.getColor(QColor(*current), self, "Transparency backdrop")
-        if colour.isValid():
-            self.set_backdrop((colour.red(), colour.green(), colour.blue()))
 
     def _update_title(self, *_) -> None:
         self.files.update_title()
@@ -407,6 +387,7 @@ class MainWindow(QMainWindow):
         if not self.files.maybe_save():
             event.ignore()
             return
+        placement.remember(self)
         self.session.close()
         if any(not ended for _, ended in self._jobs):
             QThreadPool.globalInstance().waitForDone()  # a cancelled job finishes first
