@@ -47,7 +47,7 @@ class EditorWindow(Protocol):
     def statusBar(self) -> QStatusBar: ...  # noqa: N802 (Qt's name)
     def addDockWidget(self, *args: Any) -> None: ...  # noqa: N802 (Qt's name)
     def resizeDocks(self, *args: Any) -> None: ...  # noqa: N802 (Qt's name)
-    def splitDockWidget(self, *args: Any) -> None: ...  # noqa: N802 (Qt's name)
+    def tabifyDockWidget(self, *args: Any) -> None: ...  # noqa: N802 (Qt's name)
     def setWindowTitle(self, title: str) -> None: ...  # noqa: N802 (Qt's name)
     def setWindowModified(self, modified: bool) -> None: ...  # noqa: N802 (Qt's name)
     def note(self, text: str) -> None: ...

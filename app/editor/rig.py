@@ -42,12 +42,15 @@ class RigController:
         self.doc.auto_key = self.auto_key
         self.sheet = DopeSheet()
         self.curves = CurveEditor()
-        self.dope_dock = self._dock("Dope Sheet", "dope_sheet", self._sheet_panel())
-        self.curve_dock = self._dock("Curve Editor", "curve_editor", self.curves)
-        # under the timeline: the dope sheet, and the curve editor beside it
-        window.splitDockWidget(window.timeline_dock, self.dope_dock, Qt.Vertical)
-        window.splitDockWidget(self.dope_dock, self.curve_dock, Qt.Horizontal)
-        window.resizeDocks([self.dope_dock, self.curve_dock], [700, 300], Qt.Horizontal)
+        self.dope_dock = self._dock("Dope Sheet", "dope_sheet", self._sheet_panel(),
+                                    Qt.BottomDockWidgetArea)
+        self.curve_dock = self._dock("Curve Editor", "curve_editor", self.curves,
+                                     Qt.RightDockWidgetArea)
+        # tabs beside the timeline and the energy plot: the canvas keeps its room
+        window.tabifyDockWidget(window.timeline_dock, self.dope_dock)
+        window.tabifyDockWidget(window.plot_dock, self.curve_dock)
+        window.timeline_dock.raise_()
+        window.plot_dock.raise_()
         self.sheet.scrubbed.connect(lambda f: self.w.timeline.set_frame(f))
         self.sheet.moved.connect(self.move_keys)
         self.sheet.delete_requested.connect(self.delete_keys)
@@ -79,11 +82,11 @@ class RigController:
         col.addWidget(scroll, 1)
         return box
 
-    def _dock(self, title: str, name: str, widget: QWidget) -> QDockWidget:
+    def _dock(self, title: str, name: str, widget: QWidget, area) -> QDockWidget:
         dock = QDockWidget(title, self.w)
         dock.setObjectName(name)
         dock.setWidget(widget)
-        self.w.addDockWidget(Qt.BottomDockWidgetArea, dock)
+        self.w.addDockWidget(area, dock)
         return dock
 
     # --- what the docks show ---------------------------------------------------------
