@@ -67,8 +67,9 @@ def bones_of(w):
 def test_bone_chain_drawn_turned_and_posed_by_ik(editor, qtbot, tmp_path):
     w = editor
     assert w.open_path(limb_project(tmp_path))
+    assert not w.rig.dope_dock.isVisible()  # until the rig is used
     w.set_tool("bones")
-    assert w.tool_actions["bones"].isChecked()
+    assert w.tool_actions["bones"].isChecked() and w.rig.dope_dock.isVisible()
     drag(w.canvas, [(40, 80), (70, 80), (100, 80)])
     drag(w.canvas, [(100, 80), (130, 80), (160, 80)], Qt.ShiftModifier)  # a child
     upper, lower = bones_of(w)
@@ -144,7 +145,7 @@ def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, t
     w = editor
     assert w.open_path(limb_project(tmp_path, keyed=True))
     sheet, arm, handle = w.rig.sheet, (BONE, "arm"), (HANDLE, 0)
-    w.rig.dope_dock.raise_()  # a tab beside the timeline
+    w.rig.show_docks()  # as View > Dope Sheet does
     qtbot.waitUntil(lambda: sheet.isVisible() and len(sheet.rows) == 2)
     assert [c for _, c in sheet.rows] == [handle, arm]
     # a box around the bone's keys at 10 and 20
@@ -199,7 +200,7 @@ def plot_event(plot, kind: str, pos: QPointF) -> None:
 def test_curve_editor_drags_a_bezier_monotone_in_time(editor, qtbot, tmp_path):
     w = editor
     assert w.open_path(limb_project(tmp_path, keyed=True))
-    w.rig.curve_dock.raise_()  # a tab beside the energy plot
+    w.rig.show_docks()  # as View > Curve Editor does
     sheet, curves, arm = w.rig.sheet, w.rig.curves, (BONE, "arm")
     sheet.select({(arm, 0)})
     assert curves.kind.currentText() == "linear" and "frame 0 to 10" in curves.info.text()

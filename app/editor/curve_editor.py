@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Qt, Signal
-from PySide6.QtWidgets import QComboBox, QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QComboBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 from ebd.project.easing import EASINGS, MAX_OVERSHOOT, Easing, bezier_controls, progress
 
@@ -140,10 +140,13 @@ class CurveEditor(QWidget):
         self.kind.setToolTip("How the value runs from this key to the next")
         self.info = QLabel("Select a key in the dope sheet")
         self.plot = CurvePlot()
-        self.plot.setMinimumSize(220, 180)
+        self.plot.setMinimumSize(120, 40)  # small screens: the dock may get little room
+        row = QHBoxLayout()
+        row.addWidget(self.kind)
+        row.addWidget(self.info, 1)
         col = QVBoxLayout(self)
-        col.addWidget(self.kind)
-        col.addWidget(self.info)
+        col.setContentsMargins(2, 2, 2, 2)
+        col.addLayout(row)
         col.addWidget(self.plot, 1)
         self.kind.activated.connect(self._kind_chosen)
         self.plot.released.connect(lambda: self.changed.emit(self.plot.current()))

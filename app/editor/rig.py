@@ -46,11 +46,14 @@ class RigController:
                                     Qt.BottomDockWidgetArea)
         self.curve_dock = self._dock("Curve Editor", "curve_editor", self.curves,
                                      Qt.RightDockWidgetArea)
-        # tabs beside the timeline and the energy plot: the canvas keeps its room
+        # tabs beside the timeline and the energy plot, shown with the Bones tool or from
+        # the View menu: the window keeps its layout and its smallest size until then
         window.tabifyDockWidget(window.timeline_dock, self.dope_dock)
         window.tabifyDockWidget(window.plot_dock, self.curve_dock)
         window.timeline_dock.raise_()
         window.plot_dock.raise_()
+        self.dope_dock.hide()
+        self.curve_dock.hide()
         self.sheet.scrubbed.connect(lambda f: self.w.timeline.set_frame(f))
         self.sheet.moved.connect(self.move_keys)
         self.sheet.delete_requested.connect(self.delete_keys)
@@ -60,6 +63,13 @@ class RigController:
         self.curves.changed.connect(self.set_easing)
         self.doc.state_changed.connect(self.refresh)
         self.w.timeline.frame_changed.connect(self.show_frame)
+
+    def show_docks(self, on: bool = True) -> None:
+        """Bring the dope sheet and the curve editor to the front (the Bones tool does)."""
+        if on:
+            for dock in (self.dope_dock, self.curve_dock):
+                dock.show()
+                dock.raise_()
 
     def _sheet_panel(self) -> QWidget:
         box = QWidget()

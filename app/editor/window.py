@@ -132,6 +132,7 @@ class MainWindow(QMainWindow):
         self.mode_actions = {key: acts[key] for key in ("deform", "resize")}
         self.tool_actions = {key: acts[key]
                              for key in ("contour", "select", "handles", "bones", "brush")}
+        acts["bones"].toggled.connect(self.rig.show_docks)
         self.protect_actions = {"faces": acts["protect_faces"], "skin": acts["protect_skin"]}
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
