@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebd.editor.playback import PlaybackClock, SettledFrames
+from ebd.editor.playback import PlaybackClock, SettledFrames, play_order
 
 from .test_editor import SWAY, dialogs, editor, vertex_targets  # noqa: F401 - fixtures
 
@@ -21,6 +21,20 @@ def test_the_clock_shows_the_frame_due_and_counts_what_it_drops():
     assert clock.tick(100.45, ready) is None  # and not shown late either
     assert clock.tick(100.5, ready) == 3  # the loop goes on
     assert (clock.shown, clock.dropped) == (4, 2)
+
+
+def test_the_clock_plays_the_timelines_range_in_its_mode():
+    """Settled playback goes the way the timeline's own ticks do: over in..out, round in a
+    loop, forth and back in ping-pong, from a start frame outside the range into it."""
+    assert [play_order(5, 3, 6, "loop")(k) for k in range(7)] == [5, 6, 3, 4, 5, 6, 3]
+    assert [play_order(4, 3, 6, "ping-pong")(k) for k in range(9)] == [4, 5, 6, 5, 4, 3, 4,
+                                                                       5, 6]
+    assert [play_order(9, 3, 6, "ping-pong")(k) for k in range(4)] == [9, 6, 5, 4]
+    assert [play_order(0, 2, 2, "loop")(k) for k in range(3)] == [0, 2, 2]
+    clock = PlaybackClock(fps=10, n_frames=8, frame=5, start=0.0,
+                          order=play_order(5, 3, 6, "ping-pong"))
+    assert [clock.tick(k / 10, lambda frame: True) for k in range(5)] == [5, 6, 5, 4, 3]
+    assert clock.upcoming(1) == 4
 
 
 def test_the_cache_misses_other_targets_and_empties_for_another_setup():

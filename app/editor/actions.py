@@ -84,6 +84,9 @@ ACTIONS: tuple[Action, ...] = (
     Action("handles", "&Handles", "&Tools", "tool_action", ("V",),
            "Click inside the object to add a handle; drag handles to bend it", ("handles",),
            checkable=True, group="tool", toolbar=True),
+    Action("bones", "&Bones", "&Tools", "tool_action", ("J",),
+           "Draw bones inside the object; drag a tail to turn a bone, Ctrl-drag a chain's "
+           "end to pose it", ("bones",), checkable=True, group="tool", toolbar=True),
     Action("brush", "&Protect Brush", "&Tools", "tool_action", ("B",),
            "Paint the regions that must keep their shape when resizing", ("brush",),
            checkable=True, group="tool", toolbar=True),
@@ -96,6 +99,9 @@ ACTIONS: tuple[Action, ...] = (
            "Keep the handles' positions at this frame"),
     Action("delete_key", "&Delete Keyframe", "&Animation", "keyframes.delete_current_keyframe",
            ("Shift+K",)),
+    Action("auto_key", "&Auto-Key", "&Animation", "@auto_key", ("Shift+A",)),
+    Action("copy_pose", "&Copy Pose", "&Animation", "rig.copy_pose", ("Ctrl+Shift+C",)),
+    Action("paste_pose", "Paste P&ose", "&Animation", "rig.paste_pose", ("Ctrl+Shift+V",)),
     Action("play", "&Play / Pause", "&Animation", "timeline.play.toggle", ("P",)),
     Action("next_frame", "&Next Frame", "&Animation", "keyframes.step_frame", ("Right",),
            args=(1,)),
@@ -117,6 +123,8 @@ ACTIONS: tuple[Action, ...] = (
     Action("parameters_dock", "Parameters", "&View", "@parameters_dock", separated=True),
     Action("energy_dock", "Energy per iteration", "&View", "@energy_dock"),
     Action("timeline_dock", "Timeline", "&View", "@timeline_dock"),
+    Action("dope_dock", "Dope Sheet", "&View", "@dope_dock"),
+    Action("curve_dock", "Curve Editor", "&View", "@curve_dock"),
     Action("toolbar", "Toolbar", "&View", "@toolbar"),
     Action("checkerboard", "&Checkerboard", "&View/Transparency &Backdrop", "view.set_backdrop",
            tip="Draw transparent pixels over a grey checkerboard", args=(None,),
@@ -140,6 +148,10 @@ CANVAS_GESTURES: tuple[tuple[str, str], ...] = (
     ("Select several handles", "Shift + click, or drag a rubber band"),
     ("Turn a pinned handle", "Drag the ring around the selected handle, or Alt + drag"),
     ("Paint protection, erase it", "Left button, right button; a pen's tip, its eraser"),
+    ("Draw a bone, a child bone", "Drag from head to tail; Shift + drag from a bone's tail"),
+    ("Turn a bone, pose a chain (IK)", "Drag its tail; Ctrl + drag the chain's end"),
+    ("Select, move, delete keys", "Click or box in the dope sheet, drag, Delete; Ctrl+C, "
+                                  "Ctrl+V"),
 )
 
 

@@ -20,6 +20,8 @@ TOOL_HINTS = {
     "select": "drag a rectangle around the object (Shift: a lasso) for GrabCut to outline it",
     "handles": "drag handles to deform; Shift or a rubber band selects several, Del deletes, "
                "K keeps a keyframe",
+    "bones": "drag inside the object to draw a bone (Shift from a bone's tail: a child); drag "
+             "a tail to turn it, Ctrl-drag a chain's end to pose it",
     "brush": "paint regions to protect (left button), erase (right button); B or Escape puts "
              "the brush down",
 }
@@ -39,6 +41,8 @@ def next_step(window: EditorWindow) -> str:
         if tool == "select":
             return f"Select an object: {detail}"
         return f"{DRAW}: {TOOL_HINTS['contour']}" if tool == "contour" else DRAW
+    if tool == "bones":
+        return f"Bones: {detail}"
     if not s.rest:
         return ADD
     if all(tuple(r) == tuple(t) for r, t in zip(s.rest, s.targets)):

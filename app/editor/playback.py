@@ -17,6 +17,7 @@ from PySide6.QtCore import QObject
 from superqt.utils import signals_blocked
 
 from ebd.editor.host import EditorWindow
+from ebd.project.keying import next_play_frame
 
 #: Frames asked of the solver thread at once (it answers with all of them).
 AHEAD = 4
@@ -24,16 +25,37 @@ AHEAD = 4
 CACHE_BYTES = 256 * 2 ** 20
 
 
-class PlaybackClock:
-    """Which frame is due at a time when playing ``n_frames`` in a loop at ``fps`` from
-    ``frame`` (at time ``start``, seconds), and the frames dropped: those due that were not
-    shown, because a tick came late or the frame was not solved yet."""
+def play_order(frame: int, first: int, last: int, mode: str) -> Callable[[int], int]:
+    """The frame shown ``k`` frames after ``frame`` when playing over ``first..last`` in
+    ``mode`` (loop or ping-pong, :func:`ebd.project.keying.next_play_frame`)."""
+    frames, states, state = [frame], {(frame, 1): 0}, (frame, 1)
+    while True:
+        state = next_play_frame(*state, first, last, mode)
+        if state in states:
+            break
+        states[state] = len(frames)
+        frames.append(state[0])
+    lead, cycle = states[state], len(frames) - states[state]
+    return lambda k: frames[k] if k < lead else frames[lead + (k - lead) % cycle]
 
-    def __init__(self, fps: float, n_frames: int, frame: int, start: float):
+
+class PlaybackClock:
+    """Which frame is due at a time when playing at ``fps`` from ``frame`` (at time
+    ``start``, seconds) in the frames' ``order`` (the frame ``k`` frames on; by default
+    round ``n_frames``), and the frames dropped: those due that were not shown, because a
+    tick came late or the frame was not solved yet."""
+
+    def __init__(self, fps: float, n_frames: int, frame: int, start: float,
+                 order: Callable[[int], int] | None = None):
         self.fps, self.n_frames, self.first, self.start = fps, n_frames, frame, start
+        self.order = order or (lambda k: (frame + k) % n_frames)
         self._due = 0  # frames due since the start (the first is due at once)
         self.shown = 0
         self.dropped = 0
+
+    def upcoming(self, k: int) -> int:
+        """The frame ``k`` frames after the one due last (the start frame before any)."""
+        return self.order(max(self._due - 1, 0) + k)
 
     def tick(self, now: float, ready: Callable[[int], bool]) -> int | None:
         """The frame to show at ``now`` (seconds), or None to keep the picture shown;
@@ -45,7 +67,7 @@ class PlaybackClock:
             return None  # no new frame is due yet
         self.dropped += due - self._due - 1  # due between two ticks: never shown
         self._due = due
-        frame = (self.first + due - 1) % self.n_frames
+        frame = self.order(due - 1)
         if not ready(frame):
             self.dropped += 1
             return None
@@ -101,7 +123,7 @@ class PlaybackController(QObject):
         #: What the last playback dropped, as the status bar said it.
         self.report = ""
         timeline = window.timeline
-        timeline.timer.timeout.disconnect(timeline._tick)  # the clock moves the playhead
+        timeline.timer.timeout.disconnect(timeline.advance)  # the clock moves the playhead
         timeline.timer.timeout.connect(self.tick)
         timeline.play.toggled.connect(self.toggle)
         window.session.poses_ready.connect(self._poses_ready)
@@ -114,8 +136,10 @@ class PlaybackController(QObject):
         """Start playing from the current frame, or pause and say what was dropped."""
         s = self.w.doc.state
         if on and self.w.doc.mode == "deform" and s.keyframes:
-            self.clock = PlaybackClock(s.fps, s.n_frames, self.w.keyframes.current_frame,
-                                       time.monotonic() if now is None else now)
+            start = self.w.keyframes.current_frame
+            self.clock = PlaybackClock(s.fps, s.n_frames, start,
+                                       time.monotonic() if now is None else now,
+                                       play_order(start, *self.w.timeline.play_range(s.n_frames)))
             self.frames.use(self.w.session.generation)
             self._ask()
             self.tick(now)
@@ -133,7 +157,7 @@ class PlaybackController(QObject):
         clock, session, timeline = self.clock, self.w.session, self.w.timeline
         if clock is None:
             if timeline.play.isChecked():
-                timeline.set_frame((timeline.bar.frame + 1) % timeline.bar.n_frames)
+                timeline.advance()
             return
         if session.mesh is None:
             return
@@ -156,11 +180,11 @@ class PlaybackController(QObject):
         on, unless it is at them already."""
         if self.clock is None or self._asked or self.frames.full():
             return
-        s, start = self.w.doc.state, self.w.timeline.bar.frame
+        s, clock = self.w.doc.state, self.clock
         anim = s.animation(s.ready_objects())
         wanted = {}
         for step in range(s.n_frames):
-            frame = (start + step) % s.n_frames
+            frame = clock.upcoming(step)
             targets = anim.targets(frame)
             key = SettledFrames.key(frame, targets)
             if self.frames.get(key) is None:

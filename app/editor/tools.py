@@ -16,6 +16,7 @@ import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QMenu
 
+from ebd.editor.bone_overlay import RESTING_BONE, bone_overlays
 from ebd.project.edits import EditError
 from ebd.project.picking import (
     band_selection,
@@ -39,6 +40,7 @@ def screen_angle(centre: np.ndarray, p: np.ndarray) -> float:
 
 def colours(colour, n: int) -> np.ndarray:
     return np.tile(np.asarray(colour, float), (n, 1))
+
 
 
 @runtime_checkable
@@ -395,14 +397,15 @@ class HandleTool(Tool):
             return
         if self._turn is not None:
             self._turn = None
-            self.doc.commit(self._before, "Turn handle")
+            self.doc.commit_pose(self._before, "Turn handle")
         elif self._repin is not None:
             self._repin = None
             self.doc.commit(self._before, "Re-pin handle")
         elif self._drag_from is not None:
             self._drag_from = None
             n = len(self.selected)
-            self.doc.commit(self._before, "Move handle" if n == 1 else f"Move {n} handles")
+            self.doc.commit_pose(self._before,
+                                 "Move handle" if n == 1 else f"Move {n} handles")
         elif self._band is not None:
             self.selected |= band_selection(self.doc.state.targets, *self._band)
             self._band = None
@@ -449,8 +452,8 @@ class HandleTool(Tool):
         self.doc.commit(before, "Free rotation")
 
     def overlays(self) -> list:
-        out = []
         s = self.doc.state
+        out = bone_overlays(s.objects[s.active].bones, colour=RESTING_BONE)
         t = np.asarray(s.targets, float).reshape(-1, 2)
         shown = self.editor.shown_part()
         if shown is not None and len(shown[1]) == len(t):

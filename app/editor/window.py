@@ -36,6 +36,7 @@ from ebd.editor.panel import NBSP
 from ebd.editor.params import ParamsController
 from ebd.editor.pins import PinAngleController
 from ebd.editor.playback import PlaybackController
+from ebd.editor.rig import RigController
 from ebd.editor.session import SolverSession
 from ebd.editor.settings import autosave_seconds, transparency_backdrop
 from ebd.editor.shortcuts import WindowShortcuts
@@ -101,6 +102,7 @@ class MainWindow(QMainWindow):
         self.keyframes = KeyframesController(self)
         self.pins = PinAngleController(self)
         self.playback = PlaybackController(self)
+        self.rig = RigController(self)
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
@@ -130,10 +132,15 @@ class MainWindow(QMainWindow):
             "undo": undo, "redo": redo, "recent": self.files.recent_menu,
             "parameters_dock": self.params_dock.toggleViewAction(),
             "energy_dock": self.plot_dock.toggleViewAction(),
-            "timeline_dock": self.timeline_dock.toggleViewAction()})
+            "timeline_dock": self.timeline_dock.toggleViewAction(),
+            "dope_dock": self.rig.dope_dock.toggleViewAction(),
+            "curve_dock": self.rig.curve_dock.toggleViewAction(),
+            "auto_key": self.rig.auto_key_action})
         menus["&File"].aboutToShow.connect(self.files.rebuild_recent)  # other editors add to it
         self.mode_actions = {key: acts[key] for key in ("deform", "resize")}
-        self.tool_actions = {key: acts[key] for key in ("contour", "select", "handles", "brush")}
+        self.tool_actions = {key: acts[key]
+                             for key in ("contour", "select", "handles", "bones", "brush")}
+        acts["bones"].toggled.connect(self.rig.show_docks)
         self.protect_actions = {"faces": acts["protect_faces"], "skin": acts["protect_skin"]}
         self.alpha_action, self.layers_action = acts["alpha"], acts["layers"]
         self.wire_action, self.saliency_action = acts["wireframe"], acts["saliency"]
@@ -148,6 +155,7 @@ class MainWindow(QMainWindow):
         self.tool_actions["contour"].setEnabled(mode == "deform")
         self.tool_actions["select"].setEnabled(mode == "deform")
         self.tool_actions["handles"].setEnabled(mode == "deform")
+        self.tool_actions["bones"].setEnabled(mode == "deform")
         self.tool_actions["brush"].setEnabled(mode == "resize")
         for act in self.protect_actions.values():
             act.setEnabled(mode == "resize")
