@@ -39,7 +39,12 @@ from .pin_angles import check_angles, screen_rotate
 from .protocol import History, SolveResult
 from .trimesh import TriMesh, gradient_operators, triangle_areas
 
-METHODS = ("ebd", "ebd-fold-free", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
+METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
+#: Other names of the methods: ``ebd-fold-free`` (the fold-free stage's name while it was a
+#: method of its own) is ``ebd``.
+ALIASES = {"ebd-fold-free": "ebd"}
+#: Every name a deformation method may be given by (the command line, project files).
+METHOD_NAMES = METHODS + tuple(ALIASES)
 
 #: Weight ``mu`` of the rigidity term that ``ebd`` adds to the paper's energy.
 EBD_RIGIDITY = 0.1
@@ -51,7 +56,7 @@ SETTLED_DECREASE = 1e-7
 #: solved to their isolated minimum, and start from a coarse mesh's LSCM).
 EXACT_START_METHODS = ("lscm", "arap-imh05", "ebd-paper")
 #: The methods with a local step, which honour handle angles.
-ANGLE_METHODS = ("ebd", "ebd-fold-free", "ebd-paper", "arap", "arap-imh05")
+ANGLE_METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05")
 #: Handles on one vertex are merged where they move it to places at most this far
 #: apart (px); farther apart, they are refused (:class:`HandleConflict`).
 MERGE_TOLERANCE = 1e-6
@@ -62,11 +67,8 @@ class HandleConflict(ValueError):
     them by number (from 1)."""
 
 
-#: The methods whose settled map is made fold-free where it folds (solver.fold_free):
-#: ``ebd-fold-free`` is ``ebd`` with that stage. It is not the default, because the stage
-#: does not yet give the same map from starts that agree only to rounding (an editor's
-#: factorisation and a cold one): see docs/deformation.md.
-FOLD_FREE_METHODS = ("ebd-fold-free",)
+#: The methods whose settled map is made fold-free where it folds (solver.fold_free).
+FOLD_FREE_METHODS = ("ebd",)
 
 
 def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
@@ -97,6 +99,7 @@ class DeformSolver:
     def __init__(self, mesh: TriMesh, saliency: np.ndarray | None = None, method: str = "ebd",
                  lambda_s: float = defaults.LAMBDA_S, lambda_r: float = defaults.LAMBDA_R,
                  eta: float = defaults.ETA, angles: np.ndarray | None = None):
+        method = ALIASES.get(method, method)
         if method not in METHODS:
             raise ValueError(f"unknown deformation method {method!r} "
                              f"(choose from {', '.join(METHODS)})")
@@ -119,9 +122,8 @@ class DeformSolver:
         # the sets each method uses: rigid is lambda >= lambda_r everywhere; ebd ranks
         # the saliency within the shape and adds a rigidity term
         ranks = saliency_ranks(sal, self.area)
-        self.set_lambda = {"ebd": ranks, "ebd-fold-free": ranks, "ebd-paper": sal}.get(
-            method, np.ones(n_t))
-        self.rigidity = EBD_RIGIDITY if method in ("ebd", "ebd-fold-free") else 0.0
+        self.set_lambda = {"ebd": ranks, "ebd-paper": sal}.get(method, np.ones(n_t))
+        self.rigidity = EBD_RIGIDITY if method == "ebd" else 0.0
         #: Whether a converged map that folds is made fold-free (solver.fold_free).
         self.unfolds = method in FOLD_FREE_METHODS
         self.Dx, self.Dy = gradient_operators(mesh.points, mesh.triangles)
@@ -149,6 +151,10 @@ class DeformSolver:
         self.system: ReducedSystem | RefixedSystem | None = None
         self._attach(mesh)
         self._set_angles(angles)
+        #: Whether this solver was factored for its own handles and angles, as the command
+        #: line's is (not derived by :meth:`with_handles` or :meth:`with_angles`).
+        self.from_state = True
+        self._twin: DeformSolver | None = None  # see state_solver
         self.precompute_time = time.perf_counter() - t0
 
     def with_handles(self, mesh: TriMesh, angles: np.ndarray | None = None) -> DeformSolver:
@@ -160,6 +166,7 @@ class DeformSolver:
             raise ValueError("with_handles needs the same mesh")
         t0 = time.perf_counter()
         out = copy.copy(self)
+        out.from_state, out._twin = False, None
         out._attach(mesh)
         out._set_angles(angles)
         out.precompute_time = time.perf_counter() - t0
@@ -171,9 +178,23 @@ class DeformSolver:
         changes the system by a small Schur complement, as a handle does."""
         t0 = time.perf_counter()
         out = copy.copy(self)
+        out.from_state, out._twin = False, None
         out._set_angles(angles)
         out.precompute_time = time.perf_counter() - t0
         return out
+
+    def state_solver(self) -> DeformSolver:
+        """The solver the command line builds for this one's state (mesh, saliency, method,
+        parameters, handles and angles): this one where it was built so (:attr:`from_state`),
+        else one factored afresh, kept for the next solves. A derived solver's solves
+        equal the state's only up to rounding (its Schur complements), which a settled
+        solve can turn into 1e-4 px and the fold-free stage into pixels."""
+        if self.from_state:
+            return self
+        if self._twin is None:
+            self._twin = DeformSolver(self.mesh, self.saliency, self.method, self.lambda_s,
+                                      self.lambda_r, self.eta, self.angles)
+        return self._twin
 
     def _attach(self, mesh: TriMesh) -> None:
         """Set up the handle-dependent parts for ``mesh``'s handles (the system follows
@@ -378,8 +399,21 @@ class DeformSolver:
         each handle moves its vertex by ``target - rest``.
 
         ``interrupt`` and ``measure_last`` are :func:`ebd.solver.local_global.iterate`'s.
+        A solve capped below the settled rule's iterations (:meth:`default_stop`) is a
+        preview, which never runs the fold-free stage. A settled solve of a method with
+        that stage runs on the state's own solver (:meth:`state_solver`), so that the
+        editor's settled picture is bitwise the command line's.
         """
         t0 = time.perf_counter()
+        stop = stop or self.default_stop()
+        if max_iterations is not None:
+            stop = dataclasses.replace(stop, max_iterations=max_iterations)
+        settling = self.unfolds and stop.max_iterations >= self.default_stop().max_iterations
+        if settling and not self.from_state:
+            res = self.state_solver().solve(targets, start, stop=stop, accelerate=accelerate,
+                                            interrupt=interrupt, measure_last=measure_last)
+            res.solve_time = time.perf_counter() - t0
+            return res
         targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
         if len(targets) != len(self.handles):
             raise ValueError(f"{len(targets)} targets for {len(self.handles)} handles")
@@ -388,9 +422,6 @@ class DeformSolver:
         targets = self.vertex_targets(targets)
         if self._shared:
             self._check_shared(targets, "pull it to different places")
-        stop = stop or self.default_stop()
-        if max_iterations is not None:
-            stop = dataclasses.replace(stop, max_iterations=max_iterations)
         if self.method == "mls":
             f = mls_rigid(self.rest, self.rest[self.handle_vertices], self.merged(targets))
             res = self._result(f, 0, True, [], float("nan"))
@@ -401,12 +432,16 @@ class DeformSolver:
             _, e = self.local(f)
             res = self._result(f, 0, True, [e], e)
         else:
-            res = self._iterate(targets, start, stop, accelerate, interrupt, measure_last)
+            res = self._iterate(targets, start, stop, accelerate, interrupt, measure_last,
+                                settling)
         res.solve_time = time.perf_counter() - t0
         return res
 
-    def _iterate(self, targets, start, stop, accelerate, interrupt, measure_last) -> SolveResult:
-        """Local-global iterations with the handles at ``targets``."""
+    def _iterate(self, targets, start, stop, accelerate, interrupt, measure_last,
+                 settling: bool) -> SolveResult:
+        """Local-global iterations with the handles at ``targets``; when ``settling``, the
+        fold-free stage where the converged map folds (``settling`` is only ever True on
+        the state's own solver: :meth:`solve`)."""
         if self.method == "arap-imh05":
             stop = StopCriterion("paper", 0.0, 1.0, 1)
             accelerate = False
@@ -429,16 +464,18 @@ class DeformSolver:
                      measure_last=measure_last)
         res = self._result(vertices(it.u), it.iterations, it.converged, it.energies,
                            it.initial_energy, it.rejected)
-        if self.unfolds and it.converged and res.flipped:
-            if start is not None:
-                # the fold-free stage starts from the cold first stage's map: warm starts
-                # may settle in another of its minima, and must not pick the picture
-                return self._iterate(targets, None, cold_stop, accelerate, interrupt,
-                                     measure_last)
-            return self._unfold(res, held, interrupt)
-        if self.unfolds and it.converged:
+        if not (settling and it.converged):
+            return res
+        if not res.flipped:
             res.fold_free = True
-        return res
+            return res
+        if start is not None:
+            # the fold-free stage starts from the cold first stage's map, bitwise the
+            # command line's: a warm start may settle in another of its minima, and the
+            # untangling can turn any difference into pixels
+            return self._iterate(targets, None, cold_stop, accelerate, interrupt,
+                                 measure_last, True)
+        return self._unfold(res, held, interrupt)
 
     def _unfold(self, res: SolveResult, held: np.ndarray,
                 interrupt: Callable[[], bool] | None) -> SolveResult:

@@ -230,17 +230,24 @@ def test_draw_contour_add_handles_and_drag(editor, qtbot):
     solver = DeformSolver(mesh, w.mesh.saliency)
     targets = np.array([start[0], path[-1]])
     cold = solver.solve(targets)
-    # the second handle was imposed on the first one's factorisation (a Schur complement):
-    # the same solution up to rounding
+    # the second handle was imposed on the first one's factorisation (a Schur complement)
+    # for the drag's previews; the settled solve ran on a solver factored for the state,
+    # as the command line's is: the same picture, fold-free stage included (up to the
+    # rounding of this test's mesh, whose triangles are in drawing order)
     assert np.abs(cold.vertices - c.vertices).max() <= 1e-6
-    # and at the minimum: further plain iterations move no vertex by 0.1 px
-    further = solver.solve(targets, start=c.vertices, accelerate=False,
-                           stop=StopCriterion("paper", 0.0, 1.0, 2000))
-    assert np.abs(further.vertices - c.vertices).max() <= 0.1
+    # the first stage settles at its minimum: further plain iterations move no vertex by
+    # 0.1 px; it folds a triangle at the handle the shape turns about, as ARAP does, and
+    # the fold-free stage unfolds it
+    first_stage = DeformSolver(mesh, w.mesh.saliency)
+    first_stage.unfolds = False
+    first = first_stage.solve(targets)
+    further = first_stage.solve(targets, start=first.vertices, accelerate=False,
+                                stop=StopCriterion("paper", 0.0, 1.0, 2000))
+    assert np.abs(further.vertices - first.vertices).max() <= 0.1
     assert further.initial_energy - further.energies[-1] <= 1e-4 * further.energies[-1]
-    # a point handle that the shape turns about can fold a triangle at it, as in ARAP
     arap = DeformSolver(mesh, w.mesh.saliency, "arap").solve(targets)
-    assert len(w.last_frame.flipped) <= arap.flipped
+    assert first.flipped <= arap.flipped
+    assert len(w.last_frame.flipped) == 0 and w.last_frame.fold_free is True
     # the whole drag is one undo step, restoring exact positions
     dragged = list(w.doc.state.targets)
     assert np.allclose(dragged[1], path[-1], atol=1e-9)

@@ -1,6 +1,6 @@
-"""The fold-free method (ebd-fold-free) folds no triangle where a fold-free map through the
-handles exists: the gestures of benchmarks/bench_gestures.py, repeatably; a note where none
-exists; the untangling and refinement's pieces against finite differences and scipy.optimize."""
+"""The default method (ebd) folds no triangle where a fold-free map through the handles exists:
+the gestures of benchmarks/bench_gestures.py, repeatably; a note where none exists; the
+untangling and refinement's pieces against finite differences and scipy.optimize."""
 from __future__ import annotations
 
 import json
@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import scipy.optimize
+from PIL import Image
 
 from ebd.project.document import load_project
 from ebd.solver import fold_free
@@ -31,12 +32,10 @@ def rocket_pinned():
     from ebd.jobs import deforming
 
     project = load_project(ROOT / "assets" / "rocket-bend.ebd.json")
-    job = deforming.prepare_project(project, "ebd-fold-free")
+    job = deforming.prepare_project(project, "ebd")
     angles = np.full(len(job.solver.handles), np.nan)
     angles[-1] = 90
     return job.mesh, job.saliency, np.asarray(project.targets(), float), angles
-
-
 
 
 def gestures(bench):
@@ -44,34 +43,51 @@ def gestures(bench):
     return out + [("rocket-bend, 90 at the nose", *rocket_pinned())]
 
 
+def added_one_by_one(solver: DeformSolver, mesh, angles) -> DeformSolver:
+    """``solver``'s handles added one by one as the editor adds them: from a solver of the
+    first handle, through the Schur complements of DeformSolver.with_handles."""
+    points = mesh.handle_points
+    out = DeformSolver(mesh.with_handles(points[:1]), solver.saliency, angles=angles[:1])
+    for k in range(2, len(points) + 1):
+        out = out.with_handles(mesh.with_handles(points[:k]), angles[:k])
+    return out
+
+
 def test_every_gesture_is_fold_free_and_repeatable(bench):
-    """0 flipped triangles; cold and along a warm detour (the handles and angles swept a
-    little past their targets and back, four iterations a step) the same mesh within
-    1e-3 px wherever the fold-free stage ran on either; the rest mesh at rest."""
+    """ebd gives 0 flipped triangles; the same mesh, to the bit, solved cold, settled after
+    a warm detour (the handles and angles swept a little past their targets and back, four
+    iterations a step, as the editor's previews), settled from the detour's end where the
+    fold-free stage ran, and with the handles added one by one as in the editor; the rest
+    mesh at rest."""
     ran = 0
     for name, mesh, sal, targets, angles in gestures(bench):
-        solver = DeformSolver(mesh, sal, "ebd-fold-free", angles=angles)
+        solver = DeformSolver(mesh, sal, "ebd", angles=angles)
         cold = solver.solve(targets)
         assert cold.flipped == 0 and cold.fold_free is True, name
         assert cold.converged, name
         rest_targets, turned = mesh.handle_points, np.nan_to_num(angles)
-        prev = None
+        prev, pose = None, solver
         for t in list(np.linspace(0, 1.05, 13)) + [1.02]:
             pose = solver.with_angles(np.where(np.isnan(angles), np.nan, t * turned))
-            prev = pose.solve(rest_targets + t * (targets - rest_targets), start=prev,
-                              max_iterations=4).vertices
-        warm = solver.solve(targets, start=prev)
-        assert warm.flipped == 0 and warm.fold_free is True, name
-        at_rest = solver.with_angles(np.where(np.isnan(angles), np.nan, 0.0)).solve(rest_targets)
+            preview = pose.solve(rest_targets + t * (targets - rest_targets), start=prev,
+                                 max_iterations=4)
+            assert "untangle_iterations" not in preview.extra, name  # previews never unfold
+            prev = preview.vertices
+        settled = solver.with_angles(angles).solve(targets)
+        assert np.array_equal(settled.vertices, cold.vertices), name
+        incremental = added_one_by_one(solver, mesh, angles).solve(targets)
+        assert np.array_equal(incremental.vertices, cold.vertices), name
+        at_rest = pose.with_angles(np.where(np.isnan(angles), np.nan, 0.0)).solve(rest_targets)
         assert np.abs(at_rest.vertices - mesh.points).max() <= 1e-9, name
-        if "refine_iterations" not in cold.extra and "refine_iterations" not in warm.extra:
-            # the first stage alone on both: its warm detours may end in another of its
-            # local minima (1-170 px away on the cactus and the limb), and the settled
-            # picture always starts cold (docs/deformation.md)
+        if "refine_iterations" not in cold.extra:
+            # the first stage alone: from a warm start it may settle in another of its
+            # local minima (1-170 px away on the cactus and the limb), which is why the
+            # settled picture always starts cold (docs/deformation.md)
             continue
         # the fold-free stage always starts from the cold first stage's map
         ran += 1
-        assert np.abs(warm.vertices - cold.vertices).max() <= 1e-3, name
+        warm = solver.solve(targets, start=prev)
+        assert np.array_equal(warm.vertices, cold.vertices), name
     assert ran >= 4
 
 
@@ -80,14 +96,36 @@ def test_ebd_before_the_fold_free_stage_folds_some_gestures(bench):
     degrees at an end, in the middle and on the cactus, and the twisted ellipse)."""
     folded = 0
     for name, mesh, sal, targets, angles in gestures(bench):
-        solver = DeformSolver(mesh, sal, "ebd-fold-free", angles=angles)
+        solver = DeformSolver(mesh, sal, "ebd", angles=angles)
         solver.unfolds = False
         folded += solver.solve(targets).flipped > 0
     assert folded >= 4
 
 
+def test_ebd_fold_free_is_another_name_of_ebd(tmp_path):
+    """Projects and command lines that name ebd-fold-free get ebd, and its outputs say ebd."""
+    mesh = triangulate(SQUARE, CORNERS[:2], 2000.0)
+    solver = DeformSolver(mesh, None, "ebd-fold-free")
+    assert solver.method == "ebd" and solver.unfolds
+    project = write_square_project(tmp_path, CORNERS[:2], [(95, 105), (305, 95)])
+    code, err = run_cli("deform", project, "-o", tmp_path / "o.png", "--method",
+                        "ebd-fold-free", "--mesh-out", tmp_path / "m.json")
+    assert code == 0, err
+    assert json.loads((tmp_path / "m.json").read_text())["method"] == "ebd"
+
+
 SQUARE = [(100, 100), (300, 100), (300, 300), (100, 300)]
 CORNERS = [(105, 105), (295, 105), (295, 295), (105, 295)]
+
+
+def write_square_project(folder, rest, targets):
+    """A project of SQUARE on a plain image, with handles at ``rest`` dragged to ``targets``."""
+    Image.new("RGB", (400, 400), (200, 120, 40)).save(folder / "i.png")
+    project = folder / "p.ebd.json"
+    project.write_text(json.dumps({
+        "image": "i.png", "contour": SQUARE, "mesh": {"max_area": 2000},
+        "handles": [{"rest": list(r), "target": list(t)} for r, t in zip(rest, targets)]}))
+    return project
 
 
 def test_handles_dragged_through_each_other_fold_with_a_note(tmp_path):
@@ -98,17 +136,11 @@ def test_handles_dragged_through_each_other_fold_with_a_note(tmp_path):
     rest = corners.points[corners.triangles[len(corners.triangles) // 2]]
     mirrored = rest * [-1, 1] + [2 * rest[:, 0].mean(), 0]
     mesh = triangulate(SQUARE, rest, 2000.0)
-    res = DeformSolver(mesh, None, "ebd-fold-free").solve(mirrored)
+    res = DeformSolver(mesh, None).solve(mirrored)
     assert res.fold_free is False and res.flipped > 0 and res.converged
     assert np.abs(res.vertices[mesh.handles] - mirrored).max() <= 1e-5
-    image = tmp_path / "i.png"
-    from PIL import Image
-    Image.new("RGB", (400, 400), (200, 120, 40)).save(image)
-    project = tmp_path / "p.ebd.json"
-    project.write_text(json.dumps({
-        "image": "i.png", "contour": SQUARE, "mesh": {"max_area": 2000},
-        "handles": [{"rest": r, "target": t} for r, t in zip(rest.tolist(), mirrored.tolist())]}))
-    code, err = run_cli("deform", project, "-o", tmp_path / "o.png", "--method", "ebd-fold-free")
+    project = write_square_project(tmp_path, rest.tolist(), mirrored.tolist())
+    code, err = run_cli("deform", project, "-o", tmp_path / "o.png")
     assert code == 0, err
     notes = [line for line in err.splitlines() if "fold-free" in line]
     assert len(notes) == 1
@@ -154,7 +186,7 @@ def test_the_largest_flip_free_step_is_where_a_triangle_first_folds():
 def tiny_problem():
     """A folded map of a small square, its corners held."""
     mesh = triangulate(SQUARE, CORNERS, 1500.0)
-    solver = DeformSolver(mesh, None, "ebd-fold-free")
+    solver = DeformSolver(mesh, None)
     held = mesh.points[solver.fixed]
     problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, solver.triangles,
                                         solver.system.free, solver.fixed, held,

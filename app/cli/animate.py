@@ -27,7 +27,7 @@ from ebd.cli.options import (
 
 def add_animate(sub) -> None:
     from ebd import defaults
-    from ebd.solver.deform import METHODS
+    from ebd.solver.deform import METHOD_NAMES
 
     p = sub.add_parser("animate", help="render a project's keyframe animation",
                        description="Solve every frame of the keyframe animation in "
@@ -43,7 +43,8 @@ def add_animate(sub) -> None:
                    "to 50; default: the project's, else 24)")
     p.add_argument("--size", metavar="WxH", help="frame size, the image's aspect ratio "
                    "(default: the image's size)")
-    p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHODS)
+    p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHOD_NAMES,
+                   help="ebd-fold-free is another name of ebd")
     p.add_argument("--background", default="auto", choices=("auto", "transparent", "original"),
                    help="auto: transparent for PNG frames, the inpainted original for GIF/MP4")
     add_canvas(p)

@@ -24,7 +24,7 @@ from ebd.errors import UserError
 def add_deform(sub) -> None:
     from ebd import defaults
     from ebd.jobs.deforming import BACKGROUNDS
-    from ebd.solver.deform import METHODS
+    from ebd.solver.deform import METHOD_NAMES
 
     p = sub.add_parser("deform", help="deform the object of a project by its handles",
                        description="Deform the object drawn in PROJECT.json so that its "
@@ -34,7 +34,8 @@ def add_deform(sub) -> None:
                    help="output PNG or JPEG; OpenRaster (.ora: a layer per object and the "
                         "background); or the deformed mesh as glTF (.glb, or .gltf with its "
                         ".bin) or Spine JSON (.spine.json with its .atlas and .spine.png)")
-    p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHODS)
+    p.add_argument("--method", default=defaults.DEFORM_METHOD, choices=METHOD_NAMES,
+                   help="ebd-fold-free is another name of ebd")
     p.add_argument("--background", default="transparent", choices=BACKGROUNDS,
                    help="transparent (RGBA) or the original image with the vacated area filled "
                         "(in an .ora file the background layer is there either way, hidden "

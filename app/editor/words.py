@@ -3,8 +3,8 @@ from __future__ import annotations
 
 #: What each deformation method does, by its name.
 DEFORM_WORDS = {
-    "ebd": "Energy-based: detail stays rigid, flat parts give way (default)",
-    "ebd-fold-free": "Energy-based, never folding over",
+    "ebd": "Energy-based: detail stays rigid, flat parts give way, never folding over "
+           "(default)",
     "ebd-paper": "Energy-based, the paper's exact energy",
     "arap": "As rigid as possible, everywhere",
     "arap-imh05": "Conformal, then one rigid step",

@@ -17,6 +17,7 @@ from ebd.project.document import MAX_DEPTH, Project
 from ebd.project.masks import MASK_VERSIONS, MASKS, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline, object_animation
+from ebd.solver.deform import ALIASES as DEFORM_ALIASES
 from ebd.solver.deform import METHODS as DEFORM_METHODS
 from ebd.solver.limits import MAX_GAMMA, MAX_OBJECTS, MAX_SIDE
 from ebd.solver.resize import METHODS as RESIZE_METHODS
@@ -122,6 +123,7 @@ class EditState:
         if mode not in MODES:
             raise UserError(f"project {path}: unknown mode {mode!r}")
         method = extra.pop("method", defaults.DEFORM_METHOD)
+        method = DEFORM_ALIASES.get(method, method) if isinstance(method, str) else method
         if method not in DEFORM_METHODS:
             raise UserError(f"project {path}: unknown deformation method {method!r}")
         single_closed = extra.pop("contour_closed", None)
