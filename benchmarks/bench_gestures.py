@@ -6,8 +6,8 @@
 Gestures: bends of 90 and 180 degrees of a bar; pinned rotations of 30, 90 and 180 degrees
 at the end of a bar and in its middle; a limb pulled through a body; the samples
 (assets/*.ebd.json); a cartoon cactus, its head dragged and pinned; an ellipse pulled
-and twisted by four handles. Methods: ``ebd
-before`` (the local-global first stage alone), ``ebd``, ``arap``, ``ebd-paper``, and
+and twisted by four handles. Methods: ``ebd-before`` (``ebd``'s local-global first stage
+alone, without the fold-free stage), ``ebd``, ``arap``, ``ebd-paper``, and
 libigl's SLIM (symmetric Dirichlet from the rest mesh, the handles as soft constraints,
 100 iterations) where libigl is installed. Rigidity is the area-weighted mean of
 ``(sigma - 1)^2`` over the most detailed 30% of the triangles. Each row's settle time is
@@ -30,7 +30,7 @@ from ebd.solver.deform_local import signed_svd
 from ebd.solver.trimesh import TriMesh, triangulate
 
 ROOT = Path(__file__).resolve().parent.parent
-METHODS = ("ebd", "ebd-fold-free", "arap", "ebd-paper", "slim")
+METHODS = ("ebd-before", "ebd", "arap", "ebd-paper", "slim")
 INSTALL_LIBIGL = 'SLIM needs libigl: .venv/bin/pip install "libigl>=2.5"'
 
 
@@ -140,7 +140,7 @@ def samples(quick: bool) -> list[Gesture]:
         project = load_project(path)
         if len(project.objects) != 1:
             continue
-        job = deforming.prepare_project(project, "ebd-fold-free")
+        job = deforming.prepare_project(project, "ebd")
         if quick and len(job.mesh.points) > 1500:
             continue
         out.append(Gesture(path.name, job.mesh, job.saliency,
@@ -163,7 +163,9 @@ def solve(g: Gesture, method: str) -> tuple[np.ndarray, float]:
     """The settled vertices of a gesture by a method, and the solve's time."""
     if method == "slim":
         return slim(g)
-    res = DeformSolver(g.mesh, g.saliency, method, angles=g.angles).solve(g.targets)
+    solver = DeformSolver(g.mesh, g.saliency, method.removesuffix("-before"), angles=g.angles)
+    solver.unfolds = solver.unfolds and not method.endswith("-before")
+    res = solver.solve(g.targets)
     return res.vertices, res.solve_time
 
 

@@ -12,8 +12,9 @@ held exactly:
    minimised with a line search that never crosses a flip (the largest flip-free step of
    Smith and Schaefer 2015), to a tight rule.
 
-Both use L-BFGS preconditioned by the mesh's factored cotangent system. Everything is a
-deterministic function of the folding map it starts from.
+Both use L-BFGS preconditioned by the mesh's factored cotangent system (in the refinement,
+updated for the barrier). Everything is a deterministic function of the folding map it
+starts from.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import qdldl
+import scipy.linalg
 import scipy.sparse as sp
 
 #: Garanzha et al.'s weight of the area term against the shape term.
@@ -41,8 +43,11 @@ REFINE_MOVE = 1e-4
 REFINE_DECREASE = 1e-10
 REFINE_ITERATIONS = 400
 #: The refinement's preconditioner (the cotangent system plus the barrier's Hessian) is
-#: factored afresh every this many iterations, and L-BFGS corrects it in between.
+#: taken afresh every this many iterations, and L-BFGS corrects it in between.
 REFACTOR_EVERY = 10
+#: The most rows (four per triangle under the barrier's threshold) and free vertices of a
+#: Woodbury update of the cotangent system; past them the preconditioner is factored.
+MAX_UPDATE = 800
 #: Past iterations L-BFGS keeps.
 MEMORY = 8
 
@@ -190,6 +195,43 @@ class FoldFreeProblem:
             return np.stack([z[:f], z[f:]], axis=1)
         return solve
 
+    def updated_solver(self, scale: float, active: np.ndarray, weights: np.ndarray,
+                       columns: dict[int, np.ndarray]) -> Callable[[np.ndarray], np.ndarray] | None:
+        """:meth:`hessian_solver` of ``base_hessian(scale)`` without a factorisation: the
+        cotangent system's own solves (:attr:`precondition`) updated by Woodbury's identity
+        for the ``active`` triangles' rank-4 terms, through the columns of its inverse at
+        their free vertices (solved into ``columns`` once, by free vertex). None where the
+        update would be larger than ``MAX_UPDATE`` rows."""
+        t, m, f = len(self.area), len(active), len(self.free)
+        if 4 * m > MAX_UPDATE:
+            return None
+        rows = (np.arange(4)[None] * t + active[:, None]).ravel()
+        K = self._K[rows]  # (4m, 2F)
+        touched = np.unique(K.indices % f)
+        if len(touched) > MAX_UPDATE:
+            return None
+        if not len(touched):  # no barrier on a free vertex
+            return lambda r: self.precondition(r) / scale
+        missing = [int(v) for v in touched if int(v) not in columns]
+        if missing:
+            unit = np.zeros((f, len(missing)))
+            unit[missing, np.arange(len(missing))] = 1.0
+            solved = self.precondition(unit)
+            for i, v in enumerate(missing):
+                columns[v] = solved[:, i]
+        Z = np.stack([columns[int(v)] for v in touched], axis=1) / scale  # (F, k)
+        Kx, Ky = K[:, touched].toarray(), K[:, f + touched].toarray()
+        Zt = Z[touched]
+        S = Kx @ Zt @ Kx.T + Ky @ Zt @ Ky.T  # U^T B^-1 U
+        W = scipy.linalg.block_diag(*weights)
+        lu = scipy.linalg.lu_factor(np.eye(4 * m) + S @ W, check_finite=False)
+
+        def solve(r: np.ndarray) -> np.ndarray:
+            y = self.precondition(r) / scale
+            w = W @ scipy.linalg.lu_solve(lu, K @ np.concatenate([y[:, 0], y[:, 1]]))
+            return y - np.stack([Z @ (Kx.T @ w), Z @ (Ky.T @ w)], axis=1)
+        return solve
+
     def base_hessian(self, weight: float) -> sp.csc_matrix:
         """``weight`` times the area-weighted squared Jacobians' Hessian (2F, 2F): the
         cotangent system of the free vertices, once per coordinate."""
@@ -330,7 +372,8 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
     entries of ``J``. L-BFGS is preconditioned by ``curvature`` times the identity (the
     energy's Hessian by ``J`` where no set bounds it: the local-global step) plus the
     barrier's own Hessian, made positive semi-definite, taken at every ``REFACTOR_EVERY``-th
-    iterate (one factorisation serves that many iterations)."""
+    iterate: the cotangent system's factor (the first stage's) updated for the barrier's
+    triangles by Woodbury's identity, or where they are too many, factored."""
     total = problem.area.sum()
 
     def fun(v):
@@ -345,6 +388,7 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
     base = problem.base_hessian(curvature / total)
 
     lagged: list = [0, None]  # iterations since the last factorisation, its solver
+    columns: dict[int, np.ndarray] = {}  # the cotangent system's inverse, by free vertex
 
     def preconditioner_at(v):
         if lagged[1] is None or lagged[0] >= REFACTOR_EVERY:
@@ -360,7 +404,8 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
         _, first, second = barrier(det[active])
         H = BARRIER_WEIGHT * barrier_hessians(a, b, c, d, first, second)
         weights = H * (problem.area[active] / total)[:, None, None]
-        return problem.hessian_solver(base, active, weights)
+        updated = problem.updated_solver(curvature / total, active, weights, columns)
+        return updated or problem.hessian_solver(base, active, weights)
 
     return lbfgs(fun, u0, problem, REFINE_ITERATIONS, REFINE_MOVE * problem.edge_length,
                  REFINE_DECREASE, keep_orientation=True, interrupt=interrupt,

@@ -223,3 +223,21 @@ def test_untangling_and_refinement_reach_a_generic_minimiser():
     assert energy(mine.u.ravel())[0] <= ref.fun + 1e-9
     assert np.abs(mine.u.ravel() - ref.x).max() <= 0.05
 
+
+
+def test_the_updated_preconditioner_solves_as_the_factored_one():
+    """The cotangent system's factor updated for the barrier's triangles (Woodbury) solves
+    as a factorisation of the same matrix; a column of the inverse is solved once."""
+    solver, problem, u0 = tiny_problem()
+    rng = np.random.default_rng(3)
+    active = np.flatnonzero(rng.random(len(solver.area)) < 0.2)
+    weights = np.stack([m @ m.T for m in rng.normal(size=(len(active), 4, 4))])
+    scale = 0.7
+    r = rng.normal(size=(len(solver.system.free), 2))
+    factored = problem.hessian_solver(problem.base_hessian(scale), active, weights)(r)
+    columns: dict = {}
+    updated = problem.updated_solver(scale, active, weights, columns)
+    assert np.abs(updated(r) - factored).max() <= 1e-9 * np.abs(factored).max()
+    kept = dict(columns)
+    problem.updated_solver(scale, active[1:], weights[1:], columns)
+    assert all(columns[v] is kept[v] for v in kept)
