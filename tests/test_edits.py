@@ -431,3 +431,11 @@ def test_the_grid_key_follows_the_masks_version_not_their_bytes():
     assert cleared not in (before, painted)
     again = EditState()
     assert again.grid_key() not in (before, painted, cleared)
+
+
+def test_a_file_naming_ebd_fold_free_opens_with_ebd(tmp_path):
+    """ebd-fold-free, the fold-free stage's name while it was a method of its own, is ebd."""
+    path = tmp_path / "p.ebd.json"
+    path.write_text(json.dumps({"image": "x.png", "contour": SQUARE, "method": "ebd-fold-free"}))
+    state, _, extra = EditState.from_project(load_project(path), (100, 100), path)
+    assert state.deform_method == "ebd" and "method" not in extra
