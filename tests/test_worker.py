@@ -10,6 +10,7 @@ from PySide6.QtWidgets import QApplication
 
 from ebd.editor import worker as worker_module
 from ebd.editor.worker import SolverWorker
+from ebd.model.prepare import prepare
 from ebd.model.problems import DeformProblem
 
 from .conftest import ROOT
@@ -116,3 +117,35 @@ def test_a_newer_request_replaces_a_waiting_one(worker, qtbot):
     qtbot.waitUntil(lambda: bool(frames_for(w, later[-1])), timeout=5000)
     assert w.dropped - dropped == 4
     assert not any(frames_for(w, s) for s in later[:-1])
+
+
+def test_the_settled_picture_is_fold_free_and_the_command_lines(qtbot, monkeypatch):
+    """A bar held at its left end, its right end pinned and turned 180 degrees, the handles
+    added one at a time (the last through a Schur complement): the previews never run the
+    fold-free stage, and the settled frame is fold-free and, to the bit, a cold solve of
+    the same state, which did unfold."""
+    w = recording_worker(monkeypatch, 0.05)
+    image = np.asarray(Image.open(ROOT / "assets" / "coffee.jpg").convert("RGB").resize((600, 600)))
+    bar = np.array([[100.0, 270.0], [500.0, 270.0], [500.0, 330.0], [100.0, 330.0]])
+    rest = np.array([[102.0, 272.0], [102.0, 328.0], [497.0, 300.0]])
+    angles = np.array([np.nan, np.nan, 180.0])
+    for k in (2, 3):
+        problem = DeformProblem(image, bar, rest[:k], 80.0, angles=angles[:k])
+        generation = w.post_setup(problem, rest[:k].copy())
+        qtbot.waitUntil(lambda g=generation: bool(w.frames) and w.frames[-1].generation == g
+                        and w.frames[-1].converged, timeout=20000)
+    assert w._prepared.solver.from_state is False  # the handle was added, not refactored
+    settled_before = len(w.frames)
+    for dx in (2.0, 4.0, 6.0, 4.0, 0.0):
+        seq = w.post_target(rest + [[0, 0], [0, 0], [dx, 0]])
+        qtbot.waitUntil(lambda seq=seq: bool(frames_for(w, seq)), timeout=10000)
+        w.frame_shown(seq)
+    qtbot.waitUntil(lambda: frames_for(w, seq)[-1].converged, timeout=20000)
+    previews = [f for f in w.frames[settled_before:] if not f.converged]
+    assert previews and all(f.fold_free is None for f in previews)
+    last = frames_for(w, seq)[-1]
+    cold = prepare(problem).solve(rest.copy())
+    assert "refine_iterations" in cold.extra and cold.fold_free is True
+    assert last.fold_free is True and len(last.flipped) == 0
+    assert np.array_equal(last.vertices, cold.vertices)
+    w.stop()
