@@ -26,6 +26,8 @@ import qdldl
 import scipy.linalg
 import scipy.sparse as sp
 
+from .limits import MAX_SCHUR_ENTRIES
+
 #: Garanzha et al.'s weight of the area term against the shape term.
 UNTANGLE_THETA = 1.0 / 128.0
 #: The untangling's outer (``eps``) steps, L-BFGS iterations in each, and in all: past
@@ -200,19 +202,24 @@ class FoldFreeProblem:
         """:meth:`hessian_solver` of ``base_hessian(scale)`` without a factorisation: the
         cotangent system's own solves (:attr:`precondition`) updated by Woodbury's identity
         for the ``active`` triangles' rank-4 terms, through the columns of its inverse at
-        their free vertices (solved into ``columns`` once, by free vertex). None where the
-        update would be larger than ``MAX_UPDATE`` rows."""
+        their free vertices (solved into ``columns`` once, by free vertex, at most
+        ``MAX_SCHUR_ENTRIES`` entries in all). None where the update would be larger than
+        ``MAX_UPDATE`` rows or vertices."""
         t, m, f = len(self.area), len(active), len(self.free)
         if 4 * m > MAX_UPDATE:
             return None
         rows = (np.arange(4)[None] * t + active[:, None]).ravel()
         K = self._K[rows]  # (4m, 2F)
         touched = np.unique(K.indices % f)
-        if len(touched) > MAX_UPDATE:
+        kept = MAX_SCHUR_ENTRIES // f  # the most columns held at once
+        if len(touched) > min(MAX_UPDATE, kept):
             return None
         if not len(touched):  # no barrier on a free vertex
             return lambda r: self.precondition(r) / scale
         missing = [int(v) for v in touched if int(v) not in columns]
+        if len(columns) + len(missing) > kept:
+            columns.clear()
+            missing = [int(v) for v in touched]
         if missing:
             unit = np.zeros((f, len(missing)))
             unit[missing, np.arange(len(missing))] = 1.0
