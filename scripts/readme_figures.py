@@ -5,8 +5,7 @@ run as a child process; the commands are printed as they run):
   benchmarks/bench_gestures.py's ``cactus_drag``) held at its foot, its head dragged
   360 px down to the left;
 * ``rocket-pin-90.jpg``: assets/rocket-bend.ebd.json as saved, and with a 90-degree
-  ``angle`` on its last handle (the nose), drawn by ``--method ebd-fold-free`` where the
-  method folds it;
+  ``angle`` on its last handle (the nose);
 * ``cutout-canvas.jpg``: assets/rocket-cutout.png, its nose bent 240 px to the right
   past the image's edge, on ``--canvas image`` and ``--canvas fit``;
 * ``astronaut-moved.jpg``: assets/astronaut.jpg (the only photograph of a person among
@@ -147,12 +146,8 @@ def rocket_figure(folder: Path, method: str) -> Image.Image:
     cells = [("as saved", rgba(out)[y0:y1, x0:x1], f"{method}: {flips(flipped)}")]
     out = folder / "pin.png"
     flipped = run_deform(pinned, out, "--background", "original", "--method", method)
-    caption = f"{method}: {flips(flipped)}"
-    if flipped:  # shown as the fold-free stage draws it
-        fold_free = run_deform(pinned, out, "--background", "original",
-                               "--method", "ebd-fold-free")
-        caption = f"ebd-fold-free: {flips(fold_free)} ({method}: {flipped})"
-    cells.append(("nose pinned at 90 degrees", rgba(out)[y0:y1, x0:x1], caption))
+    cells.append(("nose pinned at 90 degrees", rgba(out)[y0:y1, x0:x1],
+                  f"{method}: {flips(flipped)}"))
     photo = rgba(ASSETS / "rocket.jpg")[y0:y1, x0:x1]
     return compare.figure([("rocket-bend", [("the photograph", photo, "")] + cells)],
                           CELL_HEIGHT)
