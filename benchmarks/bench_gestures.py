@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ebd.solver.deform import DeformSolver, flipped_triangles
+from ebd.solver.deform import DeformSolver
 from ebd.solver.deform_local import signed_svd
-from ebd.solver.trimesh import TriMesh, triangulate
+from ebd.solver.trimesh import TriMesh, flipped_triangles, triangulate
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("ebd-before", "ebd", "arap", "ebd-paper", "slim")

@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from . import defaults
 from .conformal_start import ConformalStart, coarse_mesh, distinct
-from .deform_local import AllowedSets, project_entries
+from .deform_local import AllowedSets, project_entries, saliency_ranks
 from .fold_free import FoldFreeProblem, refine, untangle
 from .limits import MAX_SCHUR_ENTRIES
 from .linear import ReducedSystem, RefixedSystem, schur_size
@@ -37,7 +37,7 @@ from .local_global import StopCriterion, extrapolate, iterate
 from .mls import mls_rigid
 from .pin_angles import check_angles, screen_rotate
 from .protocol import History, SolveResult
-from .trimesh import TriMesh, gradient_operators, triangle_areas
+from .trimesh import TriMesh, flipped_triangles, gradient_operators, triangle_areas
 
 METHODS = ("ebd", "ebd-paper", "arap", "arap-imh05", "lscm", "mls")
 #: Other names of the methods: ``ebd-fold-free`` (the fold-free stage's name while it was a
@@ -69,20 +69,6 @@ class HandleConflict(ValueError):
 
 #: The methods whose settled map is made fold-free where it folds (solver.fold_free).
 FOLD_FREE_METHODS = ("ebd",)
-
-
-def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
-    """Each triangle's area-weighted mid-rank in the shape's own saliency, in (0, 1):
-    the share of the shape's area less salient than it, plus half its ties."""
-    values, inverse = np.unique(saliency, return_inverse=True)
-    weight = np.bincount(inverse, weights=area, minlength=len(values))
-    below = np.concatenate([[0.0], np.cumsum(weight)[:-1]])
-    return (below + 0.5 * weight)[inverse] / weight.sum()
-
-
-def flipped_triangles(points: np.ndarray, triangles: np.ndarray) -> int:
-    """Number of triangles with negative signed area (rest triangles are positive)."""
-    return int(np.count_nonzero(triangle_areas(points, triangles) < 0))
 
 
 class DeformSolver:

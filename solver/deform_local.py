@@ -146,3 +146,12 @@ def project(J: np.ndarray, lam: np.ndarray, lambda_s: float = defaults.LAMBDA_S,
     out = np.empty_like(J)
     out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = a, b, c, d
     return out
+
+
+def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
+    """Each triangle's area-weighted mid-rank in the shape's own saliency, in (0, 1):
+    the share of the shape's area less salient than it, plus half its ties."""
+    values, inverse = np.unique(saliency, return_inverse=True)
+    weight = np.bincount(inverse, weights=area, minlength=len(values))
+    below = np.concatenate([[0.0], np.cumsum(weight)[:-1]])
+    return (below + 0.5 * weight)[inverse] / weight.sum()

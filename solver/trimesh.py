@@ -343,3 +343,8 @@ def gradient_operators(points: np.ndarray, triangles: np.ndarray):
         vals = np.stack([-(c1 + c2), c1, c2], axis=1).ravel()
         ops.append(sp.csr_matrix((vals, (rows, triangles.ravel())), shape=(t, len(points))))
     return ops[0], ops[1]
+
+
+def flipped_triangles(points: np.ndarray, triangles: np.ndarray) -> int:
+    """Number of triangles with negative signed area (rest triangles are positive)."""
+    return int(np.count_nonzero(triangle_areas(points, triangles) < 0))

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from ebd.solver.deform import DeformSolver, flipped_triangles
+from ebd.solver.deform import DeformSolver
 from ebd.solver.local_global import StopCriterion
 from ebd.solver.mls import mls_rigid
-from ebd.solver.trimesh import ContourError, triangulate
+from ebd.solver.trimesh import ContourError, flipped_triangles, triangulate
 
 BAR = [(0, 0), (300, 0), (300, 60), (0, 60)]
 

@@ -11,12 +11,13 @@ from scipy.optimize import minimize_scalar
 
 from ebd.jobs.deforming import prepare_project
 from ebd.project.document import Handle, Project, SceneObject, load_project
-from ebd.solver.deform import EBD_RIGIDITY, DeformSolver, saliency_ranks
+from ebd.solver.deform import EBD_RIGIDITY, DeformSolver
 from ebd.solver.deform_local import (
     AllowedSets,
     project,
     project_entries,
     rotation,
+    saliency_ranks,
     signed_svd,
 )
 from ebd.solver.local_global import StopCriterion

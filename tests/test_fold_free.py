@@ -12,8 +12,8 @@ from PIL import Image
 
 from ebd.project.document import load_project
 from ebd.solver import fold_free
-from ebd.solver.deform import DeformSolver, flipped_triangles
-from ebd.solver.trimesh import triangulate
+from ebd.solver.deform import DeformSolver
+from ebd.solver.trimesh import flipped_triangles, triangulate
 
 from .conftest import ROOT, run_cli
 
