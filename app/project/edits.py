@@ -15,7 +15,7 @@ from ebd.errors import UserError
 from ebd.io.values import number, whole
 from ebd.project import keying
 from ebd.project.document import MAX_DEPTH, Project
-from ebd.project.keying import EditError
+from ebd.project.keying import EditError, KeyframeEdits
 from ebd.project.masks import MASK_VERSIONS, MASKS, MaskEdits, mask_from_png, mask_to_png
 from ebd.project.objects import ActiveAttribute, ObjectState, Point, as_point, hole_fits
 from ebd.project.timeline import Animation, Timeline, object_animation
@@ -49,7 +49,7 @@ PARAMS = ("deform_method", "max_area", "expansion", "saliency_enabled", "lambda_
 
 
 @dataclass
-class EditState(MaskEdits):
+class EditState(MaskEdits, KeyframeEdits):
     """What undo and redo restore: the objects, which one the tools edit, and the
     settings the objects share. ``contour``, ``rest``, ``targets``, ``keyframes`` and
     the active object's other attributes read and set that object's."""
@@ -454,72 +454,3 @@ class EditState(MaskEdits):
         o.contour, o.closed, o.holes, o.keyframes = [], False, [], []
         o.bones, o.keys = (), ()
         o.rest, o.targets, o.depths, o.angles = [], [], [], []
-
-    # --- keyframes --------------------------------------------------------------------
-    def has_keyframe(self, frame: int) -> bool:
-        """Whether the active object has a keyframe, or a key of a channel, at ``frame``."""
-        o = self.objects[self.active]
-        return any(f == frame for f, _ in o.keyframes) or any(k.frame == frame for k in o.keys)
-
-    def set_keyframe(self, frame: int) -> None:
-        """Store the current targets as the keyframe at ``frame`` (replacing one there); an
-        object keyed per channel or with bones gets a key on every channel there."""
-        o = self.objects[self.active]
-        if o.keys or o.bones:
-            keying.set_keys(o, keying.channel_rows(o), frame, self.interpolation,
-                            self.n_frames)
-            return
-        if not self.targets:
-            raise EditError("Add handles before setting keyframes")
-        keys = [(f, t) for f, t in self.keyframes if f != frame]
-        self.keyframes = sorted(keys + [(frame, tuple(self.targets))])
-
-    def delete_keyframe(self, frame: int) -> None:
-        """Remove the keyframe at ``frame`` (of an object keyed per channel: its keys
-        there)."""
-        if not self.has_keyframe(frame):
-            raise EditError(f"Frame {frame} has no keyframe")
-        o = self.objects[self.active]
-        if o.keys:
-            keying.delete_keys(o, [(k.channel, frame) for k in o.keys if k.frame == frame],
-                               self.interpolation, self.n_frames)
-            return
-        self.keyframes = [(f, t) for f, t in self.keyframes if f != frame]
-
-    def move_keyframe(self, src: int, dst: int) -> None:
-        """Move the keyframe at ``src`` to ``dst`` (of an object keyed per channel: its keys
-        there, refused where a channel has a key at ``dst``)."""
-        if not self.has_keyframe(src):
-            raise EditError(f"Frame {src} has no keyframe")
-        o = self.objects[self.active]
-        if o.keys:
-            keying.move_keys(o, [(k.channel, src) for k in o.keys if k.frame == src],
-                             dst - src, self.interpolation, self.n_frames)
-            return
-        if src != dst and self.has_keyframe(dst):
-            raise EditError(f"Frame {dst} already has a keyframe")
-        self.keyframes = sorted((dst if f == src else f, t) for f, t in self.keyframes)
-
-    def neighbouring_keys(self, frame: int) -> tuple[int | None, int | None]:
-        """The last frame before ``frame`` where any object has a keyframe, and the first
-        after it (None: there is none)."""
-        keyed = {f for o in self.objects for f, _ in o.keyframes} | {
-            k.frame for o in self.objects for k in o.keys}
-        before = [f for f in keyed if f < frame]
-        after = [f for f in keyed if f > frame]
-        return (max(before) if before else None), (min(after) if after else None)
-
-    def scene_targets_at(self, frame: float) -> np.ndarray:
-        """The scene's handle targets at ``frame`` (as :meth:`scene_targets`)."""
-        return self.animation(self.ready_objects()).targets(frame)
-
-    def show_frame(self, frame: int) -> bool:
-        """Set each keyed object's targets to its track's at ``frame``; false when no
-        object has keyframes."""
-        keyed = [i for i, o in enumerate(self.objects) if o.keyframes or o.keys]
-        for i in keyed:
-            o, animation = self.objects[i], self.animation([i])
-            o.targets = [as_point(q) for q in animation.targets(frame)[:len(o.rest)]]
-            if o.bones:
-                o.bones = keying.with_angles(o.bones, animation.objects[0].pose(frame))
-        return bool(keyed)
