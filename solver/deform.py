@@ -30,9 +30,9 @@ import scipy.sparse as sp
 from . import defaults
 from .conformal_start import ConformalStart, coarse_mesh, distinct
 from .deform_local import AllowedSets, project_entries, saliency_ranks
-from .fold_free import FoldFreeProblem, refine, untangle
+from .fold_free import PART_UNTANGLE_WORK, UNTANGLE_WORK, FoldFreeProblem, refine, untangle
 from .limits import MAX_SCHUR_ENTRIES
-from .linear import ReducedSystem, RefixedSystem, schur_size
+from .linear import Factor, ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
 from .mls import mls_rigid
 from .pin_angles import check_angles, screen_rotate
@@ -69,6 +69,9 @@ class HandleConflict(ValueError):
 
 #: The methods whose settled map is made fold-free where it folds (solver.fold_free).
 FOLD_FREE_METHODS = ("ebd",)
+#: The rings of vertices around the folded triangles that the fold-free stage moves, the
+#: next where the fewer cannot untangle; past the last, the whole mesh.
+UNFOLD_RINGS = (8, 32)
 
 
 class DeformSolver:
@@ -467,36 +470,84 @@ class DeformSolver:
                 interrupt: Callable[[], bool] | None) -> SolveResult:
         """A converged map that folds made fold-free (:mod:`ebd.solver.fold_free`):
         untangled from it, then refined on the method's energy with a barrier, the fixed
-        vertices held. Where the untangling finds no fold-free map, the folding map is kept
-        and ``fold_free`` is False; an interrupted stage gives an unconverged result."""
+        vertices held. Only the free vertices within ``UNFOLD_RINGS`` rings of the folded
+        triangles move, more rings where those cannot untangle, at last the whole mesh: the
+        rest keeps the first stage's map. Where the untangling finds no fold-free map, the
+        folding map is kept and ``fold_free`` is False; an interrupted stage gives an
+        unconverged result."""
         held_only = np.isin(self.triangles, self.fixed).all(axis=1)
         if (triangle_areas(res.vertices, self.triangles[held_only]) < 0).any():
             res.fold_free = False  # a triangle of fixed vertices alone is flipped
             return res
-        system = self.system
-        problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, system.free,
-                                  self.fixed, held, system.solve_free, self.edge_length)
-        u0 = res.vertices[system.free]
-        tangle = untangle(problem, u0, interrupt)
-        res.extra["untangle_iterations"] = tangle.iterations
-        if tangle.interrupted or not tangle.converged:
+        free = self.system.free
+        is_free = np.zeros(len(self.rest), dtype=bool)
+        is_free[free] = True
+        reach = np.zeros(len(self.rest), dtype=bool)
+        reach[self.triangles[triangle_areas(res.vertices, self.triangles) < 0]] = True
+        res.extra["untangle_iterations"] = 0
+        grown = 0
+        for rings in UNFOLD_RINGS + (None,):
+            while rings is not None and grown < rings:
+                reach = (self._neighbours @ reach.astype(np.float64)) > 0
+                grown += 1
+            region = free if rings is None else np.flatnonzero(reach & is_free)
+            whole = len(region) == len(free)
+            out = self._unfold_region(res, region, held, interrupt, last=whole)
+            if out is not None:
+                return out
+            if whole:
+                break
+        return res
+
+    def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
+                       interrupt: Callable[[], bool] | None, last: bool) -> SolveResult | None:
+        """:meth:`_unfold` moving the free vertices ``region`` alone (all of them where
+        ``last``); None where their untangling finds no fold-free map and more may."""
+        if len(region) == len(self.system.free):
+            problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles,
+                                      self.system.free, self.fixed, held,
+                                      self.system.solve_free, self.edge_length)
+            sets = self._sets
+        else:
+            inside = np.zeros(len(self.rest), dtype=bool)
+            inside[region] = True
+            touching = np.flatnonzero(inside[self.triangles].any(axis=1))
+            outside = np.flatnonzero(~inside)
+            factor = Factor(self.L[region][:, region], "the folded part's cotangent system")
+
+            def precondition(b: np.ndarray) -> np.ndarray:
+                return np.stack([factor.solve(np.ascontiguousarray(c)) for c in b.T], axis=1)
+            problem = FoldFreeProblem(self.Dx[touching], self.Dy[touching],
+                                      self.area[touching], self.triangles[touching], region,
+                                      outside, res.vertices[outside], precondition,
+                                      self.edge_length)
+            sets = self._sets.take(touching)
+        tangle = untangle(problem, res.vertices[region], interrupt,
+                          UNTANGLE_WORK if last else PART_UNTANGLE_WORK)
+        res.extra["untangle_iterations"] += tangle.iterations
+        if tangle.interrupted or (last and not tangle.converged):
             res.converged = not tangle.interrupted
             res.fold_free = False
             return res
-        smooth = refine(problem, tangle.u, self._energy_derivatives, 2.0 * (1.0 + self.rigidity),
-                        interrupt)
+        if not tangle.converged:
+            return None
+        smooth = refine(problem, tangle.u, lambda J: self._energy_derivatives(J, sets),
+                        2.0 * (1.0 + self.rigidity), interrupt)
         res.extra["refine_iterations"] = smooth.iterations
+        res.extra["unfolded_vertices"] = len(region)
         out = self._result(problem.vertices(smooth.u), res.iterations,
                            smooth.converged and not smooth.interrupted, res.energies,
                            res.initial_energy, res.rejected)
         out.extra, out.fold_free = res.extra, out.flipped == 0
         return out
 
-    def _energy_derivatives(self, J: tuple[np.ndarray, ...]
+    def _energy_derivatives(self, J: tuple[np.ndarray, ...], sets: AllowedSets | None = None
                             ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-        """Per triangle, the energy of the Jacobians of entries ``J`` and its derivatives by
-        them: ``2 (1 + mu) (J - T)`` for the local step's target ``T``."""
-        entries, dist2 = project_entries(*J, self._sets, self.rigidity)
+        """Per triangle, the energy of the Jacobians of entries ``J`` (of triangles with the
+        allowed ``sets``, all the mesh's by default) and its derivatives by them:
+        ``2 (1 + mu) (J - T)`` for the local step's target ``T``."""
+        entries, dist2 = project_entries(*J, self._sets if sets is None else sets,
+                                         self.rigidity)
         k = 2.0 * (1.0 + self.rigidity)
         return dist2, tuple(k * (x - t) for x, t in zip(J, entries))
 

@@ -5,7 +5,7 @@ signed 2x2 SVD, in closed form over all triangles at once.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -61,6 +61,10 @@ class AllowedSets:
     lo: np.ndarray
     hi: np.ndarray
     u2p1: np.ndarray  # u^2 + 1
+
+    def take(self, triangles: np.ndarray) -> "AllowedSets":
+        """The sets of the ``triangles`` alone (indices)."""
+        return AllowedSets(*(getattr(self, f.name)[triangles] for f in fields(self)))
 
     @classmethod
     def from_saliency(cls, lam: np.ndarray, lambda_s: float = defaults.LAMBDA_S,

@@ -35,6 +35,9 @@ UNTANGLE_THETA = 1.0 / 128.0
 UNTANGLE_ROUNDS = 40
 UNTANGLE_ITERATIONS = 100
 UNTANGLE_WORK = 600
+#: The untangling's iterations in all on a part of the mesh, before a larger part is tried
+#: (where one was found on the benchmark's gestures, it took 2-21).
+PART_UNTANGLE_WORK = 30
 #: The barrier's threshold ``s`` on ``det J`` and its weight ``w`` against the energy.
 BARRIER_DET = 0.1
 BARRIER_WEIGHT = 1.0
@@ -330,10 +333,11 @@ def lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], u0: np.ndarray,
 
 
 def untangle(problem: FoldFreeProblem, u0: np.ndarray,
-             interrupt: Callable[[], bool] | None = None) -> Outcome:
+             interrupt: Callable[[], bool] | None = None, work: int = UNTANGLE_WORK
+             ) -> Outcome:
     """Garanzha et al.'s untangling from ``u0``: rounds of L-BFGS on the untangling energy,
     ``eps`` lowered after each as in their paper, until no triangle is flipped (converged)
-    or the rounds or ``UNTANGLE_WORK`` iterations in all run out."""
+    or the rounds or ``work`` iterations in all run out."""
     u = np.array(u0, dtype=np.float64)
 
     def det_of(v):
@@ -351,7 +355,7 @@ def untangle(problem: FoldFreeProblem, u0: np.ndarray,
     iterations = 0
     e_prev = energy(u, eps)[0]
     for _ in range(UNTANGLE_ROUNDS):
-        budget = min(UNTANGLE_ITERATIONS, UNTANGLE_WORK - iterations)
+        budget = min(UNTANGLE_ITERATIONS, work - iterations)
         if budget <= 0:
             break
         out = lbfgs(lambda v, eps_now=eps: energy(v, eps_now), u, problem, budget,

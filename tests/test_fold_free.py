@@ -11,7 +11,7 @@ import scipy.optimize
 from PIL import Image
 
 from ebd.project.document import load_project
-from ebd.solver import fold_free
+from ebd.solver import deform, fold_free
 from ebd.solver.deform import DeformSolver
 from ebd.solver.trimesh import flipped_triangles, triangulate
 
@@ -100,6 +100,27 @@ def test_ebd_before_the_fold_free_stage_folds_some_gestures(bench):
         solver.unfolds = False
         folded += solver.solve(targets).flipped > 0
     assert folded >= 4
+
+
+def test_the_stage_moves_only_the_rings_around_the_folds(monkeypatch):
+    """The rocket pinned at 90 degrees folds one triangle: the stage moves the free vertices
+    near it alone, the rest keep the first stage's map to the bit; where no part untangles,
+    the whole mesh does, still fold-free."""
+    mesh, sal, targets, angles = rocket_pinned()
+    first = DeformSolver(mesh, sal, "ebd", angles=angles)
+    first.unfolds = False
+    before = first.solve(targets)
+    assert before.flipped > 0
+    solver = DeformSolver(mesh, sal, "ebd", angles=angles)
+    out = solver.solve(targets)
+    assert out.flipped == 0 and out.fold_free is True
+    free = len(solver.system.free)
+    moved = np.flatnonzero((out.vertices != before.vertices).any(axis=1))
+    assert 0 < len(moved) <= out.extra["unfolded_vertices"] < free
+    monkeypatch.setattr(deform, "PART_UNTANGLE_WORK", 0)  # no part can untangle
+    whole = DeformSolver(mesh, sal, "ebd", angles=angles).solve(targets)
+    assert whole.flipped == 0 and whole.fold_free is True
+    assert whole.extra["unfolded_vertices"] == free
 
 
 def test_ebd_fold_free_is_another_name_of_ebd(tmp_path):
