@@ -281,3 +281,48 @@ def test_loop_and_ping_pong_over_a_range(editor):
     for _ in range(8):
         timeline.timer.timeout.emit()
     assert seen == [4, 5, 6, 5, 4, 3, 4, 5]
+
+
+def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot, tmp_path):
+    """The selected bone's limits set in the deformation panel: its angle and keys are
+    brought within them, a turn and an IK drag stay within them, min > max is refused in
+    one line with the limits kept, and each change is one undo step."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    w.set_tool("bones")
+    field = w.bone_limits.field
+    assert not field.limited.isEnabled()  # no bone selected
+    w.tools["bones"].selected = "arm"
+    assert field.limited.isEnabled() and not field.limited.isChecked()
+    steps = w.doc.undo_stack.count()
+    field.high.setValue(15.0)  # not limited yet: nothing changes
+    assert bones_of(w)[0].limits is None and w.doc.undo_stack.count() == steps
+    field.limited.setChecked(True)
+    assert bones_of(w)[0].limits == (-90.0, 15.0)
+    obj = w.doc.state.objects[w.doc.state.active]
+    assert [k.value[0] for k in obj.keys if k.channel == (BONE, "arm")] == [0, 15, 0]
+    field.low.setValue(-10.0)
+    assert bones_of(w)[0].limits == (-10.0, 15.0)
+    assert w.doc.undo_stack.count() == steps + 2
+    field.low.setValue(40.0)  # above max: refused, kept
+    assert "greater than max" in w.statusBar().currentMessage()
+    assert bones_of(w)[0].limits == (-10.0, 15.0) and field.low.value() == -10.0
+    # a turn of the tail 60 degrees about the head stops at the max
+    head = np.array([40.0, 80.0])
+    a = math.radians(60)
+    drag(w.canvas, [(120, 80), tuple(head + 80 * np.array([math.cos(a), -math.sin(a)]))])
+    assert bones_of(w)[0].angle == 15.0
+    # the chain's end dragged below the bar by IK: at the min
+    drag(w.canvas, [tuple(end_point(bones_of(w), "arm")), (100, 130), (110, 150)],
+         Qt.ControlModifier)
+    assert -10.0 - 1e-9 <= bones_of(w)[0].angle <= 15.0 + 1e-9
+    assert abs(bones_of(w)[0].angle + 10.0) < 1e-6
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) > 1, timeout=15000)
+    assert w.wait_converged()
+    shot(w, tmp_path, "rig-bone-limits.png")
+    for _ in range(4):  # the IK drag, the turn, the min, the limits
+        w.doc.undo_stack.undo()
+    assert bones_of(w)[0].limits is None and bones_of(w)[0].angle == 0
+    obj = w.doc.state.objects[w.doc.state.active]
+    assert [k.value[0] for k in obj.keys if k.channel == (BONE, "arm")] == [0, 20, 0]
+    assert not field.limited.isChecked()

@@ -158,3 +158,33 @@ def test_fuzzed_key_edits_keep_the_keys_valid_and_refusals_change_nothing(steps)
         assert len(spots) == len(set(spots))
         assert all(0 <= k.frame < 24 and k.channel in rows for k in o.keys)
     parse_keys([k.to_json() for k in o.keys], len(o.rest), [b.name for b in o.bones], 24)
+
+
+ANGLES = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@given(low=ANGLES, high=ANGLES, keyed=st.lists(st.floats(-720, 720), min_size=1, max_size=4))
+def test_bone_limits_keep_the_angle_and_keys_within_or_change_nothing(low, high, keyed):
+    """Any limits are refused in one line with the object unchanged (not numbers, past the
+    angles' bound, min greater than max), or give the bone them: its still angle, its
+    pose after an IK drag and its keys within them, the other bone's keys as they were."""
+    o = rigged()
+    o.bones = keying.with_angles(o.bones, {"bone-1": keyed[0]})
+    o.keys = tuple(Key((BONE, "bone-1"), f, (a,)) for f, a in enumerate(keyed)) + (
+        Key((BONE, "bone-2"), 0, (500.0,)),)
+    bones, keys = o.bones, o.keys
+    try:
+        rigging.set_limits(o, "bone-1", (low, high))
+    except EditError as exc:
+        assert "\n" not in str(exc) and (o.bones, o.keys) == (bones, keys)
+        assert not (np.isfinite([low, high]).all() and abs(low) <= 36_000
+                    and abs(high) <= 36_000 and low <= high)
+        return
+    first = o.bones[0]
+    assert first.limits == (low, high) and low <= first.angle <= high
+    assert all(low <= k.value[0] <= high for k in o.keys if k.channel == (BONE, "bone-1"))
+    assert o.keys[-1] == keys[-1]
+    rigging.drag_chain(o, "bone-2", (60.0, 150.0))
+    assert low <= o.bones[0].angle <= high
+    rigging.set_limits(o, "bone-1", None)
+    assert o.bones[0].limits is None

@@ -10,6 +10,8 @@ gesture is one undo step, and a pose goes through
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import moderngl
 import numpy as np
 from PySide6.QtCore import Qt
@@ -27,12 +29,26 @@ class BoneTool(Tool):
 
     def __init__(self, editor: ToolHost):
         super().__init__(editor)
-        self.selected: str | None = None
+        self._selected: str | None = None
+        #: Called with the selected bone's name (None: none) when the selection changes.
+        self.selection_changed: list[Callable[[str | None], None]] = []
         self._draw: tuple[np.ndarray, str | None] | None = None  # head, parent
         self._cursor: np.ndarray | None = None
         self._turn: tuple[str, tuple, np.ndarray] | None = None  # bone, start pose, press
         self._ik: str | None = None  # the chain's end bone
         self._before = None
+
+    @property
+    def selected(self) -> str | None:
+        """The selected bone's name (None: none)."""
+        return self._selected
+
+    @selected.setter
+    def selected(self, name: str | None) -> None:
+        if name != self._selected:
+            self._selected = name
+            for call in self.selection_changed:
+                call(name)
 
     @property
     def obj(self):

@@ -21,6 +21,7 @@ from superqt.utils import WorkerBase, qthrottled
 
 from ebd.editor import docks, placement, shown
 from ebd.editor.actions import build_actions
+from ebd.editor.bone_limits import BoneLimitsController
 from ebd.editor.brush import BrushTool
 from ebd.editor.canvas import Canvas
 from ebd.editor.compare_view import run_comparison
@@ -103,6 +104,7 @@ class MainWindow(QMainWindow):
         self.pins = PinAngleController(self)
         self.playback = PlaybackController(self)
         self.rig = RigController(self)
+        self.bone_limits = BoneLimitsController(self)  # on the rig's bone tool
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
