@@ -70,15 +70,30 @@ class FrameResult:
     fold_free: bool | None = None
 
 
-def frame_targets(targets_at: Callable[[int], np.ndarray], frames: range
-                  ) -> Iterator[tuple[int, np.ndarray, bool]]:
-    """Each frame, its targets (``targets_at(frame)``), and whether it needs a solve of
-    its own: a held pose (the same targets as the frame before) reuses that frame's."""
-    prev_targets = None
+def frame_targets(targets_at: Callable[[int], np.ndarray], frames: range,
+                  angles_at: Callable[[int], np.ndarray] | None = None
+                  ) -> Iterator[tuple[int, np.ndarray, np.ndarray | None, bool]]:
+    """Each frame, its targets (``targets_at(frame)``), its handles' angles
+    (``angles_at(frame)``; None without it), and whether it needs a solve of its own: a
+    held pose (the same targets and angles as the frame before) reuses that frame's."""
+    prev: tuple[np.ndarray, np.ndarray | None] | None = None
     for f in frames:
         targets = targets_at(f)
-        yield f, targets, prev_targets is None or not np.array_equal(targets, prev_targets)
-        prev_targets = targets
+        angles = None if angles_at is None else angles_at(f)
+        new = prev is None or not np.array_equal(targets, prev[0]) or (
+            angles is not None and not np.array_equal(angles, prev[1], equal_nan=True))
+        yield f, targets, angles, new
+        prev = (targets, angles)
+
+
+def solve_posed(solver, targets: np.ndarray, angles: np.ndarray | None = None, **options):
+    """``solver``'s solve of ``targets``, with its handles turned by ``angles`` (H,) where
+    given: on the solver of its state (``state_solver``) with those angles, which keeps
+    its factors where the same handles are angled, so that a frame equals the command
+    line's still of it."""
+    if angles is not None:
+        solver = solver.state_solver().with_angles(angles)
+    return solver.solve(targets, **options)
 
 
 def frame_result(frame: int, targets: np.ndarray, res) -> FrameResult:
@@ -88,19 +103,21 @@ def frame_result(frame: int, targets: np.ndarray, res) -> FrameResult:
 
 
 def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.ndarray],
-                 frames: range) -> Iterator[FrameResult]:
+                 frames: range, angles_at: Callable[[int], np.ndarray] | None = None
+                 ) -> Iterator[FrameResult]:
     """Solve each frame from its targets alone (``targets_at(frame)``, for instance an
-    animation's interpolated keyframes).
+    animation's interpolated keyframes), and its handles' angles where ``angles_at`` gives
+    them (keys that turn pins).
 
-    ``solve(targets)`` is a deformation solver's ``solve`` from its own start (LSCM), so
-    a frame equals a still of the same targets, whatever came before it; a held pose
-    (the same targets as the frame before) reuses that frame's solution
-    (:func:`frame_targets`).
+    ``solve(targets)`` (``solve(targets, angles)`` with angles) is a deformation solver's
+    ``solve`` from its own start (LSCM), so a frame equals a still of the same targets,
+    whatever came before it; a held pose (the same targets as the frame before) reuses
+    that frame's solution (:func:`frame_targets`).
     """
     res = None
-    for f, targets, new in frame_targets(targets_at, frames):
+    for f, targets, angles, new in frame_targets(targets_at, frames, angles_at):
         if new:
-            res = solve(targets)
+            res = solve(targets) if angles is None else solve(targets, angles)
         yield frame_result(f, targets, res)
 
 

@@ -163,12 +163,15 @@ class DeformSolver:
 
     def with_angles(self, angles: np.ndarray | None) -> DeformSolver:
         """This solver with other handle ``angles`` (:meth:`_set_angles`): new angles for
-        the same angled handles change only the fixed values; angling or freeing a handle
-        changes the system by a small Schur complement, as a handle does."""
+        the same angled handles change only the fixed values, and keep the system (and
+        :attr:`from_state`: the factors are those a solver built for the new angles has);
+        angling or freeing a handle changes the system by a small Schur complement, as a
+        handle does."""
         t0 = time.perf_counter()
         out = copy.copy(self)
-        out.from_state, out._twin = False, None
+        out._twin = None
         out._set_angles(angles)
+        out.from_state = self.from_state and out.system is self.system
         out.precompute_time = time.perf_counter() - t0
         return out
 

@@ -85,6 +85,14 @@ class SceneSolver:
             np.asarray(angles, dtype=np.float64).reshape(-1))
         return SceneSolver([part.with_angles(a) for part, a in zip(self.parts, split)])
 
+    def state_solver(self) -> SceneSolver:
+        """This scene of its parts' :meth:`DeformSolver.state_solver`: factored for their
+        own handles and angles, as the command line's are."""
+        parts = [part.state_solver() for part in self.parts]
+        if all(new is old for new, old in zip(parts, self.parts)):
+            return self
+        return SceneSolver(parts)
+
     def split_handles(self, values: np.ndarray) -> list[np.ndarray]:
         """Per-handle ``values`` (H, ...) in part order, split per part."""
         if len(values) != self.handle_offsets[-1]:

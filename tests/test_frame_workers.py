@@ -197,3 +197,43 @@ def test_a_png_frame_that_fails_on_its_thread_fails_the_export_and_leaves_nothin
         writer.add(frame)  # the second's error, raised here
     writer.abort()
     assert len(saved) == 1 and os.listdir(tmp_path) == []
+
+
+def pinned_scene(folder: Path, frames: int = 8) -> Path:
+    """:func:`two_objects` with the right square's first handle pinned and its angle keyed
+    (0, 60 held two frames, then -30), its targets still."""
+    path = two_objects(folder, frames)
+    doc = json.loads(path.read_text())
+    right = doc["objects"][1]
+    right["handles"][0]["angle"] = 0.0
+    del right["keyframes"]
+    right["keys"] = [{"channel": "pin", "handle": 0, "frame": f, "value": v}
+                     for f, v in ((0, 0.0), (3, 60.0), (5, 60.0), (frames - 1, -30.0))]
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_frames_of_turning_pins_equal_their_stills_here_and_on_workers(tmp_path):
+    """Each frame of keys that turn a pin equals, to the bit, the solve of a project
+    prepared with that frame's angle (what ``ebd deform`` of it does), here and on a
+    worker; a held pose (frames 3 to 5) is solved once."""
+    path = pinned_scene(tmp_path)
+    project = load_project(path)
+    anim = timeline.project_animation(project)
+    assert anim.angles_at is not None
+    job = deforming.prepare_project(project)
+    frames = range(anim.frames)
+    here = list(animating.frames_solved(job, anim))
+    with FrameWorkers(job.prepared.solver, 1) as workers:
+        there = list(workers.solve_frames(anim.targets, frames, anim.angles_at))
+    doc = json.loads(path.read_text())
+    for f in frames:
+        angle = anim.angles(f)[len(doc["objects"][0]["handles"])]
+        assert np.array_equal(here[f].vertices, there[f].vertices), f
+        doc["objects"][1]["handles"][0]["angle"] = float(angle)
+        still = tmp_path / "still.ebd.json"
+        still.write_text(json.dumps(doc))
+        fresh = deforming.prepare_project(load_project(still)).prepared
+        assert np.array_equal(fresh.solve(anim.targets(f)).vertices, here[f].vertices), f
+    assert here[4].vertices is here[3].vertices  # held: reused
+    assert not np.array_equal(here[3].vertices, here[0].vertices)

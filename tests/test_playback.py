@@ -2,10 +2,15 @@
 it drops (the clock's counts, on given times: no test here waits on real time)."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from ebd.editor.playback import PlaybackClock, SettledFrames, play_order
+from ebd.jobs import deforming
+from ebd.project.document import load_project
 
+from .test_bones import TWO, limb_project
 from .test_editor import SWAY, dialogs, editor, vertex_targets  # noqa: F401 - fixtures
 
 
@@ -81,3 +86,30 @@ def test_playback_shows_settled_frames_and_reports_the_dropped(editor, qtbot):
     assert playback.frames.get(playback._key(5)) is not None  # a key's: the same targets
     playback.toggle(False)
     assert playback.clock is None and "dropped 1" in w.statusBar().currentMessage()
+
+
+def test_playback_turns_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_path):
+    """Keys on a pin (10 to 50 degrees over frames 0 to 4), in a project of keys per
+    channel: the playhead's frame shows the handle's angle, and playback caches every
+    frame, each the command line's still of its angle, to the bit."""
+    w = editor
+    handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
+    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
+    path = limb_project(tmp_path, TWO, pins, handle, frames=5)
+    assert w.open_path(path)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    w.timeline.set_frame(2)
+    assert w.doc.state.angles[0] == 30.0
+    playback = w.playback
+    playback.toggle(True, now=0.0)
+    keys = [playback._key(f) for f in range(5)]
+    qtbot.waitUntil(lambda: all(playback.frames.get(k) is not None for k in keys),
+                    timeout=30000)
+    playback.toggle(False)
+    doc = json.loads(path.read_text())
+    for f, angle in ((1, 20.0), (4, 50.0)):
+        doc["handles"][0]["angle"] = angle
+        still = tmp_path / "still.ebd.json"
+        still.write_text(json.dumps(doc))
+        job = deforming.solve_project(load_project(still))
+        assert np.array_equal(playback.frames.get(keys[f]), job.result.vertices), f

@@ -62,13 +62,39 @@ def test_bad_rigs_are_refused_in_one_line(tmp_path, name, bones, keys, words):
         load_project(project)
 
 
-def test_keys_turning_a_pinned_angle_are_refused_until_solved(tmp_path):
+def test_keys_turning_a_pinned_angle_turn_it_at_every_frame(tmp_path):
+    """Keys on a pin turn the handle's one-ring frame by frame (linearly, 10 to 50
+    degrees): every frame is ``ebd deform`` of the project with that frame's angle (to
+    the animation file's 4 decimals; to the bit in tests/test_frame_workers.py), and the
+    one-ring has turned by the keys' 40 degrees at the last."""
     handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
     pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
     project = limb_project(tmp_path, TWO, pins, handle, frames=5)
-    assert load_project(project).objects[0].keys  # kept in the project
-    one_line_error(*run_cli("animate", project, "-o", tmp_path / "out.gif"),
-                   "pinned angle of handle 0", "not solved yet")
+    code, err = run_cli("animate", project, "-o", tmp_path / "out.gif", "--mesh-out",
+                        tmp_path / "anim.json")
+    assert code == 0, err
+    anim = json.loads((tmp_path / "anim.json").read_text())
+    frames = [np.array(f["vertices"]) for f in anim["frames"]]
+    rest, faces = np.array(anim["rest"]), np.array(anim["faces"])
+    for f, angle in ((0, 10.0), (2, 30.0), (4, 50.0)):
+        still = json.loads(project.read_text())
+        still["handles"][0]["angle"] = angle
+        del still["keys"]
+        (tmp_path / "still.ebd.json").write_text(json.dumps(still))
+        code, err = run_cli("deform", tmp_path / "still.ebd.json", "-o", tmp_path / "s.png",
+                            "--mesh-out", tmp_path / "still.json")
+        assert code == 0, err
+        deformed = np.array(json.loads((tmp_path / "still.json").read_text())["deformed"])
+        assert np.abs(deformed - frames[f]).max() <= 5.001e-5, f
+    v = int(np.argmin(np.linalg.norm(rest - [265, 150], axis=1)))
+    ring = np.unique(faces[(faces == v).any(axis=1)])
+    ring = np.setdiff1d(ring, anim["handles"])  # the bone points near it hold still
+
+    def directions(vertices):  # screen angles, counter-clockwise (y points down)
+        d = vertices[ring] - vertices[v]
+        return np.degrees(np.arctan2(-d[:, 1], d[:, 0]))
+    turned = (directions(frames[4]) - directions(frames[0]) + 180) % 360 - 180
+    assert np.abs(turned - 40.0).max() < 0.01  # the file's 4 decimals
 
 
 def test_a_parent_in_another_object_is_refused(tmp_path):

@@ -91,7 +91,6 @@ def _run_animate(args: argparse.Namespace) -> None:
     read_project_inputs(plan, args.project, project)
     plan.check()
     anim = timeline.project_animation(project)
-    anim.check_pins_still()
     if args.fps is not None:
         anim.fps = args.fps
     if mesh_kind is not None:

@@ -87,9 +87,11 @@ class SettledFrames:
         self._bytes = 0
 
     @staticmethod
-    def key(frame: int, targets: np.ndarray) -> tuple:
-        """The key of a frame's pose (distinct from the onion skin's keyframe keys)."""
-        return ("playback", frame, np.asarray(targets, np.float64).tobytes())
+    def key(frame: int, targets: np.ndarray, angles: np.ndarray | None = None) -> tuple:
+        """The key of a frame's pose, its targets and angles (distinct from the onion
+        skin's keyframe keys)."""
+        turned = b"" if angles is None else np.asarray(angles, np.float64).tobytes()
+        return ("playback", frame, np.asarray(targets, np.float64).tobytes(), turned)
 
     def use(self, generation: int) -> None:
         """Hold frames of ``generation``: another empties the cache."""
@@ -135,7 +137,7 @@ class PlaybackController(QObject):
     def toggle(self, on: bool, now: float | None = None) -> None:
         """Start playing from the current frame, or pause and say what was dropped."""
         s = self.w.doc.state
-        if on and self.w.doc.mode == "deform" and s.keyframes:
+        if on and self.w.doc.mode == "deform" and s.animated:
             start = self.w.keyframes.current_frame
             self.clock = PlaybackClock(s.fps, s.n_frames, start,
                                        time.monotonic() if now is None else now,
@@ -172,8 +174,18 @@ class PlaybackController(QObject):
         self._ask()
 
     def _key(self, frame: int) -> tuple:
-        s = self.w.doc.state
-        return SettledFrames.key(frame, s.animation(s.ready_objects()).targets(frame))
+        return self._request(frame)[0]
+
+    def _request(self, frame: int, anim=None) -> tuple[tuple, object]:
+        """A frame's cache key and its solve's request: the targets, or the targets and
+        angles where keys turn pins."""
+        if anim is None:
+            s = self.w.doc.state
+            anim = s.animation(s.ready_objects())
+        targets = anim.targets(frame)
+        angles = None if anim.angles_at is None else anim.angles(frame)
+        key = SettledFrames.key(frame, targets, angles)
+        return key, (targets if angles is None else (targets, angles))
 
     def _ask(self) -> None:
         """Ask the solver thread for the next frames not in the cache, from the playhead
@@ -184,11 +196,9 @@ class PlaybackController(QObject):
         anim = s.animation(s.ready_objects())
         wanted = {}
         for step in range(s.n_frames):
-            frame = clock.upcoming(step)
-            targets = anim.targets(frame)
-            key = SettledFrames.key(frame, targets)
+            key, request = self._request(clock.upcoming(step), anim)
             if self.frames.get(key) is None:
-                wanted[key] = targets
+                wanted[key] = request
                 if len(wanted) == AHEAD:
                     break
         if wanted:

@@ -143,8 +143,9 @@ class SolverWorker(QThread):
             self._cond.notify()
 
     def post_poses(self, poses: dict) -> None:
-        """Ask for the deformed vertices at some handle targets ({key: (H, 2)}), solved
-        when nothing else waits (the timeline's onion skin)."""
+        """Ask for the deformed vertices at some handle targets ({key: (H, 2)}, or
+        {key: (targets, angles)} where keys turn pins), solved when nothing else waits
+        (the timeline's onion skin and playback)."""
         with self._cond:
             self._poses = dict(poses)
             self._cond.notify()
@@ -303,7 +304,8 @@ class SolverWorker(QThread):
                     if self._poses is None:
                         self._poses = poses
                 return
-            out[key] = self._prepared.solve(request).vertices
+            posed = request if isinstance(request, tuple) else (request,)  # with angles
+            out[key] = self._prepared.solve(*posed).vertices
         self.signals.poses.emit(generation, out)
 
     def _accept(self, res, generation: int, seq: int, final: bool, emit: bool = True) -> None:

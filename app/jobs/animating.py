@@ -53,7 +53,8 @@ def start_workers(job, anim: Animation) -> FrameWorkers | contextlib.nullcontext
             workers = FrameWorkers(job.prepared.solver, count)
         except (OSError, MemoryError):  # no Python to start, or no memory: solved here
             return contextlib.nullcontext()
-        workers.begin(anim.targets, range(anim.frames))  # solved while the renderer is made
+        # solved while the renderer is made
+        workers.begin(anim.targets, range(anim.frames), anim.angles_at)
         return workers
     return contextlib.nullcontext()
 
@@ -68,8 +69,8 @@ def frames_solved(job, anim: Animation,
     used; when it returns False, KeyboardInterrupt is raised.
     """
     frames = range(anim.frames)
-    results = (solve_frames(job.prepared.solve, anim.targets, frames) if workers is None
-               else workers.solve_frames(anim.targets, frames))
+    results = (solve_frames(job.prepared.solve, anim.targets, frames, anim.angles_at)
+               if workers is None else workers.solve_frames(anim.targets, frames, anim.angles_at))
     for done, res in enumerate(results, 1):
         yield res
         if progress is not None and progress(done, anim.frames, res) is False:

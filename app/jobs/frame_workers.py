@@ -3,9 +3,9 @@ so that drawing and writing frames here overlaps their solves.
 
 Each worker (:mod:`ebd.jobs.solving_process`) receives the prepared solver once, pickled
 (:class:`ebd.solver.linear.Factor` factors its matrices again there: the same factors),
-and then the targets of the frames dealt to it, round-robin. It runs the same code on the
-same numbers as a solve here, so each frame is the same :class:`FrameResult` to the bit,
-and an export is byte for byte the serial one's (tests/test_frame_workers.py).
+and then the targets (and angles) of the frames dealt to it, round-robin. It runs the same
+code on the same numbers as a solve here, so each frame is the same :class:`FrameResult`
+to the bit, and an export is byte for byte the serial one's (tests/test_frame_workers.py).
 """
 from __future__ import annotations
 
@@ -175,26 +175,29 @@ class FrameWorkers:
         """The number of workers (none once closed)."""
         return len(self._workers)
 
-    def begin(self, targets_at: Callable[[int], np.ndarray], frames: range) -> None:
-        """Deal the first frames of a :meth:`solve_frames` of ``targets_at`` and
-        ``frames`` now, so that they are solved while this process does other work."""
+    def begin(self, targets_at: Callable[[int], np.ndarray], frames: range,
+              angles_at: Callable[[int], np.ndarray] | None = None) -> None:
+        """Deal the first frames of a :meth:`solve_frames` of ``targets_at``, ``frames``
+        and ``angles_at`` now, so that they are solved while this process does other
+        work."""
         if not self._workers:
             raise RuntimeError("these frame workers are closed")
-        self._run = _Run(self._workers, targets_at, frames)
+        self._run = _Run(self._workers, targets_at, frames, angles_at)
         self._run.deal()
 
-    def solve_frames(self, targets_at: Callable[[int], np.ndarray],
-                     frames: range) -> Iterator[FrameResult]:
+    def solve_frames(self, targets_at: Callable[[int], np.ndarray], frames: range,
+                     angles_at: Callable[[int], np.ndarray] | None = None
+                     ) -> Iterator[FrameResult]:
         """:func:`ebd.solver.animation.solve_frames` of this solver, on the workers: each
-        frame from its own targets, a held pose reusing the frame before's, in order (the
-        run :meth:`begin` dealt, if it is of the same targets and frames). Left before its
-        end, it ends the workers."""
+        frame from its own targets (and angles), a held pose reusing the frame before's,
+        in order (the run :meth:`begin` dealt, if it is of the same frames). Left before
+        its end, it ends the workers."""
         run, self._run = self._run, None
-        if run is not None and (run.targets_at, run.frames) != (targets_at, frames):
+        if run is not None and run.of != (targets_at, frames, angles_at):
             run.discard()  # begun for other frames
             run = None
         if run is None:
-            self.begin(targets_at, frames)
+            self.begin(targets_at, frames, angles_at)
             run, self._run = self._run, None
         try:
             yield from run.results()
@@ -214,20 +217,22 @@ class _Run:
     (a held pose to none), at most :data:`AHEAD` per worker ahead of the one handed on."""
 
     def __init__(self, workers: list[_Worker], targets_at: Callable[[int], np.ndarray],
-                 frames: range):
-        self.workers, self.targets_at, self.frames = workers, targets_at, frames
-        self._todo = frame_targets(targets_at, frames)
+                 frames: range, angles_at: Callable[[int], np.ndarray] | None = None):
+        self.workers = workers
+        #: What the run solves: its targets, frames and angles.
+        self.of = (targets_at, frames, angles_at)
+        self._todo = frame_targets(targets_at, frames, angles_at)
         self._dealt: deque[tuple[int, np.ndarray, _Worker | None]] = deque()
         self._turn = 0
 
     def deal(self) -> None:
         """Deal frames until the window is full or none are left."""
-        for f, targets, new in self._todo:
+        for f, targets, angles, new in self._todo:
             worker = None
             if new:
                 worker = self.workers[self._turn % len(self.workers)]
                 self._turn += 1
-                worker.requests.put(targets)
+                worker.requests.put(targets if angles is None else (targets, angles))
             self._dealt.append((f, targets, worker))
             if len(self._dealt) >= AHEAD * len(self.workers):
                 return

@@ -1,7 +1,8 @@
 """One frame solver process, started by :class:`ebd.jobs.frame_workers.FrameWorkers`
 (:func:`main`): it reads a pickled solver from its standard input, then one frame's handle
-targets at a time, and writes each solve's result (or the error it raised) to its standard
-output. It imports nothing but numpy and the solver, so that it starts fast.
+targets (and angles, where keys turn pins) at a time, and writes each solve's result (or
+the error it raised) to its standard output. It imports nothing but numpy and the solver,
+so that it starts fast.
 """
 from __future__ import annotations
 
@@ -39,14 +40,18 @@ def receive(stream: BinaryIO) -> object:
 
 
 def serve(requests: BinaryIO, replies: BinaryIO) -> None:
-    """Solve every targets array read from ``requests`` with the solver read first, replying
-    ``("done", SolveResult)`` or ``("error", exception)``; return where ``requests`` end."""
+    """Solve every request read from ``requests`` (a targets array, or targets and the
+    handles' angles) with the solver read first, replying ``("done", SolveResult)`` or
+    ``("error", exception)``; return where ``requests`` end."""
+    from ebd.solver.animation import solve_posed
+
     try:
         solver = receive(requests)
         while True:
-            targets = receive(requests)
+            request = receive(requests)
+            targets, angles = request if isinstance(request, tuple) else (request, None)
             try:
-                reply = ("done", solver.solve(targets))
+                reply = ("done", solve_posed(solver, targets, angles))
             except Exception as exc:  # noqa: BLE001 - the parent raises it
                 reply = ("error", exc)
             try:

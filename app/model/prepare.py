@@ -19,6 +19,7 @@ from ebd.model.outline import Outline, expand, polygon_mask, region_mask
 from ebd.model.problems import DeformProblem, ResizeProblem, SceneProblem
 from ebd.render.platform import available_memory
 from ebd.render.renderer import Patch
+from ebd.solver.animation import solve_posed
 from ebd.solver.deform import DeformSolver, HandleConflict
 from ebd.solver.depth import scene_draw_order
 from ebd.solver.grid import GridError, check_grid
@@ -62,11 +63,12 @@ class Prepared:
     times: dict = field(default_factory=dict)
     parts: tuple["Prepared", ...] = ()
 
-    def solve(self, request, **options) -> SolveResult:
-        """The solver's solve of ``request`` (its ``options`` passed on); a request it
-        cannot solve (handles that pull one vertex apart) is a UserError."""
+    def solve(self, request, angles: np.ndarray | None = None, **options) -> SolveResult:
+        """The solver's solve of ``request`` (its ``options`` passed on), its handles turned
+        by ``angles`` where given (a frame of keys that turn pins); a request it cannot
+        solve (handles that pull one vertex apart) is a UserError."""
         try:
-            return self.solver.solve(request, **options)
+            return solve_posed(self.solver, request, angles, **options)
         except (HandleConflict, SingularSystemError) as exc:
             raise UserError(str(exc)) from None
 

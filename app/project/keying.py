@@ -10,6 +10,7 @@ edited (:func:`own_keys`); it then holds ``keys`` and no ``keyframes``.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -309,13 +310,21 @@ class KeyframeEdits:
         """The scene's handle targets at ``frame`` (as :meth:`scene_targets`)."""
         return self.animation(self.ready_objects()).targets(frame)
 
+    @property
+    def animated(self) -> bool:
+        """Whether some object has keyframes or keys."""
+        return any(o.keyframes or o.keys for o in self.objects)
+
     def show_frame(self, frame: int) -> bool:
-        """Set each keyed object's targets to its track's at ``frame``; false when no
-        object has keyframes."""
+        """Set each keyed object's targets (and its bones' and pins' angles) to its
+        tracks' at ``frame``; false when no object has keyframes."""
         keyed = [i for i, o in enumerate(self.objects) if o.keyframes or o.keys]
         for i in keyed:
             o, animation = self.objects[i], self.animation([i])
             o.targets = [as_point(q) for q in animation.targets(frame)[:len(o.rest)]]
+            if animation.objects[0].turns_pins:
+                turned = animation.objects[0].angles(frame)[:len(o.rest)]
+                o.angles = [None if math.isnan(a) else float(a) for a in turned]
             if o.bones:
                 o.bones = with_angles(o.bones, animation.objects[0].pose(frame))
         return bool(keyed)

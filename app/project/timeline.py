@@ -1,6 +1,8 @@
 """A project's timeline: keyframes, their interpolation and the animation they make."""
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,6 +77,20 @@ class ObjectAnimation:
         return {b.name: float(self.channels.value((BONE, b.name), frame, [b.angle])[0])
                 for b in self.bones}
 
+    @property
+    def turns_pins(self) -> bool:
+        """Whether keys turn a pinned angle over time (from its still angle)."""
+        return any(kind == PIN and len({k.value for k in track} | {(self.pins[which],)}) > 1
+                   for (kind, which), track in self.channels.by_channel.items())
+
+    def angles(self, frame: float) -> np.ndarray:
+        """The handles' pinned angles at ``frame`` (degrees, NaN: none), then the bone
+        points' (none: NaN), as the solve takes them."""
+        own = [math.nan if p is None else
+               float(self.channels.value((PIN, h), frame, [p])[0])
+               for h, p in enumerate(self.pins)]
+        return np.concatenate([own, np.full(len(self.bone_rest), math.nan)])
+
     def targets(self, frame: float) -> np.ndarray:
         """The handles' targets at ``frame``, then the bone points' (the solve's request)."""
         own = np.empty((len(self.still), 2))
@@ -107,15 +123,21 @@ class Animation(Timeline):
         no keys per channel): what a Spine export may key at the keyframes alone."""
         return self.objects is None or all(o.channels.legacy for o in self.objects)
 
-    def check_pins_still(self) -> None:
-        """Refuse keys that turn a pinned angle over time: the frames are solved with each
-        handle's one pinned angle (keys on pins are kept in the project, not yet solved)."""
-        for i, o in enumerate(self.objects or ()):
-            for (kind, which), track in o.channels.by_channel.items():
-                if kind == PIN and len({k.value for k in track} | {(o.pins[which],)}) > 1:
-                    raise UserError(f"object {i + 1}: keys turn the pinned angle of handle "
-                                    f"{which}; animated pins are not solved yet (key the "
-                                    "handle's bone or position instead)")
+    @property
+    def turns_pins(self) -> bool:
+        """Whether keys turn some object's pinned angle over time."""
+        return any(o.turns_pins for o in self.objects or ())
+
+    def angles(self, frame: float) -> np.ndarray:
+        """Every object's handle angles at ``frame`` (:meth:`ObjectAnimation.angles`), in
+        object order: with the targets, a frame's request where keys turn pins."""
+        return np.concatenate([o.angles(frame) for o in self.objects or ()])
+
+    @property
+    def angles_at(self) -> Callable[[float], np.ndarray] | None:
+        """:meth:`angles` where keys turn pins (:attr:`turns_pins`), else None: the
+        frames are solved with each handle's one pinned angle."""
+        return self.angles if self.turns_pins else None
 
     def rig_document(self) -> dict:
         """The bones of every object and their angles at every frame, for MESH.json
