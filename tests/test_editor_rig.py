@@ -17,7 +17,7 @@ from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
 from ebd.project.bones import end_point, forward, rotate
-from ebd.project.channels import BONE, HANDLE
+from ebd.project.channels import BONE, HANDLE, PIN
 from ebd.project.easing import EASINGS
 
 from .test_editor import dialogs, editor, mouse  # noqa: F401 - fixtures
@@ -326,3 +326,33 @@ def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot,
     obj = w.doc.state.objects[w.doc.state.active]
     assert [k.value[0] for k in obj.keys if k.channel == (BONE, "arm")] == [0, 20, 0]
     assert not field.limited.isChecked()
+
+
+def test_auto_key_keys_a_turned_pin_and_freeing_it_drops_its_keys(editor, qtbot, tmp_path):
+    """A pinned handle's angle set in the panel with auto-key on is keyed at the current
+    frame (one undo step each), shows as a row of the dope sheet, turns at the frames
+    between, and freeing the pin removes its keys with it."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None)
+    w.set_tool("handles")
+    w.tools["handles"].selected = frozenset({0})
+    field = w.pins.field
+    field.fixed.setChecked(True)  # pinned at 0 degrees: not a key
+    assert w.doc.state.angles == [0.0] and w.doc.state.objects[0].keys == ()
+    w.rig.auto_key_action.setChecked(True)
+    steps = w.doc.undo_stack.count()
+    for frame, angle in ((0, 10.0), (8, 50.0)):
+        w.timeline.set_frame(frame)
+        field.angle.setValue(angle)
+    o = w.doc.state.objects[0]
+    assert [(k.channel, k.frame, k.value) for k in o.keys] == [
+        ((PIN, 0), 0, (10.0,)), ((PIN, 0), 8, (50.0,))]
+    assert w.doc.undo_stack.count() == steps + 2
+    assert "pin 1" in [label for label, _ in w.rig.sheet.rows]
+    w.timeline.set_frame(4)
+    assert w.doc.state.angles == [30.0]  # the playhead's frame turns the pin
+    field.fixed.setChecked(False)  # freed: its keys go
+    assert w.doc.state.angles == [None] and w.doc.state.objects[0].keys == ()
+    w.doc.undo_stack.undo()
+    assert len(w.doc.state.objects[0].keys) == 2

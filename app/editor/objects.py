@@ -162,15 +162,16 @@ class ObjectsController:
             self.w.statusBar().showMessage("This image has transparency: Use opaque region "
                                          "makes its opaque part the object", 15000)
 
-    def edit(self, text: str, change) -> bool:
-        """Apply ``change(state)`` as one undo step; a refusal goes to the status bar and
-        leaves the state as it was. True when the edit was made."""
+    def edit(self, text: str, change, pose: bool = False) -> bool:
+        """Apply ``change(state)`` as one undo step (a ``pose``: keyed first when auto-key
+        is on); a refusal goes to the status bar and leaves the state as it was. True when
+        the edit was made."""
         before = self.doc.snapshot()
         try:
             change(self.doc.state)
         except EditError as exc:
             self.w.statusBar().showMessage(str(exc), 5000)
             return False
-        self.doc.commit(before, text)
+        (self.doc.commit_pose if pose else self.doc.commit)(before, text)
         return True
 

@@ -82,4 +82,5 @@ class PinAngleController:
         if i is None or self.doc.state.angles[i] == degrees:
             return
         text = "Free rotation" if degrees is None else "Set handle angle"
-        self.w.objects.edit(text, lambda s: s.set_angle(i, degrees))
+        turned = degrees is not None and self.doc.state.angles[i] is not None
+        self.w.objects.edit(text, lambda s: s.set_angle(i, degrees), pose=turned)

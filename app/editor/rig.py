@@ -22,9 +22,12 @@ from ebd.editor.curve_editor import CurveEditor
 from ebd.editor.dope_sheet import DopeSheet
 from ebd.editor.host import EditorWindow
 from ebd.project import keying
-from ebd.project.channels import HANDLE, Key
+from ebd.project.channels import HANDLE, PIN, Key
 from ebd.project.easing import Easing
 from ebd.project.edits import EditState
+
+#: The dope sheet's row names of handle channels (a bone's row is its name).
+ROW_NAMES = {HANDLE: "handle {}", PIN: "pin {}"}
 
 
 class RigController:
@@ -108,7 +111,7 @@ class RigController:
         """Show the active object's rows and keys, and the selected key's easing."""
         s = self.doc.state
         o = s.objects[s.active]
-        rows = [(f"handle {c[1] + 1}" if c[0] == HANDLE else c[1], c)
+        rows = [(ROW_NAMES[c[0]].format(c[1] + 1) if c[0] in ROW_NAMES else c[1], c)
                 for c in keying.channel_rows(o)]
         keys: dict[tuple, dict[int, str]] = {}
         for k in keying.object_keys(o, s.interpolation):

@@ -14,6 +14,7 @@ from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, whole
 from ebd.project import keying
+from ebd.project.channels import PIN
 from ebd.project.document import MAX_DEPTH, Project
 from ebd.project.keying import EditError, KeyframeEdits
 from ebd.project.masks import MASK_VERSIONS, MASKS, MaskEdits, mask_from_png, mask_to_png
@@ -364,12 +365,15 @@ class EditState(MaskEdits, KeyframeEdits):
 
     def set_angle(self, index: int, degrees: float | None) -> None:
         """Fix handle ``index``'s rotation at ``degrees`` counter-clockwise on screen,
-        or free it (None)."""
+        or free it (None), and with it the keys of its angle."""
         if degrees is not None and not np.isfinite(degrees):
             raise EditError("A handle's angle must be a finite number")
-        angles = self.objects[self.active].pins()[1]
+        o = self.objects[self.active]
+        angles = o.pins()[1]
         angles[index] = None if degrees is None else float(degrees)
         self.angles = angles
+        if degrees is None:
+            o.keys = tuple(k for k in o.keys if k.channel != (PIN, index))
 
     def reset_pose(self) -> None:
         """Put every handle back at its rest point: the rest picture."""

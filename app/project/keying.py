@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebd.project.bones import Bone
-from ebd.project.channels import BONE, HANDLE, Channel, Key, legacy_keys
+from ebd.project.channels import BONE, HANDLE, PIN, Channel, Key, legacy_keys
 from ebd.project.easing import LINEAR, Easing
 from ebd.project.objects import ObjectState, as_point
 from ebd.solver.animation import Keyframe
@@ -34,9 +34,12 @@ class EditError(ValueError):
 
 
 def channel_rows(obj: ObjectState) -> list[Channel]:
-    """The object's channels, one row each: its handles' positions, then its bones'
-    angles."""
-    return [(HANDLE, i) for i in range(len(obj.rest))] + [(BONE, b.name) for b in obj.bones]
+    """The object's channels, one row each: its handles' positions, its pinned handles'
+    angles, then its bones' angles."""
+    angles = obj.pins()[1]
+    return ([(HANDLE, i) for i in range(len(obj.rest))]
+            + [(PIN, i) for i, a in enumerate(angles) if a is not None]
+            + [(BONE, b.name) for b in obj.bones])
 
 
 def object_keys(obj: ObjectState, interpolation: str) -> tuple[Key, ...]:
@@ -78,10 +81,13 @@ def kept_handles(keys: Iterable[Key], keep: Sequence[int]) -> tuple[Key, ...]:
 
 
 def current_value(obj: ObjectState, channel: Channel) -> tuple[float, ...]:
-    """The channel's value as the object stands: a handle's target, a bone's angle."""
+    """The channel's value as the object stands: a handle's target, a pin's or a bone's
+    angle."""
     kind, which = channel
     if kind == HANDLE:
         return as_point(obj.targets[which])
+    if kind == PIN:
+        return (float(obj.pins()[1][which]),)
     return (float(next(b.angle for b in obj.bones if b.name == which)),)
 
 
@@ -203,13 +209,18 @@ def paste_pose(obj: ObjectState, pose: Pose) -> None:
 
 
 def moved_channels(before: ObjectState, after: ObjectState) -> list[Channel]:
-    """The channels an edit moved: handles whose targets changed, bones whose angles
-    changed (none when the handles or bones themselves changed)."""
+    """The channels an edit moved: handles whose targets changed, pins and bones whose
+    angles changed (none when the handles or bones themselves changed, or a pin was fixed
+    or freed)."""
     if before.rest != after.rest or [b.name for b in before.bones] != [
             b.name for b in after.bones]:
         return []
+    was, now = before.pins()[1], after.pins()[1]
+    if [a is None for a in was] != [a is None for a in now]:
+        return []
     moved: list[Channel] = [(HANDLE, i) for i, (a, b) in
                             enumerate(zip(before.targets, after.targets)) if a != b]
+    moved += [(PIN, i) for i, (a, b) in enumerate(zip(was, now)) if a != b]
     moved += [(BONE, b.name) for a, b in zip(before.bones, after.bones) if a.angle != b.angle]
     return moved
 
