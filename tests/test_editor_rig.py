@@ -284,9 +284,10 @@ def test_loop_and_ping_pong_over_a_range(editor):
 
 
 def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot, tmp_path):
-    """The selected bone's limits set in the deformation panel: its angle and keys are
-    brought within them, a turn and an IK drag stay within them, min > max is refused in
-    one line with the limits kept, and each change is one undo step."""
+    """The selected bone's limits set in the deformation panel: its angle is brought
+    within them and its keys are played within them, a turn and an IK drag stay within
+    them, min > max is refused in one line with the limits kept, a limit edited keeps the
+    other's exact value, and each change is one undo step."""
     w = editor
     assert w.open_path(limb_project(tmp_path, keyed=True))
     w.set_tool("bones")
@@ -300,7 +301,9 @@ def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot,
     field.limited.setChecked(True)
     assert bones_of(w)[0].limits == (-90.0, 15.0)
     obj = w.doc.state.objects[w.doc.state.active]
-    assert [k.value[0] for k in obj.keys if k.channel == (BONE, "arm")] == [0, 15, 0]
+    assert [k.value[0] for k in obj.keys if k.channel == (BONE, "arm")] == [0, 20, 0]
+    anim = w.doc.state.animation([w.doc.state.active]).objects[0]
+    assert [anim.pose(f)["arm"] for f in (5, 10, 15)] == [10.0, 15.0, 10.0]  # held at 15
     field.low.setValue(-10.0)
     assert bones_of(w)[0].limits == (-10.0, 15.0)
     assert w.doc.undo_stack.count() == steps + 2
@@ -320,6 +323,11 @@ def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot,
     qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) > 1, timeout=15000)
     assert w.wait_converged()
     shot(w, tmp_path, "rig-bone-limits.png")
+    w.bone_limits.show()
+    w.bone_limits.field._shown = (-10.04, 15.0)  # as a file may give them: the box rounds
+    field.high.setValue(14.0)
+    assert bones_of(w)[0].limits == (-10.04, 14.0)
+    w.doc.undo_stack.undo()
     for _ in range(4):  # the IK drag, the turn, the min, the limits
         w.doc.undo_stack.undo()
     assert bones_of(w)[0].limits is None and bones_of(w)[0].angle == 0

@@ -11,11 +11,12 @@ from PIL import Image
 
 from ebd.project import keying, rigging
 from ebd.project.bones import end_point
-from ebd.project.channels import BONE, HANDLE, Key, parse_keys
+from ebd.project.channels import BONE, HANDLE, PIN, Key, parse_keys
 from ebd.project.document import load_project
 from ebd.project.easing import Easing
 from ebd.project.edits import EditError, EditState
 from ebd.project.objects import ObjectState
+from ebd.project.timeline import object_animation
 
 SQUARE = [(0.0, 0.0), (200.0, 0.0), (200.0, 100.0), (0.0, 100.0)]
 
@@ -157,20 +158,21 @@ def test_fuzzed_key_edits_keep_the_keys_valid_and_refusals_change_nothing(steps)
         spots = [(k.channel, k.frame) for k in o.keys]
         assert len(spots) == len(set(spots))
         assert all(0 <= k.frame < 24 and k.channel in rows for k in o.keys)
-    parse_keys([k.to_json() for k in o.keys], len(o.rest), [b.name for b in o.bones], 24)
+    parse_keys([k.to_json() for k in o.keys], len(o.rest), [b.name for b in o.bones], 24,
+               [i for i, a in enumerate(o.angles) if a is not None])
 
 
 ANGLES = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 
 @given(low=ANGLES, high=ANGLES, keyed=st.lists(st.floats(-720, 720), min_size=1, max_size=4))
-def test_bone_limits_keep_the_angle_and_keys_within_or_change_nothing(low, high, keyed):
+def test_bone_limits_hold_the_angle_and_every_frame_or_change_nothing(low, high, keyed):
     """Any limits are refused in one line with the object unchanged (not numbers, past the
     angles' bound, min greater than max), or give the bone them: its still angle, its
-    pose after an IK drag and its keys within them, the other bone's keys as they were."""
+    pose after an IK drag and its pose at every frame within them, its keys as written."""
     o = rigged()
     o.bones = keying.with_angles(o.bones, {"bone-1": keyed[0]})
-    o.keys = tuple(Key((BONE, "bone-1"), f, (a,)) for f, a in enumerate(keyed)) + (
+    o.keys = tuple(Key((BONE, "bone-1"), 4 * f, (a,)) for f, a in enumerate(keyed)) + (
         Key((BONE, "bone-2"), 0, (500.0,)),)
     bones, keys = o.bones, o.keys
     try:
@@ -182,9 +184,39 @@ def test_bone_limits_keep_the_angle_and_keys_within_or_change_nothing(low, high,
         return
     first = o.bones[0]
     assert first.limits == (low, high) and low <= first.angle <= high
-    assert all(low <= k.value[0] <= high for k in o.keys if k.channel == (BONE, "bone-1"))
-    assert o.keys[-1] == keys[-1]
+    assert o.keys == keys
+    anim = object_animation(o.to_object(), "linear")
+    assert all(low <= anim.pose(f)["bone-1"] <= high for f in range(4 * len(keyed)))
     rigging.drag_chain(o, "bone-2", (60.0, 150.0))
     assert low <= o.bones[0].angle <= high
     rigging.set_limits(o, "bone-1", None)
     assert o.bones[0].limits is None
+
+
+def test_limits_keep_a_turn_within_them_as_it_was():
+    """Keys 0 then 350 turn the shorter way (to -10): limits of -20..15 leave that turn as
+    it was, where clamping the written 350 would have turned it the other way."""
+    o = rigged()
+    o.keys = (Key((BONE, "bone-1"), 0, (0.0,)), Key((BONE, "bone-1"), 10, (350.0,)))
+    before = [object_animation(o.to_object(), "linear").pose(f)["bone-1"] for f in range(11)]
+    rigging.set_limits(o, "bone-1", (-20.0, 15.0))
+    after = [object_animation(o.to_object(), "linear").pose(f)["bone-1"] for f in range(11)]
+    assert after == before and after[5] == -5.0
+
+
+def test_a_frame_shown_past_the_angles_bound_is_saved_as_the_same_turn(tmp_path):
+    """A long turn unwraps a frame's angle past +-36000 degrees: the frame shown keeps it
+    as the same turn within the bound, so the saved project loads."""
+    o = rigged()
+    o.angles = [35990.0, None]
+    o.bones = keying.with_angles(o.bones, {"bone-1": 35990.0})
+    o.keys = (Key((PIN, 0), 0, (35990.0,)), Key((PIN, 0), 8, (-35990.0,)),
+              Key((BONE, "bone-1"), 0, (35990.0,)), Key((BONE, "bone-1"), 8, (-35990.0,)))
+    s = EditState([o])
+    assert s.show_frame(8)
+    assert o.angles[0] == 10.0 and o.bones[0].angle == 10.0  # 36010: the same turn
+    image, path = tmp_path / "img.png", tmp_path / "p.ebd.json"
+    Image.new("RGB", (200, 100)).save(image)
+    s.to_project(image, "deform", {}).save(path)
+    loaded = load_project(path).objects[0]
+    assert loaded.handles[0].angle == 10.0 and loaded.bones[0].angle == 10.0

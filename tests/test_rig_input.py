@@ -181,3 +181,15 @@ def test_animate_survives_hostile_rigs(tmp_path_factory, edits):
     out = folder / "out.spine.json"
     run_case(folder, ["animate", path, "-o", out, "--mesh-out", folder / "mesh.json"],
              [out, folder / "out.atlas", folder / "out.spine.png", folder / "mesh.json"])
+
+
+def test_a_pins_key_on_a_handle_without_an_angle_is_refused(tmp_path):
+    """Keys on the pinned angle of a free handle would be ignored: refused in one line."""
+    handle = [{"rest": [265, 150], "target": [265, 150]}]
+    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
+    project = limb_project(tmp_path, TWO, pins, handle, frames=5)
+    one_line_error(*run_cli("animate", project, "-o", tmp_path / "out.gif"),
+                   "pinned angle of handle 0", "has no 'angle'")
+    assert not (tmp_path / "out.gif").exists()
+    with pytest.raises(UserError, match="has no 'angle'"):
+        load_project(project)

@@ -138,3 +138,26 @@ def test_a_fit_canvas_moves_the_whole_rig_by_its_offset(tmp_path):
         for name in ("upper", "lower"):
             assert np.abs(fit.tip(name, t) - image.tip(name, t) - lift).max() < 1e-6
         assert np.abs(fit.mesh_world(slot, t) - image.mesh_world(slot, t) - lift).max() < 1e-6
+
+
+def test_a_bone_held_at_its_limits_is_held_there_in_spine_at_every_frame(tmp_path):
+    """The keys above pass the upper bone's limits of -30..40 (50, -40, 170): the project
+    holds it at them, and so do Spine's rotations (a key a frame) and --mesh-out."""
+    bones = [dict(TWO[0], limits=[-30.0, 40.0]), TWO[1]]
+    project = limb_project(tmp_path, bones, keys=KEYS, frames=FRAMES)
+    code, err = run_cli("animate", project, "-o", tmp_path / "limb.spine.json", "--mesh-out",
+                        tmp_path / "mesh.json")
+    assert code == 0, err
+    doc = json.loads((tmp_path / "limb.spine.json").read_text())
+    mesh = json.loads((tmp_path / "mesh.json").read_text())
+    rig = project_animation(load_project(project)).objects[0]
+    skeleton = Skeleton(doc)
+    setup = {b["name"]: b.get("rotation", 0) for b in doc["bones"]}
+    fps = json.loads(project.read_text())["animation"]["fps"]
+    upper = [rig.pose(f)["upper"] for f in range(FRAMES)]
+    assert min(upper) == -30.0 and max(upper) == 40.0  # held at both limits
+    angles = mesh["bones"][0]["angles"]
+    for f in range(FRAMES):
+        spine = skeleton.rotations(f / fps)["upper"] - setup["upper"]
+        assert spine == pytest.approx(upper[f], abs=0.01), f
+        assert angles[f] == pytest.approx(upper[f], abs=1e-9), f

@@ -35,7 +35,10 @@ class BoneLimitsField(QWidget):
             box.setSuffix("\u00b0")
             box.setKeyboardTracking(False)  # one change per value typed, not per digit
             box.setToolTip(f"The selected bone's {name}imum angle, relative to its parent")
-            box.valueChanged.connect(self._report)
+        # a box reports its own limit; the other keeps its exact value (the boxes round)
+        self.low.valueChanged.connect(lambda v: self._report(0, float(v)))
+        self.high.valueChanged.connect(lambda v: self._report(1, float(v)))
+        self._shown: tuple[float, float] = (-FIRST_SPAN, FIRST_SPAN)
         grid = QGridLayout(self)  # two rows: the panel is narrow
         grid.setContentsMargins(0, 0, 0, 0)
         grid.addWidget(self.limited, 0, 0, 1, 3)
@@ -44,14 +47,14 @@ class BoneLimitsField(QWidget):
         grid.addWidget(self.high, 1, 2)
         grid.setColumnStretch(0, 1)
         grid.setColumnStretch(2, 1)
-        self.limited.toggled.connect(self._report)
+        self.limited.toggled.connect(lambda on: self._report())
         self.show_limits(None, 0.0, False)
 
     def show_limits(self, limits: tuple[float, float] | None, angle: float,
                     enabled: bool) -> None:
         """Show a bone's limits (None: none, offered around its ``angle``) without
         reporting them; ``enabled``: a bone is selected."""
-        low, high = limits or (angle - FIRST_SPAN, angle + FIRST_SPAN)
+        low, high = self._shown = limits or (angle - FIRST_SPAN, angle + FIRST_SPAN)
         with signals_blocked(self.limited), signals_blocked(self.low), \
                 signals_blocked(self.high):
             self.limited.setChecked(limits is not None)
@@ -61,11 +64,16 @@ class BoneLimitsField(QWidget):
         self.low.setEnabled(enabled and limits is not None)
         self.high.setEnabled(enabled and limits is not None)
 
-    def _report(self) -> None:
+    def _report(self, which: int | None = None, value: float = 0.0) -> None:
+        """Report the limits: with ``which`` (0 min, 1 max), that one set to ``value``."""
         on = self.limited.isChecked()
         self.low.setEnabled(on)
         self.high.setEnabled(on)
-        self.changed.emit((float(self.low.value()), float(self.high.value())) if on else None)
+        limits = list(self._shown)
+        if which is not None:
+            limits[which] = value
+            self._shown = (limits[0], limits[1])
+        self.changed.emit(self._shown if on else None)
 
 
 class BoneLimitsController:

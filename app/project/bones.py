@@ -242,7 +242,8 @@ def chain(bones: Sequence[Bone], end: str, length: int | None = None) -> list[st
     return names[::-1]
 
 
-def _limited(bone: Bone, angle: float) -> float:
+def within_limits(bone: Bone, angle: float) -> float:
+    """``angle`` held within the bone's limits (as it is where it has none)."""
     return angle if bone.limits is None else min(max(angle, bone.limits[0]), bone.limits[1])
 
 
@@ -279,7 +280,7 @@ def solve_ik(bones: Sequence[Bone], end: str, target: Point, pose: Pose | None =
                 continue
             turn = math.remainder(screen_direction(goal - pivot)
                                   - screen_direction(tip - pivot), 360.0)
-            angles[b.name] = _limited(b, angles[b.name] + turn)
+            angles[b.name] = within_limits(b, angles[b.name] + turn)
         if np.linalg.norm(end_point(bones, end, angles) - goal) < IK_TOLERANCE:
             break
     return angles

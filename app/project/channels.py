@@ -61,10 +61,13 @@ class Key:
         return doc
 
 
-def parse_keys(doc, handles: int, bones: Sequence[str], frames: int) -> tuple[Key, ...]:
-    """An object's ``keys`` on a timeline of ``frames``, for its ``handles`` (a count) and
-    ``bones`` (names); a UserError names any problem (a key on a channel the object does
-    not have, two keys on one frame of a channel, a bad value or easing)."""
+def parse_keys(doc, handles: int, bones: Sequence[str], frames: int,
+               pinned: Iterable[int] = ()) -> tuple[Key, ...]:
+    """An object's ``keys`` on a timeline of ``frames``, for its ``handles`` (a count),
+    ``bones`` (names) and ``pinned`` handles (those with an angle); a UserError names any
+    problem (a key on a channel the object does not have, a pin's key on a handle without
+    an angle, two keys on one frame of a channel, a bad value or easing)."""
+    pinned = set(pinned)
     if not isinstance(doc, list) or len(doc) > MAX_KEYS:
         raise UserError(f"'keys' must be a list of at most {MAX_KEYS} keys")
     keys, seen = [], set()
@@ -86,6 +89,9 @@ def parse_keys(doc, handles: int, bones: Sequence[str], frames: int) -> tuple[Ke
             if not isinstance(which, int) or isinstance(which, bool) or not 0 <= which < handles:
                 raise UserError(f"{what}: a key on handle {str(which)[:20]!r}, which the object "
                                 f"does not have (it has handles 0..{handles - 1})")
+            if kind == PIN and which not in pinned:
+                raise UserError(f"{what}: a key on the pinned angle of handle {which}, which "
+                                "has no 'angle' (give the handle one to key its turn)")
         f = k["frame"]
         if not isinstance(f, int) or isinstance(f, bool) or not 0 <= f < frames:
             raise UserError(f"{what}: frame {str(f)[:20]!r} is outside 0..{frames - 1}")

@@ -325,7 +325,8 @@ def parse_object(doc: dict, keys_doc, frames: int, own_keys: bool) -> SceneObjec
     keyframes = parse_keyframes(keys_doc, len(handles), frames,
                                 "object" if own_keys else "project")
     bones = parse_bones(doc.get("bones", []))
-    keys = parse_keys(doc.get("keys", []), len(handles), [b.name for b in bones], frames)
+    keys = parse_keys(doc.get("keys", []), len(handles), [b.name for b in bones], frames,
+                      [i for i, h in enumerate(handles) if h.angle is not None])
     if keys and keyframes:
         raise UserError("an object has whole-pose 'keyframes' or 'keys' per channel, not "
                         "both")

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ebd.project.bones import Bone
-from ebd.project.channels import BONE, HANDLE, PIN, Channel, Key, legacy_keys
+from ebd.project.bones import Bone, within_limits
+from ebd.project.channels import BONE, HANDLE, MAX_ANGLE, PIN, Channel, Key, legacy_keys
 from ebd.project.easing import LINEAR, Easing
 from ebd.project.objects import ObjectState, as_point
 from ebd.solver.animation import Keyframe
@@ -189,13 +189,8 @@ def copy_pose(obj: ObjectState) -> Pose:
 
 def with_angles(bones: Sequence[Bone], angles: Mapping[str, float]) -> tuple[Bone, ...]:
     """The bones with the angles of ``angles`` (others kept), each within its limits."""
-    out = []
-    for b in bones:
-        a = float(angles.get(b.name, b.angle))
-        if b.limits is not None:
-            a = min(max(a, b.limits[0]), b.limits[1])
-        out.append(dataclasses.replace(b, angle=a))
-    return tuple(out)
+    return tuple(dataclasses.replace(b, angle=within_limits(b, float(angles.get(b.name, b.angle))))
+                 for b in bones)
 
 
 def paste_pose(obj: ObjectState, pose: Pose) -> None:
@@ -233,6 +228,13 @@ def auto_key(before: ObjectState, after: ObjectState, frame: int, interpolation:
     if moved:
         set_keys(after, moved, frame, interpolation, frames)
     return moved
+
+
+def still_angle(angle: float) -> float:
+    """A frame's angle (unwrapped, which a long turn takes past a still angle's bound) as
+    a still angle: itself within the bound, else the same turn within half a turn."""
+    angle = float(angle)
+    return angle if abs(angle) <= MAX_ANGLE else math.remainder(angle, 360.0)
 
 
 # --- playback ------------------------------------------------------------------------
@@ -335,7 +337,8 @@ class KeyframeEdits:
             o.targets = [as_point(q) for q in animation.targets(frame)[:len(o.rest)]]
             if animation.objects[0].turns_pins:
                 turned = animation.objects[0].angles(frame)[:len(o.rest)]
-                o.angles = [None if math.isnan(a) else float(a) for a in turned]
+                o.angles = [None if math.isnan(a) else still_angle(a) for a in turned]
             if o.bones:
-                o.bones = with_angles(o.bones, animation.objects[0].pose(frame))
+                o.bones = with_angles(o.bones, {n: still_angle(a) for n, a in
+                                                animation.objects[0].pose(frame).items()})
         return bool(keyed)

@@ -26,7 +26,7 @@ from ebd.project.bones import (
     screen_direction,
     solve_ik,
 )
-from ebd.project.channels import BONE, Key
+from ebd.project.channels import BONE
 from ebd.project.document import check_bones_inside
 from ebd.project.keying import EditError, with_angles
 from ebd.project.objects import ObjectState, Point, as_point
@@ -118,9 +118,10 @@ def drag_chain(obj: ObjectState, end: str, target: Point) -> None:
 
 def set_limits(obj: ObjectState, name: str, limits: tuple[float, float] | None) -> None:
     """Give the bone ``name`` the angle limits ``(min, max)`` in degrees (None: none): its
-    still angle and its keys are brought within them, so that every pose and every key
-    respects them. Refuses limits that are not numbers or of min greater than max,
-    changing nothing."""
+    still angle is brought within them, and its keys, where they or their easing pass
+    them, are held at them when played (:meth:`ebd.project.timeline.ObjectAnimation.pose`).
+    Refuses limits that are not numbers, past the angles' bound or of min greater than
+    max, changing nothing."""
     if limits is not None:
         low, high = (float(v) for v in limits)
         if not all(math.isfinite(v) and abs(v) <= MAX_BONE_ANGLE for v in (low, high)):
@@ -132,13 +133,6 @@ def set_limits(obj: ObjectState, name: str, limits: tuple[float, float] | None) 
     bones = tuple(dataclasses.replace(b, limits=limits) if b.name == name else b
                   for b in obj.bones)
     obj.bones = with_angles(bones, {})  # the still angle within the limits
-    if limits is not None:
-        obj.keys = tuple(_within(k, limits) if k.channel == (BONE, name) else k
-                         for k in obj.keys)
-
-
-def _within(key: Key, limits: tuple[float, float]) -> Key:
-    return dataclasses.replace(key, value=(min(max(key.value[0], limits[0]), limits[1]),))
 
 
 def bone_at(bones: Sequence[Bone], p: Point, radius: float) -> str | None:

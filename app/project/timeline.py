@@ -10,7 +10,7 @@ import numpy as np
 from ebd import defaults
 from ebd.errors import UserError
 from ebd.io.values import number, point, whole
-from ebd.project.bones import Bone, sample_targets
+from ebd.project.bones import Bone, sample_targets, within_limits
 from ebd.project.channels import (
     BONE,
     HANDLE,
@@ -73,9 +73,11 @@ class ObjectAnimation:
             self.groups.append((np.array(handles), track, values))
 
     def pose(self, frame: float) -> dict[str, float]:
-        """Every bone's angle at ``frame`` (degrees; angles run on unwrapped)."""
-        return {b.name: float(self.channels.value((BONE, b.name), frame, [b.angle])[0])
-                for b in self.bones}
+        """Every bone's angle at ``frame`` (degrees; angles run on unwrapped), held within
+        its limits (a key or an easing's overshoot past them stops there)."""
+        return {b.name: within_limits(
+            b, float(self.channels.value((BONE, b.name), frame, [b.angle])[0]))
+            for b in self.bones}
 
     @property
     def turns_pins(self) -> bool:

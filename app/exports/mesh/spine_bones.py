@@ -10,7 +10,9 @@ linearly, holds (``"curve": "stepped"``) or follows a cubic Bezier given as
 (:func:`ebd.project.easing.bezier_controls`); since Spine's runtimes draw a Bezier as ten
 straight pieces, an eased stretch gets a key at every frame, each with its own piece of
 the curve (:func:`ebd.project.easing.split_bezier`), so the angle is the project's at
-every frame and between frames within a few thousandths of a degree.
+every frame and between frames within a few thousandths of a degree. A bone whose keys or
+easing pass its limits, where the project holds it at the limit, gets a linear key at
+every frame instead: the project's angle at every frame, held.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ebd.project.bones import Bone, chain_order, screen_direction
+from ebd.project.bones import Bone, chain_order, screen_direction, within_limits
 from ebd.project.channels import BONE, Key, value_at
 from ebd.project.easing import bezier_controls, bezier_parameter, split_bezier
 from ebd.project.timeline import ObjectAnimation
@@ -96,6 +98,12 @@ def rotate_keys(bone: Bone, track: Sequence[Key], values: Sequence[np.ndarray], 
     its keys, and at every frame of an eased stretch (see the module's docstring)."""
     if not track:
         return [{"time": 0, "value": round(float(bone.angle), ANGLE_DECIMALS)}]
+    if bone.limits is not None:
+        free = [float(value_at(track, f, list(values))[0]) for f in range(frames)]
+        held = [within_limits(bone, a) for a in free]
+        if held != free:
+            return [{"time": round(f / fps, TIME_DECIMALS), "value": round(a, ANGLE_DECIMALS)}
+                    for f, a in enumerate(held)]
     keys: list[dict] = []
 
     def key(frame: float, value: float, curve=None) -> None:
