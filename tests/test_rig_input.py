@@ -193,3 +193,15 @@ def test_a_pins_key_on_a_handle_without_an_angle_is_refused(tmp_path):
     assert not (tmp_path / "out.gif").exists()
     with pytest.raises(UserError, match="has no 'angle'"):
         load_project(project)
+
+
+def test_handles_on_one_vertex_turned_apart_by_keys_name_the_frame(tmp_path):
+    """Two pinned handles on one vertex, keys turning one of them from frame 0 on: the frame
+    where they first differ is named in the one line."""
+    handles = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0},
+               {"rest": [265.2, 150], "target": [265.2, 150], "angle": 10.0}]
+    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
+    project = limb_project(tmp_path, TWO, pins, handles, frames=5)
+    one_line_error(*run_cli("animate", project, "-o", tmp_path / "out.gif"),
+                   "frame 1:", "different angles")
+    assert not (tmp_path / "out.gif").exists()

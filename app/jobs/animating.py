@@ -12,6 +12,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from ebd.errors import UserError
 from ebd.exports.frames import FrameWriter
 from ebd.io.files import AtomicFile, write_error
 from ebd.jobs.frame_workers import FrameWorkers, worker_count
@@ -71,7 +72,11 @@ def frames_solved(job, anim: Animation,
     frames = range(anim.frames)
     results = (solve_frames(job.prepared.solve, anim.targets, frames, anim.angles_at)
                if workers is None else workers.solve_frames(anim.targets, frames, anim.angles_at))
-    for done, res in enumerate(results, 1):
+    for done in range(1, anim.frames + 1):
+        try:
+            res = next(results)
+        except UserError as exc:  # a frame's handles that cannot be solved: name the frame
+            raise UserError(f"frame {done - 1}: {exc}") from None
         yield res
         if progress is not None and progress(done, anim.frames, res) is False:
             raise KeyboardInterrupt
