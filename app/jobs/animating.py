@@ -72,11 +72,15 @@ def frames_solved(job, anim: Animation,
     frames = range(anim.frames)
     results = (solve_frames(job.prepared.solve, anim.targets, frames, anim.angles_at)
                if workers is None else workers.solve_frames(anim.targets, frames, anim.angles_at))
-    for done in range(1, anim.frames + 1):
+    done = 0
+    while True:
         try:
-            res = next(results)
+            res = next(results)  # to the end: the workers' run ends there, not on a close
+        except StopIteration:
+            return
         except UserError as exc:  # a frame's handles that cannot be solved: name the frame
-            raise UserError(f"frame {done - 1}: {exc}") from None
+            raise UserError(f"frame {done}: {exc}") from None
+        done += 1
         yield res
         if progress is not None and progress(done, anim.frames, res) is False:
             raise KeyboardInterrupt
