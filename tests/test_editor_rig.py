@@ -358,6 +358,8 @@ def test_auto_key_keys_a_turned_pin_and_freeing_it_drops_its_keys(editor, qtbot,
         ((PIN, 0), 0, (10.0,)), ((PIN, 0), 8, (50.0,))]
     assert w.doc.undo_stack.count() == steps + 2
     assert "pin 1" in [label for label, _ in w.rig.sheet.rows]
+    assert w.wait_converged()
+    shot(w, tmp_path, "rig-pin-keys.png")
     w.timeline.set_frame(4)
     assert w.doc.state.angles == [30.0]  # the playhead's frame turns the pin
     field.fixed.setChecked(False)  # freed: its keys go
