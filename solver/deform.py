@@ -489,24 +489,25 @@ class DeformSolver:
         reach[self.triangles[triangle_areas(res.vertices, self.triangles) < 0]] = True
         res.extra["untangle_iterations"] = 0
         grown = 0
-        for rings in UNFOLD_RINGS + (None,):
-            while rings is not None and grown < rings:
+        for rings in UNFOLD_RINGS:
+            while grown < rings:
                 reach = (self._neighbours @ reach.astype(np.float64)) > 0
                 grown += 1
-            region = free if rings is None else np.flatnonzero(reach & is_free)
-            whole = len(region) == len(free)
-            out = self._unfold_region(res, region, held, interrupt, last=whole)
+            region = np.flatnonzero(reach & is_free)
+            if len(region) == len(free):
+                break  # these rings hold the whole mesh
+            out = self._unfold_region(res, region, held, interrupt)
             if out is not None:
                 return out
-            if whole:
-                break
-        return res
+        return self._unfold_region(res, free, held, interrupt)
 
     def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
-                       interrupt: Callable[[], bool] | None, last: bool) -> SolveResult | None:
-        """:meth:`_unfold` moving the free vertices ``region`` alone (all of them where
-        ``last``); None where their untangling finds no fold-free map and more may."""
-        if len(region) == len(self.system.free):
+                       interrupt: Callable[[], bool] | None) -> SolveResult | None:
+        """:meth:`_unfold` moving the free vertices ``region`` alone; None where they are
+        a part of the free vertices whose untangling finds no fold-free map (a larger
+        part may: the whole mesh's is never None)."""
+        last = len(region) == len(self.system.free)
+        if last:
             problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles,
                                       self.system.free, self.fixed, held,
                                       self.system.solve_free, self.edge_length)

@@ -38,7 +38,7 @@ class BoneLimitsField(QWidget):
         # a box reports its own limit; the other keeps its exact value (the boxes round)
         self.low.valueChanged.connect(lambda v: self._report(0, float(v)))
         self.high.valueChanged.connect(lambda v: self._report(1, float(v)))
-        self._shown: tuple[float, float] = (-FIRST_SPAN, FIRST_SPAN)
+        self._shown: tuple[float, float]  # the limits shown, exact (set by show_limits)
         grid = QGridLayout(self)  # two rows: the panel is narrow
         grid.setContentsMargins(0, 0, 0, 0)
         grid.addWidget(self.limited, 0, 0, 1, 3)

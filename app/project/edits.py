@@ -175,10 +175,9 @@ class EditState(MaskEdits, KeyframeEdits):
                 resize[f"{name}_png"] = mask_to_png(mask)
         extra["resize"] = resize
         timeline = Timeline(self.fps, self.n_frames, self.interpolation)
-        keyed = any(o.keyframes or o.keys for o in self.objects)
         return Project(image=image, objects=[o.to_object() for o in self.objects],
                        lambda_s=self.lambda_s, lambda_r=self.lambda_r, eta=self.eta,
-                       timeline=timeline if keyed or timeline != Timeline() else None,
+                       timeline=timeline if self.animated or timeline != Timeline() else None,
                        extra=extra, fill=self.fill)
 
     def animation(self, objects: Sequence[int] | None = None) -> Animation:

@@ -56,8 +56,13 @@ class ObjectAnimation:
     #: they hold still, the stacked values at each key).
     groups: list[tuple[np.ndarray, list[Key] | None, list[np.ndarray]]] = field(
         init=False, repr=False)
+    #: Whether keys turn a pinned angle over time (from its still angle).
+    turns_pins: bool = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self.turns_pins = any(
+            kind == PIN and len({k.value for k in track} | {(self.pins[which],)}) > 1
+            for (kind, which), track in self.channels.by_channel.items())
         shapes: dict = {}
         for h in range(len(self.still)):
             track = self.channels.by_channel.get((HANDLE, h))
@@ -78,12 +83,6 @@ class ObjectAnimation:
         return {b.name: within_limits(
             b, float(self.channels.value((BONE, b.name), frame, [b.angle])[0]))
             for b in self.bones}
-
-    @property
-    def turns_pins(self) -> bool:
-        """Whether keys turn a pinned angle over time (from its still angle)."""
-        return any(kind == PIN and len({k.value for k in track} | {(self.pins[which],)}) > 1
-                   for (kind, which), track in self.channels.by_channel.items())
 
     def angles(self, frame: float) -> np.ndarray:
         """The handles' pinned angles at ``frame`` (degrees, NaN: none), then the bone

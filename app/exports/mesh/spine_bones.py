@@ -98,12 +98,6 @@ def rotate_keys(bone: Bone, track: Sequence[Key], values: Sequence[np.ndarray], 
     its keys, and at every frame of an eased stretch (see the module's docstring)."""
     if not track:
         return [{"time": 0, "value": round(float(bone.angle), ANGLE_DECIMALS)}]
-    if bone.limits is not None:
-        free = [float(value_at(track, f, list(values))[0]) for f in range(frames)]
-        held = [within_limits(bone, a) for a in free]
-        if held != free:
-            return [{"time": round(f / fps, TIME_DECIMALS), "value": round(a, ANGLE_DECIMALS)}
-                    for f, a in enumerate(held)]
     keys: list[dict] = []
 
     def key(frame: float, value: float, curve=None) -> None:
@@ -112,6 +106,14 @@ def rotate_keys(bone: Bone, track: Sequence[Key], values: Sequence[np.ndarray], 
         if curve is not None:
             doc["curve"] = curve
         keys.append(doc)
+
+    if bone.limits is not None:
+        free = [float(value_at(track, f, list(values))[0]) for f in range(frames)]
+        held = [within_limits(bone, a) for a in free]
+        if held != free:
+            for f, a in enumerate(held):
+                key(f, a)
+            return keys
 
     if track[0].frame > 0:
         key(0, values[0][0])
