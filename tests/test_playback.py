@@ -113,3 +113,24 @@ def test_playback_turns_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_p
         still.write_text(json.dumps(doc))
         job = deforming.solve_project(load_project(still))
         assert np.array_equal(playback.frames.get(keys[f]), job.result.vertices), f
+
+
+def test_the_onion_skin_poses_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_path):
+    """The onion skin's outlines at the keys before and after the playhead turn the pin as
+    those keys do (10 and 50 degrees): each is the command line's still of its angle, to
+    the bit."""
+    w = editor
+    handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
+    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
+    path = limb_project(tmp_path, TWO, pins, handle, frames=5)
+    assert w.open_path(path)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    w.timeline.onion.setChecked(True)
+    w.timeline.set_frame(2)
+    qtbot.waitUntil(lambda: len(w.canvas.onion) == 2, timeout=30000)
+    doc = json.loads(path.read_text())
+    for (pose, _), angle in zip(w.canvas.onion, (10.0, 50.0)):
+        doc["handles"][0]["angle"] = angle
+        still = tmp_path / "still.ebd.json"
+        still.write_text(json.dumps(doc))
+        assert np.array_equal(pose, deforming.solve_project(load_project(still)).result.vertices)

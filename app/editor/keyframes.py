@@ -71,9 +71,11 @@ class KeyframesController:
         if not (self.w.timeline.onion.isChecked() and keyed and self.session.mesh is not None):
             self._show_onion([])
             return
-        targets = {f: s.scene_targets_at(f) for f in keyed}
-        keys = {f: (f, t.tobytes()) for f, t in targets.items()}
-        missing = {keys[f]: t for f, t in targets.items() if keys[f] not in poses}
+        anim = s.animation(s.ready_objects())
+        requests = {f: anim.request(f) for f in keyed}  # with the pins' angles they key
+        keys = {f: (f, t.tobytes(), b"" if a is None else a.tobytes())
+                for f, (t, a) in requests.items()}
+        missing = {keys[f]: r for f, r in requests.items() if keys[f] not in poses}
         if request and missing:  # each keyframe's pose is solved once per mesh
             self.session.post_poses(missing)
         onion = []

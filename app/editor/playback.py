@@ -176,16 +176,13 @@ class PlaybackController(QObject):
     def _key(self, frame: int) -> tuple:
         return self._request(frame)[0]
 
-    def _request(self, frame: int, anim=None) -> tuple[tuple, object]:
-        """A frame's cache key and its solve's request: the targets, or the targets and
-        angles where keys turn pins."""
+    def _request(self, frame: int, anim=None) -> tuple[tuple, tuple]:
+        """A frame's cache key and its solve's request (:meth:`Animation.request`)."""
         if anim is None:
             s = self.w.doc.state
             anim = s.animation(s.ready_objects())
-        targets = anim.targets(frame)
-        angles = None if anim.angles_at is None else anim.angles(frame)
-        key = SettledFrames.key(frame, targets, angles)
-        return key, (targets if angles is None else (targets, angles))
+        request = anim.request(frame)
+        return SettledFrames.key(frame, *request), request
 
     def _ask(self) -> None:
         """Ask the solver thread for the next frames not in the cache, from the playhead

@@ -55,7 +55,7 @@ class SolverSession(QObject):
         self.generation = 0  # of the last setup posted
         self.posted_seq = 0  # of the last request posted in it
         self.last_frame: Frame | None = None
-        self.poses: dict = {}  # (frame, targets bytes) -> deformed vertices on the current mesh
+        self.poses: dict = {}  # pose key (keyframes.py, playback.py) -> vertices, this mesh
         self.closed = False
         self._posted_key = None
         self._posted_value = None

@@ -143,9 +143,9 @@ class SolverWorker(QThread):
             self._cond.notify()
 
     def post_poses(self, poses: dict) -> None:
-        """Ask for the deformed vertices at some handle targets ({key: (H, 2)}, or
-        {key: (targets, angles)} where keys turn pins), solved when nothing else waits
-        (the timeline's onion skin and playback)."""
+        """Ask for the deformed vertices of some poses ({key: (targets (H, 2), angles (H,)
+        or None)}: :meth:`ebd.project.timeline.Animation.request`), solved when nothing
+        else waits (the timeline's onion skin and playback)."""
         with self._cond:
             self._poses = dict(poses)
             self._cond.notify()
@@ -298,14 +298,13 @@ class SolverWorker(QThread):
         if self._prepared is None:
             return
         out = {}
-        for key, request in poses.items():
+        for key, (targets, angles) in poses.items():
             if self._pending():
                 with self._cond:  # give way, and ask again afterwards
                     if self._poses is None:
                         self._poses = poses
                 return
-            posed = request if isinstance(request, tuple) else (request,)  # with angles
-            out[key] = self._prepared.solve(*posed).vertices
+            out[key] = self._prepared.solve(targets, angles).vertices
         self.signals.poses.emit(generation, out)
 
     def _accept(self, res, generation: int, seq: int, final: bool, emit: bool = True) -> None:

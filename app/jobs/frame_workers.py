@@ -232,7 +232,7 @@ class _Run:
             if new:
                 worker = self.workers[self._turn % len(self.workers)]
                 self._turn += 1
-                worker.requests.put(targets if angles is None else (targets, angles))
+                worker.requests.put((targets, angles))
             self._dealt.append((f, targets, worker))
             if len(self._dealt) >= AHEAD * len(self.workers):
                 return

@@ -40,16 +40,15 @@ def receive(stream: BinaryIO) -> object:
 
 
 def serve(requests: BinaryIO, replies: BinaryIO) -> None:
-    """Solve every request read from ``requests`` (a targets array, or targets and the
-    handles' angles) with the solver read first, replying ``("done", SolveResult)`` or
+    """Solve every request read from ``requests`` (targets, and the handles' angles or
+    None) with the solver read first, replying ``("done", SolveResult)`` or
     ``("error", exception)``; return where ``requests`` end."""
     from ebd.solver.animation import solve_posed
 
     try:
         solver = receive(requests)
         while True:
-            request = receive(requests)
-            targets, angles = request if isinstance(request, tuple) else (request, None)
+            targets, angles = receive(requests)
             try:
                 reply = ("done", solve_posed(solver, targets, angles))
             except Exception as exc:  # noqa: BLE001 - the parent raises it

@@ -134,6 +134,11 @@ class Animation(Timeline):
         object order: with the targets, a frame's request where keys turn pins."""
         return np.concatenate([o.angles(frame) for o in self.objects or ()])
 
+    def request(self, frame: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """A frame's solve request: its targets, and its handles' angles where keys turn
+        pins (else None: each handle's one pinned angle)."""
+        return self.targets(frame), (self.angles(frame) if self.turns_pins else None)
+
     @property
     def angles_at(self) -> Callable[[float], np.ndarray] | None:
         """:meth:`angles` where keys turn pins (:attr:`turns_pins`), else None: the
