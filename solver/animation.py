@@ -70,16 +70,19 @@ class FrameResult:
     fold_free: bool | None = None
 
 
-def frame_targets(targets_at: Callable[[int], np.ndarray], frames: range,
-                  angles_at: Callable[[int], np.ndarray] | None = None
+#: A frame's request: its handle targets (H, 2), and its handles' angles (H,), or None
+#: where each handle keeps its one pinned angle.
+Request = tuple[np.ndarray, "np.ndarray | None"]
+
+
+def frame_targets(request_at: Callable[[int], Request], frames: range
                   ) -> Iterator[tuple[int, np.ndarray, np.ndarray | None, bool]]:
-    """Each frame, its targets (``targets_at(frame)``), its handles' angles
-    (``angles_at(frame)``; None without it), and whether it needs a solve of its own: a
-    held pose (the same targets and angles as the frame before) reuses that frame's."""
-    prev: tuple[np.ndarray, np.ndarray | None] | None = None
+    """Each frame, its targets and angles (``request_at(frame)``), and whether it needs a
+    solve of its own: a held pose (the same targets and angles as the frame before)
+    reuses that frame's."""
+    prev: Request | None = None
     for f in frames:
-        targets = targets_at(f)
-        angles = None if angles_at is None else angles_at(f)
+        targets, angles = request_at(f)
         new = prev is None or not np.array_equal(targets, prev[0]) or (
             angles is not None and not np.array_equal(angles, prev[1], equal_nan=True))
         yield f, targets, angles, new
@@ -102,22 +105,20 @@ def frame_result(frame: int, targets: np.ndarray, res) -> FrameResult:
                        int(getattr(res, "flipped", 0)), getattr(res, "fold_free", None))
 
 
-def solve_frames(solve: Callable[..., object], targets_at: Callable[[int], np.ndarray],
-                 frames: range, angles_at: Callable[[int], np.ndarray] | None = None
-                 ) -> Iterator[FrameResult]:
-    """Solve each frame from its targets alone (``targets_at(frame)``, for instance an
-    animation's interpolated keyframes), and its handles' angles where ``angles_at`` gives
-    them (keys that turn pins).
+def solve_frames(solve: Callable[..., object], request_at: Callable[[int], Request],
+                 frames: range) -> Iterator[FrameResult]:
+    """Solve each frame from its request alone (``request_at(frame)``, for instance an
+    animation's interpolated keys: its targets, and its angles where keys turn pins).
 
-    ``solve(targets)`` (``solve(targets, angles)`` with angles) is a deformation solver's
-    ``solve`` from its own start (LSCM), so a frame equals a still of the same targets,
-    whatever came before it; a held pose (the same targets as the frame before) reuses
-    that frame's solution (:func:`frame_targets`).
+    ``solve(targets, angles)`` is a deformation solve from its own start (LSCM; for
+    instance :func:`solve_posed`), so a frame equals a still of the same targets and
+    angles, whatever came before it; a held pose (the same request as the frame before)
+    reuses that frame's solution (:func:`frame_targets`).
     """
     res = None
-    for f, targets, angles, new in frame_targets(targets_at, frames, angles_at):
+    for f, targets, angles, new in frame_targets(request_at, frames):
         if new:
-            res = solve(targets) if angles is None else solve(targets, angles)
+            res = solve(targets, angles)
         yield frame_result(f, targets, res)
 
 

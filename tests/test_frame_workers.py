@@ -61,7 +61,7 @@ def test_workers_give_the_serial_frames_and_files_byte_for_byte(tmp_path):
     parallel.mkdir()
     here = list(animating.frames_solved(job, anim))
     with FrameWorkers(job.prepared.solver, 2) as workers:
-        workers.begin(anim.targets, range(2, 5))  # dealt for other frames: their replies go
+        workers.begin(anim.request, range(2, 5))  # dealt for other frames: their replies go
         ahead = list(animating.frames_solved(job, anim, workers=workers))
         renderers = {background: animating.frame_renderer(job, None, background)
                      for background in ("original", "transparent")}
@@ -116,11 +116,11 @@ def test_a_cancel_or_a_dead_worker_ends_the_workers(tmp_path):
     assert workers.count == 0 and all(p.returncode is not None for p in processes)
     assert sorted(os.listdir(tmp_path)) == ["img.png", "two.ebd.json"]
     with pytest.raises(RuntimeError, match="closed"):
-        next(workers.solve_frames(anim.targets, range(anim.frames)))
+        next(workers.solve_frames(anim.request, range(anim.frames)))
     with FrameWorkers(job.prepared.solver, 1) as workers:
         workers._workers[0].proc.kill()
         with pytest.raises(ChildProcessError, match="ended unexpectedly"):
-            list(workers.solve_frames(anim.targets, range(anim.frames)))
+            list(workers.solve_frames(anim.request, range(anim.frames)))
         assert workers.count == 0
 
 
@@ -220,12 +220,12 @@ def test_frames_of_turning_pins_equal_their_stills_here_and_on_workers(tmp_path)
     path = pinned_scene(tmp_path)
     project = load_project(path)
     anim = timeline.project_animation(project)
-    assert anim.angles_at is not None
+    assert anim.turns_pins
     job = deforming.prepare_project(project)
     frames = range(anim.frames)
     here = list(animating.frames_solved(job, anim))
     with FrameWorkers(job.prepared.solver, 1) as workers:
-        there = list(workers.solve_frames(anim.targets, frames, anim.angles_at))
+        there = list(workers.solve_frames(anim.request, frames))
     doc = json.loads(path.read_text())
     for f in frames:
         angle = anim.angles(f)[len(doc["objects"][0]["handles"])]

@@ -186,7 +186,7 @@ def solve_animation(problem: SceneProblem, anim: Animation
     """Solve every frame of ``anim`` in order, each from its own targets; yields the
     prepared scene and each frame's result (run as a superqt generator worker)."""
     prepared = prepare(problem)
-    for res in solve_frames(prepared.solve, anim.targets, range(anim.frames), anim.angles_at):
+    for res in solve_frames(prepared.solve, anim.request, range(anim.frames)):
         yield prepared, res
 
 

@@ -55,7 +55,7 @@ def start_workers(job, anim: Animation) -> FrameWorkers | contextlib.nullcontext
         except (OSError, MemoryError):  # no Python to start, or no memory: solved here
             return contextlib.nullcontext()
         # solved while the renderer is made
-        workers.begin(anim.targets, range(anim.frames), anim.angles_at)
+        workers.begin(anim.request, range(anim.frames))
         return workers
     return contextlib.nullcontext()
 
@@ -70,8 +70,8 @@ def frames_solved(job, anim: Animation,
     used; when it returns False, KeyboardInterrupt is raised.
     """
     frames = range(anim.frames)
-    results = (solve_frames(job.prepared.solve, anim.targets, frames, anim.angles_at)
-               if workers is None else workers.solve_frames(anim.targets, frames, anim.angles_at))
+    results = (solve_frames(job.prepared.solve, anim.request, frames) if workers is None
+               else workers.solve_frames(anim.request, frames))
     done = 0
     while True:
         try:

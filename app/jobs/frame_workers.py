@@ -25,7 +25,7 @@ from ebd.errors import UserError
 from ebd.exports.frames import child_setup, signals_held
 from ebd.jobs.solving_process import receive, send, send_pickled
 from ebd.render.platform import available_memory
-from ebd.solver.animation import FrameResult, frame_result, frame_targets
+from ebd.solver.animation import FrameResult, Request, frame_result, frame_targets
 from ebd.solver.deform import HandleConflict
 from ebd.solver.linear import SingularSystemError
 
@@ -175,29 +175,26 @@ class FrameWorkers:
         """The number of workers (none once closed)."""
         return len(self._workers)
 
-    def begin(self, targets_at: Callable[[int], np.ndarray], frames: range,
-              angles_at: Callable[[int], np.ndarray] | None = None) -> None:
-        """Deal the first frames of a :meth:`solve_frames` of ``targets_at``, ``frames``
-        and ``angles_at`` now, so that they are solved while this process does other
-        work."""
+    def begin(self, request_at: Callable[[int], Request], frames: range) -> None:
+        """Deal the first frames of a :meth:`solve_frames` of ``request_at`` and
+        ``frames`` now, so that they are solved while this process does other work."""
         if not self._workers:
             raise RuntimeError("these frame workers are closed")
-        self._run = _Run(self._workers, targets_at, frames, angles_at)
+        self._run = _Run(self._workers, request_at, frames)
         self._run.deal()
 
-    def solve_frames(self, targets_at: Callable[[int], np.ndarray], frames: range,
-                     angles_at: Callable[[int], np.ndarray] | None = None
-                     ) -> Iterator[FrameResult]:
+    def solve_frames(self, request_at: Callable[[int], Request],
+                     frames: range) -> Iterator[FrameResult]:
         """:func:`ebd.solver.animation.solve_frames` of this solver, on the workers: each
-        frame from its own targets (and angles), a held pose reusing the frame before's,
-        in order (the run :meth:`begin` dealt, if it is of the same frames). Left before
-        its end, it ends the workers."""
+        frame from its own request, a held pose reusing the frame before's, in order (the
+        run :meth:`begin` dealt, if it is of the same requests and frames). Left before its
+        end, it ends the workers."""
         run, self._run = self._run, None
-        if run is not None and run.of != (targets_at, frames, angles_at):
+        if run is not None and (run.request_at, run.frames) != (request_at, frames):
             run.discard()  # begun for other frames
             run = None
         if run is None:
-            self.begin(targets_at, frames, angles_at)
+            self.begin(request_at, frames)
             run, self._run = self._run, None
         try:
             yield from run.results()
@@ -216,12 +213,10 @@ class _Run:
     """One pass over an animation's frames on some workers: the frames dealt round-robin
     (a held pose to none), at most :data:`AHEAD` per worker ahead of the one handed on."""
 
-    def __init__(self, workers: list[_Worker], targets_at: Callable[[int], np.ndarray],
-                 frames: range, angles_at: Callable[[int], np.ndarray] | None = None):
-        self.workers = workers
-        #: What the run solves: its targets, frames and angles.
-        self.of = (targets_at, frames, angles_at)
-        self._todo = frame_targets(targets_at, frames, angles_at)
+    def __init__(self, workers: list[_Worker], request_at: Callable[[int], Request],
+                 frames: range):
+        self.workers, self.request_at, self.frames = workers, request_at, frames
+        self._todo = frame_targets(request_at, frames)
         self._dealt: deque[tuple[int, np.ndarray, _Worker | None]] = deque()
         self._turn = 0
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -138,12 +137,6 @@ class Animation(Timeline):
         """A frame's solve request: its targets, and its handles' angles where keys turn
         pins (else None: each handle's one pinned angle)."""
         return self.targets(frame), (self.angles(frame) if self.turns_pins else None)
-
-    @property
-    def angles_at(self) -> Callable[[float], np.ndarray] | None:
-        """:meth:`angles` where keys turn pins (:attr:`turns_pins`), else None: the
-        frames are solved with each handle's one pinned angle."""
-        return self.angles if self.turns_pins else None
 
     def rig_document(self) -> dict:
         """The bones of every object and their angles at every frame, for MESH.json
