@@ -120,3 +120,6 @@ MAX_BATCH_ITEMS = 2_000_000
 #: less, an MP4 232 (x264's look-ahead holds some 40 frames); 1,000 GIF frames peaked
 #: as 100 did.
 EXPORT_BYTES_PER_FRAME_PIXEL = {"gif": 40, "mp4": 250, "png": 20}
+#: Degrees of a project's angles (pinned handles, bones, their limits and keys): bounded so
+#: that their arithmetic stays exact and finite.
+MAX_ANGLE = 36_000.0

@@ -10,7 +10,7 @@ from superqt.utils import signals_blocked
 
 from ebd.editor.host import EditorWindow
 from ebd.project import rigging
-from ebd.project.bones import MAX_BONE_ANGLE
+from ebd.solver.limits import MAX_ANGLE
 
 #: The span offered around the bone's angle when limits are first turned on (degrees).
 FIRST_SPAN = 90.0
@@ -30,7 +30,7 @@ class BoneLimitsField(QWidget):
                                 "while it is turned or its chain is dragged")
         self.low, self.high = QDoubleSpinBox(), QDoubleSpinBox()
         for box, name in ((self.low, "min"), (self.high, "max")):
-            box.setRange(-MAX_BONE_ANGLE, MAX_BONE_ANGLE)
+            box.setRange(-MAX_ANGLE, MAX_ANGLE)
             box.setDecimals(1)
             box.setSuffix("\u00b0")
             box.setKeyboardTracking(False)  # one change per value typed, not per digit

@@ -8,7 +8,7 @@ from PySide6.QtWidgets import QCheckBox, QDoubleSpinBox, QHBoxLayout, QWidget
 from superqt.utils import signals_blocked
 
 from ebd.editor.host import EditorWindow
-from ebd.project.document import MAX_ANGLE
+from ebd.solver.limits import MAX_ANGLE
 
 
 class PinAngleField(QWidget):

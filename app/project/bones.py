@@ -21,6 +21,7 @@ import numpy as np
 
 from ebd.errors import UserError
 from ebd.io.values import number, point
+from ebd.solver.limits import MAX_ANGLE
 
 Point = tuple[float, float]
 Pose = Mapping[str, float]
@@ -29,8 +30,6 @@ MAX_BONES = 256
 MAX_BONE_NAME = 64
 #: Bones shorter than this (px) have no direction.
 MIN_BONE_LENGTH = 1e-6
-#: Angles (pose and limits) are bounded so that their arithmetic stays exact and finite.
-MAX_BONE_ANGLE = 36_000.0
 #: Most points a bone holds the mesh by; and the fewest (its head and tail).
 MAX_SAMPLES_PER_BONE = 64
 #: Inverse kinematics: sweeps of cyclic coordinate descent, and the distance (px) that ends
@@ -95,14 +94,14 @@ def parse_bones(doc, what: str = "bones") -> tuple[Bone, ...]:
         parent = b.get("parent")
         if parent is not None and not isinstance(parent, str):
             raise UserError(f"bone {name!r}: 'parent' must be a bone's name")
-        angle = number(b.get("angle"), f"bone {name!r} angle", 0.0, -MAX_BONE_ANGLE,
-                       MAX_BONE_ANGLE)
+        angle = number(b.get("angle"), f"bone {name!r} angle", 0.0, -MAX_ANGLE,
+                       MAX_ANGLE)
         limits = b.get("limits")
         if limits is not None:
             if not isinstance(limits, list) or len(limits) != 2:
                 raise UserError(f"bone {name!r}: 'limits' must be [min, max] in degrees")
-            limits = tuple(number(v, f"bone {name!r} limit", low=-MAX_BONE_ANGLE,
-                                  high=MAX_BONE_ANGLE) for v in limits)
+            limits = tuple(number(v, f"bone {name!r} limit", low=-MAX_ANGLE,
+                                  high=MAX_ANGLE) for v in limits)
         bones.append(Bone(name, point(b["head"], f"bone {name!r} head"),
                           point(b["tail"], f"bone {name!r} tail"), parent, angle, limits))
     check_bones(bones)

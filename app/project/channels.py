@@ -27,13 +27,13 @@ from ebd.project.easing import (
     shorter_turn,
 )
 from ebd.solver.animation import catmull_rom
+from ebd.solver.limits import MAX_ANGLE
 
 HANDLE, BONE, PIN = "handle", "bone", "pin"
 CHANNELS = (HANDLE, BONE, PIN)
 TURNS = ("shorter", "as-written")
 #: The most keys an object may hold.
 MAX_KEYS = 100_000
-MAX_ANGLE = 36_000.0
 
 #: A channel: (kind, handle index or bone name).
 Channel = tuple[str, "int | str"]

@@ -38,7 +38,7 @@ from ebd.project.timeline import (
     parse_timeline,
 )
 from ebd.solver.animation import Keyframe
-from ebd.solver.limits import MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_HOLES, MAX_OBJECTS
+from ebd.solver.limits import MAX_ANGLE, MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_HOLES, MAX_OBJECTS
 from ebd.solver.trimesh import ContourError, check_handle_points
 
 Point = tuple[float, float]
@@ -54,7 +54,6 @@ PROJECT_VERSION = 2
 MAX_LAYER_NAME = 255
 #: Pin depths and angles are bounded so that their arithmetic stays exact and finite.
 MAX_DEPTH = 1e6
-MAX_ANGLE = 36_000.0
 
 
 @dataclass

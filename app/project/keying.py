@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebd.project.bones import Bone, within_limits
-from ebd.project.channels import BONE, HANDLE, MAX_ANGLE, PIN, Channel, Key, legacy_keys
+from ebd.project.channels import BONE, HANDLE, PIN, Channel, Key, legacy_keys
 from ebd.project.easing import LINEAR, Easing
 from ebd.project.objects import ObjectState, as_point
 from ebd.solver.animation import Keyframe
+from ebd.solver.limits import MAX_ANGLE
 
 #: A key as the dope sheet names it: its channel and frame.
 KeyId = tuple[Channel, int]

@@ -16,7 +16,6 @@ import numpy as np
 
 from ebd.errors import UserError
 from ebd.project.bones import (
-    MAX_BONE_ANGLE,
     MAX_BONES,
     MIN_BONE_LENGTH,
     Bone,
@@ -30,6 +29,7 @@ from ebd.project.channels import BONE
 from ebd.project.document import check_bones_inside
 from ebd.project.keying import EditError, with_angles
 from ebd.project.objects import ObjectState, Point, as_point
+from ebd.solver.limits import MAX_ANGLE
 
 
 def bone_name(bones: Sequence[Bone]) -> str:
@@ -124,8 +124,8 @@ def set_limits(obj: ObjectState, name: str, limits: tuple[float, float] | None) 
     max, changing nothing."""
     if limits is not None:
         low, high = (float(v) for v in limits)
-        if not all(math.isfinite(v) and abs(v) <= MAX_BONE_ANGLE for v in (low, high)):
-            raise EditError(f"A bone's angle limits are degrees within +-{MAX_BONE_ANGLE:g}")
+        if not all(math.isfinite(v) and abs(v) <= MAX_ANGLE for v in (low, high)):
+            raise EditError(f"A bone's angle limits are degrees within +-{MAX_ANGLE:g}")
         if low > high:
             raise EditError(f"The bone's angle limit has min {low:g} greater than max "
                             f"{high:g}")
