@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -44,16 +44,27 @@ def interpolate_targets(keys: list[Keyframe], frame: float,
         return pts[0].copy()
     if frame >= keys[-1].frame:
         return pts[-1].copy()
-    i = int(np.searchsorted([k.frame for k in keys], frame, side="right")) - 1
-    t = (frame - keys[i].frame) / (keys[i + 1].frame - keys[i].frame)
-    p1, p2 = pts[i], pts[i + 1]
+    i, t = span_at([k.frame for k in keys], frame)
     if mode == "ease":
         t = t * t * (3.0 - 2.0 * t)
     if mode != "catmull-rom" or len(keys) < 3:
-        return (1.0 - t) * p1 + t * p2
-    p0 = pts[i - 1] if i > 0 else p1
-    p3 = pts[i + 2] if i + 2 < len(pts) else p2
-    return catmull_rom(p0, p1, p2, p3, t)
+        return (1.0 - t) * pts[i] + t * pts[i + 1]
+    return catmull_rom_span(pts, i, t)
+
+
+def span_at(frames: Sequence[float], frame: float) -> tuple[int, float]:
+    """For a ``frame`` strictly between the first and last of the keys' sorted ``frames``,
+    the key that starts its span and how far into the span it is (0..1)."""
+    i = int(np.searchsorted(frames, frame, side="right")) - 1
+    return i, (frame - frames[i]) / (frames[i + 1] - frames[i])
+
+
+def catmull_rom_span(pts: Sequence[np.ndarray], i: int, t: float) -> np.ndarray:
+    """The uniform Catmull-Rom spline through the keys ``pts`` (the end keys doubled) at
+    ``t`` of the span from key ``i`` to key ``i + 1``."""
+    p0 = pts[i - 1] if i > 0 else pts[i]
+    p3 = pts[i + 2] if i + 2 < len(pts) else pts[i + 1]
+    return catmull_rom(p0, pts[i], pts[i + 1], p3, t)
 
 
 @dataclass

@@ -26,7 +26,7 @@ from ebd.project.easing import (
     progress,
     shorter_turn,
 )
-from ebd.solver.animation import catmull_rom
+from ebd.solver.animation import catmull_rom_span, span_at
 from ebd.solver.limits import MAX_ANGLE
 
 HANDLE, BONE, PIN = "handle", "bone", "pin"
@@ -150,17 +150,12 @@ def value_at(track: Sequence[Key], frame: float, values: list[np.ndarray] | None
         return pts[0].copy()
     if frame >= track[-1].frame:
         return pts[-1].copy()
-    frames = [k.frame for k in track]
-    i = int(np.searchsorted(frames, frame, side="right")) - 1
-    t = (frame - frames[i]) / (frames[i + 1] - frames[i])
-    p1, p2 = pts[i], pts[i + 1]
+    i, t = span_at([k.frame for k in track], frame)
     easing = track[i].easing
     if easing.kind != "catmull-rom" or len(track) < 3:
         p = progress(easing, t)
-        return (1.0 - p) * p1 + p * p2
-    p0 = pts[i - 1] if i > 0 else p1
-    p3 = pts[i + 2] if i + 2 < len(pts) else p2
-    return catmull_rom(p0, p1, p2, p3, t)
+        return (1.0 - p) * pts[i] + p * pts[i + 1]
+    return catmull_rom_span(pts, i, t)
 
 
 @dataclass
