@@ -88,16 +88,32 @@ def test_playback_shows_settled_frames_and_reports_the_dropped(editor, qtbot):
     assert playback.clock is None and "dropped 1" in w.statusBar().currentMessage()
 
 
+def open_keyed_pin(w, qtbot, folder):
+    """Open a limb whose pin is keyed from 10 to 50 degrees over frames 0 to 4."""
+    handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
+    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
+    path = limb_project(folder, TWO, pins, handle, frames=5)
+    assert w.open_path(path)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    return path
+
+
+def still_of(path, angle: float) -> np.ndarray:
+    """The command line's settled mesh of the project at ``path`` with its pin at
+    ``angle``, its keys aside."""
+    doc = json.loads(path.read_text())
+    doc["handles"][0]["angle"] = angle
+    still = path.with_name("still.ebd.json")
+    still.write_text(json.dumps(doc))
+    return deforming.solve_project(load_project(still)).result.vertices
+
+
 def test_playback_turns_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_path):
     """Keys on a pin (10 to 50 degrees over frames 0 to 4), in a project of keys per
     channel: the playhead's frame shows the handle's angle, and playback caches every
     frame, each the command line's still of its angle, to the bit."""
     w = editor
-    handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
-    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
-    path = limb_project(tmp_path, TWO, pins, handle, frames=5)
-    assert w.open_path(path)
-    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    path = open_keyed_pin(w, qtbot, tmp_path)
     w.timeline.set_frame(2)
     assert w.doc.state.angles[0] == 30.0
     playback = w.playback
@@ -106,13 +122,8 @@ def test_playback_turns_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_p
     qtbot.waitUntil(lambda: all(playback.frames.get(k) is not None for k in keys),
                     timeout=30000)
     playback.toggle(False)
-    doc = json.loads(path.read_text())
     for f, angle in ((1, 20.0), (4, 50.0)):
-        doc["handles"][0]["angle"] = angle
-        still = tmp_path / "still.ebd.json"
-        still.write_text(json.dumps(doc))
-        job = deforming.solve_project(load_project(still))
-        assert np.array_equal(playback.frames.get(keys[f]), job.result.vertices), f
+        assert np.array_equal(playback.frames.get(keys[f]), still_of(path, angle)), f
 
 
 def test_the_onion_skin_poses_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_path):
@@ -120,17 +131,9 @@ def test_the_onion_skin_poses_keyed_pins_as_the_command_line_does(editor, qtbot,
     those keys do (10 and 50 degrees): each is the command line's still of its angle, to
     the bit."""
     w = editor
-    handle = [{"rest": [265, 150], "target": [265, 150], "angle": 10.0}]
-    pins = [{"channel": "pin", "handle": 0, "frame": f, "value": v} for f, v in ((0, 10), (4, 50))]
-    path = limb_project(tmp_path, TWO, pins, handle, frames=5)
-    assert w.open_path(path)
-    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    path = open_keyed_pin(w, qtbot, tmp_path)
     w.timeline.onion.setChecked(True)
     w.timeline.set_frame(2)
     qtbot.waitUntil(lambda: len(w.canvas.onion) == 2, timeout=30000)
-    doc = json.loads(path.read_text())
     for (pose, _), angle in zip(w.canvas.onion, (10.0, 50.0)):
-        doc["handles"][0]["angle"] = angle
-        still = tmp_path / "still.ebd.json"
-        still.write_text(json.dumps(doc))
-        assert np.array_equal(pose, deforming.solve_project(load_project(still)).result.vertices)
+        assert np.array_equal(pose, still_of(path, angle))
