@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from . import defaults
 from .conformal_start import ConformalStart, coarse_mesh, distinct
 from .deform_local import AllowedSets, project_entries, saliency_ranks
-from .fold_free import PART_UNTANGLE_WORK, UNTANGLE_WORK, FoldFreeProblem, refine, untangle
+from .fold_free import PART_UNTANGLE_WORK, UNTANGLE_WORK, FoldFreeProblem, refine, swirl, untangle
 from .limits import MAX_SCHUR_ENTRIES
 from .linear import Factor, ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
@@ -261,6 +261,8 @@ class DeformSolver:
         given = ~np.isnan(self.angles)
         vertex_angles = np.full(len(self.handle_vertices), np.nan)
         vertex_angles[self._slot[given]] = self.angles[given]
+        #: Each held vertex's angle (V,), NaN where it has none.
+        self.vertex_angles = vertex_angles
         # ring_handle below: the angled held vertex (an index into handle_vertices)
         angled = np.flatnonzero(~np.isnan(vertex_angles))
         if not self.honours_angles:
@@ -467,17 +469,19 @@ class DeformSolver:
             # untangling can turn any difference into pixels
             return self._iterate(targets, None, cold_stop, accelerate, interrupt,
                                  measure_last, True)
-        return self._unfold(res, held, interrupt)
+        return self._unfold(res, targets, held, stop, interrupt)
 
-    def _unfold(self, res: SolveResult, held: np.ndarray,
-                interrupt: Callable[[], bool] | None) -> SolveResult:
+    def _unfold(self, res: SolveResult, targets: np.ndarray, held: np.ndarray,
+                stop: StopCriterion, interrupt: Callable[[], bool] | None) -> SolveResult:
         """A converged map that folds made fold-free (:mod:`ebd.solver.fold_free`):
         untangled from it, then refined on the method's energy with a barrier, the fixed
         vertices held. Only the free vertices within ``UNFOLD_RINGS`` rings of the folded
-        triangles move, more rings where those cannot untangle, at last the whole mesh: the
-        rest keeps the first stage's map. Where the untangling finds no fold-free map, the
-        folding map is kept and ``fold_free`` is False; an interrupted stage gives an
-        unconverged result."""
+        triangles move, more rings where those cannot untangle, then the whole mesh; at
+        last, where pins turn, the whole mesh from :meth:`_swirled_start`. The first that
+        untangles is taken (a part's: the rest keeps the first stage's
+        map). Where none does, the folding map is kept and ``fold_free`` is False; an
+        interrupted stage gives an unconverged result. ``targets`` are the handles' vertex
+        targets and ``stop`` the first stage's rule."""
         held_only = np.isin(self.triangles, self.fixed).all(axis=1)
         if (triangle_areas(res.vertices, self.triangles[held_only]) < 0).any():
             res.fold_free = False  # a triangle of fixed vertices alone is flipped
@@ -499,13 +503,56 @@ class DeformSolver:
             out = self._unfold_region(res, region, held, interrupt)
             if out is not None:
                 return out
-        return self._unfold_region(res, free, held, interrupt)
+        out = self._unfold_region(res, free, held, interrupt)
+        if out is None:
+            start = self._swirled_start(targets, held, stop, interrupt)
+            if start is not None:
+                out = self._unfold_region(res, free, held, interrupt, start)
+                if out is not None:
+                    out.extra["swirled"] = True
+        if out is None:
+            res.fold_free = False
+            return res
+        return out
+
+    def _swirled_start(self, targets: np.ndarray, held: np.ndarray, stop: StopCriterion,
+                       interrupt: Callable[[], bool] | None) -> np.ndarray | None:
+        """A start for the fold-free stage where pins turn: the first stage's map with no
+        handle turned, then each angled handle's surroundings twisted about it by the rest
+        of its angle (:func:`ebd.solver.fold_free.swirl`): fully within its one-ring, not
+        at all past half the distance to the nearest other handle; the fixed vertices at
+        ``held``. None where no handle turns, or the unturned map folds or is interrupted.
+        Like the first stage, a function of the state alone."""
+        angled = np.flatnonzero(~np.isnan(self.vertex_angles))
+        if not len(angled):
+            return None
+        unturned = self.with_angles(None)
+        out = unturned._iterate(targets, None, stop, True, interrupt, True, False)
+        if not out.converged or out.flipped:
+            return None
+        f, rest, hv = out.vertices, self.rest, self.handle_vertices
+        for a in angled:
+            v = hv[a]
+            ring = self._neighbours[v].indices
+            before, after = rest[ring] - rest[v], f[ring] - f[v]
+            # the one-ring's turn in the unturned map, counter-clockwise on screen (y down)
+            turned = -np.degrees(np.arctan2(
+                np.sum(before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]),
+                np.sum(before * after)))
+            inner = float(np.hypot(*after.T).max())
+            others = np.delete(f[hv], a, axis=0) - f[v]
+            outer = 0.5 * float(np.hypot(*others.T).min()) if len(others) else np.inf
+            if outer > inner:
+                f = swirl(f, f[v].copy(), float(self.vertex_angles[a] - turned), inner, outer)
+        f[self.fixed] = held
+        return f
 
     def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
-                       interrupt: Callable[[], bool] | None) -> SolveResult | None:
-        """:meth:`_unfold` moving the free vertices ``region`` alone; None where they are
-        a part of the free vertices whose untangling finds no fold-free map (a larger
-        part may: the whole mesh's is never None)."""
+                       interrupt: Callable[[], bool] | None,
+                       start: np.ndarray | None = None) -> SolveResult | None:
+        """:meth:`_unfold` moving the free vertices ``region`` alone, untangled from the
+        folding map or from ``start``; None where their untangling finds no fold-free map.
+        Interrupted, the folding map, unconverged."""
         last = len(region) == len(self.system.free)
         if last:
             problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles,
@@ -526,12 +573,11 @@ class DeformSolver:
                                       outside, res.vertices[outside], precondition,
                                       self.edge_length)
             sets = self._sets.take(touching)
-        tangle = untangle(problem, res.vertices[region], interrupt,
-                          UNTANGLE_WORK if last else PART_UNTANGLE_WORK)
+        tangle = untangle(problem, (res.vertices if start is None else start)[region],
+                          interrupt, UNTANGLE_WORK if last else PART_UNTANGLE_WORK)
         res.extra["untangle_iterations"] += tangle.iterations
-        if tangle.interrupted or (last and not tangle.converged):
-            res.converged = not tangle.interrupted
-            res.fold_free = False
+        if tangle.interrupted:
+            res.converged = res.fold_free = False
             return res
         if not tangle.converged:
             return None

@@ -15,6 +15,9 @@ held exactly:
 Both use L-BFGS preconditioned by the mesh's factored cotangent system (in the refinement,
 updated for the barrier). Everything is a deterministic function of the folding map it
 starts from.
+
+Where a pin's turn folds a map that untangling cannot unfold, :func:`swirl` gives another
+start: the map with the pins unturned, twisted about each pin by its angle.
 """
 from __future__ import annotations
 
@@ -27,6 +30,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from .limits import MAX_SCHUR_ENTRIES
+from .pin_angles import screen_rotate
 
 #: Garanzha et al.'s weight of the area term against the shape term.
 UNTANGLE_THETA = 1.0 / 128.0
@@ -125,6 +129,19 @@ def largest_flip_free_step(f: np.ndarray, p: np.ndarray, triangles: np.ndarray) 
                    np.where(np.abs(qa) > 1e-300, t2, lin)], axis=1)
     ts[(disc < 0)[:, None] & (np.abs(qa) > 1e-300)[:, None] | ~np.isfinite(ts) | (ts <= 0)] = np.inf
     return float(ts.min(initial=np.inf))
+
+
+def swirl(vertices: np.ndarray, center: np.ndarray, degrees: float, inner: float,
+          outer: float) -> np.ndarray:
+    """``vertices`` (N, 2) turned about ``center`` by ``degrees`` (counter-clockwise on
+    screen) within ``inner`` of it, not at all past ``outer``, and by a cosine ramp of the
+    distance in between: a twist whose continuous map keeps every area (in polar
+    coordinates it only shears the angle by the radius), so it turns a pin without a fold."""
+    offset = vertices - center
+    r = np.hypot(offset[:, 0], offset[:, 1])
+    ramp = np.clip((r - inner) / (outer - inner), 0.0, 1.0)
+    turned = center + screen_rotate(offset, degrees * 0.5 * (1.0 + np.cos(np.pi * ramp)))
+    return np.where((ramp < 1.0)[:, None], turned, vertices)
 
 
 @dataclass
@@ -345,6 +362,8 @@ def untangle(problem: FoldFreeProblem, u0: np.ndarray,
         return a * d - b * c
 
     mindet = float(det_of(u).min())
+    if mindet > 0:
+        return Outcome(u, 0, True)
     eps = float(np.sqrt(1e-12 + 0.04 * min(mindet, 0.0) ** 2))
     total = problem.area.sum()
 

@@ -262,3 +262,70 @@ def test_the_updated_preconditioner_solves_as_the_factored_one():
     kept = dict(columns)
     problem.updated_solver(scale, active[1:], weights[1:], columns)
     assert all(columns[v] is kept[v] for v in kept)
+
+
+def test_a_swirl_turns_its_inside_keeps_its_outside_and_every_area(bench):
+    """solver.fold_free.swirl: the vertices within ``inner`` turned by the angle exactly
+    (counter-clockwise on screen), those past ``outer`` unmoved, no triangle flipped, and
+    the areas' changes shrinking with the triangles (the continuous twist keeps every area:
+    a mesh's discrete twist only approximates it, and on a coarse one can fold)."""
+    from ebd.solver.trimesh import triangle_areas
+
+    square = np.array([(0, 0), (200, 0), (200, 200), (0, 200)], float)
+    center = np.array([100.0, 100.0])
+
+    def area_change(max_area: float) -> float:
+        mesh = triangulate(square, center[None], max_area)
+        out = fold_free.swirl(mesh.points, center, 180.0, 10.0, 90.0)
+        assert flipped_triangles(out, mesh.triangles) == 0
+        before = triangle_areas(mesh.points, mesh.triangles)
+        return float(np.abs(triangle_areas(out, mesh.triangles) / before - 1).max())
+
+    assert area_change(1.0) < 0.7 * area_change(4.0)  # about halved with the edges
+    mesh = triangulate(square, center[None], 4.0)
+    out = fold_free.swirl(mesh.points, center, 180.0, 10.0, 90.0)
+    r = np.hypot(*(mesh.points - center).T)
+    inside, outside = r <= 10, r >= 90
+    assert np.allclose(out[inside] - center, center - mesh.points[inside], atol=1e-9)
+    assert np.array_equal(out[outside], mesh.points[outside])
+    ccw = fold_free.swirl(np.array([(110.0, 100.0)]), center, 90.0, 20.0, 40.0)
+    assert np.allclose(ccw, [(100.0, 90.0)])  # up on screen: counter-clockwise
+
+
+def swirled_middle_pin(bench, scale: float):
+    g = bench.pin_middle(180, scale)
+    return g, DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
+
+
+def test_a_pin_that_no_untangling_unfolds_is_swirled(bench, monkeypatch):
+    """Where no untangling of the folding map finds a fold-free map (here forced by no
+    to fail), a turned pin's map starts again from the unturned map twisted about the pin:
+    fold-free, the same to the bit from a warm start, and no less rigid than the folded
+    one by more than a few times."""
+    g, solver = swirled_middle_pin(bench, SCALE)
+    folded = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
+    folded.unfolds = False
+    first = folded.solve(g.targets)
+    assert first.flipped > 0
+    untangle = deform.untangle
+
+    def failing_from_the_folding_map(problem, u0, *args):
+        if np.array_equal(u0, first.vertices[problem.free]):
+            return fold_free.Outcome(u0, 0, False)
+        return untangle(problem, u0, *args)
+    monkeypatch.setattr(deform, "untangle", failing_from_the_folding_map)
+    out = solver.solve(g.targets)
+    assert out.flipped == 0 and out.fold_free is True and out.extra.get("swirled") is True
+    rigid = bench.rigidity(g.mesh, g.saliency, out.vertices)
+    assert rigid <= 5 * bench.rigidity(g.mesh, g.saliency, first.vertices)
+    warm = solver.solve(g.targets, start=first.vertices + 0.5)
+    assert np.array_equal(warm.vertices, out.vertices)
+
+
+def test_the_middle_pin_at_the_benchmarks_scale_is_fold_free(bench):
+    """The bar held at both ends, its middle pinned at 180 degrees, at the benchmark's
+    1,049 vertices: untangling the folding map finds no fold-free map there, the swirled
+    start does."""
+    g, solver = swirled_middle_pin(bench, 1.0)
+    out = solver.solve(g.targets)
+    assert out.flipped == 0 and out.fold_free is True and out.extra.get("swirled") is True
