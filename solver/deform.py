@@ -74,6 +74,13 @@ FOLD_FREE_METHODS = ("ebd",)
 UNFOLD_RINGS = (8, 32)
 
 
+def nearest_turn(degrees: float) -> float:
+    """``degrees`` less the whole turns that bring it into [-180, 180], its sign kept at
+    half turns (540 is 180, -540 is -180)."""
+    turns = np.sign(degrees) * np.ceil(abs(degrees) / 360.0 - 0.5)
+    return float(degrees - 360.0 * turns)
+
+
 class DeformSolver:
     """Precomputed deformation problem for one mesh, saliency and method.
 
@@ -521,8 +528,10 @@ class DeformSolver:
         handle turned, then each angled handle's surroundings twisted about it by the rest
         of its angle (:func:`ebd.solver.fold_free.swirl`): fully within its one-ring, not
         at all past half the distance to the nearest other handle; the fixed vertices at
-        ``held``. None where no handle turns, or the unturned map folds or is interrupted.
-        Like the first stage, a function of the state alone."""
+        ``held``; an angle's whole turns left out (:func:`nearest_turn`: they hold the
+        one-ring where the angle without them does). None where no handle turns, or the
+        unturned map folds or is interrupted. Like the first stage, a function of the
+        state alone."""
         angled = np.flatnonzero(~np.isnan(self.vertex_angles))
         if not len(angled):
             return None
@@ -543,7 +552,8 @@ class DeformSolver:
             others = np.delete(f[hv], a, axis=0) - f[v]
             outer = 0.5 * float(np.hypot(*others.T).min()) if len(others) else np.inf
             if outer > inner:
-                f = swirl(f, f[v].copy(), float(self.vertex_angles[a] - turned), inner, outer)
+                f = swirl(f, f[v].copy(), nearest_turn(self.vertex_angles[a]) - turned, inner,
+                          outer)
         f[self.fixed] = held
         return f
 

@@ -329,3 +329,29 @@ def test_the_middle_pin_at_the_benchmarks_scale_is_fold_free(bench):
     g, solver = swirled_middle_pin(bench, 1.0)
     out = solver.solve(g.targets)
     assert out.flipped == 0 and out.fold_free is True and out.extra.get("swirled") is True
+
+
+def test_whole_turns_of_a_swirled_pin_give_the_same_picture(bench, monkeypatch):
+    """A pin of 540 degrees holds its one-ring where one of 180 does, and is swirled by
+    180 (solver.deform.nearest_turn): the same mesh (to a millionth of a pixel: the two
+    angles' sines differ in rounding), fold-free, where a swirl of
+    one and a half turns would fold more than untangling unfolds."""
+    assert [deform.nearest_turn(a) for a in (180, 540, -540, 190, 35820)] == [
+        180, 180, -180, -170, 180]
+    fails = []
+
+    def failing_from_the_folding_map(problem, u0, *args):
+        if any(np.array_equal(u0, f[problem.free]) for f in fails):
+            return fold_free.Outcome(u0, 0, False)
+        return untangle(problem, u0, *args)
+    untangle = deform.untangle
+    monkeypatch.setattr(deform, "untangle", failing_from_the_folding_map)
+    out = []
+    for degrees in (180, 540):
+        g = bench.pin_middle(degrees, SCALE)
+        folded = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
+        folded.unfolds = False
+        fails.append(folded.solve(g.targets).vertices)
+        out.append(DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets))
+    assert out[1].extra.get("swirled") is True and out[1].flipped == 0
+    assert np.abs(out[0].vertices - out[1].vertices).max() <= 1e-6
