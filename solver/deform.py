@@ -35,7 +35,7 @@ from .limits import MAX_SCHUR_ENTRIES
 from .linear import Factor, ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
 from .mls import mls_rigid
-from .pin_angles import check_angles, screen_rotate
+from .pin_angles import check_angles, screen_angle, screen_rotate
 from .protocol import History, SolveResult
 from .trimesh import TriMesh, flipped_triangles, gradient_operators, triangle_areas
 
@@ -544,10 +544,8 @@ class DeformSolver:
             v = hv[a]
             ring = self._neighbours[v].indices
             before, after = rest[ring] - rest[v], f[ring] - f[v]
-            # the one-ring's turn in the unturned map, counter-clockwise on screen (y down)
-            turned = -np.degrees(np.arctan2(
-                np.sum(before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]),
-                np.sum(before * after)))
+            # the one-ring's turn in the unturned map: its best fit's rotation
+            turned = float(screen_angle(*(after.T @ before).ravel()))
             inner = float(np.hypot(*after.T).max())
             others = np.delete(f[hv], a, axis=0) - f[v]
             outer = 0.5 * float(np.hypot(*others.T).min()) if len(others) else np.inf
