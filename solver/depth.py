@@ -17,6 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .deform import DeformSolver
 from .linear import ReducedSystem
+from .protocol import handle_floats
 
 #: The tie-break moves a vertex's depth by less than this, times the larger of 1 and the
 #: largest handle depth's magnitude: parts whose interpolated depths differ by more keep
@@ -26,12 +27,7 @@ DEPTH_TIE_BREAK = 1e-6
 
 def check_depths(depths, handles: int) -> np.ndarray:
     """Handle depths as an (H,) float array, or a ValueError naming the problem."""
-    try:
-        out = np.array(depths, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError("handle depths must be numbers") from None
-    if len(out) != handles:
-        raise ValueError(f"{len(out)} handle depths for {handles} handles")
+    out = handle_floats(depths, handles, "depths")
     if not np.isfinite(out).all():
         raise ValueError("a handle depth is not a finite number")
     return out

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .protocol import handle_floats
+
 
 def screen_rotate(vectors: np.ndarray, degrees: np.ndarray) -> np.ndarray:
     """``vectors`` (M, 2) turned by ``degrees`` (M,) counter-clockwise as seen on screen
@@ -25,12 +27,7 @@ def check_angles(angles, handles: int) -> np.ndarray:
     a ValueError for a wrong count or an infinite angle."""
     if angles is None:
         return np.full(handles, np.nan)
-    try:
-        out = np.array(angles, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError("handle angles must be numbers (degrees)") from None
-    if len(out) != handles:
-        raise ValueError(f"{len(out)} handle angles for {handles} handles")
+    out = handle_floats(angles, handles, "angles", " (degrees)")
     if np.isinf(out).any():
         raise ValueError("a handle angle is infinite")
     return out

@@ -13,6 +13,18 @@ import numpy as np
 
 from .local_global import StopCriterion
 
+
+def handle_floats(values, handles: int, what: str, unit: str = "") -> np.ndarray:
+    """One float per handle (H,) from ``values``, or a ValueError: "handle {what} must
+    be numbers{unit}" or "N handle {what} for H handles"."""
+    try:
+        out = np.array(values, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"handle {what} must be numbers{unit}") from None
+    if len(out) != handles:
+        raise ValueError(f"{len(out)} handle {what} for {handles} handles")
+    return out
+
 #: The last solutions of a drag or a slider, ``[(request, vertices), ...]``, oldest first.
 History = list[tuple[np.ndarray, np.ndarray]]
 
