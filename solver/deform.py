@@ -30,7 +30,16 @@ import scipy.sparse as sp
 from . import defaults
 from .conformal_start import ConformalStart, coarse_mesh, distinct
 from .deform_local import AllowedSets, project_entries, saliency_ranks
-from .fold_free import PART_UNTANGLE_WORK, UNTANGLE_WORK, FoldFreeProblem, refine, swirl, untangle
+from .fold_free import (
+    PART_UNTANGLE_WORK,
+    UNTANGLE_WORK,
+    FoldFreeProblem,
+    biharmonic_extension,
+    continue_from_rest,
+    refine,
+    swirl,
+    untangle,
+)
 from .limits import MAX_SCHUR_ENTRIES
 from .linear import Factor, ReducedSystem, RefixedSystem, schur_size
 from .local_global import StopCriterion, extrapolate, iterate
@@ -518,7 +527,15 @@ class DeformSolver:
                 if out is not None:
                     out.extra["swirled"] = True
         if out is None:
+            start = self._continued_start(targets, held, interrupt)
+            if start is not None:
+                out = self._unfold_region(res, free, held, interrupt, start)
+                if out is not None:
+                    out.extra["continued"] = True
+        if out is None:
             res.fold_free = False
+            if interrupt is not None and interrupt():
+                res.converged = False  # the last starts were cut short, not exhausted
             return res
         return out
 
@@ -554,6 +571,35 @@ class DeformSolver:
                           outer)
         f[self.fixed] = held
         return f
+
+    def _continued_start(self, targets: np.ndarray, held: np.ndarray,
+                         interrupt: Callable[[], bool] | None) -> np.ndarray | None:
+        """The last start of the fold-free stage: a fold-free map reached from the rest mesh
+        (:func:`ebd.solver.fold_free.continue_from_rest`) as the handles move in straight
+        lines from their rest points to their ``targets`` (vertex targets) and the angled
+        ones turn by ``t`` times their angle (whole turns left out: :func:`nearest_turn`),
+        the free vertices following by the biharmonic extension of the fixed ones' move,
+        smooth at a point handle where the harmonic one is not. None where the path's steps
+        run out or it is interrupted. A function of the state alone."""
+        rest_targets = self.rest[self.handles]
+        turns = np.array([np.nan if np.isnan(a) else nearest_turn(a) for a in self.angles])
+
+        def held_at(t: float) -> np.ndarray:
+            if t >= 1.0:
+                return held
+            solver = self.with_angles(t * turns) if len(self.ring_vertices) else self
+            return solver.fixed_values(rest_targets + t * (targets - rest_targets))
+
+        free, fixed = self.system.free, self.fixed
+        extend = biharmonic_extension(self.L, self.area, self.triangles, free, fixed)
+        problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, free, fixed,
+                                  held, self.system.solve_free, self.edge_length)
+        out = continue_from_rest(problem, self.rest, held_at, extend,
+                                 lambda J: self._energy_derivatives(J, self._sets),
+                                 2.0 * (1.0 + self.rigidity), interrupt)
+        if not out.converged:
+            return None
+        return problem.vertices(out.u)
 
     def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
                        interrupt: Callable[[], bool] | None,

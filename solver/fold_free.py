@@ -17,10 +17,13 @@ updated for the barrier). Everything is a deterministic function of the folding 
 starts from.
 
 Where a pin's turn folds a map that untangling cannot unfold, :func:`swirl` gives another
-start: the map with the pins unturned, twisted about each pin by its angle.
+start: the map with the pins unturned, twisted about each pin by its angle. Where that
+folds too, or no pin turns, :func:`continue_from_rest` reaches one along a path from the
+rest mesh that never folds.
 """
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -30,6 +33,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from .limits import MAX_SCHUR_ENTRIES
+from .linear import Factor
 from .pin_angles import screen_rotate
 
 #: Garanzha et al.'s weight of the area term against the shape term.
@@ -59,6 +63,14 @@ REFACTOR_EVERY = 10
 MAX_UPDATE = 800
 #: Past iterations L-BFGS keeps.
 MEMORY = 8
+#: The continuation from the rest mesh (:func:`continue_from_rest`): at most this many
+#: steps along the fixed vertices' path, the refinement's iterations after each, and a
+#: step of the path under ``CONTINUE_LEAST`` of it, taken as a path no map follows.
+CONTINUE_STEPS = 300
+CONTINUE_REFINE = 20
+CONTINUE_LEAST = 1e-4
+#: Each step moves the fixed vertices at most this fraction of the way to the first flip.
+CONTINUE_REACH = 0.5
 
 
 def chi(d: np.ndarray, eps: float) -> np.ndarray:
@@ -176,7 +188,15 @@ class FoldFreeProblem:
                            [zero, self._Dy]], format="csr")
         self._DxT, self._DyT = self._Dx.T.tocsr(), self._Dy.T.tocsr()
         # the fixed vertices' constant part of every Jacobian
-        self._Jx, self._Jy = Dx[:, fixed] @ held, Dy[:, fixed] @ held
+        self._Dx_fixed, self._Dy_fixed = Dx[:, fixed].tocsr(), Dy[:, fixed].tocsr()
+        self._Jx, self._Jy = self._Dx_fixed @ held, self._Dy_fixed @ held
+
+    def with_held(self, held: np.ndarray) -> "FoldFreeProblem":
+        """The same problem with the fixed vertices held at ``held`` instead."""
+        out = copy.copy(self)
+        out.held = held
+        out._Jx, out._Jy = self._Dx_fixed @ held, self._Dy_fixed @ held
+        return out
 
     def vertices(self, u: np.ndarray) -> np.ndarray:
         """All vertices (N, 2) for the free ones ``u`` (F, 2)."""
@@ -396,14 +416,16 @@ def untangle(problem: FoldFreeProblem, u0: np.ndarray,
 
 def refine(problem: FoldFreeProblem, u0: np.ndarray,
            energy: Callable[[tuple[np.ndarray, ...]], tuple[np.ndarray, tuple[np.ndarray, ...]]],
-           curvature: float, interrupt: Callable[[], bool] | None = None) -> Outcome:
+           curvature: float, interrupt: Callable[[], bool] | None = None,
+           max_iterations: int = REFINE_ITERATIONS) -> Outcome:
     """Minimise ``sum A (energy(J) + w barrier(det J))`` from the fold-free ``u0`` without
-    ever folding; ``energy`` gives per triangle the energy and its derivatives by the
-    entries of ``J``. L-BFGS is preconditioned by ``curvature`` times the identity (the
-    energy's Hessian by ``J`` where no set bounds it: the local-global step) plus the
-    barrier's own Hessian, made positive semi-definite, taken at every ``REFACTOR_EVERY``-th
-    iterate: the cotangent system's factor (the first stage's) updated for the barrier's
-    triangles by Woodbury's identity, or where they are too many, factored."""
+    ever folding, for at most ``max_iterations``; ``energy`` gives per triangle the energy
+    and its derivatives by the entries of ``J``. L-BFGS is preconditioned by
+    ``curvature`` times the identity (the energy's Hessian by ``J`` where no set bounds
+    it: the local-global step) plus the barrier's own Hessian, made positive
+    semi-definite, taken at every ``REFACTOR_EVERY``-th iterate: the cotangent system's
+    factor (the first stage's) updated for the barrier's triangles by Woodbury's
+    identity, or where they are too many, factored."""
     total = problem.area.sum()
 
     def fun(v):
@@ -437,6 +459,68 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
         updated = problem.updated_solver(curvature / total, active, weights, columns)
         return updated or problem.hessian_solver(base, active, weights)
 
-    return lbfgs(fun, u0, problem, REFINE_ITERATIONS, REFINE_MOVE * problem.edge_length,
+    return lbfgs(fun, u0, problem, max_iterations, REFINE_MOVE * problem.edge_length,
                  REFINE_DECREASE, keep_orientation=True, interrupt=interrupt,
                  preconditioner_at=preconditioner_at)
+
+
+def biharmonic_extension(L: sp.spmatrix, area: np.ndarray, triangles: np.ndarray,
+                         free: np.ndarray, fixed: np.ndarray
+                         ) -> Callable[[np.ndarray], np.ndarray]:
+    """For a move (K, 2) of the ``fixed`` vertices, the ``free`` vertices' move (F, 2) of
+    least biharmonic energy ``u^T L M^-1 L u`` (``L`` the cotangent system, ``M`` the
+    lumped vertex areas: a third of each triangle's ``area``): smooth even at a single
+    moved vertex, where the harmonic one bends sharply."""
+    mass = np.bincount(triangles.ravel(), np.repeat(area / 3.0, 3), L.shape[0])
+    rows = (L @ sp.diags(1.0 / mass) @ L).tocsr()[free]
+    factor = Factor(rows[:, free], "the free vertices' biharmonic system")
+    coupling = rows[:, fixed].tocsr()
+
+    def extend(move: np.ndarray) -> np.ndarray:
+        b = -(coupling @ move)
+        return np.stack([factor.solve(np.ascontiguousarray(c)) for c in b.T], axis=1)
+    return extend
+
+
+def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
+                       held_at: Callable[[float], np.ndarray],
+                       extend: Callable[[np.ndarray], np.ndarray],
+                       energy: Callable[[tuple[np.ndarray, ...]],
+                                        tuple[np.ndarray, tuple[np.ndarray, ...]]],
+                       curvature: float, interrupt: Callable[[], bool] | None = None
+                       ) -> Outcome:
+    """A fold-free map with the fixed vertices at ``held_at(1)``, reached from the rest
+    mesh (``rest``, (N, 2)) along their path ``held_at(t)``, t from 0 to 1, without ever
+    folding. Each step moves the fixed vertices along the path and the free ones by
+    ``extend`` of their move (a smooth extension to the free vertices, (F, 2)), no more
+    than :data:`CONTINUE_REACH` of the way to the first flip; then the map is refined
+    (:func:`refine`, :data:`CONTINUE_REFINE` iterations) with them held there, which makes
+    room for the next step. Unconverged where the steps run out (:data:`CONTINUE_STEPS`) or shrink
+    below :data:`CONTINUE_LEAST` of the path. A function of its arguments alone."""
+    u, now = rest[problem.free].copy(), rest[problem.fixed].copy()
+    t, dt, iterations = 0.0, 1.0, 0
+    for _ in range(CONTINUE_STEPS):
+        if interrupt is not None and interrupt():
+            return Outcome(u, iterations, False, True)
+        t_next = min(1.0, t + dt)
+        target = held_at(t_next)
+        move = target - now
+        full = np.zeros_like(rest)
+        full[problem.fixed], full[problem.free] = move, extend(move)
+        f = np.empty_like(rest)
+        f[problem.free], f[problem.fixed] = u, now
+        bound = largest_flip_free_step(f, full, problem.triangles)
+        if bound * CONTINUE_REACH < 1.0:  # too far: a step the bound allows, nearly
+            dt = (t_next - t) * 0.9 * bound * CONTINUE_REACH
+            if dt < CONTINUE_LEAST:
+                return Outcome(u, iterations, False)
+            continue
+        u, now, t = u + full[problem.free], target, t_next
+        out = refine(problem.with_held(now), u, energy, curvature, interrupt, CONTINUE_REFINE)
+        u, iterations = out.u, iterations + out.iterations
+        if out.interrupted:
+            return Outcome(u, iterations, False, True)
+        if t >= 1.0:
+            return Outcome(u, iterations, True)
+        dt *= 1.5
+    return Outcome(u, iterations, False)

@@ -13,6 +13,7 @@ from PIL import Image
 from ebd.project.document import load_project
 from ebd.solver import deform, fold_free
 from ebd.solver.deform import DeformSolver
+from ebd.solver.linear import ReducedSystem
 from ebd.solver.trimesh import flipped_triangles, triangulate
 
 from .conftest import ROOT, run_cli
@@ -355,3 +356,112 @@ def test_whole_turns_of_a_swirled_pin_give_the_same_picture(bench, monkeypatch):
         out.append(DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets))
     assert out[1].extra.get("swirled") is True and out[1].flipped == 0
     assert np.abs(out[0].vertices - out[1].vertices).max() <= 1e-6
+
+
+def test_the_biharmonic_extension_is_a_dense_solves_and_keeps_a_translation():
+    """The free vertices' move equals a dense solve of the biharmonic system with the
+    fixed ones' move given, and a translation of every fixed vertex moves the rest alike."""
+    from ebd.solver.trimesh import gradient_operators
+
+    mesh = triangulate(SQUARE, CORNERS, 600.0)
+    Dx, Dy = gradient_operators(mesh.points, mesh.triangles)
+    area = mesh.areas()
+    L = (Dx.T @ (Dx.multiply(area[:, None])) + Dy.T @ (Dy.multiply(area[:, None]))).tocsr()
+    fixed = np.unique(np.concatenate([mesh.handles, [0, 7]]))
+    free = np.setdiff1d(np.arange(len(mesh.points)), fixed)
+    extend = fold_free.biharmonic_extension(L, area, mesh.triangles, free, fixed)
+    move = np.random.default_rng(4).normal(size=(len(fixed), 2)) * 10
+    mass = np.zeros(len(mesh.points))
+    np.add.at(mass, mesh.triangles.ravel(), np.repeat(area / 3, 3))
+    B = (L.toarray() / mass) @ L.toarray()  # L M^-1 L, L symmetric
+    dense = -np.linalg.solve(B[np.ix_(free, free)], B[np.ix_(free, fixed)] @ move)
+    np.testing.assert_allclose(extend(move), dense, rtol=1e-8, atol=1e-8)
+    shift = np.tile([3.0, -2.0], (len(fixed), 1))
+    np.testing.assert_allclose(extend(shift), np.tile([3.0, -2.0], (len(free), 1)),
+                               atol=1e-8)
+
+
+def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypatch):
+    """Along a half turn of the held corners, every step's map (as the refinement gets it)
+    is fold-free, and so is the end, the corners where the path ends; a path that mirrors
+    a triangle of held vertices would fold it, and the steps shrink until it gives up."""
+    mesh = triangulate(SQUARE, CORNERS, 600.0)
+    solver = DeformSolver(mesh, None, "ebd")
+    free, fixed = solver.system.free, solver.fixed
+    centre = np.array([200.0, 200.0])
+    rest = mesh.points[fixed]
+    extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, fixed)
+    problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, mesh.triangles,
+                                        free, fixed, rest, solver.system.solve_free,
+                                        solver.edge_length)
+    energy = solver._energy_derivatives
+    starts = []
+    refine = fold_free.refine
+
+    def recorded(problem, u0, *args):
+        starts.append(flipped_triangles(problem.vertices(u0), mesh.triangles))
+        return refine(problem, u0, *args)
+    monkeypatch.setattr(fold_free, "refine", recorded)
+
+    def turned(t):
+        c, s = np.cos(np.pi * t), np.sin(np.pi * t)
+        return centre + (rest - centre) @ np.array([[c, s], [-s, c]])
+    out = fold_free.continue_from_rest(problem, mesh.points, turned, extend, energy, 2.0)
+    assert out.converged and len(starts) >= 2 and not any(starts)
+    end = problem.with_held(turned(1.0)).vertices(out.u)
+    assert flipped_triangles(end, mesh.triangles) == 0
+    np.testing.assert_allclose(end[fixed], turned(1.0), atol=1e-9)
+
+    three = mesh.triangles[len(mesh.triangles) // 2]
+    held = np.unique(np.concatenate([fixed, three]))
+    free = np.setdiff1d(np.arange(len(mesh.points)), held)
+    rest = mesh.points[held]
+    mirrored = rest.copy()
+    inside = np.isin(held, three)
+    mirrored[inside, 0] = 2 * rest[inside, 0].mean() - rest[inside, 0]
+    problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, mesh.triangles,
+                                        free, held, rest,
+                                        ReducedSystem(solver.L, held).solve_free,
+                                        solver.edge_length)
+    extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, held)
+    out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + t * (
+        mirrored - rest), extend, energy, 2.0)
+    assert not out.converged and not out.interrupted
+
+
+def test_a_map_no_other_start_unfolds_is_reached_from_rest(bench, monkeypatch):
+    """Where untangling the folding map finds no fold-free map and no pin turns (here
+    forced, on the twisted ellipse, coarse), the stage reaches one from the rest mesh along
+    the handles' straight paths: fold-free, through the handles, the same to the bit from
+    a warm start; cut short there, the settle is unconverged rather than a converged fold."""
+    g = bench.ellipse_twist(4 * SCALE)
+    folded = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
+    folded.unfolds = False
+    first = folded.solve(g.targets)
+    assert first.flipped > 0
+    untangle = deform.untangle
+
+    def failing_from_the_folding_map(problem, u0, *args):
+        if np.array_equal(u0, first.vertices[problem.free]):
+            return fold_free.Outcome(u0, 0, False)
+        return untangle(problem, u0, *args)
+    monkeypatch.setattr(deform, "untangle", failing_from_the_folding_map)
+    solver = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
+    out = solver.solve(g.targets)
+    assert out.flipped == 0 and out.fold_free is True and out.extra.get("continued") is True
+    assert out.converged
+    np.testing.assert_allclose(out.vertices[solver.handle_vertices],
+                               solver.vertex_targets(g.targets), atol=1e-9)
+    warm = solver.solve(g.targets, start=first.vertices + 0.5)
+    assert np.array_equal(warm.vertices, out.vertices)
+
+    newer = []  # a newer request arrives as the continuation starts
+    continuation = deform.continue_from_rest
+
+    def arriving(*args):
+        newer.append(True)
+        return continuation(*args)
+    monkeypatch.setattr(deform, "continue_from_rest", arriving)
+    res = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(
+        g.targets, interrupt=lambda: bool(newer))
+    assert newer and res.converged is False and res.fold_free is False
