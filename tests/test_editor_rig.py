@@ -136,18 +136,20 @@ def typed(w, qtbot, widget, key, modifiers=Qt.NoModifier) -> None:
     QTest.keyClick(w.windowHandle(), key, modifiers)
 
 
-def frames_of(w, channel) -> list[int]:
-    o = w.doc.state.objects[0]
+def frames_of(w, row) -> list[int]:
+    """The frames of the keys of a dope sheet's ``row``: (object, channel)."""
+    index, channel = row
+    o = w.doc.state.objects[index]
     return sorted(k.frame for k in o.keys if k.channel == channel)
 
 
 def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, tmp_path):
     w = editor
     assert w.open_path(limb_project(tmp_path, keyed=True))
-    sheet, arm, handle = w.rig.sheet, (BONE, "arm"), (HANDLE, 0)
+    sheet, arm, handle = w.rig.sheet, (0, (BONE, "arm")), (0, (HANDLE, 0))
     w.rig.show_docks()  # as View > Dope Sheet does
     qtbot.waitUntil(lambda: sheet.isVisible() and len(sheet.rows) == 2)
-    assert [c for _, c in sheet.rows] == [handle, arm]
+    assert [c for _, c in sheet.rows] == [handle, arm]  # one object: no heading row
     # a box around the bone's keys at 10 and 20
     a, b = sheet.key_point((arm, 10)), sheet.key_point((arm, 20))
     sheet_event(sheet, "press", a + QPointF(-12, -8))
@@ -169,7 +171,7 @@ def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, t
     w.timeline.set_frame(1)
     typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
     assert frames_of(w, arm) == [0, 1, 11, 12, 22]
-    values = {k.frame: k.value for k in w.doc.state.objects[0].keys if k.channel == arm}
+    values = {k.frame: k.value for k in w.doc.state.objects[0].keys if k.channel == arm[1]}
     assert values[1] == values[12] == (20.0,) and values[11] == values[22] == (0.0,)
     w.doc.undo_stack.undo()
     assert frames_of(w, arm) == [0, 12, 22]
@@ -187,6 +189,57 @@ def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, t
     shot(w, tmp_path, "rig-dope-sheet.png")
 
 
+def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qtbot,
+                                                                        tmp_path):
+    """Three objects: a heading row each and their handles' rows below; a box over two
+    objects' keys moves both in one undo step, a move one of them refuses moves neither,
+    copy and paste keep their timing across the objects, and Delete deletes both."""
+    from .test_editor_timeline import three_squares
+
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    sheet = w.rig.sheet
+    w.rig.show_docks()
+    qtbot.waitUntil(lambda: sheet.isVisible() and len(sheet.rows) == 9)
+    assert [label for label, c in sheet.rows if c is None] == [
+        "Object 1", "Object 2", "Object 3"]
+    first, second = (0, (HANDLE, 0)), (1, (HANDLE, 0))
+    assert [c for _, c in sheet.rows if c is not None][:3] == [first, second, (1, (HANDLE, 1))]
+    assert frames_of(w, first) == [] and sheet.keys[first] == {0: "linear", 10: "linear"}
+    a, b = sheet.key_point((first, 10)), sheet.key_point((second, 20))
+    sheet_event(sheet, "press", a + QPointF(-8, -8))
+    sheet_event(sheet, "move", b + QPointF(4, 8))
+    sheet_event(sheet, "release", b + QPointF(4, 8))
+    assert sheet.selected == {(first, 10), (second, 20)}
+    steps = w.doc.undo_stack.count()
+    to = QPointF(sheet.x_of(12), a.y())
+    sheet_event(sheet, "press", a)
+    sheet_event(sheet, "move", to)
+    sheet_event(sheet, "release", to)
+    assert frames_of(w, first) == [0, 12] and frames_of(w, second) == [0, 22]
+    assert frames_of(w, (1, (HANDLE, 1))) == [0, 20]  # not selected: stays
+    assert w.doc.undo_stack.count() == steps + 1
+    w.doc.undo_stack.undo()
+    assert sheet.keys[first] == {0: "linear", 10: "linear"}  # the objects' keyframes again
+    assert sheet.keys[second] == {0: "linear", 20: "linear"}
+    w.doc.undo_stack.redo()
+    sheet.select({(first, 12), (second, 22)})
+    w.rig.move_keys(2)  # the second's key would leave the 24 frames: neither moves
+    assert frames_of(w, first) == [0, 12] and frames_of(w, second) == [0, 22]
+    assert w.doc.undo_stack.count() == steps + 1
+    typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
+    w.timeline.set_frame(2)
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
+    assert frames_of(w, first) == [0, 2, 12] and frames_of(w, second) == [0, 12, 22]
+    assert sheet.selected == {(first, 2), (second, 12)}
+    typed(w, qtbot, sheet, Qt.Key_Delete)
+    assert frames_of(w, first) == [0, 12] and frames_of(w, second) == [0, 22]
+    w.doc.undo_stack.undo()
+    assert frames_of(w, first) == [0, 2, 12] and frames_of(w, second) == [0, 12, 22]
+    assert w.wait_converged()
+    shot(w, tmp_path, "rig-dope-sheet-objects.png")
+
+
 def plot_event(plot, kind: str, pos: QPointF) -> None:
     types = {"press": QEvent.MouseButtonPress, "move": QEvent.MouseMove,
              "release": QEvent.MouseButtonRelease}
@@ -202,7 +255,7 @@ def test_curve_editor_drags_a_bezier_monotone_in_time(editor, qtbot, tmp_path):
     assert w.open_path(limb_project(tmp_path, keyed=True))
     w.rig.show_docks()  # as View > Curve Editor does
     sheet, curves, arm = w.rig.sheet, w.rig.curves, (BONE, "arm")
-    sheet.select({(arm, 0)})
+    sheet.select({((0, arm), 0)})
     assert curves.kind.currentText() == "linear" and "frame 0 to 10" in curves.info.text()
     curves.kind.setCurrentIndex(EASINGS.index("bezier"))
     curves.kind.activated.emit(EASINGS.index("bezier"))

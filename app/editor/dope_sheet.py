@@ -1,5 +1,5 @@
-"""The dope sheet: one row per handle and per bone of the active object, its keys as marks
-over the frames.
+"""The dope sheet: one row per handle, pinned angle and bone of every object (under a row
+naming the object, where there are several), its keys as marks over the frames.
 
 Click a key to select it (Shift adds or removes it), drag on empty rows for a box
 selection, drag a selected key to move the selection in time; Delete deletes the
@@ -22,7 +22,8 @@ EASING_COLOURS = {"step": (150, 150, 150), "linear": (200, 160, 60), "ease-in": 
 
 
 class DopeSheet(QWidget):
-    """Rows of keys: ``rows`` (label, channel), ``keys`` channel -> {frame: easing}."""
+    """Rows of keys: ``rows`` (label, channel; None for a heading), ``keys`` channel ->
+    {frame: easing}."""
 
     scrubbed = Signal(int)
     moved = Signal(int)  # the selection, by frames
@@ -118,9 +119,11 @@ class DopeSheet(QWidget):
                 p.drawText(QPointF(x + 2, self.RULER - 6), str(f))
         for row, (label, channel) in enumerate(self.rows):
             top = self.RULER + self.ROW * row
-            if row % 2:
+            if channel is None:  # a heading: the object the rows below belong to
+                p.fillRect(QRectF(0, top, w, self.ROW), QColor(64, 64, 76))
+            elif row % 2:
                 p.fillRect(QRectF(0, top, w, self.ROW), QColor(46, 46, 52))
-            p.setPen(QColor(210, 210, 210))
+            p.setPen(QColor(240, 240, 240) if channel is None else QColor(210, 210, 210))
             p.drawText(QRectF(6, top, self.LABELS - 8, self.ROW), Qt.AlignVCenter, label)
             for f, easing in self.keys.get(channel, {}).items():
                 shown = f + self._drag_by if (channel, f) in self.selected else f

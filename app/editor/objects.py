@@ -170,6 +170,7 @@ class ObjectsController:
         try:
             change(self.doc.state)
         except EditError as exc:
+            self.doc.set_state(before)  # a change refused part way leaves nothing behind
             self.w.statusBar().showMessage(str(exc), 5000)
             return False
         (self.doc.commit_pose if pose else self.doc.commit)(before, text)

@@ -5,6 +5,8 @@ step, made with the Qt-free rules of :mod:`ebd.project.keying` and
 """
 from __future__ import annotations
 
+import dataclasses
+
 from PySide6.QtCore import Qt
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (
@@ -36,7 +38,8 @@ class RigController:
     def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         window.tools["bones"] = BoneTool(window)
-        self.clip: list[Key] = []
+        #: Copied keys, each with the index of the object it came from.
+        self.clip: list[tuple[int, Key]] = []
         self.pose_clip: keying.Pose | None = None
         self.auto_key_action = QAction("&Auto-Key", window)
         self.auto_key_action.setCheckable(True)
@@ -108,14 +111,21 @@ class RigController:
         return self.w.keyframes.current_frame
 
     def refresh(self) -> None:
-        """Show the active object's rows and keys, and the selected key's easing."""
+        """Show every object's rows and keys (under a row naming the object, where there are
+        several), and the selected key's easing. A row's channel is the object's index
+        and its own channel."""
         s = self.doc.state
-        o = s.objects[s.active]
-        rows = [(ROW_NAMES[c[0]].format(c[1] + 1) if c[0] in ROW_NAMES else c[1], c)
-                for c in keying.channel_rows(o)]
+        rows: list[tuple[str, tuple]] = []
         keys: dict[tuple, dict[int, str]] = {}
-        for k in keying.object_keys(o, s.interpolation):
-            keys.setdefault(k.channel, {})[k.frame] = k.easing.kind
+        several = len(s.objects) > 1
+        for i, o in enumerate(s.objects):
+            if several:
+                rows.append((f"Object {i + 1}", None))
+            indent = "  " if several else ""
+            rows += [(indent + (ROW_NAMES[c[0]].format(c[1] + 1) if c[0] in ROW_NAMES
+                                else c[1]), (i, c)) for c in keying.channel_rows(o)]
+            for k in keying.object_keys(o, s.interpolation):
+                keys.setdefault((i, k.channel), {})[k.frame] = k.easing.kind
         self.sheet.show_keys(rows, keys, s.n_frames, self.w.timeline.bar.frame)
         self.show_curve()
 
@@ -124,67 +134,112 @@ class RigController:
         self.sheet.frame = frame
         self.sheet.update()
 
-    def curve_key(self) -> keying.KeyId | None:
-        """The key the curve editor shows: the first selected (by frame)."""
-        chosen = sorted(self.sheet.selected, key=lambda k: (k[1], str(k[0])))
-        return chosen[0] if chosen else None
+    def curve_key(self) -> tuple[int, keying.KeyId] | None:
+        """The key the curve editor shows, as (object, key): the first selected (by frame,
+        then object and channel)."""
+        chosen = sorted(self.sheet.selected, key=lambda k: (k[1], k[0][0], str(k[0][1])))
+        if not chosen:
+            return None
+        (index, channel), frame = chosen[0]
+        return index, (channel, frame)
 
     def show_curve(self) -> None:
         s = self.doc.state
-        o, key = s.objects[s.active], self.curve_key()
-        found = None if key is None else keying.key_at(o, key, s.interpolation)
+        picked = self.curve_key()
+        found = None
+        if picked is not None and picked[0] < len(s.objects):
+            o, key = s.objects[picked[0]], picked[1]
+            found = keying.key_at(o, key, s.interpolation)
         if found is None:
             self.curves.show_key(None, "")
             return
         after = keying.next_key(o, key, s.interpolation)
         kind, which = key[0]
         name = f"handle {which + 1}" if kind == HANDLE else which
+        if len(s.objects) > 1:
+            name = f"object {picked[0] + 1}, {name}"
         span = f"frame {key[1]} to {after.frame}" if after else f"frame {key[1]} (the last key)"
         self.curves.show_key(found.easing, f"{name}: {span}")
 
     # --- edits ----------------------------------------------------------------------
-    def _edit(self, text: str, change) -> bool:
-        """One undo step of ``change(object, state)`` on the active object; the current
+    def by_object(self, chosen) -> dict[int, set[keying.KeyId]]:
+        """The dope sheet's keys ``chosen`` ((object, channel), frame), by object."""
+        out: dict[int, set[keying.KeyId]] = {}
+        for (index, channel), frame in chosen:
+            out.setdefault(index, set()).add((channel, frame))
+        return dict(sorted(out.items()))
+
+    def _edit(self, text: str, changes: dict[int, object]) -> bool:
+        """One undo step of ``change(object, state)`` on each object named in ``changes``
+        (by index; all or none of them: a refusal leaves the state as it was); the current
         frame then shows the new keys' pose."""
         def apply(s: EditState) -> None:
-            change(s.objects[s.active], s)
+            for index, change in changes.items():
+                if index >= len(s.objects):
+                    raise keying.EditError(f"There is no object {index + 1} to paste keys on")
+                change(s.objects[index], s)
             s.show_frame(self.frame)
         return self.w.objects.edit(text, apply)
 
     def move_keys(self, by: int) -> None:
         chosen = set(self.sheet.selected)
         n = len(chosen)
-        if self._edit(f"Move {n} key{'s' * (n != 1)}", lambda o, s: keying.move_keys(
-                o, chosen, by, s.interpolation, s.n_frames)):
+        if self._edit(f"Move {n} key{'s' * (n != 1)}", {
+                i: lambda o, s, ids=ids: keying.move_keys(o, ids, by, s.interpolation,
+                                                          s.n_frames)
+                for i, ids in self.by_object(chosen).items()}):
             self.sheet.select({(c, f + by) for c, f in chosen})
         self.sheet.update()
 
     def delete_keys(self) -> None:
         chosen = set(self.sheet.selected)
         n = len(chosen)
-        self._edit(f"Delete {n} key{'s' * (n != 1)}", lambda o, s: keying.delete_keys(
-            o, chosen, s.interpolation, s.n_frames))
+        self._edit(f"Delete {n} key{'s' * (n != 1)}", {
+            i: lambda o, s, ids=ids: keying.delete_keys(o, ids, s.interpolation, s.n_frames)
+            for i, ids in self.by_object(chosen).items()})
 
     def copy_keys(self) -> None:
+        """Copy the selected keys, their frames counted from the first of them in any
+        object, so that a paste keeps their timing across objects."""
         s = self.doc.state
-        self.clip = keying.copy_keys(s.objects[s.active], self.sheet.selected, s.interpolation)
+        chosen = self.by_object(self.sheet.selected)
+        if not chosen:
+            self.clip = []
+            self.w.note("Copied 0 keys")
+            return
+        first = min(f for ids in chosen.values() for _, f in ids)
+        self.clip = [(i, dataclasses.replace(k, frame=k.frame + min(f for _, f in ids) - first))
+                     for i, ids in sorted(chosen.items())
+                     for k in keying.copy_keys(s.objects[i], ids, s.interpolation)]
         self.w.note(f"Copied {len(self.clip)} keys")
 
     def paste_keys(self) -> None:
+        """Paste the copied keys at the playhead: onto the active object where they came
+        from one object, else onto the objects they came from."""
         if not self.clip:
             self.w.note("Copy keys first (select them, Ctrl+C)")
             return
-        clip, frame = list(self.clip), self.frame
-        if self._edit(f"Paste {len(clip)} keys at frame {frame}", lambda o, s: keying.paste_keys(
-                o, clip, frame, s.interpolation, s.n_frames)):
-            self.sheet.select({(k.channel, k.frame + frame) for k in clip})
+        frame = self.frame
+        sources = {i for i, _ in self.clip}
+        onto = (lambda i: self.doc.state.active) if len(sources) == 1 else (lambda i: i)
+        clips: dict[int, list[Key]] = {}
+        for i, k in self.clip:
+            clips.setdefault(onto(i), []).append(k)
+        n = len(self.clip)
+        if self._edit(f"Paste {n} keys at frame {frame}", {
+                i: lambda o, s, clip=clip: keying.paste_keys(o, clip, frame, s.interpolation,
+                                                             s.n_frames)
+                for i, clip in clips.items()}):
+            self.sheet.select({((i, k.channel), k.frame + frame)
+                               for i, clip in clips.items() for k in clip})
 
     def set_easing(self, easing: Easing) -> None:
-        key = self.curve_key()
-        if key is None:
+        picked = self.curve_key()
+        if picked is None:
             return
-        self._edit(f"Easing {easing.kind}", lambda o, s: keying.set_easing(
-            o, key, easing, s.interpolation, s.n_frames))
+        index, key = picked
+        self._edit(f"Easing {easing.kind}", {index: lambda o, s: keying.set_easing(
+            o, key, easing, s.interpolation, s.n_frames)})
 
     def copy_pose(self) -> None:
         s = self.doc.state
