@@ -498,6 +498,13 @@ class DeformSolver:
         map). Where none does, the folding map is kept and ``fold_free`` is False; an
         interrupted stage gives an unconverged result. ``targets`` are the handles' vertex
         targets and ``stop`` the first stage's rule."""
+        fired = []  # whether the interrupt was seen (it may say so only once)
+
+        def interrupted() -> bool:
+            if fired or (interrupt is not None and interrupt()):
+                fired.append(True)
+                return True
+            return False
         held_only = np.isin(self.triangles, self.fixed).all(axis=1)
         if (triangle_areas(res.vertices, self.triangles[held_only]) < 0).any():
             res.fold_free = False  # a triangle of fixed vertices alone is flipped
@@ -516,26 +523,24 @@ class DeformSolver:
             region = np.flatnonzero(reach & is_free)
             if len(region) == len(free):
                 break  # these rings hold the whole mesh
-            out = self._unfold_region(res, region, held, interrupt)
+            out = self._unfold_region(res, region, held, interrupted)
             if out is not None:
                 return out
-        out = self._unfold_region(res, free, held, interrupt)
-        if out is None:
-            start = self._swirled_start(targets, held, stop, interrupt)
+        out = self._unfold_region(res, free, held, interrupted)
+        starts = (("swirled", lambda: self._swirled_start(targets, held, stop, interrupted)),
+                  ("continued", lambda: self._continued_start(targets, held, interrupted)))
+        for name, start_of in starts:
+            if out is not None or fired:
+                break
+            start = start_of()
             if start is not None:
-                out = self._unfold_region(res, free, held, interrupt, start)
-                if out is not None:
-                    out.extra["swirled"] = True
-        if out is None:
-            start = self._continued_start(targets, held, interrupt)
-            if start is not None:
-                out = self._unfold_region(res, free, held, interrupt, start)
-                if out is not None:
-                    out.extra["continued"] = True
+                out = self._unfold_region(res, free, held, interrupted, start)
+                if out is not None and not fired:
+                    out.extra[name] = True
         if out is None:
             res.fold_free = False
-            if interrupt is not None and interrupt():
-                res.converged = False  # the last starts were cut short, not exhausted
+            if fired:
+                res.converged = False  # a start was cut short, not exhausted
             return res
         return out
 

@@ -64,11 +64,16 @@ MAX_UPDATE = 800
 #: Past iterations L-BFGS keeps.
 MEMORY = 8
 #: The continuation from the rest mesh (:func:`continue_from_rest`): at most this many
-#: steps along the fixed vertices' path, the refinement's iterations after each, and a
-#: step of the path under ``CONTINUE_LEAST`` of it, taken as a path no map follows.
-CONTINUE_STEPS = 300
+#: tries of a step along the fixed vertices' path, the refinement's iterations after each
+#: step taken; it gives up where a step would be under ``CONTINUE_LEAST`` of the path, or
+#: the last ``CONTINUE_WINDOW`` tries went less than ``CONTINUE_PROGRESS`` of the way that
+#: was left (on the twisted ellipse at 1,703-7,568 vertices: 129-200 tries, steps of at
+#: least 0.004).
+CONTINUE_STEPS = 500
 CONTINUE_REFINE = 20
 CONTINUE_LEAST = 1e-4
+CONTINUE_WINDOW = 50
+CONTINUE_PROGRESS = 0.05
 #: Each step moves the fixed vertices at most this fraction of the way to the first flip.
 CONTINUE_REACH = 0.5
 
@@ -495,13 +500,19 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
     ``extend`` of their move (a smooth extension to the free vertices, (F, 2)), no more
     than :data:`CONTINUE_REACH` of the way to the first flip; then the map is refined
     (:func:`refine`, :data:`CONTINUE_REFINE` iterations) with them held there, which makes
-    room for the next step. Unconverged where the steps run out (:data:`CONTINUE_STEPS`) or shrink
-    below :data:`CONTINUE_LEAST` of the path. A function of its arguments alone."""
+    room for the next step. Unconverged where the tries run out (:data:`CONTINUE_STEPS`),
+    a step shrinks below :data:`CONTINUE_LEAST` of the path, or the path stalls
+    (:data:`CONTINUE_WINDOW`). A function of its arguments alone."""
     u, now = rest[problem.free].copy(), rest[problem.fixed].copy()
     t, dt, iterations = 0.0, 1.0, 0
+    reached = [0.0]  # t before each try
     for _ in range(CONTINUE_STEPS):
         if interrupt is not None and interrupt():
             return Outcome(u, iterations, False, True)
+        before = reached[max(len(reached) - CONTINUE_WINDOW, 0)]
+        if len(reached) > CONTINUE_WINDOW and t - before < CONTINUE_PROGRESS * (1.0 - before):
+            return Outcome(u, iterations, False)  # stalled
+        reached.append(t)
         t_next = min(1.0, t + dt)
         target = held_at(t_next)
         move = target - now

@@ -429,11 +429,39 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
     assert not out.converged and not out.interrupted
 
 
+def test_a_continuation_that_hardly_moves_gives_up_early(monkeypatch):
+    """Where every step the flip-free bound allows is a thousandth of the path, the last 50
+    tries go less than 5% of the way left: it gives up there, long before its 500 tries."""
+    mesh = triangulate(SQUARE, CORNERS, 600.0)
+    solver = DeformSolver(mesh, None, "ebd")
+    free, fixed = solver.system.free, solver.fixed
+    rest = mesh.points[fixed]
+    problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, mesh.triangles,
+                                        free, fixed, rest, solver.system.solve_free,
+                                        solver.edge_length)
+    extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, fixed)
+    steps = []
+    refine = fold_free.refine
+
+    def counted(*args):
+        steps.append(1)
+        return refine(*args)
+    monkeypatch.setattr(fold_free, "refine", counted)
+    # a move of t * 100 px is allowed up to 0.1 px: steps of 0.001 of the path
+    monkeypatch.setattr(fold_free, "largest_flip_free_step",
+                        lambda f, p, triangles: 0.2 / np.abs(p).max())
+    out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + [100.0 * t, 0],
+                                       extend, solver._energy_derivatives, 2.0)
+    assert not out.converged and not out.interrupted
+    assert 0 < len(steps) <= fold_free.CONTINUE_WINDOW < fold_free.CONTINUE_STEPS
+
+
 def test_a_map_no_other_start_unfolds_is_reached_from_rest(bench, monkeypatch):
     """Where untangling the folding map finds no fold-free map and no pin turns (here
     forced, on the twisted ellipse, coarse), the stage reaches one from the rest mesh along
     the handles' straight paths: fold-free, through the handles, the same to the bit from
-    a warm start; cut short there, the settle is unconverged rather than a converged fold."""
+    a warm start; cut short there (by an interrupt that says so once), the settle is
+    unconverged rather than a converged fold."""
     g = bench.ellipse_twist(4 * SCALE)
     folded = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
     folded.unfolds = False
@@ -462,6 +490,14 @@ def test_a_map_no_other_start_unfolds_is_reached_from_rest(bench, monkeypatch):
         newer.append(True)
         return continuation(*args)
     monkeypatch.setattr(deform, "continue_from_rest", arriving)
-    res = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(
-        g.targets, interrupt=lambda: bool(newer))
-    assert newer and res.converged is False and res.fold_free is False
+    said = []
+
+    def once() -> bool:  # says so once: the stage must remember it
+        if newer and not said:
+            said.append(True)
+            return True
+        return False
+    res = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets,
+                                                                         interrupt=once)
+    assert said and res.converged is False and res.fold_free is False
+    assert "continued" not in res.extra
