@@ -19,6 +19,7 @@ from ebd.jobs import animating, deforming, frame_workers
 from ebd.jobs.frame_workers import FrameWorkers
 from ebd.project import timeline
 from ebd.project.document import load_project
+from ebd.solver import deform
 
 from .conftest import ROOT, run_cli, wait_for
 from .test_outputs import children, gone
@@ -81,6 +82,43 @@ def test_workers_give_the_serial_frames_and_files_byte_for_byte(tmp_path):
     assert ahead[4].vertices is ahead[3].vertices  # the held pose is not solved again
     assert len(files(serial)) == 2 + 3 + anim.frames + 1  # GIF, MP4, meshes, PNGs, manifest
     assert files(serial) == files(parallel)
+
+
+def test_frames_solved_here_while_the_worker_is_busy_are_the_serial_frames(tmp_path,
+                                                                             monkeypatch):
+    """Where the next frame's solve is not back yet, this process solves a later frame
+    itself: the frames are the serial ones to the bit, in order, and an error in a frame
+    solved here ahead of its turn names that frame, at its turn."""
+    project = load_project(two_objects(tmp_path, frames=3 * frame_workers.AHEAD))
+    anim = timeline.project_animation(project)
+    job = deforming.prepare_project(project)
+    here = list(animating.frames_solved(job, anim))
+    solved_here = []
+    solve_posed = frame_workers.solve_posed
+
+    def spied(solver, targets, angles):
+        solved_here.append(targets)
+        return solve_posed(solver, targets, angles)
+    monkeypatch.setattr(frame_workers, "solve_posed", spied)
+    with FrameWorkers(job.prepared.solver, 1) as workers:
+        monkeypatch.setattr(workers._workers[0], "ready", lambda: False)  # busy
+        ahead = list(animating.frames_solved(job, anim, workers=workers))
+    assert len(solved_here) >= frame_workers.AHEAD  # the frames past the worker's window
+    assert [r.frame for r in ahead] == list(range(anim.frames))
+    for a, b in zip(here, ahead):
+        assert np.array_equal(a.vertices, b.vertices)
+        assert (a.iterations, a.converged, a.flipped) == (b.iterations, b.converged, b.flipped)
+    bad = here[frame_workers.AHEAD + 4].targets
+
+    def refusing(solver, targets, angles):
+        if np.array_equal(targets, bad):
+            raise deform.HandleConflict("handles 1 and 2 pull one vertex apart")
+        return solve_posed(solver, targets, angles)
+    monkeypatch.setattr(frame_workers, "solve_posed", refusing)
+    with FrameWorkers(job.prepared.solver, 1) as workers:
+        monkeypatch.setattr(workers._workers[0], "ready", lambda: False)
+        with pytest.raises(UserError, match=f"^frame {frame_workers.AHEAD + 4}: handles 1"):
+            list(animating.frames_solved(job, anim, workers=workers))
 
 
 def test_the_command_line_on_workers_writes_what_it_writes_alone(tmp_path, monkeypatch):

@@ -1,11 +1,13 @@
 """An animation's frames solved ahead on worker processes and handed on in frame order,
-so that drawing and writing frames here overlaps their solves.
+so that drawing and writing frames here overlaps their solves; while the next frame's
+solve is not back, this process solves a later frame itself rather than wait.
 
 Each worker (:mod:`ebd.jobs.solving_process`) receives the prepared solver once, pickled
 (:class:`ebd.solver.linear.Factor` factors its matrices again there: the same factors),
 and then the targets (and angles) of the frames dealt to it, round-robin. It runs the same
 code on the same numbers as a solve here, so each frame is the same :class:`FrameResult`
-to the bit, and an export is byte for byte the serial one's (tests/test_frame_workers.py).
+to the bit, wherever it was solved, and an export is byte for byte the serial one's
+(tests/test_frame_workers.py).
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from ebd.errors import UserError
 from ebd.exports.frames import child_setup, signals_held
 from ebd.jobs.solving_process import receive, send, send_pickled
 from ebd.render.platform import available_memory
-from ebd.solver.animation import FrameResult, Request, frame_result, frame_targets
+from ebd.solver.animation import FrameResult, Request, frame_result, frame_targets, solve_posed
 from ebd.solver.deform import HandleConflict
 from ebd.solver.linear import SingularSystemError
 
@@ -73,6 +75,14 @@ def worker_count(frames: int, vertices: int) -> int:
     return max(1, min(available_cpus() - 1, frames, MAX_WORKERS))
 
 
+def raise_as_here(exc: BaseException):
+    """Raise a frame's solve error as a solve here raises it (through
+    :meth:`ebd.model.prepare.Prepared.solve`): a request it cannot solve as a UserError."""
+    if isinstance(exc, (HandleConflict, SingularSystemError)):
+        raise UserError(str(exc)) from None
+    raise exc
+
+
 class _Worker:
     """One worker process and its two threads: one sends it the solver and then each
     request queued for it, the other banks its replies, so that neither this process
@@ -111,6 +121,10 @@ class _Worker:
                 return
             self.replies.put(reply)
 
+    def ready(self) -> bool:
+        """Whether the next reply is in (:meth:`result` takes it without waiting)."""
+        return not self.replies.empty()
+
     def result(self):
         """The next solve result; the worker's error raised here as a solve here would
         raise it (through :meth:`ebd.model.prepare.Prepared.solve`)."""
@@ -121,9 +135,7 @@ class _Worker:
         kind, value = reply
         if kind == "done":
             return value
-        if isinstance(value, (HandleConflict, SingularSystemError)):
-            raise UserError(str(value)) from None
-        raise value
+        raise_as_here(value)
 
     def close(self) -> None:
         """Kill the process, at once (it may be mid-solve), and wait for it and its
@@ -153,6 +165,7 @@ class FrameWorkers:
             raise ValueError("a pool of frame workers needs at least one")
         self._workers: list[_Worker] = []
         self._run: _Run | None = None
+        self._solver = solver
         payload = pickle.dumps(solver, pickle.HIGHEST_PROTOCOL)
         count = affordable_workers(count, len(payload))
         if count < 1:
@@ -180,8 +193,15 @@ class FrameWorkers:
         ``frames`` now, so that they are solved while this process does other work."""
         if not self._workers:
             raise RuntimeError("these frame workers are closed")
-        self._run = _Run(self._workers, request_at, frames)
+        self._run = _Run(self._workers, request_at, frames, self._solve_here)
         self._run.deal()
+
+    def _solve_here(self, targets: np.ndarray, angles: np.ndarray | None):
+        """A frame's solve in this process, as a worker solves it."""
+        try:
+            return solve_posed(self._solver, targets, angles)
+        except Exception as exc:  # noqa: BLE001 - raised as a worker's would be
+            raise_as_here(exc)
 
     def solve_frames(self, request_at: Callable[[int], Request],
                      frames: range) -> Iterator[FrameResult]:
@@ -209,19 +229,41 @@ class FrameWorkers:
         self._workers, self._run = [], None
 
 
+class _Done:
+    """A frame solved here ahead of its turn: its result, or the error its solve raised,
+    raised at its turn (so that the error names that frame)."""
+
+    def __init__(self, solve: Callable[[], object]):
+        self.value, self.error = None, None
+        try:
+            self.value = solve()
+        except UserError as exc:
+            self.error = exc
+
+    def result(self):
+        if self.error is not None:
+            raise self.error
+        return self.value
+
+
 class _Run:
     """One pass over an animation's frames on some workers: the frames dealt round-robin
-    (a held pose to none), at most :data:`AHEAD` per worker ahead of the one handed on."""
+    (a held pose to none), at most :data:`AHEAD` per worker ahead of the one handed on;
+    while the worker of the next frame has not replied, the next frame not yet dealt is
+    solved here (``solve_here``), up to as many again ahead."""
 
     def __init__(self, workers: list[_Worker], request_at: Callable[[int], Request],
-                 frames: range):
+                 frames: range, solve_here: Callable[[np.ndarray, np.ndarray | None], object]):
         self.workers, self.request_at, self.frames = workers, request_at, frames
+        self.solve_here = solve_here
         self._todo = frame_targets(request_at, frames)
-        self._dealt: deque[tuple[int, np.ndarray, _Worker | None]] = deque()
+        self._dealt: deque[tuple[int, np.ndarray, _Worker | _Done | None]] = deque()
         self._turn = 0
 
     def deal(self) -> None:
         """Deal frames until the window is full or none are left."""
+        if len(self._dealt) >= AHEAD * len(self.workers):
+            return
         for f, targets, angles, new in self._todo:
             worker = None
             if new:
@@ -232,12 +274,23 @@ class _Run:
             if len(self._dealt) >= AHEAD * len(self.workers):
                 return
 
+    def solve_ahead(self) -> bool:
+        """Solve the next frame not yet dealt here (a held pose: take it as it is); False
+        where none is left or as many as the workers' window are waiting."""
+        if len(self._dealt) >= 2 * AHEAD * len(self.workers):
+            return False
+        for f, targets, angles, new in self._todo:
+            self._dealt.append((f, targets, _Done(lambda: self.solve_here(targets, angles))
+                                if new else None))
+            return True
+        return False
+
     def discard(self) -> None:
         """Take the replies to the frames dealt, and drop them."""
-        for _, _, worker in self._dealt:
-            if worker is not None:
+        for _, _, source in self._dealt:
+            if isinstance(source, _Worker):
                 with contextlib.suppress(Exception):
-                    worker.result()
+                    source.result()
         self._dealt.clear()
 
     def results(self) -> Iterator[FrameResult]:
@@ -246,7 +299,10 @@ class _Run:
             self.deal()
             if not self._dealt:
                 return
-            f, targets, worker = self._dealt.popleft()
-            if worker is not None:
-                res = worker.result()
+            source = self._dealt[0][2]
+            if isinstance(source, _Worker) and not source.ready() and self.solve_ahead():
+                continue  # solved a later frame while this one's solve is not back
+            f, targets, source = self._dealt.popleft()
+            if source is not None:
+                res = source.result()
             yield frame_result(f, targets, res)
