@@ -583,9 +583,10 @@ class DeformSolver:
         (:func:`ebd.solver.fold_free.continue_from_rest`) as the handles move in straight
         lines from their rest points to their ``targets`` (vertex targets) and the angled
         ones turn by ``t`` times their angle (whole turns left out: :func:`nearest_turn`),
-        the free vertices following by the biharmonic extension of the fixed ones' move,
-        smooth at a point handle where the harmonic one is not. None where the path's steps
-        run out or it is interrupted. A function of the state alone."""
+        the free vertices following by the biharmonic extension of the fixed ones' move, or
+        by :meth:`_ring_extension`'s, whichever goes farther before a flip.
+        None where the path's steps run out or it is interrupted. A function of the state
+        alone."""
         rest_targets = self.rest[self.handles]
         turns = np.array([np.nan if np.isnan(a) else nearest_turn(a) for a in self.angles])
 
@@ -596,15 +597,47 @@ class DeformSolver:
             return solver.fixed_values(rest_targets + t * (targets - rest_targets))
 
         free, fixed = self.system.free, self.fixed
-        extend = biharmonic_extension(self.L, self.area, self.triangles, free, fixed)
+        extensions = (biharmonic_extension(self.L, self.area, self.triangles, free, fixed),
+                      self._ring_extension(free, fixed))
         problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, free, fixed,
                                   held, self.system.solve_free, self.edge_length)
-        out = continue_from_rest(problem, self.rest, held_at, extend,
+        out = continue_from_rest(problem, self.rest, held_at, extensions,
                                  lambda J: self._energy_derivatives(J, self._sets),
                                  2.0 * (1.0 + self.rigidity), interrupt)
         if not out.converged:
             return None
         return problem.vertices(out.u)
+
+    def _ring_extension(self, free: np.ndarray, fixed: np.ndarray
+                        ) -> Callable[[np.ndarray], np.ndarray]:
+        """The free vertices' move (F, 2) for a move (K, 2) of the ``fixed`` ones: each
+        handle's one-ring moves with the handle (a free neighbour of several, with the
+        nearest at rest), the rest by the biharmonic extension
+        (:func:`ebd.solver.fold_free.biharmonic_extension`), which is smooth at a moved
+        vertex where the harmonic one is not. A single moved vertex squeezes the triangles
+        around it most: on the twisted ellipse the path's step is bound there, and moving
+        the one-ring too halved the path's refinement (docs/deformation.md)."""
+        hv = self.handle_vertices
+        ring = np.setdiff1d(self._neighbours[hv].indices, fixed)
+        gaps = np.linalg.norm(self.rest[ring][:, None] - self.rest[hv][None], axis=2)
+        position = np.full(len(self.rest), -1)
+        position[fixed] = np.arange(len(fixed))
+        owner = position[hv[np.argmin(gaps, axis=1)]]  # the fixed vertex each follows
+        others = np.setdiff1d(free, ring)
+        inner = (biharmonic_extension(self.L, self.area, self.triangles, others,
+                                      np.concatenate([fixed, ring])) if len(others)
+                 else None)
+        slot = np.full(len(self.rest), -1)
+        slot[free] = np.arange(len(free))
+        at_ring, at_others = slot[ring], slot[others]
+
+        def extend(move: np.ndarray) -> np.ndarray:
+            out = np.empty((len(free), 2))
+            out[at_ring] = move[owner]
+            if inner is not None:
+                out[at_others] = inner(np.concatenate([move, move[owner]]))
+            return out
+        return extend
 
     def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
                        interrupt: Callable[[], bool] | None,

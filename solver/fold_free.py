@@ -24,7 +24,7 @@ rest mesh that never folds.
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -489,16 +489,17 @@ def biharmonic_extension(L: sp.spmatrix, area: np.ndarray, triangles: np.ndarray
 
 def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
                        held_at: Callable[[float], np.ndarray],
-                       extend: Callable[[np.ndarray], np.ndarray],
+                       extensions: Sequence[Callable[[np.ndarray], np.ndarray]],
                        energy: Callable[[tuple[np.ndarray, ...]],
                                         tuple[np.ndarray, tuple[np.ndarray, ...]]],
                        curvature: float, interrupt: Callable[[], bool] | None = None
                        ) -> Outcome:
     """A fold-free map with the fixed vertices at ``held_at(1)``, reached from the rest
     mesh (``rest``, (N, 2)) along their path ``held_at(t)``, t from 0 to 1, without ever
-    folding. Each step moves the fixed vertices along the path and the free ones by
-    ``extend`` of their move (a smooth extension to the free vertices, (F, 2)), no more
-    than :data:`CONTINUE_REACH` of the way to the first flip; then the map is refined
+    folding. Each step moves the fixed vertices along the path and the free ones by one
+    of the ``extensions`` of their move (smooth extensions to the free vertices, (F, 2)):
+    the one that goes farthest before a flip (the first of equals), no more than
+    :data:`CONTINUE_REACH` of the way to that flip; then the map is refined
     (:func:`refine`, :data:`CONTINUE_REFINE` iterations) with them held there, which makes
     room for the next step. Unconverged where the tries run out (:data:`CONTINUE_STEPS`),
     a step shrinks below :data:`CONTINUE_LEAST` of the path, or the path stalls
@@ -516,11 +517,15 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
         t_next = min(1.0, t + dt)
         target = held_at(t_next)
         move = target - now
-        full = np.zeros_like(rest)
-        full[problem.fixed], full[problem.free] = move, extend(move)
         f = np.empty_like(rest)
         f[problem.free], f[problem.fixed] = u, now
-        bound = largest_flip_free_step(f, full, problem.triangles)
+        bound, full = -1.0, None
+        for extend in extensions:
+            candidate = np.zeros_like(rest)
+            candidate[problem.fixed], candidate[problem.free] = move, extend(move)
+            reach = largest_flip_free_step(f, candidate, problem.triangles)
+            if reach > bound:
+                bound, full = reach, candidate
         if bound * CONTINUE_REACH < 1.0:  # too far: a step the bound allows, nearly
             dt = (t_next - t) * 0.9 * bound * CONTINUE_REACH
             if dt < CONTINUE_LEAST:

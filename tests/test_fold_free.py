@@ -406,7 +406,7 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
     def turned(t):
         c, s = np.cos(np.pi * t), np.sin(np.pi * t)
         return centre + (rest - centre) @ np.array([[c, s], [-s, c]])
-    out = fold_free.continue_from_rest(problem, mesh.points, turned, extend, energy, 2.0)
+    out = fold_free.continue_from_rest(problem, mesh.points, turned, [extend], energy, 2.0)
     assert out.converged and len(starts) >= 2 and not any(starts)
     end = problem.with_held(turned(1.0)).vertices(out.u)
     assert flipped_triangles(end, mesh.triangles) == 0
@@ -425,7 +425,7 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
                                         solver.edge_length)
     extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, held)
     out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + t * (
-        mirrored - rest), extend, energy, 2.0)
+        mirrored - rest), [extend], energy, 2.0)
     assert not out.converged and not out.interrupted
 
 
@@ -451,7 +451,7 @@ def test_a_continuation_that_hardly_moves_gives_up_early(monkeypatch):
     monkeypatch.setattr(fold_free, "largest_flip_free_step",
                         lambda f, p, triangles: 0.2 / np.abs(p).max())
     out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + [100.0 * t, 0],
-                                       extend, solver._energy_derivatives, 2.0)
+                                       [extend], solver._energy_derivatives, 2.0)
     assert not out.converged and not out.interrupted
     assert 0 < len(steps) <= fold_free.CONTINUE_WINDOW < fold_free.CONTINUE_STEPS
 
