@@ -67,8 +67,8 @@ MEMORY = 8
 #: tries of a step along the fixed vertices' path, the refinement's iterations after each
 #: step taken; it gives up where a step would be under ``CONTINUE_LEAST`` of the path, or
 #: the last ``CONTINUE_WINDOW`` tries went less than ``CONTINUE_PROGRESS`` of the way that
-#: was left (on the twisted ellipse at 1,703-7,568 vertices: 129-200 tries, steps of at
-#: least 0.004).
+#: was left (on the twisted ellipse at 1,703-7,568 vertices: 66-87 tries, steps of at
+#: least 0.01; on a ring of 24 handles turned inside 24 held ones, 308 tries).
 CONTINUE_STEPS = 500
 CONTINUE_REFINE = 20
 CONTINUE_LEAST = 1e-4
