@@ -298,12 +298,9 @@ def swirled_middle_pin(bench, scale: float):
     return g, DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
 
 
-def test_a_pin_that_no_untangling_unfolds_is_swirled(bench, monkeypatch):
-    """Where no untangling of the folding map finds a fold-free map (here forced by no
-    to fail), a turned pin's map starts again from the unturned map twisted about the pin:
-    fold-free, the same to the bit from a warm start, and no less rigid than the folded
-    one by more than a few times."""
-    g, solver = swirled_middle_pin(bench, SCALE)
+def untangling_fails_from_the_folding_map(g, monkeypatch):
+    """The first stage's folding map of gesture ``g``, from which untangling is made to
+    find no fold-free map (it still runs from any other start)."""
     folded = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
     folded.unfolds = False
     first = folded.solve(g.targets)
@@ -315,6 +312,16 @@ def test_a_pin_that_no_untangling_unfolds_is_swirled(bench, monkeypatch):
             return fold_free.Outcome(u0, 0, False)
         return untangle(problem, u0, *args)
     monkeypatch.setattr(deform, "untangle", failing_from_the_folding_map)
+    return first
+
+
+def test_a_pin_that_no_untangling_unfolds_is_swirled(bench, monkeypatch):
+    """Where no untangling of the folding map finds a fold-free map (here forced by no
+    to fail), a turned pin's map starts again from the unturned map twisted about the pin:
+    fold-free, the same to the bit from a warm start, and no less rigid than the folded
+    one by more than a few times."""
+    g, solver = swirled_middle_pin(bench, SCALE)
+    first = untangling_fails_from_the_folding_map(g, monkeypatch)
     out = solver.solve(g.targets)
     assert out.flipped == 0 and out.fold_free is True and out.extra.get("swirled") is True
     rigid = bench.rigidity(g.mesh, g.saliency, out.vertices)
@@ -463,17 +470,7 @@ def test_a_map_no_other_start_unfolds_is_reached_from_rest(bench, monkeypatch):
     a warm start; cut short there (by an interrupt that says so once), the settle is
     unconverged rather than a converged fold."""
     g = bench.ellipse_twist(4 * SCALE)
-    folded = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
-    folded.unfolds = False
-    first = folded.solve(g.targets)
-    assert first.flipped > 0
-    untangle = deform.untangle
-
-    def failing_from_the_folding_map(problem, u0, *args):
-        if np.array_equal(u0, first.vertices[problem.free]):
-            return fold_free.Outcome(u0, 0, False)
-        return untangle(problem, u0, *args)
-    monkeypatch.setattr(deform, "untangle", failing_from_the_folding_map)
+    first = untangling_fails_from_the_folding_map(g, monkeypatch)
     solver = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles)
     out = solver.solve(g.targets)
     assert out.flipped == 0 and out.fold_free is True and out.extra.get("continued") is True
