@@ -18,7 +18,7 @@ from PySide6.QtWidgets import QApplication
 
 from ebd.project.bones import end_point, forward, rotate
 from ebd.project.channels import BONE, HANDLE, PIN
-from ebd.project.easing import EASINGS
+from ebd.project.easing import EASINGS, Easing
 
 from .test_editor import dialogs, editor, mouse  # noqa: F401 - fixtures
 
@@ -226,6 +226,8 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     sheet.select({(first, 12), (second, 22)})
     w.rig.move_keys(2)  # the second's key would leave the 24 frames: neither moves
     assert frames_of(w, first) == [0, 12] and frames_of(w, second) == [0, 22]
+    assert w.statusBar().currentMessage() == ("Object 2: Frame 24 is outside the timeline "
+                                              "(0..23)")
     assert w.doc.undo_stack.count() == steps + 1
     typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
     w.timeline.set_frame(2)
@@ -236,8 +238,30 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     assert frames_of(w, first) == [0, 12] and frames_of(w, second) == [0, 22]
     w.doc.undo_stack.undo()
     assert frames_of(w, first) == [0, 2, 12] and frames_of(w, second) == [0, 12, 22]
+    # one easing for every selected key, in one undo step
+    sheet.select({(first, 0), (second, 0)})
+    steps = w.doc.undo_stack.index()
+    w.rig.set_easing(Easing("ease-in-out"))
+    assert sheet.keys[first][0] == sheet.keys[second][0] == "ease-in-out"
+    assert w.doc.undo_stack.index() == steps + 1
     assert w.wait_converged()
     shot(w, tmp_path, "rig-dope-sheet-objects.png")
+    # the first object deleted: nothing stays selected under the renumbered rows, and the
+    # keys copied from the two objects go back onto those two, wherever they now are
+    sheet.select({(first, 2), (second, 12)})
+    typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
+    sheet.select({(first, 0)})
+    w.doc.state.active = 0
+    w.objects.delete_object()
+    assert sheet.selected == set()
+    assert len(w.doc.state.objects) == 2
+    w.timeline.set_frame(4)
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
+    assert "has changed or is gone" in w.statusBar().currentMessage()
+    assert frames_of(w, (0, (HANDLE, 0))) == [0, 12, 22]  # nothing pasted
+    w.doc.undo_stack.undo()  # the object back
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
+    assert frames_of(w, first) == [0, 2, 4, 12] and frames_of(w, second) == [0, 12, 14, 22]
 
 
 def plot_event(plot, kind: str, pos: QPointF) -> None:

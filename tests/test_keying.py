@@ -59,11 +59,11 @@ def test_key_edits_refuse_collisions_and_keep_the_keys():
     o.targets[0] = (170.0, 40.0)
     keying.set_keys(o, [h0], 10, "linear", 24)
     kept = o.keys
-    with pytest.raises(EditError, match="already has a key"):
+    with pytest.raises(EditError, match="^The handle 1 already has a key at frame 10$"):
         keying.move_keys(o, [(h0, 0)], 10, "linear", 24)
     with pytest.raises(EditError, match="outside the timeline"):
         keying.move_keys(o, [(h0, 10)], 20, "linear", 24)
-    with pytest.raises(EditError, match="no handle 5"):
+    with pytest.raises(EditError, match="no handle 6 to paste"):  # counted from 1, as rows
         keying.paste_keys(o, [Key((HANDLE, 5), 0, (0.0, 0.0))], 3, "linear", 24)
     assert o.keys == kept
     clip = keying.copy_keys(o, [(h0, 0), (h0, 10)], "linear")

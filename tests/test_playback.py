@@ -76,7 +76,7 @@ def test_playback_shows_settled_frames_and_reports_the_dropped(editor, qtbot):
     for step in range(1, 7):
         playback.tick(now=step / s.fps)
         frame = step % 6
-        assert w.timeline.bar.frame == frame
+        assert w.timeline.bar.frame == frame and w.rig.sheet.frame == frame  # dope sheet too
         assert w.canvas.vertices is playback.frames.get(keys[frame])
         assert np.abs(w.canvas.vertices[w.mesh.handles]
                       - vertex_targets(w, s.targets)).max() < 1e-6  # settled on its targets

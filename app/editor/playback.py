@@ -170,6 +170,7 @@ class PlaybackController(QObject):
             self.w.doc.state.show_frame(frame)  # the handles follow, without a preview solve
             with signals_blocked(timeline):
                 timeline.set_frame(frame)
+            self.w.rig.show_frame(frame)  # the dope sheet's playhead too
             session.show_pose(self.frames.get(self._key(frame)))
         self._ask()
 

@@ -24,12 +24,15 @@ from ebd.editor.curve_editor import CurveEditor
 from ebd.editor.dope_sheet import DopeSheet
 from ebd.editor.host import EditorWindow
 from ebd.project import keying
-from ebd.project.channels import HANDLE, PIN, Key
+from ebd.project.channels import BONE, Key
 from ebd.project.easing import Easing
 from ebd.project.edits import EditState
 
-#: The dope sheet's row names of handle channels (a bone's row is its name).
-ROW_NAMES = {HANDLE: "handle {}", PIN: "pin {}"}
+
+def identity(obj) -> tuple:
+    """What tells an object from the others while keys copied from it wait to be pasted:
+    its outline and its handles' rest points."""
+    return tuple(map(tuple, obj.contour)), tuple(map(tuple, obj.rest))
 
 
 class RigController:
@@ -38,8 +41,8 @@ class RigController:
     def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         window.tools["bones"] = BoneTool(window)
-        #: Copied keys, each with the index of the object it came from.
-        self.clip: list[tuple[int, Key]] = []
+        #: Copied keys, each with the object it came from (:func:`identity`).
+        self.clip: list[tuple[tuple, Key]] = []
         self.pose_clip: keying.Pose | None = None
         self.auto_key_action = QAction("&Auto-Key", window)
         self.auto_key_action.setCheckable(True)
@@ -122,10 +125,13 @@ class RigController:
             if several:
                 rows.append((f"Object {i + 1}", None))
             indent = "  " if several else ""
-            rows += [(indent + (ROW_NAMES[c[0]].format(c[1] + 1) if c[0] in ROW_NAMES
-                                else c[1]), (i, c)) for c in keying.channel_rows(o)]
+            rows += [(indent + (c[1] if c[0] == BONE else keying.channel_name(c)), (i, c))
+                     for c in keying.channel_rows(o)]
             for k in keying.object_keys(o, s.interpolation):
                 keys.setdefault((i, k.channel), {})[k.frame] = k.easing.kind
+        if [c for _, c in rows] != [c for _, c in self.sheet.rows]:
+            self.sheet.select(set())  # rows renumbered (an object or handle gone): a key
+            # selected before may now name another
         self.sheet.show_keys(rows, keys, s.n_frames, self.w.timeline.bar.frame)
         self.show_curve()
 
@@ -154,8 +160,7 @@ class RigController:
             self.curves.show_key(None, "")
             return
         after = keying.next_key(o, key, s.interpolation)
-        kind, which = key[0]
-        name = f"handle {which + 1}" if kind == HANDLE else which
+        name = key[0][1] if key[0][0] == BONE else keying.channel_name(key[0])
         if len(s.objects) > 1:
             name = f"object {picked[0] + 1}, {name}"
         span = f"frame {key[1]} to {after.frame}" if after else f"frame {key[1]} (the last key)"
@@ -175,9 +180,12 @@ class RigController:
         frame then shows the new keys' pose."""
         def apply(s: EditState) -> None:
             for index, change in changes.items():
-                if index >= len(s.objects):
-                    raise keying.EditError(f"There is no object {index + 1} to paste keys on")
-                change(s.objects[index], s)
+                try:
+                    change(s.objects[index], s)
+                except keying.EditError as exc:
+                    if len(s.objects) == 1:
+                        raise
+                    raise keying.EditError(f"Object {index + 1}: {exc}") from None
             s.show_frame(self.frame)
         return self.w.objects.edit(text, apply)
 
@@ -208,23 +216,29 @@ class RigController:
             self.w.note("Copied 0 keys")
             return
         first = min(f for ids in chosen.values() for _, f in ids)
-        self.clip = [(i, dataclasses.replace(k, frame=k.frame + min(f for _, f in ids) - first))
+        self.clip = [(identity(s.objects[i]),
+                      dataclasses.replace(k, frame=k.frame + min(f for _, f in ids) - first))
                      for i, ids in sorted(chosen.items())
                      for k in keying.copy_keys(s.objects[i], ids, s.interpolation)]
         self.w.note(f"Copied {len(self.clip)} keys")
 
     def paste_keys(self) -> None:
         """Paste the copied keys at the playhead: onto the active object where they came
-        from one object, else onto the objects they came from."""
+        from one object, else onto the objects they came from (found by their outline and
+        handles, wherever they now are in the list)."""
         if not self.clip:
             self.w.note("Copy keys first (select them, Ctrl+C)")
             return
-        frame = self.frame
-        sources = {i for i, _ in self.clip}
-        onto = (lambda i: self.doc.state.active) if len(sources) == 1 else (lambda i: i)
+        frame, s = self.frame, self.doc.state
+        sources = {source for source, _ in self.clip}
+        found = {identity(o): i for i, o in enumerate(s.objects)}
+        if len(sources) > 1 and not sources <= found.keys():
+            self.w.note("An object the keys were copied from has changed or is gone: copy "
+                        "them again")
+            return
         clips: dict[int, list[Key]] = {}
-        for i, k in self.clip:
-            clips.setdefault(onto(i), []).append(k)
+        for source, k in self.clip:
+            clips.setdefault(s.active if len(sources) == 1 else found[source], []).append(k)
         n = len(self.clip)
         if self._edit(f"Paste {n} keys at frame {frame}", {
                 i: lambda o, s, clip=clip: keying.paste_keys(o, clip, frame, s.interpolation,
@@ -234,12 +248,17 @@ class RigController:
                                for i, clip in clips.items() for k in clip})
 
     def set_easing(self, easing: Easing) -> None:
-        picked = self.curve_key()
-        if picked is None:
+        """Give every selected key the curve editor's easing, in one undo step."""
+        chosen = self.by_object(self.sheet.selected)
+        if not chosen:
             return
-        index, key = picked
-        self._edit(f"Easing {easing.kind}", {index: lambda o, s: keying.set_easing(
-            o, key, easing, s.interpolation, s.n_frames)})
+
+        def change(o, s, ids) -> None:
+            for key in sorted(ids, key=lambda k: (k[1], str(k[0]))):
+                keying.set_easing(o, key, easing, s.interpolation, s.n_frames)
+        n = sum(len(ids) for ids in chosen.values())
+        self._edit(f"Easing {easing.kind}" + (f" of {n} keys" if n > 1 else ""),
+                   {i: lambda o, s, ids=ids: change(o, s, ids) for i, ids in chosen.items()})
 
     def copy_pose(self) -> None:
         s = self.doc.state

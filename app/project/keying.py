@@ -34,6 +34,13 @@ class EditError(ValueError):
     rules in :mod:`ebd.project.edits` raise it too)."""
 
 
+def channel_name(channel: Channel) -> str:
+    """A channel as the dope sheet's row names it: handles and pins counted from 1, a bone
+    by its name."""
+    kind, which = channel
+    return f"{kind} {which + 1}" if kind in (HANDLE, PIN) else f"{kind} {which}"
+
+
 def channel_rows(obj: ObjectState) -> list[Channel]:
     """The object's channels, one row each: its handles' positions, its pinned handles'
     angles, then its bones' angles."""
@@ -66,7 +73,7 @@ def store(obj: ObjectState, keys: Iterable[Key], frames: int) -> None:
         if not 0 <= k.frame < frames:
             raise EditError(f"Frame {k.frame} is outside the timeline (0..{frames - 1})")
         if (k.channel, k.frame) in seen:
-            raise EditError(f"The {k.channel[0]} {k.channel[1]} already has a key at frame "
+            raise EditError(f"The {channel_name(k.channel)} already has a key at frame "
                             f"{k.frame}")
         seen.add((k.channel, k.frame))
     obj.keys, obj.keyframes = tuple(keys), []
@@ -145,8 +152,7 @@ def paste_keys(obj: ObjectState, clip: Sequence[Key], frame: int, interpolation:
     rows = set(channel_rows(obj))
     missing = [k.channel for k in clip if k.channel not in rows]
     if missing:
-        kind, which = missing[0]
-        raise EditError(f"This object has no {kind} {which} to paste a key on")
+        raise EditError(f"This object has no {channel_name(missing[0])} to paste a key on")
     landed = [dataclasses.replace(k, frame=k.frame + frame) for k in clip]
     spots = {(k.channel, k.frame) for k in landed}
     keys = [k for k in own_keys(obj, interpolation) if (k.channel, k.frame) not in spots]
