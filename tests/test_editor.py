@@ -473,6 +473,29 @@ def test_solver_errors_reach_the_status_bar(editor, qtbot):
     assert w.worker.isRunning()
 
 
+def test_the_status_bar_says_a_settle_runs_until_its_frame(editor, qtbot):
+    """A drag's settle says "settling…" as it begins (a fold-free settle can take seconds),
+    and no preview's figures come after it; the settled frame's figures replace it."""
+    w, c = editor, editor.canvas
+    draw_cup(w, qtbot)
+    click(c, (230, 200))
+    click(c, (400, 200))
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 2, timeout=10000)
+    assert w.wait_converged()
+    with qtbot.waitSignal(w.worker.signals.settling, timeout=10000) as began:
+        mouse(c, "press", (400, 200))
+        mouse(c, "move", (430, 160))
+        mouse(c, "release", (430, 160))
+    assert began.args == [w.session.generation]
+    w.throttled_status(w.session.last_frame)  # a preview's figures, due in a moment
+    w.show_settling(w.session.generation)
+    assert w.status_iter.text() == "settling…"
+    w.throttled_status.flush()  # what was due now: nothing, the preview's were dropped
+    assert w.status_iter.text() == "settling…"
+    assert w.wait_converged()
+    qtbot.waitUntil(lambda: w.status_iter.text().endswith("converged"), timeout=10000)
+
+
 SWAY = ROOT / "assets" / "rocket-sway.ebd.json"
 
 

@@ -103,6 +103,14 @@ def show_solve_status(window: EditorWindow, frame: Frame) -> None:
         window.curve.setData(np.arange(1, len(e) + 1), e)
 
 
+def show_settling(window: EditorWindow, generation: int) -> None:
+    """Say that the settled solve of the current mesh runs (its frame's figures replace
+    this): where the map folds, making it fold-free can take seconds."""
+    if generation == window.session.generation:
+        window.throttled_status.cancel()  # a preview's figures must not follow
+        window.status_iter.setText("settling…")
+
+
 def show_solver_failure(window: EditorWindow, message: str) -> None:
     window.statusBar().showMessage(f"Solver error: {message}", 15000)
 

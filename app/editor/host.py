@@ -45,6 +45,7 @@ class EditorWindow(Protocol):
     status_fps: QLabel
     status_iter: QLabel
     status_time: QLabel
+    throttled_status: Any  # show_solve_status, at most a few times a second
     status_mesh: Any  # the mesh's figures (an ElidedLabel)
     timeline_wanted: bool  # the timeline's visibility in Deform mode, as the user left it
     busy: QWidget  # the status bar's busy bar

@@ -89,8 +89,9 @@ class MainWindow(QMainWindow):
         self.session.frame_shown.connect(self._frame_shown)
         self.worker = self.session.worker
         self.worker.signals.failed.connect(self.show_solver_failure)
+        self.worker.signals.settling.connect(self.show_settling)
         # widgets outside the canvas cost a window composition each: a few updates a second
-        self._throttled_status = qthrottled(self.show_solve_status, timeout=250, parent=self)
+        self.throttled_status = qthrottled(self.show_solve_status, timeout=250, parent=self)
         self.tools = {"contour": ContourTool(self), "select": SelectTool(self),
                       "handles": HandleTool(self), "brush": BrushTool(self), "none": Tool(self)}
         self.files = FilesController(self)
@@ -234,10 +235,10 @@ class MainWindow(QMainWindow):
 
     def _frame_shown(self, frame: Frame) -> None:
         if frame.converged:  # the settled figures at once
-            self._throttled_status.cancel()
+            self.throttled_status.cancel()
             self.show_solve_status(frame)
         else:
-            self._throttled_status(frame)
+            self.throttled_status(frame)
 
     def keep_job(self, worker: WorkerBase) -> None:
         """Hold a background job (an export, a comparison) until one started after it has
@@ -385,6 +386,7 @@ class MainWindow(QMainWindow):
     show_precomputing = docks.show_precomputing
     show_solve_status = docks.show_solve_status
     show_solver_failure = docks.show_solver_failure
+    show_settling = docks.show_settling
     show_fps = docks.show_fps
 
     # --- window events ------------------------------------------------------------------------

@@ -81,6 +81,7 @@ class _Signals(QObject):
     frame = Signal(object)
     failed = Signal(str)
     poses = Signal(int, object)  # generation, {key: vertices}
+    settling = Signal(int)  # generation: a settled solve began (its frame ends it)
 
 
 class SolverWorker(QThread):
@@ -288,6 +289,7 @@ class SolverWorker(QThread):
         """Solve the current request from the problem's own start, as the command line
         does; the result is the state's final picture unless a newer request came."""
         seq, value = self._current
+        self.signals.settling.emit(generation)
         res = self._solve_once(value, None, None, interrupt=interrupt)
         if interrupt is not None and interrupt():
             return  # gave way: the newer request follows, and settles in its turn
