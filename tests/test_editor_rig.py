@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
-from PySide6.QtCore import QEvent, QPointF, Qt
-from PySide6.QtGui import QKeyEvent, QMouseEvent
+from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
+from PySide6.QtGui import QHelpEvent, QKeyEvent, QMouseEvent
 from PySide6.QtTest import QTest
-from PySide6.QtWidgets import QApplication
+from PySide6.QtWidgets import QApplication, QToolTip
 
 from ebd.project.bones import end_point, forward, rotate
 from ebd.project.channels import BONE, HANDLE, PIN
@@ -205,6 +205,14 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
         "Object 1", "Object 2", "Object 3"]
     first, second = (0, (HANDLE, 0)), (1, (HANDLE, 0))
     assert [c for _, c in sheet.rows if c is not None][:3] == [first, second, (1, (HANDLE, 1))]
+    # each row says its object too, for when the heading has scrolled away; the label's
+    # tooltip is the whole name
+    assert [label for label, c in sheet.rows if c is not None][:3] == [
+        "1: handle 1", "2: handle 1", "2: handle 2"]
+    y = sheet.key_point((second, 0)).y()
+    QApplication.sendEvent(sheet, QHelpEvent(QEvent.ToolTip, QPoint(10, int(y)),
+                                             sheet.mapToGlobal(QPoint(10, int(y)))))
+    assert QToolTip.text() == "2: handle 1"
     assert frames_of(w, first) == [] and sheet.keys[first] == {0: "linear", 10: "linear"}
     a, b = sheet.key_point((first, 10)), sheet.key_point((second, 20))
     sheet_event(sheet, "press", a + QPointF(-8, -8))

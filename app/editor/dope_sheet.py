@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
-from PySide6.QtWidgets import QSizePolicy, QWidget
+from PySide6.QtWidgets import QSizePolicy, QToolTip, QWidget
 
 from ebd.project.keying import KeyId
 
@@ -124,7 +124,8 @@ class DopeSheet(QWidget):
             elif row % 2:
                 p.fillRect(QRectF(0, top, w, self.ROW), QColor(46, 46, 52))
             p.setPen(QColor(240, 240, 240) if channel is None else QColor(210, 210, 210))
-            p.drawText(QRectF(6, top, self.LABELS - 8, self.ROW), Qt.AlignVCenter, label)
+            shown = p.fontMetrics().elidedText(label, Qt.ElideRight, self.LABELS - 8)
+            p.drawText(QRectF(6, top, self.LABELS - 8, self.ROW), Qt.AlignVCenter, shown)
             for f, easing in self.keys.get(channel, {}).items():
                 shown = f + self._drag_by if (channel, f) in self.selected else f
                 x, y = self.x_of(shown), self.y_of(row)
@@ -194,7 +195,14 @@ class DopeSheet(QWidget):
 
     def event(self, event) -> bool:  # noqa: D401 - Qt API
         """Take Delete and Ctrl+C, V and A before the window's shortcuts (Delete deletes
-        the selected handles there)."""
+        the selected handles there); a row's whole name as the tooltip of its label."""
+        if event.type() == QEvent.ToolTip:
+            row = int((event.pos().y() - self.RULER) // self.ROW)
+            if event.pos().x() < self.LABELS and 0 <= row < len(self.rows):
+                QToolTip.showText(event.globalPos(), self.rows[row][0], self)
+            else:
+                QToolTip.hideText()
+            return True
         if event.type() == QEvent.ShortcutOverride and (
                 event.key() in (Qt.Key_Delete, Qt.Key_Backspace) or (
                     event.modifiers() & Qt.ControlModifier

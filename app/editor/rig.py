@@ -124,8 +124,8 @@ class RigController:
         for i, o in enumerate(s.objects):
             if several:
                 rows.append((f"Object {i + 1}", None))
-            indent = "  " if several else ""
-            rows += [(indent + (c[1] if c[0] == BONE else keying.channel_name(c)), (i, c))
+            prefix = f"{i + 1}: " if several else ""  # still named when scrolled apart
+            rows += [(prefix + (c[1] if c[0] == BONE else keying.channel_name(c)), (i, c))
                      for c in keying.channel_rows(o)]
             for k in keying.object_keys(o, s.interpolation):
                 keys.setdefault((i, k.channel), {})[k.frame] = k.easing.kind
