@@ -339,6 +339,15 @@ def test_the_middle_pin_at_the_benchmarks_scale_is_fold_free(bench):
     assert out.flipped == 0 and out.fold_free is True and out.extra.get("swirled") is True
 
 
+def test_the_twisted_ellipse_at_the_benchmarks_scale_is_fold_free(bench):
+    """The ellipse pulled and twisted by four handles without angles, at the benchmark's
+    1,550 vertices: untangling its folding map finds no fold-free map, the path from the
+    rest mesh does."""
+    g = bench.ellipse_twist(1.0)
+    out = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets)
+    assert out.flipped == 0 and out.fold_free is True and out.extra.get("continued") is True
+
+
 def test_whole_turns_of_a_swirled_pin_give_the_same_picture(bench, monkeypatch):
     """A pin of 540 degrees holds its one-ring where one of 180 does, and is swirled by
     180 (solver.deform.nearest_turn): the same mesh (to a millionth of a pixel: the two
