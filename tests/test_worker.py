@@ -149,3 +149,26 @@ def test_the_settled_picture_is_fold_free_and_the_command_lines(qtbot, monkeypat
     assert last.fold_free is True and len(last.flipped) == 0
     assert np.array_equal(last.vertices, cold.vertices)
     w.stop()
+
+
+def test_a_pose_solve_gives_way_to_a_newer_request(qtbot):
+    """The poses (onion skin, playback) solve with the thread's interrupt: a request that
+    arrives during one (a fold-free settle can take seconds) cuts it short, nothing is
+    sent, and the poses are asked again afterwards."""
+    w = SolverWorker()
+    calls = []
+
+    class Prepared:
+        def solve(self, targets, angles=None, interrupt=None):
+            calls.append(interrupt)
+            w._target = ("a drag", targets)  # the newer request, mid-solve
+            assert interrupt()
+            return type("Result", (), {"vertices": np.zeros((3, 2))})()
+    w._prepared = Prepared()
+    sent = []
+    w.signals.poses.connect(lambda generation, out: sent.append(out))
+    poses = {"frame 3": (REST, None), "frame 4": (REST + 1, None)}
+    w._solve_poses(poses, 0)
+    QApplication.processEvents()
+    assert len(calls) == 1 and calls[0] is not None and not sent
+    assert w._poses == poses

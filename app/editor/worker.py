@@ -301,12 +301,15 @@ class SolverWorker(QThread):
             return
         out = {}
         for key, (targets, angles) in poses.items():
+            res = None
+            if not self._pending():  # a newer request cuts a long (fold-free) solve short
+                res = self._prepared.solve(targets, angles, interrupt=self._pending)
             if self._pending():
                 with self._cond:  # give way, and ask again afterwards
                     if self._poses is None:
                         self._poses = poses
                 return
-            out[key] = self._prepared.solve(targets, angles).vertices
+            out[key] = res.vertices
         self.signals.poses.emit(generation, out)
 
     def _accept(self, res, generation: int, seq: int, final: bool, emit: bool = True) -> None:
