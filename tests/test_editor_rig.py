@@ -270,6 +270,16 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     w.doc.undo_stack.undo()  # the object back
     typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
     assert frames_of(w, first) == [0, 2, 4, 12] and frames_of(w, second) == [0, 12, 14, 22]
+    # scrolled down, the frame ruler stays at the top of the rows in view, and scrubs there
+    bar = sheet.parentWidget().parentWidget().verticalScrollBar()
+    qtbot.waitUntil(lambda: bar.maximum() > 0)
+    bar.setValue(bar.maximum())
+    top = sheet.ruler_top()
+    assert top == bar.maximum() > 0
+    sheet_event(sheet, "press", QPointF(sheet.x_of(7), top + 5))
+    sheet_event(sheet, "release", QPointF(sheet.x_of(7), top + 5))
+    assert w.timeline.bar.frame == 7
+    shot(w, tmp_path, "rig-dope-sheet-scrolled.png")
 
 
 def plot_event(plot, kind: str, pos: QPointF) -> None:

@@ -4,8 +4,9 @@ naming the object, where there are several), its keys as marks over the frames.
 Click a key to select it (Shift adds or removes it), drag on empty rows for a box
 selection, drag a selected key to move the selection in time; Delete deletes the
 selected keys, Ctrl+C and Ctrl+V copy them and paste them at the playhead. A press on
-the ruler scrubs. The widget only shows and selects: the edits are signals, which the rig
-controller (:mod:`ebd.editor.rig`) makes undo steps of.
+the ruler scrubs; the ruler stays at the top of the rows in view. The widget only shows
+and selects: the edits are signals, which the rig controller (:mod:`ebd.editor.rig`)
+makes undo steps of.
 """
 from __future__ import annotations
 
@@ -60,6 +61,15 @@ class DopeSheet(QWidget):
         f = (x - self.LABELS - 8) / span * max(self.n_frames - 1, 1)
         return int(min(max(round(f), 0), self.n_frames - 1))
 
+    def ruler_top(self) -> float:
+        """Where the frame ruler is drawn: at the top of the part of the sheet in view, so
+        that it stays in sight as the rows scroll."""
+        return float(self.visibleRegion().boundingRect().top())
+
+    def in_ruler(self, pos: QPointF) -> bool:
+        top = self.ruler_top()
+        return top <= pos.y() < top + self.RULER
+
     def y_of(self, row: int) -> float:
         return self.RULER + self.ROW * (row + 0.5)
 
@@ -70,7 +80,7 @@ class DopeSheet(QWidget):
 
     def key_under(self, pos: QPointF) -> KeyId | None:
         row = int((pos.y() - self.RULER) // self.ROW)
-        if not 0 <= row < len(self.rows) or pos.x() < self.LABELS:
+        if not 0 <= row < len(self.rows) or pos.x() < self.LABELS or self.in_ruler(pos):
             return None
         channel = self.rows[row][1]
         near = [f for f in self.keys.get(channel, {})
@@ -109,14 +119,6 @@ class DopeSheet(QWidget):
         p.setRenderHint(QPainter.Antialiasing)
         w, h = self.width(), self.height()
         p.fillRect(self.rect(), QColor(40, 40, 44))
-        p.fillRect(QRectF(0, 0, w, self.RULER), QColor(56, 56, 62))
-        step = max(1, self.n_frames // 24)
-        p.setPen(QPen(QColor(110, 110, 120), 1))
-        for f in range(0, self.n_frames, step):
-            x = self.x_of(f)
-            p.drawLine(QPointF(x, self.RULER - 5), QPointF(x, self.RULER - 1))
-            if f % (step * 4) == 0:
-                p.drawText(QPointF(x + 2, self.RULER - 6), str(f))
         for row, (label, channel) in enumerate(self.rows):
             top = self.RULER + self.ROW * row
             if channel is None:  # a heading: the object the rows below belong to
@@ -136,6 +138,15 @@ class DopeSheet(QWidget):
                            else QColor(*EASING_COLOURS.get(easing, (200, 160, 60))))
                 p.setPen(QPen(QColor(255, 255, 255) if chosen else QColor(20, 20, 20), 1))
                 p.drawPolygon(mark)
+        top = self.ruler_top()  # over the rows scrolled under it
+        p.fillRect(QRectF(0, top, w, self.RULER), QColor(56, 56, 62))
+        step = max(1, self.n_frames // 24)
+        p.setPen(QPen(QColor(110, 110, 120), 1))
+        for f in range(0, self.n_frames, step):
+            x = self.x_of(f)
+            p.drawLine(QPointF(x, top + self.RULER - 5), QPointF(x, top + self.RULER - 1))
+            if f % (step * 4) == 0:
+                p.drawText(QPointF(x + 2, top + self.RULER - 6), str(f))
         x = self.x_of(self.frame)
         p.setPen(QPen(QColor(80, 180, 255), 2))
         p.drawLine(QPointF(x, 0), QPointF(x, h))
@@ -150,7 +161,7 @@ class DopeSheet(QWidget):
         if event.button() != Qt.LeftButton:
             return
         pos = event.position()
-        if pos.y() < self.RULER:
+        if self.in_ruler(pos):
             self.scrubbed.emit(self.frame_at(pos.x()))
             return
         key = self.key_under(pos)
@@ -172,7 +183,7 @@ class DopeSheet(QWidget):
         if not event.buttons() & Qt.LeftButton:
             return
         pos = event.position()
-        if pos.y() < self.RULER and self._press is None and self._drag_from is None:
+        if self.in_ruler(pos) and self._press is None and self._drag_from is None:
             self.scrubbed.emit(self.frame_at(pos.x()))
         elif self._drag_from is not None:
             self._drag_by = self.frame_at(pos.x()) - self._drag_from

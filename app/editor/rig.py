@@ -95,6 +95,8 @@ class RigController:
         scroll = QScrollArea()
         scroll.setWidgetResizable(True)
         scroll.setWidget(self.sheet)
+        # the ruler is drawn where the view's top is: redrawn, not scrolled away
+        scroll.verticalScrollBar().valueChanged.connect(self.sheet.update)
         col = QVBoxLayout(box)
         col.setContentsMargins(2, 2, 2, 2)
         col.addLayout(row)
