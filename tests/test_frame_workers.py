@@ -120,6 +120,19 @@ def test_frames_solved_here_while_the_worker_is_busy_are_the_serial_frames(tmp_p
         with pytest.raises(UserError, match=f"^frame {frame_workers.AHEAD + 4}: handles 1"):
             list(animating.frames_solved(job, anim, workers=workers))
 
+    def failing(solver, targets, angles):  # any error: at its frame's turn, as serially
+        if np.array_equal(targets, bad):
+            raise ValueError("handle targets must be finite")
+        return solve_posed(solver, targets, angles)
+    monkeypatch.setattr(frame_workers, "solve_posed", failing)
+    handed = []
+    with FrameWorkers(job.prepared.solver, 1) as workers:
+        monkeypatch.setattr(workers._workers[0], "ready", lambda: False)
+        with pytest.raises(ValueError, match="finite"):
+            for res in animating.frames_solved(job, anim, workers=workers):
+                handed.append(res.frame)
+    assert handed == list(range(frame_workers.AHEAD + 4))
+
 
 def test_the_command_line_on_workers_writes_what_it_writes_alone(tmp_path, monkeypatch):
     project = two_objects(tmp_path, frames=7)

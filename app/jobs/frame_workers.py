@@ -237,7 +237,7 @@ class _Done:
         self.value, self.error = None, None
         try:
             self.value = solve()
-        except UserError as exc:
+        except Exception as exc:  # noqa: BLE001 - raised at its turn, as a worker's is
             self.error = exc
 
     def result(self):
