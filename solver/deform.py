@@ -35,6 +35,7 @@ from .fold_free import (
     UNTANGLE_WORK,
     FoldFreeProblem,
     biharmonic_extension,
+    biharmonic_matrix,
     continue_from_rest,
     refine,
     swirl,
@@ -597,8 +598,8 @@ class DeformSolver:
             return solver.fixed_values(rest_targets + t * (targets - rest_targets))
 
         free, fixed = self.system.free, self.fixed
-        extensions = (biharmonic_extension(self.L, self.area, self.triangles, free, fixed),
-                      self._ring_extension(free, fixed))
+        B = biharmonic_matrix(self.L, self.area, self.triangles)
+        extensions = (biharmonic_extension(B, free, fixed), self._ring_extension(B, free, fixed))
         problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, free, fixed,
                                   held, self.system.solve_free, self.edge_length)
         out = continue_from_rest(problem, self.rest, held_at, extensions,
@@ -608,11 +609,11 @@ class DeformSolver:
             return None
         return problem.vertices(out.u)
 
-    def _ring_extension(self, free: np.ndarray, fixed: np.ndarray
+    def _ring_extension(self, B: sp.csr_matrix, free: np.ndarray, fixed: np.ndarray
                         ) -> Callable[[np.ndarray], np.ndarray]:
         """The free vertices' move (F, 2) for a move (K, 2) of the ``fixed`` ones: each
         handle's one-ring moves with the handle (a free neighbour of several, with the
-        nearest at rest), the rest by the biharmonic extension
+        nearest at rest), the rest by the biharmonic extension of the matrix ``B``
         (:func:`ebd.solver.fold_free.biharmonic_extension`), which is smooth at a moved
         vertex where the harmonic one is not. A single moved vertex squeezes the triangles
         around it most: on the twisted ellipse the path's step is bound there, and moving
@@ -624,9 +625,8 @@ class DeformSolver:
         position[fixed] = np.arange(len(fixed))
         owner = position[hv[np.argmin(gaps, axis=1)]]  # the fixed vertex each follows
         others = np.setdiff1d(free, ring)
-        inner = (biharmonic_extension(self.L, self.area, self.triangles, others,
-                                      np.concatenate([fixed, ring])) if len(others)
-                 else None)
+        inner = (biharmonic_extension(B, others, np.concatenate([fixed, ring]))
+                 if len(others) else None)
         slot = np.full(len(self.rest), -1)
         slot[free] = np.arange(len(free))
         at_ring, at_others = slot[ring], slot[others]

@@ -469,15 +469,20 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
                  preconditioner_at=preconditioner_at)
 
 
-def biharmonic_extension(L: sp.spmatrix, area: np.ndarray, triangles: np.ndarray,
-                         free: np.ndarray, fixed: np.ndarray
+def biharmonic_matrix(L: sp.spmatrix, area: np.ndarray, triangles: np.ndarray
+                      ) -> sp.csr_matrix:
+    """The biharmonic energy's matrix ``L M^-1 L`` (``L`` the cotangent system, ``M`` the
+    lumped vertex areas: a third of each triangle's ``area``)."""
+    mass = np.bincount(triangles.ravel(), np.repeat(area / 3.0, 3), L.shape[0])
+    return (L @ sp.diags(1.0 / mass) @ L).tocsr()
+
+
+def biharmonic_extension(B: sp.csr_matrix, free: np.ndarray, fixed: np.ndarray
                          ) -> Callable[[np.ndarray], np.ndarray]:
     """For a move (K, 2) of the ``fixed`` vertices, the ``free`` vertices' move (F, 2) of
-    least biharmonic energy ``u^T L M^-1 L u`` (``L`` the cotangent system, ``M`` the
-    lumped vertex areas: a third of each triangle's ``area``): smooth even at a single
-    moved vertex, where the harmonic one bends sharply."""
-    mass = np.bincount(triangles.ravel(), np.repeat(area / 3.0, 3), L.shape[0])
-    rows = (L @ sp.diags(1.0 / mass) @ L).tocsr()[free]
+    least biharmonic energy ``u^T B u`` (:func:`biharmonic_matrix`): smooth even at a
+    single moved vertex, where the harmonic one bends sharply."""
+    rows = B[free]
     factor = Factor(rows[:, free], "the free vertices' biharmonic system")
     coupling = rows[:, fixed].tocsr()
 
@@ -505,6 +510,7 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
     a step shrinks below :data:`CONTINUE_LEAST` of the path, or the path stalls
     (:data:`CONTINUE_WINDOW`). A function of its arguments alone."""
     u, now = rest[problem.free].copy(), rest[problem.fixed].copy()
+    held_now = problem.with_held(now)  # the problem with the fixed vertices where they are
     t, dt, iterations = 0.0, 1.0, 0
     reached = [0.0]  # t before each try
     for _ in range(CONTINUE_STEPS):
@@ -517,8 +523,7 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
         t_next = min(1.0, t + dt)
         target = held_at(t_next)
         move = target - now
-        f = np.empty_like(rest)
-        f[problem.free], f[problem.fixed] = u, now
+        f = held_now.vertices(u)
         bound, full = -1.0, None
         for extend in extensions:
             candidate = np.zeros_like(rest)
@@ -532,7 +537,8 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
                 return Outcome(u, iterations, False)
             continue
         u, now, t = u + full[problem.free], target, t_next
-        out = refine(problem.with_held(now), u, energy, curvature, interrupt, CONTINUE_REFINE)
+        held_now = problem.with_held(now)
+        out = refine(held_now, u, energy, curvature, interrupt, CONTINUE_REFINE)
         u, iterations = out.u, iterations + out.iterations
         if out.interrupted:
             return Outcome(u, iterations, False, True)

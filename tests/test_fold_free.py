@@ -385,7 +385,8 @@ def test_the_biharmonic_extension_is_a_dense_solves_and_keeps_a_translation():
     L = (Dx.T @ (Dx.multiply(area[:, None])) + Dy.T @ (Dy.multiply(area[:, None]))).tocsr()
     fixed = np.unique(np.concatenate([mesh.handles, [0, 7]]))
     free = np.setdiff1d(np.arange(len(mesh.points)), fixed)
-    extend = fold_free.biharmonic_extension(L, area, mesh.triangles, free, fixed)
+    extend = fold_free.biharmonic_extension(
+        fold_free.biharmonic_matrix(L, area, mesh.triangles), free, fixed)
     move = np.random.default_rng(4).normal(size=(len(fixed), 2)) * 10
     mass = np.zeros(len(mesh.points))
     np.add.at(mass, mesh.triangles.ravel(), np.repeat(area / 3, 3))
@@ -406,7 +407,8 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
     free, fixed = solver.system.free, solver.fixed
     centre = np.array([200.0, 200.0])
     rest = mesh.points[fixed]
-    extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, fixed)
+    extend = fold_free.biharmonic_extension(
+        fold_free.biharmonic_matrix(solver.L, solver.area, mesh.triangles), free, fixed)
     problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, mesh.triangles,
                                         free, fixed, rest, solver.system.solve_free,
                                         solver.edge_length)
@@ -439,7 +441,8 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
                                         free, held, rest,
                                         ReducedSystem(solver.L, held).solve_free,
                                         solver.edge_length)
-    extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, held)
+    extend = fold_free.biharmonic_extension(
+        fold_free.biharmonic_matrix(solver.L, solver.area, mesh.triangles), free, held)
     out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + t * (
         mirrored - rest), [extend], energy, 2.0)
     assert not out.converged and not out.interrupted
@@ -455,7 +458,8 @@ def test_a_continuation_that_hardly_moves_gives_up_early(monkeypatch):
     problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, mesh.triangles,
                                         free, fixed, rest, solver.system.solve_free,
                                         solver.edge_length)
-    extend = fold_free.biharmonic_extension(solver.L, solver.area, mesh.triangles, free, fixed)
+    extend = fold_free.biharmonic_extension(
+        fold_free.biharmonic_matrix(solver.L, solver.area, mesh.triangles), free, fixed)
     steps = []
     refine = fold_free.refine
 
