@@ -78,8 +78,12 @@ class DopeSheet(QWidget):
         row = [c for _, c in self.rows].index(key[0])
         return QPointF(self.x_of(key[1]), self.y_of(row))
 
+    def row_at(self, y: float) -> int:
+        """The row at height ``y`` (out of range above or below the rows)."""
+        return int((y - self.RULER) // self.ROW)
+
     def key_under(self, pos: QPointF) -> KeyId | None:
-        row = int((pos.y() - self.RULER) // self.ROW)
+        row = self.row_at(pos.y())
         if not 0 <= row < len(self.rows) or pos.x() < self.LABELS or self.in_ruler(pos):
             return None
         channel = self.rows[row][1]
@@ -208,7 +212,7 @@ class DopeSheet(QWidget):
         """Take Delete and Ctrl+C, V and A before the window's shortcuts (Delete deletes
         the selected handles there); a row's whole name as the tooltip of its label."""
         if event.type() == QEvent.ToolTip:
-            row = int((event.pos().y() - self.RULER) // self.ROW)
+            row = self.row_at(event.pos().y())
             if event.pos().x() < self.LABELS and 0 <= row < len(self.rows):
                 QToolTip.showText(event.globalPos(), self.rows[row][0], self)
             else:

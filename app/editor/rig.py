@@ -29,6 +29,11 @@ from ebd.project.easing import Easing
 from ebd.project.edits import EditState
 
 
+def row_name(channel) -> str:
+    """A channel's row in the dope sheet: a bone by its name, a handle or pin by number."""
+    return channel[1] if channel[0] == BONE else keying.channel_name(channel)
+
+
 def identity(obj) -> tuple:
     """What tells an object from the others while keys copied from it wait to be pasted:
     its outline and its handles' rest points."""
@@ -127,8 +132,7 @@ class RigController:
             if several:
                 rows.append((f"Object {i + 1}", None))
             prefix = f"{i + 1}: " if several else ""  # still named when scrolled apart
-            rows += [(prefix + (c[1] if c[0] == BONE else keying.channel_name(c)), (i, c))
-                     for c in keying.channel_rows(o)]
+            rows += [(prefix + row_name(c), (i, c)) for c in keying.channel_rows(o)]
             for k in keying.object_keys(o, s.interpolation):
                 keys.setdefault((i, k.channel), {})[k.frame] = k.easing.kind
         if [c for _, c in rows] != [c for _, c in self.sheet.rows]:
@@ -162,7 +166,7 @@ class RigController:
             self.curves.show_key(None, "")
             return
         after = keying.next_key(o, key, s.interpolation)
-        name = key[0][1] if key[0][0] == BONE else keying.channel_name(key[0])
+        name = row_name(key[0])
         if len(s.objects) > 1:
             name = f"object {picked[0] + 1}, {name}"
         span = f"frame {key[1]} to {after.frame}" if after else f"frame {key[1]} (the last key)"
@@ -220,7 +224,7 @@ class RigController:
         first = min(f for ids in chosen.values() for _, f in ids)
         self.clip = [(identity(s.objects[i]),
                       dataclasses.replace(k, frame=k.frame + min(f for _, f in ids) - first))
-                     for i, ids in sorted(chosen.items())
+                     for i, ids in chosen.items()
                      for k in keying.copy_keys(s.objects[i], ids, s.interpolation)]
         self.w.note(f"Copied {len(self.clip)} keys")
 

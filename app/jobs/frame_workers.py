@@ -193,15 +193,9 @@ class FrameWorkers:
         ``frames`` now, so that they are solved while this process does other work."""
         if not self._workers:
             raise RuntimeError("these frame workers are closed")
-        self._run = _Run(self._workers, request_at, frames, self._solve_here)
+        self._run = _Run(self._workers, request_at, frames,
+                         lambda targets, angles: solve_posed(self._solver, targets, angles))
         self._run.deal()
-
-    def _solve_here(self, targets: np.ndarray, angles: np.ndarray | None):
-        """A frame's solve in this process, as a worker solves it."""
-        try:
-            return solve_posed(self._solver, targets, angles)
-        except Exception as exc:  # noqa: BLE001 - raised as a worker's would be
-            raise_as_here(exc)
 
     def solve_frames(self, request_at: Callable[[int], Request],
                      frames: range) -> Iterator[FrameResult]:
@@ -230,8 +224,9 @@ class FrameWorkers:
 
 
 class _Done:
-    """A frame solved here ahead of its turn: its result, or the error its solve raised,
-    raised at its turn (so that the error names that frame)."""
+    """A frame solved here ahead of its turn (as a worker solves it): its result, or the
+    error its solve raised, raised at its turn as a worker's is (so that the error names
+    that frame)."""
 
     def __init__(self, solve: Callable[[], object]):
         self.value, self.error = None, None
@@ -242,7 +237,7 @@ class _Done:
 
     def result(self):
         if self.error is not None:
-            raise self.error
+            raise_as_here(self.error)
         return self.value
 
 

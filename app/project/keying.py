@@ -35,8 +35,8 @@ class EditError(ValueError):
 
 
 def channel_name(channel: Channel) -> str:
-    """A channel as the dope sheet's row names it: handles and pins counted from 1, a bone
-    by its name."""
+    """A channel as messages name it: ``handle 2``, ``pin 1`` (counted from 1, as the dope
+    sheet's rows), ``bone arm``."""
     kind, which = channel
     return f"{kind} {which + 1}" if kind in (HANDLE, PIN) else f"{kind} {which}"
 
