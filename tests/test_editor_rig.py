@@ -279,6 +279,22 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     sheet_event(sheet, "press", QPointF(sheet.x_of(7), top + 5))
     sheet_event(sheet, "release", QPointF(sheet.x_of(7), top + 5))
     assert w.timeline.bar.frame == 7
+    # and under it, the heading of the object whose rows are in view; a press there takes
+    # no key of the row it covers
+    row, y = sheet.sticky_heading()
+    first = sheet.rows[sheet.row_at(top + sheet.RULER)][0]
+    assert y == top + sheet.RULER and sheet.rows[row][0] == f"Object {first.split(':')[0]}"
+    sheet.select(set())
+    for f in (0, 12, 14, 22):
+        sheet_event(sheet, "press", QPointF(sheet.x_of(f), y + sheet.ROW / 2))
+        sheet_event(sheet, "release", QPointF(sheet.x_of(f), y + sheet.ROW / 2))
+    assert sheet.selected == set()
+    # half-way past the second object's heading, the first's is pushed up by it
+    second_heading = [r for r, (_, c) in enumerate(sheet.rows) if c is None][1]
+    bar.setValue(int(sheet.ROW * (second_heading - 0.5)))
+    assert sheet.ruler_top() == bar.value()
+    assert sheet.sticky_heading() == (0, sheet.RULER + sheet.ROW * (second_heading - 1))
+    bar.setValue(bar.maximum())
     shot(w, tmp_path, "rig-dope-sheet-scrolled.png")
 
 

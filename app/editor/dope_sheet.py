@@ -4,7 +4,8 @@ naming the object, where there are several), its keys as marks over the frames.
 Click a key to select it (Shift adds or removes it), drag on empty rows for a box
 selection, drag a selected key to move the selection in time; Delete deletes the
 selected keys, Ctrl+C and Ctrl+V copy them and paste them at the playhead. A press on
-the ruler scrubs; the ruler stays at the top of the rows in view. The widget only shows
+the ruler scrubs; the ruler stays at the top of the rows in view, and under it the
+heading of the object whose rows are in view. The widget only shows
 and selects: the edits are signals, which the rig controller (:mod:`ebd.editor.rig`)
 makes undo steps of.
 """
@@ -70,6 +71,26 @@ class DopeSheet(QWidget):
         top = self.ruler_top()
         return top <= pos.y() < top + self.RULER
 
+    def sticky_heading(self) -> tuple[int, float] | None:
+        """The heading kept in sight under the ruler as its object's rows scroll, and its
+        top: (row, y), pushed up by the next heading as that one arrives; None at the top."""
+        under = self.ruler_top() + self.RULER
+        if under <= self.RULER:
+            return None
+        first = self.row_at(under)
+        headings = [r for r, (_, c) in enumerate(self.rows) if c is None]
+        above = [r for r in headings if r <= first]
+        if not above:
+            return None
+        below = [r for r in headings if r > first]
+        y = under if not below else min(under, self.RULER + self.ROW * (below[0] - 1))
+        return above[-1], y
+
+    def in_heading(self, pos: QPointF) -> bool:
+        """Whether ``pos`` is on the heading kept under the ruler."""
+        sticky = self.sticky_heading()
+        return sticky is not None and sticky[1] <= pos.y() < sticky[1] + self.ROW
+
     def y_of(self, row: int) -> float:
         return self.RULER + self.ROW * (row + 0.5)
 
@@ -84,7 +105,8 @@ class DopeSheet(QWidget):
 
     def key_under(self, pos: QPointF) -> KeyId | None:
         row = self.row_at(pos.y())
-        if not 0 <= row < len(self.rows) or pos.x() < self.LABELS or self.in_ruler(pos):
+        if (not 0 <= row < len(self.rows) or pos.x() < self.LABELS or self.in_ruler(pos)
+                or self.in_heading(pos)):
             return None
         channel = self.rows[row][1]
         near = [f for f in self.keys.get(channel, {})
@@ -142,6 +164,12 @@ class DopeSheet(QWidget):
                            else QColor(*EASING_COLOURS.get(easing, (200, 160, 60))))
                 p.setPen(QPen(QColor(255, 255, 255) if chosen else QColor(20, 20, 20), 1))
                 p.drawPolygon(mark)
+        sticky = self.sticky_heading()
+        if sticky is not None:  # the heading of the rows in view, over those under it
+            p.fillRect(QRectF(0, sticky[1], w, self.ROW), QColor(64, 64, 76))
+            p.setPen(QColor(240, 240, 240))
+            p.drawText(QRectF(6, sticky[1], self.LABELS - 8, self.ROW), Qt.AlignVCenter,
+                       self.rows[sticky[0]][0])
         top = self.ruler_top()  # over the rows scrolled under it
         p.fillRect(QRectF(0, top, w, self.RULER), QColor(56, 56, 62))
         step = max(1, self.n_frames // 24)
@@ -213,6 +241,8 @@ class DopeSheet(QWidget):
         the selected handles there); a row's whole name as the tooltip of its label."""
         if event.type() == QEvent.ToolTip:
             row = self.row_at(event.pos().y())
+            if self.in_heading(QPointF(event.pos())):
+                row = self.sticky_heading()[0]
             if event.pos().x() < self.LABELS and 0 <= row < len(self.rows):
                 QToolTip.showText(event.globalPos(), self.rows[row][0], self)
             else:
