@@ -59,8 +59,11 @@ REFINE_ITERATIONS = 400
 #: taken afresh every this many iterations, and L-BFGS corrects it in between.
 REFACTOR_EVERY = 10
 #: The most rows (four per triangle under the barrier's threshold) and free vertices of a
-#: Woodbury update of the cotangent system; past them the preconditioner is factored.
+#: Woodbury update of the cotangent system, and the most rows per free vertex; past them
+#: the preconditioner is factored (which then costs less: the update's dense system grows
+#: as the rows' cube, a factorisation with the mesh).
 MAX_UPDATE = 800
+UPDATE_ROWS_PER_FREE = 1 / 8
 #: Past iterations L-BFGS keeps.
 MEMORY = 8
 #: The continuation from the rest mesh (:func:`continue_from_rest`): at most this many
@@ -249,9 +252,10 @@ class FoldFreeProblem:
         for the ``active`` triangles' rank-4 terms, through the columns of its inverse at
         their free vertices (solved into ``columns`` once, by free vertex, at most
         ``MAX_SCHUR_ENTRIES`` entries in all). None where the update would be larger than
-        ``MAX_UPDATE`` rows or vertices."""
+        ``MAX_UPDATE`` rows or vertices, or than ``UPDATE_ROWS_PER_FREE`` rows per free
+        vertex."""
         t, m, f = len(self.area), len(active), len(self.free)
-        if 4 * m > MAX_UPDATE:
+        if 4 * m > min(MAX_UPDATE, UPDATE_ROWS_PER_FREE * f):
             return None
         rows = (np.arange(4)[None] * t + active[:, None]).ravel()
         K = self._K[rows]  # (4m, 2F)
@@ -272,15 +276,18 @@ class FoldFreeProblem:
             for i, v in enumerate(missing):
                 columns[v] = solved[:, i]
         Z = np.stack([columns[int(v)] for v in touched], axis=1) / scale  # (F, k)
-        Kx, Ky = K[:, touched].toarray(), K[:, f + touched].toarray()
+        Kx, Ky = K[:, touched].tocsr(), K[:, f + touched].tocsr()  # 3 entries a row
         Zt = Z[touched]
-        S = Kx @ Zt @ Kx.T + Ky @ Zt @ Ky.T  # U^T B^-1 U
-        W = scipy.linalg.block_diag(*weights)
-        lu = scipy.linalg.lu_factor(np.eye(4 * m) + S @ W, check_finite=False)
+        S = (Kx @ (Kx @ Zt).T).T + (Ky @ (Ky @ Zt).T).T  # U^T B^-1 U
+        # S W, W block-diagonal: each triangle's four columns by its 4x4 block
+        SW = np.einsum("rti,tij->rtj", S.reshape(4 * m, m, 4), weights).reshape(4 * m, -1)
+        SW[np.diag_indices(4 * m)] += 1.0
+        lu = scipy.linalg.lu_factor(SW, overwrite_a=True, check_finite=False)
 
         def solve(r: np.ndarray) -> np.ndarray:
             y = self.precondition(r) / scale
-            w = W @ scipy.linalg.lu_solve(lu, K @ np.concatenate([y[:, 0], y[:, 1]]))
+            x = scipy.linalg.lu_solve(lu, K @ np.concatenate([y[:, 0], y[:, 1]]))
+            w = np.einsum("tij,tj->ti", weights, x.reshape(m, 4)).ravel()
             return y - np.stack([Z @ (Kx.T @ w), Z @ (Ky.T @ w)], axis=1)
         return solve
 

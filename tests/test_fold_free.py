@@ -247,15 +247,21 @@ def test_untangling_and_refinement_reach_a_generic_minimiser():
 
 
 
-def test_the_updated_preconditioner_solves_as_the_factored_one():
+def test_the_updated_preconditioner_solves_as_the_factored_one(monkeypatch):
     """The cotangent system's factor updated for the barrier's triangles (Woodbury) solves
-    as a factorisation of the same matrix; a column of the inverse is solved once."""
+    as a factorisation of the same matrix; a column of the inverse is solved once. Past
+    one row (four a triangle) for every 8 free vertices, the solver is factored instead."""
     solver, problem, u0 = tiny_problem()
     rng = np.random.default_rng(3)
     active = np.flatnonzero(rng.random(len(solver.area)) < 0.2)
     weights = np.stack([m @ m.T for m in rng.normal(size=(len(active), 4, 4))])
     scale = 0.7
-    r = rng.normal(size=(len(solver.system.free), 2))
+    free = len(solver.system.free)
+    few = len(active[:free // 32])
+    assert problem.updated_solver(scale, active[:few], weights[:few], {}) is not None
+    assert problem.updated_solver(scale, active[:few + 1], weights[:few + 1], {}) is None
+    monkeypatch.setattr(fold_free, "UPDATE_ROWS_PER_FREE", float("inf"))
+    r = rng.normal(size=(free, 2))
     factored = problem.hessian_solver(problem.base_hessian(scale), active, weights)(r)
     columns: dict = {}
     updated = problem.updated_solver(scale, active, weights, columns)
