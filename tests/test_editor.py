@@ -81,8 +81,19 @@ def make_window(qtbot, name: str = "ebd-editor-tests") -> MainWindow:
     return w
 
 
+def forget_window_layout(name: str = "ebd-editor-tests") -> None:
+    """Drop the window layout the last editor of application ``name`` kept."""
+    name_application(name)
+    settings = QSettings()
+    settings.remove("window")
+    settings.sync()
+
+
 @pytest.fixture
 def editor(qtbot, dialogs):
+    """A window with the first layout (not the one an earlier test's window closed with:
+    its docks shown, its size), closed after the test without asking to save."""
+    forget_window_layout()
     w = make_window(qtbot)
     yield w
     w.doc.undo_stack.setClean()

@@ -137,3 +137,38 @@ def test_a_scrub_from_a_key_leaves_the_key_and_shows_the_frame(editor, qtbot, tm
     assert np.allclose(s.scene_targets(), s.scene_targets_at(4))
     assert w.wait_converged()
     assert np.abs(w.canvas.vertices - settled_solve(w, 4)).max() <= 0.25
+
+
+def test_a_new_file_starts_paused_at_frame_0_without_auto_key(editor, qtbot, tmp_path,
+                                                              dialogs):
+    """What one file's session chose (the frame, playback, Auto-Key, the dope sheet's
+    scroll) does not carry over into the next file opened, whose pose stays as saved; a
+    timeline made shorter brings the current frame within it."""
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    w.rig.show_docks()
+    w.timeline.set_frame(23)
+    w.rig.auto_key_action.setChecked(True)
+    w.timeline.play.setChecked(True)
+    assert w.playback.playing
+    short = tmp_path / "short"
+    short.mkdir()
+    doc = json.loads(three_squares(short).read_text())
+    doc["animation"]["frames"] = 21  # its keys end at 20
+    (short / "three.ebd.json").write_text(json.dumps(doc))
+    assert w.open_path(short / "three.ebd.json"), dialogs.messages
+    assert w.current_frame == 0 and w.timeline.bar.frame == 0
+    assert w.timeline.frame.value() == 0
+    assert not w.playback.playing and not w.timeline.play.isChecked()
+    assert not w.timeline.timer.isActive()
+    assert not w.rig.auto_key_action.isChecked()
+    assert w.rig.scroll.verticalScrollBar().value() == 0
+    assert w.timeline.play_range(21) == (0, 20, "loop")
+    assert not w.doc.dirty
+    assert np.allclose(w.doc.state.scene_targets(),
+                       [p for handles in HANDLES for p in handles])
+    # a shorter timeline: the playhead, and with it the current frame, at its last frame
+    w.timeline.set_frame(6)
+    w.timeline.length.setValue(4)
+    assert w.timeline.bar.frame == w.current_frame == 3

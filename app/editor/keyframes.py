@@ -13,7 +13,6 @@ class KeyframesController:
 
     def __init__(self, window: EditorWindow):
         self.w, self.doc, self.session = window, window.doc, window.session
-        self.current_frame = 0
         timeline = window.timeline
         timeline.frame_changed.connect(self.scrub)
         timeline.set_key.connect(self.set_keyframe)
@@ -23,9 +22,13 @@ class KeyframesController:
         timeline.onion.toggled.connect(lambda _: self.update_onion(request=True))
         self.session.poses_ready.connect(self.update_onion)
 
+    @property
+    def current_frame(self) -> int:
+        """The playhead's frame (kept within the timeline as its length changes)."""
+        return self.w.timeline.bar.frame
+
     def scrub(self, frame: int) -> None:
         """Show a frame: the handle targets interpolated between the keyframes."""
-        self.current_frame = frame
         s = self.doc.state
         self.w.timeline.del_button.setEnabled(s.has_keyframe(frame))
         if self.doc.mode == "deform" and s.show_frame(frame):

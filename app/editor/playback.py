@@ -153,6 +153,10 @@ class PlaybackController(QObject):
             self.w.statusBar().showMessage(self.report, 8000)
             self.w.timeline.set_frame(self.w.timeline.bar.frame)  # the paused frame, settled
 
+    def stop(self) -> None:
+        """Stop playing without a report or a frame shown (a new document)."""
+        self.clock = None
+
     def tick(self, now: float | None = None) -> None:
         """Show the frame due now, if it is solved (without keyframes, only move the
         playhead on)."""

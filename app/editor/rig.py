@@ -78,6 +78,13 @@ class RigController:
         self.doc.state_changed.connect(self.refresh)
         self.w.timeline.frame_changed.connect(self.show_frame)
 
+    def start_over(self) -> None:
+        """A new document's rig view: Auto-Key off (a first move must not key what another
+        file's session chose), no selection, the dope sheet scrolled to its top."""
+        self.auto_key_action.setChecked(False)
+        self.sheet.select(set())
+        self.scroll.verticalScrollBar().setValue(0)
+
     def show_docks(self, on: bool = True) -> None:
         """Bring the dope sheet and the curve editor to the front (the Bones tool does)."""
         if on:
@@ -97,7 +104,7 @@ class RigController:
         for widget in (auto, self.copy_pose_button, self.paste_pose_button):
             row.addWidget(widget)
         row.addStretch(1)
-        scroll = QScrollArea()
+        self.scroll = scroll = QScrollArea()
         scroll.setWidgetResizable(True)
         scroll.setWidget(self.sheet)
         # the ruler is drawn where the view's top is: redrawn, not scrolled away

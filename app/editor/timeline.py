@@ -210,6 +210,19 @@ class TimelinePanel(QWidget):
         self.bar.update()
         self.frame_changed.emit(f)
 
+    def start_over(self) -> None:
+        """A new document's timeline: paused, at frame 0, playing over the whole range;
+        nothing emitted (the document's own pose stays as it was opened)."""
+        with signals_blocked(self.play, self.frame, self.range_in, self.range_out):
+            self.play.setChecked(False)
+            self._play(False)
+            self.frame.setValue(0)
+            self.range_in.setValue(0)
+            self.range_out.setValue(self.range_out.maximum())
+        self._step = 1
+        self.bar.frame = 0
+        self.bar.update()
+
     def _play(self, on: bool) -> None:
         self.play.setText("Pause" if on else "Play")
         if on:

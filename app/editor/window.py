@@ -272,7 +272,12 @@ class MainWindow(QMainWindow):
             self.canvas.update()
 
     def _image_changed(self) -> None:
+        """A new document: nothing of the last one's session carried over (its playback,
+        frame, Auto-Key or figures)."""
         self.session.image_changed()
+        self.playback.stop()
+        self.timeline.start_over()
+        self.rig.start_over()
         for panel in (self.deform_panel, self.resize_panel):  # the old image's figures
             panel.info.clear()
         self.canvas.set_image(self.doc.image)
