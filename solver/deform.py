@@ -74,7 +74,16 @@ MERGE_TOLERANCE = 1e-6
 
 class HandleConflict(ValueError):
     """Handles that hold one mesh vertex but ask different things of it; the message names
-    them by number (from 1)."""
+    them by number (from 1), ``pair`` by index (from 0) in the object ``part`` (None: the
+    solver's own handles)."""
+
+    def __init__(self, message: str, pair: tuple[int, int] | None = None,
+                 part: int | None = None):
+        super().__init__(message)
+        self.pair, self.part = pair, part
+
+    def __reduce__(self):  # from a frame worker's process, whole
+        return type(self), (str(self), self.pair, self.part)
 
 
 #: The methods whose settled map is made fold-free where it folds (solver.fold_free).
@@ -253,7 +262,7 @@ class DeformSolver:
                 a, b = int(given[0]), int(given[np.argmax(apart > MERGE_TOLERANCE)])
                 raise HandleConflict(f"handles {a + 1} and {b + 1} hold one mesh vertex but "
                                      f"{what}: move them apart, make them agree, or make the "
-                                     "mesh finer")
+                                     "mesh finer", (a, b))
 
     def _set_angles(self, angles: np.ndarray | None) -> None:
         """Turn the one-ring of every angled handle rigidly by its angle, and set up the

@@ -128,7 +128,7 @@ class SceneSolver:
         except HandleConflict as exc:
             if len(self.parts) == 1:
                 raise
-            raise HandleConflict(f"object {index + 1}: {exc}") from None
+            raise HandleConflict(f"object {index + 1}: {exc}", exc.pair, index) from None
 
     def draw_order(self, depths: np.ndarray) -> np.ndarray:
         """The triangles' order back to front for handle ``depths`` (H,) in part order

@@ -297,6 +297,10 @@ def test_a_refused_solve_in_the_editor_reaches_the_status_bar_and_keeps_the_pict
                         in w.statusBar().currentMessage(), timeout=10000)
         assert w.worker.isRunning() and len(w.mesh.handles) == 2
         assert np.array_equal(c.vertices, picture)  # the last good picture stays
+        # and, after the message gives way to another, that it is not this state's
+        w.statusBar().showMessage("another note")
+        assert w.status_iter.text().startswith("not solved")
+        assert "handles 1 and 3 hold one mesh vertex" in w.status_iter.toolTip()
         before = w.doc.snapshot()  # handle 3 moved as handle 1 was: they agree
         state.targets[2] = tuple(np.add(state.rest[2], np.subtract(state.targets[0],
                                                                    state.rest[0])))
@@ -305,6 +309,7 @@ def test_a_refused_solve_in_the_editor_reaches_the_status_bar_and_keeps_the_pict
                         timeout=10000)
         assert w.wait_converged()
         assert np.abs(c.vertices - picture).max() <= 1e-6  # the same state's picture
+        assert "converged" in w.status_iter.text() and not w.status_iter.toolTip()
     finally:
         w.doc.undo_stack.setClean()
         w.close()

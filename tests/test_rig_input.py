@@ -205,3 +205,28 @@ def test_handles_on_one_vertex_turned_apart_by_keys_name_the_frame(tmp_path):
     one_line_error(*run_cli("animate", project, "-o", tmp_path / "out.gif"),
                    "frame 1:", "different angles")
     assert not (tmp_path / "out.gif").exists()
+
+
+def test_a_handle_on_a_bone_pulled_apart_from_it_says_so(tmp_path, monkeypatch):
+    """A handle nearer a bone's point than any other mesh vertex shares that vertex: where
+    the bone turns and the handle holds, the one line names the handle and the bone, not
+    a bone point by a handle number the user never made; the same from frame workers."""
+    from ebd.jobs import animating
+
+    bones = two_bones({(0, "angle"): 30.0})
+    handle = [{"rest": [185.6, 150.4], "target": [185.6, 150.4]}]
+    project = limb_project(tmp_path, bones, (), handle)
+    line = one_line_error(*run_cli("deform", project, "-o", tmp_path / "out.png"))
+    assert "handle 1 lies on a bone" in line and "move the handle off the bone" in line
+    assert not (tmp_path / "out.png").exists()
+    # at rest the two agree: no refusal
+    project = limb_project(tmp_path, TWO, (), handle)
+    assert run_cli("deform", project, "-o", tmp_path / "out.png")[0] == 0
+    keys = [{"channel": "bone", "bone": "upper", "frame": f, "value": v}
+            for f, v in ((0, 0), (4, 40))]
+    project = limb_project(tmp_path, TWO, keys, handle, frames=5)
+    lines = []
+    for count in (0, 1):
+        monkeypatch.setattr(animating, "worker_count", lambda frames, vertices, n=count: n)
+        lines.append(one_line_error(*run_cli("animate", project, "-o", tmp_path / "a.gif")))
+    assert lines[0] == lines[1] and lines[0].startswith("ebd: error: frame 1: handle 1 lies on a bone")

@@ -93,6 +93,7 @@ def show_solve_status(window: EditorWindow, frame: Frame) -> None:
     """Iterations, solve time and the energy plot of a frame."""
     state = "converged" if frame.converged else "refining…"
     window.status_iter.setText(f"{counted(frame.iterations, 'iteration')}, {state}")
+    window.status_iter.setToolTip("")
     flips = len(frame.flipped) if frame.flipped is not None else 0
     folds = (f"; no fold-free map reaches these handles; {counted(flips, 'triangle')} "
              f"fold{'s' * (flips == 1)}"
@@ -112,7 +113,13 @@ def show_settling(window: EditorWindow, generation: int) -> None:
 
 
 def show_solver_failure(window: EditorWindow, message: str) -> None:
+    """Say why the solve failed, and until a solve succeeds, that the picture is not the
+    state's (the figures of the solve before would say converged)."""
+    window.throttled_status.cancel()
     window.statusBar().showMessage(f"Solver error: {message}", 15000)
+    window.status_iter.setText("not solved (hover for why)")
+    window.status_iter.setToolTip(message)
+    window.status_time.setText("")
 
 
 def show_fps(window: EditorWindow) -> None:

@@ -18,6 +18,7 @@ from ebd.io.files import AtomicFile, write_error
 from ebd.jobs.frame_workers import FrameWorkers, worker_count
 from ebd.project.timeline import Animation
 from ebd.solver.animation import FrameResult, solve_frames
+from ebd.solver.deform import HandleConflict
 
 
 def frame_renderer(job, size: tuple[int, int] | None, background: str, renderer=None):
@@ -78,6 +79,8 @@ def frames_solved(job, anim: Animation,
             res = next(results)  # to the end: the workers' run ends there, not on a close
         except StopIteration:
             return
+        except HandleConflict as exc:  # from a worker: worded as a solve here words it
+            raise UserError(f"frame {done}: {job.prepared.refusal(exc)}") from None
         except UserError as exc:  # a frame's handles that cannot be solved: name the frame
             raise UserError(f"frame {done}: {exc}") from None
         done += 1

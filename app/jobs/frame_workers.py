@@ -28,7 +28,6 @@ from ebd.exports.frames import child_setup, signals_held
 from ebd.jobs.solving_process import receive, send, send_pickled
 from ebd.render.platform import available_memory
 from ebd.solver.animation import FrameResult, Request, frame_result, frame_targets, solve_posed
-from ebd.solver.deform import HandleConflict
 from ebd.solver.linear import SingularSystemError
 
 #: Fewer vertex-frames to solve than this are solved here: starting a worker (a Python
@@ -76,9 +75,10 @@ def worker_count(frames: int, vertices: int) -> int:
 
 
 def raise_as_here(exc: BaseException):
-    """Raise a frame's solve error as a solve here raises it (through
-    :meth:`ebd.model.prepare.Prepared.solve`): a request it cannot solve as a UserError."""
-    if isinstance(exc, (HandleConflict, SingularSystemError)):
+    """Raise a frame's solve error as the solver raised it, a singular system as
+    :meth:`ebd.model.prepare.Prepared.solve` does, as a UserError (a HandleConflict is
+    worded by the prepared problem: :meth:`~ebd.model.prepare.Prepared.refusal`)."""
+    if isinstance(exc, SingularSystemError):
         raise UserError(str(exc)) from None
     raise exc
 

@@ -69,7 +69,9 @@ class Prepared:
         solve (handles that pull one vertex apart) is a UserError."""
         try:
             return solve_posed(self.solver, request, angles, **options)
-        except (HandleConflict, SingularSystemError) as exc:
+        except HandleConflict as exc:
+            raise self.refusal(exc) from None
+        except SingularSystemError as exc:
             raise UserError(str(exc)) from None
 
     def check_request(self, request) -> None:
@@ -79,7 +81,24 @@ class Prepared:
             try:
                 self.solver.check_targets(request)
             except HandleConflict as exc:
-                raise UserError(str(exc)) from None
+                raise self.refusal(exc) from None
+
+    def refusal(self, exc: HandleConflict) -> UserError:
+        """The UserError of a conflict: where it is between a handle and a point of a bone
+        (the bone's points come after the object's handles), it says so."""
+        parts = self.objects
+        index = exc.part or 0
+        if exc.pair is not None and index < len(parts):
+            problem = parts[index].problem
+            own = len(problem.rest) - len(problem.inner)
+            a, b = sorted(exc.pair)
+            if a < own <= b:
+                named = "" if exc.part is None else f"object {index + 1}: "
+                return UserError(f"{named}handle {a + 1} lies on a bone (nearer one of its "
+                                 "points than any other mesh vertex), and the two pull it to "
+                                 "different places: move the handle off the bone, or delete "
+                                 "it")
+        return UserError(str(exc))
 
     @property
     def objects(self) -> tuple["Prepared", ...]:
