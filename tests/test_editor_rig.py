@@ -242,6 +242,7 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
     assert frames_of(w, first) == [0, 2, 12] and frames_of(w, second) == [0, 12, 22]
     assert sheet.selected == {(first, 2), (second, 12)}
+    assert w.statusBar().currentMessage() == "Pasted 2 keys at frame 2"
     typed(w, qtbot, sheet, Qt.Key_Delete)
     assert frames_of(w, first) == [0, 12] and frames_of(w, second) == [0, 22]
     w.doc.undo_stack.undo()

@@ -229,4 +229,5 @@ def test_a_handle_on_a_bone_pulled_apart_from_it_says_so(tmp_path, monkeypatch):
     for count in (0, 1):
         monkeypatch.setattr(animating, "worker_count", lambda frames, vertices, n=count: n)
         lines.append(one_line_error(*run_cli("animate", project, "-o", tmp_path / "a.gif")))
-    assert lines[0] == lines[1] and lines[0].startswith("ebd: error: frame 1: handle 1 lies on a bone")
+    assert lines[0] == lines[1]
+    assert lines[0].startswith("ebd: error: frame 1: handle 1 lies on a bone")

@@ -259,6 +259,8 @@ class RigController:
                 for i, clip in clips.items()}):
             self.sheet.select({((i, k.channel), k.frame + frame)
                                for i, clip in clips.items() for k in clip})
+            self.w.note(f"Pasted {n} keys at frame {frame}"
+                        + (f" onto object {s.active + 1}" if len(sources) == 1 else ""))
 
     def set_easing(self, easing: Easing) -> None:
         """Give every selected key the curve editor's easing, in one undo step."""
