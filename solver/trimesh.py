@@ -345,6 +345,25 @@ def gradient_operators(points: np.ndarray, triangles: np.ndarray):
     return ops[0], ops[1]
 
 
+def boundary_edges(triangles: np.ndarray) -> np.ndarray:
+    """The edges (E, 2) that only one of ``triangles`` has: the mesh's outline, its holes'
+    too."""
+    edges = np.sort(np.asarray(triangles, np.int64)[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2),
+                    axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    return unique[counts == 1]
+
+
+def outline_crosses(points: np.ndarray, edges: np.ndarray) -> bool:
+    """Whether the outline ``edges`` (:func:`boundary_edges`) at ``points`` (N, 2) crosses
+    itself: two of its edges meet elsewhere than at an end they share. A map without a
+    flipped triangle whose outline does not cross itself is one-to-one; one whose outline
+    crosses draws some of the shape over itself."""
+    if not len(edges):
+        return False
+    return not bool(shapely.is_simple(shapely.multilinestrings(np.asarray(points)[edges])))
+
+
 def flipped_triangles(points: np.ndarray, triangles: np.ndarray) -> int:
     """Number of triangles with negative signed area (rest triangles are positive)."""
     return int(np.count_nonzero(triangle_areas(points, triangles) < 0))

@@ -507,6 +507,25 @@ def test_the_status_bar_says_a_settle_runs_until_its_frame(editor, qtbot):
     qtbot.waitUntil(lambda: w.status_iter.text().endswith("converged"), timeout=10000)
 
 
+def test_the_status_bar_says_a_settled_shape_overlaps_itself(editor, qtbot, tmp_path):
+    """A bar's end pinned at 180 degrees on a coarse mesh: nothing flips, but the turned
+    one-ring lies over its neighbours, and the settled frame's figures say so."""
+    from benchmarks.bench_gestures import BAR
+
+    Image.new("RGB", (600, 600), (200, 180, 160)).save(tmp_path / "bar.png")
+    handles = [{"rest": list(p), "target": list(p)} for p in [(102, 272), (102, 328),
+                                                             (497, 300)]]
+    handles[2]["angle"] = 180.0
+    doc = {"image": "bar.png", "contour": BAR, "handles": handles, "mesh": {"max_area": 80}}
+    (tmp_path / "bar.ebd.json").write_text(json.dumps(doc))
+    w = editor
+    assert w.open_path(tmp_path / "bar.ebd.json")
+    assert w.wait_converged()
+    qtbot.waitUntil(lambda: "the shape overlaps itself" in w.status_time.text(),
+                    timeout=20000)
+    assert "flipped" not in w.status_time.text()
+
+
 SWAY = ROOT / "assets" / "rocket-sway.ebd.json"
 
 

@@ -517,3 +517,37 @@ def test_a_map_no_other_start_unfolds_is_reached_from_rest(bench, monkeypatch):
                                                                          interrupt=once)
     assert said and res.converged is False and res.fold_free is False
     assert "continued" not in res.extra
+
+
+def test_a_fold_free_map_whose_outline_crosses_is_said_to_overlap(bench, tmp_path):
+    """The bar's end pinned at 180 degrees on a coarse mesh folds nowhere, but its one-ring
+    turned whole lies over the triangles around it: its outline crosses itself
+    (solver.trimesh.outline_crosses), and ``ebd deform`` notes that the shape overlaps
+    itself; a bend's outline does not cross, nor the rest mesh's."""
+    from ebd.solver.trimesh import boundary_edges, outline_crosses
+
+    from .conftest import run_cli
+
+    g = bench.pin_end(180, SCALE)
+    edges = boundary_edges(g.mesh.triangles)
+    out = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets)
+    assert out.flipped == 0 and outline_crosses(out.vertices, edges)
+    assert not outline_crosses(g.mesh.points, edges)
+    bend = bench.bend(90, SCALE)
+    res = DeformSolver(bend.mesh, bend.saliency, "ebd", angles=bend.angles).solve(bend.targets)
+    assert res.flipped == 0 and not outline_crosses(res.vertices, boundary_edges(
+        bend.mesh.triangles))
+    Image.new("RGB", (600, 600), (200, 180, 160)).save(tmp_path / "bar.png")
+    doc = {"image": "bar.png", "contour": bench.BAR,
+           "handles": [{"rest": list(p), "target": list(p)}
+                       for p in [(102, 272), (102, 328), (497, 300)]],
+           "mesh": {"max_area": 20 * SCALE}}
+    doc["handles"][2]["angle"] = 180.0
+    (tmp_path / "bar.ebd.json").write_text(json.dumps(doc))
+    code, err = run_cli("deform", tmp_path / "bar.ebd.json", "-o", tmp_path / "out.png")
+    assert code == 0 and err == ("ebd: note: the shape overlaps itself: its outline crosses "
+                                 "itself, so part of it is drawn over the rest\n"), err
+    doc["handles"][2]["angle"] = 30.0
+    (tmp_path / "bar.ebd.json").write_text(json.dumps(doc))
+    code, err = run_cli("deform", tmp_path / "bar.ebd.json", "-o", tmp_path / "out.png")
+    assert code == 0 and err == "", err

@@ -13,6 +13,7 @@ from ebd.cli.options import (
     load_checked_project,
     note_angles,
     note_folds,
+    note_overlaps,
     output_plan,
     read_project_inputs,
     save_output_picture,
@@ -83,3 +84,5 @@ def _run_deform(args: argparse.Namespace) -> None:
           f"iterations ({'converged' if res.converged else 'not converged'}), "
           f"{res.flipped} flipped triangles")
     note_folds(int(res.fold_free is False), res.flipped)
+    if not res.flipped:
+        note_overlaps(job.prepared.overlapping(res.vertices), len(job.prepared.objects))

@@ -250,6 +250,16 @@ def note_folds(folding: int, most: int, frames: int = 1) -> None:
                          f"{most} triangles fold\n")
 
 
+def note_overlaps(objects: list[int], count: int) -> None:
+    """Say on stderr when a map that folds nowhere still draws ``objects`` (indices, of
+    ``count``) partly over themselves: their outlines cross."""
+    if objects:
+        which = "" if count == 1 else (f" (object{'s' * (len(objects) > 1)} "
+                                       f"{', '.join(str(i + 1) for i in objects)})")
+        sys.stderr.write(f"ebd: note: the shape overlaps itself{which}: its outline crosses "
+                         "itself, so part of it is drawn over the rest\n")
+
+
 def note_angles(project: Project, job) -> None:
     """Say on stderr when a job's method cannot turn pins (lscm and mls have no local
     step) though the project's handles have angles."""

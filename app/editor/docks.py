@@ -98,6 +98,10 @@ def show_solve_status(window: EditorWindow, frame: Frame) -> None:
     folds = (f"; no fold-free map reaches these handles; {counted(flips, 'triangle')} "
              f"fold{'s' * (flips == 1)}"
              if frame.fold_free is False else f", {flips} flipped" if flips else "")
+    if frame.overlapping:
+        several = len(window.doc.state.objects) > 1
+        folds += "; the shape overlaps itself" + (
+            f" (object {', '.join(str(i + 1) for i in frame.overlapping)})" if several else "")
     window.status_time.setText(f"solve {frame.solve_ms:.1f} ms" + folds)
     if frame.energies:
         e = np.maximum(np.asarray(frame.energies), 1e-12)

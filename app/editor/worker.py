@@ -74,6 +74,9 @@ class Frame:
     flipped: np.ndarray | None = None  # indices of flipped elements
     output_size: tuple[int, int] | None = None
     fold_free: bool | None = None  # False: no fold-free map reaches the handles
+    #: The objects (indices) a settled picture draws partly over themselves (outlines
+    #: that cross, where nothing is flipped).
+    overlapping: tuple[int, ...] = ()
 
 
 class _Signals(QObject):
@@ -334,9 +337,11 @@ class SolverWorker(QThread):
         self._energies += list(res.energies)
         self._iterations += res.iterations
         self.solved += 1
+        overlapping = (tuple(self._prepared.overlapping(vertices))
+                       if final and not len(flipped) and self._prepared is not None else ())
         frame = Frame(generation, seq, vertices.copy(), self._iterations, self._converged,
                       list(self._energies), res.solve_time * 1e3, flipped, size,
-                      res.fold_free)
+                      res.fold_free, overlapping)
         if emit:
             self._send(frame)
         else:

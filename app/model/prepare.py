@@ -38,7 +38,9 @@ from ebd.solver.scene import SceneSolver
 from ebd.solver.trimesh import (
     ContourError,
     TriMesh,
+    boundary_edges,
     estimate_vertices,
+    outline_crosses,
     triangulate,
     validate_contour,
     validate_holes,
@@ -104,6 +106,22 @@ class Prepared:
     def objects(self) -> tuple["Prepared", ...]:
         """The prepared objects: a scene's parts, or this deformation alone."""
         return self.parts or ((self,) if self.mesh is not None else ())
+
+    @cached_property
+    def outlines(self) -> list[np.ndarray]:
+        """Each object's outline edges (:func:`ebd.solver.trimesh.boundary_edges`), in the
+        joined mesh's vertex numbers (the objects' vertices in object order)."""
+        out, offset = [], 0
+        for part in self.objects:
+            out.append(boundary_edges(part.mesh.triangles) + offset)
+            offset += len(part.mesh.points)
+        return out
+
+    def overlapping(self, vertices: np.ndarray) -> list[int]:
+        """The objects (indices) drawn partly over themselves at the joined ``vertices``:
+        their outlines cross (without a flipped triangle, a map is otherwise one-to-one).
+        Objects over one another are not counted: their depths order them."""
+        return [i for i, edges in enumerate(self.outlines) if outline_crosses(vertices, edges)]
 
     @property
     def regions(self) -> list[Outline]:
