@@ -253,6 +253,20 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     w.rig.set_easing(Easing("ease-in-out"))
     assert sheet.keys[first][0] == sheet.keys[second][0] == "ease-in-out"
     assert w.doc.undo_stack.index() == steps + 1
+    # keys of one object paste back onto it, whichever object is active, until another
+    # object is made active after the copy: then onto that one
+    w.doc.state.select_object(0)
+    sheet.select({(second, 22)})
+    typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
+    w.timeline.set_frame(6)
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
+    assert frames_of(w, second) == [0, 6, 12, 22] and frames_of(w, first) == [0, 2, 12]
+    assert w.statusBar().currentMessage() == "Pasted 1 key at frame 6 onto object 2"
+    w.doc.undo_stack.undo()
+    w.doc.state.select_object(2)
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
+    assert frames_of(w, (2, (HANDLE, 0))) == [6] and frames_of(w, second) == [0, 12, 22]
+    w.doc.undo_stack.undo()
     assert w.wait_converged()
     shot(w, tmp_path, "rig-dope-sheet-objects.png")
     # the first object deleted: nothing stays selected under the renumbered rows, and the

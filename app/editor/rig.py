@@ -46,8 +46,10 @@ class RigController:
     def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         window.tools["bones"] = BoneTool(window)
-        #: Copied keys, each with the object it came from (:func:`identity`).
+        #: Copied keys, each with the object it came from (:func:`identity`), and the
+        #: object active when they were copied.
         self.clip: list[tuple[tuple, Key]] = []
+        self.clip_active: tuple | None = None
         self.pose_clip: keying.Pose | None = None
         self.auto_key_action = QAction("&Auto-Key", window)
         self.auto_key_action.setCheckable(True)
@@ -233,12 +235,13 @@ class RigController:
                       dataclasses.replace(k, frame=k.frame + min(f for _, f in ids) - first))
                      for i, ids in chosen.items()
                      for k in keying.copy_keys(s.objects[i], ids, s.interpolation)]
+        self.clip_active = identity(s.objects[s.active])
         self.w.note(f"Copied {len(self.clip)} keys")
 
     def paste_keys(self) -> None:
-        """Paste the copied keys at the playhead: onto the active object where they came
-        from one object, else onto the objects they came from (found by their outline and
-        handles, wherever they now are in the list)."""
+        """Paste the copied keys at the playhead onto the objects they came from (found by
+        their outline and handles, wherever they now are in the list); keys of one object,
+        where another object has been made active since the copy, onto that one."""
         if not self.clip:
             self.w.note("Copy keys first (select them, Ctrl+C)")
             return
@@ -249,9 +252,12 @@ class RigController:
             self.w.note("An object the keys were copied from has changed or is gone: copy "
                         "them again")
             return
+        moved_on = identity(s.objects[s.active]) != self.clip_active
         clips: dict[int, list[Key]] = {}
         for source, k in self.clip:
-            clips.setdefault(s.active if len(sources) == 1 else found[source], []).append(k)
+            home = s.active if len(sources) == 1 and (moved_on or source not in found) else (
+                found[source])
+            clips.setdefault(home, []).append(k)
         n = len(self.clip)
         if self._edit(f"Paste {n} keys at frame {frame}", {
                 i: lambda o, s, clip=clip: keying.paste_keys(o, clip, frame, s.interpolation,
@@ -259,8 +265,8 @@ class RigController:
                 for i, clip in clips.items()}):
             self.sheet.select({((i, k.channel), k.frame + frame)
                                for i, clip in clips.items() for k in clip})
-            self.w.note(f"Pasted {n} keys at frame {frame}"
-                        + (f" onto object {s.active + 1}" if len(sources) == 1 else ""))
+            self.w.note(f"Pasted {n} key{'s' * (n != 1)} at frame {frame}" + (
+                f" onto object {next(iter(clips)) + 1}" if len(clips) == 1 else ""))
 
     def set_easing(self, easing: Easing) -> None:
         """Give every selected key the curve editor's easing, in one undo step."""
