@@ -500,7 +500,7 @@ def test_the_status_bar_says_a_settle_runs_until_its_frame(editor, qtbot):
     assert began.args == [w.session.generation]
     w.throttled_status(w.session.last_frame)  # a preview's figures, due in a moment
     w.show_settling(w.session.generation)
-    assert w.status_iter.text() == "settling…"
+    assert w.status_iter.text() == "settling…" and w.status_time.text() == ""
     w.throttled_status.flush()  # what was due now: nothing, the preview's were dropped
     assert w.status_iter.text() == "settling…"
     assert w.wait_converged()

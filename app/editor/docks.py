@@ -114,6 +114,7 @@ def show_settling(window: EditorWindow, generation: int) -> None:
     if generation == window.session.generation:
         window.throttled_status.cancel()  # a preview's figures must not follow
         window.status_iter.setText("settling…")
+        window.status_time.setText("")  # the last preview's time is not the settle's
 
 
 def show_solver_failure(window: EditorWindow, message: str) -> None:
