@@ -34,7 +34,12 @@ def test_layers_become_objects_over_the_other_layers_and_export_as_ora(editor, q
     assert w.doc.layer_names == ["background", "ball", "box"]
     assert w.layers_button.isVisibleTo(w) and w.doc.backdrop is None
     flat_image = w.doc.image
+    w.timeline.set_frame(5)
+    w.rig.auto_key_action.setChecked(True)
     assert w.objects_from_layers(["ball", "box"])
+    # the same document with other pictures: its frame and Auto-Key stay
+    assert w.current_frame == 5 and w.rig.auto_key_action.isChecked()
+    w.rig.auto_key_action.setChecked(False)
     s = w.doc.state
     assert s.layers() == ("ball", "box") and all(o.closed for o in s.objects)
     assert np.array_equal(w.doc.backdrop, background_pixels())

@@ -62,8 +62,11 @@ class Document(QObject):
 
     #: the state changed by undo, redo, loading or a committed edit
     state_changed = Signal()
-    #: the image changed (a new file)
+    #: the image changed (a new file, or a Photoshop file's objects made of other layers)
     image_changed = Signal()
+    #: a new document: an image or a project opened, or work restored (before
+    #: image_changed)
+    opened = Signal()
 
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
@@ -161,6 +164,7 @@ class Document(QObject):
         scale = 1.0 if display_scale is None else display_scale(self.size)
         self.state = EditState.for_image(self.size, scale)
         self.undo_stack.clear()
+        self.opened.emit()
         self.image_changed.emit()
         self.state_changed.emit()
 
@@ -228,6 +232,7 @@ class Document(QObject):
         self.path, self.mode, self.extra = path, mode, extra
         self.state = state
         self.undo_stack.clear()
+        self.opened.emit()
         self.image_changed.emit()
         self.state_changed.emit()
 

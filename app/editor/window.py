@@ -112,6 +112,7 @@ class MainWindow(QMainWindow):
         self.hint_line = HintLine(self)
         placement.place(self)
         self.doc.state_changed.connect(self._state_changed)
+        self.doc.opened.connect(self._opened)
         self.doc.image_changed.connect(self._image_changed)
         # the window's own slot: Qt drops it with the window (the undo stack outlives it)
         self.doc.undo_stack.cleanChanged.connect(self._update_title)
@@ -271,13 +272,15 @@ class MainWindow(QMainWindow):
         if not frame_follows:  # otherwise the solver's frame repaints, with everything new
             self.canvas.update()
 
-    def _image_changed(self) -> None:
+    def _opened(self) -> None:
         """A new document: nothing of the last one's session carried over (its playback,
-        frame, Auto-Key or figures)."""
-        self.session.image_changed()
+        frame or Auto-Key)."""
         self.playback.stop()
         self.timeline.start_over()
         self.rig.start_over()
+
+    def _image_changed(self) -> None:
+        self.session.image_changed()
         for panel in (self.deform_panel, self.resize_panel):  # the old image's figures
             panel.info.clear()
         self.canvas.set_image(self.doc.image)
