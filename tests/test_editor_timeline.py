@@ -172,3 +172,25 @@ def test_a_new_file_starts_paused_at_frame_0_without_auto_key(editor, qtbot, tmp
     w.timeline.set_frame(6)
     w.timeline.length.setValue(4)
     assert w.timeline.bar.frame == w.current_frame == 3
+
+
+def test_a_file_opened_while_another_plays_plays_itself(editor, qtbot, tmp_path, dialogs):
+    """Playing a scene of six handles, then opening a project of five: the poses asked of
+    the first are not solved on the second's mesh (no error), and the second plays."""
+    from .test_editor import SWAY
+
+    w = editor
+    failures: list[str] = []
+    w.worker.signals.failed.connect(failures.append)
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None and len(w.mesh.handles) == 6, timeout=15000)
+    w.timeline.play.setChecked(True)
+    qtbot.waitUntil(lambda: bool(w.playback._asked), timeout=15000)
+    assert w.open_path(SWAY), dialogs.messages
+    assert w.wait_converged()
+    assert len(w.mesh.handles) == 5 and not w.playback.playing
+    w.timeline.play.setChecked(True)
+    qtbot.waitUntil(lambda: w.playback.clock is not None and w.playback.clock.shown >= 3,
+                    timeout=30000)
+    w.timeline.play.setChecked(False)
+    assert failures == [] and not w.status_iter.text().startswith("not solved")

@@ -122,6 +122,7 @@ class PlaybackController(QObject):
         self.frames = SettledFrames()
         self.clock: PlaybackClock | None = None
         self._asked: set[tuple] = set()
+        self._asked_in = -1  # the setup generation they were asked in
         #: What the last playback dropped, as the status bar said it.
         self.report = ""
         timeline = window.timeline
@@ -156,6 +157,7 @@ class PlaybackController(QObject):
     def stop(self) -> None:
         """Stop playing without a report or a frame shown (a new document)."""
         self.clock = None
+        self._asked = set()
 
     def tick(self, now: float | None = None) -> None:
         """Show the frame due now, if it is solved (without keyframes, only move the
@@ -192,7 +194,8 @@ class PlaybackController(QObject):
     def _ask(self) -> None:
         """Ask the solver thread for the next frames not in the cache, from the playhead
         on, unless it is at them already."""
-        if self.clock is None or self._asked or self.frames.full():
+        waiting = self._asked and self._asked_in == self.w.session.generation
+        if self.clock is None or waiting or self.frames.full():
             return
         s, clock = self.w.doc.state, self.clock
         anim = s.animation(s.ready_objects())
@@ -204,7 +207,7 @@ class PlaybackController(QObject):
                 if len(wanted) == AHEAD:
                     break
         if wanted:
-            self._asked = set(wanted)
+            self._asked, self._asked_in = set(wanted), self.w.session.generation
             self.w.session.post_poses(wanted)
 
     def _poses_ready(self) -> None:

@@ -126,6 +126,7 @@ class SolverWorker(QThread):
             self._generation += 1
             self._setup = (problem, request)
             self._target = None
+            self._poses = None  # asked of the last problem: its handles may not be these
             self._cond.notify()
             return self._generation
 
