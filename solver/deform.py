@@ -73,17 +73,17 @@ MERGE_TOLERANCE = 1e-6
 
 
 class HandleConflict(ValueError):
-    """Handles that hold one mesh vertex but ask different things of it; the message names
-    them by number (from 1), ``pair`` by index (from 0) in the object ``part`` (None: the
-    solver's own handles)."""
+    """Handles that hold one mesh vertex but ask different things of it: ``local`` names
+    them by number (from 1), ``pair`` by index (from 0), in the object ``part`` of a scene
+    (None: the solver's own handles), which the message names first."""
 
-    def __init__(self, message: str, pair: tuple[int, int] | None = None,
+    def __init__(self, local: str, pair: tuple[int, int] | None = None,
                  part: int | None = None):
-        super().__init__(message)
-        self.pair, self.part = pair, part
+        super().__init__(local if part is None else f"object {part + 1}: {local}")
+        self.local, self.pair, self.part = local, pair, part
 
     def __reduce__(self):  # from a frame worker's process, whole
-        return type(self), (str(self), self.pair, self.part)
+        return type(self), (self.local, self.pair, self.part)
 
 
 #: The methods whose settled map is made fold-free where it folds (solver.fold_free).

@@ -83,7 +83,11 @@ class SceneSolver:
         """This scene with other handle ``angles`` (H,) in part order (None: none)."""
         split = (None,) * len(self.parts) if angles is None else self.split_handles(
             np.asarray(angles, dtype=np.float64).reshape(-1))
-        return SceneSolver([part.with_angles(a) for part, a in zip(self.parts, split)])
+        parts = []
+        for k, (part, a) in enumerate(zip(self.parts, split)):
+            with self._named(k):
+                parts.append(part.with_angles(a))
+        return SceneSolver(parts)
 
     def state_solver(self) -> SceneSolver:
         """This scene of its parts' :meth:`DeformSolver.state_solver`: factored for their
@@ -128,7 +132,7 @@ class SceneSolver:
         except HandleConflict as exc:
             if len(self.parts) == 1:
                 raise
-            raise HandleConflict(f"object {index + 1}: {exc}", exc.pair, index) from None
+            raise HandleConflict(exc.local, exc.pair, index) from None
 
     def draw_order(self, depths: np.ndarray) -> np.ndarray:
         """The triangles' order back to front for handle ``depths`` (H,) in part order

@@ -507,23 +507,55 @@ def test_the_status_bar_says_a_settle_runs_until_its_frame(editor, qtbot):
     qtbot.waitUntil(lambda: w.status_iter.text().endswith("converged"), timeout=10000)
 
 
+#: An object whose contour is still being drawn (not meshed: the objects after it are
+#: the scene's first, second, ... but still the document's second, third, ...).
+OPEN_OBJECT = {"contour": [[20, 20], [80, 20], [80, 80]], "contour_closed": False,
+               "handles": []}
+
+
 def test_the_status_bar_says_a_settled_shape_overlaps_itself(editor, qtbot, tmp_path):
     """A bar's end pinned at 180 degrees on a coarse mesh: nothing flips, but the turned
-    one-ring lies over its neighbours, and the settled frame's figures say so."""
+    one-ring lies over its neighbours, and the settled frame's figures say so, naming the
+    bar by its number in the document (after an object still being drawn)."""
     from benchmarks.bench_gestures import BAR
 
     Image.new("RGB", (600, 600), (200, 180, 160)).save(tmp_path / "bar.png")
     handles = [{"rest": list(p), "target": list(p)} for p in [(102, 272), (102, 328),
                                                              (497, 300)]]
     handles[2]["angle"] = 180.0
-    doc = {"image": "bar.png", "contour": BAR, "handles": handles, "mesh": {"max_area": 80}}
+    bar = {"contour": BAR, "handles": handles, "mesh": {"max_area": 80}}
+    doc = {"image": "bar.png", "objects": [OPEN_OBJECT, bar]}
     (tmp_path / "bar.ebd.json").write_text(json.dumps(doc))
     w = editor
     assert w.open_path(tmp_path / "bar.ebd.json")
+    assert w.doc.state.ready_objects() == [1]
     assert w.wait_converged()
     qtbot.waitUntil(lambda: "the shape overlaps itself" in w.status_time.text(),
                     timeout=20000)
+    assert w.status_time.text().endswith("the shape overlaps itself (object 2)")
     assert "flipped" not in w.status_time.text()
+
+
+def test_a_handle_on_a_turned_bone_is_named_by_its_objects_number(editor, qtbot, tmp_path):
+    """The third object's handle lies on its bone, turned 30 degrees: the status bar names
+    the third object, not the scene's second (the first is still being drawn)."""
+    Image.new("RGB", (300, 300), (220, 220, 220)).save(tmp_path / "limb.png")
+    square = {"contour": [[20, 120], [120, 120], [120, 220], [20, 220]],
+              "mesh": {"max_area": 40}, "handles": [{"rest": [30, 130], "target": [30, 130]}]}
+    limb = {"contour": [[150, 140], [270, 140], [270, 160], [150, 160]],
+            "mesh": {"max_area": 12},
+            "handles": [{"rest": [185.6, 150.4], "target": [185.6, 150.4]}],
+            "bones": [{"name": "upper", "head": [160.0, 150.0], "tail": [210.0, 150.0],
+                       "angle": 30.0}]}
+    (tmp_path / "p.ebd.json").write_text(json.dumps(
+        {"image": "limb.png", "objects": [OPEN_OBJECT, square, limb]}))
+    w = editor
+    failures: list[str] = []
+    w.worker.signals.failed.connect(failures.append)
+    assert w.open_path(tmp_path / "p.ebd.json")
+    qtbot.waitUntil(lambda: bool(failures), timeout=20000)
+    assert failures[0].startswith("object 3: handle 1 lies on a bone"), failures
+    assert w.status_iter.text().startswith("not solved")
 
 
 SWAY = ROOT / "assets" / "rocket-sway.ebd.json"

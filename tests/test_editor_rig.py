@@ -263,10 +263,17 @@ def test_the_dope_sheet_shows_every_object_and_edits_them_in_one_step(editor, qt
     assert frames_of(w, second) == [0, 6, 12, 22] and frames_of(w, first) == [0, 2, 12]
     assert w.statusBar().currentMessage() == "Pasted 1 key at frame 6 onto object 2"
     w.doc.undo_stack.undo()
-    w.doc.state.select_object(2)
+    before = w.doc.undo_stack.index()
+    w.objects.edit("Move handle", lambda s: s.targets.__setitem__(0, (56.0, 101.0)))
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)  # the active one edited, not chosen
+    assert frames_of(w, second) == [0, 6, 12, 22]
+    w.doc.undo_stack.undo()
+    w.select_object(2)
     typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
     assert frames_of(w, (2, (HANDLE, 0))) == [6] and frames_of(w, second) == [0, 12, 22]
-    w.doc.undo_stack.undo()
+    assert w.doc.undo_stack.undoText() == "Paste 1 key at frame 6"
+    while w.doc.undo_stack.index() > before:
+        w.doc.undo_stack.undo()
     assert w.wait_converged()
     shot(w, tmp_path, "rig-dope-sheet-objects.png")
     # the first object deleted: nothing stays selected under the renumbered rows, and the

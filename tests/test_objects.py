@@ -172,7 +172,11 @@ def test_a_handle_angle_turns_its_ring_and_methods_without_one_say_so(tmp_path):
     path = write(tmp_path, doc)
     mesh_path = tmp_path / "mesh.json"
     code, err = run_cli("deform", path, "-o", tmp_path / "out.png", "--mesh-out", mesh_path)
-    assert code == 0 and "note" not in err, err
+    # the angle is used; the ring turned whole 20 px from the edge of this coarse mesh lies
+    # over the triangles beside it (about 540 px^2 of 6,200 drawn twice), as is said
+    assert code == 0 and "angles are not used" not in err, err
+    assert err == ("ebd: note: the shape overlaps itself: its outline crosses itself, so "
+                   "part of it is drawn over the rest\n"), err
     mesh = json.loads(mesh_path.read_text())
     rest, deformed = np.array(mesh["rest"]), np.array(mesh["deformed"])
     centre = mesh["handles"][0]

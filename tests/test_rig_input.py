@@ -231,3 +231,35 @@ def test_a_handle_on_a_bone_pulled_apart_from_it_says_so(tmp_path, monkeypatch):
         lines.append(one_line_error(*run_cli("animate", project, "-o", tmp_path / "a.gif")))
     assert lines[0] == lines[1]
     assert lines[0].startswith("ebd: error: frame 1: handle 1 lies on a bone")
+
+
+def test_pins_turned_apart_in_a_scenes_second_object_name_it(tmp_path, monkeypatch):
+    """Two pinned handles of the second object on one vertex, turned apart by keys (and in
+    a still): the line names the second object and its handles, serially and from frame
+    workers; no bone is involved."""
+    from ebd.jobs import animating
+
+    limb_project(tmp_path)  # the image
+    square = {"contour": SQUARE_A, "mesh": {"max_area": 40},
+              "handles": [{"rest": [30, 30], "target": [30, 30]}]}
+    pins = {"contour": [[150, 140], [270, 140], [270, 160], [150, 160]],
+            "mesh": {"max_area": 12},
+            "handles": [{"rest": [265, 150], "target": [265, 150], "angle": 10.0},
+                        {"rest": [265.2, 150], "target": [265.2, 150], "angle": 10.0}],
+            "keys": [{"channel": "pin", "handle": 0, "frame": f, "value": v}
+                     for f, v in ((0, 10), (4, 50))]}
+    path = tmp_path / "two.ebd.json"
+    path.write_text(json.dumps({"image": "limb.png", "objects": [square, pins],
+                                "animation": {"fps": 24, "frames": 5}}))
+    lines = []
+    for count in (0, 1):
+        monkeypatch.setattr(animating, "worker_count", lambda frames, vertices, n=count: n)
+        lines.append(one_line_error(*run_cli("animate", path, "-o", tmp_path / "a.gif")))
+    assert lines[0] == lines[1]
+    assert lines[0].startswith("ebd: error: frame 1: object 2: handles 1 and 2 hold one mesh "
+                               "vertex but turn it by different angles")
+    pins["handles"][1]["angle"] = 50.0
+    del pins["keys"]
+    path.write_text(json.dumps({"image": "limb.png", "objects": [square, pins]}))
+    line = one_line_error(*run_cli("deform", path, "-o", tmp_path / "out.png"))
+    assert line.startswith("ebd: error: object 2: handles 1 and 2 hold one mesh vertex")

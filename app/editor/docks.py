@@ -101,7 +101,8 @@ def show_solve_status(window: EditorWindow, frame: Frame) -> None:
     if frame.overlapping:
         several = len(window.doc.state.objects) > 1
         folds += "; the shape overlaps itself" + (
-            f" (object {', '.join(str(i + 1) for i in frame.overlapping)})" if several else "")
+            f" (object{'s' * (len(frame.overlapping) > 1)} "
+            f"{', '.join(str(i + 1) for i in frame.overlapping)})" if several else "")
     window.status_time.setText(f"solve {frame.solve_ms:.1f} ms" + folds)
     if frame.energies:
         e = np.maximum(np.asarray(frame.energies), 1e-12)

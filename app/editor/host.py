@@ -24,6 +24,7 @@ class EditorWindow(Protocol):
     mode_actions: dict[str, Any]  # the Deform and Resize actions
     files: Any  # the FilesController
     objects: Any  # the ObjectsController
+    rig: Any  # the RigController
     exports: Any  # the ExportsController
     params: Any  # the ParamsController
     keyframes: Any  # the KeyframesController

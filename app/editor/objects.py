@@ -42,6 +42,7 @@ class ObjectsController:
 
     def select_object(self, index: int) -> None:
         if self.edit(f"Select object {index + 1}", lambda s: s.select_object(index)):
+            self.w.rig.object_chosen()
             self.w.tools["handles"].selected = set()
             self.w.note(f"Object {index + 1} of {len(self.doc.state.objects)}")
             self.w.show_active_vertices()

@@ -46,10 +46,10 @@ class RigController:
     def __init__(self, window: EditorWindow):
         self.w, self.doc = window, window.doc
         window.tools["bones"] = BoneTool(window)
-        #: Copied keys, each with the object it came from (:func:`identity`), and the
-        #: object active when they were copied.
+        #: Copied keys, each with the object it came from (:func:`identity`), and whether
+        #: an object has been made active since they were copied.
         self.clip: list[tuple[tuple, Key]] = []
-        self.clip_active: tuple | None = None
+        self.chosen_since_copy = False
         self.pose_clip: keying.Pose | None = None
         self.auto_key_action = QAction("&Auto-Key", window)
         self.auto_key_action.setCheckable(True)
@@ -79,6 +79,10 @@ class RigController:
         self.curves.changed.connect(self.set_easing)
         self.doc.state_changed.connect(self.refresh)
         self.w.timeline.frame_changed.connect(self.show_frame)
+
+    def object_chosen(self) -> None:
+        """An object was made the active one (keys of one object paste onto it now)."""
+        self.chosen_since_copy = True
 
     def start_over(self) -> None:
         """A new document's rig view: Auto-Key off (a first move must not key what another
@@ -228,15 +232,16 @@ class RigController:
         chosen = self.by_object(self.sheet.selected)
         if not chosen:
             self.clip = []
-            self.w.note("Copied 0 keys")
+            self.w.note("Copied no keys")
             return
         first = min(f for ids in chosen.values() for _, f in ids)
         self.clip = [(identity(s.objects[i]),
                       dataclasses.replace(k, frame=k.frame + min(f for _, f in ids) - first))
                      for i, ids in chosen.items()
                      for k in keying.copy_keys(s.objects[i], ids, s.interpolation)]
-        self.clip_active = identity(s.objects[s.active])
-        self.w.note(f"Copied {len(self.clip)} keys")
+        self.chosen_since_copy = False
+        n = len(self.clip)
+        self.w.note(f"Copied {n} key{'s' * (n != 1)}")
 
     def paste_keys(self) -> None:
         """Paste the copied keys at the playhead onto the objects they came from (found by
@@ -252,14 +257,13 @@ class RigController:
             self.w.note("An object the keys were copied from has changed or is gone: copy "
                         "them again")
             return
-        moved_on = identity(s.objects[s.active]) != self.clip_active
         clips: dict[int, list[Key]] = {}
         for source, k in self.clip:
-            home = s.active if len(sources) == 1 and (moved_on or source not in found) else (
-                found[source])
+            home = s.active if len(sources) == 1 and (
+                self.chosen_since_copy or source not in found) else found[source]
             clips.setdefault(home, []).append(k)
         n = len(self.clip)
-        if self._edit(f"Paste {n} keys at frame {frame}", {
+        if self._edit(f"Paste {n} key{'s' * (n != 1)} at frame {frame}", {
                 i: lambda o, s, clip=clip: keying.paste_keys(o, clip, frame, s.interpolation,
                                                              s.n_frames)
                 for i, clip in clips.items()}):

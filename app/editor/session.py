@@ -131,11 +131,12 @@ class SolverSession(QObject):
         """The deformation problem of the current state: its objects with a closed
         contour (none to mesh while the first contour is open)."""
         s = self.doc.state
+        ready = s.ready_objects()
         problems = tuple(DeformProblem.from_object(s.objects[i].to_object(), s, self.doc.image,
                                                    s.deform_method)
-                         for i in s.ready_objects())
+                         for i in ready)
         return SceneProblem(problems or (DeformProblem(self.doc.image, [], []),),
-                            self.doc.backdrop)
+                            self.doc.backdrop, tuple(ready))
 
     def post_targets(self, value: np.ndarray | tuple[int, int] | None = None) -> None:
         """Send the current handle targets (or output size; ``value``, when the caller has

@@ -86,21 +86,29 @@ class Prepared:
                 raise self.refusal(exc) from None
 
     def refusal(self, exc: HandleConflict) -> UserError:
-        """The UserError of a conflict: where it is between a handle and a point of a bone
-        (the bone's points come after the object's handles), it says so."""
+        """The UserError of a conflict, naming its object by its number in the document;
+        where it is between a handle and a point of a bone (the bone's points come after
+        the object's handles), it says so."""
         parts = self.objects
+        if exc.part is None and len(parts) != 1:
+            return UserError(str(exc))  # not of one of the objects
         index = exc.part or 0
+        text = exc.local
         if exc.pair is not None and index < len(parts):
             problem = parts[index].problem
             own = len(problem.rest) - len(problem.inner)
             a, b = sorted(exc.pair)
             if a < own <= b:
-                named = "" if exc.part is None else f"object {index + 1}: "
-                return UserError(f"{named}handle {a + 1} lies on a bone (nearer one of its "
-                                 "points than any other mesh vertex), and the two pull it to "
-                                 "different places: move the handle off the bone, or delete "
-                                 "it")
-        return UserError(str(exc))
+                text = (f"handle {a + 1} lies on a bone (nearer one of its points than any "
+                        "other mesh vertex), and the two pull it to different places: move "
+                        "the handle off the bone, or delete it")
+        named = "" if exc.part is None else f"object {self.object_number(index) + 1}: "
+        return UserError(named + text)
+
+    def object_number(self, index: int) -> int:
+        """The number (from 0) in its document of the object ``index`` of :attr:`objects`."""
+        numbers = getattr(self.problem, "numbers", ())
+        return numbers[index] if index < len(numbers) else index
 
     @property
     def objects(self) -> tuple["Prepared", ...]:
@@ -118,10 +126,12 @@ class Prepared:
         return out
 
     def overlapping(self, vertices: np.ndarray) -> list[int]:
-        """The objects (indices) drawn partly over themselves at the joined ``vertices``:
-        their outlines cross (without a flipped triangle, a map is otherwise one-to-one).
-        Objects over one another are not counted: their depths order them."""
-        return [i for i, edges in enumerate(self.outlines) if outline_crosses(vertices, edges)]
+        """The objects (their numbers in the document, from 0) drawn partly over themselves
+        at the joined ``vertices``: their outlines cross (without a flipped triangle, a map
+        is otherwise one-to-one). Objects over one another are not counted: their depths
+        order them."""
+        return [self.object_number(i) for i, edges in enumerate(self.outlines)
+                if outline_crosses(vertices, edges)]
 
     @property
     def regions(self) -> list[Outline]:
@@ -205,8 +215,14 @@ def _prepare_scene(scene: SceneProblem, previous: Prepared | None) -> Prepared:
     parts = []
     for i, obj in enumerate(scene.objects):
         match = _earlier_object(earlier, i, obj)
-        parts.append(match if match is not None and _same_handles(match.problem, obj)
-                     else prepare(obj, match))
+        try:
+            parts.append(match if match is not None and _same_handles(match.problem, obj)
+                         else prepare(obj, match))
+        except UserError as exc:  # named by its object, where the scene has several
+            if len(scene.objects) == 1:
+                raise
+            number = scene.numbers[i] if i < len(scene.numbers) else i
+            raise UserError(f"object {number + 1}: {exc}") from None
     out = _joined_scene(scene, parts)
     if (previous is not None and _same_regions(previous.regions, out.regions)
             and getattr(previous.problem, "backdrop", None) is scene.backdrop):

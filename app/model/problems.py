@@ -85,9 +85,13 @@ class SceneProblem:
 
     objects: tuple[DeformProblem, ...]
     backdrop: np.ndarray | None = None
+    #: each object's number (from 0) in its document, where that has objects not in the
+    #: scene (the editor's objects still being drawn); empty: in order
+    numbers: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objects", tuple(self.objects))
+        object.__setattr__(self, "numbers", tuple(int(n) for n in self.numbers))
         if not self.objects:
             raise ValueError("a scene needs an object")
         if len({o.fill for o in self.objects}) > 1:
