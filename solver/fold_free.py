@@ -260,7 +260,7 @@ class FoldFreeProblem:
         rows = (np.arange(4)[None] * t + active[:, None]).ravel()
         K = self._K[rows]  # (4m, 2F)
         touched = np.unique(K.indices % f)
-        kept = MAX_SCHUR_ENTRIES // f  # the most columns held at once
+        kept = MAX_SCHUR_ENTRIES // max(f, 1)  # the most columns held at once
         if len(touched) > min(MAX_UPDATE, kept):
             return None
         if not len(touched):  # no barrier on a free vertex

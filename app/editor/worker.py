@@ -309,8 +309,8 @@ class SolverWorker(QThread):
             if not self._pending():  # a newer request cuts a long (fold-free) solve short
                 res = self._prepared.solve(targets, angles, interrupt=self._pending)
             if self._pending():
-                with self._cond:  # give way, and ask again afterwards
-                    if self._poses is None:
+                with self._cond:  # give way, and ask again afterwards (not of a new setup)
+                    if self._poses is None and generation == self._generation:
                         self._poses = poses
                 return
             out[key] = res.vertices
