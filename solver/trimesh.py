@@ -345,13 +345,18 @@ def gradient_operators(points: np.ndarray, triangles: np.ndarray):
     return ops[0], ops[1]
 
 
-def boundary_edges(triangles: np.ndarray) -> np.ndarray:
-    """The edges (E, 2) that only one of ``triangles`` has: the mesh's outline, its holes'
-    too."""
+def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All edges (E, 2) of a triangle mesh, and those on its boundary (of one triangle
+    only: the outline, its holes' too)."""
     edges = np.sort(np.asarray(triangles, np.int64)[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2),
                     axis=1)
     unique, counts = np.unique(edges, axis=0, return_counts=True)
-    return unique[counts == 1]
+    return unique, unique[counts == 1]
+
+
+def boundary_edges(triangles: np.ndarray) -> np.ndarray:
+    """The edges (E, 2) on the boundary of ``triangles`` (:func:`unique_edges`)."""
+    return unique_edges(triangles)[1]
 
 
 def outline_crosses(points: np.ndarray, edges: np.ndarray) -> bool:

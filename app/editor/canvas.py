@@ -32,12 +32,12 @@ from ebd.editor.canvas_gl import (
     current_context,
     draw_transparency,
     heat_colours,
-    unique_edges,
 )
 from ebd.editor.canvas_view import ViewTransform
 from ebd.editor.worker import MeshReady
 from ebd.model.display import DetailRequest, downscale, fit_scale
 from ebd.render.renderer import MeshRenderer, pixel_view
+from ebd.solver.trimesh import unique_edges
 
 #: The protect and keep-size masks' overlay colours (straight alpha, at full weight).
 MASK_COLOUR = (255, 60, 60, 110)

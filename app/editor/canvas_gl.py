@@ -15,14 +15,6 @@ from ebd.render.renderer import MeshRenderer
 BACKGROUND = (0.17, 0.17, 0.18, 1.0)
 
 
-def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All edges (E, 2) of a triangle mesh, and those on its boundary."""
-    e = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
-                                triangles[:, [2, 0]]]), axis=1)
-    edges, counts = np.unique(e, axis=0, return_counts=True)
-    return edges, edges[counts == 1]
-
-
 def heat_colours(values: np.ndarray, alpha: float) -> np.ndarray:
     """A blue-to-red colour (N, 4) for values in [0, 1]."""
     v = np.clip(np.asarray(values, float), 0, 1)[:, None]
