@@ -609,8 +609,7 @@ class DeformSolver:
         free, fixed = self.system.free, self.fixed
         B = biharmonic_matrix(self.L, self.area, self.triangles)
         extensions = (biharmonic_extension(B, free, fixed), self._ring_extension(B, free, fixed))
-        problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, free, fixed,
-                                  held, self.system.solve_free, self.edge_length)
+        problem = self._whole_problem(held)
         out = continue_from_rest(problem, self.rest, held_at, extensions,
                                  lambda J: self._energy_derivatives(J, self._sets),
                                  2.0 * (1.0 + self.rigidity), interrupt)
@@ -648,6 +647,11 @@ class DeformSolver:
             return out
         return extend
 
+    def _whole_problem(self, held: np.ndarray) -> FoldFreeProblem:
+        """The fold-free stage's problem of every free vertex, the fixed ones at ``held``."""
+        return FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles, self.system.free,
+                               self.fixed, held, self.system.solve_free, self.edge_length)
+
     def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
                        interrupt: Callable[[], bool] | None,
                        start: np.ndarray | None = None) -> SolveResult | None:
@@ -656,9 +660,7 @@ class DeformSolver:
         Interrupted, the folding map, unconverged."""
         last = len(region) == len(self.system.free)
         if last:
-            problem = FoldFreeProblem(self.Dx, self.Dy, self.area, self.triangles,
-                                      self.system.free, self.fixed, held,
-                                      self.system.solve_free, self.edge_length)
+            problem = self._whole_problem(held)
             sets = self._sets
         else:
             inside = np.zeros(len(self.rest), dtype=bool)
