@@ -253,11 +253,11 @@ def note_folds(folding: int, most: int, frames: int = 1) -> None:
 def note_overlaps(objects: list[int], count: int) -> None:
     """Say on stderr when a map that folds nowhere still draws ``objects`` (indices, of
     ``count``) partly over themselves: their outlines cross."""
+    from ebd.model.prepare import overlap_words  # loaded by then: the job was prepared
+
     if objects:
-        which = "" if count == 1 else (f" (object{'s' * (len(objects) > 1)} "
-                                       f"{', '.join(str(i + 1) for i in objects)})")
-        sys.stderr.write(f"ebd: note: the shape overlaps itself{which}: its outline crosses "
-                         "itself, so part of it is drawn over the rest\n")
+        sys.stderr.write(f"ebd: note: {overlap_words(objects, count > 1)}: its outline "
+                         "crosses itself, so part of it is drawn over the rest\n")
 
 
 def note_angles(project: Project, job) -> None:

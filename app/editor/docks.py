@@ -14,6 +14,7 @@ from ebd.editor.placement import scrolled
 from ebd.editor.timeline import TimelinePanel
 from ebd.editor.words import counted
 from ebd.editor.worker import Frame
+from ebd.model.prepare import overlap_words
 
 #: What the panel and the status bar say while a precompute runs.
 PRECOMPUTING = "Precomputing…"
@@ -99,10 +100,7 @@ def show_solve_status(window: EditorWindow, frame: Frame) -> None:
              f"fold{'s' * (flips == 1)}"
              if frame.fold_free is False else f", {flips} flipped" if flips else "")
     if frame.overlapping:
-        several = len(window.doc.state.objects) > 1
-        folds += "; the shape overlaps itself" + (
-            f" (object{'s' * (len(frame.overlapping) > 1)} "
-            f"{', '.join(str(i + 1) for i in frame.overlapping)})" if several else "")
+        folds += "; " + overlap_words(list(frame.overlapping), len(window.doc.state.objects) > 1)
     window.status_time.setText(f"solve {frame.solve_ms:.1f} ms" + folds)
     if frame.energies:
         e = np.maximum(np.asarray(frame.energies), 1e-12)

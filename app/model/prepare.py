@@ -47,6 +47,15 @@ from ebd.solver.trimesh import (
 )
 
 
+def overlap_words(objects: list[int], several: bool) -> str:
+    """The words "the shape overlaps itself", naming the ``objects`` (their numbers from
+    0, as :meth:`Prepared.overlapping` gives them) where the document has ``several``."""
+    if not several:
+        return "the shape overlaps itself"
+    return (f"the shape overlaps itself (object{'s' * (len(objects) > 1)} "
+            f"{', '.join(str(i + 1) for i in objects)})")
+
+
 @dataclass(eq=False)
 class Prepared:
     """A precomputed problem: its solver, and what drawing and reporting need.
