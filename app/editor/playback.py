@@ -157,7 +157,6 @@ class PlaybackController(QObject):
     def stop(self) -> None:
         """Stop playing without a report or a frame shown (a new document)."""
         self.clock = None
-        self._asked = set()
 
     def tick(self, now: float | None = None) -> None:
         """Show the frame due now, if it is solved (without keyframes, only move the
