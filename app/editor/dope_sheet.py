@@ -146,14 +146,7 @@ class DopeSheet(QWidget):
         w, h = self.width(), self.height()
         p.fillRect(self.rect(), QColor(40, 40, 44))
         for row, (label, channel) in enumerate(self.rows):
-            top = self.RULER + self.ROW * row
-            if channel is None:  # a heading: the object the rows below belong to
-                p.fillRect(QRectF(0, top, w, self.ROW), QColor(64, 64, 76))
-            elif row % 2:
-                p.fillRect(QRectF(0, top, w, self.ROW), QColor(46, 46, 52))
-            p.setPen(QColor(240, 240, 240) if channel is None else QColor(210, 210, 210))
-            shown = p.fontMetrics().elidedText(label, Qt.ElideRight, self.LABELS - 8)
-            p.drawText(QRectF(6, top, self.LABELS - 8, self.ROW), Qt.AlignVCenter, shown)
+            self._draw_label(p, label, self.RULER + self.ROW * row, channel is None, row % 2)
             for f, easing in self.keys.get(channel, {}).items():
                 shown = f + self._drag_by if (channel, f) in self.selected else f
                 x, y = self.x_of(shown), self.y_of(row)
@@ -166,10 +159,7 @@ class DopeSheet(QWidget):
                 p.drawPolygon(mark)
         sticky = self.sticky_heading()
         if sticky is not None:  # the heading of the rows in view, over those under it
-            p.fillRect(QRectF(0, sticky[1], w, self.ROW), QColor(64, 64, 76))
-            p.setPen(QColor(240, 240, 240))
-            p.drawText(QRectF(6, sticky[1], self.LABELS - 8, self.ROW), Qt.AlignVCenter,
-                       self.rows[sticky[0]][0])
+            self._draw_label(p, self.rows[sticky[0]][0], sticky[1], True)
         top = self.ruler_top()  # over the rows scrolled under it
         p.fillRect(QRectF(0, top, w, self.RULER), QColor(56, 56, 62))
         step = max(1, self.n_frames // 24)
@@ -187,6 +177,17 @@ class DopeSheet(QWidget):
             p.setPen(QPen(QColor(80, 180, 255), 1, Qt.DashLine))
             p.drawRect(self._band)
         p.end()
+
+    def _draw_label(self, p: QPainter, label: str, top: float, heading: bool,
+                    shaded: bool = False) -> None:
+        """A row's band from ``top`` and its label, elided: a heading's (an object's), or
+        a channel's, ``shaded`` on every other row."""
+        if heading or shaded:
+            p.fillRect(QRectF(0, top, self.width(), self.ROW),
+                       QColor(64, 64, 76) if heading else QColor(46, 46, 52))
+        p.setPen(QColor(240, 240, 240) if heading else QColor(210, 210, 210))
+        shown = p.fontMetrics().elidedText(label, Qt.ElideRight, self.LABELS - 8)
+        p.drawText(QRectF(6, top, self.LABELS - 8, self.ROW), Qt.AlignVCenter, shown)
 
     # --- input ------------------------------------------------------------------------
     def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt API
