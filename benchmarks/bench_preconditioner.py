@@ -3,7 +3,7 @@ Woodbury's identity for the barrier's triangles, against a factorisation of the 
 
 On the twisted ellipse of ``bench_gestures`` (its refinement sees the most barrier
 triangles), the barrier's triangles of the largest set the solve met are taken in
-growing numbers; for each, a Markdown table row of the least of 3 times (ms) of making
+growing numbers; for each, a Markdown table row of the median of 5 times (ms) of making
 the solver and ten solves with it (one making per ten iterations): the update with none
 of its columns of the inverse solved yet, with all of them kept from before, and the
 factorisation. ``solver.fold_free.UPDATE_ROWS_PER_FREE`` is chosen from these.
@@ -13,13 +13,15 @@ factorisation. ``solver.fold_free.UPDATE_ROWS_PER_FREE`` is chosen from these.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
 from benchmarks import bench_gestures
+from benchmarks.timing import median_time
 from ebd.solver import fold_free
 from ebd.solver.deform import DeformSolver
+
+REPEATS = 5
 
 
 def largest_update(scale: float):
@@ -37,15 +39,6 @@ def largest_update(scale: float):
     finally:
         fold_free.FoldFreeProblem.updated_solver = update
     return max(seen, key=lambda call: len(call[2]))
-
-
-def least_ms(fn, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times) * 1e3
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,9 +66,10 @@ def main(argv: list[str] | None = None) -> int:
                     for _ in range(10):
                         solve(r)
                 return run
-            cold = least_ms(ten(lambda: problem.updated_solver(s, a, w, {})))
-            warm = least_ms(ten(lambda: problem.updated_solver(s, a, w, columns)))
-            factored = least_ms(ten(lambda: problem.hessian_solver(base, a, w)))
+            cold = median_time(ten(lambda: problem.updated_solver(s, a, w, {})), REPEATS)[0]
+            warm = median_time(ten(lambda: problem.updated_solver(s, a, w, columns)),
+                               REPEATS)[0]
+            factored = median_time(ten(lambda: problem.hessian_solver(base, a, w)), REPEATS)[0]
             print(f"| {len(problem.free)} | {4 * m} | {cold:.1f} | {warm:.1f} | "
                   f"{factored:.1f} |", flush=True)
     return 0
