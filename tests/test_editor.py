@@ -554,7 +554,7 @@ def test_a_handle_on_a_turned_bone_is_named_by_its_objects_number(editor, qtbot,
     w.worker.signals.failed.connect(failures.append)
     assert w.open_path(tmp_path / "p.ebd.json")
     qtbot.waitUntil(lambda: bool(failures), timeout=20000)
-    assert failures[0].startswith("object 3: handle 1 lies on a bone"), failures
+    assert failures[0].startswith('object 3: handle 1 lies on bone "upper"'), failures
     assert w.status_iter.text().startswith("not solved")
 
 

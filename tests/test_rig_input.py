@@ -217,7 +217,7 @@ def test_a_handle_on_a_bone_pulled_apart_from_it_says_so(tmp_path, monkeypatch):
     handle = [{"rest": [185.6, 150.4], "target": [185.6, 150.4]}]
     project = limb_project(tmp_path, bones, (), handle)
     line = one_line_error(*run_cli("deform", project, "-o", tmp_path / "out.png"))
-    assert "handle 1 lies on a bone" in line and "move the handle off the bone" in line
+    assert 'handle 1 lies on bone "upper"' in line and "move the handle off the bone" in line
     assert not (tmp_path / "out.png").exists()
     # at rest the two agree: no refusal
     project = limb_project(tmp_path, TWO, (), handle)
@@ -230,7 +230,7 @@ def test_a_handle_on_a_bone_pulled_apart_from_it_says_so(tmp_path, monkeypatch):
         monkeypatch.setattr(animating, "worker_count", lambda frames, vertices, n=count: n)
         lines.append(one_line_error(*run_cli("animate", project, "-o", tmp_path / "a.gif")))
     assert lines[0] == lines[1]
-    assert lines[0].startswith("ebd: error: frame 1: handle 1 lies on a bone")
+    assert lines[0].startswith('ebd: error: frame 1: handle 1 lies on bone "upper"')
 
 
 def test_pins_turned_apart_in_a_scenes_second_object_name_it(tmp_path, monkeypatch):

@@ -108,7 +108,9 @@ class Prepared:
             own = len(problem.rest) - len(problem.inner)
             a, b = sorted(exc.pair)
             if a < own <= b:
-                text = (f"handle {a + 1} lies on a bone (nearer one of its points than any "
+                names = problem.inner_bones
+                bone = f'bone "{names[b - own]}"' if b - own < len(names) else "a bone"
+                text = (f"handle {a + 1} lies on {bone} (nearer one of its points than any "
                         "other mesh vertex), and the two pull it to different places: move "
                         "the handle off the bone, or delete it")
         named = "" if exc.part is None else f"object {self.object_number(index) + 1}: "

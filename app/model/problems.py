@@ -42,12 +42,14 @@ class DeformProblem:
     expansion: float = 0.0
     fill: str = defaults.FILL  # of the area the object leaves (FILLS); not the mesh's
     inner: np.ndarray = ()  # (P, 2) points the mesh passes through (along the bones)
+    inner_bones: tuple[str, ...] = ()  # each inner point's bone, by name; empty: unnamed
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "contour", _frozen(self.contour, shape=(-1, 2)))
         object.__setattr__(self, "rest", _frozen(self.rest, shape=(-1, 2)))
         object.__setattr__(self, "holes", tuple(_frozen(h, shape=(-1, 2)) for h in self.holes))
         object.__setattr__(self, "inner", _frozen(self.inner, shape=(-1, 2)))
+        object.__setattr__(self, "inner_bones", tuple(map(str, self.inner_bones)))
         k = len(self.rest)
         angles = np.full(k, np.nan) if len(self.angles) == 0 else self.angles
         depths = np.zeros(k) if len(self.depths) == 0 else self.depths
@@ -62,11 +64,12 @@ class DeformProblem:
         """One object of a project (``project``: what holds the shared ``lambda_s``,
         ``lambda_r``, ``eta`` and ``fill``, a Project or the editor's state; the default
         method unless ``method`` is given, the project's fill unless ``fill`` is)."""
+        inner, owners = obj.bone_points() if obj.bones else ((), ())
         return cls(image, obj.contour, obj.rest_points(), obj.max_area, obj.saliency_enabled,
                    project.lambda_s, project.lambda_r, project.eta,
                    method or defaults.DEFORM_METHOD, obj.angles(), obj.depths(),
                    tuple(np.asarray(h, float) for h in obj.holes), obj.expansion,
-                   fill or project.fill, obj.bone_points()[0] if obj.bones else ())
+                   fill or project.fill, inner, tuple(obj.bones[i].name for i in owners))
 
     @property
     def ready(self) -> bool:
