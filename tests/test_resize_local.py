@@ -19,29 +19,24 @@ positive = st.floats(0.1, 50, allow_nan=False)
 
 
 def brute_force(D1, E1, D2, E2, lo_ratio_axis, psi_q):
-    """Minimise Gamma over the cone by SLSQP from several starts.
+    """Minimise Gamma over the cone by scipy's TNC, the cone written as ``p u + q v`` over
+    ``p, q >= 0`` for its two edges ``u``, ``v``: only bounds, which a cone of ``psi = 1``
+    (a ray) does not make degenerate, as it made SLSQP's two constraints. Gamma is convex
+    (``D1, D2 > 0``), so one start finds its minimum; that it is one is checked.
 
     ``lo_ratio_axis`` 0: ``b <= a <= psi b``; 1: ``a <= b <= psi a``.
     """
-    def f(v):
-        return gamma_objective(v[0], v[1], D1, E1, D2, E2)
+    edges = np.array([[1.0, 1.0], [psi_q, 1.0] if lo_ratio_axis == 0 else [1.0, psi_q]])
 
-    def grad(v):
-        return np.array([2 * D1 * v[0] - 2 * E1, 2 * D2 * v[1] - 2 * E2])
+    def f(w):
+        a, b = w @ edges
+        grad = np.array([2 * D1 * a - 2 * E1, 2 * D2 * b - 2 * E2])
+        return gamma_objective(a, b, D1, E1, D2, E2), edges @ grad
 
-    if lo_ratio_axis == 0:
-        cons = [{"type": "ineq", "fun": lambda v: v[0] - v[1]},
-                {"type": "ineq", "fun": lambda v: psi_q * v[1] - v[0]}]
-    else:
-        cons = [{"type": "ineq", "fun": lambda v: v[1] - v[0]},
-                {"type": "ineq", "fun": lambda v: psi_q * v[0] - v[1]}]
-    best = np.inf
-    for start in ([0.0, 0.0], [1.0, 1.0], [psi_q, 1.0], [1.0, psi_q], [5.0, 3.0]):
-        res = minimize(f, start, jac=grad, method="SLSQP", bounds=[(0, None), (0, None)],
-                       constraints=cons, options={"ftol": 1e-14, "maxiter": 500})
-        if res.success:
-            best = min(best, res.fun)
-    return best
+    res = minimize(f, [1.0, 1.0], jac=True, method="TNC", bounds=[(0, None)] * 2)
+    w, g = res.x, f(res.x)[1]  # at a minimum: no descent within the bounds
+    assert np.all(np.where(w > 0, np.abs(g), -g) <= 1e-5 * (1 + abs(E1) + abs(E2))), res
+    return res.fun
 
 
 @settings(max_examples=BUDGET * 15, deadline=None)
