@@ -137,6 +137,30 @@ def test_the_hint_line_stays_until_its_step_is_done(qtbot, dialogs):
     w.close()
 
 
+def test_a_passing_message_has_the_room_its_text_needs(editor, qtbot):
+    """A note (Saved ..., a refusal) shows in the status bar over the hint and the mesh's
+    figures, which come back after it: the mesh's figures had stretched into all the room a
+    message has (left of the bar's permanent labels), and no note was ever seen."""
+    w = editor
+    w.open_path(COFFEE)
+    for p in CUP:
+        click(w.canvas, p)
+    click(w.canvas, CUP[0])
+    qtbot.waitUntil(lambda: "vertices" in w.status_mesh.whole, timeout=20000)
+    bar = w.statusBar()
+    text = "Saved /a/project/of/a/long/enough/name.ebd.json"
+    w.note(text)
+    qtbot.waitUntil(lambda: not w.status_mesh.isVisible())
+    assert bar.currentMessage() == text and not w.hint_line.isVisible()
+    permanent = [x for x in (w.alpha_button, w.layers_button, w.busy, w.status_iter,
+                             w.status_time, w.status_fps) if x.isVisible()]
+    room = min(x.geometry().left() for x in permanent) - 6  # QStatusBar's message rect
+    assert room >= bar.fontMetrics().horizontalAdvance(text)
+    bar.clearMessage()
+    qtbot.waitUntil(lambda: w.status_mesh.isVisible() and w.hint_line.isVisible())
+    assert w.hint_line.geometry().right() < w.status_mesh.geometry().left()  # hint first
+
+
 def test_compare_methods_speaks_in_words_and_fits_the_dialog(editor, qtbot, tmp_path):
     w = editor
     open_small_coffee_to_resize(w, tmp_path)

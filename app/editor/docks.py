@@ -76,7 +76,9 @@ def build_status(window: EditorWindow) -> None:
     window.busy.setRange(0, 0)  # busy, no percentage
     window.busy.setMaximumWidth(120)
     window.busy.hide()
-    window.statusBar().addPermanentWidget(window.status_mesh, 1)
+    # the mesh's figures give way to a passing message (which has the room of the bar's
+    # normal widgets only: a permanent one that stretched left it none)
+    window.statusBar().addWidget(window.status_mesh, 1)
     for w in (window.alpha_button, window.layers_button, window.busy, window.status_iter,
               window.status_time, window.status_fps):
         window.statusBar().addPermanentWidget(w)

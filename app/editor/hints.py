@@ -78,7 +78,7 @@ class HintLine(ElidedLabel):
     def __init__(self, window: EditorWindow):
         super().__init__()
         self.window_ = window
-        window.statusBar().addWidget(self, 2)
+        window.statusBar().insertWidget(0, self, 2)  # left of the mesh's figures
 
     @property
     def hint(self) -> str:
