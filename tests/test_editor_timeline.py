@@ -194,3 +194,37 @@ def test_a_file_opened_while_another_plays_plays_itself(editor, qtbot, tmp_path,
                     timeout=30000)
     w.timeline.play.setChecked(False)
     assert failures == [] and not w.status_iter.text().startswith("not solved")
+
+
+def test_undo_and_redo_at_another_frame_show_the_playheads_frame(editor, qtbot, tmp_path):
+    """A pin keyed at frame 10 (Auto-Key), then the playhead at 0: undo and redo there
+    show frame 0's pose, as a scrub to it does (the steps' states were posed at frame 10,
+    and the canvas had shown that pose with the playhead at 0)."""
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    s = w.doc.state
+    assert s.active == 0
+    w.rig.auto_key_action.setChecked(True)
+    w.timeline.set_frame(10)
+    w.tools["handles"].selected = {0}
+    w.pins.show()
+    w.pins.field.fixed.setChecked(True)
+    w.pins.field.angle.setValue(90.0)
+    assert w.doc.state.objects[0].angles == [90.0]
+    w.timeline.set_frame(0)
+    at_0 = w.doc.state.scene_targets().copy()
+    assert np.allclose(at_0, [p for handles in HANDLES for p in handles])
+
+    def posed_at_0() -> bool:
+        probe = w.doc.state.copy()
+        probe.show_frame(0)
+        return (np.array_equal(probe.scene_targets(), w.doc.state.scene_targets())
+                and [o.angles for o in probe.objects] == [o.angles for o in w.doc.state.objects])
+
+    for step in (w.doc.undo_stack.undo, w.doc.undo_stack.redo, w.doc.undo_stack.undo):
+        step()
+        assert w.current_frame == 0 and posed_at_0()
+        assert np.allclose(w.doc.state.scene_targets(), at_0)  # not frame 10's, 30 px on
+    assert w.wait_converged()
+    assert np.abs(w.canvas.vertices - settled_solve(w, 0)).max() <= 0.25

@@ -36,6 +36,7 @@ class _Snapshot(QUndoCommand):
                  merge_id: int):
         super().__init__(text)
         self.doc, self.before, self.after, self._id = doc, before, after, merge_id
+        self.frame = doc.current_frame()  # the frame it was made at
         self._first = True
 
     def id(self) -> int:  # noqa: A003 - Qt API
@@ -51,10 +52,10 @@ class _Snapshot(QUndoCommand):
         if self._first:  # the change is already applied when the step is pushed
             self._first = False
             return
-        self.doc.set_state(self.after)
+        self.doc.set_state(self.after, self.frame)
 
     def undo(self) -> None:
-        self.doc.set_state(self.before)
+        self.doc.set_state(self.before, self.frame)
 
 
 class Document(QObject):
@@ -90,6 +91,10 @@ class Document(QObject):
         self.extra: dict = {}
         #: keys what a pose edit moved (the rig's auto-key, when on), or None
         self.auto_key: Callable[[EditState], None] | None = None
+        #: the playhead's frame, and what poses a state at a frame (at its keys' pose
+        #: there, where it has keys): what set_state shows of a step made at another frame
+        self.current_frame: Callable[[], int] = lambda: 0
+        self.pose_at: Callable[[EditState, int], None] = lambda state, frame: None
 
     # --- state --------------------------------------------------------------------
     @property
@@ -116,9 +121,15 @@ class Document(QObject):
             self.auto_key(before)
         return self.commit(before, text)
 
-    def set_state(self, state: EditState) -> None:
-        """Replace the state (undo, redo, restore) and announce it."""
+    def set_state(self, state: EditState, made_at: int | None = None) -> None:
+        """Replace the state (undo, redo, restore) and announce it; a step's state
+        (undone or redone) ``made_at`` another frame than the playhead's is posed at the
+        playhead's, as a scrub there shows it (an unkeyed pose was the frame's it was
+        made at)."""
         self.state = state.copy()
+        frame = self.current_frame()
+        if made_at is not None and made_at != frame:
+            self.pose_at(self.state, frame)
         self._follow_layers()
         self.state_changed.emit()
 

@@ -3,6 +3,7 @@ around the current frame."""
 from __future__ import annotations
 
 from ebd.editor.host import EditorWindow
+from ebd.project.edits import EditState
 
 #: Outline colours of the keyframes before and after the current frame.
 ONION_COLOURS = ((1.0, 0.4, 0.4, 0.55), (0.4, 1.0, 0.5, 0.55))
@@ -21,6 +22,8 @@ class KeyframesController:
         timeline.bar.key_moved.connect(self.move_keyframe)
         timeline.onion.toggled.connect(lambda _: self.update_onion(request=True))
         self.session.poses_ready.connect(self.update_onion)
+        self.doc.current_frame = lambda: self.current_frame
+        self.doc.pose_at = self._pose_at
 
     @property
     def current_frame(self) -> int:
@@ -35,6 +38,10 @@ class KeyframesController:
             self.session.post_targets()
         self.update_onion()
         self.w.canvas.update()
+
+    def _pose_at(self, state: EditState, frame: int) -> None:
+        if self.doc.mode == "deform":
+            state.show_frame(frame)
 
     def step_frame(self, step: int) -> None:
         """Go ``step`` frames on (back when negative)."""
