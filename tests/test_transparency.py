@@ -49,13 +49,19 @@ def source_alpha() -> np.ndarray:
 def test_a_cut_out_moved_away_leaves_alpha_zero_where_it_was(tmp_path):
     project = moved_away(tmp_path)
     out = tmp_path / "o.png"
-    code, err = run_cli("deform", project, "-o", out, "--background", "original")
+    code, err = run_cli("deform", project, "-o", out, "--background", "original",
+                        "--canvas", "image")
     assert code == 0, err
     im = Image.open(out)
-    assert "A" in im.getbands() and im.size == (110, 320)  # over the original: the image's
+    assert "A" in im.getbands() and im.size == (110, 320)
     alpha = np.asarray(im.convert("RGBA"))[..., 3]
     assert (source_alpha() > 0).sum() > 5000
     assert alpha.max() == 0  # the object left the image, and its area is not filled black
+    # by default, a canvas that holds it: a cut-out's original has no frame to keep
+    code, err = run_cli("deform", project, "-o", out, "--background", "original")
+    assert code == 0, err
+    im = Image.open(out)
+    assert im.size == (240, 320)  # the image, and the rocket moved 150 px right of it
 
 
 def test_over_the_original_keeps_the_alpha_channel(tmp_path):
@@ -209,6 +215,54 @@ def test_the_editors_animation_export_offers_the_canvas(editor, qtbot, tmp_path)
     assert not untouched_border(cut[-1])  # the image's canvas cuts the bent nose off
     for mine, reference in zip(ours, theirs):
         assert np.array_equal(mine, reference)  # the command line's frames, pixel for pixel
+
+
+def gif_frames(path) -> list[np.ndarray]:
+    with Image.open(path) as im:
+        out = []
+        for i in range(im.n_frames):
+            im.seek(i)
+            out.append(np.asarray(im.convert("RGB")))
+        return out
+
+
+def test_a_cut_outs_gif_is_whole_and_laid_over_white(tmp_path):
+    """A GIF has no transparency: a cut-out's animation over its original (itself
+    transparent, with no frame to keep) gets a canvas that fits it, its transparent parts
+    are white (they were black), a note says so; the same from the editor's export."""
+    path = bent_animation(tmp_path)
+    code, err = run_cli("animate", path, "-o", tmp_path / "cli.gif")
+    assert code == 0, err
+    assert "GIF has no transparency" in err and "laid over white" in err
+    pictures = gif_frames(tmp_path / "cli.gif")
+    assert len(pictures) == 3 and pictures[-1].shape[1] > 300  # not the image's 110 px
+    for picture in pictures:
+        edge = np.concatenate([picture[0], picture[-1], picture[:, 0], picture[:, -1]])
+        assert (edge >= 245).all()  # white (up to the palette) where nothing is drawn, and
+        # nothing cut off
+        assert (picture.min(axis=2) < 128).any()  # the rocket's darker parts are drawn
+    # a PNG frame of the same animation over the original, laid over white, gives the GIF's
+    # colours up to its palette
+    code, err = run_cli("animate", path, "-o", str(tmp_path / "png") + "/", "--background",
+                        "original")
+    assert code == 0 and "no transparency" not in err, err
+    png = frame_pictures(tmp_path / "png")[-1].astype(float)
+    over_white = png[..., :3] * png[..., 3:] / 255 + 255 * (1 - png[..., 3:] / 255)
+    assert np.abs(over_white - pictures[-1]).mean() < 8
+
+
+def test_the_editors_gif_of_a_cut_out_says_it_is_laid_over_white(editor, qtbot,  # noqa: F811
+                                                                  tmp_path):
+    w = editor
+    path = bent_animation(tmp_path)
+    assert w.open_path(path)
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=10000)
+    assert w.export_animation(tmp_path / "ours.gif")
+    assert w.statusBar().currentMessage().endswith(
+        "; it has no transparency: its transparent parts are white (PNG frames keep them)")
+    code, err = run_cli("animate", path, "-o", tmp_path / "cli.gif")
+    assert code == 0, err
+    assert (tmp_path / "ours.gif").read_bytes() == (tmp_path / "cli.gif").read_bytes()
 
 
 def test_a_backdrop_that_is_not_a_colour_is_one_line_and_exit_2():

@@ -119,7 +119,8 @@ def _run_animate(args: argparse.Namespace) -> None:
         raise
     with starting as workers:
         try:
-            canvas = args.canvas or deforming.default_canvas(background)
+            canvas = args.canvas or deforming.default_canvas(
+                background, deforming.see_through(job.prepared.problem))
             note_angles(project, job)
             solved = None
             if canvas == "fit":  # the canvas holds every frame: all are solved first
@@ -136,6 +137,9 @@ def _run_animate(args: argparse.Namespace) -> None:
             done = animating.write_frames(job, anim, writer, render, progress_bar, mesh, solved,
                                           workers)
     _animate_done(args, job, anim, done)
+    if writer.flattened:
+        print(f"ebd: note: {writer_kind.upper()} has no transparency: {args.output}'s "
+              "transparent parts are laid over white (PNG frames keep them)", file=sys.stderr)
     plan.remember()
 
 

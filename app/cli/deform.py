@@ -64,7 +64,8 @@ def _run_deform(args: argparse.Namespace) -> None:
     as_mesh = kind == kinds.MESH
     job = deforming.solve_project(project, args.method, fill=args.fill)
     # a mesh is in the image's coordinates unless told: its canvas is a picture's frame
-    job.fit(args.canvas or ("image" if as_mesh else deforming.default_canvas(args.background)))
+    job.fit(args.canvas or ("image" if as_mesh else deforming.default_canvas(
+        args.background, deforming.see_through(job.prepared.problem))))
     note_angles(project, job)
     if as_mesh:
         save.save_mesh_export(args.output, job.prepared, job.image, [job.result.vertices],

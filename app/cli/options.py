@@ -132,7 +132,7 @@ def add_canvas(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--canvas", choices=CANVASES, help="the output's canvas: the image's, or "
                    "fit: grown to hold all of the deformed objects (default: image over "
-                   "the original, fit over transparency; a glTF or Spine mesh: image, "
+                   "an opaque original, else fit; a glTF or Spine mesh: image, "
                    "and fit places it on the grown canvas)")
 
 

@@ -245,8 +245,14 @@ def draw_animation(problem: SceneProblem, project: Project, anim: Animation,
         stop.ended.set()
 
 
+#: An animation export's notes: a glTF or Spine export that holds a still; a GIF or MP4
+#: whose frames' transparent parts were laid over white.
+STILL = "the animation does not move"
+FLATTENED = "it has no transparency: its transparent parts are white (PNG frames keep them)"
+
+
 def export_animation(window, path: str | Path, anim: Animation, problem: SceneProblem,
-                     canvas: str = "auto", parent=None) -> tuple[str | None, bool]:
+                     canvas: str = "auto", parent=None) -> tuple[str | None, str | None]:
     """Export ``anim``: a GIF, an MP4, PNG frames (a folder), glTF or Spine (a morph
     target or deform key per frame, :mod:`ebd.exports.mesh`; a still as its one pose) or
     the mesh animation (.json). Pictures are drawn as ``ebd animate`` draws them (PNG
@@ -256,8 +262,8 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     which it needs.
 
     Shows a progress dialog that can cancel. Returns None on success, else what went
-    wrong (or "cancelled"), and whether a glTF or Spine export held a still; nothing is
-    left under ``path`` unless it succeeded.
+    wrong (or "cancelled"), and a note on what was written (:data:`STILL`,
+    :data:`FLATTENED` or None); nothing is left under ``path`` unless it succeeded.
     """
     path_text = str(path)
     writer = None
@@ -278,9 +284,10 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
         error = _export_frames(window, writer, anim, problem, canvas, parent)
         if error is None:
             plan.remember()
-        return error, False
-    return _export_mesh_animation(window, path_text, mesh_kind, anim, problem, plan,
-                                  canvas == "fit", parent)
+        return error, FLATTENED if writer.flattened else None
+    error, still = _export_mesh_animation(window, path_text, mesh_kind, anim, problem, plan,
+                                          canvas == "fit", parent)
+    return error, STILL if still else None
 
 
 def _export_frames(window, writer: FrameWriter, anim: Animation, problem: SceneProblem,
@@ -288,7 +295,8 @@ def _export_frames(window, writer: FrameWriter, anim: Animation, problem: SceneP
     """Draw and write a picture animation (:func:`draw_animation`) under a progress
     dialog; None on success, else what went wrong (or "cancelled")."""
     background = "transparent" if writer.kind == "png" else "original"
-    canvas = deforming.default_canvas(background) if canvas == "auto" else canvas
+    if canvas == "auto":
+        canvas = deforming.default_canvas(background, deforming.see_through(problem))
     steps = anim.frames * (2 if canvas == "fit" else 1)
     stop = AnimationStop()
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, steps, parent)

@@ -7,14 +7,14 @@ from pathlib import Path
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QFileDialog, QMessageBox, QProgressDialog
 
-from ebd.editor.exporter import check_export_paths, export_picture, picture_job
+from ebd.editor.exporter import STILL, check_export_paths, export_picture, picture_job
 from ebd.editor.exporter import export_animation as run_animation_export
 from ebd.editor.host import EditorWindow
 from ebd.editor.words import counted
 from ebd.errors import UserError
 from ebd.exports.kinds import LAYERED, MESH, MESH_JSON, PICTURE, output_kind
 from ebd.io.files import image_format
-from ebd.jobs.deforming import default_canvas
+from ebd.jobs.deforming import default_canvas, see_through
 
 
 class ExportsController:
@@ -45,10 +45,13 @@ class ExportsController:
             QMessageBox.warning(self.w, "Cannot export", "Draw a contour and add handles first.")
             return False
         anim = s.animation(s.ready_objects())
-        error, still = run_animation_export(self.w, path, anim, self.session.deform_problem(),
-                                            self.w.deform_panel.params["canvas"], parent=self.w)
-        done = (f"Exported the still pose to {path}: the animation does not move" if still
-                else f"Exported {counted(anim.frames, 'frame')} to {path}")
+        error, note = run_animation_export(self.w, path, anim, self.session.deform_problem(),
+                                           self.w.deform_panel.params["canvas"], parent=self.w)
+        if note == STILL:
+            done = f"Exported the still pose to {path}: {note}"
+        else:
+            done = f"Exported {counted(anim.frames, 'frame')} to {path}" + (
+                f"; {note}" if note else "")
         return self._exported(error, done)
 
     def _exported(self, error: str | None, done: str) -> bool:
@@ -107,7 +110,8 @@ class ExportsController:
         if prepared.kind == "triangle":
             canvas = self.w.deform_panel.params["canvas"]
             if canvas == "auto":  # a mesh is in the image's coordinates unless told
-                canvas = "image" if kind == MESH else default_canvas(background)
+                canvas = ("image" if kind == MESH else
+                          default_canvas(background, see_through(prepared.problem)))
             try:
                 job.fit(canvas)
             except UserError as exc:

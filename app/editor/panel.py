@@ -348,13 +348,14 @@ class DeformPanel(_Panel):
             Field("background", "Export over", "choice", "transparent",
                   ("transparent", "original"),
                   tip="Export over transparency (PNG) or over the original image with the "
-                      "vacated area inpainted"),
+                      "vacated area inpainted. A JPEG, GIF or MP4 has no transparency: it "
+                      "is always over the original, its transparent parts laid over white"),
             Field("canvas", "Export canvas", "choice", "auto", ("auto", "fit", "image"),
                   tip="The canvas of an exported picture or animation. fit: grown to hold "
                       "all of the deformed objects (every frame's), so nothing is cut off; "
                       "image: the image's, cutting off what leaves it; auto, as ebd deform "
-                      "and ebd animate: image over the original (the picture is the "
-                      "photograph, whose frame stays) and fit over transparency (a cut-out "
+                      "and ebd animate: image over an opaque original (the picture is the "
+                      "photograph, whose frame stays), else fit (a cut-out "
                       "is one object, and nothing of it may be lost)"),
             Field("fill", "Fill vacated area", "choice", defaults.FILL, FILLS,
                   tip="How the area the object leaves is filled: telea continues the image "

@@ -258,6 +258,10 @@ def earlier_frames(folder: Path) -> list[str]:
     return frames
 
 
+#: What a GIF's or MP4's transparent parts are laid over: white, as a JPEG's by default.
+OPAQUE_UNDER = (255, 255, 255)
+
+
 class FrameWriter:
     """Streams frames to ``path`` as they come and commits them (or aborts, leaving nothing).
 
@@ -272,6 +276,8 @@ class FrameWriter:
         self.kind = export_kind(path)
         self.fps = check_fps(fps, self.kind)
         self.count = 0
+        #: whether a GIF's or MP4's frame had transparent parts, laid over :data:`OPAQUE_UNDER`
+        self.flattened = False
         self._gif: GifStream | None = None
         self._gif_file: BinaryIO | None = None
         self._mp4: Ffmpeg | None = None
@@ -305,7 +311,18 @@ class FrameWriter:
             raise write_error(self.path, exc) from None
         self.count += 1
 
+    def _laid_over(self, rgba: np.ndarray) -> np.ndarray:
+        """A GIF's or MP4's frame (neither has transparency): its transparent parts laid
+        over :data:`OPAQUE_UNDER`, as a JPEG's are (they had shown black)."""
+        if rgba[..., 3].min() == 255:
+            return rgba
+        self.flattened = True
+        under = Image.new("RGBA", (rgba.shape[1], rgba.shape[0]), (*OPAQUE_UNDER, 255))
+        return np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
+
     def _add(self, rgba: np.ndarray) -> None:
+        if self.kind != "png":
+            rgba = self._laid_over(rgba)
         if self.kind == "png":
             image = to_pil(rgba, True)
             self._png_written()

@@ -40,11 +40,21 @@ class Canvas:
     offset: tuple[int, int] = (0, 0)
 
 
-def default_canvas(background: str) -> str:
-    """The canvas an output gets unless told: the image's over the original (the picture is
-    the photograph, whose frame stays), else one that fits what is drawn (a cut-out over
-    transparency is never cut off)."""
-    return "image" if background == "original" else "fit"
+def default_canvas(background: str, see_through: bool = False) -> str:
+    """The canvas an output gets unless told: the image's over an opaque original (the
+    picture is the photograph, whose frame stays), else one that fits what is drawn (a
+    cut-out is never cut off: over transparency, or over an original with transparent
+    parts, ``see_through``, which has no frame to keep)."""
+    return "image" if background == "original" and not see_through else "fit"
+
+
+def see_through(problem) -> bool:
+    """Whether what a problem's objects are drawn over with the background "original" (a
+    layered file's backdrop, else the image) has transparent parts: a cut-out's."""
+    under = getattr(problem, "backdrop", None)
+    if under is None:
+        under = problem.objects[0].image if hasattr(problem, "objects") else problem.image
+    return bool((under[..., 3] < 255).any())
 
 
 def fit_canvas(image_size: tuple[int, int], frames: list[np.ndarray], canvas: str = "fit"
@@ -196,10 +206,8 @@ def output_has_alpha(job: DeformJob, background: str) -> bool:
     """Whether a picture drawn over ``background`` keeps its alpha: over transparency, over
     a picture with transparent parts (the image, or a layered file's backdrop), or on a
     canvas grown beyond the image."""
-    under = getattr(job.prepared.problem, "backdrop", None)
-    under = job.image if under is None else under
     h, w = job.image.shape[:2]
-    return (background == "transparent" or bool((under[..., 3] < 255).any())
+    return (background == "transparent" or see_through(job.prepared.problem)
             or job.frame.size != (w, h))
 
 
