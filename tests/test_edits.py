@@ -115,11 +115,23 @@ def test_dragging_moves_only_the_selection(s, data):
         assert np.allclose(b, np.add(a, (3.0, -2.0)) if i in sel else a)
 
 
-def test_reset_pose_puts_handles_at_rest():
-    s = EditState.single(rest=[(1.0, 2.0)], targets=[(5.0, 6.0)])
+def test_reset_pose_puts_handles_pins_and_bones_at_rest():
+    """The rest picture: handles at rest, a pinned angle at 0 (still pinned), a free one
+    free, and bones at rest (within their limits), with or without handles."""
+    from ebd.project.bones import Bone
+
+    bones = (Bone("upper", (0.0, 0.0), (10.0, 0.0), angle=30.0),
+             Bone("lower", (10.0, 0.0), (20.0, 0.0), "upper", angle=25.0, limits=(10.0, 40.0)))
+    s = EditState.single(rest=[(1.0, 2.0), (3.0, 4.0)], targets=[(5.0, 6.0), (7.0, 8.0)],
+                         angles=[180.0, None], bones=bones)
     s.reset_pose()
-    assert s.targets == s.rest
-    with pytest.raises(EditError, match="no handles"):
+    o = s.objects[0]
+    assert s.targets == s.rest and o.angles == [0.0, None]
+    assert [b.angle for b in o.bones] == [0.0, 10.0]
+    s = EditState.single(bones=bones)
+    s.reset_pose()
+    assert [b.angle for b in s.objects[0].bones] == [0.0, 10.0]
+    with pytest.raises(EditError, match="no handles or bones"):
         EditState().reset_pose()
 
 

@@ -375,10 +375,14 @@ class EditState(MaskEdits, KeyframeEdits):
             o.keys = tuple(k for k in o.keys if k.channel != (PIN, index))
 
     def reset_pose(self) -> None:
-        """Put every handle back at its rest point: the rest picture."""
-        if not self.rest:
-            raise EditError("There are no handles to reset")
+        """The active object's rest picture: every handle at its rest point, every pinned
+        handle's angle at 0 (still pinned) and every bone at rest (within its limits)."""
+        o = self.objects[self.active]
+        if not self.rest and not o.bones:
+            raise EditError("There are no handles or bones to reset")
         self.targets = list(self.rest)
+        self.angles = [None if a is None else 0.0 for a in o.pins()[1]]
+        o.bones = keying.with_angles(o.bones, {b.name: 0.0 for b in o.bones})
 
     def inside(self, p) -> bool:
         """Whether ``p`` lies inside the closed contour and outside its holes."""
