@@ -87,6 +87,24 @@ def test_keyframes_turn_into_keys_and_a_removed_handle_takes_its_keys():
     assert sorted(k.value for k in o.keys) == [(150.0, 50.0), (150.0, 70.0)]
 
 
+def test_set_keyframe_keys_a_pinned_angle_too():
+    """K (Set keyframe) on an object with a pinned handle keys its angle as well as the
+    targets: frame 8 keeps its 180 degrees after frame 0 is keyed at 0 (a whole-pose
+    keyframe held the targets alone, and frame 8 showed the angle last set)."""
+    s = EditState([ObjectState(contour=list(SQUARE), closed=True,
+                               rest=[(50.0, 50.0), (150.0, 50.0)],
+                               targets=[(50.0, 50.0), (150.0, 50.0)], angles=[None, 180.0])])
+    s.set_keyframe(8)
+    s.angles = [None, 0.0]
+    s.set_keyframe(0)
+    o = s.objects[0]
+    assert {k.channel for k in o.keys} == {(HANDLE, 0), (HANDLE, 1), (PIN, 1)}
+    s.show_frame(8)
+    assert o.angles == [None, 180.0]
+    s.show_frame(0)
+    assert o.angles == [None, 0.0]
+
+
 def test_an_edited_rig_saves_and_loads_back(tmp_path):
     image = tmp_path / "a.png"
     Image.new("RGB", (200, 100)).save(image)

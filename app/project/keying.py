@@ -281,9 +281,10 @@ class KeyframeEdits:
 
     def set_keyframe(self, frame: int) -> None:
         """Store the current targets as the keyframe at ``frame`` (replacing one there); an
-        object keyed per channel or with bones gets a key on every channel there."""
+        object keyed per channel, with bones or with pinned handles gets a key on every
+        channel there (its pins' angles too: a whole-pose keyframe holds targets alone)."""
         o = self.objects[self.active]
-        if o.keys or o.bones:
+        if o.keys or o.bones or any(a is not None for a in o.pins()[1]):
             set_keys(o, channel_rows(o), frame, self.interpolation, self.n_frames)
             return
         if not self.targets:
