@@ -161,6 +161,48 @@ def test_a_passing_message_has_the_room_its_text_needs(editor, qtbot):
     assert w.hint_line.geometry().right() < w.status_mesh.geometry().left()  # hint first
 
 
+def wheel(widget, steps: int = -3) -> None:
+    """A mouse wheel turned ``steps`` notches (negative: towards the user) over ``widget``."""
+    from PySide6.QtCore import QPointF
+    from PySide6.QtGui import QWheelEvent
+
+    centre = QPointF(widget.rect().center())
+    event = QWheelEvent(centre, QPointF(widget.mapToGlobal(centre.toPoint())), QPoint(),
+                        QPoint(0, 120 * steps), Qt.NoButton, Qt.NoModifier,
+                        Qt.NoScrollPhase, False)
+    QApplication.sendEvent(widget, event)
+
+
+def test_a_wheel_over_the_panel_scrolls_it_and_a_clicked_slider_takes_it(editor, qtbot):
+    """A wheel over a slider the pointer passes scrolls the parameters panel and changes
+    no value (three notches had moved "Rigid from" from 0.75 to 0.66, as one undo step
+    named "lambda r"); once the slider is clicked (focused), the wheel sets it, and the
+    undo step says the panel's words."""
+    from PySide6.QtWidgets import QAbstractSlider, QScrollArea
+
+    w = editor
+    w.open_path(COFFEE)
+    for p in CUP:
+        click(w.canvas, p)
+    click(w.canvas, CUP[0])
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=20000)
+    w.resize(1000, 420)  # a panel taller than its dock: it scrolls
+    area = w.deform_panel.parentWidget().parentWidget()
+    assert isinstance(area, QScrollArea)
+    qtbot.waitUntil(lambda: area.verticalScrollBar().maximum() > 0)
+    slider = w.deform_panel.params.widget("lambda_r").findChild(QAbstractSlider)
+    assert slider.focusPolicy() == Qt.StrongFocus  # no focus from the wheel itself
+    before, steps = w.deform_panel.params["lambda_r"], w.doc.undo_stack.index()
+    wheel(slider)
+    assert w.deform_panel.params["lambda_r"] == before and w.doc.undo_stack.index() == steps
+    assert area.verticalScrollBar().value() > 0
+    slider.setFocus()
+    qtbot.waitUntil(slider.hasFocus)
+    wheel(slider)
+    assert w.deform_panel.params["lambda_r"] != before
+    assert w.doc.undo_stack.undoText() == "Change rigid from"
+
+
 def test_compare_methods_speaks_in_words_and_fits_the_dialog(editor, qtbot, tmp_path):
     w = editor
     open_small_coffee_to_resize(w, tmp_path)

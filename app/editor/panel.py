@@ -256,6 +256,7 @@ class Fields(QObject):
     def __init__(self, fields: list[Field], form: QFormLayout):
         super().__init__()
         self._controls: dict[str, _Control] = {}
+        self._titles = {f.name: f.title for f in fields}
         for field in fields:
             c = _make_control(field)
             # rich text, which Qt wraps (a plain tooltip is one long line)
@@ -269,6 +270,10 @@ class Fields(QObject):
 
     def widget(self, name: str) -> QWidget:
         return self._controls[name].widget
+
+    def title(self, name: str) -> str | None:
+        """The field's title as its row shows it (None: no such field)."""
+        return self._titles.get(name)
 
     def __getitem__(self, name: str):
         return self._controls[name].get()

@@ -10,6 +10,11 @@ MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell"
                  "n_frames", "expansion")
 
 
+#: The words of the parameters no panel's row names: the resize's size (its width and
+#: height rows) and the timeline's.
+OTHER_WORDS = {"out_size": "size", "n_frames": "length", "fps": "frame rate"}
+
+
 class ParamsController:
     """Changes of the document's parameters and masks, each one undo step."""
 
@@ -26,7 +31,15 @@ class ParamsController:
             return
         # a slider's drag is one undo step
         merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
-        self.doc.commit(before, f"Change {name.replace('_', ' ')}", merge)
+        self.doc.commit(before, f"Change {self.words(name)}", merge)
+
+    def words(self, name: str) -> str:
+        """A parameter as its panel names it ("rigid from", not "lambda r")."""
+        for panel in (self.w.deform_panel, self.w.resize_panel):
+            title = panel.params.title(name)
+            if title is not None:
+                return title[0].lower() + title[1:]
+        return OTHER_WORDS.get(name, name.replace("_", " "))
 
     def clear_protect(self) -> None:
         before = self.doc.snapshot()

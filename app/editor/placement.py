@@ -2,8 +2,17 @@
 geometry and docks as the last editor left them, and the docks each mode shows."""
 from __future__ import annotations
 
-from PySide6.QtCore import QRect, QSize, Qt
-from PySide6.QtWidgets import QFrame, QScrollArea, QWidget
+from PySide6.QtCore import QEvent, QObject, QRect, QSize, Qt
+from PySide6.QtWidgets import (
+    QAbstractSlider,
+    QAbstractSpinBox,
+    QApplication,
+    QComboBox,
+    QFrame,
+    QScrollArea,
+    QScrollBar,
+    QWidget,
+)
 
 from ebd.editor.host import EditorWindow
 from ebd.editor.settings import remember_window_layout, window_layout
@@ -26,6 +35,40 @@ def first_geometry(available: QRect) -> QRect:
     rect = QRect(0, 0, width, height)
     rect.moveCenter(available.center())
     return rect
+
+
+#: The controls whose value a wheel turns: in a scrolled panel, only once clicked.
+WHEELED = (QAbstractSlider, QAbstractSpinBox, QComboBox)
+
+
+def scroll_area_of(widget: QWidget) -> QScrollArea | None:
+    """The scroll area ``widget`` lies in, if any."""
+    parent = widget.parentWidget()
+    while parent is not None and not isinstance(parent, QScrollArea):
+        parent = parent.parentWidget()
+    return parent
+
+
+class WheelScrollsPanels(QObject):
+    """An application's event filter: a wheel over a scrolled panel's slider, spin box or
+    list scrolls the panel, as a pass of the pointer over it should, unless a click gave
+    the control focus (then the wheel sets it, as elsewhere)."""
+
+    def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802 - Qt API
+        kind = event.type()
+        if (kind not in (QEvent.Polish, QEvent.Wheel) or not isinstance(watched, WHEELED)
+                or isinstance(watched, QScrollBar)):  # the area scrolls by its own bars
+            return False
+        area = scroll_area_of(watched)
+        if area is None:
+            return False
+        if kind == QEvent.Polish:  # no focus from the wheel itself
+            watched.setFocusPolicy(Qt.StrongFocus)
+            return False
+        if watched.hasFocus():
+            return False
+        QApplication.sendEvent(area.viewport(), event.clone())
+        return True
 
 
 def scrolled(panel: QWidget, sideways: bool = False) -> QScrollArea:
