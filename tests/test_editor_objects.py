@@ -149,6 +149,12 @@ def test_the_rotation_ring_and_the_angle_field_turn_a_handle(editor, qtbot, tmp_
     assert abs(w.doc.state.angles[0] - 125.0) <= 1.0 and abs(field.angle.value() - 125.0) <= 1.0
     field.fixed.setChecked(False)
     assert w.doc.state.angles[0] is None
+    assert w.doc.undo_stack.undoText() == "Free rotation"
+    field.fixed.setChecked(True)  # fixed at 0 degrees: a step of its own, so named
+    assert w.doc.state.angles[0] == 0.0
+    assert w.doc.undo_stack.undoText() == "Fix handle rotation"
+    w.doc.undo_stack.undo()
+    assert w.doc.state.angles[0] is None
     # with two handles selected there is no ring, and the field is off: the press on
     # the shape where the ring was adds a handle
     w.tools["handles"].selected = {0, 1}

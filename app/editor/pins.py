@@ -81,6 +81,7 @@ class PinAngleController:
         i = self.selected()
         if i is None or self.doc.state.angles[i] == degrees:
             return
-        text = "Free rotation" if degrees is None else "Set handle angle"
         turned = degrees is not None and self.doc.state.angles[i] is not None
+        text = ("Free rotation" if degrees is None else
+                "Set handle angle" if turned else "Fix handle rotation")
         self.w.objects.edit(text, lambda s: s.set_angle(i, degrees), pose=turned)
