@@ -228,3 +228,27 @@ def test_undo_and_redo_at_another_frame_show_the_playheads_frame(editor, qtbot, 
         assert np.allclose(w.doc.state.scene_targets(), at_0)  # not frame 10's, 30 px on
     assert w.wait_converged()
     assert np.abs(w.canvas.vertices - settled_solve(w, 0)).max() <= 0.25
+
+
+def test_the_interpolation_box_is_off_once_every_key_has_its_own_easing(editor, qtbot,
+                                                                        tmp_path):
+    """The timeline's one interpolation eases whole-pose keyframes: once every keyed
+    object is keyed per channel, the box is off and its tooltip sends to the Curve Editor
+    (it had still said "linear" over keys the Dope Sheet showed as Bezier)."""
+    from ebd.project import keying
+
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    box = w.timeline.interp
+    assert box.isEnabled()
+
+    def per_channel(s) -> None:
+        for o in s.objects[:2]:
+            keying.set_keys(o, keying.channel_rows(o), 5, s.interpolation, s.n_frames)
+
+    assert w.objects.edit("Key frame 5", per_channel)
+    assert not w.doc.state.objects[0].keyframes and w.doc.state.objects[0].keys
+    assert not box.isEnabled() and "Curve Editor" in box.toolTip()
+    w.doc.undo_stack.undo()
+    assert box.isEnabled() and "whole-pose" in box.toolTip()

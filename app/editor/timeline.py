@@ -21,6 +21,12 @@ from ebd import defaults
 from ebd.project.keying import PLAY_MODES, next_play_frame
 from ebd.solver.animation import INTERPOLATIONS
 
+#: The interpolation box's tooltips: while it eases whole-pose keyframes, and once every
+#: keyed object's keys are its own (each with its easing).
+INTERPOLATION_TIP = "How the whole-pose keyframes are eased from one to the next"
+KEYS_EASED_TIP = ("The keys are per handle and bone here, each with its own easing: set it "
+                  "in the Curve Editor")
+
 
 class KeyBar(QWidget):
     """A ruler over a key track: keyframes as diamonds on the track, the playhead as a
@@ -247,6 +253,11 @@ class TimelinePanel(QWidget):
         """Show the document's timeline settings and keys without emitting changes (and
         without repainting when they did not change: a slider step changes the state)."""
         keys = sorted({f for f, _ in s.keyframes} | {k.frame for k in s.objects[s.active].keys})
+        # the one interpolation eases whole-pose keyframes only: keys of their own (every
+        # object's, once keyed per channel) each have their own easing
+        whole_pose = any(o.keyframes for o in s.objects) or not any(o.keys for o in s.objects)
+        self.interp.setEnabled(whole_pose)
+        self.interp.setToolTip(INTERPOLATION_TIP if whole_pose else KEYS_EASED_TIP)
         shown = (self.fps.value(), self.length.value(), self.interp.currentText(),
                  self.bar.n_frames, self.bar.keys, self.del_button.isEnabled())
         if shown == (s.fps, s.n_frames, s.interpolation, s.n_frames, keys,
