@@ -196,6 +196,14 @@ def test_a_file_opened_while_another_plays_plays_itself(editor, qtbot, tmp_path,
     assert failures == [] and not w.status_iter.text().startswith("not solved")
 
 
+def posed_at(w, frame: int) -> bool:
+    """Whether the state shows ``frame``'s pose, as a scrub there poses it."""
+    probe = w.doc.state.copy()
+    probe.show_frame(frame)
+    return (np.array_equal(probe.scene_targets(), w.doc.state.scene_targets())
+            and [o.angles for o in probe.objects] == [o.angles for o in w.doc.state.objects])
+
+
 def test_undo_and_redo_at_another_frame_show_the_playheads_frame(editor, qtbot, tmp_path):
     """A pin keyed at frame 10 (Auto-Key), then the playhead at 0: undo and redo there
     show frame 0's pose, as a scrub to it does (the steps' states were posed at frame 10,
@@ -216,15 +224,9 @@ def test_undo_and_redo_at_another_frame_show_the_playheads_frame(editor, qtbot, 
     at_0 = w.doc.state.scene_targets().copy()
     assert np.allclose(at_0, [p for handles in HANDLES for p in handles])
 
-    def posed_at_0() -> bool:
-        probe = w.doc.state.copy()
-        probe.show_frame(0)
-        return (np.array_equal(probe.scene_targets(), w.doc.state.scene_targets())
-                and [o.angles for o in probe.objects] == [o.angles for o in w.doc.state.objects])
-
     for step in (w.doc.undo_stack.undo, w.doc.undo_stack.redo, w.doc.undo_stack.undo):
         step()
-        assert w.current_frame == 0 and posed_at_0()
+        assert w.current_frame == 0 and posed_at(w, 0)
         assert np.allclose(w.doc.state.scene_targets(), at_0)  # not frame 10's, 30 px on
     assert w.wait_converged()
     assert np.abs(w.canvas.vertices - settled_solve(w, 0)).max() <= 0.25
@@ -252,3 +254,50 @@ def test_the_interpolation_box_is_off_once_every_key_has_its_own_easing(editor, 
     assert not box.isEnabled() and "Curve Editor" in box.toolTip()
     w.doc.undo_stack.undo()
     assert box.isEnabled() and "whole-pose" in box.toolTip()
+
+
+def test_merged_steps_resize_mode_and_a_shorter_timeline_show_the_playheads_frame(
+        editor, qtbot, tmp_path):
+    """The playhead's pose after: the redo of a slider's steps merged across a scrub (made
+    at frames 0 and 10, redone at 0); an undo made in Resize mode, seen back in Deform; a
+    timeline shortened under the playhead, which drops a key past its end (the state had
+    kept frame 10's or frame 15's pose)."""
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    stack = w.doc.undo_stack
+    w.params.param_changed("lambda_r", w.doc.state.lambda_r + 0.01)
+    w.timeline.set_frame(10)
+    w.params.param_changed("lambda_r", w.doc.state.lambda_r + 0.01)
+    assert stack.count() == 1 and stack.undoText() == "Change rigid from"  # one step
+    stack.undo()
+    w.timeline.set_frame(0)
+    stack.redo()
+    assert w.current_frame == 0 and posed_at(w, 0)
+    w.timeline.set_frame(10)
+    assert w.objects.edit("Send backward", lambda s: s.move_in_depth({0}, -0.1))
+    w.timeline.set_frame(0)
+    w.set_mode("resize")
+    stack.undo()
+    w.set_mode("deform")
+    assert w.current_frame == 0 and posed_at(w, 0)
+    w.timeline.set_frame(15)
+    w.timeline.length.setValue(12)  # the second object's key at 20 goes
+    assert w.doc.state.n_frames == 12 and w.current_frame == 11
+    assert all(f < 12 for o in w.doc.state.objects for f, _ in o.keyframes)
+    assert posed_at(w, 11)
+    stack.undo()
+    assert w.doc.state.n_frames == 24 and posed_at(w, w.current_frame)
+
+
+def test_a_wheel_over_the_timelines_boxes_still_steps_them(editor, qtbot, tmp_path):
+    """The timeline scrolls only sideways: a wheel over its frame box steps the frame, as
+    it did (the panels' filter had sent it to a scroll area with nothing to scroll)."""
+    from .test_editor_desk import wheel
+
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    w.timeline.set_frame(5)
+    wheel(w.timeline.frame, 1)
+    assert w.current_frame == 6

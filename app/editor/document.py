@@ -36,7 +36,8 @@ class _Snapshot(QUndoCommand):
                  merge_id: int):
         super().__init__(text)
         self.doc, self.before, self.after, self._id = doc, before, after, merge_id
-        self.frame = doc.current_frame()  # the frame it was made at
+        # the frames its states were made at (a merged step's last at the last one's)
+        self.before_frame = self.after_frame = doc.current_frame()
         self._first = True
 
     def id(self) -> int:  # noqa: A003 - Qt API
@@ -45,17 +46,17 @@ class _Snapshot(QUndoCommand):
     def mergeWith(self, other) -> bool:  # noqa: N802 - Qt API
         if other.id() != self._id or self._id < 0:
             return False
-        self.after = other.after
+        self.after, self.after_frame = other.after, other.after_frame
         return True
 
     def redo(self) -> None:
         if self._first:  # the change is already applied when the step is pushed
             self._first = False
             return
-        self.doc.set_state(self.after, self.frame)
+        self.doc.set_state(self.after, self.after_frame)
 
     def undo(self) -> None:
-        self.doc.set_state(self.before, self.frame)
+        self.doc.set_state(self.before, self.before_frame)
 
 
 class Document(QObject):

@@ -40,8 +40,7 @@ class KeyframesController:
         self.w.canvas.update()
 
     def _pose_at(self, state: EditState, frame: int) -> None:
-        if self.doc.mode == "deform":
-            state.show_frame(frame)
+        state.show_frame(frame)  # in Resize mode too: the pose Deform mode then shows
 
     def step_frame(self, step: int) -> None:
         """Go ``step`` frames on (back when negative)."""

@@ -25,6 +25,8 @@ class ParamsController:
         before = self.doc.snapshot()
         try:
             self.doc.state.set_param(name, value)
+            if name == "n_frames":  # the playhead, brought within it, shows the new keys
+                self.doc.state.show_frame(min(self.w.current_frame, value - 1))
         except EditError as exc:
             self.w.statusBar().showMessage(str(exc), 5000)
             self.w.show_panels()

@@ -52,7 +52,8 @@ def scroll_area_of(widget: QWidget) -> QScrollArea | None:
 class WheelScrollsPanels(QObject):
     """An application's event filter: a wheel over a scrolled panel's slider, spin box or
     list scrolls the panel, as a pass of the pointer over it should, unless a click gave
-    the control focus (then the wheel sets it, as elsewhere)."""
+    the control focus or the panel has nothing to scroll that way (then the wheel sets
+    the control, as elsewhere)."""
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802 - Qt API
         kind = event.type()
@@ -65,8 +66,11 @@ class WheelScrollsPanels(QObject):
         if kind == QEvent.Polish:  # no focus from the wheel itself
             watched.setFocusPolicy(Qt.StrongFocus)
             return False
-        if watched.hasFocus():
-            return False
+        delta = event.angleDelta()
+        bar = (area.verticalScrollBar() if abs(delta.y()) >= abs(delta.x())
+               else area.horizontalScrollBar())
+        if watched.hasFocus() or bar.maximum() == bar.minimum():
+            return False  # the control takes it: focused, or nothing to scroll that way
         QApplication.sendEvent(area.viewport(), event.clone())
         return True
 

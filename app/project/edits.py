@@ -301,9 +301,9 @@ class EditState(MaskEdits, KeyframeEdits):
         if not lambda_s < lambda_r:
             raise EditError("lambda_s must stay below lambda_r")
         setattr(self, name, value)
-        if name == "n_frames":
-            self.keyframes = [(f, t) for f, t in self.keyframes if f < value]
+        if name == "n_frames":  # every object's keys past the end go
             for o in self.objects:
+                o.keyframes = [(f, t) for f, t in o.keyframes if f < value]
                 o.keys = tuple(k for k in o.keys if k.frame < value)
 
     # --- handles ----------------------------------------------------------------------
