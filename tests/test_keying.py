@@ -105,6 +105,30 @@ def test_set_keyframe_keys_a_pinned_angle_too():
     assert o.angles == [None, 0.0]
 
 
+@pytest.mark.parametrize("interpolation", ["linear", "ease", "catmull-rom"])
+def test_set_keyframe_between_keyframes_moves_as_a_whole_pose_keyframe(interpolation):
+    """K between two whole-pose keyframes of an object with a pinned handle (which keys per
+    channel): every frame's targets as the same K on the object unpinned (a whole-pose
+    keyframe) gives them; its new keys had been linear."""
+    def state(angle):
+        s = EditState([ObjectState(contour=list(SQUARE), closed=True,
+                                   rest=[(50.0, 50.0), (150.0, 50.0)],
+                                   targets=[(50.0, 50.0), (150.0, 50.0)], angles=[angle, None],
+                                   keyframes=[(0, ((50.0, 50.0), (150.0, 50.0))),
+                                              (12, ((80.0, 60.0), (150.0, 90.0))),
+                                              (24, ((50.0, 90.0), (120.0, 50.0)))])])
+        s.interpolation = interpolation
+        s.show_frame(18)
+        s.targets = [(70.0, 85.0), (140.0, 60.0)]
+        s.set_keyframe(18)
+        return s
+
+    pinned, whole = state(30.0), state(None)
+    assert pinned.objects[0].keys and not whole.objects[0].keys
+    for f in range(24):
+        assert np.allclose(pinned.scene_targets_at(f), whole.scene_targets_at(f)), f
+
+
 def test_an_edited_rig_saves_and_loads_back(tmp_path):
     image = tmp_path / "a.png"
     Image.new("RGB", (200, 100)).save(image)
