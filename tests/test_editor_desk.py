@@ -203,6 +203,20 @@ def test_a_wheel_over_the_panel_scrolls_it_and_a_clicked_slider_takes_it(editor,
     assert w.doc.undo_stack.undoText() == "Change rigid from"
 
 
+def test_the_parameters_never_scroll_sideways(editor, qtbot):
+    """At the first layout the parameters' values show whole: a row too wide beside its
+    label goes under it (the panel's rows had needed 342 px in a 340 px dock, cutting the
+    sliders' values to "0.3")."""
+    w = editor
+    w.open_path(COFFEE)
+    for panel in (w.deform_panel, w.resize_panel):
+        area = panel.parentWidget().parentWidget()
+        w.set_mode("deform" if panel is w.deform_panel else "resize")
+        qtbot.waitUntil(area.isVisible)
+        assert area.horizontalScrollBar().maximum() == 0, panel
+        assert panel.width() <= area.viewport().width()
+
+
 def test_compare_methods_speaks_in_words_and_fits_the_dialog(editor, qtbot, tmp_path):
     w = editor
     open_small_coffee_to_resize(w, tmp_path)

@@ -83,7 +83,11 @@ class BoneLimitsController:
         self.w, self.doc = window, window.doc
         self.tool = window.tools["bones"]
         self.field = BoneLimitsField()
-        window.deform_panel.form.addRow("Bone limits", self.field)
+        form = window.deform_panel.form  # the field under its title: the panel is narrow
+        title = QLabel("Bone limits")
+        title.setToolTip("The angle limits of the bone the Bones tool selected")
+        form.addRow(title)
+        form.addRow(self.field)
         self.field.changed.connect(self.set_limits)
         self.tool.selection_changed.append(lambda _: self.show())
         self.doc.state_changed.connect(self.show)
