@@ -301,3 +301,20 @@ def test_a_wheel_over_the_timelines_boxes_still_steps_them(editor, qtbot, tmp_pa
     w.timeline.set_frame(5)
     wheel(w.timeline.frame, 1)
     assert w.current_frame == 6
+
+
+def test_the_dope_sheet_opens_tall_enough_for_six_rows(editor, qtbot, tmp_path):
+    """Brought up (the Bones tool, View > Dope Sheet), the dope sheet shows six of its
+    rows at least, where the window has the room (it had opened with the timeline's
+    height: about two rows)."""
+    from ebd.editor.rig import ROWS_SHOWN
+
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    sheet = w.rig.sheet
+    w.rig.show_docks()
+    qtbot.waitUntil(lambda: sheet.isVisible() and len(sheet.rows) > ROWS_SHOWN)
+    wanted = sheet.RULER + sheet.ROW * ROWS_SHOWN
+    qtbot.waitUntil(lambda: w.rig.scroll.viewport().height() >= wanted)
+    assert w.canvas.height() > w.height() / 3  # the canvas keeps most of the window

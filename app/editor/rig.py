@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import dataclasses
 
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (
     QDockWidget,
     QHBoxLayout,
     QPushButton,
     QScrollArea,
+    QTabBar,
     QToolButton,
     QVBoxLayout,
     QWidget,
@@ -27,6 +28,9 @@ from ebd.project import keying
 from ebd.project.channels import BONE, Key
 from ebd.project.easing import Easing
 from ebd.project.edits import EditState
+
+#: How many of its rows the dope sheet shows at least when the Bones tool brings it up.
+ROWS_SHOWN = 6
 
 
 def row_name(channel) -> str:
@@ -97,6 +101,20 @@ class RigController:
             for dock in (self.dope_dock, self.curve_dock):
                 dock.show()
                 dock.raise_()
+            QTimer.singleShot(0, self._show_rows)  # once the raised tab is laid out
+
+    def _show_rows(self) -> None:
+        """Make the dope sheet tall enough for :data:`ROWS_SHOWN` of its rows (it had
+        opened with the timeline's height, about two), a third of the window at most."""
+        rows = min(max(len(self.sheet.rows), 1), ROWS_SHOWN)
+        wanted = self.sheet.RULER + self.sheet.ROW * rows + 4
+        short = wanted - self.scroll.viewport().height()
+        if short > 0:  # a size for the dock area, which holds the docks' tab bar too
+            tabs = sum(bar.height() for bar in self.w.findChildren(QTabBar)
+                       if bar.isVisible() and self.dope_dock.windowTitle()
+                       in (bar.tabText(i) for i in range(bar.count())))
+            height = min(self.dope_dock.height() + tabs + short, self.w.height() // 3)
+            self.w.resizeDocks([self.dope_dock], [height], Qt.Vertical)
 
     def _sheet_panel(self) -> QWidget:
         box = QWidget()
