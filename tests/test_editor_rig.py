@@ -499,3 +499,23 @@ def test_auto_key_keys_a_turned_pin_and_freeing_it_drops_its_keys(editor, qtbot,
     assert w.doc.state.angles == [None] and w.doc.state.objects[0].keys == ()
     w.doc.undo_stack.undo()
     assert len(w.doc.state.objects[0].keys) == 2
+
+
+def test_the_bones_tool_shows_the_handles_dimmed(editor, qtbot, tmp_path):
+    """With the Bones tool the handles still show, dimmed, where the picture has them (a
+    refusal names a handle on a bone to move, and none was to be seen)."""
+    import moderngl
+
+    from ebd.editor.tools import RESTING_HANDLE
+
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    assert w.wait_converged()
+    w.set_tool("bones")
+    points = [(p, c) for p, c, mode, _ in w.tools["bones"].overlays()
+              if mode == moderngl.POINTS and np.allclose(c, RESTING_HANDLE)]
+    assert len(points) == 1 and len(points[0][0]) == 1
+    w.set_tool("handles")  # where the handle tool draws it
+    drawn = [p for p, c, mode, _ in w.tools["handles"].overlays()
+             if mode == moderngl.POINTS and len(p) == 1]
+    assert np.array_equal(points[0][0], drawn[-1])

@@ -17,7 +17,7 @@ import numpy as np
 from PySide6.QtCore import Qt
 
 from ebd.editor.bone_overlay import bone_overlays
-from ebd.editor.tools import Tool, ToolHost, colours
+from ebd.editor.tools import Tool, ToolHost, colours, resting_handles
 from ebd.project import rigging
 from ebd.project.keying import EditError
 
@@ -134,7 +134,7 @@ class BoneTool(Tool):
         return False
 
     def overlays(self) -> list:
-        out = bone_overlays(self.obj.bones, self.selected)
+        out = resting_handles(self.editor) + bone_overlays(self.obj.bones, self.selected)
         if self._draw is not None and self._cursor is not None:
             draft = np.array([self._draw[0], self._cursor])
             out.append((draft, colours(DRAFT, 2), moderngl.LINES, 1.0))

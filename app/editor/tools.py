@@ -27,6 +27,7 @@ from ebd.project.picking import (
 )
 
 HANDLE = (0.25, 0.8, 1.0, 1.0)
+RESTING_HANDLE = (0.25, 0.8, 1.0, 0.55)  # under another tool
 SELECTED = (1.0, 0.85, 0.1, 1.0)
 OUTLINE = (0.0, 0.0, 0.0, 1.0)
 
@@ -64,6 +65,21 @@ class ToolHost(Protocol):
     def select_object(self, index: int) -> None: ...
     def grabcut_object(self, rect=None, lasso=None) -> None: ...
     def move_in_depth(self, step: float) -> None: ...
+
+
+def shown_targets(editor: ToolHost) -> np.ndarray:
+    """The active object's handles (N, 2), where the shown picture has them."""
+    t = np.asarray(editor.doc.state.targets, float).reshape(-1, 2)
+    shown = editor.shown_part()
+    return shown[0][shown[1]] if shown is not None and len(shown[1]) == len(t) else t
+
+
+def resting_handles(editor: ToolHost) -> list:
+    """The active object's handles, dimmed, for a tool other than the handles' (the bones'
+    shows where they are: a handle on a bone is moved off it with the handle tool)."""
+    t = shown_targets(editor)
+    return [(t, colours(OUTLINE, len(t)), moderngl.POINTS, 11.0),
+            (t, colours(RESTING_HANDLE, len(t)), moderngl.POINTS, 7.0)] if len(t) else []
 
 
 class Tool:
@@ -454,10 +470,7 @@ class HandleTool(Tool):
     def overlays(self) -> list:
         s = self.doc.state
         out = bone_overlays(s.objects[s.active].bones, colour=RESTING_BONE)
-        t = np.asarray(s.targets, float).reshape(-1, 2)
-        shown = self.editor.shown_part()
-        if shown is not None and len(shown[1]) == len(t):
-            t = shown[0][shown[1]]  # where the shown picture has them
+        t = shown_targets(self.editor)
         if len(t):
             cols = np.array([SELECTED if i in self.selected else HANDLE for i in range(len(t))])
             out.append((t, colours(OUTLINE, len(t)), moderngl.POINTS, 13.0))
