@@ -119,8 +119,8 @@ def _run_animate(args: argparse.Namespace) -> None:
         raise
     with starting as workers:
         try:
-            canvas = args.canvas or deforming.default_canvas(
-                background, deforming.see_through(job.prepared.problem))
+            canvas = args.canvas or deforming.default_canvas(background,
+                                                             job.prepared.problem)
             note_angles(project, job)
             solved = None
             if canvas == "fit":  # the canvas holds every frame: all are solved first

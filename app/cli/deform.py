@@ -65,7 +65,7 @@ def _run_deform(args: argparse.Namespace) -> None:
     job = deforming.solve_project(project, args.method, fill=args.fill)
     # a mesh is in the image's coordinates unless told: its canvas is a picture's frame
     job.fit(args.canvas or ("image" if as_mesh else deforming.default_canvas(
-        args.background, deforming.see_through(job.prepared.problem))))
+        args.background, job.prepared.problem)))
     note_angles(project, job)
     if as_mesh:
         save.save_mesh_export(args.output, job.prepared, job.image, [job.result.vertices],

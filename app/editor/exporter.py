@@ -296,7 +296,7 @@ def _export_frames(window, writer: FrameWriter, anim: Animation, problem: SceneP
     dialog; None on success, else what went wrong (or "cancelled")."""
     background = "transparent" if writer.kind == "png" else "original"
     if canvas == "auto":
-        canvas = deforming.default_canvas(background, deforming.see_through(problem))
+        canvas = deforming.default_canvas(background, problem)
     steps = anim.frames * (2 if canvas == "fit" else 1)
     stop = AnimationStop()
     progress = QProgressDialog("Exporting the animation…", "Cancel", 0, steps, parent)

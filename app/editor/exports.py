@@ -14,7 +14,7 @@ from ebd.editor.words import counted
 from ebd.errors import UserError
 from ebd.exports.kinds import LAYERED, MESH, MESH_JSON, PICTURE, output_kind
 from ebd.io.files import image_format
-from ebd.jobs.deforming import default_canvas, see_through
+from ebd.jobs.deforming import default_canvas
 
 
 class ExportsController:
@@ -111,7 +111,7 @@ class ExportsController:
             canvas = self.w.deform_panel.params["canvas"]
             if canvas == "auto":  # a mesh is in the image's coordinates unless told
                 canvas = ("image" if kind == MESH else
-                          default_canvas(background, see_through(prepared.problem)))
+                          default_canvas(background, prepared.problem))
             try:
                 job.fit(canvas)
             except UserError as exc:

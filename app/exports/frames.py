@@ -27,6 +27,7 @@ from ebd.io.files import (
     AtomicFile,
     check_writable,
     image_size,
+    laid_over,
     new_file_mode,
     remove_leftovers,
     save_json,
@@ -311,18 +312,15 @@ class FrameWriter:
             raise write_error(self.path, exc) from None
         self.count += 1
 
-    def _laid_over(self, rgba: np.ndarray) -> np.ndarray:
+    def _opaque(self, rgba: np.ndarray) -> np.ndarray:
         """A GIF's or MP4's frame (neither has transparency): its transparent parts laid
         over :data:`OPAQUE_UNDER`, as a JPEG's are (they had shown black)."""
         if rgba[..., 3].min() == 255:
             return rgba
         self.flattened = True
-        under = Image.new("RGBA", (rgba.shape[1], rgba.shape[0]), (*OPAQUE_UNDER, 255))
-        return np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
+        return laid_over(rgba, OPAQUE_UNDER)
 
     def _add(self, rgba: np.ndarray) -> None:
-        if self.kind != "png":
-            rgba = self._laid_over(rgba)
         if self.kind == "png":
             image = to_pil(rgba, True)
             self._png_written()
@@ -334,9 +332,9 @@ class FrameWriter:
             if self._gif is None:
                 self._gif_file = open(self._file.tmp, "wb")  # noqa: SIM115 - closed by commit
                 self._gif = GifStream(self._gif_file, round(1000 / self.fps))
-            self._gif.add(Image.fromarray(rgba, "RGBA").convert("RGB"))
+            self._gif.add(Image.fromarray(self._opaque(rgba), "RGBA").convert("RGB"))
         else:
-            rgb = np.ascontiguousarray(rgba[..., :3])
+            rgb = np.ascontiguousarray(self._opaque(rgba)[..., :3])
             h, w = rgb.shape[:2]
             rgb = np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")  # yuv420p: even
             if self._mp4 is None:

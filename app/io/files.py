@@ -346,6 +346,13 @@ def save_image(path: str | os.PathLike, rgba: np.ndarray, keep_alpha: bool = Tru
     return flattened[0]
 
 
+def laid_over(rgba: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
+    """An (H, W, 4) uint8 picture composited over an opaque ``colour``: what a format
+    without transparency (JPEG, GIF, MP4) shows of it."""
+    under = Image.new("RGBA", (rgba.shape[1], rgba.shape[0]), (*colour, 255))
+    return np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
+
+
 def encode_image(path: str | os.PathLike, fmt: str, rgba: np.ndarray, keep_alpha: bool = True,
                  jpeg_background: tuple[int, int, int] = (255, 255, 255)) -> bool:
     """Write an (H, W, 4) uint8 image as ``fmt`` (PNG or JPEG) to ``path`` directly (a
@@ -358,8 +365,7 @@ def encode_image(path: str | os.PathLike, fmt: str, rgba: np.ndarray, keep_alpha
     rgba = np.asarray(rgba, dtype=np.uint8)
     flatten = fmt == "JPEG" and keep_alpha and bool((rgba[..., 3] < 255).any())
     if flatten:
-        under = Image.new("RGBA", (rgba.shape[1], rgba.shape[0]), (*jpeg_background, 255))
-        rgba = np.asarray(Image.alpha_composite(under, Image.fromarray(rgba, "RGBA")))
+        rgba = laid_over(rgba, jpeg_background)
     im = to_pil(rgba, keep_alpha and fmt == "PNG", jpeg=fmt == "JPEG")
     kwargs: dict[str, Any] = ({"quality": JPEG_QUALITY} if fmt == "JPEG"
                               else {"compress_level": PNG_COMPRESS_LEVEL})

@@ -40,12 +40,12 @@ class Canvas:
     offset: tuple[int, int] = (0, 0)
 
 
-def default_canvas(background: str, see_through: bool = False) -> str:
-    """The canvas an output gets unless told: the image's over an opaque original (the
-    picture is the photograph, whose frame stays), else one that fits what is drawn (a
-    cut-out is never cut off: over transparency, or over an original with transparent
-    parts, ``see_through``, which has no frame to keep)."""
-    return "image" if background == "original" and not see_through else "fit"
+def default_canvas(background: str, problem) -> str:
+    """The canvas an output of ``problem`` gets unless told: the image's over an opaque
+    original (the picture is the photograph, whose frame stays), else one that fits what
+    is drawn (a cut-out is never cut off: over transparency, or over an original with
+    transparent parts, :func:`see_through`, which has no frame to keep)."""
+    return "image" if background == "original" and not see_through(problem) else "fit"
 
 
 def see_through(problem) -> bool:
