@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from . import defaults
 from .conformal_start import ConformalStart, coarse_mesh, distinct
-from .deform_local import AllowedSets, project_entries, saliency_ranks
+from .deform_local import AllowedSets, entry_hessians, project_entries, saliency_ranks
 from .fold_free import (
     PART_UNTANGLE_WORK,
     UNTANGLE_WORK,
@@ -612,7 +612,7 @@ class DeformSolver:
         problem = self._whole_problem(held)
         out = continue_from_rest(problem, self.rest, held_at, extensions,
                                  lambda J: self._energy_derivatives(J, self._sets),
-                                 2.0 * (1.0 + self.rigidity), interrupt)
+                                 self._energy_hessians, interrupt)
         if not out.converged:
             return None
         return problem.vertices(out.u)
@@ -685,7 +685,7 @@ class DeformSolver:
         if not tangle.converged:
             return None
         smooth = refine(problem, tangle.u, lambda J: self._energy_derivatives(J, sets),
-                        2.0 * (1.0 + self.rigidity), interrupt)
+                        lambda J: self._energy_hessians(J, sets), interrupt)
         res.extra["refine_iterations"] = smooth.iterations
         res.extra["unfolded_vertices"] = len(region)
         out = self._result(problem.vertices(smooth.u), res.iterations,
@@ -703,6 +703,12 @@ class DeformSolver:
                                          self.rigidity)
         k = 2.0 * (1.0 + self.rigidity)
         return dist2, tuple(k * (x - t) for x, t in zip(J, entries))
+
+    def _energy_hessians(self, J: tuple[np.ndarray, ...], sets: AllowedSets | None = None
+                         ) -> np.ndarray:
+        """Per triangle, the Hessian (T, 4, 4) by the entries ``J`` of
+        :meth:`_energy_derivatives`' energy, made positive semi-definite."""
+        return entry_hessians(*J, self._sets if sets is None else sets, self.rigidity)
 
     def _result(self, f: np.ndarray, iterations: int, converged: bool, energies: list[float],
                 initial_energy: float, rejected: int = 0) -> SolveResult:

@@ -159,3 +159,63 @@ def saliency_ranks(saliency: np.ndarray, area: np.ndarray) -> np.ndarray:
     weight = np.bincount(inverse, weights=area, minlength=len(values))
     below = np.concatenate([[0.0], np.cumsum(weight)[:-1]])
     return (below + 0.5 * weight)[inverse] / weight.sum()
+
+
+def entry_hessians(a, b, c, d, sets: AllowedSets, rigidity: float = 0.0) -> np.ndarray:
+    """The Hessians (N, 4, 4) by ``(a, b, c, d)`` of :func:`project_entries`' distance
+    ``||J - P(J)||^2 + mu ||J - R(J)||^2`` at Jacobians of positive determinant, each made
+    positive semi-definite.
+
+    The distance is a function ``phi(Q, R)`` of the two parts' magnitudes alone. Its
+    Hessian splits into the magnitudes' 2x2 block ``4 (I - dP) + 4 mu I`` (``dP`` the
+    projection's derivative, a projector where the set is convex in ``(Q, R)``) and each
+    part's turn, of curvature ``phi_Q / Q`` and ``phi_R / R``, which is negative where the
+    rigidity term pulls a shrunk similarity part outward (the twist of Smith, de Goes and
+    Kim 2019) and is clamped to 0 there."""
+    E, F = (a + d) / 2, (a - d) / 2
+    G, H = (c + b) / 2, (c - b) / 2
+    Q, R = np.sqrt(E * E + H * H), np.sqrt(F * F + G * G)
+    s1, s2 = Q + R, Q - R
+    t1, t2 = project_singular_values(s1, s2, sets)
+    q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
+    # dP in (Q, R), symmetric: the identity inside G_as; onto the ray (u, 1) on its edge
+    # ((u + 1, u - 1) in (Q, R)); onto the scale (1, 0) inside G_sr's interval, 0 outside
+    u = sets.u
+    inside = np.where(sets.finite_u, s2 * u >= s1, s2 >= 0)
+    ray = sets.in_as & ~inside & sets.finite_u
+    along = 1.0 / (2.0 * sets.u2p1)
+    d_qq = np.where(ray, (u + 1.0) ** 2 * along, 1.0)
+    d_qr = np.where(ray, (u * u - 1.0) * along, 0.0)
+    d_rr = np.where(ray, (u - 1.0) ** 2 * along, 1.0)
+    sr = ~sets.in_as
+    d_qq = np.where(sr, ((Q > sets.lo) & (Q < sets.hi)).astype(np.float64), d_qq)
+    d_qr, d_rr = np.where(sr, 0.0, d_qr), np.where(sr, 0.0, d_rr)
+    # the magnitudes' block 4 (I - dP) + 4 mu I
+    rq, rqr, rr = 4.0 * (1.0 + rigidity - d_qq), -4.0 * d_qr, 4.0 * (1.0 + rigidity - d_rr)
+    phi_q = 4.0 * (Q - q_new) + 4.0 * rigidity * (Q - 1.0)
+    phi_r = 4.0 * (R - r_new) + 4.0 * rigidity * R
+    tiny = 1e-12 * Q + 1e-150
+    turn_q = np.maximum(phi_q / np.maximum(Q, tiny), 0.0)
+    # a vanishing part turns with the curvature of its magnitude (phi is smooth there)
+    turn_r = np.maximum(np.divide(phi_r, R, out=rr.copy(), where=R > tiny), 0.0)
+    # each part's unit direction, (e, h) and (f, g); the turn is at right angles to it
+    e, h = E / np.maximum(Q, tiny), H / np.maximum(Q, tiny)
+    vanishing = R <= tiny
+    f = np.where(vanishing, 1.0, F / np.maximum(R, tiny))
+    g = np.where(vanishing, 0.0, G / np.maximum(R, tiny))
+    eh, fg = (rq - turn_q) * e * h, (rr - turn_r) * f * g
+    parts = [[rq * e * e + turn_q * h * h, eh, rqr * e * f, rqr * e * g],  # by (E, H, F, G)
+             [eh, rq * h * h + turn_q * e * e, rqr * h * f, rqr * h * g],
+             [rqr * e * f, rqr * h * f, rr * f * f + turn_r * g * g, fg],
+             [rqr * e * g, rqr * h * g, fg, rr * g * g + turn_r * f * f]]
+    return _by_entries(parts)
+
+
+def _by_entries(parts: list[list[np.ndarray]]) -> np.ndarray:
+    """A Hessian by ``(E, H, F, G)`` (4 x 4 arrays of shape (N,)) taken to ``(a, b, c, d)``
+    (N, 4, 4), where ``a = E + F``, ``b = G - H``, ``c = H + G``, ``d = E - F``."""
+    def combine(E, H, F, G):
+        return [E + F, G - H, H + G, E - F]
+    columns = [combine(*row) for row in parts]  # [y][x]
+    rows = [combine(*(columns[y][x] for y in range(4))) for x in range(4)]  # [x][x']
+    return 0.25 * np.stack([np.stack(r, axis=1) for r in rows], axis=2)

@@ -9,12 +9,12 @@ held exactly:
    a decreasing ``eps`` from the folding map, until no triangle is flipped.
 2. **Refinement**: the method's own energy plus a barrier ``w sum A (s / det - 1)^2`` on the
    triangles with ``det < s`` (zero elsewhere, so the picture only changes near the folds),
-   minimised with a line search that never crosses a flip (the largest flip-free step of
-   Smith and Schaefer 2015), to a tight rule.
+   minimised by Newton steps that never cross a flip (the largest flip-free step of
+   Smith and Schaefer 2015).
 
-Both use L-BFGS preconditioned by the mesh's factored cotangent system (in the refinement,
-updated for the barrier). Everything is a deterministic function of the folding map it
-starts from.
+The untangling uses L-BFGS preconditioned by the mesh's factored cotangent system; the
+refinement, projected Newton on the energy's analytic Hessian. Everything is a
+deterministic function of the folding map it starts from.
 
 Where a pin's turn folds a map that untangling cannot unfold, :func:`swirl` gives another
 start: the map with the pins unturned, twisted about each pin by its angle. Where that
@@ -29,10 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import qdldl
-import scipy.linalg
 import scipy.sparse as sp
 
-from .limits import MAX_SCHUR_ENTRIES
 from .linear import Factor
 from .pin_angles import screen_rotate
 
@@ -52,18 +50,12 @@ BARRIER_WEIGHT = 1.0
 #: The refinement stops when no vertex moved more than this many mean rest edge lengths
 #: and the last decrease is under ``REFINE_DECREASE`` of the whole, or after
 #: ``REFINE_ITERATIONS`` iterations (unconverged, fold-free).
-REFINE_MOVE = 1e-4
-REFINE_DECREASE = 1e-10
+REFINE_MOVE = 1e-3
+REFINE_DECREASE = 1e-8
 REFINE_ITERATIONS = 400
-#: The refinement's preconditioner (the cotangent system plus the barrier's Hessian) is
-#: taken afresh every this many iterations, and L-BFGS corrects it in between.
-REFACTOR_EVERY = 10
-#: The most rows (four per triangle under the barrier's threshold) and free vertices of a
-#: Woodbury update of the cotangent system, and the most rows per free vertex; past them
-#: the preconditioner is factored (which then costs less: the update's dense system grows
-#: as the rows' cube, a factorisation with the mesh).
-MAX_UPDATE = 800
-UPDATE_ROWS_PER_FREE = 1 / 8
+#: The refinement's Newton system is damped by this many times the cotangent system (the
+#: energy is flat inside a triangle's allowed set).
+REFINE_DAMPING = 1e-3
 #: Past iterations L-BFGS keeps.
 MEMORY = 8
 #: The continuation from the rest mesh (:func:`continue_from_rest`): at most this many
@@ -73,7 +65,7 @@ MEMORY = 8
 #: was left (on the twisted ellipse at 1,703-7,568 vertices: 66-87 tries, steps of at
 #: least 0.01; on a ring of 24 handles turned inside 24 held ones, 308 tries).
 CONTINUE_STEPS = 500
-CONTINUE_REFINE = 20
+CONTINUE_REFINE = 5
 CONTINUE_LEAST = 1e-4
 CONTINUE_WINDOW = 50
 CONTINUE_PROGRESS = 0.05
@@ -190,14 +182,19 @@ class FoldFreeProblem:
         self.precondition, self.edge_length = precondition, edge_length
         self.n = Dx.shape[1]
         self._Dx, self._Dy = Dx[:, free].tocsr(), Dy[:, free].tocsr()
-        # the entries (a, b, c, d) of all Jacobians from the free coordinates [x; y]
-        zero = sp.csr_matrix(self._Dx.shape)
-        self._K = sp.bmat([[self._Dx, zero], [self._Dy, zero], [zero, self._Dx],
-                           [zero, self._Dy]], format="csr")
         self._DxT, self._DyT = self._Dx.T.tocsr(), self._Dy.T.tocsr()
         # the fixed vertices' constant part of every Jacobian
         self._Dx_fixed, self._Dy_fixed = Dx[:, fixed].tocsr(), Dy[:, fixed].tocsr()
         self._Jx, self._Jy = self._Dx_fixed @ held, self._Dy_fixed @ held
+        self._operators = Dx, Dy
+        self._newton: list[NewtonSystem] = []  # built at its first use, shared by copies
+
+    def newton_system(self) -> "NewtonSystem":
+        """The free coordinates' :class:`NewtonSystem`, the same for every
+        :meth:`with_held` copy."""
+        if not self._newton:
+            self._newton.append(NewtonSystem(*self._operators, self.triangles, self.free))
+        return self._newton[0]
 
     def with_held(self, held: np.ndarray) -> "FoldFreeProblem":
         """The same problem with the fixed vertices held at ``held`` instead."""
@@ -223,80 +220,6 @@ class FoldFreeProblem:
         return np.stack([self._DxT @ (A * da) + self._DyT @ (A * db),
                          self._DxT @ (A * dc) + self._DyT @ (A * dd)], axis=1)
 
-    def hessian_solver(self, base: sp.csc_matrix, active: np.ndarray,
-                       weights: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-        """Solves (F, 2) right-hand sides with ``base + K_a^T W K_a``: ``base`` (2F, 2F)
-        over the free coordinates ``[x; y]``, ``K_a`` the map from them to the ``active``
-        triangles' Jacobian entries and ``W`` their (M, 4, 4) ``weights``, ordered
-        ``(a, b, c, d)``."""
-        t, m = len(self.area), len(active)
-        rows = (np.arange(4)[None] * t + active[:, None]).ravel()  # triangle by triangle
-        K = self._K[rows]
-        local = np.arange(4 * m).reshape(m, 4)
-        W = sp.csr_matrix((weights.ravel(), (np.repeat(local, 4, axis=1).ravel(),
-                                             np.tile(local, (1, 4)).ravel())),
-                          shape=(4 * m, 4 * m))
-        H = base + (K.T @ W @ K)
-        factor = qdldl.Solver(sp.triu(H, format="csc"), upper=True)
-        f = len(self.free)
-
-        def solve(r: np.ndarray) -> np.ndarray:
-            z = factor.solve(np.concatenate([r[:, 0], r[:, 1]]))
-            return np.stack([z[:f], z[f:]], axis=1)
-        return solve
-
-    def updated_solver(self, scale: float, active: np.ndarray, weights: np.ndarray,
-                       columns: dict[int, np.ndarray]) -> Callable[[np.ndarray], np.ndarray] | None:
-        """:meth:`hessian_solver` of ``base_hessian(scale)`` without a factorisation: the
-        cotangent system's own solves (:attr:`precondition`) updated by Woodbury's identity
-        for the ``active`` triangles' rank-4 terms, through the columns of its inverse at
-        their free vertices (solved into ``columns`` once, by free vertex, at most
-        ``MAX_SCHUR_ENTRIES`` entries in all). None where the update would be larger than
-        ``MAX_UPDATE`` rows or vertices, or than ``UPDATE_ROWS_PER_FREE`` rows per free
-        vertex."""
-        t, m, f = len(self.area), len(active), len(self.free)
-        if 4 * m > min(MAX_UPDATE, UPDATE_ROWS_PER_FREE * f):
-            return None
-        rows = (np.arange(4)[None] * t + active[:, None]).ravel()
-        K = self._K[rows]  # (4m, 2F)
-        touched = np.unique(K.indices % f)
-        kept = MAX_SCHUR_ENTRIES // max(f, 1)  # the most columns held at once
-        if len(touched) > min(MAX_UPDATE, kept):
-            return None
-        if not len(touched):  # no barrier on a free vertex
-            return lambda r: self.precondition(r) / scale
-        missing = [int(v) for v in touched if int(v) not in columns]
-        if len(columns) + len(missing) > kept:
-            columns.clear()
-            missing = [int(v) for v in touched]
-        if missing:
-            unit = np.zeros((f, len(missing)))
-            unit[missing, np.arange(len(missing))] = 1.0
-            solved = self.precondition(unit)
-            for i, v in enumerate(missing):
-                columns[v] = solved[:, i]
-        Z = np.stack([columns[int(v)] for v in touched], axis=1) / scale  # (F, k)
-        Kx, Ky = K[:, touched].tocsr(), K[:, f + touched].tocsr()  # 3 entries a row
-        Zt = Z[touched]
-        S = (Kx @ (Kx @ Zt).T).T + (Ky @ (Ky @ Zt).T).T  # U^T B^-1 U
-        # S W, W block-diagonal: each triangle's four columns by its 4x4 block
-        SW = np.einsum("rti,tij->rtj", S.reshape(4 * m, m, 4), weights).reshape(4 * m, -1)
-        SW[np.diag_indices(4 * m)] += 1.0
-        lu = scipy.linalg.lu_factor(SW, overwrite_a=True, check_finite=False)
-
-        def solve(r: np.ndarray) -> np.ndarray:
-            y = self.precondition(r) / scale
-            x = scipy.linalg.lu_solve(lu, K @ np.concatenate([y[:, 0], y[:, 1]]))
-            w = np.einsum("tij,tj->ti", weights, x.reshape(m, 4)).ravel()
-            return y - np.stack([Z @ (Kx.T @ w), Z @ (Ky.T @ w)], axis=1)
-        return solve
-
-    def base_hessian(self, weight: float) -> sp.csc_matrix:
-        """``weight`` times the area-weighted squared Jacobians' Hessian (2F, 2F): the
-        cotangent system of the free vertices, once per coordinate."""
-        A = sp.diags(np.tile(self.area, 4) * weight)
-        return (self._K.T @ A @ self._K).tocsc()
-
     def flip_free_step(self, u: np.ndarray, p: np.ndarray) -> float:
         """:func:`largest_flip_free_step` of the free vertices' direction ``p``."""
         full = np.zeros((self.n, 2))
@@ -304,11 +227,60 @@ class FoldFreeProblem:
         return largest_flip_free_step(self.vertices(u), full, self.triangles)
 
 
+class NewtonSystem:
+    """The free coordinates' Hessian ``K^T W K`` (2F, 2F) for per-triangle weights ``W``
+    (T, 4, 4) by ``(a, b, c, d)``, assembled into one sparsity pattern and factored by
+    QDLDL, whose ordering and symbolic factorisation are kept from one set of weights to
+    the next."""
+
+    def __init__(self, Dx: sp.spmatrix, Dy: sp.spmatrix, triangles: np.ndarray,
+                 free: np.ndarray):
+        rows = np.arange(len(triangles))
+        # (T, 3): each corner's coefficient
+        dx, dy = (np.stack([np.asarray(D.tocsr()[rows, corner]).ravel()
+                            for corner in triangles.T], axis=1) for D in (Dx, Dy))
+        zero = np.zeros_like(dx)
+        # (T, 4, 6): the entries (a, b, c, d) from the corners' (x, x, x, y, y, y)
+        self._B = np.stack([np.concatenate(p, 1) for p in
+                            ((dx, zero), (dy, zero), (zero, dx), (zero, dy))], axis=1)
+        slot = np.full(Dx.shape[1], -1)
+        slot[free] = np.arange(len(free))
+        corner = slot[triangles]
+        self.f = f = len(free)
+        index = np.concatenate([corner, np.where(corner >= 0, corner + f, -1)], axis=1)
+        r, c = np.broadcast_arrays(index[:, :, None], index[:, None, :])
+        self._kept = (r >= 0) & (c >= 0) & (r <= c)  # (T, 6, 6): the upper triangle's
+        n = 2 * f
+        keys = c[self._kept].astype(np.int64) * n + r[self._kept]  # column-major
+        unique, self._place = np.unique(keys, return_inverse=True)
+        self._rows, cols = unique % n, unique // n
+        self._indptr = np.searchsorted(cols, np.arange(n + 1))
+        self._n, self._solver = n, None
+
+    def solver(self, weights: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """Solves (F, 2) right-hand sides with the Hessian of ``weights``, until the next
+        call (which refactors the same QDLDL object)."""
+        local = self._B.transpose(0, 2, 1) @ (weights @ self._B)
+        data = np.bincount(self._place, local[self._kept], len(self._rows))
+        H = sp.csc_matrix((data, self._rows, self._indptr), shape=(self._n, self._n))
+        if self._solver is None:
+            self._solver = qdldl.Solver(H, upper=True)
+        else:
+            self._solver.update(H, upper=True)
+        z_solver, f = self._solver, self.f
+
+        def solve(rhs: np.ndarray) -> np.ndarray:
+            z = z_solver.solve(np.concatenate([rhs[:, 0], rhs[:, 1]]))
+            return np.stack([z[:f], z[f:]], axis=1)
+        return solve
+
+
 def lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], u0: np.ndarray,
           problem: FoldFreeProblem, max_iterations: int, move_tol: float, decrease_tol: float,
           keep_orientation: bool = False, interrupt: Callable[[], bool] | None = None,
           stop_when: Callable[[np.ndarray], bool] | None = None,
-          preconditioner_at: Callable[[np.ndarray], Callable] | None = None) -> Outcome:
+          preconditioner_at: Callable[[np.ndarray], Callable] | None = None,
+          memory: int = MEMORY) -> Outcome:
     """Minimise ``fun`` (energy and gradient of (F, 2) free vertices) from ``u0`` by L-BFGS
     with the cotangent system as its initial inverse Hessian (or, with
     ``preconditioner_at``, the solver it gives at each iterate, unscaled) and a backtracking
@@ -369,7 +341,7 @@ def lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], u0: np.ndarray,
         if sy > 1e-12 * float(np.vdot(y, y)):
             s_list.append(s)
             y_list.append(y)
-            if len(s_list) > MEMORY:
+            if len(s_list) > memory:
                 s_list.pop(0)
                 y_list.pop(0)
             if preconditioner_at is None:
@@ -428,16 +400,16 @@ def untangle(problem: FoldFreeProblem, u0: np.ndarray,
 
 def refine(problem: FoldFreeProblem, u0: np.ndarray,
            energy: Callable[[tuple[np.ndarray, ...]], tuple[np.ndarray, tuple[np.ndarray, ...]]],
-           curvature: float, interrupt: Callable[[], bool] | None = None,
+           hessians: Callable[[tuple[np.ndarray, ...]], np.ndarray],
+           interrupt: Callable[[], bool] | None = None,
            max_iterations: int = REFINE_ITERATIONS) -> Outcome:
     """Minimise ``sum A (energy(J) + w barrier(det J))`` from the fold-free ``u0`` without
     ever folding, for at most ``max_iterations``; ``energy`` gives per triangle the energy
-    and its derivatives by the entries of ``J``. L-BFGS is preconditioned by
-    ``curvature`` times the identity (the energy's Hessian by ``J`` where no set bounds
-    it: the local-global step) plus the barrier's own Hessian, made positive
-    semi-definite, taken at every ``REFACTOR_EVERY``-th iterate: the cotangent system's
-    factor (the first stage's) updated for the barrier's triangles by Woodbury's
-    identity, or where they are too many, factored."""
+    and its derivatives by the entries of ``J``, ``hessians`` its Hessians by them (positive
+    semi-definite). Projected Newton: each step solves the sum of the triangles' Hessians
+    (the barrier's too, made positive semi-definite), damped by ``REFINE_DAMPING`` times
+    the cotangent system, and stays below the largest flip-free step, with a backtracking
+    (Armijo) line search. Stops as :func:`lbfgs` does."""
     total = problem.area.sum()
 
     def fun(v):
@@ -449,31 +421,22 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
         grad = problem.pull_back(da + first * d, db - first * c, dc - first * b, dd + first * a)
         return float(problem.area @ e) / total, grad / total
 
-    base = problem.base_hessian(curvature / total)
+    system = problem.newton_system()
 
-    lagged: list = [0, None]  # iterations since the last factorisation, its solver
-    columns: dict[int, np.ndarray] = {}  # the cotangent system's inverse, by free vertex
-
-    def preconditioner_at(v):
-        if lagged[1] is None or lagged[0] >= REFACTOR_EVERY:
-            lagged[:] = [0, hessian_at(v)]
-        lagged[0] += 1
-        return lagged[1]
-
-    def hessian_at(v):
-        a, b, c, d = problem.jacobians(v)
+    def newton_solver(v):
+        a, b, c, d = J = problem.jacobians(v)
         det = a * d - b * c
         active = np.flatnonzero(det < BARRIER_DET)
-        a, b, c, d = a[active], b[active], c[active], d[active]
         _, first, second = barrier(det[active])
-        H = BARRIER_WEIGHT * barrier_hessians(a, b, c, d, first, second)
-        weights = H * (problem.area[active] / total)[:, None, None]
-        updated = problem.updated_solver(curvature / total, active, weights, columns)
-        return updated or problem.hessian_solver(base, active, weights)
+        H = hessians(J)
+        H[active] += BARRIER_WEIGHT * barrier_hessians(a[active], b[active], c[active],
+                                                       d[active], first, second)
+        H[:, np.arange(4), np.arange(4)] += REFINE_DAMPING
+        return system.solver(H * (problem.area / total)[:, None, None])
 
     return lbfgs(fun, u0, problem, max_iterations, REFINE_MOVE * problem.edge_length,
                  REFINE_DECREASE, keep_orientation=True, interrupt=interrupt,
-                 preconditioner_at=preconditioner_at)
+                 preconditioner_at=newton_solver, memory=0)
 
 
 def biharmonic_matrix(L: sp.spmatrix, area: np.ndarray, triangles: np.ndarray
@@ -504,7 +467,8 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
                        extensions: Sequence[Callable[[np.ndarray], np.ndarray]],
                        energy: Callable[[tuple[np.ndarray, ...]],
                                         tuple[np.ndarray, tuple[np.ndarray, ...]]],
-                       curvature: float, interrupt: Callable[[], bool] | None = None
+                       hessians: Callable[[tuple[np.ndarray, ...]], np.ndarray],
+                       interrupt: Callable[[], bool] | None = None
                        ) -> Outcome:
     """A fold-free map with the fixed vertices at ``held_at(1)``, reached from the rest
     mesh (``rest``, (N, 2)) along their path ``held_at(t)``, t from 0 to 1, without ever
@@ -545,7 +509,7 @@ def continue_from_rest(problem: FoldFreeProblem, rest: np.ndarray,
             continue
         u, now, t = u + full[problem.free], target, t_next
         held_now = problem.with_held(now)
-        out = refine(held_now, u, energy, curvature, interrupt, CONTINUE_REFINE)
+        out = refine(held_now, u, energy, hessians, interrupt, CONTINUE_REFINE)
         u, iterations = out.u, iterations + out.iterations
         if out.interrupted:
             return Outcome(u, iterations, False, True)

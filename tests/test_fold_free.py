@@ -13,6 +13,7 @@ from PIL import Image
 from ebd.project.document import load_project
 from ebd.solver import deform, fold_free
 from ebd.solver.deform import DeformSolver
+from ebd.solver.deform_local import AllowedSets, entry_hessians, project_entries
 from ebd.solver.linear import ReducedSystem
 from ebd.solver.trimesh import flipped_triangles, triangulate
 
@@ -226,7 +227,8 @@ def test_untangling_and_refinement_reach_a_generic_minimiser():
     tangle = fold_free.untangle(problem, u0)
     assert tangle.converged
     assert flipped_triangles(problem.vertices(tangle.u), solver.triangles) == 0
-    mine = fold_free.refine(problem, tangle.u, solver._energy_derivatives, 2.2)
+    mine = fold_free.refine(problem, tangle.u, solver._energy_derivatives,
+                            solver._energy_hessians)
     assert mine.converged
     total = problem.area.sum()
 
@@ -247,28 +249,57 @@ def test_untangling_and_refinement_reach_a_generic_minimiser():
 
 
 
-def test_the_updated_preconditioner_solves_as_the_factored_one(monkeypatch):
-    """The cotangent system's factor updated for the barrier's triangles (Woodbury) solves
-    as a factorisation of the same matrix; a column of the inverse is solved once. Past
-    one row (four a triangle) for every 8 free vertices, the solver is factored instead."""
-    solver, problem, u0 = tiny_problem()
+def test_the_newton_system_solves_as_a_dense_solve_of_its_hessian():
+    """The refinement's Newton system, assembled triangle by triangle into one pattern,
+    solves as numpy's dense solve of ``K^T W K`` (K the free coordinates' map to every
+    Jacobian's entries), and again after its weights change (QDLDL refactored in place)."""
+    solver, problem, _ = tiny_problem()
+    system = problem.newton_system()
+    assert problem.with_held(problem.held + 1.0).newton_system() is system
+    free = problem.free
+    Dx, Dy = solver.Dx[:, free].toarray(), solver.Dy[:, free].toarray()
+    zero = np.zeros_like(Dx)
+    K = np.concatenate([np.concatenate(p, 1) for p in
+                        ((Dx, zero), (Dy, zero), (zero, Dx), (zero, Dy))], 0)  # (4T, 2F)
     rng = np.random.default_rng(3)
-    active = np.flatnonzero(rng.random(len(solver.area)) < 0.2)
-    weights = np.stack([m @ m.T for m in rng.normal(size=(len(active), 4, 4))])
-    scale = 0.7
-    free = len(solver.system.free)
-    few = len(active[:free // 32])
-    assert problem.updated_solver(scale, active[:few], weights[:few], {}) is not None
-    assert problem.updated_solver(scale, active[:few + 1], weights[:few + 1], {}) is None
-    monkeypatch.setattr(fold_free, "UPDATE_ROWS_PER_FREE", float("inf"))
-    r = rng.normal(size=(free, 2))
-    factored = problem.hessian_solver(problem.base_hessian(scale), active, weights)(r)
-    columns: dict = {}
-    updated = problem.updated_solver(scale, active, weights, columns)
-    assert np.abs(updated(r) - factored).max() <= 1e-9 * np.abs(factored).max()
-    kept = dict(columns)
-    problem.updated_solver(scale, active[1:], weights[1:], columns)
-    assert all(columns[v] is kept[v] for v in kept)
+    t = len(solver.area)
+    for _ in range(2):
+        weights = np.stack([m @ m.T + 0.1 * np.eye(4) for m in rng.normal(size=(t, 4, 4))])
+        dense = np.zeros((4 * t, 4 * t))
+        for i in range(4):
+            for j in range(4):
+                dense[i * t:(i + 1) * t, j * t:(j + 1) * t] = np.diag(weights[:, i, j])
+        r = rng.normal(size=(len(free), 2))
+        want = np.linalg.solve(K.T @ dense @ K, np.concatenate([r[:, 0], r[:, 1]]))
+        got = system.solver(weights)(r)
+        np.testing.assert_allclose(np.concatenate([got[:, 0], got[:, 1]]), want,
+                                   rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("rigidity", [0.0, 0.1])
+def test_the_energys_hessian_is_its_gradients_finite_difference_made_semi_definite(rigidity):
+    """``entry_hessians`` against central differences of the energy's gradient
+    (``2 (1 + mu) (J - T)``), each symmetrised and its negative eigenvalues set to 0, on
+    Jacobians of positive determinant in both kinds of allowed set, inside them and out."""
+    rng = np.random.default_rng(4)
+    J = rng.normal(size=(3000, 4)) * 0.6 + [1.0, 0.0, 0.0, 1.0]
+    kept = J[:, 0] * J[:, 3] - J[:, 1] * J[:, 2] > 0.05
+    J = J[kept]
+    sets = AllowedSets.from_saliency(rng.random(len(kept))).take(np.flatnonzero(kept))
+    assert sets.in_as.any() and not sets.in_as.all()
+
+    def gradient(x):
+        target, _ = project_entries(*x.T, sets, rigidity)
+        return 2.0 * (1.0 + rigidity) * (x - np.stack(target, axis=1))
+    h = 1e-6
+    fd = np.stack([(gradient(J + h * e) - gradient(J - h * e)) / (2 * h) for e in np.eye(4)],
+                  axis=2)
+    values, vectors = np.linalg.eigh(0.5 * (fd + fd.transpose(0, 2, 1)))
+    want = np.einsum("tij,tj,tkj->tik", vectors, np.maximum(values, 0.0), vectors)
+    got = entry_hessians(*J.T, sets, rigidity)
+    assert np.abs(got - want).max() <= 1e-6
+    assert (values.min(axis=1) < -1e-3).any()  # some were indefinite, and were clamped
+    assert np.linalg.eigvalsh(got).min() >= -1e-12
 
 
 def test_a_swirl_turns_its_inside_keeps_its_outside_and_every_area(bench):
@@ -430,7 +461,8 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
     def turned(t):
         c, s = np.cos(np.pi * t), np.sin(np.pi * t)
         return centre + (rest - centre) @ np.array([[c, s], [-s, c]])
-    out = fold_free.continue_from_rest(problem, mesh.points, turned, [extend], energy, 2.0)
+    out = fold_free.continue_from_rest(problem, mesh.points, turned, [extend], energy,
+                                       solver._energy_hessians)
     assert out.converged and len(starts) >= 2 and not any(starts)
     end = problem.with_held(turned(1.0)).vertices(out.u)
     assert flipped_triangles(end, mesh.triangles) == 0
@@ -450,7 +482,7 @@ def test_the_continuation_never_folds_and_gives_up_on_a_path_that_must(monkeypat
     extend = fold_free.biharmonic_extension(
         fold_free.biharmonic_matrix(solver.L, solver.area, mesh.triangles), free, held)
     out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + t * (
-        mirrored - rest), [extend], energy, 2.0)
+        mirrored - rest), [extend], energy, solver._energy_hessians)
     assert not out.converged and not out.interrupted
 
 
@@ -477,7 +509,8 @@ def test_a_continuation_that_hardly_moves_gives_up_early(monkeypatch):
     monkeypatch.setattr(fold_free, "largest_flip_free_step",
                         lambda f, p, triangles: 0.2 / np.abs(p).max())
     out = fold_free.continue_from_rest(problem, mesh.points, lambda t: rest + [100.0 * t, 0],
-                                       [extend], solver._energy_derivatives, 2.0)
+                                       [extend], solver._energy_derivatives,
+                                       solver._energy_hessians)
     assert not out.converged and not out.interrupted
     assert 0 < len(steps) <= fold_free.CONTINUE_WINDOW < fold_free.CONTINUE_STEPS
 
