@@ -285,7 +285,8 @@ def lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], u0: np.ndarray,
     with the cotangent system as its initial inverse Hessian (or, with
     ``preconditioner_at``, the solver it gives at each iterate, unscaled) and a backtracking
     (Armijo) line search; with ``keep_orientation``, steps stay below the largest flip-free
-    one.
+    one. It keeps ``memory`` past iterations: with none, and a Hessian's solver as the
+    preconditioner, each step is Newton's.
 
     Stops when no vertex moved more than ``move_tol`` and the last decrease is at most
     ``decrease_tol`` of the whole, when ``stop_when(u)``, or after ``max_iterations``.
