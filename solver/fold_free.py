@@ -411,6 +411,8 @@ def refine(problem: FoldFreeProblem, u0: np.ndarray,
     (the barrier's too, made positive semi-definite), damped by ``REFINE_DAMPING`` times
     the cotangent system, and stays below the largest flip-free step, with a backtracking
     (Armijo) line search. Stops as :func:`lbfgs` does."""
+    if not len(problem.free):
+        return Outcome(np.array(u0, dtype=np.float64), 0, True)
     total = problem.area.sum()
 
     def fun(v):

@@ -276,6 +276,19 @@ def test_the_newton_system_solves_as_a_dense_solve_of_its_hessian():
                                    rtol=1e-9, atol=1e-9 * np.abs(want).max())
 
 
+def test_a_refinement_with_nothing_free_is_done_at_once():
+    """Every vertex held: the refinement returns its start, converged, without a system
+    to factor (QDLDL refuses an empty one)."""
+    solver, _, _ = tiny_problem()
+    everything = np.arange(len(solver.rest))
+    problem = fold_free.FoldFreeProblem(solver.Dx, solver.Dy, solver.area, solver.triangles,
+                                        everything[:0], everything, solver.rest,
+                                        solver.system.solve_free, solver.edge_length)
+    out = fold_free.refine(problem, np.zeros((0, 2)), solver._energy_derivatives,
+                           solver._energy_hessians)
+    assert out.converged and out.iterations == 0 and out.u.shape == (0, 2)
+
+
 @pytest.mark.parametrize("rigidity", [0.0, 0.1])
 def test_the_energys_hessian_is_its_gradients_finite_difference_made_semi_definite(rigidity):
     """``entry_hessians`` against central differences of the energy's gradient
@@ -283,9 +296,13 @@ def test_the_energys_hessian_is_its_gradients_finite_difference_made_semi_defini
     Jacobians of positive determinant in both kinds of allowed set, inside them and out."""
     rng = np.random.default_rng(4)
     J = rng.normal(size=(3000, 4)) * 0.6 + [1.0, 0.0, 0.0, 1.0]
-    kept = J[:, 0] * J[:, 3] - J[:, 1] * J[:, 2] > 0.05
-    J = J[kept]
-    sets = AllowedSets.from_saliency(rng.random(len(kept))).take(np.flatnonzero(kept))
+    J = J[J[:, 0] * J[:, 3] - J[:, 1] * J[:, 2] > 0.05]
+    # similarities too (no anisotropic part at all), the identity among them
+    scale, turn = rng.uniform(0.5, 2.0, 200), rng.uniform(-np.pi, np.pi, 200)
+    turn[0], scale[0] = 0.0, 1.0
+    c, s = scale * np.cos(turn), scale * np.sin(turn)
+    J = np.concatenate([J, np.stack([c, -s, s, c], axis=1)])
+    sets = AllowedSets.from_saliency(rng.random(len(J)))
     assert sets.in_as.any() and not sets.in_as.all()
 
     def gradient(x):
