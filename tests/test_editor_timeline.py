@@ -14,6 +14,7 @@ from PySide6.QtWidgets import QApplication
 from ebd.jobs import deforming
 
 from .test_editor import dialogs, editor  # noqa: F401 - fixtures
+from .test_editor_rig import CONTOUR
 
 #: Three squares of a 300x200 image, and the handles (rest points) of each: 1, 2 and 3.
 SQUARES = [[(20, 60), (90, 60), (90, 140), (20, 140)],
@@ -318,3 +319,29 @@ def test_the_dope_sheet_opens_tall_enough_for_six_rows(editor, qtbot, tmp_path):
     wanted = sheet.RULER + sheet.ROW * ROWS_SHOWN
     qtbot.waitUntil(lambda: w.rig.scroll.viewport().height() >= wanted)
     assert w.canvas.height() > w.height() / 3  # the canvas keeps most of the window
+
+
+def test_a_scrub_that_only_turns_a_pin_shows_the_frames_picture(editor, qtbot, tmp_path):
+    """Two frames with the same targets and another pin angle: a scrub between them
+    settles on each frame's own picture (the command line's), not on the picture of the
+    angle the solver was last set up with."""
+    img = np.full((160, 240, 3), 250, np.uint8)
+    img[50:110, 25:225] = (60, 120, 200)
+    img[50:110, 25:225:12] = (240, 200, 40)
+    Image.fromarray(img).save(tmp_path / "limb.png")
+    doc = {"image": "limb.png", "contour": CONTOUR, "mesh": {"max_area": 150},
+           "handles": [{"rest": [40, 80], "target": [40, 80]},
+                       {"rest": [200, 80], "target": [200, 80], "angle": 0.0}],
+           "animation": {"frames": 24},
+           "keys": [{"channel": "pin", "handle": 1, "frame": 0, "value": 60.0},
+                    {"channel": "pin", "handle": 1, "frame": 10, "value": 0.0}]}
+    (tmp_path / "pin.ebd.json").write_text(json.dumps(doc))
+    w = editor
+    assert w.open_path(str(tmp_path / "pin.ebd.json"))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    for frame, angle in ((10, 0.0), (0, 60.0), (5, 30.0)):
+        w.timeline.set_frame(frame)
+        assert w.doc.state.objects[0].angles[1] == angle
+        assert w.wait_converged()
+        shown = w.canvas.vertices.copy()
+        assert np.abs(shown - settled_solve(w, frame)).max() <= 0.25, frame

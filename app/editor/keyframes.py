@@ -31,11 +31,12 @@ class KeyframesController:
         return self.w.timeline.bar.frame
 
     def scrub(self, frame: int) -> None:
-        """Show a frame: the handle targets interpolated between the keyframes."""
+        """Show a frame: the handle targets interpolated between the keyframes, and the
+        pins' and bones' angles (which the solver takes as a new setup on the same mesh)."""
         s = self.doc.state
         self.w.timeline.del_button.setEnabled(s.has_keyframe(frame))
         if self.doc.mode == "deform" and s.show_frame(frame):
-            self.session.post_targets()
+            self.session.sync()
         self.update_onion()
         self.w.canvas.update()
 
