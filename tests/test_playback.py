@@ -121,9 +121,19 @@ def test_playback_turns_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_p
     keys = [playback._key(f) for f in range(5)]
     qtbot.waitUntil(lambda: all(playback.frames.get(k) is not None for k in keys),
                     timeout=30000)
+    playback.tick(now=1.0 / w.doc.state.fps)  # on to frame 3, at 40 degrees
+    assert w.timeline.bar.frame == 3
     playback.toggle(False)
     for f, angle in ((1, 20.0), (4, 50.0)):
         assert np.array_equal(playback.frames.get(keys[f]), still_of(path, angle)), f
+    # paused, the canvas settles on the paused frame's own angle (a new setup of the
+    # solver on the same mesh), and playing again still has every frame cached
+    paused = w.timeline.bar.frame
+    assert w.wait_converged()
+    assert np.abs(w.canvas.vertices - still_of(path, 10.0 * (1 + paused))).max() <= 0.25
+    playback.toggle(True, now=10.0)
+    assert all(playback.frames.get(k) is not None for k in keys)
+    playback.toggle(False)
 
 
 def test_the_onion_skin_poses_keyed_pins_as_the_command_line_does(editor, qtbot, tmp_path):

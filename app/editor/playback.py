@@ -76,9 +76,10 @@ class PlaybackClock:
 
 
 class SettledFrames:
-    """Settled vertices of one setup of the solver (a :class:`SolverSession` generation),
-    by frame and handle targets: an edit that changes a frame's targets misses it, and a
-    new setup (a new mesh, new handles, other parameters) empties the cache."""
+    """Settled vertices of the solver's setups since the last that changed more than a
+    pin's angle (:attr:`SolverSession.poses_generation`), by frame, handle targets and
+    angles: an edit that changes a frame's targets misses it, and a new setup (a new mesh,
+    new handles, other parameters) empties the cache."""
 
     def __init__(self, limit_bytes: int = CACHE_BYTES):
         self.generation: int | None = None
@@ -143,7 +144,7 @@ class PlaybackController(QObject):
             self.clock = PlaybackClock(s.fps, s.n_frames, start,
                                        time.monotonic() if now is None else now,
                                        play_order(start, *self.w.timeline.play_range(s.n_frames)))
-            self.frames.use(self.w.session.generation)
+            self.frames.use(self.w.session.poses_generation)
             self._ask()
             self.tick(now)
             return
@@ -168,7 +169,7 @@ class PlaybackController(QObject):
             return
         if session.mesh is None:
             return
-        self.frames.use(session.generation)
+        self.frames.use(session.poses_generation)
         frame = clock.tick(time.monotonic() if now is None else now,
                            lambda f: self.frames.get(self._key(f)) is not None)
         if frame is not None:
@@ -213,7 +214,7 @@ class PlaybackController(QObject):
         """Move the frames that arrived into the cache (out of the session's poses, which
         the onion skin's keyframes share), and ask for the next ones."""
         session = self.w.session
-        self.frames.use(session.generation)
+        self.frames.use(session.poses_generation)
         for key in [k for k in session.poses if k[0] == "playback"]:
             self.frames.add(key, session.poses.pop(key))
         self._asked = set()

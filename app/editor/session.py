@@ -53,6 +53,10 @@ class SolverSession(QObject):
         canvas.frameSwapped.connect(lambda: self.worker.frame_shown(self.canvas.shown_seq))
         self.worker.start()
         self.generation = 0  # of the last setup posted
+        #: the first setup since which poses (targets and angles, as playback and the onion
+        #: skin ask for them) are the same: a pin only turned to another angle keeps it
+        self.poses_generation = 0
+        self._poses_key = None
         self.posted_seq = 0  # of the last request posted in it
         self.last_frame: Frame | None = None
         self.poses: dict = {}  # pose key (keyframes.py, playback.py) -> vertices, this mesh
@@ -91,9 +95,12 @@ class SolverSession(QObject):
         if doc.mode == "deform":
             key = ("deform", id(doc.image), s.mesh_key(),
                    tuple((tuple(o.rest), *map(tuple, o.pins())) for o in s.objects), s.fill)
+            poses_key = key[:3] + (tuple((tuple(o.rest), tuple(o.pins()[0]),
+                                          tuple(a is None for a in o.pins()[1]))
+                                         for o in s.objects), s.fill)
         else:
             # the grid depends on the cell alone: a brush stroke keeps the picture shown
-            key = ("resize", id(doc.image), s.cell, s.grid_key())
+            key = poses_key = ("resize", id(doc.image), s.cell, s.grid_key())
         value = self.request_value()
         if key != self._posted_key:
             # new handles on the same mesh: it stays on screen, and the solver attaches them
@@ -111,6 +118,8 @@ class SolverSession(QObject):
                                         method=s.resize_method, keep=s.keep, amount=s.amount)
                 request = tuple(s.out_size)
             self.generation = self.worker.post_setup(problem, request)
+            if poses_key != self._poses_key:
+                self._poses_key, self.poses_generation = poses_key, self.generation
             self.posted_seq = 0
             if not same_mesh:  # the old mesh's figures go (no figures without a shape)
                 self.precomputing.emit(problem.ready)
