@@ -345,3 +345,18 @@ def test_a_scrub_that_only_turns_a_pin_shows_the_frames_picture(editor, qtbot, t
         assert w.wait_converged()
         shown = w.canvas.vertices.copy()
         assert np.abs(shown - settled_solve(w, frame)).max() <= 0.25, frame
+
+
+def test_the_view_menu_brings_the_dope_sheet_and_curve_editor_to_the_front(editor, qtbot,
+                                                                            tmp_path):
+    """Each is a tab behind the timeline or the energy plot: its View entry shows it as
+    the front tab (it had opened behind the other, and looked as if nothing happened)."""
+    w = editor
+    assert w.open_path(three_squares(tmp_path))
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=15000)
+    rig = w.rig
+    for dock, other in ((rig.dope_dock, w.timeline_dock), (rig.curve_dock, w.plot_dock)):
+        assert dock.isHidden()
+        dock.toggleViewAction().trigger()
+        qtbot.waitUntil(lambda dock=dock: not dock.visibleRegion().isEmpty())
+        assert other.visibleRegion().isEmpty()  # behind it

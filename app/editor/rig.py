@@ -74,6 +74,9 @@ class RigController:
         window.plot_dock.raise_()
         self.dope_dock.hide()
         self.curve_dock.hide()
+        for dock in (self.dope_dock, self.curve_dock):  # from the View menu: in front
+            dock.toggleViewAction().triggered.connect(
+                lambda on, dock=dock: self.bring_up(dock) if on else None)
         self.sheet.scrubbed.connect(lambda f: self.w.timeline.set_frame(f))
         self.sheet.moved.connect(self.move_keys)
         self.sheet.delete_requested.connect(self.delete_keys)
@@ -99,8 +102,14 @@ class RigController:
         """Bring the dope sheet and the curve editor to the front (the Bones tool does)."""
         if on:
             for dock in (self.dope_dock, self.curve_dock):
-                dock.show()
-                dock.raise_()
+                self.bring_up(dock)
+
+    def bring_up(self, dock: QDockWidget) -> None:
+        """Show ``dock`` as the front tab of its group (the timeline's or the energy
+        plot's); the dope sheet tall enough for its rows."""
+        dock.show()
+        dock.raise_()
+        if dock is self.dope_dock:
             QTimer.singleShot(0, self._show_rows)  # once the raised tab is laid out
 
     def _show_rows(self) -> None:
