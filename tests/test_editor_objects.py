@@ -126,6 +126,27 @@ def ring_point(w, centre, degrees: float) -> np.ndarray:
     return np.asarray(centre, float) + r * np.array([np.cos(a), -np.sin(a)])
 
 
+def test_a_click_on_the_ring_that_turns_nothing_adds_a_handle(editor, qtbot, tmp_path):
+    """The ring of a lone selected handle lies about 30 screen px round it, where another
+    handle often goes: a click there (no turn) adds that handle, as a click beside the
+    ring does, and leaves the first unturned; a press that turns still turns."""
+    w = two_handles_on_the_red_square(editor, qtbot, tmp_path)
+    click(w.canvas, (50, 100))
+    assert w.tools["handles"].selected == {0}
+    centre = w.doc.state.targets[0]
+    click(w.canvas, ring_point(w, centre, 0.0))
+    assert len(w.doc.state.targets) == 3 and w.doc.state.angles[0] is None
+    assert w.doc.undo_stack.undoText() == "Add handle"
+    assert w.tools["handles"].selected == {2}
+    assert np.abs(np.subtract(w.doc.state.targets[2], ring_point(w, centre, 0.0))).max() < 1.0
+    w.doc.undo_stack.undo()
+    click(w.canvas, (50, 100))
+    mouse(w.canvas, "press", ring_point(w, centre, 0.0))
+    mouse(w.canvas, "move", ring_point(w, centre, 30.0))
+    mouse(w.canvas, "release", ring_point(w, centre, 30.0))
+    assert len(w.doc.state.targets) == 2 and abs(w.doc.state.angles[0] - 30.0) <= 1.0
+
+
 def test_the_rotation_ring_and_the_angle_field_turn_a_handle(editor, qtbot, tmp_path):
     w = two_handles_on_the_red_square(editor, qtbot, tmp_path)
     click(w.canvas, (50, 100))  # the handle alone is selected: its ring shows

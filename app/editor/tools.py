@@ -302,6 +302,7 @@ class HandleTool(Tool):
         self._band: tuple[np.ndarray, np.ndarray] | None = None
         self._repin: int | None = None  # the handle a Ctrl-drag moves over the shape
         self._turn: tuple[int, float, float] | None = None  # handle, its angle, the mouse's
+        self._ring_press: np.ndarray | None = None  # a press on the ring not yet turned
         self._over_ring = False  # the mouse rests on the ring
         self._before = None
 
@@ -349,6 +350,7 @@ class HandleTool(Tool):
             self._start_turn(i, p)
         elif ring is not None:
             self._start_turn(ring, p)
+            self._ring_press = np.asarray(p, float)
         elif i is not None and event.modifiers() & Qt.ControlModifier:
             self.selected, self._repin = {i}, i
         elif i is not None:
@@ -365,23 +367,30 @@ class HandleTool(Tool):
                 self._band = (p, p)
                 if not shift:
                     self.selected = set()
-            elif self.editor.vertex_taken(rest):
-                self.editor.note("A handle already holds the mesh there: add it further "
-                                 "away, or make the mesh finer")
-                return
             else:
-                try:
-                    self.selected = {s.add_handle(rest, p)}
-                except EditError:
-                    return  # a handle is already there
-                self.doc.commit(self._before, "Add handle")
+                self._add_handle(rest, p)
         self.canvas.update()
+
+    def _add_handle(self, rest: np.ndarray, p) -> None:
+        """A new handle at the rest point ``rest`` (under ``p``), selected, as one undo
+        step; a note where a handle already holds the mesh there."""
+        if self.editor.vertex_taken(rest):
+            self.editor.note("A handle already holds the mesh there: add it further away, "
+                             "or make the mesh finer")
+            return
+        try:
+            self.selected = {self.doc.state.add_handle(rest, p)}
+        except EditError:
+            return  # a handle is already there
+        self.doc.commit(self._before, "Add handle")
 
     def move(self, p, event) -> None:
         if self._turn is not None:
             i, angle, last = self._turn
             s = self.doc.state
             now = screen_angle(np.asarray(s.targets[i]), p)
+            if now != last:
+                self._ring_press = None  # a turn, not a click
             angle += (now - last + 180.0) % 360.0 - 180.0  # round and round: whole turns add
             self._turn = (i, angle, now)
             s.set_angle(i, round(angle, 1))
@@ -411,7 +420,13 @@ class HandleTool(Tool):
     def release(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
             return
-        if self._turn is not None:
+        if self._turn is not None and self._ring_press is not None:
+            # a click on the ring that turned nothing adds a handle, as one beside it does
+            self._turn, press, self._ring_press = None, self._ring_press, None
+            rest = self.editor.rest_point(press)
+            if rest is not None:
+                self._add_handle(rest, press)
+        elif self._turn is not None:
             self._turn = None
             self.doc.commit_pose(self._before, "Turn handle")
         elif self._repin is not None:
