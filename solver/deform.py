@@ -56,6 +56,9 @@ ALIASES = {"ebd-fold-free": "ebd"}
 #: Every name a deformation method may be given by (the command line, project files).
 METHOD_NAMES = METHODS + tuple(ALIASES)
 
+#: Where pins turn, the whole mesh's untangling from the folding map gets this many
+#: iterations before the swirled start is tried, and the rest of its budget after it.
+TURNED_UNTANGLE_WORK = 100
 #: Weight ``mu`` of the rigidity term that ``ebd`` adds to the paper's energy.
 EBD_RIGIDITY = 0.1
 #: A settled solve's largest last move, in mean rest edge lengths, and its last energy
@@ -502,8 +505,10 @@ class DeformSolver:
         """A converged map that folds made fold-free (:mod:`ebd.solver.fold_free`):
         untangled from it, then refined on the method's energy with a barrier, the fixed
         vertices held. Only the free vertices within ``UNFOLD_RINGS`` rings of the folded
-        triangles move, more rings where those cannot untangle, then the whole mesh; at
-        last, where pins turn, the whole mesh from :meth:`_swirled_start`. The first that
+        triangles move, more rings where those cannot untangle, then the whole mesh (where
+        pins turn, for ``TURNED_UNTANGLE_WORK`` iterations, then from
+        :meth:`_swirled_start`, then for the rest of its budget); at last from
+        :meth:`_continued_start`. The first that
         untangles is taken (a part's: the rest keeps the first stage's
         map). Where none does, the folding map is kept and ``fold_free`` is False; an
         interrupted stage gives an unconverged result. ``targets`` are the handles' vertex
@@ -536,16 +541,20 @@ class DeformSolver:
             out = self._unfold_region(res, region, held, interrupted)
             if out is not None:
                 return out
-        out = self._unfold_region(res, free, held, interrupted)
-        starts = (("swirled", lambda: self._swirled_start(targets, held, stop, interrupted)),
-                  ("continued", lambda: self._continued_start(targets, held, interrupted)))
+        turns = bool((~np.isnan(self.vertex_angles)).any())
+        out = self._unfold_region(res, free, held, interrupted,
+                                  work=TURNED_UNTANGLE_WORK if turns else UNTANGLE_WORK)
+        starts = [("swirled", lambda: self._swirled_start(targets, held, stop, interrupted))]
+        if turns:  # the rest of the whole mesh's untangling, from the folding map again
+            starts.append((None, lambda: res.vertices))
+        starts.append(("continued", lambda: self._continued_start(targets, held, interrupted)))
         for name, start_of in starts:
             if out is not None or fired:
                 break
             start = start_of()
             if start is not None:
                 out = self._unfold_region(res, free, held, interrupted, start)
-                if out is not None and not fired:
+                if out is not None and not fired and name is not None:
                     out.extra[name] = True
         if out is None:
             res.fold_free = False
@@ -654,7 +663,8 @@ class DeformSolver:
 
     def _unfold_region(self, res: SolveResult, region: np.ndarray, held: np.ndarray,
                        interrupt: Callable[[], bool] | None,
-                       start: np.ndarray | None = None) -> SolveResult | None:
+                       start: np.ndarray | None = None, work: int | None = None
+                       ) -> SolveResult | None:
         """:meth:`_unfold` moving the free vertices ``region`` alone, untangled from the
         folding map or from ``start``; None where their untangling finds no fold-free map.
         Interrupted, the folding map, unconverged."""
@@ -677,7 +687,7 @@ class DeformSolver:
                                       self.edge_length)
             sets = self._sets.take(touching)
         tangle = untangle(problem, (res.vertices if start is None else start)[region],
-                          interrupt, UNTANGLE_WORK if last else PART_UNTANGLE_WORK)
+                          interrupt, work or (UNTANGLE_WORK if last else PART_UNTANGLE_WORK))
         res.extra["untangle_iterations"] += tangle.iterations
         if tangle.interrupted:
             res.converged = res.fold_free = False

@@ -391,6 +391,27 @@ def test_the_middle_pin_at_the_benchmarks_scale_is_fold_free(bench):
     g, solver = swirled_middle_pin(bench, 1.0)
     out = solver.solve(g.targets)
     assert out.flipped == 0 and out.fold_free is True and out.extra.get("swirled") is True
+    # the whole mesh's untangling waits on no more than its first share before the swirl
+    # (whose own untangling takes a few)
+    rings = len(deform.UNFOLD_RINGS) * fold_free.PART_UNTANGLE_WORK
+    assert out.extra["untangle_iterations"] <= (rings + deform.TURNED_UNTANGLE_WORK
+                                                + fold_free.PART_UNTANGLE_WORK)
+
+
+def test_where_the_swirl_gives_nothing_the_rest_of_the_untangling_runs(bench, monkeypatch):
+    """A pin whose whole mesh untangles (no rings allowed here) in more iterations than the
+    first share before the swirl: with no swirled start either, the rest of the untangling
+    runs from the folding map and gives the same map, to the bit, as one untangling."""
+    g = bench.pin_end(180, 1.0)
+    monkeypatch.setattr(deform, "UNFOLD_RINGS", ())
+    whole = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets)
+    assert whole.fold_free is True and "swirled" not in whole.extra
+    assert whole.extra["untangle_iterations"] > 1
+    monkeypatch.setattr(deform, "TURNED_UNTANGLE_WORK", 1)
+    monkeypatch.setattr(DeformSolver, "_swirled_start", lambda self, *args: None)
+    late = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets)
+    assert np.array_equal(late.vertices, whole.vertices)
+    assert late.extra["untangle_iterations"] == whole.extra["untangle_iterations"] + 1
 
 
 def test_the_twisted_ellipse_at_the_benchmarks_scale_is_fold_free(bench):
