@@ -19,9 +19,9 @@ import numpy as np
 from ebd.errors import UserError
 from ebd.io.values import number, point
 from ebd.project.easing import (
-    LEGACY_EASINGS,
     LINEAR,
     Easing,
+    legacy_easing,
     parse_easing,
     progress,
     shorter_turn,
@@ -113,7 +113,7 @@ def parse_keys(doc, handles: int, bones: Sequence[str], frames: int,
 def legacy_keys(keyframes: Sequence, interpolation: str) -> tuple[Key, ...]:
     """Whole-pose keyframes (each with one target per handle) as keys on every handle at
     their frames, each eased by the one ``interpolation`` of the older projects."""
-    easing = Easing(LEGACY_EASINGS[interpolation])
+    easing = legacy_easing(interpolation)
     return tuple(Key((HANDLE, h), int(k.frame), (float(p[0]), float(p[1])), easing)
                  for k in keyframes for h, p in enumerate(np.asarray(k.targets, float)))
 

@@ -51,6 +51,11 @@ class Easing:
 LINEAR = Easing()
 
 
+def legacy_easing(interpolation: str) -> Easing:
+    """The easing of an older project's one whole-pose ``interpolation``."""
+    return Easing(LEGACY_EASINGS[interpolation])
+
+
 def parse_easing(doc: dict, what: str) -> Easing:
     """A key's ``easing`` (and ``curve`` for a Bezier), checked; a UserError names any
     problem."""

@@ -18,7 +18,7 @@ import numpy as np
 
 from ebd.project.bones import Bone, within_limits
 from ebd.project.channels import BONE, HANDLE, PIN, Channel, Key, legacy_keys
-from ebd.project.easing import LEGACY_EASINGS, LINEAR, Easing
+from ebd.project.easing import LINEAR, Easing, legacy_easing
 from ebd.project.objects import ObjectState, as_point
 from ebd.solver.animation import Keyframe
 from ebd.solver.limits import MAX_ANGLE
@@ -104,8 +104,7 @@ def set_keys(obj: ObjectState, channels: Iterable[Channel], frame: int, interpol
     """Key ``channels`` at ``frame`` with their current values (a key there is replaced,
     keeping its easing; a new key of an object keyed by whole-pose keyframes until now is
     eased as they were, by the one ``interpolation``, else linearly)."""
-    new_easing = (Easing(LEGACY_EASINGS[interpolation]) if obj.keyframes and not obj.keys
-                  else LINEAR)
+    new_easing = legacy_easing(interpolation) if obj.keyframes and not obj.keys else LINEAR
     keys = own_keys(obj, interpolation)
     chosen = set(channels)
     old = {(k.channel, k.frame): k for k in keys}
