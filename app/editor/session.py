@@ -93,11 +93,12 @@ class SolverSession(QObject):
         if doc.image is None:
             return False
         if doc.mode == "deform":
-            key = ("deform", id(doc.image), s.mesh_key(),
-                   tuple((tuple(o.rest), *map(tuple, o.pins())) for o in s.objects), s.fill)
-            poses_key = key[:3] + (tuple((tuple(o.rest), tuple(o.pins()[0]),
-                                          tuple(a is None for a in o.pins()[1]))
-                                         for o in s.objects), s.fill)
+            pins = [o.pins() for o in s.objects]  # (depths, angles) of each object
+            # which handles are pinned, not at what angle: poses carry their angles
+            poses_key = ("deform", id(doc.image), s.mesh_key(),
+                         tuple((tuple(o.rest), tuple(depths), tuple(a is None for a in angles))
+                               for o, (depths, angles) in zip(s.objects, pins)), s.fill)
+            key = poses_key + (tuple(tuple(angles) for _, angles in pins),)
         else:
             # the grid depends on the cell alone: a brush stroke keeps the picture shown
             key = poses_key = ("resize", id(doc.image), s.cell, s.grid_key())
