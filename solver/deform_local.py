@@ -94,6 +94,15 @@ def project_singular_values(s1, s2, sets: AllowedSets):
     return np.where(sets.in_as, t1_as, sigma), np.where(sets.in_as, t2_as, sigma)
 
 
+def similarity_parts(a, b, c, d):
+    """The similarity ``[[E, -H], [H, E]]`` and anti-similarity ``[[F, G], [G, -F]]`` parts
+    of ``[[a, b], [c, d]]`` and their magnitudes: ``(E, F, G, H, Q, R)``."""
+    E, F = (a + d) / 2, (a - d) / 2
+    G, H = (c + b) / 2, (c - b) / 2
+    Q, R = np.sqrt(E * E + H * H), np.sqrt(F * F + G * G)  # 8x faster than np.hypot
+    return E, F, G, H, Q, R
+
+
 def project_entries(a, b, c, d, sets: AllowedSets, rigidity: float = 0.0):
     """Project Jacobians given by their entries ``[[a, b], [c, d]]`` (arrays of shape (N,)).
 
@@ -109,9 +118,7 @@ def project_entries(a, b, c, d, sets: AllowedSets, rigidity: float = 0.0):
     both are projected, and the entries returned are the global step's target
     ``(P(J) + mu R(J)) / (1 + mu)``, with the two distances' sum.
     """
-    E, F = (a + d) / 2, (a - d) / 2
-    G, H = (c + b) / 2, (c - b) / 2
-    Q, R = np.sqrt(E * E + H * H), np.sqrt(F * F + G * G)  # 8x faster than np.hypot
+    E, F, G, H, Q, R = similarity_parts(a, b, c, d)
     t1, t2 = project_singular_values(Q + R, Q - R, sets)
     q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
     # parts negligible next to the other carry no usable rotation; below 1e-150 the
@@ -172,9 +179,7 @@ def entry_hessians(a, b, c, d, sets: AllowedSets, rigidity: float = 0.0) -> np.n
     part's turn, of curvature ``phi_Q / Q`` and ``phi_R / R``, which is negative where the
     rigidity term pulls a shrunk similarity part outward (the twist of Smith, de Goes and
     Kim 2019) and is clamped to 0 there."""
-    E, F = (a + d) / 2, (a - d) / 2
-    G, H = (c + b) / 2, (c - b) / 2
-    Q, R = np.sqrt(E * E + H * H), np.sqrt(F * F + G * G)
+    E, F, G, H, Q, R = similarity_parts(a, b, c, d)
     s1, s2 = Q + R, Q - R
     t1, t2 = project_singular_values(s1, s2, sets)
     q_new, r_new = (t1 + t2) / 2, (t1 - t2) / 2
