@@ -57,7 +57,8 @@ ALIASES = {"ebd-fold-free": "ebd"}
 METHOD_NAMES = METHODS + tuple(ALIASES)
 
 #: Where pins turn, the whole mesh's untangling from the folding map gets this many
-#: iterations before the swirled start is tried, and the rest of its budget after it.
+#: iterations before the swirled start is tried; where that gives nothing, it runs again
+#: from the folding map with its whole budget (repeating these first iterations).
 TURNED_UNTANGLE_WORK = 100
 #: Weight ``mu`` of the rigidity term that ``ebd`` adds to the paper's energy.
 EBD_RIGIDITY = 0.1
@@ -507,7 +508,7 @@ class DeformSolver:
         vertices held. Only the free vertices within ``UNFOLD_RINGS`` rings of the folded
         triangles move, more rings where those cannot untangle, then the whole mesh (where
         pins turn, for ``TURNED_UNTANGLE_WORK`` iterations, then from
-        :meth:`_swirled_start`, then for the rest of its budget); at last from
+        :meth:`_swirled_start`, then again with its whole budget); at last from
         :meth:`_continued_start`. The first that
         untangles is taken (a part's: the rest keeps the first stage's
         map). Where none does, the folding map is kept and ``fold_free`` is False; an
@@ -545,7 +546,7 @@ class DeformSolver:
         out = self._unfold_region(res, free, held, interrupted,
                                   work=TURNED_UNTANGLE_WORK if turns else UNTANGLE_WORK)
         starts = [("swirled", lambda: self._swirled_start(targets, held, stop, interrupted))]
-        if turns:  # the rest of the whole mesh's untangling, from the folding map again
+        if turns:  # the whole mesh's untangling again, from the folding map, all of it
             starts.append((None, lambda: res.vertices))
         starts.append(("continued", lambda: self._continued_start(targets, held, interrupted)))
         for name, start_of in starts:
@@ -620,8 +621,7 @@ class DeformSolver:
         extensions = (biharmonic_extension(B, free, fixed), self._ring_extension(B, free, fixed))
         problem = self._whole_problem(held)
         out = continue_from_rest(problem, self.rest, held_at, extensions,
-                                 lambda J: self._energy_derivatives(J, self._sets),
-                                 self._energy_hessians, interrupt)
+                                 self._energy_derivatives, self._energy_hessians, interrupt)
         if not out.converged:
             return None
         return problem.vertices(out.u)

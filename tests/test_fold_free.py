@@ -398,10 +398,10 @@ def test_the_middle_pin_at_the_benchmarks_scale_is_fold_free(bench):
                                                 + fold_free.PART_UNTANGLE_WORK)
 
 
-def test_where_the_swirl_gives_nothing_the_rest_of_the_untangling_runs(bench, monkeypatch):
+def test_where_the_swirl_gives_nothing_the_whole_untangling_runs(bench, monkeypatch):
     """A pin whose whole mesh untangles (no rings allowed here) in more iterations than the
-    first share before the swirl: with no swirled start either, the rest of the untangling
-    runs from the folding map and gives the same map, to the bit, as one untangling."""
+    first share before the swirl: with no swirled start either, the whole untangling runs
+    again from the folding map and gives the same map, to the bit, as one untangling."""
     g = bench.pin_end(180, 1.0)
     monkeypatch.setattr(deform, "UNFOLD_RINGS", ())
     whole = DeformSolver(g.mesh, g.saliency, "ebd", angles=g.angles).solve(g.targets)
