@@ -75,6 +75,21 @@ def pytest_configure(config) -> None:
     configure_qt()
 
 
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_teardown(item):
+    """After pytest-qt has closed a test's widgets and asked Qt to delete them later,
+    delete them now: Qt deletes later only from an event loop that the tests never leave,
+    so every window of a test process stayed alive, each with its application-wide event
+    filter, its timers and its menus, and later tests ran slower."""
+    result = yield
+    from PySide6.QtCore import QEvent
+    from PySide6.QtWidgets import QApplication
+
+    if QApplication.instance() is not None:
+        QApplication.sendPostedEvents(None, QEvent.DeferredDelete)
+    return result
+
+
 @pytest.fixture(scope="session")
 def session_gl_context():
     """One standalone EGL context for the whole session."""

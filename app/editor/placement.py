@@ -37,41 +37,38 @@ def first_geometry(available: QRect) -> QRect:
     return rect
 
 
-#: The controls whose value a wheel turns: in a scrolled panel, only once clicked.
+#: The controls whose value a wheel turns: in a scrolled panel, only once clicked
+#: (:class:`WheelScrollsPanels`).
 WHEELED = (QAbstractSlider, QAbstractSpinBox, QComboBox)
 
 
-def scroll_area_of(widget: QWidget) -> QScrollArea | None:
-    """The scroll area ``widget`` lies in, if any."""
-    parent = widget.parentWidget()
-    while parent is not None and not isinstance(parent, QScrollArea):
-        parent = parent.parentWidget()
-    return parent
-
-
 class WheelScrollsPanels(QObject):
-    """An application's event filter: a wheel over a scrolled panel's slider, spin box or
-    list scrolls the panel, as a pass of the pointer over it should, unless a click gave
-    the control focus or the panel has nothing to scroll that way (then the wheel sets
-    the control, as elsewhere)."""
+    """The event filter of a scrolled panel's sliders, spin boxes and lists
+    (:func:`scrolled`): a wheel over one scrolls the panel, as a pass of the pointer over
+    it should, unless a click gave the control focus or the panel has nothing to scroll
+    that way (then the wheel sets the control, as elsewhere)."""
+
+    def __init__(self, area: QScrollArea):
+        super().__init__(area)
+        self.area = area
+
+    def watch(self, panel: QWidget) -> None:
+        """Filter the wheel of ``panel``'s controls, each given focus only by a click or a
+        tab, not by the wheel itself (the panels make every control when they are made)."""
+        for control in panel.findChildren(QWidget):
+            if isinstance(control, WHEELED) and not isinstance(control, QScrollBar):
+                control.setFocusPolicy(Qt.StrongFocus)
+                control.installEventFilter(self)
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802 - Qt API
-        kind = event.type()
-        if (kind not in (QEvent.Polish, QEvent.Wheel) or not isinstance(watched, WHEELED)
-                or isinstance(watched, QScrollBar)):  # the area scrolls by its own bars
-            return False
-        area = scroll_area_of(watched)
-        if area is None:
-            return False
-        if kind == QEvent.Polish:  # no focus from the wheel itself
-            watched.setFocusPolicy(Qt.StrongFocus)
+        if event.type() != QEvent.Wheel:
             return False
         delta = event.angleDelta()
-        bar = (area.verticalScrollBar() if abs(delta.y()) >= abs(delta.x())
-               else area.horizontalScrollBar())
+        bar = (self.area.verticalScrollBar() if abs(delta.y()) >= abs(delta.x())
+               else self.area.horizontalScrollBar())
         if watched.hasFocus() or bar.maximum() == bar.minimum():
             return False  # the control takes it: focused, or nothing to scroll that way
-        QApplication.sendEvent(area.viewport(), event.clone())
+        QApplication.sendEvent(self.area.viewport(), event.clone())
         return True
 
 
@@ -83,6 +80,7 @@ def scrolled(panel: QWidget, sideways: bool = False) -> QScrollArea:
     area.setFrameShape(QFrame.NoFrame)
     area.setWidgetResizable(True)
     area.setWidget(panel)
+    WheelScrollsPanels(area).watch(panel)
     area.setMinimumSize(60, 40)  # a few rows, and a scroll bar, on the smallest screens
     if sideways:
         area.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)

@@ -13,7 +13,6 @@ from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QEvent, QPoint, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QKeyEvent, QPainter
 from PySide6.QtWidgets import (
-    QApplication,
     QMainWindow,
     QMessageBox,
     QWidget,
@@ -112,7 +111,6 @@ class MainWindow(QMainWindow):
         build_status(self)
         self.hint_line = HintLine(self)
         placement.place(self)
-        QApplication.instance().installEventFilter(placement.WheelScrollsPanels(self))
         self.doc.state_changed.connect(self._state_changed)
         self.doc.opened.connect(self._opened)
         self.doc.image_changed.connect(self._image_changed)
