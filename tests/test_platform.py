@@ -2,6 +2,8 @@
 EGL, then moderngl's default backend, then the CPU."""
 from __future__ import annotations
 
+import threading
+
 import moderngl
 import numpy as np
 import pytest
@@ -29,6 +31,7 @@ def backends(monkeypatch):
         return real(require=require, backend="egl")  # this machine's one working backend
 
     monkeypatch.setattr(moderngl, "create_standalone_context", create)
+    monkeypatch.setattr(platform, "_thread", threading.local())  # no context made yet
     platform.headless_max_side.cache_clear()
     platform._note_cpu_fallback.cache_clear()
     yield tried, failing

@@ -111,7 +111,7 @@ def write_picture(path: str, job, background: str, cancel: threading.Event) -> I
             return
         w, h = job.frame.size if deform else job.result.output_size
         yield f"Drawing {w}x{h} pixels…"
-        renderer = headless_renderer()
+        renderer = headless_renderer(private=True)
         try:
             if layered:
                 layers, rgba = deforming.render_layers(job, background, renderer)
@@ -224,7 +224,7 @@ def draw_animation(problem: SceneProblem, project: Project, anim: Animation,
             h, w = job.image.shape[:2]
             job.canvas = deforming.fit_canvas((w, h), [r.vertices for r in solved])
             check_export_memory(writer.kind, job.frame.size, anim.frames)
-        renderer = headless_renderer()
+        renderer = headless_renderer(private=True)
         try:
             render = frame_renderer(job, None, background, renderer)
             for res in frames_solved(job, anim) if solved is None else solved:

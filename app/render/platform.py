@@ -8,6 +8,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import moderngl
@@ -44,10 +45,29 @@ def standalone_context() -> moderngl.Context:
     raise NoOpenGL("no headless OpenGL 3.3 context (" + "; ".join(failures) + ")")
 
 
-def headless_renderer() -> MeshRenderer | CpuRenderer:
-    """The GPU renderer on a headless context, or the CPU renderer without OpenGL."""
+#: Each thread's headless context (:func:`thread_context`).
+_thread = threading.local()
+
+
+def thread_context() -> moderngl.Context:
+    """This thread's headless context, made on its first use and made current again on
+    each (another context may have been made current since). One context serves every
+    picture a thread draws: a driver compiles its shaders and its mipmap pass once per
+    context (about 0.13 s with llvmpipe), and a context per picture was never released.
+    Each renderer sets the blending, point size and viewport it draws with."""
+    ctx = getattr(_thread, "ctx", None)
+    if ctx is None:
+        ctx = _thread.ctx = standalone_context()
+    else:
+        ctx.__enter__()  # current again: glcontext keeps the one it replaced, unused
+    return ctx
+
+
+def headless_renderer(private: bool = False) -> MeshRenderer | CpuRenderer:
+    """The GPU renderer on this thread's headless context (``private``: on a context of
+    its own, which the caller releases), or the CPU renderer without OpenGL."""
     try:
-        return MeshRenderer(standalone_context())
+        return MeshRenderer(standalone_context() if private else thread_context())
     except NoOpenGL as exc:
         _note_cpu_fallback(str(exc))
         return CpuRenderer()
