@@ -146,3 +146,18 @@ def test_outputs_get_ordinary_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_the_shared_parser_keeps_nothing_from_an_earlier_run():
+    """The command line's parser is built once per process: a run's options are not the
+    next run's, which parses as a freshly built parser does."""
+    from ebd.cli import build_parser
+
+    parser = build_parser()
+    assert build_parser() is parser
+    parser.parse_args(["resize", "a.png", "-o", "b.png", "--width", "900", "--cell", "8"])
+    parser.parse_args(["deform", "p.ebd.json", "-o", "b.png", "--method", "arap",
+                       "--background", "original", "--mesh-out", "m.json"])
+    for args in (["resize", "a.png", "-o", "c.png", "--height", "300"],
+                 ["deform", "p.ebd.json", "-o", "c.png"]):
+        assert vars(parser.parse_args(args)) == vars(build_parser.__wrapped__().parse_args(args))
