@@ -203,6 +203,43 @@ def test_a_wheel_over_the_panel_scrolls_it_and_a_clicked_slider_takes_it(editor,
     assert w.doc.undo_stack.undoText() == "Change rigid from"
 
 
+def test_every_control_of_the_panels_scrolls_them_even_one_added_later(editor, qtbot):
+    """Every slider, spin box and list of the scrolled panels takes focus only from a
+    click or a tab, including the fields the pin and bone controllers add to the Deform
+    panel after it is wrapped (they had been left out, and a wheel over the pin angle
+    turned it instead of scrolling); a wheel over the unfocused pin angle scrolls."""
+    from PySide6.QtWidgets import (
+        QAbstractSlider,
+        QAbstractSpinBox,
+        QComboBox,
+        QScrollArea,
+        QScrollBar,
+        QWidget,
+    )
+
+    w = editor
+    controls = [c for panel in (w.deform_panel, w.resize_panel, w.timeline)
+                for c in panel.findChildren(QWidget)
+                if isinstance(c, (QAbstractSlider, QAbstractSpinBox, QComboBox))
+                and not isinstance(c, QScrollBar)]
+    assert w.pins.field.angle in controls and len(controls) > 20
+    assert [c for c in controls if c.focusPolicy() != Qt.StrongFocus] == []
+    w.open_path(COFFEE)
+    for p in CUP:
+        click(w.canvas, p)
+    click(w.canvas, CUP[0])
+    qtbot.waitUntil(lambda: w.mesh is not None, timeout=20000)
+    w.resize(1000, 420)
+    area = w.deform_panel.parentWidget().parentWidget()
+    assert isinstance(area, QScrollArea)
+    qtbot.waitUntil(lambda: area.verticalScrollBar().maximum() > 0)
+    box = w.pins.field.angle
+    box.setEnabled(True)  # as with a handle selected: a disabled box passes the wheel on
+    before = box.value()
+    wheel(box, -1)
+    assert area.verticalScrollBar().value() > 0 and box.value() == before
+
+
 def test_the_parameters_never_scroll_sideways(editor, qtbot):
     """At the first layout the parameters' values show whole: a row too wide beside its
     label goes under it (the panel's rows had needed 342 px in a 340 px dock, cutting the

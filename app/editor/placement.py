@@ -43,25 +43,31 @@ WHEELED = (QAbstractSlider, QAbstractSpinBox, QComboBox)
 
 
 class WheelScrollsPanels(QObject):
-    """The event filter of a scrolled panel's sliders, spin boxes and lists
-    (:func:`scrolled`): a wheel over one scrolls the panel, as a pass of the pointer over
-    it should, unless a click gave the control focus or the panel has nothing to scroll
-    that way (then the wheel sets the control, as elsewhere)."""
+    """The event filter of a scrolled panel's widgets (:func:`scrolled`): a wheel over
+    one of its sliders, spin boxes and lists scrolls the panel, as a pass of the pointer
+    over it should, unless a click gave the control focus or the panel has nothing to
+    scroll that way (then the wheel sets the control, as elsewhere). Widgets added to
+    the panel later (a controller's field) are watched as they arrive."""
 
     def __init__(self, area: QScrollArea):
         super().__init__(area)
         self.area = area
 
-    def watch(self, panel: QWidget) -> None:
-        """Filter the wheel of ``panel``'s controls, each given focus only by a click or a
-        tab, not by the wheel itself (the panels make every control when they are made)."""
-        for control in panel.findChildren(QWidget):
-            if isinstance(control, WHEELED) and not isinstance(control, QScrollBar):
-                control.setFocusPolicy(Qt.StrongFocus)
-                control.installEventFilter(self)
+    def watch(self, widget: QWidget) -> None:
+        """Filter ``widget`` and everything in it: the arrival of children, and the wheel
+        of its controls, each given focus only by a click or a tab, not by the wheel."""
+        for each in (widget, *widget.findChildren(QWidget)):
+            each.installEventFilter(self)  # once: Qt keeps one entry per filter
+            if _wheeled(each):
+                each.setFocusPolicy(Qt.StrongFocus)
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802 - Qt API
-        if event.type() != QEvent.Wheel:
+        kind = event.type()
+        if kind in (QEvent.ChildAdded, QEvent.ChildPolished):  # polished: made whole
+            if isinstance(event.child(), QWidget):
+                self.watch(event.child())
+            return False
+        if kind != QEvent.Wheel or not _wheeled(watched):
             return False
         delta = event.angleDelta()
         bar = (self.area.verticalScrollBar() if abs(delta.y()) >= abs(delta.x())
@@ -70,6 +76,11 @@ class WheelScrollsPanels(QObject):
             return False  # the control takes it: focused, or nothing to scroll that way
         QApplication.sendEvent(self.area.viewport(), event.clone())
         return True
+
+
+def _wheeled(widget: QObject) -> bool:
+    """Whether a wheel over ``widget`` turns its value (the area's own bars scroll it)."""
+    return isinstance(widget, WHEELED) and not isinstance(widget, QScrollBar)
 
 
 def scrolled(panel: QWidget, sideways: bool = False) -> QScrollArea:
