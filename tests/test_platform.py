@@ -96,3 +96,29 @@ def test_a_renderer_made_before_the_size_probe_still_draws():
     rest = np.array([[0, 0], [8, 0], [8, 8], [0, 8]], float)
     renderer.set_mesh(rest, np.array([[0, 1, 2], [0, 2, 3]]), rest)
     assert (renderer.render((8, 8))[..., :3] == 200).all()
+
+
+def test_a_jobs_own_renderer_is_released_and_the_threads_context_draws_on():
+    """A renderer made for a job (``own_renderer()``) releases its textures, buffers,
+    programs and framebuffers when the job ends, not the thread's shared context, where
+    the next job draws as before; a renderer the caller gave is left as it is."""
+    image = np.full((8, 8, 4), 200, np.uint8)
+    rest = np.array([[0, 0], [8, 0], [8, 8], [0, 8]], float)
+    quads = np.array([[0, 1, 2], [0, 2, 3]])
+
+    def draw(renderer):
+        renderer.set_image(image)
+        renderer.set_mesh(rest, quads, rest)
+        return renderer.render((8, 8), samples=4)
+
+    for _ in range(2):
+        with platform.own_renderer() as renderer:
+            assert (draw(renderer)[..., :3] == 200).all()
+            held = [renderer.texture, renderer.mesh_prog, *renderer._targets]
+        assert renderer.texture is None
+        assert all(type(obj.mglo).__name__ == "InvalidObject" for obj in held)
+    given = platform.headless_renderer()
+    with platform.own_renderer(given) as renderer:
+        assert renderer is given
+        draw(renderer)
+    assert given.texture is not None and (draw(given)[..., :3] == 200).all()

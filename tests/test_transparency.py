@@ -147,7 +147,6 @@ def test_a_canvas_over_the_limits_is_refused_with_its_size(tmp_path, monkeypatch
         drawn.append(True)
         raise AssertionError("a renderer was made")
     monkeypatch.setattr(ebd.render.platform, "headless_renderer", no_drawing)
-    monkeypatch.setattr(ebd.jobs.deforming, "headless_renderer", no_drawing)
     if command == "deform":
         project, out = bent(tmp_path, -240), tmp_path / "o.png"
     else:

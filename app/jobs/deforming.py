@@ -14,7 +14,7 @@ from ebd.model.outline import trace_alpha_objects
 from ebd.model.prepare import Prepared, prepare
 from ebd.model.problems import SceneProblem
 from ebd.project.document import Project, check_bones_inside
-from ebd.render.platform import check_memory, check_output_size, headless_renderer
+from ebd.render.platform import check_memory, check_output_size, own_renderer
 from ebd.render.renderer import MeshRenderer
 from ebd.solver.deform import DeformSolver
 from ebd.solver.protocol import SolveResult
@@ -187,7 +187,8 @@ def render_deformation(job: DeformJob, background: str = "transparent",
         bg = job.prepared.vacated
         job.times["background"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = _render(job, renderer or headless_renderer(), job.prepared.drawn_triangles, bg)
+    with own_renderer(renderer) as drawing:
+        out = _render(job, drawing, job.prepared.drawn_triangles, bg)
     job.times["render"] = time.perf_counter() - t0
     return out
 
@@ -218,20 +219,21 @@ def render_layers(job: DeformJob, background: str = "transparent",
     objects' areas inpainted; shown with ``background`` "original") and each object
     deformed alone over transparency, cropped, named after its layer, stacked by where
     its frontmost triangle is drawn."""
-    merged = render_deformation(job, background, renderer)
-    renderer = renderer or headless_renderer()
-    back = job.prepared.background
-    layers = [Layer("background", back, job.frame.offset, visible=background == "original")]
-    order, start = job.prepared.draw_order, 0
-    drawn = []
-    for i, part in enumerate(job.prepared.objects):
-        count = len(part.mesh.triangles)
-        ranks = np.flatnonzero((order >= start) & (order < start + count))
-        obj = job.project.objects[i]
-        picture = _render(job, renderer, job.mesh.triangles[order[ranks]], None)
-        drawn.append((int(ranks.max(initial=-1)),
-                      cropped(obj.layer or f"object {i + 1}", picture)))
-        start += count
+    with own_renderer(renderer) as drawing:
+        merged = render_deformation(job, background, drawing)
+        back = job.prepared.background
+        layers = [Layer("background", back, job.frame.offset,
+                        visible=background == "original")]
+        order, start = job.prepared.draw_order, 0
+        drawn = []
+        for i, part in enumerate(job.prepared.objects):
+            count = len(part.mesh.triangles)
+            ranks = np.flatnonzero((order >= start) & (order < start + count))
+            obj = job.project.objects[i]
+            picture = _render(job, drawing, job.mesh.triangles[order[ranks]], None)
+            drawn.append((int(ranks.max(initial=-1)),
+                          cropped(obj.layer or f"object {i + 1}", picture)))
+            start += count
     layers += [layer for _, layer in sorted(drawn, key=lambda item: item[0])]
     return layers, merged
 

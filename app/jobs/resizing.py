@@ -15,7 +15,7 @@ from ebd.errors import UserError
 from ebd.io.files import held_lock, image_size, load_image
 from ebd.model.prepare import check_masks, prepare
 from ebd.model.problems import ResizeProblem
-from ebd.render.platform import check_memory, check_output_size, headless_renderer
+from ebd.render.platform import check_memory, check_output_size, own_renderer
 from ebd.render.renderer import MeshRenderer
 from ebd.solver.limits import MAX_SEAM_WORK, MAX_SIDE
 from ebd.solver.local_global import StopCriterion
@@ -276,10 +276,9 @@ def render_resize(job: ResizeJob, renderer: MeshRenderer | None = None) -> np.nd
         job.times["render"] = 0.0
         return job.carved.copy()
     t0 = time.perf_counter()
-    if renderer is None:
-        renderer = headless_renderer()
-    out = draw_grid(renderer, job.image, job.solver.grid.rest, job.solver.triangles,
-                    job.result.vertices, job.result.output_size)
+    with own_renderer(renderer) as drawing:
+        out = draw_grid(drawing, job.image, job.solver.grid.rest, job.solver.triangles,
+                        job.result.vertices, job.result.output_size)
     if not job.has_alpha:
         out[..., 3] = 255
     job.times["render"] = time.perf_counter() - t0

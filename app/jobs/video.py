@@ -30,7 +30,7 @@ from ebd.jobs.resizing import ResizeOptions, SizeRule, draw_grid
 from ebd.jobs.video_files import Shot, VideoInfo, VideoWriter, probe, read_frames
 from ebd.model.prepare import check_grid_parameters, image_saliency, prepare
 from ebd.model.problems import ResizeProblem
-from ebd.render.platform import check_memory, check_output_size, headless_renderer
+from ebd.render.platform import check_memory, check_output_size, own_renderer
 from ebd.solver.grid import make_grid
 from ebd.solver.limits import MAX_SHOT_GRID_BYTES
 from ebd.solver.protocol import SolveResult
@@ -288,21 +288,21 @@ def _write(path: str | Path, out_size: tuple[int, int], info: VideoInfo, cell: f
     what became of the audio. ``times`` gets the drawing's and encoding's seconds."""
     grid = make_grid(*info.size, cell)
     triangles = grid.triangles()
-    renderer = headless_renderer()
-    writer = VideoWriter(path, out_size, info)
-    try:
-        times.setdefault("render", 0.0)
-        for rgba, vertices in grids:
+    with own_renderer() as renderer:
+        writer = VideoWriter(path, out_size, info)
+        try:
+            times.setdefault("render", 0.0)
+            for rgba, vertices in grids:
+                t0 = time.perf_counter()
+                out = draw_grid(renderer, rgba, grid.rest, triangles, vertices, out_size)
+                times["render"] += time.perf_counter() - t0
+                writer.add(out)
             t0 = time.perf_counter()
-            out = draw_grid(renderer, rgba, grid.rest, triangles, vertices, out_size)
-            times["render"] += time.perf_counter() - t0
-            writer.add(out)
-        t0 = time.perf_counter()
-        writer.commit()
-        times["finish"] = time.perf_counter() - t0
-    except BaseException:
-        writer.abort()
-        raise
+            writer.commit()
+            times["finish"] = time.perf_counter() - t0
+        except BaseException:
+            writer.abort()
+            raise
     return writer.audio
 
 

@@ -36,6 +36,9 @@ class CpuRenderer:
         self.triangles: np.ndarray | None = None
         self.deformed: np.ndarray | None = None
 
+    def release(self) -> None:
+        """Nothing to release: the arrays go with the renderer."""
+
     def set_image(self, rgba: np.ndarray) -> None:
         """The (H, W, 4) uint8 image the mesh is textured with."""
         check_render_size((rgba.shape[1], rgba.shape[0]), "the image", self.max_side)

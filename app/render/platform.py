@@ -5,10 +5,12 @@ The editor draws with its window's own OpenGL context and needs none of this.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import sys
 import threading
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 
 import moderngl
@@ -71,6 +73,21 @@ def headless_renderer(private: bool = False) -> MeshRenderer | CpuRenderer:
     except NoOpenGL as exc:
         _note_cpu_fallback(str(exc))
         return CpuRenderer()
+
+
+@contextlib.contextmanager
+def own_renderer(renderer: MeshRenderer | CpuRenderer | None = None
+                 ) -> Iterator[MeshRenderer | CpuRenderer]:
+    """``renderer``, or a :func:`headless_renderer` made for the block and released when
+    it ends (a job's objects would otherwise stay in its thread's context)."""
+    if renderer is not None:
+        yield renderer
+        return
+    made = headless_renderer()
+    try:
+        yield made
+    finally:
+        made.release()
 
 
 @functools.cache

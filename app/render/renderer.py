@@ -105,6 +105,20 @@ class MeshRenderer:
         self._target_key: tuple | None = None
         self._target_fbos = (None, None)
 
+    def release(self) -> None:
+        """Release this renderer's OpenGL objects, not its context (which a thread's
+        renderers share: :func:`ebd.render.platform.thread_context`); it draws no more."""
+        self.set_detail(None)
+        for obj in (self.texture, self._vao, self._detail_vao, self._pos, self._uv,
+                    self._ibo, *self._targets, self.mesh_prog, self.flat_prog,
+                    self.point_prog, self._detail_prog, self._hatch_prog,
+                    self._checker_prog):
+            if obj is not None:
+                obj.release()
+        self.texture = self._vao = self._detail_vao = self._pos = self._uv = None
+        self._ibo = self._detail_prog = self._hatch_prog = self._checker_prog = None
+        self._targets, self._target_key, self._target_fbos = [], None, (None, None)
+
     # --- data -----------------------------------------------------------------
     def set_image(self, rgba: np.ndarray, size: tuple[int, int] | None = None) -> None:
         """Upload an (H, W, 4) uint8 image as a mipmapped texture.
