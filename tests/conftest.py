@@ -79,8 +79,8 @@ def pytest_configure(config) -> None:
 def pytest_runtest_teardown(item):
     """After pytest-qt has closed a test's widgets and asked Qt to delete them later,
     delete them now: Qt deletes later only from an event loop that the tests never leave,
-    so every window of a test process stayed alive, each with its application-wide event
-    filter, its timers and its menus, and later tests ran slower."""
+    so every window of a test process stayed alive, with its timers, menus and event
+    filters, and later tests ran slower."""
     result = yield
     from PySide6.QtCore import QEvent
     from PySide6.QtWidgets import QApplication

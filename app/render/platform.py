@@ -55,8 +55,8 @@ def thread_context() -> moderngl.Context:
     """This thread's headless context, made on its first use and made current again on
     each (another context may have been made current since). One context serves every
     picture a thread draws: a driver compiles its shaders and its mipmap pass once per
-    context (about 0.13 s with llvmpipe), and a context per picture was never released.
-    Each renderer sets the blending, point size and viewport it draws with."""
+    context (about 0.13 s with llvmpipe). Each renderer sets the blending, point size and
+    viewport it draws with."""
     ctx = getattr(_thread, "ctx", None)
     if ctx is None:
         ctx = _thread.ctx = standalone_context()
