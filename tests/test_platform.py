@@ -122,3 +122,24 @@ def test_a_jobs_own_renderer_is_released_and_the_threads_context_draws_on():
         assert renderer is given
         draw(renderer)
     assert given.texture is not None and (draw(given)[..., :3] == 200).all()
+
+
+def test_a_private_renderer_is_released_with_its_own_context():
+    """``own_renderer(private=True)`` (the editor's exports, in their worker threads) draws
+    on a context of its own, released when the block ends, and leaves the thread's shared
+    context current and drawing."""
+    image = np.full((8, 8, 4), 200, np.uint8)
+    rest = np.array([[0, 0], [8, 0], [8, 8], [0, 8]], float)
+    shared = platform.thread_context()
+    with platform.own_renderer(private=True) as renderer:
+        assert renderer.ctx is not shared
+        renderer.set_image(image)
+        renderer.set_mesh(rest, np.array([[0, 1, 2], [0, 2, 3]]), rest)
+        assert (renderer.render((8, 8), samples=4)[..., :3] == 200).all()
+        private = renderer.ctx
+    assert type(private.mglo).__name__ == "InvalidObject"
+    with platform.own_renderer() as after:
+        assert after.ctx is shared
+        after.set_image(image)
+        after.set_mesh(rest, np.array([[0, 1, 2], [0, 2, 3]]), rest)
+        assert (after.render((8, 8))[..., :3] == 200).all()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from typing import TYPE_CHECKING
 
@@ -74,7 +75,7 @@ def _run_animate(args: argparse.Namespace) -> None:
     from ebd.exports.mesh import motion
     from ebd.jobs import animating, deforming
     from ebd.project import timeline
-    from ebd.render.platform import check_output_size
+    from ebd.render.platform import check_output_size, own_renderer
 
     takes = (kinds.MESH, kinds.GIF, kinds.MP4, kinds.FRAMES)
     # a frames folder replaces only its own earlier frames (FrameWriter checks them)
@@ -117,7 +118,7 @@ def _run_animate(args: argparse.Namespace) -> None:
     except BaseException:
         writer.abort()
         raise
-    with starting as workers:
+    with starting as workers, contextlib.ExitStack() as owned:
         try:
             canvas = args.canvas or deforming.default_canvas(background,
                                                              job.prepared.problem)
@@ -127,7 +128,8 @@ def _run_animate(args: argparse.Namespace) -> None:
                 with cancel_note(args.output):
                     solved = list(animating.frames_solved(job, anim, progress_bar, workers))
                 job.canvas = deforming.fit_canvas(image_size, [r.vertices for r in solved])
-            render = animating.frame_renderer(job, frame_size, background)
+            renderer = owned.enter_context(own_renderer())  # released when done
+            render = animating.frame_renderer(job, frame_size, background, renderer)
             if args.mesh_out:
                 mesh = animating.MeshAnimationWriter(args.mesh_out, job, anim)
         except BaseException:

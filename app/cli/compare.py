@@ -57,6 +57,7 @@ def _run_compare(args: argparse.Namespace) -> None:
     from ebd.jobs import compare, deforming
     from ebd.model.prepare import check_grid_parameters
     from ebd.model.problems import ResizeProblem
+    from ebd.render.platform import own_renderer
 
     image_format(args.output)
     plan = OutputPlan()
@@ -79,26 +80,28 @@ def _run_compare(args: argparse.Namespace) -> None:
     sx, sy = _scale(args.scale)
     if not 16 <= args.thumb_height <= 2000:
         raise UserError("--thumb-height must be between 16 and 2000")
-    render = compare.headless_renderer()
-    comps, rows = [], []
-    for path in args.inputs:
-        name = Path(path).name.removesuffix(".ebd.json") if kind == "deform" else Path(path).stem
-        if kind == "deform":
-            project = load_checked_project(path, args.allow_outside)
-            pictures = deforming.load_traced(project)
-            comp = compare.compare_deform(name, project, pictures.image, methods,
-                                          pictures.backdrop)
-        else:
-            image, _ = load_image(path)
-            h, w = image.shape[:2]
-            out = (max(1, round(w * sx)), max(1, round(h * sy)))
-            check_grid_parameters(w, h, ResizeProblem(image, cell=args.cell))
-            comp = compare.compare_resize(name, image, out, methods, args.cell)
-        comps.append(comp)
-        pictures = compare.render_comparison(comp, render)
-        rows.append((name, [(e.method, pic, compare.caption(e))
-                            for e, pic in zip(comp.entries, pictures)]))
-        print(f"{name}: {', '.join(e.method for e in comp.entries)}", file=sys.stderr)
+    with own_renderer() as renderer:
+        render = compare.entry_renderer(renderer)
+        comps, rows = [], []
+        for path in args.inputs:
+            name = (Path(path).name.removesuffix(".ebd.json") if kind == "deform"
+                    else Path(path).stem)
+            if kind == "deform":
+                project = load_checked_project(path, args.allow_outside)
+                pictures = deforming.load_traced(project)
+                comp = compare.compare_deform(name, project, pictures.image, methods,
+                                              pictures.backdrop)
+            else:
+                image, _ = load_image(path)
+                h, w = image.shape[:2]
+                out = (max(1, round(w * sx)), max(1, round(h * sy)))
+                check_grid_parameters(w, h, ResizeProblem(image, cell=args.cell))
+                comp = compare.compare_resize(name, image, out, methods, args.cell)
+            comps.append(comp)
+            pictures = compare.render_comparison(comp, render)
+            rows.append((name, [(e.method, pic, compare.caption(e))
+                                for e, pic in zip(comp.entries, pictures)]))
+            print(f"{name}: {', '.join(e.method for e in comp.entries)}", file=sys.stderr)
     fig = compare.figure(rows, cell_height=args.thumb_height)
     save_image(args.output, np.dstack([np.asarray(fig), np.full(fig.size[::-1], 255, np.uint8)]))
     table = compare.table_rows(comps)

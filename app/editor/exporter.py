@@ -33,7 +33,7 @@ from ebd.model.prepare import Prepared, prepare
 from ebd.model.problems import SceneProblem
 from ebd.project.document import Project
 from ebd.project.timeline import Animation
-from ebd.render.platform import headless_renderer
+from ebd.render.platform import own_renderer
 from ebd.solver.animation import solve_frames
 from ebd.solver.protocol import SolveResult
 
@@ -111,17 +111,13 @@ def write_picture(path: str, job, background: str, cancel: threading.Event) -> I
             return
         w, h = job.frame.size if deform else job.result.output_size
         yield f"Drawing {w}x{h} pixels…"
-        renderer = headless_renderer(private=True)
-        try:
+        with own_renderer(private=True) as renderer:
             if layered:
                 layers, rgba = deforming.render_layers(job, background, renderer)
             elif deform:
                 rgba = deforming.render_deformation(job, background, renderer)
             else:
                 rgba = resizing.render_resize(job, renderer)
-        finally:
-            if getattr(renderer, "ctx", None) is not None:
-                renderer.ctx.release()  # in the thread that made it
         if cancel.is_set():
             return
         yield "Writing…"
@@ -224,8 +220,7 @@ def draw_animation(problem: SceneProblem, project: Project, anim: Animation,
             h, w = job.image.shape[:2]
             job.canvas = deforming.fit_canvas((w, h), [r.vertices for r in solved])
             check_export_memory(writer.kind, job.frame.size, anim.frames)
-        renderer = headless_renderer(private=True)
-        try:
+        with own_renderer(private=True) as renderer:
             render = frame_renderer(job, None, background, renderer)
             for res in frames_solved(job, anim) if solved is None else solved:
                 if stop.cancel.is_set():
@@ -233,9 +228,6 @@ def draw_animation(problem: SceneProblem, project: Project, anim: Animation,
                 writer.add(render(res.vertices))
                 count += 1
                 yield count
-        finally:
-            if getattr(renderer, "ctx", None) is not None:
-                renderer.ctx.release()  # in the thread that made it
         if not stop.cancel.is_set():
             writer.commit()
             stop.committed = True

@@ -115,11 +115,8 @@ def render_comparison(comp: Comparison, render: Callable[[Comparison, Entry], np
     return [e.image if e.vertices is None else render(comp, e) for e in comp.entries]
 
 
-def headless_renderer() -> Callable[[Comparison, Entry], np.ndarray]:
-    """Draw entries with the project's renderer on a headless context."""
-    from ebd.render.platform import headless_renderer
-
-    renderer = headless_renderer()
+def entry_renderer(renderer) -> Callable[[Comparison, Entry], np.ndarray]:
+    """Draw entries with ``renderer`` (a headless one: :func:`ebd.render.platform.own_renderer`)."""
     current = {}
 
     def render(comp: Comparison, entry: Entry) -> np.ndarray:

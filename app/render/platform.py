@@ -76,18 +76,23 @@ def headless_renderer(private: bool = False) -> MeshRenderer | CpuRenderer:
 
 
 @contextlib.contextmanager
-def own_renderer(renderer: MeshRenderer | CpuRenderer | None = None
-                 ) -> Iterator[MeshRenderer | CpuRenderer]:
+def own_renderer(renderer: MeshRenderer | CpuRenderer | None = None, *,
+                 private: bool = False) -> Iterator[MeshRenderer | CpuRenderer]:
     """``renderer``, or a :func:`headless_renderer` made for the block and released when
-    it ends (a job's objects would otherwise stay in its thread's context)."""
+    it ends (a job's objects would otherwise stay in its thread's context); ``private``:
+    on a context of its own, released with it (in the thread that made it)."""
     if renderer is not None:
         yield renderer
         return
-    made = headless_renderer()
+    made = headless_renderer(private)
     try:
         yield made
     finally:
-        made.release()
+        ctx = getattr(made, "ctx", None) if private else None
+        if ctx is not None:
+            ctx.release()  # its objects go with it
+        else:
+            made.release()
 
 
 @functools.cache
