@@ -501,6 +501,34 @@ def test_auto_key_keys_a_turned_pin_and_freeing_it_drops_its_keys(editor, qtbot,
     assert len(w.doc.state.objects[0].keys) == 2
 
 
+def test_a_pin_first_keyed_after_the_pose_says_that_it_holds_back(editor, qtbot, tmp_path):
+    """A pin keyed first at frame 20 of an object keyed from frame 0 turns the frames
+    before too (a value holds before its first key): the status bar says so, and says
+    nothing once the pin is keyed at frame 0 as well."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    qtbot.waitUntil(lambda: w.mesh is not None)
+    w.set_tool("handles")
+    w.tools["handles"].selected = frozenset({0})
+    field = w.pins.field
+    field.fixed.setChecked(True)
+    w.rig.auto_key_action.setChecked(True)
+    w.timeline.set_frame(20)
+    field.angle.setValue(45.0)
+    assert ((PIN, 0), 20) in [(k.channel, k.frame) for k in w.doc.state.objects[0].keys]
+    assert w.statusBar().currentMessage() == (
+        "Pin 1 is first keyed at frame 20, after keys from frame 0: before it, it holds "
+        "that key's value. Key it at frame 0 to keep its value there.")
+    w.timeline.set_frame(5)
+    assert w.doc.state.angles == [45.0]  # what the note warns of
+    w.statusBar().clearMessage()
+    w.timeline.set_frame(0)
+    field.angle.setValue(0.0)
+    assert w.statusBar().currentMessage() == ""
+    w.timeline.set_frame(10)
+    assert w.doc.state.angles == [22.5]
+
+
 def test_the_bones_tool_shows_the_handles_dimmed(editor, qtbot, tmp_path):
     """With the Bones tool the handles still show, dimmed, where the picture has them (a
     refusal names a handle on a bone to move, and none was to be seen)."""

@@ -3,6 +3,8 @@ object as it was, old keyframes turn into keys, a removed handle's keys go, the 
 order over a range, and an edited rig saves as a project that loads back."""
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -69,6 +71,37 @@ def test_key_edits_refuse_collisions_and_keep_the_keys():
     clip = keying.copy_keys(o, [(h0, 0), (h0, 10)], "linear")
     keying.paste_keys(o, clip, 12, "linear", 24)
     assert sorted(k.frame for k in o.keys if k.channel == h0) == [0, 10, 12, 22]
+
+
+def test_a_channel_first_keyed_after_the_rest_of_the_pose_is_found():
+    """A value holds before its first key: a pin keyed first at frame 12, after handle
+    keys from frame 0, holds its angle back over frames 0-11; a first key at the object's
+    first keyed frame, a later key of an already keyed channel, or an object keyed nowhere
+    else holds nothing back."""
+    o, h0, p1 = rigged(), (HANDLE, 0), (PIN, 1)
+    o.angles = [None, 0.0]
+    before = copy.deepcopy(o)
+    keying.set_keys(o, [h0], 0, "linear", 24)
+    assert keying.held_back(before, o, "linear") == []  # the first key of all
+    keying.set_keys(o, [h0], 6, "linear", 24)
+    before = copy.deepcopy(o)
+    o.angles = [None, 45.0]
+    keying.set_keys(o, [p1], 12, "linear", 24)
+    assert keying.held_back(before, o, "linear") == [(p1, 12, 0)]
+    assert keying.held_back_words([(p1, 12, 0)]) == (
+        "Pin 2 is first keyed at frame 12, after keys from frame 0: before it, it holds "
+        "that key's value. Key it at frame 0 to keep its value there.")
+    before = copy.deepcopy(o)
+    keying.set_keys(o, [p1], 18, "linear", 24)  # not its first key
+    assert keying.held_back(before, o, "linear") == []
+    keying.move_keys(o, [(p1, 12)], -12, "linear", 24)
+    before = copy.deepcopy(o)
+    keying.move_keys(o, [(p1, 0)], 3, "linear", 24)  # its first key moved later
+    assert keying.held_back(before, o, "linear") == [(p1, 3, 0)]
+    alone = rigged()
+    before = copy.deepcopy(alone)
+    keying.set_keys(alone, [h0], 9, "linear", 24)
+    assert keying.held_back(before, alone, "linear") == []
 
 
 def test_keyframes_turn_into_keys_and_a_removed_handle_takes_its_keys():

@@ -92,6 +92,8 @@ class Document(QObject):
         self.extra: dict = {}
         #: keys what a pose edit moved (the rig's auto-key, when on), or None
         self.auto_key: Callable[[EditState], None] | None = None
+        #: told of each edit recorded, with the state before (the keys' notes), or None
+        self.after_edit: Callable[[EditState], None] | None = None
         #: the playhead's frame, and what poses a state at a frame (at its keys' pose
         #: there, where it has keys): what set_state shows of a step made at another frame
         self.current_frame: Callable[[], int] = lambda: 0
@@ -113,6 +115,8 @@ class Document(QObject):
         self.undo_stack.push(_Snapshot(self, before, self.state.copy(), text, merge_id))
         self._follow_layers()
         self.state_changed.emit()
+        if self.after_edit is not None:
+            self.after_edit(before)
         return True
 
     def commit_pose(self, before: EditState, text: str) -> bool:

@@ -3,6 +3,7 @@ around the current frame."""
 from __future__ import annotations
 
 from ebd.editor.host import EditorWindow
+from ebd.project import keying
 from ebd.project.edits import EditState
 
 #: Outline colours of the keyframes before and after the current frame.
@@ -24,6 +25,7 @@ class KeyframesController:
         self.session.poses_ready.connect(self.update_onion)
         self.doc.current_frame = lambda: self.current_frame
         self.doc.pose_at = self._pose_at
+        self.doc.after_edit = self.note_held_back
 
     @property
     def current_frame(self) -> int:
@@ -39,6 +41,19 @@ class KeyframesController:
             self.session.sync()
         self.update_onion()
         self.w.canvas.update()
+
+    def note_held_back(self, before: EditState) -> None:
+        """Say where an edit keyed a channel first after the rest of its object's pose:
+        that key's value holds over the frames before it (:func:`keying.held_back`)."""
+        s = self.doc.state
+        if len(before.objects) != len(s.objects):
+            return
+        for i, (old, new) in enumerate(zip(before.objects, s.objects)):
+            held = keying.held_back(old, new, s.interpolation)
+            if held:
+                where = f"Object {i + 1}: " if len(s.objects) > 1 else ""
+                self.w.note(where + keying.held_back_words(held))
+                return
 
     def _pose_at(self, state: EditState, frame: int) -> None:
         state.show_frame(frame)  # in Resize mode too: the pose Deform mode then shows

@@ -239,6 +239,38 @@ def auto_key(before: ObjectState, after: ObjectState, frame: int, interpolation:
     return moved
 
 
+def first_keys(obj: ObjectState, interpolation: str) -> dict[Channel, int]:
+    """Each keyed channel's first key frame."""
+    firsts: dict[Channel, int] = {}
+    for k in object_keys(obj, interpolation):
+        firsts[k.channel] = min(firsts.get(k.channel, k.frame), k.frame)
+    return firsts
+
+
+def held_back(before: ObjectState, after: ObjectState, interpolation: str
+              ) -> list[tuple[Channel, int, int]]:
+    """The channels whose first key an edit from ``before`` made (or moved later) after
+    another channel's first key: ``(channel, its first frame, the object's first keyed
+    frame)``. A value holds before its first key (as in Spine and After Effects), so the
+    frames before show that key's value, whatever was keyed on the rest of the pose there."""
+    old, new = first_keys(before, interpolation), first_keys(after, interpolation)
+    if not new:
+        return []
+    start = min(new.values())
+    return [(c, f, start) for c, f in new.items()
+            if f > start and (c not in old or f > old[c])]
+
+
+def held_back_words(held: Sequence[tuple[Channel, int, int]]) -> str:
+    """What :func:`held_back` found, in one line for the status bar."""
+    c, f, start = held[0]
+    more = f" (and {len(held) - 1} more)" if len(held) > 1 else ""
+    name = channel_name(c)
+    return (f"{name[0].upper()}{name[1:]}{more} is first keyed at frame {f}, after keys from "
+            f"frame {start}: before it, it holds that key's value. Key it at frame {start} "
+            "to keep its value there.")
+
+
 def still_angle(angle: float) -> float:
     """A frame's angle (unwrapped, which a long turn takes past a still angle's bound) as
     a still angle: itself within the bound, else the same turn within half a turn."""
