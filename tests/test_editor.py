@@ -17,6 +17,7 @@ from PySide6.QtGui import QKeyEvent, QMouseEvent
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ebd.editor import files as editor_files
+from ebd.editor.compare_view import CompareDialog
 from ebd.editor.files import outside_image_text
 from ebd.editor.recovery import recovery_folder
 from ebd.editor.settings import RECENT_MAX
@@ -686,6 +687,9 @@ def test_compare_view_shows_every_method(editor, qtbot, tmp_path):
     methods = [dialog.table.item(i, 1).text() for i in range(dialog.table.rowCount())]
     assert methods == ["lscm", "arap-imh05", "arap", "mls", "ebd-paper", "ebd"]
     dialog.close()
+    # a closed comparison is deleted with its pictures, not kept with the window
+    QApplication.sendPostedEvents(None, QEvent.DeferredDelete)
+    assert w.findChildren(CompareDialog) == []
 
 
 # --- recovery, settings and images outside the project ----------------------------------

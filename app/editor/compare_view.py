@@ -250,6 +250,7 @@ def run_comparison(window) -> CompareDialog | None:
         out[..., 3] = 255
         return out
     dialog = CompareDialog(window, comp, compare.render_comparison(comp, render))
+    dialog.setAttribute(Qt.WA_DeleteOnClose)  # its pictures go with it, not with the window
     dialog.method_chosen.connect(lambda kind, method: _use_method(window, kind, method))
     dialog.show()
     return dialog

@@ -252,8 +252,7 @@ class MainWindow(QMainWindow):
 
     def compare_methods(self):
         """Every method on the current image or object, side by side, with metrics."""
-        self.compare_dialog = run_comparison(self)
-        return self.compare_dialog
+        return run_comparison(self)
 
     def _state_changed(self) -> None:
         s, tools = self.doc.state, self.tools
