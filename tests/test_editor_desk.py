@@ -216,6 +216,7 @@ def test_every_control_of_the_panels_scrolls_them_even_one_added_later(editor, q
         QScrollBar,
         QWidget,
     )
+    from superqt import QLabeledDoubleSlider
 
     w = editor
     controls = [c for panel in (w.deform_panel, w.resize_panel, w.timeline)
@@ -223,7 +224,10 @@ def test_every_control_of_the_panels_scrolls_them_even_one_added_later(editor, q
                 if isinstance(c, (QAbstractSlider, QAbstractSpinBox, QComboBox))
                 and not isinstance(c, QScrollBar)]
     assert w.pins.field.angle in controls and len(controls) > 20
-    assert [c for c in controls if c.focusPolicy() != Qt.StrongFocus] == []
+    # (a labelled slider's frame takes no focus: its slider and its number do)
+    assert [c for c in controls if c.focusPolicy() != Qt.StrongFocus
+            and not (isinstance(c, QLabeledDoubleSlider) and c.focusPolicy() == Qt.NoFocus)
+            ] == []
     w.open_path(COFFEE)
     for p in CUP:
         click(w.canvas, p)

@@ -416,6 +416,8 @@ class Canvas(ViewTransform, DetailLevels, QOpenGLWindow):
             return
         if self.tool is not None and self.tool.key(event):
             return
+        if self.owner is not None and self._tab_out(event):
+            return
         if self.owner is not None:
             pressed = QKeySequence(event.keyCombination())
             for act in self.owner.findChildren(QAction):
@@ -423,6 +425,23 @@ class Canvas(ViewTransform, DetailLevels, QOpenGLWindow):
                     act.trigger()
                     return
         super().keyPressEvent(event)
+
+    def _tab_out(self, event) -> bool:
+        """Tab and Shift+Tab go on to the window's next or previous control: a window's
+        keys never reach the widgets' focus chain, so Tab was a dead end on the canvas."""
+        if event.key() not in (Qt.Key_Tab, Qt.Key_Backtab) or (
+                event.modifiers() & ~Qt.ShiftModifier):
+            return False
+        forward = event.key() == Qt.Key_Tab and not event.modifiers() & Qt.ShiftModifier
+        box = self.owner.canvas_box
+        widget = box.nextInFocusChain() if forward else box.previousInFocusChain()
+        while widget is not box:
+            if (widget.focusPolicy() & Qt.TabFocus and widget.isVisible()
+                    and widget.isEnabled() and widget.window() is box.window()):
+                widget.setFocus(Qt.TabFocusReason if forward else Qt.BacktabFocusReason)
+                return True
+            widget = widget.nextInFocusChain() if forward else widget.previousInFocusChain()
+        return False
 
     def keyReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
         if event.key() == Qt.Key_Space and not event.isAutoRepeat():

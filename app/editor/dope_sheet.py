@@ -12,11 +12,13 @@ makes undo steps of.
 from __future__ import annotations
 
 from PySide6.QtCore import QEvent, QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
+from PySide6.QtGui import QColor, QKeySequence, QPainter, QPen, QPolygonF
 from PySide6.QtWidgets import QSizePolicy, QToolTip, QWidget
 
 from ebd.project.keying import KeyId
 
+#: The standard keys the sheet takes before the window's shortcuts.
+SHEET_KEYS = (QKeySequence.Copy, QKeySequence.Paste, QKeySequence.SelectAll)
 #: Mark colours by easing (the fill of a key's diamond).
 EASING_COLOURS = {"step": (150, 150, 150), "linear": (200, 160, 60), "ease-in": (90, 190, 120),
                   "ease-out": (90, 160, 220), "ease-in-out": (120, 200, 200),
@@ -250,22 +252,22 @@ class DopeSheet(QWidget):
                 QToolTip.hideText()
             return True
         if event.type() == QEvent.ShortcutOverride and (
-                event.key() in (Qt.Key_Delete, Qt.Key_Backspace) or (
-                    event.modifiers() & Qt.ControlModifier
-                    and event.key() in (Qt.Key_C, Qt.Key_V, Qt.Key_A))):
+                event.key() in (Qt.Key_Delete, Qt.Key_Backspace)
+                or any(event.matches(k) for k in SHEET_KEYS)):
             event.accept()
             return True
         return super().event(event)
 
     def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
-        ctrl = bool(event.modifiers() & Qt.ControlModifier)
+        """Delete, Copy, Paste and Select All of keys; the exact keys only (Ctrl+Shift+C
+        and V are the window's Copy and Paste Pose)."""
         if event.key() in (Qt.Key_Delete, Qt.Key_Backspace) and self.selected:
             self.delete_requested.emit()
-        elif ctrl and event.key() == Qt.Key_C:
+        elif event.matches(QKeySequence.Copy):
             self.copy_requested.emit()
-        elif ctrl and event.key() == Qt.Key_V:
+        elif event.matches(QKeySequence.Paste):
             self.paste_requested.emit()
-        elif ctrl and event.key() == Qt.Key_A:
+        elif event.matches(QKeySequence.SelectAll):
             self.select({(c, f) for c, fs in self.keys.items() for f in fs})
         else:
             super().keyPressEvent(event)

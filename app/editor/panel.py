@@ -14,7 +14,7 @@ from fractions import Fraction
 from typing import Callable
 
 import numpy as np
-from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtCore import QEvent, QObject, Qt, Signal
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -83,6 +83,34 @@ def ratio_text(w: int, h: int) -> str:
         a, b = NAMED_RATIOS[named.index(near)]
         return f"\u2248{a}:{b} \u00b7 {ratio:.2f}"
     return f"{ratio:.2f}"
+
+
+class SliderKeys(QObject):
+    """The keyboard for superqt's float sliders, which take focus but ignore keys: the
+    arrows step a hundredth of the range, Page Up and Down a tenth, Home and End go to
+    the ends. A focused slider claims these keys, so the
+    window's plain shortcuts (Left and Right step the frame) do not take them."""
+
+    STEPS = {Qt.Key_Right: 0.01, Qt.Key_Up: 0.01, Qt.Key_Left: -0.01, Qt.Key_Down: -0.01,
+             Qt.Key_PageUp: 0.1, Qt.Key_PageDown: -0.1, Qt.Key_Home: -1.0, Qt.Key_End: 1.0}
+
+    def watch(self, slider: QDoubleSlider) -> None:
+        slider.setFocusPolicy(Qt.StrongFocus)
+        slider.installEventFilter(self)
+
+    def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
+        kind = event.type()
+        if kind not in (QEvent.ShortcutOverride, QEvent.KeyPress):
+            return False
+        step = self.STEPS.get(event.key())
+        if step is None or event.modifiers() & ~Qt.KeypadModifier:
+            return False
+        if kind == QEvent.ShortcutOverride:
+            event.accept()  # the key comes here as a key press
+            return True
+        low, high = obj.minimum(), obj.maximum()
+        obj.setValue(min(max(obj.value() + step * (high - low), low), high))
+        return True
 
 
 class _AspectSlider(QWidget):
@@ -225,6 +253,7 @@ def _make_control(field: Field) -> _Control:
         c = _Control(w, w.toggled, w.isChecked, lambda v: w.setChecked(bool(v)))
     elif field.kind == "int":
         w = QSpinBox()
+        w.setKeyboardTracking(False)  # one change per value typed (a solve), not per digit
         w.setRange(*field.limits)
         w.setSuffix(f" {field.suffix}" if field.suffix else "")
         c = _Control(w, w.valueChanged, w.value, lambda v: w.setValue(int(v)))
@@ -257,8 +286,10 @@ class Fields(QObject):
         super().__init__()
         self._controls: dict[str, _Control] = {}
         self._titles = {f.name: f.title for f in fields}
+        self._slider_keys = SliderKeys(self)
         for field in fields:
             c = _make_control(field)
+            self._keyboard(c.widget)
             # rich text, which Qt wraps (a plain tooltip is one long line)
             c.widget.setToolTip(f"<p>{field.tip}</p>" if field.tip else "")
             if field.kind == "button":
@@ -267,6 +298,15 @@ class Fields(QObject):
                 form.addRow(field.title, c.widget)
             c.signal.connect(lambda *_, n=field.name: self.changed.emit(n, self[n]))
             self._controls[field.name] = c
+
+    def _keyboard(self, widget: QWidget) -> None:
+        """A slider's keys (:class:`SliderKeys`); a labelled slider is one Tab stop for
+        its slider and one for its number, which takes a typed value."""
+        if isinstance(widget, QLabeledDoubleSlider):
+            widget.setFocusPolicy(Qt.NoFocus)
+            widget._label.setFocusPolicy(Qt.StrongFocus)
+        for slider in widget.findChildren(QDoubleSlider):
+            self._slider_keys.watch(slider)
 
     def widget(self, name: str) -> QWidget:
         return self._controls[name].widget

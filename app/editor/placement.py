@@ -58,8 +58,8 @@ class WheelScrollsPanels(QObject):
         of its controls, each given focus only by a click or a tab, not by the wheel."""
         for each in (widget, *widget.findChildren(QWidget)):
             each.installEventFilter(self)  # once: Qt keeps one entry per filter
-            if _wheeled(each):
-                each.setFocusPolicy(Qt.StrongFocus)
+            if _wheeled(each) and each.focusPolicy() == Qt.WheelFocus:
+                each.setFocusPolicy(Qt.StrongFocus)  # a control with no focus keeps none
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802 - Qt API
         kind = event.type()

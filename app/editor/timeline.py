@@ -184,6 +184,10 @@ class TimelinePanel(QWidget):
         self.onion = QCheckBox("Onion skin")
         self.onion.setToolTip("Outlines of the previous and next keyframes")
         self.export_button = QPushButton("Export…")
+        for box in (self.range_in, self.range_out, self.frame, self.fps, self.length):
+            # one change per value typed, not per digit: typing 36 frames set 3 first,
+            # which dropped every key past frame 2
+            box.setKeyboardTracking(False)
         row = QHBoxLayout()
         for w in (self.play, self.play_mode, self.range_in, self.range_out, self.frame,
                   self.key_button, self.del_button, QLabel("  "),
