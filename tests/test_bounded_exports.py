@@ -6,6 +6,7 @@ from __future__ import annotations
 import gc
 import io
 import json
+import math
 import os
 import weakref
 from pathlib import Path
@@ -61,13 +62,14 @@ def pillow_gif(frames: list, fps: float) -> bytes:
     quantised = [r.quantize(palette=palette, dither=Image.Dither.NONE) for r in rgb]
     out = io.BytesIO()
     quantised[0].save(out, format="GIF", save_all=True, append_images=quantised[1:], loop=0,
-                      duration=round(1000 / fps), disposal=1)
+                      duration=[exports_frames.gif_delay_ms(n, fps) for n in range(len(rgb))],
+                      disposal=1)
     return out.getvalue()
 
 
 def streamed_gif(frames: list, fps: float) -> bytes:
     out = io.BytesIO()
-    stream = exports_frames.GifStream(out, round(1000 / fps))
+    stream = exports_frames.GifStream(out, fps)
     for f in frames:
         stream.add(Image.fromarray(f))
     stream.close()
@@ -86,6 +88,18 @@ def test_a_streamed_gif_shows_what_pillows_save_showed(count, repeats, fps):
     assert all(np.array_equal(a, b) for a, b in zip(got_frames, want_frames))
     assert iio.imread(streamed, index=None, extension=".gif").shape == \
         iio.imread(expected, index=None, extension=".gif").shape
+
+
+@given(count=st.integers(1, 500), fps=st.floats(0.1, 50.0))
+def test_a_gifs_delays_add_up_to_its_length_at_any_rate(count, fps):
+    """Each frame shows for a whole number of hundredths within one of 1/fps, and the
+    delays add up to the animation's length, rounded to a hundredth: at 24 fps 48 frames
+    last 2 s (each frame's 4/100 s had made 1.92 s), at 30 fps 1.6 s (not 1.44 s)."""
+    delays = [exports_frames.gif_delay_ms(n, fps) for n in range(count)]
+    assert all(d % 10 == 0 and abs(d - 1000 / fps) <= 10 for d in delays)
+    assert sum(delays) == 10 * math.floor(100 * count / fps + 0.5)
+    assert sum(exports_frames.gif_delay_ms(n, 24.0) for n in range(48)) == 2000
+    assert sum(exports_frames.gif_delay_ms(n, 30.0) for n in range(48)) == 1600
 
 
 def test_an_animated_gif_export_reads_back_with_its_frames_durations_and_loop(tmp_path):

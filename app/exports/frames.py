@@ -331,7 +331,7 @@ class FrameWriter:
         elif self.kind == "gif":
             if self._gif is None:
                 self._gif_file = open(self._file.tmp, "wb")  # noqa: SIM115 - closed by commit
-                self._gif = GifStream(self._gif_file, round(1000 / self.fps))
+                self._gif = GifStream(self._gif_file, self.fps)
             self._gif.add(Image.fromarray(self._opaque(rgba), "RGBA").convert("RGB"))
         else:
             rgb = np.ascontiguousarray(self._opaque(rgba)[..., :3])
@@ -418,17 +418,31 @@ class FrameWriter:
                 os.rmdir(self._tmp)
 
 
+def gif_delay_ms(frame: int, fps: float) -> int:
+    """How long (ms, a whole number of hundredths of a second, as a GIF holds it) frame
+    ``frame`` of an animation at ``fps`` shows: from its start rounded to a hundredth
+    to the next frame's."""
+    def start(n: int) -> int:
+        return math.floor(100 * n / fps + 0.5)
+    return 10 * (start(frame + 1) - start(frame))
+
+
 class GifStream:
     """A looping GIF written to ``fp`` a frame at a time, as Pillow's multi-frame save
     writes it, without holding every frame as that save does: one palette (the first
     frame's) for all frames, so colours stay steady; each later frame only where it differs
     from the one before, its unchanged pixels transparent; a frame equal to the one before
     lengthens that one's delay. At most three frames are held: the one shown, the one
-    waiting for its delay, and the one coming in."""
+    waiting for its delay, and the one coming in.
 
-    def __init__(self, fp: BinaryIO, delay_ms: int):
+    A GIF's delays are in hundredths of a second: frame ``n`` shows from ``n / fps``
+    rounded to one (:func:`gif_delay_ms`), so that the delays add up to the animation's
+    length at any rate (every frame's 1/24 s had been 4/100, a 4% faster animation)."""
+
+    def __init__(self, fp: BinaryIO, fps: float):
         self._fp = fp
-        self._delay = delay_ms
+        self._fps = fps
+        self._count = 0  # frames taken
         self._palette: Image.Image | None = None
         self._clear = 0  # a palette index no colour uses: a later frame's unchanged pixels
         self._shown: Image.Image | None = None
@@ -448,21 +462,23 @@ class GifStream:
             self._palette = rgb.quantize(255, method=Image.Quantize.MEDIANCUT)
             self._clear = len(self._palette.getpalette()) // 3
         frame = rgb.quantize(palette=self._palette, dither=Image.Dither.NONE)
+        delay = gif_delay_ms(self._count, self._fps)
+        self._count += 1
         if self._shown is None:
-            self._waiting = (frame, (0, 0), {"duration": self._delay})
+            self._waiting = (frame, (0, 0), {"duration": delay})
             self._shown = frame
             return
         delta = ImageChops.subtract_modulo(frame, self._shown)
         box = delta.getbbox(alpha_only=False)
         if box is None:  # as shown: the frame shown stays longer
-            self._waiting[2]["duration"] += self._delay
+            self._waiting[2]["duration"] += delay
             return
         self._flush()
         patch = frame.copy()
         patch.paste(self._clear, mask=delta.point([255, *(0,) * 255], "1"))
         del delta
         self._waiting = (patch.crop(box), box[:2],
-                         {"duration": self._delay, "transparency": self._clear})
+                         {"duration": delay, "transparency": self._clear})
         self._shown = frame
 
     def _flush(self) -> None:
