@@ -85,7 +85,7 @@ def test_two_key_export_has_the_right_frames(tmp_path, suffix):
     assert frames[0].shape[:2] == ((428, 640) if suffix == ".mp4" else (427, 640))
     frames = [f[:427] for f in frames]
     if suffix == ".mp4":
-        assert "padded" in err
+        assert "ebd: note: 640x427 padded to 640x428 (H.264 video needs even sizes)" in err
     assert psnr(frames[0], keyframe_render(path, first)) > 28
     assert psnr(frames[-1], keyframe_render(path, last)) > 28
     assert psnr(frames[0], frames[-1]) < psnr(frames[0], keyframe_render(path, first))

@@ -645,6 +645,12 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anim.gif"]
     mesh_json = tmp_path / "mesh.json"
     monkeypatch.setattr(QProgressDialog, "setValue", original)
+    # an MP4 of the 640x427 picture says in the status bar that it was made even (the note
+    # went to the editor's standard error alone)
+    assert w.export_animation(tmp_path / "anim.mp4")
+    assert w.statusBar().currentMessage() == (
+        f"Exported 8 frames to {tmp_path / 'anim.mp4'}; 640x427 padded to 640x428 "
+        "(H.264 video needs even sizes)")
     assert w.export_animation(mesh_json)
     doc = json.loads(mesh_json.read_text())
     assert len(doc["frames"]) == 8 and len(doc["frames"][0]["vertices"]) == len(w.mesh.rest)

@@ -139,6 +139,8 @@ def _run_animate(args: argparse.Namespace) -> None:
             done = animating.write_frames(job, anim, writer, render, progress_bar, mesh, solved,
                                           workers)
     _animate_done(args, job, anim, done)
+    if writer.padded:
+        print(f"ebd: note: {writer.padded}", file=sys.stderr)
     if writer.flattened:
         print(f"ebd: note: {writer_kind.upper()} has no transparency: {args.output}'s "
               "transparent parts are laid over white (PNG frames keep them)", file=sys.stderr)

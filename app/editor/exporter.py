@@ -254,8 +254,8 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
     which it needs.
 
     Shows a progress dialog that can cancel. Returns None on success, else what went
-    wrong (or "cancelled"), and a note on what was written (:data:`STILL`,
-    :data:`FLATTENED` or None); nothing is left under ``path`` unless it succeeded.
+    wrong (or "cancelled"), and a note on what was written (:data:`STILL`, a size
+    made even, :data:`FLATTENED`, or None); nothing is left under ``path`` unless it succeeded.
     """
     path_text = str(path)
     writer = None
@@ -276,7 +276,8 @@ def export_animation(window, path: str | Path, anim: Animation, problem: ScenePr
         error = _export_frames(window, writer, anim, problem, canvas, parent)
         if error is None:
             plan.remember()
-        return error, FLATTENED if writer.flattened else None
+        notes = [n for n in (writer.padded, FLATTENED if writer.flattened else None) if n]
+        return error, "; ".join(notes) or None
     error, still = _export_mesh_animation(window, path_text, mesh_kind, anim, problem, plan,
                                           canvas == "fit", parent)
     return error, STILL if still else None

@@ -279,6 +279,8 @@ class FrameWriter:
         self.count = 0
         #: whether a GIF's or MP4's frame had transparent parts, laid over :data:`OPAQUE_UNDER`
         self.flattened = False
+        #: an MP4's odd size made even, in words (None: as drawn)
+        self.padded: str | None = None
         self._gif: GifStream | None = None
         self._gif_file: BinaryIO | None = None
         self._mp4: Ffmpeg | None = None
@@ -339,8 +341,8 @@ class FrameWriter:
             rgb = np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")  # yuv420p: even
             if self._mp4 is None:
                 if h % 2 or w % 2:
-                    sys.stderr.write(f"note: {w}x{h} padded to {rgb.shape[1]}x{rgb.shape[0]} "
-                                     "(H.264 video needs even sizes)\n")
+                    self.padded = (f"{w}x{h} padded to {rgb.shape[1]}x{rgb.shape[0]} "
+                                   "(H.264 video needs even sizes)")
                 self._mp4 = h264_encoder(self._file.tmp, (rgb.shape[1], rgb.shape[0]),
                                          self.fps)
                 self._mp4.start()
