@@ -93,6 +93,23 @@ def test_a_project_is_never_saved_over_a_fifo(project, tmp_path):
     assert fifo.is_fifo()
 
 
+def test_special_outputs_are_refused_by_the_name_the_user_gave(tmp_path):
+    """Frames into a symlink to a FIFO (as /dev/stdout is, to /proc/.../fd/pipe:[...])
+    are refused naming the link; a picture onto a folder says it is a folder (it had said
+    "unknown image type (none)")."""
+    from ebd.exports.frames import FrameWriter
+    from ebd.exports.kinds import PICTURE, output_kind
+
+    fifo, link = tmp_path / "pipe", tmp_path / "out"
+    os.mkfifo(fifo)
+    link.symlink_to(fifo)
+    with pytest.raises(UserError, match=f"^cannot write {link}: it is a FIFO"):
+        FrameWriter(link, 24)
+    with pytest.raises(UserError, match=f"^cannot write {tmp_path}: it is a folder$"):
+        output_kind(tmp_path, (PICTURE,))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "pipe"]
+
+
 def test_the_editor_screenshot_never_replaces_the_projects_image(qtbot, project, photo,
                                                                   capsys):
     """Defect: ``ebd-editor p.ebd.json --screenshot in.png`` replaced the project's own

@@ -293,9 +293,12 @@ class FrameWriter:
             self.path = check_writable(path)
             self._file = AtomicFile(self.path)
             return
-        self.path = Path(path).resolve()  # ".", "..", symlinks: the real folder
+        # refused by the name given (/dev/stdout is a FIFO, not /proc/.../fd/pipe:[...]),
+        # then as the real folder (".", "..", symlinks followed)
+        given = check_writable(path, folder=True)
+        self.path = given.resolve()
         if self.path.exists() and not self.path.is_dir():
-            raise UserError(f"cannot write frames into {self.path}: it is a file")
+            raise UserError(f"cannot write frames into {given}: it is a file")
         if self.path.is_dir():
             remove_leftovers(self.path / MANIFEST)  # a killed commit's temporary manifest
             earlier_frames(self.path)

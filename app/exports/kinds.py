@@ -46,6 +46,8 @@ def output_kind(path: str | os.PathLike, takes: tuple[str, ...]) -> str:
         if frames in takes:
             return frames
     if PICTURE in takes:
+        if os.path.isdir(name):
+            raise UserError(f"cannot write {name}: it is a folder")
         image_format(name)  # refuses an unknown type, naming the picture types
     raise UserError(f"cannot write {name}: not an output of this kind here (use "
                     f"{', '.join(takes)})")
