@@ -88,13 +88,14 @@ def ratio_text(w: int, h: int) -> str:
 class SliderKeys(QObject):
     """The keyboard for superqt's float sliders, which take focus but ignore keys: the
     arrows step a hundredth of the range, Page Up and Down a tenth, Home and End go to
-    the ends. A focused slider claims these keys, so the
-    window's plain shortcuts (Left and Right step the frame) do not take them."""
+    the ends. A focused slider claims these keys, so that the window's plain shortcuts
+    (Left and Right step the frame) do not take them."""
 
     STEPS = {Qt.Key_Right: 0.01, Qt.Key_Up: 0.01, Qt.Key_Left: -0.01, Qt.Key_Down: -0.01,
              Qt.Key_PageUp: 0.1, Qt.Key_PageDown: -0.1, Qt.Key_Home: -1.0, Qt.Key_End: 1.0}
 
     def watch(self, slider: QDoubleSlider) -> None:
+        """Give ``slider`` these keys, and focus from a click or Tab."""
         slider.setFocusPolicy(Qt.StrongFocus)
         slider.installEventFilter(self)
 
