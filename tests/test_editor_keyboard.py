@@ -132,3 +132,29 @@ def test_copy_and_paste_pose_keys_work_while_the_dope_sheet_has_focus(editor, qt
     sheet.select({((0, (BONE, "arm")), 20)})
     typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
     assert "Copied 1 key" in w.statusBar().currentMessage()
+
+
+def test_a_number_typed_and_not_entered_is_saved_and_asked_about_on_close(editor, qtbot,
+                                                                          tmp_path, dialogs):
+    """Ctrl+S while a typed length waits for Enter saves that length (the box shows it);
+    closing the window with one waiting asks to save the change first."""
+    import json
+
+    from PySide6.QtWidgets import QMessageBox
+
+    w = editor
+    project = limb_project(tmp_path, keyed=True)
+    assert w.open_path(project)
+    qtbot.waitUntil(lambda: w.mesh is not None)
+    typed(w, qtbot, w.timeline.length, Qt.Key_A, Qt.ControlModifier)
+    for key in (Qt.Key_3, Qt.Key_6):
+        QTest.keyClick(w.windowHandle(), key)
+    QTest.keyClick(w.windowHandle(), Qt.Key_S, Qt.ControlModifier)
+    assert json.loads(project.read_text())["animation"]["frames"] == 36
+    assert not w.doc.dirty and w.timeline.length.hasFocus()
+    QTest.keyClick(w.windowHandle(), Qt.Key_A, Qt.ControlModifier)
+    QTest.keyClick(w.windowHandle(), Qt.Key_9)
+    dialogs.answers.append(QMessageBox.Cancel)
+    assert not w.close()  # asked, and cancelled: the work stays
+    assert dialogs.messages[-1] == "Save the changes to this project first?"
+    assert w.doc.state.n_frames == 9 and w.doc.dirty

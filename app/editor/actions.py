@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from functools import reduce
 
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence
-from PySide6.QtWidgets import QMainWindow, QMenu
+from PySide6.QtWidgets import QAbstractSpinBox, QApplication, QMainWindow, QMenu
 
 Key = str | QKeySequence.StandardKey
 
@@ -183,13 +183,28 @@ def tooltip(action: Action) -> str:
     return f"{head}\n{action.tip}" if action.tip else head
 
 
+def apply_typed_value() -> None:
+    """Apply a number typed into the focused box and not yet entered (a box applies what
+    is typed on Enter or when it loses the focus, and a shortcut or a menu leaves the
+    focus where it is): Save, Export or Close then take it, as the box shows it."""
+    widget = QApplication.focusWidget()
+    if isinstance(widget, QAbstractSpinBox):
+        widget.interpretText()
+
+
 def _handler(window: QMainWindow, action: Action):
-    """What triggering ``action`` calls: its arguments, a toggle's checked state, or
-    nothing."""
+    """What triggering ``action`` calls, after :func:`apply_typed_value`: its arguments,
+    a toggle's checked state, or nothing."""
     target = reduce(getattr, action.handler.split("."), window)
     if action.args or not action.checkable:
-        return lambda _=False: target(*action.args)
-    return target
+        def run(_=False) -> None:
+            apply_typed_value()
+            target(*action.args)
+    else:
+        def run(checked: bool) -> None:
+            apply_typed_value()
+            target(checked)
+    return run
 
 
 def _make(window: QMainWindow, action: Action, made: dict[str, QAction | QMenu]

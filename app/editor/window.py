@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import WorkerBase, qthrottled
 
 from ebd.editor import docks, placement, shown
-from ebd.editor.actions import build_actions
+from ebd.editor.actions import apply_typed_value, build_actions
 from ebd.editor.bone_limits import BoneLimitsController
 from ebd.editor.brush import BrushTool
 from ebd.editor.canvas import Canvas
@@ -398,6 +398,7 @@ class MainWindow(QMainWindow):
 
     # --- window events ------------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        apply_typed_value()  # a number typed and not yet entered is part of the work
         if not self.files.maybe_save():
             event.ignore()
             return
