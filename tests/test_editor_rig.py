@@ -516,17 +516,33 @@ def test_a_pin_first_keyed_after_the_pose_says_that_it_holds_back(editor, qtbot,
     w.timeline.set_frame(20)
     field.angle.setValue(45.0)
     assert ((PIN, 0), 20) in [(k.channel, k.frame) for k in w.doc.state.objects[0].keys]
-    assert w.statusBar().currentMessage() == (
-        "Pin 1 is first keyed at frame 20, after keys from frame 0: before it, it holds "
-        "that key's value. Key it at frame 0 to keep its value there.")
+    held = ("Pin 1 is first keyed at frame 20, after keys from frame 0: before it, it holds "
+            "that key's value. Key it at frame 0 to keep its value there.")
+    qtbot.waitUntil(lambda: w.statusBar().currentMessage() == held)
     w.timeline.set_frame(5)
     assert w.doc.state.angles == [45.0]  # what the note warns of
     w.statusBar().clearMessage()
     w.timeline.set_frame(0)
     field.angle.setValue(0.0)
-    assert w.statusBar().currentMessage() == ""
     w.timeline.set_frame(10)
     assert w.doc.state.angles == [22.5]
+    # keys pasted as a channel's first, after the pose's: said after the paste's own words
+    w.rig.show_docks()
+    sheet = w.rig.sheet
+    qtbot.waitUntil(lambda: sheet.isVisible())
+    handle = (0, (HANDLE, 0))
+    sheet.select({(handle, 10)})
+    typed(w, qtbot, sheet, Qt.Key_C, Qt.ControlModifier)
+    sheet.select({(handle, 0), (handle, 10)})
+    w.statusBar().clearMessage()
+    typed(w, qtbot, sheet, Qt.Key_Delete)
+    QApplication.processEvents()  # a note would be said now
+    assert w.statusBar().currentMessage() == ""  # the pin's keys are still the first
+    w.timeline.set_frame(12)
+    typed(w, qtbot, sheet, Qt.Key_V, Qt.ControlModifier)
+    qtbot.waitUntil(lambda: "Handle 1 is first keyed at frame 12" in
+                    w.statusBar().currentMessage())
+    assert w.statusBar().currentMessage().startswith("Pasted 1 key at frame 12")
 
 
 def test_the_bones_tool_shows_the_handles_dimmed(editor, qtbot, tmp_path):

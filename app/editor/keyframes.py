@@ -2,6 +2,8 @@
 around the current frame."""
 from __future__ import annotations
 
+from PySide6.QtCore import QTimer
+
 from ebd.editor.host import EditorWindow
 from ebd.project import keying
 from ebd.project.edits import EditState
@@ -52,8 +54,19 @@ class KeyframesController:
             held = keying.held_back(old, new, s.interpolation)
             if held:
                 where = f"Object {i + 1}: " if len(s.objects) > 1 else ""
-                self.w.note(where + keying.held_back_words(held))
+                self._note_after_edit(where + keying.held_back_words(held))
                 return
+
+    def _note_after_edit(self, text: str) -> None:
+        """Say ``text`` once the edit's own caller has spoken ("Pasted 2 keys…" would
+        replace it at once), after its words."""
+        bar = self.w.statusBar()
+        earlier = bar.currentMessage()
+
+        def say() -> None:
+            now = bar.currentMessage().rstrip(".")
+            self.w.note(f"{now}. {text}" if now and now != earlier.rstrip(".") else text)
+        QTimer.singleShot(0, self.w, say)  # dropped with the window
 
     def _pose_at(self, state: EditState, frame: int) -> None:
         state.show_frame(frame)  # in Resize mode too: the pose Deform mode then shows
