@@ -102,6 +102,19 @@ def test_a_gifs_delays_add_up_to_its_length_at_any_rate(count, fps):
     assert sum(exports_frames.gif_delay_ms(n, 30.0) for n in range(48)) == 1600
 
 
+def test_a_hold_longer_than_a_gifs_longest_delay_goes_on_in_a_frame_that_changes_nothing():
+    """70 equal frames at 0.1 fps hold 700 s, over a GIF delay's 655.35 s (Pillow had
+    raised OverflowError): the GIF reads back as the same picture for 700 s."""
+    frames = moving_frames(2, set())
+    still = [frames[0]] * 70 + [frames[1]]
+    data = streamed_gif(still, 0.1)
+    shown, durations, loop = read_gif(data)
+    assert sum(durations) == 710_000 and max(durations) <= exports_frames.MAX_GIF_DELAY_MS
+    first, second = read_gif(pillow_gif(frames, 1.0))[0]  # Pillow's pictures of the two
+    assert len(shown) == 3 and loop == 0
+    assert all(np.array_equal(a, b) for a, b in zip(shown, (first, first, second)))
+
+
 def test_an_animated_gif_export_reads_back_with_its_frames_durations_and_loop(tmp_path):
     project = small_project(tmp_path, frames=6)
     out = tmp_path / "out.gif"

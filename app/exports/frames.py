@@ -423,6 +423,10 @@ class FrameWriter:
                 os.rmdir(self._tmp)
 
 
+#: The longest delay a GIF frame holds: 65,535 hundredths of a second.
+MAX_GIF_DELAY_MS = 655_350
+
+
 def gif_delay_ms(frame: int, fps: float) -> int:
     """How long (ms, a whole number of hundredths of a second, as a GIF holds it) frame
     ``frame`` of an animation at ``fps`` shows: from its start rounded to a hundredth
@@ -438,7 +442,8 @@ class GifStream:
     frame's) for all frames, so colours stay steady; each later frame only where it differs
     from the one before, its unchanged pixels transparent; a frame equal to the one before
     lengthens that one's delay. At most three frames are held: the one shown, the one
-    waiting for its delay, and the one coming in.
+    waiting for its delay, and the one coming in. A hold longer than a GIF's longest
+    delay (:data:`MAX_GIF_DELAY_MS`) goes on in a frame that changes nothing.
 
     A GIF's delays are in hundredths of a second: frame ``n`` shows from ``n / fps``
     rounded to one (:func:`gif_delay_ms`), so that the delays add up to the animation's
@@ -476,7 +481,13 @@ class GifStream:
         delta = ImageChops.subtract_modulo(frame, self._shown)
         box = delta.getbbox(alpha_only=False)
         if box is None:  # as shown: the frame shown stays longer
-            self._waiting[2]["duration"] += delay
+            if self._waiting[2]["duration"] + delay <= MAX_GIF_DELAY_MS:
+                self._waiting[2]["duration"] += delay
+                return
+            self._flush()  # as long as a delay holds: then a frame that changes nothing
+            nothing = self._shown.crop((0, 0, 1, 1))
+            nothing.putpixel((0, 0), self._clear)
+            self._waiting = (nothing, (0, 0), {"duration": delay, "transparency": self._clear})
             return
         self._flush()
         patch = frame.copy()
