@@ -106,6 +106,13 @@ def test_a_typed_timeline_length_is_one_change_and_keeps_the_keys(editor, qtbot,
     QTest.keyClick(w.windowHandle(), Qt.Key_Return)
     assert w.doc.state.n_frames == 36 and w.doc.undo_stack.index() == steps + 1
     assert frames_of(w, arm) == [0, 10, 20] and frames_of(w, handle) == [0, 10]
+    # a shorter one that drops keys is an undo step of its own, never merged with another
+    typed(w, qtbot, box, Qt.Key_A, Qt.ControlModifier)
+    QTest.keyClick(w.windowHandle(), Qt.Key_8)
+    QTest.keyClick(w.windowHandle(), Qt.Key_Return)
+    assert w.doc.undo_stack.index() == steps + 2 and frames_of(w, handle) == [0]
+    w.doc.undo_stack.undo()
+    assert w.doc.state.n_frames == 36 and frames_of(w, arm) == [0, 10, 20]
     width = w.resize_panel.params.widget("width")
     assert not width.keyboardTracking()
 

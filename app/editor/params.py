@@ -15,6 +15,11 @@ MERGED_PARAMS = ("max_area", "lambda_s", "lambda_r", "out_size", "gamma", "cell"
 OTHER_WORDS = {"out_size": "size", "n_frames": "length", "fps": "frame rate"}
 
 
+def _key_count(state) -> int:
+    """The keys and whole-pose keyframes of every object."""
+    return sum(len(o.keys) + len(o.keyframes) for o in state.objects)
+
+
 class ParamsController:
     """Changes of the document's parameters and masks, each one undo step."""
 
@@ -31,8 +36,10 @@ class ParamsController:
             self.w.statusBar().showMessage(str(exc), 5000)
             self.w.show_panels()
             return
-        # a slider's drag is one undo step
+        # a slider's drag is one undo step; a shorter timeline that drops keys is its own
         merge = MERGED_PARAMS.index(name) + 1 if name in MERGED_PARAMS else -1
+        if name == "n_frames" and _key_count(self.doc.state) < _key_count(before):
+            merge = -1
         self.doc.commit(before, f"Change {self.words(name)}", merge)
 
     def words(self, name: str) -> str:
