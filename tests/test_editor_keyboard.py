@@ -159,7 +159,13 @@ def test_a_number_typed_and_not_entered_is_saved_and_asked_about_on_close(editor
     QTest.keyClick(w.windowHandle(), Qt.Key_S, Qt.ControlModifier)
     assert json.loads(project.read_text())["animation"]["frames"] == 36
     assert not w.doc.dirty and w.timeline.length.hasFocus()
-    QTest.keyClick(w.windowHandle(), Qt.Key_A, Qt.ControlModifier)
+    number = w.deform_panel.params.widget("lambda_r")._label  # a labelled slider's number
+    typed(w, qtbot, number, Qt.Key_A, Qt.ControlModifier)
+    for key in (Qt.Key_0, Qt.Key_Period, Qt.Key_8):
+        QTest.keyClick(w.windowHandle(), key)
+    QTest.keyClick(w.windowHandle(), Qt.Key_S, Qt.ControlModifier)
+    assert json.loads(project.read_text())["params"]["lambda_r"] == 0.8 and not w.doc.dirty
+    typed(w, qtbot, w.timeline.length, Qt.Key_A, Qt.ControlModifier)
     QTest.keyClick(w.windowHandle(), Qt.Key_9)
     dialogs.answers.append(QMessageBox.Cancel)
     assert not w.close()  # asked, and cancelled: the work stays

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 from functools import reduce
 
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence
-from PySide6.QtWidgets import QAbstractSpinBox, QApplication, QMainWindow, QMenu
+from PySide6.QtWidgets import QAbstractSpinBox, QApplication, QLineEdit, QMainWindow, QMenu
+from superqt import QLabeledDoubleSlider
 
 Key = str | QKeySequence.StandardKey
 
@@ -190,6 +191,13 @@ def apply_typed_value() -> None:
     widget = QApplication.focusWidget()
     if isinstance(widget, QAbstractSpinBox):
         widget.interpretText()
+    elif (isinstance(widget, QLineEdit) and isinstance(widget.parent(), QLabeledDoubleSlider)
+          and widget.hasAcceptableInput()):  # a labelled slider's number
+        try:
+            value = float(widget.text())
+        except ValueError:  # a form Python does not read (a decimal comma): left to Enter
+            return
+        widget.parent().setValue(value)
 
 
 def _handler(window: QMainWindow, action: Action):
