@@ -253,6 +253,8 @@ def held_back(before: ObjectState, after: ObjectState, interpolation: str
     another channel's first key: ``(channel, its first frame, the object's first keyed
     frame)``. A value holds before its first key (as in Spine and After Effects), so the
     frames before show that key's value, whatever was keyed on the rest of the pose there."""
+    if before.keys == after.keys and before.keyframes == after.keyframes:
+        return []  # most edits (a slider's every step) key nothing: read no keys
     old, new = first_keys(before, interpolation), first_keys(after, interpolation)
     if not new:
         return []
