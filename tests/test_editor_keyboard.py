@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
-from PySide6.QtWidgets import QApplication
+from PySide6.QtWidgets import QApplication, QLineEdit
 
 from ebd.project.channels import BONE, HANDLE
 
@@ -61,7 +61,8 @@ def test_a_focused_slider_answers_the_arrows_and_keeps_them_from_the_timeline(ed
     widget = params.widget("lambda_r")
     slider = widget.findChild(QDoubleSlider)
     low, high = slider.minimum(), slider.maximum()
-    assert widget.focusPolicy() == Qt.NoFocus and widget._label.focusPolicy() == Qt.StrongFocus
+    assert widget.focusPolicy() == Qt.NoFocus
+    assert widget.findChild(QLineEdit).focusPolicy() == Qt.StrongFocus  # its number
     start, frame, steps = params["lambda_r"], w.timeline.bar.frame, w.doc.undo_stack.index()
     near = 0.5 * 10 ** -widget.decimals()  # the value as its number shows it
     typed(w, qtbot, slider, Qt.Key_Right)
@@ -159,7 +160,8 @@ def test_a_number_typed_and_not_entered_is_saved_and_asked_about_on_close(editor
     QTest.keyClick(w.windowHandle(), Qt.Key_S, Qt.ControlModifier)
     assert json.loads(project.read_text())["animation"]["frames"] == 36
     assert not w.doc.dirty and w.timeline.length.hasFocus()
-    number = w.deform_panel.params.widget("lambda_r")._label  # a labelled slider's number
+    # a labelled slider's number
+    number = w.deform_panel.params.widget("lambda_r").findChild(QLineEdit)
     typed(w, qtbot, number, Qt.Key_A, Qt.ControlModifier)
     for key in (Qt.Key_0, Qt.Key_Period, Qt.Key_8):
         QTest.keyClick(w.windowHandle(), key)

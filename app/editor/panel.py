@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QHBoxLayout,
     QLabel,
+    QLineEdit,
     QPushButton,
     QSpinBox,
     QVBoxLayout,
@@ -305,7 +306,7 @@ class Fields(QObject):
         its slider and one for its number, which takes a typed value."""
         if isinstance(widget, QLabeledDoubleSlider):
             widget.setFocusPolicy(Qt.NoFocus)
-            widget._label.setFocusPolicy(Qt.StrongFocus)
+            widget.findChild(QLineEdit).setFocusPolicy(Qt.StrongFocus)  # its number
         for slider in widget.findChildren(QDoubleSlider):
             self._slider_keys.watch(slider)
 
