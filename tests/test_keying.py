@@ -104,6 +104,20 @@ def test_a_channel_first_keyed_after_the_rest_of_the_pose_is_found():
     assert keying.held_back(before, alone, "linear") == []
 
 
+def test_a_pin_keyed_after_whole_pose_keyframes_is_found():
+    """An older project's whole-pose keyframes read as keys on every handle at their
+    frames: a pin first keyed at frame 8 of keyframes from frame 2 holds back to frame 2,
+    and a key at a keyframe's own frame holds nothing back."""
+    o, p1 = rigged(), (PIN, 1)
+    o.keyframes = [(2, ((180.0, 50.0), (190.0, 20.0))), (16, ((170.0, 50.0), (150.0, 20.0)))]
+    o.angles = [None, 30.0]
+    at_keyframe = copy.deepcopy(o)
+    keying.set_keys(at_keyframe, [p1], 2, "ease", 24)
+    assert keying.held_back(o, at_keyframe, "ease") == []
+    later = copy.deepcopy(o)
+    keying.set_keys(later, [p1], 8, "ease", 24)
+    assert later.keyframes == [] and keying.held_back(o, later, "ease") == [(p1, 8, 2)]
+
 def test_keyframes_turn_into_keys_and_a_removed_handle_takes_its_keys():
     s = EditState([ObjectState(contour=list(SQUARE), closed=True,
                                rest=[(50.0, 50.0), (150.0, 50.0)],
