@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from ebd.errors import UserError
+from ebd.jobs.batch.outdir import OUTPUTS_FILE, STATE_FILE
 from ebd.jobs.resizing import SizeRule
 
 from .conftest import group_running, one_line_error, run_cli, wait_for
@@ -111,7 +112,7 @@ def test_resume_after_a_kill(tmp_path):
     code, err = run_cli(*command[3:])
     assert code == 0, err
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted([".ebd-batch.json"] + [p.name for p in paths])  # no .part left
+    assert names == sorted([OUTPUTS_FILE, STATE_FILE] + [p.name for p in paths])  # no .part left
     second = [json.loads(line) for line in results.read_text().splitlines()[len(first):]]
     assert sorted(r["input"] for r in second) == sorted(str(p) for p in paths)
     skipped = {os.path.basename(r["output"]) for r in second if r["status"] == "skipped"}
@@ -122,6 +123,34 @@ def test_resume_after_a_kill(tmp_path):
         single.parent.mkdir(exist_ok=True)
         assert run_cli("resize", path, "-o", single, *RULE)[0] == 0
         assert (out / path.name).read_bytes() == single.read_bytes(), path.name
+
+
+def test_files_of_the_users_in_the_output_folder_are_kept(tmp_path, thread_cluster):
+    """Files in OUTDIR that no batch wrote, where outputs would go, are failed rows and
+    kept byte for byte, even a picture of the output's size (which a rerun had taken for
+    a complete output); the other inputs are resized. A rerun keeps refusing them and
+    skips the batch's own output, and --overwrite replaces them."""
+    paths = _images(tmp_path / "in", 3)
+    out, results = tmp_path / "out", tmp_path / "r.jsonl"
+    cluster = ("--scheduler", thread_cluster.scheduler_address, "--results", results)
+    out.mkdir()
+    single = tmp_path / "single.png"
+    assert run_cli("resize", paths[1], "-o", single, *RULE)[0] == 0
+    Image.open(single).convert("L").save(out / paths[1].name)  # the output's size
+    (out / paths[0].name).write_bytes(b"a note, not a picture")
+    mine = {n: (out / n).read_bytes() for n in (paths[0].name, paths[1].name)}
+    for expected in ({"failed", "ok"}, {"failed", "skipped"}):
+        results.unlink(missing_ok=True)
+        code, err = run_cli("batch", tmp_path / "in", "-o", out, *RULE, *cluster)
+        rows = [json.loads(line) for line in results.read_text().splitlines()]
+        assert code == 1 and {r["status"] for r in rows} == expected, err
+        assert sum("exists, and no batch wrote it there" in (r["error"] or "")
+                   for r in rows) == 2, rows
+        assert {n: (out / n).read_bytes() for n in mine} == mine
+    results.unlink()
+    code, err = run_cli("batch", tmp_path / "in", "-o", out, *RULE, "--overwrite", *cluster)
+    assert code == 0, err
+    assert (out / paths[1].name).read_bytes() == single.read_bytes()
 
 
 def test_bad_files_are_rows_with_their_errors(tmp_path, thread_cluster):
@@ -177,7 +206,7 @@ def test_an_output_folder_inside_the_input_folder_is_not_read(tmp_path, thread_c
     rows = _rows(tmp_path / "in" / "r.csv")
     assert len(rows) == 6 and all(os.path.dirname(r["input"]) == str(tmp_path / "in")
                                   for r in rows)
-    assert sorted(p.name for p in out.iterdir()) == [".ebd-batch.json", "img00.png",
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUTS_FILE, STATE_FILE, "img00.png",
                                                      "img01.png", "img02.png"]
 
 
@@ -212,7 +241,8 @@ def test_a_full_disk_stops_the_batch_and_keeps_what_is_done(tmp_path, monkeypatc
     assert len(failed) == 1 and "No space left" in failed[0]["error"]
     assert 2 <= len(ok) < len(paths) - 1  # at most the one in flight finished after it
     written = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert written == sorted([".ebd-batch.json"] + [os.path.basename(r["output"]) for r in ok])
+    assert written == sorted([OUTPUTS_FILE, STATE_FILE]
+                             + [os.path.basename(r["output"]) for r in ok])
     for r in ok:
         with Image.open(r["output"]) as im:
             im.load()
@@ -321,4 +351,5 @@ def test_a_glob_keeps_the_folders_below_its_base(tmp_path, thread_cluster):
     assert "2/2" in err and "image/s" in err  # the bar's count and rate
     assert _size(tmp_path / "out" / "a" / "img00.jpg") == (64, 30)  # the width kept
     assert _size(tmp_path / "out" / "b" / "c" / "img00.jpg") == (64, 30)
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [".ebd-batch.json", "a", "b"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [OUTPUTS_FILE, STATE_FILE,
+                                                                    "a", "b"]

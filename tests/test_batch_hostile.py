@@ -16,7 +16,7 @@ import pytest
 
 from ebd.errors import UserError
 from ebd.jobs.batch.inputs import BatchSettings, collect_items
-from ebd.jobs.batch.outdir import LOCK_FILE, STATE_FILE, outdir_lock
+from ebd.jobs.batch.outdir import LOCK_FILE, OUTPUTS_FILE, STATE_FILE, outdir_lock
 from ebd.jobs.batch.worker import run_item
 from ebd.jobs.resizing import ResizeOptions, SizeRule
 
@@ -177,7 +177,7 @@ def test_bad_manifest_rows_are_failed_rows(tmp_path, threads):
     errors = " | ".join(r["error"] for r in rows if r["status"] == "failed")
     for words in ("must be a name inside", "hidden", "no path", "NUL", "bytes, over the"):
         assert words in errors, errors
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [".ebd-batch.json",
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [OUTPUTS_FILE, STATE_FILE,
                                                                     paths[0].name]
 
 
@@ -218,7 +218,7 @@ def test_a_second_batch_on_one_folder_is_refused(tmp_path, threads):
     assert not out.exists()  # the lock's folder, made for it and empty, is removed again
     code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE)
     assert code == 0, err
-    assert sorted(p.name for p in out.iterdir()) == [".ebd-batch.json", "img00.png"]
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUTS_FILE, STATE_FILE, "img00.png"]
 
 
 def test_the_lock_refuses_in_process_too(tmp_path):

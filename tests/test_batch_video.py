@@ -17,6 +17,7 @@ from PIL import Image
 from ebd.jobs import video, video_files
 from ebd.jobs.batch.cluster import SHOT_TASK, WRITE_TASK
 from ebd.jobs.batch.inputs import collect_items
+from ebd.jobs.batch.outdir import OUTPUTS_FILE, STATE_FILE
 from ebd.jobs.resizing import SizeRule
 
 from .conftest import decoded, ffmpeg, run_cli
@@ -117,7 +118,7 @@ def test_bad_videos_are_rows_with_their_errors(batched):
     assert rows["empty.mp4"]["status"] == "failed" and "empty.mp4" in rows["empty.mp4"]["error"]
     for name in ("tone.mp4", "empty.mp4"):
         assert "\n" not in rows[name]["error"] and not (out / name).exists()
-    assert sorted(p.name for p in out.iterdir()) == [".ebd-batch.json", "cut.mp4",
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUTS_FILE, STATE_FILE, "cut.mp4",
                                                     "photo.png", "still.mp4"]
 
 

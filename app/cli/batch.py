@@ -92,7 +92,7 @@ def _run_batch(args: argparse.Namespace) -> int:
             print(f"ebd: failed: {shown(row['input'])}: {row['error']}", file=sys.stderr)
 
     with outdir_lock(args.output), dask_client(args.scheduler, args.workers) as client:
-        prepare_outdir(args.output, state, args.overwrite)
+        prepare_outdir(args.output, state, args.overwrite, collected)
         with (ResultsFile(args.results) if args.results
               else contextlib.nullcontext()) as results:
             summary = run_batch(client, collected, settings, results, progress, report)

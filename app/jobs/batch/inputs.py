@@ -39,7 +39,8 @@ _GLOB = re.compile(r"[*?[]")
 class BatchItem:
     """One input of a batch: where it is read, where its output goes, its size rule and
     mask files, its kind (a key of :data:`~ebd.jobs.batch.worker.RESIZERS`: image or
-    video), and the output folder its output must stay inside ("": unchecked)."""
+    video), the output folder its output must stay inside ("": unchecked), and the
+    output's name in that folder (a POSIX path)."""
 
     source: str
     output: str
@@ -48,6 +49,7 @@ class BatchItem:
     keep: str | None = None
     kind: str = "image"
     outdir: str = ""
+    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -114,9 +116,10 @@ def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
         if key in masks:
             continue
         kind = "video" if video_files.is_video(source) else "image"
-        item = BatchItem(source, join(outdir, _output_name(relative, output_format, kind)),
-                         row_rule or rule, _mask_path(source, protect), _mask_path(source, keep),
-                         kind, outdir)
+        name = _output_name(relative, output_format, kind)
+        item = BatchItem(source, join(outdir, name), row_rule or rule,
+                         _mask_path(source, protect), _mask_path(source, keep), kind, outdir,
+                         name)
         error = outputs.get(_output_key(item.output))  # two spellings of one entry meet
         if error is not None:
             error = f"{error} is written to {item.output} too: give the inputs other names"

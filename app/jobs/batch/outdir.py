@@ -1,5 +1,6 @@
-"""A batch's output folder: its lock, which keeps a second batch out, and its state
-file, which records the options its outputs were made with."""
+"""A batch's output folder: its lock, which keeps a second batch out, its state file,
+which records the options its outputs were made with, and the list of the outputs its
+batches claimed, so that no file of the user's is replaced or taken for an output."""
 from __future__ import annotations
 
 import contextlib
@@ -11,17 +12,21 @@ from pathlib import Path
 from typing import Iterator
 
 from ebd.errors import UserError
-from ebd.io.files import check_writable, remove_folder_leftovers, save_json
+from ebd.io.files import atomic_write, check_writable, remove_folder_leftovers, save_json
 from ebd.io.paths import existing_kind, shown
 from ebd.io.values import parse_json, read_json
 from ebd.jobs import video
-from ebd.jobs.batch.inputs import BatchSettings
+from ebd.jobs.batch.inputs import BatchSettings, Collected
 from ebd.jobs.batch.places import filesystem, inode, is_url, join, local_path, with_article
+from ebd.jobs.batch.results import result_row
 from ebd.jobs.resizing import SizeRule
 
 #: The file in an output folder that records the options its batch ran with, and the
 #: file a running batch holds locked (:func:`outdir_lock`).
 STATE_FILE, LOCK_FILE = ".ebd-batch.json", ".ebd-batch.lock"
+#: The file in an output folder that lists the outputs its batches claimed (their names
+#: in the folder, one JSON string a line): only those are skipped when complete, or redone.
+OUTPUTS_FILE = ".ebd-batch-outputs.jsonl"
 
 
 @contextlib.contextmanager
@@ -95,14 +100,16 @@ def _locked(path: Path, outdir: str) -> Iterator[None]:
         os.close(fd)  # which releases the lock
 
 
-def prepare_outdir(outdir: str, state: dict, overwrite: bool) -> None:
+def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collected) -> None:
     """In ``outdir`` (made by :func:`outdir_lock`, or a URL), refuse an earlier batch's
     state file (:data:`STATE_FILE`) with other options, or one that cannot be read (unless
-    ``overwrite``), record ``state``, and remove what killed writers left there."""
+    ``overwrite``), claim the outputs of ``collected`` (:func:`claim_outputs`), record
+    ``state``, and remove what killed writers left there."""
     state_path = join(outdir, STATE_FILE)
     if is_url(outdir):
         fs, state_remote = filesystem(state_path)
-        earlier = fs.cat_file(state_remote) if fs.exists(state_remote) else None
+        had_state = fs.exists(state_remote)
+        earlier = fs.cat_file(state_remote) if had_state else None
         if earlier is not None and not overwrite:
             try:
                 earlier = parse_json(earlier.decode("utf-8"))
@@ -115,7 +122,7 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool) -> None:
         if kind not in (None, "file"):
             raise UserError(f"the batch state file {shown(state_path)} is {with_article(kind)}: "
                             "move it away, or choose another folder")
-        earlier = None
+        had_state, earlier = kind == "file", None
         if kind == "file" and not overwrite:
             try:
                 earlier = read_json(state_path, "the batch state file")
@@ -131,10 +138,72 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool) -> None:
             raise UserError(f"{shown(outdir)} holds the outputs of a batch with other options "
                             f"({', '.join(changed) or 'unreadable'}): give --overwrite to "
                             "redo them, or another folder")
+    claim_outputs(outdir, collected, overwrite, had_state)
     if is_url(outdir):
         fs.pipe_file(state_remote, (json.dumps(state, indent=1) + "\n").encode())
     else:
         save_json(state_path, state)
+
+
+def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state: bool
+                  ) -> None:
+    """Claim the outputs of ``collected``'s items in ``outdir`` (:data:`OUTPUTS_FILE`),
+    before any work. An output that exists but no batch in the folder claimed is the
+    user's: its item becomes a failed row, unless ``overwrite``. A folder whose state file
+    (``had_state``) comes from a batch that kept no list claims what it holds."""
+    claims_path = join(outdir, OUTPUTS_FILE)
+    if is_url(outdir):
+        fs, remote = filesystem(claims_path)
+        text = fs.cat_file(remote).decode("utf-8", "replace") if fs.exists(remote) else None
+
+        def exists(item) -> bool:
+            return fs.exists(filesystem(item.output)[1])
+    else:
+        kind = existing_kind(Path(local_path(claims_path)), "the batch's list of outputs")
+        if kind not in (None, "file"):
+            raise UserError(f"the batch's list of outputs {shown(claims_path)} is "
+                            f"{with_article(kind)}: move it away, or choose another folder")
+        text = (Path(local_path(claims_path)).read_text("utf-8", "replace")
+                if kind == "file" else None)
+
+        def exists(item) -> bool:
+            return os.path.lexists(local_path(item.output))
+    claimed = _claimed(text)
+    trusted = overwrite or (had_state and text is None)
+    kept, added = [], []
+    for item in collected.items:
+        if item.name not in claimed:
+            if not trusted and exists(item):
+                collected.refused.append(result_row(
+                    item.source, item.output, "failed",
+                    error=f"output {item.output} exists, and no batch wrote it there: move it "
+                          "away, or give --overwrite to replace it"))
+                continue
+            added.append(item.name)
+        kept.append(item)
+    collected.items = kept
+    if not added and text is not None:
+        return
+    lines = "".join(json.dumps(name) + "\n" for name in [*claimed, *added])
+    if is_url(outdir):
+        fs.pipe_file(remote, lines.encode())
+    else:
+        atomic_write(local_path(claims_path),
+                     lambda tmp: Path(tmp).write_text(lines, "utf-8"))
+
+
+def _claimed(text: str | None) -> dict[str, None]:
+    """The names a list of outputs (:data:`OUTPUTS_FILE`) holds, in order; lines that are
+    not a JSON string are left out."""
+    names: dict[str, None] = {}
+    for line in (text or "").splitlines():
+        try:
+            name = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(name, str):
+            names[name] = None
+    return names
 
 
 def batch_state(settings: BatchSettings, rule: SizeRule | None, patterns: dict) -> dict:
