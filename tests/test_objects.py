@@ -3,6 +3,7 @@ drawing them in the order their handles' depths give, and bad input."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,6 +60,22 @@ def test_the_single_object_form_loads_and_is_written_back_in_its_shape(tmp_path)
     project.save(tmp_path / "again.ebd.json")
     again = load_project(tmp_path / "again.ebd.json")
     assert again.to_json(tmp_path / "again.ebd.json")["handles"] == doc["handles"]
+
+
+def test_a_project_saved_in_another_folder_names_its_image_relative_to_it(tmp_path):
+    """Save As into a sub- or sibling folder writes the image relative to the new file
+    (it had been written as an absolute path), so the folders move together."""
+    base = tmp_path / "work"
+    base.mkdir()
+    project = load_project(write(base, scene_doc(base)))
+    image = Path(project.image).name
+    for folder, expected in (("sub", f"../{image}"), ("sub/deeper", f"../../{image}")):
+        (base / folder).mkdir(parents=True)
+        project.save(base / folder / "p.ebd.json")
+        assert json.loads((base / folder / "p.ebd.json").read_text())["image"] == expected
+    base.rename(tmp_path / "moved")
+    again = load_project(tmp_path / "moved" / "sub" / "deeper" / "p.ebd.json")
+    assert Path(again.image).resolve() == (tmp_path / "moved" / image).resolve()
 
 
 def test_the_objects_form_round_trips_with_depths_angles_and_keyframes(tmp_path):

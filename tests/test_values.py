@@ -87,6 +87,18 @@ def test_a_keyframe_far_outside_the_image_is_refused(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["img.png", "p.ebd.json"]
 
 
+@pytest.mark.parametrize("far,output", [(1e10, "a.gif"), (1e300, "a.glb"), (-1e6, "frames/")])
+def test_a_handle_key_far_outside_the_image_is_refused(tmp_path, far, output):
+    """A version-2 key's handle position is held near the image as targets are (1e300
+    had solved with overflow warnings and written a GIF of non-finite vertices)."""
+    doc = _doc(keys=[{"channel": "handle", "handle": 1, "frame": 0, "value": [180, 50]},
+                     {"channel": "handle", "handle": 1, "frame": 2, "value": [far, 50]}],
+               animation={"frames": 3}, version=2)
+    code, err = run_cli("animate", _project(tmp_path, doc), "-o", tmp_path / output)
+    one_line_error(code, err, "key 2 (handle 1, frame 2)", "outside the 200x100 image")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["img.png", "p.ebd.json"]
+
+
 @pytest.mark.parametrize("params,words", [({"lambda_s": 0.9, "lambda_r": 0.5}, ("lambda_s",)),
                                           ({"eta": -1}, ("eta must be positive",)),
                                           ({"lambda_r": True}, ("finite number",))])

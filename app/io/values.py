@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -115,13 +116,16 @@ def point(value: Any, what: str) -> tuple[float, float]:
     return number(value[0], what), number(value[1], what)
 
 
-def check_near_image(points: np.ndarray, size: tuple[int, int], what: str) -> None:
+def check_near_image(points: np.ndarray, size: tuple[int, int], what: str,
+                     labels: Sequence[str] | None = None) -> None:
     """Refuse a point more than ``COORDINATE_MARGIN`` image widths (x) or heights (y)
-    outside a ``size`` = (W, H) image, naming the first one."""
+    outside a ``size`` = (W, H) image, naming the first one: ``what`` and its label (its
+    number, counted from 1, without ``labels``)."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     span = np.asarray(size, dtype=np.float64)
     far = ((pts < -COORDINATE_MARGIN * span) | (pts > (1 + COORDINATE_MARGIN) * span)).any(axis=1)
     if far.any():
         k = int(np.flatnonzero(far)[0])
-        raise UserError(f"{what} {k + 1} at ({pts[k, 0]:g}, {pts[k, 1]:g}) lies more than "
+        label = labels[k] if labels is not None else k + 1
+        raise UserError(f"{what} {label} at ({pts[k, 0]:g}, {pts[k, 1]:g}) lies more than "
                         f"{COORDINATE_MARGIN:g} image sizes outside the {size[0]}x{size[1]} image")

@@ -30,7 +30,7 @@ from ebd.io.paths import check_name, shown
 from ebd.io.psd import is_psd
 from ebd.io.values import check_near_image, number, point, read_json
 from ebd.project.bones import Bone, bone_samples, parse_bones, sample_spacing, sample_targets
-from ebd.project.channels import Key, parse_keys
+from ebd.project.channels import HANDLE, Key, parse_keys
 from ebd.project.timeline import (
     Timeline,
     keyframes_json,
@@ -179,12 +179,18 @@ class Project:
             check_near_image(obj.targets(), size, what)
             for key in obj.keyframes:
                 check_near_image(key.targets, size, f"keyframe at frame {key.frame}: target")
+            moves = [(j, k) for j, k in enumerate(obj.keys) if k.channel[0] == HANDLE]
+            if moves:
+                check_near_image(np.array([k.value for _, k in moves]), size,
+                                 "key" if len(self.objects) == 1 else f"object {i + 1}: key",
+                                 [f"{j + 1} (handle {k.channel[1]}, frame {k.frame})"
+                                  for j, k in moves])
 
     def to_json(self, path: Path) -> dict:
         """The document written to ``path`` (the image path made relative to it)."""
         try:
-            image = Path(self.image).resolve().relative_to(path.resolve().parent)
-        except ValueError:
+            image = Path(os.path.relpath(Path(self.image).resolve(), path.resolve().parent))
+        except ValueError:  # another drive
             image = Path(self.image).resolve()
         doc = dict(self.extra)
         doc["image"] = image.as_posix()
