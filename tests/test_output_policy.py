@@ -281,6 +281,24 @@ def test_fuzzed_side_files_are_replaced_only_when_ebd_wrote_them(tmp_path_factor
     assert {n: (folder / n).read_bytes() for n in inputs} == inputs
 
 
+@pytest.mark.parametrize("out", ["m.gltf", "m.spine.json"])
+def test_a_dangling_symlink_where_a_side_file_goes_is_kept(tmp_path, out):
+    """A symlink to nothing where an export's side file goes is the user's: kept (one
+    line, exit 2) unless --replace-side-files; a write had replaced the link with a file."""
+    shutil.copy(ROOT / "assets" / "rocket.jpg", tmp_path / "rocket.jpg")
+    doc = json.loads((ROOT / "assets" / "rocket-bend.ebd.json").read_text())
+    (tmp_path / "p.ebd.json").write_text(json.dumps(dict(doc, image="rocket.jpg")))
+    side = export_files(tmp_path / out)[-1]
+    side.symlink_to(tmp_path / "later" / side.name)
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / out)
+    one_line_error(code, err, f"{side.name} is a symlink to nothing", "--replace-side-files")
+    assert side.is_symlink() and not (tmp_path / out).exists()
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", tmp_path / out,
+                        "--replace-side-files")
+    assert code == 0, err
+    assert side.is_file() and not side.is_symlink()
+
+
 @given(fps=st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                      st.sampled_from(["0", "-1", "1e400", "nan", "24", "0.1", "240", "241",
                                       "abc", ""])),

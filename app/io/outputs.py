@@ -102,11 +102,18 @@ class OutputPlan:
                                     "are the same file: give the output another path")
             for other in seen:
                 _check_apart(other, out)
-            if (out.side and kind == "file" and not self.replace_side_files
-                    and not was_written(out.path)):
-                raise SideFileExists(f"{out.what} {shown(out.path)} exists, and this program "
-                                     "did not write it: move it away, choose another output "
-                                     "name, or allow it with --replace-side-files", out.path)
+            if out.side and not self.replace_side_files:
+                if kind == "file" and not was_written(out.path):
+                    raise SideFileExists(f"{out.what} {shown(out.path)} exists, and this "
+                                         "program did not write it: move it away, choose "
+                                         "another output name, or allow it with "
+                                         "--replace-side-files", out.path)
+                if kind is None and os.path.islink(out.path):  # a write replaces the link
+                    raise SideFileExists(f"{out.what} {shown(out.path)} is a symlink to "
+                                         f"nothing ({shown(os.readlink(out.path))}), which "
+                                         "this program did not make: move it away, choose "
+                                         "another output name, or allow it with "
+                                         "--replace-side-files", out.path)
             check_writable(out.path, folder=out.folder)
             seen.append(out)
 

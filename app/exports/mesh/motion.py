@@ -17,6 +17,7 @@ import numpy as np
 
 from ebd.errors import UserError, one_line
 from ebd.io.files import encode_image
+from ebd.io.paths import shown
 from ebd.solver.limits import MAX_MESH_EXPORT_BYTES
 
 #: The kinds of mesh export, by the end of the output's name.
@@ -60,8 +61,12 @@ def export_outputs(path: str | os.PathLike, option: str = "-o") -> list[tuple[st
     :meth:`ebd.outputs.OutputPlan.write` takes them: the files beside the one named are
     side files."""
     files = export_files(path)
-    return [(option, files[0], False)] + [(f"the {f.suffix} beside {option}", f, True)
-                                           for f in files[1:]]
+    return [(option, files[0], False)] + [
+        (f"{option} {shown(files[0])}'s {SIDE_FILES[f.suffix]}", f, True) for f in files[1:]]
+
+
+#: What each side file of an export is, by its suffix.
+SIDE_FILES = {".bin": "buffer", ".atlas": "atlas", ".png": "atlas page"}
 
 
 #: Bytes a mesh export holds per vertex and frame while it is written, beyond the file's

@@ -198,8 +198,8 @@ def _claimed(text: str | None) -> dict[str, None]:
     names: dict[str, None] = {}
     for line in (text or "").splitlines():
         try:
-            name = json.loads(line)
-        except ValueError:
+            name = parse_json(line)
+        except UserError:
             continue
         if isinstance(name, str):
             names[name] = None
