@@ -161,3 +161,36 @@ def test_a_bone_held_at_its_limits_is_held_there_in_spine_at_every_frame(tmp_pat
         spine = skeleton.rotations(f / fps)["upper"] - setup["upper"]
         assert spine == pytest.approx(upper[f], abs=0.01), f
         assert angles[f] == pytest.approx(upper[f], abs=1e-9), f
+
+
+def test_bone_names_stay_unique_when_one_is_named_like_a_qualified_one(tmp_path):
+    """Two objects' bones ``x``, and one named ``object-2/x``, which the qualified name of
+    the second ``x`` had duplicated (its parent was ambiguous and a rotate timeline was
+    lost): every Spine bone has its own name and every keyed bone its timeline."""
+    Image.new("RGB", (300, 150), (200, 120, 40)).save(tmp_path / "img.png")
+    left = [[20, 20], [120, 20], [120, 120], [20, 120]]
+    right = [[160, 20], [260, 20], [260, 120], [160, 120]]
+
+    def keys(bone, angle):
+        return [{"channel": "bone", "bone": bone, "frame": 0, "value": 0},
+                {"channel": "bone", "bone": bone, "frame": 2, "value": angle}]
+    doc = {"version": 2, "image": "img.png", "mesh": {"max_area": 200},
+           "animation": {"fps": 24, "frames": 3}, "objects": [
+               {"contour": left, "handles": [], "keys": keys("object-2/x", 30),
+                "bones": [{"name": "x", "head": [30, 70], "tail": [60, 70]},
+                          {"name": "object-2/x", "parent": "x", "head": [60, 70],
+                           "tail": [100, 70]}]},
+               {"contour": right, "handles": [], "keys": keys("x", -30),
+                "bones": [{"name": "x", "head": [170, 70], "tail": [250, 70]}]}]}
+    (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
+    code, err = run_cli("animate", tmp_path / "p.ebd.json", "-o", tmp_path / "o.spine.json")
+    assert code == 0, err
+    out = json.loads((tmp_path / "o.spine.json").read_text())
+    names = [b["name"] for b in out["bones"]]
+    assert len(set(names)) == len(names) == 4, names
+    parents = {b["name"]: b.get("parent") for b in out["bones"]}
+    assert parents["object-2/x"] == "object-1/x" and parents["object-2/x-2"] == "root"
+    turns = {name: track["rotate"][-1]["value"]
+             for name, track in out["animations"]["animation"]["bones"].items()}
+    assert turns == {"object-1/x": 0, "object-2/x": pytest.approx(30),
+                     "object-2/x-2": pytest.approx(-30)}

@@ -31,14 +31,29 @@ ANGLE_DECIMALS, TIME_DECIMALS = 6, 9
 
 
 def bone_names(rigs: Mapping[str, ObjectAnimation]) -> dict[tuple[str, str], str]:
-    """The Spine name of each (object, bone): the bone's own where no other object has a
-    bone of that name, else ``OBJECT/BONE``."""
+    """The Spine name of each (object, bone), unique in the skeleton: the bone's own where
+    no other object has a bone of that name, else ``OBJECT/BONE``, with ``-2``, ``-3``...
+    where a bone's own name is that already."""
     counts: dict[str, int] = {}
     for rig in rigs.values():
         for b in rig.bones:
             counts[b.name] = counts.get(b.name, 0) + 1
-    return {(obj, b.name): b.name if counts[b.name] == 1 and b.name != "root" else
-            f"{obj}/{b.name}" for obj, rig in rigs.items() for b in rig.bones}
+    own = {(obj, b.name): b.name for obj, rig in rigs.items() for b in rig.bones
+           if counts[b.name] == 1 and b.name != "root"}
+    used = {"root", *own.values()}
+    names = {}
+    for obj, rig in rigs.items():
+        for b in rig.bones:
+            name = own.get((obj, b.name))
+            if name is None:
+                base = name = f"{obj}/{b.name}"
+                n = 1
+                while name in used:
+                    n += 1
+                    name = f"{base}-{n}"
+                used.add(name)
+            names[(obj, b.name)] = name
+    return names
 
 
 def _up(point, height: float) -> np.ndarray:
