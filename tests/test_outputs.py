@@ -337,3 +337,28 @@ def test_a_zombie_writer_is_dead_and_its_leftovers_go(tmp_path):
         assert not any(p.exists() for p in left) and mine.exists()
     finally:
         child.wait()
+
+
+@pytest.mark.parametrize("length", [229, 236, 251])
+def test_names_up_to_the_systems_limit_are_written_and_their_leftovers_go(tmp_path, length):
+    """A name of up to 255 bytes is written (the temporary name beside it had made 230 or
+    more a "File name too long"); a killed writer's temporary file of that name is
+    removed at the next write, and a leftover of another name is kept."""
+    from ebd.io import files
+
+    src = ROOT / "assets" / "rocket-bend.ebd.json"
+    doc = json.loads(src.read_text())
+    doc["image"] = str(ROOT / "assets" / "rocket.jpg")
+    (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
+    out = tmp_path / ("é" * ((length - 4) // 2) + "a" * ((length - 4) % 2) + ".png")
+    assert len(os.fsencode(out.name)) == length
+    tmp = files.temp_path(out)
+    assert len(os.fsencode(tmp.name)) <= 255
+    dead = tmp.with_name(tmp.name.replace(f"-{os.getpid()}-", "-999999999-"))
+    tmp.rename(dead)
+    other = tmp_path / ".other.png.ebd-999999999-abc.part"
+    other.write_bytes(b"")
+    code, err = run_cli("deform", tmp_path / "p.ebd.json", "-o", out, "--allow-outside")
+    assert code == 0, err
+    assert Image.open(out).size == Image.open(ROOT / "assets" / "rocket.jpg").size
+    assert not dead.exists() and other.exists()

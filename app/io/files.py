@@ -8,6 +8,7 @@ process left behind.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -150,10 +151,25 @@ def write_error(path: str | os.PathLike, exc: OSError) -> WriteError:
                       exc.errno)
 
 
+#: The longest target name a temporary name holds whole, in bytes: with the dot, the
+#: ``.ebd-PID-`` part, mkstemp's 8 characters and :data:`TEMP_SUFFIX`, the temporary
+#: name stays within the 255 bytes a file name can have.
+_TEMP_STEM_MAX = 220
+
+
+def _temp_stem(name: str) -> str:
+    """The target's name as its temporary names hold it: itself, or where it is longer
+    than :data:`_TEMP_STEM_MAX` bytes, its first 200 bytes and a hash of the whole."""
+    raw = os.fsencode(name)
+    if len(raw) <= _TEMP_STEM_MAX:
+        return name
+    return os.fsdecode(raw[:200]) + "~" + hashlib.sha256(raw).hexdigest()[:12]
+
+
 def temp_path(path: Path, folder: bool = False) -> Path:
     """A new private temporary file (or folder) beside ``path``, named after it and this
     process."""
-    prefix = f".{path.name}.ebd-{os.getpid()}-"
+    prefix = f".{_temp_stem(path.name)}.ebd-{os.getpid()}-"
     if folder:
         return Path(tempfile.mkdtemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=path.parent))
     fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=path.parent)
@@ -190,7 +206,7 @@ _TEMP_NAME = r"\.(?P<name>.+)\.ebd-(?P<pid>\d+)-[a-z0-9_]+" + re.escape(TEMP_SUF
 def remove_leftovers(path: Path) -> None:
     """Remove the temporary files and folders of ``path`` that a killed writer left beside
     it (those of live processes are kept). A folder loses only its plain files."""
-    _remove_dead(path.parent, re.escape(path.name))
+    _remove_dead(path.parent, re.escape(_temp_stem(path.name)))
 
 
 def remove_folder_leftovers(folder: Path) -> None:
