@@ -232,6 +232,20 @@ def test_the_lock_refuses_in_process_too(tmp_path):
         pass
 
 
+def test_an_output_folder_through_a_symlink(tmp_path):
+    """OUTDIR a symlink to a folder is that folder; a symlink to nothing is one line that
+    says so (it was "cannot make ...: File exists"), and nothing is made through it."""
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with outdir_lock(str(tmp_path / "link")):
+        assert (tmp_path / "real" / LOCK_FILE).is_file()
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(UserError, match="dangling: it is a symlink to nothing .*nowhere"):
+        with outdir_lock(str(tmp_path / "dangling")):
+            pass
+    assert not (tmp_path / "nowhere").exists()
+
+
 @pytest.mark.parametrize("suffix", [".csv", ".jsonl"])
 def test_names_that_are_not_utf8_are_written_with_surrogateescape(tmp_path, threads, suffix):
     """7 images, one of them named by bytes that are not UTF-8: the batch completes, and
