@@ -527,7 +527,8 @@ def test_mesh_exports_refuse_picture_options_and_oversized_animations(tmp_path):
     one_line_error(*run_cli("animate", big, "-o", tmp_path / "big.glb", "--allow-outside"),
                    "10000 frames", "cap")
     one_line_error(*run_cli("deform", project, "-o", tmp_path / "a.obj",
-                            "--allow-outside"), "unknown image type")
+                            "--allow-outside"), "unknown output type .obj",
+                   ".png, .ora, .glb, .gltf, .spine.json)")
     assert sorted(os.listdir(tmp_path)) == ["big.ebd.json", "sway.ebd.json"]
 
 

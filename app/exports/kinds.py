@@ -22,6 +22,9 @@ MESH = "mesh"
 MESH_JSON = "mesh-json"
 #: An animation's frames: an animated GIF, an MP4, or a folder of PNG frames.
 GIF, MP4, FRAMES = "gif", "mp4", "png"
+#: The names that give each kind of still output.
+SUFFIXES = {PICTURE: tuple(sorted(IMAGE_FORMATS)), LAYERED: (".ora",),
+            MESH: (".glb", ".gltf", ".spine.json"), MESH_JSON: (".json",)}
 
 
 def output_kind(path: str | os.PathLike, takes: tuple[str, ...]) -> str:
@@ -48,6 +51,10 @@ def output_kind(path: str | os.PathLike, takes: tuple[str, ...]) -> str:
     if PICTURE in takes:
         if os.path.isdir(name):
             raise UserError(f"cannot write {name}: it is a folder")
-        image_format(name)  # refuses an unknown type, naming the picture types
+        if takes == (PICTURE,):
+            image_format(name)  # refuses an unknown type, naming the picture types
+        names = [n for kind in takes for n in SUFFIXES.get(kind, ())]
+        raise UserError(f"cannot write {name}: unknown output type {suffix or '(none)'} "
+                        f"(use {', '.join(names)})")
     raise UserError(f"cannot write {name}: not an output of this kind here (use "
                     f"{', '.join(takes)})")
