@@ -109,6 +109,19 @@ def test_a_parent_in_another_object_is_refused(tmp_path):
                    "'a' is not a bone of the same object")
 
 
+@pytest.mark.parametrize("contour, words", [
+    ([[1, 1], [2, 2]], "the contour has 2 points; at least 3 are needed"),
+    ([[20, 20], [120, 120], [120, 20], [20, 120]], "the contour intersects itself")])
+def test_a_broken_outline_with_bones_is_named_before_its_bones(tmp_path, contour, words):
+    """A bone in an outline that is no polygon: the outline's fault (the bone had been
+    blamed, or shapely's "A linearring requires at least 4 coordinates" shown)."""
+    limb_project(tmp_path)  # the image
+    path = tmp_path / "bad.ebd.json"
+    path.write_text(json.dumps({"image": "limb.png", "contour": contour, "bones": [
+        {"name": "a", "head": [40, 70], "tail": [100, 70]}]}))
+    one_line_error(*run_cli("deform", path, "-o", tmp_path / "out.png"), words)
+
+
 def test_a_bone_outside_an_alpha_traced_object_is_refused(tmp_path):
     img = np.zeros((100, 100, 4), np.uint8)
     img[30:70, 30:70] = (200, 50, 50, 255)

@@ -39,7 +39,12 @@ from ebd.project.timeline import (
 )
 from ebd.solver.animation import Keyframe
 from ebd.solver.limits import MAX_ANGLE, MAX_CONTOUR_POINTS, MAX_HANDLES, MAX_HOLES, MAX_OBJECTS
-from ebd.solver.trimesh import ContourError, check_handle_points
+from ebd.solver.trimesh import (
+    ContourError,
+    check_handle_points,
+    validate_contour,
+    validate_holes,
+)
 
 Point = tuple[float, float]
 #: A contour that is traced from the image's alpha channel when the image is loaded.
@@ -349,12 +354,17 @@ def check_bones_inside(obj: SceneObject) -> None:
     that hold the mesh are checked as handles are)."""
     if not obj.bones:
         return
+    try:  # the outline's own faults first: a bone cannot lie inside a broken outline
+        validate_holes(obj.holes, validate_contour(obj.contour))
+    except ContourError as exc:
+        raise UserError(str(exc)) from None
+    contour = np.asarray(obj.contour, dtype=np.float64)
+    holes = tuple(np.asarray(h, float) for h in obj.holes)
     rest, owners = obj.bone_points()
     for i, bone in enumerate(obj.bones):
         mine = rest[[k for k, o in enumerate(owners) if o == i]]
         try:
-            check_handle_points(mine, np.asarray(obj.contour, dtype=np.float64),
-                                holes=tuple(np.asarray(h, float) for h in obj.holes))
+            check_handle_points(mine, contour, holes=holes)
         except ContourError:
             raise UserError(f"bone {bone.name!r} lies outside its object") from None
 
