@@ -16,6 +16,7 @@ from PySide6.QtGui import QHelpEvent, QKeyEvent, QMouseEvent
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QToolTip
 
+from ebd.editor.tools import shown_targets
 from ebd.project.bones import end_point, forward, rotate
 from ebd.project.channels import BONE, HANDLE, PIN
 from ebd.project.easing import EASINGS, Easing
@@ -372,7 +373,8 @@ def test_auto_key_keys_a_moved_handle_at_the_current_frame(editor, qtbot, tmp_pa
     w.set_tool("handles")
     w.timeline.set_frame(6)
     w.rig.auto_key_action.setChecked(True)
-    drag(w.canvas, [(200, 80), (205, 85), (210, 90)])
+    at = shown_targets(w)[0]  # where the handle is drawn: its vertex, beside its point
+    drag(w.canvas, [at, at + (5, 5), at + (10, 10)])
     o = w.doc.state.objects[0]
     assert [(k.channel, k.frame) for k in o.keys] == [((HANDLE, 0), 6)]
     assert np.allclose(o.keys[0].value, (210, 90), atol=1e-6)
@@ -380,7 +382,9 @@ def test_auto_key_keys_a_moved_handle_at_the_current_frame(editor, qtbot, tmp_pa
     # the whole pose copied, and pasted at frame 12 over another: keyed there too
     w.rig.copy_pose_button.click()
     w.timeline.set_frame(12)
-    drag(w.canvas, [(210, 90), (190, 70)])
+    at = shown_targets(w)[0]
+    drag(w.canvas, [at, at - (20, 20)])
+    assert np.allclose(w.doc.state.targets, [(190, 70)], atol=1e-6)
     w.rig.paste_pose_button.click()
     assert np.allclose(w.doc.state.targets, [(210, 90)], atol=1e-6)
     assert [k.frame for k in w.doc.state.objects[0].keys] == [6, 12]
@@ -392,8 +396,10 @@ def test_auto_key_keys_a_moved_handle_at_the_current_frame(editor, qtbot, tmp_pa
     w.doc.undo_stack.undo()  # the move and its key: one step
     assert w.doc.state.objects[0].keys == () and w.doc.state.targets == [(200.0, 80.0)]
     w.rig.auto_key_action.setChecked(False)
-    drag(w.canvas, [(200, 80), (210, 90)])
+    at = shown_targets(w)[0]
+    drag(w.canvas, [at, at + (10, 10)])
     assert w.doc.state.objects[0].keys == ()
+    assert np.allclose(w.doc.state.targets, [(210, 90)], atol=1e-6)
 
 
 def test_loop_and_ping_pong_over_a_range(editor):
@@ -563,3 +569,28 @@ def test_the_bones_tool_shows_the_handles_dimmed(editor, qtbot, tmp_path):
     drawn = [p for p, c, mode, _ in w.tools["handles"].overlays()
              if mode == moderngl.POINTS and len(p) == 1]
     assert np.array_equal(points[0][0], drawn[-1])
+
+
+def test_a_pasted_pose_is_keyed_whole_with_auto_key(editor, qtbot, tmp_path):
+    """With Auto-Key on, Paste Pose keys every handle and bone of the pose at the frame,
+    those already there too (only changed channels had been keyed), in one step, and says
+    so; with it off it poses without keys and says that."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    qtbot.waitUntil(lambda: w.mesh is not None)
+    w.timeline.set_frame(10)
+    w.rig.copy_pose_button.click()
+    w.timeline.set_frame(15)  # the handle holds frame 10's value; the bone does not
+    w.rig.auto_key_action.setChecked(True)
+    steps = w.doc.undo_stack.count()
+    w.rig.paste_pose_button.click()
+    o = w.doc.state.objects[0]
+    assert {k.channel for k in o.keys if k.frame == 15} == {(HANDLE, 0), (BONE, "arm")}
+    assert w.doc.undo_stack.count() == steps + 1
+    assert w.statusBar().currentMessage() == "Pasted the pose, keyed at frame 15"
+    w.doc.undo_stack.undo()
+    assert not any(k.frame == 15 for k in w.doc.state.objects[0].keys)
+    w.rig.auto_key_action.setChecked(False)
+    w.rig.paste_pose_button.click()
+    assert not any(k.frame == 15 for k in w.doc.state.objects[0].keys)
+    assert w.statusBar().currentMessage() == "Pasted the pose (Auto-Key is off: not keyed)"

@@ -13,9 +13,10 @@ from PIL import Image
 import ebd.jobs.deforming
 import ebd.render.platform
 from ebd.editor.settings import parse_backdrop
+from ebd.editor.tools import shown_targets
 
 from .conftest import ROOT, run_cli
-from .test_editor import dialogs, editor, frame_array  # noqa: F401 - fixtures
+from .test_editor import dialogs, editor, frame_array, mouse  # noqa: F401 - fixtures
 from .test_openraster import assert_close, composite, read_ora
 
 CUTOUT = ROOT / "assets" / "rocket-cutout.png"  # 110x320, a rocket over transparency
@@ -298,3 +299,37 @@ def test_the_canvas_shows_the_checkerboard_where_a_cut_out_was(editor, qtbot,  #
     canvas.set_transparency((255, 0, 0))  # a backdrop colour instead
     colours = shown()[at[:, 1], at[:, 0]]
     assert (np.abs(colours - [255, 0, 0]) <= 2).all()
+
+
+def test_a_handle_on_a_cut_outs_rim_is_taken_where_it_is_drawn(editor, qtbot, tmp_path):
+    """On the cut-out's rim a handle is held by the mesh vertex beside its point, and is
+    drawn there, 5 px from its point: a press on the drawn handle drags it (it had
+    started a rubber band), and a band around it selects it."""
+    w = editor
+    rim = [55.0, 45.0]
+    shutil.copy(CUTOUT, tmp_path / "rocket-cutout.png")
+    (tmp_path / "rim.ebd.json").write_text(json.dumps({  # the editor's default mesh
+        "image": "rocket-cutout.png", "contour": "alpha",
+        "handles": [{"rest": p, "target": p} for p in (FOOT[0], rim)]}))
+    assert w.open_path(str(tmp_path / "rim.ebd.json"))
+    assert w.wait_converged(background=True)
+    w.set_tool("handles")
+    w.canvas.zoom_by(3.0)
+    drawn = shown_targets(w)[1]
+    assert np.linalg.norm(drawn - rim) * w.canvas.zoom > 8  # outside the pick radius of rim
+    steps = w.doc.undo_stack.count()
+    mouse(w.canvas, "press", drawn)
+    for t in np.linspace(0, 1, 5)[1:]:
+        mouse(w.canvas, "move", drawn + t * np.array([20.0, 10.0]))
+    mouse(w.canvas, "release", drawn + [20.0, 10.0])
+    assert np.allclose(w.doc.state.targets[1], np.add(rim, [20.0, 10.0]))
+    assert w.doc.undo_stack.count() == steps + 1
+    w.doc.undo_stack.undo()
+    assert w.wait_converged(background=True)
+    tool = w.tools["handles"]
+    tool.selected = set()
+    drawn = shown_targets(w)[1]
+    mouse(w.canvas, "press", drawn - [6.0, 6.0])  # a band around the drawn handle alone
+    mouse(w.canvas, "move", drawn + [1.0, 1.0])
+    mouse(w.canvas, "release", drawn + [1.0, 1.0])
+    assert tool.selected == {1}

@@ -323,12 +323,19 @@ class RigController:
             return
         before = self.doc.snapshot()
         s = self.doc.state
+        obj, keyed = s.objects[s.active], self.auto_key_action.isChecked()
         try:
-            keying.paste_pose(s.objects[s.active], self.pose_clip)
+            keying.paste_pose(obj, self.pose_clip)
+            if keyed:  # the whole pose, as Spine keys it: unchanged channels too
+                keying.set_keys(obj, keying.pose_channels(obj, self.pose_clip), self.frame,
+                                s.interpolation, s.n_frames)
         except keying.EditError as exc:
+            self.doc.set_state(before)
             self.w.note(str(exc))
             return
-        self.doc.commit_pose(before, "Paste pose")
+        self.doc.commit(before, "Paste pose")
+        self.w.note(f"Pasted the pose, keyed at frame {self.frame}" if keyed else
+                    "Pasted the pose (Auto-Key is off: not keyed)")
 
     def auto_key(self, before: EditState) -> None:
         """With auto-key on, key at the current frame what the edit from ``before`` moved."""

@@ -301,7 +301,8 @@ class HandleTool(Tool):
         self._start_targets: list | None = None
         self._band: tuple[np.ndarray, np.ndarray] | None = None
         self._repin: int | None = None  # the handle a Ctrl-drag moves over the shape
-        self._turn: tuple[int, float, float] | None = None  # handle, its angle, the mouse's
+        #: the handle a drag turns, its angle, the mouse's angle and the centre of both
+        self._turn: tuple[int, float, float, np.ndarray] | None = None
         self._ring_press: np.ndarray | None = None  # a press on the ring not yet turned
         self._over_ring = False  # the mouse rests on the ring
         self._before = None
@@ -320,23 +321,28 @@ class HandleTool(Tool):
                 listener(indices)
 
     def handle_at(self, p) -> int | None:
-        return pick(self.doc.state.targets, p, self.canvas.pick_radius())
+        """The handle drawn under ``p`` (where the shown picture has it: a handle held by a
+        mesh vertex beside its point is drawn, and taken, at that vertex)."""
+        return pick(shown_targets(self.editor), p, self.canvas.pick_radius())
 
     def ring_at(self, p) -> int | None:
         """The handle whose rotation ring lies under ``p`` (the one selected handle's)."""
         if len(self.selected) != 1:
             return None
         i = next(iter(self.selected))
-        if i >= len(self.doc.state.targets):
+        shown = shown_targets(self.editor)
+        if i >= len(shown):
             return None
-        gap = np.linalg.norm(np.subtract(p, self.doc.state.targets[i])) * self.canvas.zoom
+        gap = np.linalg.norm(np.subtract(p, shown[i])) * self.canvas.zoom
         return i if abs(gap - self.RING) <= self.RING_GRIP else None
 
     def _start_turn(self, i: int, p) -> None:
-        """Turn handle ``i`` with the mouse, from its angle and the press at ``p``."""
+        """Turn handle ``i`` with the mouse, from its angle and the press at ``p``, around
+        the handle as drawn."""
         self.selected = {i}
         start = self.doc.state.angles[i] or 0.0
-        self._turn = (i, start, screen_angle(np.asarray(self.doc.state.targets[i]), p))
+        centre = shown_targets(self.editor)[i]
+        self._turn = (i, start, screen_angle(centre, p), centre)
 
     def press(self, p, event) -> None:
         if event.button() != Qt.LeftButton:
@@ -386,13 +392,13 @@ class HandleTool(Tool):
 
     def move(self, p, event) -> None:
         if self._turn is not None:
-            i, angle, last = self._turn
+            i, angle, last, centre = self._turn
             s = self.doc.state
-            now = screen_angle(np.asarray(s.targets[i]), p)
+            now = screen_angle(centre, p)
             if now != last:
                 self._ring_press = None  # a turn, not a click
             angle += (now - last + 180.0) % 360.0 - 180.0  # round and round: whole turns add
-            self._turn = (i, angle, now)
+            self._turn = (i, angle, now, centre)
             s.set_angle(i, round(angle, 1))
             self.editor.sync()  # the same mesh and handles: new local-step targets
             self.canvas.update()
@@ -438,7 +444,7 @@ class HandleTool(Tool):
             self.doc.commit_pose(self._before,
                                  "Move handle" if n == 1 else f"Move {n} handles")
         elif self._band is not None:
-            self.selected |= band_selection(self.doc.state.targets, *self._band)
+            self.selected |= band_selection(shown_targets(self.editor), *self._band)
             self._band = None
         self.canvas.update()
 

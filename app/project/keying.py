@@ -212,6 +212,13 @@ def paste_pose(obj: ObjectState, pose: Pose) -> None:
     obj.bones = with_angles(obj.bones, pose.angles)
 
 
+def pose_channels(obj: ObjectState, pose: Pose) -> list[Channel]:
+    """The channels a pasted ``pose`` gives the object: every handle, and its bones that
+    the pose names."""
+    return [(HANDLE, i) for i in range(len(obj.targets))] + [
+        (BONE, b.name) for b in obj.bones if b.name in pose.angles]
+
+
 def moved_channels(before: ObjectState, after: ObjectState) -> list[Channel]:
     """The channels an edit moved: handles whose targets changed, pins and bones whose
     angles changed (none when the handles or bones themselves changed, or a pin was fixed
