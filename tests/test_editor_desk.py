@@ -370,6 +370,24 @@ def test_the_small_things(editor, qtbot, tmp_path):
     assert not w.timeline_dock.isHidden()
 
 
+def test_resize_mode_hides_every_animation_dock_and_deform_brings_them_back(editor, tmp_path):
+    """The dope sheet and the curve editor go with the timeline in Resize mode (they had
+    stayed, with Auto-Key and the pose buttons), their View entries off; back in Deform
+    mode each is as the user left it, a closed one closed."""
+    w = editor
+    open_small_coffee_to_resize(w, tmp_path)
+    w.set_mode("deform")
+    w.rig.show_docks()
+    w.rig.curve_dock.close()  # the user closed the curve editor
+    docks = (w.timeline_dock, w.rig.dope_dock, w.rig.curve_dock)
+    assert [d.isHidden() for d in docks] == [False, False, True]
+    w.set_mode("resize")
+    assert all(d.isHidden() and not d.toggleViewAction().isEnabled() for d in docks)
+    w.set_mode("deform")
+    assert [d.isHidden() for d in docks] == [False, False, True]
+    assert all(d.toggleViewAction().isEnabled() for d in docks)
+
+
 class Answer:
     """Answers the next modal message box: ticks its check box (``remember``) and clicks
     the button of ``standard``; records the texts asked."""

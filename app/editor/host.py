@@ -48,7 +48,7 @@ class EditorWindow(Protocol):
     status_time: QLabel
     throttled_status: Any  # show_solve_status, at most a few times a second
     status_mesh: Any  # the mesh's figures (an ElidedLabel)
-    timeline_wanted: bool  # the timeline's visibility in Deform mode, as the user left it
+    animation_wanted: list[bool]  # the animation docks' visibility in Deform mode, as left
     busy: QWidget  # the status bar's busy bar
 
     def statusBar(self) -> QStatusBar: ...  # noqa: N802 (Qt's name)

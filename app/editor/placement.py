@@ -113,26 +113,37 @@ def place(window: EditorWindow) -> None:
         # the parameters a third of a narrow window at most: the canvas keeps the rest
         window.resizeDocks([window.params_dock], [min(PARAMETERS_WIDTH, frame.width() // 3)],
                            Qt.Horizontal)
-    window.timeline_wanted = not window.timeline_dock.isHidden()
+    window.animation_wanted = [not dock.isHidden() for dock in animation_docks(window)]
+
+
+def animation_docks(window: EditorWindow) -> tuple:
+    """The docks that animate handles and bones: the timeline, the dope sheet and the
+    curve editor."""
+    return window.timeline_dock, window.rig.dope_dock, window.rig.curve_dock
 
 
 def remember(window: EditorWindow) -> None:
-    """Keep ``window``'s geometry and docks for the next editor, with the timeline as the
-    user left it (Resize mode hides it only while it lasts)."""
-    if window.doc.mode == "resize" and window.timeline_wanted:
-        window.timeline_dock.show()
+    """Keep ``window``'s geometry and docks for the next editor, with the animation docks
+    as the user left them (Resize mode hides them only while it lasts)."""
+    if window.doc.mode == "resize":
+        for dock, wanted in zip(animation_docks(window), window.animation_wanted):
+            dock.setVisible(wanted)
     remember_window_layout(bytes(window.saveGeometry()), bytes(window.saveState()))
 
 
 def show_mode_docks(window: EditorWindow, mode: str) -> None:
-    """The timeline only in Deform mode (it animates handles), as the user left it
-    there; its View entry is off in Resize mode."""
-    dock, toggle = window.timeline_dock, window.timeline_dock.toggleViewAction()
+    """The animation docks (:func:`animation_docks`) only in Deform mode (they animate
+    handles and bones), as the user left them there; their View entries are off in Resize
+    mode."""
+    docks = animation_docks(window)
+    toggles = [dock.toggleViewAction() for dock in docks]
     if mode == "resize":
-        if toggle.isEnabled():
-            window.timeline_wanted = not dock.isHidden()
-        dock.hide()
-        toggle.setEnabled(False)
+        if toggles[0].isEnabled():
+            window.animation_wanted = [not dock.isHidden() for dock in docks]
+        for dock, toggle in zip(docks, toggles):
+            dock.hide()
+            toggle.setEnabled(False)
     else:
-        toggle.setEnabled(True)
-        dock.setVisible(window.timeline_wanted)
+        for dock, toggle, wanted in zip(docks, toggles, window.animation_wanted):
+            toggle.setEnabled(True)
+            dock.setVisible(wanted)
