@@ -654,6 +654,18 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     assert w.export_animation(mesh_json)
     doc = json.loads(mesh_json.read_text())
     assert len(doc["frames"]) == 8 and len(doc["frames"][0]["vertices"]) == len(w.mesh.rest)
+    # the Export Animation dialog starts at the last one's file (it had gone back to the
+    # project's folder each time)
+    import ebd.editor.exports
+    starts = []
+
+    def save_name(parent, title, start, filters):
+        starts.append(start)
+        return str(tmp_path / "chosen.gif"), "Animated GIF (*.gif)"
+    monkeypatch.setattr(ebd.editor.exports.QFileDialog, "getSaveFileName", save_name)
+    w.exports.export_animation_dialog()
+    w.exports.export_animation_dialog()
+    assert starts == [str(SWAY.parent / "rocket.gif"), str(tmp_path / "chosen.gif")]
 
 
 def test_an_export_that_fails_says_why_and_leaves_nothing(editor, qtbot, tmp_path, dialogs):

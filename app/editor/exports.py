@@ -22,13 +22,29 @@ class ExportsController:
 
     def __init__(self, window: EditorWindow):
         self.w, self.doc, self.session = window, window.doc, window.session
+        #: the last export of each kind ("animation", "image-deform", "image-resize"): its
+        #: document and its path
+        self._last: dict[str, tuple[Path | None, Path]] = {}
+
+    def _start(self, kind: str, name: str) -> str:
+        """Where an export dialog of ``kind`` starts: the document's last export of that
+        kind, else ``name`` in the last export's folder (another document's), else in the
+        document's folder."""
+        document = self.doc.path or self.doc.image_path
+        last = self._last.get(kind)
+        if last is not None and last[1].parent.is_dir():
+            return str(last[1] if last[0] == document else last[1].parent / name)
+        return str(self.w.files.last_dir() / name)
+
+    def _remember(self, kind: str, path: str | Path) -> None:
+        self._last[kind] = (self.doc.path or self.doc.image_path, Path(path))
 
     def export_animation_dialog(self) -> None:
         if self.doc.image is None:
             return
         stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
         path, chosen = QFileDialog.getSaveFileName(
-            self.w, "Export animation", str(self.w.files.last_dir() / f"{stem}.gif"),
+            self.w, "Export animation", self._start("animation", f"{stem}.gif"),
             "Animated GIF (*.gif);;MP4 video (*.mp4);;PNG frames, a folder (*);;"
             "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
             "Spine JSON with its atlas (*.spine.json);;Mesh animation JSON (*.json)")
@@ -36,7 +52,8 @@ class ExportsController:
             return
         if chosen.startswith("PNG frames"):
             path = path.rstrip("/") + "/"
-        self.export_animation(path)
+        if self.export_animation(path):
+            self._remember("animation", path)
 
     def export_animation(self, path: str | Path) -> bool:
         """Export the timeline (every frame solved from its own targets) with a progress dialog."""
@@ -71,12 +88,13 @@ class ExportsController:
             return
         stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
         path, _ = QFileDialog.getSaveFileName(
-            self.w, "Export image", str(self.w.files.last_dir() / f"{stem}-{self.doc.mode}.png"),
+            self.w, "Export image", self._start(f"image-{self.doc.mode}",
+                                                f"{stem}-{self.doc.mode}.png"),
             "PNG (*.png);;JPEG (*.jpg *.jpeg);;OpenRaster, a layer per object (*.ora);;"
             "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
             "Spine JSON with its atlas (*.spine.json);;Mesh JSON (*.json)")
-        if path:
-            self.export(path)
+        if path and self.export(path):
+            self._remember(f"image-{self.doc.mode}", path)
 
     def export(self, path: str | Path) -> bool:
         """Export the settled picture at full resolution (PNG keeps alpha) or its mesh
