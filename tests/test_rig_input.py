@@ -45,6 +45,7 @@ BAD = [
                          "easing": "bezier", "curve": [0.5, 0, 1.5, 1]}],
      "run backwards in time"),
     ("nan head", two_bones({(0, "head"): [math.nan, 150.0]}), (), "nan"),
+    ("surrogate", two_bones({(0, "name"): "up\ud800"}), (), "lone surrogate"),
     ("nan key", TWO, [{"channel": "bone", "bone": "upper", "frame": 0, "value": math.nan}],
      "nan"),
     ("nan curve", TWO, [{"channel": "bone", "bone": "upper", "frame": 0, "value": 1,

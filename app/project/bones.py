@@ -91,6 +91,9 @@ def parse_bones(doc, what: str = "bones") -> tuple[Bone, ...]:
         name = b["name"]
         if not (isinstance(name, str) and 0 < len(name) <= MAX_BONE_NAME):
             raise UserError(f"bone {i + 1}: 'name' must be 1 to {MAX_BONE_NAME} characters")
+        if not _is_unicode(name):  # Spine's JSON and glTF's write it as UTF-8
+            raise UserError(f"bone {i + 1}: 'name' {ascii(name)[:60]} holds a lone "
+                            "surrogate, which is no character")
         parent = b.get("parent")
         if parent is not None and not isinstance(parent, str):
             raise UserError(f"bone {name!r}: 'parent' must be a bone's name")
@@ -106,6 +109,15 @@ def parse_bones(doc, what: str = "bones") -> tuple[Bone, ...]:
                           point(b["tail"], f"bone {name!r} tail"), parent, angle, limits))
     check_bones(bones)
     return tuple(bones)
+
+
+def _is_unicode(text: str) -> bool:
+    """Whether ``text`` is Unicode text: no lone surrogate, which no UTF-8 can hold."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def check_bones(bones: Sequence[Bone]) -> None:
