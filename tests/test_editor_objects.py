@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtCore import Qt
 
+from ebd.editor.tools import shown_targets
 from ebd.project.document import load_project
 
 from .test_editor import click, dialogs, drawn, editor, frame_array, mouse  # noqa: F401 - fixtures
@@ -86,12 +87,13 @@ def two_handles_on_the_red_square(w, qtbot, tmp_path):
 
 def test_an_alt_drag_turns_a_handle(editor, qtbot, tmp_path):
     w = two_handles_on_the_red_square(editor, qtbot, tmp_path)
-    # grab to the right of the handle, then go round to above it: 90 degrees
-    mouse(w.canvas, "press", (50, 100), modifiers=Qt.AltModifier)
+    # grab to the right of the handle as drawn, then go round to above it: 90 degrees
+    x, y = shown_targets(w)[0]
+    mouse(w.canvas, "press", (x, y), modifiers=Qt.AltModifier)
     for a in np.radians(np.linspace(0, 90, 10)):
-        mouse(w.canvas, "move", (50 + 20 * np.cos(a), 100 - 20 * np.sin(a)),
+        mouse(w.canvas, "move", (x + 20 * np.cos(a), y - 20 * np.sin(a)),
               modifiers=Qt.AltModifier)
-    mouse(w.canvas, "release", (50, 80), modifiers=Qt.AltModifier)
+    mouse(w.canvas, "release", (x, y - 20), modifiers=Qt.AltModifier)
     assert w.doc.state.angles[0] == 90.0 and w.doc.undo_stack.undoText() == "Turn handle"
     # the turn is a new setup on the same mesh: the old settled frame stays on screen, and
     # is not the new state's picture (an export waits for that)
@@ -133,7 +135,7 @@ def test_a_click_on_the_ring_that_turns_nothing_adds_a_handle(editor, qtbot, tmp
     w = two_handles_on_the_red_square(editor, qtbot, tmp_path)
     click(w.canvas, (50, 100))
     assert w.tools["handles"].selected == {0}
-    centre = w.doc.state.targets[0]
+    centre = shown_targets(w)[0]  # the ring is drawn round the handle as drawn
     click(w.canvas, ring_point(w, centre, 0.0))
     assert len(w.doc.state.targets) == 3 and w.doc.state.angles[0] is None
     assert w.doc.undo_stack.undoText() == "Add handle"
@@ -153,14 +155,15 @@ def test_the_rotation_ring_and_the_angle_field_turn_a_handle(editor, qtbot, tmp_
     field = w.pins.field
     assert w.tools["handles"].selected == {0} and field.fixed.isEnabled()
     assert not field.fixed.isChecked()
-    centre = w.doc.state.targets[0]
+    target = w.doc.state.targets[0]
+    centre = shown_targets(w)[0]  # the ring is drawn round the handle as drawn
     # grab the ring at 20 degrees, go round by 125 degrees
     mouse(w.canvas, "press", ring_point(w, centre, 20.0))
     for a in np.linspace(20.0, 145.0, 12):
         mouse(w.canvas, "move", ring_point(w, centre, a))
     mouse(w.canvas, "release", ring_point(w, centre, 145.0))
     assert abs(w.doc.state.angles[0] - 125.0) <= 1.0
-    assert w.doc.undo_stack.undoText() == "Turn handle" and w.doc.state.targets[0] == centre
+    assert w.doc.undo_stack.undoText() == "Turn handle" and w.doc.state.targets[0] == target
     assert field.fixed.isChecked() and abs(field.angle.value() - 125.0) <= 1.0
     # the panel's field sets the angle exactly, as one undo step
     field.angle.setValue(-30.0)

@@ -322,8 +322,11 @@ class HandleTool(Tool):
 
     def handle_at(self, p) -> int | None:
         """The handle drawn under ``p`` (where the shown picture has it: a handle held by a
-        mesh vertex beside its point is drawn, and taken, at that vertex)."""
-        return pick(shown_targets(self.editor), p, self.canvas.pick_radius())
+        mesh vertex beside its point is drawn, and taken, at that vertex), else the one
+        whose own point is there."""
+        radius = self.canvas.pick_radius()
+        drawn = pick(shown_targets(self.editor), p, radius)
+        return drawn if drawn is not None else pick(self.doc.state.targets, p, radius)
 
     def ring_at(self, p) -> int | None:
         """The handle whose rotation ring lies under ``p`` (the one selected handle's)."""
