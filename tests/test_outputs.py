@@ -350,7 +350,7 @@ def test_names_up_to_the_systems_limit_are_written_and_their_leftovers_go(tmp_pa
     doc = json.loads(src.read_text())
     doc["image"] = str(ROOT / "assets" / "rocket.jpg")
     (tmp_path / "p.ebd.json").write_text(json.dumps(doc))
-    out = tmp_path / ("é" * ((length - 4) // 2) + "a" * ((length - 4) % 2) + ".png")
+    out = tmp_path / ("a" * ((length - 4) % 2) + "é" * ((length - 4) // 2) + ".png")
     assert len(os.fsencode(out.name)) == length
     tmp = files.temp_path(out)
     assert len(os.fsencode(tmp.name)) <= 255
