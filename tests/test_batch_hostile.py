@@ -283,6 +283,24 @@ def test_a_state_file_nested_too_deep_is_one_line(tmp_path, threads):
     assert json.loads((out / STATE_FILE).read_text())["version"] == 1
 
 
+@pytest.mark.parametrize("content", [b"x" * 30_000, b'"img00.png"\n' + b"\xff" * 30_000])
+def test_a_list_of_outputs_that_is_none_is_one_line(tmp_path, threads, content):
+    """A list of claimed outputs with a line too long for any name: one line naming it
+    and --overwrite (read a line at a time, never whole), which starts the list again;
+    lines that are no name are left out of a list that is one."""
+    _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    (out / OUTPUTS_FILE).write_bytes(content)
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE)
+    one_line_error(code, err, OUTPUTS_FILE, "--overwrite")
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
+    assert code == 0, err
+    assert (out / OUTPUTS_FILE).read_text().splitlines() == ['"img00.png"', '"img01.png"']
+    (out / OUTPUTS_FILE).write_bytes(b'"img00.png"\n{not json\n\xff\xfe\n"img01.png"\n')
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0  # both still ours
+
+
 def test_a_state_file_that_is_a_fifo_is_one_line(tmp_path, threads):
     _images(tmp_path / "in", 1)
     out = tmp_path / "out"

@@ -13,13 +13,14 @@ from typing import Iterator
 
 from ebd.errors import UserError
 from ebd.io.files import atomic_write, check_writable, remove_folder_leftovers, save_json
-from ebd.io.paths import existing_kind, shown
+from ebd.io.paths import PATH_MAX, existing_kind, shown
 from ebd.io.values import parse_json, read_json
 from ebd.jobs import video
 from ebd.jobs.batch.inputs import BatchSettings, Collected
 from ebd.jobs.batch.places import filesystem, inode, is_url, join, local_path, with_article
 from ebd.jobs.batch.results import result_row
 from ebd.jobs.resizing import SizeRule
+from ebd.solver.limits import MAX_BATCH_ITEMS
 
 #: The file in an output folder that records the options its batch ran with, and the
 #: file a running batch holds locked (:func:`outdir_lock`).
@@ -27,6 +28,9 @@ STATE_FILE, LOCK_FILE = ".ebd-batch.json", ".ebd-batch.lock"
 #: The file in an output folder that lists the outputs its batches claimed (their names
 #: in the folder, one JSON string a line): only those are skipped when complete, or redone.
 OUTPUTS_FILE = ".ebd-batch-outputs.jsonl"
+#: The longest line of :data:`OUTPUTS_FILE` (bytes): a name of the longest path, each
+#: byte escaped as ``\uXXXX`` at most, in quotes.
+MAX_CLAIM_LINE = 6 * PATH_MAX + 3
 
 
 @contextlib.contextmanager
@@ -158,7 +162,10 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
     claims_path = join(outdir, OUTPUTS_FILE)
     if is_url(outdir):
         fs, remote = filesystem(claims_path)
-        text = fs.cat_file(remote).decode("utf-8", "replace") if fs.exists(remote) else None
+        listed = fs.exists(remote)
+
+        def opened():
+            return fs.open(remote, "rb")
 
         def exists(item) -> bool:
             return fs.exists(filesystem(item.output)[1])
@@ -167,13 +174,20 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
         if kind not in (None, "file"):
             raise UserError(f"the batch's list of outputs {shown(claims_path)} is "
                             f"{with_article(kind)}: move it away, or choose another folder")
-        text = (Path(local_path(claims_path)).read_text("utf-8", "replace")
-                if kind == "file" else None)
+        listed = kind == "file"
+
+        def opened():
+            return open(local_path(claims_path), "rb")
 
         def exists(item) -> bool:
             return os.path.lexists(local_path(item.output))
-    claimed = _claimed(text)
-    trusted = overwrite or (had_state and text is None)
+    try:
+        claimed = _claimed(opened(), claims_path) if listed else {}
+    except UserError:
+        if not overwrite:
+            raise
+        claimed = {}  # --overwrite redoes the outputs: a list that is none starts again
+    trusted = overwrite or (had_state and not listed)
     kept, added = [], []
     for item in collected.items:
         if item.name not in claimed:
@@ -186,7 +200,7 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
             added.append(item.name)
         kept.append(item)
     collected.items = kept
-    if not added and text is not None:
+    if not added and listed:
         return
     lines = "".join(json.dumps(name) + "\n" for name in [*claimed, *added])
     if is_url(outdir):
@@ -196,17 +210,22 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
                      lambda tmp: Path(tmp).write_text(lines, "utf-8"))
 
 
-def _claimed(text: str | None) -> dict[str, None]:
-    """The names a list of outputs (:data:`OUTPUTS_FILE`) holds, in order; lines that are
-    not a JSON string are left out."""
+def _claimed(file, path: str) -> dict[str, None]:
+    """The names the list of outputs open as ``file`` (binary; :data:`OUTPUTS_FILE`, at
+    ``path``) holds, in order, read a line at a time and bounded: lines that are not a
+    JSON string are left out."""
     names: dict[str, None] = {}
-    for line in (text or "").splitlines():
-        try:
-            name = parse_json(line)
-        except UserError:
-            continue
-        if isinstance(name, str):
-            names[name] = None
+    with file:
+        for raw in iter(lambda: file.readline(MAX_CLAIM_LINE + 1), b""):
+            if len(raw) > MAX_CLAIM_LINE or len(names) >= MAX_BATCH_ITEMS:
+                raise UserError(f"the batch's list of outputs {shown(path)} is not one: "
+                                "move it away, or give --overwrite to redo the outputs")
+            try:
+                name = parse_json(raw.decode("utf-8"))
+            except (UnicodeDecodeError, UserError):
+                continue
+            if isinstance(name, str):
+                names[name] = None
     return names
 
 
