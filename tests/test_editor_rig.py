@@ -18,7 +18,7 @@ from PySide6.QtWidgets import QApplication, QToolTip
 
 from ebd.editor.tools import shown_targets
 from ebd.project.bones import end_point, forward, rotate
-from ebd.project.channels import BONE, HANDLE, PIN
+from ebd.project.channels import BONE, HANDLE, PIN, value_at
 from ebd.project.easing import EASINGS, Easing
 
 from .test_editor import dialogs, editor, mouse  # noqa: F401 - fixtures
@@ -364,6 +364,27 @@ def test_curve_editor_drags_a_bezier_monotone_in_time(editor, qtbot, tmp_path):
     w.doc.undo_stack.undo()
     key = next(k for k in w.doc.state.objects[0].keys if (k.channel, k.frame) == (arm, 0))
     assert key.easing.curve != (x1, y1, x2, y2)
+
+
+def test_curve_editor_draws_a_catmull_rom_key_as_its_span_plays(editor, qtbot, tmp_path):
+    """A Catmull-Rom key's curve is its span's progress as the timeline plays it (the
+    keys around it bend it), not the straight line it had been drawn as."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    w.rig.show_docks()
+    sheet, curves, arm = w.rig.sheet, w.rig.curves, (BONE, "arm")
+    sheet.select({((0, arm), 0)})  # the arm's keys: 0, 20 and 0 degrees at 0, 10 and 20
+    curves.kind.setCurrentIndex(EASINGS.index("catmull-rom"))
+    curves.kind.activated.emit(EASINGS.index("catmull-rom"))
+    o = w.doc.state.objects[0]
+    assert next(k for k in o.keys if (k.channel, k.frame) == (arm, 0)).easing.kind == \
+        "catmull-rom"
+    xs, ys = curves.plot.curve_item.getData()
+    track = [k for k in o.keys if k.channel == arm]
+    played = np.array([value_at(track, f)[0] for f in 10 * np.asarray(xs)])
+    assert np.allclose(ys, played / 20.0, atol=1e-9)
+    assert np.abs(ys - xs).max() > 0.05  # a bend, not the straight line
+    shot(w, tmp_path, "rig-curve-catmull-rom.png")
 
 
 def test_auto_key_keys_a_moved_handle_at_the_current_frame(editor, qtbot, tmp_path):

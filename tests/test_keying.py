@@ -309,3 +309,20 @@ def test_a_frame_shown_past_the_angles_bound_is_saved_as_the_same_turn(tmp_path)
     s.to_project(image, "deform", {}).save(path)
     loaded = load_project(path).objects[0]
     assert loaded.handles[0].angle == 10.0 and loaded.bones[0].angle == 10.0
+
+
+def test_a_catmull_rom_spans_progress_is_the_spline_between_its_keys():
+    """The curve editor draws a Catmull-Rom key as its span plays: the uniform spline
+    through the keys around it (by hand: 0.5 (2 P1 + (P2 - P0) t + ...)), as the share of
+    the way from the key's value to the next along the line between them."""
+    o = rigged()
+    o.keys = tuple(Key((HANDLE, 0), f, (x, 50.0 + x / 10), Easing("catmull-rom"))
+                   for f, x in ((0, 0.0), (10, 10.0), (20, 40.0), (30, 50.0)))
+    t = np.linspace(0, 1, 9)
+    p0, p1, p2, p3 = 0.0, 10.0, 40.0, 50.0
+    x = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t ** 2
+               + (-p0 + 3 * p1 - 3 * p2 + p3) * t ** 3)
+    shape = keying.span_progress(o, ((HANDLE, 0), 10), "linear", t)
+    assert np.allclose(shape, (x - p1) / (p2 - p1), atol=1e-12)
+    assert not np.allclose(shape, t)  # not the straight line it had been drawn as
+    assert keying.span_progress(o, ((HANDLE, 0), 30), "linear", t) is None  # the last key

@@ -17,6 +17,8 @@ from ebd.project.easing import EASINGS, MAX_OVERSHOOT, Easing, bezier_controls, 
 
 #: The Bezier a key gets when it is made one from a step or Catmull-Rom.
 DEFAULT_CURVE = (1 / 3, 0.0, 2 / 3, 1.0)
+#: The times (0..1 of a key's span) the curve is drawn at.
+CURVE_TIMES = np.linspace(0.0, 1.0, 121)
 
 
 def as_bezier(easing: Easing) -> tuple[float, float, float, float]:
@@ -62,13 +64,19 @@ class CurvePlot(pg.PlotWidget):
         self.addItem(self.knobs)
         self.easing = Easing()
         self.handles: list[tuple[float, float]] = []
+        self.span: np.ndarray | None = None  # a Catmull-Rom span's progress at CURVE_TIMES
         self._held: int | None = None
 
-    def show_easing(self, easing: Easing | None) -> None:
+    def show_easing(self, easing: Easing | None, span: np.ndarray | None = None) -> None:
+        """Show ``easing``; a Catmull-Rom key's curve is its ``span`` (its progress at
+        :data:`CURVE_TIMES`, which the keys around it shape), a straight line without."""
         self.easing = easing or Easing()
+        self.span = span if self.easing.kind == "catmull-rom" else None
         curve = self.easing.curve
         self.handles = [] if curve is None else [(curve[0], curve[1]), (curve[2], curve[3])]
         ys = [0.0, 1.0] + [y for _, y in self.handles]  # a drag keeps the range it began in
+        if self.span is not None:
+            ys += [float(self.span.min()), float(self.span.max())]
         self.setYRange(min(ys) - 0.1, max(ys) + 0.1, padding=0.05)
         self._redraw()
 
@@ -80,11 +88,12 @@ class CurvePlot(pg.PlotWidget):
 
     def _redraw(self) -> None:
         easing = self.current()
-        t = np.linspace(0.0, 1.0, 121)
         if easing.kind == "step":
             xs, ys = np.array([0.0, 1.0, 1.0]), np.array([0.0, 0.0, 1.0])
+        elif self.span is not None:
+            xs, ys = CURVE_TIMES, self.span
         else:
-            xs, ys = t, np.array([progress(easing, float(v)) for v in t])
+            xs, ys = CURVE_TIMES, np.array([progress(easing, float(v)) for v in CURVE_TIMES])
         self.curve_item.setData(xs, ys)
         if self.handles:
             (x1, y1), (x2, y2) = self.handles
@@ -152,14 +161,16 @@ class CurveEditor(QWidget):
         self.plot.released.connect(lambda: self.changed.emit(self.plot.current()))
         self.show_key(None, "")
 
-    def show_key(self, easing: Easing | None, text: str) -> None:
-        """Show a key's easing (None: no key selected)."""
+    def show_key(self, easing: Easing | None, text: str, span: np.ndarray | None = None
+                 ) -> None:
+        """Show a key's easing (None: no key selected), a Catmull-Rom one as its ``span``
+        (:meth:`CurvePlot.show_easing`)."""
         self.kind.setEnabled(easing is not None)
         self.plot.setEnabled(easing is not None)
         if easing is not None:
             self.kind.setCurrentText(easing.kind)
         self.info.setText(text or "Select a key in the dope sheet")
-        self.plot.show_easing(easing)
+        self.plot.show_easing(easing, span)
 
     def _kind_chosen(self, index: int) -> None:
         kind = EASINGS[index]

@@ -21,7 +21,7 @@ from PySide6.QtWidgets import (
 )
 
 from ebd.editor.bone_tool import BoneTool
-from ebd.editor.curve_editor import CurveEditor
+from ebd.editor.curve_editor import CURVE_TIMES, CurveEditor
 from ebd.editor.dope_sheet import DopeSheet
 from ebd.editor.host import EditorWindow
 from ebd.project import keying
@@ -210,7 +210,9 @@ class RigController:
         if len(s.objects) > 1:
             name = f"object {picked[0] + 1}, {name}"
         span = f"frame {key[1]} to {after.frame}" if after else f"frame {key[1]} (the last key)"
-        self.curves.show_key(found.easing, f"{name}: {span}")
+        shape = (keying.span_progress(o, key, s.interpolation, CURVE_TIMES)
+                 if found.easing.kind == "catmull-rom" else None)
+        self.curves.show_key(found.easing, f"{name}: {span}", shape)
 
     # --- edits ----------------------------------------------------------------------
     def by_object(self, chosen) -> dict[int, set[keying.KeyId]]:

@@ -17,7 +17,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebd.project.bones import Bone, within_limits
-from ebd.project.channels import BONE, HANDLE, PIN, Channel, Key, legacy_keys
+from ebd.project.channels import (
+    BONE,
+    HANDLE,
+    PIN,
+    Channel,
+    Key,
+    key_values,
+    legacy_keys,
+    tracks,
+    value_at,
+)
 from ebd.project.easing import LINEAR, Easing, legacy_easing
 from ebd.project.objects import ObjectState, as_point
 from ebd.solver.animation import Keyframe
@@ -181,6 +191,27 @@ def next_key(obj: ObjectState, key: KeyId, interpolation: str) -> Key | None:
     later = [k for k in object_keys(obj, interpolation)
              if k.channel == key[0] and k.frame > key[1]]
     return min(later, key=lambda k: k.frame) if later else None
+
+
+def span_progress(obj: ObjectState, key: KeyId, interpolation: str, t: np.ndarray
+                  ) -> np.ndarray | None:
+    """How far the value has gone from ``key``'s to the next key's at the times ``t``
+    (0..1) of their span, as the timeline plays it (a Catmull-Rom span bends with the
+    keys around it): along the line between the two values. None without a next key, or
+    where the two values are one."""
+    after = next_key(obj, key, interpolation)
+    if after is None:
+        return None
+    track = tracks(object_keys(obj, interpolation))[key[0]]
+    values = key_values(track)
+    i = [k.frame for k in track].index(key[1])
+    start, chord = values[i], values[i + 1] - values[i]
+    length = float(chord @ chord)
+    if length == 0.0:
+        return None
+    frames = key[1] + np.asarray(t, float) * (after.frame - key[1])
+    return np.array([float((value_at(track, f, values) - start) @ chord) / length
+                     for f in frames])
 
 
 # --- poses ---------------------------------------------------------------------------
