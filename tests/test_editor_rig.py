@@ -443,6 +443,71 @@ def test_loop_and_ping_pong_over_a_range(editor):
     assert seen == [4, 5, 6, 5, 4, 3, 4, 5]
 
 
+def test_the_playback_range_and_mode_are_kept_with_the_project(editor, tmp_path):
+    """The range and mode set in the timeline are saved as the project's ``playback``
+    and shown again when it is opened or reloaded; a range to the end still runs to the
+    end of a longer timeline, and a new image plays the whole range again."""
+    w, timeline = editor, editor.timeline
+    project = limb_project(tmp_path, keyed=True)
+    assert w.open_path(project)
+    assert "playback" not in json.loads(project.read_text())
+    timeline.range_in.setValue(3)
+    timeline.range_out.setValue(6)
+    timeline.play_mode.setCurrentText("ping-pong")
+    assert w.files.save_to(project)
+    assert json.loads(project.read_text())["playback"] == {"mode": "ping-pong", "in": 3,
+                                                           "out": 6}
+    timeline.range_in.setValue(0)
+    timeline.range_out.setValue(timeline.range_out.maximum())
+    timeline.play_mode.setCurrentText("loop")
+    assert w.open_path(project)
+    assert (timeline.play_range(w.doc.state.n_frames)) == (3, 6, "ping-pong")
+    timeline.range_out.setValue(timeline.range_out.maximum())  # to the end
+    assert w.files.save_to(project)
+    assert json.loads(project.read_text())["playback"] == {"mode": "ping-pong", "in": 3,
+                                                           "out": None}
+    doc = json.loads(project.read_text())
+    doc["animation"]["frames"] = 40
+    doc["playback"] = {"mode": "loop", "in": 2, "out": 9}
+    project.write_text(json.dumps(doc))  # another program's edit, then the reload
+    assert w.files.reload_from_disk()
+    assert timeline.play_range(40) == (2, 9, "loop")
+    w.params.param_changed("n_frames", 6)  # shorter: the range within it
+    assert timeline.play_range(6) == (2, 5, "loop")
+    w.doc.undo_stack.undo()  # and back
+    assert timeline.play_range(40) == (2, 9, "loop")
+    doc["playback"] = {"mode": "loop", "in": 2, "out": None}
+    project.write_text(json.dumps(doc))
+    assert w.open_path(project)
+    assert timeline.play_range(40) == (2, 39, "loop")
+    w.params.param_changed("n_frames", 60)
+    assert timeline.play_range(60) == (2, 59, "loop")
+    w.doc.open_image(tmp_path / "limb.png")
+    assert timeline.play_range(w.doc.state.n_frames) == (0, w.doc.state.n_frames - 1, "loop")
+    assert w.doc.to_project().extra.get("playback") is None
+
+
+def test_a_bad_playback_in_a_project_is_one_line_and_keeps_the_work(editor, dialogs,
+                                                                    tmp_path):
+    w = editor
+    project = limb_project(tmp_path, keyed=True)
+    assert w.open_path(project)
+    kept = w.doc.snapshot()
+    doc = json.loads(project.read_text())
+    bad = tmp_path / "bad.ebd.json"
+    for playback, words in [({"mode": "bounce"}, "unknown playback mode 'bounce'"),
+                            ({"in": 5, "out": 2}, "playback.out must be a whole number from 5"),
+                            ({"in": 999}, "playback.in must be a whole number from 0"),
+                            ({"in": 2.5}, "playback.in must be a whole number"),
+                            ([1, 2], "playback must be an object"),
+                            ({"start": 1}, "unknown field 'start'")]:
+        bad.write_text(json.dumps(dict(doc, playback=playback)))
+        assert not w.open_path(bad)
+        text = dialogs.messages[-1]
+        assert words in text and "bad.ebd.json" in text and len(text.splitlines()) == 1, text
+        assert w.doc.state.same(kept) and w.doc.path == project
+
+
 def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot, tmp_path):
     """The selected bone's limits set in the deformation panel: its angle is brought
     within them and its keys are played within them, a turn and an IK drag stay within

@@ -56,6 +56,8 @@ def build_panels(window: EditorWindow) -> None:
     window.timeline_dock.setWidget(scrolled(window.timeline, sideways=True))
     window.addDockWidget(Qt.BottomDockWidgetArea, window.timeline_dock)
     window.timeline.setting_changed.connect(window.params.param_changed)
+    window.timeline.play_range_changed.connect(
+        lambda play_range: setattr(window.doc, "play_range", play_range))
     window.timeline.export.connect(window.exports.export_animation_dialog)
     window.resizeDocks([dock, window.plot_dock], [600, 150], Qt.Vertical)
 

@@ -18,6 +18,7 @@ from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from ebd.errors import UserError
 from ebd.io.files import load_image
+from ebd.io.paths import shown
 from ebd.io.psd import Pictures, is_psd, layer_names, load_psd
 from ebd.io.values import parse_json
 from ebd.jobs.deforming import load_traced
@@ -29,6 +30,7 @@ from ebd.project.document import (
     load_project,
 )
 from ebd.project.edits import EditState
+from ebd.project.keying import PlayRange, parse_play_range
 
 
 class _Snapshot(QUndoCommand):
@@ -87,6 +89,7 @@ class Document(QObject):
         #: file did not exist)
         self.disk_fingerprint: str | None = None
         self.mode = "deform"
+        self.play_range = PlayRange()  # kept with the project as its playback
         self.state = EditState()
         self.undo_stack = QUndoStack(self)
         self.extra: dict = {}
@@ -176,7 +179,7 @@ class Document(QObject):
             names, pictures = [], Pictures(*load_image(path))
         self._set_image(pictures, path, (), names)
         self.path, self.disk_fingerprint = None, None
-        self.extra = {}
+        self.extra, self.play_range = {}, PlayRange()
         scale = 1.0 if display_scale is None else display_scale(self.size)
         self.state = EditState.for_image(self.size, scale)
         self.undo_stack.clear()
@@ -228,7 +231,9 @@ class Document(QObject):
                 return False
             self._show(project, self.path, self.path, pictures)
         else:
-            state, self.mode, self.extra = EditState.from_project(project, size, self.path)
+            state, mode, extra = EditState.from_project(project, size, self.path)
+            play_range = self._play_range(extra, state, self.path)
+            self.mode, self.extra, self.play_range = mode, extra, play_range
             before, self.state = self.state, state
             self.commit(before, "Reload from disk")
         self.disk_fingerprint = fingerprint
@@ -242,10 +247,11 @@ class Document(QObject):
         rgba = pictures.image
         state, mode, extra = EditState.from_project(project, (rgba.shape[1], rgba.shape[0]),
                                                     source)
+        play_range = self._play_range(extra, state, source)
         image = Path(project.image)
         self._set_image(pictures, image, state.layers(),
                         layer_names(image) if is_psd(image) else [])
-        self.path, self.mode, self.extra = path, mode, extra
+        self.path, self.mode, self.extra, self.play_range = path, mode, extra, play_range
         self.state = state
         self.undo_stack.clear()
         self.opened.emit()
@@ -263,9 +269,22 @@ class Document(QObject):
         self.backdrop, self._layers = pictures.backdrop, layers
         self.image_path = resolved
 
+    @staticmethod
+    def _play_range(extra: dict, state: EditState, path: Path) -> PlayRange:
+        """The ``playback`` of a project file ``path``'s other keys ``extra`` (taken out
+        of them), for ``state``'s timeline."""
+        try:
+            return parse_play_range(extra.pop("playback", None), state.n_frames)
+        except UserError as exc:
+            raise UserError(f"project {shown(path)}: {exc}") from None
+
     def to_project(self) -> Project:
         """The document as a project (image path absolute; made relative on save)."""
-        return self.state.to_project(self.image_path, self.mode, self.extra)
+        extra = dict(self.extra)
+        playback = self.play_range.to_json(self.state.n_frames)
+        if playback is not None:
+            extra["playback"] = playback
+        return self.state.to_project(self.image_path, self.mode, extra)
 
     def save(self, path: str | Path) -> None:
         """Write the project atomically, keep the fingerprint of what was written, and mark

@@ -18,7 +18,7 @@ from PySide6.QtWidgets import (
 from superqt.utils import signals_blocked
 
 from ebd import defaults
-from ebd.project.keying import PLAY_MODES, next_play_frame
+from ebd.project.keying import PLAY_MODES, PlayRange, next_play_frame
 from ebd.solver.animation import INTERPOLATIONS
 
 #: The interpolation box's tooltips: while it eases whole-pose keyframes, and once every
@@ -151,6 +151,8 @@ class TimelinePanel(QWidget):
     set_key = Signal()
     delete_key = Signal()
     setting_changed = Signal(str, object)  # fps, n_frames, interpolation
+    #: the playback's mode or range, changed by the user (a :class:`PlayRange`)
+    play_range_changed = Signal(object)
     export = Signal()
 
     def __init__(self, parent=None):
@@ -168,6 +170,7 @@ class TimelinePanel(QWidget):
         self.range_out.setRange(0, defaults.FRAMES - 1)
         self.range_out.setValue(defaults.FRAMES - 1)
         self._step = 1  # playing forward or (ping-pong) back
+        self._play_range = PlayRange()  # the document's, as last shown or edited
         self.frame = QSpinBox()
         self.frame.setPrefix("frame ")
         self.key_button = QPushButton("Set keyframe")
@@ -210,6 +213,9 @@ class TimelinePanel(QWidget):
         self.length.valueChanged.connect(lambda v: self.setting_changed.emit("n_frames", int(v)))
         self.interp.currentTextChanged.connect(
             lambda v: self.setting_changed.emit("interpolation", v))
+        self.play_mode.currentTextChanged.connect(self._play_range_edited)
+        self.range_in.valueChanged.connect(self._play_range_edited)
+        self.range_out.valueChanged.connect(self._play_range_edited)
 
     def set_frame(self, f: int) -> None:
         """Move the playhead (scrub)."""
@@ -220,18 +226,36 @@ class TimelinePanel(QWidget):
         self.bar.update()
         self.frame_changed.emit(f)
 
-    def start_over(self) -> None:
-        """A new document's timeline: paused, at frame 0, playing over the whole range;
-        nothing emitted (the document's own pose stays as it was opened)."""
-        with signals_blocked(self.play, self.frame, self.range_in, self.range_out):
+    def start_over(self, play_range: PlayRange, n_frames: int) -> None:
+        """A new document's timeline of ``n_frames``: paused, at frame 0, playing by its
+        ``play_range``; nothing emitted (the document's own pose stays as it was
+        opened)."""
+        with signals_blocked(self.play, self.frame):
             self.play.setChecked(False)
             self._play(False)
             self.frame.setValue(0)
-            self.range_in.setValue(0)
-            self.range_out.setValue(self.range_out.maximum())
+        self.show_play_range(play_range, n_frames)
         self._step = 1
         self.bar.frame = 0
         self.bar.update()
+
+    def show_play_range(self, play_range: PlayRange, n_frames: int) -> None:
+        """Show the document's ``play_range`` in a timeline of ``n_frames``, emitting
+        nothing."""
+        self._play_range = play_range
+        first, last = play_range.bounds(n_frames)
+        with signals_blocked(self.play_mode, self.range_in, self.range_out):
+            self.play_mode.setCurrentText(play_range.mode)
+            for box in (self.range_in, self.range_out):
+                box.setRange(0, n_frames - 1)
+            self.range_in.setValue(first)
+            self.range_out.setValue(last)
+
+    def _play_range_edited(self, *_) -> None:
+        first, last = sorted((self.range_in.value(), self.range_out.value()))
+        self._play_range = PlayRange(self.play_mode.currentText(), first,
+                                     None if last == self.range_out.maximum() else last)
+        self.play_range_changed.emit(self._play_range)
 
     def _play(self, on: bool) -> None:
         self.play.setText("Pause" if on else "Play")
@@ -272,11 +296,7 @@ class TimelinePanel(QWidget):
             self.length.setValue(s.n_frames)
             self.interp.setCurrentText(s.interpolation)
             self.frame.setRange(0, s.n_frames - 1)
-            whole = self.range_out.value() == self.range_out.maximum()
-            self.range_in.setRange(0, s.n_frames - 1)
-            self.range_out.setRange(0, s.n_frames - 1)
-            if whole:  # the range ran to the end: it still does
-                self.range_out.setValue(s.n_frames - 1)
+        self.show_play_range(self._play_range, s.n_frames)  # within the new length
         self.bar.n_frames = s.n_frames
         self.bar.keys = keys
         self.bar.frame = min(self.bar.frame, s.n_frames - 1)

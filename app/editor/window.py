@@ -275,7 +275,7 @@ class MainWindow(QMainWindow):
         """A new document: nothing of the last one's session carried over (its playback,
         frame or Auto-Key)."""
         self.playback.stop()
-        self.timeline.start_over()
+        self.timeline.start_over(self.doc.play_range, self.doc.state.n_frames)
         self.rig.start_over()
 
     def _image_changed(self) -> None:

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ebd.errors import UserError
+from ebd.io.values import whole
 from ebd.project.bones import Bone, within_limits
 from ebd.project.channels import (
     BONE,
@@ -319,6 +321,52 @@ def still_angle(angle: float) -> float:
 
 
 # --- playback ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlayRange:
+    """How the editor plays: ``mode`` (:data:`PLAY_MODES`) over the frames ``first`` to
+    ``last`` (None: to the end, however long the timeline becomes). A project keeps it
+    as its ``playback`` (:meth:`to_json`, :func:`parse_play_range`)."""
+
+    mode: str = PLAY_MODES[0]
+    first: int = 0
+    last: int | None = None
+
+    def bounds(self, n_frames: int) -> tuple[int, int]:
+        """The first and last frames played within a timeline of ``n_frames``."""
+        last = n_frames - 1 if self.last is None else min(self.last, n_frames - 1)
+        return min(self.first, last), last
+
+    def to_json(self, n_frames: int) -> dict | None:
+        """The project's ``playback`` for a timeline of ``n_frames`` (None: the default,
+        which a project leaves out)."""
+        first, last = self.bounds(n_frames)
+        if (self.mode, first, last) == (PLAY_MODES[0], 0, n_frames - 1):
+            return None
+        return {"mode": self.mode, "in": first,
+                "out": None if self.last is None or last == n_frames - 1 else last}
+
+
+def parse_play_range(doc, n_frames: int) -> PlayRange:
+    """A project's ``playback`` (None: the default) for a timeline of ``n_frames``; a
+    UserError names what is wrong."""
+    if doc is None:
+        return PlayRange()
+    if not isinstance(doc, dict):
+        raise UserError("playback must be an object with mode, in and out")
+    unknown = sorted(set(doc) - {"mode", "in", "out"}, key=str)
+    if unknown:
+        raise UserError(f"playback has an unknown field {unknown[0]!r} (it has mode, in "
+                        "and out)")
+    mode = doc.get("mode", PLAY_MODES[0])
+    if mode not in PLAY_MODES:
+        raise UserError(f"unknown playback mode {mode!r} (choose from "
+                        f"{', '.join(PLAY_MODES)})")
+    first = whole(doc.get("in"), "playback.in", 0, n_frames - 1, 0)
+    last = None if doc.get("out") is None else whole(doc["out"], "playback.out", first,
+                                                      n_frames - 1)
+    return PlayRange(mode, first, None if last == n_frames - 1 else last)
+
+
 def next_play_frame(frame: int, step: int, first: int, last: int, mode: str
                     ) -> tuple[int, int]:
     """The frame after ``frame`` playing over ``first..last`` by ``step`` (+1 or -1), and
