@@ -179,3 +179,15 @@ def test_two_inputs_written_to_one_file_through_a_symlink_inside_outdir(tmp_path
                                     SizeRule(width=40))
     assert len(collected.items) == 1
     assert len(collected.refused) == 1 and "too" in collected.refused[0]["error"]
+
+
+def test_an_unknown_animation_output_names_every_type_the_export_writes(tmp_path):
+    """The editor's animation export takes MESH.json too: an unknown type names it with
+    the frames' and meshes' types (the frames' own message had left it out)."""
+    from ebd.exports.kinds import FRAMES, GIF, MESH, MESH_JSON, MP4, output_kind
+
+    for takes, words in [((MESH, MESH_JSON, GIF, MP4, FRAMES), ".spine.json or .json"),
+                         ((MESH, GIF, MP4, FRAMES), ".gltf or .spine.json file")]:
+        with pytest.raises(UserError) as caught:
+            output_kind(tmp_path / "x.txt", takes)
+        assert words in str(caught.value) and str(tmp_path / "x.txt") in str(caught.value)

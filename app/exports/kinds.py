@@ -45,7 +45,14 @@ def output_kind(path: str | os.PathLike, takes: tuple[str, ...]) -> str:
     if kind in takes:
         return kind
     if {GIF, MP4, FRAMES} & set(takes):
-        frames = export_kind(name)  # refuses what no frames export writes
+        try:
+            frames = export_kind(name)  # refuses what no frames export writes
+        except UserError:
+            if MESH_JSON not in takes:
+                raise
+            raise UserError(f"cannot write {name}: use a .gif, .mp4, .glb, .gltf, "
+                            ".spine.json or .json (MESH.json) file, or a folder for PNG "
+                            "frames") from None
         if frames in takes:
             return frames
     if PICTURE in takes:
