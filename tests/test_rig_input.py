@@ -277,3 +277,16 @@ def test_pins_turned_apart_in_a_scenes_second_object_name_it(tmp_path, monkeypat
     path.write_text(json.dumps({"image": "limb.png", "objects": [square, pins]}))
     line = one_line_error(*run_cli("deform", path, "-o", tmp_path / "out.png"))
     assert line.startswith("ebd: error: object 2: handles 1 and 2 hold one mesh vertex")
+
+
+def test_a_bone_far_outside_the_image_is_named_by_its_bone(tmp_path):
+    """A bone inside its (huge) object but far outside the image: the refusal names the
+    bone, not a handle the project does not have."""
+    Image.new("RGB", (200, 100), (90, 120, 150)).save(tmp_path / "img.png")
+    project = tmp_path / "far.ebd.json"
+    project.write_text(json.dumps({
+        "image": "img.png", "contour": [[0, 0], [1e6, 0], [0, 1e6]], "version": 2,
+        "handles": [{"rest": [20, 50], "target": [20, 50]}],
+        "bones": [{"name": "reach", "head": [100, 100], "tail": [90000, 100]}]}))
+    line = one_line_error(*run_cli("deform", project, "-o", tmp_path / "out.png"))
+    assert "handle target on bone reach at" in line and "image sizes outside" in line

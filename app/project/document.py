@@ -180,8 +180,11 @@ class Project:
     def check_targets(self, size: tuple[int, int]) -> None:
         """Refuse handle targets and keyframes far outside the ``size`` = (W, H) image."""
         for i, obj in enumerate(self.objects):
-            what = "handle target" if len(self.objects) == 1 else f"object {i + 1}: handle target"
-            check_near_image(obj.targets(), size, what)
+            of = "" if len(self.objects) == 1 else f"object {i + 1}: "
+            owners = obj.bone_points()[1] if obj.bones else []
+            check_near_image(obj.targets(), size, f"{of}handle target",
+                             [str(j + 1) for j in range(len(obj.handles))]
+                             + [f"on bone {obj.bones[b].name}" for b in owners])
             for key in obj.keyframes:
                 check_near_image(key.targets, size, f"keyframe at frame {key.frame}: target")
             moves = [(j, k) for j, k in enumerate(obj.keys) if k.channel[0] == HANDLE]
