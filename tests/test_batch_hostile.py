@@ -16,7 +16,7 @@ import pytest
 
 from ebd.errors import UserError
 from ebd.jobs.batch.inputs import BatchSettings, collect_items
-from ebd.jobs.batch.outdir import LOCK_FILE, OUTPUTS_FILE, STATE_FILE, outdir_lock
+from ebd.jobs.batch.outdir import LOCK_FILE, OUTPUTS_FILE, STATE_FILE, listed_outputs, outdir_lock
 from ebd.jobs.batch.worker import run_item
 from ebd.jobs.resizing import ResizeOptions, SizeRule
 
@@ -53,6 +53,11 @@ def _fifo(path: Path):
         reader = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
         writer.join()
         os.close(reader)
+
+
+def _listed(out: Path) -> dict[str, bool]:
+    """The outputs the folder's list claims, each with whether a batch wrote it."""
+    return listed_outputs(open(out / OUTPUTS_FILE, "rb"), str(out / OUTPUTS_FILE))
 
 
 def test_a_symlinked_subfolder_of_the_output_folder_is_a_failed_row(tmp_path, threads):
@@ -296,7 +301,7 @@ def test_a_list_of_outputs_that_is_none_is_one_line(tmp_path, threads, content):
     one_line_error(code, err, OUTPUTS_FILE, "--overwrite")
     code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
     assert code == 0, err
-    assert (out / OUTPUTS_FILE).read_text().splitlines() == ['"img00.png"', '"img01.png"']
+    assert _listed(out) == {"img00.png": True, "img01.png": True}
     (out / OUTPUTS_FILE).write_bytes(b'"img00.png"\n{not json\n\xff\xfe\n"img01.png"\n')
     assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0  # both still ours
 
@@ -309,3 +314,81 @@ def test_a_state_file_that_is_a_fifo_is_one_line(tmp_path, threads):
         code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")
     one_line_error(code, err, STATE_FILE, "a FIFO")
     assert not (out / "img00.png").exists()
+
+
+def test_a_file_put_where_a_failed_row_claimed_its_output_is_kept(tmp_path, threads):
+    """An input that fails leaves its output claimed but unwritten; a file the user puts
+    there afterwards is neither replaced nor taken for the output when the input is
+    mended (a batch writes outputs whole, so one that is not this input's picture is not
+    its output), and --overwrite replaces it."""
+    paths = _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    good = paths[1].read_bytes()
+    paths[1].write_bytes(b"not a picture")
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 1
+    assert not (out / paths[1].name).exists()
+    assert _listed(out) == {paths[0].name: True, paths[1].name: False}
+    _images(tmp_path / "mine", 1, size=(90, 70))[0].rename(out / paths[1].name)
+    mine = (out / paths[1].name).read_bytes()
+    paths[1].write_bytes(good)
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE)
+    assert code == 1 and "exists and is not this input's resized picture" in err, err
+    assert paths[1].name in err and "--overwrite" in err
+    assert (out / paths[1].name).read_bytes() == mine
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")[0] == 0
+    assert (out / paths[1].name).read_bytes() != mine
+
+
+def test_a_folder_of_a_batch_that_kept_no_list_keeps_trusting_what_it_holds(tmp_path,
+                                                                            threads):
+    """A folder with a state file and no list (an older batch's): its first run claims
+    every file it holds, not only its own inputs' outputs, so a later run over all the
+    inputs skips them all."""
+    paths = _images(tmp_path / "in", 3)
+    out = tmp_path / "out"
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    (out / OUTPUTS_FILE).unlink()
+    assert _batch(threads, paths[0], "-o", out, *RULE)[0] == 0
+    results = tmp_path / "r.jsonl"
+    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--results", results)
+    assert code == 0, err
+    rows = [json.loads(line) for line in results.read_text().splitlines()]
+    assert [r["status"] for r in rows] == ["skipped"] * 3
+
+
+@pytest.mark.parametrize("spelling", ["./a.png", "sub//a.png", "sub/./a.png"])
+def test_an_output_named_in_another_spelling_is_the_same_claim(tmp_path, threads, spelling):
+    _images(tmp_path, 1)[0].rename(tmp_path / "a.png")
+    plain = spelling.replace("//", "/").replace("/./", "/").removeprefix("./")
+    out = tmp_path / "out"
+    for output in (spelling, plain):
+        code, err = _batch(threads, _manifest(tmp_path / "m.csv", [["a.png", "", output]]),
+                           "-o", out, *RULE)
+        assert code == 0, err
+    assert _listed(out) == {plain: True}
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo"])
+@pytest.mark.parametrize("name", [OUTPUTS_FILE, STATE_FILE])
+def test_the_batchs_files_of_a_url_folder_that_are_no_files_are_one_line(tmp_path, threads,
+                                                                       kind, name):
+    _images(tmp_path / "in", 1)
+    out = tmp_path / "out"
+    out.mkdir()
+    if kind == "folder":
+        (out / name).mkdir()
+        code, err = _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)
+    else:
+        with _fifo(out / name):
+            code, err = _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)
+    one_line_error(code, err, name, "not a regular file")
+    assert not (out / "img00.png").exists()
+
+
+def test_a_url_folder_not_yet_made_is_made_and_lists_what_was_written(tmp_path, threads):
+    _images(tmp_path / "in", 2)
+    out = tmp_path / "new" / "out"
+    for _ in range(2):
+        code, err = _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)
+        assert code == 0, err
+    assert _listed(out) == {"img00.png": True, "img01.png": True}

@@ -87,15 +87,20 @@ def _run_batch(args: argparse.Namespace) -> int:
                                          "format": args.format})
     progress = sys.stderr.isatty() if args.progress is None else args.progress
 
-    def report(row: dict) -> None:
-        if row["status"] == "failed" and not args.results:
-            print(f"ebd: failed: {shown(row['input'])}: {row['error']}", file=sys.stderr)
-
     with outdir_lock(args.output), dask_client(args.scheduler, args.workers) as client:
-        prepare_outdir(args.output, state, args.overwrite, collected)
-        with (ResultsFile(args.results) if args.results
-              else contextlib.nullcontext()) as results:
-            summary = run_batch(client, collected, settings, results, progress, report)
+        claims = prepare_outdir(args.output, state, args.overwrite, collected)
+
+        def report(row: dict) -> None:
+            claims.wrote(row)
+            if row["status"] == "failed" and not args.results:
+                print(f"ebd: failed: {shown(row['input'])}: {row['error']}", file=sys.stderr)
+
+        try:
+            with (ResultsFile(args.results) if args.results
+                  else contextlib.nullcontext()) as results:
+                summary = run_batch(client, collected, settings, results, progress, report)
+        finally:
+            claims.close()
     c = summary.counts
     print(f"{shown(args.output)}: {c['ok']} resized, {c['skipped']} already complete, "
           f"{c['failed']} failed in {summary.seconds:.1f} s "

@@ -39,8 +39,9 @@ _GLOB = re.compile(r"[*?[]")
 class BatchItem:
     """One input of a batch: where it is read, where its output goes, its size rule and
     mask files, its kind (a key of :data:`~ebd.jobs.batch.worker.RESIZERS`: image or
-    video), the output folder its output must stay inside ("": unchecked), and the
-    output's name in that folder (a POSIX path)."""
+    video), the output folder its output must stay inside ("": unchecked), the
+    output's name in that folder (a POSIX path), and whether a batch wrote that output
+    there (an existing one that is not whole is then redone, not kept)."""
 
     source: str
     output: str
@@ -50,6 +51,7 @@ class BatchItem:
     kind: str = "image"
     outdir: str = ""
     name: str = ""
+    written: bool = False
 
 
 @dataclass(frozen=True)
@@ -314,7 +316,8 @@ def _mask_path(source: str, pattern: str | None) -> str | None:
 
 
 def _output_name(relative: str, output_format: str, kind: str) -> str:
-    """An output's name from its input's: a video's is an MP4, whatever the format."""
+    """An output's name from its input's, in one spelling (``./a.png`` and ``sub//b.png``
+    are ``a.png`` and ``sub/b.png``): a video's is an MP4, whatever the format."""
     path = PurePosixPath(relative)
     if kind == "video":
         return str(path.with_suffix(".mp4"))
@@ -323,4 +326,4 @@ def _output_name(relative: str, output_format: str, kind: str) -> str:
         return str(path.with_suffix(".png"))
     if output_format == "jpg" and path.suffix.lower() not in (".jpg", ".jpeg"):
         return str(path.with_suffix(".jpg"))
-    return relative
+    return str(path)

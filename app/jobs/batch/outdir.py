@@ -8,7 +8,7 @@ import dataclasses
 import json
 import os
 import stat
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Iterator
 
 from ebd.errors import UserError
@@ -26,7 +26,8 @@ from ebd.solver.limits import MAX_BATCH_ITEMS
 #: file a running batch holds locked (:func:`outdir_lock`).
 STATE_FILE, LOCK_FILE = ".ebd-batch.json", ".ebd-batch.lock"
 #: The file in an output folder that lists the outputs its batches claimed (their names
-#: in the folder, one JSON string a line): only those are skipped when complete, or redone.
+#: in the folder, one JSON string a line) and wrote (``{"written": name}``): only those
+#: are skipped when complete, and only those written are redone when they are not.
 OUTPUTS_FILE = ".ebd-batch-outputs.jsonl"
 #: The longest line of :data:`OUTPUTS_FILE` (bytes): a name of the longest path, each
 #: byte escaped as ``\uXXXX`` at most, in quotes.
@@ -52,7 +53,7 @@ def outdir_lock(outdir: str) -> Iterator[None]:
     if kind is None and folder.is_symlink():
         raise UserError(f"cannot write into {shown(outdir)}: it is a symlink to nothing "
                         f"({shown(os.readlink(folder))}): make the folder it names, or choose "
-                        "another folder")
+                        "choose another folder")
     try:
         folder.mkdir(exist_ok=True)
     except OSError as exc:
@@ -108,15 +109,58 @@ def _locked(path: Path, outdir: str) -> Iterator[None]:
         os.close(fd)  # which releases the lock
 
 
-def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collected) -> None:
+class Claims:
+    """The output folder's list of outputs (:data:`OUTPUTS_FILE`) while the batch runs:
+    :meth:`wrote` records each output written (a path's list at once, a line appended; a
+    URL's at :meth:`close`)."""
+
+    def __init__(self, outdir: str, names: dict[str, bool], collected: Collected):
+        self.path, self.names = join(outdir, OUTPUTS_FILE), names
+        self._by_output = {item.output: item.name for item in collected.items}
+        self._url, self._changed = is_url(outdir), False
+
+    def wrote(self, row: dict) -> None:
+        """Record the output of a row that wrote it."""
+        name = self._by_output.get(row["output"])
+        if row["status"] != "ok" or name is None or self.names.get(name):
+            return
+        self.names[name] = True
+        if self._url:
+            self._changed = True
+            return
+        with open(local_path(self.path), "a", encoding="utf-8") as f:
+            f.write(_claim_line(name, True))
+
+    def close(self) -> None:
+        """Write a URL's list with the outputs written."""
+        if self._changed:
+            fs, remote = filesystem(self.path)
+            fs.pipe_file(remote, "".join(_claim_line(n, w) for n, w in self.names.items())
+                         .encode())
+            self._changed = False
+
+
+def _claim_line(name: str, written: bool) -> str:
+    """A line of :data:`OUTPUTS_FILE`: the name claimed, as a JSON string, or the name
+    written, as ``{"written": name}``."""
+    return json.dumps({"written": name} if written else name) + "\n"
+
+
+def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collected) -> Claims:
     """In ``outdir`` (made by :func:`outdir_lock`, or a URL), refuse an earlier batch's
     state file (:data:`STATE_FILE`) with other options, or one that cannot be read (unless
     ``overwrite``), claim the outputs of ``collected`` (:func:`claim_outputs`), record
-    ``state``, and remove what killed writers left there."""
+    ``state``, and remove what killed writers left there; the list of outputs, to record
+    those written."""
     state_path = join(outdir, STATE_FILE)
     if is_url(outdir):
         fs, state_remote = filesystem(state_path)
-        had_state = fs.exists(state_remote)
+        try:
+            fs.makedirs(filesystem(outdir)[1], exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot make the output folder {outdir}: "
+                            f"{exc.strerror or exc}") from None
+        had_state = _remote_file(fs, state_remote, state_path, "the batch state file")
         earlier = fs.cat_file(state_remote) if had_state else None
         if earlier is not None and not overwrite:
             try:
@@ -146,23 +190,26 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collect
             raise UserError(f"{shown(outdir)} holds the outputs of a batch with other options "
                             f"({', '.join(changed) or 'unreadable'}): give --overwrite to "
                             "redo them, or another folder")
-    claim_outputs(outdir, collected, overwrite, had_state)
+    claims = claim_outputs(outdir, collected, overwrite, had_state)
     if is_url(outdir):
         fs.pipe_file(state_remote, (json.dumps(state, indent=1) + "\n").encode())
     else:
         save_json(state_path, state)
+    return claims
 
 
 def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state: bool
-                  ) -> None:
+                  ) -> Claims:
     """Claim the outputs of ``collected``'s items in ``outdir`` (:data:`OUTPUTS_FILE`),
-    before any work. An output that exists but no batch in the folder claimed is the
-    user's: its item becomes a failed row, unless ``overwrite``. A folder whose state file
-    (``had_state``) comes from a batch that kept no list claims what it holds."""
+    before any work, and mark the items whose output a batch wrote. An output that exists
+    but no batch in the folder claimed is the user's: its item becomes a failed row,
+    unless ``overwrite`` (one claimed and not written is kept by the worker where it is
+    not the input's output). A folder whose state file (``had_state``) comes from a batch
+    that kept no list claims every file it holds, as written."""
     claims_path = join(outdir, OUTPUTS_FILE)
     if is_url(outdir):
         fs, remote = filesystem(claims_path)
-        listed = fs.exists(remote)
+        listed = _remote_file(fs, remote, claims_path, "the batch's list of outputs")
 
         def opened():
             return fs.open(remote, "rb")
@@ -182,39 +229,81 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
         def exists(item) -> bool:
             return os.path.lexists(local_path(item.output))
     try:
-        claimed = _claimed(opened(), claims_path) if listed else {}
+        claimed = listed_outputs(opened(), claims_path) if listed else {}
     except UserError:
         if not overwrite:
             raise
         claimed = {}  # --overwrite redoes the outputs: a list that is none starts again
-    trusted = overwrite or (had_state and not listed)
-    kept, added = [], []
+    names = dict(claimed)
+    if had_state and not listed:  # every file it holds is an earlier batch's
+        names.update(dict.fromkeys((n for n in _held(outdir) if n not in names), True))
+    kept = []
     for item in collected.items:
-        if item.name not in claimed:
-            if not trusted and exists(item):
+        if item.name not in names:
+            if not overwrite and exists(item):
                 collected.refused.append(result_row(
                     item.source, item.output, "failed",
                     error=f"output {item.output} exists, and no batch wrote it there: move it "
                           "away, or give --overwrite to replace it"))
                 continue
-            added.append(item.name)
-        kept.append(item)
+            names[item.name] = False
+        kept.append(dataclasses.replace(item, written=names[item.name]))
     collected.items = kept
-    if not added and listed:
-        return
-    lines = "".join(json.dumps(name) + "\n" for name in [*claimed, *added])
+    if names != claimed or not listed:
+        lines = "".join(_claim_line(n, w) for n, w in names.items())
+        if is_url(outdir):
+            fs.pipe_file(remote, lines.encode())
+        else:
+            atomic_write(local_path(claims_path),
+                         lambda tmp: Path(tmp).write_text(lines, "utf-8"))
+    return Claims(outdir, names, collected)
+
+
+def _remote_file(fs, remote: str, url: str, what: str) -> bool:
+    """Whether the batch's file ``what`` at ``url`` (``remote`` on ``fs``) exists; a
+    UserError where it is not a file (a folder, a FIFO that would block its reader) or
+    cannot be looked at."""
+    try:
+        if not fs.exists(remote):
+            return False
+        kind = fs.info(remote).get("type")
+    except OSError as exc:
+        raise UserError(f"cannot read {what} {url}: {exc.strerror or exc}") from None
+    if kind != "file":
+        raise UserError(f"{what} {url} is not a regular file ({kind}): move it away, or "
+                        "choose another folder")
+    return True
+
+
+def _held(outdir: str) -> list[str]:
+    """The names (POSIX paths) of the files in ``outdir`` and its folders, but for the
+    batch's own files; at most :data:`MAX_BATCH_ITEMS`, else a UserError."""
     if is_url(outdir):
-        fs.pipe_file(remote, lines.encode())
+        fs, root = filesystem(outdir)
+        found = (PurePosixPath(p).relative_to(PurePosixPath(root).as_posix().rstrip("/"))
+                 for p in fs.find(root))
+        names = (str(p) for p in found)
     else:
-        atomic_write(local_path(claims_path),
-                     lambda tmp: Path(tmp).write_text(lines, "utf-8"))
+        root = local_path(outdir)
+        names = (Path(os.path.relpath(os.path.join(folder, f), root)).as_posix()
+                 for folder, _, files in os.walk(root) for f in files)
+    held = []
+    for name in names:
+        if name in (STATE_FILE, LOCK_FILE, OUTPUTS_FILE):
+            continue
+        if len(held) >= MAX_BATCH_ITEMS:
+            raise UserError(f"{shown(outdir)} holds more than {MAX_BATCH_ITEMS} files: "
+                            "give --overwrite to redo the outputs, or another folder")
+        held.append(name)
+    return held
 
 
-def _claimed(file, path: str) -> dict[str, None]:
+def listed_outputs(file, path: str) -> dict[str, bool]:
     """The names the list of outputs open as ``file`` (binary; :data:`OUTPUTS_FILE`, at
-    ``path``) holds, in order, read a line at a time and bounded: lines that are not a
-    JSON string are left out."""
-    names: dict[str, None] = {}
+    ``path``) holds, in order, each with whether its output was written
+    (:func:`_claim_line`), read a line at a time and bounded: other lines are left
+    out."""
+    names: dict[str, bool] = {}
     with file:
         for raw in iter(lambda: file.readline(MAX_CLAIM_LINE + 1), b""):
             if len(raw) > MAX_CLAIM_LINE or len(names) >= MAX_BATCH_ITEMS:
@@ -224,8 +313,11 @@ def _claimed(file, path: str) -> dict[str, None]:
                 name = parse_json(raw.decode("utf-8"))
             except (UnicodeDecodeError, UserError):
                 continue
-            if isinstance(name, str):
-                names[name] = None
+            if isinstance(name, dict) and len(name) == 1 and isinstance(name.get("written"),
+                                                                         str):
+                names[name["written"]] = True
+            elif isinstance(name, str):
+                names.setdefault(name, False)
     return names
 
 

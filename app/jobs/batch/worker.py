@@ -86,6 +86,16 @@ def run_item(item: BatchItem, settings: BatchSettings) -> dict:
     return _guarded(item, resize)
 
 
+def not_this_output(item: BatchItem) -> str:
+    """Why an existing file where the item's output goes, which no batch wrote there
+    (claimed by a batch whose row failed or that was stopped), is kept: a batch writes
+    each output whole, so one that is not this input's resized picture (of its size,
+    decoding whole) is the user's, or another input's of that name."""
+    return (f"output {item.output} exists and is not this input's resized picture (a file "
+            "put there, or the output of another input of that name): move it away, or "
+            "give --overwrite to replace it")
+
+
 def _check_source(source: str) -> None:
     """Refuse a local input that is not a regular file (a FIFO would block its reader)."""
     if not is_url(source):
@@ -96,11 +106,15 @@ def _check_source(source: str) -> None:
 
 
 def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
-    """Resize an image item as ``ebd resize`` does, unless its output is complete."""
+    """Resize an image item as ``ebd resize`` does, unless its output is complete (or is
+    there and is not its output: :func:`not_this_output`)."""
     with _local_copies(item) as (source, protect, keep, existing):
         w, h = image_size(source)
         out_size = item.rule.output_size(w, h)
-        if not settings.overwrite and existing is not None and _complete(existing, out_size):
+        complete = existing is not None and _complete(existing, out_size)
+        if not settings.overwrite and existing is not None and not item.written and not complete:
+            raise UserError(not_this_output(item))
+        if not settings.overwrite and complete:
             row.update(status="skipped", width=out_size[0], height=out_size[1],
                        note="already complete")
             return
@@ -142,7 +156,11 @@ def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
                         "share), not URLs")
     options = video.VideoOptions.of(item.rule, settings.options, **settings.video_flags)
     info, out_size = video.check_video(item.source, options)
-    if not settings.overwrite and _complete_video(item.output, out_size, info.frames):
+    complete = _complete_video(item.output, out_size, info.frames)
+    if not (settings.overwrite or item.written or complete) and os.path.lexists(
+            local_path(item.output)):
+        raise UserError(not_this_output(item))
+    if not settings.overwrite and complete:
         row.update(status="skipped", width=out_size[0], height=out_size[1],
                    note="already complete")
         return
