@@ -392,3 +392,21 @@ def test_a_url_folder_not_yet_made_is_made_and_lists_what_was_written(tmp_path, 
         code, err = _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)
         assert code == 0, err
     assert _listed(out) == {"img00.png": True, "img01.png": True}
+
+
+def test_a_list_of_outputs_that_links_to_a_users_file_leaves_it_as_it_was(tmp_path,
+                                                                         threads):
+    """The list read through a link to a file outside: the batch replaces the link with a
+    list of its own, and records what it writes there, never in the user's file."""
+    _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    mine = tmp_path / "notes.txt"
+    mine.write_text('"img00.png"\n"img01.png"\n')
+    (out / OUTPUTS_FILE).unlink()
+    (out / OUTPUTS_FILE).symlink_to(mine)
+    (out / "img01.png").unlink()
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    assert mine.read_text() == '"img00.png"\n"img01.png"\n'
+    assert not (out / OUTPUTS_FILE).is_symlink()
+    assert _listed(out) == {"img00.png": False, "img01.png": True}

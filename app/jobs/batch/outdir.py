@@ -128,7 +128,11 @@ class Claims:
         if self._url:
             self._changed = True
             return
-        with open(local_path(self.path), "a", encoding="utf-8") as f:
+        try:  # never through a link put there since: the output then stays unwritten
+            fd = os.open(local_path(self.path), os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW)
+        except OSError:
+            return
+        with open(fd, "a", encoding="utf-8") as f:
             f.write(_claim_line(name, True))
 
     def close(self) -> None:
@@ -249,7 +253,8 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
             names[item.name] = False
         kept.append(dataclasses.replace(item, written=names[item.name]))
     collected.items = kept
-    if names != claimed or not listed:
+    linked = not is_url(outdir) and os.path.islink(local_path(claims_path))
+    if names != claimed or not listed or linked:  # a link is replaced by a list of its own
         lines = "".join(_claim_line(n, w) for n, w in names.items())
         if is_url(outdir):
             fs.pipe_file(remote, lines.encode())
