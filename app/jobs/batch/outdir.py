@@ -53,7 +53,7 @@ def outdir_lock(outdir: str) -> Iterator[None]:
     if kind is None and folder.is_symlink():
         raise UserError(f"cannot write into {shown(outdir)}: it is a symlink to nothing "
                         f"({shown(os.readlink(folder))}): make the folder it names, or choose "
-                        "choose another folder")
+                        "another folder")
     try:
         folder.mkdir(exist_ok=True)
     except OSError as exc:
