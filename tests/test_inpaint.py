@@ -5,11 +5,12 @@ editor-state field."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import cv2
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
@@ -156,3 +157,26 @@ def test_a_scene_has_one_fill():
     assert SceneProblem((a, a)).fill == "telea"
     with pytest.raises(ValueError, match="one fill"):
         SceneProblem((a, b))
+
+
+@settings(max_examples=60, deadline=None)
+@given(points=st.lists(st.tuples(st.floats(-1e300, 1e300), st.floats(-1e300, 1e300)),
+                       min_size=1, max_size=5),
+       margin=st.integers(0, 40))
+def test_the_fill_box_of_any_contour_is_cast_without_overflow(points, margin):
+    """A contour's box at any finite coordinates (a file's 1e300 is refused later, in its
+    own words): no overflow in the cast, and the box of a contour near the image is its
+    pixels' within ``margin``."""
+    from ebd.model.fill import crop_box
+
+    contour = np.array(points, float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        x0, y0, x1, y1 = crop_box(contour, (200, 100), margin)
+    near = np.clip(contour, -1.0, [201.0, 101.0])  # where the box is not clamped away
+    bx0, by0, bx1, by1 = crop_box(near, (200, 100), margin)
+    assert (bx0, by0) == (max(int(np.floor(near[:, 0].min())) - margin, 0),
+                          max(int(np.floor(near[:, 1].min())) - margin, 0))
+    assert (bx1, by1) == (min(int(np.ceil(near[:, 0].max())) + margin, 200),
+                          min(int(np.ceil(near[:, 1].max())) + margin, 100))
+    assert 0 <= x0 and 0 <= y0 and x1 <= 200 and y1 <= 100

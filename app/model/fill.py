@@ -48,8 +48,9 @@ def crop_box(contour: np.ndarray, size: tuple[int, int], margin: int
     """(x0, y0, x1, y1): the pixels of a ``size`` = (W, H) image within ``margin`` px of a
     contour's bounding box."""
     w, h = size
-    lo = np.floor(contour.min(axis=0)).astype(int) - margin
-    hi = np.ceil(contour.max(axis=0)).astype(int) + margin
+    reach = np.array([w, h], float) + margin + 1.0  # past it, every box is the same
+    lo = np.floor(np.clip(contour.min(axis=0), -margin - 1.0, reach)).astype(int) - margin
+    hi = np.ceil(np.clip(contour.max(axis=0), -margin - 1.0, reach)).astype(int) + margin
     return max(int(lo[0]), 0), max(int(lo[1]), 0), min(int(hi[0]), w), min(int(hi[1]), h)
 
 
