@@ -16,7 +16,13 @@ import pytest
 
 from ebd.errors import UserError
 from ebd.jobs.batch.inputs import BatchSettings, collect_items
-from ebd.jobs.batch.outdir import LOCK_FILE, OUTPUTS_FILE, STATE_FILE, listed_outputs, outdir_lock
+from ebd.jobs.batch.outdir import (
+    LOCK_FILE,
+    OUTPUTS_FILE,
+    STATE_FILE,
+    listed_outputs,
+    outdir_lock,
+)
 from ebd.jobs.batch.worker import run_item
 from ebd.jobs.resizing import ResizeOptions, SizeRule
 
@@ -410,3 +416,28 @@ def test_a_list_of_outputs_that_links_to_a_users_file_leaves_it_as_it_was(tmp_pa
     assert mine.read_text() == '"img00.png"\n"img01.png"\n'
     assert not (out / OUTPUTS_FILE).is_symlink()
     assert _listed(out) == {"img00.png": False, "img01.png": True}
+
+
+def test_the_list_of_outputs_is_read_within_its_bounds(monkeypatch):
+    """A name's claim and its write are two lines; the lines are bounded at twice the
+    names, the names at the batch's items, and a line that cannot be a claim is passed
+    over without being parsed."""
+    import io
+
+    import ebd.jobs.batch.outdir as outdir
+
+    monkeypatch.setattr(outdir, "MAX_BATCH_ITEMS", 3)
+    parsed = []
+    real = outdir.parse_json
+    monkeypatch.setattr(outdir, "parse_json", lambda text: parsed.append(text) or real(text))
+
+    def read(lines: list[str]) -> dict[str, bool]:
+        return listed_outputs(io.BytesIO("".join(f"{x}\n" for x in lines).encode()), "list")
+
+    both = [line for n in "abc" for line in (json.dumps(n), json.dumps({"written": n}))]
+    assert read(both) == {"a": True, "b": True, "c": True}
+    assert read(['{"written": 3}', "[1]", '"x"', "0", "junk"]) == {"x": False}
+    assert len(parsed) == 6 + 2  # "[1]", "0" and "junk" are never parsed
+    for lines in (["0"] * 7, ['"a"', '"b"', '"c"', '"d"']):
+        with pytest.raises(UserError, match="is not one"):
+            read(lines)

@@ -306,23 +306,28 @@ def _held(outdir: str) -> list[str]:
 def listed_outputs(file, path: str) -> dict[str, bool]:
     """The names the list of outputs open as ``file`` (binary; :data:`OUTPUTS_FILE`, at
     ``path``) holds, in order, each with whether its output was written
-    (:func:`_claim_line`), read a line at a time and bounded: other lines are left
-    out."""
+    (:func:`_claim_line`), read a line at a time and bounded (a name's claim and its
+    write are two lines): other lines are left out."""
     names: dict[str, bool] = {}
+    not_one = UserError(f"the batch's list of outputs {shown(path)} is not one: move it "
+                        "away, or give --overwrite to redo the outputs")
     with file:
-        for raw in iter(lambda: file.readline(MAX_CLAIM_LINE + 1), b""):
-            if len(raw) > MAX_CLAIM_LINE or len(names) >= MAX_BATCH_ITEMS:
-                raise UserError(f"the batch's list of outputs {shown(path)} is not one: "
-                                "move it away, or give --overwrite to redo the outputs")
+        for count, raw in enumerate(iter(lambda: file.readline(MAX_CLAIM_LINE + 1), b"")):
+            if len(raw) > MAX_CLAIM_LINE or count >= 2 * MAX_BATCH_ITEMS:
+                raise not_one
+            if raw[:1] not in (b'"', b"{"):  # no claim: passed over without parsing
+                continue
             try:
-                name = parse_json(raw.decode("utf-8"))
+                line = parse_json(raw.decode("utf-8"))
             except (UnicodeDecodeError, UserError):
                 continue
-            if isinstance(name, dict) and len(name) == 1 and isinstance(name.get("written"),
-                                                                         str):
-                names[name["written"]] = True
-            elif isinstance(name, str):
-                names.setdefault(name, False)
+            written = isinstance(line, dict) and len(line) == 1 and "written" in line
+            name = line["written"] if written else line
+            if not isinstance(name, str):
+                continue
+            if name not in names and len(names) >= MAX_BATCH_ITEMS:
+                raise not_one
+            names[name] = written or names.get(name, False)
     return names
 
 
