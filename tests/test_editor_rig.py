@@ -482,6 +482,14 @@ def test_the_playback_range_and_mode_are_kept_with_the_project(editor, tmp_path)
     assert timeline.play_range(40) == (2, 39, "loop")
     w.params.param_changed("n_frames", 60)
     assert timeline.play_range(60) == (2, 59, "loop")
+    timeline.range_out.setValue(30)
+    w.params.param_changed("n_frames", 12)  # shorter, saved, opened and longer again
+    assert timeline.play_range(12) == (2, 11, "loop") and w.files.save_to(project)
+    assert json.loads(project.read_text())["playback"] == {"mode": "loop", "in": 2, "out": 30}
+    assert w.open_path(project)
+    assert timeline.play_range(12) == (2, 11, "loop")
+    w.params.param_changed("n_frames", 60)
+    assert timeline.play_range(60) == (2, 30, "loop")
     w.doc.open_image(tmp_path / "limb.png")
     assert timeline.play_range(w.doc.state.n_frames) == (0, w.doc.state.n_frames - 1, "loop")
     assert w.doc.to_project().extra.get("playback") is None
@@ -497,7 +505,8 @@ def test_a_bad_playback_in_a_project_is_one_line_and_keeps_the_work(editor, dial
     bad = tmp_path / "bad.ebd.json"
     for playback, words in [({"mode": "bounce"}, "unknown playback mode 'bounce'"),
                             ({"in": 5, "out": 2}, "playback.out must be a whole number from 5"),
-                            ({"in": 999}, "playback.in must be a whole number from 0"),
+                            ({"in": 10 ** 6}, "playback.in must be a whole number from 0"),
+                            ({"mode": "x" * 5000}, "unknown playback mode 'xxx"),
                             ({"in": 2.5}, "playback.in must be a whole number"),
                             ([1, 2], "playback must be an object"),
                             ({"start": 1}, "unknown field 'start'")]:
@@ -505,6 +514,7 @@ def test_a_bad_playback_in_a_project_is_one_line_and_keeps_the_work(editor, dial
         assert not w.open_path(bad)
         text = dialogs.messages[-1]
         assert words in text and "bad.ebd.json" in text and len(text.splitlines()) == 1, text
+        assert len(text) < 300 + len(str(bad)), text
         assert w.doc.state.same(kept) and w.doc.path == project
 
 

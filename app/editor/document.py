@@ -232,7 +232,7 @@ class Document(QObject):
             self._show(project, self.path, self.path, pictures)
         else:
             state, mode, extra = EditState.from_project(project, size, self.path)
-            play_range = self._play_range(extra, state, self.path)
+            play_range = self._play_range(extra, self.path)
             self.mode, self.extra, self.play_range = mode, extra, play_range
             before, self.state = self.state, state
             self.commit(before, "Reload from disk")
@@ -247,7 +247,7 @@ class Document(QObject):
         rgba = pictures.image
         state, mode, extra = EditState.from_project(project, (rgba.shape[1], rgba.shape[0]),
                                                     source)
-        play_range = self._play_range(extra, state, source)
+        play_range = self._play_range(extra, source)
         image = Path(project.image)
         self._set_image(pictures, image, state.layers(),
                         layer_names(image) if is_psd(image) else [])
@@ -270,18 +270,18 @@ class Document(QObject):
         self.image_path = resolved
 
     @staticmethod
-    def _play_range(extra: dict, state: EditState, path: Path) -> PlayRange:
+    def _play_range(extra: dict, path: Path) -> PlayRange:
         """The ``playback`` of a project file ``path``'s other keys ``extra`` (taken out
-        of them), for ``state``'s timeline."""
+        of them)."""
         try:
-            return parse_play_range(extra.pop("playback", None), state.n_frames)
+            return parse_play_range(extra.pop("playback", None))
         except UserError as exc:
             raise UserError(f"project {shown(path)}: {exc}") from None
 
     def to_project(self) -> Project:
         """The document as a project (image path absolute; made relative on save)."""
         extra = dict(self.extra)
-        playback = self.play_range.to_json(self.state.n_frames)
+        playback = self.play_range.to_json()
         if playback is not None:
             extra["playback"] = playback
         return self.state.to_project(self.image_path, self.mode, extra)

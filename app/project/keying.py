@@ -33,7 +33,7 @@ from ebd.project.channels import (
 from ebd.project.easing import LINEAR, Easing, legacy_easing
 from ebd.project.objects import ObjectState, as_point
 from ebd.solver.animation import Keyframe
-from ebd.solver.limits import MAX_ANGLE
+from ebd.solver.limits import MAX_ANGLE, MAX_FRAMES
 
 #: A key as the dope sheet names it: its channel and frame.
 KeyId = tuple[Channel, int]
@@ -324,8 +324,9 @@ def still_angle(angle: float) -> float:
 @dataclass(frozen=True)
 class PlayRange:
     """How the editor plays: ``mode`` (:data:`PLAY_MODES`) over the frames ``first`` to
-    ``last`` (None: to the end, however long the timeline becomes). A project keeps it
-    as its ``playback`` (:meth:`to_json`, :func:`parse_play_range`)."""
+    ``last`` (None: to the end, however long the timeline becomes), kept as set even
+    where the timeline is shorter (:meth:`bounds` plays within it). A project keeps it as
+    its ``playback`` (:meth:`to_json`, :func:`parse_play_range`)."""
 
     mode: str = PLAY_MODES[0]
     first: int = 0
@@ -336,35 +337,39 @@ class PlayRange:
         last = n_frames - 1 if self.last is None else min(self.last, n_frames - 1)
         return min(self.first, last), last
 
-    def to_json(self, n_frames: int) -> dict | None:
-        """The project's ``playback`` for a timeline of ``n_frames`` (None: the default,
-        which a project leaves out)."""
-        first, last = self.bounds(n_frames)
-        if (self.mode, first, last) == (PLAY_MODES[0], 0, n_frames - 1):
+    def to_json(self) -> dict | None:
+        """The project's ``playback`` (None: the whole timeline in a loop, which a project
+        leaves out)."""
+        if self == PlayRange():
             return None
-        return {"mode": self.mode, "in": first,
-                "out": None if self.last is None or last == n_frames - 1 else last}
+        return {"mode": self.mode, "in": self.first, "out": self.last}
 
 
-def parse_play_range(doc, n_frames: int) -> PlayRange:
-    """A project's ``playback`` (None: the default) for a timeline of ``n_frames``; a
-    UserError names what is wrong."""
+def _brief(value) -> str:
+    """A value as a message quotes it, cut short."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:39] + "…"
+
+
+def parse_play_range(doc) -> PlayRange:
+    """A project's ``playback`` (None: the default); frames past the project's timeline
+    are kept, and played within it. A UserError names what is wrong."""
     if doc is None:
         return PlayRange()
     if not isinstance(doc, dict):
         raise UserError("playback must be an object with mode, in and out")
     unknown = sorted(set(doc) - {"mode", "in", "out"}, key=str)
     if unknown:
-        raise UserError(f"playback has an unknown field {unknown[0]!r} (it has mode, in "
-                        "and out)")
+        raise UserError(f"playback has an unknown field {_brief(unknown[0])} (it has mode, "
+                        "in and out)")
     mode = doc.get("mode", PLAY_MODES[0])
     if mode not in PLAY_MODES:
-        raise UserError(f"unknown playback mode {mode!r} (choose from "
+        raise UserError(f"unknown playback mode {_brief(mode)} (choose from "
                         f"{', '.join(PLAY_MODES)})")
-    first = whole(doc.get("in"), "playback.in", 0, n_frames - 1, 0)
+    first = whole(doc.get("in"), "playback.in", 0, MAX_FRAMES - 1, 0)
     last = None if doc.get("out") is None else whole(doc["out"], "playback.out", first,
-                                                      n_frames - 1)
-    return PlayRange(mode, first, None if last == n_frames - 1 else last)
+                                                      MAX_FRAMES - 1)
+    return PlayRange(mode, first, last)
 
 
 def next_play_frame(frame: int, step: int, first: int, last: int, mode: str
