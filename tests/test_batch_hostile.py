@@ -13,6 +13,7 @@ import threading
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
 from ebd.errors import UserError
 from ebd.jobs.batch.inputs import BatchSettings, collect_items
@@ -63,7 +64,8 @@ def _fifo(path: Path):
 
 def _listed(out: Path) -> dict[str, bool]:
     """The outputs the folder's list claims, each with whether a batch wrote it."""
-    return listed_outputs(open(out / OUTPUTS_FILE, "rb"), str(out / OUTPUTS_FILE))
+    listed = listed_outputs(open(out / OUTPUTS_FILE, "rb"), str(out / OUTPUTS_FILE))
+    return {name: source is not None for name, source in listed.items()}
 
 
 def test_a_symlinked_subfolder_of_the_output_folder_is_a_failed_row(tmp_path, threads):
@@ -393,7 +395,7 @@ def test_the_batchs_files_of_a_url_folder_that_are_no_files_are_one_line(tmp_pat
 
 def test_a_url_folder_not_yet_made_is_made_and_lists_what_was_written(tmp_path, threads):
     _images(tmp_path / "in", 2)
-    out = tmp_path / "new" / "out"
+    out = tmp_path / "out"
     for _ in range(2):
         code, err = _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)
         assert code == 0, err
@@ -435,9 +437,83 @@ def test_the_list_of_outputs_is_read_within_its_bounds(monkeypatch):
         return listed_outputs(io.BytesIO("".join(f"{x}\n" for x in lines).encode()), "list")
 
     both = [line for n in "abc" for line in (json.dumps(n), json.dumps({"written": n}))]
-    assert read(both) == {"a": True, "b": True, "c": True}
-    assert read(['{"written": 3}', "[1]", '"x"', "0", "junk"]) == {"x": False}
+    assert read(both) == {"a": "", "b": "", "c": ""}
+    assert read(['{"written": 3}', "[1]", '"x"', "0", "junk"]) == {"x": None}
     assert len(parsed) == 6 + 2  # "[1]", "0" and "junk" are never parsed
     for lines in (["0"] * 7, ['"a"', '"b"', '"c"', '"d"']):
         with pytest.raises(UserError, match="is not one"):
             read(lines)
+
+
+def test_an_output_written_from_another_input_is_redone(tmp_path, threads):
+    """Two manifests send inputs of one size to one output: the second's is no rerun of
+    the first's (which had been skipped as complete), so it is written, and a rerun of it
+    skips it; the list records each output's input, in one spelling."""
+    pictures = _images(tmp_path / "in", 3, size=(64, 48))
+    red, blue = pictures[0], pictures[2].rename(tmp_path / "in" / "blue.png")
+    out = tmp_path / "out"
+    single = tmp_path / "single.png"
+    for source, expected in ((red, "ok"), (blue, "ok"), (blue, "skipped")):
+        results = tmp_path / "r.jsonl"
+        results.unlink(missing_ok=True)
+        manifest = _manifest(tmp_path / "in" / "m.csv", [[source.name, "", "out.png"]])
+        code, err = _batch(threads, manifest, "-o", out, *RULE, "--results", results)
+        assert code == 0, err
+        rows = [json.loads(line) for line in results.read_text().splitlines()]
+        assert [r["status"] for r in rows] == [expected]
+        assert run_cli("resize", source, "-o", single, *RULE)[0] == 0
+        assert (out / "out.png").read_bytes() == single.read_bytes()
+    listed = listed_outputs(open(out / OUTPUTS_FILE, "rb"), "list")
+    assert listed == {"out.png": os.path.realpath(blue)}
+
+
+def test_claims_of_files_that_are_gone_leave_the_list(tmp_path, threads):
+    """The list keeps the names whose files are there and the batch's own, so it does
+    not grow with every name ever claimed; a name in another spelling is the same."""
+    _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    with open(out / OUTPUTS_FILE, "a") as f:
+        f.write('"./gone.png"\n"img00.png"\n  {"written": "./kept.png"}\n')
+    (out / "kept.png").write_bytes(b"an earlier batch's")
+    (out / "img01.png").unlink()
+    assert _batch(threads, tmp_path / "in" / "img00.png", "-o", out, *RULE)[0] == 0
+    assert _listed(out) == {"img00.png": True, "kept.png": True}
+
+
+def test_a_legacy_folder_over_the_item_limit_is_redone_with_overwrite(tmp_path, threads,
+                                                                     monkeypatch):
+    import ebd.jobs.batch.outdir as outdir
+
+    _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    (out / OUTPUTS_FILE).unlink()
+    for i in range(4):
+        (out / f"other{i}.txt").write_text("an older batch's")
+    monkeypatch.setattr(outdir, "MAX_BATCH_ITEMS", 3)
+    one_line_error(*_batch(threads, tmp_path / "in", "-o", out, *RULE), "more than 3 files",
+                   "--overwrite")
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE, "--overwrite")[0] == 0
+
+
+def test_a_url_folder_redoes_a_claimed_upload_that_is_not_whole(tmp_path, threads):
+    """An upload is not whole until it ends (a full disk, a kill): in a URL folder a
+    claimed output that is not whole is redone."""
+    paths = _images(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    assert _batch(threads, paths[0], "-o", f"local://{out}", *RULE)[0] == 0
+    (out / OUTPUTS_FILE).write_text('"img00.png"\n"img01.png"\n')  # stopped in its upload
+    (out / "img01.png").write_bytes(b"\x89PNG cut short")
+    assert _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)[0] == 0
+    with Image.open(out / "img01.png") as im:
+        im.load()
+
+
+def test_a_url_folder_on_this_machine_needs_the_folder_it_is_in(tmp_path, threads,
+                                                               monkeypatch):
+    _images(tmp_path / "in", 1)
+    monkeypatch.chdir(tmp_path)
+    one_line_error(*_batch(threads, tmp_path / "in", "-o", "local://no/such/out", *RULE),
+                   "cannot make the output folder", "No such file")
+    assert not (tmp_path / "no").exists()

@@ -40,8 +40,9 @@ class BatchItem:
     """One input of a batch: where it is read, where its output goes, its size rule and
     mask files, its kind (a key of :data:`~ebd.jobs.batch.worker.RESIZERS`: image or
     video), the output folder its output must stay inside ("": unchecked), the
-    output's name in that folder (a POSIX path), and whether a batch wrote that output
-    there (an existing one that is not whole is then redone, not kept)."""
+    output's name in that folder (a POSIX path), whether a batch wrote that output
+    there (an existing one that is not whole is then redone, not kept), and whether it
+    wrote it from another input (then it is redone, even whole)."""
 
     source: str
     output: str
@@ -52,6 +53,7 @@ class BatchItem:
     outdir: str = ""
     name: str = ""
     written: bool = False
+    replaces: bool = False
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,9 @@ from ebd.solver.limits import MAX_BATCH_ITEMS
 #: file a running batch holds locked (:func:`outdir_lock`).
 STATE_FILE, LOCK_FILE = ".ebd-batch.json", ".ebd-batch.lock"
 #: The file in an output folder that lists the outputs its batches claimed (their names
-#: in the folder, one JSON string a line) and wrote (``{"written": name}``): only those
-#: are skipped when complete, and only those written are redone when they are not.
+#: in the folder, one JSON string a line) and wrote (``{"written": name, "input": path}``):
+#: only those are skipped when complete, and only those written are redone when they are
+#: not (or when written from another input).
 OUTPUTS_FILE = ".ebd-batch-outputs.jsonl"
 #: The longest line of :data:`OUTPUTS_FILE` (bytes): a name of the longest path, each
 #: byte escaped as ``\uXXXX`` at most, in quotes.
@@ -111,20 +112,23 @@ def _locked(path: Path, outdir: str) -> Iterator[None]:
 
 class Claims:
     """The output folder's list of outputs (:data:`OUTPUTS_FILE`) while the batch runs:
-    :meth:`wrote` records each output written (a path's list at once, a line appended; a
-    URL's at :meth:`close`)."""
+    :meth:`wrote` records each output written and its input (a path's list at once, a
+    line appended; a URL's at :meth:`close`)."""
 
-    def __init__(self, outdir: str, names: dict[str, bool], collected: Collected):
+    def __init__(self, outdir: str, names: dict[str, str | None], collected: Collected):
         self.path, self.names = join(outdir, OUTPUTS_FILE), names
-        self._by_output = {item.output: item.name for item in collected.items}
+        self._by_output = {item.output: item for item in collected.items}
         self._url, self._changed = is_url(outdir), False
 
     def wrote(self, row: dict) -> None:
         """Record the output of a row that wrote it."""
-        name = self._by_output.get(row["output"])
-        if row["status"] != "ok" or name is None or self.names.get(name):
+        item = self._by_output.get(row["output"])
+        if row["status"] != "ok" or item is None:
             return
-        self.names[name] = True
+        source = input_key(item.source)
+        if self.names.get(item.name) == source:
+            return
+        self.names[item.name] = source
         if self._url:
             self._changed = True
             return
@@ -133,7 +137,7 @@ class Claims:
         except OSError:
             return
         with open(fd, "a", encoding="utf-8") as f:
-            f.write(_claim_line(name, True))
+            f.write(_claim_line(item.name, source))
 
     def close(self) -> None:
         """Write a URL's list with the outputs written."""
@@ -144,10 +148,17 @@ class Claims:
             self._changed = False
 
 
-def _claim_line(name: str, written: bool) -> str:
+def input_key(source: str) -> str:
+    """An input as the list of outputs records it: a path in one spelling (absolute, its
+    links resolved), a URL as given."""
+    return source if is_url(source) else os.path.realpath(local_path(source))
+
+
+def _claim_line(name: str, source: str | None) -> str:
     """A line of :data:`OUTPUTS_FILE`: the name claimed, as a JSON string, or the name
-    written, as ``{"written": name}``."""
-    return json.dumps({"written": name} if written else name) + "\n"
+    written from the input ``source`` ("": not known), as ``{"written": name, "input":
+    source}``."""
+    return json.dumps(name if source is None else {"written": name, "input": source}) + "\n"
 
 
 def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collected) -> Claims:
@@ -159,8 +170,13 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collect
     state_path = join(outdir, STATE_FILE)
     if is_url(outdir):
         fs, state_remote = filesystem(state_path)
-        try:
-            fs.makedirs(filesystem(outdir)[1], exist_ok=True)
+        root = filesystem(outdir)[1]
+        try:  # on this machine, as a path's: the folder it is in must be there
+            if "file" in fs.protocol or "local" in fs.protocol:
+                if not fs.isdir(root):
+                    fs.mkdir(root, create_parents=False)
+            else:
+                fs.makedirs(root, exist_ok=True)
         except OSError as exc:
             raise UserError(f"cannot make the output folder {outdir}: "
                             f"{exc.strerror or exc}") from None
@@ -205,21 +221,25 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collect
 def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state: bool
                   ) -> Claims:
     """Claim the outputs of ``collected``'s items in ``outdir`` (:data:`OUTPUTS_FILE`),
-    before any work, and mark the items whose output a batch wrote. An output that exists
-    but no batch in the folder claimed is the user's: its item becomes a failed row,
-    unless ``overwrite`` (one claimed and not written is kept by the worker where it is
-    not the input's output). A folder whose state file (``had_state``) comes from a batch
-    that kept no list claims every file it holds, as written."""
+    before any work, and mark the items whose output a batch wrote (and those it wrote
+    from another input, which are redone). An output that exists but no batch in the
+    folder claimed is the user's: its item becomes a failed row, unless ``overwrite`` (one
+    claimed and not written is kept by the worker where it is not the input's output).
+    A folder whose state file (``had_state``) comes from a batch that kept no list claims
+    every file it holds, as written (unless ``overwrite``, which redoes the outputs). A
+    URL folder's claims count as written: its uploads are not whole until they end. The
+    list keeps the names whose files are there, and this batch's."""
     claims_path = join(outdir, OUTPUTS_FILE)
-    if is_url(outdir):
+    url = is_url(outdir)
+    if url:
         fs, remote = filesystem(claims_path)
         listed = _remote_file(fs, remote, claims_path, "the batch's list of outputs")
 
         def opened():
             return fs.open(remote, "rb")
 
-        def exists(item) -> bool:
-            return fs.exists(filesystem(item.output)[1])
+        def there(name: str) -> bool:
+            return fs.exists(filesystem(join(outdir, name))[1])
     else:
         kind = existing_kind(Path(local_path(claims_path)), "the batch's list of outputs")
         if kind not in (None, "file"):
@@ -230,33 +250,37 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
         def opened():
             return open(local_path(claims_path), "rb")
 
-        def exists(item) -> bool:
-            return os.path.lexists(local_path(item.output))
+        def there(name: str) -> bool:
+            return os.path.lexists(local_path(join(outdir, name)))
     try:
         claimed = listed_outputs(opened(), claims_path) if listed else {}
     except UserError:
         if not overwrite:
             raise
         claimed = {}  # --overwrite redoes the outputs: a list that is none starts again
-    names = dict(claimed)
-    if had_state and not listed:  # every file it holds is an earlier batch's
-        names.update(dict.fromkeys((n for n in _held(outdir) if n not in names), True))
+    if had_state and not listed and not overwrite:  # every file is an earlier batch's
+        claimed.update(dict.fromkeys((n for n in _held(outdir) if n not in claimed), ""))
+    ours = {item.name for item in collected.items}
+    names = {n: w for n, w in claimed.items() if n in ours or there(n)}
     kept = []
     for item in collected.items:
         if item.name not in names:
-            if not overwrite and exists(item):
+            if not overwrite and there(item.name):
                 collected.refused.append(result_row(
                     item.source, item.output, "failed",
                     error=f"output {item.output} exists, and no batch wrote it there: move it "
                           "away, or give --overwrite to replace it"))
                 continue
-            names[item.name] = False
-        kept.append(dataclasses.replace(item, written=names[item.name]))
+            names[item.name] = None
+        source = names[item.name]
+        kept.append(dataclasses.replace(
+            item, written=source is not None or url,
+            replaces=source not in (None, "", input_key(item.source))))
     collected.items = kept
-    linked = not is_url(outdir) and os.path.islink(local_path(claims_path))
+    linked = not url and os.path.islink(local_path(claims_path))
     if names != claimed or not listed or linked:  # a link is replaced by a list of its own
         lines = "".join(_claim_line(n, w) for n, w in names.items())
-        if is_url(outdir):
+        if url:
             fs.pipe_file(remote, lines.encode())
         else:
             atomic_write(local_path(claims_path),
@@ -303,31 +327,34 @@ def _held(outdir: str) -> list[str]:
     return held
 
 
-def listed_outputs(file, path: str) -> dict[str, bool]:
+def listed_outputs(file, path: str) -> dict[str, str | None]:
     """The names the list of outputs open as ``file`` (binary; :data:`OUTPUTS_FILE`, at
-    ``path``) holds, in order, each with whether its output was written
-    (:func:`_claim_line`), read a line at a time and bounded (a name's claim and its
-    write are two lines): other lines are left out."""
-    names: dict[str, bool] = {}
+    ``path``) holds, in order, each with the input its output was written from (None: not
+    written; "": not known; :func:`_claim_line`), in one spelling, read a line at a time
+    and bounded (a name's claim and its write are two lines): other lines are left
+    out."""
+    names: dict[str, str | None] = {}
     not_one = UserError(f"the batch's list of outputs {shown(path)} is not one: move it "
                         "away, or give --overwrite to redo the outputs")
     with file:
         for count, raw in enumerate(iter(lambda: file.readline(MAX_CLAIM_LINE + 1), b"")):
             if len(raw) > MAX_CLAIM_LINE or count >= 2 * MAX_BATCH_ITEMS:
                 raise not_one
-            if raw[:1] not in (b'"', b"{"):  # no claim: passed over without parsing
+            if raw.lstrip()[:1] not in (b'"', b"{"):  # no claim: passed over unparsed
                 continue
             try:
                 line = parse_json(raw.decode("utf-8"))
             except (UnicodeDecodeError, UserError):
                 continue
-            written = isinstance(line, dict) and len(line) == 1 and "written" in line
-            name = line["written"] if written else line
-            if not isinstance(name, str):
+            written = isinstance(line, dict) and set(line) <= {"written", "input"}
+            name = line.get("written") if written else line
+            source = line.get("input", "") if written else None
+            if not isinstance(name, str) or not isinstance(source, (str, type(None))):
                 continue
+            name = str(PurePosixPath(name))
             if name not in names and len(names) >= MAX_BATCH_ITEMS:
                 raise not_one
-            names[name] = written or names.get(name, False)
+            names[name] = source if written else names.get(name)
     return names
 
 

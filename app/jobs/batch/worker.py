@@ -86,12 +86,12 @@ def run_item(item: BatchItem, settings: BatchSettings) -> dict:
     return _guarded(item, resize)
 
 
-def not_this_output(item: BatchItem) -> str:
+def not_this_output(item: BatchItem, what: str = "picture") -> str:
     """Why an existing file where the item's output goes, which no batch wrote there
     (claimed by a batch whose row failed or that was stopped), is kept: a batch writes
     each output whole, so one that is not this input's resized picture (of its size,
     decoding whole) is the user's, or another input's of that name."""
-    return (f"output {item.output} exists and is not this input's resized picture (a file "
+    return (f"output {item.output} exists and is not this input's resized {what} (a file "
             "put there, or the output of another input of that name): move it away, or "
             "give --overwrite to replace it")
 
@@ -111,10 +111,11 @@ def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
     with _local_copies(item) as (source, protect, keep, existing):
         w, h = image_size(source)
         out_size = item.rule.output_size(w, h)
+        redo = settings.overwrite or item.replaces
         complete = existing is not None and _complete(existing, out_size)
-        if not settings.overwrite and existing is not None and not item.written and not complete:
+        if not redo and existing is not None and not item.written and not complete:
             raise UserError(not_this_output(item))
-        if not settings.overwrite and complete:
+        if not redo and complete:
             row.update(status="skipped", width=out_size[0], height=out_size[1],
                        note="already complete")
             return
@@ -156,11 +157,11 @@ def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
                         "share), not URLs")
     options = video.VideoOptions.of(item.rule, settings.options, **settings.video_flags)
     info, out_size = video.check_video(item.source, options)
+    redo = settings.overwrite or item.replaces
     complete = _complete_video(item.output, out_size, info.frames)
-    if not (settings.overwrite or item.written or complete) and os.path.lexists(
-            local_path(item.output)):
-        raise UserError(not_this_output(item))
-    if not settings.overwrite and complete:
+    if not (redo or item.written or complete) and os.path.lexists(local_path(item.output)):
+        raise UserError(not_this_output(item, "video"))
+    if not redo and complete:
         row.update(status="skipped", width=out_size[0], height=out_size[1],
                    note="already complete")
         return
