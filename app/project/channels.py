@@ -94,7 +94,8 @@ def parse_keys(doc, handles: int, bones: Sequence[str], frames: int,
                                 "has no 'angle' (give the handle one to key its turn)")
         f = k["frame"]
         if not isinstance(f, int) or isinstance(f, bool) or not 0 <= f < frames:
-            raise UserError(f"{what}: frame {str(f)[:20]!r} is outside 0..{frames - 1}")
+            shown = f if isinstance(f, int) and not isinstance(f, bool) else repr(str(f)[:20])
+            raise UserError(f"{what}: frame {shown} is outside 0..{frames - 1}")
         if (kind, which, f) in seen:
             raise UserError(f"{what}: the {kind} {which!r} has two keys at frame {f}")
         seen.add((kind, which, f))
