@@ -25,7 +25,8 @@ def add_batch(sub) -> None:
                                    "files; paths or fsspec URLs) as ebd resize does, into "
                                    "OUTDIR, on a local Dask cluster or the one of --scheduler; "
                                    "a video's shots are resized in parallel, and its output is "
-                                   "an MP4. A rerun skips the outputs that are complete. Exit "
+                                   "an MP4. A rerun skips the outputs that are complete; a "
+                                   "file in OUTDIR that no batch wrote is kept. Exit "
                                    "code 0: every input done, 1: some failed (each is a row of "
                                    "--results), 2: refused or stopped.")
     p.add_argument("inputs", nargs="+", metavar="INPUT")
@@ -49,7 +50,8 @@ def add_batch(sub) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="processes of the local cluster (default: one per core)")
     p.add_argument("--overwrite", action="store_true",
-                   help="redo outputs that are already complete")
+                   help="redo outputs that are already complete, and replace files "
+                        "where outputs go that no batch wrote")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="a progress bar with the count, the rate and the time left on stderr "
                         "(default: when stderr is a terminal)")
