@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from ebd.project.bones import end_point, forward, rotate
 from ebd.project.channels import BONE, HANDLE, PIN, value_at
 from ebd.project.easing import EASINGS, Easing
 
+from .conftest import ROOT
 from .test_editor import dialogs, editor, mouse  # noqa: F401 - fixtures
 
 CONTOUR = [(20, 40), (230, 40), (230, 120), (20, 120)]
@@ -456,7 +458,7 @@ def test_the_playback_range_and_mode_are_kept_with_the_project(editor, tmp_path)
     timeline.play_mode.setCurrentText("ping-pong")
     assert w.files.save_to(project)
     assert json.loads(project.read_text())["playback"] == {"mode": "ping-pong", "in": 3,
-                                                           "out": 6}
+                                                           "out": 6, "frame": 0}
     timeline.range_in.setValue(0)
     timeline.range_out.setValue(timeline.range_out.maximum())
     timeline.play_mode.setCurrentText("loop")
@@ -465,7 +467,7 @@ def test_the_playback_range_and_mode_are_kept_with_the_project(editor, tmp_path)
     timeline.range_out.setValue(timeline.range_out.maximum())  # to the end
     assert w.files.save_to(project)
     assert json.loads(project.read_text())["playback"] == {"mode": "ping-pong", "in": 3,
-                                                           "out": None}
+                                                           "out": None, "frame": 0}
     doc = json.loads(project.read_text())
     doc["animation"]["frames"] = 40
     doc["playback"] = {"mode": "loop", "in": 2, "out": 9}
@@ -485,7 +487,8 @@ def test_the_playback_range_and_mode_are_kept_with_the_project(editor, tmp_path)
     timeline.range_out.setValue(30)
     w.params.param_changed("n_frames", 12)  # shorter, saved, opened and longer again
     assert timeline.play_range(12) == (2, 11, "loop") and w.files.save_to(project)
-    assert json.loads(project.read_text())["playback"] == {"mode": "loop", "in": 2, "out": 30}
+    assert json.loads(project.read_text())["playback"] == {"mode": "loop", "in": 2, "out": 30,
+                                                           "frame": 0}
     assert w.open_path(project)
     assert timeline.play_range(12) == (2, 11, "loop")
     w.params.param_changed("n_frames", 60)
@@ -493,6 +496,36 @@ def test_the_playback_range_and_mode_are_kept_with_the_project(editor, tmp_path)
     w.doc.open_image(tmp_path / "limb.png")
     assert timeline.play_range(w.doc.state.n_frames) == (0, w.doc.state.n_frames - 1, "loop")
     assert w.doc.to_project().extra.get("playback") is None
+
+
+def test_a_project_reopens_at_the_frame_it_was_saved_at(editor, tmp_path):
+    """The pose a project keeps is the one shown when it was saved: it reopens (and
+    reloads) with the playhead at that frame, so a key set at once keys that frame (it had
+    reopened at frame 0 over frame 12's pose, and K keyed that pose at frame 0)."""
+    w, timeline = editor, editor.timeline
+    project = tmp_path / "sway.ebd.json"
+    doc = json.loads((ROOT / "assets" / "rocket-sway.ebd.json").read_text())
+    shutil.copy(ROOT / "assets" / doc["image"], tmp_path / doc["image"])
+    project.write_text(json.dumps(doc))
+    assert w.open_path(project)
+    timeline.set_frame(12)
+    at_12 = [tuple(t) for t in w.doc.state.targets]
+    assert at_12 != [tuple(h["target"]) for h in doc["handles"]]  # frame 0's pose
+    assert w.files.save_to(project)
+    assert json.loads(project.read_text())["playback"]["frame"] == 12
+    timeline.set_frame(0)
+    assert w.open_path(project)
+    assert w.keyframes.current_frame == 12 and timeline.frame.value() == 12
+    assert w.rig.sheet.frame == 12
+    assert [tuple(t) for t in w.doc.state.targets] == at_12
+    keys_before = [k["frame"] for k in doc["animation"]["keyframes"]]
+    w.keyframes.set_keyframe()
+    assert sorted({f for f, _ in w.doc.state.keyframes}) == sorted({*keys_before, 12})
+    timeline.set_frame(30)
+    assert w.files.save_to(project)
+    timeline.set_frame(5)
+    assert w.files.reload_from_disk()
+    assert w.keyframes.current_frame == 30
 
 
 def test_a_bad_playback_in_a_project_is_one_line_and_keeps_the_work(editor, dialogs,

@@ -8,6 +8,7 @@ over a file another editor has changed since can be asked about.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -281,7 +282,7 @@ class Document(QObject):
     def to_project(self) -> Project:
         """The document as a project (image path absolute; made relative on save)."""
         extra = dict(self.extra)
-        playback = self.play_range.to_json()
+        playback = dataclasses.replace(self.play_range, frame=self.current_frame()).to_json()
         if playback is not None:
             extra["playback"] = playback
         return self.state.to_project(self.image_path, self.mode, extra)

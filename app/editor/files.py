@@ -218,7 +218,7 @@ class FilesController:
             return False
         if not self.w.mode_actions[self.doc.mode].isChecked():  # the file's other mode
             self.w.set_mode(self.doc.mode)
-        self.w.timeline.show_play_range(self.doc.play_range, self.doc.state.n_frames)
+        self.w.show_saved_playback()
         self.w.statusBar().showMessage(f"Reloaded {path} (Edit > Undo brings the work back)",
                                      8000)
         self.update_title()

@@ -227,16 +227,18 @@ class TimelinePanel(QWidget):
         self.frame_changed.emit(f)
 
     def start_over(self, play_range: PlayRange, n_frames: int) -> None:
-        """A new document's timeline of ``n_frames``: paused, at frame 0, playing by its
-        ``play_range``; nothing emitted (the document's own pose stays as it was
-        opened)."""
+        """A new document's timeline of ``n_frames``: paused at the frame it was saved at,
+        playing by its ``play_range``; nothing emitted (the document's own pose, the pose
+        at that frame when it was saved, stays as it was opened)."""
+        frame = min(play_range.frame, n_frames - 1)
         with signals_blocked(self.play, self.frame):
             self.play.setChecked(False)
             self._play(False)
-            self.frame.setValue(0)
+            self.frame.setRange(0, n_frames - 1)
+            self.frame.setValue(frame)
         self.show_play_range(play_range, n_frames)
         self._step = 1
-        self.bar.frame = 0
+        self.bar.frame = frame
         self.bar.update()
 
     def show_play_range(self, play_range: PlayRange, n_frames: int) -> None:

@@ -275,8 +275,15 @@ class MainWindow(QMainWindow):
         """A new document: nothing of the last one's session carried over (its playback,
         frame or Auto-Key)."""
         self.playback.stop()
-        self.timeline.start_over(self.doc.play_range, self.doc.state.n_frames)
+        self.show_saved_playback()
         self.rig.start_over()
+
+    def show_saved_playback(self) -> None:
+        """The timeline as the document was saved: its range and mode, the playhead at the
+        frame it was saved at (the document's pose is the pose shown there); nothing
+        emitted."""
+        self.timeline.start_over(self.doc.play_range, self.doc.state.n_frames)
+        self.rig.show_frame(self.keyframes.current_frame)
 
     def _image_changed(self) -> None:
         self.session.image_changed()

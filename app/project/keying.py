@@ -325,12 +325,14 @@ def still_angle(angle: float) -> float:
 class PlayRange:
     """How the editor plays: ``mode`` (:data:`PLAY_MODES`) over the frames ``first`` to
     ``last`` (None: to the end, however long the timeline becomes), kept as set even
-    where the timeline is shorter (:meth:`bounds` plays within it). A project keeps it as
-    its ``playback`` (:meth:`to_json`, :func:`parse_play_range`)."""
+    where the timeline is shorter (:meth:`bounds` plays within it), and the playhead's
+    ``frame`` when it was saved (the project's pose is the pose shown there). A project
+    keeps it as its ``playback`` (:meth:`to_json`, :func:`parse_play_range`)."""
 
     mode: str = PLAY_MODES[0]
     first: int = 0
     last: int | None = None
+    frame: int = 0
 
     def bounds(self, n_frames: int) -> tuple[int, int]:
         """The first and last frames played within a timeline of ``n_frames``."""
@@ -342,7 +344,7 @@ class PlayRange:
         leaves out)."""
         if self == PlayRange():
             return None
-        return {"mode": self.mode, "in": self.first, "out": self.last}
+        return {"mode": self.mode, "in": self.first, "out": self.last, "frame": self.frame}
 
 
 def _brief(value) -> str:
@@ -357,11 +359,11 @@ def parse_play_range(doc) -> PlayRange:
     if doc is None:
         return PlayRange()
     if not isinstance(doc, dict):
-        raise UserError("playback must be an object with mode, in and out")
-    unknown = sorted(set(doc) - {"mode", "in", "out"}, key=str)
+        raise UserError("playback must be an object with mode, in, out and frame")
+    unknown = sorted(set(doc) - {"mode", "in", "out", "frame"}, key=str)
     if unknown:
         raise UserError(f"playback has an unknown field {_brief(unknown[0])} (it has mode, "
-                        "in and out)")
+                        "in, out and frame)")
     mode = doc.get("mode", PLAY_MODES[0])
     if mode not in PLAY_MODES:
         raise UserError(f"unknown playback mode {_brief(mode)} (choose from "
@@ -369,7 +371,8 @@ def parse_play_range(doc) -> PlayRange:
     first = whole(doc.get("in"), "playback.in", 0, MAX_FRAMES - 1, 0)
     last = None if doc.get("out") is None else whole(doc["out"], "playback.out", first,
                                                       MAX_FRAMES - 1)
-    return PlayRange(mode, first, last)
+    frame = whole(doc.get("frame"), "playback.frame", 0, MAX_FRAMES - 1, 0)
+    return PlayRange(mode, first, last, frame)
 
 
 def next_play_frame(frame: int, step: int, first: int, last: int, mode: str
