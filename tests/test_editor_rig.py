@@ -551,6 +551,23 @@ def test_a_bad_playback_in_a_project_is_one_line_and_keeps_the_work(editor, dial
         assert w.doc.state.same(kept) and w.doc.path == project
 
 
+def test_limits_that_keys_pass_say_which_keys_play_at_them(editor, tmp_path):
+    """Limits set after keying: the keys past them are kept (they play at the limit), and
+    the status bar names their frames, which the canvas alone does not show."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    w.set_tool("bones")
+    w.tools["bones"].selected = "arm"
+    w.bone_limits.field.limited.setChecked(True)
+    w.bone_limits.field.high.setValue(15.0)
+    message = w.statusBar().currentMessage()
+    assert "Bone arm: a key past its limits (frame 10) plays at the limit" in message, message
+    assert [k.value for k in w.doc.state.objects[0].keys if k.channel[0] == "bone"] == [
+        (0.0,), (20.0,), (0.0,)]  # kept
+    w.bone_limits.field.high.setValue(25.0)
+    assert "past its limits" not in w.statusBar().currentMessage()
+
+
 def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot, tmp_path):
     """The selected bone's limits set in the deformation panel: its angle is brought
     within them and its keys are played within them, a turn and an IK drag stay within

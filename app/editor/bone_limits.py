@@ -112,3 +112,10 @@ class BoneLimitsController:
         if not self.w.objects.edit(text, lambda s: rigging.set_limits(
                 s.objects[s.active], bone.name, limits)):
             self.show()  # refused: the field shows the limits kept
+            return
+        s, bar = self.doc.state, self.w.statusBar()
+        past = rigging.keys_past_limits(s.objects[s.active], bone.name)
+        if past:
+            bar.showMessage(rigging.past_limits_words(bone.name, past), 10000)
+        elif "past its limits" in bar.currentMessage():
+            bar.clearMessage()  # the note on the limits before no longer holds

@@ -24,8 +24,9 @@ from ebd.project.bones import (
     rotate,
     screen_direction,
     solve_ik,
+    within_limits,
 )
-from ebd.project.channels import BONE
+from ebd.project.channels import BONE, key_values
 from ebd.project.document import check_bones_inside
 from ebd.project.keying import EditError, with_angles
 from ebd.project.objects import ObjectState, Point, as_point
@@ -133,6 +134,28 @@ def set_limits(obj: ObjectState, name: str, limits: tuple[float, float] | None) 
     bones = tuple(dataclasses.replace(b, limits=limits) if b.name == name else b
                   for b in obj.bones)
     obj.bones = with_angles(bones, {})  # the still angle within the limits
+
+
+def keys_past_limits(obj: ObjectState, name: str) -> list[int]:
+    """The frames of the bone ``name``'s keys whose angles lie past its limits (they play
+    at the limit: :func:`set_limits`)."""
+    bone = next((b for b in obj.bones if b.name == name), None)
+    track = sorted((k for k in obj.keys if k.channel == (BONE, name)), key=lambda k: k.frame)
+    if bone is None or bone.limits is None or not track:
+        return []
+    played = key_values(track)  # the angles as they play, unwrapped
+    return [k.frame for k, v in zip(track, played)
+            if within_limits(bone, float(v[0])) != float(v[0])]
+
+
+def past_limits_words(name: str, frames: Sequence[int]) -> str:
+    """The status bar's note on keys past a bone's limits."""
+    shown = ", ".join(map(str, frames[:6])) + (", …" if len(frames) > 6 else "")
+    keys = "a key" if len(frames) == 1 else f"{len(frames)} keys"
+    many = len(frames) > 1
+    return (f"Bone {name}: {keys} past its limits (frame{'s' * many} {shown}) "
+            f"play{'s' * (not many)} at the limit; key the bone there again to keep what "
+            "plays")
 
 
 def bone_at(bones: Sequence[Bone], p: Point, radius: float) -> str | None:
