@@ -82,7 +82,11 @@ def test_bone_chain_drawn_turned_and_posed_by_ik(editor, qtbot, tmp_path):
     # refusals: one line each, the bones kept
     drag(w.canvas, [(40, 140), (120, 140)])
     assert "outside" in w.statusBar().currentMessage() and len(bones_of(w)) == 2
-    drag(w.canvas, [(60, 60), (60, 60)])
+    w.statusBar().clearMessage()
+    drag(w.canvas, [(60, 60), (60, 60)])  # a click beside the bones: it deselects, no more
+    assert w.tools["bones"].selected is None and len(bones_of(w)) == 2
+    assert w.statusBar().currentMessage() == "" and w.doc.undo_stack.count() == 2
+    drag(w.canvas, [(160, 80), (160, 80)], Qt.ShiftModifier)  # a child of no length
     assert "length" in w.statusBar().currentMessage() and len(bones_of(w)) == 2
     steps = w.doc.undo_stack.count()
     # forward kinematics: the root's tail dragged 30 degrees about its head

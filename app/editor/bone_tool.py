@@ -10,6 +10,7 @@ gesture is one undo step, and a pose goes through
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import moderngl
@@ -105,6 +106,9 @@ class BoneTool(Tool):
         elif self._draw is not None:
             head, parent = self._draw
             self._draw = None
+            if parent is None and math.dist(head, p) < rigging.MIN_BONE_LENGTH:
+                self.canvas.update()  # a click on the canvas: it only took the selection
+                return
             try:
                 self.selected = rigging.add_bone(self.obj, head, p, parent)
             except EditError as exc:
