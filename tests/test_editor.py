@@ -654,18 +654,20 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     assert w.export_animation(mesh_json)
     doc = json.loads(mesh_json.read_text())
     assert len(doc["frames"]) == 8 and len(doc["frames"][0]["vertices"]) == len(w.mesh.rest)
-    # the Export Animation dialog starts at the last one's file (it had gone back to the
-    # project's folder each time)
+    # the Export Animation dialog starts at the last one's file, of its type (it had gone
+    # back to the project's folder each time, then kept the name with the GIF type), named
+    # first after the project
     import ebd.editor.exports
     starts = []
 
-    def save_name(parent, title, start, filters):
-        starts.append(start)
-        return str(tmp_path / "chosen.gif"), "Animated GIF (*.gif)"
+    def save_name(parent, title, start, filters, selected):
+        starts.append((start, selected))
+        return str(tmp_path / "chosen.mp4"), "MP4 video (*.mp4)"
     monkeypatch.setattr(ebd.editor.exports.QFileDialog, "getSaveFileName", save_name)
     w.exports.export_animation_dialog()
     w.exports.export_animation_dialog()
-    assert starts == [str(SWAY.parent / "rocket.gif"), str(tmp_path / "chosen.gif")]
+    assert starts == [(str(SWAY.parent / "rocket-sway.gif"), "Animated GIF (*.gif)"),
+                      (str(tmp_path / "chosen.mp4"), "MP4 video (*.mp4)")]
 
 
 def test_an_export_that_fails_says_why_and_leaves_nothing(editor, qtbot, tmp_path, dialogs):

@@ -16,6 +16,29 @@ from ebd.exports.kinds import LAYERED, MESH, MESH_JSON, PICTURE, output_kind
 from ebd.io.files import image_format
 from ebd.jobs.deforming import default_canvas
 
+#: The export dialogs' file types.
+ANIMATION_FILTERS = ("Animated GIF (*.gif);;MP4 video (*.mp4);;PNG frames, a folder (*);;"
+                     "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
+                     "Spine JSON with its atlas (*.spine.json);;Mesh animation JSON (*.json)")
+IMAGE_FILTERS = ("PNG (*.png);;JPEG (*.jpg *.jpeg);;OpenRaster, a layer per object (*.ora);;"
+                 "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
+                 "Spine JSON with its atlas (*.spine.json);;Mesh JSON (*.json)")
+
+
+def filter_of(path: str, filters: str) -> str:
+    """The file type of ``filters`` (Qt's ``;;``-separated list) that names ``path``: the
+    longest pattern its name ends with (``.spine.json`` before ``.json``), a folder's
+    (``*``) for a name without a suffix or ending in a slash."""
+    name = path.lower()
+    best, best_length = "", -1
+    for entry in filters.split(";;"):
+        for pattern in entry[entry.rindex("(") + 1:-1].split():
+            suffix = pattern.removeprefix("*")
+            if (name.endswith(suffix) if suffix else name.endswith("/")
+                    or not Path(name).suffix) and len(suffix) > best_length:
+                best, best_length = entry, len(suffix)
+    return best
+
 
 class ExportsController:
     """Exports of the window's document and its solved picture."""
@@ -39,15 +62,20 @@ class ExportsController:
     def _remember(self, kind: str, path: str | Path) -> None:
         self._last[kind] = (self.doc.path or self.doc.image_path, Path(path))
 
+    def _stem(self) -> str:
+        """An export's first name: the project's (without ``.ebd.json``), else the
+        image's."""
+        if self.doc.path is not None:
+            return self.doc.path.name.removesuffix(".json").removesuffix(".ebd")
+        return self.doc.image_path.stem if self.doc.image_path else "untitled"
+
     def export_animation_dialog(self) -> None:
         if self.doc.image is None:
             return
-        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
+        start = self._start("animation", f"{self._stem()}.gif")
         path, chosen = QFileDialog.getSaveFileName(
-            self.w, "Export animation", self._start("animation", f"{stem}.gif"),
-            "Animated GIF (*.gif);;MP4 video (*.mp4);;PNG frames, a folder (*);;"
-            "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
-            "Spine JSON with its atlas (*.spine.json);;Mesh animation JSON (*.json)")
+            self.w, "Export animation", start, ANIMATION_FILTERS,
+            filter_of(start, ANIMATION_FILTERS))
         if not path:
             return
         if chosen.startswith("PNG frames"):
@@ -86,13 +114,9 @@ class ExportsController:
     def export_dialog(self) -> None:
         if self.doc.image is None:
             return
-        stem = self.doc.image_path.stem if self.doc.image_path else "untitled"
-        path, _ = QFileDialog.getSaveFileName(
-            self.w, "Export image", self._start(f"image-{self.doc.mode}",
-                                                f"{stem}-{self.doc.mode}.png"),
-            "PNG (*.png);;JPEG (*.jpg *.jpeg);;OpenRaster, a layer per object (*.ora);;"
-            "glTF binary (*.glb);;glTF with its .bin (*.gltf);;"
-            "Spine JSON with its atlas (*.spine.json);;Mesh JSON (*.json)")
+        start = self._start(f"image-{self.doc.mode}", f"{self._stem()}-{self.doc.mode}.png")
+        path, _ = QFileDialog.getSaveFileName(self.w, "Export image", start, IMAGE_FILTERS,
+                                              filter_of(start, IMAGE_FILTERS))
         if path and self.export(path):
             self._remember(f"image-{self.doc.mode}", path)
 
