@@ -572,6 +572,24 @@ def test_limits_that_keys_pass_say_which_keys_play_at_them(editor, tmp_path):
     assert "past its limits" not in w.statusBar().currentMessage()
 
 
+def test_the_dope_sheet_grows_for_the_bones_drawn_after_it_opened(editor, qtbot, tmp_path):
+    """The sheet opened with one row (the Bones tool on an object of one handle): each
+    bone drawn then adds a row, and the sheet grows to keep them in sight (it had stayed
+    at its first height, hiding the second bone's row)."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path))
+    w.set_tool("bones")
+    sheet = w.rig.sheet
+    qtbot.waitUntil(lambda: sheet.isVisible() and len(sheet.rows) == 1)
+    QApplication.processEvents()  # the sizing queued when it was brought up: one row
+    drag(w.canvas, [(40, 80), (70, 80), (100, 80)])
+    drag(w.canvas, [(100, 80), (130, 80), (160, 80)], Qt.ShiftModifier)
+    drag(w.canvas, [(160, 80), (180, 80), (200, 70)], Qt.ShiftModifier)
+    assert len(sheet.rows) == 4
+    wanted = sheet.RULER + sheet.ROW * 4
+    qtbot.waitUntil(lambda: w.rig.scroll.viewport().height() >= wanted)
+
+
 def test_bone_limits_set_in_the_panel_hold_turns_and_ik_with_undo(editor, qtbot, tmp_path):
     """The selected bone's limits set in the deformation panel: its angle is brought
     within them and its keys are played within them, a turn and an IK drag stay within

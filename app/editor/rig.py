@@ -175,10 +175,13 @@ class RigController:
             rows += [(prefix + row_name(c), (i, c)) for c in keying.channel_rows(o)]
             for k in keying.object_keys(o, s.interpolation):
                 keys.setdefault((i, k.channel), {})[k.frame] = k.easing.kind
+        before = len(self.sheet.rows)
         if [c for _, c in rows] != [c for _, c in self.sheet.rows]:
             self.sheet.select(set())  # rows renumbered (an object or handle gone): a key
             # selected before may now name another
         self.sheet.show_keys(rows, keys, s.n_frames, self.w.timeline.bar.frame)
+        if before < len(rows) and before < ROWS_SHOWN and self.dope_dock.isVisible():
+            QTimer.singleShot(0, self._show_rows)  # a row added (a bone): still in sight
         self.show_curve()
 
     def show_frame(self, frame: int) -> None:
