@@ -191,6 +191,11 @@ def test_dope_sheet_box_select_move_delete_copy_paste_with_undo(editor, qtbot, t
     assert len(w.doc.state.targets) == 1
     w.doc.undo_stack.undo()
     assert frames_of(w, handle) == [0, 10]
+    sheet.select(set())  # Delete with nothing selected: how to select, nothing deleted
+    steps = w.doc.undo_stack.count()
+    typed(w, qtbot, sheet, Qt.Key_Delete)
+    assert "No keys are selected" in w.statusBar().currentMessage()
+    assert w.doc.undo_stack.count() == steps and len(w.doc.state.targets) == 1
     sheet.select({(arm, 12), (handle, 10)})
     assert w.wait_converged()
     shot(w, tmp_path, "rig-dope-sheet.png")

@@ -261,8 +261,8 @@ class DopeSheet(QWidget):
     def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
         """Delete, Copy, Paste and Select All of keys; the exact keys only (Ctrl+Shift+C
         and V are the window's Copy and Paste Pose)."""
-        if event.key() in (Qt.Key_Delete, Qt.Key_Backspace) and self.selected:
-            self.delete_requested.emit()
+        if event.key() in (Qt.Key_Delete, Qt.Key_Backspace):
+            self.delete_requested.emit()  # with none selected, it says how to select
         elif event.matches(QKeySequence.Copy):
             self.copy_requested.emit()
         elif event.matches(QKeySequence.Paste):

@@ -252,6 +252,11 @@ class RigController:
 
     def delete_keys(self) -> None:
         chosen = set(self.sheet.selected)
+        if not chosen:
+            self.w.statusBar().showMessage(
+                "No keys are selected: click a key, or drag a box around keys, to select "
+                "them", 5000)
+            return
         n = len(chosen)
         self._edit(f"Delete {n} key{'s' * (n != 1)}", {
             i: lambda o, s, ids=ids: keying.delete_keys(o, ids, s.interpolation, s.n_frames)
