@@ -377,6 +377,39 @@ def test_curve_editor_drags_a_bezier_monotone_in_time(editor, qtbot, tmp_path):
     assert key.easing.curve != (x1, y1, x2, y2)
 
 
+def test_a_bezier_handle_dragged_back_leaves_the_other_where_it_is(editor, qtbot, tmp_path):
+    """A handle dragged above the curve's range grows the progress axis; dragged back,
+    the axis stays, so the other handle stays under the mouse's next press (the axis had
+    shrunk back, moving it)."""
+    w = editor
+    assert w.open_path(limb_project(tmp_path, keyed=True))
+    w.rig.show_docks()
+    sheet, curves, arm = w.rig.sheet, w.rig.curves, (BONE, "arm")
+    sheet.select({((0, arm), 0)})
+    curves.kind.setCurrentIndex(EASINGS.index("bezier"))
+    curves.kind.activated.emit(EASINGS.index("bezier"))
+    plot = curves.plot
+    qtbot.waitUntil(lambda: plot.isVisible() and plot.plotItem.vb.width() > 100)
+    top = plot.plotItem.vb.mapViewToScene(QPointF(0.5, 1.1)).y()
+    start = plot.handle_pos(1)
+    high = QPointF(start.x(), plot.mapFromScene(QPointF(0, top)).y() - 30.0)  # above 1.1
+
+    def drag_handle(a, b) -> None:
+        plot_event(plot, "press", a)
+        plot_event(plot, "move", b)
+        plot_event(plot, "release", b)
+    drag_handle(start, high)
+    assert plot.plotItem.vb.viewRange()[1][1] > 1.2  # grown to hold it
+    other = plot.handle_pos(0)
+    x2 = plot.handles[1][0]
+    down = QPointF(plot.mapFromScene(plot.plotItem.vb.mapViewToScene(QPointF(x2, 0.8))))
+    drag_handle(plot.handle_pos(1), down)
+    key = next(k for k in w.doc.state.objects[0].keys if (k.channel, k.frame) == (arm, 0))
+    assert key.easing.curve[3] < 1.0  # back down
+    moved = plot.handle_pos(0) - other
+    assert abs(moved.x()) < 0.5 and abs(moved.y()) < 0.5, moved
+
+
 def test_curve_editor_draws_a_catmull_rom_key_as_its_span_plays(editor, qtbot, tmp_path):
     """A Catmull-Rom key's curve is its span's progress as the timeline plays it (the
     keys around it bend it), not the straight line it had been drawn as."""

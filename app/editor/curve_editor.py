@@ -67,9 +67,12 @@ class CurvePlot(pg.PlotWidget):
         self.span: np.ndarray | None = None  # a Catmull-Rom span's progress at CURVE_TIMES
         self._held: int | None = None
 
-    def show_easing(self, easing: Easing | None, span: np.ndarray | None = None) -> None:
+    def show_easing(self, easing: Easing | None, span: np.ndarray | None = None,
+                    keep_range: bool = False) -> None:
         """Show ``easing``; a Catmull-Rom key's curve is its ``span`` (its progress at
-        :data:`CURVE_TIMES`, which the keys around it shape), a straight line without."""
+        :data:`CURVE_TIMES`, which the keys around it shape), a straight line without.
+        ``keep_range``: the same key again (after a handle's drag), its progress axis kept
+        where it still holds the curve, so the other handle stays where it was."""
         self.easing = easing or Easing()
         self.span = span if self.easing.kind == "catmull-rom" else None
         curve = self.easing.curve
@@ -77,7 +80,9 @@ class CurvePlot(pg.PlotWidget):
         ys = [0.0, 1.0] + [y for _, y in self.handles]  # a drag keeps the range it began in
         if self.span is not None:
             ys += [float(self.span.min()), float(self.span.max())]
-        self.setYRange(min(ys) - 0.1, max(ys) + 0.1, padding=0.05)
+        low, high = self.plotItem.vb.viewRange()[1]
+        if not (keep_range and low <= min(ys) - 0.1 and max(ys) + 0.1 <= high):
+            self.setYRange(min(ys) - 0.1, max(ys) + 0.1, padding=0.05)
         self._redraw()
 
     def current(self) -> Easing:
@@ -169,8 +174,9 @@ class CurveEditor(QWidget):
         self.plot.setEnabled(easing is not None)
         if easing is not None:
             self.kind.setCurrentText(easing.kind)
+        same = easing is not None and text == self.info.text()
         self.info.setText(text or "Select a key in the dope sheet")
-        self.plot.show_easing(easing, span)
+        self.plot.show_easing(easing, span, keep_range=same)
 
     def _kind_chosen(self, index: int) -> None:
         kind = EASINGS[index]
