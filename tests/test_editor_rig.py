@@ -570,6 +570,48 @@ def test_a_project_reopens_at_the_frame_it_was_saved_at(editor, tmp_path):
     assert w.keyframes.current_frame == 30
 
 
+def test_undo_of_a_reload_at_another_frame_brings_the_work_back(editor, tmp_path):
+    """Unkeyed work at frame 5, then Reload from disk of a file saved at frame 30 with an
+    unkeyed pose of its own: Undo shows the work again at frame 5, and Redo the file's
+    pose at frame 30 (each had been posed at the other's frame by its keys, losing it);
+    the Delete Keyframe button follows the playhead."""
+    from ebd.project.objects import as_point
+
+    w, timeline = editor, editor.timeline
+    project = tmp_path / "sway.ebd.json"
+    doc = json.loads((ROOT / "assets" / "rocket-sway.ebd.json").read_text())
+    shutil.copy(ROOT / "assets" / doc["image"], tmp_path / doc["image"])
+    project.write_text(json.dumps(doc))
+
+    def nudge(s):
+        o = s.objects[s.active]
+        o.targets = [as_point((x + 17.0, y + 9.0)) for x, y in o.targets]
+
+    def pose():
+        return [tuple(map(float, t)) for t in w.doc.state.targets]
+    assert w.open_path(project)
+    timeline.set_frame(30)
+    assert w.objects.edit("Nudge", nudge)  # unkeyed, in the file
+    on_disk = pose()
+    assert w.files.save_to(project)
+    timeline.set_frame(5)
+    assert w.objects.edit("Nudge", nudge)  # unkeyed work
+    work = pose()
+    assert w.files.reload_from_disk()
+    assert w.keyframes.current_frame == 30 and pose() == on_disk
+    w.doc.undo_stack.undo()
+    assert w.keyframes.current_frame == 5 and pose() == work
+    w.doc.undo_stack.redo()
+    assert w.keyframes.current_frame == 30 and pose() == on_disk
+    keyed = sorted(f for f, _ in w.doc.state.keyframes)
+    timeline.set_frame(1)
+    doc = json.loads(project.read_text())
+    doc["playback"]["frame"] = keyed[1]
+    project.write_text(json.dumps(doc))
+    assert w.files.reload_from_disk()
+    assert w.keyframes.current_frame == keyed[1] and timeline.del_button.isEnabled()
+
+
 def test_a_bad_playback_in_a_project_is_one_line_and_keeps_the_work(editor, dialogs,
                                                                     tmp_path):
     w = editor

@@ -41,6 +41,9 @@ class _Snapshot(QUndoCommand):
         self.doc, self.before, self.after, self._id = doc, before, after, merge_id
         # the frames its states were made at (a merged step's last at the last one's)
         self.before_frame = self.after_frame = doc.current_frame()
+        #: whether undo and redo move the playhead to the frame of the state they show (a
+        #: reload's: each state is the pose at its own frame)
+        self.moves_playhead = False
         self._first = True
 
     def id(self) -> int:  # noqa: A003 - Qt API
@@ -56,9 +59,13 @@ class _Snapshot(QUndoCommand):
         if self._first:  # the change is already applied when the step is pushed
             self._first = False
             return
+        if self.moves_playhead:
+            self.doc.move_playhead(self.after_frame)
         self.doc.set_state(self.after, self.after_frame)
 
     def undo(self) -> None:
+        if self.moves_playhead:
+            self.doc.move_playhead(self.before_frame)
         self.doc.set_state(self.before, self.before_frame)
 
 
@@ -102,6 +109,8 @@ class Document(QObject):
         #: there, where it has keys): what set_state shows of a step made at another frame
         self.current_frame: Callable[[], int] = lambda: 0
         self.pose_at: Callable[[EditState, int], None] = lambda state, frame: None
+        #: moves the playhead to a frame without posing the state there
+        self.move_playhead: Callable[[int], None] = lambda frame: None
 
     # --- state --------------------------------------------------------------------
     @property
@@ -112,11 +121,17 @@ class Document(QObject):
         """A copy of the state, to pass to :meth:`commit` after an edit."""
         return self.state.copy()
 
-    def commit(self, before: EditState, text: str, merge_id: int = -1) -> bool:
-        """Record the edit from ``before`` to the current state as one undo step."""
+    def commit(self, before: EditState, text: str, merge_id: int = -1,
+               shown_at: int | None = None) -> bool:
+        """Record the edit from ``before`` to the current state as one undo step;
+        ``shown_at``: the frame the new state is the pose of (a reload's), which its redo
+        shows it at, as its undo shows ``before`` at the frame it was made at."""
         if before.same(self.state):
             return False
-        self.undo_stack.push(_Snapshot(self, before, self.state.copy(), text, merge_id))
+        step = _Snapshot(self, before, self.state.copy(), text, merge_id)
+        if shown_at is not None:
+            step.after_frame, step.moves_playhead = shown_at, True
+        self.undo_stack.push(step)
         self._follow_layers()
         self.state_changed.emit()
         if self.after_edit is not None:
@@ -236,7 +251,8 @@ class Document(QObject):
             play_range = self._play_range(extra, self.path)
             self.mode, self.extra, self.play_range = mode, extra, play_range
             before, self.state = self.state, state
-            self.commit(before, "Reload from disk")
+            self.commit(before, "Reload from disk",
+                        shown_at=min(play_range.frame, state.n_frames - 1))
         self.disk_fingerprint = fingerprint
         self.undo_stack.setClean()
         return True

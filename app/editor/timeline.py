@@ -230,15 +230,21 @@ class TimelinePanel(QWidget):
         """A new document's timeline of ``n_frames``: paused at the frame it was saved at,
         playing by its ``play_range``; nothing emitted (the document's own pose, the pose
         at that frame when it was saved, stays as it was opened)."""
-        frame = min(play_range.frame, n_frames - 1)
-        with signals_blocked(self.play, self.frame):
+        with signals_blocked(self.play):
             self.play.setChecked(False)
             self._play(False)
-            self.frame.setRange(0, n_frames - 1)
-            self.frame.setValue(frame)
         self.show_play_range(play_range, n_frames)
         self._step = 1
+        self.show_playhead(min(play_range.frame, n_frames - 1))
+
+    def show_playhead(self, frame: int) -> None:
+        """Put the playhead at ``frame`` without emitting (the document's pose is already
+        the one to show there), its Delete Keyframe button as that frame's keys say."""
+        with signals_blocked(self.frame):
+            self.frame.setRange(0, max(self.frame.maximum(), frame))
+            self.frame.setValue(frame)
         self.bar.frame = frame
+        self.del_button.setEnabled(frame in self.bar.keys)
         self.bar.update()
 
     def show_play_range(self, play_range: PlayRange, n_frames: int) -> None:

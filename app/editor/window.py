@@ -106,6 +106,7 @@ class MainWindow(QMainWindow):
         self.playback = PlaybackController(self)
         self.rig = RigController(self)
         self.bone_limits = BoneLimitsController(self)  # on the rig's bone tool
+        self.doc.move_playhead = self.show_playhead
         self._build_actions()
         WindowShortcuts(self).watch(self)
         build_status(self)
@@ -283,7 +284,14 @@ class MainWindow(QMainWindow):
         frame it was saved at (the document's pose is the pose shown there); nothing
         emitted."""
         self.timeline.start_over(self.doc.play_range, self.doc.state.n_frames)
-        self.rig.show_frame(self.keyframes.current_frame)
+        self.show_playhead(self.keyframes.current_frame)
+
+    def show_playhead(self, frame: int) -> None:
+        """Move the playhead to ``frame`` without posing the document there: the timeline,
+        the dope sheet and the onion skin (an undone or redone reload's)."""
+        self.timeline.show_playhead(frame)
+        self.rig.show_frame(frame)
+        self.keyframes.update_onion(request=True)
 
     def _image_changed(self) -> None:
         self.session.image_changed()
