@@ -660,14 +660,18 @@ def test_editor_exports_an_animation_and_cancel_leaves_nothing(editor, qtbot, tm
     import ebd.editor.exports
     starts = []
 
+    answers = [(str(tmp_path / "chosen.mp4"), "MP4 video (*.mp4)"),
+               (str(tmp_path / "my.frames"), "PNG frames, a folder (*)"), ("", "")]
+
     def save_name(parent, title, start, filters, selected):
         starts.append((start, selected))
-        return str(tmp_path / "chosen.mp4"), "MP4 video (*.mp4)"
+        return answers.pop(0)
     monkeypatch.setattr(ebd.editor.exports.QFileDialog, "getSaveFileName", save_name)
-    w.exports.export_animation_dialog()
-    w.exports.export_animation_dialog()
+    for _ in answers[:]:
+        w.exports.export_animation_dialog()
     assert starts == [(str(SWAY.parent / "rocket-sway.gif"), "Animated GIF (*.gif)"),
-                      (str(tmp_path / "chosen.mp4"), "MP4 video (*.mp4)")]
+                      (str(tmp_path / "chosen.mp4"), "MP4 video (*.mp4)"),
+                      (str(tmp_path / "my.frames") + "/", "PNG frames, a folder (*)")]
 
 
 def test_an_export_that_fails_says_why_and_leaves_nothing(editor, qtbot, tmp_path, dialogs):
@@ -1026,3 +1030,4 @@ def test_the_autosave_interval_is_a_bounded_setting(qtbot, value, seconds):
         assert w.autosave_timer.interval() == round(seconds * 1000)
     finally:
         settings.remove("recovery/autosave_seconds")
+

@@ -46,8 +46,8 @@ class ExportsController:
     def __init__(self, window: EditorWindow):
         self.w, self.doc, self.session = window, window.doc, window.session
         #: the last export of each kind ("animation", "image-deform", "image-resize"): its
-        #: document and its path
-        self._last: dict[str, tuple[Path | None, Path]] = {}
+        #: document and its path as chosen (a folder of frames with its slash)
+        self._last: dict[str, tuple[Path | None, str]] = {}
 
     def _start(self, kind: str, name: str) -> str:
         """Where an export dialog of ``kind`` starts: the document's last export of that
@@ -55,12 +55,12 @@ class ExportsController:
         document's folder."""
         document = self.doc.path or self.doc.image_path
         last = self._last.get(kind)
-        if last is not None and last[1].parent.is_dir():
-            return str(last[1] if last[0] == document else last[1].parent / name)
+        if last is not None and Path(last[1]).parent.is_dir():
+            return last[1] if last[0] == document else str(Path(last[1]).parent / name)
         return str(self.w.files.last_dir() / name)
 
     def _remember(self, kind: str, path: str | Path) -> None:
-        self._last[kind] = (self.doc.path or self.doc.image_path, Path(path))
+        self._last[kind] = (self.doc.path or self.doc.image_path, str(path))
 
     def _stem(self) -> str:
         """An export's first name: the project's (without ``.ebd.json``), else the
