@@ -517,3 +517,34 @@ def test_a_url_folder_on_this_machine_needs_the_folder_it_is_in(tmp_path, thread
     one_line_error(*_batch(threads, tmp_path / "in", "-o", "local://no/such/out", *RULE),
                    "cannot make the output folder", "No such file")
     assert not (tmp_path / "no").exists()
+
+
+def test_a_url_folders_list_records_writes_as_the_batch_goes(tmp_path, threads,
+                                                              monkeypatch):
+    """A URL's list is rewritten every few writes, not only at the end, so a killed
+    batch (its end never reached) leaves most of its writes with their inputs."""
+    import ebd.jobs.batch.outdir as outdir
+
+    monkeypatch.setattr(outdir.Claims, "URL_RECORDS", 4)
+    monkeypatch.setattr(outdir.Claims, "close", lambda self: None)  # killed before it
+    _images(tmp_path / "in", 9)
+    out = tmp_path / "out"
+    assert _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)[0] == 0
+    listed = listed_outputs(open(out / OUTPUTS_FILE, "rb"), "list")
+    assert len(listed) == 9 and sum(source is not None for source in listed.values()) == 8
+
+
+def test_one_input_spelled_as_a_path_or_a_local_url_is_one_input(tmp_path, threads):
+    """The same file named as a path and as a ``local://`` URL, turn about: skipped, not
+    redone each time; a list grown past twice its lines is written again, whole."""
+    _images(tmp_path / "in", 1)
+    out, results = tmp_path / "out", tmp_path / "r.jsonl"
+    for source in (tmp_path / "in" / "img00.png", f"local://{tmp_path}/in/img00.png") * 2:
+        results.unlink(missing_ok=True)
+        assert _batch(threads, source, "-o", out, *RULE, "--results", results)[0] == 0
+    rows = [json.loads(line) for line in results.read_text().splitlines()]
+    assert [r["status"] for r in rows] == ["skipped"]
+    with open(out / OUTPUTS_FILE, "a") as f:
+        f.write('"img00.png"\n' * 50)
+    assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
+    assert len((out / OUTPUTS_FILE).read_text().splitlines()) == 1

@@ -113,12 +113,16 @@ def _locked(path: Path, outdir: str) -> Iterator[None]:
 class Claims:
     """The output folder's list of outputs (:data:`OUTPUTS_FILE`) while the batch runs:
     :meth:`wrote` records each output written and its input (a path's list at once, a
-    line appended; a URL's at :meth:`close`)."""
+    line appended; a URL's rewritten whole after :data:`URL_RECORDS` writes or an eighth
+    of its names, whichever is more, and at :meth:`close`)."""
+
+    #: The fewest writes a URL's list is rewritten for.
+    URL_RECORDS = 16
 
     def __init__(self, outdir: str, names: dict[str, str | None], collected: Collected):
         self.path, self.names = join(outdir, OUTPUTS_FILE), names
         self._by_output = {item.output: item for item in collected.items}
-        self._url, self._changed = is_url(outdir), False
+        self._url, self._changed = is_url(outdir), 0
 
     def wrote(self, row: dict) -> None:
         """Record the output of a row that wrote it."""
@@ -130,7 +134,9 @@ class Claims:
             return
         self.names[item.name] = source
         if self._url:
-            self._changed = True
+            self._changed += 1
+            if self._changed >= max(self.URL_RECORDS, len(self.names) // 8):
+                self._rewrite()
             return
         try:  # never through a link put there since: the output then stays unwritten
             fd = os.open(local_path(self.path), os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW)
@@ -141,16 +147,21 @@ class Claims:
 
     def close(self) -> None:
         """Write a URL's list with the outputs written."""
+        self._rewrite()
+
+    def _rewrite(self) -> None:
         if self._changed:
             fs, remote = filesystem(self.path)
             fs.pipe_file(remote, "".join(_claim_line(n, w) for n, w in self.names.items())
                          .encode())
-            self._changed = False
+            self._changed = 0
 
 
 def input_key(source: str) -> str:
     """An input as the list of outputs records it: a path in one spelling (absolute, its
-    links resolved), a URL as given."""
+    links resolved), as is a ``local://`` URL's, another URL as given."""
+    if source.startswith("local://"):
+        source = source.removeprefix("local://")
     return source if is_url(source) else os.path.realpath(local_path(source))
 
 
@@ -278,8 +289,11 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
             replaces=source not in (None, "", input_key(item.source))))
     collected.items = kept
     linked = not url and os.path.islink(local_path(claims_path))
-    if names != claimed or not listed or linked:  # a link is replaced by a list of its own
-        lines = "".join(_claim_line(n, w) for n, w in names.items())
+    lines = "".join(_claim_line(n, w) for n, w in names.items())
+    # a list grown past twice its lines (writes from inputs that took turns) is rewritten
+    grown = listed and (fs.size(remote) if url else os.path.getsize(
+        local_path(claims_path))) > 2 * len(lines.encode())
+    if names != claimed or not listed or linked or grown:  # a link: a list of its own
         if url:
             fs.pipe_file(remote, lines.encode())
         else:
