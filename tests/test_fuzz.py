@@ -16,6 +16,7 @@ fuzzed here (their checks belong to the writers).
 from __future__ import annotations
 
 import collections
+import contextlib
 import copy
 import json
 import math
@@ -35,6 +36,7 @@ from PIL import Image
 from ebd.errors import UserError
 from ebd.jobs.resizing import target_size
 from ebd.project.document import load_project
+from ebd.render.platform import NoOpenGL, thread_context
 from ebd.solver.animation import INTERPOLATIONS, Keyframe, interpolate_targets
 from ebd.solver.limits import MAX_OUTPUT_PIXELS
 
@@ -253,6 +255,8 @@ def run_case(folder: Path, args: list, outputs: list[Path]) -> int:
         return contexts[-1]
 
     create_context = moderngl.create_standalone_context
+    with contextlib.suppress(NoOpenGL):  # the thread's shared one made first, so that it
+        thread_context()  # is not taken for a command's own and released
     previous = signal.signal(signal.SIGALRM, timeout)
     signal.setitimer(signal.ITIMER_REAL, CASE_SECONDS)
     try:
