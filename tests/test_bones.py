@@ -18,6 +18,7 @@ from ebd.project.bones import (
     forward,
     posed_segments,
     solve_ik,
+    within_limits,
 )
 from ebd.project.document import load_project
 from ebd.project.timeline import project_animation
@@ -164,3 +165,21 @@ def test_a_limb_turned_half_a_turn_by_its_bone_keeps_its_length(tmp_path):
     project = load_project(tmp_path / "limb.ebd.json")
     tip = project_animation(project).targets(24)[-1]
     assert np.allclose(tip, (60.0, 150.0), atol=1e-9)
+
+
+@pytest.mark.parametrize("limits, angle, held", [
+    ((-180.0, 180.0), 190.0, -170.0),  # a whole turn away: within them
+    ((-90.0, 90.0), 350.0, -10.0),
+    ((-30.0, 30.0), 20.0, 20.0),  # within them: as it is
+    ((-30.0, 30.0), 100.0, 30.0),  # past a limit: at it
+    ((-30.0, 30.0), 200.0, -30.0),  # nearer -30 around the circle (-160)
+    ((-30.0, 30.0), -200.0, 30.0),
+    ((10.0, 50.0), 390.0, 30.0),
+    ((-400.0, 400.0), 500.0, 140.0),
+])
+def test_limits_hold_an_angle_as_an_angle(limits, angle, held):
+    """A bone's limits take its angle round by whole turns first (190 is -170), else
+    hold it at the limit nearest around the circle (they had compared the number: 190
+    was held at 180, and 350 at 90)."""
+    bone = Bone("arm", (0.0, 0.0), (10.0, 0.0), limits=limits)
+    assert within_limits(bone, angle) == pytest.approx(held)

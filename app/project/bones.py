@@ -254,8 +254,16 @@ def chain(bones: Sequence[Bone], end: str, length: int | None = None) -> list[st
 
 
 def within_limits(bone: Bone, angle: float) -> float:
-    """``angle`` held within the bone's limits (as it is where it has none)."""
-    return angle if bone.limits is None else min(max(angle, bone.limits[0]), bone.limits[1])
+    """``angle`` held within the bone's limits (as it is where it has none, or where it is
+    within them): as an angle, so by whole turns first where that brings it within them
+    (190 is -170 in -180..180), else at the limit nearest it around the circle."""
+    if bone.limits is None:
+        return angle
+    low, high = bone.limits
+    if low <= angle <= high:
+        return angle
+    wrapped = angle - 360.0 * round((angle - 0.5 * (low + high)) / 360.0)
+    return min(max(wrapped, low), high)
 
 
 def end_point(bones: Sequence[Bone], end: str, pose: Pose | None = None) -> np.ndarray:
