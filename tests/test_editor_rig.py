@@ -85,6 +85,9 @@ def test_bone_chain_drawn_turned_and_posed_by_ik(editor, qtbot, tmp_path):
     w.statusBar().clearMessage()
     drag(w.canvas, [(60, 60), (60, 60)])  # a click beside the bones: it deselects, no more
     assert w.tools["bones"].selected is None and len(bones_of(w)) == 2
+    jitter = 1.0 / w.canvas.zoom  # a screen pixel: still a click, no bone of a pixel
+    drag(w.canvas, [(60, 60), (60 + jitter, 60 + jitter)])
+    assert len(bones_of(w)) == 2
     assert w.statusBar().currentMessage() == "" and w.doc.undo_stack.count() == 2
     drag(w.canvas, [(160, 80), (160, 80)], Qt.ShiftModifier)  # a child of no length
     assert "length" in w.statusBar().currentMessage() and len(bones_of(w)) == 2

@@ -16,6 +16,7 @@ from collections.abc import Callable
 import moderngl
 import numpy as np
 from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QApplication
 
 from ebd.editor.bone_overlay import bone_overlays
 from ebd.editor.tools import Tool, ToolHost, colours, resting_handles
@@ -106,7 +107,8 @@ class BoneTool(Tool):
         elif self._draw is not None:
             head, parent = self._draw
             self._draw = None
-            if parent is None and math.dist(head, p) < rigging.MIN_BONE_LENGTH:
+            click = QApplication.startDragDistance() / self.canvas.zoom  # scene units
+            if parent is None and math.dist(head, p) < max(click, rigging.MIN_BONE_LENGTH):
                 self.canvas.update()  # a click on the canvas: it only took the selection
                 return
             try:
