@@ -194,3 +194,28 @@ def test_bone_names_stay_unique_when_one_is_named_like_a_qualified_one(tmp_path)
              for name, track in out["animations"]["animation"]["bones"].items()}
     assert turns == {"object-1/x": 0, "object-2/x": pytest.approx(30),
                      "object-2/x-2": pytest.approx(-30)}
+
+
+def test_a_limited_bone_turning_past_half_a_turn_turns_on_in_spine(tmp_path):
+    """Limits of -180..180 and keys from 170 to -170 the shorter way (through 180): the
+    bone turns 20 degrees, as the editor shows it, and Spine's rotations turn on without
+    a whole turn between frames (a per-frame key from 180 to -178 had spun it back)."""
+    bones = [dict(TWO[0], limits=[-180.0, 180.0]), TWO[1]]
+    keys = [{"channel": "bone", "bone": "upper", "frame": 0, "value": 170.0},
+            {"channel": "bone", "bone": "upper", "frame": 8, "value": -170.0}]
+    project = limb_project(tmp_path, bones, keys=keys, frames=9)
+    code, err = run_cli("animate", project, "-o", tmp_path / "limb.spine.json")
+    assert code == 0, err
+    doc = json.loads((tmp_path / "limb.spine.json").read_text())
+    rig = project_animation(load_project(project)).objects[0]
+    skeleton = Skeleton(doc)
+    setup = {b["name"]: b.get("rotation", 0) for b in doc["bones"]}
+    fps = json.loads(project.read_text())["animation"]["fps"]
+    shown = [rig.pose(f)["upper"] for f in range(9)]
+    assert shown[0] == 170.0 and shown[-1] == pytest.approx(-170.0)
+    times = np.linspace(0, 8 / fps, 65)
+    spine = [skeleton.rotations(t)["upper"] - setup["upper"] for t in times]
+    assert np.abs(np.diff(spine)).max() < 1.0  # no spin between frames
+    for f in range(9):
+        turned = skeleton.rotations(f / fps)["upper"] - setup["upper"]
+        assert (turned - shown[f] + 180) % 360 - 180 == pytest.approx(0, abs=0.01), f

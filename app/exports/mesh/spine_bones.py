@@ -125,6 +125,9 @@ def rotate_keys(bone: Bone, track: Sequence[Key], values: Sequence[np.ndarray], 
     if bone.limits is not None:
         free = [float(value_at(track, f, list(values))[0]) for f in range(frames)]
         held = [within_limits(bone, a) for a in free]
+        for f in range(frames):  # turning on from the frame before, not by a whole turn
+            ref = free[0] if f == 0 else held[f - 1]
+            held[f] += 360.0 * round((ref - held[f]) / 360.0)
         if held != free:
             for f, a in enumerate(held):
                 key(f, a)
