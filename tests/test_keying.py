@@ -4,6 +4,7 @@ order over a range, and an edited rig saves as a project that loads back."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -326,3 +327,16 @@ def test_a_catmull_rom_spans_progress_is_the_spline_between_its_keys():
     assert np.allclose(shape, (x - p1) / (p2 - p1), atol=1e-12)
     assert not np.allclose(shape, t)  # not the straight line it had been drawn as
     assert keying.span_progress(o, ((HANDLE, 0), 30), "linear", t) is None  # the last key
+
+
+def test_keys_a_whole_turn_from_within_limits_are_not_named_past_them():
+    """Keys 170.1 then -170.1 the shorter way play 170.1 to 189.9, which limits of
+    -180..180 take round to -170.1: within them, so not named as past them."""
+    o = rigged()
+    o.bones = tuple(dataclasses.replace(b, limits=(-180.0, 180.0)) if b.name == "bone-1"
+                    else b for b in o.bones)
+    o.keys = (Key((BONE, "bone-1"), 0, (170.1,)), Key((BONE, "bone-1"), 8, (-170.1,)))
+    assert rigging.keys_past_limits(o, "bone-1") == []
+    o.bones = tuple(dataclasses.replace(b, limits=(-30.0, 30.0)) if b.name == "bone-1"
+                    else b for b in o.bones)
+    assert rigging.keys_past_limits(o, "bone-1") == [0, 8]

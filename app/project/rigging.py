@@ -145,7 +145,8 @@ def keys_past_limits(obj: ObjectState, name: str) -> list[int]:
         return []
     played = key_values(track)  # the angles as they play, unwrapped
     return [k.frame for k, v in zip(track, played)
-            if within_limits(bone, float(v[0])) != float(v[0])]
+            if abs((within_limits(bone, float(v[0])) - float(v[0]) + 180.0) % 360.0 - 180.0)
+            > 1e-9]  # held at a limit, not only taken round by whole turns
 
 
 def past_limits_words(name: str, frames: Sequence[int]) -> str:
