@@ -91,6 +91,9 @@ def test_bone_chain_drawn_turned_and_posed_by_ik(editor, qtbot, tmp_path):
     assert w.statusBar().currentMessage() == "" and w.doc.undo_stack.count() == 2
     drag(w.canvas, [(160, 80), (160, 80)], Qt.ShiftModifier)  # a child of no length
     assert "length" in w.statusBar().currentMessage() and len(bones_of(w)) == 2
+    w.statusBar().clearMessage()
+    drag(w.canvas, [(160, 80), (160 + jitter, 80 + jitter)], Qt.ShiftModifier)  # nor a pixel
+    assert "length" in w.statusBar().currentMessage() and len(bones_of(w)) == 2
     steps = w.doc.undo_stack.count()
     # forward kinematics: the root's tail dragged 30 degrees about its head
     a = math.radians(30)

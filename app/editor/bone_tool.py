@@ -108,7 +108,9 @@ class BoneTool(Tool):
             head, parent = self._draw
             self._draw = None
             click = QApplication.startDragDistance() / self.canvas.zoom  # scene units
-            if parent is None and math.dist(head, p) < max(click, rigging.MIN_BONE_LENGTH):
+            if math.dist(head, p) < max(click, rigging.MIN_BONE_LENGTH):
+                if parent is not None:  # a Shift-click on a tail: no child of a pixel
+                    self.editor.note(rigging.NO_LENGTH)
                 self.canvas.update()  # a click on the canvas: it only took the selection
                 return
             try:

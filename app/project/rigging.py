@@ -50,6 +50,10 @@ def posed_heads(bones: Sequence[Bone]) -> dict[str, np.ndarray]:
     return {b.name: placed[b.name].head for b in bones}
 
 
+#: Why a bone of no length is not drawn.
+NO_LENGTH = "A bone needs a length: drag from its head to its tail"
+
+
 def add_bone(obj: ObjectState, head: Point, tail: Point, parent: str | None = None) -> str:
     """Draw a bone from ``head`` to ``tail`` (as shown: a child's from its parent's posed
     tail) inside the object's closed shape; returns its name. Refuses a bone outside the
@@ -59,7 +63,7 @@ def add_bone(obj: ObjectState, head: Point, tail: Point, parent: str | None = No
     if len(obj.bones) >= MAX_BONES:
         raise EditError(f"An object holds at most {MAX_BONES} bones")
     if math.dist(head, tail) < MIN_BONE_LENGTH:
-        raise EditError("A bone needs a length: drag from its head to its tail")
+        raise EditError(NO_LENGTH)
     if parent is not None:
         up = next(b for b in obj.bones if b.name == parent)
         turn = forward(obj.bones)[parent].turn
