@@ -767,6 +767,27 @@ def test_bare_launch_offers_an_untitled_documents_work(qtbot, dialogs, recovery_
     assert not autosave.exists()
 
 
+def test_an_edit_after_an_undo_is_autosaved(qtbot, dialogs, tmp_path, recovery_dir):
+    """Undo, then another edit, leaves the undo history where the last autosave had it
+    with other work: that work is autosaved too (it had been skipped, so a crash brought
+    back the edit the user had undone)."""
+    w = make_window(qtbot)
+    assert w.open_path(cup_project(tmp_path))
+    click(w.canvas, (250, 200))
+    w.autosave()
+    w.doc.undo_stack.undo()
+    click(w.canvas, (350, 220))
+    latest = w.doc.snapshot()
+    w.autosave()
+    crash(w)
+    w2 = make_window(qtbot)
+    dialogs.answers.append(QMessageBox.Yes)
+    assert w2.offer_recovery()
+    assert w2.doc.state.same(latest)
+    w2.doc.undo_stack.setClean()
+    w2.close()
+
+
 def test_two_windows_keep_their_own_autosaves(qtbot, dialogs, tmp_path, recovery_dir):
     project = cup_project(tmp_path)
     windows = [make_window(qtbot), make_window(qtbot)]

@@ -44,7 +44,11 @@ class FilesController:
         self.recent_menu = QMenu("Open &Recent", window)
         #: where this window autosaves its document (None until the first autosave)
         self.recovery_slot: recovery.Slot | None = None
-        self._autosaved_index = -1
+        #: the document's changes so far, and how many the recovery file holds (-1: none;
+        #: a count, not the undo position: an undo and a new edit give the same position
+        #: to other work)
+        self._changes, self._autosaved_changes = 0, -1
+        self.doc.state_changed.connect(self._changed)
 
     def open_sample(self) -> None:
         """Open the sample project (after asking about unsaved changes)."""
@@ -249,8 +253,8 @@ class FilesController:
         """Write unsaved work to this window's recovery file (only when it changed)."""
         if not self.doc.dirty or self.doc.image is None:
             return
-        index = self.doc.undo_stack.index()
-        if index == self._autosaved_index:
+        changes = self._changes
+        if changes == self._autosaved_changes:
             return
         try:
             if self.recovery_slot is None:
@@ -260,7 +264,10 @@ class FilesController:
         except (UserError, OSError) as exc:
             self.w.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
             return
-        self._autosaved_index = index
+        self._autosaved_changes = changes
+
+    def _changed(self) -> None:
+        self._changes += 1
 
     def replace_slot(self, slot: recovery.Slot | None) -> None:
         """Delete the previous document's recovery file (it was saved, or the user chose
@@ -268,7 +275,7 @@ class FilesController:
         if self.recovery_slot is not None and self.recovery_slot is not slot:
             self.recovery_slot.discard()
         self.recovery_slot = slot
-        self._autosaved_index = -1
+        self._autosaved_changes = -1
 
     def offer_recovery(self) -> bool:
         """Offer the unsaved work of every editor that did not close; true when some was
