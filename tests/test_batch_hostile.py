@@ -522,16 +522,25 @@ def test_a_url_folder_on_this_machine_needs_the_folder_it_is_in(tmp_path, thread
 def test_a_url_folders_list_records_writes_as_the_batch_goes(tmp_path, threads,
                                                               monkeypatch):
     """A URL's list is rewritten every few writes, not only at the end, so a killed
-    batch (its end never reached) leaves most of its writes with their inputs."""
+    batch (its end never reached) leaves most of its writes with their inputs; each time
+    beside it, then moved over it (a kill in a write straight to it left it empty)."""
+    from fsspec.implementations.local import LocalFileSystem
+
     import ebd.jobs.batch.outdir as outdir
 
     monkeypatch.setattr(outdir.Claims, "URL_RECORDS", 4)
     monkeypatch.setattr(outdir.Claims, "close", lambda self: None)  # killed before it
+    written, pipe = [], LocalFileSystem.pipe_file
+    monkeypatch.setattr(LocalFileSystem, "pipe_file",
+                        lambda fs, path, *a, **k: written.append(path) or pipe(fs, path, *a, **k))
     _images(tmp_path / "in", 9)
     out = tmp_path / "out"
     assert _batch(threads, tmp_path / "in", "-o", f"local://{out}", *RULE)[0] == 0
     listed = listed_outputs(open(out / OUTPUTS_FILE, "rb"), "list")
     assert len(listed) == 9 and sum(source is not None for source in listed.values()) == 8
+    lists = [p for p in written if OUTPUTS_FILE in p]  # each written beside, then moved
+    assert len(lists) == 3 and all(p.endswith(".part") for p in lists)
+    assert not (out / (OUTPUTS_FILE + ".part")).exists()
 
 
 def test_one_input_spelled_as_a_path_or_a_local_url_is_one_input(tmp_path, threads):

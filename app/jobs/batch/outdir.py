@@ -152,9 +152,17 @@ class Claims:
     def _rewrite(self) -> None:
         if self._changed:
             fs, remote = filesystem(self.path)
-            fs.pipe_file(remote, "".join(_claim_line(n, w) for n, w in self.names.items())
-                         .encode())
+            _replace_remote(fs, remote, "".join(_claim_line(n, w)
+                                                for n, w in self.names.items()))
             self._changed = 0
+
+
+def _replace_remote(fs, remote: str, text: str) -> None:
+    """Write ``text`` over the file ``remote`` on ``fs`` whole: beside it first, then moved
+    over it (a write straight to it empties it first, for as long as it takes)."""
+    beside = remote + ".part"
+    fs.pipe_file(beside, text.encode())
+    fs.mv(beside, remote)
 
 
 def input_key(source: str) -> str:
@@ -295,7 +303,7 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
         local_path(claims_path))) > 2 * len(lines.encode())
     if names != claimed or not listed or linked or grown:  # a link: a list of its own
         if url:
-            fs.pipe_file(remote, lines.encode())
+            _replace_remote(fs, remote, lines)
         else:
             atomic_write(local_path(claims_path),
                          lambda tmp: Path(tmp).write_text(lines, "utf-8"))
