@@ -230,9 +230,10 @@ class TimelinePanel(QWidget):
         """A new document's timeline of ``n_frames``: paused at the frame it was saved at,
         playing by its ``play_range``; nothing emitted (the document's own pose, the pose
         at that frame when it was saved, stays as it was opened)."""
-        with signals_blocked(self.play):
+        with signals_blocked(self.play, self.frame):
             self.play.setChecked(False)
             self._play(False)
+            self.frame.setRange(0, n_frames - 1)
         self.show_play_range(play_range, n_frames)
         self._step = 1
         self.show_playhead(min(play_range.frame, n_frames - 1))
