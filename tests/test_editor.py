@@ -499,11 +499,18 @@ def test_the_status_bar_says_a_settle_runs_until_its_frame(editor, qtbot):
         mouse(c, "move", (430, 160))
         mouse(c, "release", (430, 160))
     assert began.args == [w.session.generation]
-    w.throttled_status(w.session.last_frame)  # a preview's figures, due in a moment
+    assert w.wait_converged()
+    # as a settle begins after a preview: the preview's figures due in a moment are dropped
+    w.throttled_status(w.session.last_frame)
     w.show_settling(w.session.generation)
     assert w.status_iter.text() == "settling…" and w.status_time.text() == ""
-    w.throttled_status.flush()  # what was due now: nothing, the preview's were dropped
+    w.throttled_status.flush()  # what was due now: nothing
     assert w.status_iter.text() == "settling…"
+    # and a settle's own frame replaces it (another drag's: the last one may have come
+    # before the lines above, which the test, not the solver, ran late)
+    mouse(c, "press", (430, 160))
+    mouse(c, "move", (440, 150))
+    mouse(c, "release", (440, 150))
     assert w.wait_converged()
     qtbot.waitUntil(lambda: w.status_iter.text().endswith("converged"), timeout=10000)
 
