@@ -26,8 +26,9 @@ from ebd.project.bones import (
     solve_ik,
     within_limits,
 )
-from ebd.project.channels import BONE, key_values
+from ebd.project.channels import BONE, key_values, tracks
 from ebd.project.document import check_bones_inside
+from ebd.project.easing import shorter_turn
 from ebd.project.keying import EditError, with_angles
 from ebd.project.objects import ObjectState, Point, as_point
 from ebd.solver.limits import MAX_ANGLE
@@ -144,13 +145,13 @@ def keys_past_limits(obj: ObjectState, name: str) -> list[int]:
     """The frames of the bone ``name``'s keys whose angles lie past its limits (they play
     at the limit: :func:`set_limits`)."""
     bone = next((b for b in obj.bones if b.name == name), None)
-    track = sorted((k for k in obj.keys if k.channel == (BONE, name)), key=lambda k: k.frame)
+    track = tracks(obj.keys).get((BONE, name))
     if bone is None or bone.limits is None or not track:
         return []
-    played = key_values(track)  # the angles as they play, unwrapped
-    return [k.frame for k, v in zip(track, played)
-            if abs((within_limits(bone, float(v[0])) - float(v[0]) + 180.0) % 360.0 - 180.0)
-            > 1e-9]  # held at a limit, not only taken round by whole turns
+    played = [float(v[0]) for v in key_values(track)]  # the angles as they play, unwrapped
+    # held at a limit, not only taken round by whole turns
+    return [k.frame for k, a in zip(track, played)
+            if abs(shorter_turn(a, within_limits(bone, a)) - a) > 1e-9]
 
 
 def past_limits_words(name: str, frames: Sequence[int]) -> str:

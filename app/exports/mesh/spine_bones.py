@@ -23,7 +23,7 @@ import numpy as np
 
 from ebd.project.bones import Bone, chain_order, screen_direction, within_limits
 from ebd.project.channels import BONE, Key, value_at
-from ebd.project.easing import bezier_controls, bezier_parameter, split_bezier
+from ebd.project.easing import bezier_controls, bezier_parameter, shorter_turn, split_bezier
 from ebd.project.timeline import ObjectAnimation
 
 #: Decimals of written angles (degrees) and times (seconds).
@@ -126,8 +126,7 @@ def rotate_keys(bone: Bone, track: Sequence[Key], values: Sequence[np.ndarray], 
         free = [float(value_at(track, f, list(values))[0]) for f in range(frames)]
         held = [within_limits(bone, a) for a in free]
         for f in range(frames):  # turning on from the frame before, not by a whole turn
-            ref = free[0] if f == 0 else held[f - 1]
-            held[f] += 360.0 * round((ref - held[f]) / 360.0)
+            held[f] = shorter_turn(free[0] if f == 0 else held[f - 1], held[f])
         if held != free:
             for f, a in enumerate(held):
                 key(f, a)
