@@ -96,6 +96,21 @@ def not_this_output(item: BatchItem, what: str = "picture") -> str:
             "give --overwrite to replace it")
 
 
+def _output_complete(item: BatchItem, settings: BatchSettings, exists: bool,
+                    complete: Callable[[], bool], what: str) -> bool:
+    """Whether the item's existing output is skipped as complete (``complete()``, asked
+    only where that decides anything); a UserError (:func:`not_this_output`) where it is
+    there, not whole, and no batch wrote it. Redone with ``--overwrite``, or where a
+    batch wrote it from another input."""
+    if settings.overwrite or item.replaces or not exists:
+        return False
+    if complete():
+        return True
+    if not item.written:
+        raise UserError(not_this_output(item, what))
+    return False
+
+
 def _check_source(source: str) -> None:
     """Refuse a local input that is not a regular file (a FIFO would block its reader)."""
     if not is_url(source):
@@ -111,11 +126,8 @@ def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
     with _local_copies(item) as (source, protect, keep, existing):
         w, h = image_size(source)
         out_size = item.rule.output_size(w, h)
-        redo = settings.overwrite or item.replaces
-        complete = existing is not None and _complete(existing, out_size)
-        if not redo and existing is not None and not item.written and not complete:
-            raise UserError(not_this_output(item))
-        if not redo and complete:
+        if _output_complete(item, settings, existing is not None,
+                           lambda: _complete(existing, out_size), "picture"):
             row.update(status="skipped", width=out_size[0], height=out_size[1],
                        note="already complete")
             return
@@ -157,11 +169,8 @@ def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
                         "share), not URLs")
     options = video.VideoOptions.of(item.rule, settings.options, **settings.video_flags)
     info, out_size = video.check_video(item.source, options)
-    redo = settings.overwrite or item.replaces
-    complete = _complete_video(item.output, out_size, info.frames)
-    if not (redo or item.written or complete) and os.path.lexists(local_path(item.output)):
-        raise UserError(not_this_output(item, "video"))
-    if not redo and complete:
+    if _output_complete(item, settings, os.path.lexists(local_path(item.output)),
+                       lambda: _complete_video(item.output, out_size, info.frames), "video"):
         row.update(status="skipped", width=out_size[0], height=out_size[1],
                    note="already complete")
         return
