@@ -152,8 +152,7 @@ class Claims:
     def _rewrite(self) -> None:
         if self._changed:
             fs, remote = filesystem(self.path)
-            _replace_remote(fs, remote, "".join(_claim_line(n, w)
-                                                for n, w in self.names.items()))
+            _replace_remote(fs, remote, _list_text(self.names))
             self._changed = 0
 
 
@@ -178,6 +177,11 @@ def _claim_line(name: str, source: str | None) -> str:
     written from the input ``source`` ("": not known), as ``{"written": name, "input":
     source}``."""
     return json.dumps(name if source is None else {"written": name, "input": source}) + "\n"
+
+
+def _list_text(names: dict[str, str | None]) -> str:
+    """The list of outputs holding ``names`` (:func:`_claim_line`), a line each."""
+    return "".join(_claim_line(n, w) for n, w in names.items())
 
 
 def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collected) -> Claims:
@@ -297,7 +301,7 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
             replaces=source not in (None, "", input_key(item.source))))
     collected.items = kept
     linked = not url and os.path.islink(local_path(claims_path))
-    lines = "".join(_claim_line(n, w) for n, w in names.items())
+    lines = _list_text(names)
     # a list grown past twice its lines (writes from inputs that took turns) is rewritten
     grown = listed and (fs.size(remote) if url else os.path.getsize(
         local_path(claims_path))) > 2 * len(lines.encode())
