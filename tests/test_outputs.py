@@ -250,6 +250,42 @@ def test_sigterm_cleans_up_like_ctrl_c(tmp_path, name):
     assert sorted(os.listdir(tmp_path)) == ["img.png", "long.ebd.json"]
 
 
+class _SignalsWhenCollected:
+    """An object whose ``__del__`` receives a signal: its interrupt, raised in the
+    ``__del__``, is one Python drops (as a GL object's collection mid-frame did)."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+
+    def __del__(self):
+        signal.raise_signal(self.signum)
+
+
+@pytest.mark.parametrize("signum, code, words", [(signal.SIGTERM, 143, "ebd: terminated"),
+                                                 (signal.SIGINT, 130, "ebd: interrupted")])
+def test_a_signal_dropped_in_a_destructor_still_stops_the_export(tmp_path, monkeypatch, signum,
+                                                                 code, words):
+    from ebd.jobs import animating
+
+    solve = animating.solve_frames
+
+    def solve_with_a_signal_at_frame_2(solve_one, request, frames):
+        for i, res in enumerate(solve(solve_one, request, frames)):
+            if i == 2:
+                _SignalsWhenCollected(signum)  # collected at once, the signal dropped there
+            yield res
+
+    dropped = []
+    monkeypatch.setattr(animating, "solve_frames", solve_with_a_signal_at_frame_2)
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: dropped.append(u.exc_type))
+    project = small_project(tmp_path, frames=40)
+    got, err = run_cli("animate", project, "-o", tmp_path / "out.gif")
+    assert dropped and issubclass(dropped[0], KeyboardInterrupt)  # dropped in the __del__
+    assert got == code and err.strip().endswith(words), err
+    assert sorted(os.listdir(tmp_path)) == ["img.png", "p.ebd.json"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="signals, /proc and PR_SET_PDEATHSIG")
 @pytest.mark.parametrize("name", ["frames/", "out.mp4"])
 def test_sigkill_leftovers_go_at_the_next_write_and_ffmpeg_dies_too(tmp_path, name):

@@ -15,6 +15,7 @@ from ebd.cli.batch import add_batch
 from ebd.cli.compare import add_compare
 from ebd.cli.deform import add_deform
 from ebd.cli.resize import add_resize
+from ebd.cli.signals import Terminated, handled
 from ebd.errors import UserError, one_line
 
 
@@ -43,14 +44,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised as an interrupt so that the same cleanup runs as for Ctrl+C."""
-
-
-def _terminate(signum: int, frame) -> NoReturn:
-    raise Terminated
-
-
 def _reconfigure_streams() -> None:
     """Let standard output and error print any file name: the bytes of a name that is not
     UTF-8 (held as lone surrogates) are written as they are (``surrogateescape``), and any
@@ -65,9 +58,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     _reconfigure_streams()
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        code = args.run(args)
+        with handled():
+            code = args.run(args)
     except UserError as exc:
         print(f"ebd: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -81,6 +74,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         terminated = isinstance(exc, Terminated)
         print(f"ebd: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
         return 128 + signal.SIGTERM if terminated else 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     return code or 0

@@ -11,6 +11,7 @@ import time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
+from ebd.cli.signals import raise_if_signalled
 from ebd.errors import UserError
 
 if TYPE_CHECKING:
@@ -271,7 +272,9 @@ def note_angles(project: Project, job) -> None:
 
 def progress_bar(done: int, total: int, res) -> bool:
     """A progress bar on a terminal's stderr (none where stderr is a file or a pipe, whose
-    reader gets the one-line result or error alone)."""
+    reader gets the one-line result or error alone). A signal whose interrupt was dropped
+    is raised here, after the frame."""
+    raise_if_signalled()
     if not sys.stderr.isatty():
         return True
     width = 30

@@ -1,0 +1,47 @@
+"""SIGTERM and Ctrl+C for the command line: raised as interrupts, and remembered.
+
+A signal's handler raises in whatever code runs at that moment. Where that is a
+``__del__`` (a GL object collected mid-frame), Python prints the exception and drops it,
+and the command would run on to its end. So the signal is remembered too, and
+:func:`raise_if_signalled`, called after each frame, raises it again.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+from collections.abc import Iterator
+from typing import NoReturn
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as an interrupt so that the same cleanup runs as for Ctrl+C."""
+
+
+_received: list[int] = []  # the signals received while :func:`handled` is in force
+
+
+def _interrupt(signum: int) -> NoReturn:
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+
+def _handler(signum: int, frame) -> NoReturn:
+    _received.append(signum)
+    _interrupt(signum)
+
+
+def raise_if_signalled() -> None:
+    """Raise again a signal whose interrupt was dropped (raised in a ``__del__``)."""
+    if _received:
+        _interrupt(_received[0])
+
+
+@contextlib.contextmanager
+def handled() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated`, and Ctrl+C KeyboardInterrupt, while in force."""
+    previous = {s: signal.signal(s, _handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        _received.clear()
