@@ -12,6 +12,8 @@ import sys
 import threading
 from pathlib import Path
 
+import fsspec
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -21,6 +23,7 @@ from ebd.jobs.batch.outdir import (
     LOCK_FILE,
     OUTPUTS_FILE,
     STATE_FILE,
+    Written,
     listed_outputs,
     outdir_lock,
 )
@@ -433,13 +436,15 @@ def test_the_list_of_outputs_is_read_within_its_bounds(monkeypatch):
     real = outdir.parse_json
     monkeypatch.setattr(outdir, "parse_json", lambda text: parsed.append(text) or real(text))
 
-    def read(lines: list[str]) -> dict[str, bool]:
+    def read(lines: list[str]) -> dict[str, Written | None]:
         return listed_outputs(io.BytesIO("".join(f"{x}\n" for x in lines).encode()), "list")
 
     both = [line for n in "abc" for line in (json.dumps(n), json.dumps({"written": n}))]
-    assert read(both) == {"a": "", "b": "", "c": ""}
+    assert read(both) == {"a": Written(""), "b": Written(""), "c": Written("")}
     assert read(['{"written": 3}', "[1]", '"x"', "0", "junk"]) == {"x": None}
     assert len(parsed) == 6 + 2  # "[1]", "0" and "junk" are never parsed
+    assert read(['{"written": "y", "stamp": 5}', '{"written": "z", "input": "/i", "stamp": '
+                 '"1:2:3"}']) == {"z": Written("/i", "1:2:3")}
     for lines in (["0"] * 7, ['"a"', '"b"', '"c"', '"d"']):
         with pytest.raises(UserError, match="is not one"):
             read(lines)
@@ -464,7 +469,7 @@ def test_an_output_written_from_another_input_is_redone(tmp_path, threads):
         assert run_cli("resize", source, "-o", single, *RULE)[0] == 0
         assert (out / "out.png").read_bytes() == single.read_bytes()
     listed = listed_outputs(open(out / OUTPUTS_FILE, "rb"), "list")
-    assert listed == {"out.png": os.path.realpath(blue)}
+    assert listed.keys() == {"out.png"} and listed["out.png"].input == os.path.realpath(blue)
 
 
 def test_claims_of_files_that_are_gone_leave_the_list(tmp_path, threads):
@@ -557,3 +562,55 @@ def test_one_input_spelled_as_a_path_or_a_local_url_is_one_input(tmp_path, threa
         f.write('"img00.png"\n' * 50)
     assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
     assert len((out / OUTPUTS_FILE).read_text().splitlines()) == 1
+
+
+def test_an_input_or_mask_changed_since_its_output_was_written_is_redone(tmp_path, threads):
+    """A rerun skips the outputs whose inputs are as they were, and redoes the one whose
+    picture was edited in place (same path, same size) and the one whose protect mask
+    changed: each equals ``ebd resize`` of its inputs as they are now."""
+    a, b, c = _images(tmp_path / "in", 3)
+    mask = tmp_path / "in" / f"{c.stem}.mask.png"
+    Image.new("L", Image.open(c).size, 0).save(mask)
+    out = tmp_path / "out"
+    args = ("-o", out, *RULE, "--protect", "{stem}.mask.png")
+
+    def run() -> dict[str, str]:
+        results = tmp_path / "r.jsonl"
+        results.unlink(missing_ok=True)
+        code, err = _batch(threads, *(p for p in (a, b, c)), *args, "--results", results)
+        assert code == 0, err
+        return {Path(r["input"]).name: r["status"]
+                for r in map(json.loads, results.read_text().splitlines())}
+
+    assert set(run().values()) == {"ok"}
+    edited = np.asarray(Image.open(a).convert("RGB"))[::-1].copy()  # same size, upside down
+    Image.fromarray(edited).save(a)
+    protected = np.zeros(Image.open(c).size[::-1], np.uint8)
+    protected[:, : protected.shape[1] // 2] = 255  # the left half kept from squeezing
+    Image.fromarray(protected).save(mask)
+    assert run() == {a.name: "ok", b.name: "skipped", c.name: "ok"}
+    single = tmp_path / "single.png"
+    for picture, extra in ((a, ()), (c, ("--protect", mask))):
+        assert run_cli("resize", picture, "-o", single, *RULE, *extra)[0] == 0
+        assert (out / picture.name).read_bytes() == single.read_bytes(), picture.name
+    assert set(run().values()) == {"skipped"}
+    stamps = {n: w.stamp for n, w in listed_outputs(open(out / OUTPUTS_FILE, "rb"), "l").items()}
+    assert all(stamps.values()) and len(set(stamps.values())) == 3
+
+
+def test_a_url_inputs_stamp_changes_with_its_bytes(tmp_path):
+    from ebd.jobs.batch.inputs import BatchItem
+    from ebd.jobs.batch.worker import input_stamp
+
+    (picture,) = _images(tmp_path, 1)
+    item = BatchItem(f"local://{picture}", str(tmp_path / "o.png"), None,
+                     protect=f"local://{tmp_path}/none.png")
+    before = input_stamp(item)
+    picture.write_bytes(picture.read_bytes() + b"\0")
+    assert before.endswith("|-") and input_stamp(item) != before
+    fs = fsspec.filesystem("memory")  # a store that is no local folder: by what it says
+    fs.pipe_file("/stamp/in.png", b"one")
+    item = BatchItem("memory://stamp/in.png", "memory://stamp/o.png", None)
+    before = input_stamp(item)
+    fs.pipe_file("/stamp/in.png", b"other")
+    assert before != input_stamp(item) and before.startswith("3:")

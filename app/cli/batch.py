@@ -25,7 +25,8 @@ def add_batch(sub) -> None:
                                    "files; paths or fsspec URLs) as ebd resize does, into "
                                    "OUTDIR, on a local Dask cluster or the one of --scheduler; "
                                    "a video's shots are resized in parallel, and its output is "
-                                   "an MP4. A rerun skips the outputs that are complete; a "
+                                   "an MP4. A rerun skips the outputs that are complete and whose "
+                                   "inputs have not changed; a "
                                    "file in OUTDIR that no batch wrote is kept. Exit "
                                    "code 0: every input done, 1: some failed (each is a row of "
                                    "--results), 2: refused or stopped.")

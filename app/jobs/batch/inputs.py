@@ -41,8 +41,10 @@ class BatchItem:
     mask files, its kind (a key of :data:`~ebd.jobs.batch.worker.RESIZERS`: image or
     video), the output folder its output must stay inside ("": unchecked), the
     output's name in that folder (a POSIX path), whether a batch wrote that output
-    there (an existing one that is not whole is then redone, not kept), and whether it
-    wrote it from another input (then it is redone, even whole)."""
+    there (an existing one that is not whole is then redone, not kept), whether it
+    wrote it from another input (then it is redone, even whole), and the stamp its input
+    and masks had then (:func:`~ebd.jobs.batch.worker.input_stamp`; None: not known;
+    another stamp now: redone, even whole)."""
 
     source: str
     output: str
@@ -54,6 +56,7 @@ class BatchItem:
     name: str = ""
     written: bool = False
     replaces: bool = False
+    stamp: str | None = None
 
 
 @dataclass(frozen=True)

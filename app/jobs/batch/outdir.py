@@ -119,7 +119,7 @@ class Claims:
     #: The fewest writes a URL's list is rewritten for.
     URL_RECORDS = 16
 
-    def __init__(self, outdir: str, names: dict[str, str | None], collected: Collected):
+    def __init__(self, outdir: str, names: dict[str, Written | None], collected: Collected):
         self.path, self.names = join(outdir, OUTPUTS_FILE), names
         self._by_output = {item.output: item for item in collected.items}
         self._url, self._changed = is_url(outdir), 0
@@ -129,10 +129,10 @@ class Claims:
         item = self._by_output.get(row["output"])
         if row["status"] != "ok" or item is None:
             return
-        source = input_key(item.source)
-        if self.names.get(item.name) == source:
+        record = Written(input_key(item.source), row.get("stamp"))
+        if self.names.get(item.name) == record:
             return
-        self.names[item.name] = source
+        self.names[item.name] = record
         if self._url:
             self._changed += 1
             if self._changed >= max(self.URL_RECORDS, len(self.names) // 8):
@@ -143,7 +143,7 @@ class Claims:
         except OSError:
             return
         with open(fd, "a", encoding="utf-8") as f:
-            f.write(_claim_line(item.name, source))
+            f.write(_claim_line(item.name, record))
 
     def close(self) -> None:
         """Write a URL's list with the outputs written."""
@@ -172,14 +172,27 @@ def input_key(source: str) -> str:
     return source if is_url(source) else os.path.realpath(local_path(source))
 
 
-def _claim_line(name: str, source: str | None) -> str:
+@dataclasses.dataclass(frozen=True)
+class Written:
+    """What the list of outputs records of an output a batch wrote: the input it was
+    written from (:func:`input_key`; "": not known) and that input's stamp then
+    (:func:`~ebd.jobs.batch.worker.input_stamp`; None: not known)."""
+
+    input: str
+    stamp: str | None = None
+
+
+def _claim_line(name: str, written: Written | None) -> str:
     """A line of :data:`OUTPUTS_FILE`: the name claimed, as a JSON string, or the name
-    written from the input ``source`` ("": not known), as ``{"written": name, "input":
-    source}``."""
-    return json.dumps(name if source is None else {"written": name, "input": source}) + "\n"
+    written, as ``{"written": name, "input": input, "stamp": stamp}`` (:class:`Written`;
+    no stamp where none is known)."""
+    if written is None:
+        return json.dumps(name) + "\n"
+    stamp = {} if written.stamp is None else {"stamp": written.stamp}
+    return json.dumps({"written": name, "input": written.input, **stamp}) + "\n"
 
 
-def _list_text(names: dict[str, str | None]) -> str:
+def _list_text(names: dict[str, Written | None]) -> str:
     """The list of outputs holding ``names`` (:func:`_claim_line`), a line each."""
     return "".join(_claim_line(n, w) for n, w in names.items())
 
@@ -282,7 +295,8 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
             raise
         claimed = {}  # --overwrite redoes the outputs: a list that is none starts again
     if had_state and not listed and not overwrite:  # every file is an earlier batch's
-        claimed.update(dict.fromkeys((n for n in _held(outdir) if n not in claimed), ""))
+        claimed.update(dict.fromkeys((n for n in _held(outdir) if n not in claimed),
+                                     Written("")))
     ours = {item.name for item in collected.items}
     names = {n: w for n, w in claimed.items() if n in ours or there(n)}
     kept = []
@@ -295,10 +309,11 @@ def claim_outputs(outdir: str, collected: Collected, overwrite: bool, had_state:
                           "away, or give --overwrite to replace it"))
                 continue
             names[item.name] = None
-        source = names[item.name]
+        record = names[item.name]
         kept.append(dataclasses.replace(
-            item, written=source is not None or url,
-            replaces=source not in (None, "", input_key(item.source))))
+            item, written=record is not None or url,
+            replaces=record is not None and record.input not in ("", input_key(item.source)),
+            stamp=None if record is None else record.stamp))
     collected.items = kept
     linked = not url and os.path.islink(local_path(claims_path))
     lines = _list_text(names)
@@ -353,13 +368,13 @@ def _held(outdir: str) -> list[str]:
     return held
 
 
-def listed_outputs(file, path: str) -> dict[str, str | None]:
+def listed_outputs(file, path: str) -> dict[str, Written | None]:
     """The names the list of outputs open as ``file`` (binary; :data:`OUTPUTS_FILE`, at
-    ``path``) holds, in order, each with the input its output was written from (None: not
-    written; "": not known; :func:`_claim_line`), in one spelling, read a line at a time
+    ``path``) holds, in order, each with what it records of its output's writing (None:
+    not written; :func:`_claim_line`), in one spelling, read a line at a time
     and bounded (a name's claim and its write are two lines): other lines are left
     out."""
-    names: dict[str, str | None] = {}
+    names: dict[str, Written | None] = {}
     not_one = UserError(f"the batch's list of outputs {shown(path)} is not one: move it "
                         "away, or give --overwrite to redo the outputs")
     with file:
@@ -372,15 +387,17 @@ def listed_outputs(file, path: str) -> dict[str, str | None]:
                 line = parse_json(raw.decode("utf-8"))
             except (UnicodeDecodeError, UserError):
                 continue
-            written = isinstance(line, dict) and set(line) <= {"written", "input"}
+            written = isinstance(line, dict) and set(line) <= {"written", "input", "stamp"}
             name = line.get("written") if written else line
-            source = line.get("input", "") if written else None
-            if not isinstance(name, str) or not isinstance(source, (str, type(None))):
+            source = line.get("input", "") if written else ""
+            stamp = line.get("stamp") if written else None
+            if not (isinstance(name, str) and isinstance(source, str)
+                    and isinstance(stamp, (str, type(None)))):
                 continue
             name = str(PurePosixPath(name))
             if name not in names and len(names) >= MAX_BATCH_ITEMS:
                 raise not_one
-            names[name] = source if written else names.get(name)
+            names[name] = Written(source, stamp) if written else names.get(name)
     return names
 
 

@@ -96,13 +96,40 @@ def not_this_output(item: BatchItem, what: str = "picture") -> str:
             "give --overwrite to replace it")
 
 
+def input_stamp(item: BatchItem) -> str:
+    """What changes when the item's input or masks change (each path's size and time of
+    change, following links; a URL's size and whatever its store says of its version),
+    recorded as each output is written: a rerun redoes an output whose inputs' stamp is
+    another."""
+    parts = []
+    for path in (item.source, item.protect, item.keep):
+        if path is None:
+            continue
+        try:
+            fs, remote = filesystem(path) if is_url(path) else (None, local_path(path))
+            if fs is None or "file" in fs.protocol or "local" in fs.protocol:
+                st = os.stat(remote)  # a path's, and a local URL's alike
+                parts.append(f"{st.st_size}:{st.st_mtime_ns}:{st.st_ino}")
+            else:
+                info = fs.info(remote)
+                version = [info.get(k) for k in ("ETag", "etag", "mtime", "LastModified",
+                                                 "last_modified", "modified", "updated", "created")]
+                parts.append(f"{info.get('size')}:{':'.join(str(v) for v in version if v)}")
+        except (OSError, ValueError):  # not there (a mask is optional), or unreadable
+            parts.append("-")
+    return "|".join(parts)
+
+
 def _output_complete(item: BatchItem, settings: BatchSettings, exists: bool,
-                    complete: Callable[[], bool], what: str) -> bool:
+                    complete: Callable[[], bool], what: str, stamp: str) -> bool:
     """Whether the item's existing output is skipped as complete (``complete()``, asked
     only where that decides anything); a UserError (:func:`not_this_output`) where it is
-    there, not whole, and no batch wrote it. Redone with ``--overwrite``, or where a
-    batch wrote it from another input."""
+    there, not whole, and no batch wrote it. Redone with ``--overwrite``, where a batch
+    wrote it from another input, or from this input or its masks as they were before a
+    change (another ``stamp``: :func:`input_stamp`)."""
     if settings.overwrite or item.replaces or not exists:
+        return False
+    if item.written and item.stamp is not None and item.stamp != stamp:
         return False
     if complete():
         return True
@@ -123,11 +150,12 @@ def _check_source(source: str) -> None:
 def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
     """Resize an image item as ``ebd resize`` does, unless its output is complete (or is
     there and is not its output: :func:`not_this_output`)."""
+    stamp = input_stamp(item)  # before the input is read: a change meanwhile is redone
     with _local_copies(item) as (source, protect, keep, existing):
         w, h = image_size(source)
         out_size = item.rule.output_size(w, h)
         if _output_complete(item, settings, existing is not None,
-                           lambda: _complete(existing, out_size), "picture"):
+                           lambda: _complete(existing, out_size), "picture", stamp):
             row.update(status="skipped", width=out_size[0], height=out_size[1],
                        note="already complete")
             return
@@ -141,7 +169,8 @@ def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
         if job.protection.get("faces") == 0:
             notes.append("no faces found")
     res = job.result
-    row.update(status="ok", width=int(res.output_size[0]), height=int(res.output_size[1]),
+    row.update(status="ok", stamp=stamp, width=int(res.output_size[0]),
+               height=int(res.output_size[1]),
                iterations=res.iterations if job.solver is not None else None,
                foldovers=res.flipped if job.solver is not None else None,
                note="; ".join(notes) or None)
@@ -152,12 +181,13 @@ def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
 @dataclass(frozen=True)
 class VideoPlan:
     """What a video's first task found: its options, its shots (in order), its output's
-    size, and the notes of its row."""
+    size, the notes of its row, and its input's stamp (:func:`input_stamp`)."""
 
     options: video.VideoOptions
     shots: list[video_files.Shot]
     out_size: tuple[int, int]
     notes: list[str]
+    stamp: str
 
 
 def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
@@ -168,9 +198,11 @@ def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
         raise UserError("videos are batched from and into paths (a folder the workers "
                         "share), not URLs")
     options = video.VideoOptions.of(item.rule, settings.options, **settings.video_flags)
+    stamp = input_stamp(item)
     info, out_size = video.check_video(item.source, options)
     if _output_complete(item, settings, os.path.lexists(local_path(item.output)),
-                       lambda: _complete_video(item.output, out_size, info.frames), "video"):
+                       lambda: _complete_video(item.output, out_size, info.frames), "video",
+                       stamp):
         row.update(status="skipped", width=out_size[0], height=out_size[1],
                    note="already complete")
         return
@@ -178,7 +210,7 @@ def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
                            MAX_BATCH_VIDEO_GRID_BYTES, "the video",
                            "choose a larger cell, or resize it by ebd resize, which streams")
     shots = video.find_shots(item.source, options.cut_threshold)
-    row["plan"] = VideoPlan(options, shots, out_size, _video_notes(item, settings))
+    row["plan"] = VideoPlan(options, shots, out_size, _video_notes(item, settings), stamp)
 
 
 def _video_notes(item: BatchItem, settings: BatchSettings) -> list[str]:
@@ -212,8 +244,8 @@ def write_video_item(item: BatchItem, plan: VideoPlan, shots: list[video.ShotGri
         iterations = [n for shot in shots for n in shot.iterations]
         summary = (f"{len(iterations)} frames in {len(shots)} shot{'s' * (len(shots) != 1)}, "
                    f"{sum(iterations) / len(iterations):.1f} iterations a frame, audio {audio}")
-        row.update(status="ok", width=plan.out_size[0], height=plan.out_size[1],
-                   iterations=sum(iterations),
+        row.update(status="ok", stamp=plan.stamp, width=plan.out_size[0],
+                   height=plan.out_size[1], iterations=sum(iterations),
                    foldovers=sum(f for shot in shots for f in shot.foldovers),
                    note="; ".join([summary, *plan.notes]))
 
