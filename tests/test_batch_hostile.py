@@ -546,6 +546,8 @@ def test_a_url_folders_list_records_writes_as_the_batch_goes(tmp_path, threads,
     lists = [p for p in written if OUTPUTS_FILE in p]  # each written beside, then moved
     assert len(lists) == 3 and all(p.endswith(".part") for p in lists)
     assert not (out / (OUTPUTS_FILE + ".part")).exists()
+    states = [p for p in written if STATE_FILE in p]  # the state file, too: never emptied
+    assert len(states) == 1 and states[0].endswith(".part") and (out / STATE_FILE).is_file()
 
 
 def test_one_input_spelled_as_a_path_or_a_local_url_is_one_input(tmp_path, threads):

@@ -248,7 +248,7 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collect
                             "redo them, or another folder")
     claims = claim_outputs(outdir, collected, overwrite, had_state)
     if is_url(outdir):
-        fs.pipe_file(state_remote, (json.dumps(state, indent=1) + "\n").encode())
+        _replace_remote(fs, state_remote, json.dumps(state, indent=1) + "\n")
     else:
         save_json(state_path, state)
     return claims
