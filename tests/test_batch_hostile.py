@@ -354,17 +354,27 @@ def test_a_folder_of_a_batch_that_kept_no_list_keeps_trusting_what_it_holds(tmp_
                                                                             threads):
     """A folder with a state file and no list (an older batch's): its first run claims
     every file it holds, not only its own inputs' outputs, so a later run over all the
-    inputs skips them all."""
+    inputs skips them all; each skip records its input's stamp, so that an input edited
+    after that is redone."""
     paths = _images(tmp_path / "in", 3)
     out = tmp_path / "out"
     assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
     (out / OUTPUTS_FILE).unlink()
     assert _batch(threads, paths[0], "-o", out, *RULE)[0] == 0
     results = tmp_path / "r.jsonl"
-    code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--results", results)
-    assert code == 0, err
-    rows = [json.loads(line) for line in results.read_text().splitlines()]
-    assert [r["status"] for r in rows] == ["skipped"] * 3
+
+    def statuses() -> list[str]:
+        results.unlink(missing_ok=True)
+        code, err = _batch(threads, tmp_path / "in", "-o", out, *RULE, "--results", results)
+        assert code == 0, err
+        return [json.loads(line)["status"] for line in results.read_text().splitlines()]
+
+    assert statuses() == ["skipped"] * 3
+    listed = listed_outputs(open(out / OUTPUTS_FILE, "rb"), "list")
+    assert all(w.stamp and w.input == os.path.realpath(tmp_path / "in" / n)
+               for n, w in listed.items())
+    Image.open(paths[1]).transpose(Image.Transpose.FLIP_LEFT_RIGHT).save(paths[1])
+    assert statuses() == ["skipped", "ok", "skipped"]
 
 
 @pytest.mark.parametrize("spelling", ["./a.png", "sub//a.png", "sub/./a.png"])

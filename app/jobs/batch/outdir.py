@@ -125,12 +125,15 @@ class Claims:
         self._url, self._changed = is_url(outdir), 0
 
     def wrote(self, row: dict) -> None:
-        """Record the output of a row that wrote it."""
+        """Record the output of a row that wrote it, or the stamp of one skipped as
+        complete that a batch wrote with none recorded (an older version's)."""
         item = self._by_output.get(row["output"])
-        if row["status"] != "ok" or item is None:
+        if item is None or row["status"] not in ("ok", "skipped"):
             return
-        record = Written(input_key(item.source), row.get("stamp"))
-        if self.names.get(item.name) == record:
+        record, known = Written(input_key(item.source), row.get("stamp")), self.names.get(item.name)
+        if known == record or row["status"] == "skipped" and (
+                known is None or known.stamp is not None or record.stamp is None
+                or known.input not in ("", record.input)):
             return
         self.names[item.name] = record
         if self._url:

@@ -156,7 +156,7 @@ def _resize_image(item: BatchItem, settings: BatchSettings, row: dict) -> None:
         out_size = item.rule.output_size(w, h)
         if _output_complete(item, settings, existing is not None,
                            lambda: _complete(existing, out_size), "picture", stamp):
-            row.update(status="skipped", width=out_size[0], height=out_size[1],
+            row.update(status="skipped", stamp=stamp, width=out_size[0], height=out_size[1],
                        note="already complete")
             return
         notes = [f"no {name} mask {path}" for name, path, local in
@@ -203,7 +203,7 @@ def _plan_video(item: BatchItem, settings: BatchSettings, row: dict) -> None:
     if _output_complete(item, settings, os.path.lexists(local_path(item.output)),
                        lambda: _complete_video(item.output, out_size, info.frames), "video",
                        stamp):
-        row.update(status="skipped", width=out_size[0], height=out_size[1],
+        row.update(status="skipped", stamp=stamp, width=out_size[0], height=out_size[1],
                    note="already complete")
         return
     video.check_grid_bytes(info.frames, len(make_grid(*info.size, options.cell).rest),
