@@ -626,3 +626,23 @@ def test_a_url_inputs_stamp_changes_with_its_bytes(tmp_path):
     before = input_stamp(item)
     fs.pipe_file("/stamp/in.png", b"other")
     assert before != input_stamp(item) and before.startswith("3:")
+
+
+@pytest.mark.parametrize("spelling", ["folder", "glob"])
+def test_a_local_url_folders_files_keep_their_names_and_the_inputs(tmp_path, threads,
+                                                                   monkeypatch, spelling):
+    """A ``local://`` folder (or glob) of inputs into a ``local://`` OUTDIR, run from /:
+    its files' names had been taken relative to the working directory
+    (``../../tmp/…/in/a.png``), so the outputs went outside OUTDIR, and from / onto the
+    inputs themselves, which ``--overwrite`` then replaced."""
+    pictures = _images(tmp_path / "in", 2)
+    before = {p: p.read_bytes() for p in pictures}
+    monkeypatch.chdir("/")
+    source = f"local://{tmp_path}/in" + ("/*.png" if spelling == "glob" else "")
+    for extra in ((), ("--overwrite",)):
+        code, err = _batch(threads, source, "-o", f"local://{tmp_path}/out", *RULE, *extra)
+        assert code == 0, err
+    assert {p: p.read_bytes() for p in pictures} == before
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == [p.name for p in pictures]
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.png")) == [
+        *(f"in/{p.name}" for p in pictures), *(f"out/{p.name}" for p in pictures)]

@@ -117,7 +117,8 @@ def collect_items(inputs: Sequence[str], outdir: str, rule: SizeRule | None,
                                     "several batches")
     masks = {path_key(m): f"mask {m}" for source, _, _ in found.values()
              for m in (_mask_path(source, protect), _mask_path(source, keep)) if m}
-    read = {**manifests, **masks, **reserved}
+    inputs_read = {key: f"input {source}" for key, (source, _, _) in found.items()}
+    read = {**inputs_read, **manifests, **masks, **reserved}
     items, outputs = [], {}
     for key, (source, relative, row_rule) in found.items():
         if key in masks:
@@ -240,12 +241,20 @@ def _glob(pattern: str) -> Iterator[str]:
 
 
 def _relative(source: str, base: str) -> str:
-    """``source``'s path from ``base``, POSIX style."""
-    if is_url(source):
-        _, root = filesystem(base)
-        _, path = filesystem(source)
-        return path[len(root.rstrip("/")):].lstrip("/")
-    return Path(os.path.relpath(local_path(source), local_path(base))).as_posix()
+    """``source``'s path from ``base`` (the folder or glob base it was found under), POSIX
+    style; either may be a URL (a ``local://`` folder's files are ``file://`` ones)."""
+    if is_url(source) or is_url(base):
+        root = filesystem(base)[1] if is_url(base) else local_path(base)
+        path = filesystem(source)[1] if is_url(source) else local_path(source)
+        try:
+            relative = PurePosixPath(path).relative_to(PurePosixPath(root)).as_posix()
+        except ValueError:
+            relative = ".."
+    else:
+        relative = Path(os.path.relpath(local_path(source), local_path(base))).as_posix()
+    if relative.startswith("../") or relative in ("", ".", ".."):  # never: found under base
+        raise UserError(f"{shown(source)} is not inside {shown(base)}")
+    return relative
 
 
 def _manifest(path: str) -> Iterator[Source]:
