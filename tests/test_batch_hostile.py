@@ -430,7 +430,7 @@ def test_a_list_of_outputs_that_links_to_a_users_file_leaves_it_as_it_was(tmp_pa
     assert _batch(threads, tmp_path / "in", "-o", out, *RULE)[0] == 0
     assert mine.read_text() == '"img00.png"\n"img01.png"\n'
     assert not (out / OUTPUTS_FILE).is_symlink()
-    assert _listed(out) == {"img00.png": False, "img01.png": True}
+    assert _listed(out) == {"img00.png": True, "img01.png": True}  # img00: its skip's stamp
 
 
 def test_the_list_of_outputs_is_read_within_its_bounds(monkeypatch):
@@ -454,7 +454,7 @@ def test_the_list_of_outputs_is_read_within_its_bounds(monkeypatch):
     assert read(['{"written": 3}', "[1]", '"x"', "0", "junk"]) == {"x": None}
     assert len(parsed) == 6 + 2  # "[1]", "0" and "junk" are never parsed
     assert read(['{"written": "y", "stamp": 5}', '{"written": "z", "input": "/i", "stamp": '
-                 '"1:2:3"}']) == {"z": Written("/i", "1:2:3")}
+                 '"1:2:3"}']) == {"y": Written(""), "z": Written("/i", "1:2:3")}
     for lines in (["0"] * 7, ['"a"', '"b"', '"c"', '"d"']):
         with pytest.raises(UserError, match="is not one"):
             read(lines)
@@ -608,6 +608,50 @@ def test_an_input_or_mask_changed_since_its_output_was_written_is_redone(tmp_pat
     assert set(run().values()) == {"skipped"}
     stamps = {n: w.stamp for n, w in listed_outputs(open(out / OUTPUTS_FILE, "rb"), "l").items()}
     assert all(stamps.values()) and len(set(stamps.values())) == 3
+
+
+def test_an_output_whose_record_a_kill_lost_gets_its_stamp_when_skipped(tmp_path, threads):
+    """A kill between an output's write and its record leaves only the claim: the rerun
+    skips the complete output and records its input's stamp, so a later edit is redone."""
+    (picture,) = _images(tmp_path / "in", 1)
+    out = tmp_path / "out"
+    assert _batch(threads, picture, "-o", out, *RULE)[0] == 0
+    (out / OUTPUTS_FILE).write_text(json.dumps(picture.name) + "\n")  # the claim alone
+    results = tmp_path / "r.jsonl"
+    for expected in ("skipped", "ok"):
+        results.unlink(missing_ok=True)
+        assert _batch(threads, picture, "-o", out, *RULE, "--results", results)[0] == 0
+        assert json.loads(results.read_text())["status"] == expected
+        Image.open(picture).transpose(Image.Transpose.FLIP_LEFT_RIGHT).save(picture)
+
+
+def test_stamps_see_same_size_edits_and_leave_out_what_is_not_read(tmp_path):
+    """A same-size rewrite whose time of change is put back is seen (by its ctime); a
+    video's stamp leaves out the masks videos do not use; a store that gives no version
+    (a zip's member) is stamped by all it says of the file (its checksum)."""
+    import zipfile
+
+    from ebd.jobs.batch.inputs import BatchItem
+    from ebd.jobs.batch.worker import input_stamp
+
+    (picture,) = _images(tmp_path, 1)
+    item = BatchItem(str(picture), str(tmp_path / "o.png"), None)
+    before, st = input_stamp(item), picture.stat()
+    picture.write_bytes(picture.read_bytes()[::-1])
+    os.utime(picture, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert picture.stat().st_mtime_ns == st.st_mtime_ns and input_stamp(item) != before
+    mask = tmp_path / "m.png"
+    video = BatchItem(str(picture), str(tmp_path / "o.mp4"), None, protect=str(mask),
+                      kind="video")
+    unmasked = input_stamp(video)
+    mask.write_bytes(b"mask")
+    assert input_stamp(video) == unmasked and "|" not in unmasked
+    stamps = []
+    for body in (b"one", b"two"):
+        with zipfile.ZipFile(tmp_path / "a.zip", "w") as z:
+            z.writestr(zipfile.ZipInfo("in.png", (2020, 1, 1, 0, 0, 0)), body)
+        stamps.append(input_stamp(BatchItem(f"zip://in.png::{tmp_path}/a.zip", "o", None)))
+    assert stamps[0] != stamps[1] and "-" not in stamps[0]
 
 
 def test_a_url_inputs_stamp_changes_with_its_bytes(tmp_path):

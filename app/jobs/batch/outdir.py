@@ -126,14 +126,15 @@ class Claims:
 
     def wrote(self, row: dict) -> None:
         """Record the output of a row that wrote it, or the stamp of one skipped as
-        complete that a batch wrote with none recorded (an older version's)."""
+        complete with none recorded (an older version's, or one written just before a
+        kill, whose record was lost)."""
         item = self._by_output.get(row["output"])
         if item is None or row["status"] not in ("ok", "skipped"):
             return
         record, known = Written(input_key(item.source), row.get("stamp")), self.names.get(item.name)
         if known == record or row["status"] == "skipped" and (
-                known is None or known.stamp is not None or record.stamp is None
-                or known.input not in ("", record.input)):
+                record.stamp is None or known is not None and (
+                    known.stamp is not None or known.input not in ("", record.input))):
             return
         self.names[item.name] = record
         if self._url:
@@ -394,9 +395,10 @@ def listed_outputs(file, path: str) -> dict[str, Written | None]:
             name = line.get("written") if written else line
             source = line.get("input", "") if written else ""
             stamp = line.get("stamp") if written else None
-            if not (isinstance(name, str) and isinstance(source, str)
-                    and isinstance(stamp, (str, type(None)))):
+            if not (isinstance(name, str) and isinstance(source, str)):
                 continue
+            if not isinstance(stamp, str):  # none, or not one: the input is not known to change
+                stamp = None
             name = str(PurePosixPath(name))
             if name not in names and len(names) >= MAX_BATCH_ITEMS:
                 raise not_one

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import io
+import json
 import os
 import tempfile
 import threading
@@ -97,25 +99,25 @@ def not_this_output(item: BatchItem, what: str = "picture") -> str:
 
 
 def input_stamp(item: BatchItem) -> str:
-    """What changes when the item's input or masks change (each path's size and time of
-    change, following links; a URL's size and whatever its store says of its version),
-    recorded as each output is written: a rerun redoes an output whose inputs' stamp is
-    another."""
+    """What changes when the item's input or masks change (a video's masks are not used):
+    each path's size, times of change and inode, following links; a URL's size and all
+    else its store says of it (a version, a time, a checksum), hashed. Recorded as each
+    output is written: a rerun redoes an output whose inputs' stamp is another."""
     parts = []
-    for path in (item.source, item.protect, item.keep):
+    for path in (item.source,) if item.kind == "video" else (item.source, item.protect,
+                                                              item.keep):
         if path is None:
             continue
         try:
             fs, remote = filesystem(path) if is_url(path) else (None, local_path(path))
             if fs is None or "file" in fs.protocol or "local" in fs.protocol:
                 st = os.stat(remote)  # a path's, and a local URL's alike
-                parts.append(f"{st.st_size}:{st.st_mtime_ns}:{st.st_ino}")
+                parts.append(f"{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}:{st.st_ino}")
             else:
-                info = fs.info(remote)
-                version = [info.get(k) for k in ("ETag", "etag", "mtime", "LastModified",
-                                                 "last_modified", "modified", "updated", "created")]
-                parts.append(f"{info.get('size')}:{':'.join(str(v) for v in version if v)}")
-        except (OSError, ValueError):  # not there (a mask is optional), or unreadable
+                info = {k: v for k, v in fs.info(remote).items() if k != "name"}
+                said = json.dumps(info, sort_keys=True, default=str).encode()
+                parts.append(f"{info.get('size')}:{hashlib.sha256(said).hexdigest()[:16]}")
+        except (OSError, ValueError, TypeError):  # not there (a mask is optional), or unread
             parts.append("-")
     return "|".join(parts)
 
