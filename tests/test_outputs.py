@@ -254,10 +254,11 @@ class _SignalsWhenCollected:
     """An object whose ``__del__`` receives a signal: its interrupt, raised in the
     ``__del__``, is one Python drops (as a GL object's collection mid-frame did)."""
 
-    def __init__(self, signum: int):
-        self.signum = signum
+    def __init__(self, signum: int, ran: list):
+        self.signum, self.ran = signum, ran
 
     def __del__(self):
+        self.ran.append(self.signum)
         signal.raise_signal(self.signum)
 
 
@@ -272,18 +273,46 @@ def test_a_signal_dropped_in_a_destructor_still_stops_the_export(tmp_path, monke
     def solve_with_a_signal_at_frame_2(solve_one, request, frames):
         for i, res in enumerate(solve(solve_one, request, frames)):
             if i == 2:
-                _SignalsWhenCollected(signum)  # collected at once, the signal dropped there
+                _SignalsWhenCollected(signum, ran)  # collected at once: dropped there
             yield res
 
-    dropped = []
+    ran, printed = [], []
     monkeypatch.setattr(animating, "solve_frames", solve_with_a_signal_at_frame_2)
-    monkeypatch.setattr(sys, "unraisablehook", lambda u: dropped.append(u.exc_type))
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: printed.append(u.exc_type))
     project = small_project(tmp_path, frames=40)
     got, err = run_cli("animate", project, "-o", tmp_path / "out.gif")
-    assert dropped and issubclass(dropped[0], KeyboardInterrupt)  # dropped in the __del__
+    assert ran == [signum] and printed == []  # dropped in the __del__, and not printed
     assert got == code and err.strip().endswith(words), err
+    assert "Traceback" not in err and "Exception ignored" not in err
     assert sorted(os.listdir(tmp_path)) == ["img.png", "p.ebd.json"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+@pytest.mark.parametrize("out", ["out.gif", "frames/"])
+def test_a_second_signal_during_the_cleanup_leaves_nothing(tmp_path, monkeypatch, out):
+    """SIGTERM, then Ctrl+C while the first's cleanup runs: the cleanup ends, nothing is
+    left, and the exit code is the first signal's."""
+    from ebd.exports import frames
+    from ebd.jobs import animating
+
+    solve, abort = animating.solve_frames, frames.FrameWriter.abort
+
+    def solve_with_a_signal_at_frame_2(solve_one, request, frames_):
+        for i, res in enumerate(solve(solve_one, request, frames_)):
+            if i == 2:
+                signal.raise_signal(signal.SIGTERM)
+            yield res
+
+    def abort_with_a_second_signal(writer):
+        signal.raise_signal(signal.SIGINT)
+        abort(writer)
+
+    monkeypatch.setattr(animating, "solve_frames", solve_with_a_signal_at_frame_2)
+    monkeypatch.setattr(frames.FrameWriter, "abort", abort_with_a_second_signal)
+    project = small_project(tmp_path, frames=40)
+    got, err = run_cli("animate", project, "-o", tmp_path / out)
+    assert got == 143 and err.strip().endswith("ebd: terminated"), err
+    assert sorted(os.listdir(tmp_path)) == ["img.png", "p.ebd.json"]
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="signals, /proc and PR_SET_PDEATHSIG")

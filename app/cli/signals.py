@@ -1,14 +1,17 @@
 """SIGTERM and Ctrl+C for the command line: raised as interrupts, and remembered.
 
 A signal's handler raises in whatever code runs at that moment. Where that is a
-``__del__`` (a GL object collected mid-frame), Python prints the exception and drops it,
-and the command would run on to its end. So the signal is remembered too, and
-:func:`raise_if_signalled`, called after each frame, raises it again.
+``__del__`` (a GL object collected mid-frame), Python drops the exception, and the
+command would run on to its end. So the signal is remembered too, and
+:func:`raise_if_signalled`, called after each frame, raises it again; the dropped one is
+not printed. A second signal is only remembered: raised, it would break off the cleanup
+of the first (temporary files left behind).
 """
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 from collections.abc import Iterator
 from typing import NoReturn
 
@@ -24,9 +27,10 @@ def _interrupt(signum: int) -> NoReturn:
     raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
 
-def _handler(signum: int, frame) -> NoReturn:
+def _handler(signum: int, frame) -> None:
     _received.append(signum)
-    _interrupt(signum)
+    if len(_received) == 1:
+        _interrupt(signum)
 
 
 def raise_if_signalled() -> None:
@@ -39,9 +43,17 @@ def raise_if_signalled() -> None:
 def handled() -> Iterator[None]:
     """SIGTERM raises :class:`Terminated`, and Ctrl+C KeyboardInterrupt, while in force."""
     previous = {s: signal.signal(s, _handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    unraisable = sys.unraisablehook
+
+    def dropped(info) -> None:  # an interrupt of ours, raised again after the frame
+        if not (_received and isinstance(info.exc_value, KeyboardInterrupt)):
+            unraisable(info)
+
+    sys.unraisablehook = dropped
     try:
         yield
     finally:
+        sys.unraisablehook = unraisable
         for signum, handler in previous.items():
             signal.signal(signum, handler)
         _received.clear()
