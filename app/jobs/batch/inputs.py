@@ -246,15 +246,12 @@ def _relative(source: str, base: str) -> str:
     if is_url(source) or is_url(base):
         root = filesystem(base)[1] if is_url(base) else local_path(base)
         path = filesystem(source)[1] if is_url(source) else local_path(source)
-        try:
-            relative = PurePosixPath(path).relative_to(PurePosixPath(root)).as_posix()
-        except ValueError:
-            relative = ".."
+        relative = PurePosixPath(os.path.relpath(path, root))
     else:
-        relative = Path(os.path.relpath(local_path(source), local_path(base))).as_posix()
-    if relative.startswith("../") or relative in ("", ".", ".."):  # never: found under base
+        relative = Path(os.path.relpath(local_path(source), local_path(base)))
+    if relative.parts[:1] in ((), ("..",)):  # never: it was found under base
         raise UserError(f"{shown(source)} is not inside {shown(base)}")
-    return relative
+    return relative.as_posix()
 
 
 def _manifest(path: str) -> Iterator[Source]:

@@ -17,7 +17,15 @@ from ebd.io.paths import PATH_MAX, existing_kind, shown
 from ebd.io.values import parse_json, read_json
 from ebd.jobs import video
 from ebd.jobs.batch.inputs import BatchSettings, Collected
-from ebd.jobs.batch.places import filesystem, inode, is_url, join, local_path, with_article
+from ebd.jobs.batch.places import (
+    filesystem,
+    inode,
+    is_local_store,
+    is_url,
+    join,
+    local_path,
+    with_article,
+)
 from ebd.jobs.batch.results import result_row
 from ebd.jobs.resizing import SizeRule
 from ebd.solver.limits import MAX_BATCH_ITEMS
@@ -132,10 +140,13 @@ class Claims:
         if item is None or row["status"] not in ("ok", "skipped"):
             return
         record, known = Written(input_key(item.source), row.get("stamp")), self.names.get(item.name)
-        if known == record or row["status"] == "skipped" and (
-                record.stamp is None or known is not None and (
-                    known.stamp is not None or known.input not in ("", record.input))):
+        if known == record:
             return
+        if row["status"] == "skipped":  # only a record without a stamp gains one
+            unstamped = known is None or (known.stamp is None
+                                          and known.input in ("", record.input))
+            if record.stamp is None or not unstamped:
+                return
         self.names[item.name] = record
         if self._url:
             self._changed += 1
@@ -212,7 +223,7 @@ def prepare_outdir(outdir: str, state: dict, overwrite: bool, collected: Collect
         fs, state_remote = filesystem(state_path)
         root = filesystem(outdir)[1]
         try:  # on this machine, as a path's: the folder it is in must be there
-            if "file" in fs.protocol or "local" in fs.protocol:
+            if is_local_store(fs):
                 if not fs.isdir(root):
                     fs.mkdir(root, create_parents=False)
             else:

@@ -32,6 +32,11 @@ def filesystem(url: str):
         raise UserError(f"cannot open {url}: {exc}") from None
 
 
+def is_local_store(fs) -> bool:
+    """Whether the fsspec file system ``fs`` is this machine's files."""
+    return "file" in fs.protocol or "local" in fs.protocol
+
+
 def join(folder: str, relative: str) -> str:
     """``relative`` (a POSIX path) inside ``folder``, a path or a URL."""
     if is_url(folder):

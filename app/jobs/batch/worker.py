@@ -20,7 +20,7 @@ from ebd.io.files import encode_image, image_format, image_size, load_image, sav
 from ebd.io.paths import existing_kind, shown
 from ebd.jobs import video, video_files
 from ebd.jobs.batch.inputs import BatchItem, BatchSettings, check_output
-from ebd.jobs.batch.places import filesystem, is_url, local_path, with_article
+from ebd.jobs.batch.places import filesystem, is_local_store, is_url, local_path, with_article
 from ebd.jobs.batch.results import result_row
 from ebd.jobs.resizing import resize_file
 from ebd.render.platform import headless_renderer
@@ -110,7 +110,7 @@ def input_stamp(item: BatchItem) -> str:
             continue
         try:
             fs, remote = filesystem(path) if is_url(path) else (None, local_path(path))
-            if fs is None or "file" in fs.protocol or "local" in fs.protocol:
+            if fs is None or is_local_store(fs):
                 st = os.stat(remote)  # a path's, and a local URL's alike
                 parts.append(f"{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}:{st.st_ino}")
             else:
