@@ -690,3 +690,21 @@ def test_a_local_url_folders_files_keep_their_names_and_the_inputs(tmp_path, thr
     assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == [p.name for p in pictures]
     assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.png")) == [
         *(f"in/{p.name}" for p in pictures), *(f"out/{p.name}" for p in pictures)]
+
+
+def test_an_output_onto_an_input_through_a_linked_subfolder_is_refused_by_name(tmp_path,
+                                                                              threads):
+    """A manifest row whose output goes through OUT/sub, a link to the inputs' folder, onto
+    its own input: refused before any work, naming the input, and the input kept."""
+    (picture,) = _images(tmp_path / "in", 1)
+    before = picture.read_bytes()
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "sub").symlink_to(tmp_path / "in")
+    manifest = _manifest(tmp_path / "in" / "m.csv", [[picture.name, "", f"sub/{picture.name}"]])
+    results = tmp_path / "r.jsonl"
+    code, err = _batch(threads, manifest, "-o", tmp_path / "out", *RULE, "--overwrite",
+                       "--results", results)
+    assert code == 1, err
+    (row,) = [json.loads(line) for line in results.read_text().splitlines()]
+    assert row["status"] == "failed" and f"would replace input {picture}" in row["error"]
+    assert picture.read_bytes() == before
