@@ -315,6 +315,50 @@ def test_a_second_signal_during_the_cleanup_leaves_nothing(tmp_path, monkeypatch
     assert sorted(os.listdir(tmp_path)) == ["img.png", "p.ebd.json"]
 
 
+@pytest.mark.parametrize("out", ["out.gif", "frames/", "out.gltf"])
+def test_a_signal_while_the_outputs_are_put_in_place_lets_them_end_whole(
+        tmp_path, monkeypatch, out):
+    """SIGTERM as the first output is moved over its target: the command ends as it would
+    have (its side file written, what it wrote recorded, so the same export again
+    replaces them), exits 0 and says the signal came too late; nothing half replaced."""
+    def with_a_signal(real):
+        def moved(*args, **kwargs):
+            signal.raise_signal(signal.SIGTERM)
+            return real(*args, **kwargs)
+        return moved
+
+    for name in ("replace", "rename"):  # every move of an output over its target
+        monkeypatch.setattr(os, name, with_a_signal(getattr(os, name)))
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    project = small_project(tmp_path, frames=5)
+    got, err = run_cli("animate", project, "-o", tmp_path / out)
+    assert got == 0 and err.strip().endswith("too late to stop: they are complete"), err
+    assert temporaries(tmp_path) == [] and (tmp_path / out).exists()
+    if out == "out.gltf":
+        assert (tmp_path / "out.bin").is_file()
+    if out == "frames/":
+        assert len(list((tmp_path / out).glob("*.png"))) == 5
+    else:
+        assert run_cli("animate", project, "-o", tmp_path / out)[0] == 0  # its record kept
+
+
+def test_a_signal_dropped_after_the_last_frame_is_said(tmp_path, monkeypatch):
+    """An interrupt dropped in a destructor after the last frame's check: the export ends
+    whole, exit 0, and the signal's coming too late is said, not passed over."""
+    from ebd.exports import frames
+
+    commit, ran = frames.FrameWriter.commit, []
+
+    def commit_after_a_dropped_signal(writer):
+        _SignalsWhenCollected(signal.SIGTERM, ran)
+        commit(writer)
+
+    monkeypatch.setattr(frames.FrameWriter, "commit", commit_after_a_dropped_signal)
+    got, err = run_cli("animate", small_project(tmp_path, frames=5), "-o", tmp_path / "a.gif")
+    assert ran == [signal.SIGTERM] and got == 0 and "too late to stop" in err, err
+    assert Image.open(tmp_path / "a.gif").n_frames == 5
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="signals, /proc and PR_SET_PDEATHSIG")
 @pytest.mark.parametrize("name", ["frames/", "out.mp4"])
 def test_sigkill_leftovers_go_at_the_next_write_and_ffmpeg_dies_too(tmp_path, name):

@@ -59,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with handled():
+        with handled(hold_at_commit=not getattr(args, "writes_many", False)):
             code = args.run(args)
     except UserError as exc:
         print(f"ebd: error: {one_line(str(exc))}", file=sys.stderr)

@@ -56,7 +56,7 @@ def add_batch(sub) -> None:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="a progress bar with the count, the rate and the time left on stderr "
                         "(default: when stderr is a terminal)")
-    p.set_defaults(run=_run_batch)
+    p.set_defaults(run=_run_batch, writes_many=True)  # stopped between its outputs
 
 
 def _run_batch(args: argparse.Namespace) -> int:

@@ -23,6 +23,7 @@ import numpy as np
 from PIL import GifImagePlugin, Image, ImageChops
 
 from ebd.errors import UserError
+from ebd.io import interrupts
 from ebd.io.files import (
     AtomicFile,
     check_writable,
@@ -390,6 +391,7 @@ class FrameWriter:
             self._png_thread, self._png = None, None
 
     def _commit_frames(self) -> None:
+        interrupts.committing()  # a folder half replaced by a signal is no export
         new = sorted(os.listdir(self._tmp))
         if not self.path.exists():
             save_json(self._tmp / MANIFEST, {"fps": self.fps, "frames": new})

@@ -23,6 +23,7 @@ import numpy as np
 from PIL import ExifTags, Image, ImageOps, UnidentifiedImageError
 
 from ebd.errors import UserError, WriteError
+from ebd.io import interrupts
 from ebd.io.paths import check_name, existing_kind, input_file, shown
 
 #: Output formats by file extension.
@@ -256,7 +257,9 @@ class AtomicFile:
             raise write_error(self.path, exc) from None
 
     def commit(self) -> None:
-        """Flush the temporary file to disk and rename it over the target."""
+        """Flush the temporary file to disk and rename it over the target (from here on,
+        the command line holds interrupts back: :mod:`ebd.io.interrupts`)."""
+        interrupts.committing()
         try:
             with open(self.tmp, "rb+") as f:
                 os.fsync(f.fileno())
